@@ -1,0 +1,107 @@
+"""Simulators of the ℓ1 loop on the paper's plant (1), the closed-loop reference system (8) and the ideal
+system (15), on one common time grid, for checking the bounds (12), (13), (16)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.adaptive.controller import L1AdaptiveController
+from rampc.linear.lti import Array, as_vector
+
+
+@dataclass(frozen=True)
+class L1LoopResult:
+    """Time series of one ℓ1 closed-loop run, ``T`` steps (arrays have ``T+1`` rows for states).
+
+    ``x``: plant state, ``x_hat``: predictor (3), ``x_ref``: reference system (8), ``x_id``: ideal system
+    (15), ``rho_hat``: estimates after each step, ``u``: plant input, ``u_l1``: adaptive component, ``r``.
+    """
+
+    x: Array
+    x_hat: Array
+    x_ref: Array
+    x_id: Array
+    rho_hat: Array
+    u: Array
+    u_l1: Array
+    r: Array
+
+    @property
+    def prediction_error(self) -> float:
+        """``‖x̃‖ℓ∞ = max_k ‖x̂(k) − x(k)‖∞``."""
+        return float(np.max(np.abs(self.x_hat - self.x)))
+
+    @property
+    def reference_deviation(self) -> float:
+        """``‖x_ref − x‖ℓ∞``."""
+        return float(np.max(np.abs(self.x_ref - self.x)))
+
+    @property
+    def ideal_deviation(self) -> float:
+        """``‖x_id − x‖ℓ∞``."""
+        return float(np.max(np.abs(self.x_id - self.x)))
+
+    @property
+    def predictor_norm(self) -> float:
+        """``‖x̂‖ℓ∞``."""
+        return float(np.max(np.abs(self.x_hat)))
+
+
+def simulate_l1_paper_plant(
+    ctrl: L1AdaptiveController,
+    r: ArrayLike,
+    theta: ArrayLike | Callable[[int], ArrayLike],
+    xi: float | Callable[[int], float],
+    x0: ArrayLike | None = None,
+) -> L1LoopResult:
+    """Run the ℓ1 controller on plant (1) and, alongside, the reference system (8) and ideal system (15).
+
+    ``r`` is the reference sequence ``r(0..T−1)``; θ, ξ constant or functions of ``k``. The controller is
+    reset to ``x0`` (zero by default).
+    """
+    model = ctrl.model
+    n = model.n
+    rr = np.asarray(r, dtype=float).ravel()
+    T = rr.size
+    x = np.zeros(n) if x0 is None else as_vector("x0", x0, n)
+    th_fn = theta if callable(theta) else (lambda k, _t=as_vector("theta", theta, n): _t)
+    xi_fn = xi if callable(xi) else (lambda k, _x=float(xi): _x)
+    A, b = model.A, model.b_m
+    A_m, k_g = ctrl.design.A_m, ctrl.design.k_g
+    Ac, Bc, Cc = ctrl.filter.A, ctrl.filter.B[:, 0], ctrl.filter.C[0]
+
+    ctrl.reset(x)
+    xs = np.empty((T + 1, n))
+    xh = np.empty((T + 1, n))
+    xref = np.empty((T + 1, n))
+    xid = np.empty((T + 1, n))
+    rho = np.empty((T + 1, n + 1))
+    us = np.empty(T)
+    ul1 = np.empty(T)
+    xs[0] = xref[0] = xid[0] = x
+    w_ref = np.zeros(ctrl.filter.n_states)
+    for k in range(T):
+        th = np.asarray(th_fn(k), dtype=float).ravel()
+        xik = float(xi_fn(k))
+        u = ctrl.step(xs[k], rr[k])
+        xh[k] = ctrl.x_hat
+        rho[k] = ctrl.rho_hat
+        us[k] = u
+        ul1[k] = ctrl.u_l1
+        xs[k + 1] = A @ xs[k] + b * (u + float(th @ xs[k]) + xik)
+        # closed-loop reference system (8): the non-adaptive loop with the true θ, ξ
+        sig = float(th @ xref[k]) + xik
+        u_ref = -float(Cc @ w_ref)
+        w_ref = Ac @ w_ref + Bc * (sig - k_g * rr[k])
+        xref[k + 1] = A_m @ xref[k] + b * (u_ref + sig)
+        # ideal system (15)
+        xid[k + 1] = A_m @ xid[k] + b * k_g * rr[k]
+    # last predictor value x̂(T) and estimate ρ̂(T), as the controller would compute them at k = T
+    xe = np.append(xs[T - 1], 1.0) if T else np.append(x, 1.0)
+    xh[T] = A_m @ xh[T - 1] + b * (ul1[T - 1] + float(rho[T - 1] @ xe)) if T else x
+    rho[T] = rho[T - 1] if T else ctrl.rho_hat
+    return L1LoopResult(xs, xh, xref, xid, rho, us, ul1, rr)

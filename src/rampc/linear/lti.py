@@ -1,0 +1,277 @@
+"""Discrete-time LTI systems in state-space form, and the helpers the paper needs.
+
+Conventions: ``x(k+1) = A x(k) + B u(k)``, ``y(k) = C x(k) + D u(k)``; sample time ``dt`` in seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from rampc.errors import ConfigurationError, DesignConditionError
+
+Array = NDArray[np.float64]
+
+
+def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None] | None = None) -> Array:
+    """Return ``value`` as a 2-D float array (a copy), checking its shape and finiteness."""
+    arr = np.array(value, dtype=float, copy=True)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2:
+        raise ConfigurationError(f"{name} must be a matrix; got an array with shape {np.shape(value)}")
+    if shape is not None:
+        for i, want in enumerate(shape):
+            if want is not None and arr.shape[i] != want:
+                raise ConfigurationError(
+                    f"{name} must have shape {tuple('?' if s is None else s for s in shape)}; got {arr.shape}"
+                )
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"{name} contains NaN or inf")
+    return arr
+
+
+def as_vector(name: str, value: ArrayLike, n: int | None = None) -> Array:
+    """Return ``value`` as a 1-D float array (a copy), checking its length and finiteness."""
+    arr = np.array(value, dtype=float, copy=True).ravel()
+    if n is not None and arr.size != n:
+        raise ConfigurationError(f"{name} must have {n} entries; got {arr.size} (shape {np.shape(value)})")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"{name} contains NaN or inf: {arr.tolist()}")
+    return arr
+
+
+def spectral_radius(A: ArrayLike) -> float:
+    """Largest eigenvalue modulus of a square matrix."""
+    A = np.asarray(A, dtype=float)
+    if A.size == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def is_schur(A: ArrayLike, margin: float = 0.0) -> bool:
+    """True if every eigenvalue of ``A`` lies strictly inside the circle of radius ``1 - margin``."""
+    return spectral_radius(A) < 1.0 - margin
+
+
+def controllability_matrix(A: ArrayLike, B: ArrayLike) -> Array:
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    cols = [B]
+    for _ in range(A.shape[0] - 1):
+        cols.append(A @ cols[-1])
+    return np.hstack(cols)
+
+
+def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
+    """Rank test on the controllability matrix, relative tolerance ``tol``."""
+    Mc = controllability_matrix(A, B)
+    s = np.linalg.svd(Mc, compute_uv=False)
+    return bool(s.size and s[-1] > tol * max(1.0, s[0])) and np.linalg.matrix_rank(Mc) == np.shape(A)[0]
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """A discrete-time LTI system ``(A, B, C, D)`` with sample time ``dt`` [s]."""
+
+    A: Array
+    B: Array
+    C: Array
+    D: Array
+    dt: float = 1.0
+
+    def __post_init__(self) -> None:
+        A = as_matrix("A", self.A)
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise ConfigurationError(f"A must be square; got shape {A.shape}")
+        B = as_matrix("B", self.B, (n, None))
+        C = as_matrix("C", np.atleast_2d(self.C), (None, n)) if n else np.zeros((np.shape(self.D)[0], 0))
+        D = as_matrix("D", self.D, (C.shape[0], B.shape[1]))
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ConfigurationError(f"dt must be a positive number of seconds; got {self.dt}")
+        for name, val in (("A", A), ("B", B), ("C", C), ("D", D)):
+            val.setflags(write=False)
+            object.__setattr__(self, name, val)
+
+    @property
+    def n_states(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self.B.shape[1])
+
+    @property
+    def n_outputs(self) -> int:
+        return int(self.C.shape[0])
+
+    def is_stable(self) -> bool:
+        return is_schur(self.A)
+
+    def series(self, other: StateSpace) -> StateSpace:
+        """``other ∘ self``: the output of ``self`` drives ``other`` (transfer function ``other(z) self(z)``)."""
+        if other.n_inputs != self.n_outputs:
+            raise ConfigurationError(
+                f"series: {self.n_outputs} outputs cannot drive a system with {other.n_inputs} inputs"
+            )
+        n1, n2 = self.n_states, other.n_states
+        A = np.block([[self.A, np.zeros((n1, n2))], [other.B @ self.C, other.A]])
+        B = np.vstack([self.B, other.B @ self.D])
+        C = np.hstack([other.D @ self.C, other.C])
+        D = other.D @ self.D
+        return StateSpace(A, B, C, D, self.dt)
+
+    def __matmul__(self, other: StateSpace) -> StateSpace:
+        """``self @ other`` is the transfer-function product ``self(z) other(z)``."""
+        return other.series(self)
+
+    def __sub__(self, other: StateSpace) -> StateSpace:
+        """Parallel connection ``self(z) − other(z)`` (same input and output sizes)."""
+        if (self.n_inputs, self.n_outputs) != (other.n_inputs, other.n_outputs):
+            raise ConfigurationError("parallel connection needs equal input and output sizes")
+        A = sla.block_diag(self.A, other.A)
+        B = np.vstack([self.B, other.B])
+        C = np.hstack([self.C, -other.C])
+        return StateSpace(A, B, C, self.D - other.D, self.dt)
+
+    def scale_output(self, M: ArrayLike) -> StateSpace:
+        M = np.atleast_2d(np.asarray(M, dtype=float))
+        return StateSpace(self.A, self.B, M @ self.C, M @ self.D, self.dt)
+
+    def scale_input(self, M: ArrayLike) -> StateSpace:
+        M = np.atleast_2d(np.asarray(M, dtype=float))
+        return StateSpace(self.A, self.B @ M, self.C, self.D @ M, self.dt)
+
+    def dcgain(self) -> Array:
+        """``C (I − A)^{-1} B + D``; requires 1 not to be an eigenvalue of A."""
+        n = self.n_states
+        return self.C @ np.linalg.solve(np.eye(n) - self.A, self.B) + self.D
+
+    def impulse(self, n_samples: int) -> Array:
+        """Impulse response ``h(k)``, shape ``(n_samples, n_outputs, n_inputs)``; ``h(0) = D``."""
+        out = np.empty((n_samples, self.n_outputs, self.n_inputs))
+        if n_samples == 0:
+            return out
+        out[0] = self.D
+        S = self.B.copy()
+        for k in range(1, n_samples):
+            out[k] = self.C @ S
+            S = self.A @ S
+        return out
+
+    def simulate(self, u: ArrayLike, x0: ArrayLike | None = None) -> tuple[Array, Array]:
+        """Simulate from ``x0`` (zero by default); ``u`` has shape ``(T, n_inputs)``. Returns ``(x, y)``."""
+        U = np.asarray(u, dtype=float).reshape(-1, self.n_inputs)
+        x = np.zeros(self.n_states) if x0 is None else as_vector("x0", x0, self.n_states)
+        xs = np.empty((U.shape[0] + 1, self.n_states))
+        ys = np.empty((U.shape[0], self.n_outputs))
+        xs[0] = x
+        for k, uk in enumerate(U):
+            ys[k] = self.C @ x + self.D @ uk
+            x = self.A @ x + self.B @ uk
+            xs[k + 1] = x
+        return xs, ys
+
+
+def tf2ss(num: ArrayLike, den: ArrayLike, dt: float) -> StateSpace:
+    """SISO transfer function in powers of ``z`` (highest first) → controllable-canonical state space."""
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
+    den = np.trim_zeros(den, "f")
+    if den.size == 0:
+        raise ConfigurationError("transfer function denominator is zero")
+    if num.size > den.size:
+        raise ConfigurationError(
+            f"transfer function is improper: numerator degree {num.size - 1} > denominator degree {den.size - 1}"
+        )
+    num = num / den[0]
+    den = den / den[0]
+    n = den.size - 1
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    D = np.array([[num[0]]])
+    if n == 0:
+        return StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), D, dt)
+    b = num[1:] - num[0] * den[1:]
+    A = np.zeros((n, n))
+    A[0, :] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    C = b.reshape(1, n)
+    return StateSpace(A, B, C, D, dt)
+
+
+def zoh(A_c: ArrayLike, B_c: ArrayLike, dt: float) -> tuple[Array, Array]:
+    """Zero-order-hold discretisation of ``ẋ = A_c x + B_c u`` with sample time ``dt`` [s]."""
+    A_c = as_matrix("A_c", A_c)
+    n = A_c.shape[0]
+    B_c = as_matrix("B_c", B_c, (n, None))
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigurationError(f"dt must be a positive number of seconds; got {dt}")
+    m = B_c.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A_c * dt
+    M[:n, n:] = B_c * dt
+    E = sla.expm(M)
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array, Array]:
+    """Discrete LQR: returns ``(K, P)`` with ``u = −K x`` optimal for ``Σ xᵀQx + uᵀRu`` and ``P`` the DARE."""
+    A = as_matrix("A", A)
+    B = as_matrix("B", B, (A.shape[0], None))
+    Q = as_matrix("Q", Q, A.shape)
+    R = as_matrix("R", R, (B.shape[1], B.shape[1]))
+    try:
+        P = sla.solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignConditionError(
+            f"the discrete Riccati equation has no stabilising solution ({exc}); "
+            "check that (A, B) is stabilisable and Q ⪰ 0, R ≻ 0"
+        ) from exc
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return K, P
+
+
+def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
+    """Single-input pole placement (Ackermann): ``k`` with ``eig(A − b kᵀ) = poles``."""
+    A = as_matrix("A", A)
+    n = A.shape[0]
+    b = as_vector("b", b, n).reshape(n, 1)
+    poles = np.asarray(poles, dtype=complex).ravel()
+    if poles.size != n:
+        raise ConfigurationError(f"place_poles needs {n} poles; got {poles.size}")
+    Mc = controllability_matrix(A, b)
+    if np.linalg.matrix_rank(Mc) < n:
+        raise DesignConditionError(
+            f"(A, b) is not controllable (controllability matrix rank {np.linalg.matrix_rank(Mc)} < {n}); "
+            "the poles cannot be placed"
+        )
+    coeffs = np.real(np.poly(poles))
+    phi = np.zeros((n, n))
+    for c in coeffs:
+        phi = phi @ A + c * np.eye(n)
+    e_n = np.zeros(n)
+    e_n[-1] = 1.0
+    return np.asarray(e_n @ np.linalg.solve(Mc, phi), dtype=float)
+
+
+def reference_gain(A_m: ArrayLike, b_m: ArrayLike, c_m: ArrayLike) -> float:
+    """``k_g = (c_mᵀ (I − A_m)^{-1} b_m)^{-1}`` of the control law (5): unit DC gain from r to y."""
+    A_m = as_matrix("A_m", A_m)
+    n = A_m.shape[0]
+    b = as_vector("b_m", b_m, n)
+    c = as_vector("c_m", c_m, n)
+    dc = float(c @ np.linalg.solve(np.eye(n) - A_m, b))
+    if abs(dc) < 1e-12:
+        raise DesignConditionError(
+            f"c_mᵀ(I − A_m)⁻¹b_m = {dc:.3g}: the output has no DC gain from the input, so k_g is undefined"
+        )
+    return 1.0 / dc

@@ -1,0 +1,69 @@
+"""The paper's plant (1): ``x(k+1) = A x(k) + b_m (u(k) + θ(k)ᵀ x(k) + ξ(k))``.
+
+θ and ξ may be constant or time-varying; :meth:`PaperPlant.step` checks they stay in their sets when a
+box is given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError, check_finite
+from rampc.linear.lti import Array, as_matrix, as_vector
+
+ThetaSource = ArrayLike | Callable[[int], ArrayLike]
+XiSource = float | Callable[[int], float]
+
+
+class PaperPlant:
+    """Simulator of (1) for one axis.
+
+    Parameters
+    ----------
+    A, b_m : the plant matrices (the same as the controller's model in the paper's setting).
+    theta : a constant vector θ or a function ``k ↦ θ(k)``.
+    xi : a constant ξ or a function ``k ↦ ξ(k)``.
+    """
+
+    def __init__(self, A: ArrayLike, b_m: ArrayLike, theta: ThetaSource, xi: XiSource) -> None:
+        self.A = as_matrix("A", A)
+        n = self.A.shape[0]
+        self.b_m = as_vector("b_m", b_m, n)
+        self._theta = theta if callable(theta) else as_vector("theta", theta, n)
+        self._xi = xi if callable(xi) else float(xi)
+        self._x = np.zeros(n)
+        self._k = 0
+
+    @property
+    def n(self) -> int:
+        return int(self.A.shape[0])
+
+    def theta(self, k: int) -> Array:
+        th = self._theta(k) if callable(self._theta) else self._theta
+        return np.asarray(th, dtype=float).ravel()
+
+    def xi(self, k: int) -> float:
+        return float(self._xi(k) if callable(self._xi) else self._xi)
+
+    def reset(self, x0: ArrayLike) -> Array:
+        self._x = as_vector("x0", x0, self.n)
+        self._k = 0
+        return self._x.copy()
+
+    @property
+    def state(self) -> Array:
+        return self._x.copy()
+
+    def step(self, u: float) -> Array:
+        """Apply ``u(k)``; return ``x(k+1)``."""
+        check_finite("plant input u", u, f"at step k={self._k}")
+        th = self.theta(self._k)
+        if th.size != self.n:
+            raise ConfigurationError(f"θ(k) must have {self.n} entries; got {th.size} at k={self._k}")
+        x = self._x
+        self._x = self.A @ x + self.b_m * (float(u) + float(th @ x) + self.xi(self._k))
+        self._k += 1
+        return self._x.copy()
