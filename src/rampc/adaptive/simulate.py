@@ -68,8 +68,22 @@ def simulate_l1_paper_plant(
     rr = np.asarray(r, dtype=float).ravel()
     T = rr.size
     x = np.zeros(n) if x0 is None else as_vector("x0", x0, n)
-    th_fn = theta if callable(theta) else (lambda k, _t=as_vector("theta", theta, n): _t)
-    xi_fn = xi if callable(xi) else (lambda k, _x=float(xi): _x)
+    if callable(theta):
+        th_fn = theta
+    else:
+        th_const = as_vector("theta", theta, n)
+
+        def th_fn(k: int) -> ArrayLike:
+            return th_const
+
+    if callable(xi):
+        xi_fn = xi
+    else:
+        xi_const = float(xi)
+
+        def xi_fn(k: int) -> float:
+            return xi_const
+
     A, b = model.A, model.b_m
     A_m, k_g = ctrl.design.A_m, ctrl.design.k_g
     Ac, Bc, Cc = ctrl.filter.A, ctrl.filter.B[:, 0], ctrl.filter.C[0]

@@ -155,7 +155,6 @@ def l1_bounds(
     d = ctrl.design
     if not d.condition_holds:
         raise DesignConditionError(f"bounds need (6): λθ = {d.lambda_theta:.4g} ≥ 1 on axis '{ctrl.model.name}'")
-    n = ctrl.model.n
     xt12, lam = prediction_error_bound(ctrl, w, mu, R)
     xt = xt12 if observed_prediction_error is None else float(observed_prediction_error)
     H = input_to_state(d.A_m, ctrl.model.b_m, ctrl.model.dt)

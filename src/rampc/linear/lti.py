@@ -28,9 +28,8 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None] 
     if shape is not None:
         for i, want in enumerate(shape):
             if want is not None and arr.shape[i] != want:
-                raise ConfigurationError(
-                    f"{name} must have shape {tuple('?' if s is None else s for s in shape)}; got {arr.shape}"
-                )
+                want_txt = ", ".join("?" if s is None else str(s) for s in shape)
+                raise ConfigurationError(f"{name} must have shape ({want_txt}); got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ConfigurationError(f"{name} contains NaN or inf")
     return arr
@@ -181,26 +180,26 @@ class StateSpace:
 
 def tf2ss(num: ArrayLike, den: ArrayLike, dt: float) -> StateSpace:
     """SISO transfer function in powers of ``z`` (highest first) → controllable-canonical state space."""
-    num = np.atleast_1d(np.asarray(num, dtype=float))
-    den = np.atleast_1d(np.asarray(den, dtype=float))
-    num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
-    den = np.trim_zeros(den, "f")
-    if den.size == 0:
+    nu: Array = np.atleast_1d(np.asarray(num, dtype=float))
+    de: Array = np.atleast_1d(np.asarray(den, dtype=float))
+    nu = np.asarray(np.trim_zeros(nu, "f"), dtype=float) if np.any(nu) else np.zeros(1)
+    de = np.asarray(np.trim_zeros(de, "f"), dtype=float)
+    if de.size == 0:
         raise ConfigurationError("transfer function denominator is zero")
-    if num.size > den.size:
+    if nu.size > de.size:
         raise ConfigurationError(
-            f"transfer function is improper: numerator degree {num.size - 1} > denominator degree {den.size - 1}"
+            f"transfer function is improper: numerator degree {nu.size - 1} > denominator degree {de.size - 1}"
         )
-    num = num / den[0]
-    den = den / den[0]
-    n = den.size - 1
-    num = np.concatenate([np.zeros(den.size - num.size), num])
-    D = np.array([[num[0]]])
+    nu = nu / de[0]
+    de = de / de[0]
+    n = de.size - 1
+    nu = np.concatenate([np.zeros(de.size - nu.size), nu])
+    D = np.array([[nu[0]]])
     if n == 0:
         return StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), D, dt)
-    b = num[1:] - num[0] * den[1:]
+    b = nu[1:] - nu[0] * de[1:]
     A = np.zeros((n, n))
-    A[0, :] = -den[1:]
+    A[0, :] = -de[1:]
     A[1:, :-1] = np.eye(n - 1)
     B = np.zeros((n, 1))
     B[0, 0] = 1.0

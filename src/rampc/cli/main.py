@@ -1,0 +1,141 @@
+"""The `rampc` command line. Exit codes: 0 success, 1 a check failed, 2 bad input/configuration."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from rampc.errors import RampcError
+
+
+def _json_default(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def dumps(obj: Any) -> str:
+    return json.dumps(obj, indent=2, default=_json_default)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from rampc.experiments.analysis import analyze
+    from rampc.experiments.config import load_scenario
+
+    res = analyze(load_scenario(args.config))
+    if args.json:
+        print(dumps(res))
+        return 0
+    print(f"ℓ1 design of the quadrotor axes (dt = {res['dt_s']} s)")
+    for a, d in res["axes"].items():
+        b = d["bounds"]
+        t = b["ideal_deviation_terms"]
+        print(f"\naxis {a}:  k_m = {[round(k, 4) for k in d['k_m']]}  k_g = {_fmt(d['k_g'])}")
+        print(f"  ‖G‖ℓ1 = {_fmt(d['norm_G_l1'])} (truncation ≤ {d['norm_G_l1_truncation']:.1e})  "
+              f"Lθ = {_fmt(d['L_theta'])}  Lξ = {_fmt(d['L_xi'])}")
+        print(f"  λθ = {_fmt(d['lambda_theta'])}  λξ = {_fmt(d['lambda_xi'])}  condition (6): "
+              f"{'holds' if d['condition_holds'] else 'VIOLATED'}; admissible bandwidths [rad/s]: "
+              f"{d['admissible_bandwidth_range_rad_s']}")
+        print(f"  bounds for ‖r‖∞ ≤ {_fmt(d['r_max'])}:")
+        print(f"    (12) ‖x̃‖∞    ≤ {_fmt(b['prediction_error'])}   (w = {b['constants']['w']}, "
+              f"μ = {b['constants']['mu']}, ρmax = {_fmt(b['constants']['rho_max'])})")
+        print(f"    (13) ‖xref−x‖∞ ≤ {_fmt(b['reference_deviation'])}")
+        print(f"    (16) ‖xid−x‖∞  ≤ {_fmt(b['ideal_deviation'])}  = reference {_fmt(t['reference'])}"
+              f" + prediction {_fmt(t['prediction'])} + parametric {_fmt(t['parametric'])}"
+              f" + disturbance {_fmt(t['disturbance'])}  (dominant: {b['ideal_deviation_dominant_term']})")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from rampc.experiments.config import load_scenario
+
+    cfg = load_scenario(args.config)
+    if args.what == "l1":
+        from rampc.experiments.analysis import validate_l1
+
+        res = validate_l1(cfg, args.runs or 24, args.steps, args.seed)
+        if args.json:
+            print(dumps(res))
+        else:
+            print(f"Monte Carlo of the ℓ1 bounds on plant (1), seed {res['seed']} (ratio = observed/bound)")
+            for a, s in res["axes"].items():
+                print(f"axis {a}: {s['runs']} runs × {s['steps']} steps, violations {s['violations']}")
+                print(f"  (12) {s['max_ratio_prediction_error_12']:.3g}"
+                      f"  (13) {s['max_ratio_reference_deviation_13']:.3g}"
+                      f"  (16) {s['max_ratio_ideal_deviation_16']:.3g}")
+                print(f"  with observed ‖x̃‖, ‖x̂‖: (13) {s['max_ratio_reference_deviation_13_observed']:.3g}"
+                      f"  (16) {s['max_ratio_ideal_deviation_16_observed']:.3g}")
+        return 0 if all(s["violations"] == 0 for s in res["axes"].values()) else 1
+    from rampc.experiments.tube_validation import validate_tube
+
+    res = validate_tube(cfg, runs=args.runs or 50, steps=args.steps, seed=args.seed)
+    if args.json:
+        print(dumps(res))
+    else:
+        for k, v in res.items():
+            if isinstance(v, dict):
+                print(f"{k}: " + ", ".join(f"{kk}={vv}" for kk, vv in v.items() if not isinstance(vv, dict | list)))
+    t = res["tube"]
+    ok = t["infeasible"] == 0 and t["tube_misses"] == 0 and t["state_violations"] == 0 and t["input_violations"] == 0
+    return 0 if ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rampc", description="Robust adaptive MPC (ℓ1 adaptive control + tube MPC)")
+    p.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = p.add_subparsers(dest="command")
+
+    a = sub.add_parser("analyze", help="ℓ1 design per axis: k_m, k_g, ‖G‖ℓ1, λθ, λξ, (6) and bounds (12)(13)(16)")
+    a.add_argument("--config", help="TOML file overriding the built-in scenario")
+    a.add_argument("--json", action="store_true", help="emit one JSON object")
+    a.set_defaults(func=cmd_analyze)
+
+    v = sub.add_parser("validate", help="Monte-Carlo checks: 'l1' bounds on plant (1), or 'tube' invariance")
+    v.add_argument("what", choices=["l1", "tube"])
+    v.add_argument("--runs", type=int, default=None)
+    v.add_argument("--steps", type=int, default=400)
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--config")
+    v.add_argument("--json", action="store_true")
+    v.set_defaults(func=cmd_validate)
+
+    from rampc.cli import experiments as exp_cli
+
+    exp_cli.register(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        from rampc import __version__
+
+        print(__version__)
+        return 0
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except RampcError as exc:
+        print(f"rampc: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rampc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

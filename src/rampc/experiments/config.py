@@ -1,0 +1,225 @@
+"""The quadrotor scenario configuration: defaults embedded, every value overridable from TOML.
+
+Units are in the names. The per-axis ℓ1 designs and the choice of Θ, Ξ are documented in
+``docs/quadrotor.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from rampc.config import from_dict, load_toml, merge, to_dict
+from rampc.errors import ConfigurationError
+
+
+def _positive(where: str, **values: float) -> None:
+    for k, v in values.items():
+        if not (np.isfinite(v) and v > 0):
+            raise ConfigurationError(f"{where}.{k} must be > 0; got {v}")
+
+
+@dataclass(frozen=True)
+class AxisL1Config:
+    """ℓ1 design of one axis: poles of A_m, filter C(z), the box Θ × Ξ.
+
+    ``pole_frequency_rad_s`` and ``pole_damping`` give the continuous-time pair
+    ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}``: the eigenvalues of A_m.
+    """
+
+    pole_frequency_rad_s: float = 3.0
+    pole_damping: float = 0.85
+    filter_bandwidth_rad_s: float = 12.0
+    filter_order: int = 1
+    theta_min: tuple[float, float] = (-0.1, -0.6)
+    theta_max: tuple[float, float] = (0.1, 0.2)
+    xi_min: float = -4.0
+    xi_max: float = 4.0
+    adaptation_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        _positive("l1", pole_frequency_rad_s=self.pole_frequency_rad_s,
+                  filter_bandwidth_rad_s=self.filter_bandwidth_rad_s)
+        if not (0 < self.pole_damping < 1):
+            raise ConfigurationError(f"l1.pole_damping must be in (0, 1); got {self.pole_damping}")
+
+
+def _z_axis_default() -> AxisL1Config:
+    return AxisL1Config(
+        pole_frequency_rad_s=3.0,
+        pole_damping=0.85,
+        filter_bandwidth_rad_s=12.0,
+        theta_min=(-0.1, -0.5),
+        theta_max=(0.1, 0.5),
+        xi_min=-2.0,
+        xi_max=2.0,
+    )
+
+
+@dataclass(frozen=True)
+class L1Config:
+    """The three axis designs; z's nominal model is a first-order vertical-velocity loop."""
+
+    x: AxisL1Config = field(default_factory=AxisL1Config)
+    y: AxisL1Config = field(default_factory=AxisL1Config)
+    z: AxisL1Config = field(default_factory=_z_axis_default)
+    z_velocity_time_constant_s: float = 0.3
+
+    def __post_init__(self) -> None:
+        _positive("l1", z_velocity_time_constant_s=self.z_velocity_time_constant_s)
+
+    def axis(self, name: str) -> AxisL1Config:
+        return {"x": self.x, "y": self.y, "z": self.z}[name]
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Weights ``Q = qI``, ``R = rI``, ``P = pI`` (or DARE) and constraints, identical for AMPC and RAMPC.
+
+    The MPC input is the reference of the ℓ1 controllers (position-like, [m]); constraining it keeps the
+    vehicle in the arena, as in the paper.
+    """
+
+    horizon: int = 20
+    q: float = 10.0
+    r: float = 1.0
+    p: float = 10.0
+    terminal: Literal["pI", "dare"] = "pI"
+    position_min_m: tuple[float, float, float] = (-3.0, -3.0, 0.2)
+    position_max_m: tuple[float, float, float] = (3.0, 3.0, 2.8)
+    velocity_max_m_s: tuple[float, float, float] = (2.5, 2.5, 1.5)
+    input_min_m: tuple[float, float, float] = (-3.5, -3.5, 0.0)
+    input_max_m: tuple[float, float, float] = (3.5, 3.5, 3.0)
+    solver: Literal["daqp", "osqp"] = "daqp"
+    on_failure: Literal["raise", "hold", "ancillary"] = "hold"
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ConfigurationError(f"mpc.horizon must be ≥ 1; got {self.horizon}")
+        _positive("mpc", q=self.q, r=self.r, p=self.p)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The nonlinear quadrotor (the truth). Bebop-2-like numbers; see ``docs/quadrotor.md``."""
+
+    nominal_mass_kg: float = 0.5
+    mass_kg: float = 0.5
+    drag_linear_N_s_m: tuple[float, float, float] = (0.15, 0.15, 0.10)
+    drag_quadratic_N_s2_m2: tuple[float, float, float] = (0.02, 0.02, 0.02)
+    attitude_time_constant_s: float = 0.15
+    vertical_velocity_gain_1_s: float = 3.333
+    max_tilt_deg: float = 25.0
+    max_thrust_to_weight: float = 2.0
+    command_delay_s: float = 0.04
+    wind_mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence_std_m_s: float = 0.0
+    turbulence_time_constant_s: float = 1.0
+    position_noise_std_m: float = 0.0005
+    velocity_filter_alpha: float = 0.5
+
+    def __post_init__(self) -> None:
+        _positive("plant", nominal_mass_kg=self.nominal_mass_kg, mass_kg=self.mass_kg,
+                  attitude_time_constant_s=self.attitude_time_constant_s,
+                  vertical_velocity_gain_1_s=self.vertical_velocity_gain_1_s,
+                  max_tilt_deg=self.max_tilt_deg, max_thrust_to_weight=self.max_thrust_to_weight,
+                  turbulence_time_constant_s=self.turbulence_time_constant_s)
+        if self.command_delay_s < 0 or self.turbulence_std_m_s < 0 or self.position_noise_std_m < 0:
+            raise ConfigurationError("plant.command_delay_s, turbulence_std_m_s, position_noise_std_m must be ≥ 0")
+        if not (0 < self.velocity_filter_alpha <= 1):
+            raise ConfigurationError(f"plant.velocity_filter_alpha must be in (0, 1]; got {self.velocity_filter_alpha}")
+        if self.max_tilt_deg >= 89:
+            raise ConfigurationError(f"plant.max_tilt_deg must be < 89; got {self.max_tilt_deg}")
+
+
+@dataclass(frozen=True)
+class GammaConfig:
+    """Characterisation of the model error Γ (step responses and one-step residuals)."""
+
+    method: Literal["residual", "step"] = "residual"
+    margin: float = 1.2
+    step_amplitudes_m: tuple[float, ...] = (0.25, 0.5, 1.0)
+    step_duration_s: float = 4.0
+    excitation_duration_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.margin < 1.0:
+            raise ConfigurationError(f"gamma.margin must be ≥ 1 (a stated safety factor); got {self.margin}")
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    duration_s: float = 20.0
+    trajectories: tuple[str, ...] = ("circle", "figure_eight", "rounded_square", "helix", "lissajous", "zigzag")
+    speed_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """A vertical cylinder and a desired path that wraps around it at the collision distance."""
+
+    center_m: tuple[float, float] = (0.0, 0.0)
+    radius_m: float = 0.3
+    vehicle_radius_m: float = 0.2
+    path_radius_m: float = 0.5
+    speed_m_s: float = 1.0
+    approach_m: float = 2.0
+    altitude_m: float = 1.0
+    seeds: int = 20
+    wind_speed_m_s: float = 2.0
+    turbulence_std_m_s: float = 0.3
+
+    def __post_init__(self) -> None:
+        _positive("obstacle", radius_m=self.radius_m, path_radius_m=self.path_radius_m, speed_m_s=self.speed_m_s)
+        if self.vehicle_radius_m < 0:
+            raise ConfigurationError("obstacle.vehicle_radius_m must be ≥ 0")
+        if self.seeds < 1:
+            raise ConfigurationError(f"obstacle.seeds must be ≥ 1; got {self.seeds}")
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything one experiment needs; ``rampc reproduce`` runs on these defaults with no file."""
+
+    control_rate_hz: float = 50.0
+    integration_substeps: int = 10
+    seed: int = 0
+    l1: L1Config = field(default_factory=L1Config)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    gamma: GammaConfig = field(default_factory=GammaConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    obstacle: ObstacleConfig = field(default_factory=ObstacleConfig)
+
+    def __post_init__(self) -> None:
+        _positive("", control_rate_hz=self.control_rate_hz)
+        if self.integration_substeps < 10:
+            raise ConfigurationError(
+                f"integration_substeps must be ≥ 10 (plant integrated at ≥ 10× the control rate); "
+                f"got {self.integration_substeps}"
+            )
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    def replace(self, **changes: Any) -> ScenarioConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = to_dict(self)
+        return out
+
+
+def load_scenario(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> ScenarioConfig:
+    """Defaults, then the TOML file (if any), then ``overrides``; unknown keys are refused."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        data = load_toml(path)
+    if overrides:
+        data = merge(data, overrides)
+    return from_dict(ScenarioConfig, data)

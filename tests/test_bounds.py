@@ -1,0 +1,53 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import make_controller
+from rampc.adaptive.controller import input_to_state
+from rampc.bounds import h1_transfer, l1_bounds, prediction_error_bound
+from rampc.bounds.montecarlo import check_bounds
+from rampc.experiments.axes import AXES, axis_controller
+from rampc.experiments.config import ScenarioConfig
+
+
+def test_h1_satisfies_c_eta_equals_h1_xtilde(rng: np.random.Generator) -> None:
+    ctrl = make_controller()
+    H1, _c0 = h1_transfer(ctrl)
+    assert np.max(np.abs(np.linalg.eigvals(H1.A))) < 1  # BIBO stable
+    eta = rng.standard_normal(300)
+    H = input_to_state(ctrl.design.A_m, ctrl.model.b_m, ctrl.model.dt)
+    xt, _ = H.simulate(eta[:, None])
+    _, lhs = ctrl.filter.simulate(eta[:, None])
+    _, rhs = H1.simulate(xt[:-1])
+    np.testing.assert_allclose(lhs, rhs, atol=1e-10)
+
+
+def test_bound_12_matches_formula() -> None:
+    ctrl = make_controller()
+    b, lam = prediction_error_bound(ctrl, w=0.5, mu=2.0)
+    assert b == pytest.approx(np.sqrt(np.expm1(0.5 * ctrl.params.rho_max) / (2.0 * lam)))
+
+
+def test_bounds_16_terms_add_up() -> None:
+    rep = l1_bounds(make_controller(), 2.0)
+    t = rep.ideal_deviation_terms
+    assert rep.ideal_deviation == pytest.approx(t.reference + t.prediction + t.parametric + t.disturbance)
+    assert t.disturbance == pytest.approx(rep.lambda_xi)
+    d = rep.to_dict()
+    assert d["ideal_deviation_dominant_term"] in {"reference", "prediction", "parametric", "disturbance"}
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_monte_carlo_bounds_never_violated(axis: str) -> None:
+    cfg = ScenarioConfig()
+    ctrl = axis_controller(axis, cfg.dt, cfg.l1)
+    s = check_bounds(ctrl, runs=12, steps=600, r_max=3.0, rng=np.random.default_rng(7))
+    assert s.violations == 0
+    assert s.max_ratio_prediction_error_12 <= 1
+    assert s.max_ratio_reference_deviation_13 <= 1
+    assert s.max_ratio_ideal_deviation_16 <= 1
+    # the observed-x̃ versions are the sharp test of the theorems' derivations
+    assert 0 < s.max_ratio_reference_deviation_13_observed <= 1
+    assert 0 < s.max_ratio_ideal_deviation_16_observed <= 1
+    assert s.max_observed_prediction_error > 0  # uncertainty did act

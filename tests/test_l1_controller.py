@@ -1,0 +1,129 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from conftest import double_integrator, make_controller
+from rampc.adaptive import AxisModel, L1AdaptiveController, ParameterBox, bandwidth_scan
+from rampc.adaptive.simulate import simulate_l1_paper_plant
+from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError
+from rampc.linear import LowPassFilter, StateSpace, place_poles
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+
+
+@given(xs=hnp.arrays(float, st.tuples(st.integers(1, 40), st.just(2)), elements=finite),
+       r=st.floats(-100, 100))
+def test_estimates_stay_in_box_for_any_state_sequence(xs: np.ndarray, r: float) -> None:
+    ctrl = make_controller()
+    ctrl.reset(np.zeros(2))
+    seq = np.vstack([np.zeros(2), xs, [[1e6, -1e6]], np.zeros((1, 2))])
+    for x in seq:
+        u = ctrl.step(x, r)
+        assert np.isfinite(u)
+        assert ctrl.params.contains(ctrl.rho_hat)
+
+
+def test_non_finite_measurement_raises_and_changes_nothing() -> None:
+    ctrl = make_controller()
+    ctrl.reset([0.1, 0.0])
+    for k in range(5):
+        ctrl.step([0.1 * k, 0.2], 0.5)
+    before = (ctrl.rho_hat, ctrl.x_hat, ctrl.u_l1, ctrl.k)
+    for bad in ([np.nan, 0.0], [0.0, np.inf]):
+        with pytest.raises(NonFiniteInputError, match="not finite"):
+            ctrl.step(bad, 0.5)
+    with pytest.raises(NonFiniteInputError):
+        ctrl.step([0.0, 0.0], float("nan"))
+    after = (ctrl.rho_hat, ctrl.x_hat, ctrl.u_l1, ctrl.k)
+    np.testing.assert_array_equal(before[0], after[0])
+    np.testing.assert_array_equal(before[1], after[1])
+    assert before[2:] == after[2:]
+
+
+def test_no_uncertainty_reproduces_reference_system_to_round_off(rng: np.random.Generator) -> None:
+    ctrl = make_controller(box=ParameterBox([-0.05, -0.6], [0.05, 0.1], -2.5, 2.5))
+    r = np.repeat(rng.uniform(-2, 2, 10), 60)
+    res = simulate_l1_paper_plant(ctrl, r, [0.0, 0.0], 0.0)
+    assert np.max(np.abs(res.rho_hat)) < 1e-14
+    np.testing.assert_allclose(res.x, res.x_ref, atol=1e-12)
+    # and the ideal model differs only by the filtering of r (not zero: C(z) is a real low-pass)
+    assert res.ideal_deviation > 1e-3
+
+
+def test_constant_uncertainty_is_learned_and_prediction_error_decays() -> None:
+    ctrl = make_controller()
+    theta, xi = np.array([0.03, -0.4]), 1.5
+    r = np.ones(1500) * 0.5
+    res = simulate_l1_paper_plant(ctrl, r, theta, xi)
+    assert np.linalg.norm(res.rho_hat[5] - 0.0) > 0.1  # the estimates move
+    err = np.abs(res.x_hat - res.x).max(axis=1)
+    assert err[-100:].max() < 1e-3 * err[:20].max()
+    # the loop regulates the output to r despite θ, ξ
+    assert abs(res.x[-1, 0] - 0.5) < 5e-3
+
+
+def test_readable_state_is_a_copy() -> None:
+    ctrl = make_controller()
+    ctrl.reset([0.0, 0.0])
+    ctrl.step([0.1, 0.0], 1.0)
+    rho = ctrl.rho_hat
+    rho[:] = 99.0
+    assert not np.allclose(ctrl.rho_hat, 99.0)
+    A_m, _B = ctrl.ideal_model
+    A_m[:] = 0
+    assert np.any(ctrl.A_m)
+
+
+def test_refuses_non_schur_A_m() -> None:
+    m = double_integrator()
+    with pytest.raises(DesignConditionError, match=r"not Schur \(spectral radius 1 ≥ 1\)"):
+        L1AdaptiveController(m, [0.0, 0.0], LowPassFilter(10, 0.02), ParameterBox.symmetric([0.1, 0.1], 1))
+
+
+def test_refuses_uncontrollable_pair() -> None:
+    with pytest.raises(DesignConditionError, match="not controllable"):
+        AxisModel(np.eye(2), [1.0, 0.0], [1.0, 0.0], 0.02, "x")
+
+
+def test_refuses_inadmissible_filter() -> None:
+    m = double_integrator()
+    km = place_poles(m.A, m.b_m, [0.9, 0.9])
+    bad = StateSpace([[0.5]], [[1.0]], [[0.6]], [[0.0]], 0.02)  # C(1) = 1.2
+    with pytest.raises(DesignConditionError, match=r"C\(1\) = 1.2"):
+        L1AdaptiveController(m, km, bad, ParameterBox.symmetric([0.1, 0.1], 1))
+
+
+def test_refuses_violated_l1_condition_with_numbers() -> None:
+    m = double_integrator()
+    km = place_poles(m.A, m.b_m, [0.99, 0.99])
+    box = ParameterBox.symmetric([5.0, 5.0], 1.0)
+    with pytest.raises(DesignConditionError) as ei:
+        L1AdaptiveController(m, km, LowPassFilter(0.5, 0.02), box)
+    msg = str(ei.value)
+    assert "condition (6) violated on axis 'x'" in msg
+    assert "= ‖G‖ℓ1·Lθ =" in msg and "·10 = " in msg and "bandwidth" in msg
+
+
+def test_refuses_rho0_outside_box_and_bad_gain() -> None:
+    with pytest.raises(ConfigurationError, match="outside Θ×Ξ"):
+        make_controller(rho0=[0.0, 0.0, 10.0])
+    with pytest.raises(ConfigurationError, match="adaptation_gain"):
+        make_controller(adaptation_gain=2.5)
+
+
+def test_parameter_box_validation() -> None:
+    with pytest.raises(ConfigurationError, match=r"theta_min\[1\] = 1.0 > theta_max\[1\] = 0.0"):
+        ParameterBox([0.0, 1.0], [1.0, 0.0], -1, 1)
+
+
+def test_bandwidth_scan_reports_condition() -> None:
+    m = double_integrator()
+    km = place_poles(m.A, m.b_m, [0.99, 0.99])
+    box = ParameterBox.symmetric([0.3, 0.3], 1.0)
+    rows = bandwidth_scan(m, km, box, [0.5, 50.0])
+    assert [r["condition_holds"] for r in rows] == [False, True]
+    assert rows[0]["lambda_theta"] >= 1 > rows[1]["lambda_theta"]

@@ -1,0 +1,129 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rampc.errors import ConfigurationError, DesignConditionError
+from rampc.linear import (
+    LowPassFilter,
+    StateSpace,
+    dlqr,
+    l1_norm,
+    place_poles,
+    reference_gain,
+    tf2ss,
+    validate_filter,
+    zoh,
+)
+
+
+@given(a=st.floats(-0.995, 0.995), b=st.floats(-10, 10).filter(lambda v: abs(v) > 1e-3))
+def test_l1_norm_first_order_matches_analytic(a: float, b: float) -> None:
+    res = l1_norm(tf2ss([b], [1, -a], 0.01))
+    exact = abs(b) / (1 - abs(a))
+    assert res.lower <= exact * (1 + 1e-12) + 1e-12
+    assert res.upper >= exact * (1 - 1e-12) - 1e-12
+    assert res.upper - res.lower <= 1e-8 * max(1.0, exact)
+
+
+def test_l1_norm_fir_is_sum_of_absolute_taps() -> None:
+    taps = [0.0, 1.5, -2.0, 0.25, 3.0]
+    sys = tf2ss(taps, [1, 0, 0, 0, 0], 0.1)  # FIR: 1.5 z^-1 - 2 z^-2 + 0.25 z^-3 + 3 z^-4
+    res = l1_norm(sys)
+    assert res.upper == pytest.approx(6.75, abs=1e-12)
+    assert res.truncation_bound == pytest.approx(0.0, abs=1e-12)
+
+
+def _random_stable(rng: np.random.Generator, n: int, p: int, m: int) -> StateSpace:
+    M = rng.standard_normal((n, n))
+    A = M / (np.max(np.abs(np.linalg.eigvals(M))) / rng.uniform(0.5, 0.97))
+    return StateSpace(A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m)))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_l1_norm_matches_long_brute_force_sum(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    sys = _random_stable(rng, n=int(rng.integers(1, 6)), p=int(rng.integers(1, 4)), m=int(rng.integers(1, 3)))
+    res = l1_norm(sys)
+    h = sys.impulse(20_000)
+    brute = np.abs(h).sum(axis=(0, 2)).max()
+    assert res.lower <= brute + 1e-9 * brute
+    assert brute <= res.upper + 1e-9 * brute
+    assert res.upper - res.lower <= 1e-6 * brute
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_reported_truncation_bound_bounds_the_remainder(seed: int) -> None:
+    """Stop early (loose tolerance, one block) and compare the claimed tail with the real remainder."""
+    rng = np.random.default_rng(100 + seed)
+    sys = _random_stable(rng, n=3, p=2, m=1)
+    early = l1_norm(sys, atol=1e300, rtol=1e300, block=8)  # stops after the first block
+    assert early.n_samples == 9
+    full = np.abs(sys.impulse(50_000)).sum(axis=(0, 2))
+    remainder = full - early.per_output_lower
+    claimed = early.per_output_upper - early.per_output_lower
+    assert np.all(remainder >= -1e-12)
+    assert np.all(remainder <= claimed + 1e-12)
+
+
+def test_l1_norm_refuses_unstable_system() -> None:
+    with pytest.raises(DesignConditionError, match=r"spectral radius 1\.1"):
+        l1_norm(tf2ss([1.0], [1, -1.1], 0.1))
+
+
+def test_zoh_double_integrator() -> None:
+    A, B = zoh([[0, 1], [0, 0]], [[0], [1]], 0.1)
+    np.testing.assert_allclose(A, [[1, 0.1], [0, 1]], atol=1e-14)
+    np.testing.assert_allclose(B[:, 0], [0.005, 0.1], atol=1e-14)
+
+
+def test_place_poles_and_reference_gain() -> None:
+    A, B = zoh([[0, 1], [0, 0]], [[0], [1]], 0.02)
+    poles = np.array([0.9, 0.8])
+    k = place_poles(A, B[:, 0], poles)
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(A - np.outer(B[:, 0], k)).real), [0.8, 0.9], atol=1e-10)
+    A_m = A - np.outer(B[:, 0], k)
+    kg = reference_gain(A_m, B[:, 0], [1, 0])
+    # unit DC gain from r to position
+    assert float(np.array([1, 0]) @ np.linalg.solve(np.eye(2) - A_m, B[:, 0] * kg)) == pytest.approx(1.0)
+
+
+def test_dlqr_satisfies_riccati() -> None:
+    A, B = zoh([[0, 1], [0, 0]], [[0], [1]], 0.05)
+    K, P = dlqr(A, B, np.eye(2), np.eye(1))
+    res = A.T @ P @ A - P - A.T @ P @ B @ K + np.eye(2)
+    np.testing.assert_allclose(res, 0, atol=1e-9)
+
+
+def test_low_pass_filter_properties() -> None:
+    ss = LowPassFilter(10.0, 0.02, order=3).state_space()
+    assert ss.dcgain()[0, 0] == pytest.approx(1.0)
+    assert ss.D[0, 0] == 0.0
+    assert np.max(np.abs(np.linalg.eigvals(ss.A))) < 1
+
+
+@pytest.mark.parametrize(
+    ("sys", "match"),
+    [
+        (StateSpace([[0.5]], [[1]], [[0.5]], [[0.1]], 0.02), "strictly proper"),
+        (StateSpace([[1.2]], [[1]], [[-0.2]], [[0.0]], 0.02), "BIBO stable.*1.2"),
+        (StateSpace([[0.5]], [[1]], [[0.7]], [[0.0]], 0.02), r"C\(1\) = 1.*1.4"),
+    ],
+)
+def test_filter_validation_names_the_failed_property(sys: StateSpace, match: str) -> None:
+    with pytest.raises(DesignConditionError, match=match):
+        validate_filter(sys)
+
+
+def test_low_pass_filter_rejects_bad_parameters() -> None:
+    with pytest.raises(ConfigurationError, match="bandwidth"):
+        LowPassFilter(-1.0, 0.02)
+    with pytest.raises(ConfigurationError, match="order"):
+        LowPassFilter(1.0, 0.02, order=0)
+
+
+def test_statespace_rejects_bad_shapes() -> None:
+    with pytest.raises(ConfigurationError, match=r"B must have shape \(2, \?\)"):
+        StateSpace(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), np.zeros((1, 1)))
