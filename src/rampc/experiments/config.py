@@ -96,11 +96,18 @@ class MPCConfig:
     input_max_m: tuple[float, float, float] = (3.5, 3.5, 3.0)
     solver: Literal["daqp", "osqp"] = "daqp"
     on_failure: Literal["raise", "hold", "ancillary"] = "hold"
+    ancillary_frequency_rad_s: float = 5.0
+    ancillary_damping: float = 0.9
+    mrpi_epsilon: float = 2e-3
+    mrpi_max_generators: int = 0  # 0: exact ε-outer mRPI; > 0: certified reduction to ≤ this many per axis
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
             raise ConfigurationError(f"mpc.horizon must be ≥ 1; got {self.horizon}")
-        _positive("mpc", q=self.q, r=self.r, p=self.p)
+        _positive("mpc", q=self.q, r=self.r, p=self.p, ancillary_frequency_rad_s=self.ancillary_frequency_rad_s,
+                  mrpi_epsilon=self.mrpi_epsilon)
+        if not (0 < self.ancillary_damping <= 1):
+            raise ConfigurationError(f"mpc.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,463 @@
+"""Linear MPC on ``x+ = A x + B u`` in tracking form, condensed to a dense QP built once.
+
+Decision ``z = [u_0 … u_{N−1}]`` (nominal MPC) or ``z = [u_0 … u_{N−1}, x_0]`` (tube MPC, Mayne, Seron,
+Raković 2005: the nominal initial state is free with ``x(k) ∈ x_0 ⊕ Z``). Cost, the paper's (20) in
+tracking form::
+
+    ½ Σ_{i<N} (x_i − r_i)ᵀQ(x_i − r_i) + (u_i − u^r_i)ᵀR(u_i − u^r_i) + ½ (x_N − r_N)ᵀP(x_N − r_N)
+
+with the feed-forward ``u^r_i = B⁺(r_{i+1} − A r_i)`` by default, so that following a moving reference is
+not biased toward zero input. Constraints (tightened by Z and KZ in the tube MPC, (21)): ``x_i ∈ X``,
+``u_i ∈ U`` and per-stage half-planes ``a_iᵀ x_i ≤ b_i`` supplied with each solve (the obstacle).
+Per step only vectors (and the half-plane rows) are updated; H is constant.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import (
+    ConfigurationError,
+    EmptyTightenedSetError,
+    MPCInfeasibleError,
+    MPCSolveError,
+    NonFiniteInputError,
+    SolveStatus,
+)
+from rampc.linear.lti import Array, as_matrix, dlqr
+from rampc.mpc.solvers import INF, QPResult, make_backend
+from rampc.sets.polytope import HPolytope, paired_rows
+from rampc.sets.zonotope import Zonotope
+
+FailurePolicy = Literal["raise", "hold", "ancillary"]
+
+
+@dataclass(frozen=True)
+class MPCSolution:
+    """One MPC step.
+
+    Attributes
+    ----------
+    status : the QP's status (``SolveStatus.OPTIMAL`` when ``ok``).
+    u : the input to apply: ``u_0* + K(x − x_0*)`` (tube) or ``u_0*`` (nominal), or the fallback's input.
+    u0, x0 : first nominal input and nominal initial state (``x0 = x`` for the nominal MPC).
+    x_plan, u_plan : planned nominal states ``(N+1, nx)`` and inputs ``(N, nu)``.
+    cost : the value of the tracking cost at the plan (NaN on failure).
+    fallback : ``None`` if the QP solution is applied, else ``"hold"`` or ``"ancillary"``.
+    fallbacks_total : fallbacks since construction/reset.
+    solve_time_s : wall time of the whole step; solver_time_s : inside the QP solver.
+    """
+
+    status: SolveStatus
+    message: str
+    u: Array
+    u0: Array
+    x0: Array
+    x_plan: Array
+    u_plan: Array
+    cost: float
+    iterations: int
+    solve_time_s: float
+    solver_time_s: float
+    fallback: str | None
+    fallbacks_total: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status.ok and self.fallback is None
+
+
+def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
+    nx, nu = B.shape
+    Phi = np.zeros(((N + 1) * nx, nx))
+    Gam = np.zeros(((N + 1) * nx, N * nu))
+    Ai = np.eye(nx)
+    for i in range(N + 1):
+        Phi[i * nx : (i + 1) * nx] = Ai
+        Ai = A @ Ai
+    for i in range(1, N + 1):
+        for j in range(i):
+            Gam[i * nx : (i + 1) * nx, j * nu : (j + 1) * nu] = np.linalg.matrix_power(A, i - 1 - j) @ B
+    return Phi, Gam
+
+
+class LinearMPC:
+    """Shared machinery of :class:`~rampc.mpc.TubeMPC` and :class:`~rampc.mpc.NominalMPC`.
+
+    Parameters
+    ----------
+    A, B : model ``x+ = A x + B u`` (any pair; the paper uses the ℓ1 ideal model ``(A_m, b_m k_g)``).
+    Q, R : stage weights (Q ⪰ 0 with a positive-definite condensed Hessian, R ≻ 0).
+    horizon : N ≥ 1.
+    P : terminal weight: a matrix, or ``"dare"`` (default) for the DARE solution of (A, B, Q, R).
+    state_constraints : X as an :class:`HPolytope` (or None); ``state_names`` label its rows in messages.
+    input_lower, input_upper : the box U (±inf allowed).
+    K : ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
+    Z : the disturbance-invariant set (tube MPC only).
+    solver : ``"daqp"`` (default) or ``"osqp"``.
+    on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous plan), ``"ancillary"``
+        (``u = u^r_0 + K(x − r_0)``, no optimisation).
+    """
+
+    tube: bool = False
+
+    def __init__(
+        self,
+        A: ArrayLike,
+        B: ArrayLike,
+        Q: ArrayLike,
+        R: ArrayLike,
+        horizon: int,
+        *,
+        P: ArrayLike | Literal["dare"] = "dare",
+        state_constraints: HPolytope | None = None,
+        constraint_names: list[str] | None = None,
+        input_lower: ArrayLike | None = None,
+        input_upper: ArrayLike | None = None,
+        K: ArrayLike | None = None,
+        Z: Zonotope | None = None,
+        solver: str = "daqp",
+        on_failure: FailurePolicy = "raise",
+    ) -> None:
+        self.A = as_matrix("A", A)
+        nx = self.A.shape[0]
+        if self.A.shape != (nx, nx):
+            raise ConfigurationError(f"A must be square; got {self.A.shape}")
+        self.B = as_matrix("B", B, (nx, None))
+        nu = self.B.shape[1]
+        self.Q = as_matrix("Q", Q, (nx, nx))
+        self.R = as_matrix("R", R, (nu, nu))
+        if int(horizon) != horizon or horizon < 1:
+            raise ConfigurationError(f"horizon must be an integer ≥ 1; got {horizon}")
+        if np.min(np.linalg.eigvalsh(0.5 * (self.R + self.R.T))) <= 0:
+            raise ConfigurationError("R must be positive definite")
+        if np.min(np.linalg.eigvalsh(0.5 * (self.Q + self.Q.T))) < -1e-12:
+            raise ConfigurationError("Q must be positive semidefinite")
+        if on_failure not in ("raise", "hold", "ancillary"):
+            raise ConfigurationError(f"on_failure must be 'raise', 'hold' or 'ancillary'; got {on_failure!r}")
+        self.N = N = int(horizon)
+        self.nx, self.nu = nx, nu
+        K_lqr, P_dare = dlqr(self.A, self.B, self.Q, self.R)
+        self.P = P_dare if isinstance(P, str) and P == "dare" else as_matrix("P", P, (nx, nx))
+        self.K = -K_lqr if K is None else as_matrix("K", K, (nu, nx))
+        self.on_failure: FailurePolicy = on_failure
+        self.Z = Z
+        if self.tube and Z is None:
+            raise ConfigurationError("the tube MPC needs the invariant set Z")
+        if Z is not None and Z.dim != nx:
+            raise ConfigurationError(f"Z must live in R^{nx}; got R^{Z.dim}")
+
+        # ---- constraint sets, tightened for the tube ((21): X ⊖ Z, U ⊖ KZ)
+        lo = np.full(nu, -np.inf) if input_lower is None else np.asarray(input_lower, dtype=float).ravel()
+        hi = np.full(nu, np.inf) if input_upper is None else np.asarray(input_upper, dtype=float).ravel()
+        if lo.size != nu or hi.size != nu:
+            raise ConfigurationError(f"input bounds need {nu} entries; got {lo.size} and {hi.size}")
+        if np.any(lo > hi):
+            i = int(np.flatnonzero(lo > hi)[0])
+            raise ConfigurationError(f"U is empty: input_lower[{i}] = {lo[i]} > input_upper[{i}] = {hi[i]}")
+        self.input_lower, self.input_upper = lo.copy(), hi.copy()
+        X = state_constraints if state_constraints is not None else HPolytope(np.zeros((0, nx)), np.zeros(0))
+        if X.dim != nx:
+            raise ConfigurationError(f"state constraints must live in R^{nx}; got R^{X.dim}")
+        self.X = X
+        names = constraint_names or [f"state row {i}: F_{i}ᵀx ≤ {X.g[i]:.4g}" for i in range(X.F.shape[0])]
+        if self.tube:
+            assert Z is not None
+            KZ = Z.linear_map(self.K)
+            h_up = np.atleast_1d(KZ.support(np.eye(nu)))
+            h_lo = np.atleast_1d(KZ.support(-np.eye(nu)))
+            lo_t, hi_t = lo + h_lo, hi - h_up
+            for j in range(nu):
+                if lo_t[j] > hi_t[j]:
+                    raise EmptyTightenedSetError(
+                        f"U ⊖ KZ is empty for input {j}: [{lo[j]:.6g}, {hi[j]:.6g}] shrunk by the support of KZ "
+                        f"({h_lo[j]:.6g} below, {h_up[j]:.6g} above). Shrink Γ, or use a gentler ancillary K."
+                    )
+            self.u_lo_t, self.u_hi_t = lo_t, hi_t
+            self.X_t = X.pontryagin_difference(Z, names) if X.F.shape[0] else X
+            HZ = Z.to_hpolytope()
+            self._FZ, self._gZ = HZ.F, HZ.g
+        else:
+            self.u_lo_t, self.u_hi_t = lo.copy(), hi.copy()
+            self.X_t = X
+        self._h_z_cache: tuple[Array, Array] | None = None
+
+        # ---- condensed QP structure (built once)
+        Phi, Gam = _stack_prediction(self.A, self.B, N)
+        self._Phi, self._Gam = Phi, Gam
+        nU = N * nu
+        self.nz = nz = nU + (nx if self.tube else 0)
+        Mx = np.hstack([Gam, Phi]) if self.tube else Gam
+        Mu = np.hstack([np.eye(nU), np.zeros((nU, nz - nU))])
+        Qb = np.kron(np.eye(N + 1), self.Q)
+        Qb[N * nx :, N * nx :] = self.P
+        Rb = np.kron(np.eye(N), self.R)
+        self._Qb, self._Rb = Qb, Rb
+        self._Mx = Mx
+        Mx_stage = Mx.reshape(N + 1, nx, nz)
+        H = Mx.T @ Qb @ Mx + Mu.T @ Rb @ Mu
+        H = 0.5 * (H + H.T)
+        if np.min(np.linalg.eigvalsh(H)) <= 1e-12 * max(1.0, float(np.max(np.abs(H)))):
+            raise ConfigurationError("the condensed Hessian is singular; use Q ≻ 0 or a positive-definite P")
+        self._H = H
+        self._L1 = Mx.T @ Qb
+        self._L1Phi = self._L1 @ Phi
+        self._L2 = Mu.T @ Rb
+        self._Bpinv = np.linalg.pinv(self.B)
+
+        # ---- constant rows: input bounds (on u_i), state rows per stage, x(k) − x_0 ∈ Z (tube).
+        # Stages 1..N for the nominal MPC (x_0 is the measured state), 0..N for the tube MPC.
+        # Opposite facets are paired into double-sided rows (half the rows for boxes and symmetric Z).
+        self._stages = np.arange(0 if self.tube else 1, N + 1)
+        ns_stage = self._stages.size
+        ulo = np.tile(self.u_lo_t, N)
+        uhi = np.tile(self.u_hi_t, N)
+        ubounded = np.flatnonzero(np.isfinite(ulo) | np.isfinite(uhi))
+        rows_u = np.zeros((ubounded.size, nz))
+        rows_u[np.arange(ubounded.size), ubounded] = 1.0
+        F, g = self.X_t.F, self.X_t.g
+        finite = np.isfinite(g)
+        Fp, glo, gup = paired_rows(F[finite], g[finite])
+        rows_x = np.vstack([Fp @ Mx_stage[i] for i in self._stages]) if Fp.size else np.zeros((0, nz))
+        self._x_up0 = np.tile(gup, ns_stage)
+        self._x_lo0 = np.tile(glo, ns_stage)
+        self._x_rhs = (
+            np.vstack([Fp @ Phi[i * nx : (i + 1) * nx] for i in self._stages]) if Fp.size and not self.tube else None
+        )
+        if self.tube:
+            FZp, zlo, zup = paired_rows(self._FZ, self._gZ)
+            self._FZp, self._zlo, self._zup = FZp, zlo, zup
+            rows_z = np.zeros((FZp.shape[0], nz))
+            rows_z[:, nU:] = -FZp
+        else:
+            rows_z = np.zeros((0, nz))
+        A_static = np.vstack([rows_u, rows_x, rows_z])
+        self._nu_rows, self._nx_rows, self._nz_rows = rows_u.shape[0], rows_x.shape[0], rows_z.shape[0]
+        m = A_static.shape[0] + ns_stage
+        self._bl = np.full(m, -INF)
+        self._bu = np.full(m, INF)
+        self._bl[: self._nu_rows] = np.maximum(ulo[ubounded], -INF)
+        self._bu[: self._nu_rows] = np.minimum(uhi[ubounded], INF)
+        self.backend = make_backend(solver, H, A_static, ns_stage)
+        self.solver = solver
+        # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z, pre-multiplied by the backend's transform
+        T = self.backend.dynamic_transform
+        self._Mx_hp = np.ascontiguousarray(np.einsum("ijk,kl->ijl", Mx_stage[self._stages], T))
+        self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
+        self._hp_zero = np.zeros((ns_stage, nz))
+        self.n_constraints = m
+        self._prev: MPCSolution | None = None
+        self._shift = 0
+        self._fallbacks = 0
+        self._k = 0
+
+    # ------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the previous plan, the warm start and the fallback count."""
+        self.backend.reset_warm_start()
+        self._prev = None
+        self._shift = 0
+        self._fallbacks = 0
+        self._k = 0
+
+    def support_of_tube(self, a: Array) -> Array:
+        """``h_Z(a_i)`` for rows ``a_i`` (zeros for the nominal MPC)."""
+        if not self.tube or self.Z is None:
+            return np.zeros(np.atleast_2d(a).shape[0])
+        return np.atleast_1d(self.Z.support(np.atleast_2d(a)))
+
+    def feedforward(self, x_ref: Array) -> Array:
+        """``u^r_i = B⁺(r_{i+1} − A r_i)``, shape ``(N, nu)``."""
+        return (x_ref[1:] - x_ref[:-1] @ self.A.T) @ self._Bpinv.T
+
+    def _check_inputs(
+        self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
+    ) -> tuple[Array, Array, Array, tuple[Array, Array] | None]:
+        # read-only views of the caller's arrays: nothing here writes to them
+        xv = np.asarray(x, dtype=float).reshape(-1)
+        if xv.size != self.nx:
+            raise ConfigurationError(f"state must have {self.nx} entries; got {xv.size}")
+        if not np.isfinite(xv).all():
+            raise NonFiniteInputError(
+                f"measured state is not finite at step k={self._k}: {xv.tolist()}; nothing was solved or changed"
+            )
+        R = np.asarray(x_ref, dtype=float)
+        if R.shape != (self.N + 1, self.nx):
+            raise ConfigurationError(f"x_ref must have shape (N+1, nx) = ({self.N + 1}, {self.nx}); got {R.shape}")
+        if not np.isfinite(R).all():
+            raise NonFiniteInputError(f"reference window is not finite at step k={self._k}")
+        if u_ref is None:
+            Ur = self.feedforward(R)
+        else:
+            Ur = np.asarray(u_ref, dtype=float)
+            if Ur.shape != (self.N, self.nu):
+                raise ConfigurationError(f"u_ref must have shape (N, nu) = ({self.N}, {self.nu}); got {Ur.shape}")
+            if not np.isfinite(Ur).all():
+                raise NonFiniteInputError(f"input reference is not finite at step k={self._k}")
+        hp = None
+        if halfplanes is not None:
+            a = np.asarray(halfplanes[0], dtype=float)
+            b = np.asarray(halfplanes[1], dtype=float).reshape(-1)
+            if a.shape != (self.N + 1, self.nx) or b.shape != (self.N + 1,):
+                raise ConfigurationError(
+                    f"halfplanes must be (normals (N+1, nx), offsets (N+1,)) = (({self.N + 1}, {self.nx}), "
+                    f"({self.N + 1},)); got {a.shape}, {b.shape}"
+                )
+            if not np.isfinite(a).all() or np.isnan(b).any():
+                raise NonFiniteInputError(f"half-plane data is not finite at step k={self._k}")
+            hp = (a, b)
+        return xv, R, Ur, hp
+
+    def _assemble(self, x: Array, R: Array, Ur: Array, hp: tuple[Array, Array] | None) -> tuple[Array, Array]:
+        """Per-step vectors (f, bounds) and the transformed half-plane rows; also writes ``self._bl/_bu``."""
+        f = self._L1 @ (-R.ravel()) - self._L2 @ Ur.ravel()
+        if not self.tube:
+            f = f + self._L1Phi @ x
+        bl, bu = self._bl, self._bu
+        o = self._nu_rows
+        nxr = self._nx_rows
+        if nxr:
+            if self._x_rhs is not None:
+                sx = self._x_rhs @ x
+                bu[o : o + nxr] = self._x_up0 - sx
+                bl[o : o + nxr] = np.maximum(self._x_lo0 - sx, -INF)
+            else:
+                bu[o : o + nxr] = self._x_up0
+                bl[o : o + nxr] = np.maximum(self._x_lo0, -INF)
+        o += nxr
+        nzr = self._nz_rows
+        if nzr:
+            # F(x − x_0) ∈ [lo, up]  ⇔  −F x_0 ∈ [lo − F x, up − F x]
+            fx = self._FZp @ x
+            bu[o : o + nzr] = self._zup - fx
+            bl[o : o + nzr] = np.maximum(self._zlo - fx, -INF)
+        o += nzr
+        if hp is None:
+            bu[o:] = INF
+            return f, self._hp_zero
+        a, b = hp[0][self._stages], hp[1][self._stages]
+        rows = np.matmul(a[:, None, :], self._Mx_hp)[:, 0, :]
+        rhs = b - self.support_of_tube(a)
+        if not self.tube:
+            rhs = rhs - np.einsum("ij,ij->i", a, self._Phi_hp @ x)
+        active = np.any(a != 0, axis=1) & np.isfinite(rhs)
+        rows[~active] = 0.0
+        bu[o:] = np.where(active, np.minimum(rhs, INF), INF)
+        return f, rows
+
+    def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
+        nU = self.N * self.nu
+        U = z[:nU].reshape(self.N, self.nu)
+        X = self._Mx @ z
+        if self.tube:
+            x0 = z[nU:]
+        else:
+            x0 = x.copy()
+            X += self._Phi @ x
+        return U, x0, X.reshape(self.N + 1, self.nx)
+
+    def cost_of(self, X: Array, U: Array, R: Array, Ur: Array) -> float:
+        """The tracking cost (20) of a plan."""
+        ex = X - R
+        eu = U - Ur
+        stage = np.einsum("ij,jk,ik->", ex[:-1], self.Q, ex[:-1]) + np.einsum("ij,jk,ik->", eu, self.R, eu)
+        return float(0.5 * (stage + ex[-1] @ self.P @ ex[-1]))
+
+    def solve(
+        self,
+        x: ArrayLike,
+        x_ref: ArrayLike,
+        u_ref: ArrayLike | None = None,
+        halfplanes: tuple[ArrayLike, ArrayLike] | None = None,
+        *,
+        warm_start: bool = True,
+    ) -> MPCSolution:
+        """One receding-horizon step from the measured state ``x``.
+
+        Parameters
+        ----------
+        x : measured state (nx,).
+        x_ref : reference window ``r_0 … r_N``, shape ``(N+1, nx)``.
+        u_ref : input reference ``(N, nu)``; default the feed-forward ``B⁺(r_{i+1} − A r_i)``.
+        halfplanes : per-stage ``(a_i, b_i)`` for ``a_iᵀ x_i ≤ b_i``, shapes ``(N+1, nx)`` and ``(N+1,)``;
+            a zero row (or ``b_i = inf``) leaves stage i unconstrained. Tightened by ``h_Z(a_i)`` (tube).
+        warm_start : start from the previous successful active set (default).
+
+        Raises
+        ------
+        NonFiniteInputError : non-finite state or data (nothing changes).
+        MPCInfeasibleError, MPCSolveError : with ``on_failure="raise"``, or when no fallback is possible.
+        """
+        t0 = time.perf_counter()
+        xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
+        f, rows = self._assemble(xv, R, Ur, hp)
+        res = self.backend.solve(f, self._bl, self._bu, rows, warm=warm_start)
+        k = self._k
+        self._k += 1
+        if res.status.ok:
+            return self._success(res, xv, R, Ur, t0)
+        return self._failure(res, xv, R, Ur, t0, k)
+
+    def _success(self, res: QPResult, x: Array, R: Array, Ur: Array, t0: float) -> MPCSolution:
+        U, x0, X = self._plan(res.z, x)
+        if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+            return self._failure(
+                QPResult(SolveStatus.NON_FINITE, res.z, res.iterations, res.solver_time_s, "non-finite plan"),
+                x, R, Ur, t0, self._k - 1,
+            )
+        self.backend.accept(res)
+        u0 = U[0].copy()
+        u = u0 + self.K @ (x - x0) if self.tube else u0
+        sol = MPCSolution(
+            status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
+            cost=self.cost_of(X, U, R, Ur), iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
+            solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks,
+        )
+        self._prev = sol
+        self._shift = 0
+        return sol
+
+    def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array, t0: float, k: int) -> MPCSolution:
+        what = (
+            f"{'tube' if self.tube else 'nominal'} MPC solve failed at step k={k}: status {res.status.value} "
+            f"({res.message}, {res.iterations} iterations)"
+        )
+        if self.on_failure == "raise":
+            hint = " The state may be outside the feasible set: check constraints, Z and the reference."
+            if res.status is SolveStatus.INFEASIBLE:
+                raise MPCInfeasibleError(what + "." + hint, res.status)
+            raise MPCSolveError(what + ". Raise the iteration limit or check the problem data.", res.status)
+        self._fallbacks += 1
+        nan = np.full(self.nu, np.nan)
+        if self.on_failure == "hold":
+            prev = self._prev
+            j = self._shift + 1
+            if prev is None or j >= self.N:
+                raise MPCSolveError(what + "; policy 'hold' has no previous plan left to hold", res.status)
+            self._shift = j
+            U = np.vstack([prev.u_plan[j:], np.repeat(prev.u_plan[-1:], j, axis=0)])
+            X = np.vstack([prev.x_plan[j:], np.repeat(prev.x_plan[-1:], j, axis=0)])
+            x0 = X[0]
+            u = U[0] + self.K @ (x - x0) if self.tube else U[0].copy()
+            fb = "hold"
+        else:
+            U = np.full((self.N, self.nu), np.nan)
+            X = np.full((self.N + 1, self.nx), np.nan)
+            x0 = R[0].copy()
+            u = Ur[0] + self.K @ (x - R[0])
+            fb = "ancillary"
+        u = np.clip(u, self.input_lower, self.input_upper)
+        return MPCSolution(
+            status=res.status, message=what, u=u, u0=U[0].copy() if fb == "hold" else nan, x0=x0, x_plan=X,
+            u_plan=U, cost=float("nan"), iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
+            solver_time_s=res.solver_time_s, fallback=fb, fallbacks_total=self._fallbacks,
+        )
+
+    @property
+    def fallbacks(self) -> int:
+        return self._fallbacks

@@ -1,0 +1,62 @@
+"""Tube-based robust MPC (Mayne, Seron, Raković 2005), Section III-B of the paper."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import as_matrix, dlqr
+from rampc.mpc.core import LinearMPC
+from rampc.sets.mrpi import MRPIResult, mrpi_outer
+from rampc.sets.zonotope import Zonotope
+
+
+class TubeMPC(LinearMPC):
+    """Tube MPC: nominal initial state ``x_0`` free with ``x(k) ∈ x_0 ⊕ Z``; constraints ``X ⊖ Z``,
+    ``U ⊖ KZ`` (21); applied input ``u_0* + K(x(k) − x_0*)``.
+
+    Give either ``Z`` or the disturbance set ``W`` (a :class:`Zonotope`, e.g. ``Zonotope.box(γ)``), from
+    which Z is the ε-outer mRPI approximation for ``A + B K`` (``mrpi_epsilon``), optionally reduced to at
+    most ``max_generators`` generators per block by a certified outer reduction (fewer QP rows). See
+    :class:`~rampc.mpc.core.LinearMPC` for the other parameters.
+    """
+
+    tube = True
+
+    def __init__(
+        self,
+        A: ArrayLike,
+        B: ArrayLike,
+        Q: ArrayLike,
+        R: ArrayLike,
+        horizon: int,
+        *,
+        W: Zonotope | None = None,
+        Z: Zonotope | None = None,
+        K: ArrayLike | None = None,
+        mrpi_epsilon: float = 1e-3,
+        max_generators: int | None = None,
+        **kwargs: Any,
+    ) -> None:
+        A2 = as_matrix("A", A)
+        B2 = as_matrix("B", B, (A2.shape[0], None))
+        if K is None:
+            K_lqr, _ = dlqr(A2, B2, as_matrix("Q", Q), as_matrix("R", R))
+            Kmat = -K_lqr
+        else:
+            Kmat = as_matrix("K", K, (B2.shape[1], A2.shape[0]))
+        self.mrpi: MRPIResult | None = None
+        if Z is None:
+            if W is None:
+                raise ConfigurationError("TubeMPC needs W (the disturbance set) or Z (an invariant set)")
+            self.mrpi = mrpi_outer(A2 + B2 @ Kmat, W, mrpi_epsilon, max_generators=max_generators)
+            Z = self.mrpi.Z
+        self.W = W
+        super().__init__(A2, B2, Q, R, horizon, K=Kmat, Z=Z, **kwargs)
+
+    @property
+    def A_K(self) -> np.ndarray:
+        return self.A + self.B @ self.K

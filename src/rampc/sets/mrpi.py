@@ -1,0 +1,197 @@
+"""ε-outer approximation of the minimal robust positively invariant set (Raković, Kerrigan, Kouramas,
+Mayne 2005) for ``e+ = A_K e + w``, ``w ∈ W``.
+
+With ``F_s = ⊕_{i<s} A_K^i W``, ``α(s) = max_i h_W(A_K^{sᵀ} f_i)/g_i`` over the facets ``f_iᵀ w ≤ g_i`` of
+W and ``M(s) = max_j max(h_{F_s}(e_j), h_{F_s}(−e_j))``, the first ``s`` with
+``α(s)/(1−α(s))·M(s) ≤ ε`` gives ``Z = (1−α)⁻¹ F_s``: RPI, and ``F∞ ⊆ Z ⊆ F∞ ⊕ B∞(ε)``. For a zonotope W,
+Z is a zonotope (exact support functions). A block-diagonal ``A_K`` with a box W is split per block.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.sparse.csgraph import connected_components
+
+from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
+from rampc.linear.lti import Array, as_matrix, spectral_radius
+from rampc.sets.zonotope import Zonotope
+
+
+@dataclass(frozen=True)
+class MRPIResult:
+    """Z with its certificate.
+
+    Attributes
+    ----------
+    Z : the invariant set (a zonotope).
+    s, alpha : the Raković parameters (per block: the largest s, the largest α).
+    epsilon_requested, epsilon_achieved : ``α/(1−α)·M(s)`` achieved (≤ requested).
+    certified : ``A_K Z ⊕ W ⊆ Z`` verified by support functions on every facet normal of Z.
+    certificate_margin : ``min_i (h_Z(f_i) − h_{A_K Z}(f_i) − h_W(f_i))`` (≥ −tol when certified).
+    reduced_from : number of generators before order reduction (0 if none was applied).
+    """
+
+    Z: Zonotope
+    s: int
+    alpha: float
+    epsilon_requested: float
+    epsilon_achieved: float
+    certified: bool
+    certificate_margin: float
+    reduced_from: int = 0
+
+
+def reduce_rpi(A_K: Array, W: Zonotope, Z: Zonotope, max_generators: int) -> Zonotope | None:
+    """A robustly invariant set with at most ``max_generators`` generators, near ``Z``.
+
+    For ``m = n, …, max_generators − n``: keep the ``m`` longest generators of ``Z`` and replace the rest by
+    their interval hull (Girard's outer reduction, ``Z_m ⊇ Z``), then scale by the smallest ``λ`` with
+    ``A_K (λZ_m) ⊕ W ⊆ λZ_m``, i.e. ``λ = max_f h_W(f) / (h_{Z_m}(f) − h_{A_K Z_m}(f))`` over the facets f of
+    ``Z_m`` (possible when ``A_K`` contracts ``Z_m`` on every facet). Every RPI set contains the minimal one,
+    so ``λZ_m`` is a valid tube set; the candidate with the smallest interval hull is returned (None if no
+    candidate contracts). Its certificate is re-checked by :func:`certify`.
+    """
+    n = Z.dim
+    G = Z.G
+    if G.shape[1] <= max_generators:
+        return None
+    order = np.argsort(-np.linalg.norm(G, axis=0))
+    best: Zonotope | None = None
+    best_size = np.inf
+    for m in range(n, max_generators - n + 1):
+        keep = G[:, order[:m]]
+        rest = np.abs(G[:, order[m:]]).sum(axis=1)
+        Zm = Zonotope(Z.c, np.hstack([keep, np.diag(rest)])).reduced()
+        H = Zm.to_hpolytope()
+        gap = H.g - np.atleast_1d(Zm.linear_map(A_K).support(H.F))
+        if np.any(gap <= 1e-12 * np.max(np.abs(H.g))):
+            continue
+        lam = float(np.max(np.atleast_1d(W.support(H.F)) / gap)) * (1.0 + 1e-9)
+        cand = Zm.scale(lam)
+        if certify(A_K, W, cand) < -1e-12:
+            continue
+        lo, hi = cand.interval_hull()
+        size = float(np.sum(hi - lo))
+        if size < best_size:
+            best, best_size = cand, size
+    return best
+
+
+def _facets_of(W: Zonotope) -> tuple[Array, Array]:
+    H = W.to_hpolytope()
+    return H.F, H.g
+
+
+def _mrpi_block(
+    A: Array, W: Zonotope, eps: float, max_s: int, max_generators: int | None
+) -> tuple[Zonotope, int, float, float, int]:
+    n = A.shape[0]
+    F, g = _facets_of(W)
+    if np.any(g <= 0):
+        raise ConfigurationError("W must contain the origin in its interior (every facet offset > 0)")
+    if np.any(np.abs(W.c) > 0):
+        raise ConfigurationError("W must be centred at the origin for the mRPI approximation")
+    E = np.vstack([np.eye(n), -np.eye(n)])
+    gens = [W.G]
+    Ai = np.eye(n)
+    Msum = np.abs(E @ W.G).sum(axis=1)  # h_{F_1}(±e_j)
+    s = 1
+    alpha = 1.0
+    while True:
+        Ai = A @ Ai  # A^s
+        # α(s) = max_i h_W((A^s)ᵀ f_i) / g_i = max_i Σ |f_iᵀ A^s G_W| / g_i
+        alpha = float(np.max(np.abs(F @ Ai @ W.G).sum(axis=1) / g))
+        M = float(np.max(Msum))
+        if alpha < 1.0 and alpha / (1.0 - alpha) * M <= eps:
+            break
+        if s >= max_s:
+            ach = alpha / (1.0 - alpha) * M if alpha < 1 else np.inf
+            raise SetComputationError(
+                f"mRPI approximation did not reach ε = {eps:.3g} within s = {max_s} terms: α(s) = {alpha:.4g}, "
+                f"ε achieved = {ach:.4g}. Raise max_terms or ε, or use a faster ancillary gain K."
+            )
+        Gs = Ai @ W.G
+        gens.append(Gs)
+        Msum = Msum + np.abs(E @ Gs).sum(axis=1)
+        s += 1
+    Z = Zonotope(np.zeros(n), np.hstack(gens) / (1.0 - alpha)).reduced()
+    eps_ach = alpha / (1.0 - alpha) * float(np.max(Msum))
+    n_before = 0
+    if max_generators is not None:
+        Zo = reduce_rpi(A, W, Z, max_generators)
+        if Zo is not None:
+            # distance of the reduced set from F∞ in the ∞-norm: ε plus what the reduction added
+            E = np.vstack([np.eye(n), -np.eye(n)])
+            eps_ach += float(np.max(np.atleast_1d(Zo.support(E)) - np.atleast_1d(Z.support(E))))
+            n_before = Z.n_generators
+            Z = Zo
+    return Z, s, alpha, eps_ach, n_before
+
+
+def _blocks(A: Array, W: Zonotope) -> list[Array]:
+    tol = 1e-12 * max(1.0, float(np.max(np.abs(A))))  # round-off couplings (e.g. from a DARE) are not structure
+    pattern = (np.abs(A) > tol) | (np.abs(A.T) > tol)
+    Gp = np.abs(W.G) > 0
+    pattern = pattern | ((Gp.astype(int) @ Gp.T.astype(int)) > 0)
+    k, labels = connected_components(pattern, directed=False)
+    return [np.flatnonzero(labels == i) for i in range(k)]
+
+
+def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> float:
+    """``min over facets f of Z: h_Z(f) − h_{A_K Z}(f) − h_W(f)`` (≥ −tol ⇔ ``A_K Z ⊕ W ⊆ Z``)."""
+    A = as_matrix("A_K", A_K)
+    H = Z.to_hpolytope()
+    lhs = np.atleast_1d(Z.linear_map(A).support(H.F)) + np.atleast_1d(W.support(H.F))
+    return float(np.min(H.g - lhs))
+
+
+def mrpi_outer(
+    A_K: ArrayLike,
+    W: Zonotope,
+    epsilon: float = 1e-3,
+    max_terms: int = 20000,
+    max_generators: int | None = None,
+) -> MRPIResult:
+    """ε-outer mRPI approximation Z for ``e+ = A_K e + w``, ``w ∈ W`` (W a zonotope centred at 0).
+
+    ``max_generators`` (per block) enables the certified outer order reduction :func:`reduce_rpi`; the
+    reported ``epsilon_achieved`` then includes what the reduction added.
+
+    Raises
+    ------
+    DesignConditionError
+        ``A_K`` is not Schur (its spectral radius is reported).
+    SetComputationError
+        ε not reached within ``max_terms`` (the message says how far it got).
+    """
+    A = as_matrix("A_K", A_K)
+    if A.shape[0] != A.shape[1] or A.shape[0] != W.dim:
+        raise ConfigurationError(f"A_K must be {W.dim}×{W.dim} to match W; got {A.shape}")
+    rho = spectral_radius(A)
+    if rho >= 1.0:
+        raise DesignConditionError(
+            f"A_K is not Schur (spectral radius {rho:.6g} ≥ 1): no bounded invariant set exists; "
+            "choose an ancillary gain K that stabilises A + B K"
+        )
+    if not (epsilon > 0):
+        raise ConfigurationError(f"epsilon must be > 0; got {epsilon}")
+    parts, smax, amax, emax, nred = [], 0, 0.0, 0.0, 0
+    order: list[int] = []
+    for idx in _blocks(A, W):
+        cols = np.flatnonzero(np.any(W.G[idx] != 0, axis=0))
+        Wb = Zonotope(W.c[idx], W.G[np.ix_(idx, cols)])
+        Zb, s, a, e, nb = _mrpi_block(A[np.ix_(idx, idx)], Wb, epsilon, max_terms, max_generators)
+        nred += nb
+        parts.append(Zb)
+        order.extend(idx.tolist())
+        smax, amax, emax = max(smax, s), max(amax, a), max(emax, e)
+    Zp = Zonotope.product(parts)
+    if order != list(range(A.shape[0])):  # undo the block permutation
+        P = np.zeros((A.shape[0], A.shape[0]))
+        P[order, np.arange(len(order))] = 1.0
+        Zp = Zonotope(P @ Zp.c, P @ Zp.G, tuple(tuple(order[i] for i in b) for b in Zp.blocks))
+    margin = certify(A, W, Zp)
+    return MRPIResult(Zp, smax, amax, float(epsilon), emax, margin >= -1e-9, margin, nred)

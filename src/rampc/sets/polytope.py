@@ -1,0 +1,228 @@
+"""H-polytopes ``{x : F x ≤ g}`` and V-polytopes (convex hulls of points).
+
+Support functions of H-polytopes are LPs (HiGHS through scipy); Pontryagin differences ``P ⊖ S`` of an
+H-polytope by any compact set with a support function are exact: ``{x : F x ≤ g − h_S(F_i)}``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
+from rampc.linear.lti import Array, as_matrix, as_vector
+
+
+class SupportSet(Protocol):
+    @property
+    def dim(self) -> int: ...
+
+    def support(self, d: ArrayLike) -> Array | float: ...
+
+
+def _directions(d: ArrayLike, dim: int) -> tuple[Array, bool]:
+    D = np.asarray(d, dtype=float)
+    single = D.ndim == 1
+    D = np.atleast_2d(D)
+    if D.shape[1] != dim:
+        raise ConfigurationError(f"support direction must have {dim} entries; got shape {np.shape(d)}")
+    return D, single
+
+
+@dataclass(frozen=True)
+class HPolytope:
+    """``{x : F x ≤ g}``; rows with ``g = +inf`` are allowed (and ignored)."""
+
+    F: Array
+    g: Array
+
+    def __post_init__(self) -> None:
+        F = np.array(self.F, dtype=float, copy=True)
+        if F.ndim != 2:
+            raise ConfigurationError(f"F must be a matrix; got shape {F.shape}")
+        g = np.array(self.g, dtype=float, copy=True).ravel()
+        if g.size != F.shape[0]:
+            raise ConfigurationError(f"g must have {F.shape[0]} entries (one per row of F); got {g.size}")
+        if not np.all(np.isfinite(F)) or np.any(np.isnan(g)):
+            raise ConfigurationError("H-polytope data contains NaN (or inf in F)")
+        F.setflags(write=False)
+        g.setflags(write=False)
+        object.__setattr__(self, "F", F)
+        object.__setattr__(self, "g", g)
+
+    @classmethod
+    def box(cls, lower: ArrayLike, upper: ArrayLike) -> HPolytope:
+        lo = np.asarray(lower, dtype=float).ravel()
+        hi = np.asarray(upper, dtype=float).ravel()
+        if lo.size != hi.size:
+            raise ConfigurationError(f"box bounds differ in length: {lo.size} vs {hi.size}")
+        if np.any(lo > hi):
+            i = int(np.flatnonzero(lo > hi)[0])
+            raise ConfigurationError(f"box is empty: lower[{i}] = {lo[i]} > upper[{i}] = {hi[i]}")
+        n = lo.size
+        return cls(np.vstack([np.eye(n), -np.eye(n)]), np.concatenate([hi, -lo]))
+
+    @property
+    def dim(self) -> int:
+        return int(self.F.shape[1])
+
+    def _finite(self) -> tuple[Array, Array]:
+        m = np.isfinite(self.g)
+        return self.F[m], self.g[m]
+
+    def support(self, d: ArrayLike) -> Array | float:
+        """``h(d) = max_{x∈P} dᵀx`` (+inf if unbounded in d); raises on an empty polytope."""
+        D, single = _directions(d, self.dim)
+        F, g = self._finite()
+        out = np.empty(D.shape[0])
+        for i, di in enumerate(D):
+            res = linprog(-di, A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
+            if res.status == 2:
+                raise SetComputationError("support function of an empty H-polytope")
+            out[i] = np.inf if res.status == 3 else -res.fun
+        return float(out[0]) if single else out
+
+    def is_empty(self) -> bool:
+        F, g = self._finite()
+        res = linprog(np.zeros(self.dim), A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
+        return bool(res.status == 2)
+
+    def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:
+        F, g = self._finite()
+        return bool(np.all(F @ np.asarray(x, dtype=float) <= g + tol))
+
+    def contains(self, other: SupportSet, tol: float = 1e-9) -> bool:
+        """``other ⊆ self``, exact through the support of ``other`` on every facet normal of ``self``."""
+        F, g = self._finite()
+        h = np.atleast_1d(other.support(F))
+        return bool(np.all(h <= g + tol))
+
+    def pontryagin_difference(self, S: SupportSet, names: list[str] | None = None) -> HPolytope:
+        """``P ⊖ S = {x : x ⊕ S ⊆ P}``, exact; refuses an empty result naming the constraint."""
+        h = np.atleast_1d(S.support(self.F))
+        g_new = self.g - h
+        out = HPolytope(self.F, g_new)
+        if out.is_empty():
+            slack = self.g - h
+            i = int(np.argmin(np.where(np.isfinite(slack), slack, np.inf)))
+            nm = names[i] if names else f"row {i}"
+            raise EmptyTightenedSetError(
+                f"P ⊖ S is empty; the tightest constraint is {nm}: bound {self.g[i]:.6g} vs support of S "
+                f"{h[i]:.6g}. Shrink the disturbance set or relax the constraint."
+            )
+        return out
+
+    def linear_map_inverse(self, M: ArrayLike) -> HPolytope:
+        """``{x : M x ∈ P}``."""
+        M2 = as_matrix("M", M)
+        return HPolytope(self.F @ M2, self.g)
+
+    def intersect(self, other: HPolytope) -> HPolytope:
+        return HPolytope(np.vstack([self.F, other.F]), np.concatenate([self.g, other.g]))
+
+    def interior_point(self) -> Array:
+        """Chebyshev centre (raises if empty or unbounded)."""
+        F, g = self._finite()
+        nrm = np.linalg.norm(F, axis=1)
+        c = np.zeros(self.dim + 1)
+        c[-1] = -1.0
+        res = linprog(c, A_ub=np.hstack([F, nrm[:, None]]), b_ub=g, bounds=[(None, None)] * self.dim + [(0, None)],
+                      method="highs")
+        if res.status != 0:
+            raise SetComputationError(f"no Chebyshev centre (HiGHS status {res.status}: {res.message})")
+        return np.asarray(res.x[:-1])
+
+    def vertices(self) -> Array:
+        """Vertices of a bounded polytope (2-D / 3-D use; any dimension works for small cases)."""
+        F, g = self._finite()
+        x0 = self.interior_point()
+        hs = HalfspaceIntersection(np.hstack([F, -g[:, None]]), x0)
+        V = hs.intersections
+        if self.dim == 2:
+            hull = ConvexHull(V)
+            return np.asarray(V[hull.vertices])
+        return np.unique(np.round(V, 12), axis=0)
+
+
+@dataclass(frozen=True)
+class VPolytope:
+    """Convex hull of the rows of ``V``."""
+
+    V: Array
+
+    def __post_init__(self) -> None:
+        V = np.atleast_2d(np.array(self.V, dtype=float, copy=True))
+        if not np.all(np.isfinite(V)):
+            raise ConfigurationError("V-polytope vertices must be finite")
+        V.setflags(write=False)
+        object.__setattr__(self, "V", V)
+
+    @property
+    def dim(self) -> int:
+        return int(self.V.shape[1])
+
+    def support(self, d: ArrayLike) -> Array | float:
+        D, single = _directions(d, self.dim)
+        h = (self.V @ D.T).max(axis=0)
+        return float(h[0]) if single else h
+
+    def minkowski_sum(self, other: VPolytope) -> VPolytope:
+        S = (self.V[:, None, :] + other.V[None, :, :]).reshape(-1, self.dim)
+        if S.shape[0] > self.dim + 1:
+            try:
+                S = S[ConvexHull(S).vertices]
+            except Exception:  # degenerate (lower-dimensional) sums keep all points
+                pass
+        return VPolytope(S)
+
+    def to_hpolytope(self) -> HPolytope:
+        hull = ConvexHull(self.V)
+        return HPolytope(hull.equations[:, :-1], -hull.equations[:, -1])
+
+
+def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, Array]:
+    """Write ``F x ≤ g`` as double-sided rows ``lo ≤ F' x ≤ up`` by pairing opposite normals (exact).
+
+    Returns ``(F', lo, up)``; unpaired rows get ``lo = −inf``.
+    """
+    m = F.shape[0]
+    used = np.zeros(m, dtype=bool)
+    rows, lo, up = [], [], []
+    scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
+    Fn = F / scale[:, None]
+    key = {tuple(np.round(r, 12)): i for i, r in enumerate(Fn)}
+    for i in range(m):
+        if used[i]:
+            continue
+        used[i] = True
+        j = key.get(tuple(np.round(-Fn[i], 12)))
+        if j is not None and not used[j] and np.allclose(Fn[j], -Fn[i], atol=tol):
+            used[j] = True
+            rows.append(F[i])
+            up.append(g[i])
+            lo.append(-g[j] * scale[i] / scale[j])
+        else:
+            rows.append(F[i])
+            up.append(g[i])
+            lo.append(-np.inf)
+    return np.array(rows).reshape(-1, F.shape[1]), np.array(lo), np.array(up)
+
+
+def as_box_bounds(lower: ArrayLike, upper: ArrayLike, n: int, name: str) -> tuple[Array, Array]:
+    lo = np.asarray(lower, dtype=float).ravel()
+    hi = np.asarray(upper, dtype=float).ravel()
+    if lo.size != n or hi.size != n:
+        raise ConfigurationError(f"{name} bounds must have {n} entries; got {lo.size} and {hi.size}")
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+        raise ConfigurationError(f"{name} bounds contain NaN")
+    if np.any(lo > hi):
+        i = int(np.flatnonzero(lo > hi)[0])
+        raise ConfigurationError(f"{name} is empty: lower[{i}] = {lo[i]} > upper[{i}] = {hi[i]}")
+    return as_vector(f"{name} lower", np.where(np.isinf(lo), -1e300, lo)), as_vector(
+        f"{name} upper", np.where(np.isinf(hi), 1e300, hi)
+    )

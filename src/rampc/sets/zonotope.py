@@ -1,0 +1,198 @@
+"""Zonotopes ``{c + G λ : ‖λ‖∞ ≤ 1}``: exact linear maps, Minkowski sums and support functions.
+
+Cartesian products keep their block structure so that the H-representation is assembled per block
+(a product's facets are the facets of its factors).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError, SetComputationError
+from rampc.linear.lti import Array
+from rampc.sets.polytope import HPolytope, _directions
+
+
+@dataclass(frozen=True)
+class Zonotope:
+    """``{c + G λ : ‖λ‖∞ ≤ 1}`` with centre ``c`` (n,) and generators ``G`` (n, p)."""
+
+    c: Array
+    G: Array
+    blocks: tuple[tuple[int, ...], ...] = field(default=(), compare=False)
+
+    def __post_init__(self) -> None:
+        c = np.array(self.c, dtype=float, copy=True).ravel()
+        G = np.array(self.G, dtype=float, copy=True)
+        if G.ndim == 1:
+            G = G.reshape(-1, 1)
+        if G.size == 0:
+            G = np.zeros((c.size, 0))
+        if G.shape[0] != c.size:
+            raise ConfigurationError(f"generators must have {c.size} rows; got shape {G.shape}")
+        if not (np.all(np.isfinite(c)) and np.all(np.isfinite(G))):
+            raise ConfigurationError("zonotope data must be finite")
+        c.setflags(write=False)
+        G.setflags(write=False)
+        object.__setattr__(self, "c", c)
+        object.__setattr__(self, "G", G)
+
+    @classmethod
+    def box(cls, half_widths: ArrayLike, center: ArrayLike | None = None) -> Zonotope:
+        w = np.abs(np.asarray(half_widths, dtype=float).ravel())
+        c = np.zeros(w.size) if center is None else np.asarray(center, dtype=float).ravel()
+        return cls(c, np.diag(w), tuple((i,) for i in range(w.size)))
+
+    @classmethod
+    def product(cls, parts: list[Zonotope]) -> Zonotope:
+        """Cartesian product ``Z_1 × … × Z_k`` (block-diagonal generators)."""
+        n = sum(p.dim for p in parts)
+        c = np.concatenate([p.c for p in parts])
+        G = np.zeros((n, sum(p.n_generators for p in parts)))
+        blocks = []
+        r = k = 0
+        for p in parts:
+            G[r : r + p.dim, k : k + p.n_generators] = p.G
+            blocks.append(tuple(range(r, r + p.dim)))
+            r += p.dim
+            k += p.n_generators
+        return cls(c, G, tuple(blocks))
+
+    @property
+    def dim(self) -> int:
+        return int(self.c.size)
+
+    @property
+    def n_generators(self) -> int:
+        return int(self.G.shape[1])
+
+    def support(self, d: ArrayLike) -> Array | float:
+        """``h(d) = dᵀc + Σ_j |dᵀ g_j|``."""
+        D, single = _directions(d, self.dim)
+        h = D @ self.c + np.abs(D @ self.G).sum(axis=1)
+        return float(h[0]) if single else h
+
+    def linear_map(self, M: ArrayLike) -> Zonotope:
+        M2 = np.atleast_2d(np.asarray(M, dtype=float))
+        if M2.shape[1] != self.dim:
+            raise ConfigurationError(f"linear map needs {self.dim} columns; got {M2.shape}")
+        return Zonotope(M2 @ self.c, M2 @ self.G)
+
+    def scale(self, s: float) -> Zonotope:
+        return Zonotope(self.c * s, self.G * s, self.blocks)
+
+    def minkowski_sum(self, other: Zonotope) -> Zonotope:
+        if other.dim != self.dim:
+            raise ConfigurationError(f"Minkowski sum of sets in R^{self.dim} and R^{other.dim}")
+        return Zonotope(self.c + other.c, np.hstack([self.G, other.G]))
+
+    def interval_hull(self) -> tuple[Array, Array]:
+        r = np.abs(self.G).sum(axis=1)
+        return self.c - r, self.c + r
+
+    def reduced(self, tol: float = 1e-12) -> Zonotope:
+        """Same set: drop zero generators and merge parallel ones (exact)."""
+        G = self.G[:, np.linalg.norm(self.G, axis=0) > tol * max(1.0, float(np.abs(self.G).max(initial=0)))]
+        if G.shape[1] == 0:
+            return Zonotope(self.c, G, self.blocks)
+        nrm = np.linalg.norm(G, axis=0)
+        U = G / nrm
+        # canonical sign: first significant entry positive
+        idx = np.argmax(np.abs(U) > 1e-9, axis=0)
+        sgn = np.sign(U[idx, np.arange(U.shape[1])])
+        U = U * sgn
+        keys = np.round(U, 10)
+        _, inv = np.unique(keys.T, axis=0, return_inverse=True)
+        merged = np.zeros((self.dim, int(inv.max()) + 1))
+        for j, gidx in enumerate(inv.ravel()):
+            merged[:, gidx] += U[:, j] * nrm[j]
+        return Zonotope(self.c, merged, self.blocks)
+
+    def _facets_dense(self, max_facets: int) -> tuple[Array, Array]:
+        n = self.dim
+        Z = self.reduced()
+        G = Z.G
+        p = G.shape[1]
+        if n == 1:
+            F = np.array([[1.0], [-1.0]])
+            return F, np.atleast_1d(Z.support(F))
+        if p < n:
+            raise SetComputationError(
+                f"zonotope in R^{n} with {p} generators is degenerate (no full-dimensional H-representation)"
+            )
+        from math import comb
+
+        count = comb(p, n - 1)
+        if 2 * count > max_facets:
+            raise SetComputationError(
+                f"H-representation would need up to {2 * count} facets (> max_facets = {max_facets}); "
+                "split the set into blocks or raise max_facets"
+            )
+        normals = []
+        for S in combinations(range(p), n - 1):
+            M = G[:, S].T  # (n-1, n)
+            _, s, Vt = np.linalg.svd(M)
+            if s.size and s[-1] < 1e-12 * max(1.0, s[0]):
+                continue
+            normals.append(Vt[-1])
+        N = np.array(normals)
+        N = N / np.linalg.norm(N, axis=1, keepdims=True)
+        N = np.vstack([N, -N])
+        h = np.atleast_1d(Z.support(N))
+        return N, h
+
+    def to_hpolytope(self, max_facets: int = 20000) -> HPolytope:
+        """Exact H-representation (per block for a Cartesian product)."""
+        blocks = self.blocks if self.blocks and self._blocks_are_valid() else (tuple(range(self.dim)),)
+        Fs, gs = [], []
+        for b in blocks:
+            idx = np.array(b)
+            cols = np.flatnonzero(np.any(self.G[idx] != 0, axis=0))
+            sub = Zonotope(self.c[idx], self.G[np.ix_(idx, cols)])
+            F, g = sub._facets_dense(max_facets)
+            Ff = np.zeros((F.shape[0], self.dim))
+            Ff[:, idx] = F
+            Fs.append(Ff)
+            gs.append(g)
+        return HPolytope(np.vstack(Fs), np.concatenate(gs))
+
+    def _blocks_are_valid(self) -> bool:
+        seen = np.zeros(self.dim, dtype=bool)
+        for b in self.blocks:
+            idx = np.array(b)
+            if seen[idx].any():
+                return False
+            seen[idx] = True
+            others = np.setdiff1d(np.arange(self.dim), idx)
+            cols = np.any(self.G[idx] != 0, axis=0)
+            if others.size and np.any(self.G[np.ix_(others, np.flatnonzero(cols))] != 0):
+                return False
+        return bool(seen.all())
+
+    def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:
+        H = self.to_hpolytope()
+        return H.contains_point(x, tol)
+
+    def vertices_2d(self) -> Array:
+        """Vertices of a 2-D zonotope in counter-clockwise order (for plots)."""
+        if self.dim != 2:
+            raise ConfigurationError(f"vertices_2d needs a 2-D zonotope; this one is {self.dim}-D")
+        G = self.reduced().G
+        G = np.where((G[1] < 0) | ((G[1] == 0) & (G[0] < 0)), -G, G)
+        ang = np.arctan2(G[1], G[0])
+        G = G[:, np.argsort(ang)]
+        start = self.c - G.sum(axis=1)
+        pts = [start]
+        for j in range(G.shape[1]):
+            pts.append(pts[-1] + 2 * G[:, j])
+        for j in range(G.shape[1]):
+            pts.append(pts[-1] - 2 * G[:, j])
+        return np.array(pts[:-1])
+
+    def project(self, idx: ArrayLike) -> Zonotope:
+        i = np.asarray(idx, dtype=int)
+        return Zonotope(self.c[i], self.G[i])
