@@ -8,6 +8,7 @@ half-planes). The ancillary gain K is placed per axis at ``ω(−ζ ± j√(1−
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -75,7 +76,7 @@ def make_mpc(
     P: Array | str = "dare" if cfg.terminal == "dare" else cfg.p * np.eye(6)
     X, names = state_constraints(cfg)
     K = ancillary_gain(A, B, cfg, dt)
-    common = dict(
+    common: dict[str, Any] = dict(
         P=P, state_constraints=X, constraint_names=names, input_lower=np.array(cfg.input_min_m),
         input_upper=np.array(cfg.input_max_m), K=K, solver=solver or cfg.solver, on_failure=cfg.on_failure,
     )
@@ -84,7 +85,7 @@ def make_mpc(
             raise ValueError("the tube MPC needs W")
         return TubeMPC(
             A, B, Q, R, N, W=W, mrpi_epsilon=cfg.mrpi_epsilon, max_generators=cfg.mrpi_max_generators or None, **common
-        )  # type: ignore[arg-type]
+        )
     if kind == "nominal":
-        return NominalMPC(A, B, Q, R, N, **common)  # type: ignore[arg-type]
+        return NominalMPC(A, B, Q, R, N, **common)
     raise ValueError(f"unknown MPC kind {kind!r}")

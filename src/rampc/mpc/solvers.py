@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -43,7 +44,9 @@ class QPResult:
 class DAQPBackend:
     name = "daqp"
 
-    def __init__(self, H: Array, A_static: Array, n_dynamic: int, iter_limit: int = 2000) -> None:
+    def __init__(
+        self, H: Array, A_static: Array, n_dynamic: int, iter_limit: int = 2000, primal_tol: float = 1e-9
+    ) -> None:
         import daqp
 
         n = H.shape[0]
@@ -61,9 +64,10 @@ class DAQPBackend:
         self._model.setup(np.eye(n), np.zeros(n), self._M, self._bu, self._bl)
         s = self._model.settings
         s["iter_limit"] = int(iter_limit)
+        s["primal_tol"] = float(primal_tol)  # near-parallel facets of Z make x_0 sensitive to violations
         self._model.settings = s
         self._cold = np.zeros(m, dtype=np.int32)
-        self._warm: Array | None = None
+        self._warm: np.ndarray | None = None
         self._last_lam: Array | None = None
 
     @property
@@ -115,7 +119,7 @@ class DAQPBackend:
 class OSQPBackend:
     name = "osqp"
 
-    def __init__(self, H: Array, A_static: Array, n_dynamic: int, eps: float = 1e-9, max_iter: int = 20000) -> None:
+    def __init__(self, H: Array, A_static: Array, n_dynamic: int, eps: float = 1e-7, max_iter: int = 50000) -> None:
         import scipy.sparse as sp
 
         self._n = H.shape[0]
@@ -123,7 +127,7 @@ class OSQPBackend:
         self._md = int(n_dynamic)
         self._P = sp.triu(sp.csc_matrix(H), format="csc")
         self._eps, self._max_iter = eps, max_iter
-        self._prob = None
+        self._prob: Any = None
         self._warm: tuple[Array, Array] | None = None
         self._Rinv = np.eye(self._n)
         self._sp = sp
@@ -160,13 +164,13 @@ class OSQPBackend:
         t0 = time.perf_counter()
         res = self._prob.solve()
         dt = time.perf_counter() - t0
-        val = res.info.status_val
-        if val == 1:
+        text = str(res.info.status).lower()
+        if text == "solved":
             status = SolveStatus.OPTIMAL
-        elif val in (3, -3):
+        elif "primal infeasible" in text:
             status = SolveStatus.INFEASIBLE
-        elif val in (2, -2):  # solved inaccurate / max iterations
-            status = SolveStatus.ITERATION_LIMIT
+        elif "maximum iterations" in text or "inaccurate" in text or "time limit" in text:
+            status = SolveStatus.ITERATION_LIMIT  # an inaccurate answer is not applied
         else:
             status = SolveStatus.SOLVER_ERROR
         z = np.asarray(res.x, dtype=float) if res.x is not None else np.full(self._n, np.nan)

@@ -131,7 +131,7 @@ def _mrpi_block(
     return Z, s, alpha, eps_ach, n_before
 
 
-def _blocks(A: Array, W: Zonotope) -> list[Array]:
+def _blocks(A: Array, W: Zonotope) -> list[np.ndarray]:
     tol = 1e-12 * max(1.0, float(np.max(np.abs(A))))  # round-off couplings (e.g. from a DARE) are not structure
     pattern = (np.abs(A) > tol) | (np.abs(A.T) > tol)
     Gp = np.abs(W.G) > 0

@@ -1,0 +1,90 @@
+"""An independent cvxpy formulation of rampc's nominal and tube MPC (test and benchmark use only).
+
+Non-condensed (states are variables, dynamics as equalities), built once with Parameters, so that the
+condensing, the least-distance transform and the solver of rampc are checked against a different path.
+"""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+
+from rampc.mpc.core import LinearMPC
+
+
+class CvxpyMPC:
+    def __init__(self, mpc: LinearMPC, solver: str = "CLARABEL") -> None:
+        N, nx, nu = mpc.N, mpc.nx, mpc.nu
+        self.mpc = mpc
+        self.solver = solver
+        self.x = cp.Parameter(nx)
+        self.Xr = cp.Parameter((N + 1, nx))
+        self.Ur = cp.Parameter((N, nu))
+        self.a = cp.Parameter((N + 1, nx))
+        self.b = cp.Parameter(N + 1)
+        X = cp.Variable((N + 1, nx))
+        U = cp.Variable((N, nu))
+        self.X, self.U = X, U
+        cons = [X[i + 1] == mpc.A @ X[i] + mpc.B @ U[i] for i in range(N)]
+        lo, hi = mpc.input_lower.copy(), mpc.input_upper.copy()
+        F, g = mpc.X.F, mpc.X.g.copy()
+        if mpc.tube:
+            Z = mpc.Z
+            KZ = Z.linear_map(mpc.K)
+            lo = lo + KZ.support(-np.eye(nu))
+            hi = hi - KZ.support(np.eye(nu))
+            g = g - Z.support(F)
+            HZ = Z.to_hpolytope()
+            cons.append(HZ.F @ (self.x - X[0]) <= HZ.g)
+            stages = range(N + 1)
+        else:
+            cons.append(X[0] == self.x)
+            stages = range(1, N + 1)
+        for i in range(N):
+            for j in range(nu):
+                if np.isfinite(hi[j]):
+                    cons.append(U[i, j] <= hi[j])
+                if np.isfinite(lo[j]):
+                    cons.append(U[i, j] >= lo[j])
+        fin = np.isfinite(g)
+        for i in stages:
+            if fin.any():
+                cons.append(F[fin] @ X[i] <= g[fin])
+            cons.append(self.a[i] @ X[i] <= self.b[i])
+        # errors as variables keep the problem DPP (a parameter inside quad_form is not)
+        Ex = cp.Variable((N + 1, nx))
+        Eu = cp.Variable((N, nu))
+        cons += [Ex == X - self.Xr, Eu == U - self.Ur]
+        cost = 0
+        for i in range(N):
+            cost += 0.5 * cp.quad_form(Ex[i], mpc.Q) + 0.5 * cp.quad_form(Eu[i], mpc.R)
+        cost += 0.5 * cp.quad_form(Ex[N], 0.5 * (mpc.P + mpc.P.T))
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        assert self.prob.is_dpp()
+
+    def solve(self, x, x_ref, u_ref=None, halfplanes=None):
+        mpc = self.mpc
+        self.x.value = np.asarray(x, dtype=float)
+        self.Xr.value = np.asarray(x_ref, dtype=float)
+        self.Ur.value = mpc.feedforward(np.asarray(x_ref, dtype=float)) if u_ref is None else np.asarray(u_ref)
+        if halfplanes is None:
+            self.a.value = np.zeros((mpc.N + 1, mpc.nx))
+            self.b.value = np.ones(mpc.N + 1)
+        else:
+            a = np.asarray(halfplanes[0], dtype=float)
+            b = np.asarray(halfplanes[1], dtype=float).copy()
+            if mpc.tube:
+                b = b - mpc.Z.support(a) * np.any(a != 0, axis=1)
+            zero = ~np.any(a != 0, axis=1)
+            b[zero] = 1.0
+            self.a.value = a
+            self.b.value = b
+        self.prob.solve(solver=self.solver)
+        status = self.prob.status
+        if status not in ("optimal",):
+            return status, None, None, None, None
+        U = self.U.value
+        X = self.X.value
+        x0 = X[0]
+        u = U[0] + mpc.K @ (np.asarray(x) - x0) if mpc.tube else U[0]
+        return status, u, x0, U, float(self.prob.value)

@@ -1,0 +1,195 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cvxpy_reference import CvxpyMPC
+from mpc_fixtures import CFG, circle_window, obstacle_halfplanes, quad_mpc
+from rampc import NominalMPC, TubeMPC
+from rampc.errors import (
+    ConfigurationError,
+    EmptyTightenedSetError,
+    MPCInfeasibleError,
+    MPCSolveError,
+    NonFiniteInputError,
+    SolveStatus,
+)
+from rampc.linear import dlqr
+from rampc.sets import HPolytope, Zonotope
+
+
+def _random_instance(rng: np.random.Generator, N: int):
+    k = int(rng.integers(0, 500))
+    ref = circle_window(k, N, radius=rng.uniform(0.8, 1.6), speed=rng.uniform(0.3, 1.5))
+    x = ref[0] + rng.normal(0, [0.05, 0.05, 0.05, 0.05, 0.05, 0.05])
+    hp = obstacle_halfplanes(ref, radius=rng.uniform(0.5, 0.95)) if rng.random() < 0.7 else None
+    return x, ref, hp
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_matches_independent_cvxpy_formulation(kind: str, solver: str) -> None:
+    rng = np.random.default_rng(3 if kind == "tube" else 4)
+    mpc = quad_mpc(kind, horizon=10, solver=solver)
+    ref_mpc = CvxpyMPC(mpc)
+    checked = 0
+    for _ in range(12):
+        x, ref, hp = _random_instance(rng, mpc.N)
+        status, u_ref, x0_ref, U_ref, cost_ref = ref_mpc.solve(x, ref, halfplanes=hp)
+        if status != "optimal":
+            continue
+        sol = mpc.solve(x, ref, halfplanes=hp, warm_start=False)
+        assert sol.ok, sol.message
+        # DAQP (active set) is exact to 1e-6; OSQP (ADMM, eps 1e-7) is looser on the tube's near-parallel facets
+        tol, ctol = (1e-6, 1e-5) if solver == "daqp" else (2e-3, 1e-3)
+        np.testing.assert_allclose(sol.u, u_ref, atol=tol)
+        np.testing.assert_allclose(sol.u_plan, U_ref, atol=tol)
+        np.testing.assert_allclose(sol.x0, x0_ref, atol=tol)
+        assert sol.cost == pytest.approx(cost_ref, rel=ctol, abs=1e-7)
+        checked += 1
+    assert checked >= 8
+
+
+def test_unconstrained_with_dare_terminal_equals_lqr() -> None:
+    rng = np.random.default_rng(0)
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    Q, R = np.diag([2.0, 0.5]), np.array([[0.3]])
+    K, _ = dlqr(A, B, Q, R)
+    mpc = NominalMPC(A, B, Q, R, 15, P="dare")
+    for _ in range(5):
+        x = rng.normal(size=2)
+        sol = mpc.solve(x, np.zeros((16, 2)), np.zeros((15, 1)))
+        np.testing.assert_allclose(sol.u, -K @ x, atol=1e-8)
+
+
+def test_tube_unconstrained_first_input_is_ancillary_about_optimal_x0() -> None:
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    K, _ = dlqr(A, B, np.eye(2), np.eye(1))
+    mpc = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=Zonotope.box([0.01, 0.01]), K=-K)
+    x = np.array([0.3, -0.2])
+    sol = mpc.solve(x, np.zeros((11, 2)), np.zeros((10, 1)))
+    # unconstrained: the optimal nominal state is the origin-side corner of x ⊖ Z closest in cost, and the
+    # applied input combines the plan and the ancillary feedback
+    np.testing.assert_allclose(sol.u, sol.u0 + (-K) @ (x - sol.x0), atol=1e-12)
+    assert mpc.Z.to_hpolytope().contains_point(x - sol.x0, tol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_warm_start_gives_cold_start_optimum(kind: str) -> None:
+    mpc = quad_mpc(kind, horizon=15)
+    x = circle_window(0, 15)[0]
+    A, B = mpc.A, mpc.B
+    for k in range(60):
+        ref = circle_window(k, 15)
+        hp = obstacle_halfplanes(ref)
+        warm = mpc.solve(x, ref, halfplanes=hp, warm_start=True)
+        cold = mpc.solve(x, ref, halfplanes=hp, warm_start=False)
+        assert warm.ok and cold.ok
+        np.testing.assert_allclose(warm.u_plan, cold.u_plan, atol=1e-7)
+        x = A @ x + B @ warm.u
+
+
+def test_fault_injection_infeasible_then_recovers() -> None:
+    mpc = quad_mpc("tube", on_failure="raise")
+    ref = circle_window(0, mpc.N)
+    bad = ref[0].copy()
+    bad[0] = 10.0  # far outside X ⊕ Z: no x_0 with x ∈ x_0 ⊕ Z inside the tightened X
+    with pytest.raises(MPCInfeasibleError, match="status infeasible"):
+        mpc.solve(bad, ref)
+    sol = mpc.solve(ref[0], ref)
+    assert sol.ok and sol.status is SolveStatus.OPTIMAL
+    fresh = quad_mpc("tube").solve(ref[0], ref, warm_start=False)
+    np.testing.assert_allclose(sol.u_plan, fresh.u_plan, atol=1e-7)
+
+
+def test_fault_injection_iteration_limit_then_recovers() -> None:
+    mpc = quad_mpc("nominal", on_failure="raise")
+    ref = circle_window(0, mpc.N, radius=4.0, speed=3.0)  # outside the arena: many active constraints
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    mpc.backend.set_iteration_limit(2)
+    with pytest.raises(MPCSolveError) as ei:
+        mpc.solve(x, ref, warm_start=False)
+    assert ei.value.status is SolveStatus.ITERATION_LIMIT
+    mpc.backend.set_iteration_limit(2000)
+    sol = mpc.solve(x, ref)
+    assert sol.ok and sol.iterations > 2
+
+
+def test_fault_injection_nan_measurement() -> None:
+    mpc = quad_mpc("tube")
+    ref = circle_window(0, mpc.N)
+    first = mpc.solve(ref[0], ref)
+    x = ref[0].copy()
+    x[3] = np.nan
+    with pytest.raises(NonFiniteInputError, match="not finite"):
+        mpc.solve(x, ref)
+    again = mpc.solve(ref[0], ref)
+    np.testing.assert_allclose(again.u_plan, first.u_plan, atol=1e-9)
+    assert again.fallbacks_total == 0
+
+
+def test_hold_policy_uses_shifted_plan_and_counts() -> None:
+    mpc = quad_mpc("tube", on_failure="hold")
+    ref = circle_window(0, mpc.N)
+    ok = mpc.solve(ref[0], ref)
+    bad = ref[0].copy()
+    bad[0] = 10.0
+    held = mpc.solve(bad, circle_window(1, mpc.N))
+    assert held.fallback == "hold" and held.fallbacks_total == 1 and not held.ok
+    np.testing.assert_allclose(held.x0, ok.x_plan[1])
+    assert np.all(held.u <= mpc.input_upper) and np.all(held.u >= mpc.input_lower)
+    # a failed solve is not the next warm start: the next normal solve equals a cold one
+    nxt = mpc.solve(ref[0], ref)
+    cold = quad_mpc("tube").solve(ref[0], ref, warm_start=False)
+    np.testing.assert_allclose(nxt.u_plan, cold.u_plan, atol=1e-7)
+
+
+def test_ancillary_policy() -> None:
+    mpc = quad_mpc("nominal", on_failure="ancillary")
+    ref = circle_window(0, mpc.N)
+    bad = ref[0].copy()
+    bad[1] = 50.0  # velocity far beyond the bound: stage-1 state constraints cannot hold
+    sol = mpc.solve(bad, ref)
+    assert sol.fallback == "ancillary" and sol.fallbacks_total == 1
+    assert np.all(np.isfinite(sol.u))
+
+
+def test_empty_tightened_input_set_is_refused_with_numbers() -> None:
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    K, _ = dlqr(A, B, np.eye(2), np.eye(1))
+    with pytest.raises(EmptyTightenedSetError, match=r"U ⊖ KZ is empty for input 0: \[-0.1, 0.1\]"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=Zonotope.box([0.5, 0.5]), K=-K, input_lower=[-0.1],
+                input_upper=[0.1])
+
+
+def test_empty_tightened_state_set_names_constraint() -> None:
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    K, _ = dlqr(A, B, np.eye(2), np.eye(1))
+    X = HPolytope.box([-0.05, -10], [0.05, 10])
+    with pytest.raises(EmptyTightenedSetError, match=r"p ≤ 0.05: bound 0.05 vs support of S"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=Zonotope.box([0.2, 0.2]), K=-K, state_constraints=X,
+                constraint_names=["p ≤ 0.05", "v ≤ 10", "p ≥ -0.05", "v ≥ -10"])
+
+
+def test_bad_shapes_are_refused() -> None:
+    mpc = quad_mpc("nominal")
+    with pytest.raises(ConfigurationError, match=r"x_ref must have shape \(N\+1, nx\) = \(13, 6\)"):
+        mpc.solve(np.zeros(6), np.zeros((12, 6)))
+    with pytest.raises(ConfigurationError, match="on_failure"):
+        quad_mpc("nominal", on_failure="ignore")
+
+
+def test_solution_arrays_are_not_views_of_internal_state() -> None:
+    mpc = quad_mpc("tube")
+    ref = circle_window(0, mpc.N)
+    x = ref[0].copy()
+    s1 = mpc.solve(x, ref)
+    x[:] = 5.0  # mutate caller's array after the call
+    s1.u_plan[:] = 99.0
+    s2 = mpc.solve(ref[0], ref)
+    assert not np.allclose(s2.u_plan, 99.0)
+    assert CFG.mpc.horizon == 20

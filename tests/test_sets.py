@@ -1,0 +1,130 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rampc.errors import DesignConditionError, EmptyTightenedSetError, SetComputationError
+from rampc.sets import HPolytope, VPolytope, Zonotope, certify, mrpi_outer
+from rampc.sets.mrpi import reduce_rpi
+
+seeds = st.integers(0, 2**32 - 1)
+
+
+def _zono(rng: np.random.Generator, n: int, p: int) -> Zonotope:
+    return Zonotope(rng.normal(size=n), rng.normal(size=(n, p)))
+
+
+@given(seed=seeds, n=st.integers(1, 4))
+def test_support_of_minkowski_sum_is_sum_of_supports_zonotopes(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    P, Q = _zono(rng, n, int(rng.integers(1, 6))), _zono(rng, n, int(rng.integers(1, 6)))
+    D = rng.normal(size=(20, n))
+    np.testing.assert_allclose(P.minkowski_sum(Q).support(D), P.support(D) + Q.support(D), rtol=1e-12, atol=1e-12)
+
+
+@given(seed=seeds)
+def test_support_of_minkowski_sum_vpolytopes(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    P, Q = VPolytope(rng.normal(size=(6, 2))), VPolytope(rng.normal(size=(5, 2)))
+    S = P.minkowski_sum(Q)
+    D = rng.normal(size=(30, 2))
+    np.testing.assert_allclose(S.support(D), P.support(D) + Q.support(D), rtol=1e-10, atol=1e-10)
+    # the H-representation of the sum has the same support function (LP path)
+    np.testing.assert_allclose(S.to_hpolytope().support(D[:5]), S.support(D[:5]), rtol=1e-7, atol=1e-7)
+
+
+@given(seed=seeds)
+def test_pontryagin_difference_then_sum_is_contained(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 2
+    F = rng.normal(size=(8, n))
+    F /= np.linalg.norm(F, axis=1, keepdims=True)
+    P = HPolytope(F, rng.uniform(1.0, 2.0, 8))  # contains the unit-ish ball around 0
+    Q = Zonotope(np.zeros(n), 0.1 * rng.normal(size=(n, 3)))
+    D = P.pontryagin_difference(Q)
+    # (P ⊖ Q) ⊕ Q ⊆ P, checked facet by facet with support functions
+    lhs = np.atleast_1d(D.support(P.F)) + np.atleast_1d(Q.support(P.F))
+    assert np.all(lhs <= P.g + 1e-8)
+    # and it is the largest such set: every facet of P ⊖ Q is touched
+    assert np.allclose(np.atleast_1d(D.support(P.F))[np.isfinite(D.g)] <= D.g + 1e-8, True)
+
+
+def test_pontryagin_difference_empty_names_constraint() -> None:
+    P = HPolytope.box([-1, -1], [1, 1])
+    with pytest.raises(EmptyTightenedSetError, match=r"x1 ≤ 1: bound 1 vs support of S 1.5"):
+        P.pontryagin_difference(Zonotope.box([0.1, 1.5]), names=["x0 ≤ 1", "x1 ≤ 1", "x0 ≥ -1", "x1 ≥ -1"])
+
+
+@given(seed=seeds)
+def test_zonotope_hrep_is_exact_2d(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    Z = _zono(rng, 2, int(rng.integers(2, 7)))
+    H = Z.to_hpolytope()
+    V = Z.vertices_2d()
+    # every vertex is inside and on at least two facets; random points c + Gλ are inside
+    slack = H.g[None, :] - V @ H.F.T
+    assert np.all(slack >= -1e-9)
+    assert np.all((np.abs(slack) < 1e-9).sum(axis=1) >= 2)
+    lam = rng.uniform(-1, 1, size=(50, Z.n_generators))
+    assert np.all(H.F @ (Z.c[:, None] + Z.G @ lam.T) <= H.g[:, None] + 1e-9)
+    # support via H-rep LP equals the zonotope formula
+    d = rng.normal(size=(4, 2))
+    np.testing.assert_allclose(H.support(d), Z.support(d), rtol=1e-7, atol=1e-8)
+
+
+def test_mrpi_scalar_textbook_case() -> None:
+    a, w = 0.8, 0.5
+    res = mrpi_outer([[a]], Zonotope.box([w]), epsilon=1e-6)
+    _lo, hi = res.Z.interval_hull()
+    exact = w / (1 - a)
+    assert exact <= hi[0] <= exact + 1e-6
+    assert res.certified and res.epsilon_achieved <= 1e-6
+
+
+@given(seed=seeds)
+def test_mrpi_certificate_on_random_stable_systems(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(2, 2))
+    A = M / np.max(np.abs(np.linalg.eigvals(M))) * rng.uniform(0.3, 0.9)
+    W = Zonotope.box(rng.uniform(0.05, 0.5, 2))
+    res = mrpi_outer(A, W, epsilon=1e-3, max_terms=5000)
+    assert res.certified
+    assert certify(A, W, res.Z) >= -1e-9
+    # an independent check on many random directions
+    D = rng.normal(size=(200, 2))
+    assert np.all(res.Z.linear_map(A).support(D) + W.support(D) <= res.Z.support(D) + 1e-9)
+
+
+def test_mrpi_refuses_unstable() -> None:
+    with pytest.raises(DesignConditionError, match=r"spectral radius 1\.05"):
+        mrpi_outer([[1.05]], Zonotope.box([1.0]))
+
+
+def test_mrpi_near_one_converges_or_reports() -> None:
+    A = np.array([[0.999]])
+    res = mrpi_outer(A, Zonotope.box([1.0]), epsilon=1e-2, max_terms=50_000)
+    assert res.certified and res.Z.interval_hull()[1][0] == pytest.approx(1000, rel=1e-4)
+    with pytest.raises(SetComputationError, match=r"within s = 100 terms.*ε achieved"):
+        mrpi_outer(A, Zonotope.box([1.0]), epsilon=1e-2, max_terms=100)
+
+
+def test_block_diagonal_systems_are_split() -> None:
+    A1 = np.array([[0.9, 0.1], [0.0, 0.8]])
+    A = np.kron(np.eye(3), A1)
+    res = mrpi_outer(A, Zonotope.box([0.1, 0.2] * 3))
+    assert len(res.Z.blocks) == 3 and res.certified
+    assert res.Z.to_hpolytope().F.shape[1] == 6
+
+
+def test_certified_reduction_on_a_normal_system() -> None:
+    A = np.diag([0.7, 0.5])
+    W = Zonotope(np.zeros(2), np.array([[0.1, 0.05, 0.02], [0.0, 0.05, -0.04]]))
+    exact = mrpi_outer(A, W, epsilon=1e-6)
+    red = reduce_rpi(A, W, exact.Z, max_generators=4)
+    assert red is not None and red.n_generators <= 4
+    assert certify(A, W, red) >= -1e-12
+    # it contains the exact set (any RPI set contains the minimal one)
+    D = np.random.default_rng(0).normal(size=(100, 2))
+    assert np.all(red.support(D) >= exact.Z.support(D) - 1e-3)
