@@ -1,0 +1,232 @@
+"""Trajectory definitions (positions in m, velocities in m/s, time in s)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+
+PositionFn = Callable[[Array], Array]  # s (T,) -> positions (T, 3)
+
+
+def _ramp(t: Array, T: float) -> tuple[Array, Array, Array]:
+    """Warped time ``s(t)`` with ``ṡ = 3x² − 2x³`` for ``x = t/T < 1`` and ``ṡ = 1`` after; returns s, ṡ, s̈."""
+    x = np.clip(t / T, 0.0, 1.0)
+    s = np.where(t < T, T * (x**3 - 0.5 * x**4), T / 2 + (t - T))
+    sd = np.where(t < T, 3 * x**2 - 2 * x**3, 1.0)
+    sdd = np.where(t < T, (6 * x - 6 * x**2) / T, 0.0)
+    return s, sd, sdd
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A desired trajectory ``p(s(t))`` with ``s`` the ramped time.
+
+    Parameters
+    ----------
+    name : label.
+    position : ``s ↦ p`` (vectorised), positions in m.
+    duration_s : length of the experiment.
+    ramp_s : the start-from-rest ramp.
+    params : the parameters, for reports.
+    """
+
+    name: str
+    position: PositionFn
+    duration_s: float
+    ramp_s: float = 2.0
+    params: dict[str, float] = field(default_factory=dict)
+
+    def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+        """Positions, velocities, accelerations at times ``t`` [s], each ``(T, 3)``."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        s, sd, sdd = _ramp(tt, self.ramp_s)
+        h = 1e-4
+        p = self.position(s)
+        pp, pm = self.position(s + h), self.position(s - h)
+        dp = (pp - pm) / (2 * h)
+        ddp = (pp - 2 * p + pm) / h**2
+        v = dp * sd[:, None]
+        a = ddp * (sd**2)[:, None] + dp * sdd[:, None]
+        return p, v, a
+
+    def states(self, t: ArrayLike) -> Array:
+        """Reference states ``[p_x, v_x, p_y, v_y, p_z, v_z]`` at times t, shape ``(T, 6)``."""
+        p, v, _ = self.sample(t)
+        out = np.empty((p.shape[0], 6))
+        out[:, 0::2] = p
+        out[:, 1::2] = v
+        return out
+
+    def window(self, k: int, N: int, dt: float) -> Array:
+        """Reference window ``r_k … r_{k+N}`` (N+1 rows) for the MPC, held at the end of the trajectory."""
+        t = np.minimum((k + np.arange(N + 1)) * dt, self.duration_s)
+        return self.states(t)
+
+
+def _circle(R: float, period: float, z: float) -> PositionFn:
+    w = 2 * np.pi / period
+
+    def p(s: Array) -> Array:
+        return np.stack([R * np.sin(w * s), -R * np.cos(w * s), np.full_like(s, z)], axis=1)
+
+    return p
+
+
+def _figure_eight(A: float, B: float, period: float, z: float) -> PositionFn:
+    w = 2 * np.pi / period
+
+    def p(s: Array) -> Array:
+        return np.stack([A * np.sin(w * s), B * np.sin(2 * w * s), np.full_like(s, z)], axis=1)
+
+    return p
+
+
+def _rounded_square(a: float, period: float, z: float) -> PositionFn:
+    """Squircle ``x⁴ + y⁴ = a⁴`` (radial parametrisation, smooth), swept at angular rate 2π/period from (0, −a)."""
+    w = 2 * np.pi / period
+
+    def p(s: Array) -> Array:
+        th = w * s - np.pi / 2
+        c, sn = np.cos(th), np.sin(th)
+        r = a / (c**4 + sn**4) ** 0.25
+        return np.stack([r * c, r * sn, np.full_like(s, z)], axis=1)
+
+    return p
+
+
+def _helix(R: float, period: float, z0: float, dz: float, z_period: float) -> PositionFn:
+    w = 2 * np.pi / period
+    wz = 2 * np.pi / z_period
+
+    def p(s: Array) -> Array:
+        return np.stack(
+            [R * np.sin(w * s), -R * np.cos(w * s), z0 + dz * (1 - np.cos(wz * s)) / 2], axis=1
+        )
+
+    return p
+
+
+def _lissajous(A: float, B: float, C: float, period: float, z0: float) -> PositionFn:
+    w = 2 * np.pi / period
+
+    def p(s: Array) -> Array:
+        return np.stack(
+            [A * np.sin(w * s), B * np.cos(2 * w * s) - B, z0 + C * np.sin(3 * w * s)], axis=1
+        )
+
+    return p
+
+
+def _zigzag(L: float, period: float, z0: float, dz: float, n_zig: int) -> PositionFn:
+    """x sweeps back and forth over ±L while z zig-zags (a rounded triangle wave of peak-to-peak ``dz``)
+    ``n_zig`` times per sweep."""
+    w = 2 * np.pi / period
+    k = 0.9  # rounding of the triangle's corners (1 would be sharp)
+    norm = float(np.arcsin(k))
+
+    def p(s: Array) -> Array:
+        tri = np.arcsin(k * np.sin(n_zig * w * s)) / norm
+        return np.stack([L * np.sin(w * s), np.zeros_like(s), z0 + dz / 2 * tri], axis=1)
+
+    return p
+
+
+TRAJECTORY_PARAMETERS: dict[str, dict[str, float]] = {
+    "circle": {"radius_m": 1.0, "period_s": 6.0, "altitude_m": 1.0},
+    "figure_eight": {"half_width_m": 1.2, "half_height_m": 0.6, "period_s": 8.0, "altitude_m": 1.0},
+    "rounded_square": {"half_side_m": 1.0, "period_s": 8.0, "altitude_m": 1.0},
+    "helix": {"radius_m": 0.8, "period_s": 5.0, "altitude_m": 0.6, "climb_m": 1.2, "climb_period_s": 10.0},
+    "lissajous": {"a_m": 1.2, "b_m": 0.8, "c_m": 0.4, "period_s": 10.0, "altitude_m": 1.2},
+    "zigzag": {"half_length_m": 1.2, "period_s": 10.0, "altitude_m": 1.2, "amplitude_m": 0.8, "zigs": 2.0},
+}
+TRAJECTORY_NAMES = tuple(TRAJECTORY_PARAMETERS)
+
+
+def make_trajectory(name: str, duration_s: float = 20.0, speed_scale: float = 1.0) -> Trajectory:
+    """One of :data:`TRAJECTORY_NAMES`; ``speed_scale`` > 1 shortens every period (a faster trajectory)."""
+    if name not in TRAJECTORY_PARAMETERS:
+        raise ConfigurationError(f"unknown trajectory {name!r}; valid: {list(TRAJECTORY_NAMES)}")
+    if not speed_scale > 0:
+        raise ConfigurationError(f"speed_scale must be > 0; got {speed_scale}")
+    P = dict(TRAJECTORY_PARAMETERS[name])
+    for k in list(P):
+        if k.endswith("period_s"):
+            P[k] = P[k] / speed_scale
+    if name == "circle":
+        fn = _circle(P["radius_m"], P["period_s"], P["altitude_m"])
+    elif name == "figure_eight":
+        fn = _figure_eight(P["half_width_m"], P["half_height_m"], P["period_s"], P["altitude_m"])
+    elif name == "rounded_square":
+        fn = _rounded_square(P["half_side_m"], P["period_s"], P["altitude_m"])
+    elif name == "helix":
+        fn = _helix(P["radius_m"], P["period_s"], P["altitude_m"], P["climb_m"], P["climb_period_s"])
+    elif name == "lissajous":
+        fn = _lissajous(P["a_m"], P["b_m"], P["c_m"], P["period_s"], P["altitude_m"])
+    else:
+        fn = _zigzag(P["half_length_m"], P["period_s"], P["altitude_m"], P["amplitude_m"], int(P["zigs"]))
+    return Trajectory(name, fn, float(duration_s), params=P)
+
+
+@dataclass(frozen=True)
+class ObstacleDetour:
+    """A U-turn around a vertical cylinder: straight in along ``y = c_y − R``, a half circle of radius R
+    around the cylinder's far side, straight back along ``y = c_y + R``; constant speed with smooth start and
+    stop (arc-length parametrisation).
+
+    The default R is the obstacle radius plus the vehicle radius: the desired path grazes the obstacle,
+    as the desired trajectory of the paper's Fig. 4 wraps around it.
+    """
+
+    center_m: tuple[float, float]
+    path_radius_m: float
+    speed_m_s: float
+    approach_m: float
+    altitude_m: float
+
+    @property
+    def length_m(self) -> float:
+        return 2 * self.approach_m + np.pi * self.path_radius_m
+
+    @property
+    def duration_s(self) -> float:
+        """Travel time including 1 s ramps at start and stop, plus 1 s hover at the end."""
+        return self.length_m / self.speed_m_s + 2.0
+
+    def _arc_position(self, s: Array) -> Array:
+        cx, cy = self.center_m
+        R, L = self.path_radius_m, self.approach_m
+        s = np.clip(s, 0.0, self.length_m)
+        x = np.empty_like(s)
+        y = np.empty_like(s)
+        a = s <= L
+        x[a], y[a] = cx - L + s[a], cy - R
+        b = (s > L) & (s <= L + np.pi * R)
+        th = (s[b] - L) / R - np.pi / 2
+        x[b], y[b] = cx + R * np.cos(th), cy + R * np.sin(th)
+        c = s > L + np.pi * R
+        x[c], y[c] = cx - (s[c] - L - np.pi * R), cy + R
+        return np.stack([x, y, np.full_like(s, self.altitude_m)], axis=1)
+
+    def trajectory(self) -> Trajectory:
+        v, T = self.speed_m_s, 1.0
+        total = self.length_m
+
+        def p(s_time: Array) -> Array:
+            # s_time is already ramped at the start; ramp down at the end symmetrically
+            t_end = total / v + T / 2  # ramped time at which the path length is reached
+            s_arc = v * s_time
+            over = s_time > t_end - T
+            if np.any(over):
+                x = np.clip((s_time[over] - (t_end - T)) / T, 0.0, 1.0)
+                # decelerate with the mirror of the start ramp
+                s_arc[over] = v * (t_end - T) + v * T * (x - (x**3 - 0.5 * x**4))
+            return self._arc_position(s_arc)
+
+        return Trajectory("obstacle_detour", p, self.duration_s, ramp_s=T,
+                          params={"path_radius_m": self.path_radius_m, "speed_m_s": v, "approach_m": self.approach_m})
