@@ -77,6 +77,14 @@ def _run(mpc: LinearMPC, W: np.ndarray, mode: str, steps: int, rng: np.random.Ge
     return out
 
 
+def _mrpi_summary(mpc: LinearMPC) -> dict[str, Any]:
+    m = getattr(mpc, "mrpi", None)
+    if m is None:
+        return {}
+    return {"s": m.s, "certified": bool(m.certified), "epsilon_achieved": m.epsilon_achieved,
+            "generators": mpc.Z.n_generators if mpc.Z is not None else 0}
+
+
 def validate_tube(cfg: ScenarioConfig, runs: int = 50, steps: int = 400, seed: int = 0,
                   gamma: tuple[float, float] = DEFAULT_GAMMA) -> dict[str, Any]:
     ctrls = axis_controllers(cfg.dt, cfg.l1)
@@ -93,8 +101,7 @@ def validate_tube(cfg: ScenarioConfig, runs: int = 50, steps: int = 400, seed: i
         "halfplane_p_x_max_m": HALFPLANE_X_M,
         "z_extent": dict(zip(("p_x", "v_x", "p_y", "v_y", "p_z", "v_z"),
                              [float(v) for v in tube.Z.interval_hull()[1]], strict=True)),
-        "mrpi": {"s": tube.mrpi.s if tube.mrpi else None, "certified": bool(tube.mrpi.certified) if tube.mrpi else None,
-                 "epsilon_achieved": tube.mrpi.epsilon_achieved if tube.mrpi else None},
+        "mrpi": _mrpi_summary(tube),
     }
     t0 = time.perf_counter()
     for name, mpc in (("tube", tube), ("nominal", nominal)):
