@@ -45,7 +45,9 @@ def _run(mpc: LinearMPC, W: np.ndarray, mode: str, steps: int, rng: np.random.Ge
     a[:, 0] = 1.0
     hp = (a, np.full(N + 1, HALFPLANE_X_M))
     HZ = mpc.Z.to_hpolytope() if mpc.tube and mpc.Z is not None else None
-    out = dict.fromkeys(("infeasible", "tube_misses", "state_violations", "input_violations", "fallbacks"), 0)
+    out: dict[str, Any] = dict.fromkeys(
+        ("infeasible", "tube_misses", "state_violations", "input_violations", "fallbacks"), 0
+    )
     worst_x = -np.inf
     times = []
     w_half = np.tile(W, 3)
@@ -77,6 +79,12 @@ def _run(mpc: LinearMPC, W: np.ndarray, mode: str, steps: int, rng: np.random.Ge
     return out
 
 
+def _z_hull(mpc: LinearMPC) -> np.ndarray:
+    if mpc.Z is None:
+        raise ValueError("the tube MPC has no Z")
+    return mpc.Z.interval_hull()[1]
+
+
 def _mrpi_summary(mpc: LinearMPC) -> dict[str, Any]:
     m = getattr(mpc, "mrpi", None)
     if m is None:
@@ -100,7 +108,7 @@ def validate_tube(cfg: ScenarioConfig, runs: int = 50, steps: int = 400, seed: i
         "gamma": {"position_m": gamma[0], "velocity_m_s": gamma[1]},
         "halfplane_p_x_max_m": HALFPLANE_X_M,
         "z_extent": dict(zip(("p_x", "v_x", "p_y", "v_y", "p_z", "v_z"),
-                             [float(v) for v in tube.Z.interval_hull()[1]], strict=True)),
+                             [float(v) for v in _z_hull(tube)], strict=True)),
         "mrpi": _mrpi_summary(tube),
     }
     t0 = time.perf_counter()
