@@ -40,8 +40,8 @@ def test_matches_independent_cvxpy_formulation(kind: str, solver: str) -> None:
             continue
         sol = mpc.solve(x, ref, halfplanes=hp, warm_start=False)
         assert sol.ok, sol.message
-        # DAQP (active set) is exact to 1e-6; OSQP (ADMM, eps 1e-7) is looser on the tube's near-parallel facets
-        tol, ctol = (1e-6, 1e-5) if solver == "daqp" else (2e-3, 1e-3)
+        # DAQP (active set) is exact to 1e-6; OSQP (ADMM, eps 1e-6, no polishing) is looser on the tube's near-parallel facets
+        tol, ctol = (1e-6, 1e-5) if solver == "daqp" else (1e-2, 1e-2)
         np.testing.assert_allclose(sol.u, u_ref, atol=tol)
         np.testing.assert_allclose(sol.u_plan, U_ref, atol=tol)
         np.testing.assert_allclose(sol.x0, x0_ref, atol=tol)
@@ -193,3 +193,37 @@ def test_solution_arrays_are_not_views_of_internal_state() -> None:
     s2 = mpc.solve(ref[0], ref)
     assert not np.allclose(s2.u_plan, 99.0)
     assert CFG.mpc.horizon == 20
+
+
+@pytest.mark.parametrize("capacity", [2, 8, 33])
+def test_constraint_screening_is_exact(capacity: int) -> None:
+    """DAQP sees only `capacity` constant rows at a time; the optimum must equal the full QP's."""
+    import dataclasses
+
+    from mpc_fixtures import CTRLS, W_DEFAULT
+    from rampc.experiments.mpc_setup import ideal_model, state_constraints
+
+    A, B = ideal_model(CTRLS)
+    X, _ = state_constraints(CFG.mpc)
+    kw = dict(state_constraints=X, input_lower=np.array(CFG.mpc.input_min_m), input_upper=np.array(CFG.mpc.input_max_m))
+    kw["on_failure"] = "ancillary"
+    full = TubeMPC(A, B, 10 * np.eye(6), np.eye(3), 12, W=W_DEFAULT, screening_capacity=None, **kw)
+    scr = TubeMPC(A, B, 10 * np.eye(6), np.eye(3), 12, W=W_DEFAULT, screening_capacity=capacity, **kw)
+    rng = np.random.default_rng(capacity)
+    rounds = []
+    n_ok = 0
+    for k in range(40):
+        ref = circle_window(k, 12, radius=rng.uniform(1.0, 3.5), speed=rng.uniform(0.5, 3.0))
+        x = ref[0] + rng.normal(0, 0.03, 6)
+        hp = obstacle_halfplanes(ref, radius=0.8)
+        a, b = full.solve(x, ref, halfplanes=hp), scr.solve(x, ref, halfplanes=hp)
+        assert a.status == b.status
+        if a.ok:
+            n_ok += 1
+            np.testing.assert_allclose(b.u_plan, a.u_plan, atol=1e-7)
+            np.testing.assert_allclose(b.x0, a.x0, atol=1e-7)
+        rounds.append(scr.backend.rounds)
+    assert dataclasses.is_dataclass(a)
+    assert n_ok >= 20
+    if capacity == 2:
+        assert max(rounds) > 1  # the swap/grow path was exercised

@@ -15,7 +15,8 @@ Per step only vectors (and the half-plane rows) are updated; H is constant.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -60,16 +61,25 @@ class MPCSolution:
     x0: Array
     x_plan: Array
     u_plan: Array
-    cost: float
     iterations: int
     solve_time_s: float
     solver_time_s: float
     fallback: str | None
     fallbacks_total: int
+    _cost_data: tuple[Array, Array, Array, Array, Array] | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
         return self.status.ok and self.fallback is None
+
+    @cached_property
+    def cost(self) -> float:
+        """The tracking cost (20) at the plan (NaN on failure); computed on first access."""
+        if self._cost_data is None:
+            return float("nan")
+        ex, eu, Q, R, P = self._cost_data
+        stage = np.einsum("ij,jk,ik->", ex[:-1], Q, ex[:-1]) + np.einsum("ij,jk,ik->", eu, R, eu)
+        return float(0.5 * (stage + ex[-1] @ P @ ex[-1]))
 
 
 def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
@@ -102,6 +112,8 @@ class LinearMPC:
     solver : ``"daqp"`` (default) or ``"osqp"``.
     on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous plan), ``"ancillary"``
         (``u = u^r_0 + K(x − r_0)``, no optimisation).
+    screening_capacity : constant rows handed to DAQP at a time (exact screening, see
+        :class:`~rampc.mpc.solvers.DAQPBackend`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None`` disables it.
     """
 
     tube: bool = False
@@ -123,6 +135,7 @@ class LinearMPC:
         Z: Zonotope | None = None,
         solver: str = "daqp",
         on_failure: FailurePolicy = "raise",
+        screening_capacity: int | None = -1,
     ) -> None:
         self.A = as_matrix("A", A)
         nx = self.A.shape[0]
@@ -243,7 +256,9 @@ class LinearMPC:
         self._bu = np.full(m, INF)
         self._bl[: self._nu_rows] = np.maximum(ulo[ubounded], -INF)
         self._bu[: self._nu_rows] = np.minimum(uhi[ubounded], INF)
-        self.backend = make_backend(solver, H, A_static, ns_stage)
+        if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
+            screening_capacity = min(A_static.shape[0], max(24, nz // 2))
+        self.backend = make_backend(solver, H, A_static, ns_stage, screening_capacity)
         self.solver = solver
         # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z, pre-multiplied by the backend's transform
         T = self.backend.dynamic_transform
@@ -269,7 +284,8 @@ class LinearMPC:
         """``h_Z(a_i)`` for rows ``a_i`` (zeros for the nominal MPC)."""
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
-        return np.atleast_1d(self.Z.support(np.atleast_2d(a)))
+        Z = self.Z
+        return a @ Z.c + np.abs(a @ Z.G).sum(axis=1)
 
     def feedforward(self, x_ref: Array) -> Array:
         """``u^r_i = B⁺(r_{i+1} − A r_i)``, shape ``(N, nu)``."""
@@ -361,13 +377,6 @@ class LinearMPC:
             X += self._Phi @ x
         return U, x0, X.reshape(self.N + 1, self.nx)
 
-    def cost_of(self, X: Array, U: Array, R: Array, Ur: Array) -> float:
-        """The tracking cost (20) of a plan."""
-        ex = X - R
-        eu = U - Ur
-        stage = np.einsum("ij,jk,ik->", ex[:-1], self.Q, ex[:-1]) + np.einsum("ij,jk,ik->", eu, self.R, eu)
-        return float(0.5 * (stage + ex[-1] @ self.P @ ex[-1]))
-
     def solve(
         self,
         x: ArrayLike,
@@ -405,7 +414,7 @@ class LinearMPC:
 
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array, t0: float) -> MPCSolution:
         U, x0, X = self._plan(res.z, x)
-        if not (np.all(np.isfinite(U)) and np.all(np.isfinite(X))):
+        if not np.isfinite(X).all():  # X is computed from every entry of z
             return self._failure(
                 QPResult(SolveStatus.NON_FINITE, res.z, res.iterations, res.solver_time_s, "non-finite plan"),
                 x, R, Ur, t0, self._k - 1,
@@ -415,8 +424,9 @@ class LinearMPC:
         u = u0 + self.K @ (x - x0) if self.tube else u0
         sol = MPCSolution(
             status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
-            cost=self.cost_of(X, U, R, Ur), iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
+            iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks,
+            _cost_data=(X - R, U - Ur, self.Q, self.R, self.P),
         )
         self._prev = sol
         self._shift = 0
@@ -454,7 +464,7 @@ class LinearMPC:
         u = np.clip(u, self.input_lower, self.input_upper)
         return MPCSolution(
             status=res.status, message=what, u=u, u0=U[0].copy() if fb == "hold" else nan, x0=x0, x_plan=X,
-            u_plan=U, cost=float("nan"), iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
+            u_plan=U, iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=res.solver_time_s, fallback=fb, fallbacks_total=self._fallbacks,
         )
 

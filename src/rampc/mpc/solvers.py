@@ -42,10 +42,26 @@ class QPResult:
 
 
 class DAQPBackend:
+    """DAQP on the least-distance form, with exact constraint screening.
+
+    Of the constant rows only ``capacity`` enter DAQP at a time: those with the smallest normalised slack at
+    the previous solution (at the unconstrained optimum ``y = −R⁻ᵀf`` on a cold start), which include the
+    previous active set. After a solve every constant row is checked; violated rows are swapped in and the
+    QP is solved again (warm) until none is violated. The result is exactly the optimum of the full QP: it
+    is the unique optimum of a relaxation and feasible for the full problem; an infeasible relaxation proves
+    the full QP infeasible. DAQP's per-solve row update is O(rows · n), so fewer rows is most of the speed.
+    """
+
     name = "daqp"
 
     def __init__(
-        self, H: Array, A_static: Array, n_dynamic: int, iter_limit: int = 2000, primal_tol: float = 1e-9
+        self,
+        H: Array,
+        A_static: Array,
+        n_dynamic: int,
+        iter_limit: int = 2000,
+        primal_tol: float = 1e-9,
+        capacity: int | None = None,
     ) -> None:
         import daqp
 
@@ -53,73 +69,148 @@ class DAQPBackend:
         self._n = n
         self._R = sla.cholesky(H, lower=False)  # H = RᵀR
         self._Rinv = sla.solve_triangular(self._R, np.eye(n), lower=False)
-        self._ms = A_static.shape[0]
+        self._Ms = np.ascontiguousarray(A_static @ self._Rinv)
+        self._ms = self._Ms.shape[0]
+        self._norm = np.maximum(np.linalg.norm(self._Ms, axis=1), 1e-300)
+        self._inv_norm = 1.0 / self._norm
+        self._tol = 1e-8 * self._norm
         self._md = int(n_dynamic)
-        m = self._ms + self._md
-        self._M = np.zeros((m, n))
-        self._M[: self._ms] = A_static @ self._Rinv
+        cap = self._ms if capacity is None else min(self._ms, int(capacity))
+        self._iter_limit = int(iter_limit)
+        self._primal_tol = float(primal_tol)
+        self._daqp = daqp
+        self._setup(cap)
+        self._full_sense = np.zeros(self._ms + self._md, dtype=np.int32)
+        self._warm_ok = False
+        self._y_prev: Array | None = None
+        self._lam: Array = np.zeros(0)
+        self.rounds = 0  # screening rounds of the last solve (1 = no violated row)
+
+    def _setup(self, cap: int) -> None:
+        self._cap = cap
+        m = cap + self._md
+        self._sel = np.arange(cap)
+        self._A = np.zeros((m, self._n))
+        self._A[:cap] = self._Ms[:cap]
         self._bu = np.full(m, INF)
         self._bl = np.full(m, -INF)
-        self._model = daqp.Model()
-        self._model.setup(np.eye(n), np.zeros(n), self._M, self._bu, self._bl)
-        s = self._model.settings
-        s["iter_limit"] = int(iter_limit)
-        s["primal_tol"] = float(primal_tol)  # near-parallel facets of Z make x_0 sensitive to violations
-        self._model.settings = s
-        self._cold = np.zeros(m, dtype=np.int32)
-        self._warm: np.ndarray | None = None
-        self._last_lam: Array | None = None
+        self._model = self._daqp.Model()
+        self._model.setup(np.eye(self._n), np.zeros(self._n), self._A, self._bu, self._bl)
+        st = self._model.settings
+        st["iter_limit"] = self._iter_limit
+        st["primal_tol"] = self._primal_tol  # near-parallel facets of Z make x_0 sensitive to violations
+        self._model.settings = st
 
     @property
     def dynamic_transform(self) -> Array:
-        """``R⁻¹``: callers may pre-multiply rows that change per solve (``A_d R⁻¹``) to save work."""
+        """``R⁻¹``: callers pre-multiply the rows that change per solve (``A_d R⁻¹``)."""
         return self._Rinv
 
     def reset_warm_start(self) -> None:
-        self._warm = None
+        self._warm_ok = False
+        self._y_prev = None
+        self._full_sense[:] = 0
 
     def set_iteration_limit(self, n: int) -> None:
-        s = self._model.settings
-        s["iter_limit"] = int(n)
-        self._model.settings = s
+        self._iter_limit = int(n)
+        st = self._model.settings
+        st["iter_limit"] = int(n)
+        self._model.settings = st
 
     def solve(self, f: Array, bl: Array, bu: Array, A_dyn_transformed: Array, warm: bool = True) -> QPResult:
-        """``A_dyn_transformed`` is ``A_d R⁻¹`` (see :attr:`dynamic_transform`)."""
-        ms = self._ms
+        """Rows of ``bl, bu``: the constant rows then the dynamic ones; ``A_dyn_transformed = A_d R⁻¹``."""
+        ms, cap = self._ms, self._cap
         v = self._Rinv.T @ f  # R⁻ᵀ f
-        sense = self._warm if (warm and self._warm is not None) else self._cold
-        if np.array_equal(self._M[ms:], A_dyn_transformed):  # rows unchanged: skip DAQP's O(m·n) row update
-            self._model.update(f=v, bupper=bu, blower=bl, sense=sense)
+        use_warm = warm and self._warm_ok
+        bls, bus = bl[:ms], bu[:ms]
+        if cap < ms:
+            y_ref = self._y_prev if (use_warm and self._y_prev is not None) else -v
+            My = self._Ms @ y_ref
+            slack = np.minimum(bus - My, My - bls) * self._inv_norm
+            sel = np.argpartition(slack, cap - 1)[:cap]
         else:
-            self._M[ms:] = A_dyn_transformed
-            self._model.update(f=v, A=self._M, bupper=bu, blower=bl, sense=sense)
-        t0 = time.perf_counter()
-        y, _fval, flag, info = self._model.solve()
-        dt = time.perf_counter() - t0
-        status = _DAQP_STATUS.get(int(flag), SolveStatus.SOLVER_ERROR)
-        y = np.asarray(y, dtype=float)
-        z = self._Rinv @ y if y.size == self._n else np.full(self._n, np.nan)
-        if status.ok and not np.all(np.isfinite(z)):
-            status = SolveStatus.NON_FINITE
-        self._last_lam = np.asarray(info.get("lam", np.zeros(0)), dtype=float)
-        return QPResult(status, z, int(info.get("iterations", 0)), dt, f"daqp exitflag {int(flag)}")
+            sel = self._sel
+        A = self._A
+        A[cap:] = A_dyn_transformed
+        full_sense = self._full_sense if use_warm else np.zeros_like(self._full_sense)
+        solver_time = 0.0
+        iters = 0
+        for rnd in range(1, 50):
+            if cap < ms:
+                A[:cap] = self._Ms[sel]
+            self._bl[:cap], self._bu[:cap] = bls[sel], bus[sel]
+            self._bl[cap:], self._bu[cap:] = bl[ms:], bu[ms:]
+            sense = np.concatenate([full_sense[sel], full_sense[ms:]])
+            self._model.update(f=v, A=A, bupper=self._bu, blower=self._bl, sense=sense)
+            t0 = time.perf_counter()
+            y, _fval, flag, info = self._model.solve()
+            solver_time += time.perf_counter() - t0
+            iters += int(info.get("iterations", 0))
+            status = _DAQP_STATUS.get(int(flag), SolveStatus.SOLVER_ERROR)
+            y = np.asarray(y, dtype=float)
+            if not status.ok or y.size != self._n or not np.all(np.isfinite(y)):
+                if status.ok:
+                    status = SolveStatus.NON_FINITE
+                self._warm_ok = False
+                return QPResult(status, np.full(self._n, np.nan), iters, solver_time, f"daqp exitflag {int(flag)}")
+            lam = np.asarray(info.get("lam", np.zeros(cap + self._md)), dtype=float)
+            if cap == ms:
+                break
+            My = self._Ms @ y
+            viol = np.flatnonzero(((My - bus) > self._tol) | ((bls - My) > self._tol))
+            if viol.size == 0:
+                break
+            # swap violated rows in for the inactive selected rows with the largest slack
+            full_sense = np.zeros_like(full_sense)
+            full_sense[sel] = _sense_from(lam[:cap])
+            full_sense[ms:] = _sense_from(lam[cap:])
+            inactive = np.flatnonzero(lam[:cap] == 0)
+            if viol.size > inactive.size:
+                self._setup(min(ms, cap + 2 * viol.size + 16))
+                cap = self._cap
+                A = self._A
+                A[cap:] = A_dyn_transformed
+                keep = sel[lam[: lam.size - self._md] != 0] if lam.size >= self._md else sel[:0]
+                slack_y = np.minimum(bus - My, My - bls) / self._norm
+                slack_y[keep] = -np.inf
+                slack_y[viol] = -np.inf
+                sel = np.argpartition(slack_y, cap - 1)[:cap]
+                continue
+            slack_sel = np.minimum(bus[sel] - My[sel], My[sel] - bls[sel])[inactive]
+            out = inactive[np.argsort(-slack_sel)[: viol.size]]
+            sel = sel.copy()
+            sel[out] = viol
+        else:
+            self._warm_ok = False
+            return QPResult(SolveStatus.SOLVER_ERROR, np.full(self._n, np.nan), iters, solver_time,
+                            "daqp: constraint screening did not settle")
+        self.rounds = rnd
+        self._pending = (sel, lam, y)
+        z = self._Rinv @ y
+        return QPResult(status, z, iters, solver_time, f"daqp exitflag {int(flag)}")
 
     def accept(self, res: QPResult) -> None:
-        """Keep the active set of a successful solve for the next warm start (never called on failure)."""
-        lam = self._last_lam
-        if lam is None or lam.size != self._M.shape[0]:
-            self._warm = None
-            return
-        sense = np.zeros(lam.size, dtype=np.int32)
-        sense[lam > 0] = 1  # upper bound active
-        sense[lam < 0] = 3  # lower bound active (ACTIVE | LOWER)
-        self._warm = sense
+        """Keep the active set of a successful solve as the next warm start (never called on failure)."""
+        sel, lam, y = self._pending
+        cap = sel.size
+        self._full_sense[:] = 0
+        self._full_sense[sel] = _sense_from(lam[:cap])
+        self._full_sense[self._ms :] = _sense_from(lam[cap:])
+        self._y_prev = y
+        self._warm_ok = True
+
+
+def _sense_from(lam: Array) -> np.ndarray:
+    sense = np.zeros(lam.size, dtype=np.int32)
+    sense[lam > 0] = 1  # upper bound active
+    sense[lam < 0] = 3  # lower bound active (ACTIVE | LOWER)
+    return sense
 
 
 class OSQPBackend:
     name = "osqp"
 
-    def __init__(self, H: Array, A_static: Array, n_dynamic: int, eps: float = 1e-7, max_iter: int = 50000) -> None:
+    def __init__(self, H: Array, A_static: Array, n_dynamic: int, eps: float = 1e-6, max_iter: int = 50000) -> None:
         import scipy.sparse as sp
 
         self._n = H.shape[0]
@@ -156,7 +247,7 @@ class OSQPBackend:
         if self._prob is None:
             self._prob = osqp.OSQP()
             self._prob.setup(self._P, f, Asp, l, u, eps_abs=self._eps, eps_rel=self._eps, max_iter=self._max_iter,
-                             verbose=False, polishing=True, warm_starting=True)
+                             verbose=False, polishing=False, warm_starting=True)
         else:
             self._prob.update(q=f, l=l, u=u, Ax=Asp.data)
         if warm and self._warm is not None:
@@ -185,9 +276,11 @@ class OSQPBackend:
             self._warm = (self._last[0].copy(), self._last[1].copy())
 
 
-def make_backend(name: str, H: Array, A_static: Array, n_dynamic: int) -> DAQPBackend | OSQPBackend:
+def make_backend(
+    name: str, H: Array, A_static: Array, n_dynamic: int, screening_capacity: int | None = None
+) -> DAQPBackend | OSQPBackend:
     if name == "daqp":
-        return DAQPBackend(H, A_static, n_dynamic)
+        return DAQPBackend(H, A_static, n_dynamic, capacity=screening_capacity)
     if name == "osqp":
         return OSQPBackend(H, A_static, n_dynamic)
     raise ConfigurationError(f"unknown solver {name!r}; valid: ['daqp', 'osqp']")
