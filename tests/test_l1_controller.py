@@ -127,3 +127,13 @@ def test_bandwidth_scan_reports_condition() -> None:
     rows = bandwidth_scan(m, km, box, [0.5, 50.0])
     assert [r["condition_holds"] for r in rows] == [False, True]
     assert rows[0]["lambda_theta"] >= 1 > rows[1]["lambda_theta"]
+
+
+def test_reset_at_equilibrium_holds_hover_without_kick() -> None:
+    ctrl = make_controller()
+    x0 = np.array([1.2, 0.0])
+    ctrl.reset(x0, r0=1.2)
+    u = ctrl.step(x0, 1.2)
+    assert abs(u) < 1e-12  # u = −k_mᵀx + u_ℓ1 = 0: the double integrator stays at rest
+    ctrl.reset(x0)  # the paper's zero start kicks: u = −k_mᵀ x0
+    assert ctrl.step(x0, 1.2) == pytest.approx(-ctrl.k_m @ x0)

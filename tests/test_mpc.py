@@ -170,7 +170,7 @@ def test_empty_tightened_state_set_names_constraint() -> None:
     B = np.array([[0.005], [0.1]])
     K, _ = dlqr(A, B, np.eye(2), np.eye(1))
     X = HPolytope.box([-0.05, -10], [0.05, 10])
-    with pytest.raises(EmptyTightenedSetError, match=r"p ≤ 0.05: bound 0.05 vs support of S"):
+    with pytest.raises(EmptyTightenedSetError, match=r"p ≤ 0.05 and its opposite bound an interval of width 0.1"):
         TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=Zonotope.box([0.2, 0.2]), K=-K, state_constraints=X,
                 constraint_names=["p ≤ 0.05", "v ≤ 10", "p ≥ -0.05", "v ≥ -10"])
 

@@ -203,12 +203,22 @@ class L1AdaptiveController:
         return self.design.A_m.copy(), (self.model.b_m * self.design.k_g).reshape(-1, 1)
 
     # ------------------------------------------------------------------ run-time
-    def reset(self, x0: ArrayLike) -> None:
-        """Start at measured state ``x0``: ``x̂(0) = x0``, ``ρ̂(0) = ρ̂0``, C(z) at zero state."""
+    def reset(self, x0: ArrayLike, r0: float | None = None) -> None:
+        """Start at measured state ``x0``: ``x̂(0) = x0``, ``ρ̂(0) = ρ̂0``, C(z) at zero state (the paper).
+
+        With ``r0`` the filter state starts instead at its equilibrium for the constant input
+        ``η̂(0) − k_g r0``, so that ``u_ℓ1(0) = −(η̂(0) − k_g r0)``: a vehicle hovering at ``x0`` with reference
+        ``r0`` is not kicked by the filter's start-up (the bounds (12)–(16) assume the zero start).
+        """
         x = as_vector("x0", x0, self.model.n)
         self._x_hat = x.copy()
         self._rho = self._rho0.copy()
         self._w = np.zeros(self.filter.n_states)
+        if r0 is not None:
+            check_finite("r0", r0, f"on axis '{self.model.name}'")
+            eta0 = float(self._rho[:-1] @ x + self._rho[-1])
+            n_c = self.filter.n_states
+            self._w = np.linalg.solve(np.eye(n_c) - self._Ac, self._Bc * (eta0 - self.design.k_g * float(r0)))
         self._x_prev: Array | None = None
         self._u_l1 = 0.0
         self._k = 0

@@ -33,13 +33,15 @@ class AxisL1Config:
 
     pole_frequency_rad_s: float = 3.0
     pole_damping: float = 0.85
-    filter_bandwidth_rad_s: float = 12.0
+    filter_bandwidth_rad_s: float = 20.0
     filter_order: int = 1
     theta_min: tuple[float, float] = (-0.1, -0.6)
     theta_max: tuple[float, float] = (0.1, 0.2)
     xi_min: float = -4.0
     xi_max: float = 4.0
-    adaptation_gain: float = 1.0
+    # The paper's law (4) is gain 1. With the autopilot's attitude lag and command delay that gain makes the
+    # loop chatter in our simulation (docs/quadrotor.md has the measurement); 0.02 adapts in ~1 s.
+    adaptation_gain: float = 0.02
 
     def __post_init__(self) -> None:
         _positive("l1", pole_frequency_rad_s=self.pole_frequency_rad_s,
@@ -52,7 +54,8 @@ def _z_axis_default() -> AxisL1Config:
     return AxisL1Config(
         pole_frequency_rad_s=3.0,
         pole_damping=0.85,
-        filter_bandwidth_rad_s=12.0,
+        filter_bandwidth_rad_s=20.0,
+        adaptation_gain=0.02,
         theta_min=(-0.1, -0.5),
         theta_max=(0.1, 0.5),
         xi_min=-2.0,
@@ -126,7 +129,7 @@ class PlantConfig:
     wind_mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     turbulence_std_m_s: float = 0.0
     turbulence_time_constant_s: float = 1.0
-    position_noise_std_m: float = 0.0005
+    position_noise_std_m: float = 0.0002
     velocity_filter_alpha: float = 0.5
 
     def __post_init__(self) -> None:

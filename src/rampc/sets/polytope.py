@@ -108,12 +108,24 @@ class HPolytope:
         g_new = self.g - h
         out = HPolytope(self.F, g_new)
         if out.is_empty():
-            slack = self.g - h
-            i = int(np.argmin(np.where(np.isfinite(slack), slack, np.inf)))
-            nm = names[i] if names else f"row {i}"
+            label = (lambda i: names[i]) if names else (lambda i: f"row {i}")
+            Fp, lo, up = paired_rows(self.F, self.g)
+            hp = np.atleast_1d(S.support(Fp))
+            hm = np.atleast_1d(S.support(-Fp))
+            width = up - lo
+            shrink = hp + hm
+            bad = np.flatnonzero(np.isfinite(width) & (width < shrink))
+            if bad.size:
+                i = int(bad[np.argmax((shrink - width)[bad])])
+                r_up = int(np.flatnonzero(np.all(np.isclose(self.F, Fp[i]), axis=1))[0])
+                raise EmptyTightenedSetError(
+                    f"P ⊖ S is empty: the constraint {label(r_up)} and its opposite bound an interval of width "
+                    f"{width[i]:.6g}, but the support of S in the two directions takes {hp[i]:.6g} + {hm[i]:.6g} "
+                    f"= {shrink[i]:.6g}. Shrink the disturbance set (Γ, the tube's W) or relax the constraint."
+                )
             raise EmptyTightenedSetError(
-                f"P ⊖ S is empty; the tightest constraint is {nm}: bound {self.g[i]:.6g} vs support of S "
-                f"{h[i]:.6g}. Shrink the disturbance set or relax the constraint."
+                "P ⊖ S is empty: the tightened rows F x ≤ g − h_S(F) have no common point; the largest "
+                f"tightening is {float(np.max(h)):.6g} on {label(int(np.argmax(h)))}. Shrink the disturbance set."
             )
         return out
 

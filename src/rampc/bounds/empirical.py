@@ -1,0 +1,64 @@
+"""Empirical model-error sets Γ for the ℓ1-controlled system ("Lessons learned" of the paper).
+
+* ``deviation_box``: the paper's characterisation — apply steps to the ℓ1-controlled system, run the ideal
+  model (15) from the same state with the same reference, take the largest deviation per state component.
+  This bounds ``‖x − x_id‖`` (an accumulated error, comparable with (16)).
+* ``residual_box``: the one-step model residual ``γ(k) = x(k+1) − A_m x(k) − b_m k_g r(k)`` of (17): the
+  disturbance the tube MPC's set Z must absorb (W = Γ), per state component.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+
+
+@dataclass(frozen=True)
+class GammaBox:
+    """A symmetric box: ``half_widths`` (per state component) = ``margin`` × observed maximum."""
+
+    half_widths: Array
+    observed_max: Array
+    margin: float
+    samples: int
+
+    def to_dict(self) -> dict[str, object]:
+        return {"half_widths": self.half_widths.tolist(), "observed_max": self.observed_max.tolist(),
+                "margin": self.margin, "samples": self.samples}
+
+
+def _box(values: Array, margin: float) -> GammaBox:
+    if margin < 1.0:
+        raise ConfigurationError(f"margin must be ≥ 1; got {margin}")
+    v = np.abs(np.asarray(values, dtype=float))
+    if v.ndim != 2 or v.shape[0] == 0:
+        raise ConfigurationError(f"need a non-empty (samples, states) array; got shape {v.shape}")
+    mx = v.max(axis=0)
+    return GammaBox(margin * mx, mx, float(margin), int(v.shape[0]))
+
+
+def residuals(x: Array, r: Array, A: Array, B: Array) -> Array:
+    """``γ(k) = x(k+1) − A x(k) − B r(k)`` for a trajectory ``x`` (T+1, n) under inputs ``r`` (T, m)."""
+    return x[1:] - x[:-1] @ A.T - r @ B.T
+
+
+def residual_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, margin: float) -> GammaBox:
+    return _box(np.vstack([residuals(x, r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]), margin)
+
+
+def ideal_response(x0: Array, r: Array, A: Array, B: Array) -> Array:
+    """The ideal model (15) from ``x0`` under ``r``: (T+1, n)."""
+    out = np.empty((r.shape[0] + 1, x0.size))
+    out[0] = x0
+    for k in range(r.shape[0]):
+        out[k + 1] = A @ out[k] + B @ r[k]
+    return out
+
+
+def deviation_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, margin: float) -> GammaBox:
+    devs = [x - ideal_response(x[0], r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]
+    return _box(np.vstack(devs), margin)

@@ -1,0 +1,92 @@
+"""The composed controllers of the quadrotor experiments (one-method interface: ``step``).
+
+* ``rampc`` — robust adaptive MPC: tube MPC on the ℓ1 ideal model → its input is the reference of the
+  per-axis ℓ1 controllers (the paper's proposal);
+* ``ampc`` — adaptive MPC: nominal MPC (same cost, weights, constraints; x_0 = measurement, no tightening)
+  → ℓ1;
+* ``l1_only`` — the ℓ1 controllers alone, the desired position as their reference (no MPC, no constraints);
+* ``mpc_no_l1`` — the nominal MPC driving the fixed inner loop ``u = −k_mᵀx + k_g r`` per axis (the ℓ1
+  controller without adaptation and filter: exactly the ideal model if the plant were (1) with θ = ξ = 0).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from rampc.adaptive.controller import L1AdaptiveController
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+from rampc.mpc.core import LinearMPC, MPCSolution
+
+CONTROLLERS = ("rampc", "ampc", "l1_only", "mpc_no_l1")
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """``u`` the plant command ``[a_x, a_y, v_z]``; ``r`` the ℓ1/inner-loop references; ``mpc`` the MPC step."""
+
+    u: Array
+    r: Array
+    mpc: MPCSolution | None
+
+
+class ComposedController:
+    """An outer MPC (or none) over per-axis inner loops (ℓ1 or fixed)."""
+
+    def __init__(
+        self,
+        name: str,
+        l1: Mapping[str, L1AdaptiveController],
+        mpc: LinearMPC | None,
+        adaptive: bool,
+    ) -> None:
+        if name not in CONTROLLERS:
+            raise ConfigurationError(f"unknown controller {name!r}; valid: {list(CONTROLLERS)}")
+        self.name = name
+        self.l1 = dict(l1)
+        self.mpc = mpc
+        self.adaptive = adaptive
+        self.last: ControlOutput | None = None
+
+    @property
+    def uses_mpc(self) -> bool:
+        return self.mpc is not None
+
+    def reset(self, x0: Array) -> None:
+        """Start hovering at ``x0``: each ℓ1 filter starts at the equilibrium of holding that position."""
+        for i, a in enumerate(AXES):
+            xa = x0[2 * i : 2 * i + 2]
+            c = self.l1[a]
+            c.reset(xa, r0=float(xa[0]))
+        if self.mpc is not None:
+            self.mpc.reset()
+        self.last = None
+
+    def step(self, x: Array, ref_window: Array, halfplanes: tuple[Array, Array] | None = None) -> ControlOutput:
+        """Measured state ``x`` (6,), reference window ``(N+1, 6)`` (row 0 = now) → plant command."""
+        sol = None
+        if self.mpc is not None:
+            sol = self.mpc.solve(x, ref_window, halfplanes=halfplanes)
+            r = sol.u
+        else:
+            # ℓ1 alone: the desired positions are the references
+            r = ref_window[0, 0::2].copy()
+        u = np.empty(3)
+        for i, a in enumerate(AXES):
+            xi = x[2 * i : 2 * i + 2]
+            c = self.l1[a]
+            if self.adaptive:
+                u[i] = c.step(xi, float(r[i]))
+            else:
+                u[i] = float(-c.design.k_m @ xi + c.design.k_g * r[i])
+        out = ControlOutput(u, np.asarray(r, dtype=float).copy(), sol)
+        self.last = out
+        return out
+
+    def estimates(self) -> Array:
+        """``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, θ̂_z, ξ̂_z]`` flattened (9 numbers: 2 θ + 1 ξ per axis)."""
+        return np.concatenate([self.l1[a].rho_hat for a in AXES])

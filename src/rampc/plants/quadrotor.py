@@ -1,0 +1,183 @@
+"""A nonlinear quadrotor with a Bebop-like autopilot: the truth the controllers do not know.
+
+Outer interface (the paper's): commanded accelerations ``a_x, a_y`` [m/s²] and commanded vertical velocity
+``v_z`` [m/s], global frame, yaw held at 0. Inside:
+
+* autopilot: roll/pitch set-points ``ϑ = atan(a_x/g)``, ``φ = atan(−a_y cos ϑ / g)`` clipped to the tilt
+  limit, tracked by first-order attitude loops (time constant τ_att); thrust
+  ``T = m_nom (g + k_vz (v_z,cmd − v_z)) / (cos φ cos ϑ)`` clipped to ``[0, T_max]`` — the autopilot knows only
+  the *nominal* mass;
+* rigid body: ``m ṗ̇ = T R e₃ − m g e₃ − D₁ (v − w) − D₂ |v − w| (v − w)`` with the true mass ``m``, linear
+  and quadratic drag (per axis) and the wind ``w`` (mean plus a seeded Ornstein–Uhlenbeck turbulence);
+* a command delay (whole control periods), motion-capture position noise, and velocity by numerical
+  differentiation of the noisy positions (backward difference, first-order smoothing ``α``);
+* integration by RK4 at ``substeps`` per control period (≥ 10).
+
+State order of measurements: ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (m, m/s).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError, check_finite
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class QuadrotorParams:
+    nominal_mass_kg: float = 0.5
+    mass_kg: float = 0.5
+    drag_linear_N_s_m: tuple[float, float, float] = (0.15, 0.15, 0.10)
+    drag_quadratic_N_s2_m2: tuple[float, float, float] = (0.02, 0.02, 0.02)
+    attitude_time_constant_s: float = 0.15
+    vertical_velocity_gain_1_s: float = 3.333
+    max_tilt_deg: float = 25.0
+    max_thrust_to_weight: float = 2.0
+    command_delay_s: float = 0.04
+    wind_mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence_std_m_s: float = 0.0
+    turbulence_time_constant_s: float = 1.0
+    position_noise_std_m: float = 0.0002
+    velocity_filter_alpha: float = 0.5
+
+
+class Quadrotor:
+    """Simulator; ``reset(p0, rng)``, then ``step(cmd)`` once per control period ``dt``.
+
+    Parameters
+    ----------
+    params : physical and autopilot parameters.
+    dt : control period [s].
+    substeps : RK4 steps per control period (≥ 10).
+    """
+
+    def __init__(self, params: QuadrotorParams, dt: float, substeps: int = 10) -> None:
+        if substeps < 10:
+            raise ConfigurationError(f"substeps must be ≥ 10 (integration at ≥ 10× the control rate); got {substeps}")
+        if not dt > 0:
+            raise ConfigurationError(f"dt must be > 0 s; got {dt}")
+        self.p = params
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.h = self.dt / self.substeps
+        self.delay_steps = int(round(params.command_delay_s / self.dt))
+        self._tilt = math.radians(params.max_tilt_deg)
+        self._tmax = params.max_thrust_to_weight * params.nominal_mass_kg * G
+        self._rng = np.random.default_rng(0)
+        self.reset((0.0, 0.0, 1.0))
+
+    # ------------------------------------------------------------------
+    def reset(self, p0: ArrayLike, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Hover at rest at ``p0`` [m]; returns the first measurement."""
+        p = np.asarray(p0, dtype=float).ravel()
+        if p.size != 3:
+            raise ConfigurationError(f"p0 must have 3 entries; got {p.size}")
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self.s = [float(p[0]), float(p[1]), float(p[2]), 0.0, 0.0, 0.0, 0.0, 0.0]  # p, v, roll, pitch
+        self.t = 0.0
+        tp = self.p
+        self._wind_turb = [0.0, 0.0, 0.0]
+        if tp.turbulence_std_m_s > 0:
+            self._wind_turb = list(self._rng.normal(0.0, tp.turbulence_std_m_s, 3))
+        self._queue: deque[tuple[float, float, float]] = deque([(0.0, 0.0, 0.0)] * self.delay_steps)
+        self._p_meas_prev = self._measure_position()
+        self._v_filt = [0.0, 0.0, 0.0]
+        self.substep_positions = np.array([self.s[:3]])
+        return self.measurement()
+
+    @property
+    def wind(self) -> np.ndarray:
+        """Current wind velocity [m/s]."""
+        m = self.p.wind_mean_m_s
+        return np.array([m[i] + self._wind_turb[i] for i in range(3)])
+
+    @property
+    def true_state(self) -> np.ndarray:
+        """``[p_x, v_x, p_y, v_y, p_z, v_z]`` of the true vehicle."""
+        s = self.s
+        return np.array([s[0], s[3], s[1], s[4], s[2], s[5]])
+
+    @property
+    def attitude(self) -> tuple[float, float]:
+        """(roll, pitch) [rad]."""
+        return self.s[6], self.s[7]
+
+    def _measure_position(self) -> list[float]:
+        sig = self.p.position_noise_std_m
+        if sig > 0:
+            n = self._rng.normal(0.0, sig, 3)
+            return [self.s[0] + n[0], self.s[1] + n[1], self.s[2] + n[2]]
+        return [self.s[0], self.s[1], self.s[2]]
+
+    def measurement(self) -> np.ndarray:
+        pm = self._p_meas_prev
+        v = self._v_filt
+        return np.array([pm[0], v[0], pm[1], v[1], pm[2], v[2]])
+
+    # ------------------------------------------------------------------
+    def _deriv(self, s: list[float], cmd: tuple[float, float, float], wind: list[float]) -> list[float]:
+        p = self.p
+        ax, ay, vz_c = cmd
+        tilt = self._tilt
+        pitch_sp = math.atan(ax / G)
+        pitch_sp = min(max(pitch_sp, -tilt), tilt)
+        roll_sp = math.atan(-ay * math.cos(pitch_sp) / G)
+        roll_sp = min(max(roll_sp, -tilt), tilt)
+        roll, pitch = s[6], s[7]
+        tau = p.attitude_time_constant_s
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        m_nom, m = p.nominal_mass_kg, p.mass_kg
+        T = m_nom * (G + p.vertical_velocity_gain_1_s * (vz_c - s[5])) / (cr * cp)
+        T = min(max(T, 0.0), self._tmax)
+        d1, d2 = p.drag_linear_N_s_m, p.drag_quadratic_N_s2_m2
+        rx, ry, rz = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
+        ax_t = (T * cr * sp - d1[0] * rx - d2[0] * abs(rx) * rx) / m
+        ay_t = (-T * sr - d1[1] * ry - d2[1] * abs(ry) * ry) / m
+        az_t = (T * cr * cp - d1[2] * rz - d2[2] * abs(rz) * rz) / m - G
+        return [s[3], s[4], s[5], ax_t, ay_t, az_t, (roll_sp - roll) / tau, (pitch_sp - pitch) / tau]
+
+    def step(self, cmd: ArrayLike) -> np.ndarray:
+        """Apply ``[a_x, a_y, v_z]`` (m/s², m/s²; m/s) for one control period; return the next measurement."""
+        c = np.asarray(cmd, dtype=float).ravel()
+        if c.size != 3:
+            raise ConfigurationError(f"command must be [a_x, a_y, v_z]; got {c.size} entries")
+        check_finite("quadrotor command", c, f"at t = {self.t:.3f} s")
+        self._queue.append((float(c[0]), float(c[1]), float(c[2])))
+        applied = self._queue.popleft()
+        h = self.h
+        tp = self.p
+        decay = math.exp(-h / tp.turbulence_time_constant_s)
+        kick = tp.turbulence_std_m_s * math.sqrt(1.0 - decay * decay)
+        mean = tp.wind_mean_m_s
+        s = self.s
+        pos = np.empty((self.substeps, 3))
+        for j in range(self.substeps):
+            if kick > 0:
+                n = self._rng.normal(0.0, 1.0, 3)
+                self._wind_turb = [decay * self._wind_turb[i] + kick * n[i] for i in range(3)]
+            wind = [mean[i] + self._wind_turb[i] for i in range(3)]
+            k1 = self._deriv(s, applied, wind)
+            k2 = self._deriv([s[i] + 0.5 * h * k1[i] for i in range(8)], applied, wind)
+            k3 = self._deriv([s[i] + 0.5 * h * k2[i] for i in range(8)], applied, wind)
+            k4 = self._deriv([s[i] + h * k3[i] for i in range(8)], applied, wind)
+            s = [s[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(8)]
+            pos[j] = s[:3]
+        self.s = s
+        self.t += self.dt
+        self.substep_positions = pos
+        pm = self._measure_position()
+        a = tp.velocity_filter_alpha
+        prev = self._p_meas_prev
+        self._v_filt = [a * (pm[i] - prev[i]) / self.dt + (1 - a) * self._v_filt[i] for i in range(3)]
+        self._p_meas_prev = pm
+        return self.measurement()
+
+    def hover_command(self) -> np.ndarray:
+        return np.zeros(3)
