@@ -121,11 +121,11 @@ class PlantConfig:
     mass_kg: float = 0.5
     drag_linear_N_s_m: tuple[float, float, float] = (0.15, 0.15, 0.10)
     drag_quadratic_N_s2_m2: tuple[float, float, float] = (0.02, 0.02, 0.02)
-    attitude_time_constant_s: float = 0.15
+    attitude_time_constant_s: float = 0.08
     vertical_velocity_gain_1_s: float = 3.333
     max_tilt_deg: float = 25.0
     max_thrust_to_weight: float = 2.0
-    command_delay_s: float = 0.04
+    command_delay_s: float = 0.02
     wind_mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     turbulence_std_m_s: float = 0.0
     turbulence_time_constant_s: float = 1.0

@@ -110,8 +110,9 @@ class LinearMPC:
     K : ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
     Z : the disturbance-invariant set (tube MPC only).
     solver : ``"daqp"`` (default) or ``"osqp"``.
-    on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous plan), ``"ancillary"``
-        (``u = u^r_0 + K(x − r_0)``, no optimisation).
+    on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous successful plan; once it is used
+        up, or if there is none, ``"ancillary"``), ``"ancillary"`` (``u = u^r_0 + K(x − r_0)``, no
+        optimisation). Every fallback is counted (``fallbacks_total``) and marked in the solution.
     screening_capacity : constant rows handed to DAQP at a time (exact screening, see
         :class:`~rampc.mpc.solvers.DAQPBackend`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None`` disables it.
     """
@@ -444,11 +445,9 @@ class LinearMPC:
             raise MPCSolveError(what + ". Raise the iteration limit or check the problem data.", res.status)
         self._fallbacks += 1
         nan = np.full(self.nu, np.nan)
-        if self.on_failure == "hold":
-            prev = self._prev
-            j = self._shift + 1
-            if prev is None or j >= self.N:
-                raise MPCSolveError(what + "; policy 'hold' has no previous plan left to hold", res.status)
+        prev = self._prev
+        j = self._shift + 1
+        if self.on_failure == "hold" and prev is not None and j < self.N:
             self._shift = j
             U = np.vstack([prev.u_plan[j:], np.repeat(prev.u_plan[-1:], j, axis=0)])
             X = np.vstack([prev.x_plan[j:], np.repeat(prev.x_plan[-1:], j, axis=0)])
@@ -456,6 +455,7 @@ class LinearMPC:
             u = U[0] + self.K @ (x - x0) if self.tube else U[0].copy()
             fb = "hold"
         else:
+            # "ancillary", or "hold" with no previous plan left: feedback about the reference, no optimisation
             U = np.full((self.N, self.nu), np.nan)
             X = np.full((self.N + 1, self.nx), np.nan)
             x0 = R[0].copy()

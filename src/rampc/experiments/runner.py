@@ -1,0 +1,77 @@
+"""Experiment runs as pure functions of (config, Γ, task, controller, seed): safe to run in processes."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rampc.closed_loop.simulate import SimulationResult, simulate
+from rampc.config import from_dict
+from rampc.experiments.config import PlantConfig, ScenarioConfig
+from rampc.experiments.scenario import (
+    make_controller,
+    make_plant,
+    obstacle_plant_config,
+    obstacle_task,
+    x_bounds,
+)
+from rampc.sets.zonotope import Zonotope
+from rampc.trajectories.library import TRAJECTORY_NAMES, make_trajectory
+
+DISTURBED = {"mass_factor": 1.3, "wind_m_s": 3.0}
+
+
+def tracking_seed(cfg: ScenarioConfig, trajectory: str, condition: str = "nominal") -> list[int]:
+    """The plant's seed of a tracking run: the same for every controller (same noise, same turbulence)."""
+    return [cfg.seed, 100 + TRAJECTORY_NAMES.index(trajectory), 0 if condition == "nominal" else 1]
+
+
+def disturbed_plant(cfg: ScenarioConfig) -> PlantConfig:
+    """+30 % mass and a 3 m/s constant wind (along +x): the adaptation check of the report."""
+    return dataclasses.replace(cfg.plant, mass_kg=cfg.plant.nominal_mass_kg * DISTURBED["mass_factor"],
+                               wind_mean_m_s=(DISTURBED["wind_m_s"], 0.0, 0.0))
+
+
+def run_tracking(cfg: ScenarioConfig, W: Zonotope | None, trajectory: str, controller: str,
+                 condition: str = "nominal", keep_plans_at_s: tuple[float, ...] = ()) -> SimulationResult:
+    traj = make_trajectory(trajectory, cfg.tracking.duration_s, cfg.tracking.speed_scale)
+    plant = make_plant(cfg, cfg.plant if condition == "nominal" else disturbed_plant(cfg))
+    ctrl = make_controller(controller, cfg, W)
+    rng = np.random.default_rng(tracking_seed(cfg, trajectory, condition))
+    res = simulate(ctrl, plant, traj, rng, task=trajectory, X_bounds=x_bounds(cfg), keep_plans_at_s=keep_plans_at_s)
+    return dataclasses.replace(res, meta={**res.meta, "condition": condition})
+
+
+def run_obstacle(cfg: ScenarioConfig, W: Zonotope | None, controller: str, seed: int,
+                 keep_plans_at_s: tuple[float, ...] = ()) -> SimulationResult:
+    det, cyl = obstacle_task(cfg)
+    pc = obstacle_plant_config(cfg, seed)
+    plant = make_plant(cfg, pc)
+    ctrl = make_controller(controller, cfg, W)
+    rng = np.random.default_rng([cfg.seed, 500 + seed])
+    res = simulate(ctrl, plant, det.trajectory(), rng, task="obstacle", obstacle=cyl, X_bounds=x_bounds(cfg),
+                   keep_plans_at_s=keep_plans_at_s)
+    return dataclasses.replace(res, meta={**res.meta, "seed": seed, "wind_mean_m_s": list(pc.wind_mean_m_s)})
+
+
+def job(spec: dict[str, Any]) -> dict[str, Any]:
+    """Process-pool entry point: run one spec, save its series, return its metrics."""
+    cfg = from_dict(ScenarioConfig, spec["config"])
+    W = Zonotope.box(spec["gamma"]) if spec.get("gamma") is not None else None
+    keep = tuple(spec.get("keep_plans_at_s", ()))
+    if spec["task"] == "obstacle":
+        res = run_obstacle(cfg, W, spec["controller"], spec["seed"], keep)
+    else:
+        res = run_tracking(cfg, W, spec["task"], spec["controller"], spec.get("condition", "nominal"), keep)
+    out_dir = spec.get("out_dir")
+    if out_dir:
+        stem = Path(out_dir) / spec["name"]
+        res.save(stem)
+        if spec.get("csv", True):
+            res.save_csv(stem.with_suffix(".csv"))
+    return {"name": spec["name"], "task": spec["task"], "controller": spec["controller"],
+            "seed": spec.get("seed"), "condition": spec.get("condition", "nominal"), "metrics": res.metrics(),
+            "wall_time_s": res.meta["wall_time_s"]}
