@@ -40,7 +40,8 @@ def test_matches_independent_cvxpy_formulation(kind: str, solver: str) -> None:
             continue
         sol = mpc.solve(x, ref, halfplanes=hp, warm_start=False)
         assert sol.ok, sol.message
-        # DAQP (active set) is exact to 1e-6; OSQP (ADMM, eps 1e-6, no polishing) is looser on the tube's near-parallel facets
+        # DAQP (active set) is exact to 1e-6; OSQP (ADMM, eps 1e-6, no polishing) is looser on the tube's
+        # near-parallel facets
         tol, ctol = (1e-6, 1e-5) if solver == "daqp" else (1e-2, 1e-2)
         np.testing.assert_allclose(sol.u, u_ref, atol=tol)
         np.testing.assert_allclose(sol.u_plan, U_ref, atol=tol)
@@ -205,7 +206,8 @@ def test_constraint_screening_is_exact(capacity: int) -> None:
 
     A, B = ideal_model(CTRLS)
     X, _ = state_constraints(CFG.mpc)
-    kw = dict(state_constraints=X, input_lower=np.array(CFG.mpc.input_min_m), input_upper=np.array(CFG.mpc.input_max_m))
+    kw = dict(state_constraints=X, input_lower=np.array(CFG.mpc.input_min_m),
+              input_upper=np.array(CFG.mpc.input_max_m))
     kw["on_failure"] = "ancillary"
     full = TubeMPC(A, B, 10 * np.eye(6), np.eye(3), 12, W=W_DEFAULT, screening_capacity=None, **kw)
     scr = TubeMPC(A, B, 10 * np.eye(6), np.eye(3), 12, W=W_DEFAULT, screening_capacity=capacity, **kw)

@@ -53,7 +53,8 @@ def test_pontryagin_difference_then_sum_is_contained(seed: int) -> None:
 
 def test_pontryagin_difference_empty_names_constraint() -> None:
     P = HPolytope.box([-1, -1], [1, 1])
-    with pytest.raises(EmptyTightenedSetError, match=r"x1 ≤ 1 and its opposite bound an interval of width 2, but the support of S in the two directions takes 1.5 \+ 1.5 = 3"):
+    msg = r"x1 ≤ 1 and its opposite bound an interval of width 2, but the support of S .* takes 1.5 \+ 1.5 = 3"
+    with pytest.raises(EmptyTightenedSetError, match=msg):
         P.pontryagin_difference(Zonotope.box([0.1, 1.5]), names=["x0 ≤ 1", "x1 ≤ 1", "x0 ≥ -1", "x1 ≥ -1"])
 
 

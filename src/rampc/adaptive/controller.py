@@ -218,7 +218,8 @@ class L1AdaptiveController:
             check_finite("r0", r0, f"on axis '{self.model.name}'")
             eta0 = float(self._rho[:-1] @ x + self._rho[-1])
             n_c = self.filter.n_states
-            self._w = np.linalg.solve(np.eye(n_c) - self._Ac, self._Bc * (eta0 - self.design.k_g * float(r0)))
+            rhs = self._Bc * (eta0 - self.design.k_g * float(r0))
+            self._w = np.asarray(np.linalg.solve(np.eye(n_c) - self._Ac, rhs), dtype=float)
         self._x_prev: Array | None = None
         self._u_l1 = 0.0
         self._k = 0

@@ -1,9 +1,178 @@
-"""Experiment subcommands (registered by :mod:`rampc.cli.main`)."""
+"""Experiment subcommands (registered by :mod:`rampc.cli.main`): reproduce, track, obstacle, characterize."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from rampc.closed_loop.controllers import CONTROLLERS
+
+
+def _cfg(args: argparse.Namespace) -> Any:
+    from rampc.experiments.config import load_scenario
+
+    cfg = load_scenario(args.config)
+    if getattr(args, "seed", None) is not None:
+        cfg = cfg.replace(seed=args.seed)
+    return cfg
+
+
+def _dump(obj: Any) -> str:
+    from rampc.cli.main import dumps
+
+    return dumps(obj)
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from rampc.experiments.reproduce import reproduce
+
+    s = reproduce(_cfg(args), Path(args.out), quick=args.quick, workers=args.workers,
+                  progress=(not args.no_progress and sys.stderr.isatty()) or args.progress)
+    c = s["claims"]
+    print(f"tracking: RAMPC better than AMPC on {c['rampc_better_count']} of {c['trajectories']} trajectories "
+          f"(paper: 5 of 6) -> {'reproduced' if c['tracking_claim_reproduced'] else 'NOT reproduced'}")
+    ob = s["obstacle"]
+    print(f"obstacle: collisions RAMPC {ob['rampc']['collisions']}/{ob['rampc']['seeds']}, "
+          f"AMPC {ob['ampc']['collisions']}/{ob['ampc']['seeds']} "
+          f"-> {'reproduced' if c['obstacle_claim_reproduced'] else 'NOT reproduced'}")
+    print(f"report: {Path(args.out) / 'report.md'}")
+    return 0
+
+
+def _characterized_W(cfg: Any) -> Any:
+    from rampc.experiments.characterize import characterize
+
+    return characterize(cfg).W()
+
+
+def _print_metrics(rows: list[dict[str, Any]]) -> None:
+    print(f"{'task':16} {'controller':10} {'e [m]':>8} {'rmse':>8} {'max':>8} {'viol':>5} {'solve ms':>9} {'fb':>4}"
+          f" {'clearance':>9}")
+    for r in rows:
+        m = r["metrics"]
+        sm = m["solve_ms_median"]
+        clr = m.get("min_clearance_m")
+        print(f"{r['task']:16} {r['controller']:10} {m['mean_position_error_m']:8.4f} {m['rmse_m']:8.4f} "
+              f"{m['max_error_m']:8.4f} {m['constraint_violations']:5d} {sm if sm is None else round(sm, 3)!s:>9} "
+              f"{m['fallbacks']:4d} {'' if clr is None else f'{clr:9.3f}'}")
+
+
+def cmd_track(args: argparse.Namespace) -> int:
+    from rampc.experiments.runner import run_tracking
+    from rampc.trajectories import TRAJECTORY_NAMES
+
+    cfg = _cfg(args)
+    trajs = list(cfg.tracking.trajectories) if args.trajectory == "all" else [args.trajectory]
+    for t in trajs:
+        if t not in TRAJECTORY_NAMES:
+            print(f"rampc: error: unknown trajectory {t!r}; valid: {list(TRAJECTORY_NAMES)}", file=sys.stderr)
+            return 2
+    ctrls = list(CONTROLLERS) if args.controller == "all" else [args.controller]
+    W = _characterized_W(cfg)
+    rows = []
+    for t in trajs:
+        for c in ctrls:
+            res = run_tracking(cfg, W, t, c, args.condition)
+            if args.out:
+                stem = Path(args.out) / f"track_{t}_{c}_{args.condition}"
+                res.save(stem)
+                res.save_csv(stem.with_suffix(".csv"))
+            rows.append({"task": t, "controller": c, "condition": args.condition, "metrics": res.metrics()})
+    if args.json:
+        print(_dump({"tracking": rows}))
+    else:
+        _print_metrics(rows)
+    return 0
+
+
+def cmd_obstacle(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rampc.experiments.runner import run_obstacle
+
+    cfg = _cfg(args)
+    seeds = args.seeds if args.seeds is not None else cfg.obstacle.seeds
+    ctrls = list(CONTROLLERS) if args.controller == "all" else [args.controller]
+    W = _characterized_W(cfg)
+    rows, agg = [], {}
+    for c in ctrls:
+        clr = []
+        for s in range(seeds):
+            res = run_obstacle(cfg, W, c, s)
+            if args.out:
+                res.save(Path(args.out) / f"obstacle_s{s:02d}_{c}")
+            m = res.metrics()
+            clr.append(m["min_clearance_m"])
+            rows.append({"task": "obstacle", "controller": c, "seed": s, "metrics": m})
+        agg[c] = {"seeds": seeds, "collision_rate": float(np.mean(np.array(clr) < 0)),
+                  "min_clearance_m": float(np.min(clr))}
+    if args.json:
+        print(_dump({"obstacle": agg, "runs": rows}))
+    else:
+        _print_metrics(rows)
+        for c, a in agg.items():
+            print(f"{c}: collision rate {a['collision_rate']:.2f} over {seeds} seeds, min clearance "
+                  f"{a['min_clearance_m']:.3f} m")
+    return 0
+
+
+def cmd_characterize(args: argparse.Namespace) -> int:
+    from rampc.experiments.characterize import characterize
+
+    ch = characterize(_cfg(args))
+    d = ch.to_dict()
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "characterization.json").write_text(json.dumps(d, indent=2))
+    if args.json:
+        print(_dump(d))
+        return 0
+    print(f"Γ characterisation (used for the tube: {d['method']}, margin {d['residual']['x']['margin']})")
+    print(f"{'axis':5} {'Γ pos [m]':>10} {'Γ vel [m/s]':>12} {'step dev pos':>13} {'step dev vel':>13} "
+          f"{'(16) bound':>11}")
+    for a in ("x", "y", "z"):
+        g = d["gamma"][a]
+        sd = d["step_deviation"][a]["observed_max"]
+        print(f"{a:5} {g[0]:10.4f} {g[1]:12.4f} {sd[0]:13.4f} {sd[1]:13.4f} {d['theory_ideal_deviation_16'][a]:11.3g}")
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    return None
+    r = sub.add_parser("reproduce", help="the paper's experiments end to end: summary.json, figures, report.md")
+    r.add_argument("--out", default="results")
+    r.add_argument("--seed", type=int, default=None)
+    r.add_argument("--quick", action="store_true", help="short runs and few seeds (smoke test, ≤ 30 s)")
+    r.add_argument("--config")
+    r.add_argument("--workers", type=int, default=None, help="processes (default: min(2, CPUs))")
+    r.add_argument("--no-progress", action="store_true")
+    r.add_argument("--progress", action="store_true", help="force the progress bar even without a terminal")
+    r.set_defaults(func=cmd_reproduce)
+
+    t = sub.add_parser("track", help="tracking runs (Γ is characterised first)")
+    t.add_argument("--trajectory", default="all")
+    t.add_argument("--controller", default="all", choices=["all", *CONTROLLERS])
+    t.add_argument("--condition", default="nominal", choices=["nominal", "disturbed"])
+    t.add_argument("--out")
+    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--config")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=cmd_track)
+
+    o = sub.add_parser("obstacle", help="the obstacle task over seeds")
+    o.add_argument("--seeds", type=int, default=None)
+    o.add_argument("--controller", default="all", choices=["all", *CONTROLLERS])
+    o.add_argument("--out")
+    o.add_argument("--seed", type=int, default=None)
+    o.add_argument("--config")
+    o.add_argument("--json", action="store_true")
+    o.set_defaults(func=cmd_obstacle)
+
+    c = sub.add_parser("characterize", help="Γ from step responses and residuals, per axis, vs. the bound (16)")
+    c.add_argument("--config")
+    c.add_argument("--seed", type=int, default=None)
+    c.add_argument("--out")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_characterize)

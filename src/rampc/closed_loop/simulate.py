@@ -186,7 +186,8 @@ def simulate(
         if X_bounds is not None:
             viol[k] |= bool(np.any(xt > X_bounds[1] + 1e-9) or np.any(xt < X_bounds[0] - 1e-9))
     return SimulationResult(
-        controller=controller.name, task=task or trajectory.name, dt=dt, t=np.arange(T) * dt, x_meas=out["x_meas"],
+        controller=controller.name, task=task or trajectory.name, dt=dt, t=np.arange(T, dtype=float) * dt,
+        x_meas=out["x_meas"],
         x_true=out["x_true"], ref=out["ref"], r=r, u=u, x0_plan=out["x0_plan"], rho_hat=rho, solve_ms=solve_ms,
         fallback=fallback, clearance_m=clearance, state_violation=viol, plans=plans,
         meta={"wall_time_s": time.perf_counter() - t_wall, "steps": T, "horizon": N},

@@ -135,7 +135,7 @@ class DAQPBackend:
         full_sense = self._full_sense if use_warm else np.zeros_like(self._full_sense)
         solver_time = 0.0
         iters = 0
-        for rnd in range(1, 50):
+        for rnd in range(1, 50):  # noqa: B007  (rnd is reported after the loop)
             if cap < ms:
                 A[:cap] = self._Ms[sel]
             self._bl[:cap], self._bu[:cap] = bls[sel], bus[sel]

@@ -1,0 +1,111 @@
+"""``report.md`` of `rampc reproduce`: the figures, the tables and whether the paper's claims held."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from rampc.closed_loop.controllers import CONTROLLERS
+from rampc.experiments.config import ScenarioConfig
+from rampc.experiments.runner import DISTURBED
+
+
+def _f(v: Any, nd: int = 3) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool = False) -> Path:
+    L: list[str] = []
+    L.append("# rampc reproduce — robust adaptive MPC on a simulated quadrotor\n")
+    L.append(f"rampc {s['version']}, seed {s['seed']}{' — **quick mode** (short runs, few seeds)' if quick else ''}. "
+             f"Everything below is what this simulation gave; the effective configuration is `config.toml`.\n")
+    c = s["claims"]
+    L.append("## The paper's claims, checked\n")
+    L.append("| claim of the paper | here | reproduced? |\n|---|---|---|")
+    L.append(f"| {c['paper_tracking_claim']} | RAMPC better on {c['rampc_better_count']} of {c['trajectories']} "
+             f"({', '.join(c['rampc_better_than_ampc_on']) or 'none'}) | {_f(c['tracking_claim_reproduced'])} |")
+    ob = s["obstacle"]
+    L.append(f"| {c['paper_obstacle_claim']} | collisions: RAMPC {ob['rampc']['collisions']}/{ob['rampc']['seeds']},"
+             f" AMPC {ob['ampc']['collisions']}/{ob['ampc']['seeds']} seeds | {_f(c['obstacle_claim_reproduced'])} |")
+    L.append("")
+    if not c["tracking_claim_reproduced"] or not c["obstacle_claim_reproduced"]:
+        L.append("**At least one claim of the paper does not hold in this simulation** (see the tables).\n")
+    L.append("## Model error Γ\n")
+    L.append(f"Characterised on the ℓ1-controlled quadrotor (method used for the tube: **{s['gamma_method']}**; "
+             f"margin {s['gamma_characterization']['residual']['x']['margin']}). Step deviation is the paper's "
+             "measurement (‖x − x_id‖ after reference steps); the one-step residual is the disturbance of (17) that "
+             "the tube's Z must absorb; the step residual shows why steps are not used for W (a reference jump "
+             "moves the ideal model's velocity within one sample).\n")
+    L.append("| axis | Γ position [m] | Γ velocity [m/s] | step deviation (pos, vel) | step residual (pos, vel) "
+             "| bound (16) | Z extent (pos, vel) |\n|---|---|---|---|---|---|---|")
+    gc = s["gamma_characterization"]
+    for a in ("x", "y", "z"):
+        sd = gc["step_deviation"][a]["observed_max"]
+        sr = gc["step_residual"][a]["observed_max"]
+        L.append(f"| {a} | {s['gamma'][a]['position_m']:.4f} | {s['gamma'][a]['velocity_m_s']:.4f} | "
+                 f"{sd[0]:.3f}, {sd[1]:.3f} | {sr[0]:.4f}, {sr[1]:.3f} | {gc['theory_ideal_deviation_16'][a]:.3g} | "
+                 f"{s['z_extent'][a]['position_m']:.3f}, {s['z_extent'][a]['velocity_m_s']:.3f} |")
+    L.append(f"\nThe bound (16) is many orders of magnitude above what is observed (its (12) term uses e^(wρmax)); "
+             f"the paper's 'lessons learned' say the same. Z: ε-outer mRPI, s = {s['mrpi']['s']} terms, "
+             f"{s['mrpi']['generators']} generators, certified: {_f(s['mrpi']['certified'])}.\n")
+    L.append("![model error](model_error.png)\n")
+    L.append("## Tracking (nominal plant)\n")
+    L.append("Average position error e [m] (the paper's metric), per trajectory and controller; identical weights "
+             f"(q = {cfg.mpc.q}, r = {cfg.mpc.r}, p = {cfg.mpc.p}, N = {cfg.mpc.horizon}) and constraints for the "
+             "MPCs.\n")
+    L.append("| trajectory | " + " | ".join(CONTROLLERS) + " | RAMPC < AMPC |")
+    L.append("|---|" + "---|" * (len(CONTROLLERS) + 1))
+    for tr, row in s["tracking"].items():
+        better = row["rampc"]["mean_position_error_m"] < row["ampc"]["mean_position_error_m"]
+        L.append(f"| {tr} | " + " | ".join(_f(row[cn]["mean_position_error_m"]) for cn in CONTROLLERS)
+                 + f" | {_f(better)} |")
+    L.append("\n| trajectory | controller | RMSE [m] | max error [m] | violations | solve median / p99 [ms] | "
+             "fallbacks |\n|---|---|---|---|---|---|---|")
+    for tr, row in s["tracking"].items():
+        for cn in CONTROLLERS:
+            m = row[cn]
+            L.append(f"| {tr} | {cn} | {_f(m['rmse_m'])} | {_f(m['max_error_m'])} | {m['constraint_violations']} | "
+                     f"{_f(m['solve_ms_median'])} / {_f(m['solve_ms_p99'])} | {m['fallbacks']} |")
+    L.append("\n![tracking error](tracking_error.png)\n\n![trajectories](trajectories_3d.png)\n")
+    if s["tracking_disturbed"]:
+        L.append(f"## Adaptation: +{round(100 * (DISTURBED['mass_factor'] - 1))} % mass and "
+                 f"{DISTURBED['wind_m_s']} m/s wind\n")
+        L.append("| trajectory | controller | e nominal [m] | e disturbed [m] | ratio |\n|---|---|---|---|---|")
+        for tr, row in s["tracking_disturbed"].items():
+            for cn in CONTROLLERS:
+                en = s["tracking"][tr][cn]["mean_position_error_m"]
+                ed = row[cn]["mean_position_error_m"]
+                L.append(f"| {tr} | {cn} | {en:.3f} | {ed:.3f} | {ed / en:.2f} |")
+        L.append("\n![estimates](estimates.png)\n")
+    L.append("## Obstacle avoidance\n")
+    o = cfg.obstacle
+    L.append(f"Cylinder radius {o.radius_m} m at {tuple(o.center_m)}, vehicle radius {o.vehicle_radius_m} m; the "
+             f"desired path wraps around it at {o.path_radius_m} m from the axis (grazing the inflated cylinder) at "
+             f"{o.speed_m_s} m/s; wind {o.wind_speed_m_s} m/s from a seeded direction plus turbulence "
+             f"σ = {o.turbulence_std_m_s} m/s. One half-plane per stage, tangent to the inflated cylinder at the "
+             "previous plan, tightened by Z for RAMPC only. Collision: the position (plus the vehicle radius) inside "
+             "the cylinder at any integration instant.\n")
+    L.append("| controller | seeds | collisions | collision rate | min clearance [m] | median min clearance [m] | "
+             "e [m] | fallbacks |\n|---|---|---|---|---|---|---|---|")
+    for cn, m in ob.items():
+        L.append(f"| {cn} | {m['seeds']} | {m['collisions']} | {m['collision_rate']:.2f} | "
+                 f"{m['min_clearance_m']:.3f} | {m['median_min_clearance_m']:.3f} | {m['mean_position_error_m']:.3f} "
+                 f"| {m['fallbacks']} |")
+    L.append("\n![obstacle](obstacle_top.png)\n")
+    L.append("## ℓ1 design (rampc analyze)\n")
+    L.append("| axis | k_m | k_g | ‖G‖ℓ1 | λθ | λξ | (6) holds |\n|---|---|---|---|---|---|---|")
+    for a, d in s["l1_analysis"].items():
+        L.append(f"| {a} | {', '.join(f'{k:.3f}' for k in d['k_m'])} | {d['k_g']:.3f} | {d['norm_G_l1']:.4f} | "
+                 f"{d['lambda_theta']:.4f} | {d['lambda_xi']:.4f} | {_f(d['condition_holds'])} |")
+    w = s["wall_time_s"]
+    L.append(f"\nWall time: characterisation {w.get('characterize', 0):.1f} s, simulations "
+             f"{w.get('simulations', 0):.1f} s, figures {w.get('figures', 0):.1f} s.\n")
+    path = out / "report.md"
+    path.write_text("\n".join(L))
+    return path

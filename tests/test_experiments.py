@@ -1,0 +1,98 @@
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rampc.cli.main import main
+from rampc.config import dumps_toml, from_dict
+from rampc.errors import ConfigurationError
+from rampc.experiments.characterize import characterize
+from rampc.experiments.config import ScenarioConfig, load_scenario
+from rampc.experiments.runner import run_obstacle, run_tracking
+
+
+@pytest.fixture(scope="module")
+def cfg_W():
+    cfg = ScenarioConfig()
+    return cfg, characterize(cfg).W()
+
+
+# Recorded with the default scenario (seed 0) when the obstacle test was written; AMPC's outcome is not a
+# requirement, it is asserted as recorded so that a change in behaviour is noticed and explained.
+AMPC_RECORDED_COLLISIONS = {0: True, 1: True, 2: True, 3: False, 4: False}
+
+
+@pytest.mark.parametrize("seed", sorted(AMPC_RECORDED_COLLISIONS))
+def test_obstacle_claim_regression(cfg_W, seed: int) -> None:
+    cfg, W = cfg_W
+    r = run_obstacle(cfg, W, "rampc", seed).metrics()
+    assert r["min_clearance_m"] > 0
+    assert r["collision"] is False
+    assert r["constraint_violations"] == 0
+    a = run_obstacle(cfg, W, "ampc", seed).metrics()
+    assert a["collision"] is AMPC_RECORDED_COLLISIONS[seed]
+
+
+def test_l1_layer_adapts_on_the_quadrotor(cfg_W) -> None:
+    """+30 % mass, 3 m/s wind: the ℓ1-based controllers stay within 2× of their nominal e; the non-adaptive
+    MPC degrades more."""
+    cfg, W = cfg_W
+    cfg = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking, duration_s=12.0))
+    ratios = {}
+    for c in ("rampc", "ampc", "mpc_no_l1"):
+        e_nom = run_tracking(cfg, W, "circle", c, "nominal").metrics()["mean_position_error_m"]
+        e_dis = run_tracking(cfg, W, "circle", c, "disturbed").metrics()["mean_position_error_m"]
+        ratios[c] = e_dis / e_nom
+    print("e disturbed / e nominal:", ratios)
+    assert ratios["rampc"] < 2.0
+    assert ratios["ampc"] < 2.0
+    assert ratios["mpc_no_l1"] > max(ratios["rampc"], ratios["ampc"])
+
+
+def test_unknown_config_key_lists_valid_keys(tmp_path: Path) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text("[obstacle]\nradius = 0.4\n")
+    with pytest.raises(ConfigurationError, match=r"unknown key\(s\) \['radius'\] in \[obstacle\]; valid keys: "):
+        load_scenario(p)
+
+
+def test_invalid_value_names_the_parameter(tmp_path: Path) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text("[mpc]\nhorizon = 0\n")
+    with pytest.raises(ConfigurationError, match=r"mpc\.horizon must be ≥ 1; got 0"):
+        load_scenario(p)
+    p.write_text("[plant]\nmass_kg = 'heavy'\n")
+    with pytest.raises(ConfigurationError, match=r"plant\.mass_kg must be a number"):
+        load_scenario(p)
+
+
+def test_config_round_trip(tmp_path: Path) -> None:
+    cfg = dataclasses.replace(ScenarioConfig(seed=7), mpc=dataclasses.replace(ScenarioConfig().mpc, q=3.5))
+    p = tmp_path / "c.toml"
+    p.write_text(dumps_toml(cfg.to_dict()))
+    assert load_scenario(p) == cfg
+    assert from_dict(ScenarioConfig, cfg.to_dict()) == cfg
+
+
+def test_cli_bad_config_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text("[tracking]\nspeed = 2\n")
+    assert main(["track", "--trajectory", "circle", "--config", str(p)]) == 2
+    assert "valid keys" in capsys.readouterr().err
+    assert main(["track", "--trajectory", "spiral"]) == 2
+
+
+def test_simulation_result_round_trip(cfg_W, tmp_path: Path) -> None:
+    from rampc.closed_loop import SimulationResult
+
+    cfg, W = cfg_W
+    cfg = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking, duration_s=1.0))
+    r = run_tracking(cfg, W, "circle", "rampc", keep_plans_at_s=(0.5,))
+    r.save(tmp_path / "run")
+    back = SimulationResult.load(tmp_path / "run")
+    np.testing.assert_array_equal(back.x_true, r.x_true)
+    assert set(back.plans) == {25}
+    assert back.metrics() == r.metrics()

@@ -1,0 +1,58 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rampc.errors import ConfigurationError
+from rampc.experiments.config import ScenarioConfig
+from rampc.experiments.reproduce import reproduce
+from rampc.experiments.schema import validate_summary
+
+TIMING_KEYS = {"solve_ms_median", "solve_ms_p99", "wall_time_s", "figures"}
+
+
+def _strip_timing(obj):
+    if isinstance(obj, dict):
+        return {k: _strip_timing(v) for k, v in obj.items() if k not in TIMING_KEYS}
+    if isinstance(obj, list):
+        return [_strip_timing(v) for v in obj]
+    return obj
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("quick")
+    p = subprocess.run([sys.executable, "-m", "rampc.cli.main", "reproduce", "--quick", "--out", str(out),
+                        "--no-progress"], capture_output=True, text=True, check=False)
+    assert p.returncode == 0, p.stderr
+    assert "report:" in p.stdout
+    return out
+
+
+def test_quick_reproduce_writes_valid_summary_and_artifacts(quick_run: Path) -> None:
+    s = json.loads((quick_run / "summary.json").read_text())
+    validate_summary(s)
+    assert len(s["tracking"]) == 6
+    assert s["obstacle"]["rampc"]["seeds"] == 3
+    for f in ("report.md", "config.toml", "trajectories_3d.png", "tracking_error.png", "obstacle_top.png",
+              "estimates.png", "model_error.png", "characterization.json"):
+        assert (quick_run / f).exists(), f
+    assert (quick_run / "runs" / "track_circle_rampc.csv").exists()
+    report = (quick_run / "report.md").read_text()
+    assert "claims, checked" in report and "![obstacle](obstacle_top.png)" in report
+
+
+def test_same_seed_same_numbers(quick_run: Path, tmp_path: Path) -> None:
+    again = reproduce(ScenarioConfig(), tmp_path, quick=True, workers=1, progress=False, figures=False,
+                      log=lambda s: None)
+    first = json.loads((quick_run / "summary.json").read_text())
+    assert _strip_timing(json.loads(json.dumps(again))) == _strip_timing(first)
+
+
+def test_summary_validator_rejects_missing_keys() -> None:
+    with pytest.raises(ConfigurationError, match=r"\$: missing key 'gamma'"):
+        validate_summary({"version": "x", "seed": 0})
