@@ -50,6 +50,11 @@ def residual_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, m
     return _box(np.vstack([residuals(x, r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]), margin)
 
 
+def fraction_outside(values: Array, half_widths: Array) -> Array:
+    """Per component, the fraction of samples with ``|value| > half_width``."""
+    return np.mean(np.abs(values) > np.asarray(half_widths)[None, :], axis=0)
+
+
 def ideal_response(x0: Array, r: Array, A: Array, B: Array) -> Array:
     """The ideal model (15) from ``x0`` under ``r``: (T+1, n)."""
     out = np.empty((r.shape[0] + 1, x0.size))

@@ -109,6 +109,26 @@ def _median(xs: list[float]) -> float | None:
     return float(np.median(xs)) if xs else None
 
 
+def residual_exceedance(cfg: ScenarioConfig, ch: Characterization, out: Path) -> dict[str, Any]:
+    """How often the one-step model error of the RAMPC tracking runs left Γ (per run, axis, component)."""
+    from rampc.bounds.empirical import fraction_outside, residuals
+    from rampc.closed_loop.simulate import SimulationResult
+    from rampc.experiments.axes import axis_controllers
+
+    ctrls = axis_controllers(cfg.dt, cfg.l1)
+    res: dict[str, Any] = {}
+    for p in sorted((out / "runs").glob("track_*_rampc*.npz")):
+        r = SimulationResult.load(p.with_suffix(""))
+        per_axis = {}
+        for i, a in enumerate(("x", "y", "z")):
+            A, B = ctrls[a].ideal_model
+            g = residuals(r.x_meas[:, 2 * i : 2 * i + 2], r.r[:-1, i : i + 1], A, B)
+            f = fraction_outside(g, ch.gamma(a))
+            per_axis[a] = {"position": float(f[0]), "velocity": float(f[1])}
+        res[p.stem] = per_axis
+    return res
+
+
 def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results: list[dict[str, Any]],
               analysis: dict[str, Any], wall: dict[str, float]) -> dict[str, Any]:
     axes = ("x", "y", "z")
@@ -204,6 +224,7 @@ def reproduce(
     wall["simulations"] = time.perf_counter() - t1
     analysis = analyze(cfg)
     summary = summarize(cfg, ch, tube, results, analysis, wall)
+    summary["residual_outside_gamma"] = residual_exceedance(cfg, ch, out)
     (out / "characterization.json").write_text(json.dumps(ch.to_dict(), indent=2))
     if figures:
         from rampc.plotting.figures import make_figures

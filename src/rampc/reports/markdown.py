@@ -54,6 +54,13 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
     L.append(f"\nThe bound (16) is many orders of magnitude above what is observed (its (12) term uses e^(wρmax)); "
              f"the paper's 'lessons learned' say the same. Z: ε-outer mRPI, s = {s['mrpi']['s']} terms, "
              f"{s['mrpi']['generators']} generators, certified: {_f(s['mrpi']['certified'])}.\n")
+    ex = s.get("residual_outside_gamma", {})
+    if ex:
+        worst = max(((k, a, c, v) for k, d in ex.items() for a, dd in d.items() for c, v in dd.items()),
+                    key=lambda t: t[3])
+        L.append(f"During the RAMPC tracking runs the one-step model error left Γ in at most "
+                 f"{100 * worst[3]:.1f} % of the steps ({worst[0]}, axis {worst[1]}, {worst[2]}): Γ is an "
+                 "empirical set, not a guarantee, and the tube's invariance argument holds only while it does.\n")
     L.append("![model error](model_error.png)\n")
     L.append("## Tracking (nominal plant)\n")
     L.append("Average position error e [m] (the paper's metric), per trajectory and controller; identical weights "
