@@ -2,8 +2,8 @@
 
 Receding-horizon loop on the quadrotor's ideal model (3 axes), box constraints on states and inputs plus
 one half-plane per stage (tangent to a cylinder of radius 0.9 m at the reference, moving every step),
-warm-started, driven by rampc-DAQP's inputs with a seeded disturbance in W; every solver solves the same
-problem at every step. Reports median and p99 per step, the ratio to cvxpy, and the largest difference of
+warm-started, driven by rampc-DAQP's inputs with a seeded disturbance in W; every solver then solves the
+same recorded problems, each in its own loop. Reports median and p99 per step, the ratio to cvxpy, and the largest difference of
 the applied input from cvxpy's (Clarabel) solution.
 
     python benchmarks/bench_mpc.py [--steps 2000] [--horizons 20 50] [--out benchmarks/results/mpc.json]
@@ -45,47 +45,53 @@ def halfplanes(ref: np.ndarray, radius: float = 0.9) -> tuple[np.ndarray, np.nda
 
 
 def run(kind: str, N: int, steps: int, seed: int) -> dict:
+    """Pass 1: the closed loop on rampc-DAQP, recording every problem. Pass 2, 3: the same problems replayed on
+    rampc-OSQP and cvxpy (each solver in its own loop, so that none evicts another's caches)."""
     cfg = ScenarioConfig()
     ctrls = axis_controllers(cfg.dt, cfg.l1)
     W = Zonotope.box([0.003, 0.04] * 3)
-    mpcs = {
-        "rampc_daqp": make_mpc(kind, cfg.mpc, ctrls, cfg.dt, W=W, horizon=N, solver="daqp"),
-        "rampc_osqp": make_mpc(kind, cfg.mpc, ctrls, cfg.dt, W=W, horizon=N, solver="osqp"),
-    }
-    cvx = CvxpyMPC(mpcs["rampc_daqp"], solver="CLARABEL")
+    daqp_mpc = make_mpc(kind, cfg.mpc, ctrls, cfg.dt, W=W, horizon=N, solver="daqp")
     rng = np.random.default_rng(seed)
     x = reference(0, N, cfg.dt)[0]
-    A, B = mpcs["rampc_daqp"].A, mpcs["rampc_daqp"].B
-    times: dict[str, list[float]] = {k: [] for k in [*mpcs, "cvxpy_clarabel"]}
-    solver_only: list[float] = []
-    du = {"rampc_osqp": 0.0, "cvxpy_clarabel": 0.0}
+    A, B = daqp_mpc.A, daqp_mpc.B
+    problems, u_daqp, t_daqp, t_solver = [], [], [], []
     for k in range(steps):
         ref = reference(k, N, cfg.dt)
         hp = halfplanes(ref)
-        sol = mpcs["rampc_daqp"].solve(x, ref, halfplanes=hp)
-        times["rampc_daqp"].append(sol.solve_time_s)
-        solver_only.append(sol.solver_time_s)
-        t0 = time.perf_counter()
-        so = mpcs["rampc_osqp"].solve(x, ref, halfplanes=hp)
-        times["rampc_osqp"].append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        status, u_cvx, *_ = cvx.solve(x, ref, halfplanes=hp)
-        times["cvxpy_clarabel"].append(time.perf_counter() - t0)
-        if not sol.ok or status != "optimal":
-            raise RuntimeError(f"step {k}: rampc {sol.status}, cvxpy {status}")
-        du["cvxpy_clarabel"] = max(du["cvxpy_clarabel"], float(np.max(np.abs(sol.u - u_cvx))))
-        if so.ok:
-            du["rampc_osqp"] = max(du["rampc_osqp"], float(np.max(np.abs(sol.u - so.u))))
+        sol = daqp_mpc.solve(x, ref, halfplanes=hp)
+        if not sol.ok:
+            raise RuntimeError(f"step {k}: rampc-daqp {sol.status}")
+        problems.append((x.copy(), ref, hp))
+        u_daqp.append(sol.u)
+        t_daqp.append(sol.solve_time_s)
+        t_solver.append(sol.solver_time_s)
         x = A @ x + B @ sol.u + rng.uniform(-1, 1, 6) * np.tile([0.003, 0.04], 3)
-    out = {"kind": kind, "horizon": N, "steps": steps, "n_constraints": mpcs["rampc_daqp"].n_constraints}
-    for name, ts in times.items():
+    osqp_mpc = make_mpc(kind, cfg.mpc, ctrls, cfg.dt, W=W, horizon=N, solver="osqp")
+    t_osqp, du_osqp = [], 0.0
+    for (xk, ref, hp), ud in zip(problems, u_daqp, strict=True):
+        t0 = time.perf_counter()
+        so = osqp_mpc.solve(xk, ref, halfplanes=hp)
+        t_osqp.append(time.perf_counter() - t0)
+        if so.ok:
+            du_osqp = max(du_osqp, float(np.max(np.abs(so.u - ud))))
+    cvx = CvxpyMPC(daqp_mpc, solver="CLARABEL")
+    t_cvx, du_cvx = [], 0.0
+    for k, ((xk, ref, hp), ud) in enumerate(zip(problems, u_daqp, strict=True)):
+        t0 = time.perf_counter()
+        status, u_cvx, *_ = cvx.solve(xk, ref, halfplanes=hp)
+        t_cvx.append(time.perf_counter() - t0)
+        if status != "optimal":
+            raise RuntimeError(f"step {k}: cvxpy {status}")
+        du_cvx = max(du_cvx, float(np.max(np.abs(ud - u_cvx))))
+    out = {"kind": kind, "horizon": N, "steps": steps, "n_constraints": daqp_mpc.n_constraints}
+    for name, ts in (("rampc_daqp", t_daqp), ("rampc_osqp", t_osqp), ("cvxpy_clarabel", t_cvx)):
         arr = np.asarray(ts[10:]) * 1e3  # drop the first steps (cvxpy compiles on its first solve)
         out[name] = {"median_ms": float(np.median(arr)), "p99_ms": float(np.percentile(arr, 99))}
-    out["rampc_daqp"]["solver_only_median_ms"] = float(np.median(solver_only[10:]) * 1e3)
+    out["rampc_daqp"]["solver_only_median_ms"] = float(np.median(t_solver[10:]) * 1e3)
     base = out["cvxpy_clarabel"]["median_ms"]
-    for name in mpcs:
+    for name in ("rampc_daqp", "rampc_osqp"):
         out[name]["speedup_vs_cvxpy"] = base / out[name]["median_ms"]
-    out["max_abs_du_vs_rampc_daqp"] = du
+    out["max_abs_du_vs_rampc_daqp"] = {"rampc_osqp": du_osqp, "cvxpy_clarabel": du_cvx}
     return out
 
 

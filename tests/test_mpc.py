@@ -229,3 +229,13 @@ def test_constraint_screening_is_exact(capacity: int) -> None:
     assert n_ok >= 20
     if capacity == 2:
         assert max(rounds) > 1  # the swap/grow path was exercised
+
+
+def test_support_of_tube_fast_path_equals_zonotope_support() -> None:
+    mpc = quad_mpc("tube")
+    rng = np.random.default_rng(5)
+    a = np.zeros((13, 6))
+    a[:, 0], a[:, 2] = rng.normal(size=13), rng.normal(size=13)  # one coordinate per block: fast path
+    np.testing.assert_allclose(mpc.support_of_tube(a), mpc.Z.support(a), rtol=1e-12, atol=1e-12)
+    b = rng.normal(size=(13, 6))  # general rows: generator path
+    np.testing.assert_allclose(mpc.support_of_tube(b), mpc.Z.support(b), rtol=1e-12, atol=1e-12)

@@ -199,7 +199,19 @@ class LinearMPC:
         else:
             self.u_lo_t, self.u_hi_t = lo.copy(), hi.copy()
             self.X_t = X
-        self._h_z_cache: tuple[Array, Array] | None = None
+        # generators of Z per block (a product of per-axis sets), for fast support functions
+        self._z_blocks: list[tuple[Array, Array]] = []
+        self._z_block_indicator = np.zeros((nx, 0))
+        self._z_row_abs = np.zeros(nx)
+        if Z is not None:
+            blocks = Z.blocks if Z.blocks and Z._blocks_are_valid() else (tuple(range(nx)),)
+            self._z_block_indicator = np.zeros((nx, len(blocks)))
+            for j, b in enumerate(blocks):
+                idx = np.array(b)
+                cols = np.flatnonzero(np.any(Z.G[idx] != 0, axis=0))
+                self._z_blocks.append((idx, np.ascontiguousarray(Z.G[np.ix_(idx, cols)])))
+                self._z_block_indicator[idx, j] = 1.0
+            self._z_row_abs = np.abs(Z.G).sum(axis=1)
 
         # ---- condensed QP structure (built once)
         Phi, Gam = _stack_prediction(self.A, self.B, N)
@@ -257,6 +269,10 @@ class LinearMPC:
         self._bu = np.full(m, INF)
         self._bl[: self._nu_rows] = np.maximum(ulo[ubounded], -INF)
         self._bu[: self._nu_rows] = np.minimum(uhi[ubounded], INF)
+        o = self._nu_rows
+        if self._x_rhs is None and self._nx_rows:  # tube: the state rows do not depend on x
+            self._bu[o : o + self._nx_rows] = np.minimum(self._x_up0, INF)
+            self._bl[o : o + self._nx_rows] = np.maximum(self._x_lo0, -INF)
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
             screening_capacity = min(A_static.shape[0], max(24, nz // 2))
         self.backend = make_backend(solver, H, A_static, ns_stage, screening_capacity)
@@ -282,11 +298,21 @@ class LinearMPC:
         self._k = 0
 
     def support_of_tube(self, a: Array) -> Array:
-        """``h_Z(a_i)`` for rows ``a_i`` (zeros for the nominal MPC)."""
+        """``h_Z(a_i)`` for rows ``a_i`` (zeros for the nominal MPC).
+
+        Z is a product of blocks; when every row touches at most one coordinate per block (e.g. a half-plane
+        in positions), ``h_Z(a) = aᵀc + Σ_j |a_j| Σ_k |G_jk|`` exactly, without the generator products.
+        """
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
-        Z = self.Z
-        return a @ Z.c + np.abs(a @ Z.G).sum(axis=1)
+        a = np.atleast_2d(a)
+        used = (a != 0).any(axis=0)
+        if np.all(used.astype(float) @ self._z_block_indicator <= 1.0):
+            return np.asarray(a @ self.Z.c + np.abs(a) @ self._z_row_abs)
+        h = a @ self.Z.c
+        for idx, G in self._z_blocks:
+            h = h + np.abs(a[:, idx] @ G).sum(axis=1)
+        return np.asarray(h)
 
     def feedforward(self, x_ref: Array) -> Array:
         """``u^r_i = B⁺(r_{i+1} − A r_i)``, shape ``(N, nu)``."""
@@ -338,14 +364,10 @@ class LinearMPC:
         bl, bu = self._bl, self._bu
         o = self._nu_rows
         nxr = self._nx_rows
-        if nxr:
-            if self._x_rhs is not None:
-                sx = self._x_rhs @ x
-                bu[o : o + nxr] = self._x_up0 - sx
-                bl[o : o + nxr] = np.maximum(self._x_lo0 - sx, -INF)
-            else:
-                bu[o : o + nxr] = self._x_up0
-                bl[o : o + nxr] = np.maximum(self._x_lo0, -INF)
+        if nxr and self._x_rhs is not None:  # nominal MPC: the stage-1.. rows depend on the measured x
+            sx = self._x_rhs @ x
+            bu[o : o + nxr] = self._x_up0 - sx
+            bl[o : o + nxr] = np.maximum(self._x_lo0 - sx, -INF)
         o += nxr
         nzr = self._nz_rows
         if nzr:
@@ -357,14 +379,18 @@ class LinearMPC:
         if hp is None:
             bu[o:] = INF
             return f, self._hp_zero
-        a, b = hp[0][self._stages], hp[1][self._stages]
+        s0 = int(self._stages[0])
+        a, b = hp[0][s0:], hp[1][s0:]
         rows = np.matmul(a[:, None, :], self._Mx_hp)[:, 0, :]
         rhs = b - self.support_of_tube(a)
         if not self.tube:
             rhs = rhs - np.einsum("ij,ij->i", a, self._Phi_hp @ x)
-        active = np.any(a != 0, axis=1) & np.isfinite(rhs)
-        rows[~active] = 0.0
-        bu[o:] = np.where(active, np.minimum(rhs, INF), INF)
+        active = (a != 0).any(axis=1) & np.isfinite(rhs)
+        if active.all():
+            bu[o:] = np.minimum(rhs, INF)
+        else:
+            rows[~active] = 0.0
+            bu[o:] = np.where(active, np.minimum(rhs, INF), INF)
         return f, rows
 
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:

@@ -44,9 +44,9 @@ class QPResult:
 class DAQPBackend:
     """DAQP on the least-distance form, with exact constraint screening.
 
-    Of the constant rows only ``capacity`` enter DAQP at a time: those with the smallest normalised slack at
-    the previous solution (at the unconstrained optimum ``y = −R⁻ᵀf`` on a cold start), which include the
-    previous active set. After a solve every constant row is checked; violated rows are swapped in and the
+    Of the constant rows only ``capacity`` enter DAQP at a time: on a cold start those with the smallest
+    normalised slack at the unconstrained optimum ``y = −R⁻ᵀf``; warm, the previous selection (which holds the
+    previous active set). After a solve every constant row is checked; violated rows are swapped in and the
     QP is solved again (warm) until none is violated. The result is exactly the optimum of the full QP: it
     is the unique optimum of a relaxation and feasible for the full problem; an infeasible relaxation proves
     the full QP infeasible. DAQP's per-solve row update is O(rows · n), so fewer rows is most of the speed.
@@ -80,10 +80,8 @@ class DAQPBackend:
         self._primal_tol = float(primal_tol)
         self._daqp = daqp
         self._setup(cap)
-        self._full_sense = np.zeros(self._ms + self._md, dtype=np.int32)
         self._warm_ok = False
-        self._y_prev: Array | None = None
-        self._lam: Array = np.zeros(0)
+        self._slot_sense = np.zeros(self._cap + self._md, dtype=np.int32)
         self.rounds = 0  # screening rounds of the last solve (1 = no violated row)
 
     def _setup(self, cap: int) -> None:
@@ -108,8 +106,6 @@ class DAQPBackend:
 
     def reset_warm_start(self) -> None:
         self._warm_ok = False
-        self._y_prev = None
-        self._full_sense[:] = 0
 
     def set_iteration_limit(self, n: int) -> None:
         self._iter_limit = int(n)
@@ -118,29 +114,34 @@ class DAQPBackend:
         self._model.settings = st
 
     def solve(self, f: Array, bl: Array, bu: Array, A_dyn_transformed: Array, warm: bool = True) -> QPResult:
-        """Rows of ``bl, bu``: the constant rows then the dynamic ones; ``A_dyn_transformed = A_d R⁻¹``."""
-        ms, cap = self._ms, self._cap
+        """Rows of ``bl, bu``: the constant rows then the dynamic ones; ``A_dyn_transformed = A_d R⁻¹``.
+
+        Warm: the previous selection of constant rows and the previous active set are kept (violated rows
+        are swapped in after the solve). Cold: the rows nearest to activity at the unconstrained optimum.
+        """
+        ms, cap, md = self._ms, self._cap, self._md
         v = self._Rinv.T @ f  # R⁻ᵀ f
         use_warm = warm and self._warm_ok
         bls, bus = bl[:ms], bu[:ms]
-        if cap < ms:
-            y_ref = self._y_prev if (use_warm and self._y_prev is not None) else -v
-            My = self._Ms @ y_ref
-            slack = np.minimum(bus - My, My - bls) * self._inv_norm
-            sel = np.argpartition(slack, cap - 1)[:cap]
-        else:
-            sel = self._sel
         A = self._A
         A[cap:] = A_dyn_transformed
-        full_sense = self._full_sense if use_warm else np.zeros_like(self._full_sense)
+        if use_warm:
+            sel = self._sel
+            sense = self._slot_sense
+        else:
+            if cap < ms:
+                My = self._Ms @ (-v)
+                slack = np.minimum(bus - My, My - bls) * self._inv_norm
+                sel = np.argpartition(slack, cap - 1)[:cap]
+                A[:cap] = self._Ms[sel]
+            else:
+                sel = self._sel
+            sense = np.zeros(cap + md, dtype=np.int32)
         solver_time = 0.0
         iters = 0
         for rnd in range(1, 50):  # noqa: B007  (rnd is reported after the loop)
-            if cap < ms:
-                A[:cap] = self._Ms[sel]
             self._bl[:cap], self._bu[:cap] = bls[sel], bus[sel]
             self._bl[cap:], self._bu[cap:] = bl[ms:], bu[ms:]
-            sense = np.concatenate([full_sense[sel], full_sense[ms:]])
             self._model.update(f=v, A=A, bupper=self._bu, blower=self._bl, sense=sense)
             t0 = time.perf_counter()
             y, _fval, flag, info = self._model.solve()
@@ -148,55 +149,58 @@ class DAQPBackend:
             iters += int(info.get("iterations", 0))
             status = _DAQP_STATUS.get(int(flag), SolveStatus.SOLVER_ERROR)
             y = np.asarray(y, dtype=float)
-            if not status.ok or y.size != self._n or not np.all(np.isfinite(y)):
+            if not status.ok or y.size != self._n or not np.isfinite(y).all():
                 if status.ok:
                     status = SolveStatus.NON_FINITE
                 self._warm_ok = False
                 return QPResult(status, np.full(self._n, np.nan), iters, solver_time, f"daqp exitflag {int(flag)}")
-            lam = np.asarray(info.get("lam", np.zeros(cap + self._md)), dtype=float)
+            lam = np.asarray(info["lam"], dtype=float)
             if cap == ms:
                 break
             My = self._Ms @ y
             viol = np.flatnonzero(((My - bus) > self._tol) | ((bls - My) > self._tol))
             if viol.size == 0:
                 break
-            # swap violated rows in for the inactive selected rows with the largest slack
-            full_sense = np.zeros_like(full_sense)
-            full_sense[sel] = _sense_from(lam[:cap])
-            full_sense[ms:] = _sense_from(lam[cap:])
+            # swap violated rows in for the inactive selected rows with the largest slack (grow if needed)
+            sense = _sense_from(lam)
             inactive = np.flatnonzero(lam[:cap] == 0)
             if viol.size > inactive.size:
+                active_rows = sel[lam[:cap] != 0]
                 self._setup(min(ms, cap + 2 * viol.size + 16))
                 cap = self._cap
                 A = self._A
                 A[cap:] = A_dyn_transformed
-                keep = sel[lam[: lam.size - self._md] != 0] if lam.size >= self._md else sel[:0]
-                slack_y = np.minimum(bus - My, My - bls) / self._norm
-                slack_y[keep] = -np.inf
+                slack_y = np.minimum(bus - My, My - bls) * self._inv_norm
+                slack_y[active_rows] = -np.inf
                 slack_y[viol] = -np.inf
-                sel = np.argpartition(slack_y, cap - 1)[:cap]
+                new_sel = np.argpartition(slack_y, cap - 1)[:cap]
+                full = np.zeros(ms, dtype=np.int32)
+                full[sel] = sense[: sel.size]
+                sense = np.concatenate([full[new_sel], sense[sel.size :]])
+                sel = new_sel
+                A[:cap] = self._Ms[sel]
                 continue
             slack_sel = np.minimum(bus[sel] - My[sel], My[sel] - bls[sel])[inactive]
             out = inactive[np.argsort(-slack_sel)[: viol.size]]
             sel = sel.copy()
             sel[out] = viol
+            sense[out] = 0
+            A[out] = self._Ms[viol]
         else:
             self._warm_ok = False
             return QPResult(SolveStatus.SOLVER_ERROR, np.full(self._n, np.nan), iters, solver_time,
                             "daqp: constraint screening did not settle")
         self.rounds = rnd
-        self._pending = (sel, lam, y)
+        self._pending = (sel, lam)
         z = self._Rinv @ y
         return QPResult(status, z, iters, solver_time, f"daqp exitflag {int(flag)}")
 
     def accept(self, res: QPResult) -> None:
-        """Keep the active set of a successful solve as the next warm start (never called on failure)."""
-        sel, lam, y = self._pending
-        cap = sel.size
-        self._full_sense[:] = 0
-        self._full_sense[sel] = _sense_from(lam[:cap])
-        self._full_sense[self._ms :] = _sense_from(lam[cap:])
-        self._y_prev = y
+        """Keep the row selection and active set of a successful solve as the next warm start (never called on
+        failure)."""
+        sel, lam = self._pending
+        self._sel = sel
+        self._slot_sense = _sense_from(lam)
         self._warm_ok = True
 
 
