@@ -3,8 +3,8 @@
 Receding-horizon loop on the quadrotor's ideal model (3 axes), box constraints on states and inputs plus
 one half-plane per stage (tangent to a cylinder of radius 0.9 m at the reference, moving every step),
 warm-started, driven by rampc-DAQP's inputs with a seeded disturbance in W; every solver then solves the
-same recorded problems, each in its own loop. Reports median and p99 per step, the ratio to cvxpy, and the largest difference of
-the applied input from cvxpy's (Clarabel) solution.
+same recorded problems, each in its own loop. Reports median and p99 per step, the ratio to cvxpy, and
+the largest difference of the applied input from cvxpy's (Clarabel) solution.
 
     python benchmarks/bench_mpc.py [--steps 2000] [--horizons 20 50] [--out benchmarks/results/mpc.json]
 """
