@@ -140,6 +140,30 @@ def cmd_characterize(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from rampc.campaigns.engine import run_sweep
+    from rampc.campaigns.spec import load_sweep_spec
+
+    spec = load_sweep_spec(args.spec)
+    db = args.db or f"{spec.name}.db"
+    res = run_sweep(spec, db, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
+                    series_dir=args.series_dir)
+    print(f"sweep '{spec.name}': {res.total} runs, {res.skipped} skipped (already stored), {res.executed} executed, "
+          f"{res.failed} failed, {res.wall_time_s:.1f} s -> {db}")
+    return 130 if res.interrupted else 0
+
+
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from rampc.campaigns.report import sweep_report
+
+    if not Path(args.db).exists():
+        print(f"rampc: error: no database at {args.db}", file=sys.stderr)
+        return 2
+    agg = sweep_report(args.db, args.out)
+    print(f"{agg['runs']} runs ({agg['ok']} ok, {len(agg['failed'])} failed) -> {Path(args.out) / 'sweep_report.md'}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("reproduce", help="the paper's experiments end to end: summary.json, figures, report.md")
     r.add_argument("--out", default="results")
@@ -176,3 +200,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_characterize)
+
+    w = sub.add_parser("sweep", help="a Monte-Carlo sweep on Dask (local cluster or --scheduler), results in SQLite")
+    w.add_argument("spec", nargs="?", default=None, help="sweep spec TOML (default: the shipped robustness sweep)")
+    w.add_argument("--db", default=None, help="SQLite file (default: <name>.db)")
+    w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    w.add_argument("--workers", type=int, default=None, help="local cluster size (default: CPUs)")
+    w.add_argument("--retry-failed", action="store_true", help="rerun runs recorded as failed")
+    w.add_argument("--series-dir", default=None, help="also save each run's time series there")
+    w.set_defaults(func=cmd_sweep)
+
+    sr = sub.add_parser("sweep-report", help="tables and figures over a sweep database")
+    sr.add_argument("db")
+    sr.add_argument("--out", default="sweep_report")
+    sr.set_defaults(func=cmd_sweep_report)

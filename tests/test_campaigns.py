@@ -1,0 +1,122 @@
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("dask.distributed")
+
+from rampc.campaigns.engine import run_sweep
+from rampc.campaigns.report import sweep_report
+from rampc.campaigns.spec import SweepSpec, load_sweep_spec
+from rampc.campaigns.store import ResultStore
+from rampc.errors import ConfigurationError
+
+TIMING = {"solve_ms_median", "solve_ms_p99"}
+
+
+def _spec(name: str, masses: list[float], duration: float = 1.5, tilts: list[float] | None = None) -> dict:
+    grid: dict = {"mass_factor": masses}
+    if tilts:
+        grid["plant.max_tilt_deg"] = tilts
+    return {"name": name, "tasks": ["circle"], "controllers": ["rampc", "mpc_no_l1"], "seeds": 1,
+            "base": {"tracking": {"duration_s": duration}}, "grid": grid}
+
+
+def _table(db: Path) -> dict[str, tuple]:
+    with ResultStore(db) as s:
+        return {r["id"]: (r["status"], tuple(sorted((k, v) for k, v in (r["metrics"] or {}).items()
+                                                     if k not in TIMING))) for r in s.rows()}
+
+
+def test_small_sweep_completes_and_rerun_executes_nothing(tmp_path: Path) -> None:
+    spec = SweepSpec.from_dict(_spec("small", [1.0, 1.3], tilts=[25.0, 95.0]))
+    db = tmp_path / "s.db"
+    first = run_sweep(spec, db, workers=2, log=lambda s: None)
+    assert (first.total, first.executed, first.skipped) == (8, 8, 0)
+    # a deliberately failing run (tilt limit 95° is refused by the plant config) is recorded, not fatal
+    assert first.failed == 4
+    with ResultStore(db) as s:
+        rows = s.rows()
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(failed) == 4 and all("max_tilt_deg must be < 89" in r["error"] for r in failed)
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert all(r["metrics"]["mean_position_error_m"] > 0 for r in ok) and len(ok) == 4
+    assert all(r["version"] and r["duration_s"] > 0 for r in rows)
+    again = run_sweep(spec, db, workers=2, log=lambda s: None)
+    assert (again.executed, again.skipped) == (0, 8)
+    rep = sweep_report(db, tmp_path / "rep")
+    assert rep["ok"] == 4 and len(rep["failed"]) == 4
+    assert (tmp_path / "rep" / "sweep_report.md").exists() and (tmp_path / "rep" / "sweep_circle.png").exists()
+
+
+def test_interrupted_sweep_resumes_to_the_same_table(tmp_path: Path) -> None:
+    spec_d = _spec("kill", [0.8, 0.9, 1.0, 1.1, 1.2, 1.3], duration=2.5)
+    spec_file = tmp_path / "kill.toml"
+    from rampc.config import dumps_toml
+
+    spec_file.write_text(dumps_toml({k: v for k, v in spec_d.items() if not isinstance(v, dict)}) + "\n"
+                         + dumps_toml({"base": spec_d["base"], "grid": spec_d["grid"]}))
+    db = tmp_path / "killed.db"
+    proc = subprocess.Popen([sys.executable, "-m", "rampc.cli.main", "sweep", str(spec_file), "--db", str(db),
+                             "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    n = 0
+    deadline = time.time() + 180
+    try:
+        while time.time() < deadline:
+            time.sleep(0.2)
+            if db.exists():
+                try:
+                    with sqlite3.connect(db, timeout=1) as c:
+                        n = c.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+                except sqlite3.OperationalError:
+                    continue
+                if n >= 3:
+                    break
+            if proc.poll() is not None:
+                break
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the client and its local cluster, mid-sweep
+        proc.wait()
+    assert 3 <= n < 12, f"expected to kill mid-sweep, saw {n} rows"
+    with ResultStore(db) as s:  # what was committed is intact
+        assert all(r["status"] == "ok" and r["metrics"] for r in s.rows())
+    spec = SweepSpec.from_dict(spec_d)
+    resumed = run_sweep(spec, db, workers=2, log=lambda s: None)
+    assert resumed.skipped >= 3 and resumed.skipped + resumed.executed == 12
+    ref = tmp_path / "ref.db"
+    run_sweep(spec, ref, workers=2, log=lambda s: None)
+    assert _table(db) == _table(ref)
+
+
+def test_spec_validation_and_stable_ids() -> None:
+    with pytest.raises(ConfigurationError, match=r"unknown key\(s\) \['grids'\].*valid keys"):
+        SweepSpec.from_dict({"name": "x", "grids": {}})
+    with pytest.raises(ConfigurationError, match="sweep task 'spiral'"):
+        SweepSpec.from_dict({"name": "x", "tasks": ["spiral"]})
+    with pytest.raises(ConfigurationError, match=r"unknown key\(s\) \['horizn'\] in \[mpc\]"):
+        SweepSpec.from_dict({"name": "x", "base": {"mpc": {"horizn": 3}}})
+    a = SweepSpec.from_dict(_spec("ids", [1.0, 1.2])).runs()
+    b = SweepSpec.from_dict(_spec("ids", [1.2, 1.0])).runs()
+    assert {r.id for r in a} == {r.id for r in b} and len(a) == 4
+    c = SweepSpec.from_dict(_spec("ids", [1.0, 1.21])).runs()
+    assert len({r.id for r in a} & {r.id for r in c}) == 2
+    # plant parameters do not change the design (one Γ characterisation)
+    assert len({r.design_id for r in a}) == 1
+    d = SweepSpec.from_dict({**_spec("ids", [1.0]), "grid": {"mpc.horizon": [10, 20]}}).runs()
+    assert len({r.design_id for r in d}) == 2
+
+
+def test_default_spec_ships_and_expands() -> None:
+    spec = load_sweep_spec(None)
+    runs = spec.runs()
+    assert len(runs) == 5 * 5 * 3 * 4 * 3
+    masses = {round(r.config["plant"]["mass_kg"] / r.config["plant"]["nominal_mass_kg"], 6) for r in runs}
+    assert masses == {0.6, 0.8, 1.0, 1.2, 1.4}
