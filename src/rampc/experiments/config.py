@@ -15,6 +15,7 @@ import numpy as np
 
 from rampc.config import from_dict, load_toml, merge, to_dict
 from rampc.errors import ConfigurationError
+from rampc.plants.quadrotor import QuadrotorParams
 
 
 def _positive(where: str, **values: float) -> None:
@@ -113,37 +114,8 @@ class MPCConfig:
             raise ConfigurationError(f"mpc.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
 
 
-@dataclass(frozen=True)
-class PlantConfig:
-    """The nonlinear quadrotor (the truth). Bebop-2-like numbers; see ``docs/quadrotor.md``."""
-
-    nominal_mass_kg: float = 0.5
-    mass_kg: float = 0.5
-    drag_linear_N_s_m: tuple[float, float, float] = (0.15, 0.15, 0.10)
-    drag_quadratic_N_s2_m2: tuple[float, float, float] = (0.02, 0.02, 0.02)
-    attitude_time_constant_s: float = 0.08
-    vertical_velocity_gain_1_s: float = 3.333
-    max_tilt_deg: float = 25.0
-    max_thrust_to_weight: float = 2.0
-    command_delay_s: float = 0.02
-    wind_mean_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    turbulence_std_m_s: float = 0.0
-    turbulence_time_constant_s: float = 1.0
-    position_noise_std_m: float = 0.0002
-    velocity_filter_alpha: float = 0.5
-
-    def __post_init__(self) -> None:
-        _positive("plant", nominal_mass_kg=self.nominal_mass_kg, mass_kg=self.mass_kg,
-                  attitude_time_constant_s=self.attitude_time_constant_s,
-                  vertical_velocity_gain_1_s=self.vertical_velocity_gain_1_s,
-                  max_tilt_deg=self.max_tilt_deg, max_thrust_to_weight=self.max_thrust_to_weight,
-                  turbulence_time_constant_s=self.turbulence_time_constant_s)
-        if self.command_delay_s < 0 or self.turbulence_std_m_s < 0 or self.position_noise_std_m < 0:
-            raise ConfigurationError("plant.command_delay_s, turbulence_std_m_s, position_noise_std_m must be ≥ 0")
-        if not (0 < self.velocity_filter_alpha <= 1):
-            raise ConfigurationError(f"plant.velocity_filter_alpha must be in (0, 1]; got {self.velocity_filter_alpha}")
-        if self.max_tilt_deg >= 89:
-            raise ConfigurationError(f"plant.max_tilt_deg must be < 89; got {self.max_tilt_deg}")
+# The nonlinear quadrotor (the truth): one dataclass, validated at construction, shared with the plant.
+PlantConfig = QuadrotorParams
 
 
 @dataclass(frozen=True)

@@ -12,14 +12,13 @@ from rampc.experiments.axes import axis_controllers
 from rampc.experiments.config import PlantConfig, ScenarioConfig
 from rampc.experiments.mpc_setup import make_mpc, state_constraints
 from rampc.linear.lti import Array
-from rampc.plants.quadrotor import Quadrotor, QuadrotorParams
+from rampc.plants.quadrotor import Quadrotor
 from rampc.sets.zonotope import Zonotope
 from rampc.trajectories.library import ObstacleDetour
 
 
 def make_plant(cfg: ScenarioConfig, plant: PlantConfig | None = None) -> Quadrotor:
-    p = plant or cfg.plant
-    return Quadrotor(QuadrotorParams(**dataclasses.asdict(p)), cfg.dt, cfg.integration_substeps)
+    return Quadrotor(plant or cfg.plant, cfg.dt, cfg.integration_substeps)
 
 
 def make_controller(name: str, cfg: ScenarioConfig, W: Zonotope | None) -> ComposedController:

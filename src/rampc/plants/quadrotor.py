@@ -32,6 +32,8 @@ G = 9.81
 
 @dataclass(frozen=True)
 class QuadrotorParams:
+    """The nonlinear quadrotor (Bebop-2-like numbers; ``docs/quadrotor.md``); the ``[plant]`` config section."""
+
     nominal_mass_kg: float = 0.5
     mass_kg: float = 0.5
     drag_linear_N_s_m: tuple[float, float, float] = (0.15, 0.15, 0.10)
@@ -46,6 +48,24 @@ class QuadrotorParams:
     turbulence_time_constant_s: float = 1.0
     position_noise_std_m: float = 0.0002
     velocity_filter_alpha: float = 0.5
+
+    def __post_init__(self) -> None:
+        for k in ("nominal_mass_kg", "mass_kg", "attitude_time_constant_s", "vertical_velocity_gain_1_s",
+                  "max_tilt_deg", "max_thrust_to_weight", "turbulence_time_constant_s"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigurationError(f"plant.{k} must be > 0; got {v}")
+        for k in ("command_delay_s", "turbulence_std_m_s", "position_noise_std_m"):
+            if not getattr(self, k) >= 0:
+                raise ConfigurationError(f"plant.{k} must be ≥ 0; got {getattr(self, k)}")
+        if not (0 < self.velocity_filter_alpha <= 1):
+            raise ConfigurationError(f"plant.velocity_filter_alpha must be in (0, 1]; got {self.velocity_filter_alpha}")
+        if self.max_tilt_deg >= 89:
+            raise ConfigurationError(f"plant.max_tilt_deg must be < 89; got {self.max_tilt_deg}")
+        for k in ("drag_linear_N_s_m", "drag_quadratic_N_s2_m2", "wind_mean_m_s"):
+            v = getattr(self, k)
+            if len(v) != 3 or not all(math.isfinite(float(c)) for c in v):
+                raise ConfigurationError(f"plant.{k} must be 3 finite numbers; got {v}")
 
 
 class Quadrotor:
