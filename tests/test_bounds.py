@@ -38,10 +38,16 @@ def test_bounds_16_terms_add_up() -> None:
     assert d["ideal_deviation_dominant_term"] in {"reference", "prediction", "parametric", "disturbance"}
 
 
+@pytest.mark.parametrize("gain", [1.0, None])  # the paper's law (4), and the configured gain
 @pytest.mark.parametrize("axis", AXES)
-def test_monte_carlo_bounds_never_violated(axis: str) -> None:
+def test_monte_carlo_bounds_never_violated(axis: str, gain: float | None) -> None:
+    import dataclasses
+
     cfg = ScenarioConfig()
-    ctrl = axis_controller(axis, cfg.dt, cfg.l1)
+    l1 = cfg.l1
+    if gain is not None:
+        l1 = dataclasses.replace(l1, **{axis: dataclasses.replace(l1.axis(axis), adaptation_gain=gain)})
+    ctrl = axis_controller(axis, cfg.dt, l1)
     s = check_bounds(ctrl, runs=12, steps=600, r_max=3.0, rng=np.random.default_rng(7))
     assert s.violations == 0
     assert s.max_ratio_prediction_error_12 <= 1

@@ -257,7 +257,7 @@ class OSQPBackend:
         if warm and self._warm is not None:
             self._prob.warm_start(x=self._warm[0], y=self._warm[1])
         t0 = time.perf_counter()
-        res = self._prob.solve()
+        res = self._prob.solve(raise_error=False)  # the status is checked below
         dt = time.perf_counter() - t0
         text = str(res.info.status).lower()
         if text == "solved":
