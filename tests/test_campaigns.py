@@ -120,3 +120,17 @@ def test_default_spec_ships_and_expands() -> None:
     assert len(runs) == 5 * 5 * 3 * 4 * 3
     masses = {round(r.config["plant"]["mass_kg"] / r.config["plant"]["nominal_mass_kg"], 6) for r in runs}
     assert masses == {0.6, 0.8, 1.0, 1.2, 1.4}
+
+
+def test_killed_worker_loses_nothing(tmp_path: Path) -> None:
+    """A worker process dies in the middle of a run: Dask reschedules the run, every run ends up stored once."""
+    spec = SweepSpec.from_dict(_spec("killworker", [1.0, 1.1, 1.2]))
+    marker = tmp_path / "killed"
+    target = spec.runs()[2].id
+    res = run_sweep(spec, tmp_path / "k.db", workers=2, log=lambda s: None,
+                    inject=lambda d: {"kill_once_marker": str(marker)} if d["id"] == target else {})
+    assert marker.exists()  # a worker really died
+    assert res.executed == 6 and res.failed == 0
+    with ResultStore(tmp_path / "k.db") as s:
+        rows = s.rows()
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)

@@ -54,7 +54,7 @@ def run_sweep(
     workers: int | None = None,
     retry_failed: bool = False,
     series_dir: str | Path | None = None,
-    inject_failure: Callable[[dict[str, Any]], str | None] | None = None,
+    inject: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> SweepOutcome:
     """Execute every run of ``spec`` not yet in ``db``.
@@ -65,7 +65,8 @@ def run_sweep(
     workers : local cluster size (default: the number of CPUs).
     retry_failed : rerun runs recorded as failed (default: a failed run counts as finished).
     series_dir : save each run's time series (``<id>.npz`` + ``.json``) there (a path the workers can see).
-    inject_failure : test hook, ``run dict → error message or None``.
+    inject : fault-injection hook for tests, ``run dict → extra fields`` (``fail``: raise that message;
+        ``kill_once_marker``: the worker kills itself the first time, i.e. while that file does not exist).
     """
     say = log or (lambda s: print(s, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
@@ -107,8 +108,8 @@ def run_sweep(
             d = r.to_dict()
             if series_dir:
                 d["series_dir"] = str(series_dir)
-            if inject_failure is not None:
-                d["fail"] = inject_failure(d)
+            if inject is not None:
+                d.update(inject(d))
             futures.append(client.submit(run_one, d, gammas[r.design_id], key=f"run-{r.id}", pure=False))
         by_key = {f.key: r for f, r in zip(futures, todo, strict=True)}
         for fut in as_completed(futures):

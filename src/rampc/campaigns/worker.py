@@ -36,6 +36,15 @@ def run_one(run: dict[str, Any], gamma: dict[str, Any] | list[float] | None) -> 
 
         if run.get("fail"):  # fault injection for tests
             raise RuntimeError(str(run["fail"]))
+        marker = run.get("kill_once_marker")
+        if marker:  # fault injection for tests: this worker process dies (once) in the middle of the run
+            import os
+            import signal
+            from pathlib import Path
+
+            if not Path(marker).exists():
+                Path(marker).write_text(str(os.getpid()))
+                os.kill(os.getpid(), signal.SIGKILL)
         cfg = from_dict(ScenarioConfig, run["config"])
         g = gamma["gamma"] if isinstance(gamma, dict) else gamma
         W = Zonotope.box(g) if g is not None else None
