@@ -96,3 +96,12 @@ def test_simulation_result_round_trip(cfg_W, tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.x_true, r.x_true)
     assert set(back.plans) == {25}
     assert back.metrics() == r.metrics()
+
+
+def test_plot_run_writes_png(cfg_W, tmp_path: Path) -> None:
+    from rampc.plotting.figures import plot_run
+
+    cfg, W = cfg_W
+    cfg = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking, duration_s=1.0))
+    p = plot_run(run_tracking(cfg, W, "helix", "ampc"), tmp_path / "run.png")
+    assert p.stat().st_size > 10_000

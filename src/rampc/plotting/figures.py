@@ -204,6 +204,38 @@ def fig_model_error(cfg: ScenarioConfig, out: Path, summary: dict[str, Any]) -> 
     return path.name
 
 
+def plot_run(result: SimulationResult, path: str | Path) -> Path:
+    """One run at a glance: positions vs reference, ℓ1 references r, commands u and estimates, per axis."""
+    fig, axes = plt.subplots(4, 3, figsize=(14, 10), sharex=True)
+    for i, a in enumerate("xyz"):
+        ax = axes[0, i]
+        ax.plot(result.t, result.ref[:, 2 * i], "k--", lw=1, label="desired")
+        ax.plot(result.t, result.x_true[:, 2 * i], color=COLORS.get(result.controller, "C0"), label="flown")
+        if np.isfinite(result.x0_plan).any():
+            ax.plot(result.t, result.x0_plan[:, 2 * i], ":", color="m", lw=1, label="MPC x₀*")
+        ax.set_title(f"p_{a} [m]")
+        axes[1, i].plot(result.t, result.r[:, i])
+        axes[1, i].set_title(f"r_{a} (ℓ1 reference) [m]")
+        axes[2, i].plot(result.t, result.u[:, i])
+        axes[2, i].set_title(f"u_{a} [{'m/s' if a == 'z' else 'm/s²'}]")
+        for j, lab in enumerate(("θ̂_p", "θ̂_v", "ξ̂")):
+            axes[3, i].plot(result.t, result.rho_hat[:, 3 * i + j], label=lab)
+        axes[3, i].set_title(f"estimates, axis {a}")
+        axes[3, i].set_xlabel("t [s]")
+        for r in range(4):
+            axes[r, i].grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    axes[3, 0].legend(fontsize=7)
+    m = result.metrics()
+    fig.suptitle(f"{result.controller} on {result.task}: e = {m['mean_position_error_m']:.3f} m, "
+                 f"fallbacks {m['fallbacks']}, violations {m['constraint_violations']}")
+    fig.tight_layout()
+    p = Path(path)
+    fig.savefig(p, dpi=100)
+    plt.close(fig)
+    return p
+
+
 def make_figures(cfg: ScenarioConfig, out: Path, summary: dict[str, Any], ch: Any) -> list[str]:
     from rampc.experiments.reproduce import OBSTACLE_SNAPSHOTS_S
 
