@@ -66,7 +66,9 @@ class MPCSolution:
     solver_time_s: float
     fallback: str | None
     fallbacks_total: int
-    _cost_data: tuple[Array, Array, Array, Array, Array] | None = field(default=None, repr=False, compare=False)
+    _cost_data: tuple[Array, Array, Array, Array | None, tuple[Array, ...]] | None = field(
+        default=None, repr=False, compare=False
+    )
 
     @property
     def ok(self) -> bool:
@@ -77,7 +79,10 @@ class MPCSolution:
         """The tracking cost (20) at the plan (NaN on failure); computed on first access."""
         if self._cost_data is None:
             return float("nan")
-        ex, eu, Q, R, P = self._cost_data
+        X, U, Xr, Ur, (A, Bpinv, Q, R, P) = self._cost_data
+        if Ur is None:  # the default feed-forward B⁺(r_{i+1} − A r_i)
+            Ur = (Xr[1:] - Xr[:-1] @ A.T) @ Bpinv.T
+        ex, eu = X - Xr, U - Ur
         stage = np.einsum("ij,jk,ik->", ex[:-1], Q, ex[:-1]) + np.einsum("ij,jk,ik->", eu, R, eu)
         return float(0.5 * (stage + ex[-1] @ P @ ex[-1]))
 
@@ -234,7 +239,14 @@ class LinearMPC:
         self._L1 = Mx.T @ Qb
         self._L1Phi = self._L1 @ Phi
         self._L2 = Mu.T @ Rb
-        self._Bpinv = np.linalg.pinv(self.B)
+        self._Bpinv: Array = np.asarray(np.linalg.pinv(self.B), dtype=float)
+        # the default feed-forward u^r = B⁺(r_{i+1} − A r_i) as a matrix on the stacked window
+        Fff = np.zeros((nU, (N + 1) * nx))
+        for i in range(N):
+            Fff[i * nu : (i + 1) * nu, (i + 1) * nx : (i + 2) * nx] = self._Bpinv
+            Fff[i * nu : (i + 1) * nu, i * nx : (i + 1) * nx] = -self._Bpinv @ self.A
+        self._Lff = -(self._L1 + self._L2 @ Fff)
+        self._cost_mats = (self.A, self._Bpinv, self.Q, self.R, self.P)
 
         # ---- constant rows: input bounds (on u_i), state rows per stage, x(k) − x_0 ∈ Z (tube).
         # Stages 1..N for the nominal MPC (x_0 is the measured state), 0..N for the tube MPC.
@@ -320,7 +332,7 @@ class LinearMPC:
 
     def _check_inputs(
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
-    ) -> tuple[Array, Array, Array, tuple[Array, Array] | None]:
+    ) -> tuple[Array, Array, Array | None, tuple[Array, Array] | None]:
         # read-only views of the caller's arrays: nothing here writes to them
         xv = np.asarray(x, dtype=float).reshape(-1)
         if xv.size != self.nx:
@@ -335,7 +347,7 @@ class LinearMPC:
         if not np.isfinite(R).all():
             raise NonFiniteInputError(f"reference window is not finite at step k={self._k}")
         if u_ref is None:
-            Ur = self.feedforward(R)
+            Ur = None  # the feed-forward is linear in the window: folded into the cost's linear term
         else:
             Ur = np.asarray(u_ref, dtype=float)
             if Ur.shape != (self.N, self.nu):
@@ -356,9 +368,12 @@ class LinearMPC:
             hp = (a, b)
         return xv, R, Ur, hp
 
-    def _assemble(self, x: Array, R: Array, Ur: Array, hp: tuple[Array, Array] | None) -> tuple[Array, Array]:
+    def _assemble(self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None) -> tuple[Array, Array]:
         """Per-step vectors (f, bounds) and the transformed half-plane rows; also writes ``self._bl/_bu``."""
-        f = self._L1 @ (-R.ravel()) - self._L2 @ Ur.ravel()
+        if Ur is None:
+            f = self._Lff @ R.ravel()  # = −L1 r − L2 B⁺(r_{i+1} − A r_i)
+        else:
+            f = self._L1 @ (-R.ravel()) - self._L2 @ Ur.ravel()
         if not self.tube:
             f = f + self._L1Phi @ x
         bl, bu = self._bl, self._bu
@@ -439,7 +454,7 @@ class LinearMPC:
             return self._success(res, xv, R, Ur, t0)
         return self._failure(res, xv, R, Ur, t0, k)
 
-    def _success(self, res: QPResult, x: Array, R: Array, Ur: Array, t0: float) -> MPCSolution:
+    def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float) -> MPCSolution:
         U, x0, X = self._plan(res.z, x)
         if not np.isfinite(X).all():  # X is computed from every entry of z
             return self._failure(
@@ -453,13 +468,13 @@ class LinearMPC:
             status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
             iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks,
-            _cost_data=(X - R, U - Ur, self.Q, self.R, self.P),
+            _cost_data=(X, U, R, Ur, self._cost_mats),
         )
         self._prev = sol
         self._shift = 0
         return sol
 
-    def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array, t0: float, k: int) -> MPCSolution:
+    def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float, k: int) -> MPCSolution:
         what = (
             f"{'tube' if self.tube else 'nominal'} MPC solve failed at step k={k}: status {res.status.value} "
             f"({res.message}, {res.iterations} iterations)"
@@ -485,7 +500,8 @@ class LinearMPC:
             U = np.full((self.N, self.nu), np.nan)
             X = np.full((self.N + 1, self.nx), np.nan)
             x0 = R[0].copy()
-            u = Ur[0] + self.K @ (x - R[0])
+            u0_ref = self.feedforward(R)[0] if Ur is None else Ur[0]
+            u = u0_ref + self.K @ (x - R[0])
             fb = "ancillary"
         u = np.clip(u, self.input_lower, self.input_upper)
         return MPCSolution(
