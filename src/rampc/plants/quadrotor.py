@@ -198,6 +198,3 @@ class Quadrotor:
         self._v_filt = [a * (pm[i] - prev[i]) / self.dt + (1 - a) * self._v_filt[i] for i in range(3)]
         self._p_meas_prev = pm
         return self.measurement()
-
-    def hover_command(self) -> np.ndarray:
-        return np.zeros(3)

@@ -15,7 +15,7 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
-from rampc.linear.lti import Array, as_matrix, as_vector
+from rampc.linear.lti import Array, as_matrix
 
 
 class SupportSet(Protocol):
@@ -223,18 +223,3 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
             up.append(g[i])
             lo.append(-np.inf)
     return np.array(rows).reshape(-1, F.shape[1]), np.array(lo), np.array(up)
-
-
-def as_box_bounds(lower: ArrayLike, upper: ArrayLike, n: int, name: str) -> tuple[Array, Array]:
-    lo = np.asarray(lower, dtype=float).ravel()
-    hi = np.asarray(upper, dtype=float).ravel()
-    if lo.size != n or hi.size != n:
-        raise ConfigurationError(f"{name} bounds must have {n} entries; got {lo.size} and {hi.size}")
-    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
-        raise ConfigurationError(f"{name} bounds contain NaN")
-    if np.any(lo > hi):
-        i = int(np.flatnonzero(lo > hi)[0])
-        raise ConfigurationError(f"{name} is empty: lower[{i}] = {lo[i]} > upper[{i}] = {hi[i]}")
-    return as_vector(f"{name} lower", np.where(np.isinf(lo), -1e300, lo)), as_vector(
-        f"{name} upper", np.where(np.isinf(hi), 1e300, hi)
-    )
