@@ -47,8 +47,8 @@ def test_quick_reproduce_writes_valid_summary_and_artifacts(quick_run: Path) -> 
 
 
 def test_same_seed_same_numbers(quick_run: Path, tmp_path: Path) -> None:
-    again = reproduce(ScenarioConfig(), tmp_path, quick=True, workers=1, progress=False, figures=False,
-                      log=lambda s: None)
+    again, _, _ = reproduce(ScenarioConfig(), tmp_path, quick=True, workers=1, progress=False,
+                            log=lambda s: None)
     first = json.loads((quick_run / "summary.json").read_text())
     assert _strip_timing(json.loads(json.dumps(again))) == _strip_timing(first)
 

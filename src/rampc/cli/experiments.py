@@ -28,9 +28,13 @@ def _dump(obj: Any) -> str:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from rampc.experiments.reproduce import reproduce
+    from rampc.reports.markdown import write_all
 
-    s = reproduce(_cfg(args), Path(args.out), quick=args.quick, workers=args.workers,
-                  progress=(not args.no_progress and sys.stderr.isatty()) or args.progress)
+    out = Path(args.out)
+    s, ch, cfg = reproduce(_cfg(args), out, quick=args.quick, workers=args.workers,
+                           progress=(not args.no_progress and sys.stderr.isatty()) or args.progress)
+    write_all(cfg, out, s, ch, quick=args.quick)
+    print(f"done in {s['wall_time_s']['total']:.1f} s: {out / 'summary.json'}", file=sys.stderr)
     c = s["claims"]
     print(f"tracking: RAMPC better than AMPC on {c['rampc_better_count']} of {c['trajectories']} trajectories "
           f"(paper: 5 of 6) -> {'reproduced' if c['tracking_claim_reproduced'] else 'NOT reproduced'}")

@@ -199,9 +199,13 @@ def reproduce(
     quick: bool = False,
     workers: int | None = None,
     progress: bool = True,
-    figures: bool = True,
     log: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], Characterization, ScenarioConfig]:
+    """Run everything and write ``summary.json``, the runs and the config; returns (summary, Γ, config).
+
+    Figures and ``report.md`` are made on top of this by :func:`rampc.reports.markdown.write_all`
+    (``rampc reproduce`` does both), keeping the experiments free of plotting.
+    """
     say = log or (lambda s: print(s, file=sys.stderr))
     if quick:
         cfg = quick_config(cfg)
@@ -226,19 +230,6 @@ def reproduce(
     summary = summarize(cfg, ch, tube, results, analysis, wall)
     summary["residual_outside_gamma"] = residual_exceedance(cfg, ch, out)
     (out / "characterization.json").write_text(json.dumps(ch.to_dict(), indent=2))
-    if figures:
-        from rampc.plotting.figures import make_figures
-        from rampc.reports.markdown import write_report
-
-        t2 = time.perf_counter()
-        figs = make_figures(cfg, out, summary, ch)
-        wall["figures"] = time.perf_counter() - t2
-        summary["figures"] = figs
-        wall["total"] = time.perf_counter() - t0
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
-        write_report(cfg, out, summary, quick=quick)
-    else:
-        wall["total"] = time.perf_counter() - t0
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    say(f"done in {wall['total']:.1f} s: {out / 'summary.json'}" + (f", {out / 'report.md'}" if figures else ""))
-    return summary
+    wall["total"] = time.perf_counter() - t0
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary, ch, cfg

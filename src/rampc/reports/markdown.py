@@ -20,6 +20,21 @@ def _f(v: Any, nd: int = 3) -> str:
     return str(v)
 
 
+def write_all(cfg: ScenarioConfig, out: Path, summary: dict[str, Any], ch: Any, quick: bool = False) -> Path:
+    """Figures (``rampc.plotting``), then ``report.md``; the figure list and time go into ``summary.json``."""
+    import json
+    import time
+
+    from rampc.plotting.figures import make_figures
+
+    t = time.perf_counter()
+    summary["figures"] = make_figures(cfg, out, summary, ch)
+    summary["wall_time_s"]["figures"] = time.perf_counter() - t
+    summary["wall_time_s"]["total"] = summary["wall_time_s"].get("total", 0.0) + summary["wall_time_s"]["figures"]
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return write_report(cfg, out, summary, quick=quick)
+
+
 def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool = False) -> Path:
     L: list[str] = []
     L.append("# rampc reproduce — robust adaptive MPC on a simulated quadrotor\n")
