@@ -67,7 +67,7 @@ def fig_trajectories(out: Path, summary: dict[str, Any]) -> str:
 def fig_tracking_error(out: Path, summary: dict[str, Any]) -> str:
     tr = summary["tracking"]
     names = list(tr)
-    fig, ax = plt.subplots(figsize=(11, 4.5))
+    fig, ax = plt.subplots(figsize=(11, 5))
     w = 0.2
     x = np.arange(len(names))
     for j, c in enumerate(CONTROLLERS):
@@ -80,7 +80,7 @@ def fig_tracking_error(out: Path, summary: dict[str, Any]) -> str:
     ax.set_ylabel("average position error e [m]")
     ax.set_yscale("log")
     ax.set_title("Tracking error per trajectory and controller (cf. Fig. 3 of the paper)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4)
     ax.grid(axis="y", alpha=0.3, which="both")
     fig.tight_layout()
     path = out / "tracking_error.png"
