@@ -83,9 +83,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps(res))
     else:
-        for k, v in res.items():
-            if isinstance(v, dict):
-                print(f"{k}: " + ", ".join(f"{kk}={vv}" for kk, vv in v.items() if not isinstance(vv, dict | list)))
+        g, z = res["gamma"], res["z_extent"]
+        print(f"tube MPC Monte Carlo, seed {res['seed']}: W = ±{g['position_m']} m, ±{g['velocity_m_s']} m/s per "
+              f"step and axis; Z extent ±{z['p_x']:.3f} m, ±{z['v_x']:.3f} m/s (s = {res['mrpi'].get('s')}, "
+              f"certified {res['mrpi'].get('certified')}); half-plane p_x ≤ {res['halfplane_p_x_max_m']} m")
+        cols = ("runs", "steps", "infeasible", "tube_misses", "state_violations", "input_violations", "fallbacks")
+        print(f"{'MPC':8} " + " ".join(f"{c:>16}" for c in cols) + f" {'max p_x [m]':>12} {'solve ms':>9}")
+        for name in ("tube", "nominal"):
+            e = res[name]
+            print(f"{name:8} " + " ".join(f"{e.get(c, '–')!s:>16}" for c in cols)
+                  + f" {e['max_p_x_m']:12.4f} {e['solve_ms_median']:9.3f}")
+        print("state violations by disturbance mode: " + "; ".join(
+            f"{n}: {res[n]['state_violations_by_mode']}" for n in ("tube", "nominal")))
     t = res["tube"]
     ok = t["infeasible"] == 0 and t["tube_misses"] == 0 and t["state_violations"] == 0 and t["input_violations"] == 0
     return 0 if ok else 1
