@@ -87,6 +87,14 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
         better = row["rampc"]["mean_position_error_m"] < row["ampc"]["mean_position_error_m"]
         L.append(f"| {tr} | " + " | ".join(_f(row[cn]["mean_position_error_m"]) for cn in CONTROLLERS)
                  + f" | {_f(better)} |")
+    best = {tr: min(row, key=lambda cn: row[cn]["mean_position_error_m"]) for tr, row in s["tracking"].items()}
+    L.append("\nLowest e per trajectory: " + ", ".join(f"{tr}: {cn}" for tr, cn in best.items()) + ". ")
+    nonad = [tr for tr, row in s["tracking"].items()
+             if row["mpc_no_l1"]["mean_position_error_m"] <= row["rampc"]["mean_position_error_m"]]
+    if nonad:
+        L.append(f"On the nominal plant the non-adaptive MPC is at least as accurate as RAMPC on {len(nonad)} of "
+                 f"{len(s['tracking'])} trajectories ({', '.join(nonad)}): the ℓ1 layer pays off under model "
+                 "error (next section), not here. Why AMPC trails RAMPC in this simulation: docs/quadrotor.md.\n")
     L.append("\n| trajectory | controller | RMSE [m] | max error [m] | violations | solve median / p99 [ms] | "
              "fallbacks |\n|---|---|---|---|---|---|---|")
     for tr, row in s["tracking"].items():
