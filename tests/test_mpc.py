@@ -189,18 +189,17 @@ def test_solution_arrays_are_not_views_of_internal_state() -> None:
     ref = circle_window(0, mpc.N)
     x = ref[0].copy()
     s1 = mpc.solve(x, ref)
+    s1_copy = s1.u_plan.copy()
     x[:] = 5.0  # mutate caller's array after the call
     s1.u_plan[:] = 99.0
     s2 = mpc.solve(ref[0], ref)
     assert not np.allclose(s2.u_plan, 99.0)
-    assert CFG.mpc.horizon == 20
+    np.testing.assert_allclose(s2.u_plan, s1_copy, atol=1e-9)  # the same problem, the same (unmutated) plan
 
 
 @pytest.mark.parametrize("capacity", [2, 8, 33])
 def test_constraint_screening_is_exact(capacity: int) -> None:
     """DAQP sees only `capacity` constant rows at a time; the optimum must equal the full QP's."""
-    import dataclasses
-
     from mpc_fixtures import CTRLS, W_DEFAULT
     from rampc.experiments.mpc_setup import ideal_model, state_constraints
 
@@ -225,7 +224,6 @@ def test_constraint_screening_is_exact(capacity: int) -> None:
             np.testing.assert_allclose(b.u_plan, a.u_plan, atol=1e-7)
             np.testing.assert_allclose(b.x0, a.x0, atol=1e-7)
         rounds.append(scr.backend.rounds)
-    assert dataclasses.is_dataclass(a)
     assert n_ok >= 20
     if capacity == 2:
         assert max(rounds) > 1  # the swap/grow path was exercised
