@@ -24,6 +24,14 @@ LABELS = {"rampc": "RAMPC (tube MPC + ℓ1)", "ampc": "AMPC (nominal MPC + ℓ1)
           "mpc_no_l1": "nominal MPC, no ℓ1"}
 
 
+def _save(fig: Any, out: Path, name: str, dpi: int) -> str:
+    """Lay out, write ``out/name`` and close the figure; returns the file name."""
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=dpi)
+    plt.close(fig)
+    return name
+
+
 def _load(out: Path, name: str) -> SimulationResult | None:
     p = out / "runs" / name
     return SimulationResult.load(p) if p.with_suffix(".npz").exists() else None
@@ -57,11 +65,7 @@ def fig_trajectories(out: Path, summary: dict[str, Any]) -> str:
         if i == 0:
             ax.legend(fontsize=7, loc="upper left")
     fig.suptitle("Tracking: desired and flown trajectories (nominal plant)")
-    fig.tight_layout()
-    path = out / "trajectories_3d.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(fig, out, "trajectories_3d.png", 110)
 
 
 def fig_tracking_error(out: Path, summary: dict[str, Any]) -> str:
@@ -82,11 +86,7 @@ def fig_tracking_error(out: Path, summary: dict[str, Any]) -> str:
     ax.set_title("Tracking error per trajectory and controller (cf. Fig. 3 of the paper)")
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4)
     ax.grid(axis="y", alpha=0.3, which="both")
-    fig.tight_layout()
-    path = out / "tracking_error.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path.name
+    return _save(fig, out, "tracking_error.png", 120)
 
 
 def fig_obstacle(cfg: ScenarioConfig, out: Path, summary: dict[str, Any], snapshots: tuple[float, ...]) -> str:
@@ -139,11 +139,7 @@ def fig_obstacle(cfg: ScenarioConfig, out: Path, summary: dict[str, Any], snapsh
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.suptitle("Obstacle avoidance from above (cf. Fig. 5 of the paper)")
-    fig.tight_layout()
-    path = out / "obstacle_top.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(fig, out, "obstacle_top.png", 110)
 
 
 def fig_estimates(out: Path) -> str | None:
@@ -165,11 +161,7 @@ def fig_estimates(out: Path) -> str | None:
                 ax.set_title(f"RAMPC ℓ1 estimates, circle, {title}")
                 ax.legend(fontsize=7, ncol=3)
         axes[2, col].set_xlabel("t [s]")
-    fig.tight_layout()
-    path = out / "estimates.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(fig, out, "estimates.png", 110)
 
 
 def fig_model_error(cfg: ScenarioConfig, out: Path, summary: dict[str, Any]) -> str | None:
@@ -197,11 +189,7 @@ def fig_model_error(cfg: ScenarioConfig, out: Path, summary: dict[str, Any]) -> 
     fig.suptitle("One-step deviation from the ideal model (15) during RAMPC flight vs Γ "
                  f"({r.task}, {r.meta.get('condition', '')}); (16) bounds: " + ", ".join(
                      f"{a} {summary['gamma_characterization']['theory_ideal_deviation_16'][a]:.2g}" for a in "xyz"))
-    fig.tight_layout()
-    path = out / "model_error.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return _save(fig, out, "model_error.png", 110)
 
 
 def plot_run(result: SimulationResult, path: str | Path) -> Path:
