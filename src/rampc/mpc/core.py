@@ -161,8 +161,10 @@ class LinearMPC:
             raise ConfigurationError(f"on_failure must be 'raise', 'hold' or 'ancillary'; got {on_failure!r}")
         self.N = N = int(horizon)
         self.nx, self.nu = nx, nu
-        K_lqr, P_dare = dlqr(self.A, self.B, self.Q, self.R)
-        self.P = P_dare if isinstance(P, str) and P == "dare" else as_matrix("P", P, (nx, nx))
+        want_dare = isinstance(P, str) and P == "dare"
+        if want_dare or K is None:  # one DARE serves the terminal weight and the default ancillary gain
+            K_lqr, P_dare = dlqr(self.A, self.B, self.Q, self.R)
+        self.P = P_dare if want_dare else as_matrix("P", P, (nx, nx))
         self.K = -K_lqr if K is None else as_matrix("K", K, (nu, nx))
         self.on_failure: FailurePolicy = on_failure
         self.Z = Z
@@ -228,7 +230,6 @@ class LinearMPC:
         Qb = np.kron(np.eye(N + 1), self.Q)
         Qb[N * nx :, N * nx :] = self.P
         Rb = np.kron(np.eye(N), self.R)
-        self._Qb, self._Rb = Qb, Rb
         self._Mx = Mx
         Mx_stage = Mx.reshape(N + 1, nx, nz)
         H = Mx.T @ Qb @ Mx + Mu.T @ Rb @ Mu

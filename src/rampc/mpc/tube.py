@@ -44,8 +44,11 @@ class TubeMPC(LinearMPC):
         A2 = as_matrix("A", A)
         B2 = as_matrix("B", B, (A2.shape[0], None))
         if K is None:
-            K_lqr, _ = dlqr(A2, B2, as_matrix("Q", Q), as_matrix("R", R))
+            K_lqr, P_dare = dlqr(A2, B2, as_matrix("Q", Q), as_matrix("R", R))
             Kmat = -K_lqr
+            P_arg = kwargs.get("P", "dare")
+            if isinstance(P_arg, str) and P_arg == "dare":
+                kwargs["P"] = P_dare  # the same DARE: not solved again by LinearMPC
         else:
             Kmat = as_matrix("K", K, (B2.shape[1], A2.shape[0]))
         self.mrpi: MRPIResult | None = None
