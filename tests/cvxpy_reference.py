@@ -79,7 +79,7 @@ class CvxpyMPC:
             b[zero] = 1.0
             self.a.value = a
             self.b.value = b
-        self.prob.solve(solver=self.solver)
+        self.prob.solve(solver=self.solver, **getattr(self, "solver_opts", {}))
         status = self.prob.status
         if status not in ("optimal",):
             return status, None, None, None, None

@@ -2,16 +2,31 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc.adaptive.params import AxisModel, ParameterBox
-from rampc.errors import ConfigurationError, DesignConditionError, check_finite
+from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
 from rampc.linear.filters import LowPassFilter, validate_filter
 from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spectral_radius
 from rampc.linear.norms import L1NormResult, l1_norm
+
+
+_LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
+
+
+def _in_domain(name: str, values: list[float], axis: str, k: int) -> None:
+    """Raise :class:`NonFiniteInputError` naming the first value that is NaN, infinite or beyond ``_LIMIT``."""
+    for i, v in enumerate(values):
+        if not -_LIMIT <= v <= _LIMIT:
+            kind = "is not finite" if not math.isfinite(v) else f"is beyond the numeric domain |value| ≤ {_LIMIT:.0e}"
+            raise NonFiniteInputError(
+                f"{name}[{i}] = {v!r} on axis '{axis}' at step k={k} {kind}; check the sensor/estimator feeding "
+                "it. Nothing was updated."
+            )
 
 
 def input_to_state(A_m: Array, b_m: Array, dt: float) -> StateSpace:
@@ -178,6 +193,23 @@ class L1AdaptiveController:
         self._gain = float(adaptation_gain)
         self._b0 = model.b0
         self._Ac, self._Bc, self._Cc = self.filter.A, self.filter.B[:, 0], self.filter.C[0]
+        # the run-time constants as Python floats: one step is a few dozen float operations, and numpy's
+        # per-call overhead (≈ 1 µs per call) would be most of its cost
+        self._n = model.n
+        self._c_Am = tuple(tuple(float(v) for v in row) for row in self.design.A_m)
+        self._c_b = tuple(float(v) for v in model.b_m)
+        self._c_b0 = tuple(float(v) for v in self._b0)
+        self._c_km = tuple(float(v) for v in self.design.k_m)
+        self._c_kg = float(self.design.k_g)
+        self._c_lo = tuple(float(v) for v in params.lower)
+        self._c_hi = tuple(float(v) for v in params.upper)
+        self._c_Ac = tuple(tuple(float(v) for v in row) for row in self._Ac)
+        self._c_Bc = tuple(float(v) for v in self._Bc)
+        self._c_Cc = tuple(float(v) for v in self._Cc)
+        self._fast2 = self._n == 2 and self.filter.n_states == 1
+        if self._fast2:
+            self._c2 = (*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
+                        *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain)
         self.reset(np.zeros(model.n))
 
     # ------------------------------------------------------------------ design quantities
@@ -211,16 +243,19 @@ class L1AdaptiveController:
         ``r0`` is not kicked by the filter's start-up (the bounds (12)–(16) assume the zero start).
         """
         x = as_vector("x0", x0, self.model.n)
-        self._x_hat = x.copy()
-        self._rho = self._rho0.copy()
-        self._w = np.zeros(self.filter.n_states)
+        _in_domain("x0", x.tolist(), self.model.name, 0)
+        w = np.zeros(self.filter.n_states)
         if r0 is not None:
             check_finite("r0", r0, f"on axis '{self.model.name}'")
-            eta0 = float(self._rho[:-1] @ x + self._rho[-1])
+            _in_domain("r0", [float(r0)], self.model.name, 0)
+            eta0 = float(self._rho0[:-1] @ x + self._rho0[-1])
             n_c = self.filter.n_states
             rhs = self._Bc * (eta0 - self.design.k_g * float(r0))
-            self._w = np.asarray(np.linalg.solve(np.eye(n_c) - self._Ac, rhs), dtype=float)
-        self._x_prev: Array | None = None
+            w = np.asarray(np.linalg.solve(np.eye(n_c) - self._Ac, rhs), dtype=float)
+        self._x_hat: list[float] = x.tolist()
+        self._rho: list[float] = self._rho0.tolist()
+        self._w: list[float] = w.tolist()
+        self._x_prev: list[float] | None = None
         self._u_l1 = 0.0
         self._k = 0
         self._eta_hat = 0.0
@@ -228,39 +263,146 @@ class L1AdaptiveController:
     def step(self, x: ArrayLike, r: float) -> float:
         """One sample: measured state ``x(k)`` [state units], reference ``r(k)`` → plant input ``u(k)``.
 
-        Raises :class:`NonFiniteInputError` (and changes nothing) if ``x`` or ``r`` is not finite.
+        Raises :class:`NonFiniteInputError` (and changes nothing) if ``x`` or ``r`` is NaN, infinite or beyond
+        the numeric domain ``|value| ≤ 1e12``, or if the update would overflow.
         """
-        xk = np.array(x, dtype=float).ravel()
-        if xk.size != self.model.n:
-            raise ConfigurationError(
-                f"axis '{self.model.name}': state must have {self.model.n} entries; got {xk.size}"
-            )
-        check_finite("measured state x", xk, f"on axis '{self.model.name}' at step k={self._k}")
-        check_finite("reference r", r, f"on axis '{self.model.name}' at step k={self._k}")
-        r = float(r)
-        A_m, b = self.design.A_m, self.model.b_m
-        if self._x_prev is not None:
-            xp = self._x_prev
-            xe = np.append(xp, 1.0)
-            # predictor (3), advanced with the estimate of the previous step
-            self._x_hat = A_m @ self._x_hat + b * (self._u_l1 + float(self._rho @ xe))
-            # adaptation law (4) with η from measurements, then orthogonal projection onto Θ×Ξ
-            eta = float(self._b0 @ (xk - A_m @ xp - b * self._u_l1))
-            err = eta - float(self._rho @ xe)
-            self._rho = self.params.project(self._rho + self._gain * xe * err / (1.0 + float(xp @ xp)))
-        # control law (5): strictly proper C(z), so u_ℓ1(k) depends on inputs up to k−1
-        self._eta_hat = float(self._rho[:-1] @ xk + self._rho[-1])
-        u_l1 = -float(self._Cc @ self._w)
-        self._w = self._Ac @ self._w + self._Bc * (self._eta_hat - self.design.k_g * r)
+        if isinstance(x, np.ndarray) and x.shape == (self._n,):
+            xs = x.tolist()
+        else:
+            xk = np.array(x, dtype=float).ravel()
+            if xk.size != self._n:
+                raise ConfigurationError(
+                    f"axis '{self.model.name}': state must have {self._n} entries; got {xk.size}"
+                )
+            xs = xk.tolist()
+        try:
+            rf = float(r)
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"axis '{self.model.name}': reference r must be a number; got {r!r}") from None
+        return self.step_floats(xs, rf)
+
+    def step_floats(self, xs: list[float], r: float) -> float:
+        """:meth:`step` for a state given as a list of ``n`` Python floats (the composed controllers' path)."""
+        if self._fast2:
+            return self._step2(xs, r)
+        return self._step_n(xs, r)
+
+    def _step2(self, xs: list[float], r: float) -> float:
+        """:meth:`_step_n` written out for two states and a first-order filter (the paper's axes): the same
+        operations in the same order, without loops (a Python loop costs more than the arithmetic)."""
+        x0, x1 = xs
+        if not (-_LIMIT <= x0 <= _LIMIT and -_LIMIT <= x1 <= _LIMIT and -_LIMIT <= r <= _LIMIT):
+            _in_domain("measured state x", xs, self.model.name, self._k)
+            _in_domain("reference r", [r], self.model.name, self._k)
+        a00, a01, a10, a11, b0_, b1_, c0, c1, lo0, lo1, lo2, hi0, hi1, hi2, k0, k1, ac, bc, cc, kg, gain = self._c2
+        r0, r1, r2 = rho = self._rho
+        xp = self._x_prev
+        if xp is not None:
+            p0, p1 = xp
+            u1 = self._u_l1
+            h0, h1 = self._x_hat
+            eta_prev = r2 + r0 * p0 + r1 * p1
+            s = u1 + eta_prev
+            x_hat = [a00 * h0 + a01 * h1 + b0_ * s, a10 * h0 + a11 * h1 + b1_ * s]
+            eta = c0 * (x0 - (b0_ * u1 + a00 * p0 + a01 * p1)) + c1 * (x1 - (b1_ * u1 + a10 * p0 + a11 * p1))
+            g = gain * (eta - eta_prev) / (1.0 + p0 * p0 + p1 * p1)
+            r0 += g * p0
+            r0 = lo0 if r0 < lo0 else (hi0 if r0 > hi0 else r0)
+            r1 += g * p1
+            r1 = lo1 if r1 < lo1 else (hi1 if r1 > hi1 else r1)
+            r2 += g
+            r2 = lo2 if r2 < lo2 else (hi2 if r2 > hi2 else r2)
+            rho = [r0, r1, r2]
+        else:
+            x_hat = self._x_hat
+        eta_hat = r2 + r0 * x0 + r1 * x1
+        (w,) = self._w
+        u_l1 = -(cc * w)
+        w1 = ac * w + bc * (eta_hat - kg * r)
+        u = -k0 * x0 - k1 * x1 + u_l1
+        if not math.isfinite(u + eta_hat + x_hat[0] + x_hat[1] + w1):
+            self._overflow(xs, r)
+        self._x_hat = x_hat
+        self._rho = rho
+        self._w = [w1]
+        self._eta_hat = eta_hat
         self._u_l1 = u_l1
-        self._x_prev = xk
+        self._x_prev = xs
         self._k += 1
-        return float(-self.design.k_m @ xk + u_l1)
+        return u
+
+    def _overflow(self, xs: list[float], r: float) -> None:
+        raise NonFiniteInputError(
+            f"axis '{self.model.name}' at step k={self._k}: the update from x = {xs}, r = {r} overflows "
+            "(non-finite predictor, estimate or filter state); the sample was refused and nothing changed"
+        )
+
+    def _step_n(self, xs: list[float], r: float) -> float:
+        """One step for any state and filter dimension (loops over Python floats)."""
+        lim = _LIMIT
+        n = self._n
+        for v in xs:
+            if not -lim <= v <= lim:
+                _in_domain("measured state x", xs, self.model.name, self._k)
+        if not -lim <= r <= lim:
+            _in_domain("reference r", [r], self.model.name, self._k)
+        rho = self._rho
+        Am, b = self._c_Am, self._c_b
+        xp = self._x_prev
+        if xp is not None:
+            u1 = self._u_l1
+            xh = self._x_hat
+            eta_prev = rho[n]
+            for i in range(n):
+                eta_prev += rho[i] * xp[i]
+            # predictor (3), advanced with the estimate of the previous step
+            s = u1 + eta_prev
+            x_hat = [sum([a * v for a, v in zip(Am[i], xh, strict=True)]) + b[i] * s for i in range(n)]
+            # adaptation law (4) with η from measurements, then the orthogonal projection onto Θ×Ξ (a box)
+            eta = 0.0
+            nrm = 1.0
+            for i in range(n):
+                pred = b[i] * u1
+                for j in range(n):
+                    pred += Am[i][j] * xp[j]
+                eta += self._c_b0[i] * (xs[i] - pred)
+                nrm += xp[i] * xp[i]
+            g = self._gain * (eta - eta_prev) / nrm
+            lo, hi = self._c_lo, self._c_hi
+            rho = [min(max(rho[i] + g * xp[i], lo[i]), hi[i]) for i in range(n)]
+            rho.append(min(max(self._rho[n] + g, lo[n]), hi[n]))
+        else:
+            x_hat = self._x_hat
+        # control law (5): strictly proper C(z), so u_ℓ1(k) depends on inputs up to k−1
+        eta_hat = rho[n]
+        u = 0.0
+        for i in range(n):
+            eta_hat += rho[i] * xs[i]
+            u -= self._c_km[i] * xs[i]
+        w = self._w
+        u_l1 = 0.0
+        for c, v in zip(self._c_Cc, w, strict=True):
+            u_l1 -= c * v
+        e = eta_hat - self._c_kg * r
+        w_new = [sum([a * v for a, v in zip(row, w, strict=True)]) + bc * e for row, bc in zip(self._c_Ac, self._c_Bc,
+                                                                                                   strict=True)]
+        u += u_l1
+        if not math.isfinite(u + eta_hat + sum(x_hat) + sum(w_new)):
+            self._overflow(xs, r)
+        # commit: the state changes only after every new value is known to be finite
+        self._x_hat = x_hat
+        self._rho = rho
+        self._w = w_new
+        self._eta_hat = eta_hat
+        self._u_l1 = u_l1
+        self._x_prev = xs
+        self._k += 1
+        return u
 
     # ------------------------------------------------------------------ readable state (copies)
     @property
     def theta_hat(self) -> Array:
-        return self._rho[:-1].copy()
+        return np.array(self._rho[:-1])
 
     @property
     def xi_hat(self) -> float:
@@ -268,12 +410,12 @@ class L1AdaptiveController:
 
     @property
     def rho_hat(self) -> Array:
-        return self._rho.copy()
+        return np.array(self._rho)
 
     @property
     def x_hat(self) -> Array:
         """Predicted state ``x̂(k)`` of (3) at the last step."""
-        return self._x_hat.copy()
+        return np.array(self._x_hat)
 
     @property
     def u_l1(self) -> float:

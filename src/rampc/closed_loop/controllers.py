@@ -48,6 +48,7 @@ class ComposedController:
             raise ConfigurationError(f"unknown controller {name!r}; valid: {list(CONTROLLERS)}")
         self.name = name
         self.l1 = dict(l1)
+        self._l1_list = tuple(self.l1[a] for a in AXES)
         self.mpc = mpc
         self.adaptive = adaptive
         self.last: ControlOutput | None = None
@@ -75,15 +76,16 @@ class ComposedController:
         else:
             # ℓ1 alone: the desired positions are the references
             r = ref_window[0, 0::2].copy()
-        u = np.empty(3)
-        for i, a in enumerate(AXES):
-            xi = x[2 * i : 2 * i + 2]
-            c = self.l1[a]
-            if self.adaptive:
-                u[i] = c.step(xi, float(r[i]))
-            else:
-                u[i] = float(-c.design.k_m @ xi + c.design.k_g * r[i])
-        out = ControlOutput(u, np.asarray(r, dtype=float).copy(), sol)
+        xs = np.asarray(x, dtype=float).tolist()
+        rs = np.asarray(r, dtype=float).tolist()
+        if self.adaptive:
+            cx, cy, cz = self._l1_list
+            u = np.array([cx.step_floats(xs[0:2], rs[0]), cy.step_floats(xs[2:4], rs[1]), cz.step_floats(xs[4:6], rs[2])])
+        else:
+            u = np.empty(3)
+            for i, c in enumerate(self._l1_list):
+                u[i] = float(-c.design.k_m @ x[2 * i : 2 * i + 2] + c.design.k_g * r[i])
+        out = ControlOutput(u, np.array(rs), sol)
         self.last = out
         return out
 

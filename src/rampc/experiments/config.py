@@ -98,7 +98,7 @@ class MPCConfig:
     velocity_max_m_s: tuple[float, float, float] = (2.5, 2.5, 1.5)
     input_min_m: tuple[float, float, float] = (-3.5, -3.5, 0.0)
     input_max_m: tuple[float, float, float] = (3.5, 3.5, 3.0)
-    solver: Literal["daqp", "osqp"] = "daqp"
+    solver: Literal["daqp"] = "daqp"
     on_failure: Literal["raise", "hold", "ancillary"] = "hold"
     ancillary_frequency_rad_s: float = 5.0
     ancillary_damping: float = 0.9

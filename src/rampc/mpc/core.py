@@ -31,7 +31,7 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
-from rampc.mpc.solvers import INF, QPResult, make_backend
+from rampc.mpc.qp import VALUE_LIMIT, KKTReport, QPResult, VerifiedQP
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.zonotope import Zonotope
 
@@ -51,7 +51,10 @@ class MPCSolution:
     cost : the value of the tracking cost at the plan (NaN on failure).
     fallback : ``None`` if the QP solution is applied, else ``"hold"`` or ``"ancillary"``.
     fallbacks_total : fallbacks since construction/reset.
-    solve_time_s : wall time of the whole step; solver_time_s : inside the QP solver.
+    solve_time_s : wall time of the whole step; solver_time_s : inside DAQP (0 on the warm path).
+    kkt : the verification of the plan against the full QP (:class:`~rampc.mpc.qp.KKTReport`); ``OPTIMAL``
+        only when ``kkt.ok``.
+    path : how the active set was found: ``"warm"``, ``"screened"``, ``"full"`` (see :mod:`rampc.mpc.qp`).
     """
 
     status: SolveStatus
@@ -66,6 +69,8 @@ class MPCSolution:
     solver_time_s: float
     fallback: str | None
     fallbacks_total: int
+    kkt: KKTReport | None = None
+    path: str = ""
     _cost_data: tuple[Array, Array, Array, Array | None, tuple[Array, ...]] | None = field(
         default=None, repr=False, compare=False
     )
@@ -101,6 +106,46 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     return Phi, Gam
 
 
+_LIMIT2 = VALUE_LIMIT**2
+
+
+def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
+    """Refuse NaN, and finite magnitudes beyond :data:`~rampc.mpc.qp.VALUE_LIMIT` (and ±inf unless allowed)."""
+    f = v.ravel()
+    if f @ f <= _LIMIT2:  # one dot product: NaN, inf and anything large fail it (then checked entry by entry)
+        return
+    a = np.abs(v)
+    if (a <= VALUE_LIMIT).all():
+        return
+    bad = np.flatnonzero(~(a <= VALUE_LIMIT) & ~(np.isinf(v) if allow_inf else False))
+    if bad.size == 0:
+        return
+    vals = v.ravel()[bad][:6].tolist()
+    if np.isfinite(v.ravel()[bad]).all():
+        raise NonFiniteInputError(
+            f"{name} at step k={k} is outside the numeric domain |value| ≤ {VALUE_LIMIT:.0e} at flat index "
+            f"{bad[:6].tolist()} (values {vals}); rescale the units or check the sensor. Nothing was solved or changed."
+        )
+    raise NonFiniteInputError(
+        f"{name} is not finite at step k={k}, flat index {bad[:6].tolist()} (values {vals}); nothing was solved "
+        "or changed"
+    )
+
+
+def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Array:
+    out = np.full(n, default) if v is None else np.asarray(v, dtype=float).ravel().copy()
+    if out.size != n:
+        raise ConfigurationError(f"{name} needs {n} entries; got {out.size}")
+    if np.isnan(out).any():
+        raise ConfigurationError(f"{name} contains NaN at index {np.flatnonzero(np.isnan(out)).tolist()}; "
+                                 "use ±inf for 'no bound'")
+    big = np.isfinite(out) & (np.abs(out) > VALUE_LIMIT)
+    if big.any():
+        raise ConfigurationError(f"{name}[{int(np.flatnonzero(big)[0])}] = {out[big][0]:.6g} is beyond the numeric "
+                                 f"domain |value| ≤ {VALUE_LIMIT:.0e}; use ±inf for 'no bound'")
+    return out
+
+
 class LinearMPC:
     """Shared machinery of :class:`~rampc.mpc.TubeMPC` and :class:`~rampc.mpc.NominalMPC`.
 
@@ -111,15 +156,20 @@ class LinearMPC:
     horizon : N ≥ 1.
     P : terminal weight: a matrix, or ``"dare"`` (default) for the DARE solution of (A, B, Q, R).
     state_constraints : X as an :class:`HPolytope` (or None); ``state_names`` label its rows in messages.
-    input_lower, input_upper : the box U (±inf allowed).
+    input_lower, input_upper : the box U (±inf for no bound; NaN is refused).
     K : ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
     Z : the disturbance-invariant set (tube MPC only).
-    solver : ``"daqp"`` (default) or ``"osqp"``.
+    solver : ``"daqp"``, the only backend (the QP core is :class:`~rampc.mpc.qp.VerifiedQP`).
     on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous successful plan; once it is used
         up, or if there is none, ``"ancillary"``), ``"ancillary"`` (``u = u^r_0 + K(x − r_0)``, no
         optimisation). Every fallback is counted (``fallbacks_total``) and marked in the solution.
-    screening_capacity : constant rows handed to DAQP at a time (exact screening, see
-        :class:`~rampc.mpc.solvers.DAQPBackend`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None`` disables it.
+    screening_capacity : rows handed to DAQP in its first screened attempt when the previous active set does
+        not verify (:class:`~rampc.mpc.qp.VerifiedQP`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None``
+        gives DAQP every row at once. It changes the speed, never the answer.
+
+    Numeric domain: measurements, references, bounds and half-plane data must be NaN-free with finite
+    magnitudes ≤ :data:`~rampc.mpc.qp.VALUE_LIMIT` (``±inf`` is allowed for bounds and half-plane offsets);
+    anything else is refused with :class:`NonFiniteInputError` / :class:`ConfigurationError`.
     """
 
     tube: bool = False
@@ -151,14 +201,19 @@ class LinearMPC:
         nu = self.B.shape[1]
         self.Q = as_matrix("Q", Q, (nx, nx))
         self.R = as_matrix("R", R, (nu, nu))
-        if int(horizon) != horizon or horizon < 1:
-            raise ConfigurationError(f"horizon must be an integer ≥ 1; got {horizon}")
+        if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
+            raise ConfigurationError(f"horizon must be an integer ≥ 1; got {horizon!r}")
         if np.min(np.linalg.eigvalsh(0.5 * (self.R + self.R.T))) <= 0:
             raise ConfigurationError("R must be positive definite")
         if np.min(np.linalg.eigvalsh(0.5 * (self.Q + self.Q.T))) < -1e-12:
             raise ConfigurationError("Q must be positive semidefinite")
         if on_failure not in ("raise", "hold", "ancillary"):
             raise ConfigurationError(f"on_failure must be 'raise', 'hold' or 'ancillary'; got {on_failure!r}")
+        if solver != "daqp":
+            raise ConfigurationError(
+                f"unknown solver {solver!r}; valid: ['daqp'] (the 'osqp' backend was removed: it was 24–130× slower "
+                "than OSQP used directly; benchmarks/bench_mpc.py compares both)"
+            )
         self.N = N = int(horizon)
         self.nx, self.nu = nx, nu
         want_dare = isinstance(P, str) and P == "dare"
@@ -174,17 +229,19 @@ class LinearMPC:
             raise ConfigurationError(f"Z must live in R^{nx}; got R^{Z.dim}")
 
         # ---- constraint sets, tightened for the tube ((21): X ⊖ Z, U ⊖ KZ)
-        lo = np.full(nu, -np.inf) if input_lower is None else np.asarray(input_lower, dtype=float).ravel()
-        hi = np.full(nu, np.inf) if input_upper is None else np.asarray(input_upper, dtype=float).ravel()
-        if lo.size != nu or hi.size != nu:
-            raise ConfigurationError(f"input bounds need {nu} entries; got {lo.size} and {hi.size}")
+        lo = _bound_vector("input_lower", input_lower, nu, -np.inf)
+        hi = _bound_vector("input_upper", input_upper, nu, np.inf)
         if np.any(lo > hi):
             i = int(np.flatnonzero(lo > hi)[0])
             raise ConfigurationError(f"U is empty: input_lower[{i}] = {lo[i]} > input_upper[{i}] = {hi[i]}")
-        self.input_lower, self.input_upper = lo.copy(), hi.copy()
+        self.input_lower, self.input_upper = lo, hi
         X = state_constraints if state_constraints is not None else HPolytope(np.zeros((0, nx)), np.zeros(0))
         if X.dim != nx:
             raise ConfigurationError(f"state constraints must live in R^{nx}; got R^{X.dim}")
+        if np.isnan(X.g).any() or (np.isfinite(X.g) & (np.abs(X.g) > VALUE_LIMIT)).any():
+            raise ConfigurationError(
+                f"state constraint offsets must be ±inf or finite with |g| ≤ {VALUE_LIMIT:.0e}; got {X.g.tolist()}"
+            )
         self.X = X
         names = constraint_names or [f"state row {i}: F_{i}ᵀx ≤ {X.g[i]:.4g}" for i in range(X.F.shape[0])]
         if self.tube:
@@ -219,6 +276,8 @@ class LinearMPC:
                 self._z_blocks.append((idx, np.ascontiguousarray(Z.G[np.ix_(idx, cols)])))
                 self._z_block_indicator[idx, j] = 1.0
             self._z_row_abs = np.abs(Z.G).sum(axis=1)
+        self._z_block_lists = [list(b) for b, _ in ((blk[0].tolist(), 0) for blk in self._z_blocks)]
+        self._z_centred = Z is None or not np.any(Z.c)
 
         # ---- condensed QP structure (built once)
         Phi, Gam = _stack_prediction(self.A, self.B, N)
@@ -251,7 +310,8 @@ class LinearMPC:
 
         # ---- constant rows: input bounds (on u_i), state rows per stage, x(k) − x_0 ∈ Z (tube).
         # Stages 1..N for the nominal MPC (x_0 is the measured state), 0..N for the tube MPC.
-        # Opposite facets are paired into double-sided rows (half the rows for boxes and symmetric Z).
+        # Opposite facets are paired into double-sided rows (half the rows for boxes and symmetric Z);
+        # a row with no finite bound is not a constraint and is left out.
         self._stages = np.arange(0 if self.tube else 1, N + 1)
         ns_stage = self._stages.size
         ulo = np.tile(self.u_lo_t, N)
@@ -278,21 +338,32 @@ class LinearMPC:
         A_static = np.vstack([rows_u, rows_x, rows_z])
         self._nu_rows, self._nx_rows, self._nz_rows = rows_u.shape[0], rows_x.shape[0], rows_z.shape[0]
         m = A_static.shape[0] + ns_stage
-        self._bl = np.full(m, -INF)
-        self._bu = np.full(m, INF)
-        self._bl[: self._nu_rows] = np.maximum(ulo[ubounded], -INF)
-        self._bu[: self._nu_rows] = np.minimum(uhi[ubounded], INF)
+        self._bl = np.full(m, -np.inf)
+        self._bu = np.full(m, np.inf)
+        self._bl[: self._nu_rows] = ulo[ubounded]
+        self._bu[: self._nu_rows] = uhi[ubounded]
         o = self._nu_rows
         if self._x_rhs is None and self._nx_rows:  # tube: the state rows do not depend on x
-            self._bu[o : o + self._nx_rows] = np.minimum(self._x_up0, INF)
-            self._bl[o : o + self._nx_rows] = np.maximum(self._x_lo0, -INF)
+            self._bu[o : o + self._nx_rows] = self._x_up0
+            self._bl[o : o + self._nx_rows] = self._x_lo0
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
-            screening_capacity = min(A_static.shape[0], max(24, nz // 2))
-        self.backend = make_backend(solver, H, A_static, ns_stage, screening_capacity)
+            screening_capacity = min(m, max(24, nz // 2))
+        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
         self.solver = solver
-        # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z, pre-multiplied by the backend's transform
-        T = self.backend.dynamic_transform
-        self._Mx_hp = np.ascontiguousarray(np.einsum("ijk,kl->ijl", Mx_stage[self._stages], T))
+        # bounds in the units of the normalised rows (the QP core's), so that a step scales nothing constant
+        sc = self.qp.static_scale
+        self._bl *= np.concatenate([sc, np.ones(ns_stage)])
+        self._bu *= np.concatenate([sc, np.ones(ns_stage)])
+        o, nxr, nzr = self._nu_rows, self._nx_rows, self._nz_rows
+        if self._x_rhs is not None:
+            sx_ = sc[o : o + nxr]
+            self._x_up0, self._x_lo0, self._x_rhs = self._x_up0 * sx_, self._x_lo0 * sx_, self._x_rhs * sx_[:, None]
+        if nzr:
+            sz_ = sc[o + nxr : o + nxr + nzr]
+            self._FZp_s, self._zlo_s, self._zup_s = self._FZp * sz_[:, None], self._zlo * sz_, self._zup * sz_
+        # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z
+        self._Mx_hp = np.ascontiguousarray(Mx_stage[self._stages])
+        self._s0 = int(self._stages[0])
         self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
         self._hp_zero = np.zeros((ns_stage, nz))
         self.n_constraints = m
@@ -301,10 +372,16 @@ class LinearMPC:
         self._fallbacks = 0
         self._k = 0
 
+    @property
+    def backend(self) -> VerifiedQP:
+        """The QP core (alias of :attr:`qp`)."""
+        return self.qp
+
     # ------------------------------------------------------------------
     def reset(self) -> None:
-        """Forget the previous plan, the warm start and the fallback count."""
-        self.backend.reset_warm_start()
+        """Forget the previous plan, the warm start and the fallback count: afterwards the object gives
+        bit-identical results to a freshly built one."""
+        self.qp.reset()
         self._prev = None
         self._shift = 0
         self._fallbacks = 0
@@ -319,9 +396,10 @@ class LinearMPC:
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
         a = np.atleast_2d(a)
-        used = (a != 0).any(axis=0)
-        if np.all(used.astype(float) @ self._z_block_indicator <= 1.0):
-            return np.asarray(a @ self.Z.c + np.abs(a) @ self._z_row_abs)
+        used = (a != 0).any(axis=0).tolist()
+        if all(sum(used[i] for i in b) <= 1 for b in self._z_block_lists):
+            h = np.abs(a) @ self._z_row_abs
+            return h + a @ self.Z.c if self._z_centred is False else h
         h = a @ self.Z.c
         for idx, G in self._z_blocks:
             h = h + np.abs(a[:, idx] @ G).sum(axis=1)
@@ -335,42 +413,49 @@ class LinearMPC:
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
     ) -> tuple[Array, Array, Array | None, tuple[Array, Array] | None]:
         # read-only views of the caller's arrays: nothing here writes to them
-        xv = np.asarray(x, dtype=float).reshape(-1)
+        k = self._k
+        try:
+            xv = np.asarray(x, dtype=float).reshape(-1)
+            R = np.asarray(x_ref, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
         if xv.size != self.nx:
             raise ConfigurationError(f"state must have {self.nx} entries; got {xv.size}")
-        if not np.isfinite(xv).all():
-            raise NonFiniteInputError(
-                f"measured state is not finite at step k={self._k}: {xv.tolist()}; nothing was solved or changed"
-            )
-        R = np.asarray(x_ref, dtype=float)
+        _limited("measured state", xv, k)
         if R.shape != (self.N + 1, self.nx):
             raise ConfigurationError(f"x_ref must have shape (N+1, nx) = ({self.N + 1}, {self.nx}); got {R.shape}")
-        if not np.isfinite(R).all():
-            raise NonFiniteInputError(f"reference window is not finite at step k={self._k}")
+        _limited("reference window", R, k)
         if u_ref is None:
             Ur = None  # the feed-forward is linear in the window: folded into the cost's linear term
         else:
             Ur = np.asarray(u_ref, dtype=float)
             if Ur.shape != (self.N, self.nu):
                 raise ConfigurationError(f"u_ref must have shape (N, nu) = ({self.N}, {self.nu}); got {Ur.shape}")
-            if not np.isfinite(Ur).all():
-                raise NonFiniteInputError(f"input reference is not finite at step k={self._k}")
+            _limited("input reference", Ur, k)
         hp = None
         if halfplanes is not None:
-            a = np.asarray(halfplanes[0], dtype=float)
-            b = np.asarray(halfplanes[1], dtype=float).reshape(-1)
+            try:
+                a = np.asarray(halfplanes[0], dtype=float)
+                b = np.asarray(halfplanes[1], dtype=float).reshape(-1)
+            except (TypeError, ValueError, IndexError) as e:
+                raise ConfigurationError(f"halfplanes must be (normals, offsets) arrays at step k={k}: {e}") from None
             if a.shape != (self.N + 1, self.nx) or b.shape != (self.N + 1,):
                 raise ConfigurationError(
                     f"halfplanes must be (normals (N+1, nx), offsets (N+1,)) = (({self.N + 1}, {self.nx}), "
                     f"({self.N + 1},)); got {a.shape}, {b.shape}"
                 )
-            if not np.isfinite(a).all() or np.isnan(b).any():
-                raise NonFiniteInputError(f"half-plane data is not finite at step k={self._k}")
+            _limited("half-plane normals", a, k)
+            _limited("half-plane offsets", b, k, allow_inf=True)
             hp = (a, b)
         return xv, R, Ur, hp
 
-    def _assemble(self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None) -> tuple[Array, Array]:
-        """Per-step vectors (f, bounds) and the transformed half-plane rows; also writes ``self._bl/_bu``."""
+    def _assemble(
+        self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None
+    ) -> tuple[Array, Array, str]:
+        """Per-step linear term, bounds (written into ``self._bl/_bu``) and the half-plane rows (z-space).
+
+        Returns ``(f, rows, infeasible_reason)``; the reason is non-empty when a half-plane is ``b = −inf``.
+        """
         if Ur is None:
             f = self._Lff @ R.ravel()  # = −L1 r − L2 B⁺(r_{i+1} − A r_i)
         else:
@@ -382,32 +467,34 @@ class LinearMPC:
         nxr = self._nx_rows
         if nxr and self._x_rhs is not None:  # nominal MPC: the stage-1.. rows depend on the measured x
             sx = self._x_rhs @ x
-            bu[o : o + nxr] = self._x_up0 - sx
-            bl[o : o + nxr] = np.maximum(self._x_lo0 - sx, -INF)
+            np.subtract(self._x_up0, sx, out=bu[o : o + nxr])
+            np.subtract(self._x_lo0, sx, out=bl[o : o + nxr])
         o += nxr
         nzr = self._nz_rows
         if nzr:
             # F(x − x_0) ∈ [lo, up]  ⇔  −F x_0 ∈ [lo − F x, up − F x]
-            fx = self._FZp @ x
-            bu[o : o + nzr] = self._zup - fx
-            bl[o : o + nzr] = np.maximum(self._zlo - fx, -INF)
+            fx = self._FZp_s @ x
+            np.subtract(self._zup_s, fx, out=bu[o : o + nzr])
+            np.subtract(self._zlo_s, fx, out=bl[o : o + nzr])
         o += nzr
         if hp is None:
-            bu[o:] = INF
-            return f, self._hp_zero
-        s0 = int(self._stages[0])
-        a, b = hp[0][s0:], hp[1][s0:]
-        rows = np.matmul(a[:, None, :], self._Mx_hp)[:, 0, :]
-        rhs = b - self.support_of_tube(a)
-        if not self.tube:
-            rhs = rhs - np.einsum("ij,ij->i", a, self._Phi_hp @ x)
-        active = (a != 0).any(axis=1) & np.isfinite(rhs)
-        if active.all():
-            bu[o:] = np.minimum(rhs, INF)
+            bu[o:] = np.inf
+            return f, self._hp_zero, ""
+        s0 = self._s0
+        a, b = (hp[0][s0:], hp[1][s0:]) if s0 else hp
+        rows = np.einsum("ij,ijk->ik", a, self._Mx_hp)
+        rhs = b - self.support_of_tube(a) if self.tube else b - np.einsum("ij,ij->i", a, self._Phi_hp @ x)
+        nonzero = (a != 0).any(axis=1)
+        if rhs[rhs.argmin()] == -np.inf:
+            bad = np.flatnonzero((rhs == -np.inf) & nonzero)
+            if bad.size:
+                return f, rows, f"the half-plane of stage {int(bad[0]) + s0} has offset b = −inf (no point satisfies it)"
+        if nonzero.all():
+            bu[o:] = rhs
         else:
-            rows[~active] = 0.0
-            bu[o:] = np.where(active, np.minimum(rhs, INF), INF)
-        return f, rows
+            rows[~nonzero] = 0.0
+            bu[o:] = np.where(nonzero, rhs, np.inf)  # a zero row leaves its stage unconstrained
+        return f, rows, ""
 
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
         nU = self.N * self.nu
@@ -437,39 +524,46 @@ class LinearMPC:
         x_ref : reference window ``r_0 … r_N``, shape ``(N+1, nx)``.
         u_ref : input reference ``(N, nu)``; default the feed-forward ``B⁺(r_{i+1} − A r_i)``.
         halfplanes : per-stage ``(a_i, b_i)`` for ``a_iᵀ x_i ≤ b_i``, shapes ``(N+1, nx)`` and ``(N+1,)``;
-            a zero row (or ``b_i = inf``) leaves stage i unconstrained. Tightened by ``h_Z(a_i)`` (tube).
-        warm_start : start from the previous successful active set (default).
+            a zero row or ``b_i = +inf`` leaves stage i unconstrained, ``b_i = −inf`` (with a non-zero row)
+            makes the problem infeasible. Tightened by ``h_Z(a_i)`` (tube). Row 0 of the nominal MPC is the
+            measured state, not a decision: it is ignored there.
+        warm_start : start from the previous verified active set (default); the answer is the same either way.
+
+        Returns
+        -------
+        MPCSolution : ``status`` is ``OPTIMAL`` only for a plan verified against every row of the QP
+            (:class:`~rampc.mpc.qp.VerifiedQP`); otherwise the failure policy's input, marked as a fallback.
 
         Raises
         ------
-        NonFiniteInputError : non-finite state or data (nothing changes).
-        MPCInfeasibleError, MPCSolveError : with ``on_failure="raise"``, or when no fallback is possible.
+        NonFiniteInputError : NaN, or a magnitude beyond the numeric domain, in the state or data (nothing
+            changes).
+        MPCInfeasibleError, MPCSolveError : with ``on_failure="raise"``.
         """
         t0 = time.perf_counter()
         xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
-        f, rows = self._assemble(xv, R, Ur, hp)
-        res = self.backend.solve(f, self._bl, self._bu, rows, warm=warm_start)
+        f, rows, reason = self._assemble(xv, R, Ur, hp)
         k = self._k
         self._k += 1
+        if reason:
+            self.qp.reset()
+            res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
+                           0, 0.0, reason, "", None)
+            return self._failure(res, xv, R, Ur, t0, k)
+        res = self.qp.solve(f, self._bl, self._bu, rows, warm=warm_start, static_scaled=True)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
         return self._failure(res, xv, R, Ur, t0, k)
 
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float) -> MPCSolution:
         U, x0, X = self._plan(res.z, x)
-        if not np.isfinite(X).all():  # X is computed from every entry of z
-            return self._failure(
-                QPResult(SolveStatus.NON_FINITE, res.z, res.iterations, res.solver_time_s, "non-finite plan"),
-                x, R, Ur, t0, self._k - 1,
-            )
-        self.backend.accept(res)
         u0 = U[0].copy()
         u = u0 + self.K @ (x - x0) if self.tube else u0
         sol = MPCSolution(
             status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
             iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
-            solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks,
-            _cost_data=(X, U, R, Ur, self._cost_mats),
+            solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=res.kkt,
+            path=res.path, _cost_data=(X, U, R, Ur, self._cost_mats),
         )
         self._prev = sol
         self._shift = 0
@@ -508,7 +602,7 @@ class LinearMPC:
         return MPCSolution(
             status=res.status, message=what, u=u, u0=U[0].copy() if fb == "hold" else nan, x0=x0, x_plan=X,
             u_plan=U, iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
-            solver_time_s=res.solver_time_s, fallback=fb, fallbacks_total=self._fallbacks,
+            solver_time_s=res.solver_time_s, fallback=fb, fallbacks_total=self._fallbacks, kkt=res.kkt,
         )
 
     @property

@@ -1,0 +1,480 @@
+"""The verified QP core of the MPC: ``min ½zᵀHz + fᵀz  s.t.  bl ≤ A z ≤ bu``.
+
+``H`` (positive definite) and the first ``m_s`` rows of ``A`` are constant; the last ``m_d`` rows change at
+every solve (the per-stage half-planes of an obstacle). One path, in three visible steps:
+
+1. **Candidate active set.** First the active set of the previous *verified* solve (the warm start; the only
+   state this object keeps, dropped after any failure and by :meth:`VerifiedQP.reset`). If that does not
+   verify: DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to
+   activity at the candidate point — enlarged by every violated row and solved again, at most
+   ``screening_rounds`` times; then DAQP on *all* rows. Each DAQP call is a pure function of the data passed
+   to it (``daqp.solve``, nothing persists between calls).
+2. **Solution on the active set.** ``z = z_u − H⁻¹Â_𝒜ᵀλ`` with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` and
+   ``z_u = −H⁻¹f`` (the equality-constrained QP of the active rows, exact up to rounding).
+3. **Verification against the full problem** (:meth:`VerifiedQP.verify`, the KKT conditions; every row is
+   normalised, ``Â_i = A_i/‖A_i‖``, so residuals are distances in z):
+
+   * primal: ``max_i max(Â_i z − b̂u_i, b̂l_i − Â_i z) ≤ ε_p (1 + ‖z‖∞)`` over all rows, constant and dynamic;
+   * dual: ``λ_i ≥ −ε_d s`` on rows active at their upper bound, ``λ_i ≤ ε_d s`` at the lower bound,
+     ``s = max(1, ‖λ‖∞)``;
+   * complementarity: ``|λ_i| · slack_i ≤ ε_p (1 + ‖z‖∞) s``;
+   * stationarity: ``‖Hz + f + Â_𝒜ᵀλ‖∞ ≤ ε_s (1 + ‖f‖∞ + ‖Hz‖∞)``;
+   * every entry of z finite.
+
+   What this proves: z is the unique optimum (H ≻ 0) of the same QP with its bounds moved by at most the
+   primal residual and its linear term by at most the stationarity residual — an exact certificate of
+   optimality for a problem within the stated tolerances of the one posed. ``SolveStatus.OPTIMAL`` is
+   returned only when it holds; DAQP's own answer is never returned unverified.
+
+``INFEASIBLE`` is returned when DAQP reports the full problem infeasible and a phase-1 LP (scipy's HiGHS)
+confirms it: the smallest achievable largest row violation is ``> ε_p (1 + ‖z‖∞)`` (reported). An
+infeasible *subset* of rows proves nothing numerically robust on its own, so it always escalates to the
+full problem. A bound pair with ``bl > bu`` is infeasible without a solve.
+
+The numeric domain: finite bounds and data must satisfy ``|value| ≤ VALUE_LIMIT`` (checked by the callers
+that build the data, :class:`~rampc.mpc.core.LinearMPC`); ``±inf`` bounds mean "no bound". There is no
+sentinel value.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import daqp
+import numpy as np
+import scipy.linalg as sla
+
+from rampc.errors import ConfigurationError, SolveStatus
+from rampc.linear.lti import Array
+
+VALUE_LIMIT = 1e12
+"""Largest magnitude of a finite number the MPC accepts in measurements, references, bounds and half-planes.
+Beyond it a double's 16 digits cannot resolve the tolerances above; such values are refused, never clamped."""
+
+_DAQP_STATUS = {
+    1: SolveStatus.OPTIMAL,
+    2: SolveStatus.OPTIMAL,  # soft-optimal (no soft constraints are used)
+    -1: SolveStatus.INFEASIBLE,
+    -4: SolveStatus.ITERATION_LIMIT,
+}
+_EMPTY_I = np.zeros(0, dtype=np.intp)
+_EMPTY_F = np.zeros(0)
+
+
+def _small_solve(S: Array, r: Array) -> Array | None:
+    """``S⁻¹r`` for the small SPD Gram matrix of the active rows (closed form for 1 and 2 rows, where
+    ``np.linalg.solve``'s call overhead is most of the cost); None when S is numerically singular."""
+    k = r.size
+    if k == 1:
+        s = float(S[0, 0])
+        lam = float(r[0]) / s if s > 0 else math.inf
+        return np.array([lam]) if abs(lam) < 1e150 else None
+    if k == 2:
+        a, b, c, d = S.ravel().tolist()
+        det = a * d - b * c
+        if not det > 1e-14 * max(a * d, 1e-300):
+            return None
+        r0, r1 = r.tolist()
+        l0, l1 = (d * r0 - b * r1) / det, (a * r1 - c * r0) / det
+        return np.array([l0, l1]) if abs(l0) < 1e150 and abs(l1) < 1e150 else None
+    try:
+        lam = np.linalg.solve(S, r)
+    except np.linalg.LinAlgError:
+        return None
+    return lam if (np.abs(lam) < 1e150).all() else None
+
+
+@dataclass(frozen=True, slots=True)
+class KKTReport:
+    """Residuals of the KKT conditions at a candidate solution (see the module docstring).
+
+    ``primal``, ``complementarity`` are distances in z (scaled rows), ``dual`` the largest wrong-sign
+    multiplier relative to ``max(1, ‖λ‖∞)``, ``stationarity`` relative to ``1 + ‖f‖∞ + ‖Hz‖∞``; ``ok`` when
+    each is within its tolerance and z is finite.
+    """
+
+    primal: float
+    dual: float
+    complementarity: float
+    stationarity: float
+    ok: bool
+
+
+@dataclass(frozen=True, slots=True)
+class QPResult:
+    """Outcome of :meth:`VerifiedQP.solve`.
+
+    ``z`` the solution (NaN unless ``status`` is OPTIMAL); ``active`` and ``lam`` the active rows (indices into
+    the stacked rows) and their multipliers (of the normalised rows); ``path`` how the active set was found:
+    ``"warm"`` (previous active set), ``"screened"`` (DAQP on a subset), ``"full"`` (DAQP on all rows) or
+    ``""`` (no solution); ``kkt`` the verification of the returned z (None if there was none to verify).
+    """
+
+    status: SolveStatus
+    z: Array
+    active: Array
+    lam: Array
+    iterations: int
+    solver_time_s: float
+    message: str
+    path: str
+    kkt: KKTReport | None
+
+
+class VerifiedQP:
+    """A strictly convex QP with constant ``H`` and constant rows ``A_static``, solved and verified.
+
+    Parameters
+    ----------
+    H : (n, n) positive definite.
+    A_static : (m_s, n) constant rows (no all-zero row).
+    n_dynamic : number of rows supplied with each solve (after the constant rows).
+    primal_tol, dual_tol, stationarity_tol : ε_p, ε_d, ε_s of the verification (module docstring).
+    screening_capacity : rows handed to DAQP in the first screened attempt (``None``: all rows at once).
+    screening_rounds : screened attempts before all rows are used.
+    iter_limit : DAQP's iteration limit per call.
+    """
+
+    def __init__(
+        self,
+        H: Array,
+        A_static: Array,
+        n_dynamic: int,
+        *,
+        primal_tol: float = 1e-8,
+        dual_tol: float = 1e-8,
+        stationarity_tol: float = 1e-8,
+        screening_capacity: int | None = 32,
+        screening_rounds: int = 3,
+        iter_limit: int = 2000,
+    ) -> None:
+        H = np.asarray(H, dtype=float)
+        n = H.shape[0]
+        if H.shape != (n, n) or not np.isfinite(H).all():
+            raise ConfigurationError(f"H must be a finite square matrix; got shape {H.shape}")
+        try:
+            R = sla.cholesky(0.5 * (H + H.T), lower=False)  # H = RᵀR
+        except np.linalg.LinAlgError as e:
+            raise ConfigurationError(f"the QP Hessian is not positive definite ({e})") from None
+        A_static = np.asarray(A_static, dtype=float).reshape(-1, n)
+        norms = np.linalg.norm(A_static, axis=1)
+        if np.any(norms == 0) or not np.isfinite(A_static).all():
+            raise ConfigurationError("constant QP rows must be finite and non-zero")
+        for name, v in (("primal_tol", primal_tol), ("dual_tol", dual_tol), ("stationarity_tol", stationarity_tol)):
+            if not (np.isfinite(v) and 0 < v < 1):
+                raise ConfigurationError(f"{name} must be in (0, 1); got {v}")
+        self.n = n
+        self.ms = A_static.shape[0]
+        self.md = int(n_dynamic)
+        self.m = self.ms + self.md
+        self._H = 0.5 * (H + H.T)
+        self._Rinv = sla.solve_triangular(R, np.eye(n), lower=False)
+        self._Hinv = self._Rinv @ self._Rinv.T
+        self._static_inv_norm = 1.0 / norms
+        self.static_scale = self._static_inv_norm.copy()
+        """``1/‖A_i‖`` of the constant rows: bounds passed with ``static_scaled=True`` are pre-multiplied by it."""
+        # every row normalised; the dynamic block is overwritten at each solve
+        self._A = np.zeros((self.m, n))
+        self._A[: self.ms] = A_static * self._static_inv_norm[:, None]
+        self._M_static = self._A[: self.ms] @ self._Rinv  # the constant rows in DAQP's least-distance form
+        self._inv_norm = np.ones(self.m)
+        self._inv_norm[: self.ms] = self._static_inv_norm
+        self.primal_tol, self.dual_tol, self.stationarity_tol = float(primal_tol), float(dual_tol), float(
+            stationarity_tol
+        )
+        self._cap = self.m if screening_capacity is None else max(1, min(self.m, int(screening_capacity)))
+        self._rounds = max(0, int(screening_rounds))
+        self._iter_limit = int(iter_limit)
+        self._eye = np.eye(n)
+        self._guess: tuple[Array, Array] = (_EMPTY_I, _EMPTY_I)
+        self._t1 = np.empty(self.m)
+        self._t2 = np.empty(self.m)
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget the warm start (the previous verified active set); the object is then as freshly built."""
+        self._guess = (_EMPTY_I, _EMPTY_I)
+
+    def set_iteration_limit(self, n: int) -> None:
+        """DAQP's iteration limit per call (≥ 1)."""
+        if int(n) < 1:
+            raise ConfigurationError(f"iteration limit must be ≥ 1; got {n}")
+        self._iter_limit = int(n)
+
+    # ------------------------------------------------------------------ pieces
+    def _scaled(self, bl: Array, bu: Array, A_dyn: Array | None, static_scaled: bool) -> tuple[Array, Array]:
+        """Write the normalised dynamic rows into the stacked matrix; return the scaled bounds (new arrays).
+
+        An all-zero dynamic row keeps unit scale: ``0 ∈ [bl, bu]`` then decides its feasibility, as the row
+        demands (the verification sees ``0 − bu > 0`` for ``bu < 0``).
+        """
+        if static_scaled:
+            bl = bl.copy()
+            bu = bu.copy()
+            if self.md:
+                nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
+                if nd[nd.argmin()] == 0.0:
+                    nd[nd == 0.0] = 1.0
+                inv = 1.0 / nd
+                np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
+                bl[self.ms :] *= inv
+                bu[self.ms :] *= inv
+            return bl, bu
+        if self.md:
+            nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
+            if nd[nd.argmin()] == 0.0:
+                nd[nd == 0.0] = 1.0
+            inv = 1.0 / nd
+            np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
+            self._inv_norm[self.ms :] = inv
+        return bl * self._inv_norm, bu * self._inv_norm
+
+    def _on_active_set(self, act: Array, side: Array, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
+        """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular)."""
+        k = act.size
+        if k == 0:
+            return zu, _EMPTY_F
+        Aa = self._A[act]
+        HiA = self._Hinv @ Aa.T
+        S = Aa @ HiA
+        b = np.where(side > 0, bu[act], bl[act])
+        rhs = Aa @ zu - b
+        lam = _small_solve(S, rhs)
+        if lam is None:
+            return None
+        return zu - HiA @ lam, lam
+
+    def verify(
+        self, z: Array, act: Array, side: Array, lam: Array, f: Array | None, bl: Array, bu: Array,
+        Az: Array | None = None,
+    ) -> tuple[KKTReport, Array]:
+        """KKT residuals of ``(z, λ on rows act)`` for the full problem (scaled bounds); also returns ``Âz``.
+
+        ``f = None`` skips the stationarity residual: only for a z built as ``z = −H⁻¹(f + Â_𝒜ᵀλ)``
+        (:meth:`_on_active_set`), where stationarity holds by construction (reported as 0).
+        """
+        za = np.abs(z)
+        zscale = 1.0 + float(za[za.argmax()]) if z.size else 1.0
+        if not zscale < 1e150:  # non-finite (or absurd) z: nothing to verify
+            return KKTReport(math.inf, math.inf, math.inf, math.inf, False), np.full(self.m, np.nan)
+        if Az is None:
+            Az = self._A @ z
+        t1, t2 = self._t1, self._t2
+        np.subtract(Az, bu, out=t1)
+        np.subtract(bl, Az, out=t2)
+        np.fmax(t1, t2, out=t1)  # rows are never NaN: z is finite here and the bounds are not NaN
+        primal = max(float(t1[t1.argmax()]), 0.0) if self.m else 0.0
+        k = act.size
+        if k and k <= 8:  # a few active rows: Python floats beat ten numpy calls
+            lscale = 1.0
+            dual = comp = 0.0
+            lams, sides, azs = lam.tolist(), side.tolist(), Az[act].tolist()
+            bus, bls = bu[act].tolist(), bl[act].tolist()
+            for li, si, ai, ui, wi in zip(lams, sides, azs, bus, bls, strict=True):
+                lscale = max(lscale, abs(li))
+                dual = max(dual, -li * si)
+                comp = max(comp, abs(li) * abs((ui if si > 0 else wi) - ai))
+            dual /= lscale
+            comp /= lscale
+        elif k:
+            lmax = np.abs(lam)
+            lscale = max(1.0, float(lmax[lmax.argmax()]))
+            wrong = lam * side  # ≥ 0 when the sign is right
+            dual = max(0.0, -float(wrong[wrong.argmin()])) / lscale
+            slack = np.abs(np.where(side > 0, bu[act], bl[act]) - Az[act]) * lmax
+            comp = float(slack[slack.argmax()]) / lscale
+        else:
+            dual = comp = 0.0
+        if f is not None:
+            Hz = self._H @ z
+            r = Hz + f
+            if act.size:
+                r += self._A[act].T @ lam
+            sscale = 1.0 + float(np.max(np.abs(f))) + float(np.max(np.abs(Hz)))
+            stat = float(np.max(np.abs(r))) / sscale
+        else:
+            stat = 0.0
+        tol_p = self.primal_tol * zscale
+        ok = primal <= tol_p and dual <= self.dual_tol and comp <= tol_p and stat <= self.stationarity_tol
+        return KKTReport(primal / zscale, dual, comp / zscale, stat, bool(ok and math.isfinite(stat))), Az
+
+    def _daqp_solve(self, rows: Array, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Array) -> tuple:
+        """DAQP on the given rows in least-distance form (``y = Rz``); a pure function of its arguments."""
+        st = rows < self.ms
+        if Md is None or st.all():
+            M = self._M_static[rows]
+        else:
+            M = np.empty((rows.size, self.n))
+            M[st] = self._M_static[rows[st]]
+            M[~st] = Md[rows[~st] - self.ms]
+        t0 = time.perf_counter()
+        y, _f, flag, info = daqp.solve(
+            self._eye, v, np.ascontiguousarray(M), np.ascontiguousarray(bu[rows]), np.ascontiguousarray(bl[rows]),
+            sense, iter_limit=self._iter_limit, primal_tol=1e-11,
+        )
+        dt = time.perf_counter() - t0
+        status = _DAQP_STATUS.get(int(flag), SolveStatus.SOLVER_ERROR)
+        y = np.asarray(y, dtype=float)
+        lam = np.asarray(info["lam"], dtype=float)
+        return status, int(flag), y, lam, int(info.get("iterations", 0)), dt
+
+    # ------------------------------------------------------------------ the solve
+    def solve(
+        self, f: Array, bl: Array, bu: Array, A_dyn: Array | None = None, *, warm: bool = True,
+        static_scaled: bool = False, zu: Array | None = None,
+    ) -> QPResult:
+        """Solve and verify. ``bl, bu`` (m,) for the constant then the dynamic rows; ``A_dyn`` (m_d, n).
+
+        ``static_scaled``: the constant rows' bounds are already multiplied by :attr:`static_scale` (saves two
+        vector operations per solve). ``zu``: ``−H⁻¹f`` if the caller has it (it is computed otherwise).
+        Nothing the caller passes is modified. The warm start (the previous verified active set) is replaced
+        only by a verified solution and dropped on any failure.
+        """
+        bl_s, bu_s = self._scaled(bl, bu, A_dyn, static_scaled)
+        if zu is None:
+            zu = -(self._Hinv @ f)
+        iters, t_solver = 0, 0.0
+        # 1. the previous verified active set
+        act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
+        cand = self._on_active_set(act, side, zu, bl_s, bu_s)
+        Az = None
+        if cand is not None:
+            z, lam = cand
+            rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s)
+            if rep.ok:
+                return self._accept(z, act, side, lam, rep, 0, 0.0, "warm", True)
+        else:
+            z = zu
+        # 2. DAQP on screened rows, then on all rows. First: a row no point can satisfy (bl > bu, bu = −inf,
+        # bl = +inf) is infeasible without a solve (the verification above cannot pass with one).
+        with np.errstate(invalid="ignore"):
+            width = bu_s - bl_s  # NaN for a pair of equal infinities, negative for bl > bu
+        if self.m and not (width >= 0).all():
+            i = int(np.flatnonzero(~(width >= 0))[0])
+            return self._fail(SolveStatus.INFEASIBLE, f"row {i} has lower bound {bl[i]:.6g} > upper bound {bu[i]:.6g}",
+                              iters, t_solver)
+        v = self._Rinv.T @ f
+        Md = self._A[self.ms :] @ self._Rinv if self.md else None
+        if Az is None:
+            Az = self._A @ z
+        slack = np.minimum(bu_s - Az, Az - bl_s)
+        if self._cap < self.m:
+            rows = np.union1d(np.argpartition(slack, self._cap - 1)[: self._cap], act)  # keep the previous active rows
+        else:
+            rows = np.arange(self.m)
+        last_msg = ""
+        # Attempts: screened rows (warm-started from the active set in hand, then cold if DAQP's answer from
+        # that working set does not verify — DAQP can return a wrong "optimal" from an inconsistent warm working
+        # set), growing by the violated rows; after `screening_rounds` attempts, or after any failure on a subset,
+        # all rows (warm, then cold). Only the full problem can fail.
+        max_attempts = 2 * self._rounds + 4
+        for attempt in range(max_attempts):
+            if attempt >= 2 * self._rounds:
+                rows = np.arange(self.m)
+            full = rows.size == self.m
+            sense = np.zeros(rows.size, dtype=np.int32)
+            warm_started = act.size > 0
+            if warm_started:
+                pos = np.searchsorted(rows, act)
+                sense[pos] = np.where(side > 0, 1, 3)
+            status, flag, y, lam_d, it, dt = self._daqp_solve(rows, v, Md, bl_s, bu_s, sense)
+            iters += it
+            t_solver += dt
+            last_msg = f"daqp exitflag {flag}"
+            if not status.ok or y.size != self.n or not np.isfinite(y).all():
+                if warm_started:
+                    act, side = _EMPTY_I, _EMPTY_I  # the same rows again, cold
+                    continue
+                if full:
+                    if status.ok:
+                        status = SolveStatus.NON_FINITE
+                    # infeasible, or any other failure on all rows: a phase-1 LP decides infeasibility
+                    return self._decide_infeasible(status, last_msg, bl_s, bu_s, iters, t_solver)
+                rows = np.arange(self.m)  # a failed subset proves nothing: go to the full problem
+                continue
+            zd = self._Rinv @ y
+            Azd = self._A @ zd
+            viol = np.maximum(Azd - bu_s, bl_s - Azd)
+            tol_p = self.primal_tol * (1.0 + float(np.max(np.abs(zd))))
+            bad = np.flatnonzero(viol > tol_p)
+            nzl = np.flatnonzero(lam_d)
+            act_d, side_d, lam_a = rows[nzl], np.where(lam_d[nzl] > 0, 1, -1), lam_d[nzl]
+            if bad.size == 0 or full:
+                path = "full" if full else "screened"
+                cand = self._on_active_set(act_d, side_d, zu, bl_s, bu_s)
+                if cand is not None:
+                    z, lam = cand
+                    rep, _ = self.verify(z, act_d, side_d, lam, None, bl_s, bu_s)
+                    if rep.ok:
+                        return self._accept(z, act_d, side_d, lam, rep, iters, t_solver, path)
+                rep, _ = self.verify(zd, act_d, side_d, lam_a, f, bl_s, bu_s, Azd)
+                if rep.ok:
+                    return self._accept(zd, act_d, side_d, lam_a, rep, iters, t_solver, path)
+                if warm_started:
+                    act, side = _EMPTY_I, _EMPTY_I
+                    continue
+                if full:
+                    return self._fail(
+                        SolveStatus.SOLVER_ERROR,
+                        f"{last_msg}: the solution failed verification on all rows (primal {rep.primal:.2e}, dual "
+                        f"{rep.dual:.2e}, complementarity {rep.complementarity:.2e}, stationarity "
+                        f"{rep.stationarity:.2e})", iters, t_solver, rep,
+                    )
+                rows = np.arange(self.m)
+                continue
+            # violated rows join the selection (with the rows active in this attempt)
+            act, side = act_d, side_d
+            rows = np.union1d(rows, bad)
+        return self._fail(SolveStatus.SOLVER_ERROR, last_msg + " (no attempt verified)", iters, t_solver)
+
+    # ------------------------------------------------------------------ outcomes
+    def _accept(
+        self, z: Array, act: Array, side: Array, lam: Array, rep: KKTReport, iters: int, t: float, path: str,
+        same: bool = False,
+    ) -> QPResult:
+        if not same:  # the warm path keeps its (sorted) active set
+            keep = lam != 0
+            order = np.argsort(act[keep], kind="stable")
+            self._guess = (act[keep][order], side[keep][order])
+        return QPResult(SolveStatus.OPTIMAL, z, act, lam, iters, t, f"optimal ({path}, verified)", path, rep)
+
+    def _fail(
+        self, status: SolveStatus, message: str, iters: int = 0, t: float = 0.0, rep: KKTReport | None = None
+    ) -> QPResult:
+        self._guess = (_EMPTY_I, _EMPTY_I)
+        return QPResult(status, np.full(self.n, np.nan), _EMPTY_I, _EMPTY_F, iters, t, message, "", rep)
+
+    def _decide_infeasible(
+        self, status: SolveStatus, msg: str, bl: Array, bu: Array, iters: int, t: float
+    ) -> QPResult:
+        """After DAQP failed on all rows: a phase-1 LP computes the smallest achievable largest row violation
+        ``τ*`` (normalised rows). ``τ* > ε_p(1 + ‖z‖∞)`` proves infeasibility (→ INFEASIBLE, τ* reported);
+        otherwise the problem is feasible and DAQP's failure is reported as it is (never as infeasible)."""
+        from scipy.optimize import linprog
+
+        A = self._A
+        up, lo = np.isfinite(bu), np.isfinite(bl)
+        rows = np.vstack([A[up], -A[lo]])
+        rhs = np.concatenate([bu[up], -bl[lo]])
+        A_ub = np.hstack([rows, -np.ones((rows.shape[0], 1))])
+        c = np.zeros(self.n + 1)
+        c[-1] = 1.0
+        bounds = [(None, None)] * self.n + [(0.0, None)]
+        t0 = time.perf_counter()
+        lp = linprog(c, A_ub=A_ub, b_ub=rhs, bounds=bounds, method="highs")
+        t += time.perf_counter() - t0
+        if lp.status != 0 or lp.x is None:
+            return self._fail(SolveStatus.SOLVER_ERROR, f"{msg} on all rows; the phase-1 LP failed too ({lp.message})",
+                              iters, t)
+        tau = float(lp.x[-1])
+        z = lp.x[:-1]
+        if tau > self.primal_tol * (1.0 + float(np.max(np.abs(z)))):
+            return self._fail(SolveStatus.INFEASIBLE,
+                              f"infeasible: no point satisfies every row to within {tau:.3g} (phase-1 LP; {msg})",
+                              iters, t)
+        if status is SolveStatus.INFEASIBLE:
+            status = SolveStatus.SOLVER_ERROR
+        return self._fail(status, f"{msg} on all rows, but the problem is feasible (phase-1 LP: every row within "
+                          f"{tau:.2e})", iters, t)

@@ -1,0 +1,203 @@
+"""Differential test of the MPC's QP core against an independent solver (cvxpy + Clarabel, high accuracy).
+
+Each hypothesis example builds one random tube or nominal MPC (stable and open-loop-unstable models, short
+horizons, random W, boxes, one-sided bounds, small screening capacities that force the full-row path) and
+reuses that one object over a sequence of problems that mixes feasible and infeasible ones, half-planes
+(random, near-parallel to the box rows, ``+inf``, ``−inf``, strongly infeasible), cold and warm solves and
+``reset()`` — the way a closed loop uses it. Every status and every optimal u, x_0, plan and cost is
+compared with cvxpy's non-condensed formulation (``tests/cvxpy_reference.py``).
+
+Default suite: 25 objects × 400 problems = 10⁴ QPs; ``-m slow``: 10⁵.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cvxpy_reference import CvxpyMPC
+from rampc import NominalMPC, TubeMPC
+from rampc.errors import MPCInfeasibleError, MPCSolveError, SetComputationError
+from rampc.sets import HPolytope, Zonotope
+
+TOL = 1e-6
+CLARABEL = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9, max_iter=400)
+
+
+def _random_model(rng: np.random.Generator, nx: int, nu: int, unstable: bool):
+    while True:
+        A = rng.normal(size=(nx, nx))
+        rho = max(abs(np.linalg.eigvals(A)))
+        target = rng.uniform(1.05, 1.2) if unstable else rng.uniform(0.5, 0.98)
+        A = A * target / rho
+        B = rng.normal(size=(nx, nu))
+        ctrb = np.hstack([np.linalg.matrix_power(A, i) @ B for i in range(nx)])
+        if np.linalg.matrix_rank(ctrb, tol=1e-6) == nx:
+            return A, B
+
+
+def _build(rng: np.random.Generator, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity):
+    A, B = _random_model(rng, nx, nu, unstable)
+    Q = np.diag(rng.uniform(0.5, 10.0, nx))
+    R = np.diag(rng.uniform(0.1, 2.0, nu))
+    hi = rng.uniform(2.0, 5.0, nx)
+    lo = -rng.uniform(2.0, 5.0, nx)
+    if rng.random() < 0.3:
+        hi[int(rng.integers(nx))] = np.inf  # a one-sided state bound
+    ulo, uhi = -rng.uniform(1.0, 4.0, nu), rng.uniform(1.0, 4.0, nu)
+    if rng.random() < 0.2:
+        ulo[0] = -np.inf
+    kw = dict(state_constraints=HPolytope.box(lo, hi), input_lower=ulo, input_upper=uhi, on_failure="raise",
+              screening_capacity=capacity)
+    if kind == "tube":
+        W = Zonotope.box(rng.uniform(0.005, 0.04, nx))
+        return TubeMPC(A, B, Q, R, N, W=W, mrpi_epsilon=1e-3, **kw)
+    return NominalMPC(A, B, Q, R, N, **kw)
+
+
+def _halfplanes(rng: np.random.Generator, mpc, ref: np.ndarray):
+    N1, nx = mpc.N + 1, mpc.nx
+    mode = rng.choice(["random", "parallel", "mixed"])
+    a = rng.normal(size=(N1, nx))
+    if mode == "parallel":  # nearly parallel to the first box row: near-degenerate active sets
+        a = np.zeros((N1, nx))
+        a[:, 0] = 1.0
+        a[:, 1] = rng.normal(0, 1e-7, N1)
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = np.einsum("ij,ij->i", a, ref) + rng.uniform(-0.2, 2.0, N1)
+    if mode == "mixed":
+        zero = rng.random(N1) < 0.3
+        a[zero] = 0.0
+        b[rng.random(N1) < 0.2] = np.inf
+    u = rng.random()
+    if u < 0.03:
+        b[int(rng.integers(N1))] = -np.inf
+        a[a.sum(axis=1) == 0] = 1.0 / np.sqrt(nx)
+    elif u < 0.08:  # a stage far outside X: clearly infeasible
+        i = int(rng.integers(N1))
+        a[i] = 0.0
+        a[i, 0] = 1.0
+        b[i] = -100.0
+    return a, b
+
+
+def _ours(mpc, x, ref, hp, warm: bool):
+    try:
+        return "optimal", mpc.solve(x, ref, halfplanes=hp, warm_start=warm)
+    except MPCInfeasibleError:
+        return "infeasible", None
+    except MPCSolveError as e:
+        return f"error: {e}", None
+
+
+def _reference(cvx: CvxpyMPC, mpc, x, ref, hp):
+    a, b = hp if hp is not None else (np.zeros((mpc.N + 1, mpc.nx)), np.full(mpc.N + 1, np.inf))
+    a = a.copy()
+    b = b.copy()
+    live = (a != 0).any(axis=1)
+    if not mpc.tube:
+        live[0] = False  # stage 0 of the nominal MPC is the measured state: not a constraint
+    if np.any(live & (b == -np.inf)):
+        return "infeasible", None
+    a[~np.isfinite(b)] = 0.0
+    b[~np.isfinite(b)] = 0.0
+    cvx.solver_opts = CLARABEL
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            out = cvx.solve(x, ref, halfplanes=(a, b))
+        except Exception as e:  # cvxpy's SolverError: an undecided reference, not a verdict
+            return f"undecided: {type(e).__name__}", None
+    return out[0], out
+
+
+def _violation_in_reference(cvx: CvxpyMPC, sol) -> float:
+    """Largest violation of cvxpy's (non-condensed, independent) constraints by our plan."""
+    cvx.X.value = sol.x_plan
+    cvx.U.value = sol.u_plan
+    for v in cvx.prob.variables():
+        if v is not cvx.X and v is not cvx.U:  # the tracking errors: defined by equalities
+            v.value = (sol.x_plan - cvx.Xr.value) if v.shape == cvx.X.shape else (sol.u_plan - cvx.Ur.value)
+    return max(float(np.max(c.violation())) for c in cvx.prob.constraints)
+
+
+def _check_sequence(seed: int, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity, n_problems: int):
+    rng = np.random.default_rng(seed)
+    if kind == "tube":
+        nx = 2
+    try:
+        mpc = _build(rng, kind, nx, nu, N, unstable, capacity)
+    except SetComputationError:
+        pytest.skip("mRPI did not converge for this random model")
+    cvx = CvxpyMPC(mpc, solver="CLARABEL")
+    mismatches: list[str] = []
+    counts = {"optimal": 0, "infeasible": 0, "undecided": 0}
+    phase = rng.uniform(0, 2 * np.pi)
+    for j in range(n_problems):
+        if rng.random() < 0.05:
+            mpc.reset()
+        t = 0.1 * (j + np.arange(mpc.N + 1)) + phase
+        amp = rng.uniform(0.3, 4.0)  # beyond ≈ 3 the targets are outside X: unreachable
+        ref = np.stack([amp * np.sin(t + i) for i in range(mpc.nx)], axis=1)
+        x = ref[0] + rng.normal(0, 0.2, mpc.nx)
+        if rng.random() < 0.03:
+            x = x + rng.choice([-1, 1]) * 20.0  # far outside X
+        hp = _halfplanes(rng, mpc, ref) if rng.random() < 0.6 else None
+        warm = bool(rng.random() < 0.85)
+        s_ours, sol = _ours(mpc, x, ref, hp, warm)
+        s_ref, out = _reference(cvx, mpc, x, ref, hp)
+        if s_ref not in ("optimal", "infeasible"):
+            counts["undecided"] += 1  # Clarabel inaccurate or failed: not counted either way
+            continue
+        counts[s_ref] += 1
+        if s_ours != s_ref:
+            mismatches.append(f"problem {j}: ours {s_ours}, cvxpy {s_ref}")
+            continue
+        if s_ref == "optimal":
+            _, u_r, x0_r, U_r, cost_r = out
+            scale = 1.0 + float(np.max(np.abs(U_r)))
+            diffs = []
+            for name, mine, theirs in (("u", sol.u, u_r), ("x0", sol.x0, x0_r), ("u_plan", sol.u_plan, U_r)):
+                d = float(np.max(np.abs(np.asarray(mine) - theirs)))
+                if d > TOL * scale:
+                    diffs.append(f"problem {j}: |Δ{name}| = {d:.3g} (path {sol.path})")
+            if abs(sol.cost - cost_r) > TOL * (1.0 + abs(cost_r)):
+                diffs.append(f"problem {j}: cost {sol.cost:.12g} vs {cost_r:.12g} (path {sol.path})")
+            if diffs:
+                # A flat optimum (cond(H) ~ 1e5) lets an interior-point answer sit 1e-5 away in z. Ours is not
+                # wrong if it is feasible in cvxpy's own formulation and no costlier than Clarabel's optimum.
+                viol = _violation_in_reference(cvx, sol)
+                if viol <= 1e-7 and sol.cost <= cost_r + 1e-9 * (1.0 + abs(cost_r)):
+                    counts["reference_less_accurate"] = counts.get("reference_less_accurate", 0) + 1
+                else:
+                    mismatches += [m + f" (ours violates cvxpy's constraints by {viol:.2e})" for m in diffs]
+    assert not mismatches, f"seed {seed} {kind}: {len(mismatches)} mismatches: {mismatches[:10]} (counts {counts})"
+    return counts
+
+
+_structure = dict(
+    seed=st.integers(0, 2**31 - 1),
+    kind=st.sampled_from(["tube", "tube", "nominal"]),
+    nx=st.sampled_from([2, 2, 3]),  # 3 states: nominal MPC only (a 3-D Z has thousands of facets)
+    nu=st.sampled_from([1, 1, 2]),
+    N=st.integers(2, 12),
+    unstable=st.booleans(),
+    capacity=st.sampled_from([1, 3, 8, -1, None]),
+)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(**_structure)
+def test_qp_core_matches_cvxpy_on_reused_objects(seed, kind, nx, nu, N, unstable, capacity) -> None:
+    _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400)
+
+
+@pytest.mark.slow
+@settings(max_examples=250, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(**_structure)
+def test_qp_core_matches_cvxpy_on_reused_objects_slow(seed, kind, nx, nu, N, unstable, capacity) -> None:
+    _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400)
