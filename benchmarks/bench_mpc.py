@@ -1,123 +1,322 @@
-"""Benchmark: one MPC control step, rampc (DAQP, OSQP) vs an equivalent cvxpy formulation with Parameters.
+"""Benchmark: the whole control step (3 × ℓ1 + the 3-axis tube MPC with one half-plane per stage), measured
+in a closed loop with the quadrotor simulated between steps, then replayed — interleaved, the same recorded
+problems — through every route a user could pick:
 
-Receding-horizon loop on the quadrotor's ideal model (3 axes), box constraints on states and inputs plus
-one half-plane per stage (tangent to a cylinder of radius 0.9 m at the reference, moving every step),
-warm-started, driven by rampc-DAQP's inputs with a seeded disturbance in W; every solver then solves the
-same recorded problems, each in its own loop. Reports median and p99 per step, the ratio to cvxpy, and
-the largest difference of the applied input from cvxpy's (Clarabel) solution.
+* ``rampc_full_step``: ``ComposedController.step`` (tube MPC + half-planes + 3 ℓ1 updates), verification included;
+* ``rampc_mpc``: ``TubeMPC.solve`` alone (verified);
+* ``osqp_direct``: OSQP used directly on the sparse (non-condensed) QP, warm-started, ``update(q, l, u, Ax)``;
+* ``cvxpy``: the non-condensed formulation with Parameters (Clarabel, default settings);
+* ``daqp_lean``: DAQP alone on rampc's condensed QP (all rows, least-distance form; data prepared outside the
+  timing): the "solver alone" floor.
 
-    python benchmarks/bench_mpc.py [--steps 2000] [--horizons 20 50] [--out benchmarks/results/mpc.json]
+Every route's applied input is compared with rampc's verified solution (max |Δu|), and rampc's with cvxpy +
+Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
+steps are dropped (cvxpy compiles, caches warm). Also: the ℓ1 update per axis, the tube's construction.
+
+    python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--readme]
+
+Results: ``benchmarks/results/mpc.json``; ``--readme`` rewrites the table between the README's markers.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import platform
 import sys
 import time
 from pathlib import Path
 
+import daqp
 import numpy as np
+import osqp
+import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from cvxpy_reference import CvxpyMPC
-from rampc.experiments.axes import axis_controllers
+from rampc.closed_loop.simulate import Cylinder
 from rampc.experiments.config import ScenarioConfig
-from rampc.experiments.mpc_setup import make_mpc
+from rampc.experiments.scenario import make_controller, make_plant
+from rampc.mpc.core import LinearMPC
 from rampc.sets import Zonotope
+from rampc.trajectories.library import make_trajectory
+
+W_BENCH = Zonotope.box([0.003, 0.04] * 3)
+OBSTACLE = Cylinder((0.0, 0.0), 0.7, 0.2)  # keep-out 0.9 m inside the 1.2 m circle: often near, sometimes active
+ROUTES = ("rampc_full_step", "rampc_mpc", "osqp_direct", "cvxpy", "daqp_lean")
 
 
-def reference(k: int, N: int, dt: float) -> np.ndarray:
-    t = (k + np.arange(N + 1)) * dt
-    R, v = 1.2, 1.0
-    w = v / R
-    return np.stack([R * np.cos(w * t), -v * np.sin(w * t), R * np.sin(w * t), v * np.cos(w * t),
-                     1.0 + 0.3 * np.sin(0.5 * t), 0.15 * np.cos(0.5 * t)], axis=1)
+class OSQPDirect:
+    """What a user would write with OSQP: states and inputs as variables, dynamics as equalities, the same
+    tightened constraints and cost as rampc's tube MPC; built once, then ``update`` + warm start per step."""
+
+    def __init__(self, mpc: LinearMPC, eps: float = 1e-6) -> None:
+        N, nx, nu = mpc.N, mpc.nx, mpc.nu
+        self.mpc, self.N, self.nx, self.nu = mpc, N, nx, nu
+        nX = (N + 1) * nx
+        self.nX = nX
+        n = nX + N * nu
+        Pm = sp.block_diag([sp.kron(sp.eye(N), mpc.Q), sp.csc_matrix(0.5 * (mpc.P + mpc.P.T)),
+                            sp.kron(sp.eye(N), mpc.R)], format="csc")
+        blocks, lo, hi = [], [], []
+        # dynamics x_{i+1} − A x_i − B u_i = 0
+        Ad = sp.lil_matrix((N * nx, n))
+        for i in range(N):
+            Ad[i * nx : (i + 1) * nx, i * nx : (i + 1) * nx] = -mpc.A
+            Ad[i * nx : (i + 1) * nx, (i + 1) * nx : (i + 2) * nx] = np.eye(nx)
+            Ad[i * nx : (i + 1) * nx, nX + i * nu : nX + (i + 1) * nu] = -mpc.B
+        blocks.append(Ad.tocsc())
+        lo.append(np.zeros(N * nx))
+        hi.append(np.zeros(N * nx))
+        # x − x_0 ∈ Z:  F x_0 ∈ [F x − g, ∞)  with Z = {F e ≤ g}
+        HZ = mpc.Z.to_hpolytope()
+        self.FZ, self.gZ = HZ.F, HZ.g
+        Az = sp.lil_matrix((HZ.F.shape[0], n))
+        Az[:, :nx] = HZ.F
+        blocks.append(Az.tocsc())
+        self.z_rows = slice(N * nx, N * nx + HZ.F.shape[0])
+        lo.append(np.zeros(HZ.F.shape[0]))
+        hi.append(np.full(HZ.F.shape[0], np.inf))
+        # X ⊖ Z at stages 0..N, U ⊖ KZ
+        F, g = mpc.X_t.F, mpc.X_t.g
+        blocks.append(sp.hstack([sp.kron(sp.eye(N + 1), F), sp.csc_matrix((F.shape[0] * (N + 1), N * nu))],
+                                format="csc"))
+        lo.append(np.full(F.shape[0] * (N + 1), -np.inf))
+        hi.append(np.tile(g, N + 1))
+        blocks.append(sp.hstack([sp.csc_matrix((N * nu, nX)), sp.eye(N * nu)], format="csc"))
+        lo.append(np.tile(mpc.u_lo_t, N))
+        hi.append(np.tile(mpc.u_hi_t, N))
+        # half-planes a_iᵀ x_i ≤ b_i − h_Z(a_i): a fixed dense pattern per stage, values updated per step
+        Ah = sp.lil_matrix((N + 1, n))
+        for i in range(N + 1):
+            Ah[i, i * nx : (i + 1) * nx] = np.arange(1, nx + 1) + 1000.0 * (i + 1)  # unique markers
+        blocks.append(Ah.tocsc())
+        lo.append(np.full(N + 1, -np.inf))
+        hi.append(np.full(N + 1, np.inf))
+        A = sp.vstack(blocks, format="csc")
+        self.hp_rows = slice(A.shape[0] - (N + 1), A.shape[0])
+        A.sort_indices()
+        marker = A.data.copy()
+        self.hp_idx = np.zeros((N + 1, nx), dtype=int)
+        rows = A.indices
+        for i in range(N + 1):
+            for j in range(nx):
+                hit = np.flatnonzero((rows == self.hp_rows.start + i) & (marker == j + 1 + 1000.0 * (i + 1)))
+                self.hp_idx[i, j] = hit[0]
+        A.data[self.hp_idx.ravel()] = 0.0  # explicit zeros keep the pattern
+        self.A = A
+        self.l, self.u = np.concatenate(lo), np.concatenate(hi)
+        self.prob = osqp.OSQP()
+        self.prob.setup(sp.triu(Pm, format="csc"), np.zeros(n), A, self.l, self.u, eps_abs=eps, eps_rel=eps,
+                        polishing=True, warm_starting=True, verbose=False, max_iter=20000)
+        self.Qd, self.Pd, self.Rd = mpc.Q, mpc.P, mpc.R
+
+    def solve(self, x: np.ndarray, ref: np.ndarray, hp) -> np.ndarray | None:
+        mpc, N, nx = self.mpc, self.N, self.nx
+        ur = mpc.feedforward(ref)
+        q = np.concatenate([(ref[:N] @ self.Qd.T).ravel(), ref[N] @ self.Pd.T, (ur @ self.Rd.T).ravel()])
+        self.l[self.z_rows] = self.FZ @ x - self.gZ
+        a, b = hp
+        self.A.data[self.hp_idx.ravel()] = a.ravel()
+        self.u[self.hp_rows] = b - mpc.support_of_tube(a)
+        self.prob.update(q=-q, l=self.l, u=self.u, Ax=self.A.data)
+        res = self.prob.solve(raise_error=False)
+        if str(res.info.status) not in ("solved", "OSQP_SOLVED") or res.x is None:
+            return None
+        z = res.x
+        x0 = z[:nx]
+        return z[self.nX : self.nX + mpc.nu] + mpc.K @ (x - x0)
 
 
-def halfplanes(ref: np.ndarray, radius: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
-    d = ref[:, [0, 2]]
-    n = d / np.linalg.norm(d, axis=1, keepdims=True)
-    a = np.zeros((ref.shape[0], 6))
-    a[:, 0], a[:, 2] = -n[:, 0], -n[:, 1]
-    return a, np.full(ref.shape[0], -radius)
+def lean_daqp_data(mpc: LinearMPC, x, ref, hp):
+    """rampc's condensed QP in DAQP's least-distance form, all rows (outside the timing)."""
+    xv, R, Ur, h = mpc._check_inputs(x, ref, None, hp)
+    f, rows, _ = mpc._assemble(xv, R, Ur, h)
+    qp = mpc.qp
+    bl, bu = qp._scaled(mpc._bl, mpc._bu, rows, True)
+    M = np.ascontiguousarray(qp._A @ qp._Rinv)
+    return np.eye(qp.n), qp._Rinv.T @ f, M, np.ascontiguousarray(bu), np.ascontiguousarray(bl), qp._Rinv
 
 
-def run(kind: str, N: int, steps: int, seed: int) -> dict:
-    """Pass 1: the closed loop on rampc-DAQP, recording every problem. Pass 2, 3: the same problems replayed on
-    rampc-OSQP and cvxpy (each solver in its own loop, so that none evicts another's caches)."""
+def stats(ts: list[float]) -> dict[str, float]:
+    a = np.asarray(ts[20:]) * 1e3
+    return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
+
+
+def run(N: int, steps: int, seed: int) -> dict:
     cfg = ScenarioConfig()
-    ctrls = axis_controllers(cfg.dt, cfg.l1)
-    W = Zonotope.box([0.003, 0.04] * 3)
-    daqp_mpc = make_mpc(kind, cfg.mpc, ctrls, cfg.dt, W=W, horizon=N, solver="daqp")
+    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, horizon=N, on_failure="hold"))
+    traj = make_trajectory("circle", duration_s=max(20.0, steps * cfg.dt))
     rng = np.random.default_rng(seed)
-    x = reference(0, N, cfg.dt)[0]
-    A, B = daqp_mpc.A, daqp_mpc.B
-    problems, u_daqp, t_daqp, t_solver = [], [], [], []
+    # ---- closed loop: the plant between steps
+    ctrl = make_controller("rampc", cfg, W_BENCH)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], rng)
+    ctrl.reset(x)
+    problems, t_loop, t_loop_mpc, u_loop = [], [], [], []
     for k in range(steps):
-        ref = reference(k, N, cfg.dt)
-        hp = halfplanes(ref)
-        sol = daqp_mpc.solve(x, ref, halfplanes=hp)
-        if not sol.ok:
-            raise RuntimeError(f"step {k}: rampc-daqp {sol.status}")
-        problems.append((x.copy(), ref, hp))
-        u_daqp.append(sol.u)
-        t_daqp.append(sol.solve_time_s)
-        t_solver.append(sol.solver_time_s)
-        x = A @ x + B @ sol.u + rng.uniform(-1, 1, 6) * np.tile([0.003, 0.04], 3)
-    osqp_mpc = make_mpc(kind, cfg.mpc, ctrls, cfg.dt, W=W, horizon=N, solver="osqp")
-    t_osqp, du_osqp = [], 0.0
-    for (xk, ref, hp), ud in zip(problems, u_daqp, strict=True):
+        window = traj.window(k, N, cfg.dt)
+        last = ctrl.last.mpc if ctrl.last is not None else None
+        pts = (np.vstack([last.x_plan[1:, [0, 2]], last.x_plan[-1:, [0, 2]]])
+               if last is not None and np.isfinite(last.x_plan).all() else window[:, [0, 2]])
+        hp = OBSTACLE.halfplanes(pts)
         t0 = time.perf_counter()
-        so = osqp_mpc.solve(xk, ref, halfplanes=hp)
-        t_osqp.append(time.perf_counter() - t0)
-        if so.ok:
-            du_osqp = max(du_osqp, float(np.max(np.abs(so.u - ud))))
-    cvx = CvxpyMPC(daqp_mpc, solver="CLARABEL")
-    t_cvx, du_cvx = [], 0.0
-    for k, ((xk, ref, hp), ud) in enumerate(zip(problems, u_daqp, strict=True)):
-        t0 = time.perf_counter()
-        status, u_cvx, *_ = cvx.solve(xk, ref, halfplanes=hp)
-        t_cvx.append(time.perf_counter() - t0)
-        if status != "optimal":
-            raise RuntimeError(f"step {k}: cvxpy {status}")
-        du_cvx = max(du_cvx, float(np.max(np.abs(ud - u_cvx))))
-    out = {"kind": kind, "horizon": N, "steps": steps, "n_constraints": daqp_mpc.n_constraints}
-    for name, ts in (("rampc_daqp", t_daqp), ("rampc_osqp", t_osqp), ("cvxpy_clarabel", t_cvx)):
-        arr = np.asarray(ts[10:]) * 1e3  # drop the first steps (cvxpy compiles on its first solve)
-        out[name] = {"median_ms": float(np.median(arr)), "p99_ms": float(np.percentile(arr, 99))}
-    out["rampc_daqp"]["solver_only_median_ms"] = float(np.median(t_solver[10:]) * 1e3)
-    base = out["cvxpy_clarabel"]["median_ms"]
-    for name in ("rampc_daqp", "rampc_osqp"):
-        out[name]["speedup_vs_cvxpy"] = base / out[name]["median_ms"]
-    out["max_abs_du_vs_rampc_daqp"] = {"rampc_osqp": du_osqp, "cvxpy_clarabel": du_cvx}
+        co = ctrl.step(x, window, hp)
+        t_loop.append(time.perf_counter() - t0)
+        t_loop_mpc.append(co.mpc.solve_time_s)
+        problems.append((x.copy(), window, hp))
+        u_loop.append(co.u.copy())
+        x = plant.step(co.u)
+    # ---- replay, interleaved
+    rep = make_controller("rampc", cfg, W_BENCH)
+    rep.reset(problems[0][0])
+    mpc = make_controller("rampc", cfg, W_BENCH).mpc
+    cvx = CvxpyMPC(mpc, high_accuracy=False)
+    exact = CvxpyMPC(mpc, high_accuracy=True)
+    osq = OSQPDirect(mpc)
+    lean = [lean_daqp_data(make_controller("rampc", cfg, W_BENCH).mpc, *p) for p in problems]
+    times: dict[str, list[float]] = {r: [] for r in ROUTES}
+    du = {r: 0.0 for r in ROUTES}
+    fails = {r: 0 for r in ROUTES}
+    du_exact = 0.0
+    full_equal = True
+    paths: dict[str, int] = {}
+    for k, (xk, window, hp) in enumerate(problems):
+        order = ROUTES[k % len(ROUTES):] + ROUTES[: k % len(ROUTES)]
+        ur: dict[str, np.ndarray | None] = {}
+        for route in order:
+            if route == "rampc_full_step":
+                t0 = time.perf_counter()
+                co = rep.step(xk, window, hp)
+                times[route].append(time.perf_counter() - t0)
+                full_equal &= bool(np.array_equal(co.u, u_loop[k]))
+                ur[route] = co.r
+            elif route == "rampc_mpc":
+                t0 = time.perf_counter()
+                sol = mpc.solve(xk, window, halfplanes=hp)
+                times[route].append(time.perf_counter() - t0)
+                ur[route] = sol.u if sol.ok else None
+                paths[sol.path] = paths.get(sol.path, 0) + 1
+            elif route == "osqp_direct":
+                t0 = time.perf_counter()
+                ur[route] = osq.solve(xk, window, hp)
+                times[route].append(time.perf_counter() - t0)
+            elif route == "cvxpy":
+                t0 = time.perf_counter()
+                st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
+                times[route].append(time.perf_counter() - t0)
+                ur[route] = u_c if st == "optimal" else None
+            else:
+                H, v, M, bu, bl, Rinv = lean[k]
+                t0 = time.perf_counter()
+                y, _f, flag, _i = daqp.solve(H, v, M, bu, bl)
+                times[route].append(time.perf_counter() - t0)
+                if flag == 1:
+                    z = Rinv @ y
+                    ur[route] = z[: mpc.nu] + mpc.K @ (xk - z[mpc.N * mpc.nu :])
+                else:
+                    ur[route] = None
+        ref_u = ur["rampc_mpc"]
+        for route in ROUTES:
+            if ur[route] is None or ref_u is None:
+                fails[route] += 1
+            else:
+                du[route] = max(du[route], float(np.max(np.abs(ur[route] - ref_u))))
+        if k % 10 == 0 and ref_u is not None:
+            st, u_e, *_ = exact.solve(xk, window, halfplanes=hp)
+            if st == "optimal":
+                du_exact = max(du_exact, float(np.max(np.abs(u_e - ref_u))))
+    out: dict = {"horizon": N, "steps": steps, "n_constraints": mpc.n_constraints, "n_variables": mpc.nz,
+                 "closed_loop": {"rampc_full_step": stats(t_loop), "rampc_mpc": stats(t_loop_mpc)},
+                 "replay": {r: stats(times[r]) for r in ROUTES},
+                 "max_abs_du_vs_rampc": du, "failures": fails,
+                 "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
+                 "replay_full_step_bit_identical_to_closed_loop": full_equal, "rampc_paths": paths}
+    base = out["replay"]["osqp_direct"]["median_ms"]
+    for r in ROUTES:
+        out["replay"][r]["x_osqp_direct"] = out["replay"][r]["median_ms"] / base
     return out
 
 
+def l1_and_build(cfg: ScenarioConfig) -> dict:
+    ctrl = make_controller("rampc", cfg, W_BENCH)
+    c = ctrl.l1["x"]
+    c.reset(np.zeros(2))
+    xs = [0.01, 0.0]
+    ts = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(20000):
+            c.step_floats(xs, 0.1)
+        ts.append((time.perf_counter() - t0) / 20000)
+    x = np.array([0.01, 0.0])
+    t0 = time.perf_counter()
+    for _ in range(20000):
+        c.step(x, 0.1)
+    t_arr = (time.perf_counter() - t0) / 20000
+    from rampc.experiments.axes import axis_controllers
+    from rampc.experiments.mpc_setup import make_mpc
+
+    l1 = axis_controllers(cfg.dt, cfg.l1)
+    builds = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W_BENCH)
+        builds.append(time.perf_counter() - t0)
+    return {"l1_step_us_floats": float(np.median(ts) * 1e6), "l1_step_us_ndarray": t_arr * 1e6,
+            "tube_build_ms_median": float(np.median(builds) * 1e3)}
+
+
+def readme_table(results: dict) -> str:
+    lines = ["| N | rows | closed loop: full step | replay: full step | rampc MPC | OSQP direct | cvxpy | DAQP alone "
+             "| max \\|Δu\\| OSQP / cvxpy / vs exact |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in results["horizons"]:
+        rp, cl = r["replay"], r["closed_loop"]
+        f = lambda d: f"{d['median_ms']:.3f} / {d['p99_ms']:.3f}"  # noqa: E731
+        du = r["max_abs_du_vs_rampc"]
+        lines.append(
+            f"| {r['horizon']} | {r['n_constraints']} | {f(cl['rampc_full_step'])} | {f(rp['rampc_full_step'])} | "
+            f"{f(rp['rampc_mpc'])} | {f(rp['osqp_direct'])} | {f(rp['cvxpy'])} | {f(rp['daqp_lean'])} | "
+            f"{du['osqp_direct']:.1e} / {du['cvxpy']:.1e} / {r['rampc_vs_cvxpy_high_accuracy_max_abs_du']:.1e} |")
+    m = results["misc"]
+    lines.append("")
+    lines.append(f"Median / p99 per step in ms. ℓ1 update: {m['l1_step_us_floats']:.2f} µs per axis "
+                 f"({m['l1_step_us_ndarray']:.2f} µs through `step(ndarray)`); default tube construction "
+                 f"(mRPI + certificate, tightening, QP build): {m['tube_build_ms_median']:.1f} ms.")
+    return "\n".join(lines)
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--steps", type=int, default=2000)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--horizons", type=int, nargs="+", default=[20, 50])
-    ap.add_argument("--kinds", nargs="+", default=["tube", "nominal"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "mpc.json"))
+    ap.add_argument("--readme", action="store_true", help="rewrite the README's benchmark table")
     args = ap.parse_args()
-    results = []
-    print(f"{'kind':8} {'N':>3} {'rows':>5} | {'daqp med/p99 [ms]':>18} {'solver':>7} | {'osqp med/p99':>14} | "
-          f"{'cvxpy med/p99':>14} | {'x cvxpy':>8} | max|Δu| cvxpy")
-    for kind in args.kinds:
-        for N in args.horizons:
-            r = run(kind, N, args.steps, args.seed)
-            results.append(r)
-            d, o, c = r["rampc_daqp"], r["rampc_osqp"], r["cvxpy_clarabel"]
-            print(f"{kind:8} {N:>3} {r['n_constraints']:>5} | {d['median_ms']:8.3f}/{d['p99_ms']:<8.3f} "
-                  f"{d['solver_only_median_ms']:7.4f} | {o['median_ms']:6.3f}/{o['p99_ms']:<7.3f} | "
-                  f"{c['median_ms']:6.2f}/{c['p99_ms']:<7.2f} | {d['speedup_vs_cvxpy']:7.0f}x | "
-                  f"{r['max_abs_du_vs_rampc_daqp']['cvxpy_clarabel']:.1e}", flush=True)
+    res = {"machine": f"{platform.processor() or platform.machine()}, Python {platform.python_version()}",
+           "seed": args.seed, "horizons": []}
+    for N in args.horizons:
+        r = run(N, args.steps, args.seed)
+        res["horizons"].append(r)
+        print(json.dumps({k: r[k] for k in ("horizon", "closed_loop", "replay", "max_abs_du_vs_rampc", "failures",
+                                            "rampc_vs_cvxpy_high_accuracy_max_abs_du", "rampc_paths",
+                                            "replay_full_step_bit_identical_to_closed_loop")}, indent=1), flush=True)
+    res["misc"] = l1_and_build(ScenarioConfig())
+    print(res["misc"])
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(results, indent=2))
-    print(f"wrote {args.out}")
+    Path(args.out).write_text(json.dumps(res, indent=2))
+    table = readme_table(res)
+    print(table)
+    if args.readme:
+        readme = Path(__file__).resolve().parents[1] / "README.md"
+        text = readme.read_text()
+        a, b = "<!-- bench:mpc:start -->", "<!-- bench:mpc:end -->"
+        i, j = text.index(a) + len(a), text.index(b)
+        readme.write_text(text[:i] + "\n" + table + "\n" + text[j:])
+        print(f"updated {readme}")
 
 
 if __name__ == "__main__":

@@ -13,10 +13,13 @@ from rampc.mpc.core import LinearMPC
 
 
 class CvxpyMPC:
-    def __init__(self, mpc: LinearMPC, solver: str = "CLARABEL") -> None:
+    HIGH_ACCURACY = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9, max_iter=400)
+
+    def __init__(self, mpc: LinearMPC, solver: str = "CLARABEL", high_accuracy: bool = True) -> None:
         N, nx, nu = mpc.N, mpc.nx, mpc.nu
         self.mpc = mpc
         self.solver = solver
+        self.solver_opts = dict(self.HIGH_ACCURACY) if (high_accuracy and solver == "CLARABEL") else {}
         self.x = cp.Parameter(nx)
         self.Xr = cp.Parameter((N + 1, nx))
         self.Ur = cp.Parameter((N, nu))
@@ -79,7 +82,7 @@ class CvxpyMPC:
             b[zero] = 1.0
             self.a.value = a
             self.b.value = b
-        self.prob.solve(solver=self.solver, **getattr(self, "solver_opts", {}))
+        self.prob.solve(solver=self.solver, **self.solver_opts)
         status = self.prob.status
         if status not in ("optimal",):
             return status, None, None, None, None

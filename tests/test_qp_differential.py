@@ -25,7 +25,6 @@ from rampc.errors import MPCInfeasibleError, MPCSolveError, SetComputationError
 from rampc.sets import HPolytope, Zonotope
 
 TOL = 1e-6
-CLARABEL = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9, max_iter=400)
 
 
 def _random_model(rng: np.random.Generator, nx: int, nu: int, unstable: bool):
@@ -105,7 +104,6 @@ def _reference(cvx: CvxpyMPC, mpc, x, ref, hp):
         return "infeasible", None
     a[~np.isfinite(b)] = 0.0
     b[~np.isfinite(b)] = 0.0
-    cvx.solver_opts = CLARABEL
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:

@@ -100,9 +100,12 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     for i in range(N + 1):
         Phi[i * nx : (i + 1) * nx] = Ai
         Ai = A @ Ai
+    AiB = [B]
+    for _ in range(N - 1):
+        AiB.append(A @ AiB[-1])  # A^k B
     for i in range(1, N + 1):
         for j in range(i):
-            Gam[i * nx : (i + 1) * nx, j * nu : (j + 1) * nu] = np.linalg.matrix_power(A, i - 1 - j) @ B
+            Gam[i * nx : (i + 1) * nx, j * nu : (j + 1) * nu] = AiB[i - 1 - j]
     return Phi, Gam
 
 

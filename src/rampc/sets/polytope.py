@@ -207,13 +207,15 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
     rows, lo, up = [], [], []
     scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
     Fn = F / scale[:, None]
-    key = {tuple(np.round(r, 12)): i for i, r in enumerate(Fn)}
+    keys = (np.round(Fn, 12) + 0.0).tolist()  # + 0.0: −0.0 and 0.0 hash alike
+    neg = (np.round(-Fn, 12) + 0.0).tolist()
+    key = {tuple(r): i for i, r in enumerate(keys)}
     for i in range(m):
         if used[i]:
             continue
         used[i] = True
-        j = key.get(tuple(np.round(-Fn[i], 12)))
-        if j is not None and not used[j] and np.allclose(Fn[j], -Fn[i], atol=tol):
+        j = key.get(tuple(neg[i]))
+        if j is not None and not used[j] and float(np.max(np.abs(Fn[j] + Fn[i]))) <= tol:
             used[j] = True
             rows.append(F[i])
             up.append(g[i])

@@ -132,21 +132,37 @@ class Zonotope:
                 f"H-representation would need up to {2 * count} facets (> max_facets = {max_facets}); "
                 "split the set into blocks or raise max_facets"
             )
-        normals = []
-        for S in combinations(range(p), n - 1):
-            M = G[:, S].T  # (n-1, n)
-            _, s, Vt = np.linalg.svd(M)
-            if s.size and s[-1] < 1e-12 * max(1.0, s[0]):
-                continue
-            normals.append(Vt[-1])
-        N = np.array(normals)
+        if n == 2:  # the facet normals are the generators turned by 90° (no SVD needed)
+            N = np.stack([-G[1], G[0]], axis=1)
+            N = N[np.linalg.norm(N, axis=1) > 1e-12 * max(1.0, float(np.abs(G).max()))]
+        elif n == 3:  # cross products of generator pairs
+            i, j = np.triu_indices(p, 1)
+            N = np.cross(G[:, i].T, G[:, j].T)
+            nrm = np.linalg.norm(N, axis=1)
+            scale = np.linalg.norm(G[:, i], axis=0) * np.linalg.norm(G[:, j], axis=0)
+            N = N[nrm > 1e-12 * np.maximum(scale, 1e-300)]
+        else:
+            normals = []
+            for S in combinations(range(p), n - 1):
+                M = G[:, S].T  # (n-1, n)
+                _, s, Vt = np.linalg.svd(M)
+                if s.size and s[-1] < 1e-12 * max(1.0, s[0]):
+                    continue
+                normals.append(Vt[-1])
+            N = np.array(normals)
         N = N / np.linalg.norm(N, axis=1, keepdims=True)
         N = np.vstack([N, -N])
         h = np.atleast_1d(Z.support(N))
         return N, h
 
     def to_hpolytope(self, max_facets: int = 20000) -> HPolytope:
-        """Exact H-representation (per block for a Cartesian product)."""
+        """Exact H-representation (per block for a Cartesian product); computed once per set."""
+        cache = self.__dict__.setdefault("_hpoly_cache", {})
+        if max_facets not in cache:
+            cache[max_facets] = self._to_hpolytope(max_facets)
+        return cache[max_facets]
+
+    def _to_hpolytope(self, max_facets: int) -> HPolytope:
         blocks = self.blocks if self.blocks and self._blocks_are_valid() else (tuple(range(self.dim)),)
         Fs, gs = [], []
         for b in blocks:

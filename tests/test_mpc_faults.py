@@ -1,0 +1,278 @@
+"""Regression tests for the QP-core defects of issue 8 and a fault matrix: every bad input gives a typed error
+or a recorded fallback, and the object afterwards answers exactly as a fresh (or an untouched twin) one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cvxpy_reference import CvxpyMPC
+from mpc_fixtures import CFG, CTRLS, circle_window, obstacle_halfplanes, quad_mpc
+from rampc import NominalMPC, TubeMPC
+from rampc.errors import (
+    ConfigurationError,
+    MPCInfeasibleError,
+    MPCSolveError,
+    NonFiniteInputError,
+    RampcError,
+    SolveStatus,
+)
+from rampc.experiments import tube_validation as tv
+from rampc.experiments.mpc_setup import make_mpc
+from rampc.mpc.qp import VALUE_LIMIT
+from rampc.sets import HPolytope, Zonotope
+
+DATA = Path(__file__).parent / "data"
+
+
+def _same(a, b) -> None:
+    """Bit-identical solutions."""
+    assert a.status == b.status and a.fallback == b.fallback
+    for name in ("u", "u0", "x0", "x_plan", "u_plan"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def _two_state_tube(rng: np.random.Generator, capacity) -> TubeMPC:
+    A = np.array([[1.0, 0.1], [0.0, 1.0]]) + rng.normal(0, 0.01, (2, 2))
+    B = np.array([[0.005], [0.1]]) + rng.normal(0, 0.002, (2, 1))
+    return TubeMPC(A, B, np.diag([10.0, 1.0]), np.eye(1), 8, W=Zonotope.box([0.002, 0.01]),
+                   state_constraints=HPolytope.box([-2.0, -1.5], [2.0, 1.5]), input_lower=[-2.0], input_upper=[2.0],
+                   screening_capacity=capacity)
+
+
+# ---------------------------------------------------------------- defect 1: state after growth and failure
+@pytest.mark.parametrize("capacity", [1, 2, 5])
+def test_reused_object_after_infeasible_and_growth_equals_fresh(capacity) -> None:
+    """One object, reset between problems, an infeasible problem (which grows the screening to every row) in
+    between: every later answer equals a freshly built object's, bit for bit, and matches cvxpy."""
+    rng = np.random.default_rng(capacity)
+    for _model in range(6):
+        seed = int(rng.integers(1 << 30))
+        reused = _two_state_tube(np.random.default_rng(seed), capacity)
+        cvx = CvxpyMPC(reused)
+        for j in range(12):
+            reused.reset()
+            if j % 3 == 1:  # infeasible: x far outside X ⊕ Z
+                with pytest.raises(MPCInfeasibleError):
+                    reused.solve(np.array([9.0, 0.0]), np.zeros((reused.N + 1, 2)))
+                reused.reset()
+            x = rng.uniform(-1.5, 1.5, 2)
+            ref = np.tile(rng.uniform(-2.5, 2.5, 2), (reused.N + 1, 1))
+            a = np.tile([1.0, 0.3], (reused.N + 1, 1))
+            hp = (a, np.full(reused.N + 1, rng.uniform(-0.5, 1.5)))
+            fresh = _two_state_tube(np.random.default_rng(seed), capacity)
+            try:
+                f = fresh.solve(x, ref, halfplanes=hp)
+            except MPCInfeasibleError:
+                with pytest.raises(MPCInfeasibleError):
+                    reused.solve(x, ref, halfplanes=hp)
+                continue
+            r = reused.solve(x, ref, halfplanes=hp)
+            _same(r, f)
+            status, u_ref, *_ = cvx.solve(x, ref, halfplanes=hp)
+            assert status == "optimal"
+            np.testing.assert_allclose(r.u, u_ref, atol=1e-6)
+
+
+def test_hold_policy_after_one_infeasible_step_stays_exact() -> None:
+    """With on_failure="hold" one infeasible step must not make later answers suspect."""
+    mpc = quad_mpc("tube", on_failure="hold")
+    cvx = CvxpyMPC(mpc)
+    ref = circle_window(0, mpc.N)
+    mpc.solve(ref[0], ref)
+    bad = ref[0].copy()
+    bad[0] = 10.0
+    assert mpc.solve(bad, ref).fallback == "hold"
+    for k in range(1, 8):
+        ref = circle_window(k, mpc.N)
+        hp = obstacle_halfplanes(ref, radius=0.9)
+        sol = mpc.solve(ref[0], ref, halfplanes=hp)
+        assert sol.ok and sol.kkt is not None and sol.kkt.ok
+        status, u_ref, *_ = cvx.solve(ref[0], ref, halfplanes=hp)
+        assert status == "optimal"
+        np.testing.assert_allclose(sol.u, u_ref, atol=1e-6)
+
+
+# ---------------------------------------------------------------- defect 2: the recorded step-127 problem
+def test_validate_tube_seed1_run2012_step127_is_optimal() -> None:
+    """`rampc validate tube --runs 2500 --steps 400 --seed 1` failed at run 2012, step 127 with "constraint
+    screening did not settle" (recorded from the previous main); the same QP is solved and verified."""
+    d = np.load(DATA / "validate_tube_seed1_run2012_step127.npz")
+    mpc = make_mpc("tube", CFG.mpc, CTRLS, CFG.dt, W=Zonotope.box(list(tv.DEFAULT_GAMMA) * 3))
+    sol = mpc.solve(d["x"], d["x_ref"], halfplanes=(d["a"], d["b"]))
+    assert sol.status is SolveStatus.OPTIMAL and sol.kkt.ok
+    status, u_ref, x0_ref, *_ = CvxpyMPC(mpc).solve(d["x"], d["x_ref"], halfplanes=(d["a"], d["b"]))
+    assert status == "optimal"
+    np.testing.assert_allclose(sol.u, u_ref, atol=1e-6)
+    np.testing.assert_allclose(sol.x0, x0_ref, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_validate_tube_2500_runs_seed1_exits_0(capsys) -> None:
+    from rampc.cli.main import main
+
+    assert main(["validate", "tube", "--runs", "2500", "--steps", "400", "--seed", "1", "--json"]) == 0
+
+
+# ---------------------------------------------------------------- defect 3: no sentinel
+def test_huge_finite_measurement_is_refused_not_clamped() -> None:
+    mpc = quad_mpc("tube", on_failure="raise")
+    ref = circle_window(0, mpc.N)
+    x = ref[0].copy()
+    x[0] = float(np.finfo(np.float32).max)
+    with pytest.raises(NonFiniteInputError, match="numeric domain"):
+        mpc.solve(x, ref)
+    nominal = NominalMPC(np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]]), np.eye(2), np.eye(1), 10,
+                         state_constraints=HPolytope.box([-5, -5], [5, 5]), input_lower=[-1], input_upper=[1])
+    with pytest.raises(NonFiniteInputError, match="numeric domain"):
+        nominal.solve(np.array([1e100, 0.0]), np.zeros((11, 2)))
+    # just inside the domain: a clean infeasible, not an "optimal" u = 0
+    with pytest.raises(MPCInfeasibleError):
+        nominal.solve(np.array([0.9 * VALUE_LIMIT, 0.0]), np.zeros((11, 2)))
+
+
+def test_halfplane_offsets_minus_inf_and_huge() -> None:
+    mpc = quad_mpc("tube", on_failure="raise")
+    ref = circle_window(0, mpc.N)
+    a, b = obstacle_halfplanes(ref, radius=0.5)
+    with pytest.raises(NonFiniteInputError, match="numeric domain"):
+        mpc.solve(ref[0], ref, halfplanes=(a, np.where(np.arange(b.size) == 3, -2e20, b)))
+    with pytest.raises(MPCInfeasibleError, match="−inf"):
+        mpc.solve(ref[0], ref, halfplanes=(a, np.where(np.arange(b.size) == 3, -np.inf, b)))
+    # +inf: that stage is unconstrained, exactly as a zero row
+    b_inf = np.where(np.arange(b.size) == 3, np.inf, b)
+    a_zero = a.copy()
+    a_zero[3] = 0.0
+    s1 = quad_mpc("tube").solve(ref[0], ref, halfplanes=(a, b_inf))
+    s2 = quad_mpc("tube").solve(ref[0], ref, halfplanes=(a_zero, b))
+    np.testing.assert_allclose(s1.u_plan, s2.u_plan, atol=1e-12)
+
+
+def test_dynamic_rows_are_verified() -> None:
+    """A half-plane violated by the unconstrained optimum must be active in the returned plan."""
+    mpc = quad_mpc("tube")
+    ref = circle_window(0, mpc.N, speed=1.5)
+    a, b = obstacle_halfplanes(ref, center=(0.85, 0.45), radius=0.2)  # the reference passes through it
+    assert np.any(np.einsum("ij,ij->i", a, ref) > b)
+    sol = mpc.solve(ref[0], ref, halfplanes=(a, b))
+    assert sol.ok and sol.kkt.ok
+    lhs = np.einsum("ij,ij->i", a, sol.x_plan)
+    assert np.all(lhs <= b - mpc.support_of_tube(a) + 1e-8)
+    assert np.max(lhs - (b - mpc.support_of_tube(a))) > -1e-9  # active somewhere
+
+
+# ---------------------------------------------------------------- defect 4: NaN bounds
+@pytest.mark.parametrize("kw", [dict(input_upper=[np.nan]), dict(input_lower=[np.nan]),
+                                dict(input_upper=[1e20]), dict(input_lower=["a"])])
+def test_bad_input_bounds_refused_at_construction(kw) -> None:
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    with pytest.raises((ConfigurationError, ValueError)):
+        NominalMPC(A, B, np.eye(2), np.eye(1), 5, **kw)
+
+
+def test_ancillary_fallback_is_finite_and_clipped() -> None:
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    mpc = NominalMPC(A, B, np.eye(2), np.eye(1), 5, state_constraints=HPolytope.box([-1, -1], [1, 1]),
+                     input_lower=[-3.5], input_upper=[3.5], on_failure="ancillary")
+    sol = mpc.solve(np.array([5.0, 0.0]), np.zeros((6, 2)))
+    assert sol.fallback == "ancillary" and np.isfinite(sol.u).all() and abs(sol.u[0]) <= 3.5
+
+
+# ---------------------------------------------------------------- defect 5: the ℓ1 controller's domain
+@pytest.mark.parametrize("x, r", [([1.3e154, 0.0], 0.0), ([0.0, 2e154], 0.0), ([0.1, 0.0], 1e308),
+                                  ([np.nan, 0.0], 0.0), ([0.0, np.inf], 0.0), ([0.0, 0.0], -np.inf),
+                                  ([2e12, 0.0], 0.0)])
+def test_l1_refuses_overflowing_sample_with_state_unchanged(x, r) -> None:
+    a, b = (CTRLS_FACTORY() for _ in range(2))
+    for c in (a, b):
+        c.reset(np.array([0.1, 0.0]))
+        c.step(np.array([0.1, 0.0]), 0.2)
+        c.step(np.array([0.11, 0.1]), 0.2)
+    with pytest.raises(NonFiniteInputError):
+        a.step(np.array(x), r)
+    for _ in range(5):
+        assert a.step(np.array([0.12, 0.05]), 0.2) == b.step(np.array([0.12, 0.05]), 0.2)
+    np.testing.assert_array_equal(a.rho_hat, b.rho_hat)
+    np.testing.assert_array_equal(a.x_hat, b.x_hat)
+
+
+def CTRLS_FACTORY():
+    from rampc.experiments.axes import axis_controller
+
+    return axis_controller("x", CFG.dt, CFG.l1)
+
+
+# ---------------------------------------------------------------- the fault matrix
+def _faults(N: int, nx: int):
+    ref = circle_window(0, N)
+    a, b = obstacle_halfplanes(ref, radius=0.9)
+    x = ref[0]
+    bad_x = lambda v: np.where(np.arange(nx) == 1, v, x)  # noqa: E731
+    return {
+        "nan state": dict(x=bad_x(np.nan)),
+        "inf state": dict(x=bad_x(np.inf)),
+        "huge state": dict(x=bad_x(1e300)),
+        "wrong shape state": dict(x=x[:3]),
+        "wrong type state": dict(x="abc"),
+        "nan reference": dict(x_ref=np.where(np.arange(nx) == 2, np.nan, ref)),
+        "huge reference": dict(x_ref=ref * 1e15),
+        "wrong shape reference": dict(x_ref=ref[:-1]),
+        "nan half-plane normal": dict(halfplanes=(np.where(a == a[0, 0], np.nan, a), b)),
+        "nan half-plane offset": dict(halfplanes=(a, np.where(np.arange(N + 1) == 2, np.nan, b))),
+        "-inf half-plane": dict(halfplanes=(a, np.where(np.arange(N + 1) == 2, -np.inf, b))),
+        "huge half-plane": dict(halfplanes=(a, b * 1e15)),
+        "wrong shape half-plane": dict(halfplanes=(a[:, :3], b)),
+        "infeasible state": dict(x=np.where(np.arange(nx) == 0, 10.0, x)),
+    }
+
+
+@pytest.mark.parametrize("policy", ["raise", "hold", "ancillary"])
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_fault_matrix_typed_error_or_recorded_fallback_then_exact(kind, policy) -> None:
+    probe = quad_mpc(kind)
+    for name, fault in _faults(probe.N, probe.nx).items():
+        mpc, twin = quad_mpc(kind, on_failure=policy), quad_mpc(kind, on_failure=policy)
+        for m in (mpc, twin):  # the same history: a warm start in both
+            r0 = circle_window(0, m.N)
+            m.solve(r0[0], r0)
+        ref = circle_window(1, mpc.N)
+        args = dict(x=ref[0], x_ref=ref, halfplanes=None) | fault
+        failed_solve = False
+        try:
+            sol = mpc.solve(args["x"], args["x_ref"], halfplanes=args["halfplanes"])
+            assert sol.fallback is not None, f"{name}: accepted silently"
+            assert sol.fallbacks_total == 1 and np.isfinite(sol.u).all()
+            failed_solve = True
+        except (NonFiniteInputError, ConfigurationError):
+            pass  # refused before anything changed
+        except (MPCInfeasibleError, MPCSolveError):
+            assert policy == "raise", name
+            failed_solve = True
+        except Exception as e:  # pragma: no cover - the point of the test
+            pytest.fail(f"{name}: untyped {type(e).__name__}: {e}")
+        # afterwards: a refused input changed nothing (equal to the twin); a failed solve dropped the warm
+        # start (equal to a cold solve of a fresh object)
+        ref2 = circle_window(2, mpc.N)
+        hp = obstacle_halfplanes(ref2, radius=0.9)
+        after = mpc.solve(ref2[0], ref2, halfplanes=hp)
+        expect = (quad_mpc(kind).solve(ref2[0], ref2, halfplanes=hp, warm_start=False) if failed_solve
+                  else twin.solve(ref2[0], ref2, halfplanes=hp))
+        _same(after, expect)
+
+
+def test_iteration_limit_is_a_typed_failure_then_exact() -> None:
+    mpc = quad_mpc("nominal", on_failure="raise")
+    ref = circle_window(0, mpc.N, radius=4.0, speed=3.0)  # outside the arena: many active constraints
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    mpc.qp.set_iteration_limit(1)
+    with pytest.raises(MPCSolveError) as ei:
+        mpc.solve(x, ref, warm_start=False)
+    assert ei.value.status is SolveStatus.ITERATION_LIMIT
+    mpc.qp.set_iteration_limit(2000)
+    _same(mpc.solve(x, ref), quad_mpc("nominal").solve(x, ref, warm_start=False))
+
+
+def test_every_error_is_a_rampc_error() -> None:
+    assert issubclass(NonFiniteInputError, RampcError) and issubclass(MPCInfeasibleError, RampcError)
