@@ -41,6 +41,7 @@ from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.scenario import make_controller, make_plant
 from rampc.mpc.core import LinearMPC
 from rampc.sets import Zonotope
+from rampc.sets.polytope import paired_rows
 from rampc.trajectories.library import make_trajectory
 
 W_BENCH = Zonotope.box([0.003, 0.04] * 3)
@@ -70,21 +71,22 @@ class OSQPDirect:
         blocks.append(Ad.tocsc())
         lo.append(np.zeros(N * nx))
         hi.append(np.zeros(N * nx))
-        # x − x_0 ∈ Z:  F x_0 ∈ [F x − g, ∞)  with Z = {F e ≤ g}
+        # x − x_0 ∈ Z with opposite facets paired:  F(x − x_0) ∈ [lo, up]  ⇔  F x_0 ∈ [F x − up, F x − lo]
         HZ = mpc.Z.to_hpolytope()
-        self.FZ, self.gZ = HZ.F, HZ.g
-        Az = sp.lil_matrix((HZ.F.shape[0], n))
-        Az[:, :nx] = HZ.F
+        self.FZ, self.zlo, self.zup = paired_rows(HZ.F, HZ.g)
+        mz = self.FZ.shape[0]
+        Az = sp.lil_matrix((mz, n))
+        Az[:, :nx] = self.FZ
         blocks.append(Az.tocsc())
-        self.z_rows = slice(N * nx, N * nx + HZ.F.shape[0])
-        lo.append(np.zeros(HZ.F.shape[0]))
-        hi.append(np.full(HZ.F.shape[0], np.inf))
-        # X ⊖ Z at stages 0..N, U ⊖ KZ
-        F, g = mpc.X_t.F, mpc.X_t.g
+        self.z_rows = slice(N * nx, N * nx + mz)
+        lo.append(np.zeros(mz))
+        hi.append(np.zeros(mz))
+        # X ⊖ Z at stages 0..N (paired: double-sided rows), U ⊖ KZ
+        F, glo, gup = paired_rows(mpc.X_t.F, mpc.X_t.g)
         blocks.append(sp.hstack([sp.kron(sp.eye(N + 1), F), sp.csc_matrix((F.shape[0] * (N + 1), N * nu))],
                                 format="csc"))
-        lo.append(np.full(F.shape[0] * (N + 1), -np.inf))
-        hi.append(np.tile(g, N + 1))
+        lo.append(np.tile(glo, N + 1))
+        hi.append(np.tile(gup, N + 1))
         blocks.append(sp.hstack([sp.csc_matrix((N * nu, nX)), sp.eye(N * nu)], format="csc"))
         lo.append(np.tile(mpc.u_lo_t, N))
         hi.append(np.tile(mpc.u_hi_t, N))
@@ -117,7 +119,9 @@ class OSQPDirect:
         mpc, N, nx = self.mpc, self.N, self.nx
         ur = mpc.feedforward(ref)
         q = np.concatenate([(ref[:N] @ self.Qd.T).ravel(), ref[N] @ self.Pd.T, (ur @ self.Rd.T).ravel()])
-        self.l[self.z_rows] = self.FZ @ x - self.gZ
+        fx = self.FZ @ x
+        self.l[self.z_rows] = fx - self.zup
+        self.u[self.z_rows] = fx - self.zlo
         a, b = hp
         self.A.data[self.hp_idx.ravel()] = a.ravel()
         self.u[self.hp_rows] = b - mpc.support_of_tube(a)

@@ -223,7 +223,7 @@ def test_constraint_screening_is_exact(capacity: int) -> None:
         rounds.append(b.path)
     assert n_ok >= 20
     if capacity == 2:
-        assert "screened" in rounds or "full" in rounds  # the screened path was exercised
+        assert {"screened", "full", "updated"} & set(rounds)  # more than the warm path was exercised
 
 
 def test_support_of_tube_fast_path_equals_zonotope_support() -> None:

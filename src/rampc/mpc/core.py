@@ -279,8 +279,8 @@ class LinearMPC:
                 self._z_blocks.append((idx, np.ascontiguousarray(Z.G[np.ix_(idx, cols)])))
                 self._z_block_indicator[idx, j] = 1.0
             self._z_row_abs = np.abs(Z.G).sum(axis=1)
-        self._z_block_lists = [list(b) for b, _ in ((blk[0].tolist(), 0) for blk in self._z_blocks)]
         self._z_centred = Z is None or not np.any(Z.c)
+        self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
 
         # ---- condensed QP structure (built once)
         Phi, Gam = _stack_prediction(self.A, self.B, N)
@@ -364,6 +364,7 @@ class LinearMPC:
         if nzr:
             sz_ = sc[o + nxr : o + nxr + nzr]
             self._FZp_s, self._zlo_s, self._zup_s = self._FZp * sz_[:, None], self._zlo * sz_, self._zup * sz_
+            self._FZp_sT = np.ascontiguousarray(self._FZp_s.T)
         # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z
         self._Mx_hp = np.ascontiguousarray(Mx_stage[self._stages])
         self._s0 = int(self._stages[0])
@@ -393,20 +394,12 @@ class LinearMPC:
     def support_of_tube(self, a: Array) -> Array:
         """``h_Z(a_i)`` for rows ``a_i`` (zeros for the nominal MPC).
 
-        Z is a product of blocks; when every row touches at most one coordinate per block (e.g. a half-plane
-        in positions), ``h_Z(a) = aᵀc + Σ_j |a_j| Σ_k |G_jk|`` exactly, without the generator products.
+        For the zonotope ``Z = c ⊕ G[−1, 1]^p``: ``h_Z(a) = aᵀc + Σ_k |aᵀg_k|`` (exact).
         """
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
-        a = np.atleast_2d(a)
-        used = (a != 0).any(axis=0).tolist()
-        if all(sum(used[i] for i in b) <= 1 for b in self._z_block_lists):
-            h = np.abs(a) @ self._z_row_abs
-            return h + a @ self.Z.c if self._z_centred is False else h
-        h = a @ self.Z.c
-        for idx, G in self._z_blocks:
-            h = h + np.abs(a[:, idx] @ G).sum(axis=1)
-        return np.asarray(h)
+        h = np.abs(a @ self._ZG).sum(axis=-1)  # exact: h_Z(a) = aᵀc + Σ_k |aᵀg_k| for a zonotope
+        return h if self._z_centred else h + a @ self.Z.c
 
     def feedforward(self, x_ref: Array) -> Array:
         """``u^r_i = B⁺(r_{i+1} − A r_i)``, shape ``(N, nu)``."""
@@ -424,10 +417,13 @@ class LinearMPC:
             raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
         if xv.size != self.nx:
             raise ConfigurationError(f"state must have {self.nx} entries; got {xv.size}")
-        _limited("measured state", xv, k)
+        if not xv @ xv <= _LIMIT2:  # one dot product: NaN, inf and anything large fail it
+            _limited("measured state", xv, k)
         if R.shape != (self.N + 1, self.nx):
             raise ConfigurationError(f"x_ref must have shape (N+1, nx) = ({self.N + 1}, {self.nx}); got {R.shape}")
-        _limited("reference window", R, k)
+        Rf = R.ravel()
+        if not Rf @ Rf <= _LIMIT2:
+            _limited("reference window", R, k)
         if u_ref is None:
             Ur = None  # the feed-forward is linear in the window: folded into the cost's linear term
         else:
@@ -447,8 +443,11 @@ class LinearMPC:
                     f"halfplanes must be (normals (N+1, nx), offsets (N+1,)) = (({self.N + 1}, {self.nx}), "
                     f"({self.N + 1},)); got {a.shape}, {b.shape}"
                 )
-            _limited("half-plane normals", a, k)
-            _limited("half-plane offsets", b, k, allow_inf=True)
+            af = a.ravel()
+            if not af @ af <= _LIMIT2:
+                _limited("half-plane normals", a, k)
+            if not b @ b <= _LIMIT2:
+                _limited("half-plane offsets", b, k, allow_inf=True)
             hp = (a, b)
         return xv, R, Ur, hp
 
@@ -476,7 +475,7 @@ class LinearMPC:
         nzr = self._nz_rows
         if nzr:
             # F(x − x_0) ∈ [lo, up]  ⇔  −F x_0 ∈ [lo − F x, up − F x]
-            fx = self._FZp_s @ x
+            fx = x @ self._FZp_sT
             np.subtract(self._zup_s, fx, out=bu[o : o + nzr])
             np.subtract(self._zlo_s, fx, out=bl[o : o + nzr])
         o += nzr
@@ -485,7 +484,7 @@ class LinearMPC:
             return f, self._hp_zero, ""
         s0 = self._s0
         a, b = (hp[0][s0:], hp[1][s0:]) if s0 else hp
-        rows = np.einsum("ij,ijk->ik", a, self._Mx_hp)
+        rows = np.matmul(a[:, None, :], self._Mx_hp)[:, 0, :]
         rhs = b - self.support_of_tube(a) if self.tube else b - np.einsum("ij,ij->i", a, self._Phi_hp @ x)
         nonzero = (a != 0).any(axis=1)
         if rhs[rhs.argmin()] == -np.inf:

@@ -7,7 +7,8 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
    state this object keeps, dropped after any failure and by :meth:`VerifiedQP.reset`). If that does not
    verify: DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to
    activity at the candidate point — enlarged by every violated row and solved again, at most
-   ``screening_rounds`` times; then DAQP on *all* rows. Each DAQP call is a pure function of the data passed
+   ``screening_rounds`` times; then DAQP on *all* rows. Between the two, up to ``active_set_updates``
+   primal-dual updates of the previous set (drop rows with a wrong-sign multiplier, add the violated rows). Each DAQP call is a pure function of the data passed
    to it (``daqp.solve``, nothing persists between calls).
 2. **Solution on the active set.** ``z = z_u − H⁻¹Â_𝒜ᵀλ`` with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` and
    ``z_u = −H⁻¹f`` (the equality-constrained QP of the active rows, exact up to rounding).
@@ -45,6 +46,7 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg.lapack import dposv as _dposv
 
 from rampc.errors import ConfigurationError, SolveStatus
 from rampc.linear.lti import Array
@@ -79,9 +81,8 @@ def _small_solve(S: Array, r: Array) -> Array | None:
         r0, r1 = r.tolist()
         l0, l1 = (d * r0 - b * r1) / det, (a * r1 - c * r0) / det
         return np.array([l0, l1]) if abs(l0) < 1e150 and abs(l1) < 1e150 else None
-    try:
-        lam = np.linalg.solve(S, r)
-    except np.linalg.LinAlgError:
+    _c, lam, info = _dposv(S, r)  # Cholesky: S is the Gram matrix of the active rows (SPD unless degenerate)
+    if info != 0:
         return None
     return lam if (np.abs(lam) < 1e150).all() else None
 
@@ -108,7 +109,7 @@ class QPResult:
 
     ``z`` the solution (NaN unless ``status`` is OPTIMAL); ``active`` and ``lam`` the active rows (indices into
     the stacked rows) and their multipliers (of the normalised rows); ``path`` how the active set was found:
-    ``"warm"`` (previous active set), ``"screened"`` (DAQP on a subset), ``"full"`` (DAQP on all rows) or
+    ``"warm"`` (previous active set), ``"updated"`` (a primal-dual update of it), ``"screened"`` (DAQP on a subset), ``"full"`` (DAQP on all rows) or
     ``""`` (no solution); ``kkt`` the verification of the returned z (None if there was none to verify).
     """
 
@@ -134,6 +135,8 @@ class VerifiedQP:
     primal_tol, dual_tol, stationarity_tol : ε_p, ε_d, ε_s of the verification (module docstring).
     screening_capacity : rows handed to DAQP in the first screened attempt (``None``: all rows at once).
     screening_rounds : screened attempts before all rows are used.
+    active_set_updates : primal-dual updates of the previous active set (drop wrong-sign rows, add violated
+        ones) tried before DAQP; each result is verified like any other.
     iter_limit : DAQP's iteration limit per call.
     """
 
@@ -143,11 +146,12 @@ class VerifiedQP:
         A_static: Array,
         n_dynamic: int,
         *,
-        primal_tol: float = 1e-8,
+        primal_tol: float = 1e-10,
         dual_tol: float = 1e-8,
         stationarity_tol: float = 1e-8,
         screening_capacity: int | None = 32,
         screening_rounds: int = 3,
+        active_set_updates: int = 3,
         iter_limit: int = 2000,
     ) -> None:
         H = np.asarray(H, dtype=float)
@@ -186,10 +190,12 @@ class VerifiedQP:
         )
         self._cap = self.m if screening_capacity is None else max(1, min(self.m, int(screening_capacity)))
         self._rounds = max(0, int(screening_rounds))
+        self._updates = max(0, int(active_set_updates))
         self._iter_limit = int(iter_limit)
         self._eye = np.eye(n)
         self._guess: tuple[Array, Array] = (_EMPTY_I, _EMPTY_I)
         self._t1 = np.empty(self.m)
+        self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
 
     # ------------------------------------------------------------------ state
@@ -204,15 +210,18 @@ class VerifiedQP:
         self._iter_limit = int(n)
 
     # ------------------------------------------------------------------ pieces
-    def _scaled(self, bl: Array, bu: Array, A_dyn: Array | None, static_scaled: bool) -> tuple[Array, Array]:
+    def _scaled(self, bl_in: Array, bu_in: Array, A_dyn: Array | None, static_scaled: bool) -> tuple[Array, Array]:
         """Write the normalised dynamic rows into the stacked matrix; return the scaled bounds (new arrays).
 
         An all-zero dynamic row keeps unit scale: ``0 ∈ [bl, bu]`` then decides its feasibility, as the row
         demands (the verification sees ``0 − bu > 0`` for ``bu < 0``).
         """
         if static_scaled:
-            bl = bl.copy()
-            bu = bu.copy()
+            bb = self._bb  # [bl; bu] in one buffer: the bound of active row i on side s is bb[i + m·(s > 0)]
+            bl = bb[: self.m]
+            bu = bb[self.m :]
+            bl[:] = bl_in
+            bu[:] = bu_in
             if self.md:
                 nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
                 if nd[nd.argmin()] == 0.0:
@@ -229,7 +238,10 @@ class VerifiedQP:
             inv = 1.0 / nd
             np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
             self._inv_norm[self.ms :] = inv
-        return bl * self._inv_norm, bu * self._inv_norm
+        bb = self._bb
+        np.multiply(bl_in, self._inv_norm, out=bb[: self.m])
+        np.multiply(bu_in, self._inv_norm, out=bb[self.m :])
+        return bb[: self.m], bb[self.m :]
 
     def _on_active_set(self, act: Array, side: Array, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
         """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular)."""
@@ -239,7 +251,7 @@ class VerifiedQP:
         Aa = self._A[act]
         HiA = self._Hinv @ Aa.T
         S = Aa @ HiA
-        b = np.where(side > 0, bu[act], bl[act])
+        b = self._bb[act + self.m * (side > 0)]
         rhs = Aa @ zu - b
         lam = _small_solve(S, rhs)
         if lam is None:
@@ -345,6 +357,28 @@ class VerifiedQP:
             rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s)
             if rep.ok:
                 return self._accept(z, act, side, lam, rep, 0, 0.0, "warm", True)
+            # 1b. a few primal-dual active-set updates: drop rows whose multiplier has the wrong sign, add the
+            # violated rows (at the side they violate), solve on the new set, verify again
+            for _ in range(self._updates):
+                tol_p = self.primal_tol * (1.0 + float(np.max(np.abs(z))))
+                viol = np.flatnonzero(self._t1 > tol_p)
+                keep = lam * side > 0
+                if viol.size > 8 or (viol.size == 0 and keep.all()):
+                    break
+                new_act = np.concatenate([act[keep], viol])
+                new_side = np.concatenate([side[keep], np.where(Az[viol] > bu_s[viol], 1, -1)])
+                order = np.argsort(new_act, kind="stable")
+                act, side = new_act[order], new_side[order]
+                if act.size > self.n:
+                    break
+                cand = self._on_active_set(act, side, zu, bl_s, bu_s)
+                if cand is None:
+                    break
+                z, lam = cand
+                rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s)
+                if rep.ok:
+                    return self._accept(z, act, side, lam, rep, 0, 0.0, "updated")
+            act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         else:
             z = zu
         # 2. DAQP on screened rows, then on all rows. First: a row no point can satisfy (bl > bu, bu = −inf,
@@ -361,7 +395,10 @@ class VerifiedQP:
             Az = self._A @ z
         slack = np.minimum(bu_s - Az, Az - bl_s)
         if self._cap < self.m:
-            rows = np.union1d(np.argpartition(slack, self._cap - 1)[: self._cap], act)  # keep the previous active rows
+            mask = np.zeros(self.m, dtype=bool)
+            mask[np.argpartition(slack, self._cap - 1)[: self._cap]] = True
+            mask[act] = True  # keep the previous active rows
+            rows = np.flatnonzero(mask)
         else:
             rows = np.arange(self.m)
         last_msg = ""
@@ -426,7 +463,10 @@ class VerifiedQP:
                 continue
             # violated rows join the selection (with the rows active in this attempt)
             act, side = act_d, side_d
-            rows = np.union1d(rows, bad)
+            mask = np.zeros(self.m, dtype=bool)
+            mask[rows] = True
+            mask[bad] = True
+            rows = np.flatnonzero(mask)
         return self._fail(SolveStatus.SOLVER_ERROR, last_msg + " (no attempt verified)", iters, t_solver)
 
     # ------------------------------------------------------------------ outcomes
