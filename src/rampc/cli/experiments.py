@@ -12,12 +12,18 @@ from rampc.closed_loop.controllers import CONTROLLERS
 
 
 def _cfg(args: argparse.Namespace) -> Any:
-    from rampc.experiments.config import load_scenario
+    from rampc.cli.main import load_config
 
-    cfg = load_scenario(args.config)
+    cfg = load_config(args)
     if getattr(args, "seed", None) is not None:
         cfg = cfg.replace(seed=args.seed)
     return cfg
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    """A progress line on stderr (also when it is not a terminal); ``--quiet`` turns it off."""
+    if not getattr(args, "quiet", False):
+        print(f"rampc: {text}", file=sys.stderr, flush=True)
 
 
 def _dump(obj: Any) -> str:
@@ -30,11 +36,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from rampc.experiments.reproduce import reproduce
     from rampc.reports.markdown import write_all
 
+    from rampc.cli.checks import results_dir
+
+    results_dir(args.out, args.force)
+    cfg0 = _cfg(args)
     out = Path(args.out)
-    s, ch, cfg = reproduce(_cfg(args), out, quick=args.quick, workers=args.workers,
-                           progress=(not args.no_progress and sys.stderr.isatty()) or args.progress)
+    if args.force and out.exists():
+        _clear_results(out)
+    bar = not args.quiet and ((not args.no_progress and sys.stderr.isatty()) or args.progress)
+    s, ch, cfg = reproduce(cfg0, out, quick=args.quick, workers=args.workers, progress=bar,
+                           log=(lambda t: None) if args.quiet else (lambda t: _say(args, t)))
+    _say(args, "figures and report")
     write_all(cfg, out, s, ch, quick=args.quick)
-    print(f"done in {s['wall_time_s']['total']:.1f} s: {out / 'summary.json'}", file=sys.stderr)
+    _say(args, f"done in {s['wall_time_s']['total']:.1f} s: {out / 'summary.json'}")
     c = s["claims"]
     print(f"tracking: RAMPC better than AMPC on {c['rampc_better_count']} of {c['trajectories']} trajectories "
           f"(paper: 5 of 6) -> {'reproduced' if c['tracking_claim_reproduced'] else 'NOT reproduced'}")
@@ -46,10 +60,29 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _characterized_W(cfg: Any) -> Any:
+def _clear_results(out: Path) -> None:
+    """Remove the files of an earlier `rampc reproduce` run from ``out`` (only those it writes)."""
+    import shutil
+
+    if (out / "runs").is_dir():
+        shutil.rmtree(out / "runs")
+    for pat in ("*.png", "summary.json", "report.md", "config.toml", "characterization.json", "*.csv"):
+        for f in out.glob(pat):
+            f.unlink()
+
+
+def _characterized_W(cfg: Any, args: argparse.Namespace | None = None) -> Any:
     from rampc.experiments.characterize import characterize
 
+    if args is not None:
+        _say(args, "characterising Γ (step responses and residual excitation)")
     return characterize(cfg).W()
+
+
+def _check_out(args: argparse.Namespace) -> None:
+    from rampc.cli.checks import writable_dir
+
+    writable_dir("--out", getattr(args, "out", None))
 
 
 def _print_metrics(rows: list[dict[str, Any]]) -> None:
@@ -68,17 +101,22 @@ def cmd_track(args: argparse.Namespace) -> int:
     from rampc.experiments.runner import run_tracking
     from rampc.trajectories import TRAJECTORY_NAMES
 
+    _check_out(args)
     cfg = _cfg(args)
     trajs = list(cfg.tracking.trajectories) if args.trajectory == "all" else [args.trajectory]
     for t in trajs:
         if t not in TRAJECTORY_NAMES:
-            print(f"rampc: error: unknown trajectory {t!r}; valid: {list(TRAJECTORY_NAMES)}", file=sys.stderr)
+            print(f"rampc: error: --trajectory {t!r} is unknown; valid: all, {', '.join(TRAJECTORY_NAMES)}",
+                  file=sys.stderr)
             return 2
     ctrls = list(CONTROLLERS) if args.controller == "all" else [args.controller]
-    W = _characterized_W(cfg)
+    W = _characterized_W(cfg, args)
     rows = []
+    n, i = len(trajs) * len(ctrls), 0
     for t in trajs:
         for c in ctrls:
+            i += 1
+            _say(args, f"simulation {i}/{n}: {t}, {c}, {args.condition}")
             res = run_tracking(cfg, W, t, c, args.condition)
             if args.out:
                 stem = Path(args.out) / f"track_{t}_{c}_{args.condition}"
@@ -97,13 +135,15 @@ def cmd_obstacle(args: argparse.Namespace) -> int:
 
     from rampc.experiments.runner import run_obstacle
 
+    _check_out(args)
     cfg = _cfg(args)
     seeds = args.seeds if args.seeds is not None else cfg.obstacle.seeds
     ctrls = list(CONTROLLERS) if args.controller == "all" else [args.controller]
-    W = _characterized_W(cfg)
+    W = _characterized_W(cfg, args)
     rows, agg = [], {}
     for c in ctrls:
         clr = []
+        _say(args, f"obstacle task: {c}, {seeds} seeds")
         for s in range(seeds):
             res = run_obstacle(cfg, W, c, s)
             if args.out:
@@ -126,7 +166,10 @@ def cmd_obstacle(args: argparse.Namespace) -> int:
 def cmd_characterize(args: argparse.Namespace) -> int:
     from rampc.experiments.characterize import characterize
 
-    ch = characterize(_cfg(args))
+    _check_out(args)
+    cfg = _cfg(args)
+    _say(args, "characterising Γ (step responses and residual excitation)")
+    ch = characterize(cfg)
     d = ch.to_dict()
     if args.out:
         Path(args.out).mkdir(parents=True, exist_ok=True)
@@ -147,9 +190,16 @@ def cmd_characterize(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from rampc.campaigns.engine import run_sweep
     from rampc.campaigns.spec import load_sweep_spec
+    from rampc.cli.checks import readable_file, scheduler_address, sqlite_file, writable_dir
 
+    readable_file("spec", args.spec)
+    scheduler_address(args.scheduler)
+    writable_dir("--series-dir", args.series_dir)
     spec = load_sweep_spec(args.spec)
+    spec.validate_on_client()
     db = args.db or f"{spec.name}.db"
+    sqlite_file("--db", db, must_exist=False)
+    _say(args, f"sweep '{spec.name}': {len(spec.runs())} runs -> {db}")
     res = run_sweep(spec, db, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
                     series_dir=args.series_dir)
     print(f"sweep '{spec.name}': {res.total} runs, {res.skipped} skipped (already stored), {res.executed} executed, "
@@ -159,62 +209,81 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:
     from rampc.campaigns.report import sweep_report
+    from rampc.cli.checks import sqlite_file, writable_dir
 
-    if not Path(args.db).exists():
-        print(f"rampc: error: no database at {args.db}", file=sys.stderr)
-        return 2
+    sqlite_file("db", args.db, must_exist=True)
+    writable_dir("--out", args.out)
     agg = sweep_report(args.db, args.out)
     print(f"{agg['runs']} runs ({agg['ok']} ok, {len(agg['failed'])} failed) -> {Path(args.out) / 'sweep_report.md'}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from rampc.cli.checks import MAX_WORKERS, count, seed
+    from rampc.trajectories import TRAJECTORY_NAMES
+
+    cfg_help = "TOML file overriding the built-in scenario (every key: rampc/experiments/config.py)"
+    seed_help = "random seed, an integer ≥ 0 (default: the configuration's, 0)"
+    quiet_help = "no progress lines on stderr"
+
     r = sub.add_parser("reproduce", help="the paper's experiments end to end: summary.json, figures, report.md")
-    r.add_argument("--out", default="results")
-    r.add_argument("--seed", type=int, default=None)
-    r.add_argument("--quick", action="store_true", help="short runs and few seeds (smoke test, ≤ 30 s)")
-    r.add_argument("--config")
-    r.add_argument("--workers", type=int, default=None, help="processes (default: min(2, CPUs))")
-    r.add_argument("--no-progress", action="store_true")
+    r.add_argument("--out", default="results", help="results folder: new, empty, or an earlier run's with --force "
+                   "(default: results)")
+    r.add_argument("--force", action="store_true", help="replace the results of an earlier run in --out")
+    r.add_argument("--seed", type=seed, default=None, help=seed_help)
+    r.add_argument("--quick", action="store_true", help="short runs and few seeds (smoke test)")
+    r.add_argument("--config", help=cfg_help)
+    r.add_argument("--workers", type=count("--workers", MAX_WORKERS), default=None,
+                   help="processes, ≥ 1 (default: min(2, CPUs))")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar (phase lines stay)")
     r.add_argument("--progress", action="store_true", help="force the progress bar even without a terminal")
+    r.add_argument("--quiet", action="store_true", help=quiet_help)
     r.set_defaults(func=cmd_reproduce)
 
     t = sub.add_parser("track", help="tracking runs (Γ is characterised first)")
-    t.add_argument("--trajectory", default="all")
-    t.add_argument("--controller", default="all", choices=["all", *CONTROLLERS])
-    t.add_argument("--condition", default="nominal", choices=["nominal", "disturbed"])
-    t.add_argument("--out")
-    t.add_argument("--seed", type=int, default=None)
-    t.add_argument("--config")
-    t.add_argument("--json", action="store_true")
+    t.add_argument("--trajectory", default="all", help=f"all (default) or one of: {', '.join(TRAJECTORY_NAMES)}")
+    t.add_argument("--controller", default="all", choices=["all", *CONTROLLERS], help="default: all")
+    t.add_argument("--condition", default="nominal", choices=["nominal", "disturbed"],
+                   help="nominal plant, or +30 %% mass and wind (default: nominal)")
+    t.add_argument("--out", help="folder for the runs' .npz/.json/.csv (created; not an existing file)")
+    t.add_argument("--seed", type=seed, default=None, help=seed_help)
+    t.add_argument("--config", help=cfg_help)
+    t.add_argument("--json", action="store_true", help="emit one JSON object")
+    t.add_argument("--quiet", action="store_true", help=quiet_help)
     t.set_defaults(func=cmd_track)
 
     o = sub.add_parser("obstacle", help="the obstacle task over seeds")
-    o.add_argument("--seeds", type=int, default=None)
-    o.add_argument("--controller", default="all", choices=["all", *CONTROLLERS])
-    o.add_argument("--out")
-    o.add_argument("--seed", type=int, default=None)
-    o.add_argument("--config")
-    o.add_argument("--json", action="store_true")
+    o.add_argument("--seeds", type=count("--seeds", 100_000), default=None,
+                   help="number of seeds, ≥ 1 (default: obstacle.seeds = 20)")
+    o.add_argument("--controller", default="all", choices=["all", *CONTROLLERS], help="default: all")
+    o.add_argument("--out", help="folder for the runs (created; not an existing file)")
+    o.add_argument("--seed", type=seed, default=None, help=seed_help)
+    o.add_argument("--config", help=cfg_help)
+    o.add_argument("--json", action="store_true", help="emit one JSON object")
+    o.add_argument("--quiet", action="store_true", help=quiet_help)
     o.set_defaults(func=cmd_obstacle)
 
     c = sub.add_parser("characterize", help="Γ from step responses and residuals, per axis, vs. the bound (16)")
-    c.add_argument("--config")
-    c.add_argument("--seed", type=int, default=None)
-    c.add_argument("--out")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--config", help=cfg_help)
+    c.add_argument("--seed", type=seed, default=None, help=seed_help)
+    c.add_argument("--out", help="folder for characterization.json (created; not an existing file)")
+    c.add_argument("--json", action="store_true", help="emit one JSON object")
+    c.add_argument("--quiet", action="store_true", help=quiet_help)
     c.set_defaults(func=cmd_characterize)
 
     w = sub.add_parser("sweep", help="a Monte-Carlo sweep on Dask (local cluster or --scheduler), results in SQLite")
     w.add_argument("spec", nargs="?", default=None, help="sweep spec TOML (default: the shipped robustness sweep)")
-    w.add_argument("--db", default=None, help="SQLite file (default: <name>.db)")
+    w.add_argument("--db", default=None, help="SQLite file, new or written by rampc sweep (default: <name>.db)")
     w.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. tcp://host:8786")
-    w.add_argument("--workers", type=int, default=None, help="local cluster size (default: CPUs)")
+    w.add_argument("--workers", type=count("--workers", MAX_WORKERS), default=None,
+                   help="local cluster size, ≥ 1 (default: CPUs)")
     w.add_argument("--retry-failed", action="store_true", help="rerun runs recorded as failed")
-    w.add_argument("--series-dir", default=None, help="also save each run's time series there")
+    w.add_argument("--series-dir", default=None, help="also save each run's time series there (must be writable)")
+    w.add_argument("--dashboard", action="store_true", help="start the Dask dashboard (off by default)")
+    w.add_argument("--quiet", action="store_true", help=quiet_help)
     w.set_defaults(func=cmd_sweep)
 
     sr = sub.add_parser("sweep-report", help="tables and figures over a sweep database")
-    sr.add_argument("db")
-    sr.add_argument("--out", default="sweep_report")
+    sr.add_argument("db", help="an SQLite file written by rampc sweep")
+    sr.add_argument("--out", default="sweep_report", help="report folder (default: sweep_report)")
     sr.set_defaults(func=cmd_sweep_report)

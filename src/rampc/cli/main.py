@@ -1,4 +1,6 @@
-"""The `rampc` command line. Exit codes: 0 success, 1 a check failed, 2 bad input/configuration."""
+"""The `rampc` command line. Exit codes: 0 success, 1 a validation found a violation, 2 bad input or
+configuration (one line on stderr naming the parameter), 3 an internal error (one line; ``--debug`` shows the
+traceback), 130 interrupted."""
 
 from __future__ import annotations
 
@@ -29,11 +31,25 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 
-def cmd_analyze(args: argparse.Namespace) -> int:
-    from rampc.experiments.analysis import analyze
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2): the parameter, its value and what is valid."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"rampc: error: {self.prog}: {message}\n")
+
+
+def load_config(args: argparse.Namespace):  # noqa: ANN201
+    from rampc.cli.checks import readable_file
     from rampc.experiments.config import load_scenario
 
-    res = analyze(load_scenario(args.config))
+    readable_file("--config", getattr(args, "config", None))
+    return load_scenario(args.config)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from rampc.experiments.analysis import analyze
+
+    res = analyze(load_config(args))
     if args.json:
         print(dumps(res))
         return 0
@@ -58,9 +74,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from rampc.experiments.config import load_scenario
-
-    cfg = load_scenario(args.config)
+    cfg = load_config(args)
     if args.what == "l1":
         from rampc.experiments.analysis import validate_l1
 
@@ -101,22 +115,28 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rampc", description="Robust adaptive MPC (ℓ1 adaptive control + tube MPC)")
+    from rampc.cli.checks import count, seed
+
+    p = ArgumentParser(prog="rampc", description="Robust adaptive MPC (ℓ1 adaptive control + tube MPC)")
     p.add_argument("--version", action="store_true", help="print the version and exit")
-    sub = p.add_subparsers(dest="command")
+    p.add_argument("--debug", action="store_true", help="show the Python traceback of an internal error")
+    p.add_argument("--allow-large", action="store_true",
+                   help="lift the limits on sizes that allocate memory (horizon, substeps, counts, grid size)")
+    sub = p.add_subparsers(dest="command", parser_class=ArgumentParser)
 
     a = sub.add_parser("analyze", help="ℓ1 design per axis: k_m, k_g, ‖G‖ℓ1, λθ, λξ, (6) and bounds (12)(13)(16)")
-    a.add_argument("--config", help="TOML file overriding the built-in scenario")
+    a.add_argument("--config", help="TOML file overriding the built-in scenario (keys: rampc/experiments/config.py)")
     a.add_argument("--json", action="store_true", help="emit one JSON object")
     a.set_defaults(func=cmd_analyze)
 
     v = sub.add_parser("validate", help="Monte-Carlo checks: 'l1' bounds on plant (1), or 'tube' invariance")
-    v.add_argument("what", choices=["l1", "tube"])
-    v.add_argument("--runs", type=int, default=None)
-    v.add_argument("--steps", type=int, default=400)
-    v.add_argument("--seed", type=int, default=0)
-    v.add_argument("--config")
-    v.add_argument("--json", action="store_true")
+    v.add_argument("what", choices=["l1", "tube"], help="which guarantee to check")
+    v.add_argument("--runs", type=count("--runs"), default=None,
+                   help="Monte-Carlo runs, ≥ 1 (default: 24 for l1, 50 for tube)")
+    v.add_argument("--steps", type=count("--steps"), default=400, help="steps per run, ≥ 1 (default: 400)")
+    v.add_argument("--seed", type=seed, default=0, help="random seed, ≥ 0 (default: 0)")
+    v.add_argument("--config", help="TOML file overriding the built-in scenario")
+    v.add_argument("--json", action="store_true", help="emit one JSON object")
     v.set_defaults(func=cmd_validate)
 
     from rampc.cli import experiments as exp_cli
@@ -126,8 +146,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import os
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv  # accepted anywhere on the line
+    if "--allow-large" in argv:
+        os.environ["RAMPC_ALLOW_LARGE"] = "1"  # read by the count types and the config limits
+    argv = [a for a in argv if a not in ("--debug", "--allow-large")]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse: --help (0) or a one-line usage error (2)
+        return int(e.code or 0)
     if args.version:
         from rampc import __version__
 
@@ -139,11 +169,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except RampcError as exc:
-        print(f"rampc: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"rampc: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rampc: interrupted", file=sys.stderr)
         return 130
+    except (OSError, MemoryError) as exc:
+        if debug:
+            raise
+        print(f"rampc: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if debug:
+            raise
+        print(f"rampc: internal error: {type(exc).__name__}: {_one_line(exc)} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return 3
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

@@ -36,13 +36,20 @@ OBSTACLE_SNAPSHOTS_S = (2.0, 3.6)
 class Progress:
     """A plain progress bar on stderr (no extra dependency)."""
 
-    def __init__(self, total: int, label: str, enabled: bool = True) -> None:
+    def __init__(self, total: int, label: str, enabled: bool = True, log: Callable[[str], None] | None = None,
+                 every_s: float = 5.0) -> None:
         self.total, self.done, self.label, self.enabled = total, 0, label, enabled
         self.t0 = time.perf_counter()
+        self._log, self._every, self._last = log, every_s, self.t0
         self._draw()
 
     def _draw(self) -> None:
         if not self.enabled:
+            # no bar (not a terminal): a count line every few seconds and at the end
+            now = time.perf_counter()
+            if self._log is not None and (self.done >= self.total or now - self._last >= self._every):
+                self._last = now
+                self._log(f"{self.label} {self.done}/{self.total} ({now - self.t0:.1f} s)")
             return
         w = 30
         f = self.done / max(self.total, 1)
@@ -214,6 +221,7 @@ def reproduce(
     wall: dict[str, float] = {}
     t0 = time.perf_counter()
     say(f"rampc {__version__}: reproduce into {out} (seed {cfg.seed}{', quick' if quick else ''})")
+    say("characterising Γ (step responses and residual excitation)")
     ch = characterize(cfg, excitation_runs=1 if quick else 3)
     wall["characterize"] = time.perf_counter() - t0
     W = ch.W()
@@ -224,7 +232,8 @@ def reproduce(
     specs = _specs(cfg, gamma, out)
     n_workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     t1 = time.perf_counter()
-    results = run_specs(specs, n_workers, Progress(len(specs), "simulations", progress))
+    say(f"simulations: {len(specs)} runs on {n_workers} worker(s)")
+    results = run_specs(specs, n_workers, Progress(len(specs), "simulations", progress, log=None if progress else say))
     wall["simulations"] = time.perf_counter() - t1
     analysis = analyze(cfg)
     summary = summarize(cfg, ch, tube, results, analysis, wall)
