@@ -52,6 +52,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigurationError(f"{where} must be a number; got {value!r}")
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigurationError(f"{where} must be a finite number; got {value!r}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -76,17 +78,14 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        loc = where or cls.__name__
+        loc = f"[{where}]" if where else "the top level"
         raise ConfigurationError(
-            f"unknown key(s) {unknown} in [{loc}]; valid keys: {sorted(fields)}"
+            f"unknown key(s) {unknown} in {loc}; valid keys: {sorted(fields)}"
         )
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = _convert(value, hints[name], f"{where}.{name}" if where else name)
-    try:
-        return cls(**kwargs)
-    except ConfigurationError as exc:
-        raise ConfigurationError(f"[{where or cls.__name__}] {exc}") from exc
+    return cls(**kwargs)  # the dataclasses' own checks name the parameter (e.g. "mpc.horizon must be ≥ 1")
 
 
 def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -111,12 +110,16 @@ def to_dict(obj: Any) -> Any:
 
 def load_toml(path: str | Path) -> dict[str, Any]:
     p = Path(path)
+    if p.is_dir():
+        raise ConfigurationError(f"config file {str(p)!r} is a directory; give a .toml file")
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError as exc:
         raise ConfigurationError(f"config file not found: {p}") from exc
-    except tomllib.TOMLDecodeError as exc:
+    except PermissionError as exc:
+        raise ConfigurationError(f"config file {p} is not readable: {exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigurationError(f"config file {p} is not valid TOML: {exc}") from exc
 
 

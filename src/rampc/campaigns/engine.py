@@ -8,8 +8,10 @@ interrupted (Ctrl-C, a killed worker, a killed client) resumes where it stopped 
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +33,7 @@ class SweepOutcome:
     interrupted: bool = False
 
 
-def _client(scheduler: str | None, workers: int | None) -> Any:
+def _client(scheduler: str | None, workers: int | None, dashboard: bool = False) -> Any:
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - depends on the installation
@@ -39,10 +41,15 @@ def _client(scheduler: str | None, workers: int | None) -> Any:
             "rampc sweep needs Dask distributed: pip install 'rampc[sweep]' (or 'dask[distributed]')"
         ) from exc
     if scheduler:
-        return Client(scheduler, timeout="30s")
+        try:
+            return Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigurationError(f"--scheduler {scheduler!r}: no Dask scheduler answered within 10 s ({exc}); "
+                                     "start one with `dask scheduler` or omit --scheduler") from None
     n = workers or max(1, min(os.cpu_count() or 1, 8))
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=40)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=":0" if dashboard else None,
+                           scheduler_kwargs={"dashboard": bool(dashboard)}, silence_logs=40)
     return Client(cluster)
 
 
@@ -56,6 +63,8 @@ def run_sweep(
     series_dir: str | Path | None = None,
     inject: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
     log: Callable[[str], None] | None = None,
+    dashboard: bool = False,
+    lease_s: float = 120.0,
 ) -> SweepOutcome:
     """Execute every run of ``spec`` not yet in ``db``.
 
@@ -67,6 +76,10 @@ def run_sweep(
     series_dir : save each run's time series (``<id>.npz`` + ``.json``) there (a path the workers can see).
     inject : fault-injection hook for tests, ``run dict → extra fields`` (``fail``: raise that message;
         ``kill_once_marker``: the worker kills itself the first time, i.e. while that file does not exist).
+    dashboard : start Dask's dashboard (off by default).
+    lease_s : how long this client's claim on a run lasts without renewal (renewed as runs finish); another
+        client on the same database skips claimed runs and takes over expired claims, or at once those of a
+        client on the same host whose process is gone.
     """
     say = log or (lambda s: print(s, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
@@ -78,13 +91,23 @@ def run_sweep(
     store.write_sweep(spec.name, {"name": spec.name, "tasks": spec.tasks, "controllers": spec.controllers,
                                   "seeds": spec.seeds, "base": spec.base, "grid": spec.grid})
     done = store.finished_ids(include_failed=not retry_failed)
-    todo = [r for r in runs if r.id not in done]
-    say(f"sweep '{spec.name}': {len(runs)} runs, {len(runs) - len(todo)} already in {db}, {len(todo)} to run")
+    client_id = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+    claimed = set(store.claim([r.id for r in runs if r.id not in done], client_id, lease_s, retry_failed))
+    todo = [r for r in runs if r.id in claimed]
+    others = len(runs) - len(done & set(ids)) - len(todo)
+    say(f"sweep '{spec.name}': {len(runs)} runs, {len(runs) - len(todo) - others} already in {db}, {others} claimed "
+        f"by another client, {len(todo)} to run")
     if not todo:
         store.close()
         return SweepOutcome(len(runs), len(runs), 0, 0, time.perf_counter() - t0)
-    client = _client(scheduler, workers)
+    try:
+        client = _client(scheduler, workers, dashboard)
+    except BaseException:
+        store.release(client_id)
+        store.close()
+        raise
     executed = failed = 0
+    renewed = time.time()
     interrupted = False
     futures: list[Any] = []
     try:
@@ -104,6 +127,8 @@ def run_sweep(
             store.write_gamma(did, res["gamma"], res["characterization"])
             gammas[did] = res["gamma"]
         say(f"Γ ready for {len(designs)} design(s) ({len(pending)} characterised now)")
+        store.renew(client_id, lease_s)
+        renewed = time.time()
         for r in todo:
             d = r.to_dict()
             if series_dir:
@@ -119,7 +144,10 @@ def run_sweep(
                 r = by_key[fut.key]
                 rec = {**{k: v for k, v in r.to_dict().items() if k != "design"}, "status": "failed",
                        "error": f"{type(exc).__name__}: {exc}", "metrics": None, "finished_at": time.time()}
-            store.write_run(rec)
+            store.write_run(rec, client_id)
+            if time.time() - renewed > lease_s / 3:
+                store.renew(client_id, lease_s)
+                renewed = time.time()
             executed += 1
             failed += rec["status"] == "failed"
             if executed % max(1, len(todo) // 20) == 0 or executed == len(todo):
@@ -134,5 +162,6 @@ def run_sweep(
         cluster = getattr(client, "cluster", None)
         if cluster is not None and not scheduler:
             cluster.close()
+        store.release(client_id)
         store.close()
     return SweepOutcome(len(runs), len(runs) - len(todo), executed, failed, time.perf_counter() - t0, interrupted)

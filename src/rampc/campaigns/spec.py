@@ -30,6 +30,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,18 @@ from rampc.config import load_toml, merge, to_dict
 from rampc.errors import ConfigurationError
 from rampc.experiments.config import ScenarioConfig
 from rampc.trajectories.library import TRAJECTORY_NAMES
+
+MAX_RUNS = 1_000_000
+"""A sweep larger than this is refused before anything is allocated (``--allow-large`` lifts it)."""
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+
 
 SPEC_KEYS = {"name", "description", "tasks", "controllers", "seeds", "base", "grid", "random"}
 VIRTUAL = {"mass_factor", "wind_speed_m_s"}
@@ -121,22 +134,50 @@ class SweepSpec:
             if c not in CONTROLLERS:
                 raise ConfigurationError(f"sweep controller {c!r} is not one of {list(CONTROLLERS)}")
         seeds_raw = d.get("seeds", 1)
-        seeds = tuple(range(seeds_raw)) if isinstance(seeds_raw, int) else tuple(int(s) for s in seeds_raw)
-        if not seeds:
-            raise ConfigurationError("the sweep needs at least one seed")
-        grid = d.get("grid", {}) or {}
+        if _is_int(seeds_raw):
+            if seeds_raw < 1:
+                raise ConfigurationError(f"seeds must be an integer ≥ 1 or a list of seeds ≥ 0; got {seeds_raw}")
+            seeds = tuple(range(seeds_raw))
+        elif isinstance(seeds_raw, list) and seeds_raw and all(_is_int(v) and v >= 0 for v in seeds_raw):
+            seeds = tuple(int(v) for v in seeds_raw)
+        else:
+            raise ConfigurationError(f"seeds must be an integer ≥ 1 or a non-empty list of integers ≥ 0; got "
+                                     f"{seeds_raw!r}")
+        grid = d.get("grid", {})
+        if not isinstance(grid, dict):
+            raise ConfigurationError(f"[grid] must be a table of parameter = [values]; got {grid!r}")
         for k, v in grid.items():
             if not isinstance(v, list) or not v:
                 raise ConfigurationError(f"grid parameter {k!r} needs a non-empty list of values; got {v!r}")
-        rnd = d.get("random", {}) or {}
+        rnd = d.get("random", {})
+        if not isinstance(rnd, dict):
+            raise ConfigurationError(f"[random] must be a table (draws, seed, params); got {rnd!r}")
         unknown = sorted(set(rnd) - {"draws", "seed", "params"})
         if unknown:
             raise ConfigurationError(f"unknown key(s) {unknown} in [random]; valid keys: ['draws', 'params', 'seed']")
+        for key in ("draws", "seed"):
+            v = rnd.get(key, 0)
+            if not (_is_int(v) and v >= 0):
+                raise ConfigurationError(f"random.{key} must be an integer ≥ 0; got {v!r}")
         rparams = {}
-        for k, v in (rnd.get("params", {}) or {}).items():
-            if not (isinstance(v, list) and len(v) == 2 and float(v[0]) <= float(v[1])):
+        params = rnd.get("params", {})
+        if not isinstance(params, dict):
+            raise ConfigurationError(f"random.params must be a table of parameter = [low, high]; got {params!r}")
+        for k, v in params.items():
+            if not (isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v) and v[0] <= v[1]):
                 raise ConfigurationError(f"random parameter {k!r} needs [low, high] with low ≤ high; got {v!r}")
             rparams[k] = (float(v[0]), float(v[1]))
+        n_points = 1
+        for v in grid.values():
+            n_points *= len(v)
+        if rparams:
+            n_points *= max(1, int(rnd.get("draws", 0)))
+        n_runs = n_points * len(seeds) * len(tasks) * len(ctrls)
+        if n_runs > MAX_RUNS and not os.environ.get("RAMPC_ALLOW_LARGE"):
+            raise ConfigurationError(
+                f"the sweep expands to {n_runs:.3g} runs (grid points × draws × seeds × tasks × controllers), above "
+                f"the limit {MAX_RUNS:.0e}; shrink the grid or pass --allow-large"
+            )
         spec = cls(name=name, tasks=tasks, controllers=ctrls, seeds=seeds, base=d.get("base", {}) or {},
                    grid={k: list(v) for k, v in grid.items()}, random_draws=int(rnd.get("draws", 0)),
                    random_seed=int(rnd.get("seed", 0)), random_params=rparams,
@@ -144,8 +185,37 @@ class SweepSpec:
         # the base must be a valid scenario (refused here, before anything runs)
         from rampc.config import from_dict
 
-        from_dict(ScenarioConfig, spec.base)
+        try:
+            from_dict(ScenarioConfig, spec.base)
+        except ConfigurationError as e:
+            raise ConfigurationError(f"[base] of the sweep spec: {e}") from None
         return spec
+
+    def validate_on_client(self) -> None:
+        """Every grid value and random range applied to the base scenario, one key at a time (so a bad key or
+        value is refused here, before a cluster starts, not on a worker)."""
+        from rampc.config import from_dict
+
+        base_cfg = merge(to_dict(ScenarioConfig()), self.base)
+        values = {k: list(v) for k, v in self.grid.items()}
+        for k, (lo, hi) in self.random_params.items():
+            values.setdefault(k, []).extend([lo, hi])
+        for k, vals in values.items():
+            for v in vals:
+                eff = json.loads(json.dumps(base_cfg))
+                if k == "mass_factor":
+                    if not (_is_num(v) and v > 0):
+                        raise ConfigurationError(f"grid parameter mass_factor must be a number > 0; got {v!r}")
+                    continue
+                if k == "wind_speed_m_s":
+                    if not (_is_num(v) and v >= 0):
+                        raise ConfigurationError(f"grid parameter wind_speed_m_s must be a number ≥ 0; got {v!r}")
+                    continue
+                try:
+                    _set_path(eff, k, v)
+                    from_dict(ScenarioConfig, eff)
+                except ConfigurationError as e:
+                    raise ConfigurationError(f"sweep parameter {k!r} = {v!r}: {e}") from None
 
     def points(self) -> list[dict[str, Any]]:
         """Parameter combinations: the grid, each combined with every random draw."""

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sqlite3
 import time
 from pathlib import Path
+from collections.abc import Iterator
 from typing import Any
 
 SCHEMA = """
@@ -34,6 +36,11 @@ CREATE TABLE IF NOT EXISTS gammas (
     characterization TEXT,
     created_at REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS claims (
+    id TEXT PRIMARY KEY,
+    client TEXT NOT NULL,
+    expires_at REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS sweeps (
     name TEXT PRIMARY KEY,
     spec TEXT NOT NULL,
@@ -45,17 +52,44 @@ COLUMNS = ("id", "sweep", "task", "controller", "seed", "params", "design_id", "
            "error", "started_at", "finished_at", "duration_s", "worker", "version")
 
 
+def _dead_local_client(client: str) -> bool:
+    """Claims are named ``host:pid:nonce``; on this host, a pid that no longer exists is a dead client."""
+    import os
+    import socket
+
+    parts = client.split(":")
+    if len(parts) != 3 or parts[0] != socket.gethostname() or not parts[1].isdigit():
+        return False
+    try:
+        os.kill(int(parts[1]), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
 class ResultStore:
     """The database of a sweep. Every write is one transaction: a killed process leaves no half row."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.conn = sqlite3.connect(self.path, timeout=30.0)
+        self.conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)  # explicit transactions
         self.conn.execute("PRAGMA journal_mode=WAL")
         self.conn.execute("PRAGMA synchronous=NORMAL")
-        with self.conn:
-            self.conn.executescript(SCHEMA)
+        self.conn.executescript(SCHEMA)
+
+    @contextlib.contextmanager
+    def _tx(self) -> Iterator[None]:
+        """One write transaction (``BEGIN IMMEDIATE``: concurrent writers wait up to the 30 s timeout)."""
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.conn.execute("ROLLBACK")
+            raise
+        self.conn.execute("COMMIT")
 
     def close(self) -> None:
         self.conn.close()
@@ -75,18 +109,63 @@ class ResultStore:
             ids -= failed
         return ids
 
-    def write_run(self, rec: dict[str, Any]) -> None:
+    def write_run(self, rec: dict[str, Any], client: str | None = None) -> bool:
+        """Store one finished run (one transaction) with precedence: a new row is inserted; an existing
+        ``failed`` row is replaced (a retry); an existing ``ok`` row is **never** replaced (neither by a failure
+        nor by a duplicate). Releases ``client``'s claim on the run. Returns whether the row was written."""
         vals = [rec.get(c) for c in COLUMNS]
         for i, c in enumerate(COLUMNS):
             if c in ("params", "config", "metrics") and vals[i] is not None and not isinstance(vals[i], str):
                 vals[i] = json.dumps(vals[i], sort_keys=True, default=float)
-        with self.conn:
-            self.conn.execute(
-                f"INSERT OR REPLACE INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})", vals
+        updates = ", ".join(f"{c} = excluded.{c}" for c in COLUMNS if c != "id")
+        with self._tx():
+            cur = self.conn.execute(
+                f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))}) "
+                f"ON CONFLICT(id) DO UPDATE SET {updates} WHERE runs.status = 'failed'", vals
             )
+            if client is not None:
+                self.conn.execute("DELETE FROM claims WHERE id = ? AND client = ?", (rec.get("id"), client))
+        return cur.rowcount > 0
+
+    def claim(self, ids: list[str], client: str, lease_s: float, retry_failed: bool = False) -> list[str]:
+        """Claim the runs of ``ids`` that are neither stored (``ok``; or ``failed`` unless ``retry_failed``) nor
+        claimed by another client with an unexpired lease; one ``BEGIN IMMEDIATE`` transaction, so two clients
+        never claim the same run. Returns the ids now claimed by ``client`` (lease ``lease_s`` seconds)."""
+        now = time.time()
+        got: list[str] = []
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            self.conn.execute("DELETE FROM claims WHERE expires_at < ?", (now,))  # stale claims expire
+            for (other,) in self.conn.execute("SELECT DISTINCT client FROM claims WHERE client != ?", (client,)).fetchall():
+                if _dead_local_client(other):  # a client on this host whose process is gone
+                    self.conn.execute("DELETE FROM claims WHERE client = ?", (other,))
+            done_q = "SELECT id FROM runs" + ("" if not retry_failed else " WHERE status = 'ok'")
+            done = {r[0] for r in self.conn.execute(done_q)}
+            taken = {r[0] for r in self.conn.execute("SELECT id FROM claims WHERE client != ?", (client,))}
+            for i in ids:
+                if i in done or i in taken:
+                    continue
+                self.conn.execute("INSERT OR REPLACE INTO claims (id, client, expires_at) VALUES (?, ?, ?)",
+                                  (i, client, now + lease_s))
+                got.append(i)
+            self.conn.execute("COMMIT")
+        except BaseException:
+            self.conn.execute("ROLLBACK")
+            raise
+        return got
+
+    def renew(self, client: str, lease_s: float) -> None:
+        """Extend the lease of every claim of ``client`` (its heartbeat)."""
+        with self._tx():
+            self.conn.execute("UPDATE claims SET expires_at = ? WHERE client = ?", (time.time() + lease_s, client))
+
+    def release(self, client: str) -> None:
+        """Drop every claim of ``client`` (at the end of its sweep, or when it is interrupted)."""
+        with self._tx():
+            self.conn.execute("DELETE FROM claims WHERE client = ?", (client,))
 
     def write_sweep(self, name: str, spec: dict[str, Any]) -> None:
-        with self.conn:
+        with self._tx():
             self.conn.execute("INSERT OR REPLACE INTO sweeps (name, spec, updated_at) VALUES (?, ?, ?)",
                               (name, json.dumps(spec, sort_keys=True, default=float), time.time()))
 
@@ -95,7 +174,7 @@ class ResultStore:
         return json.loads(row[0]) if row else None
 
     def write_gamma(self, design_id: str, gamma: list[float], characterization: dict[str, Any]) -> None:
-        with self.conn:
+        with self._tx():
             self.conn.execute("INSERT OR REPLACE INTO gammas VALUES (?, ?, ?, ?)",
                               (design_id, json.dumps(gamma), json.dumps(characterization, default=float),
                                time.time()))

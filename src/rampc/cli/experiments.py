@@ -201,7 +201,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     sqlite_file("--db", db, must_exist=False)
     _say(args, f"sweep '{spec.name}': {len(spec.runs())} runs -> {db}")
     res = run_sweep(spec, db, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
-                    series_dir=args.series_dir)
+                    series_dir=args.series_dir, dashboard=args.dashboard,
+                    log=(lambda t: None) if args.quiet else (lambda t: print(t, file=sys.stderr, flush=True)))
     print(f"sweep '{spec.name}': {res.total} runs, {res.skipped} skipped (already stored), {res.executed} executed, "
           f"{res.failed} failed, {res.wall_time_s:.1f} s -> {db}")
     return 130 if res.interrupted else 0

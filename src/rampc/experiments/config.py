@@ -21,7 +21,27 @@ from rampc.plants.quadrotor import QuadrotorParams
 def _positive(where: str, **values: float) -> None:
     for k, v in values.items():
         if not (np.isfinite(v) and v > 0):
-            raise ConfigurationError(f"{where}.{k} must be > 0; got {v}")
+            name = f"{where}.{k}" if where else k
+            raise ConfigurationError(f"{name} must be a finite number > 0; got {v}")
+
+
+def _allow_large() -> bool:
+    import os
+
+    return bool(os.environ.get("RAMPC_ALLOW_LARGE"))
+
+
+def _at_most(name: str, value: float, limit: float, what: str) -> None:
+    """Refuse a value that sizes memory or time beyond ``limit`` (``--allow-large`` lifts it)."""
+    if value > limit and not _allow_large():
+        raise ConfigurationError(f"{name} = {value} is above the limit {limit} ({what}); lower it or pass "
+                                 "--allow-large")
+
+
+MAX_HORIZON = 500
+MAX_SUBSTEPS = 1000
+MAX_DURATION_S = 3600.0
+MAX_RATE_HZ = 10_000.0
 
 
 @dataclass(frozen=True)
@@ -108,10 +128,26 @@ class MPCConfig:
     def __post_init__(self) -> None:
         if self.horizon < 1:
             raise ConfigurationError(f"mpc.horizon must be ≥ 1; got {self.horizon}")
+        nz = 3 * self.horizon + 6
+        _at_most("mpc.horizon", self.horizon, MAX_HORIZON,
+                 f"the condensed QP would hold ≈ {8 * (nz * nz + 40 * self.horizon * nz) / 1e6:.0f} MB")
         _positive("mpc", q=self.q, r=self.r, p=self.p, ancillary_frequency_rad_s=self.ancillary_frequency_rad_s,
                   mrpi_epsilon=self.mrpi_epsilon)
         if not (0 < self.ancillary_damping <= 1):
             raise ConfigurationError(f"mpc.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
+        if self.mrpi_max_generators < 0:
+            raise ConfigurationError(f"mpc.mrpi_max_generators must be ≥ 0; got {self.mrpi_max_generators}")
+        for i, a in enumerate("xyz"):
+            lo, hi = self.position_min_m[i], self.position_max_m[i]
+            if not lo < hi:
+                raise ConfigurationError(f"mpc.position_min_m[{i}] = {lo} must be < mpc.position_max_m[{i}] = {hi} "
+                                         f"(axis {a})")
+            if not self.velocity_max_m_s[i] > 0:
+                raise ConfigurationError(f"mpc.velocity_max_m_s[{i}] must be > 0; got {self.velocity_max_m_s[i]}")
+            ulo, uhi = self.input_min_m[i], self.input_max_m[i]
+            if not ulo < uhi:
+                raise ConfigurationError(f"mpc.input_min_m[{i}] = {ulo} must be < mpc.input_max_m[{i}] = {uhi} "
+                                         f"(axis {a})")
 
 
 # The nonlinear quadrotor (the truth): one dataclass, validated at construction, shared with the plant.
@@ -129,8 +165,15 @@ class GammaConfig:
     excitation_duration_s: float = 20.0
 
     def __post_init__(self) -> None:
-        if self.margin < 1.0:
-            raise ConfigurationError(f"gamma.margin must be ≥ 1 (a stated safety factor); got {self.margin}")
+        if not (np.isfinite(self.margin) and self.margin >= 1.0):
+            raise ConfigurationError(f"gamma.margin must be a finite number ≥ 1 (a stated safety factor); got "
+                                     f"{self.margin}")
+        _positive("gamma", step_duration_s=self.step_duration_s, excitation_duration_s=self.excitation_duration_s)
+        _at_most("gamma.step_duration_s", self.step_duration_s, MAX_DURATION_S, "simulated seconds per step test")
+        _at_most("gamma.excitation_duration_s", self.excitation_duration_s, MAX_DURATION_S, "simulated seconds")
+        if not self.step_amplitudes_m or not all(np.isfinite(a) and a > 0 for a in self.step_amplitudes_m):
+            raise ConfigurationError(f"gamma.step_amplitudes_m must be a non-empty list of numbers > 0; got "
+                                     f"{list(self.step_amplitudes_m)}")
 
 
 @dataclass(frozen=True)
@@ -138,6 +181,17 @@ class TrackingConfig:
     duration_s: float = 20.0
     trajectories: tuple[str, ...] = ("circle", "figure_eight", "rounded_square", "helix", "lissajous", "zigzag")
     speed_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        from rampc.trajectories.library import TRAJECTORY_NAMES
+
+        _positive("tracking", duration_s=self.duration_s, speed_scale=self.speed_scale)
+        _at_most("tracking.duration_s", self.duration_s, MAX_DURATION_S, "simulated seconds per run")
+        if not self.trajectories:
+            raise ConfigurationError("tracking.trajectories must name at least one trajectory")
+        for t in self.trajectories:
+            if t not in TRAJECTORY_NAMES:
+                raise ConfigurationError(f"tracking.trajectories: {t!r} is unknown; valid: {list(TRAJECTORY_NAMES)}")
 
 
 @dataclass(frozen=True)
@@ -156,11 +210,16 @@ class ObstacleConfig:
     turbulence_std_m_s: float = 0.3
 
     def __post_init__(self) -> None:
-        _positive("obstacle", radius_m=self.radius_m, path_radius_m=self.path_radius_m, speed_m_s=self.speed_m_s)
+        _positive("obstacle", radius_m=self.radius_m, path_radius_m=self.path_radius_m, speed_m_s=self.speed_m_s,
+                  approach_m=self.approach_m)
         if self.vehicle_radius_m < 0:
-            raise ConfigurationError("obstacle.vehicle_radius_m must be ≥ 0")
+            raise ConfigurationError(f"obstacle.vehicle_radius_m must be ≥ 0; got {self.vehicle_radius_m}")
         if self.seeds < 1:
             raise ConfigurationError(f"obstacle.seeds must be ≥ 1; got {self.seeds}")
+        _at_most("obstacle.seeds", self.seeds, 100_000, "runs per controller")
+        if self.wind_speed_m_s < 0 or self.turbulence_std_m_s < 0:
+            raise ConfigurationError(f"obstacle.wind_speed_m_s and obstacle.turbulence_std_m_s must be ≥ 0; got "
+                                     f"{self.wind_speed_m_s}, {self.turbulence_std_m_s}")
 
 
 @dataclass(frozen=True)
@@ -179,6 +238,11 @@ class ScenarioConfig:
 
     def __post_init__(self) -> None:
         _positive("", control_rate_hz=self.control_rate_hz)
+        _at_most("control_rate_hz", self.control_rate_hz, MAX_RATE_HZ, "control steps per simulated second")
+        _at_most("integration_substeps", self.integration_substeps, MAX_SUBSTEPS, "plant integration steps per "
+                 "control step")
+        if not 0 <= self.seed < 2**32:
+            raise ConfigurationError(f"seed must be an integer in [0, 2^32); got {self.seed}")
         if self.integration_substeps < 10:
             raise ConfigurationError(
                 f"integration_substeps must be ≥ 10 (plant integrated at ≥ 10× the control rate); "

@@ -1,0 +1,124 @@
+"""Every bad command-line input: exit 2, one line on stderr naming the parameter, no traceback, no work lost."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import time
+from pathlib import Path
+
+import pytest
+
+from cli_bad_inputs import CASES, Case, markdown
+from rampc.cli.main import main
+
+
+@pytest.fixture
+def places(tmp_path: Path) -> dict[str, str]:
+    f = tmp_path / "file.txt"
+    f.write_text("not toml [[[\n")
+    d = tmp_path / "d"
+    d.mkdir()
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    (earlier / "summary.json").write_text("{}")
+    notdb = tmp_path / "not.db"
+    notdb.write_text("hello, I am text")
+    empty = tmp_path / "empty.db"
+    empty.write_text("")
+    return {"file": str(f), "dir": str(d), "foreign": str(foreign), "earlier": str(earlier), "notdb": str(notdb),
+            "emptyfile": str(empty), "tmp": str(tmp_path)}
+
+
+def _argv(case: Case, places: dict[str, str], i: int) -> list[str]:
+    tmp = Path(places["tmp"])
+    subs = dict(places)
+    if case.toml:
+        p = tmp / f"case{i}.toml"
+        p.write_text(case.toml)
+        subs["cfg"] = subs["spec"] = str(p)
+    return shlex.split(case.cmd.format(**subs))
+
+
+def test_table_has_more_than_100_cases() -> None:
+    assert len(CASES) >= 100
+
+
+@pytest.mark.parametrize("i", range(len(CASES)), ids=[c.cmd[:40] for c in CASES])
+def test_bad_input_exits_2_with_one_line(i: int, places, capsys) -> None:
+    case = CASES[i]
+    argv = _argv(case, places, i)
+    t0 = time.perf_counter()
+    code = main(argv)
+    elapsed = time.perf_counter() - t0
+    out, err = capsys.readouterr()
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("rampc: characterising")]
+    assert code == 2, f"{case.cmd}: exit {code}; stderr: {err!r}"
+    assert "Traceback" not in err and "Traceback" not in out
+    assert len(lines) == 1, f"{case.cmd}: expected one line, got {lines!r}"
+    assert case.names in lines[0], f"{case.cmd}: {lines[0]!r} does not name {case.names!r}"
+    assert elapsed < 30.0  # refused before the work, not after it
+
+
+def test_workers_minus_one_and_huge_grid_refused_within_a_second(places, capsys) -> None:
+    spec = Path(places["tmp"]) / "huge.toml"
+    spec.write_text('name = "h"\nseeds = 1\n[grid]\n' + "".join(
+        f'"plant.p{i}" = [{", ".join(str(j) for j in range(10))}]\n' for i in range(10)))
+    for argv in (["sweep", str(spec), "--workers", "-1"], ["sweep", str(spec), "--db", f"{places['dir']}/h.db"]):
+        t0 = time.perf_counter()
+        assert main(argv) == 2
+        assert time.perf_counter() - t0 < 1.0
+    capsys.readouterr()
+
+
+def test_existing_out_file_is_refused_before_the_run(places, capsys) -> None:
+    """`track --out FILE` used to run first and crash with FileExistsError after it (the result lost)."""
+    t0 = time.perf_counter()
+    assert main(["track", "--trajectory", "circle", "--controller", "rampc", "--out", places["file"]]) == 2
+    assert time.perf_counter() - t0 < 2.0
+    assert Path(places["file"]).read_text() == "not toml [[[\n"  # untouched
+    capsys.readouterr()
+
+
+def test_internal_error_is_one_line_and_debug_shows_traceback(monkeypatch, capsys) -> None:
+    import rampc.experiments.analysis as analysis
+
+    def boom(cfg):  # noqa: ANN001, ANN202
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(analysis, "analyze", boom)
+    assert main(["analyze"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--debug" in err and "Traceback" not in err
+    with pytest.raises(ZeroDivisionError):
+        main(["analyze", "--debug"])
+
+
+def test_allow_large_lifts_a_limit(places, capsys) -> None:
+    cfg = Path(places["tmp"]) / "big.toml"
+    cfg.write_text("[tracking]\nduration_s = 4000.0\n")
+    assert main(["analyze", "--config", str(cfg), "--json"]) == 2
+    capsys.readouterr()
+    try:
+        assert main(["analyze", "--config", str(cfg), "--json", "--allow-large"]) == 0
+    finally:
+        import os
+
+        os.environ.pop("RAMPC_ALLOW_LARGE", None)
+    assert json.loads(capsys.readouterr().out)["axes"]
+
+
+def test_validate_l1_counts_are_not_vacuous(capsys) -> None:
+    assert main(["validate", "l1", "--runs", "-1"]) == 2
+    assert main(["validate", "l1", "--runs", "0"]) == 2
+    capsys.readouterr()
+
+
+def test_readme_troubleshooting_table_is_generated_from_the_cases() -> None:
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    a, b = "<!-- troubleshooting:start -->", "<!-- troubleshooting:end -->"
+    table = readme[readme.index(a) + len(a) : readme.index(b)].strip()
+    assert table == markdown().strip(), "regenerate with: python tests/cli_bad_inputs.py"
