@@ -134,3 +134,72 @@ def test_killed_worker_loses_nothing(tmp_path: Path) -> None:
     with ResultStore(tmp_path / "k.db") as s:
         rows = s.rows()
     assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+
+
+def test_store_precedence_ok_row_is_never_replaced(tmp_path: Path) -> None:
+    base = {"sweep": "p", "task": "circle", "controller": "rampc", "seed": 0, "params": {}, "design_id": "d",
+            "config": {}, "metrics": {"e": 1.0}, "error": None}
+    with ResultStore(tmp_path / "p.db") as s:
+        assert s.write_run({**base, "id": "a", "status": "ok"})
+        assert not s.write_run({**base, "id": "a", "status": "failed", "error": "late failure"})
+        assert not s.write_run({**base, "id": "a", "status": "ok", "metrics": {"e": 2.0}})  # a duplicate
+        assert s.write_run({**base, "id": "b", "status": "failed", "error": "x"})
+        assert s.write_run({**base, "id": "b", "status": "ok"})  # a retry replaces a failed row
+        rows = {r["id"]: r for r in s.rows()}
+    assert rows["a"]["status"] == "ok" and rows["a"]["metrics"] == {"e": 1.0}
+    assert rows["b"]["status"] == "ok"
+
+
+_CLIENT = """
+import json, sys
+from pathlib import Path
+from rampc.campaigns.engine import run_sweep
+from rampc.campaigns.spec import SweepSpec
+spec = SweepSpec.from_dict(json.loads(Path(sys.argv[1]).read_text()))
+log = Path(sys.argv[3])
+fail = sys.argv[4] == "failing"
+def inject(d):
+    with log.open("a") as fh:
+        fh.write(d["id"] + "\\n")
+    return {"fail": "injected failure"} if fail else {}
+res = run_sweep(spec, sys.argv[2], workers=1, inject=inject, log=lambda s: None)
+print(json.dumps({"executed": res.executed, "failed": res.failed, "skipped": res.skipped}))
+"""
+
+
+def test_two_concurrent_clients_one_failing_keep_every_ok_row(tmp_path: Path) -> None:
+    import json
+
+    # the clients' sweeps overlap in two grid points (4 runs): whoever claims a run first runs it
+    specs = {"clean": _spec("two", [0.9, 1.0, 1.1, 1.2], duration=1.0),
+             "failing": _spec("two", [1.1, 1.2, 1.3, 1.4], duration=1.0)}
+    spec_d = _spec("two", [0.9, 1.0, 1.1, 1.2, 1.3, 1.4], duration=1.0)  # the union: 12 runs
+    db = tmp_path / "two.db"
+    logs = {k: tmp_path / f"{k}.ids" for k in specs}
+    procs = {}
+    for k, sd in specs.items():
+        f = tmp_path / f"{k}.json"
+        f.write_text(json.dumps(sd))
+        procs[k] = subprocess.Popen([sys.executable, "-c", _CLIENT, str(f), str(db), str(logs[k]), k],
+                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    outs = {k: json.loads(p.communicate(timeout=300)[0].strip().splitlines()[-1]) for k, p in procs.items()}
+    ids = {k: set(logs[k].read_text().split()) if logs[k].exists() else set() for k in logs}
+    assert not (ids["clean"] & ids["failing"]), "a run was executed by both clients"
+    assert outs["clean"]["executed"] + outs["failing"]["executed"] == 12
+    assert outs["failing"]["executed"] >= 4 and outs["clean"]["executed"] >= 4
+    with ResultStore(db) as s:
+        rows = s.rows()
+        assert s.conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert s.conn.execute("SELECT COUNT(*) FROM claims").fetchone()[0] == 0  # every claim released
+    assert {r["id"] for r in rows if r["status"] == "ok"} == ids["clean"]
+    assert {r["id"] for r in rows if r["status"] == "failed"} == ids["failing"]
+    # a clean retry completes the sweep: exactly the table of a clean sweep, the ok rows untouched
+    ok_before = {r["id"]: r["finished_at"] for r in rows if r["status"] == "ok"}
+    spec = SweepSpec.from_dict(spec_d)
+    run_sweep(spec, db, workers=2, retry_failed=True, log=lambda s: None)
+    ref = tmp_path / "ref.db"
+    run_sweep(spec, ref, workers=2, log=lambda s: None)
+    assert _table(db) == _table(ref)
+    with ResultStore(db) as s:
+        after = {r["id"]: r["finished_at"] for r in s.rows()}
+    assert all(after[i] == t for i, t in ok_before.items())

@@ -30,7 +30,24 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
                         "--no-progress"], capture_output=True, text=True, check=False)
     assert p.returncode == 0, p.stderr
     assert "report:" in p.stdout
+    (out / "_stderr.log").write_text(p.stderr)
     return out
+
+
+def test_reproduce_without_terminal_writes_phase_lines(quick_run: Path) -> None:
+    """`rampc reproduce 2>log`: one line per phase and a count, with no terminal."""
+    log = (quick_run / "_stderr.log").read_text()
+    (quick_run / "_stderr.log").unlink()
+    for phase in ("characterising Γ", "simulations:", "simulations ", "figures and report", "done in"):
+        assert phase in log, f"no {phase!r} line in {log!r}"
+    assert "\r" not in log  # no progress bar redraws in a log file
+
+
+def test_reproduce_refuses_an_earlier_run_folder_without_force(quick_run: Path, capsys) -> None:
+    from rampc.cli.main import main
+
+    assert main(["reproduce", "--quick", "--out", str(quick_run)]) == 2
+    assert "--force" in capsys.readouterr().err
 
 
 def test_quick_reproduce_writes_valid_summary_and_artifacts(quick_run: Path) -> None:
