@@ -6,6 +6,8 @@ condensing, the least-distance transform and the solver of rampc are checked aga
 
 from __future__ import annotations
 
+import typing
+
 import cvxpy as cp
 import numpy as np
 
@@ -13,7 +15,9 @@ from rampc.mpc.core import LinearMPC
 
 
 class CvxpyMPC:
-    HIGH_ACCURACY = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9, max_iter=400)
+    HIGH_ACCURACY: typing.ClassVar[dict[str, float]] = dict(
+        tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9, max_iter=400
+    )
 
     def __init__(self, mpc: LinearMPC, solver: str = "CLARABEL", high_accuracy: bool = True) -> None:
         N, nx, nu = mpc.N, mpc.nx, mpc.nu

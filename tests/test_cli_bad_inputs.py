@@ -86,7 +86,7 @@ def test_existing_out_file_is_refused_before_the_run(places, capsys) -> None:
 def test_internal_error_is_one_line_and_debug_shows_traceback(monkeypatch, capsys) -> None:
     import rampc.experiments.analysis as analysis
 
-    def boom(cfg):  # noqa: ANN001, ANN202
+    def boom(cfg):
         raise ZeroDivisionError("a bug")
 
     monkeypatch.setattr(analysis, "analyze", boom)

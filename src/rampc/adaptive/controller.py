@@ -14,7 +14,6 @@ from rampc.linear.filters import LowPassFilter, validate_filter
 from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spectral_radius
 from rampc.linear.norms import L1NormResult, l1_norm
 
-
 _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
 
 

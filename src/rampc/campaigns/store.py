@@ -6,8 +6,8 @@ import contextlib
 import json
 import sqlite3
 import time
-from pathlib import Path
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 SCHEMA = """
@@ -136,7 +136,8 @@ class ResultStore:
         self.conn.execute("BEGIN IMMEDIATE")
         try:
             self.conn.execute("DELETE FROM claims WHERE expires_at < ?", (now,))  # stale claims expire
-            for (other,) in self.conn.execute("SELECT DISTINCT client FROM claims WHERE client != ?", (client,)).fetchall():
+            others = self.conn.execute("SELECT DISTINCT client FROM claims WHERE client != ?", (client,)).fetchall()
+            for (other,) in others:
                 if _dead_local_client(other):  # a client on this host whose process is gone
                     self.conn.execute("DELETE FROM claims WHERE client = ?", (other,))
             done_q = "SELECT id FROM runs" + ("" if not retry_failed else " WHERE status = 'ok'")

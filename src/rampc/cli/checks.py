@@ -21,7 +21,7 @@ SQLITE_MAGIC = b"SQLite format 3\x00"
 _SCHEDULER = re.compile(r"^(tcp|tls|ucx|inproc)://[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
 
 
-def count(name: str, limit: int = MAX_COUNT):  # noqa: ANN201 - an argparse type
+def count(name: str, limit: int = MAX_COUNT):
     """An argparse type: an integer ≥ 1 (and ≤ ``limit``)."""
 
     def parse(text: str) -> int:

@@ -33,10 +33,9 @@ def _dump(obj: Any) -> str:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from rampc.cli.checks import results_dir
     from rampc.experiments.reproduce import reproduce
     from rampc.reports.markdown import write_all
-
-    from rampc.cli.checks import results_dir
 
     results_dir(args.out, args.force)
     cfg0 = _cfg(args)

@@ -38,7 +38,7 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"rampc: error: {self.prog}: {message}\n")
 
 
-def load_config(args: argparse.Namespace):  # noqa: ANN201
+def load_config(args: argparse.Namespace):
     from rampc.cli.checks import readable_file
     from rampc.experiments.config import load_scenario
 

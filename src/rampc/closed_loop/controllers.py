@@ -80,7 +80,8 @@ class ComposedController:
         rs = np.asarray(r, dtype=float).tolist()
         if self.adaptive:
             cx, cy, cz = self._l1_list
-            u = np.array([cx.step_floats(xs[0:2], rs[0]), cy.step_floats(xs[2:4], rs[1]), cz.step_floats(xs[4:6], rs[2])])
+            u = np.array([cx.step_floats(xs[0:2], rs[0]), cy.step_floats(xs[2:4], rs[1]),
+                          cz.step_floats(xs[4:6], rs[2])])
         else:
             u = np.empty(3)
             for i, c in enumerate(self._l1_list):

@@ -490,7 +490,8 @@ class LinearMPC:
         if rhs[rhs.argmin()] == -np.inf:
             bad = np.flatnonzero((rhs == -np.inf) & nonzero)
             if bad.size:
-                return f, rows, f"the half-plane of stage {int(bad[0]) + s0} has offset b = −inf (no point satisfies it)"
+                i = int(bad[0]) + s0
+                return f, rows, f"the half-plane of stage {i} has offset b = −inf (no point satisfies it)"
         if nonzero.all():
             bu[o:] = rhs
         else:

@@ -8,7 +8,8 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
    verify: DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to
    activity at the candidate point — enlarged by every violated row and solved again, at most
    ``screening_rounds`` times; then DAQP on *all* rows. Between the two, up to ``active_set_updates``
-   primal-dual updates of the previous set (drop rows with a wrong-sign multiplier, add the violated rows). Each DAQP call is a pure function of the data passed
+   primal-dual updates of the previous set (drop rows with a wrong-sign multiplier, add the violated rows).
+   Each DAQP call is a pure function of the data passed
    to it (``daqp.solve``, nothing persists between calls).
 2. **Solution on the active set.** ``z = z_u − H⁻¹Â_𝒜ᵀλ`` with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` and
    ``z_u = −H⁻¹f`` (the equality-constrained QP of the active rows, exact up to rounding).
@@ -42,14 +43,18 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import daqp
 import numpy as np
 import scipy.linalg as sla
+from numpy.typing import NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
 from rampc.errors import ConfigurationError, SolveStatus
 from rampc.linear.lti import Array
+
+Index = NDArray[Any]  # row indices, sides (+1 upper, −1 lower), DAQP senses
 
 VALUE_LIMIT = 1e12
 """Largest magnitude of a finite number the MPC accepts in measurements, references, bounds and half-planes.
@@ -109,13 +114,14 @@ class QPResult:
 
     ``z`` the solution (NaN unless ``status`` is OPTIMAL); ``active`` and ``lam`` the active rows (indices into
     the stacked rows) and their multipliers (of the normalised rows); ``path`` how the active set was found:
-    ``"warm"`` (previous active set), ``"updated"`` (a primal-dual update of it), ``"screened"`` (DAQP on a subset), ``"full"`` (DAQP on all rows) or
+    ``"warm"`` (previous active set), ``"updated"`` (a primal-dual update of it), ``"screened"`` (DAQP on a
+    subset), ``"full"`` (DAQP on all rows) or
     ``""`` (no solution); ``kkt`` the verification of the returned z (None if there was none to verify).
     """
 
     status: SolveStatus
     z: Array
-    active: Array
+    active: Index
     lam: Array
     iterations: int
     solver_time_s: float
@@ -193,7 +199,7 @@ class VerifiedQP:
         self._updates = max(0, int(active_set_updates))
         self._iter_limit = int(iter_limit)
         self._eye = np.eye(n)
-        self._guess: tuple[Array, Array] = (_EMPTY_I, _EMPTY_I)
+        self._guess: tuple[Index, Index] = (_EMPTY_I, _EMPTY_I)
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
@@ -222,7 +228,7 @@ class VerifiedQP:
             bu = bb[self.m :]
             bl[:] = bl_in
             bu[:] = bu_in
-            if self.md:
+            if self.md and A_dyn is not None:
                 nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
                 if nd[nd.argmin()] == 0.0:
                     nd[nd == 0.0] = 1.0
@@ -231,7 +237,7 @@ class VerifiedQP:
                 bl[self.ms :] *= inv
                 bu[self.ms :] *= inv
             return bl, bu
-        if self.md:
+        if self.md and A_dyn is not None:
             nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
             if nd[nd.argmin()] == 0.0:
                 nd[nd == 0.0] = 1.0
@@ -243,7 +249,7 @@ class VerifiedQP:
         np.multiply(bu_in, self._inv_norm, out=bb[self.m :])
         return bb[: self.m], bb[self.m :]
 
-    def _on_active_set(self, act: Array, side: Array, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
+    def _on_active_set(self, act: Index, side: Index, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
         """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular)."""
         k = act.size
         if k == 0:
@@ -259,7 +265,7 @@ class VerifiedQP:
         return zu - HiA @ lam, lam
 
     def verify(
-        self, z: Array, act: Array, side: Array, lam: Array, f: Array | None, bl: Array, bu: Array,
+        self, z: Array, act: Index, side: Index, lam: Array, f: Array | None, bl: Array, bu: Array,
         Az: Array | None = None,
     ) -> tuple[KKTReport, Array]:
         """KKT residuals of ``(z, λ on rows act)`` for the full problem (scaled bounds); also returns ``Âz``.
@@ -312,7 +318,7 @@ class VerifiedQP:
         ok = primal <= tol_p and dual <= self.dual_tol and comp <= tol_p and stat <= self.stationarity_tol
         return KKTReport(primal / zscale, dual, comp / zscale, stat, bool(ok and math.isfinite(stat))), Az
 
-    def _daqp_solve(self, rows: Array, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Array) -> tuple:
+    def _daqp_solve(self, rows: Index, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Index) -> tuple:
         """DAQP on the given rows in least-distance form (``y = Rz``); a pure function of its arguments."""
         st = rows < self.ms
         if Md is None or st.all():
@@ -344,6 +350,9 @@ class VerifiedQP:
         Nothing the caller passes is modified. The warm start (the previous verified active set) is replaced
         only by a verified solution and dropped on any failure.
         """
+        if self.md and (A_dyn is None or A_dyn.shape != (self.md, self.n)):
+            shape = None if A_dyn is None else A_dyn.shape
+            raise ConfigurationError(f"A_dyn must have shape ({self.md}, {self.n}); got {shape}")
         bl_s, bu_s = self._scaled(bl, bu, A_dyn, static_scaled)
         if zu is None:
             zu = -(self._Hinv @ f)
@@ -471,7 +480,7 @@ class VerifiedQP:
 
     # ------------------------------------------------------------------ outcomes
     def _accept(
-        self, z: Array, act: Array, side: Array, lam: Array, rep: KKTReport, iters: int, t: float, path: str,
+        self, z: Array, act: Index, side: Index, lam: Array, rep: KKTReport, iters: int, t: float, path: str,
         same: bool = False,
     ) -> QPResult:
         if not same:  # the warm path keeps its (sorted) active set
