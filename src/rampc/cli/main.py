@@ -75,10 +75,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     cfg = load_config(args)
+    runs = args.runs or (24 if args.what == "l1" else 50)
+    if not args.quiet:
+        what = "the ℓ1 bounds on plant (1), 3 axes" if args.what == "l1" else "the tube MPC, then the nominal MPC"
+        print(f"rampc: validate {args.what}: {runs} runs × {args.steps} steps ({what})", file=sys.stderr, flush=True)
     if args.what == "l1":
         from rampc.experiments.analysis import validate_l1
 
-        res = validate_l1(cfg, args.runs or 24, args.steps, args.seed)
+        res = validate_l1(cfg, runs, args.steps, args.seed)
         if args.json:
             print(dumps(res))
         else:
@@ -93,7 +97,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         return 0 if all(s["violations"] == 0 for s in res["axes"].values()) else 1
     from rampc.experiments.tube_validation import validate_tube
 
-    res = validate_tube(cfg, runs=args.runs or 50, steps=args.steps, seed=args.seed)
+    res = validate_tube(cfg, runs=runs, steps=args.steps, seed=args.seed)
     if args.json:
         print(dumps(res))
     else:
@@ -137,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--seed", type=seed, default=0, help="random seed, ≥ 0 (default: 0)")
     v.add_argument("--config", help="TOML file overriding the built-in scenario")
     v.add_argument("--json", action="store_true", help="emit one JSON object")
+    v.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     v.set_defaults(func=cmd_validate)
 
     from rampc.cli import experiments as exp_cli
