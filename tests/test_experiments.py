@@ -105,3 +105,32 @@ def test_plot_run_writes_png(cfg_W, tmp_path: Path) -> None:
     cfg = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking, duration_s=1.0))
     p = plot_run(run_tracking(cfg, W, "helix", "ampc"), tmp_path / "run.png")
     assert p.stat().st_size > 10_000
+
+
+def test_gamma_monitor_counts_exactly() -> None:
+    from rampc.closed_loop.monitor import GammaMonitor
+
+    A, B = np.eye(2), np.zeros((2, 1))
+    m = GammaMonitor(A, B, [0.1, 0.2])
+    chk = [m.check(np.zeros(2), np.zeros(1), np.array(x)) for x in ([0.05, 0.0], [0.15, 0.0], [0.0, -0.3], [0.1, 0.2])]
+    assert [c.exceeded for c in chk] == [False, True, True, False]  # on the boundary is inside
+    assert m.steps == 4 and m.rate == 0.5
+    st = m.stats()["per_component"]
+    assert st["x0"]["exceedances"] == 1 and st["x1"]["exceedances"] == 1
+    assert st["x0"]["max_excess"] == pytest.approx(0.05) and st["x1"]["max_ratio"] == pytest.approx(1.5)
+
+
+def test_gamma_monitor_reports_a_plant_outside_the_characterised_conditions(cfg_W) -> None:
+    """Γ characterised on the nominal plant: a 60 % heavier vehicle leaves it more often (reported per run)."""
+    import dataclasses
+
+    from rampc.experiments.runner import run_tracking
+
+    cfg, W = cfg_W
+    short = cfg.replace(tracking=dataclasses.replace(cfg.tracking, duration_s=8.0))
+    heavy = short.replace(plant=dataclasses.replace(cfg.plant, mass_kg=1.6 * cfg.plant.nominal_mass_kg))
+    m_nom = run_tracking(short, W, "figure_eight", "rampc").metrics()
+    m_heavy = run_tracking(heavy, W, "figure_eight", "rampc").metrics()
+    assert m_heavy["gamma_exceedance_rate"] > m_nom["gamma_exceedance_rate"]
+    assert m_heavy["gamma_max_ratio"] > 1.0
+    assert "gamma_exceedance_rate" not in run_tracking(short, W, "figure_eight", "ampc").metrics()  # no monitor

@@ -16,7 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from numpy.typing import ArrayLike
+
 from rampc.adaptive.controller import L1AdaptiveController
+from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 from rampc.mpc.core import LinearMPC, MPCSolution
@@ -27,11 +30,13 @@ AXES = ("x", "y", "z")
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """``u`` the plant command ``[a_x, a_y, v_z]``; ``r`` the ℓ1/inner-loop references; ``mpc`` the MPC step."""
+    """``u`` the plant command ``[a_x, a_y, v_z]``; ``r`` the ℓ1/inner-loop references; ``mpc`` the MPC step;
+    ``gamma`` the Γ monitor's check of the last step (None without a monitor or on the first step)."""
 
     u: Array
     r: Array
     mpc: MPCSolution | None
+    gamma: GammaCheck | None = None
 
 
 class ComposedController:
@@ -43,12 +48,26 @@ class ComposedController:
         l1: Mapping[str, L1AdaptiveController],
         mpc: LinearMPC | None,
         adaptive: bool,
+        gamma: ArrayLike | None = None,
     ) -> None:
+        """``gamma``: half-widths of Γ ``(6,)`` (the W of the tube) to monitor every step (see
+        :class:`~rampc.closed_loop.monitor.GammaMonitor`); None: no monitor."""
         if name not in CONTROLLERS:
             raise ConfigurationError(f"unknown controller {name!r}; valid: {list(CONTROLLERS)}")
         self.name = name
         self.l1 = dict(l1)
         self._l1_list = tuple(self.l1[a] for a in AXES)
+        self.monitor: GammaMonitor | None = None
+        if gamma is not None:
+            if mpc is not None:
+                A, B = mpc.A, mpc.B
+            else:
+                import scipy.linalg as sla
+
+                A = sla.block_diag(*[c.ideal_model[0] for c in self._l1_list])
+                B = sla.block_diag(*[c.ideal_model[1] for c in self._l1_list])
+            self.monitor = GammaMonitor(A, B, gamma, ("p_x", "v_x", "p_y", "v_y", "p_z", "v_z"))
+        self._prev_xr: tuple[Array, Array] | None = None
         self.mpc = mpc
         self.adaptive = adaptive
         self.last: ControlOutput | None = None
@@ -65,6 +84,9 @@ class ComposedController:
             c.reset(xa, r0=float(xa[0]))
         if self.mpc is not None:
             self.mpc.reset()
+        if self.monitor is not None:
+            self.monitor.reset()
+        self._prev_xr = None
         self.last = None
 
     def step(self, x: Array, ref_window: Array, halfplanes: tuple[Array, Array] | None = None) -> ControlOutput:
@@ -86,7 +108,13 @@ class ComposedController:
             u = np.empty(3)
             for i, c in enumerate(self._l1_list):
                 u[i] = float(-c.design.k_m @ x[2 * i : 2 * i + 2] + c.design.k_g * r[i])
-        out = ControlOutput(u, np.array(rs), sol)
+        chk = None
+        if self.monitor is not None:
+            xa = np.asarray(x, dtype=float)
+            if self._prev_xr is not None:
+                chk = self.monitor.check(self._prev_xr[0], self._prev_xr[1], xa)
+            self._prev_xr = (xa.copy(), np.array(rs))
+        out = ControlOutput(u, np.array(rs), sol, chk)
         self.last = out
         return out
 

@@ -67,6 +67,7 @@ class SimulationResult:
     state_violation: Array  # (T,) bool: true state outside X (box) or inside the obstacle
     plans: dict[int, Array] = field(default_factory=dict)  # step → planned states (N+1, 6)
     meta: dict[str, Any] = field(default_factory=dict)
+    gamma_ratio: Array | None = None  # (T,) max_i |γ_i(k−1)|/Γ_i from the Γ monitor (NaN at k = 0); None: no monitor
 
     def position_error(self) -> Array:
         return np.linalg.norm(self.ref[:, 0::2] - self.x_true[:, 0::2], axis=1)
@@ -87,6 +88,10 @@ class SimulationResult:
         if clr.size:
             out["min_clearance_m"] = float(np.min(clr))
             out["collision"] = bool(np.min(clr) < 0)
+        if self.gamma_ratio is not None:
+            g = self.gamma_ratio[np.isfinite(self.gamma_ratio)]
+            out["gamma_exceedance_rate"] = float(np.mean(g > 1.0)) if g.size else None
+            out["gamma_max_ratio"] = float(np.max(g)) if g.size else None
         return out
 
     def save(self, path: str | Path) -> None:
@@ -95,6 +100,8 @@ class SimulationResult:
         p.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: getattr(self, k) for k in ("t", "x_meas", "x_true", "ref", "r", "u", "x0_plan", "rho_hat",
                                                  "solve_ms", "fallback", "clearance_m", "state_violation")}
+        if self.gamma_ratio is not None:
+            arrays["gamma_ratio"] = self.gamma_ratio
         for k, v in self.plans.items():
             arrays[f"plan_{k}"] = v
         np.savez_compressed(p.with_suffix(".npz"), **arrays)
@@ -153,6 +160,7 @@ def simulate(
     clearance = np.full(T, np.nan)
     viol = np.zeros(T, dtype=bool)
     plans: dict[int, Array] = {}
+    gamma_ratio = np.full(T, np.nan) if controller.monitor is not None else None
     keep = {int(round(s / dt)) for s in keep_plans_at_s}
     t_wall = time.perf_counter()
     for k in range(T):
@@ -171,6 +179,8 @@ def simulate(
         out["ref"][k] = window[0]
         r[k], u[k] = co.r, co.u
         rho[k] = controller.estimates()
+        if gamma_ratio is not None and co.gamma is not None and controller.monitor is not None:
+            gamma_ratio[k] = float(np.max(np.abs(co.gamma.residual) / controller.monitor.gamma))
         if co.mpc is not None:
             solve_ms[k] = co.mpc.solve_time_s * 1e3
             fallback[k] = co.mpc.fallback is not None
@@ -189,6 +199,6 @@ def simulate(
         controller=controller.name, task=task or trajectory.name, dt=dt, t=np.arange(T, dtype=float) * dt,
         x_meas=out["x_meas"],
         x_true=out["x_true"], ref=out["ref"], r=r, u=u, x0_plan=out["x0_plan"], rho_hat=rho, solve_ms=solve_ms,
-        fallback=fallback, clearance_m=clearance, state_violation=viol, plans=plans,
+        fallback=fallback, clearance_m=clearance, state_violation=viol, plans=plans, gamma_ratio=gamma_ratio,
         meta={"wall_time_s": time.perf_counter() - t_wall, "steps": T, "horizon": N},
     )

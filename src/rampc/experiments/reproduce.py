@@ -182,6 +182,11 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
                                         if r["metrics"]["solve_ms_median"] is not None]),
             "per_seed_min_clearance_m": clr,
         }
+        rates = [r["metrics"]["gamma_exceedance_rate"] for r in rs if r["metrics"].get("gamma_exceedance_rate")
+                 is not None]
+        if rates:  # the Γ monitor (RAMPC): the fraction of steps whose one-step residual left Γ
+            summary["obstacle"][c]["gamma_exceedance_rate"] = float(np.mean(rates))
+            summary["obstacle"][c]["gamma_exceedance_rate_max"] = float(np.max(rates))
     tr = summary["tracking"]
     better = [t for t in tr if "rampc" in tr[t] and "ampc" in tr[t]
               and tr[t]["rampc"]["mean_position_error_m"] < tr[t]["ampc"]["mean_position_error_m"]]

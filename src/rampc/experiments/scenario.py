@@ -25,7 +25,8 @@ def make_controller(name: str, cfg: ScenarioConfig, W: Zonotope | None) -> Compo
     """A fresh controller: ``rampc`` and ``ampc`` share every weight and constraint; only the MPC differs."""
     l1 = axis_controllers(cfg.dt, cfg.l1)
     if name == "rampc":
-        return ComposedController(name, l1, make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W), adaptive=True)
+        gamma = None if W is None else W.interval_hull()[1] - W.c  # Γ half-widths: monitored every step
+        return ComposedController(name, l1, make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W), adaptive=True, gamma=gamma)
     if name == "ampc":
         return ComposedController(name, l1, make_mpc("nominal", cfg.mpc, l1, cfg.dt), adaptive=True)
     if name == "l1_only":

@@ -10,6 +10,10 @@ from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.runner import DISTURBED
 
 
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{100 * v:.1f} %"
+
+
 def _f(v: Any, nd: int = 3) -> str:
     if v is None:
         return "–"
@@ -95,23 +99,28 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
         L.append(f"On the nominal plant the non-adaptive MPC is at least as accurate as RAMPC on {len(nonad)} of "
                  f"{len(s['tracking'])} trajectories ({', '.join(nonad)}): the ℓ1 layer pays off under model "
                  "error (next section), not here. Why AMPC trails RAMPC in this simulation: docs/quadrotor.md.\n")
-    L.append("\n| trajectory | controller | RMSE [m] | max error [m] | violations | solve median / p99 [ms] | "
-             "fallbacks |\n|---|---|---|---|---|---|---|")
+    L.append("\nΓ left = the share of steps whose one-step model residual left Γ (the tube's premise; RAMPC's "
+             "run-time monitor), beside the constraint violations it is meant to prevent.\n")
+    L.append("\n| trajectory | controller | RMSE [m] | max error [m] | violations | Γ left | solve median / p99 [ms] | "
+             "fallbacks |\n|---|---|---|---|---|---|---|---|")
     for tr, row in s["tracking"].items():
         for cn in CONTROLLERS:
             m = row[cn]
             L.append(f"| {tr} | {cn} | {_f(m['rmse_m'])} | {_f(m['max_error_m'])} | {m['constraint_violations']} | "
+                     f"{_pct(m.get('gamma_exceedance_rate'))} | "
                      f"{_f(m['solve_ms_median'])} / {_f(m['solve_ms_p99'])} | {m['fallbacks']} |")
     L.append("\n![tracking error](tracking_error.png)\n\n![trajectories](trajectories_3d.png)\n")
     if s["tracking_disturbed"]:
         L.append(f"## Adaptation: +{round(100 * (DISTURBED['mass_factor'] - 1))} % mass and "
                  f"{DISTURBED['wind_m_s']} m/s wind\n")
-        L.append("| trajectory | controller | e nominal [m] | e disturbed [m] | ratio |\n|---|---|---|---|---|")
+        L.append("| trajectory | controller | e nominal [m] | e disturbed [m] | ratio | violations | Γ left |\n"
+                 "|---|---|---|---|---|---|---|")
         for tr, row in s["tracking_disturbed"].items():
             for cn in CONTROLLERS:
                 en = s["tracking"][tr][cn]["mean_position_error_m"]
                 ed = row[cn]["mean_position_error_m"]
-                L.append(f"| {tr} | {cn} | {en:.3f} | {ed:.3f} | {ed / en:.2f} |")
+                L.append(f"| {tr} | {cn} | {en:.3f} | {ed:.3f} | {ed / en:.2f} | {row[cn]['constraint_violations']} | "
+                         f"{_pct(row[cn].get('gamma_exceedance_rate'))} |")
         L.append("\n![estimates](estimates.png)\n")
     L.append("## Obstacle avoidance\n")
     o = cfg.obstacle

@@ -1,0 +1,91 @@
+"""Run-time monitor of the model-error set Γ (the tube's premise ``γ(k) ∈ Γ = W``).
+
+Every step, from the measured state, the one-step residual of the ideal model (17),
+``γ(k−1) = x(k) − A_m x(k−1) − b_m k_g r(k−1)`` per axis, is compared with the box Γ. The tube MPC's
+guarantees (``x − x_0* ∈ Z``, constraint satisfaction) are proved only while every residual stays in Γ; the
+monitor does not change the control, it counts and records where the premise failed, so that a run reports it
+beside its constraint violations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+
+
+@dataclass(frozen=True)
+class GammaCheck:
+    """One step's residual ``γ`` (n,), ``excess = max(|γ| − Γ, 0)`` (n,) and whether any component left Γ."""
+
+    residual: Array
+    excess: Array
+    exceeded: bool
+
+
+class GammaMonitor:
+    """Counts exceedances of Γ by the one-step residual of ``x+ = A x + B r``.
+
+    Parameters
+    ----------
+    A, B : the ideal model (the MPC's model), ``(n, n)`` and ``(n, m)``.
+    gamma : half-widths of the box Γ, ``(n,)``, > 0.
+    names : component names for reports (default ``x0, x1, …``).
+    """
+
+    def __init__(self, A: ArrayLike, B: ArrayLike, gamma: ArrayLike, names: tuple[str, ...] | None = None) -> None:
+        self.A = np.asarray(A, dtype=float)
+        self.B = np.asarray(B, dtype=float)
+        self.gamma = np.asarray(gamma, dtype=float).ravel()
+        n = self.A.shape[0]
+        if self.A.shape != (n, n) or self.B.shape[0] != n or self.gamma.size != n:
+            raise ConfigurationError(f"GammaMonitor: A {self.A.shape}, B {self.B.shape} and Γ ({self.gamma.size},) "
+                                     "do not match")
+        if not (np.isfinite(self.gamma).all() and (self.gamma > 0).all()):
+            raise ConfigurationError(f"GammaMonitor: Γ half-widths must be finite and > 0; got {self.gamma.tolist()}")
+        self.names = names or tuple(f"x{i}" for i in range(n))
+        self.reset()
+
+    def reset(self) -> None:
+        self.steps = 0
+        self.exceeded_steps = 0
+        self.exceedances = np.zeros(self.gamma.size, dtype=int)
+        self.max_excess = np.zeros(self.gamma.size)
+        self.max_ratio = np.zeros(self.gamma.size)
+
+    def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
+        """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
+        g = x - self.A @ x_prev - self.B @ r_prev
+        a = np.abs(g)
+        excess = np.maximum(a - self.gamma, 0.0)
+        out = excess > 0
+        hit = bool(out.any())
+        self.steps += 1
+        self.exceeded_steps += hit
+        self.exceedances += out
+        np.maximum(self.max_excess, excess, out=self.max_excess)
+        np.maximum(self.max_ratio, a / self.gamma, out=self.max_ratio)
+        return GammaCheck(g, excess, hit)
+
+    @property
+    def rate(self) -> float:
+        """Fraction of checked steps with any component outside Γ (NaN before the first check)."""
+        return self.exceeded_steps / self.steps if self.steps else float("nan")
+
+    def stats(self) -> dict[str, object]:
+        """Counts for a report: steps, rate, and per component the exceedances, their rate, the largest excess
+        beyond Γ and the largest |γ|/Γ."""
+        return {
+            "steps": self.steps,
+            "gamma_exceedance_rate": self.rate,
+            "per_component": {
+                n: {"exceedances": int(self.exceedances[i]),
+                    "rate": float(self.exceedances[i] / self.steps) if self.steps else float("nan"),
+                    "max_excess": float(self.max_excess[i]), "max_ratio": float(self.max_ratio[i])}
+                for i, n in enumerate(self.names)
+            },
+        }
