@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -134,3 +135,25 @@ def test_gamma_monitor_reports_a_plant_outside_the_characterised_conditions(cfg_
     assert m_heavy["gamma_exceedance_rate"] > m_nom["gamma_exceedance_rate"]
     assert m_heavy["gamma_max_ratio"] > 1.0
     assert "gamma_exceedance_rate" not in run_tracking(short, W, "figure_eight", "ampc").metrics()  # no monitor
+
+
+def test_gamma_coverage_statement_follows_the_scenario_bound() -> None:
+    from rampc.bounds.empirical import coverage_statement, required_samples
+
+    n = required_samples(2, 0.005, 1e-6)
+    assert 2 * (1 - 0.005) ** n <= 1e-6 < 2 * (1 - 0.005) ** (n - 1)
+    assert coverage_statement(n, 2, 0.005)["confidence"] >= 1 - 1e-6
+    assert coverage_statement(n // 10, 2, 0.005)["confidence"] < 1 - 1e-6
+
+
+def test_characterize_json_reports_samples_gamma_coverage_and_conditions(capsys) -> None:
+    from rampc.cli.main import main
+
+    assert main(["characterize", "--json", "--quiet"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for a in ("x", "y", "z"):
+        cov = d["coverage"][a]
+        assert cov["samples"] >= cov["required_samples_for_target"]  # the runs follow from the target
+        assert cov["confidence"] >= 1 - cov["target_beta"] and "i.i.d." in cov["statement"]
+        assert len(d["gamma"][a]) == 2 and d["residual"][a]["samples"] == cov["samples"]
+    assert d["conditions"]["mass_kg"] == d["conditions"]["nominal_mass_kg"] and "outside" in d["conditions"]["note"]

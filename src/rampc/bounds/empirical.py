@@ -41,6 +41,35 @@ def _box(values: Array, margin: float) -> GammaBox:
     return GammaBox(margin * mx, mx, float(margin), int(v.shape[0]))
 
 
+def required_samples(components: int, epsilon: float, beta: float) -> int:
+    """Samples n with ``components · (1 − ε)^n ≤ β`` (see :func:`coverage_statement`)."""
+    if not (0 < epsilon < 1 and 0 < beta < 1 and components >= 1):
+        raise ConfigurationError(f"need 0 < ε < 1, 0 < β < 1, components ≥ 1; got {epsilon}, {beta}, {components}")
+    return int(np.ceil(np.log(beta / components) / np.log1p(-epsilon)))
+
+
+def coverage_statement(samples: int, components: int, epsilon: float) -> dict[str, object]:
+    """What a max-based box of ``samples`` residuals says about a new residual (the scenario approach).
+
+    Each component's half-width ``h_j = max_k |γ_j(k)|`` is the solution of a scenario program with one
+    decision variable, so if the samples are independent and identically distributed, the probability that a
+    new ``|γ_j|`` exceeds ``h_j`` is ``> ε`` with probability at most ``(1 − ε)^n`` (Campi & Garatti 2008,
+    Theorem 1 with d = 1). By the union bound over the ``c`` components: with confidence at least
+    ``1 − c(1 − ε)^n``, a new residual leaves the box with probability at most ``c·ε``. A margin ≥ 1 only
+    enlarges the box. Closed-loop residuals are correlated in time and depend on the operating condition, so
+    the i.i.d. premise is an idealisation: the run-time monitor (:class:`~rampc.closed_loop.GammaMonitor`)
+    measures the actual exceedance rate.
+    """
+    beta = float(min(1.0, components * (1.0 - epsilon) ** samples))
+    return {
+        "samples": int(samples), "components": int(components), "epsilon": float(epsilon),
+        "violation_probability_bound": float(min(1.0, components * epsilon)), "confidence": 1.0 - beta,
+        "statement": (f"if the {samples} samples are i.i.d.: with confidence ≥ 1 − {beta:.2e}, a new one-step "
+                      f"residual leaves Γ with probability ≤ {min(1.0, components * epsilon):.3g}"),
+        "reference": "scenario approach, Campi & Garatti (2008), d = 1 per component, union bound",
+    }
+
+
 def residuals(x: Array, r: Array, A: Array, B: Array) -> Array:
     """``γ(k) = x(k+1) − A x(k) − B r(k)`` for a trajectory ``x`` (T+1, n) under inputs ``r`` (T, m)."""
     return x[1:] - x[:-1] @ A.T - r @ B.T

@@ -183,6 +183,14 @@ def cmd_characterize(args: argparse.Namespace) -> int:
         g = d["gamma"][a]
         sd = d["step_deviation"][a]["observed_max"]
         print(f"{a:5} {g[0]:10.4f} {g[1]:12.4f} {sd[0]:13.4f} {sd[1]:13.4f} {d['theory_ideal_deviation_16'][a]:11.3g}")
+    cov = d.get("coverage") or {}
+    for a in ("x", "y", "z"):
+        if a in cov:
+            print(f"coverage {a}: {cov[a]['samples']} samples; {cov[a]['statement']}")
+    if d.get("conditions"):
+        c = d["conditions"]
+        print(f"conditions: wind {c['wind_speed_m_s']} m/s, turbulence {c['turbulence_std_m_s']} m/s, mass "
+              f"{c['mass_kg']} kg (nominal {c['nominal_mass_kg']} kg). {c['note']}")
     return 0
 
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from rampc.bounds.empirical import GammaBox, deviation_box, residual_box
+from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, required_samples, residual_box
 from rampc.bounds.theory import l1_bounds
 from rampc.closed_loop.controllers import AXES
 from rampc.experiments.analysis import reference_bound
@@ -31,6 +31,8 @@ class Characterization:
     theory_ideal_deviation: dict[str, float]
     method: str
     runs: dict[str, list[dict[str, Any]]]
+    coverage: dict[str, dict[str, Any]] | None = None
+    conditions: dict[str, Any] | None = None
 
     def gamma(self, axis: str) -> Array:
         box = self.residual[axis] if self.method == "residual" else self.step_deviation[axis]
@@ -47,6 +49,8 @@ class Characterization:
             "residual": {a: b.to_dict() for a, b in self.residual.items()},
             "step_residual": {a: b.to_dict() for a, b in self.step_residual.items()},
             "theory_ideal_deviation_16": self.theory_ideal_deviation,
+            "coverage": self.coverage,
+            "conditions": self.conditions,
         }
 
 
@@ -66,7 +70,7 @@ def _run_l1(cfg: ScenarioConfig, refs: Array, seed: int) -> tuple[Array, Array]:
     return xs, refs
 
 
-def characterize(cfg: ScenarioConfig, seed_offset: int = 1000, excitation_runs: int = 3) -> Characterization:
+def characterize(cfg: ScenarioConfig, seed_offset: int = 1000, excitation_runs: int | None = None) -> Characterization:
     """Step experiments (each axis, each amplitude, both signs) and smooth random excitations.
 
     * step deviation (the paper's method): ``max |x − x_id|`` over the step responses;
@@ -75,8 +79,11 @@ def characterize(cfg: ScenarioConfig, seed_offset: int = 1000, excitation_runs: 
       ``b_m k_g Δr`` within one sample, so the step residual measures the step size rather than the model
       error (it is reported as ``step_residual`` to show this).
 
-    Conditions: the obstacle task's wind (speed, turbulence) with seeds distinct from the evaluation seeds;
-    this is the harshest condition of the default experiments, and Γ is used by all of them.
+    Conditions: the obstacle task's wind (speed, turbulence) at the nominal mass, with seeds distinct from the
+    evaluation seeds (reported in ``conditions``). ``excitation_runs`` (default) follows from the coverage
+    target ``gamma.coverage_epsilon``/``coverage_beta``: enough samples for
+    :func:`~rampc.bounds.empirical.coverage_statement` to hold at that target; a smaller explicit number is
+    allowed (``--quick``) and its weaker confidence is reported.
     """
     g = cfg.gamma
     dt = cfg.dt
@@ -102,6 +109,9 @@ def characterize(cfg: ScenarioConfig, seed_offset: int = 1000, excitation_runs: 
                     xs[:, 2 * i] - HOME[i])))})
     # smooth random excitations on all axes at once (sums of sinusoids, like the tracking trajectories)
     Te = int(round(g.excitation_duration_s / dt))
+    n_required = required_samples(2, g.coverage_epsilon, g.coverage_beta)
+    if excitation_runs is None:
+        excitation_runs = max(1, int(np.ceil(n_required / Te)))
     t = np.arange(Te) * dt
     ramp = np.clip(t / 2.0, 0, 1)[:, None]
     for j in range(excitation_runs):
@@ -127,4 +137,13 @@ def characterize(cfg: ScenarioConfig, seed_offset: int = 1000, excitation_runs: 
         resid[a] = residual_box(xs_axis[a], rs_axis[a], A, B, g.margin)
         step_res[a] = residual_box(steps_x[a], steps_r[a], A, B, g.margin)
         theory[a] = l1_bounds(ctrls[a], reference_bound(cfg, a)).ideal_deviation
-    return Characterization(step_dev, resid, step_res, theory, g.method, runs)
+    coverage = {a: {**coverage_statement(resid[a].samples, 2, g.coverage_epsilon),
+                    "required_samples_for_target": n_required, "target_beta": g.coverage_beta,
+                    "excitation_runs": excitation_runs} for a in AXES}
+    pc = obstacle_plant_config(cfg, seed_offset)
+    conditions = {"wind_speed_m_s": cfg.obstacle.wind_speed_m_s, "turbulence_std_m_s": pc.turbulence_std_m_s,
+                  "mass_kg": pc.mass_kg, "nominal_mass_kg": pc.nominal_mass_kg,
+                  "note": "Γ is characterised at these conditions; runs under other conditions (e.g. the disturbed "
+                          "tracking: +30 % mass, 3 m/s wind) are outside them, and the Γ monitor reports how "
+                          "often their residual leaves Γ"}
+    return Characterization(step_dev, resid, step_res, theory, g.method, runs, coverage, conditions)

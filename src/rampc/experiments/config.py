@@ -163,8 +163,15 @@ class GammaConfig:
     step_amplitudes_m: tuple[float, ...] = (0.25, 0.5, 1.0)
     step_duration_s: float = 4.0
     excitation_duration_s: float = 20.0
+    # coverage target of the residual box (scenario approach, see rampc.bounds.coverage_statement): the
+    # number of excitation runs follows from it (3 runs of 20 s at 50 Hz for the defaults)
+    coverage_epsilon: float = 0.005
+    coverage_beta: float = 1e-6
 
     def __post_init__(self) -> None:
+        for k, v in (("coverage_epsilon", self.coverage_epsilon), ("coverage_beta", self.coverage_beta)):
+            if not (np.isfinite(v) and 0 < v < 1):
+                raise ConfigurationError(f"gamma.{k} must be in (0, 1); got {v}")
         if not (np.isfinite(self.margin) and self.margin >= 1.0):
             raise ConfigurationError(f"gamma.margin must be a finite number ≥ 1 (a stated safety factor); got "
                                      f"{self.margin}")

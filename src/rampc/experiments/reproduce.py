@@ -227,7 +227,7 @@ def reproduce(
     t0 = time.perf_counter()
     say(f"rampc {__version__}: reproduce into {out} (seed {cfg.seed}{', quick' if quick else ''})")
     say("characterising Γ (step responses and residual excitation)")
-    ch = characterize(cfg, excitation_runs=1 if quick else 3)
+    ch = characterize(cfg, excitation_runs=1 if quick else None)  # None: as many as the coverage target needs
     wall["characterize"] = time.perf_counter() - t0
     W = ch.W()
     tube_ctrl = make_controller("rampc", cfg, W)
