@@ -3,7 +3,8 @@ in a closed loop with the quadrotor simulated between steps, then replayed — i
 problems — through every route a user could pick:
 
 * ``rampc_full_step``: ``ComposedController.step`` (tube MPC + half-planes + 3 ℓ1 updates), verification included;
-* ``rampc_mpc``: ``TubeMPC.solve`` alone (verified);
+* ``rampc_mpc``: ``TubeMPC.solve`` alone (verified), with the terminal ingredients for tracking (the default);
+* ``rampc_mpc_no_terminal``: the same without them (the paper's (20)–(21));
 * ``osqp_direct``: OSQP used directly on the sparse (non-condensed) QP, warm-started, ``update(q, l, u, Ax)``;
 * ``cvxpy``: the non-condensed formulation with Parameters (Clarabel, default settings);
 * ``daqp_lean``: DAQP alone on rampc's condensed QP (all rows, least-distance form; data prepared outside the
@@ -46,7 +47,7 @@ from rampc.trajectories.library import make_trajectory
 
 W_BENCH = Zonotope.box([0.003, 0.04] * 3)
 OBSTACLE = Cylinder((0.0, 0.0), 0.7, 0.2)  # keep-out 0.9 m inside the 1.2 m circle: often near, sometimes active
-ROUTES = ("rampc_full_step", "rampc_mpc", "osqp_direct", "cvxpy", "daqp_lean")
+ROUTES = ("rampc_full_step", "rampc_mpc", "rampc_mpc_no_terminal", "osqp_direct", "cvxpy", "daqp_lean")
 
 
 class OSQPDirect:
@@ -58,9 +59,13 @@ class OSQPDirect:
         self.mpc, self.N, self.nx, self.nu = mpc, N, nx, nu
         nX = (N + 1) * nx
         self.nX = nX
-        n = nX + N * nu
-        Pm = sp.block_diag([sp.kron(sp.eye(N), mpc.Q), sp.csc_matrix(0.5 * (mpc.P + mpc.P.T)),
-                            sp.kron(sp.eye(N), mpc.R)], format="csc")
+        ts = mpc.terminal  # terminal ingredients for tracking: θ (artificial steady state) after the inputs
+        self.nth = nth = ts.n_theta if ts is not None else 0
+        n = nX + N * nu + nth
+        blocks_P = [sp.kron(sp.eye(N), mpc.Q), sp.csc_matrix(0.5 * (mpc.P + mpc.P.T)), sp.kron(sp.eye(N), mpc.R)]
+        if ts is not None:
+            blocks_P.append(sp.csc_matrix(ts.M_x.T @ mpc.T_offset @ ts.M_x))
+        Pm = sp.block_diag(blocks_P, format="csc")
         blocks, lo, hi = [], [], []
         # dynamics x_{i+1} − A x_i − B u_i = 0
         Ad = sp.lil_matrix((N * nx, n))
@@ -83,13 +88,21 @@ class OSQPDirect:
         hi.append(np.zeros(mz))
         # X ⊖ Z at stages 0..N (paired: double-sided rows), U ⊖ KZ
         F, glo, gup = paired_rows(mpc.X_t.F, mpc.X_t.g)
-        blocks.append(sp.hstack([sp.kron(sp.eye(N + 1), F), sp.csc_matrix((F.shape[0] * (N + 1), N * nu))],
+        blocks.append(sp.hstack([sp.kron(sp.eye(N + 1), F), sp.csc_matrix((F.shape[0] * (N + 1), N * nu + nth))],
                                 format="csc"))
         lo.append(np.tile(glo, N + 1))
         hi.append(np.tile(gup, N + 1))
-        blocks.append(sp.hstack([sp.csc_matrix((N * nu, nX)), sp.eye(N * nu)], format="csc"))
+        blocks.append(sp.hstack([sp.csc_matrix((N * nu, nX)), sp.eye(N * nu), sp.csc_matrix((N * nu, nth))],
+                                format="csc"))
         lo.append(np.tile(mpc.u_lo_t, N))
         hi.append(np.tile(mpc.u_hi_t, N))
+        if ts is not None:  # (x_N, θ) ∈ Ω
+            At = sp.lil_matrix((ts.g.size, n))
+            At[:, N * nx : (N + 1) * nx] = ts.G_x
+            At[:, nX + N * nu :] = ts.G_theta
+            blocks.append(At.tocsc())
+            lo.append(np.full(ts.g.size, -np.inf))
+            hi.append(ts.g.copy())
         # half-planes a_iᵀ x_i ≤ b_i − h_Z(a_i): a fixed dense pattern per stage, values updated per step
         Ah = sp.lil_matrix((N + 1, n))
         for i in range(N + 1):
@@ -119,6 +132,8 @@ class OSQPDirect:
         mpc, N, nx = self.mpc, self.N, self.nx
         ur = mpc.feedforward(ref)
         q = np.concatenate([(ref[:N] @ self.Qd.T).ravel(), ref[N] @ self.Pd.T, (ur @ self.Rd.T).ravel()])
+        if self.nth:
+            q = np.concatenate([q, mpc.terminal.M_x.T @ mpc.T_offset @ ref[N]])
         fx = self.FZ @ x
         self.l[self.z_rows] = fx - self.zup
         self.u[self.z_rows] = fx - self.zlo
@@ -177,6 +192,8 @@ def run(N: int, steps: int, seed: int) -> dict:
     rep = make_controller("rampc", cfg, W_BENCH)
     rep.reset(problems[0][0])
     mpc = make_controller("rampc", cfg, W_BENCH).mpc
+    cfg_nt = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, terminal_set="none"))
+    mpc_nt = make_controller("rampc", cfg_nt, W_BENCH).mpc
     cvx = CvxpyMPC(mpc, high_accuracy=False)
     exact = CvxpyMPC(mpc, high_accuracy=True)
     osq = OSQPDirect(mpc)
@@ -203,6 +220,11 @@ def run(N: int, steps: int, seed: int) -> dict:
                 times[route].append(time.perf_counter() - t0)
                 ur[route] = sol.u if sol.ok else None
                 paths[sol.path] = paths.get(sol.path, 0) + 1
+            elif route == "rampc_mpc_no_terminal":
+                t0 = time.perf_counter()
+                mpc_nt.solve(xk, window, halfplanes=hp)
+                times[route].append(time.perf_counter() - t0)
+                ur[route] = None  # another problem: not compared with the terminal-set solution
             elif route == "osqp_direct":
                 t0 = time.perf_counter()
                 ur[route] = osq.solve(xk, window, hp)
@@ -219,11 +241,13 @@ def run(N: int, steps: int, seed: int) -> dict:
                 times[route].append(time.perf_counter() - t0)
                 if flag == 1:
                     z = Rinv @ y
-                    ur[route] = z[: mpc.nu] + mpc.K @ (xk - z[mpc.N * mpc.nu :])
+                    ur[route] = z[: mpc.nu] + mpc.K @ (xk - z[mpc.N * mpc.nu : mpc.N * mpc.nu + mpc.nx])
                 else:
                     ur[route] = None
         ref_u = ur["rampc_mpc"]
         for route in ROUTES:
+            if route == "rampc_mpc_no_terminal":
+                continue
             if ur[route] is None or ref_u is None:
                 fails[route] += 1
             else:
@@ -233,6 +257,7 @@ def run(N: int, steps: int, seed: int) -> dict:
             if st == "optimal":
                 du_exact = max(du_exact, float(np.max(np.abs(u_e - ref_u))))
     out: dict = {"horizon": N, "steps": steps, "n_constraints": mpc.n_constraints, "n_variables": mpc.nz,
+                 "n_constraints_no_terminal": mpc_nt.n_constraints,
                  "closed_loop": {"rampc_full_step": stats(t_loop), "rampc_mpc": stats(t_loop_mpc)},
                  "replay": {r: stats(times[r]) for r in ROUTES},
                  "max_abs_du_vs_rampc": du, "failures": fails,
@@ -263,32 +288,50 @@ def l1_and_build(cfg: ScenarioConfig) -> dict:
     from rampc.experiments.axes import axis_controllers
     from rampc.experiments.mpc_setup import make_mpc
 
+    from rampc.sets import tracking
+
     l1 = axis_controllers(cfg.dt, cfg.l1)
-    builds = []
-    for _ in range(5):
+    builds, cached = [], []
+    for _ in range(3):
+        tracking._CACHE.clear()  # a new design: the invariant set for tracking is computed (LPs)
         t0 = time.perf_counter()
         make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W_BENCH)
         builds.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W_BENCH)  # the same design again: the set comes from the cache
+        cached.append(time.perf_counter() - t0)
+    nt = dataclasses.replace(cfg.mpc, terminal_set="none")
+    plain = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        make_mpc("tube", nt, l1, cfg.dt, W=W_BENCH)
+        plain.append(time.perf_counter() - t0)
     return {"l1_step_us_floats": float(np.median(ts) * 1e6), "l1_step_us_ndarray": t_arr * 1e6,
-            "tube_build_ms_median": float(np.median(builds) * 1e3)}
+            "tube_build_ms_median": float(np.median(builds) * 1e3),
+            "tube_build_ms_cached_terminal_set": float(np.median(cached) * 1e3),
+            "tube_build_ms_no_terminal_set": float(np.median(plain) * 1e3)}
 
 
 def readme_table(results: dict) -> str:
-    lines = ["| N | rows | closed loop: full step | replay: full step | rampc MPC | OSQP direct | cvxpy | DAQP alone "
-             "| max \\|Δu\\| OSQP / cvxpy / vs exact |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| N | rows | closed loop: full step | replay: full step | rampc MPC | rampc MPC, no terminal set | "
+             "OSQP direct | cvxpy | DAQP alone | max \\|Δu\\| OSQP / cvxpy / vs exact |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["horizons"]:
         rp, cl = r["replay"], r["closed_loop"]
         f = lambda d: f"{d['median_ms']:.3f} / {d['p99_ms']:.3f}"  # noqa: E731
         du = r["max_abs_du_vs_rampc"]
         lines.append(
             f"| {r['horizon']} | {r['n_constraints']} | {f(cl['rampc_full_step'])} | {f(rp['rampc_full_step'])} | "
-            f"{f(rp['rampc_mpc'])} | {f(rp['osqp_direct'])} | {f(rp['cvxpy'])} | {f(rp['daqp_lean'])} | "
+            f"{f(rp['rampc_mpc'])} | {f(rp.get('rampc_mpc_no_terminal', rp['rampc_mpc']))} | "
+            f"{f(rp['osqp_direct'])} | {f(rp['cvxpy'])} | {f(rp['daqp_lean'])} | "
             f"{du['osqp_direct']:.1e} / {du['cvxpy']:.1e} / {r['rampc_vs_cvxpy_high_accuracy_max_abs_du']:.1e} |")
     m = results["misc"]
     lines.append("")
     lines.append(f"Median / p99 per step in ms. ℓ1 update: {m['l1_step_us_floats']:.2f} µs per axis "
-                 f"({m['l1_step_us_ndarray']:.2f} µs through `step(ndarray)`); default tube construction "
-                 f"(mRPI + certificate, tightening, QP build): {m['tube_build_ms_median']:.1f} ms.")
+                 f"({m['l1_step_us_ndarray']:.2f} µs through `step(ndarray)`). Default tube construction (mRPI + "
+                 f"certificate, tightening, invariant set for tracking, QP build): {m['tube_build_ms_median']:.0f} ms "
+                 f"for a new design, {m['tube_build_ms_cached_terminal_set']:.0f} ms when the set is cached, "
+                 f"{m['tube_build_ms_no_terminal_set']:.0f} ms without terminal set.")
     return "\n".join(lines)
 
 

@@ -66,6 +66,13 @@ class CvxpyMPC:
         for i in range(N):
             cost += 0.5 * cp.quad_form(Ex[i], mpc.Q) + 0.5 * cp.quad_form(Eu[i], mpc.R)
         cost += 0.5 * cp.quad_form(Ex[N], 0.5 * (mpc.P + mpc.P.T))
+        self.theta = None
+        if getattr(mpc, "terminal", None) is not None:  # terminal ingredients for tracking
+            ts = mpc.terminal
+            self.theta = th = cp.Variable(ts.n_theta)
+            Es = cp.Variable(nx)
+            cons += [Es == ts.M_x @ th - self.Xr[N], ts.G_x @ X[N] + ts.G_theta @ th <= ts.g]
+            cost += 0.5 * cp.quad_form(Es, 0.5 * (mpc.T_offset + mpc.T_offset.T))
         self.prob = cp.Problem(cp.Minimize(cost), cons)
         assert self.prob.is_dpp()
 

@@ -57,3 +57,40 @@ def test_monte_carlo_bounds_never_violated(axis: str, gain: float | None) -> Non
     assert 0 < s.max_ratio_reference_deviation_13_observed <= 1
     assert 0 < s.max_ratio_ideal_deviation_16_observed <= 1
     assert s.max_observed_prediction_error > 0  # uncertainty did act
+
+
+def test_bound_12_holds_on_its_domain_and_is_not_uniform_in_r() -> None:
+    """(12) does not depend on r, but the observed prediction error grows linearly with it: the bound holds on
+    the experiments' domain (‖r‖∞ ≤ 3 m on z) and fails far outside it (gain 1, the paper's law)."""
+    import dataclasses
+
+    from rampc.bounds.montecarlo import check_bounds
+    from rampc.experiments.axes import axis_controller
+    from rampc.experiments.config import ScenarioConfig
+
+    cfg = ScenarioConfig()
+    l1 = dataclasses.replace(cfg.l1, z=dataclasses.replace(cfg.l1.z, adaptation_gain=1.0))
+    ctrl = axis_controller("z", cfg.dt, l1)
+    ratio = {r: check_bounds(ctrl, runs=4, steps=400, r_max=r, rng=np.random.default_rng(0)).to_dict()[
+        "max_ratio_prediction_error_12"] for r in (3.0, 3e4, 3e5)}
+    assert ratio[3.0] < 1e-3  # on the domain: holds, by far
+    assert ratio[3e5] > 1.0  # far outside: violated
+    assert 5.0 < ratio[3e5] / ratio[3e4] < 20.0  # growing linearly with r (the bound is constant in r)
+
+
+def test_analyze_reports_x0_and_both_gains(capsys) -> None:
+    import json
+
+    from rampc.cli.main import main
+
+    assert main(["analyze", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)["axes"]
+    assert d["z"]["x0"] == [1.2, 0.0] and d["x"]["x0"] == [0.0, 0.0]
+    for a in ("x", "y", "z"):
+        assert d[a]["adaptation_gain"] == 0.02 and "bounds_paper_gain" in d[a] and "proved" in d[a]["bounds_note"]
+    # the initial-state term of (11) enters (16) (through ‖x̂‖): starting at 1.2 m gives a larger bound than at 0
+    from rampc.experiments.analysis import analyze
+    from rampc.experiments.config import ScenarioConfig
+
+    at0 = analyze(ScenarioConfig(), x0={"z": (0.0, 0.0)})["axes"]["z"]["bounds"]["ideal_deviation_terms"]
+    assert d["z"]["bounds"]["ideal_deviation_terms"]["parametric"] > at0["parametric"]

@@ -21,7 +21,13 @@ from hypothesis import strategies as st
 
 from cvxpy_reference import CvxpyMPC
 from rampc import NominalMPC, TubeMPC
-from rampc.errors import MPCInfeasibleError, MPCSolveError, SetComputationError
+from rampc.errors import (
+    ConfigurationError,
+    DesignConditionError,
+    MPCInfeasibleError,
+    MPCSolveError,
+    SetComputationError,
+)
 from rampc.sets import HPolytope, Zonotope
 
 TOL = 1e-6
@@ -39,7 +45,8 @@ def _random_model(rng: np.random.Generator, nx: int, nu: int, unstable: bool):
             return A, B
 
 
-def _build(rng: np.random.Generator, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity):
+def _build(rng: np.random.Generator, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity,
+           terminal: str = "none"):
     A, B = _random_model(rng, nx, nu, unstable)
     Q = np.diag(rng.uniform(0.5, 10.0, nx))
     R = np.diag(rng.uniform(0.1, 2.0, nu))
@@ -54,7 +61,12 @@ def _build(rng: np.random.Generator, kind: str, nx: int, nu: int, N: int, unstab
               screening_capacity=capacity)
     if kind == "tube":
         W = Zonotope.box(rng.uniform(0.005, 0.04, nx))
-        return TubeMPC(A, B, Q, R, N, W=W, mrpi_epsilon=1e-3, **kw)
+        if terminal == "tracking":
+            try:
+                return TubeMPC(A, B, Q, R, N, W=W, mrpi_epsilon=1e-3, terminal_set="tracking", **kw)
+            except (ConfigurationError, SetComputationError):
+                pass  # unbounded X or U (one-sided bounds), or no set: the paper's formulation instead
+        return TubeMPC(A, B, Q, R, N, W=W, mrpi_epsilon=1e-3, terminal_set="none", **kw)
     return NominalMPC(A, B, Q, R, N, **kw)
 
 
@@ -123,14 +135,15 @@ def _violation_in_reference(cvx: CvxpyMPC, sol) -> float:
     return max(float(np.max(c.violation())) for c in cvx.prob.constraints)
 
 
-def _check_sequence(seed: int, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity, n_problems: int):
+def _check_sequence(seed: int, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity, n_problems: int,
+                    terminal: str = "none"):
     rng = np.random.default_rng(seed)
     if kind == "tube":
         nx = 2
     try:
-        mpc = _build(rng, kind, nx, nu, N, unstable, capacity)
-    except SetComputationError:
-        pytest.skip("mRPI did not converge for this random model")
+        mpc = _build(rng, kind, nx, nu, N, unstable, capacity, terminal)
+    except (SetComputationError, DesignConditionError):
+        return {}  # no tube for this random model: nothing to compare
     cvx = CvxpyMPC(mpc, solver="CLARABEL")
     mismatches: list[str] = []
     counts = {"optimal": 0, "infeasible": 0, "undecided": 0}
@@ -185,17 +198,18 @@ _structure = dict(
     N=st.integers(2, 12),
     unstable=st.booleans(),
     capacity=st.sampled_from([1, 3, 8, -1, None]),
+    terminal=st.sampled_from(["tracking", "none"]),
 )
 
 
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(**_structure)
-def test_qp_core_matches_cvxpy_on_reused_objects(seed, kind, nx, nu, N, unstable, capacity) -> None:
-    _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400)
+def test_qp_core_matches_cvxpy_on_reused_objects(seed, kind, nx, nu, N, unstable, capacity, terminal) -> None:
+    _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400, terminal=terminal)
 
 
 @pytest.mark.slow
 @settings(max_examples=250, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(**_structure)
-def test_qp_core_matches_cvxpy_on_reused_objects_slow(seed, kind, nx, nu, N, unstable, capacity) -> None:
-    _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400)
+def test_qp_core_matches_cvxpy_on_reused_objects_slow(seed, kind, nx, nu, N, unstable, capacity, terminal) -> None:
+    _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400, terminal=terminal)

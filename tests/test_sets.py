@@ -129,3 +129,24 @@ def test_certified_reduction_on_a_normal_system() -> None:
     # it contains the exact set (any RPI set contains the minimal one)
     D = np.random.default_rng(0).normal(size=(100, 2))
     assert np.all(red.support(D) >= exact.Z.support(D) - 1e-3)
+
+
+def test_reduced_mrpi_epsilon_bounds_the_inf_norm_hausdorff_distance() -> None:
+    """With order reduction, ε_achieved must bound d_H∞(Z_reduced, F∞): checked against a dense sampling of
+    directions on the ℓ1 sphere (the growth along the axes alone can be too small)."""
+    from rampc.sets.mrpi import hausdorff_inf_outer, mrpi_outer
+
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        A = rng.normal(size=(2, 2))
+        A *= rng.uniform(0.5, 0.9) / max(abs(np.linalg.eigvals(A)))
+        W = Zonotope.box(rng.uniform(0.01, 0.1, 2))
+        full = mrpi_outer(A, W, 1e-4)
+        red = mrpi_outer(A, W, 1e-4, max_generators=4)
+        th = np.linspace(0, 2 * np.pi, 20001)
+        D = np.stack([np.cos(th), np.sin(th)], axis=1)
+        D /= np.abs(D).sum(axis=1, keepdims=True)
+        sampled = float(np.max(red.Z.support(D) - full.Z.support(D)))
+        exact = hausdorff_inf_outer(red.Z, full.Z)
+        assert sampled <= exact + 1e-12 and exact <= sampled + 1e-6
+        assert red.epsilon_achieved >= exact  # ε of the reduced set includes what the reduction added

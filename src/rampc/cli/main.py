@@ -63,7 +63,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print(f"  λθ = {_fmt(d['lambda_theta'])}  λξ = {_fmt(d['lambda_xi'])}  condition (6): "
               f"{'holds' if d['condition_holds'] else 'VIOLATED'}; admissible bandwidths [rad/s]: "
               f"{d['admissible_bandwidth_range_rad_s']}")
-        print(f"  bounds for ‖r‖∞ ≤ {_fmt(d['r_max'])}:")
+        print(f"  bounds for ‖r‖∞ ≤ {_fmt(d['r_max'])} from x0 = {d['x0']} (adaptation gain {d['adaptation_gain']}; "
+              "(12) is proved for gain 1, see bounds_paper_gain in --json):")
         print(f"    (12) ‖x̃‖∞    ≤ {_fmt(b['prediction_error'])}   (w = {b['constants']['w']}, "
               f"μ = {b['constants']['mu']}, ρmax = {_fmt(b['constants']['rho_max'])})")
         print(f"    (13) ‖xref−x‖∞ ≤ {_fmt(b['reference_deviation'])}")

@@ -124,6 +124,10 @@ class MPCConfig:
     ancillary_damping: float = 0.9
     mrpi_epsilon: float = 2e-3
     mrpi_max_generators: int = 0  # 0: exact ε-outer mRPI; > 0: certified reduction to ≤ this many per axis
+    # terminal ingredients for tracking of the tube MPC (artificial steady state, offset cost, invariant set for
+    # tracking); "none" is the paper's (20)-(21) without a terminal set
+    terminal_set: Literal["tracking", "none"] = "tracking"
+    terminal_lambda: float = 0.95
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -135,6 +139,8 @@ class MPCConfig:
                   mrpi_epsilon=self.mrpi_epsilon)
         if not (0 < self.ancillary_damping <= 1):
             raise ConfigurationError(f"mpc.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
+        if not (np.isfinite(self.terminal_lambda) and 0 < self.terminal_lambda < 1):
+            raise ConfigurationError(f"mpc.terminal_lambda must be in (0, 1); got {self.terminal_lambda}")
         if self.mrpi_max_generators < 0:
             raise ConfigurationError(f"mpc.mrpi_max_generators must be ≥ 0; got {self.mrpi_max_generators}")
         for i, a in enumerate("xyz"):

@@ -84,7 +84,8 @@ def make_mpc(
         if W is None:
             raise ValueError("the tube MPC needs W")
         return TubeMPC(
-            A, B, Q, R, N, W=W, mrpi_epsilon=cfg.mrpi_epsilon, max_generators=cfg.mrpi_max_generators or None, **common
+            A, B, Q, R, N, W=W, mrpi_epsilon=cfg.mrpi_epsilon, max_generators=cfg.mrpi_max_generators or None,
+            terminal_set=cfg.terminal_set, terminal_lambda=cfg.terminal_lambda, **common
         )
     if kind == "nominal":
         return NominalMPC(A, B, Q, R, N, **common)

@@ -7,6 +7,7 @@ CSV/npz series, the effective config, figures and ``report.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -89,6 +90,11 @@ def _specs(cfg: ScenarioConfig, gamma: list[float], out: Path) -> list[dict[str,
             for c in CONTROLLERS:
                 specs.append({**base, "task": tr, "controller": c, "condition": "disturbed",
                               "name": f"track_{tr}_{c}_disturbed"})
+    if cfg.mpc.terminal_set == "tracking":  # what the terminal ingredients cost: RAMPC without them
+        cfg_none = cfg.replace(mpc=dataclasses.replace(cfg.mpc, terminal_set="none"))
+        for tr in cfg.tracking.trajectories:
+            specs.append({**base, "config": cfg_none.to_dict(), "task": tr, "controller": "rampc",
+                          "condition": "nominal", "variant": "terminal_none", "name": f"track_{tr}_rampc_noterminal"})
     for s in range(cfg.obstacle.seeds):
         for c in CONTROLLERS:
             specs.append({**base, "task": "obstacle", "controller": c, "seed": s, "name": f"obstacle_s{s:02d}_{c}",
@@ -161,6 +167,9 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
     }
     for r in results:
         if r["task"] == "obstacle":
+            continue
+        if r.get("variant") == "terminal_none":
+            summary.setdefault("tracking_terminal_none", {}).setdefault(r["task"], {})[r["controller"]] = r["metrics"]
             continue
         key = "tracking" if r["condition"] == "nominal" else "tracking_disturbed"
         summary[key].setdefault(r["task"], {})[r["controller"]] = r["metrics"]

@@ -73,5 +73,6 @@ def job(spec: dict[str, Any]) -> dict[str, Any]:
         if spec.get("csv", True):
             res.save_csv(stem.with_suffix(".csv"))
     return {"name": spec["name"], "task": spec["task"], "controller": spec["controller"],
-            "seed": spec.get("seed"), "condition": spec.get("condition", "nominal"), "metrics": res.metrics(),
+            "seed": spec.get("seed"), "condition": spec.get("condition", "nominal"), "variant": spec.get("variant"),
+            "metrics": res.metrics(),
             "wall_time_s": res.meta["wall_time_s"]}

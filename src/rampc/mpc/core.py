@@ -33,6 +33,7 @@ from rampc.errors import (
 from rampc.linear.lti import Array, as_matrix, dlqr
 from rampc.mpc.qp import VALUE_LIMIT, KKTReport, QPResult, VerifiedQP
 from rampc.sets.polytope import HPolytope, paired_rows
+from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
 
 FailurePolicy = Literal["raise", "hold", "ancillary"]
@@ -71,6 +72,7 @@ class MPCSolution:
     fallbacks_total: int
     kkt: KKTReport | None = None
     path: str = ""
+    theta: Array | None = None
     _cost_data: tuple[Array, Array, Array, Array | None, tuple[Array, ...]] | None = field(
         default=None, repr=False, compare=False
     )
@@ -79,9 +81,16 @@ class MPCSolution:
     def ok(self) -> bool:
         return self.status.ok and self.fallback is None
 
+    @property
+    def x_s(self) -> Array | None:
+        """The artificial steady state ``M_x θ`` (terminal ingredients for tracking; None without)."""
+        off = self.__dict__.get("_offset")
+        return None if off is None or self.theta is None else off[0] @ self.theta
+
     @cached_property
     def cost(self) -> float:
-        """The tracking cost (20) at the plan (NaN on failure); computed on first access."""
+        """The MPC objective at the plan: the tracking cost (20), plus the offset cost ``½‖x_s − r_N‖²_T``
+        with terminal ingredients for tracking (NaN on failure); computed on first access."""
         if self._cost_data is None:
             return float("nan")
         X, U, Xr, Ur, (A, Bpinv, Q, R, P) = self._cost_data
@@ -89,7 +98,12 @@ class MPCSolution:
             Ur = (Xr[1:] - Xr[:-1] @ A.T) @ Bpinv.T
         ex, eu = X - Xr, U - Ur
         stage = np.einsum("ij,jk,ik->", ex[:-1], Q, ex[:-1]) + np.einsum("ij,jk,ik->", eu, R, eu)
-        return float(0.5 * (stage + ex[-1] @ P @ ex[-1]))
+        total = stage + ex[-1] @ P @ ex[-1]
+        off = self.__dict__.get("_offset")
+        if off is not None and self.theta is not None:
+            d = off[0] @ self.theta - Xr[-1]
+            total += d @ off[1] @ d
+        return float(0.5 * total)
 
 
 def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
@@ -135,6 +149,22 @@ def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
     )
 
 
+def _bounded(P: HPolytope) -> bool:
+    """Whether the finite rows of ``P`` bound every coordinate (2n LPs)."""
+    from scipy.optimize import linprog
+
+    fin = np.isfinite(P.g)
+    F, g = P.F[fin], P.g[fin]
+    for i in range(P.dim):
+        for s in (1.0, -1.0):
+            c = np.zeros(P.dim)
+            c[i] = -s
+            res = linprog(c, A_ub=F, b_ub=g, bounds=[(None, None)] * P.dim, method="highs")
+            if res.status != 0:
+                return False
+    return True
+
+
 def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Array:
     out = np.full(n, default) if v is None else np.asarray(v, dtype=float).ravel().copy()
     if out.size != n:
@@ -169,6 +199,13 @@ class LinearMPC:
     screening_capacity : rows handed to DAQP in its first screened attempt when the previous active set does
         not verify (:class:`~rampc.mpc.qp.VerifiedQP`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None``
         gives DAQP every row at once. It changes the speed, never the answer.
+    terminal_set : tube MPC only. ``"tracking"``: terminal ingredients for tracking (Limon et al. 2008, 2010):
+        an artificial steady state ``(x_s, u_s) = (M_x θ, M_u θ)`` as decision variables, the offset cost
+        ``½‖x_s − r_N‖²_T``, and the terminal constraint ``(x_N, θ) ∈ Ω`` with Ω the invariant set for tracking
+        on the tightened constraints (:func:`~rampc.sets.tracking.tracking_invariant_set`, λ =
+        ``terminal_lambda``, computed once per design and cached). ``"none"``: the paper's (20)–(21). A
+        precomputed :class:`~rampc.sets.tracking.TrackingSet` is accepted too.
+    offset_weight : T of the offset cost (default: P).
 
     Numeric domain: measurements, references, bounds and half-plane data must be NaN-free with finite
     magnitudes ≤ :data:`~rampc.mpc.qp.VALUE_LIMIT` (``±inf`` is allowed for bounds and half-plane offsets);
@@ -195,6 +232,9 @@ class LinearMPC:
         solver: str = "daqp",
         on_failure: FailurePolicy = "raise",
         screening_capacity: int | None = -1,
+        terminal_set: Literal["none", "tracking", "auto"] | TrackingSet = "none",
+        terminal_lambda: float = 0.95,
+        offset_weight: ArrayLike | None = None,
     ) -> None:
         self.A = as_matrix("A", A)
         nx = self.A.shape[0]
@@ -282,12 +322,37 @@ class LinearMPC:
         self._z_centred = Z is None or not np.any(Z.c)
         self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
 
+        # ---- terminal ingredients for tracking (tube MPC)
+        self.terminal: TrackingSet | None = None
+        self.terminal_note = "none requested"
+        if terminal_set == "auto":  # tracking when X ⊖ Z and U ⊖ KZ are bounded, else nothing to keep feasible
+            bounded_u = bool(np.isfinite(self.u_lo_t).all() and np.isfinite(self.u_hi_t).all())
+            bounded_x = bool(self.X_t.F.shape[0]) and bounded_u and _bounded(self.X_t)
+            terminal_set = "tracking" if (self.tube and bounded_x) else "none"
+            self.terminal_note = ("auto: tracking" if terminal_set == "tracking" else
+                                  "auto: none (X ⊖ Z or U ⊖ KZ unbounded: no invariant set for tracking)")
+        if isinstance(terminal_set, TrackingSet):
+            self.terminal = terminal_set
+            self.terminal_note = "given"
+        elif terminal_set == "tracking":
+            if not self.tube:
+                raise ConfigurationError("terminal_set='tracking' is implemented for the tube MPC only")
+            self.terminal = cached_tracking_set(self.A, self.B, self.K, self.X_t, self.u_lo_t, self.u_hi_t,
+                                                float(terminal_lambda))
+            if self.terminal_note == "none requested":
+                self.terminal_note = "tracking"
+        elif terminal_set != "none":
+            raise ConfigurationError(f"terminal_set must be 'none', 'tracking' or 'auto'; got {terminal_set!r}")
+        nth = self.terminal.n_theta if self.terminal is not None else 0
+        self.n_theta = nth
+        self.T_offset = (self.P if offset_weight is None else as_matrix("offset_weight", offset_weight, (nx, nx)))
+
         # ---- condensed QP structure (built once)
         Phi, Gam = _stack_prediction(self.A, self.B, N)
         self._Phi, self._Gam = Phi, Gam
         nU = N * nu
-        self.nz = nz = nU + (nx if self.tube else 0)
-        Mx = np.hstack([Gam, Phi]) if self.tube else Gam
+        self.nz = nz = nU + (nx if self.tube else 0) + nth
+        Mx = np.hstack([Gam, Phi, np.zeros((Phi.shape[0], nth))]) if self.tube else Gam
         Mu = np.hstack([np.eye(nU), np.zeros((nU, nz - nU))])
         Qb = np.kron(np.eye(N + 1), self.Q)
         Qb[N * nx :, N * nx :] = self.P
@@ -295,6 +360,10 @@ class LinearMPC:
         self._Mx = Mx
         Mx_stage = Mx.reshape(N + 1, nx, nz)
         H = Mx.T @ Qb @ Mx + Mu.T @ Rb @ Mu
+        self._th = slice(nz - nth, nz)
+        if self.terminal is not None:  # offset cost ½‖M_x θ − r_N‖²_T
+            MxT = self.terminal.M_x
+            H[self._th, self._th] += MxT.T @ self.T_offset @ MxT
         H = 0.5 * (H + H.T)
         if np.min(np.linalg.eigvalsh(H)) <= 1e-12 * max(1.0, float(np.max(np.abs(H)))):
             raise ConfigurationError("the condensed Hessian is singular; use Q ≻ 0 or a positive-definite P")
@@ -309,6 +378,10 @@ class LinearMPC:
             Fff[i * nu : (i + 1) * nu, (i + 1) * nx : (i + 2) * nx] = self._Bpinv
             Fff[i * nu : (i + 1) * nu, i * nx : (i + 1) * nx] = -self._Bpinv @ self.A
         self._Lff = -(self._L1 + self._L2 @ Fff)
+        self._Loff = np.zeros((nz, (N + 1) * nx))  # the offset cost's linear term −M_xᵀ T r_N
+        if self.terminal is not None:
+            self._Loff[self._th, N * nx :] = -self.terminal.M_x.T @ self.T_offset
+            self._Lff += self._Loff
         self._cost_mats = (self.A, self._Bpinv, self.Q, self.R, self.P)
 
         # ---- constant rows: input bounds (on u_i), state rows per stage, x(k) − x_0 ∈ Z (tube).
@@ -335,11 +408,18 @@ class LinearMPC:
             FZp, zlo, zup = paired_rows(self._FZ, self._gZ)
             self._FZp, self._zlo, self._zup = FZp, zlo, zup
             rows_z = np.zeros((FZp.shape[0], nz))
-            rows_z[:, nU:] = -FZp
+            rows_z[:, nU : nU + nx] = -FZp
         else:
             rows_z = np.zeros((0, nz))
-        A_static = np.vstack([rows_u, rows_x, rows_z])
+        if self.terminal is not None:  # (x_N, θ) ∈ Ω:  G_x x_N + G_θ θ ≤ g
+            ts = self.terminal
+            rows_t = ts.G_x @ Mx_stage[N]
+            rows_t[:, self._th] += ts.G_theta
+        else:
+            rows_t = np.zeros((0, nz))
+        A_static = np.vstack([rows_u, rows_x, rows_z, rows_t])
         self._nu_rows, self._nx_rows, self._nz_rows = rows_u.shape[0], rows_x.shape[0], rows_z.shape[0]
+        self._nt_rows = rows_t.shape[0]
         m = A_static.shape[0] + ns_stage
         self._bl = np.full(m, -np.inf)
         self._bu = np.full(m, np.inf)
@@ -349,6 +429,9 @@ class LinearMPC:
         if self._x_rhs is None and self._nx_rows:  # tube: the state rows do not depend on x
             self._bu[o : o + self._nx_rows] = self._x_up0
             self._bl[o : o + self._nx_rows] = self._x_lo0
+        if self._nt_rows:
+            ot = self._nu_rows + self._nx_rows + self._nz_rows
+            self._bu[ot : ot + self._nt_rows] = self.terminal.g if self.terminal is not None else np.inf
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
             screening_capacity = min(m, max(24, nz // 2))
         self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
@@ -459,9 +542,11 @@ class LinearMPC:
         Returns ``(f, rows, infeasible_reason)``; the reason is non-empty when a half-plane is ``b = −inf``.
         """
         if Ur is None:
-            f = self._Lff @ R.ravel()  # = −L1 r − L2 B⁺(r_{i+1} − A r_i)
+            f = self._Lff @ R.ravel()  # = −L1 r − L2 B⁺(r_{i+1} − A r_i) (− M_xᵀT r_N with the offset cost)
         else:
             f = self._L1 @ (-R.ravel()) - self._L2 @ Ur.ravel()
+            if self.terminal is not None:
+                f = f + self._Loff @ R.ravel()
         if not self.tube:
             f = f + self._L1Phi @ x
         bl, bu = self._bl, self._bu
@@ -478,7 +563,7 @@ class LinearMPC:
             fx = x @ self._FZp_sT
             np.subtract(self._zup_s, fx, out=bu[o : o + nzr])
             np.subtract(self._zlo_s, fx, out=bl[o : o + nzr])
-        o += nzr
+        o += nzr + self._nt_rows
         if hp is None:
             bu[o:] = np.inf
             return f, self._hp_zero, ""
@@ -504,7 +589,7 @@ class LinearMPC:
         U = z[:nU].reshape(self.N, self.nu)
         X = self._Mx @ z
         if self.tube:
-            x0 = z[nU:]
+            x0 = z[nU : nU + self.nx]
         else:
             x0 = x.copy()
             X += self._Phi @ x
@@ -567,7 +652,10 @@ class LinearMPC:
             iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=res.kkt,
             path=res.path, _cost_data=(X, U, R, Ur, self._cost_mats),
+            theta=res.z[self._th].copy() if self.terminal is not None else None,
         )
+        if self.terminal is not None:
+            object.__setattr__(sol, "_offset", (self.terminal.M_x, self.T_offset))
         self._prev = sol
         self._shift = 0
         return sol

@@ -21,7 +21,12 @@ class TubeMPC(LinearMPC):
     Give either ``Z`` or the disturbance set ``W`` (a :class:`Zonotope`, e.g. ``Zonotope.box(γ)``), from
     which Z is the ε-outer mRPI approximation for ``A + B K`` (``mrpi_epsilon``), optionally reduced to at
     most ``max_generators`` generators per block by a certified outer reduction (fewer QP rows). See
-    :class:`~rampc.mpc.core.LinearMPC` for the other parameters.
+    :class:`~rampc.mpc.core.LinearMPC` for the other parameters. ``terminal_set="auto"`` (default:
+    "tracking" when the tightened sets are bounded, else "none"); ``"tracking"``: terminal ingredients for
+    tracking — an artificial steady state, an offset cost and the invariant set for tracking as terminal
+    constraint — which make the tube MPC recursively feasible for any piecewise-constant
+    reference while the disturbances stay in W (Limon et al. 2010, Theorem 1); ``"none"``: the paper's (20)–(21),
+    without that guarantee.
     """
 
     tube = True
@@ -39,6 +44,7 @@ class TubeMPC(LinearMPC):
         K: ArrayLike | None = None,
         mrpi_epsilon: float = 1e-3,
         max_generators: int | None = None,
+        terminal_set: Any = "auto",
         **kwargs: Any,
     ) -> None:
         A2 = as_matrix("A", A)
@@ -58,7 +64,7 @@ class TubeMPC(LinearMPC):
             self.mrpi = mrpi_outer(A2 + B2 @ Kmat, W, mrpi_epsilon, max_generators=max_generators)
             Z = self.mrpi.Z
         self.W = W
-        super().__init__(A2, B2, Q, R, horizon, K=Kmat, Z=Z, **kwargs)
+        super().__init__(A2, B2, Q, R, horizon, K=Kmat, Z=Z, terminal_set=terminal_set, **kwargs)
 
     @property
     def A_K(self) -> np.ndarray:

@@ -110,6 +110,21 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
                      f"{_pct(m.get('gamma_exceedance_rate'))} | "
                      f"{_f(m['solve_ms_median'])} / {_f(m['solve_ms_p99'])} | {m['fallbacks']} |")
     L.append("\n![tracking error](tracking_error.png)\n\n![trajectories](trajectories_3d.png)\n")
+    tn = s.get("tracking_terminal_none") or {}
+    if tn:
+        L.append("## Terminal ingredients for tracking: what they cost\n")
+        L.append("RAMPC's tube MPC has an artificial steady state, an offset cost and the invariant set for tracking "
+                 "as terminal constraint (recursive feasibility for any piecewise-constant reference, Limon et al. "
+                 "2010; not in the paper). The same runs without them (the paper's (20)–(21)):\n")
+        L.append("| trajectory | e with [m] | e without [m] | ratio | violations with / without | fallbacks with / "
+                 "without |\n|---|---|---|---|---|---|")
+        for tr, row in tn.items():
+            w, wo = s["tracking"][tr]["rampc"], row["rampc"]
+            L.append(f"| {tr} | {w['mean_position_error_m']:.4f} | {wo['mean_position_error_m']:.4f} | "
+                     f"{w['mean_position_error_m'] / wo['mean_position_error_m']:.3f} | "
+                     f"{w['constraint_violations']} / {wo['constraint_violations']} | {w['fallbacks']} / "
+                     f"{wo['fallbacks']} |")
+        L.append("")
     if s["tracking_disturbed"]:
         L.append(f"## Adaptation: +{round(100 * (DISTURBED['mass_factor'] - 1))} % mass and "
                  f"{DISTURBED['wind_m_s']} m/s wind\n")

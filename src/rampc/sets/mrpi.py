@@ -80,6 +80,32 @@ def reduce_rpi(A_K: Array, W: Zonotope, Z: Zonotope, max_generators: int) -> Zon
     return best
 
 
+def hausdorff_inf_outer(Zo: Zonotope, Z: Zonotope) -> float:
+    """∞-norm Hausdorff distance of zonotopes ``Zo ⊇ Z``: ``max_{‖d‖₁ = 1} h_Zo(d) − h_Z(d)``.
+
+    Exact in 2-D: on each edge of the ℓ1 sphere the difference of support functions is piecewise linear with
+    kinks where ``d ⟂ g`` for a generator g of either set, so its maximum is at a kink or an edge end (growth
+    along the coordinate axes alone is not enough: the difference is not convex). In other dimensions, the
+    valid upper bound ``max_i h_Zo(±e_i) ∓ c_i`` (``h_Z(d) ≥ dᵀc`` since Z contains its centre c).
+    """
+    n = Zo.dim
+    if n != 2:
+        E = np.vstack([np.eye(n), -np.eye(n)])
+        return float(np.max(np.atleast_1d(Zo.support(E)) - np.atleast_1d(E @ Z.c)))
+    verts = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    G = np.hstack([Zo.G, Z.G])
+    dirs = [verts]
+    for j in range(4):
+        p, q = verts[j], verts[(j + 1) % 4]
+        den = (p - q) @ G
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (p @ G) / den
+        t = t[np.isfinite(t) & (t > 0) & (t < 1)]
+        dirs.append((1 - t)[:, None] * p + t[:, None] * q)
+    D = np.vstack(dirs)
+    return float(np.max(np.atleast_1d(Zo.support(D)) - np.atleast_1d(Z.support(D))))
+
+
 def _facets_of(W: Zonotope) -> tuple[Array, Array]:
     H = W.to_hpolytope()
     return H.F, H.g
@@ -123,9 +149,8 @@ def _mrpi_block(
     if max_generators is not None:
         Zo = reduce_rpi(A, W, Z, max_generators)
         if Zo is not None:
-            # distance of the reduced set from F∞ in the ∞-norm: ε plus what the reduction added
-            E = np.vstack([np.eye(n), -np.eye(n)])
-            eps_ach += float(np.max(np.atleast_1d(Zo.support(E)) - np.atleast_1d(Z.support(E))))
+            # distance of the reduced set from F∞ in the ∞-norm: ε plus d_H(Zo, Z) (triangle inequality)
+            eps_ach += hausdorff_inf_outer(Zo, Z)
             n_before = Z.n_generators
             Z = Zo
     return Z, s, alpha, eps_ach, n_before

@@ -1,0 +1,280 @@
+"""The invariant set for tracking: terminal ingredient of the tube MPC for tracking (Limon, Alvarado, Alamo,
+Camacho 2008; tube version: Alvarado et al. 2007, Limon et al. 2010).
+
+Steady states of ``x+ = A x + B u`` are parametrised as ``(x_s, u_s) = (M_x θ, M_u θ)`` with ``[M_x; M_u]`` a
+basis of the null space of ``[A − I, B]``. Under the terminal law ``u = u_s + K(x − x_s)`` the augmented state
+``w = (x, θ)`` evolves as ``w+ = Φ w`` with ``Φ = [[A + BK, B(M_u − K M_x)], [0, I]]``. The set is the maximal
+positively invariant set of ``w+ = Φ w`` in which ``x ∈ X``, ``u ∈ U`` (the tube's tightened sets) and the
+artificial steady state lies in the λ-contracted sets (``λ < 1``, about their centres), which makes it finitely
+determined (Gilbert & Tan 1991): rows ``H Φ^k w ≤ h`` are added for ``k = 0, 1, …`` until every row of a step is
+redundant (one LP per row), and the result is certified by LPs: ``max_{w ∈ Ω} G_i Φ w ≤ g_i`` (invariance) and
+``max_{w ∈ Ω} H_j w ≤ h_j`` (constraints). Block-diagonal systems (the quadrotor's axes) are computed per
+block.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike
+from scipy.optimize import linprog
+from scipy.sparse.csgraph import connected_components
+
+from rampc.errors import ConfigurationError, SetComputationError
+from rampc.linear.lti import Array
+from rampc.sets.polytope import HPolytope
+
+
+@dataclass(frozen=True)
+class TrackingSet:
+    """``Ω = {(x, θ) : G_x x + G_θ θ ≤ g}`` with ``x_s = M_x θ``, ``u_s = M_u θ``.
+
+    Attributes
+    ----------
+    G_x, G_theta, g : the rows.
+    M_x, M_u : the steady-state parametrisation.
+    lam : the contraction of the steady-state constraints.
+    k_star : the largest k whose rows were needed (per block: the largest).
+    certified : invariance and constraint satisfaction verified by LPs; ``certificate_margin`` the smallest
+        slack of those checks (≥ −tol when certified).
+    """
+
+    G_x: Array
+    G_theta: Array
+    g: Array
+    M_x: Array
+    M_u: Array
+    lam: float
+    k_star: int
+    certified: bool
+    certificate_margin: float
+
+    @property
+    def n_theta(self) -> int:
+        return self.M_x.shape[1]
+
+    def contains(self, x: ArrayLike, theta: ArrayLike, tol: float = 1e-9) -> bool:
+        w = self.G_x @ np.asarray(x, dtype=float) + self.G_theta @ np.asarray(theta, dtype=float)
+        return bool(np.all(w <= self.g + tol * (1.0 + np.abs(self.g))))
+
+
+def steady_state_basis(A: Array, B: Array) -> tuple[Array, Array]:
+    """``(M_x, M_u)``: an orthonormal basis of ``{(x, u) : x = A x + B u}``."""
+    nx = A.shape[0]
+    N = sla.null_space(np.hstack([A - np.eye(nx), B]))
+    if N.shape[1] == 0:
+        raise SetComputationError("the model has no steady state other than the origin; tracking is impossible")
+    return N[:nx], N[nx:]
+
+
+def _lp_max(c: Array, A: Array, b: Array) -> float:
+    """``max cᵀw s.t. A w ≤ b`` (inf if unbounded, nan if infeasible)."""
+    res = linprog(-c, A_ub=A, b_ub=b, bounds=[(None, None)] * c.size, method="highs")
+    if res.status == 3:
+        return np.inf
+    if res.status != 0:
+        return np.nan
+    return float(-res.fun)
+
+
+def _mpi(Phi: Array, H: Array, h: Array, S: Array, s: Array, max_steps: int, tol: float) -> tuple[Array, Array, int]:
+    """Maximal positively invariant set of ``w+ = Φw`` within ``H w ≤ h``, intersected with ``S w ≤ s``."""
+    rows, rhs = [S, H], [s, h]
+    Hk = H
+    cur_A, cur_b = np.vstack(rows), np.concatenate(rhs)
+    for k in range(1, max_steps + 1):
+        Hk = Hk @ Phi
+        added = False
+        for i in range(Hk.shape[0]):
+            v = _lp_max(Hk[i], cur_A, cur_b)
+            if np.isnan(v):
+                raise SetComputationError("the invariant set for tracking is empty (an LP was infeasible); "
+                                          "loosen the constraints, shrink Z, or raise λ")
+            if v <= h[i] + tol * (1.0 + abs(h[i])):
+                continue
+            cur_A = np.vstack([cur_A, Hk[i]])
+            cur_b = np.append(cur_b, h[i])
+            added = True
+        if not added:
+            return cur_A, cur_b, k - 1
+    raise SetComputationError(f"the invariant set for tracking was not determined within {max_steps} steps; "
+                              "use a smaller λ or a faster ancillary gain K")
+
+
+def _remove_redundant(A: Array, b: Array, tol: float) -> tuple[Array, Array]:
+    keep = np.ones(A.shape[0], dtype=bool)
+    for i in range(A.shape[0]):
+        keep[i] = False
+        v = _lp_max(A[i], A[keep], b[keep])
+        if not (v <= b[i] + tol * (1.0 + abs(b[i]))):
+            keep[i] = True
+    return A[keep], b[keep]
+
+
+def _blocks(A: Array, B: Array, K: Array, F: Array) -> list[tuple[Array, Array]]:
+    """Independent (state, input) blocks: coupled by A, B, K or a constraint row."""
+    nx, nu = B.shape
+    n = nx + nu
+    P = np.zeros((n, n), dtype=bool)
+    P[:nx, :nx] = (A != 0) | (A.T != 0)
+    P[:nx, nx:] = (B != 0) | (K.T != 0)
+    P[nx:, :nx] = P[:nx, nx:].T
+    for row in F:
+        idx = np.flatnonzero(row != 0)
+        P[np.ix_(idx, idx)] = True
+    k, lab = connected_components(P, directed=False)
+    out = []
+    for c in range(k):
+        members = np.flatnonzero(lab == c)
+        xs, us = members[members < nx], members[members >= nx] - nx
+        if xs.size:
+            out.append((xs, us))
+    return out
+
+
+def tracking_invariant_set(
+    A: ArrayLike,
+    B: ArrayLike,
+    K: ArrayLike,
+    X: HPolytope,
+    u_lower: ArrayLike,
+    u_upper: ArrayLike,
+    lam: float = 0.99,
+    max_steps: int = 400,
+    tol: float = 1e-9,
+) -> TrackingSet:
+    """The invariant set for tracking of ``x+ = Ax + Bu`` under ``u = u_s + K(x − x_s)`` within ``X`` and
+    ``u_lower ≤ u ≤ u_upper`` (pass the tube's tightened X ⊖ Z, U ⊖ KZ), steady states λ-contracted.
+
+    Raises
+    ------
+    ConfigurationError : bad shapes, ``A + BK`` not Schur, λ outside (0, 1), unbounded constraint sets.
+    SetComputationError : empty, or not determined within ``max_steps``.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    K = np.asarray(K, dtype=float)
+    nx, nu = B.shape
+    if A.shape != (nx, nx) or K.shape != (nu, nx) or X.dim != nx:
+        raise ConfigurationError(f"shapes: A {A.shape}, B {B.shape}, K {K.shape}, X in R^{X.dim}")
+    if not 0 < lam < 1:
+        raise ConfigurationError(f"λ must be in (0, 1); got {lam}")
+    if max(abs(np.linalg.eigvals(A + B @ K))) >= 1:
+        raise ConfigurationError("A + BK is not Schur: no invariant set for tracking under this K")
+    lo = np.asarray(u_lower, dtype=float).ravel()
+    hi = np.asarray(u_upper, dtype=float).ravel()
+    fin = np.isfinite(X.g)
+    F, g = X.F[fin], X.g[fin]
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ConfigurationError("the invariant set for tracking needs a bounded input set U (finite bounds)")
+    for i in range(nx):
+        for sgn in (1.0, -1.0):
+            e = np.zeros(nx)
+            e[i] = sgn
+            if not np.isfinite(_lp_max(e, F, g)):
+                raise ConfigurationError(f"the invariant set for tracking needs a bounded state set X (x[{i}] is "
+                                         "unbounded); add bounds or use terminal_set='none'")
+    parts = []
+    for xs, us in _blocks(A, B, K, F):
+        rows = np.flatnonzero(np.all(F[:, np.setdiff1d(np.arange(nx), xs)] == 0, axis=1) & np.any(F[:, xs] != 0,
+                                                                                                    axis=1))
+        Ab, Bb, Kb = A[np.ix_(xs, xs)], B[np.ix_(xs, us)], K[np.ix_(us, xs)]
+        Fb, gb = F[np.ix_(rows, xs)], g[rows]
+        parts.append((xs, us, *_block_set(Ab, Bb, Kb, Fb, gb, lo[us], hi[us], lam, max_steps, tol)))
+    # assemble: θ ordered block by block
+    n_theta = sum(p[2].shape[1] for p in parts)
+    Mx = np.zeros((nx, n_theta))
+    Mu = np.zeros((nu, n_theta))
+    Gx_rows, Gt_rows, g_rows = [], [], []
+    o = 0
+    k_star = 0
+    for xs, us, mx, mu, G, gg, ks in parts:
+        nt = mx.shape[1]
+        Mx[np.ix_(xs, np.arange(o, o + nt))] = mx
+        if us.size:
+            Mu[np.ix_(us, np.arange(o, o + nt))] = mu
+        gx = np.zeros((G.shape[0], nx))
+        gx[:, xs] = G[:, : xs.size]
+        gt = np.zeros((G.shape[0], n_theta))
+        gt[:, o : o + nt] = G[:, xs.size :]
+        Gx_rows.append(gx)
+        Gt_rows.append(gt)
+        g_rows.append(gg)
+        o += nt
+        k_star = max(k_star, ks)
+    Gx, Gt, gv = np.vstack(Gx_rows), np.vstack(Gt_rows), np.concatenate(g_rows)
+    margin = _certify(A, B, K, Mx, Mu, Gx, Gt, gv, F, g, lo, hi)
+    return TrackingSet(Gx, Gt, gv, Mx, Mu, float(lam), k_star, margin >= -1e-7, margin)
+
+
+def _constraint_rows(Kb: Array, Mx: Array, Mu: Array, F: Array, g: Array, lo: Array, hi: Array,
+                     nx: int) -> tuple[Array, Array]:
+    """Rows on w = (x, θ): x ∈ X, u = K x + (M_u − K M_x) θ ∈ [lo, hi] (finite sides)."""
+    nt = Mx.shape[1]
+    rows, rhs = [np.hstack([F, np.zeros((F.shape[0], nt))])], [g]
+    Cu = np.hstack([Kb, Mu - Kb @ Mx])
+    for j in range(Cu.shape[0]):
+        if np.isfinite(hi[j]):
+            rows.append(Cu[j : j + 1])
+            rhs.append(hi[j : j + 1])
+        if np.isfinite(lo[j]):
+            rows.append(-Cu[j : j + 1])
+            rhs.append(-lo[j : j + 1])
+    return np.vstack(rows), np.concatenate(rhs)
+
+
+def _block_set(Ab, Bb, Kb, Fb, gb, lo, hi, lam, max_steps, tol):
+    nx = Ab.shape[0]
+    Mx, Mu = steady_state_basis(Ab, Bb)
+    nt = Mx.shape[1]
+    Phi = np.block([[Ab + Bb @ Kb, Bb @ (Mu - Kb @ Mx)], [np.zeros((nt, nx)), np.eye(nt)]])
+    H, h = _constraint_rows(Kb, Mx, Mu, Fb, gb, lo, hi, nx)
+    # steady state in the λ-contracted sets, about their centres: F x_s ≤ F c + λ(g − F c)
+    c = HPolytope(Fb, gb).interior_point() if Fb.shape[0] else np.zeros(nx)
+    S_rows, s_rhs = [], []
+    if Fb.shape[0]:
+        S_rows.append(np.hstack([np.zeros((Fb.shape[0], nx)), Fb @ Mx]))
+        s_rhs.append(Fb @ c + lam * (gb - Fb @ c))
+    uc = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    for j in range(Mu.shape[0]):
+        if np.isfinite(hi[j]):
+            S_rows.append(np.hstack([np.zeros((1, nx)), Mu[j : j + 1]]))
+            s_rhs.append(np.array([uc[j] + lam * (hi[j] - uc[j])]))
+        if np.isfinite(lo[j]):
+            S_rows.append(np.hstack([np.zeros((1, nx)), -Mu[j : j + 1]]))
+            s_rhs.append(np.array([-(uc[j] + lam * (lo[j] - uc[j]))]))
+    S = np.vstack(S_rows) if S_rows else np.zeros((0, nx + nt))
+    s = np.concatenate(s_rhs) if s_rhs else np.zeros(0)
+    G, gg, ks = _mpi(Phi, H, h, S, s, max_steps, tol)
+    G, gg = _remove_redundant(G, gg, tol)
+    return Mx, Mu, G, gg, ks
+
+
+def _certify(A, B, K, Mx, Mu, Gx, Gt, g, F, gX, lo, hi) -> float:
+    """min over the checks of (bound − LP max): invariance of each row under Φ, and every constraint row."""
+    nx, nt = A.shape[0], Mx.shape[1]
+    G = np.hstack([Gx, Gt])
+    Phi = np.block([[A + B @ K, B @ (Mu - K @ Mx)], [np.zeros((nt, nx)), np.eye(nt)]])
+    H, h = _constraint_rows(K, Mx, Mu, F, gX, lo, hi, nx)
+    margin = np.inf
+    for row, b in [*zip(G @ Phi, g, strict=True), *zip(H, h, strict=True)]:
+        v = _lp_max(row, G, g)
+        margin = min(margin, (b - v) / (1.0 + abs(b)))
+    return float(margin)
+
+
+_CACHE: dict[tuple, TrackingSet] = {}
+
+
+def cached_tracking_set(A: Array, B: Array, K: Array, X: HPolytope, u_lower: Array, u_upper: Array,
+                        lam: float) -> TrackingSet:
+    """:func:`tracking_invariant_set`, computed once per design in this process (keyed by the exact data)."""
+    data = (A, B, K, X.F, X.g, u_lower, u_upper)
+    key = (*(np.ascontiguousarray(a, dtype=float).tobytes() for a in data), float(lam))
+    if key not in _CACHE:
+        if len(_CACHE) > 64:
+            _CACHE.clear()
+        _CACHE[key] = tracking_invariant_set(A, B, K, X, u_lower, u_upper, lam=lam)
+    return _CACHE[key]

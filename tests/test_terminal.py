@@ -1,0 +1,141 @@
+"""Terminal ingredients for tracking: the invariant set (certificate, an independent computation) and the
+recursive feasibility it buys on open-loop-unstable models, where the paper's formulation goes infeasible."""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from rampc import TubeMPC
+from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
+from rampc.linear import dlqr
+from rampc.sets import HPolytope, Zonotope
+from rampc.sets.tracking import tracking_invariant_set
+
+X_BOX = HPolytope.box([-2.0, -2.0], [2.0, 2.0])
+
+
+def _unstable_model(rng: np.random.Generator):
+    while True:
+        A = rng.normal(size=(2, 2))
+        A *= rng.uniform(1.05, 1.2) / max(abs(np.linalg.eigvals(A)))
+        B = rng.normal(size=(2, 1))
+        if np.linalg.matrix_rank(np.hstack([B, A @ B])) == 2:
+            return A, B
+
+
+def _small_case(seed: int):
+    rng = np.random.default_rng(seed)
+    A, B = _unstable_model(rng)
+    K = -dlqr(A, B, np.eye(2), np.eye(1))[0]
+    return A, B, K
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_terminal_set_is_certified_and_keeps_every_trajectory_feasible(seed: int) -> None:
+    A, B, K = _small_case(seed)
+    S = tracking_invariant_set(A, B, K, X_BOX, [-3.0], [3.0], lam=0.95)
+    assert S.certified and S.certificate_margin >= -1e-7
+    # the points of Ω (sampled on its boundary and inside) stay in X and U forever under u = u_s + K(x − x_s)
+    rng = np.random.default_rng(seed)
+    G = np.hstack([S.G_x, S.G_theta])
+    Phi = np.block([[A + B @ K, B @ (S.M_u - K @ S.M_x)], [np.zeros((S.n_theta, 2)), np.eye(S.n_theta)]])
+    found = 0
+    for _ in range(400):
+        w = rng.uniform(-3, 3, 2 + S.n_theta)
+        if not np.all(G @ w <= S.g):
+            continue
+        found += 1
+        for _k in range(300):
+            x, th = w[:2], w[2:]
+            u = S.M_u @ th + K @ (x - S.M_x @ th)
+            assert np.all(np.abs(x) <= 2.0 + 1e-9) and abs(u[0]) <= 3.0 + 1e-9
+            w = Phi @ w
+            assert np.all(G @ w <= S.g + 1e-9)
+    assert found > 20
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_terminal_set_equals_an_independent_computation(seed: int) -> None:
+    """An independent construction (no redundancy removal: every row H Φ^k for k ≤ 150) has the same support
+    function, computed with cvxpy, in random directions."""
+    A, B, K = _small_case(seed)
+    lam = 0.95
+    S = tracking_invariant_set(A, B, K, X_BOX, [-3.0], [3.0], lam=lam)
+    Mx, Mu = S.M_x, S.M_u
+    nt = Mx.shape[1]
+    Phi = np.block([[A + B @ K, B @ (Mu - K @ Mx)], [np.zeros((nt, 2)), np.eye(nt)]])
+    Cu = np.hstack([K, Mu - K @ Mx])
+    H = np.vstack([np.hstack([X_BOX.F, np.zeros((4, nt))]), Cu, -Cu])
+    h = np.concatenate([X_BOX.g, [3.0, 3.0]])
+    rows, rhs = [], []
+    Hk = H
+    for _ in range(151):
+        rows.append(Hk)
+        rhs.append(h)
+        Hk = Hk @ Phi
+    # steady state in the λ-contracted sets (the box centre is 0 here)
+    rows += [np.hstack([np.zeros((4, 2)), X_BOX.F @ Mx]), np.hstack([np.zeros((1, 2)), Mu]),
+             np.hstack([np.zeros((1, 2)), -Mu])]
+    rhs += [lam * X_BOX.g, [lam * 3.0], [lam * 3.0]]
+    R, r = np.vstack(rows), np.concatenate(rhs)
+    G = np.hstack([S.G_x, S.G_theta])
+    w = cp.Variable(2 + nt)
+    rng = np.random.default_rng(10 + seed)
+    for _ in range(12):
+        d = rng.normal(size=2 + nt)
+        a = cp.Problem(cp.Maximize(d @ w), [G @ w <= S.g]).solve(solver="CLARABEL")
+        b = cp.Problem(cp.Maximize(d @ w), [R @ w <= r]).solve(solver="CLARABEL")
+        assert a == pytest.approx(b, rel=1e-6, abs=1e-7)
+
+
+def _closed_loop(mpc: TubeMPC, A, B, w_vertex, steps: int, rng: np.random.Generator, mode: str) -> tuple[int, int]:
+    x = np.zeros(2)
+    infeasible = violations = 0
+    target = np.zeros(2)
+    for k in range(steps):
+        if k % 40 == 0:  # piecewise-constant targets, many of them outside X (unreachable)
+            target = rng.uniform(-5.0, 5.0, 2)
+        sol = mpc.solve(x, np.tile(target, (mpc.N + 1, 1)))
+        infeasible += not sol.ok
+        w = w_vertex if mode == "constant" else w_vertex * np.sign(rng.normal(size=2))  # vertices of W
+        x = A @ x + B @ sol.u + w
+        violations += bool(np.any(np.abs(x) > 2.0 + 1e-9) or abs(sol.u[0]) > 3.0 + 1e-9)
+    return infeasible, violations
+
+
+def _campaign(loops: int, steps: int) -> dict[str, list[int]]:
+    tot = {"tracking": [0, 0], "none": [0, 0]}
+    for seed in range(loops):
+        rng = np.random.default_rng(seed)
+        A, B = _unstable_model(rng)
+        N = int(rng.integers(4, 15))
+        half = rng.uniform(0.005, 0.03, 2)
+        w_vertex = half * np.sign(rng.normal(size=2))
+        mode = "constant" if seed % 2 else "vertices"
+        for ts in ("tracking", "none"):
+            try:
+                mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set=ts,
+                              state_constraints=X_BOX, input_lower=[-3.0], input_upper=[3.0], on_failure="hold")
+            except (SetComputationError, ConfigurationError, DesignConditionError):
+                continue  # no tube for this model (both formulations are skipped alike)
+            inf, viol = _closed_loop(mpc, A, B, w_vertex, steps, np.random.default_rng(seed + 1000), mode)
+            tot[ts][0] += inf
+            tot[ts][1] += viol
+    return tot
+
+
+def test_terminal_ingredients_make_unstable_loops_recursively_feasible() -> None:
+    """50 loops × 200 steps on open-loop-unstable models (spectral radius 1.05–1.2, N = 4–14, disturbances
+    at vertices of W, constant or switching, targets jumping inside and outside X)."""
+    tot = _campaign(50, 200)
+    assert tot["tracking"] == [0, 0], tot  # 0 infeasible steps, 0 true-state or input violations
+    assert tot["none"][0] > 0 and tot["none"][1] > 0, tot  # the paper's formulation does go infeasible
+
+
+@pytest.mark.slow
+def test_terminal_ingredients_unstable_loops_slow() -> None:
+    tot = _campaign(500, 200)
+    assert tot["tracking"] == [0, 0], tot
+    assert tot["none"][0] > 0, tot
