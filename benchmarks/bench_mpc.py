@@ -287,7 +287,6 @@ def l1_and_build(cfg: ScenarioConfig) -> dict:
     t_arr = (time.perf_counter() - t0) / 20000
     from rampc.experiments.axes import axis_controllers
     from rampc.experiments.mpc_setup import make_mpc
-
     from rampc.sets import tracking
 
     l1 = axis_controllers(cfg.dt, cfg.l1)
