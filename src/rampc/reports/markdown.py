@@ -80,6 +80,14 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
         L.append(f"During the RAMPC tracking runs the one-step model error left Γ in at most "
                  f"{100 * worst[3]:.1f} % of the steps ({worst[0]}, axis {worst[1]}, {worst[2]}): Γ is an "
                  "empirical set, not a guarantee, and the tube's invariance argument holds only while it does.\n")
+    cov = (gc.get("coverage") or {}).get("x")
+    if cov:
+        L.append(f"Coverage (scenario approach, per axis): {cov['statement']} "
+                 f"({cov['excitation_runs']} excitation runs; target confidence 1 − {cov['target_beta']:.0e}).\n")
+    cond = gc.get("conditions")
+    if cond:
+        L.append(f"Characterised at: wind {cond['wind_speed_m_s']} m/s, turbulence {cond['turbulence_std_m_s']} m/s, "
+                 f"mass {cond['mass_kg']} kg. {cond['note']}.\n")
     L.append("![model error](model_error.png)\n")
     L.append("## Tracking (nominal plant)\n")
     L.append("Average position error e [m] (the paper's metric), per trajectory and controller; identical weights "
@@ -146,11 +154,13 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
              "previous plan, tightened by Z for RAMPC only. Collision: the position (plus the vehicle radius) inside "
              "the cylinder at any integration instant.\n")
     L.append("| controller | seeds | collisions | collision rate | min clearance [m] | median min clearance [m] | "
-             "e [m] | fallbacks |\n|---|---|---|---|---|---|---|---|")
+             "e [m] | fallbacks | Γ left (mean / max over seeds) |\n|---|---|---|---|---|---|---|---|---|")
     for cn, m in ob.items():
+        gl = (f"{_pct(m['gamma_exceedance_rate'])} / {_pct(m['gamma_exceedance_rate_max'])}"
+              if "gamma_exceedance_rate" in m else "–")
         L.append(f"| {cn} | {m['seeds']} | {m['collisions']} | {m['collision_rate']:.2f} | "
                  f"{m['min_clearance_m']:.3f} | {m['median_min_clearance_m']:.3f} | {m['mean_position_error_m']:.3f} "
-                 f"| {m['fallbacks']} |")
+                 f"| {m['fallbacks']} | {gl} |")
     L.append("\n![obstacle](obstacle_top.png)\n")
     L.append("## ℓ1 design (rampc analyze)\n")
     L.append("| axis | k_m | k_g | ‖G‖ℓ1 | λθ | λξ | (6) holds |\n|---|---|---|---|---|---|---|")
