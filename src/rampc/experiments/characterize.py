@@ -143,7 +143,8 @@ def characterize(cfg: ScenarioConfig, seed_offset: int = 1000, excitation_runs: 
     pc = obstacle_plant_config(cfg, seed_offset)
     conditions = {"wind_speed_m_s": cfg.obstacle.wind_speed_m_s, "turbulence_std_m_s": pc.turbulence_std_m_s,
                   "mass_kg": pc.mass_kg, "nominal_mass_kg": pc.nominal_mass_kg,
-                  "note": "Γ is characterised at these conditions; runs under other conditions (e.g. the disturbed "
-                          "tracking: +30 % mass, 3 m/s wind) are outside them, and the Γ monitor reports how "
-                          "often their residual leaves Γ"}
+                  "note": "Γ is characterised at these conditions with smooth excitations (sums of sinusoids); "
+                          "runs under other conditions (the disturbed tracking: +30 % mass, 3 m/s wind) or with "
+                          "sharper manoeuvres (the obstacle detour) are outside what it covers, and the Γ monitor "
+                          "reports how often their residual leaves Γ"}
     return Characterization(step_dev, resid, step_res, theory, g.method, runs, coverage, conditions)
