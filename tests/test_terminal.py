@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rampc import TubeMPC
-from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
+from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, SetComputationError
 from rampc.linear import dlqr
 from rampc.sets import HPolytope, Zonotope
 from rampc.sets.tracking import tracking_invariant_set
@@ -97,7 +97,10 @@ def _closed_loop(mpc: TubeMPC, A, B, w_vertex, steps: int, rng: np.random.Genera
     for k in range(steps):
         if k % 40 == 0:  # piecewise-constant targets, many of them outside X (unreachable)
             target = rng.uniform(-5.0, 5.0, 2)
-        sol = mpc.solve(x, np.tile(target, (mpc.N + 1, 1)))
+        try:
+            sol = mpc.solve(x, np.tile(target, (mpc.N + 1, 1)))
+        except NonFiniteInputError:  # the state diverged (after infeasible steps): count the rest as failures
+            return infeasible + steps - k, violations + steps - k
         infeasible += not sol.ok
         w = w_vertex if mode == "constant" else w_vertex * np.sign(rng.normal(size=2))  # vertices of W
         x = A @ x + B @ sol.u + w
