@@ -38,7 +38,9 @@ def _table(db: Path) -> dict[str, tuple]:
 def test_small_sweep_completes_and_rerun_executes_nothing(tmp_path: Path) -> None:
     spec = SweepSpec.from_dict(_spec("small", [1.0, 1.3], tilts=[25.0, 95.0]))
     db = tmp_path / "s.db"
-    first = run_sweep(spec, db, workers=2, log=lambda s: None)
+    with pytest.raises(ConfigurationError, match="max_tilt_deg"):  # refused on the client by default
+        run_sweep(spec, db, workers=2, log=lambda s: None)
+    first = run_sweep(spec, db, workers=2, log=lambda s: None, validate=False)
     assert (first.total, first.executed, first.skipped) == (8, 8, 0)
     # a deliberately failing run (tilt limit 95° is refused by the plant config) is recorded, not fatal
     assert first.failed == 4
@@ -49,7 +51,7 @@ def test_small_sweep_completes_and_rerun_executes_nothing(tmp_path: Path) -> Non
     ok = [r for r in rows if r["status"] == "ok"]
     assert all(r["metrics"]["mean_position_error_m"] > 0 for r in ok) and len(ok) == 4
     assert all(r["version"] and r["duration_s"] > 0 for r in rows)
-    again = run_sweep(spec, db, workers=2, log=lambda s: None)
+    again = run_sweep(spec, db, workers=2, log=lambda s: None, validate=False)
     assert (again.executed, again.skipped) == (0, 8)
     rep = sweep_report(db, tmp_path / "rep")
     assert rep["ok"] == 4 and len(rep["failed"]) == 4

@@ -65,6 +65,7 @@ def run_sweep(
     log: Callable[[str], None] | None = None,
     dashboard: bool = False,
     lease_s: float = 120.0,
+    validate: bool = True,
 ) -> SweepOutcome:
     """Execute every run of ``spec`` not yet in ``db``.
 
@@ -77,12 +78,17 @@ def run_sweep(
     inject : fault-injection hook for tests, ``run dict → extra fields`` (``fail``: raise that message;
         ``kill_once_marker``: the worker kills itself the first time, i.e. while that file does not exist).
     dashboard : start Dask's dashboard (off by default).
+    validate : check every grid value and random bound against the scenario before anything starts
+        (:meth:`SweepSpec.validate_on_client`); ``False`` lets invalid values reach the workers, where they are
+        recorded as failed runs (a fault-injection path for tests).
     lease_s : how long this client's claim on a run lasts without renewal (renewed as runs finish); another
         client on the same database skips claimed runs and takes over expired claims, or at once those of a
         client on the same host whose process is gone.
     """
     say = log or (lambda s: print(s, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
+    if validate:
+        spec.validate_on_client()
     runs = spec.runs()
     ids = [r.id for r in runs]
     if len(set(ids)) != len(ids):
