@@ -306,19 +306,7 @@ class LinearMPC:
         else:
             self.u_lo_t, self.u_hi_t = lo.copy(), hi.copy()
             self.X_t = X
-        # generators of Z per block (a product of per-axis sets), for fast support functions
-        self._z_blocks: list[tuple[Array, Array]] = []
-        self._z_block_indicator = np.zeros((nx, 0))
-        self._z_row_abs = np.zeros(nx)
-        if Z is not None:
-            blocks = Z.blocks if Z.blocks and Z._blocks_are_valid() else (tuple(range(nx)),)
-            self._z_block_indicator = np.zeros((nx, len(blocks)))
-            for j, b in enumerate(blocks):
-                idx = np.array(b)
-                cols = np.flatnonzero(np.any(Z.G[idx] != 0, axis=0))
-                self._z_blocks.append((idx, np.ascontiguousarray(Z.G[np.ix_(idx, cols)])))
-                self._z_block_indicator[idx, j] = 1.0
-            self._z_row_abs = np.abs(Z.G).sum(axis=1)
+        # the generators of Z, for the support function of the half-planes' tightening
         self._z_centred = Z is None or not np.any(Z.c)
         self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
 

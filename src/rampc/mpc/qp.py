@@ -198,7 +198,7 @@ class VerifiedQP:
         self._rounds = max(0, int(screening_rounds))
         self._updates = max(0, int(active_set_updates))
         self._iter_limit = int(iter_limit)
-        self._eye = np.eye(n)
+        self._eye = np.eye(n)  # DAQP's Hessian in least-distance form
         self._guess: tuple[Index, Index] = (_EMPTY_I, _EMPTY_I)
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
