@@ -113,6 +113,10 @@ def test_fault_injection_iteration_limit_then_recovers() -> None:
     mpc.backend.set_iteration_limit(2000)
     sol = mpc.solve(x, ref)
     assert sol.ok and sol.iterations > 2
+    # the failure dropped the warm start: the answer is bit-identical to a fresh object's cold solve
+    fresh = quad_mpc("nominal").solve(x, ref, warm_start=False)
+    np.testing.assert_array_equal(sol.u_plan, fresh.u_plan)
+    np.testing.assert_array_equal(sol.u, fresh.u)
 
 
 def test_fault_injection_nan_measurement() -> None:

@@ -264,17 +264,5 @@ def test_fault_matrix_typed_error_or_recorded_fallback_then_exact(kind, policy) 
         _same(after, expect)
 
 
-def test_iteration_limit_is_a_typed_failure_then_exact() -> None:
-    mpc = quad_mpc("nominal", on_failure="raise")
-    ref = circle_window(0, mpc.N, radius=4.0, speed=3.0)  # outside the arena: many active constraints
-    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-    mpc.qp.set_iteration_limit(1)
-    with pytest.raises(MPCSolveError) as ei:
-        mpc.solve(x, ref, warm_start=False)
-    assert ei.value.status is SolveStatus.ITERATION_LIMIT
-    mpc.qp.set_iteration_limit(2000)
-    _same(mpc.solve(x, ref), quad_mpc("nominal").solve(x, ref, warm_start=False))
-
-
 def test_every_error_is_a_rampc_error() -> None:
     assert issubclass(NonFiniteInputError, RampcError) and issubclass(MPCInfeasibleError, RampcError)

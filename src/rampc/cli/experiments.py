@@ -203,12 +203,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     scheduler_address(args.scheduler)
     writable_dir("--series-dir", args.series_dir)
     spec = load_sweep_spec(args.spec)
-    spec.validate_on_client()
+    spec.validate_on_client()  # before spec.runs() below expands the values and the progress line is printed
     db = args.db or f"{spec.name}.db"
     sqlite_file("--db", db, must_exist=False)
     _say(args, f"sweep '{spec.name}': {len(spec.runs())} runs -> {db}")
     res = run_sweep(spec, db, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed,
-                    series_dir=args.series_dir, dashboard=args.dashboard,
+                    series_dir=args.series_dir, dashboard=args.dashboard, validate=False,  # validated above
                     log=(lambda t: None) if args.quiet else (lambda t: print(t, file=sys.stderr, flush=True)))
     print(f"sweep '{spec.name}': {res.total} runs, {res.skipped} skipped (already stored), {res.executed} executed, "
           f"{res.failed} failed, {res.wall_time_s:.1f} s -> {db}")

@@ -127,10 +127,9 @@ _LIMIT2 = VALUE_LIMIT**2
 
 
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
-    """Refuse NaN, and finite magnitudes beyond :data:`~rampc.mpc.qp.VALUE_LIMIT` (and ±inf unless allowed)."""
-    f = v.ravel()
-    if f @ f <= _LIMIT2:  # one dot product: NaN, inf and anything large fail it (then checked entry by entry)
-        return
+    """Refuse NaN, and finite magnitudes beyond :data:`~rampc.mpc.qp.VALUE_LIMIT` (and ±inf unless allowed).
+
+    Called only when the caller's one-dot-product check ``vᵀv ≤ LIMIT²`` failed (NaN, inf or a large entry)."""
     a = np.abs(v)
     if (a <= VALUE_LIMIT).all():
         return
@@ -147,22 +146,6 @@ def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
         f"{name} is not finite at step k={k}, flat index {bad[:6].tolist()} (values {vals}); nothing was solved "
         "or changed"
     )
-
-
-def _bounded(P: HPolytope) -> bool:
-    """Whether the finite rows of ``P`` bound every coordinate (2n LPs)."""
-    from scipy.optimize import linprog
-
-    fin = np.isfinite(P.g)
-    F, g = P.F[fin], P.g[fin]
-    for i in range(P.dim):
-        for s in (1.0, -1.0):
-            c = np.zeros(P.dim)
-            c[i] = -s
-            res = linprog(c, A_ub=F, b_ub=g, bounds=[(None, None)] * P.dim, method="highs")
-            if res.status != 0:
-                return False
-    return True
 
 
 def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Array:
@@ -315,7 +298,7 @@ class LinearMPC:
         self.terminal_note = "none requested"
         if terminal_set == "auto":  # tracking when X ⊖ Z and U ⊖ KZ are bounded, else nothing to keep feasible
             bounded_u = bool(np.isfinite(self.u_lo_t).all() and np.isfinite(self.u_hi_t).all())
-            bounded_x = bool(self.X_t.F.shape[0]) and bounded_u and _bounded(self.X_t)
+            bounded_x = bounded_u and self.X_t.unbounded_coordinates().size == 0
             terminal_set = "tracking" if (self.tube and bounded_x) else "none"
             self.terminal_note = ("auto: tracking" if terminal_set == "tracking" else
                                   "auto: none (X ⊖ Z or U ⊖ KZ unbounded: no invariant set for tracking)")

@@ -182,15 +182,15 @@ class VerifiedQP:
         self._H = 0.5 * (H + H.T)
         self._Rinv = sla.solve_triangular(R, np.eye(n), lower=False)
         self._Hinv = self._Rinv @ self._Rinv.T
-        self._static_inv_norm = 1.0 / norms
-        self.static_scale = self._static_inv_norm.copy()
+        static_inv_norm = 1.0 / norms
+        self.static_scale = static_inv_norm.copy()
         """``1/‖A_i‖`` of the constant rows: bounds passed with ``static_scaled=True`` are pre-multiplied by it."""
         # every row normalised; the dynamic block is overwritten at each solve
         self._A = np.zeros((self.m, n))
-        self._A[: self.ms] = A_static * self._static_inv_norm[:, None]
+        self._A[: self.ms] = A_static * static_inv_norm[:, None]
         self._M_static = self._A[: self.ms] @ self._Rinv  # the constant rows in DAQP's least-distance form
         self._inv_norm = np.ones(self.m)
-        self._inv_norm[: self.ms] = self._static_inv_norm
+        self._inv_norm[: self.ms] = static_inv_norm
         self.primal_tol, self.dual_tol, self.stationarity_tol = float(primal_tol), float(dual_tol), float(
             stationarity_tol
         )
@@ -216,38 +216,37 @@ class VerifiedQP:
         self._iter_limit = int(n)
 
     # ------------------------------------------------------------------ pieces
-    def _scaled(self, bl_in: Array, bu_in: Array, A_dyn: Array | None, static_scaled: bool) -> tuple[Array, Array]:
-        """Write the normalised dynamic rows into the stacked matrix; return the scaled bounds (new arrays).
+    def _normalise_dynamic(self, A_dyn: Array | None) -> Array | None:
+        """Write the normalised dynamic rows into the stacked matrix; return their ``1/‖row‖`` (an all-zero row
+        keeps unit scale, so ``0 ∈ [bl, bu]`` decides its feasibility, as the row demands)."""
+        if not self.md or A_dyn is None:
+            return None
+        nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
+        if nd[nd.argmin()] == 0.0:
+            nd[nd == 0.0] = 1.0
+        inv = 1.0 / nd
+        np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
+        return inv
 
-        An all-zero dynamic row keeps unit scale: ``0 ∈ [bl, bu]`` then decides its feasibility, as the row
-        demands (the verification sees ``0 − bu > 0`` for ``bu < 0``).
-        """
+    def _scaled(self, bl_in: Array, bu_in: Array, A_dyn: Array | None, static_scaled: bool) -> tuple[Array, Array]:
+        """The bounds of the normalised rows, as views of one buffer ``[bl; bu]`` (the bound of active row i on
+        side s is ``_bb[i + m·(s > 0)]``); the caller's arrays are not modified. ``static_scaled``: the constant
+        rows' bounds are already multiplied by :attr:`static_scale`."""
+        inv = self._normalise_dynamic(A_dyn)
+        bb = self._bb
+        bl, bu = bb[: self.m], bb[self.m :]
         if static_scaled:
-            bb = self._bb  # [bl; bu] in one buffer: the bound of active row i on side s is bb[i + m·(s > 0)]
-            bl = bb[: self.m]
-            bu = bb[self.m :]
             bl[:] = bl_in
             bu[:] = bu_in
-            if self.md and A_dyn is not None:
-                nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
-                if nd[nd.argmin()] == 0.0:
-                    nd[nd == 0.0] = 1.0
-                inv = 1.0 / nd
-                np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
+            if inv is not None:
                 bl[self.ms :] *= inv
                 bu[self.ms :] *= inv
-            return bl, bu
-        if self.md and A_dyn is not None:
-            nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
-            if nd[nd.argmin()] == 0.0:
-                nd[nd == 0.0] = 1.0
-            inv = 1.0 / nd
-            np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
-            self._inv_norm[self.ms :] = inv
-        bb = self._bb
-        np.multiply(bl_in, self._inv_norm, out=bb[: self.m])
-        np.multiply(bu_in, self._inv_norm, out=bb[self.m :])
-        return bb[: self.m], bb[self.m :]
+        else:
+            if inv is not None:
+                self._inv_norm[self.ms :] = inv
+            np.multiply(bl_in, self._inv_norm, out=bl)
+            np.multiply(bu_in, self._inv_norm, out=bu)
+        return bl, bu
 
     def _on_active_set(self, act: Index, side: Index, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
         """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular)."""

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
@@ -86,6 +86,12 @@ class HPolytope:
                 raise SetComputationError("support function of an empty H-polytope")
             out[i] = np.inf if res.status == 3 else -res.fun
         return float(out[0]) if single else out
+
+    def unbounded_coordinates(self) -> NDArray[np.intp]:
+        """Indices ``i`` along which ``x_i`` is unbounded above or below (2n LPs; empty: bounded)."""
+        E = np.vstack([np.eye(self.dim), -np.eye(self.dim)])
+        h = np.atleast_1d(self.support(E))
+        return np.flatnonzero(~np.isfinite(h[: self.dim]) | ~np.isfinite(h[self.dim :]))
 
     def is_empty(self) -> bool:
         F, g = self._finite()

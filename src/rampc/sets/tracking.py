@@ -169,13 +169,10 @@ def tracking_invariant_set(
     F, g = X.F[fin], X.g[fin]
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ConfigurationError("the invariant set for tracking needs a bounded input set U (finite bounds)")
-    for i in range(nx):
-        for sgn in (1.0, -1.0):
-            e = np.zeros(nx)
-            e[i] = sgn
-            if not np.isfinite(_lp_max(e, F, g)):
-                raise ConfigurationError(f"the invariant set for tracking needs a bounded state set X (x[{i}] is "
-                                         "unbounded); add bounds or use terminal_set='none'")
+    loose = X.unbounded_coordinates()
+    if loose.size:
+        raise ConfigurationError(f"the invariant set for tracking needs a bounded state set X (x[{int(loose[0])}] is "
+                                 "unbounded); add bounds or use terminal_set='none'")
     parts = []
     for xs, us in _blocks(A, B, K, F):
         rows = np.flatnonzero(np.all(F[:, np.setdiff1d(np.arange(nx), xs)] == 0, axis=1) & np.any(F[:, xs] != 0,
