@@ -2,7 +2,8 @@
 in a closed loop with the quadrotor simulated between steps, then replayed — interleaved, the same recorded
 problems — through every route a user could pick:
 
-* ``rampc_full_step``: ``ComposedController.step`` (tube MPC + half-planes + 3 ℓ1 updates), verification included;
+* ``rampc_full_step``: closed loop ``ComposedController.step(t, x, reference)`` (window and half-planes built by
+  the controller, tube MPC, 3 ℓ1 updates); in the replay ``step_window`` on the recorded window; verification included;
 * ``rampc_mpc``: ``TubeMPC.solve`` alone (verified), with the terminal ingredients for tracking (the default);
 * ``rampc_mpc_no_terminal``: the same without them (the paper's (20)–(21));
 * ``osqp_direct``: OSQP used directly on the sparse (non-condensed) QP, warm-started, ``update(q, l, u, Ax)``;
@@ -37,7 +38,7 @@ import scipy.sparse as sp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from cvxpy_reference import CvxpyMPC
-from rampc.closed_loop.simulate import Cylinder
+from rampc.closed_loop import Cylinder
 from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.scenario import make_controller, make_plant
 from rampc.mpc.core import LinearMPC
@@ -171,18 +172,17 @@ def run(N: int, steps: int, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     # ---- closed loop: the plant between steps
     ctrl = make_controller("rampc", cfg, W_BENCH)
+    ctrl.add_obstacle(OBSTACLE)
     plant = make_plant(cfg)
     x = plant.reset(traj.sample(np.array([0.0]))[0][0], rng)
     ctrl.reset(x)
     problems, t_loop, t_loop_mpc, u_loop = [], [], [], []
     for k in range(steps):
-        window = traj.window(k, N, cfg.dt)
-        last = ctrl.last.mpc if ctrl.last is not None else None
-        pts = (np.vstack([last.x_plan[1:, [0, 2]], last.x_plan[-1:, [0, 2]]])
-               if last is not None and np.isfinite(last.x_plan).all() else window[:, [0, 2]])
-        hp = OBSTACLE.halfplanes(pts)
+        t = k * cfg.dt
+        window = ctrl.window(t, traj)  # what the step builds itself: kept for the replay (not timed)
+        hp = ctrl.halfplanes(window)
         t0 = time.perf_counter()
-        co = ctrl.step(x, window, hp)
+        co = ctrl.step(t, x, traj)  # the host's call: window, half-planes, tube MPC, 3 ℓ1 updates
         t_loop.append(time.perf_counter() - t0)
         t_loop_mpc.append(co.mpc.solve_time_s)
         problems.append((x.copy(), window, hp))
@@ -210,7 +210,7 @@ def run(N: int, steps: int, seed: int) -> dict:
         for route in order:
             if route == "rampc_full_step":
                 t0 = time.perf_counter()
-                co = rep.step(xk, window, hp)
+                co = rep.step_window(xk, window, hp)
                 times[route].append(time.perf_counter() - t0)
                 full_equal &= bool(np.array_equal(co.u, u_loop[k]))
                 ur[route] = co.r

@@ -17,6 +17,15 @@ def _cfg(args: argparse.Namespace) -> Any:
     cfg = load_config(args)
     if getattr(args, "seed", None) is not None:
         cfg = cfg.replace(seed=args.seed)
+    if getattr(args, "plant", None) is not None:
+        cfg = cfg.replace(plant_model=args.plant)
+    if cfg.plant_model == "rotorpy":
+        from rampc.errors import ConfigurationError
+        from rampc.plants.rotorpy import rotorpy_available
+
+        if not rotorpy_available():
+            raise ConfigurationError("--plant rotorpy needs the rotorpy package; install it with "
+                                     "pip install 'rampc[rotorpy]'")
     return cfg
 
 
@@ -189,8 +198,10 @@ def cmd_characterize(args: argparse.Namespace) -> int:
             print(f"coverage {a}: {cov[a]['samples']} samples; {cov[a]['statement']}")
     if d.get("conditions"):
         c = d["conditions"]
-        print(f"conditions: wind {c['wind_speed_m_s']} m/s, turbulence {c['turbulence_std_m_s']} m/s, mass "
-              f"{c['mass_kg']} kg (nominal {c['nominal_mass_kg']} kg). {c['note']}")
+        mass = (f"mass {c['mass_kg']} kg (nominal {c['nominal_mass_kg']} kg)" if "mass_kg" in c else
+                f"vehicle {c.get('vehicle')}, mass × {c.get('mass_scale')}")
+        print(f"conditions on the {c.get('plant', 'quadrotor')} plant: wind {c['wind_speed_m_s']} m/s, turbulence "
+              f"{c['turbulence_std_m_s']} m/s, {mass}. {c['note']}")
     return 0
 
 
@@ -226,6 +237,11 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
     return 0
 
 
+PLANT_CHOICES = ["quadrotor", "rotorpy"]
+plant_help = ("the plant flown: the project's quadrotor (default) or rotorpy's multirotor (needs rampc[rotorpy]; "
+              "its [rotorpy] config section: vehicle, mass_scale, wind)")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from rampc.cli.checks import MAX_WORKERS, count, seed
     from rampc.trajectories import TRAJECTORY_NAMES
@@ -246,6 +262,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--no-progress", action="store_true", help="no progress bar (phase lines stay)")
     r.add_argument("--progress", action="store_true", help="force the progress bar even without a terminal")
     r.add_argument("--quiet", action="store_true", help=quiet_help)
+    r.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
     r.set_defaults(func=cmd_reproduce)
 
     t = sub.add_parser("track", help="tracking runs (Γ is characterised first)")
@@ -258,6 +275,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--config", help=cfg_help)
     t.add_argument("--json", action="store_true", help="emit one JSON object")
     t.add_argument("--quiet", action="store_true", help=quiet_help)
+    t.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
     t.set_defaults(func=cmd_track)
 
     o = sub.add_parser("obstacle", help="the obstacle task over seeds")
@@ -269,6 +287,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.add_argument("--config", help=cfg_help)
     o.add_argument("--json", action="store_true", help="emit one JSON object")
     o.add_argument("--quiet", action="store_true", help=quiet_help)
+    o.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
     o.set_defaults(func=cmd_obstacle)
 
     c = sub.add_parser("characterize", help="Γ from step responses and residuals, per axis, vs. the bound (16)")
@@ -277,6 +296,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", help="folder for characterization.json (created; not an existing file)")
     c.add_argument("--json", action="store_true", help="emit one JSON object")
     c.add_argument("--quiet", action="store_true", help=quiet_help)
+    c.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
     c.set_defaults(func=cmd_characterize)
 
     w = sub.add_parser("sweep", help="a Monte-Carlo sweep on Dask (local cluster or --scheduler), results in SQLite")

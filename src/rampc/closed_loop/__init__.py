@@ -1,8 +1,10 @@
-"""Composed controllers (RAMPC, AMPC, baselines) and the closed-loop simulation."""
+"""Composed controllers (RAMPC, AMPC, baselines), obstacles, the closed-loop simulation and its recorder."""
 
-from rampc.closed_loop.controllers import CONTROLLERS, ComposedController, ControlOutput
+from rampc.closed_loop.controllers import CONTROLLERS, Command, ComposedController, ControlOutput, RateMismatchError
 from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
-from rampc.closed_loop.simulate import Cylinder, SimulationResult, simulate
+from rampc.closed_loop.obstacles import Cylinder, HalfplaneGenerator, cylinder_generator
+from rampc.closed_loop.simulate import Recorder, SimulationResult, simulate
 
-__all__ = ["CONTROLLERS", "ComposedController", "ControlOutput", "Cylinder", "GammaCheck", "GammaMonitor",
-           "SimulationResult", "simulate"]
+__all__ = ["CONTROLLERS", "Command", "ComposedController", "ControlOutput", "Cylinder", "GammaCheck", "GammaMonitor",
+           "HalfplaneGenerator", "RateMismatchError", "Recorder", "SimulationResult", "cylinder_generator",
+           "simulate"]

@@ -1,4 +1,4 @@
-"""The composed controllers of the quadrotor experiments (one-method interface: ``step``).
+"""The composed controllers: an outer MPC (or none) over per-axis inner loops (ℓ1 or fixed).
 
 * ``rampc`` — robust adaptive MPC: tube MPC on the ℓ1 ideal model → its input is the reference of the
   per-axis ℓ1 controllers (the paper's proposal);
@@ -7,39 +7,88 @@
 * ``l1_only`` — the ℓ1 controllers alone, the desired position as their reference (no MPC, no constraints);
 * ``mpc_no_l1`` — the nominal MPC driving the fixed inner loop ``u = −k_mᵀx + k_g r`` per axis (the ℓ1
   controller without adaptation and filter: exactly the ideal model if the plant were (1) with θ = ξ = 0).
+
+A host loop calls :meth:`ComposedController.reset` once and :meth:`ComposedController.step` once per sample
+time with the measured state and its reference in any form :class:`~rampc.trajectories.reference.Reference`
+takes; the controller builds its horizon window and its obstacle half-planes itself. Build one with
+:class:`rampc.design.QuadrotorDesign` or :class:`rampc.design.ControllerDesign`.
+
+The stacked state is the concatenation of the axis states in axis order (for the quadrotor
+``[p_x, v_x, p_y, v_y, p_z, v_z]``); the command has one entry per axis.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
-from rampc.errors import ConfigurationError
+from rampc.closed_loop.obstacles import Cylinder, HalfplaneGenerator, cylinder_generator
+from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.linear.lti import Array
 from rampc.mpc.core import LinearMPC, MPCSolution
+from rampc.trajectories.reference import Reference
 
 CONTROLLERS = ("rampc", "ampc", "l1_only", "mpc_no_l1")
 AXES = ("x", "y", "z")
 
 
+class RateMismatchError(ConfigurationError):
+    """The host calls the controller at a rate other than the design's sample time."""
+
+
 @dataclass(frozen=True)
-class ControlOutput:
-    """``u`` the plant command ``[a_x, a_y, v_z]``; ``r`` the ℓ1/inner-loop references; ``mpc`` the MPC step;
-    ``gamma`` the Γ monitor's check of the last step (None without a monitor or on the first step)."""
+class Command:
+    """One control step.
+
+    ``u`` the plant command (one entry per axis; the quadrotor's ``[a_x, a_y, v_z]``); ``r`` the references of
+    the inner loops (the MPC input); ``mpc`` the MPC's solution (None without MPC); ``gamma`` the Γ monitor's
+    check of the previous step (None without a monitor or on the first step); ``estimates`` the ℓ1 estimates
+    ``[θ̂_x, ξ̂_x, …]``; ``window`` the reference window used (row 0 is the desired state now; empty when the
+    caller passed a window); ``t`` the time; ``step_ms`` the wall time of the whole step.
+    """
 
     u: Array
     r: Array
     mpc: MPCSolution | None
     gamma: GammaCheck | None = None
+    estimates: Array | None = None
+    window: Array | None = None
+    t: float = float("nan")
+    step_ms: float = float("nan")
+
+    @property
+    def fallback(self) -> bool:
+        """True when the MPC failed and its failure policy produced the input."""
+        return self.mpc is not None and self.mpc.fallback is not None
+
+    @property
+    def solve_ms(self) -> float:
+        """The MPC step time [ms] (NaN without MPC)."""
+        return self.mpc.solve_time_s * 1e3 if self.mpc is not None else float("nan")
+
+
+ControlOutput = Command  # the name of earlier releases
 
 
 class ComposedController:
-    """An outer MPC (or none) over per-axis inner loops (ℓ1 or fixed)."""
+    """An outer MPC (or none) over per-axis inner loops (ℓ1 or fixed); see the module docstring.
+
+    Parameters
+    ----------
+    name : one of :data:`CONTROLLERS` (what the composition is: ``rampc`` needs a tube MPC, ...).
+    l1 : the per-axis ℓ1 controllers in axis order (their names are the axes).
+    mpc : the outer MPC over the stacked ideal models, or None.
+    adaptive : False for ``mpc_no_l1``: the inner loop is the fixed ``u = −k_mᵀx + k_g r``.
+    gamma : half-widths of Γ (the W of the tube), one per stacked state, to monitor every step (see
+        :class:`~rampc.closed_loop.monitor.GammaMonitor`); None: no monitor.
+    """
 
     def __init__(
         self,
@@ -49,13 +98,34 @@ class ComposedController:
         adaptive: bool,
         gamma: ArrayLike | None = None,
     ) -> None:
-        """``gamma``: half-widths of Γ ``(6,)`` (the W of the tube) to monitor every step (see
-        :class:`~rampc.closed_loop.monitor.GammaMonitor`); None: no monitor."""
         if name not in CONTROLLERS:
             raise ConfigurationError(f"unknown controller {name!r}; valid: {list(CONTROLLERS)}")
+        if not l1:
+            raise ConfigurationError("a composed controller needs at least one axis")
         self.name = name
         self.l1 = dict(l1)
-        self._l1_list = tuple(self.l1[a] for a in AXES)
+        self.axes = tuple(self.l1)
+        self._l1_list = tuple(self.l1[a] for a in self.axes)
+        dts = {c.model.dt for c in self._l1_list}
+        if len(dts) != 1:
+            raise ConfigurationError(f"every axis must have the same sample time; got {sorted(dts)}")
+        self.dt = float(dts.pop())
+        self.orders = tuple(c.model.n for c in self._l1_list)
+        self._offsets = tuple(int(v) for v in np.cumsum((0, *self.orders[:-1])))
+        self.nx = int(sum(self.orders))
+        # the output (position) of each axis inside the stacked state
+        self._out_idx = []
+        for off, c in zip(self._offsets, self._l1_list, strict=True):
+            cv = np.asarray(c.model.c_m, dtype=float)
+            j = int(np.argmax(np.abs(cv)))
+            if not (cv[j] == 1.0 and np.count_nonzero(cv) == 1):
+                raise ConfigurationError(f"axis '{c.model.name}': the output must be one state (c a unit vector); "
+                                         f"got c = {cv.tolist()}")
+            self._out_idx.append(off + j)
+        self.mpc = mpc
+        if mpc is not None and (mpc.nx != self.nx or mpc.nu != len(self.axes)):
+            raise ConfigurationError(f"the MPC has nx = {mpc.nx}, nu = {mpc.nu}; the axes need nx = {self.nx}, "
+                                     f"nu = {len(self.axes)}")
         self.monitor: GammaMonitor | None = None
         if gamma is not None:
             if mpc is not None:
@@ -65,58 +135,187 @@ class ComposedController:
 
                 A = sla.block_diag(*[c.ideal_model[0] for c in self._l1_list])
                 B = sla.block_diag(*[c.ideal_model[1] for c in self._l1_list])
-            self.monitor = GammaMonitor(A, B, gamma, ("p_x", "v_x", "p_y", "v_y", "p_z", "v_z"))
-        self._prev_xr: tuple[Array, Array] | None = None
-        self.mpc = mpc
+            names = tuple(f"{n.split(' ')[0]}" for c in self._l1_list for n in c.model.state_names)
+            self.monitor = GammaMonitor(A, B, gamma, names if len(names) == self.nx else None)
         self.adaptive = adaptive
-        self.last: ControlOutput | None = None
+        self._generators: list[HalfplaneGenerator] = []
+        self._cylinders: list[Cylinder] = []
+        self._gen: HalfplaneGenerator | None = None
+        self._ref_cache: tuple[Any, Reference] | None = None
+        self._prev_xr: tuple[Array, Array] | None = None
+        self._t_prev: float | None = None
+        self.last: Command | None = None
 
     @property
     def uses_mpc(self) -> bool:
         return self.mpc is not None
 
-    def reset(self, x0: Array) -> None:
-        """Start hovering at ``x0``: each ℓ1 filter starts at the equilibrium of holding that position."""
-        for i, a in enumerate(AXES):
-            xa = x0[2 * i : 2 * i + 2]
-            c = self.l1[a]
-            c.reset(xa, r0=float(xa[0]))
+    @property
+    def horizon(self) -> int:
+        return self.mpc.N if self.mpc is not None else 0
+
+    # ------------------------------------------------------------------ obstacles
+    def add_obstacle(self, obstacle: Cylinder, vehicle_radius: float | None = None) -> None:
+        """Keep the vehicle (radius ``vehicle_radius`` [m], default the cylinder's own) out of ``obstacle``;
+        the axes named ``x`` and ``y`` are its plane. Needs an MPC (the constraint is the MPC's)."""
+        if self.mpc is None:
+            raise ConfigurationError(f"controller {self.name!r} has no MPC: obstacles are constraints of the MPC; "
+                                     "use 'rampc' or 'ampc'")
+        if not isinstance(obstacle, Cylinder):
+            raise ConfigurationError(f"add_obstacle takes a Cylinder; got {type(obstacle).__name__} (use "
+                                     "add_halfplane_generator for other shapes)")
+        if "x" not in self.axes or "y" not in self.axes:
+            raise ConfigurationError(f"a cylinder needs axes named 'x' and 'y'; this controller has {self.axes}")
+        if vehicle_radius is not None:
+            obstacle = Cylinder(obstacle.center_m, obstacle.radius_m, float(vehicle_radius))
+        self._cylinders.append(obstacle)
+        self._rebuild_generator()
+
+    def add_halfplane_generator(self, generator: HalfplaneGenerator) -> None:
+        """A general per-stage constraint ``(window, previous_plan) ↦ (a (N+1, nx), b (N+1,))``."""
+        if self.mpc is None:
+            raise ConfigurationError(f"controller {self.name!r} has no MPC: half-planes are constraints of the "
+                                     "MPC; use 'rampc' or 'ampc'")
+        if not callable(generator):
+            raise ConfigurationError("add_halfplane_generator takes a callable (window, plan) -> (a, b)")
+        self._generators.append(generator)
+        self._rebuild_generator()
+
+    def clear_obstacles(self) -> None:
+        self._cylinders.clear()
+        self._generators.clear()
+        self._gen = None
+
+    @property
+    def obstacles(self) -> tuple[Cylinder, ...]:
+        return tuple(self._cylinders)
+
+    def _rebuild_generator(self) -> None:
+        gens = list(self._generators)
+        if self._cylinders:
+            ix, iy = self._out_idx[self.axes.index("x")], self._out_idx[self.axes.index("y")]
+            gens.insert(0, cylinder_generator(tuple(self._cylinders), self.nx, ix, iy))
+        if len(gens) > 1:
+            raise ConfigurationError("the MPC takes one half-plane per stage: combine the constraints in one "
+                                     "generator (several cylinders are combined for you)")
+        self._gen = gens[0] if gens else None
+
+    def halfplanes(self, window: Array) -> tuple[Array, Array] | None:
+        """This step's half-planes from the obstacles and generators (None without any)."""
+        if self._gen is None:
+            return None
+        last = self.last.mpc if self.last is not None else None
+        plan = last.x_plan if last is not None and np.all(np.isfinite(last.x_plan)) else None
+        return self._gen(window, plan)
+
+    # ------------------------------------------------------------------ reference
+    def reference(self, reference: Any) -> Reference:
+        """The :class:`Reference` of ``reference`` (cached while the same object is passed)."""
+        if self._ref_cache is not None and self._ref_cache[0] is reference:
+            return self._ref_cache[1]
+        ref = Reference.of(reference, self.dt, len(self.axes))
+        self._ref_cache = (reference, ref)
+        return ref
+
+    def window(self, t: float, reference: Any) -> Array:
+        """The MPC's reference window at time ``t``: ``(N+1, nx)`` (one row without MPC)."""
+        return self.reference(reference).window(t, self.horizon, self.dt, self.orders)
+
+    # ------------------------------------------------------------------ loop
+    def _check_state(self, state: ArrayLike, what: str) -> Array:
+        try:
+            x = np.asarray(state, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as e:
+            raise ConfigurationError(f"{what} must be a numeric array of {self.nx} entries: {e}") from None
+        if x.size != self.nx:
+            raise ConfigurationError(f"{what} must have {self.nx} entries (the stacked axis states "
+                                     f"{self.axes}); got {x.size}")
+        return x
+
+    def reset(self, state: ArrayLike, reference: Any = None, t: float = 0.0) -> None:
+        """Start at ``state`` (stacked, any start: hovering or moving) at time ``t``.
+
+        Each ℓ1 filter starts at its equilibrium for the reference ``r0`` = the reference position at ``t`` (when
+        a reference is given) or the current position: a vehicle holding ``r0`` is not kicked by the filter's
+        start-up. The MPC's warm start, the Γ monitor and the step clock are cleared.
+        """
+        x = self._check_state(state, "reset state")
+        p0 = None
+        if reference is not None:
+            if not np.isfinite(t):
+                raise NonFiniteInputError(f"reset time t must be finite; got {t}")
+            p0 = self.reference(reference).sample([float(t)], order=1)[0][0]
+        for i, c in enumerate(self._l1_list):
+            xa = x[self._offsets[i] : self._offsets[i] + self.orders[i]]
+            c.reset(xa, r0=float(x[self._out_idx[i]] if p0 is None else p0[i]))
         if self.mpc is not None:
             self.mpc.reset()
         if self.monitor is not None:
             self.monitor.reset()
         self._prev_xr = None
+        self._t_prev = None
         self.last = None
 
-    def step(self, x: Array, ref_window: Array, halfplanes: tuple[Array, Array] | None = None) -> ControlOutput:
-        """Measured state ``x`` (6,), reference window ``(N+1, 6)`` (row 0 = now) → plant command."""
+    def step(self, t: float, state: ArrayLike, reference: Any) -> Command:
+        """One sample at time ``t`` [s]: the measured ``state`` (stacked) and the ``reference`` (callable,
+        arrays sampled at the control rate, :class:`~rampc.trajectories.library.Trajectory` or
+        :class:`Reference`) → :class:`Command`.
+
+        Raises :class:`RateMismatchError` when ``t`` does not advance by the design's sample time since the
+        previous step (the ℓ1 law and the MPC are discrete-time at that rate).
+        """
+        t0 = time.perf_counter()
+        t = float(t)
+        if not np.isfinite(t):
+            raise NonFiniteInputError(f"step time t must be finite; got {t}")
+        if self._t_prev is not None:
+            gap = t - self._t_prev
+            if abs(gap - self.dt) > 1e-6 * self.dt:
+                raise RateMismatchError(
+                    f"step at t = {t:.6g} s follows t = {self._t_prev:.6g} s: a period of {gap:.6g} s, but the "
+                    f"design's sample time is dt = {self.dt:.6g} s ({1 / self.dt:.6g} Hz); call step once every dt "
+                    "(run the host at that rate, or design the controller for the host's rate)")
+        window = self.window(t, reference)
+        hp = self.halfplanes(window)
+        out = self.step_window(state, window, hp, t=t, _t0=t0)
+        self._t_prev = t
+        return out
+
+    def step_window(self, x: ArrayLike, ref_window: Array, halfplanes: tuple[Array, Array] | None = None, *,
+                    t: float = float("nan"), _t0: float | None = None) -> Command:
+        """The step on a ready window ``(N+1, nx)`` (row 0 = now) and half-planes (the low-level form)."""
+        t0 = time.perf_counter() if _t0 is None else _t0
         sol = None
         if self.mpc is not None:
             sol = self.mpc.solve(x, ref_window, halfplanes=halfplanes)
             r = sol.u
         else:
             # ℓ1 alone: the desired positions are the references
-            r = ref_window[0, 0::2].copy()
+            r = np.asarray(ref_window)[0, self._out_idx]
         xs = np.asarray(x, dtype=float).tolist()
         rs = np.asarray(r, dtype=float).tolist()
+        if len(xs) != self.nx:
+            raise ConfigurationError(f"state must have {self.nx} entries; got {len(xs)}")
+        offs, ords = self._offsets, self.orders
         if self.adaptive:
-            cx, cy, cz = self._l1_list
-            u = np.array([cx.step_floats(xs[0:2], rs[0]), cy.step_floats(xs[2:4], rs[1]),
-                          cz.step_floats(xs[4:6], rs[2])])
+            u = np.array([c.step_floats(xs[offs[i] : offs[i] + ords[i]], rs[i])
+                          for i, c in enumerate(self._l1_list)])
         else:
-            u = np.empty(3)
+            u = np.empty(len(self._l1_list))
+            xv = np.asarray(xs)
             for i, c in enumerate(self._l1_list):
-                u[i] = float(-c.design.k_m @ x[2 * i : 2 * i + 2] + c.design.k_g * r[i])
+                u[i] = float(-c.design.k_m @ xv[offs[i] : offs[i] + ords[i]] + c.design.k_g * r[i])
         chk = None
         if self.monitor is not None:
-            xa = np.asarray(x, dtype=float)
+            xa = np.asarray(xs)
             if self._prev_xr is not None:
                 chk = self.monitor.check(self._prev_xr[0], self._prev_xr[1], xa)
-            self._prev_xr = (xa.copy(), np.array(rs))
-        out = ControlOutput(u, np.array(rs), sol, chk)
+            self._prev_xr = (xa, np.array(rs))
+        out = Command(u, np.array(rs), sol, chk, self.estimates(), ref_window, t,
+                      (time.perf_counter() - t0) * 1e3)
         self.last = out
         return out
 
     def estimates(self) -> Array:
-        """``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, θ̂_z, ξ̂_z]`` flattened (9 numbers: 2 θ + 1 ξ per axis)."""
-        return np.concatenate([self.l1[a].rho_hat for a in AXES])
+        """The ℓ1 estimates ``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, …]`` flattened (n_a θ + 1 ξ per axis)."""
+        return np.concatenate([c.rho_hat for c in self._l1_list])

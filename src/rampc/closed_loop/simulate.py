@@ -1,5 +1,6 @@
-"""``simulate()``: one closed-loop run of a composed controller on the quadrotor, with a result that saves
-itself (``.npz`` + ``.json``) and is plotted by :mod:`rampc.plotting`."""
+"""``simulate()``: one closed-loop run of a controller on any :class:`~rampc.plants.base.Plant`, and the
+:class:`Recorder` that turns any host loop's steps into the same :class:`SimulationResult` (metrics, saved
+``.npz`` + ``.json``, plotted by :mod:`rampc.plotting`)."""
 
 from __future__ import annotations
 
@@ -10,40 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from rampc.closed_loop.controllers import ComposedController
+from rampc.closed_loop.controllers import Command, ComposedController, RateMismatchError
+from rampc.closed_loop.obstacles import Cylinder
+from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
-from rampc.plants.quadrotor import Quadrotor
-from rampc.trajectories.library import Trajectory
-
-
-@dataclass(frozen=True)
-class Cylinder:
-    """A vertical cylinder (infinite height) the vehicle (radius ``vehicle_radius_m``) must not touch."""
-
-    center_m: tuple[float, float]
-    radius_m: float
-    vehicle_radius_m: float
-
-    @property
-    def keep_out_m(self) -> float:
-        return self.radius_m + self.vehicle_radius_m
-
-    def halfplanes(self, positions_xy: Array) -> tuple[Array, Array]:
-        """Tangent half-planes at the points ``positions_xy`` (N+1, 2): ``n_iᵀ(p − c) ≥ R + r_v`` as
-        ``a_iᵀ x ≤ b_i`` on the 6-state ``[p_x, v_x, p_y, v_y, p_z, v_z]``."""
-        c = np.asarray(self.center_m)
-        d = positions_xy - c
-        nrm = np.linalg.norm(d, axis=1, keepdims=True)
-        n = d / np.maximum(nrm, 1e-9)
-        a = np.zeros((positions_xy.shape[0], 6))
-        a[:, 0], a[:, 2] = -n[:, 0], -n[:, 1]
-        b = -(self.keep_out_m + n @ c)
-        return a, b
-
-    def clearance(self, positions_xyz: Array) -> Array:
-        d = np.linalg.norm(positions_xyz[:, :2] - np.asarray(self.center_m), axis=1)
-        return d - self.keep_out_m
+from rampc.plants.base import Plant
 
 
 @dataclass(frozen=True)
@@ -68,11 +42,15 @@ class SimulationResult:
     plans: dict[int, Array] = field(default_factory=dict)  # step → planned states (N+1, 6)
     meta: dict[str, Any] = field(default_factory=dict)
     gamma_ratio: Array | None = None  # (T,) max_i |γ_i(k−1)|/Γ_i from the Γ monitor (NaN at k = 0); None: no monitor
+    position_columns: tuple[int, ...] | None = None  # the positions in the stacked state (None: 0, 2, 4)
 
     def position_error(self) -> Array:
-        return np.linalg.norm(self.ref[:, 0::2] - self.x_true[:, 0::2], axis=1)
+        cols = list(self.position_columns) if self.position_columns is not None else slice(0, None, 2)
+        return np.linalg.norm(self.ref[:, cols] - self.x_true[:, cols], axis=1)
 
     def metrics(self) -> dict[str, Any]:
+        """e (mean position error), RMSE, max error, violations, MPC step-time median and p99 [ms],
+        fallbacks; with an obstacle the minimum clearance; with a Γ monitor the exceedance rate."""
         e = self.position_error()
         sm = self.solve_ms[np.isfinite(self.solve_ms)]
         clr = self.clearance_m[np.isfinite(self.clearance_m)]
@@ -105,9 +83,10 @@ class SimulationResult:
         for k, v in self.plans.items():
             arrays[f"plan_{k}"] = v
         np.savez_compressed(p.with_suffix(".npz"), **arrays)
+        extra = {} if self.position_columns is None else {"position_columns": list(self.position_columns)}
         p.with_suffix(".json").write_text(json.dumps(
             {"controller": self.controller, "task": self.task, "dt": self.dt, "meta": self.meta,
-             "metrics": self.metrics()}, indent=2, default=float))
+             "metrics": self.metrics(), **extra}, indent=2, default=float))
 
     def save_csv(self, path: str | Path) -> None:
         cols = ["t"] + [f"{k}_{s}" for k in ("x_true", "x_meas", "ref") for s in
@@ -125,80 +104,161 @@ class SimulationResult:
         z = np.load(p.with_suffix(".npz"))
         plans = {int(k[5:]): z[k] for k in z.files if k.startswith("plan_")}
         kw = {k: z[k] for k in z.files if not k.startswith("plan_")}
+        pc = meta.get("position_columns")
         return cls(controller=meta["controller"], task=meta["task"], dt=meta["dt"], plans=plans, meta=meta["meta"],
-                   **kw)
+                   position_columns=None if pc is None else tuple(pc), **kw)
+
+
+class Recorder:
+    """Collects the steps of a closed loop, whoever runs it, into a :class:`SimulationResult`.
+
+    Per step call :meth:`record` with the controller's :class:`Command` and the measured state (and the true
+    state, when the host knows it; otherwise the measurement stands for it), then, after the plant moved,
+    :meth:`record_plant` with the new true state and the positions passed through during the period (for
+    the clearance to ``obstacle`` and the state-box check ``X_bounds``).
+
+    Parameters
+    ----------
+    controller : the controller (its name, axes, monitor and MPC horizon are read).
+    task : label of the run.
+    obstacle : a :class:`Cylinder` to measure clearance to (the constraint itself is the controller's).
+    X_bounds : ``(lower, upper)`` of the true state, for the violation count.
+    keep_plans_at_s : times whose MPC plans are kept.
+    """
+
+    def __init__(self, controller: ComposedController, task: str = "", *, obstacle: Cylinder | None = None,
+                 X_bounds: tuple[Array, Array] | None = None, keep_plans_at_s: tuple[float, ...] = ()) -> None:
+        self.controller = controller
+        self.task = task
+        self.obstacle = obstacle
+        self.X_bounds = X_bounds
+        self.dt = controller.dt
+        self._keep = {int(round(s / self.dt)) for s in keep_plans_at_s}
+        self._rows: dict[str, list[Any]] = {k: [] for k in (
+            "t", "x_meas", "x_true", "ref", "r", "u", "x0_plan", "rho_hat", "solve_ms", "fallback", "clearance_m",
+            "state_violation", "gamma_ratio")}
+        self.plans: dict[int, Array] = {}
+        self._t_wall = time.perf_counter()
+        self._pending = False
+
+    def __len__(self) -> int:
+        return len(self._rows["t"])
+
+    def record(self, command: Command, x_meas: Array, x_true: Array | None = None) -> None:
+        """One step's command and the state it was computed from."""
+        c = self.controller
+        k = len(self)
+        R = self._rows
+        R["t"].append(command.t if np.isfinite(command.t) else k * self.dt)
+        R["x_meas"].append(np.asarray(x_meas, dtype=float).copy())
+        R["x_true"].append(np.asarray(x_meas if x_true is None else x_true, dtype=float).copy())
+        R["ref"].append(np.asarray(command.window)[0].copy() if command.window is not None else
+                        np.full(c.nx, np.nan))
+        R["r"].append(command.r)
+        R["u"].append(command.u)
+        R["rho_hat"].append(command.estimates if command.estimates is not None else c.estimates())
+        gr = float("nan")
+        if command.gamma is not None and c.monitor is not None:
+            gr = float(np.max(np.abs(command.gamma.residual) / c.monitor.gamma))
+        R["gamma_ratio"].append(gr)
+        m = command.mpc
+        R["solve_ms"].append(m.solve_time_s * 1e3 if m is not None else float("nan"))
+        R["fallback"].append(m is not None and m.fallback is not None)
+        R["x0_plan"].append(m.x0 if m is not None else np.full(c.nx, np.nan))
+        if m is not None and k in self._keep:
+            self.plans[k] = m.x_plan.copy()
+        R["clearance_m"].append(float("nan"))
+        R["state_violation"].append(False)
+        self._pending = True
+
+    def record_plant(self, x_true_next: Array | None = None, positions: Array | None = None) -> None:
+        """After the plant's step: clearance of ``positions`` (M, 3) (default the next true positions) and the
+        box check of ``x_true_next``."""
+        if not self._pending:
+            raise ConfigurationError("Recorder.record_plant follows record (one of each per step)")
+        self._pending = False
+        viol = False
+        if self.obstacle is not None:
+            pts = positions
+            if pts is None and x_true_next is not None:
+                pc = list(self.controller._out_idx)
+                pts = np.asarray(x_true_next, dtype=float)[pc][None, :]
+            if pts is not None:
+                clr = float(np.min(self.obstacle.clearance(np.asarray(pts, dtype=float))))
+                self._rows["clearance_m"][-1] = clr
+                viol |= clr < 0
+        if self.X_bounds is not None and x_true_next is not None:
+            xt = np.asarray(x_true_next, dtype=float)
+            viol |= bool(np.any(xt > self.X_bounds[1] + 1e-9) or np.any(xt < self.X_bounds[0] - 1e-9))
+        self._rows["state_violation"][-1] = viol
+
+    def result(self, meta: dict[str, Any] | None = None) -> SimulationResult:
+        c = self.controller
+        R = self._rows
+        T = len(self)
+        pcols = tuple(c._out_idx)
+        return SimulationResult(
+            controller=c.name, task=self.task, dt=self.dt, t=np.asarray(R["t"], dtype=float).reshape(T),
+            x_meas=np.asarray(R["x_meas"]).reshape(T, c.nx), x_true=np.asarray(R["x_true"]).reshape(T, c.nx),
+            ref=np.asarray(R["ref"]).reshape(T, c.nx), r=np.asarray(R["r"]).reshape(T, -1),
+            u=np.asarray(R["u"]).reshape(T, -1), x0_plan=np.asarray(R["x0_plan"]).reshape(T, c.nx),
+            rho_hat=np.asarray(R["rho_hat"]).reshape(T, -1), solve_ms=np.asarray(R["solve_ms"], dtype=float),
+            fallback=np.asarray(R["fallback"], dtype=bool), clearance_m=np.asarray(R["clearance_m"], dtype=float),
+            state_violation=np.asarray(R["state_violation"], dtype=bool), plans=dict(self.plans),
+            gamma_ratio=np.asarray(R["gamma_ratio"], dtype=float) if c.monitor is not None else None,
+            position_columns=None if pcols == (0, 2, 4) else pcols,
+            meta={"wall_time_s": time.perf_counter() - self._t_wall, "steps": T, "horizon": c.horizon,
+                  **(meta or {})},
+        )
+
+    def metrics(self) -> dict[str, Any]:
+        return self.result().metrics()
 
 
 def simulate(
     controller: ComposedController,
-    plant: Quadrotor,
-    trajectory: Trajectory,
-    rng: np.random.Generator,
+    plant: Plant,
+    reference: Any,
+    rng: np.random.Generator | None = None,
     *,
     task: str | None = None,
+    duration_s: float | None = None,
+    x0: ArrayLike | None = None,
     obstacle: Cylinder | None = None,
     X_bounds: tuple[Array, Array] | None = None,
     keep_plans_at_s: tuple[float, ...] = (),
 ) -> SimulationResult:
-    """Run ``controller`` on ``plant`` along ``trajectory`` for its duration.
+    """Run ``controller`` on ``plant`` along ``reference`` (any form :class:`Reference` takes).
 
-    With an obstacle, every MPC gets one half-plane per stage tangent to the (inflated) cylinder at the
-    previous plan's positions (at the reference on the first step): the paper's convexification.
+    The plant starts at ``x0`` (stacked state; default the reference's desired state at t = 0), the
+    controller at the plant's first measurement (hovering there); the run lasts ``duration_s`` (default the
+    reference's end). ``obstacle`` is only *measured* (clearance, collisions): the constraint is the
+    controller's (:meth:`ComposedController.add_obstacle`). The plant's sample time must equal the
+    controller's (:class:`RateMismatchError` otherwise).
     """
-    dt = plant.dt
-    T = int(round(trajectory.duration_s / dt))
-    N = controller.mpc.N if controller.mpc is not None else 0
-    p0 = trajectory.sample(np.array([0.0]))[0][0]
-    x = plant.reset(p0, rng)
+    dt = controller.dt
+    pdt = float(getattr(plant, "dt", dt))
+    if abs(pdt - dt) > 1e-9 * dt:
+        raise RateMismatchError(f"the plant steps every {pdt:.6g} s but the controller's design has dt = {dt:.6g} s; "
+                                "build the plant with the controller's dt (or design for the plant's rate)")
+    ref = controller.reference(reference)
+    if duration_s is None:
+        if ref.end_s is None:
+            raise ConfigurationError("simulate: the reference has no end; pass duration_s")
+        duration_s = ref.end_s - ref.t0
+    T = int(round(duration_s / dt))
+    if x0 is None:
+        x0 = ref.window(ref.t0, 0, dt, controller.orders)[0]
+    x = plant.reset(np.asarray(x0, dtype=float), rng) if rng is not None else plant.reset(np.asarray(x0, float))
     controller.reset(x)
-    out = {k: np.full((T, 6), np.nan) for k in ("x_meas", "x_true", "ref", "x0_plan")}
-    r = np.full((T, 3), np.nan)
-    u = np.full((T, 3), np.nan)
-    rho = np.full((T, 9), np.nan)
-    solve_ms = np.full(T, np.nan)
-    fallback = np.zeros(T, dtype=bool)
-    clearance = np.full(T, np.nan)
-    viol = np.zeros(T, dtype=bool)
-    plans: dict[int, Array] = {}
-    gamma_ratio = np.full(T, np.nan) if controller.monitor is not None else None
-    keep = {int(round(s / dt)) for s in keep_plans_at_s}
-    t_wall = time.perf_counter()
+    rec = Recorder(controller, str(task or getattr(reference, "name", "run")), obstacle=obstacle, X_bounds=X_bounds,
+                   keep_plans_at_s=keep_plans_at_s)
+    has_true = hasattr(plant, "true_state")
     for k in range(T):
-        window = trajectory.window(k, max(N, 0), dt)
-        hp = None
-        if obstacle is not None and controller.mpc is not None:
-            last = controller.last.mpc if controller.last is not None else None
-            if last is not None and np.all(np.isfinite(last.x_plan)):
-                pts = np.vstack([last.x_plan[1:, [0, 2]], last.x_plan[-1:, [0, 2]]])
-            else:
-                pts = window[:, [0, 2]]
-            hp = obstacle.halfplanes(pts)
-        co = controller.step(x, window, hp)
-        out["x_meas"][k] = x
-        out["x_true"][k] = plant.true_state
-        out["ref"][k] = window[0]
-        r[k], u[k] = co.r, co.u
-        rho[k] = controller.estimates()
-        if gamma_ratio is not None and co.gamma is not None and controller.monitor is not None:
-            gamma_ratio[k] = float(np.max(np.abs(co.gamma.residual) / controller.monitor.gamma))
-        if co.mpc is not None:
-            solve_ms[k] = co.mpc.solve_time_s * 1e3
-            fallback[k] = co.mpc.fallback is not None
-            out["x0_plan"][k] = co.mpc.x0
-            if k in keep:
-                plans[k] = co.mpc.x_plan.copy()
-        x = plant.step(co.u)
-        xt = plant.true_state
-        if obstacle is not None:
-            c = obstacle.clearance(plant.substep_positions)
-            clearance[k] = float(np.min(c))
-            viol[k] |= bool(clearance[k] < 0)
-        if X_bounds is not None:
-            viol[k] |= bool(np.any(xt > X_bounds[1] + 1e-9) or np.any(xt < X_bounds[0] - 1e-9))
-    return SimulationResult(
-        controller=controller.name, task=task or trajectory.name, dt=dt, t=np.arange(T, dtype=float) * dt,
-        x_meas=out["x_meas"],
-        x_true=out["x_true"], ref=out["ref"], r=r, u=u, x0_plan=out["x0_plan"], rho_hat=rho, solve_ms=solve_ms,
-        fallback=fallback, clearance_m=clearance, state_violation=viol, plans=plans, gamma_ratio=gamma_ratio,
-        meta={"wall_time_s": time.perf_counter() - t_wall, "steps": T, "horizon": N},
-    )
+        t = ref.t0 + k * dt
+        cmd = controller.step(t, x, ref)
+        rec.record(cmd, x, plant.true_state if has_true else None)  # type: ignore[attr-defined]
+        x = plant.step(cmd.u)
+        xt = plant.true_state if has_true else x  # type: ignore[attr-defined]
+        rec.record_plant(xt, getattr(plant, "substep_positions", None))
+    return rec.result()

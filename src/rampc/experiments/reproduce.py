@@ -26,7 +26,7 @@ from rampc.experiments.analysis import analyze
 from rampc.experiments.characterize import Characterization, characterize
 from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.runner import job
-from rampc.experiments.scenario import make_controller
+from rampc.experiments.scenario import Conditions, condition_description, make_controller
 from rampc.mpc.tube import TubeMPC
 
 SCHEMA_VERSION = 1
@@ -151,6 +151,7 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
         "version": __version__,
         "seed": cfg.seed,
         "gamma": {a: {"position_m": float(ch.gamma(a)[0]), "velocity_m_s": float(ch.gamma(a)[1])} for a in axes},
+        "plant": condition_description(cfg, Conditions()),
         "gamma_method": ch.method,
         "gamma_characterization": ch.to_dict(),
         "z_extent": {a: {"position_m": float(z_hi[2 * i]), "velocity_m_s": float(z_hi[2 * i + 1])}

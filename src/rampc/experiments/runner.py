@@ -10,18 +10,18 @@ import numpy as np
 
 from rampc.closed_loop.simulate import SimulationResult, simulate
 from rampc.config import from_dict
-from rampc.experiments.config import PlantConfig, ScenarioConfig
-from rampc.experiments.scenario import (
+from rampc.experiments.config import ScenarioConfig
+from rampc.experiments.scenario import (  # noqa: F401  (DISTURBED: re-exported for the report)
+    DISTURBED,
+    disturbed_conditions,
     make_controller,
     make_plant,
-    obstacle_plant_config,
+    obstacle_conditions,
     obstacle_task,
     x_bounds,
 )
 from rampc.sets.zonotope import Zonotope
 from rampc.trajectories.library import TRAJECTORY_NAMES, make_trajectory
-
-DISTURBED = {"mass_factor": 1.3, "wind_m_s": 3.0}
 
 
 def tracking_seed(cfg: ScenarioConfig, trajectory: str, condition: str = "nominal") -> list[int]:
@@ -29,16 +29,10 @@ def tracking_seed(cfg: ScenarioConfig, trajectory: str, condition: str = "nomina
     return [cfg.seed, 100 + TRAJECTORY_NAMES.index(trajectory), 0 if condition == "nominal" else 1]
 
 
-def disturbed_plant(cfg: ScenarioConfig) -> PlantConfig:
-    """+30 % mass and a 3 m/s constant wind (along +x): the adaptation check of the report."""
-    return dataclasses.replace(cfg.plant, mass_kg=cfg.plant.nominal_mass_kg * DISTURBED["mass_factor"],
-                               wind_mean_m_s=(DISTURBED["wind_m_s"], 0.0, 0.0))
-
-
 def run_tracking(cfg: ScenarioConfig, W: Zonotope | None, trajectory: str, controller: str,
                  condition: str = "nominal", keep_plans_at_s: tuple[float, ...] = ()) -> SimulationResult:
     traj = make_trajectory(trajectory, cfg.tracking.duration_s, cfg.tracking.speed_scale)
-    plant = make_plant(cfg, cfg.plant if condition == "nominal" else disturbed_plant(cfg))
+    plant = make_plant(cfg, None if condition == "nominal" else disturbed_conditions())
     ctrl = make_controller(controller, cfg, W)
     rng = np.random.default_rng(tracking_seed(cfg, trajectory, condition))
     res = simulate(ctrl, plant, traj, rng, task=trajectory, X_bounds=x_bounds(cfg), keep_plans_at_s=keep_plans_at_s)
@@ -48,13 +42,15 @@ def run_tracking(cfg: ScenarioConfig, W: Zonotope | None, trajectory: str, contr
 def run_obstacle(cfg: ScenarioConfig, W: Zonotope | None, controller: str, seed: int,
                  keep_plans_at_s: tuple[float, ...] = ()) -> SimulationResult:
     det, cyl = obstacle_task(cfg)
-    pc = obstacle_plant_config(cfg, seed)
-    plant = make_plant(cfg, pc)
+    cond = obstacle_conditions(cfg, seed)
+    plant = make_plant(cfg, cond)
     ctrl = make_controller(controller, cfg, W)
+    if ctrl.uses_mpc:  # the obstacle is a constraint of the controller; simulate() only measures clearance
+        ctrl.add_obstacle(cyl)
     rng = np.random.default_rng([cfg.seed, 500 + seed])
     res = simulate(ctrl, plant, det.trajectory(), rng, task="obstacle", obstacle=cyl, X_bounds=x_bounds(cfg),
                    keep_plans_at_s=keep_plans_at_s)
-    return dataclasses.replace(res, meta={**res.meta, "seed": seed, "wind_mean_m_s": list(pc.wind_mean_m_s)})
+    return dataclasses.replace(res, meta={**res.meta, "seed": seed, "wind_mean_m_s": list(cond.wind_mean_m_s or ())})
 
 
 def job(spec: dict[str, Any]) -> dict[str, Any]:

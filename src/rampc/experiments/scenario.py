@@ -1,39 +1,96 @@
-"""Building blocks of the quadrotor experiments from a :class:`ScenarioConfig`."""
+"""Building blocks of the experiments from a :class:`ScenarioConfig`: the plant under a run's conditions
+(the project's quadrotor or rotorpy's), the controllers (through :class:`rampc.design.QuadrotorDesign`), the
+obstacle task."""
 
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from rampc.closed_loop.controllers import ComposedController
-from rampc.closed_loop.simulate import Cylinder
-from rampc.experiments.axes import axis_controllers
+from rampc.closed_loop.obstacles import Cylinder
+from rampc.design.quadrotor import QuadrotorDesign
+from rampc.errors import ConfigurationError
 from rampc.experiments.config import PlantConfig, ScenarioConfig
-from rampc.experiments.mpc_setup import make_mpc, state_constraints
+from rampc.experiments.mpc_setup import state_constraints
 from rampc.linear.lti import Array
+from rampc.plants.base import Plant
 from rampc.plants.quadrotor import Quadrotor
 from rampc.sets.zonotope import Zonotope
 from rampc.trajectories.library import ObstacleDetour
 
 
-def make_plant(cfg: ScenarioConfig, plant: PlantConfig | None = None) -> Quadrotor:
-    return Quadrotor(plant or cfg.plant, cfg.dt, cfg.integration_substeps)
+@dataclass(frozen=True)
+class Conditions:
+    """The conditions of one run, whichever plant: the true mass as a multiple of the nominal mass (None: the
+    configured plant's), the mean wind [m/s] and the turbulence intensity [m/s] (None: the configured)."""
+
+    mass_scale: float | None = None
+    wind_mean_m_s: tuple[float, float, float] | None = None
+    turbulence_std_m_s: float | None = None
+
+
+PLANTS = ("quadrotor", "rotorpy")
+
+
+def make_plant(cfg: ScenarioConfig, conditions: Conditions | PlantConfig | None = None) -> Plant:
+    """The configured plant (``cfg.plant_model``) under ``conditions`` (a :class:`Conditions`, or for the
+    project's quadrotor its full :class:`PlantConfig`)."""
+    if isinstance(conditions, PlantConfig):
+        if cfg.plant_model != "quadrotor":
+            raise ConfigurationError(f"a PlantConfig describes the project's quadrotor; plant_model is "
+                                     f"{cfg.plant_model!r}")
+        return Quadrotor(conditions, cfg.dt, cfg.integration_substeps)
+    c = conditions or Conditions()
+    if cfg.plant_model == "quadrotor":
+        pc = cfg.plant
+        changes: dict[str, Any] = {}
+        if c.mass_scale is not None:
+            changes["mass_kg"] = pc.nominal_mass_kg * c.mass_scale
+        if c.wind_mean_m_s is not None:
+            changes["wind_mean_m_s"] = tuple(c.wind_mean_m_s)
+        if c.turbulence_std_m_s is not None:
+            changes["turbulence_std_m_s"] = c.turbulence_std_m_s
+        return Quadrotor(dataclasses.replace(pc, **changes), cfg.dt, cfg.integration_substeps)
+    if cfg.plant_model == "rotorpy":
+        from rampc.plants.rotorpy import RotorpyQuadrotor
+
+        rp = cfg.rotorpy
+        rchanges: dict[str, Any] = {}
+        if c.mass_scale is not None:
+            rchanges["mass_scale"] = c.mass_scale
+        if c.wind_mean_m_s is not None:
+            rchanges["wind_mean_m_s"] = tuple(c.wind_mean_m_s)
+        if c.turbulence_std_m_s is not None:
+            rchanges["turbulence_std_m_s"] = c.turbulence_std_m_s
+        return RotorpyQuadrotor(dataclasses.replace(rp, **rchanges), cfg.dt)
+    raise ConfigurationError(f"unknown plant {cfg.plant_model!r}; valid: {list(PLANTS)}")
+
+
+def condition_description(cfg: ScenarioConfig, c: Conditions) -> dict[str, Any]:
+    """What a report states about the plant of a run."""
+    if cfg.plant_model == "rotorpy":
+        rp = cfg.rotorpy
+        scale = rp.mass_scale if c.mass_scale is None else c.mass_scale
+        return {"plant": "rotorpy", "vehicle": rp.vehicle, "mass_scale": scale,
+                "wind_mean_m_s": list(c.wind_mean_m_s or rp.wind_mean_m_s),
+                "wind_speed_m_s": float(np.linalg.norm(c.wind_mean_m_s or rp.wind_mean_m_s)),
+                "turbulence_std_m_s": rp.turbulence_std_m_s if c.turbulence_std_m_s is None else c.turbulence_std_m_s,
+                "wind_model": rp.wind_model}
+    pc = cfg.plant
+    return {"plant": "quadrotor", "wind_speed_m_s": float(np.linalg.norm(c.wind_mean_m_s or pc.wind_mean_m_s)),
+            "turbulence_std_m_s": pc.turbulence_std_m_s if c.turbulence_std_m_s is None else c.turbulence_std_m_s,
+            "mass_kg": pc.mass_kg if c.mass_scale is None else pc.nominal_mass_kg * c.mass_scale,
+            "nominal_mass_kg": pc.nominal_mass_kg}
 
 
 def make_controller(name: str, cfg: ScenarioConfig, W: Zonotope | None) -> ComposedController:
-    """A fresh controller: ``rampc`` and ``ampc`` share every weight and constraint; only the MPC differs."""
-    l1 = axis_controllers(cfg.dt, cfg.l1)
-    if name == "rampc":
-        gamma = None if W is None else W.interval_hull()[1] - W.c  # Γ half-widths: monitored every step
-        return ComposedController(name, l1, make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W), adaptive=True, gamma=gamma)
-    if name == "ampc":
-        return ComposedController(name, l1, make_mpc("nominal", cfg.mpc, l1, cfg.dt), adaptive=True)
-    if name == "l1_only":
-        return ComposedController(name, l1, None, adaptive=True)
-    if name == "mpc_no_l1":
-        return ComposedController(name, l1, make_mpc("nominal", cfg.mpc, l1, cfg.dt), adaptive=False)
-    return ComposedController(name, l1, None, adaptive=True)  # raises: unknown name
+    """A fresh controller through the library's builder (:class:`rampc.design.QuadrotorDesign`): ``rampc`` and
+    ``ampc`` share every weight and constraint; only the MPC differs. ``W`` is Γ (needed for ``rampc``)."""
+    return QuadrotorDesign.from_scenario(cfg, W).build(name)
 
 
 def x_bounds(cfg: ScenarioConfig) -> tuple[Array, Array]:
@@ -47,13 +104,25 @@ def obstacle_task(cfg: ScenarioConfig) -> tuple[ObstacleDetour, Cylinder]:
     return det, Cylinder(o.center_m, o.radius_m, o.vehicle_radius_m)
 
 
-def obstacle_plant_config(cfg: ScenarioConfig, seed: int) -> PlantConfig:
-    """The plant of one obstacle run: wind of the configured speed from a seeded direction, turbulence."""
+def obstacle_conditions(cfg: ScenarioConfig, seed: int) -> Conditions:
+    """The plant conditions of one obstacle run: wind of the configured speed from a seeded direction,
+    turbulence; the configured mass."""
     rng = np.random.default_rng([cfg.seed, seed, 7])
     psi = rng.uniform(0, 2 * np.pi)
     w = cfg.obstacle.wind_speed_m_s
-    return dataclasses.replace(
-        cfg.plant,
-        wind_mean_m_s=(w * float(np.cos(psi)), w * float(np.sin(psi)), 0.0),
-        turbulence_std_m_s=cfg.obstacle.turbulence_std_m_s,
-    )
+    return Conditions(None, (w * float(np.cos(psi)), w * float(np.sin(psi)), 0.0), cfg.obstacle.turbulence_std_m_s)
+
+
+DISTURBED = {"mass_factor": 1.3, "wind_m_s": 3.0}
+
+
+def disturbed_conditions() -> Conditions:
+    """+30 % mass and a 3 m/s constant wind (along +x): the adaptation check of the report."""
+    return Conditions(DISTURBED["mass_factor"], (DISTURBED["wind_m_s"], 0.0, 0.0), None)
+
+
+def obstacle_plant_config(cfg: ScenarioConfig, seed: int) -> PlantConfig:
+    """The project's quadrotor of one obstacle run (:func:`obstacle_conditions` applied to ``cfg.plant``)."""
+    c = obstacle_conditions(cfg, seed)
+    assert c.wind_mean_m_s is not None and c.turbulence_std_m_s is not None
+    return dataclasses.replace(cfg.plant, wind_mean_m_s=c.wind_mean_m_s, turbulence_std_m_s=c.turbulence_std_m_s)

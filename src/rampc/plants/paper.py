@@ -26,9 +26,13 @@ class PaperPlant:
     A, b_m : the plant matrices (the same as the controller's model in the paper's setting).
     theta : a constant vector θ or a function ``k ↦ θ(k)``.
     xi : a constant ξ or a function ``k ↦ ξ(k)``.
+    dt : the sample time [s] (a :class:`~rampc.plants.base.Plant` attribute; (1) itself is in samples).
     """
 
-    def __init__(self, A: ArrayLike, b_m: ArrayLike, theta: ThetaSource, xi: XiSource) -> None:
+    def __init__(self, A: ArrayLike, b_m: ArrayLike, theta: ThetaSource, xi: XiSource, dt: float = 1.0) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ConfigurationError(f"PaperPlant: dt must be a finite number > 0 s; got {dt}")
+        self.dt = float(dt)
         self.A = as_matrix("A", A)
         n = self.A.shape[0]
         self.b_m = as_vector("b_m", b_m, n)
@@ -48,7 +52,8 @@ class PaperPlant:
     def xi(self, k: int) -> float:
         return float(self._xi(k) if callable(self._xi) else self._xi)
 
-    def reset(self, x0: ArrayLike) -> Array:
+    def reset(self, x0: ArrayLike, rng: np.random.Generator | None = None) -> Array:
+        """Start at ``x0``; ``rng`` is unused (the plant is deterministic; a Plant-protocol argument)."""
         self._x = as_vector("x0", x0, self.n)
         self._k = 0
         return self._x.copy()
@@ -57,8 +62,16 @@ class PaperPlant:
     def state(self) -> Array:
         return self._x.copy()
 
-    def step(self, u: float) -> Array:
-        """Apply ``u(k)``; return ``x(k+1)``."""
+    @property
+    def true_state(self) -> Array:
+        return self._x.copy()
+
+    def step(self, u: float | ArrayLike) -> Array:
+        """Apply ``u(k)`` (a number, or a command of one entry); return ``x(k+1)``."""
+        ua = np.asarray(u, dtype=float).ravel()
+        if ua.size != 1:
+            raise ConfigurationError(f"PaperPlant.step: one input per step; got {ua.size}")
+        u = float(ua[0])
         check_finite("plant input u", u, f"at step k={self._k}")
         th = self.theta(self._k)
         if th.size != self.n:

@@ -69,7 +69,8 @@ class QuadrotorParams:
 
 
 class Quadrotor:
-    """Simulator; ``reset(p0, rng)``, then ``step(cmd)`` once per control period ``dt``.
+    """Simulator; ``reset(state, rng)``, then ``step(cmd)`` once per control period ``dt`` (a
+    :class:`~rampc.plants.base.Plant`).
 
     Parameters
     ----------
@@ -94,13 +95,19 @@ class Quadrotor:
         self.reset((0.0, 0.0, 1.0))
 
     # ------------------------------------------------------------------
-    def reset(self, p0: ArrayLike, rng: np.random.Generator | None = None) -> np.ndarray:
-        """Hover at rest at ``p0`` [m]; returns the first measurement."""
-        p = np.asarray(p0, dtype=float).ravel()
-        if p.size != 3:
-            raise ConfigurationError(f"p0 must have 3 entries; got {p.size}")
+    def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Start at ``state``: a position ``[p_x, p_y, p_z]`` (at rest) or a stacked state
+        ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (moving; level attitude); returns the first measurement."""
+        p = np.asarray(state, dtype=float).ravel()
+        if p.size == 3:
+            p = np.array([p[0], 0.0, p[1], 0.0, p[2], 0.0])
+        if p.size != 6:
+            raise ConfigurationError(f"Quadrotor.reset: state must be a position (3) or [p_x, v_x, p_y, v_y, p_z, "
+                                     f"v_z] (6); got {p.size} entries")
+        check_finite("Quadrotor.reset state", p)
         self._rng = rng if rng is not None else np.random.default_rng(0)
-        self.s = [float(p[0]), float(p[1]), float(p[2]), 0.0, 0.0, 0.0, 0.0, 0.0]  # p, v, roll, pitch
+        # p, v, roll, pitch
+        self.s = [float(p[0]), float(p[2]), float(p[4]), float(p[1]), float(p[3]), float(p[5]), 0.0, 0.0]
         self.t = 0.0
         tp = self.p
         self._wind_turb = [0.0, 0.0, 0.0]
@@ -108,7 +115,7 @@ class Quadrotor:
             self._wind_turb = list(self._rng.normal(0.0, tp.turbulence_std_m_s, 3))
         self._queue: deque[tuple[float, float, float]] = deque([(0.0, 0.0, 0.0)] * self.delay_steps)
         self._p_meas_prev = self._measure_position()
-        self._v_filt = [0.0, 0.0, 0.0]
+        self._v_filt = [self.s[3], self.s[4], self.s[5]]
         self.substep_positions = np.array([self.s[:3]])
         return self.measurement()
 

@@ -44,6 +44,13 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
     L.append("# rampc reproduce — robust adaptive MPC on a simulated quadrotor\n")
     L.append(f"rampc {s['version']}, seed {s['seed']}{' — **quick mode** (short runs, few seeds)' if quick else ''}. "
              f"Everything below is what this simulation gave; the effective configuration is `config.toml`.\n")
+    pl = s.get("plant") or {"plant": "quadrotor"}
+    if pl.get("plant") == "rotorpy":
+        L.append(f"**Plant: rotorpy's multirotor** (third-party simulator; vehicle `{pl.get('vehicle')}`, true mass "
+                 f"× {pl.get('mass_scale')}, wind model `{pl.get('wind_model')}`) behind rampc's nominal-mass "
+                 "autopilot (`rampc.plants.rotorpy`); Γ was characterised on this plant.\n")
+    else:
+        L.append("**Plant: the project's quadrotor** (`rampc.plants.Quadrotor`, `docs/quadrotor.md`).\n")
     c = s["claims"]
     L.append("## The paper's claims, checked\n")
     L.append("| claim of the paper | here | reproduced? |\n|---|---|---|")

@@ -16,6 +16,8 @@ PositionFn = Callable[[Array], Array]  # s (T,) -> positions (T, 3)
 
 def _ramp(t: Array, T: float) -> tuple[Array, Array, Array]:
     """Warped time ``s(t)`` with ``ṡ = 3x² − 2x³`` for ``x = t/T < 1`` and ``ṡ = 1`` after; returns s, ṡ, s̈."""
+    if T <= 0.0:  # no ramp: the trajectory starts at full speed
+        return t.copy(), np.ones_like(t), np.zeros_like(t)
     x = np.clip(t / T, 0.0, 1.0)
     s = np.where(t < T, T * (x**3 - 0.5 * x**4), T / 2 + (t - T))
     sd = np.where(t < T, 3 * x**2 - 2 * x**3, 1.0)
@@ -64,9 +66,19 @@ class Trajectory:
         return out
 
     def window(self, k: int, N: int, dt: float) -> Array:
-        """Reference window ``r_k … r_{k+N}`` (N+1 rows) for the MPC, held at the end of the trajectory."""
-        t = np.minimum((k + np.arange(N + 1)) * dt, self.duration_s)
-        return self.states(t)
+        """Reference window at ``t_i = (k + i) dt`` (N+1 rows) for the MPC; after the end of the trajectory
+        the end position is held at zero velocity (as every reference form of
+        :class:`~rampc.trajectories.reference.Reference`)."""
+        t = (k + np.arange(N + 1)) * dt
+        out = self.states(np.minimum(t, self.duration_s))
+        out[t > self.duration_s, 1::2] = 0.0
+        return out
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ConfigurationError(f"Trajectory.duration_s must be a finite number > 0; got {self.duration_s}")
+        if not (np.isfinite(self.ramp_s) and self.ramp_s >= 0):
+            raise ConfigurationError(f"Trajectory.ramp_s must be a finite number ≥ 0; got {self.ramp_s}")
 
 
 def _circle(R: float, period: float, z: float) -> PositionFn:

@@ -1,0 +1,280 @@
+"""Γ characterisation of any plant: the paper's step responses and the one-step residual excitation, run on
+the ℓ1-controlled plant, per axis, compared with the bound (16).
+
+* step deviation (the paper's method): ``max |x − x_id|`` over step responses of the reference;
+* residual (the tube's W, by default): ``max |x(k+1) − A_m x(k) − b_m k_g r(k)|`` over smooth excitations.
+  Steps are *not* used for it: at a reference jump the ideal model's velocity jumps by ``b_m k_g Δr``
+  within one sample, so the step residual measures the step size rather than the model error (it is
+  reported as ``step_residual`` to show this).
+
+The schedule and the signals are data (:class:`StepTest`, :class:`SumOfSines`, :class:`CharacterizationPlan`);
+the plant comes from a factory ``seed ↦ Plant`` that embodies the conditions (mass, wind, ...), which are
+recorded as given. Every run starts at rest at ``plan.home`` with the ℓ1 filters at their hold equilibrium.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, required_samples, residual_box
+from rampc.bounds.theory import l1_bounds
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+from rampc.plants.base import Plant
+from rampc.sets.zonotope import Zonotope
+
+
+@dataclass(frozen=True)
+class StepTest:
+    """A step of ``amplitude`` on axis ``axis`` (index) at ``at_s``, the other axes held; lasts ``duration_s``."""
+
+    axis: int
+    amplitude: float
+    duration_s: float
+    at_s: float = 0.5
+
+    def references(self, home: Array, dt: float) -> Array:
+        T = int(round(self.duration_s / dt))
+        refs = np.tile(np.asarray(home, dtype=float), (T, 1))
+        refs[int(self.at_s / dt) :, self.axis] += self.amplitude
+        return refs
+
+
+@dataclass(frozen=True)
+class SumOfSines:
+    """A smooth excitation: ``home + ramp(t)·Σ a sin(2π f t + φ)`` per axis; ``terms`` are
+    ``(axis, amplitude, frequency_hz, phase_rad)``; ``ramp(t) = min(t / ramp_s, 1)``."""
+
+    duration_s: float
+    terms: tuple[tuple[int, float, float, float], ...]
+    ramp_s: float = 2.0
+
+    def references(self, home: Array, dt: float) -> Array:
+        T = int(round(self.duration_s / dt))
+        t = np.arange(T) * dt
+        ramp = np.clip(t / self.ramp_s, 0, 1)[:, None] if self.ramp_s > 0 else np.ones((T, 1))
+        h = np.asarray(home, dtype=float)
+        refs = np.tile(h, (T, 1))
+        for axis, a, f, ph in self.terms:
+            refs[:, axis] += a * np.sin(2 * np.pi * f * t + ph)
+        return h + (refs - h) * ramp
+
+
+@dataclass(frozen=True)
+class CharacterizationPlan:
+    """What to run: step tests, excitations, the hold position, the margin on the boxes, the coverage target,
+    the method whose box is Γ, and the seeds (``seed`` and ``seed_offset``: the plant of the j-th run gets
+    ``seed_offset + j``)."""
+
+    home: tuple[float, ...]
+    steps: tuple[StepTest, ...]
+    excitations: tuple[SumOfSines, ...]
+    margin: float = 1.2
+    method: str = "residual"
+    coverage_epsilon: float = 0.005
+    coverage_beta: float = 1e-6
+    seed: int = 0
+    seed_offset: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.method not in ("residual", "step"):
+            raise ConfigurationError(f"CharacterizationPlan.method must be 'residual' or 'step'; got {self.method!r}")
+        if not self.excitations and self.method == "residual":
+            raise ConfigurationError("the residual method needs at least one excitation")
+        if not self.steps and self.method == "step":
+            raise ConfigurationError("the step method needs at least one step test")
+        n = len(self.home)
+        for s in self.steps:
+            if not 0 <= s.axis < n:
+                raise ConfigurationError(f"StepTest.axis = {s.axis} is not an axis index (0 … {n - 1})")
+        for e in self.excitations:
+            for term in e.terms:
+                if not 0 <= term[0] < n:
+                    raise ConfigurationError(f"SumOfSines term axis {term[0]} is not an axis index (0 … {n - 1})")
+
+    @classmethod
+    def standard(cls, home: Sequence[float], dt: float, *, step_amplitudes: Sequence[float] = (0.25, 0.5, 1.0),
+                 step_duration_s: float = 4.0, excitation_duration_s: float = 20.0,
+                 excitation_amplitudes: Sequence[float] | None = None, excitation_runs: int | None = None,
+                 margin: float = 1.2, method: str = "residual", coverage_epsilon: float = 0.005,
+                 coverage_beta: float = 1e-6, seed: int = 0, seed_offset: int = 1000,
+                 components: int = 2) -> CharacterizationPlan:
+        """The paper's schedule: every axis, every amplitude, both signs, then smooth random excitations on all
+        axes at once (3 sines per axis, 0.05–0.3 Hz, amplitude ``excitation_amplitudes[axis]``, default 0.5);
+        ``excitation_runs`` (None) follows from the coverage target for ``components`` states per axis."""
+        n = len(home)
+        amps = list(excitation_amplitudes) if excitation_amplitudes is not None else [0.5] * n
+        if len(amps) != n:
+            raise ConfigurationError(f"excitation_amplitudes needs {n} entries (one per axis); got {len(amps)}")
+        steps = tuple(StepTest(i, sign * a, step_duration_s) for i in range(n) for a in step_amplitudes
+                      for sign in (1.0, -1.0))
+        Te = int(round(excitation_duration_s / dt))
+        if excitation_runs is None:
+            excitation_runs = max(1, int(np.ceil(required_samples(components, coverage_epsilon, coverage_beta) / Te)))
+        exc = []
+        for j in range(excitation_runs):
+            rng = np.random.default_rng([seed, seed_offset, 5, j])
+            terms = []
+            for i in range(n):
+                for _ in range(3):
+                    f = float(rng.uniform(0.05, 0.3))
+                    terms.append((i, float(amps[i]), f, float(rng.uniform(0, 2 * np.pi))))
+            exc.append(SumOfSines(excitation_duration_s, tuple(terms)))
+        return cls(tuple(float(h) for h in home), steps, tuple(exc), margin, method, coverage_epsilon, coverage_beta,
+                   seed, seed_offset)
+
+
+@dataclass(frozen=True)
+class Characterization:
+    """Per axis: the step-deviation box, the residual box, the (16) bound; and W for the tube."""
+
+    step_deviation: dict[str, GammaBox]
+    residual: dict[str, GammaBox]
+    step_residual: dict[str, GammaBox]
+    theory_ideal_deviation: dict[str, float]
+    method: str
+    runs: dict[str, list[dict[str, Any]]]
+    coverage: dict[str, dict[str, Any]] | None = None
+    conditions: dict[str, Any] | None = None
+    axes: tuple[str, ...] = ("x", "y", "z")
+
+    def gamma(self, axis: str) -> Array:
+        box = self.residual[axis] if self.method == "residual" else self.step_deviation[axis]
+        return box.half_widths
+
+    def gamma_vector(self) -> Array:
+        """Γ half-widths stacked in axis order (what :class:`~rampc.design.ControllerDesign` takes)."""
+        return np.concatenate([self.gamma(a) for a in self.axes])
+
+    def W(self) -> Zonotope:
+        return Zonotope.box(self.gamma_vector())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "method": self.method,
+            "gamma": {a: self.gamma(a).tolist() for a in self.axes},
+            "step_deviation": {a: b.to_dict() for a, b in self.step_deviation.items()},
+            "residual": {a: b.to_dict() for a, b in self.residual.items()},
+            "step_residual": {a: b.to_dict() for a, b in self.step_residual.items()},
+            "theory_ideal_deviation_16": self.theory_ideal_deviation,
+            "coverage": self.coverage,
+            "conditions": self.conditions,
+        }
+
+
+def _axes_of(design: Any) -> tuple[Any, ...]:
+    """The :class:`~rampc.design.AxisDesign` tuple of a ControllerDesign, a QuadrotorDesign or a sequence."""
+    if hasattr(design, "controller_design"):
+        design = design.controller_design()
+    if hasattr(design, "axes") and not callable(design.axes):
+        return tuple(design.axes)
+    return tuple(design)
+
+
+def _run(plant_factory: Callable[[int], Plant], axes: Sequence[Any], plan: CharacterizationPlan, refs: Array,
+         seed: int, x0: Array) -> Array:
+    """The ℓ1 controllers of every axis on a fresh plant with references ``refs`` (T, n); measured states."""
+    plant = plant_factory(seed)
+    ctrls = [a.controller() for a in axes]
+    x = np.asarray(plant.reset(x0, np.random.default_rng([plan.seed, seed, 11])), dtype=float)
+    orders = [c.model.n for c in ctrls]
+    offs = np.cumsum([0, *orders[:-1]])
+    if x.size != sum(orders):
+        raise ConfigurationError(f"the plant's measurement has {x.size} entries; the design's axes have "
+                                 f"{sum(orders)} states")
+    for i, c in enumerate(ctrls):
+        c.reset(x[offs[i] : offs[i] + orders[i]], r0=float(x[offs[i]]))
+    xs = np.empty((refs.shape[0] + 1, x.size))
+    xs[0] = x
+    for k in range(refs.shape[0]):
+        u = [c.step(x[offs[i] : offs[i] + orders[i]], float(refs[k, i])) for i, c in enumerate(ctrls)]
+        x = np.asarray(plant.step(np.asarray(u)), dtype=float)
+        xs[k + 1] = x
+    return xs
+
+
+def characterize(plant_factory: Callable[[int], Plant], design: Any, plan: CharacterizationPlan,
+                 conditions: Mapping[str, Any] | None = None,
+                 progress: Callable[[int, int], None] | None = None, *,
+                 reference_bounds: Sequence[float] | None = None) -> Characterization:
+    """Run ``plan`` on plants from ``plant_factory(seed)`` with the ℓ1 controllers of ``design`` (a
+    :class:`~rampc.design.ControllerDesign`, :class:`~rampc.design.QuadrotorDesign` or a sequence of
+    :class:`~rampc.design.AxisDesign`); ``conditions`` describes the plant's conditions and is recorded.
+
+    Returns the per-axis boxes, the (16) bound, and the coverage statement of the residual box (scenario
+    approach). The (16) bound is for ``‖r‖∞ ≤`` the plan's largest reference from the hold state, or, with
+    ``reference_bounds`` (one per axis, e.g. the MPC's input box: what the closed loop may command), for
+    those from the bound's default initial state.
+    """
+    axes = _axes_of(design)
+    names = tuple(a.name for a in axes)
+    if len(plan.home) != len(axes):
+        raise ConfigurationError(f"the plan holds {len(plan.home)} axes; the design has {len(axes)} ({names})")
+    dt = float(axes[0].model.dt)
+    ctrls = [a.controller() for a in axes]
+    orders = [c.model.n for c in ctrls]
+    offs = np.cumsum([0, *orders[:-1]])
+    home = np.asarray(plan.home, dtype=float)
+    x0 = np.zeros(sum(orders))
+    x0[offs] = home
+    total = len(plan.steps) + len(plan.excitations)
+    done = 0
+    steps_x: dict[str, list[Array]] = {a: [] for a in names}
+    steps_r: dict[str, list[Array]] = {a: [] for a in names}
+    exc_x: dict[str, list[Array]] = {a: [] for a in names}
+    exc_r: dict[str, list[Array]] = {a: [] for a in names}
+    runs: dict[str, list[dict[str, Any]]] = {a: [] for a in names}
+    r_max = np.abs(home).copy()
+    seed = plan.seed_offset
+    for st in plan.steps:
+        refs = st.references(home, dt)
+        xs = _run(plant_factory, axes, plan, refs, seed, x0)
+        seed += 1
+        i, a = st.axis, names[st.axis]
+        sl = slice(offs[i], offs[i] + orders[i])
+        steps_x[a].append(xs[:, sl])
+        steps_r[a].append(refs[:, i : i + 1])
+        r_max = np.maximum(r_max, np.max(np.abs(refs), axis=0))
+        runs[a].append({"amplitude_m": st.amplitude, "max_abs_position_m": float(np.max(np.abs(
+            xs[:, offs[i]] - home[i])))})
+        done += 1
+        if progress:
+            progress(done, total)
+    for ex in plan.excitations:
+        refs = ex.references(home, dt)
+        xs = _run(plant_factory, axes, plan, refs, seed, x0)
+        seed += 1
+        r_max = np.maximum(r_max, np.max(np.abs(refs), axis=0))
+        for i, a in enumerate(names):
+            exc_x[a].append(xs[:, offs[i] : offs[i] + orders[i]])
+            exc_r[a].append(refs[:, i : i + 1])
+        done += 1
+        if progress:
+            progress(done, total)
+    step_dev: dict[str, GammaBox] = {}
+    resid: dict[str, GammaBox] = {}
+    step_res: dict[str, GammaBox] = {}
+    theory: dict[str, float] = {}
+    coverage: dict[str, dict[str, Any]] = {}
+    n_required = {a: required_samples(c.model.n, plan.coverage_epsilon, plan.coverage_beta)
+                  for a, c in zip(names, ctrls, strict=True)}
+    for i, (a, c) in enumerate(zip(names, ctrls, strict=True)):
+        A, B = c.ideal_model
+        if steps_x[a]:
+            step_dev[a] = deviation_box(steps_x[a], steps_r[a], A, B, plan.margin)
+            step_res[a] = residual_box(steps_x[a], steps_r[a], A, B, plan.margin)
+        if exc_x[a]:
+            resid[a] = residual_box(exc_x[a], exc_r[a], A, B, plan.margin)
+            coverage[a] = {**coverage_statement(resid[a].samples, c.model.n, plan.coverage_epsilon),
+                           "required_samples_for_target": n_required[a], "target_beta": plan.coverage_beta,
+                           "excitation_runs": len(plan.excitations)}
+        if reference_bounds is not None:
+            theory[a] = l1_bounds(c, float(reference_bounds[i])).ideal_deviation
+        else:
+            theory[a] = l1_bounds(c, float(r_max[i]), x0=x0[offs[i] : offs[i] + orders[i]]).ideal_deviation
+    return Characterization(step_dev, resid, step_res, theory, plan.method, runs, coverage or None,
+                            dict(conditions) if conditions is not None else None, names)

@@ -1,0 +1,88 @@
+"""Obstacles as constraints of the controller: the paper's convexification of a keep-out cylinder.
+
+A non-convex keep-out region is replaced, at every stage ``i`` of the horizon, by the half-plane tangent to
+the inflated cylinder at the point the previous plan predicted for that stage (at the reference on the first
+step). A :data:`HalfplaneGenerator` is the general form: ``(window, previous_plan) ↦ (a, b)`` with one row
+``a_iᵀ x_i ≤ b_i`` per stage.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+
+# (reference window (N+1, nx), previous verified plan (N+1, nx) or None) -> (normals (N+1, nx), offsets (N+1,))
+HalfplaneGenerator = Callable[[Array, Array | None], tuple[Array, Array]]
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A vertical cylinder (infinite height) that a vehicle of radius ``vehicle_radius_m`` must not touch."""
+
+    center_m: tuple[float, float]
+    radius_m: float
+    vehicle_radius_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        c = tuple(float(v) for v in self.center_m)
+        if len(c) != 2 or not all(np.isfinite(c)):
+            raise ConfigurationError(f"Cylinder.center_m must be 2 finite numbers (x, y) [m]; got {self.center_m}")
+        if not (np.isfinite(self.radius_m) and self.radius_m > 0):
+            raise ConfigurationError(f"Cylinder.radius_m must be a finite number > 0; got {self.radius_m}")
+        if not (np.isfinite(self.vehicle_radius_m) and self.vehicle_radius_m >= 0):
+            raise ConfigurationError(f"Cylinder.vehicle_radius_m must be a finite number ≥ 0; got "
+                                     f"{self.vehicle_radius_m}")
+
+    @property
+    def keep_out_m(self) -> float:
+        return self.radius_m + self.vehicle_radius_m
+
+    def halfplanes(self, positions_xy: Array, nx: int = 6, ix: int = 0, iy: int = 2) -> tuple[Array, Array]:
+        """Tangent half-planes at the points ``positions_xy`` (N+1, 2): ``n_iᵀ(p − c) ≥ R + r_v`` written as
+        ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with the positions at ``ix``, ``iy``."""
+        c = np.asarray(self.center_m)
+        d = positions_xy - c
+        nrm = np.linalg.norm(d, axis=1, keepdims=True)
+        n = d / np.maximum(nrm, 1e-9)
+        a = np.zeros((positions_xy.shape[0], nx))
+        a[:, ix], a[:, iy] = -n[:, 0], -n[:, 1]
+        b = -(self.keep_out_m + n @ c)
+        return a, b
+
+    def clearance(self, positions_xyz: Array) -> Array:
+        """Distance of each point to the inflated cylinder (< 0: collision)."""
+        d = np.linalg.norm(positions_xyz[:, :2] - np.asarray(self.center_m), axis=1)
+        return d - self.keep_out_m
+
+
+def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: int) -> HalfplaneGenerator:
+    """The convexification of one or more cylinders: per stage, the tangent half-plane of the cylinder nearest
+    (by clearance) to the previous plan's point for that stage (the MPC takes one half-plane per stage)."""
+    if not cylinders:
+        raise ConfigurationError("cylinder_generator needs at least one Cylinder")
+
+    def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
+        if plan is not None and np.all(np.isfinite(plan)):
+            # the previous plan shifted by one stage (its last point repeated): the prediction for this step
+            pts = np.vstack([plan[1:, [ix, iy]], plan[-1:, [ix, iy]]])
+        else:
+            pts = window[:, [ix, iy]]
+        if len(cylinders) == 1:
+            return cylinders[0].halfplanes(pts, nx, ix, iy)
+        pts3 = np.column_stack([pts, np.zeros(len(pts))])
+        clr = np.stack([c.clearance(pts3) for c in cylinders])  # (n_cyl, N+1)
+        pick = np.argmin(clr, axis=0)
+        a = np.zeros((len(pts), nx))
+        b = np.zeros(len(pts))
+        for j, c in enumerate(cylinders):
+            m = pick == j
+            if np.any(m):
+                a[m], b[m] = c.halfplanes(pts[m], nx, ix, iy)
+        return a, b
+
+    return gen

@@ -1,0 +1,293 @@
+"""The controller design of any plant made of independent axes ``x+ = A x + b_m (u + σ)``.
+
+:class:`AxisDesign` is one axis's ℓ1 design (nominal model, state feedback, filter C(z), box Θ × Ξ);
+:class:`MPCDesign` the outer MPC's weights and constraints on the stacked ideal models (15);
+:class:`ControllerDesign` the whole, validated at construction, with one builder:
+``design.build("rampc" | "ampc" | "l1_only" | "mpc_no_l1")`` → :class:`~rampc.closed_loop.ComposedController`.
+RAMPC and AMPC built from one design share every weight and constraint; only the MPC differs (tube with
+x_0 a decision, tightening by Z, terminal set — or nominal).
+
+Conventions: each axis's states are its output and the output's derivatives (``[p, v]``); the stacked
+state is the concatenation in axis order; the MPC's input is one ℓ1 reference per axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike
+
+from rampc.adaptive.controller import L1AdaptiveController
+from rampc.adaptive.params import AxisModel, ParameterBox
+from rampc.closed_loop.controllers import CONTROLLERS, ComposedController
+from rampc.design.checks import _positive
+from rampc.errors import ConfigurationError
+from rampc.linear.filters import LowPassFilter
+from rampc.linear.lti import Array, place_poles, zoh
+from rampc.sets.polytope import HPolytope
+from rampc.sets.zonotope import Zonotope
+
+ControllerKind = Literal["rampc", "ampc", "l1_only", "mpc_no_l1"]
+
+
+def discrete_poles(frequency_rad_s: float, damping: float, dt: float) -> Array:
+    """The pair ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}`` (ζ = 1: ``ω·{−1, −1.1}``, distinct poles)."""
+    root = np.sqrt(max(0.0, 1 - damping**2))
+    if root == 0.0:
+        return np.exp(frequency_rad_s * np.array([-1.0, -1.1]) * dt)
+    return np.exp(frequency_rad_s * np.array([-damping + 1j * root, -damping - 1j * root]) * dt)
+
+
+@dataclass(frozen=True, eq=False)
+class AxisDesign:
+    """One axis: nominal model ``x+ = A x + b_m u`` (``model``), gain ``k_m`` (A_m = A − b_m k_mᵀ), the filter
+    C(z), the box Θ × Ξ and the adaptation gain of (4). Validated by building the controller once."""
+
+    model: AxisModel
+    k_m: Array
+    filter: LowPassFilter
+    box: ParameterBox
+    adaptation_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        self.controller()  # every check of the ℓ1 controller (Schur A_m, shapes, box, filter) at construction
+
+    @classmethod
+    def from_continuous(cls, name: str, Ac: ArrayLike, Bc: ArrayLike, dt: float, *, pole_frequency_rad_s: float,
+                        pole_damping: float, filter_bandwidth_rad_s: float, theta_min: Sequence[float],
+                        theta_max: Sequence[float], xi_min: float, xi_max: float, filter_order: int = 1,
+                        adaptation_gain: float = 1.0, state_names: tuple[str, ...] | None = None) -> AxisDesign:
+        """From a continuous-time model (zero-order hold at ``dt``), the poles of A_m as ``(ω, ζ)``."""
+        _positive("AxisDesign", dt=dt, pole_frequency_rad_s=pole_frequency_rad_s,
+                  filter_bandwidth_rad_s=filter_bandwidth_rad_s)
+        A, B = zoh(np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float).reshape(-1, 1), dt)
+        n = A.shape[0]
+        c = np.zeros(n)
+        c[0] = 1.0
+        names = state_names or tuple(f"{name}{i}" for i in range(n))
+        model = AxisModel(A, B[:, 0], c, dt, name, names)
+        k_m = place_poles(A, model.b_m, discrete_poles(pole_frequency_rad_s, pole_damping, dt)[:n]) if n == 2 else \
+            place_poles(A, model.b_m, np.exp(-pole_frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt))
+        return cls(model, k_m, LowPassFilter(filter_bandwidth_rad_s, dt, filter_order),
+                   ParameterBox(np.asarray(theta_min, float), np.asarray(theta_max, float), xi_min, xi_max),
+                   adaptation_gain)
+
+    @property
+    def name(self) -> str:
+        return self.model.name
+
+    def controller(self) -> L1AdaptiveController:
+        """A fresh ℓ1 controller of this axis."""
+        return L1AdaptiveController(self.model, self.k_m, self.filter, self.box, adaptation_gain=self.adaptation_gain)
+
+
+@dataclass(frozen=True, eq=False)
+class MPCDesign:
+    """The outer MPC on the stacked ideal models: ``Q``, ``R``, ``P`` (array, ``"dare"``, or None = Q), the box X
+    on the stacked state and U on the references (±inf: unbounded), the ancillary gain ``K`` (None: placed per
+    axis at ``ω(−ζ ± j√(1−ζ²))``), the tube's mRPI accuracy and the terminal ingredients."""
+
+    horizon: int
+    Q: Array
+    R: Array
+    x_min: Array
+    x_max: Array
+    u_min: Array
+    u_max: Array
+    P: Array | str | None = None
+    K: Array | None = None
+    ancillary_frequency_rad_s: float = 5.0
+    ancillary_damping: float = 0.9
+    terminal_set: str = "tracking"
+    terminal_lambda: float = 0.95
+    mrpi_epsilon: float = 2e-3
+    mrpi_max_generators: int = 0
+    on_failure: Literal["raise", "hold", "ancillary"] = "hold"
+    solver: str = "daqp"
+    constraint_names: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ConfigurationError(f"MPCDesign.horizon must be ≥ 1; got {self.horizon}")
+        Q, R = np.atleast_2d(np.asarray(self.Q, float)), np.atleast_2d(np.asarray(self.R, float))
+        nx, nu = Q.shape[0], R.shape[0]
+        if Q.shape != (nx, nx) or R.shape != (nu, nu):
+            raise ConfigurationError(f"MPCDesign: Q must be square (nx, nx) and R (nu, nu); got {Q.shape}, {R.shape}")
+        for nm, v, n in (("x_min", self.x_min, nx), ("x_max", self.x_max, nx), ("u_min", self.u_min, nu),
+                         ("u_max", self.u_max, nu)):
+            a = np.asarray(v, dtype=float).ravel()
+            if a.size != n or np.isnan(a).any():
+                raise ConfigurationError(f"MPCDesign.{nm} must have {n} non-NaN entries; got {a.tolist()}")
+        lo, hi = np.asarray(self.x_min, float), np.asarray(self.x_max, float)
+        if not np.all(lo < hi):
+            i = int(np.flatnonzero(~(lo < hi))[0])
+            raise ConfigurationError(f"MPCDesign: x_min[{i}] = {lo[i]} must be < x_max[{i}] = {hi[i]}")
+        ulo, uhi = np.asarray(self.u_min, float), np.asarray(self.u_max, float)
+        if not np.all(ulo < uhi):
+            i = int(np.flatnonzero(~(ulo < uhi))[0])
+            raise ConfigurationError(f"MPCDesign: u_min[{i}] = {ulo[i]} must be < u_max[{i}] = {uhi[i]}")
+        _positive("MPCDesign", ancillary_frequency_rad_s=self.ancillary_frequency_rad_s,
+                  mrpi_epsilon=self.mrpi_epsilon)
+        if not (0 < self.ancillary_damping <= 1):
+            raise ConfigurationError(f"MPCDesign.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
+
+    @property
+    def nx(self) -> int:
+        return int(np.atleast_2d(self.Q).shape[0])
+
+    def state_set(self) -> HPolytope:
+        """X as a polytope (only the finite bounds become rows)."""
+        lo, hi = np.asarray(self.x_min, float), np.asarray(self.x_max, float)
+        rows, b = [], []
+        for i in range(lo.size):
+            if np.isfinite(hi[i]):
+                e = np.zeros(lo.size)
+                e[i] = 1.0
+                rows.append(e)
+                b.append(hi[i])
+        for i in range(lo.size):
+            if np.isfinite(lo[i]):
+                e = np.zeros(lo.size)
+                e[i] = -1.0
+                rows.append(e)
+                b.append(-lo[i])
+        return HPolytope(np.array(rows).reshape(-1, lo.size), np.array(b))
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerDesign:
+    """Axes (in order), the MPC (None: only ``l1_only`` can be built) and Γ, the one-step model-error box of
+    the tube (half-widths per stacked state; needed for ``rampc``)."""
+
+    axes: tuple[AxisDesign, ...]
+    mpc: MPCDesign | None = None
+    gamma: Array | None = None
+    state_names: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not self.axes:
+            raise ConfigurationError("ControllerDesign needs at least one axis")
+        names = [a.name for a in self.axes]
+        if len(set(names)) != len(names):
+            raise ConfigurationError(f"ControllerDesign: axis names must be distinct; got {names}")
+        dts = {a.model.dt for a in self.axes}
+        if len(dts) != 1:
+            raise ConfigurationError(f"ControllerDesign: every axis must have the same sample time; got {sorted(dts)}")
+        nx = sum(a.model.n for a in self.axes)
+        if self.mpc is not None and (self.mpc.nx != nx or np.atleast_2d(self.mpc.R).shape[0] != len(self.axes)):
+            raise ConfigurationError(f"ControllerDesign: the MPC's Q is {self.mpc.nx}×{self.mpc.nx} and R "
+                                     f"{np.atleast_2d(self.mpc.R).shape[0]}-square; the axes need nx = {nx}, nu = "
+                                     f"{len(self.axes)}")
+        if self.gamma is not None:
+            g = np.asarray(self.gamma, dtype=float).ravel()
+            if g.size != nx or not (np.isfinite(g).all() and (g > 0).all()):
+                raise ConfigurationError(f"ControllerDesign.gamma must be {nx} finite half-widths > 0 (one per "
+                                         f"stacked state); got {g.tolist()}")
+
+    @property
+    def dt(self) -> float:
+        return float(self.axes[0].model.dt)
+
+    @property
+    def nx(self) -> int:
+        return int(sum(a.model.n for a in self.axes))
+
+    def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> ControllerDesign:
+        """This design with Γ (half-widths, or a box zonotope centred at 0)."""
+        import dataclasses
+
+        return dataclasses.replace(self, gamma=_half_widths(gamma))
+
+    def ideal_model(self, controllers: Sequence[L1AdaptiveController] | None = None) -> tuple[Array, Array]:
+        """Block-diagonal ``(A, B)`` of the ideal models (15) of the axes."""
+        return stacked_ideal_model(controllers or [a.controller() for a in self.axes])
+
+    def make_mpc(self, kind: Literal["tube", "nominal"], controllers: Sequence[L1AdaptiveController] | None = None,
+                 **overrides: Any) -> Any:
+        """The outer MPC on the ideal models: ``"tube"`` (needs Γ) or ``"nominal"``, identical weights."""
+        if self.mpc is None:
+            raise ConfigurationError("this design has no MPC (ControllerDesign.mpc is None): only 'l1_only' can be "
+                                     "built")
+        return outer_mpc(kind, self.mpc, controllers or [a.controller() for a in self.axes], self.gamma, **overrides)
+
+    def build(self, kind: ControllerKind | str = "rampc") -> ComposedController:
+        """A fresh controller; ``rampc`` and ``ampc`` share every weight and constraint, only the MPC differs."""
+        if kind not in CONTROLLERS:
+            raise ConfigurationError(f"unknown controller {kind!r}; valid: {list(CONTROLLERS)}")
+        l1 = {a.name: a.controller() for a in self.axes}
+        cs = list(l1.values())
+        if kind == "rampc":
+            return ComposedController(kind, l1, self.make_mpc("tube", cs), adaptive=True, gamma=self.gamma)
+        if kind == "ampc":
+            return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=True)
+        if kind == "mpc_no_l1":
+            return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=False)
+        return ComposedController(kind, l1, None, adaptive=True)
+
+
+def _half_widths(gamma: ArrayLike | Zonotope | None) -> Array | None:
+    if gamma is None:
+        return None
+    if isinstance(gamma, Zonotope):
+        hi = gamma.interval_hull()[1]
+        return np.asarray(hi - gamma.c, dtype=float)
+    return np.asarray(gamma, dtype=float).ravel()
+
+
+def stacked_ideal_model(controllers: Sequence[L1AdaptiveController]) -> tuple[Array, Array]:
+    """Block-diagonal ``(A, B)`` of the ideal models (15) of ``controllers`` (in axis order)."""
+    mats = [c.ideal_model for c in controllers]
+    return sla.block_diag(*[m[0] for m in mats]), sla.block_diag(*[m[1] for m in mats])
+
+
+def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,
+                   dt: float) -> Array:
+    """K block diagonal: per axis, the poles of ``A_a + b_a K_a`` at ``ω(−ζ ± j√(1−ζ²))`` (2 states) or real
+    poles ``−ω(1, 1.1, …)`` (other sizes)."""
+    K = np.zeros((B.shape[1], A.shape[0]))
+    off = 0
+    for i, n in enumerate(orders):
+        idx = slice(off, off + n)
+        poles = discrete_poles(frequency_rad_s, damping, dt) if n == 2 else \
+            np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt)
+        K[i, idx] = -place_poles(A[idx, idx], B[idx, i], poles)
+        off += n
+    return K
+
+
+def outer_mpc(kind: str, m: MPCDesign, controllers: Sequence[L1AdaptiveController],
+              gamma: ArrayLike | Zonotope | None,
+              **overrides: Any) -> Any:
+    """The MPC of ``m`` on the stacked ideal models of ``controllers``: ``"tube"`` (with Γ half-widths
+    ``gamma``: W = box; or W itself as a zonotope) or ``"nominal"``; ``overrides`` replace constructor
+    arguments (e.g. ``horizon``)."""
+    from rampc.mpc.nominal import NominalMPC
+    from rampc.mpc.tube import TubeMPC
+
+    A, B = stacked_ideal_model(controllers)
+    dt = float(controllers[0].model.dt)
+    orders = [c.model.n for c in controllers]
+    K = ancillary_gain(A, B, orders, m.ancillary_frequency_rad_s, m.ancillary_damping, dt) if m.K is None \
+        else np.asarray(m.K, dtype=float)
+    P: Any = np.asarray(m.Q, float) if m.P is None else m.P
+    common: dict[str, Any] = dict(
+        P=P, state_constraints=m.state_set(), constraint_names=list(m.constraint_names) if m.constraint_names
+        else None, input_lower=np.asarray(m.u_min, float), input_upper=np.asarray(m.u_max, float), K=K,
+        solver=m.solver, on_failure=m.on_failure)
+    common.update(overrides)
+    N = common.pop("horizon", m.horizon)
+    Q, R = np.asarray(m.Q, float), np.asarray(m.R, float)
+    if kind == "tube":
+        if gamma is None:
+            raise ConfigurationError("the tube MPC (rampc) needs Γ: characterise it (rampc.bounds.characterize) and "
+                                     "pass it as ControllerDesign.gamma / design.with_gamma(Γ)")
+        W = gamma if isinstance(gamma, Zonotope) else Zonotope.box(np.asarray(gamma, float))
+        return TubeMPC(A, B, Q, R, N, W=W, mrpi_epsilon=m.mrpi_epsilon, max_generators=m.mrpi_max_generators or None,
+                       terminal_set=m.terminal_set, terminal_lambda=m.terminal_lambda, **common)
+    if kind == "nominal":
+        return NominalMPC(A, B, Q, R, N, **common)
+    raise ConfigurationError(f"unknown MPC kind {kind!r}; valid: ['tube', 'nominal']")

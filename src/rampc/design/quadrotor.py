@@ -1,0 +1,274 @@
+"""The quadrotor's controller design: the paper's application (x, y commanded acceleration, z commanded
+vertical velocity), as data (:class:`L1Config`, :class:`MPCConfig`) and one builder (:class:`QuadrotorDesign`).
+
+x, y: double integrator with commanded acceleration, state ``[p, v]`` ([m], [m/s]), input [m/s²];
+z: commanded vertical velocity through a first-order loop of time constant τ, input [m/s]. All axes are
+solved in one MPC: block-diagonal dynamics ``x = [p_x, v_x, p_y, v_y, p_z, v_z]``, inputs
+``u = [r_x, r_y, r_z]`` (the ℓ1 references), coupled only through constraints (obstacle half-planes). The
+ancillary gain K is placed per axis at ``ω(−ζ ± j√(1−ζ²))`` (continuous-time equivalent). The choice of
+Θ, Ξ and of every number is documented in ``docs/quadrotor.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.adaptive.controller import L1AdaptiveController
+from rampc.adaptive.params import AxisModel, ParameterBox
+from rampc.closed_loop.controllers import ComposedController
+from rampc.design.checks import MAX_HORIZON, MAX_RATE_HZ, _at_most, _positive
+from rampc.design.generic import AxisDesign, ControllerDesign, MPCDesign, _half_widths, discrete_poles
+from rampc.errors import ConfigurationError
+from rampc.linear.filters import LowPassFilter
+from rampc.linear.lti import Array, place_poles, zoh
+from rampc.sets.polytope import HPolytope
+from rampc.sets.zonotope import Zonotope
+
+AXES = ("x", "y", "z")
+STATE_NAMES = ("p_x [m]", "v_x [m/s]", "p_y [m]", "v_y [m/s]", "p_z [m]", "v_z [m/s]")
+
+
+@dataclass(frozen=True)
+class AxisL1Config:
+    """ℓ1 design of one axis: poles of A_m, filter C(z), the box Θ × Ξ.
+
+    ``pole_frequency_rad_s`` and ``pole_damping`` give the continuous-time pair
+    ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}``: the eigenvalues of A_m.
+    """
+
+    pole_frequency_rad_s: float = 3.0
+    pole_damping: float = 0.85
+    filter_bandwidth_rad_s: float = 20.0
+    filter_order: int = 1
+    theta_min: tuple[float, float] = (-0.1, -0.6)
+    theta_max: tuple[float, float] = (0.1, 0.2)
+    xi_min: float = -4.0
+    xi_max: float = 4.0
+    # The paper's law (4) is gain 1. With the autopilot's attitude lag and command delay that gain makes the
+    # loop chatter in our simulation (docs/quadrotor.md has the measurement); 0.02 adapts in ~1 s.
+    adaptation_gain: float = 0.02
+
+    def __post_init__(self) -> None:
+        _positive("l1", pole_frequency_rad_s=self.pole_frequency_rad_s,
+                  filter_bandwidth_rad_s=self.filter_bandwidth_rad_s)
+        if not (0 < self.pole_damping < 1):
+            raise ConfigurationError(f"l1.pole_damping must be in (0, 1); got {self.pole_damping}")
+
+
+def _z_axis_default() -> AxisL1Config:
+    return AxisL1Config(
+        pole_frequency_rad_s=3.0,
+        pole_damping=0.85,
+        filter_bandwidth_rad_s=20.0,
+        adaptation_gain=0.02,
+        theta_min=(-0.1, -0.5),
+        theta_max=(0.1, 0.5),
+        xi_min=-2.0,
+        xi_max=2.0,
+    )
+
+
+@dataclass(frozen=True)
+class L1Config:
+    """The three axis designs; z's nominal model is a first-order vertical-velocity loop."""
+
+    x: AxisL1Config = field(default_factory=AxisL1Config)
+    y: AxisL1Config = field(default_factory=AxisL1Config)
+    z: AxisL1Config = field(default_factory=_z_axis_default)
+    z_velocity_time_constant_s: float = 0.3
+
+    def __post_init__(self) -> None:
+        _positive("l1", z_velocity_time_constant_s=self.z_velocity_time_constant_s)
+
+    def axis(self, name: str) -> AxisL1Config:
+        return {"x": self.x, "y": self.y, "z": self.z}[name]
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Weights ``Q = qI``, ``R = rI``, ``P = pI`` (or DARE) and constraints, identical for AMPC and RAMPC.
+
+    The MPC input is the reference of the ℓ1 controllers (position-like, [m]); constraining it keeps the
+    vehicle in the arena, as in the paper.
+    """
+
+    horizon: int = 20
+    q: float = 10.0
+    r: float = 1.0
+    p: float = 10.0
+    terminal: Literal["pI", "dare"] = "pI"
+    position_min_m: tuple[float, float, float] = (-3.0, -3.0, 0.2)
+    position_max_m: tuple[float, float, float] = (3.0, 3.0, 2.8)
+    velocity_max_m_s: tuple[float, float, float] = (2.5, 2.5, 1.5)
+    input_min_m: tuple[float, float, float] = (-3.5, -3.5, 0.0)
+    input_max_m: tuple[float, float, float] = (3.5, 3.5, 3.0)
+    solver: Literal["daqp"] = "daqp"
+    on_failure: Literal["raise", "hold", "ancillary"] = "hold"
+    ancillary_frequency_rad_s: float = 5.0
+    ancillary_damping: float = 0.9
+    mrpi_epsilon: float = 2e-3
+    mrpi_max_generators: int = 0  # 0: exact ε-outer mRPI; > 0: certified reduction to ≤ this many per axis
+    # terminal ingredients for tracking of the tube MPC (artificial steady state, offset cost, invariant set for
+    # tracking); "none" is the paper's (20)-(21) without a terminal set
+    terminal_set: Literal["tracking", "none"] = "tracking"
+    terminal_lambda: float = 0.95
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ConfigurationError(f"mpc.horizon must be ≥ 1; got {self.horizon}")
+        nz = 3 * self.horizon + 6
+        _at_most("mpc.horizon", self.horizon, MAX_HORIZON,
+                 f"the condensed QP would hold ≈ {8 * (nz * nz + 40 * self.horizon * nz) / 1e6:.0f} MB")
+        _positive("mpc", q=self.q, r=self.r, p=self.p, ancillary_frequency_rad_s=self.ancillary_frequency_rad_s,
+                  mrpi_epsilon=self.mrpi_epsilon)
+        if not (0 < self.ancillary_damping <= 1):
+            raise ConfigurationError(f"mpc.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
+        if not (np.isfinite(self.terminal_lambda) and 0 < self.terminal_lambda < 1):
+            raise ConfigurationError(f"mpc.terminal_lambda must be in (0, 1); got {self.terminal_lambda}")
+        if self.mrpi_max_generators < 0:
+            raise ConfigurationError(f"mpc.mrpi_max_generators must be ≥ 0; got {self.mrpi_max_generators}")
+        for i, a in enumerate("xyz"):
+            lo, hi = self.position_min_m[i], self.position_max_m[i]
+            if not lo < hi:
+                raise ConfigurationError(f"mpc.position_min_m[{i}] = {lo} must be < mpc.position_max_m[{i}] = {hi} "
+                                         f"(axis {a})")
+            if not self.velocity_max_m_s[i] > 0:
+                raise ConfigurationError(f"mpc.velocity_max_m_s[{i}] must be > 0; got {self.velocity_max_m_s[i]}")
+            ulo, uhi = self.input_min_m[i], self.input_max_m[i]
+            if not ulo < uhi:
+                raise ConfigurationError(f"mpc.input_min_m[{i}] = {ulo} must be < mpc.input_max_m[{i}] = {uhi} "
+                                         f"(axis {a})")
+
+
+# ---------------------------------------------------------------------------- the per-axis models
+def axis_model(name: str, dt: float, l1: L1Config) -> AxisModel:
+    if name in ("x", "y"):
+        Ac = np.array([[0.0, 1.0], [0.0, 0.0]])
+        Bc = np.array([[0.0], [1.0]])
+    elif name == "z":
+        tau = l1.z_velocity_time_constant_s
+        Ac = np.array([[0.0, 1.0], [0.0, -1.0 / tau]])
+        Bc = np.array([[0.0], [1.0 / tau]])
+    else:
+        raise ConfigurationError(f"unknown axis {name!r}; expected one of {AXES}")
+    A, B = zoh(Ac, Bc, dt)
+    return AxisModel(A, B[:, 0], np.array([1.0, 0.0]), dt, name, (f"p_{name} [m]", f"v_{name} [m/s]"))
+
+
+def axis_gain(model: AxisModel, cfg: AxisL1Config) -> np.ndarray:
+    return place_poles(model.A, model.b_m, discrete_poles(cfg.pole_frequency_rad_s, cfg.pole_damping, model.dt))
+
+
+def axis_design(name: str, dt: float, l1: L1Config) -> AxisDesign:
+    cfg = l1.axis(name)
+    model = axis_model(name, dt, l1)
+    return AxisDesign(model, axis_gain(model, cfg), LowPassFilter(cfg.filter_bandwidth_rad_s, dt, cfg.filter_order),
+                      ParameterBox(np.asarray(cfg.theta_min), np.asarray(cfg.theta_max), cfg.xi_min, cfg.xi_max),
+                      cfg.adaptation_gain)
+
+
+def axis_controller(name: str, dt: float, l1: L1Config) -> L1AdaptiveController:
+    return axis_design(name, dt, l1).controller()
+
+
+def axis_controllers(dt: float, l1: L1Config) -> dict[str, L1AdaptiveController]:
+    return {a: axis_controller(a, dt, l1) for a in AXES}
+
+
+def state_constraints(cfg: MPCConfig) -> tuple[HPolytope, list[str]]:
+    lo, hi = state_bounds(cfg)
+    X = HPolytope.box(lo, hi)
+    names = [f"{n} ≤ {hi[i]:.4g}" for i, n in enumerate(STATE_NAMES)] + [
+        f"{n} ≥ {lo[i]:.4g}" for i, n in enumerate(STATE_NAMES)
+    ]
+    return X, names
+
+
+def state_bounds(cfg: MPCConfig) -> tuple[Array, Array]:
+    lo = np.empty(6)
+    hi = np.empty(6)
+    for i in range(3):
+        lo[2 * i], hi[2 * i] = cfg.position_min_m[i], cfg.position_max_m[i]
+        lo[2 * i + 1], hi[2 * i + 1] = -cfg.velocity_max_m_s[i], cfg.velocity_max_m_s[i]
+    return lo, hi
+
+
+def mpc_design(cfg: MPCConfig) -> MPCDesign:
+    """The :class:`MPCDesign` of :class:`MPCConfig`: ``Q = qI``, ``R = rI``, ``P = pI`` (or DARE)."""
+    lo, hi = state_bounds(cfg)
+    _, names = state_constraints(cfg)
+    return MPCDesign(
+        horizon=cfg.horizon, Q=cfg.q * np.eye(6), R=cfg.r * np.eye(3), x_min=lo, x_max=hi,
+        u_min=np.array(cfg.input_min_m), u_max=np.array(cfg.input_max_m),
+        P="dare" if cfg.terminal == "dare" else cfg.p * np.eye(6),
+        ancillary_frequency_rad_s=cfg.ancillary_frequency_rad_s, ancillary_damping=cfg.ancillary_damping,
+        terminal_set=cfg.terminal_set, terminal_lambda=cfg.terminal_lambda, mrpi_epsilon=cfg.mrpi_epsilon,
+        mrpi_max_generators=cfg.mrpi_max_generators, on_failure=cfg.on_failure, solver=cfg.solver,
+        constraint_names=tuple(names))
+
+
+# ---------------------------------------------------------------------------- the design object
+@dataclass(frozen=True)
+class QuadrotorDesign:
+    """The whole quadrotor controller design: sample time, per-axis ℓ1 designs (incl. the z-axis time
+    constant, Θ/Ξ, filters, hence k_m), MPC weights and constraints, and Γ (6 half-widths of the one-step
+    model-error box, in the stacked order; needed for ``rampc``).
+
+    ``QuadrotorDesign(dt=0.02).with_gamma(Γ).build("rampc")`` is RAMPC; ``build("ampc" | "l1_only" |
+    "mpc_no_l1")`` the comparisons, with the same weights and constraints.
+    """
+
+    dt: float = 0.02
+    l1: L1Config = field(default_factory=L1Config)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    gamma: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        _positive("QuadrotorDesign", dt=self.dt)
+        _at_most("QuadrotorDesign rate 1/dt", 1.0 / self.dt, MAX_RATE_HZ, "control steps per simulated second")
+        if self.gamma is not None:
+            g = tuple(float(v) for v in self.gamma)
+            if len(g) != 6 or not all(np.isfinite(v) and v > 0 for v in g):
+                raise ConfigurationError(f"QuadrotorDesign.gamma must be 6 finite half-widths > 0 "
+                                         f"[p_x, v_x, p_y, v_y, p_z, v_z]; got {list(self.gamma)}")
+            object.__setattr__(self, "gamma", g)
+        self.controller_design()  # every ℓ1 check (Schur A_m, the box, the filter) at construction
+
+    @classmethod
+    def from_scenario(cls, cfg: Any, gamma: ArrayLike | Zonotope | None = None) -> QuadrotorDesign:
+        """The design part of an experiment's :class:`~rampc.experiments.config.ScenarioConfig`."""
+        g = _half_widths(gamma)
+        return cls(dt=cfg.dt, l1=cfg.l1, mpc=cfg.mpc, gamma=None if g is None else tuple(g.tolist()))
+
+    def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> QuadrotorDesign:
+        g = _half_widths(gamma)
+        return dataclasses.replace(self, gamma=None if g is None else tuple(g.tolist()))
+
+    def axes(self) -> tuple[AxisDesign, ...]:
+        return tuple(axis_design(a, self.dt, self.l1) for a in AXES)
+
+    def controller_design(self) -> ControllerDesign:
+        """The generic :class:`ControllerDesign` this quadrotor design is."""
+        return ControllerDesign(self.axes(), mpc_design(self.mpc),
+                                None if self.gamma is None else np.asarray(self.gamma), STATE_NAMES)
+
+    def build(self, kind: str = "rampc") -> ComposedController:
+        """A fresh controller: ``"rampc" | "ampc" | "l1_only" | "mpc_no_l1"``."""
+        return self.controller_design().build(kind)
+
+    def make_mpc(self, kind: Literal["tube", "nominal"], **overrides: Any) -> Any:
+        return self.controller_design().make_mpc(kind, **overrides)
+
+
+def ideal_model(controllers: Mapping[str, L1AdaptiveController]) -> tuple[Array, Array]:
+    """Block-diagonal ``(A, B)`` of the ideal models (15) of the three axes."""
+    import scipy.linalg as sla
+
+    mats = [controllers[a].ideal_model for a in AXES]
+    return sla.block_diag(*[m[0] for m in mats]), sla.block_diag(*[m[1] for m in mats])

@@ -1,0 +1,26 @@
+"""The :class:`Plant` protocol: what :func:`rampc.closed_loop.simulate` and
+:func:`rampc.bounds.characterize` need of a plant.
+
+A plant has a sample time ``dt`` [s], ``reset(state, rng=None) -> measurement`` and
+``step(command) -> measurement``; states and measurements are stacked axis states (the quadrotor's
+``[p_x, v_x, p_y, v_y, p_z, v_z]``), a command has one entry per axis. Optional: ``true_state`` (the
+unmeasured truth, for metrics) and ``substep_positions`` ``(M, 3)`` (the positions passed through during the
+last period, for clearance). Implemented by :class:`~rampc.plants.quadrotor.Quadrotor`,
+:class:`~rampc.plants.paper.PaperPlant` and :class:`~rampc.plants.rotorpy.RotorpyQuadrotor`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+@runtime_checkable
+class Plant(Protocol):
+    dt: float
+
+    def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> Any: ...
+
+    def step(self, command: ArrayLike) -> Any: ...

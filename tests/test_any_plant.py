@@ -1,0 +1,271 @@
+"""The plant-agnostic API: the builder, a host loop that is not simulate(), references in every form, Γ of any
+plant, and the rotorpy plant."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from conftest import double_integrator
+from rampc.adaptive import ParameterBox
+from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines, characterize
+from rampc.closed_loop import Cylinder, RateMismatchError, Recorder, simulate
+from rampc.design import AxisDesign, ControllerDesign, MPCDesign, QuadrotorDesign
+from rampc.errors import ConfigurationError, NonFiniteInputError
+from rampc.experiments.config import ScenarioConfig
+from rampc.experiments.scenario import make_plant, x_bounds
+from rampc.linear import LowPassFilter, place_poles
+from rampc.plants import PaperPlant, Quadrotor, QuadrotorParams
+from rampc.trajectories import make_trajectory
+from rampc.trajectories.reference import Reference
+
+GAMMA = (0.0019, 0.0525, 0.0022, 0.048, 0.0018, 0.045)  # the default characterisation's Γ (rounded)
+
+
+def _metrics_without_timing(m: dict) -> dict:
+    return {k: v for k, v in m.items() if not k.startswith("solve_ms")}
+
+
+def test_host_loop_matches_simulate_bit_for_bit() -> None:
+    """RAMPC from the builder, flown by a hand-written loop (the host's own stepping, reference as a callable),
+    gives exactly simulate()'s metrics on the same seed; e is also recomputed by hand."""
+    design = QuadrotorDesign(dt=0.02).with_gamma(GAMMA)
+    traj = make_trajectory("circle", duration_s=4.0)
+    params = QuadrotorParams(mass_kg=0.65, wind_mean_m_s=(1.0, 0.0, 0.0))
+
+    ctrl_a = design.build("rampc")
+    ctrl_a.add_obstacle(Cylinder((0.0, 1.6), 0.3), vehicle_radius=0.2)
+    res = simulate(ctrl_a, Quadrotor(params, 0.02), traj, np.random.default_rng(7))
+
+    ctrl_b = design.build("rampc")
+    ctrl_b.add_obstacle(Cylinder((0.0, 1.6), 0.3), vehicle_radius=0.2)
+    plant = Quadrotor(params, 0.02)
+    x = plant.reset(traj.states([0.0])[0], np.random.default_rng(7))
+    ctrl_b.reset(x)
+    rec = Recorder(ctrl_b)
+    errors = []
+    for k in range(200):
+        t = k * 0.02
+        cmd = ctrl_b.step(t, x, traj)
+        rec.record(cmd, x, plant.true_state)
+        errors.append(np.linalg.norm(cmd.window[0, 0::2] - plant.true_state[0::2]))
+        x = plant.step(cmd.u)
+        rec.record_plant(plant.true_state, plant.substep_positions)
+    mine = rec.result()
+    assert _metrics_without_timing(mine.metrics()) == _metrics_without_timing(res.metrics())
+    np.testing.assert_array_equal(mine.u, res.u)
+    assert mine.metrics()["mean_position_error_m"] == pytest.approx(float(np.mean(errors)), abs=1e-12)
+    assert res.metrics()["fallbacks"] == 0
+
+
+def test_the_experiments_build_through_the_design() -> None:
+    from rampc.experiments.scenario import make_controller
+    from rampc.sets.zonotope import Zonotope
+
+    cfg = ScenarioConfig()
+    a = make_controller("ampc", cfg, Zonotope.box(GAMMA))
+    b = QuadrotorDesign.from_scenario(cfg, GAMMA).build("ampc")
+    x = np.array([0.1, 0.0, -0.2, 0.1, 1.0, 0.0])
+    traj = make_trajectory("figure_eight")
+    for c in (a, b):
+        c.reset(x)
+    np.testing.assert_array_equal(a.step(0.0, x, traj).u, b.step(0.0, x, traj).u)
+
+
+def test_reference_forms_give_the_same_windows() -> None:
+    dt, N = 0.02, 20
+    traj = make_trajectory("lissajous", duration_s=3.0)
+    ts = np.arange(0, 151) * dt  # samples up to the end (3 s)
+    p, v, a = traj.sample(ts)
+
+    def fn(t: float):
+        pp, vv, aa = traj.sample(np.array([min(t, 3.0)]))
+        return pp[0], vv[0], aa[0]
+
+    forms = [Reference(traj), Reference(fn, end_s=3.0), Reference((p, v, a), dt), Reference({"p": p, "v": v}, dt)]
+    orders = (2, 2, 2)
+    for t in (0.0, 0.5, 2.6, 3.0, 3.5):
+        w0 = forms[0].window(t, N, dt, orders)
+        for f in forms[1:]:
+            np.testing.assert_allclose(f.window(t, N, dt, orders), w0, atol=1e-9, rtol=0)
+    # a finite reference ends at rest: after the end, the end position with zero velocity
+    w = forms[2].window(2.9, N, dt, orders)
+    assert np.all(w[6:, 1::2] == 0.0)
+    np.testing.assert_array_equal(w[6:, 0::2], np.tile(p[-1], (N - 5, 1)))
+    # positions only: velocity by differences, still a motion (not zeros)
+    wp = Reference(p, dt).window(1.0, N, dt, orders)
+    np.testing.assert_allclose(wp[:, 1::2], forms[0].window(1.0, N, dt, orders)[:, 1::2], atol=5e-3)
+
+
+def test_zero_ramp_trajectory_starts_at_full_speed() -> None:
+    traj = dataclasses.replace(make_trajectory("circle", duration_s=2.0), ramp_s=0.0)
+    w = traj.window(0, 5, 0.02)
+    assert np.all(np.isfinite(w))
+    assert np.hypot(w[0, 1], w[0, 3]) == pytest.approx(2 * np.pi / 6.0, rel=1e-6)  # R ω at t = 0
+    with pytest.raises(ConfigurationError, match="ramp_s"):
+        dataclasses.replace(traj, ramp_s=-1.0)
+
+
+def test_moving_start_and_reset_reuse() -> None:
+    design = QuadrotorDesign().with_gamma(GAMMA)
+    c = design.build("rampc")
+    traj = make_trajectory("circle", duration_s=5.0)
+    x = traj.states([1.0])[0]  # moving at 1 m/s
+    c.reset(x, traj, t=1.0)
+    u1 = [c.step(1.0 + k * 0.02, x, traj).u for k in range(3)]
+    c.reset(x, traj, t=1.0)  # the same object after reset: the same answers
+    u2 = [c.step(1.0 + k * 0.02, x, traj).u for k in range(3)]
+    np.testing.assert_array_equal(np.array(u1), np.array(u2))
+
+
+def test_bad_host_inputs_are_typed_errors() -> None:
+    c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x)
+    hold = lambda t: np.array([0.0, 0.0, 1.0])  # noqa: E731
+    c.step(0.0, x, hold)
+    with pytest.raises(RateMismatchError, match=r"dt = 0\.02"):
+        c.step(0.03, x, hold)
+    with pytest.raises(NonFiniteInputError, match="reference"):
+        c.step(0.02, x, lambda t: np.array([0.0, np.nan, 1.0]))
+    with pytest.raises(ConfigurationError, match=r"reference.*2 entries"):
+        c.step(0.02, x, lambda t: np.array([0.0, 1.0]))
+    with pytest.raises(ConfigurationError, match="reference"):
+        c.step(0.02, x, lambda t: (np.zeros(3), np.zeros(4)))
+    with pytest.raises(ConfigurationError, match="dt"):
+        Reference(np.zeros((5, 3)))  # arrays without their sample time
+    # a plant at another rate
+    with pytest.raises(RateMismatchError, match=r"plant steps every 0\.01"):
+        simulate(c, Quadrotor(QuadrotorParams(), 0.01), make_trajectory("circle", 1.0))
+    # the state and obstacle checks
+    with pytest.raises(ConfigurationError, match="6 entries"):
+        c.reset(np.zeros(4))
+    with pytest.raises(ConfigurationError, match="no MPC"):
+        QuadrotorDesign().build("l1_only").add_obstacle(Cylinder((0, 0), 0.3))
+    with pytest.raises(ConfigurationError, match="needs Γ"):
+        QuadrotorDesign().build("rampc")
+    with pytest.raises(ConfigurationError, match="unknown controller"):
+        QuadrotorDesign().build("pid")
+    with pytest.raises(ConfigurationError, match="plant_model"):
+        ScenarioConfig(plant_model="gazebo")  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match="gamma"):
+        QuadrotorDesign(gamma=(0.1, 0.1))
+
+
+def _paper_axis(dt: float = 0.02) -> AxisDesign:
+    m = double_integrator(dt)
+    km = place_poles(m.A, m.b_m, np.exp(np.array([-3 + 2j, -3 - 2j]) * dt))
+    return AxisDesign(m, km, LowPassFilter(20.0, dt), ParameterBox([-0.05, -0.6], [0.05, 0.1], -2.5, 2.5), 1.0)
+
+
+def test_generic_design_flies_the_papers_plant() -> None:
+    """One axis, the generic ControllerDesign, the tube MPC on its ideal model: any (A, b_m), not only quadrotors."""
+    ax = _paper_axis()
+    mpc = MPCDesign(horizon=15, Q=10 * np.eye(2), R=np.eye(1), x_min=[-2.0, -1.5], x_max=[2.0, 1.5],
+                    u_min=[-3.0], u_max=[3.0])
+    design = ControllerDesign((ax,), mpc, gamma=np.array([0.002, 0.05]))
+    plant = PaperPlant(ax.model.A, ax.model.b_m, [0.03, -0.4], 1.0, dt=0.02)
+    res = {}
+    for kind in ("rampc", "l1_only"):
+        c = design.build(kind)
+        res[kind] = simulate(c, plant, lambda t: np.array([np.sin(0.5 * t)]), duration_s=8.0,
+                             x0=np.zeros(2)).metrics()
+    assert res["rampc"]["fallbacks"] == 0
+    assert res["rampc"]["constraint_violations"] == 0
+    assert np.isfinite(res["l1_only"]["mean_position_error_m"])
+
+
+def test_characterize_the_papers_plant_with_known_uncertainty() -> None:
+    """On (1) with known θ, ξ: the residual γ = b_m·(uncompensated uncertainty) lies along b_m, the step
+    residual obeys |γ| ≤ (1 + ‖A_m‖∞) max|x − x_id| (γ(k) = e(k+1) − A_m e(k)), and the step deviation stays
+    below the bound (16)."""
+    ax = _paper_axis()
+    theta, xi = np.array([0.03, -0.4]), 1.5
+
+    def factory(seed: int) -> PaperPlant:
+        return PaperPlant(ax.model.A, ax.model.b_m, theta, xi, dt=0.02)
+
+    plan = CharacterizationPlan(
+        home=(0.0,), steps=(StepTest(0, 0.5, 3.0), StepTest(0, -0.5, 3.0)),
+        excitations=(SumOfSines(6.0, ((0, 0.3, 0.2, 0.0), (0, 0.2, 0.45, 1.0))),), margin=1.0)
+    ch = characterize(factory, (ax,), plan, {"theta": theta.tolist(), "xi": xi})
+    b = np.abs(ax.model.b_m)
+    obs = np.asarray(ch.residual["x"].observed_max)
+    np.testing.assert_allclose(obs / b, obs[0] / b[0], rtol=1e-6)  # along b_m
+    A_m = ax.controller().ideal_model[0]
+    step_dev = np.asarray(ch.step_deviation["x"].observed_max)
+    step_res = np.asarray(ch.step_residual["x"].observed_max)
+    assert np.max(step_res) <= (1 + np.linalg.norm(A_m, np.inf)) * np.max(step_dev) + 1e-12
+    assert np.max(step_dev) <= ch.theory_ideal_deviation["x"]
+    assert ch.coverage is not None and ch.coverage["x"]["samples"] == 300
+    assert ch.conditions == {"theta": [0.03, -0.4], "xi": 1.5}
+    assert ch.gamma_vector().shape == (2,)
+
+
+# ----------------------------------------------------------------------------- rotorpy
+from rampc.plants.rotorpy import rotorpy_available  # noqa: E402
+
+needs_rotorpy = pytest.mark.skipif(not rotorpy_available(), reason="the rotorpy extra (pip install 'rampc[rotorpy]')")
+
+
+def _rotorpy_cfg() -> ScenarioConfig:
+    cfg = ScenarioConfig(plant_model="rotorpy")
+    return cfg.replace(
+        tracking=dataclasses.replace(cfg.tracking, duration_s=5.0),
+        gamma=dataclasses.replace(cfg.gamma, step_amplitudes_m=(0.5,), step_duration_s=2.0,
+                                  excitation_duration_s=10.0),
+    )
+
+
+@pytest.fixture(scope="module")
+def rotorpy_gamma():
+    from rampc.experiments.characterize import characterize as characterize_cfg
+
+    return characterize_cfg(_rotorpy_cfg(), excitation_runs=1)
+
+
+@needs_rotorpy
+def test_rotorpy_characterisation_gives_gamma_with_coverage(rotorpy_gamma) -> None:
+    ch = rotorpy_gamma
+    for a in ("x", "y", "z"):
+        g = ch.gamma(a)
+        assert g.shape == (2,) and np.all(g > 0) and np.all(np.isfinite(g))
+        assert "statement" in ch.coverage[a] and ch.coverage[a]["samples"] == 500
+    assert ch.conditions["plant"] == "rotorpy" and ch.conditions["vehicle"] == "hummingbird"
+
+
+@needs_rotorpy
+def test_rampc_flies_rotorpy_with_mass_error_and_wind(rotorpy_gamma) -> None:
+    """5 s of the circle on rotorpy's hummingbird, +30 % mass, 3 m/s wind: no MPC failure, and a smaller e than
+    the ℓ1 controller alone."""
+    from rampc.experiments.runner import run_tracking
+
+    cfg = _rotorpy_cfg()
+    W = rotorpy_gamma.W()
+    m = {c: run_tracking(cfg, W, "circle", c, "disturbed").metrics() for c in ("rampc", "l1_only")}
+    assert m["rampc"]["fallbacks"] == 0
+    assert m["rampc"]["mean_position_error_m"] < m["l1_only"]["mean_position_error_m"]
+
+
+@needs_rotorpy
+def test_rotorpy_plant_uses_the_nominal_mass() -> None:
+    """Hover command at +30 % mass: the autopilot asks for the nominal weight, so the heavier vehicle sinks
+    (what the ℓ1 layer must compensate); at the nominal mass it holds."""
+    from rampc.plants.rotorpy import RotorpyParams, RotorpyQuadrotor
+
+    sink = {}
+    for scale in (1.0, 1.3):
+        p = RotorpyQuadrotor(RotorpyParams(mass_scale=scale, position_noise_std_m=0.0), 0.02)
+        p.reset([0.0, 0.0, 1.0])
+        for _ in range(25):
+            p.step([0.0, 0.0, 0.0])
+        sink[scale] = 1.0 - p.true_state[4]
+    assert abs(sink[1.0]) < 0.01
+    assert sink[1.3] > 0.05
+    with pytest.raises(ConfigurationError, match="vehicle"):
+        RotorpyParams(vehicle="tello")  # type: ignore[arg-type]
+    cfg = ScenarioConfig(plant_model="rotorpy")
+    assert make_plant(cfg).dt == cfg.dt
+    assert x_bounds(cfg)[0].shape == (6,)
