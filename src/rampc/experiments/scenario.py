@@ -77,11 +77,12 @@ def condition_description(cfg: ScenarioConfig, c: Conditions) -> dict[str, Any]:
         scale = rp.mass_scale if c.mass_scale is None else c.mass_scale
         return {"plant": "rotorpy", "vehicle": rp.vehicle, "mass_scale": scale,
                 "wind_mean_m_s": list(c.wind_mean_m_s or rp.wind_mean_m_s),
-                "wind_speed_m_s": float(np.linalg.norm(c.wind_mean_m_s or rp.wind_mean_m_s)),
+                "wind_speed_m_s": round(float(np.linalg.norm(c.wind_mean_m_s or rp.wind_mean_m_s)), 9),
                 "turbulence_std_m_s": rp.turbulence_std_m_s if c.turbulence_std_m_s is None else c.turbulence_std_m_s,
                 "wind_model": rp.wind_model}
     pc = cfg.plant
-    return {"plant": "quadrotor", "wind_speed_m_s": float(np.linalg.norm(c.wind_mean_m_s or pc.wind_mean_m_s)),
+    wind = round(float(np.linalg.norm(c.wind_mean_m_s or pc.wind_mean_m_s)), 9)
+    return {"plant": "quadrotor", "wind_speed_m_s": wind,
             "turbulence_std_m_s": pc.turbulence_std_m_s if c.turbulence_std_m_s is None else c.turbulence_std_m_s,
             "mass_kg": pc.mass_kg if c.mass_scale is None else pc.nominal_mass_kg * c.mass_scale,
             "nominal_mass_kg": pc.nominal_mass_kg}

@@ -29,6 +29,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation as _Rotation
 
 from rampc.errors import ConfigurationError, check_finite
 
@@ -117,6 +118,31 @@ class _OUWind:
         return self.mean + self.gust
 
 
+def ctatt_command(cmd: ArrayLike, state: dict[str, Any], nominal_mass_kg: float,
+                  vertical_velocity_gain_1_s: float = 3.333, max_tilt_deg: float = 25.0,
+                  max_thrust_N: float = float("inf")) -> dict[str, Any]:
+    """The autopilot: rotorpy's ``cmd_ctatt`` control ``{"cmd_thrust", "cmd_q"}`` for the paper's command
+    ``[a_x, a_y, v_z]`` at the rotorpy ``state`` (``"v"``, ``"q"`` read), with the **nominal** mass (see the
+    module docstring); for a host that steps rotorpy itself."""
+    ax, ay, vz_c = (float(c) for c in np.asarray(cmd, dtype=float).ravel()[:3])
+    fz = nominal_mass_kg * (G + vertical_velocity_gain_1_s * (vz_c - float(state["v"][2])))
+    fz = max(fz, 1e-3 * nominal_mass_kg * G)
+    fxy = nominal_mass_kg * np.array([ax, ay])
+    lim = fz * math.tan(math.radians(max_tilt_deg))
+    n = float(np.hypot(fxy[0], fxy[1]))
+    if n > lim:
+        fxy *= lim / n
+    F = np.array([fxy[0], fxy[1], fz])
+    R = _Rotation.from_quat(state["q"]).as_matrix()
+    thrust = float(np.clip(F @ R[:, 2], 0.0, max_thrust_N))
+    b3 = F / np.linalg.norm(F)
+    b2 = np.cross(b3, np.array([1.0, 0.0, 0.0]))
+    b2 /= np.linalg.norm(b2)
+    b1 = np.cross(b2, b3)
+    q = _Rotation.from_matrix(np.column_stack([b1, b2, b3])).as_quat()
+    return {"cmd_thrust": thrust, "cmd_q": q}
+
+
 class RotorpyQuadrotor:
     """rotorpy's multirotor as a :class:`~rampc.plants.base.Plant`: ``reset(state, rng)``, ``step(cmd)`` once
     per control period ``dt``.
@@ -143,10 +169,6 @@ class RotorpyQuadrotor:
         self._qp = qp
         self.vehicle = mod.Multirotor(qp, control_abstraction="cmd_ctatt", aero=params.aero, enable_ground=True)
         self.max_thrust_N = float(qp["num_rotors"] * qp["k_eta"] * qp["rotor_speed_max"] ** 2)
-        self._tan_tilt = math.tan(math.radians(params.max_tilt_deg))
-        from scipy.spatial.transform import Rotation
-
-        self._Rotation = Rotation
         self.reset((0.0, 0.0, 1.0))
 
     @property
@@ -206,24 +228,8 @@ class RotorpyQuadrotor:
 
     def autopilot(self, cmd: tuple[float, float, float]) -> dict[str, Any]:
         """The ``cmd_ctatt`` control for the command ``[a_x, a_y, v_z]`` at the current state (nominal mass)."""
-        ax, ay, vz_c = cmd
-        s = self.state
-        fz = self.nominal_mass_kg * (G + self.p.vertical_velocity_gain_1_s * (vz_c - float(s["v"][2])))
-        fz = max(fz, 1e-3 * self.nominal_mass_kg * G)
-        fxy = self.nominal_mass_kg * np.array([ax, ay])
-        lim = fz * self._tan_tilt
-        n = float(np.hypot(fxy[0], fxy[1]))
-        if n > lim:
-            fxy *= lim / n
-        F = np.array([fxy[0], fxy[1], fz])
-        R = self._Rotation.from_quat(s["q"]).as_matrix()
-        thrust = float(np.clip(F @ R[:, 2], 0.0, self.max_thrust_N))
-        b3 = F / np.linalg.norm(F)
-        b2 = np.cross(b3, np.array([1.0, 0.0, 0.0]))
-        b2 /= np.linalg.norm(b2)
-        b1 = np.cross(b2, b3)
-        q = self._Rotation.from_matrix(np.column_stack([b1, b2, b3])).as_quat()
-        return {"cmd_thrust": thrust, "cmd_q": q}
+        return ctatt_command(cmd, self.state, self.nominal_mass_kg, self.p.vertical_velocity_gain_1_s,
+                             self.p.max_tilt_deg, self.max_thrust_N)
 
     def step(self, cmd: ArrayLike) -> np.ndarray:
         """Apply ``[a_x, a_y, v_z]`` for one control period; return the next measurement."""
