@@ -269,3 +269,21 @@ def test_rotorpy_plant_uses_the_nominal_mass() -> None:
     cfg = ScenarioConfig(plant_model="rotorpy")
     assert make_plant(cfg).dt == cfg.dt
     assert x_bounds(cfg)[0].shape == (6,)
+
+
+@needs_rotorpy
+@pytest.mark.slow
+def test_full_reproduce_on_rotorpy(tmp_path) -> None:
+    """`rampc reproduce --plant rotorpy`: the six trajectories and the obstacle task on rotorpy with Γ
+    characterised on rotorpy (≈ 6 min on 2 cores; the README states its numbers)."""
+    from rampc.experiments.reproduce import reproduce
+    from rampc.experiments.schema import validate_summary
+
+    s, ch, _ = reproduce(ScenarioConfig(plant_model="rotorpy"), tmp_path, workers=2, progress=False,
+                         log=lambda t: None)
+    validate_summary(s)
+    assert s["plant"]["plant"] == "rotorpy" and ch.conditions["plant"] == "rotorpy"
+    assert len(s["tracking"]) == 6
+    for traj, row in s["tracking"].items():
+        assert row["rampc"]["fallbacks"] == 0, traj
+    assert s["obstacle"]["rampc"]["seeds"] == 20

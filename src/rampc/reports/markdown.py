@@ -93,8 +93,10 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
                  f"({cov['excitation_runs']} excitation runs; target confidence 1 − {cov['target_beta']:.0e}).\n")
     cond = gc.get("conditions")
     if cond:
-        L.append(f"Characterised at: wind {cond['wind_speed_m_s']} m/s, turbulence {cond['turbulence_std_m_s']} m/s, "
-                 f"mass {cond['mass_kg']} kg. {cond['note']}.\n")
+        mass = (f"mass {cond['mass_kg']} kg" if "mass_kg" in cond else
+                f"{cond.get('vehicle')} at {cond.get('mass_scale')} × its nominal mass")
+        L.append(f"Characterised on the {cond.get('plant', 'quadrotor')} plant at: wind {cond['wind_speed_m_s']} m/s, "
+                 f"turbulence {cond['turbulence_std_m_s']} m/s, {mass}. {cond['note']}.\n")
     L.append("![model error](model_error.png)\n")
     L.append("## Tracking (nominal plant)\n")
     L.append("Average position error e [m] (the paper's metric), per trajectory and controller; identical weights "
