@@ -71,7 +71,7 @@ class Trajectory:
         :class:`~rampc.trajectories.reference.Reference`)."""
         t = (k + np.arange(N + 1)) * dt
         out = self.states(np.minimum(t, self.duration_s))
-        out[t > self.duration_s, 1::2] = 0.0
+        out[t > self.duration_s + 1e-9, 1::2] = 0.0
         return out
 
     def __post_init__(self) -> None:

@@ -67,6 +67,7 @@ class Reference:
         self._fn: Callable[[float], Any] | None = None
         self.has_velocity = True
         self.has_acceleration = True
+        self._last_window: tuple[tuple[int, float, tuple[int, ...]], float, Array] | None = None
         if isinstance(source, Trajectory):
             self.kind = "trajectory"
             self.end_s = source.duration_s
@@ -154,7 +155,8 @@ class Reference:
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         if not np.all(np.isfinite(tt)):
             raise NonFiniteInputError(f"reference: sample times must be finite; got {tt[~np.isfinite(tt)][:3]}")
-        after = np.zeros(tt.shape, dtype=bool) if self.end_s is None else tt > self.end_s
+        # after the end (a nanosecond of slack: a sample time that is the end up to rounding is the end)
+        after = np.zeros(tt.shape, dtype=bool) if self.end_s is None else tt > self.end_s + 1e-9
         tq = tt if self.end_s is None else np.minimum(tt, self.end_s)
         if self.kind == "trajectory":
             p, v, a = self.source.sample(tq)
@@ -190,15 +192,31 @@ class Reference:
         return p, v, a
 
     def window(self, t: float, N: int, dt: float, orders: Sequence[int]) -> Array:
-        """Rows at ``t + i dt`` (i = 0 … N), per axis ``[p, v, a][:n_a]`` with ``n_a = orders[axis]``."""
-        if len(orders) != self.n:
-            raise ConfigurationError(f"reference has {self.n} axes; the controller has {len(orders)}")
-        ts = t + np.arange(N + 1) * dt
+        """Rows at ``t + i dt`` (i = 0 … N), per axis ``[p, v, a][:n_a]`` with ``n_a = orders[axis]``.
+
+        Consecutive windows (``t`` one ``dt`` after the previous call's, same ``N``, ``dt``, ``orders``) reuse the
+        ``N`` overlapping rows and sample only the new last one (their sample times then differ from a fresh
+        ``t + i dt`` by rounding, ~1e-15 s)."""
+        key = (int(N), float(dt), tuple(orders))
+        last = self._last_window
+        if last is not None and last[0] == key and abs(t - (last[1] + dt)) <= 1e-9 * dt:
+            out = np.empty_like(last[2])
+            out[:-1] = last[2][1:]
+            out[-1] = self._rows(np.array([t + N * dt]), orders)[0]
+        else:
+            if len(orders) != self.n:
+                raise ConfigurationError(f"reference has {self.n} axes; the controller has {len(orders)}")
+            for j, na in enumerate(orders):
+                if not 1 <= na <= 3:
+                    raise ConfigurationError(f"axis {j} has {na} states; a reference gives position, velocity and "
+                                             "acceleration (1 to 3 states per axis)")
+            out = self._rows(t + np.arange(N + 1) * dt, orders)
+        self._last_window = (key, float(t), out)
+        return out.copy()
+
+    def _rows(self, ts: Array, orders: Sequence[int]) -> Array:
         p, v, a = self.sample(np.asarray(ts, dtype=float), order=max(orders, default=1))
         cols = []
         for j, na in enumerate(orders):
-            if not 1 <= na <= 3:
-                raise ConfigurationError(f"axis {j} has {na} states; a reference gives position, velocity and "
-                                         "acceleration (1 to 3 states per axis)")
             cols.extend([p[:, j], v[:, j], a[:, j]][:na])
         return np.column_stack(cols)
