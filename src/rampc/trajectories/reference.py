@@ -210,7 +210,7 @@ class Reference:
                 if not 1 <= na <= 3:
                     raise ConfigurationError(f"axis {j} has {na} states; a reference gives position, velocity and "
                                              "acceleration (1 to 3 states per axis)")
-            out = self._rows(t + np.arange(N + 1) * dt, orders)
+            out = self._rows(np.asarray(t + np.arange(N + 1) * dt, dtype=float), orders)
         self._last_window = (key, float(t), out)
         return out.copy()
 
