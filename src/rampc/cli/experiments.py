@@ -53,7 +53,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         _clear_results(out)
     bar = not args.quiet and ((not args.no_progress and sys.stderr.isatty()) or args.progress)
     s, ch, cfg = reproduce(cfg0, out, quick=args.quick, workers=args.workers, progress=bar,
-                           log=(lambda t: None) if args.quiet else (lambda t: _say(args, t)))
+                           log=(lambda t: None) if args.quiet else (lambda t: _say(args, t)), variant=args.variant)
     _say(args, "figures and report")
     write_all(cfg, out, s, ch, quick=args.quick)
     _say(args, f"done in {s['wall_time_s']['total']:.1f} s: {out / 'summary.json'}")
@@ -263,6 +263,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--progress", action="store_true", help="force the progress bar even without a terminal")
     r.add_argument("--quiet", action="store_true", help=quiet_help)
     r.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
+    r.add_argument("--variant", choices=["ours", "paper"], default="ours",
+                   help="ours (default: the departures listed in the report) or paper (adaptation gain 1, Γ from step "
+                        "responses, C(z) from zero, no terminal set); the other one's headline numbers are "
+                        "reported beside")
     r.set_defaults(func=cmd_reproduce)
 
     t = sub.add_parser("track", help="tracking runs (Γ is characterised first)")

@@ -88,6 +88,8 @@ class ComposedController:
     adaptive : False for ``mpc_no_l1``: the inner loop is the fixed ``u = −k_mᵀx + k_g r``.
     gamma : half-widths of Γ (the W of the tube), one per stacked state, to monitor every step (see
         :class:`~rampc.closed_loop.monitor.GammaMonitor`); None: no monitor.
+    filter_start : ``"equilibrium"`` (the filters start holding ``r0``, see :meth:`reset`) or ``"zero"`` (the
+        paper's zero initial state of C(z), which the bounds (12)–(16) assume).
     """
 
     def __init__(
@@ -97,7 +99,11 @@ class ComposedController:
         mpc: LinearMPC | None,
         adaptive: bool,
         gamma: ArrayLike | None = None,
+        filter_start: str = "equilibrium",
     ) -> None:
+        if filter_start not in ("equilibrium", "zero"):
+            raise ConfigurationError(f"filter_start must be 'equilibrium' or 'zero'; got {filter_start!r}")
+        self.filter_start = filter_start
         if name not in CONTROLLERS:
             raise ConfigurationError(f"unknown controller {name!r}; valid: {list(CONTROLLERS)}")
         if not l1:
@@ -247,7 +253,10 @@ class ComposedController:
             p0 = self.reference(reference).sample([float(t)], order=1)[0][0]
         for i, c in enumerate(self._l1_list):
             xa = x[self._offsets[i] : self._offsets[i] + self.orders[i]]
-            c.reset(xa, r0=float(x[self._out_idx[i]] if p0 is None else p0[i]))
+            if self.filter_start == "zero":
+                c.reset(xa)
+            else:
+                c.reset(xa, r0=float(x[self._out_idx[i]] if p0 is None else p0[i]))
         if self.mpc is not None:
             self.mpc.reset()
         if self.monitor is not None:

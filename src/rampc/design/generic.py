@@ -167,8 +167,12 @@ class ControllerDesign:
     mpc: MPCDesign | None = None
     gamma: Array | None = None
     state_names: tuple[str, ...] = field(default=())
+    filter_start: str = "equilibrium"
 
     def __post_init__(self) -> None:
+        if self.filter_start not in ("equilibrium", "zero"):
+            raise ConfigurationError(f"ControllerDesign.filter_start must be 'equilibrium' or 'zero'; got "
+                                     f"{self.filter_start!r}")
         if not self.axes:
             raise ConfigurationError("ControllerDesign needs at least one axis")
         names = [a.name for a in self.axes]
@@ -220,13 +224,15 @@ class ControllerDesign:
             raise ConfigurationError(f"unknown controller {kind!r}; valid: {list(CONTROLLERS)}")
         l1 = {a.name: a.controller() for a in self.axes}
         cs = list(l1.values())
+        fs = self.filter_start
         if kind == "rampc":
-            return ComposedController(kind, l1, self.make_mpc("tube", cs), adaptive=True, gamma=self.gamma)
+            return ComposedController(kind, l1, self.make_mpc("tube", cs), adaptive=True, gamma=self.gamma,
+                                      filter_start=fs)
         if kind == "ampc":
-            return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=True)
+            return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=True, filter_start=fs)
         if kind == "mpc_no_l1":
-            return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=False)
-        return ComposedController(kind, l1, None, adaptive=True)
+            return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=False, filter_start=fs)
+        return ComposedController(kind, l1, None, adaptive=True, filter_start=fs)
 
 
 def _half_widths(gamma: ArrayLike | Zonotope | None) -> Array | None:

@@ -82,9 +82,14 @@ class L1Config:
     y: AxisL1Config = field(default_factory=AxisL1Config)
     z: AxisL1Config = field(default_factory=_z_axis_default)
     z_velocity_time_constant_s: float = 0.3
+    # the filter C(z) at start: "equilibrium" (holding the start position: no start-up kick; ours) or "zero"
+    # (the paper's zero initial state, the one the bounds (12)-(16) assume)
+    filter_start: Literal["equilibrium", "zero"] = "equilibrium"
 
     def __post_init__(self) -> None:
         _positive("l1", z_velocity_time_constant_s=self.z_velocity_time_constant_s)
+        if self.filter_start not in ("equilibrium", "zero"):
+            raise ConfigurationError(f"l1.filter_start must be 'equilibrium' or 'zero'; got {self.filter_start!r}")
 
     def axis(self, name: str) -> AxisL1Config:
         return {"x": self.x, "y": self.y, "z": self.z}[name]
@@ -256,7 +261,8 @@ class QuadrotorDesign:
     def controller_design(self) -> ControllerDesign:
         """The generic :class:`ControllerDesign` this quadrotor design is."""
         return ControllerDesign(self.axes(), mpc_design(self.mpc),
-                                None if self.gamma is None else np.asarray(self.gamma), STATE_NAMES)
+                                None if self.gamma is None else np.asarray(self.gamma), STATE_NAMES,
+                                filter_start=self.l1.filter_start)
 
     def build(self, kind: str = "rampc") -> ComposedController:
         """A fresh controller: ``"rampc" | "ampc" | "l1_only" | "mpc_no_l1"``."""

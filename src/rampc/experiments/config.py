@@ -66,11 +66,19 @@ class TrackingConfig:
     duration_s: float = 20.0
     trajectories: tuple[str, ...] = ("circle", "figure_eight", "rounded_square", "helix", "lissajous", "zigzag")
     speed_scale: float = 1.0
+    # seeds per trajectory × controller × condition: measurement noise, turbulence and (seed ≥ 1) a start offset
+    seeds: int = 5
+    initial_offset_m: float = 0.05  # seed ≥ 1 starts at rest within ±this per axis of the trajectory's start
 
     def __post_init__(self) -> None:
         from rampc.trajectories.library import TRAJECTORY_NAMES
 
         _positive("tracking", duration_s=self.duration_s, speed_scale=self.speed_scale)
+        if self.seeds < 1:
+            raise ConfigurationError(f"tracking.seeds must be ≥ 1; got {self.seeds}")
+        _at_most("tracking.seeds", self.seeds, 10_000, "runs per trajectory and controller")
+        if not (np.isfinite(self.initial_offset_m) and 0 <= self.initial_offset_m <= 1.0):
+            raise ConfigurationError(f"tracking.initial_offset_m must be in [0, 1] m; got {self.initial_offset_m}")
         _at_most("tracking.duration_s", self.duration_s, MAX_DURATION_S, "simulated seconds per run")
         if not self.trajectories:
             raise ConfigurationError("tracking.trajectories must name at least one trajectory")

@@ -22,8 +22,10 @@ import numpy as np
 from rampc import __version__
 from rampc.closed_loop.controllers import CONTROLLERS
 from rampc.config import dumps_toml
+from rampc.errors import EmptyTightenedSetError
 from rampc.experiments.analysis import analyze
 from rampc.experiments.characterize import Characterization, characterize
+from rampc.experiments.claims import VARIANTS, departures, evaluate_claims, variant_config
 from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.runner import job
 from rampc.experiments.scenario import Conditions, condition_description, make_controller
@@ -71,35 +73,151 @@ def quick_config(cfg: ScenarioConfig) -> ScenarioConfig:
 
     return dataclasses.replace(
         cfg,
-        tracking=dataclasses.replace(cfg.tracking, duration_s=6.0),
+        tracking=dataclasses.replace(cfg.tracking, duration_s=6.0, seeds=min(cfg.tracking.seeds, 2)),
         obstacle=dataclasses.replace(cfg.obstacle, seeds=3),
         gamma=dataclasses.replace(cfg.gamma, step_amplitudes_m=(0.5,), excitation_duration_s=10.0),
     )
 
 
+def _run_name(prefix: str, seed: int) -> str:
+    return prefix if seed == 0 else f"{prefix}_s{seed}"
+
+
+# the controllers whose numbers a variant changes (mpc_no_l1 has no adaptation, no filter, no Γ, no terminal set)
+VARIANT_CONTROLLERS = ("rampc", "ampc", "l1_only")
+
+
 def _specs(cfg: ScenarioConfig, gamma: list[float], out: Path) -> list[dict[str, Any]]:
     base = {"config": cfg.to_dict(), "gamma": gamma, "out_dir": str(out / "runs")}
     specs: list[dict[str, Any]] = []
+    seeds = range(cfg.tracking.seeds)
     for tr in cfg.tracking.trajectories:
         for c in CONTROLLERS:
-            keep = (5.0,) if tr == "circle" else ()
-            specs.append({**base, "task": tr, "controller": c, "condition": "nominal", "name": f"track_{tr}_{c}",
-                          "keep_plans_at_s": keep})
+            for sd in seeds:
+                keep = (5.0,) if tr == "circle" and sd == 0 else ()
+                specs.append({**base, "task": tr, "controller": c, "condition": "nominal", "seed": sd,
+                              "name": _run_name(f"track_{tr}_{c}", sd), "keep_plans_at_s": keep, "csv": sd == 0})
     for tr in DISTURBED_TRAJECTORIES:
         if tr in cfg.tracking.trajectories:
             for c in CONTROLLERS:
-                specs.append({**base, "task": tr, "controller": c, "condition": "disturbed",
-                              "name": f"track_{tr}_{c}_disturbed"})
+                for sd in seeds:
+                    specs.append({**base, "task": tr, "controller": c, "condition": "disturbed", "seed": sd,
+                                  "name": _run_name(f"track_{tr}_{c}_disturbed", sd), "csv": sd == 0})
     if cfg.mpc.terminal_set == "tracking":  # what the terminal ingredients cost: RAMPC without them
         cfg_none = cfg.replace(mpc=dataclasses.replace(cfg.mpc, terminal_set="none"))
         for tr in cfg.tracking.trajectories:
-            specs.append({**base, "config": cfg_none.to_dict(), "task": tr, "controller": "rampc",
-                          "condition": "nominal", "variant": "terminal_none", "name": f"track_{tr}_rampc_noterminal"})
+            for sd in seeds:
+                specs.append({**base, "config": cfg_none.to_dict(), "task": tr, "controller": "rampc",
+                              "condition": "nominal", "variant": "terminal_none", "seed": sd,
+                              "name": _run_name(f"track_{tr}_rampc_noterminal", sd), "csv": False})
+    # obstacle seed 0 keeps every plan: the figure picks its snapshots by event (approach, passage, exit)
+    t_all = tuple(k * cfg.dt for k in range(int(round(60.0 / cfg.dt))))
     for s in range(cfg.obstacle.seeds):
         for c in CONTROLLERS:
             specs.append({**base, "task": "obstacle", "controller": c, "seed": s, "name": f"obstacle_s{s:02d}_{c}",
-                          "keep_plans_at_s": OBSTACLE_SNAPSHOTS_S if s == 0 else (), "csv": s == 0})
+                          "keep_plans_at_s": t_all if s == 0 else (), "csv": s == 0})
     return specs
+
+
+def _variant_specs(vcfg: ScenarioConfig, variant: str, gamma: list[float],
+                   controllers: tuple[str, ...] = VARIANT_CONTROLLERS) -> list[dict[str, Any]]:
+    """The headline runs of another variant (not saved): the six trajectories × seeds and the obstacle task for
+    the controllers the variant changes."""
+    base = {"config": vcfg.to_dict(), "gamma": gamma, "out_dir": None, "variant": variant}
+    specs: list[dict[str, Any]] = []
+    for tr in vcfg.tracking.trajectories:
+        for c in controllers:
+            for sd in range(vcfg.tracking.seeds):
+                specs.append({**base, "task": tr, "controller": c, "condition": "nominal", "seed": sd,
+                              "name": f"{variant}_{_run_name(f'track_{tr}_{c}', sd)}"})
+    for sd in range(vcfg.obstacle.seeds):
+        for c in controllers:
+            specs.append({**base, "task": "obstacle", "controller": c, "seed": sd,
+                          "name": f"{variant}_obstacle_s{sd:02d}_{c}"})
+    return specs
+
+
+def aggregate_seeds(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One tracking cell over its seeds: ``mean_position_error_m`` is the mean of e over seeds (the meaning of
+    the single-run key of earlier releases), with its standard deviation and the per-seed values; RMSE mean,
+    max error max, violations and fallbacks summed, solve-time median of medians and p99 max."""
+    rs = sorted(rs, key=lambda r: int(r.get("seed") or 0))
+    ms = [r["metrics"] for r in rs]
+    e = np.array([m["mean_position_error_m"] for m in ms])
+    med = [m["solve_ms_median"] for m in ms if m["solve_ms_median"] is not None]
+    p99 = [m["solve_ms_p99"] for m in ms if m["solve_ms_p99"] is not None]
+    out: dict[str, Any] = {
+        "seeds": len(ms),
+        "mean_position_error_m": float(np.mean(e)),
+        "std_position_error_m": float(np.std(e, ddof=1)) if e.size > 1 else 0.0,
+        "per_seed": e.tolist(),
+        "rmse_m": float(np.mean([m["rmse_m"] for m in ms])),
+        "max_error_m": float(np.max([m["max_error_m"] for m in ms])),
+        "constraint_violations": int(sum(m["constraint_violations"] for m in ms)),
+        "solve_ms_median": float(np.median(med)) if med else None,
+        "solve_ms_p99": float(np.max(p99)) if p99 else None,
+        "fallbacks": int(sum(m["fallbacks"] for m in ms)),
+    }
+    g = [m["gamma_exceedance_rate"] for m in ms if m.get("gamma_exceedance_rate") is not None]
+    if g:
+        out["gamma_exceedance_rate"] = float(np.mean(g))
+        out["gamma_max_ratio"] = float(np.max([m["gamma_max_ratio"] for m in ms if m.get("gamma_max_ratio")
+                                               is not None]))
+    return out
+
+
+def paired(row: dict[str, Any], a: str, b: str) -> dict[str, Any]:
+    """The paired comparison of two controllers over the same seeds: d = e_b − e_a per seed."""
+    ea, eb = np.asarray(row[a]["per_seed"]), np.asarray(row[b]["per_seed"])
+    d = eb - ea
+    return {"controllers": [a, b], "seeds": int(d.size), f"{a}_better_fraction": float(np.mean(d > 0)),
+            "mean_difference_m": float(np.mean(d)), "std_difference_m": float(np.std(d, ddof=1)) if d.size > 1 else 0.0,
+            "per_seed_difference_m": d.tolist()}
+
+
+def variant_headline(vcfg: ScenarioConfig, variant: str, ch: Characterization, results: list[dict[str, Any]],
+                     main: dict[str, Any], not_buildable: dict[str, str] | None = None) -> dict[str, Any]:
+    """Tracking e per controller (mean ± std over seeds) and obstacle collisions of another variant;
+    ``mpc_no_l1`` is the main run's (no part of it changes between variants)."""
+    rs = [r for r in results if r.get("variant") == variant]
+    tracking: dict[str, dict[str, Any]] = {}
+    for tr in vcfg.tracking.trajectories:
+        for c in VARIANT_CONTROLLERS:
+            cell = [r for r in rs if r["task"] == tr and r["controller"] == c]
+            failed = [r["failed"] for r in cell if r.get("failed")] + ([not_buildable[c]] if c in (not_buildable or {})
+                                                                       else [])
+            if failed:
+                tracking.setdefault(tr, {})[c] = {"seeds": 0, "not_buildable": failed[0]}
+            elif cell:
+                agg = aggregate_seeds(cell)
+                tracking.setdefault(tr, {})[c] = {k: agg[k] for k in ("seeds", "mean_position_error_m",
+                                                                      "std_position_error_m", "per_seed",
+                                                                      "fallbacks", "constraint_violations")}
+        if tr in main["tracking"] and "mpc_no_l1" in main["tracking"][tr]:
+            m = main["tracking"][tr]["mpc_no_l1"]
+            tracking.setdefault(tr, {})["mpc_no_l1"] = {k: m[k] for k in ("seeds", "mean_position_error_m",
+                                                                          "std_position_error_m", "per_seed",
+                                                                          "fallbacks", "constraint_violations")}
+    obstacle = {}
+    for c in VARIANT_CONTROLLERS:
+        cell = [r for r in rs if r["task"] == "obstacle" and r["controller"] == c]
+        failed = [r["failed"] for r in cell if r.get("failed")] + ([not_buildable[c]] if c in (not_buildable or {})
+                                                                   else [])
+        if failed:
+            obstacle[c] = {"seeds": 0, "not_buildable": failed[0]}
+        elif cell:
+            clr = [r["metrics"]["min_clearance_m"] for r in cell]
+            obstacle[c] = {"seeds": len(cell), "collisions": int(sum(r["metrics"]["collision"] for r in cell)),
+                           "min_clearance_m": float(np.min(clr)),
+                           "fallbacks": int(sum(r["metrics"]["fallbacks"] for r in cell))}
+    if "mpc_no_l1" in main["obstacle"]:
+        m = main["obstacle"]["mpc_no_l1"]
+        obstacle["mpc_no_l1"] = {k: m[k] for k in ("seeds", "collisions", "min_clearance_m", "fallbacks")}
+    return {"gamma_method": ch.method,
+            "gamma": {a: ch.gamma(a).tolist() for a in ch.axes},
+            "changes": [d for d in departures(vcfg)][:4],
+            "tracking": tracking, "obstacle": obstacle,
+            "note": "mpc_no_l1 is the main run's: it has no adaptation, no filter, no Γ and no terminal set"}
 
 
 def run_specs(specs: list[dict[str, Any]], workers: int, progress: Progress) -> list[dict[str, Any]]:
@@ -166,16 +284,19 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
                                                                 "lambda_xi", "condition_holds")} for a in axes},
         "wall_time_s": wall,
     }
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in results:
-        if r["task"] == "obstacle":
+        if r["task"] == "obstacle" or r.get("variant") not in (None, "terminal_none"):
             continue
-        if r.get("variant") == "terminal_none":
-            summary.setdefault("tracking_terminal_none", {}).setdefault(r["task"], {})[r["controller"]] = r["metrics"]
-            continue
-        key = "tracking" if r["condition"] == "nominal" else "tracking_disturbed"
-        summary[key].setdefault(r["task"], {})[r["controller"]] = r["metrics"]
+        key = ("tracking_terminal_none" if r.get("variant") == "terminal_none" else
+               "tracking" if r["condition"] == "nominal" else "tracking_disturbed")
+        groups.setdefault((key, r["task"], r["controller"]), []).append(r)
+    for (key, task, c), rs in groups.items():
+        summary.setdefault(key, {}).setdefault(task, {})[c] = aggregate_seeds(rs)
+    summary["tracking_paired"] = {t: paired(row, "rampc", "ampc") for t, row in summary["tracking"].items()
+                                  if "rampc" in row and "ampc" in row}
     for c in CONTROLLERS:
-        rs = [r for r in results if r["task"] == "obstacle" and r["controller"] == c]
+        rs = [r for r in results if r["task"] == "obstacle" and r["controller"] == c and not r.get("variant")]
         if not rs:
             continue
         clr = [r["metrics"]["min_clearance_m"] for r in rs]
@@ -197,20 +318,20 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
         if rates:  # the Γ monitor (RAMPC): the fraction of steps whose one-step residual left Γ
             summary["obstacle"][c]["gamma_exceedance_rate"] = float(np.mean(rates))
             summary["obstacle"][c]["gamma_exceedance_rate_max"] = float(np.max(rates))
-    tr = summary["tracking"]
-    better = [t for t in tr if "rampc" in tr[t] and "ampc" in tr[t]
-              and tr[t]["rampc"]["mean_position_error_m"] < tr[t]["ampc"]["mean_position_error_m"]]
-    ob = summary["obstacle"]
+    claims = evaluate_claims(summary)
+    p1, p3 = claims["P1"], claims["P3"]
     summary["claims"] = {
-        "rampc_better_than_ampc_on": better,
-        "rampc_better_count": len(better),
-        "trajectories": len(tr),
-        "paper_tracking_claim": "RAMPC achieves a smaller e than AMPC on 5 of 6 trajectories",
-        "tracking_claim_reproduced": len(better) >= 5 if len(tr) == 6 else None,
-        "paper_obstacle_claim": "AMPC collides with the obstacle, RAMPC avoids it",
-        "obstacle_claim_reproduced": bool(ob.get("rampc", {}).get("collisions", 1) == 0
-                                          and ob.get("ampc", {}).get("collisions", 0) > 0),
+        **claims,
+        # the keys of earlier releases, now decided with the spread over seeds (P1) and from P3
+        "rampc_better_than_ampc_on": [t for t, r in p1["measured"]["trajectories"].items() if r["rampc_better"]],
+        "rampc_better_count": p1["measured"]["rampc_better_count"],
+        "trajectories": p1["measured"]["of"],
+        "paper_tracking_claim": p1["statement"],
+        "tracking_claim_reproduced": p1["verdict"] == "reproduced",
+        "paper_obstacle_claim": p3["statement"],
+        "obstacle_claim_reproduced": p3["verdict"] == "reproduced",
     }
+    summary["departures"] = departures(cfg)
     return summary
 
 
@@ -222,29 +343,60 @@ def reproduce(
     workers: int | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = None,
+    variant: str = "ours",
+    compare_variant: bool = True,
 ) -> tuple[dict[str, Any], Characterization, ScenarioConfig]:
     """Run everything and write ``summary.json``, the runs and the config; returns (summary, Γ, config).
+
+    ``variant``: ``"ours"`` (``cfg`` as given) or ``"paper"`` (:func:`~rampc.experiments.claims.paper_variant` of
+    it). With ``compare_variant`` the other variant's headline numbers are computed beside (its own Γ; tracking
+    e per controller over the same seeds, obstacle collisions) into ``summary["variants"]``; both effective
+    configs are saved (``config.toml``, ``config_<other>.toml``).
 
     Figures and ``report.md`` are made on top of this by :func:`rampc.reports.markdown.write_all`
     (``rampc reproduce`` does both), keeping the experiments free of plotting.
     """
+    from rampc.errors import ConfigurationError
+
+    if variant not in VARIANTS:
+        raise ConfigurationError(f"variant must be one of {list(VARIANTS)}; got {variant!r}")
     say = log or (lambda s: print(s, file=sys.stderr))
     if quick:
         cfg = quick_config(cfg)
+    base_cfg = cfg
+    cfg = variant_config(base_cfg, variant)
+    other = next(v for v in VARIANTS if v != variant)
+    ocfg = variant_config(base_cfg, other) if compare_variant else None
+    if quick and ocfg is not None:  # the smoke test: one seed of the other variant
+        ocfg = ocfg.replace(tracking=dataclasses.replace(ocfg.tracking, seeds=1))
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(dumps_toml(cfg.to_dict()))
+    if ocfg is not None:
+        (out / f"config_{other}.toml").write_text(dumps_toml(ocfg.to_dict()))
     wall: dict[str, float] = {}
     t0 = time.perf_counter()
-    say(f"rampc {__version__}: reproduce into {out} (seed {cfg.seed}{', quick' if quick else ''})")
+    say(f"rampc {__version__}: reproduce into {out} (seed {cfg.seed}, variant {variant}"
+        f"{', quick' if quick else ''})")
     say("characterising Γ (step responses and residual excitation)")
     ch = characterize(cfg, excitation_runs=1 if quick else None)  # None: as many as the coverage target needs
+    och = characterize(ocfg, excitation_runs=1 if quick else None) if ocfg is not None else None
     wall["characterize"] = time.perf_counter() - t0
     W = ch.W()
     tube_ctrl = make_controller("rampc", cfg, W)
     tube = tube_ctrl.mpc
     assert isinstance(tube, TubeMPC)
-    gamma = [float(v) for v in np.concatenate([ch.gamma(a) for a in ("x", "y", "z")])]
+    gamma = [float(v) for v in ch.gamma_vector()]
     specs = _specs(cfg, gamma, out)
+    not_buildable: dict[str, str] = {}
+    if ocfg is not None and och is not None:
+        # the other variant's tube may not exist (the paper's step-response Γ can empty U ⊖ KZ): checked once here
+        ctrls = VARIANT_CONTROLLERS
+        try:
+            make_controller("rampc", ocfg, och.W())
+        except EmptyTightenedSetError as e:
+            not_buildable["rampc"] = f"{type(e).__name__}: {e}"
+            ctrls = tuple(c for c in ctrls if c != "rampc")
+        specs += _variant_specs(ocfg, other, [float(v) for v in och.gamma_vector()], ctrls)
     n_workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     t1 = time.perf_counter()
     say(f"simulations: {len(specs)} runs on {n_workers} worker(s)")
@@ -252,6 +404,10 @@ def reproduce(
     wall["simulations"] = time.perf_counter() - t1
     analysis = analyze(cfg)
     summary = summarize(cfg, ch, tube, results, analysis, wall)
+    summary["variant"] = variant
+    summary["variants"] = {}
+    if ocfg is not None and och is not None:
+        summary["variants"][other] = variant_headline(ocfg, other, och, results, summary, not_buildable)
     summary["residual_outside_gamma"] = residual_exceedance(cfg, ch, out)
     (out / "characterization.json").write_text(json.dumps(ch.to_dict(), indent=2))
     wall["total"] = time.perf_counter() - t0

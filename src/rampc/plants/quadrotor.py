@@ -91,6 +91,9 @@ class Quadrotor:
         self.delay_steps = int(round(params.command_delay_s / self.dt))
         self._tilt = math.radians(params.max_tilt_deg)
         self._tmax = params.max_thrust_to_weight * params.nominal_mass_kg * G
+        d1, d2 = params.drag_linear_N_s_m, params.drag_quadratic_N_s2_m2
+        self._consts = (params.attitude_time_constant_s, params.nominal_mass_kg, params.mass_kg,
+                        params.vertical_velocity_gain_1_s, d1[0], d1[1], d1[2], d2[0], d2[1], d2[2], self._tmax)
         self._rng = np.random.default_rng(0)
         self.reset((0.0, 0.0, 1.0))
 
@@ -149,25 +152,30 @@ class Quadrotor:
         return np.array([pm[0], v[0], pm[1], v[1], pm[2], v[2]])
 
     # ------------------------------------------------------------------
-    def _deriv(self, s: list[float], cmd: tuple[float, float, float], wind: list[float]) -> list[float]:
-        p = self.p
-        ax, ay, vz_c = cmd
+    def _setpoints(self, cmd: tuple[float, float, float]) -> tuple[float, float]:
+        """The autopilot's roll and pitch set-points for the command (constant over a control period)."""
+        ax, ay, _ = cmd
         tilt = self._tilt
         pitch_sp = math.atan(ax / G)
         pitch_sp = min(max(pitch_sp, -tilt), tilt)
         roll_sp = math.atan(-ay * math.cos(pitch_sp) / G)
         roll_sp = min(max(roll_sp, -tilt), tilt)
+        return roll_sp, pitch_sp
+
+    def _deriv(self, s: list[float], cmd: tuple[float, float, float], wind: list[float],
+               setpoints: tuple[float, float] | None = None) -> list[float]:
+        """The state derivative: autopilot (nominal mass), rigid body (true mass), drag, wind."""
+        roll_sp, pitch_sp = self._setpoints(cmd) if setpoints is None else setpoints
+        vz_c = cmd[2]
+        tau, m_nom, m, kvz, d1x, d1y, d1z, d2x, d2y, d2z, tmax = self._consts
         roll, pitch = s[6], s[7]
-        tau = p.attitude_time_constant_s
         cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-        m_nom, m = p.nominal_mass_kg, p.mass_kg
-        T = m_nom * (G + p.vertical_velocity_gain_1_s * (vz_c - s[5])) / (cr * cp)
-        T = min(max(T, 0.0), self._tmax)
-        d1, d2 = p.drag_linear_N_s_m, p.drag_quadratic_N_s2_m2
+        T = m_nom * (G + kvz * (vz_c - s[5])) / (cr * cp)
+        T = min(max(T, 0.0), tmax)
         rx, ry, rz = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
-        ax_t = (T * cr * sp - d1[0] * rx - d2[0] * abs(rx) * rx) / m
-        ay_t = (-T * sr - d1[1] * ry - d2[1] * abs(ry) * ry) / m
-        az_t = (T * cr * cp - d1[2] * rz - d2[2] * abs(rz) * rz) / m - G
+        ax_t = (T * cr * sp - d1x * rx - d2x * abs(rx) * rx) / m
+        ay_t = (-T * sr - d1y * ry - d2y * abs(ry) * ry) / m
+        az_t = (T * cr * cp - d1z * rz - d2z * abs(rz) * rz) / m - G
         return [s[3], s[4], s[5], ax_t, ay_t, az_t, (roll_sp - roll) / tau, (pitch_sp - pitch) / tau]
 
     def step(self, cmd: ArrayLike) -> np.ndarray:
@@ -185,16 +193,20 @@ class Quadrotor:
         mean = tp.wind_mean_m_s
         s = self.s
         pos = np.empty((self.substeps, 3))
+        deriv, sps = self._deriv, self._setpoints(applied)
+        hh, h6 = 0.5 * h, h / 6.0
+        rng8 = range(8)
         for j in range(self.substeps):
             if kick > 0:
                 n = self._rng.normal(0.0, 1.0, 3)
                 self._wind_turb = [decay * self._wind_turb[i] + kick * n[i] for i in range(3)]
             wind = [mean[i] + self._wind_turb[i] for i in range(3)]
-            k1 = self._deriv(s, applied, wind)
-            k2 = self._deriv([s[i] + 0.5 * h * k1[i] for i in range(8)], applied, wind)
-            k3 = self._deriv([s[i] + 0.5 * h * k2[i] for i in range(8)], applied, wind)
-            k4 = self._deriv([s[i] + h * k3[i] for i in range(8)], applied, wind)
-            s = [s[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(8)]
+            # classical RK4 (hh = 0.5 h and h6 = h / 6 are the same numbers as written inline)
+            k1 = deriv(s, applied, wind, sps)
+            k2 = deriv([s[i] + hh * k1[i] for i in rng8], applied, wind, sps)
+            k3 = deriv([s[i] + hh * k2[i] for i in rng8], applied, wind, sps)
+            k4 = deriv([s[i] + h * k3[i] for i in rng8], applied, wind, sps)
+            s = [s[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in rng8]
             pos[j] = s[:3]
         self.s = s
         self.t += self.dt

@@ -114,6 +114,15 @@ class Reference:
             raise ConfigurationError(f"reference: end_s must be finite; got {self.end_s}")
 
     @classmethod
+    def sampled(cls, trajectory: Trajectory, dt: float) -> Reference:
+        """``trajectory`` sampled once at ``k dt`` up to its end (one vectorised evaluation): the same windows
+        at the control instants as the trajectory itself (up to rounding in its finite differences), at the
+        cost of an index per step."""
+        T = int(round(trajectory.duration_s / dt))
+        p, v, a = trajectory.sample(np.arange(T + 1) * dt)
+        return cls((p, v, a), dt)
+
+    @classmethod
     def of(cls, source: Any, dt: float | None = None, n_axes: int | None = None) -> Reference:
         """``source`` itself if it is a :class:`Reference` (checked against ``n_axes``), else a new one."""
         if isinstance(source, Reference):
