@@ -73,3 +73,59 @@ def test_same_seed_same_numbers(quick_run: Path, tmp_path: Path) -> None:
 def test_summary_validator_rejects_missing_keys() -> None:
     with pytest.raises(ConfigurationError, match=r"\$: missing key 'gamma'"):
         validate_summary({"version": "x", "seed": 0})
+
+
+def _text_boxes(fig) -> list[tuple[str, object]]:
+    """Titles, axis labels and legends of every 2-D axes, 3-D titles, the suptitle and the figure legends."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    boxes = []
+    for i, ax in enumerate(fig.axes):
+        items = [("title", ax.title)]
+        if ax.name != "3d":
+            items += [("xlabel", ax.xaxis.label), ("ylabel", ax.yaxis.label)]
+        if ax.get_legend() is not None:
+            items.append(("legend", ax.get_legend()))
+        for kind, art in items:
+            if kind == "legend" or art.get_text():
+                boxes.append((f"axes {i} {kind}", art.get_window_extent(r)))
+    if fig._suptitle is not None:
+        boxes.append(("suptitle", fig._suptitle.get_window_extent(r)))
+    for j, lg in enumerate(fig.legends):
+        boxes.append((f"figure legend {j}", lg.get_window_extent(r)))
+    return boxes
+
+
+def test_figures_do_not_mislead(quick_run: Path) -> None:
+    """Every report figure rendered headless: no two text boxes overlap, the Fig. 3 analogue has a linear axis
+    with error bars, every estimates panel has one y label with a unit."""
+    import matplotlib.pyplot as plt
+
+    from rampc.experiments.config import load_scenario
+    from rampc.plotting.figures import CAPTIONS, report_figures
+
+    cfg = load_scenario(quick_run / "config.toml")
+    s = json.loads((quick_run / "summary.json").read_text())
+    figs = {name: build() for name, build in report_figures(cfg, quick_run, s)}
+    assert set(figs) == set(CAPTIONS) and all(f is not None for f in figs.values())
+    for name, fig in figs.items():
+        boxes = _text_boxes(fig)
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                (na, a), (nb, b) = boxes[i], boxes[j]
+                assert not a.overlaps(b), f"{name}: {na} overlaps {nb}"
+    bars = figs["tracking_error.png"].axes
+    assert all(ax.get_yscale() == "linear" for ax in bars)
+    from matplotlib.container import BarContainer, ErrorbarContainer
+
+    for ax in bars:
+        if ax.containers:  # the bar axes (not the legend-only ones): bars and their ±1 std error bars
+            assert any(isinstance(c, BarContainer) for c in ax.containers)
+            assert any(isinstance(c, ErrorbarContainer) for c in ax.containers)
+    for ax in figs["estimates.png"].axes:
+        label = ax.get_ylabel()
+        assert label.count("[") == 1 and label.endswith("]"), label
+    report = (quick_run / "report.md").read_text()
+    for name, caption in CAPTIONS.items():
+        assert f"]({name})\n\n*{caption}*" in report
+    plt.close("all")

@@ -34,14 +34,14 @@ def _paired_fraction(tr: dict[str, Any], a: str, b: str) -> float | None:
 
 def claim_p1(s: dict[str, Any]) -> dict[str, Any]:
     tr = s["tracking"]
-    rows = {}
+    rows: dict[str, dict[str, Any]] = {}
     for t, row in tr.items():
         frac = _paired_fraction(row, "rampc", "ampc")
         wins = _e(row["rampc"]) < _e(row["ampc"]) and (frac is None or frac >= PAIRED_FRACTION)
         rows[t] = {"rampc_e_m": _e(row["rampc"]), "ampc_e_m": _e(row["ampc"]),
                    "rampc_better_seed_fraction": frac, "rampc_better": bool(wins)}
-    n = sum(r["rampc_better"] for r in rows.values())
-    by_mean = sum(r["rampc_e_m"] < r["ampc_e_m"] for r in rows.values())
+    n = sum(bool(r["rampc_better"]) for r in rows.values())
+    by_mean = sum(bool(r["rampc_e_m"] < r["ampc_e_m"]) for r in rows.values())
     need = 5 if len(rows) == 6 else int(np.ceil(5 / 6 * len(rows)))
     verdict = REPRODUCED if n >= need else (PARTLY if by_mean >= need or n >= need / 2 else NOT)
     reason = "" if verdict == REPRODUCED else (

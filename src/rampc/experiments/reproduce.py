@@ -33,7 +33,6 @@ from rampc.mpc.tube import TubeMPC
 
 SCHEMA_VERSION = 1
 DISTURBED_TRAJECTORIES = ("circle", "figure_eight")
-OBSTACLE_SNAPSHOTS_S = (2.0, 3.6)
 
 
 class Progress:
@@ -180,12 +179,12 @@ def variant_headline(vcfg: ScenarioConfig, variant: str, ch: Characterization, r
     """Tracking e per controller (mean ± std over seeds) and obstacle collisions of another variant;
     ``mpc_no_l1`` is the main run's (no part of it changes between variants)."""
     rs = [r for r in results if r.get("variant") == variant]
+    nb = not_buildable or {}
     tracking: dict[str, dict[str, Any]] = {}
     for tr in vcfg.tracking.trajectories:
         for c in VARIANT_CONTROLLERS:
             cell = [r for r in rs if r["task"] == tr and r["controller"] == c]
-            failed = [r["failed"] for r in cell if r.get("failed")] + ([not_buildable[c]] if c in (not_buildable or {})
-                                                                       else [])
+            failed = [r["failed"] for r in cell if r.get("failed")] + ([nb[c]] if c in nb else [])
             if failed:
                 tracking.setdefault(tr, {})[c] = {"seeds": 0, "not_buildable": failed[0]}
             elif cell:
@@ -201,8 +200,7 @@ def variant_headline(vcfg: ScenarioConfig, variant: str, ch: Characterization, r
     obstacle = {}
     for c in VARIANT_CONTROLLERS:
         cell = [r for r in rs if r["task"] == "obstacle" and r["controller"] == c]
-        failed = [r["failed"] for r in cell if r.get("failed")] + ([not_buildable[c]] if c in (not_buildable or {})
-                                                                   else [])
+        failed = [r["failed"] for r in cell if r.get("failed")] + ([nb[c]] if c in nb else [])
         if failed:
             obstacle[c] = {"seeds": 0, "not_buildable": failed[0]}
         elif cell:
@@ -390,7 +388,7 @@ def reproduce(
     not_buildable: dict[str, str] = {}
     if ocfg is not None and och is not None:
         # the other variant's tube may not exist (the paper's step-response Γ can empty U ⊖ KZ): checked once here
-        ctrls = VARIANT_CONTROLLERS
+        ctrls: tuple[str, ...] = VARIANT_CONTROLLERS
         try:
             make_controller("rampc", ocfg, och.W())
         except EmptyTightenedSetError as e:

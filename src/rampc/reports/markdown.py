@@ -39,6 +39,103 @@ def write_all(cfg: ScenarioConfig, out: Path, summary: dict[str, Any], ch: Any, 
     return write_report(cfg, out, summary, quick=quick)
 
 
+def _figure(L: list[str], name: str, alt: str) -> None:
+    """A figure of the report with its one-sentence caption (what to look at)."""
+    from rampc.plotting.figures import CAPTIONS
+
+    L.append(f"\n![{alt}]({name})\n\n*{CAPTIONS[name]}*\n")
+
+
+def _measured_text(cid: str, cl: dict[str, Any]) -> str:
+    """One line of the measured numbers behind a claim's verdict."""
+    m = cl.get("measured") or {}
+    if cid == "P1" and m:
+        frac = [r["rampc_better_seed_fraction"] for r in m["trajectories"].values()]
+        fr = "" if any(f is None for f in frac) else f"; RAMPC wins on {min(frac):.0%}–{max(frac):.0%} of the seeds"
+        return f"RAMPC better on {m['rampc_better_count']} of {m['of']} trajectories{fr}"
+    if cid == "P2" and m:
+        r = m["ampc_over_rampc_e"]
+        return (f"e(AMPC)/e(RAMPC) = {min(r.values()):.2f}–{max(r.values()):.2f}; within "
+                f"[{m['band'][0]:.2f}, {m['band'][1]:.2f}] on {len(m['within_band'])} of {len(r)}")
+    if cid == "P3" and m:
+        return (f"collisions: RAMPC {m['rampc_collisions']}/{m['seeds']}, AMPC {m['ampc_collisions']}/{m['seeds']} "
+                f"seeds; min clearance RAMPC {m['rampc_min_clearance_m']:.3f} m")
+    if cid == "P4" and m:
+        return "(16) / step deviation: " + ", ".join(f"{a} {v:.1e}" for a, v in
+                                                      m["bound_over_step_deviation"].items())
+    if cid == "P5" and m:
+        d = m["degradation_e_disturbed_over_nominal"]
+        return "e disturbed / nominal: " + "; ".join(
+            f"{t} RAMPC {r['rampc_degradation']:.2f}×, MPC without ℓ1 {r['mpc_no_l1_degradation']:.2f}×"
+            for t, r in d.items())
+    return "–"
+
+
+def _claims_section(L: list[str], s: dict[str, Any]) -> None:
+    c = s["claims"]
+    ids = [k for k in ("P1", "P2", "P3", "P4", "P5") if isinstance(c.get(k), dict)]
+    L.append("## The paper's claims, checked\n")
+    L.append("Each verdict is computed from the numbers below by `rampc.experiments.claims` (thresholds stated "
+             "there): reproduced, partly, or not reproduced — with the measured reason when not.\n")
+    L.append("| | claim of the paper | measured here | verdict | why, when not |\n|---|---|---|---|---|")
+    for k in ids:
+        cl = c[k]
+        L.append(f"| {k} | {cl['statement']} | {_measured_text(k, cl)} | **{cl['verdict']}** | "
+                 f"{cl.get('reason') or ''} |")
+    L.append("")
+    bad = [k for k in ids if c[k]["verdict"] != "reproduced"]
+    if bad:
+        L.append(f"**Not (fully) reproduced in this simulation: {', '.join(bad)}** (reasons in the table).\n")
+
+
+def _departures_section(L: list[str], s: dict[str, Any]) -> None:
+    dep = s.get("departures") or []
+    if not dep:
+        return
+    L.append("## Where this run departs from the paper\n")
+    L.append("Generated from the effective configuration (`config.toml`):\n")
+    L.append("| what | paper | this run |\n|---|---|---|")
+    for d in dep:
+        L.append(f"| {d['what']} | {d['paper']} | {d['ours']} |")
+    L.append("")
+
+
+def _cell(m: dict[str, Any] | None) -> str:
+    if not m:
+        return "–"
+    if m.get("not_buildable"):
+        return "not buildable"
+    if "std_position_error_m" in m and m.get("seeds", 1) > 1:
+        return f"{m['mean_position_error_m']:.3f} ± {m['std_position_error_m']:.3f}"
+    return f"{m['mean_position_error_m']:.3f}"
+
+
+def _variant_section(L: list[str], s: dict[str, Any]) -> None:
+    vs = s.get("variants") or {}
+    main = s.get("variant", "ours")
+    for name, v in vs.items():
+        L.append(f"## The {name} variant beside this run ({main})\n")
+        ch = "; ".join(f"{d['what']}: {d['ours']}" for d in v.get("changes", []))
+        L.append(f"What it changes: {ch}. Its Γ ({v['gamma_method']} method): "
+                 + ", ".join(f"{a} {g[0]:.3g} m / {g[1]:.3g} m/s" for a, g in v["gamma"].items())
+                 + f". {v.get('note', '')}.\n")
+        nb = {c: m["not_buildable"] for row in v["tracking"].values() for c, m in row.items()
+              if m.get("not_buildable")}
+        for c, msg in nb.items():
+            L.append(f"**{c} cannot be built in the {name} variant**: {msg}\n")
+        ctrls = [c for c in CONTROLLERS if any(c in row for row in v["tracking"].values())]
+        L.append("| trajectory | " + " | ".join(f"{c}: {main} / {name}" for c in ctrls) + " |")
+        L.append("|---|" + "---|" * len(ctrls))
+        for tr, row in v["tracking"].items():
+            L.append(f"| {tr} | " + " | ".join(f"{_cell(s['tracking'].get(tr, {}).get(c))} / {_cell(row.get(c))}"
+                                               for c in ctrls) + " |")
+        ob = v.get("obstacle") or {}
+        L.append("\nObstacle collisions (" + main + " / " + name + "): " + ", ".join(
+            f"{c} {s['obstacle'][c]['collisions']}/{s['obstacle'][c]['seeds']} / "
+            + ("not buildable" if m.get("not_buildable") else f"{m['collisions']}/{m['seeds']}")
+            for c, m in ob.items() if c in s["obstacle"]) + ".\n")
+
+
 def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool = False) -> Path:
     L: list[str] = []
     L.append("# rampc reproduce — robust adaptive MPC on a simulated quadrotor\n")
@@ -51,17 +148,10 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
                  "autopilot (`rampc.plants.rotorpy`); Γ was characterised on this plant.\n")
     else:
         L.append("**Plant: the project's quadrotor** (`rampc.plants.Quadrotor`, `docs/quadrotor.md`).\n")
-    c = s["claims"]
-    L.append("## The paper's claims, checked\n")
-    L.append("| claim of the paper | here | reproduced? |\n|---|---|---|")
-    L.append(f"| {c['paper_tracking_claim']} | RAMPC better on {c['rampc_better_count']} of {c['trajectories']} "
-             f"({', '.join(c['rampc_better_than_ampc_on']) or 'none'}) | {_f(c['tracking_claim_reproduced'])} |")
     ob = s["obstacle"]
-    L.append(f"| {c['paper_obstacle_claim']} | collisions: RAMPC {ob['rampc']['collisions']}/{ob['rampc']['seeds']},"
-             f" AMPC {ob['ampc']['collisions']}/{ob['ampc']['seeds']} seeds | {_f(c['obstacle_claim_reproduced'])} |")
-    L.append("")
-    if not c["tracking_claim_reproduced"] or not c["obstacle_claim_reproduced"]:
-        L.append("**At least one claim of the paper does not hold in this simulation** (see the tables).\n")
+    _claims_section(L, s)
+    _departures_section(L, s)
+    _variant_section(L, s)
     L.append("## Model error Γ\n")
     L.append(f"Characterised on the ℓ1-controlled quadrotor (method used for the tube: **{s['gamma_method']}**; "
              f"margin {s['gamma_characterization']['residual']['x']['margin']}). Step deviation is the paper's "
@@ -97,17 +187,20 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
                 f"{cond.get('vehicle')} at {cond.get('mass_scale')} × its nominal mass")
         L.append(f"Characterised on the {cond.get('plant', 'quadrotor')} plant at: wind {cond['wind_speed_m_s']} m/s, "
                  f"turbulence {cond['turbulence_std_m_s']} m/s, {mass}. {cond['note']}.\n")
-    L.append("![model error](model_error.png)\n")
+    _figure(L, "model_error.png", "model error")
     L.append("## Tracking (nominal plant)\n")
     L.append("Average position error e [m] (the paper's metric), per trajectory and controller; identical weights "
              f"(q = {cfg.mpc.q}, r = {cfg.mpc.r}, p = {cfg.mpc.p}, N = {cfg.mpc.horizon}) and constraints for the "
              "MPCs.\n")
-    L.append("| trajectory | " + " | ".join(CONTROLLERS) + " | RAMPC < AMPC |")
+    n_seeds = next(iter(next(iter(s["tracking"].values())).values())).get("seeds", 1)
+    L.append(f"Mean ± standard deviation over {n_seeds} seeds (measurement noise, turbulence, start offset); the "
+             "last column is the paired comparison: the share of seeds on which RAMPC's e is below AMPC's.\n")
+    L.append("| trajectory | " + " | ".join(CONTROLLERS) + " | RAMPC < AMPC (seeds) |")
     L.append("|---|" + "---|" * (len(CONTROLLERS) + 1))
     for tr, row in s["tracking"].items():
-        better = row["rampc"]["mean_position_error_m"] < row["ampc"]["mean_position_error_m"]
-        L.append(f"| {tr} | " + " | ".join(_f(row[cn]["mean_position_error_m"]) for cn in CONTROLLERS)
-                 + f" | {_f(better)} |")
+        pr = (s.get("tracking_paired") or {}).get(tr)
+        frac = f"{pr['rampc_better_fraction']:.0%} of {pr['seeds']}" if pr else "–"
+        L.append(f"| {tr} | " + " | ".join(_cell(row[cn]) for cn in CONTROLLERS) + f" | {frac} |")
     best = {tr: min(row, key=lambda cn: row[cn]["mean_position_error_m"]) for tr, row in s["tracking"].items()}
     L.append("\nLowest e per trajectory: " + ", ".join(f"{tr}: {cn}" for tr, cn in best.items()) + ". ")
     nonad = [tr for tr, row in s["tracking"].items()
@@ -126,7 +219,8 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
             L.append(f"| {tr} | {cn} | {_f(m['rmse_m'])} | {_f(m['max_error_m'])} | {m['constraint_violations']} | "
                      f"{_pct(m.get('gamma_exceedance_rate'))} | "
                      f"{_f(m['solve_ms_median'])} / {_f(m['solve_ms_p99'])} | {m['fallbacks']} |")
-    L.append("\n![tracking error](tracking_error.png)\n\n![trajectories](trajectories_3d.png)\n")
+    _figure(L, "tracking_error.png", "tracking error")
+    _figure(L, "trajectories_3d.png", "trajectories")
     tn = s.get("tracking_terminal_none") or {}
     if tn:
         L.append("## Terminal ingredients for tracking: what they cost\n")
@@ -153,7 +247,7 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
                 ed = row[cn]["mean_position_error_m"]
                 L.append(f"| {tr} | {cn} | {en:.3f} | {ed:.3f} | {ed / en:.2f} | {row[cn]['constraint_violations']} | "
                          f"{_pct(row[cn].get('gamma_exceedance_rate'))} |")
-        L.append("\n![estimates](estimates.png)\n")
+        _figure(L, "estimates.png", "estimates")
     L.append("## Obstacle avoidance\n")
     o = cfg.obstacle
     L.append(f"Cylinder radius {o.radius_m} m at {tuple(o.center_m)}, vehicle radius {o.vehicle_radius_m} m; the "
@@ -170,7 +264,7 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
         L.append(f"| {cn} | {m['seeds']} | {m['collisions']} | {m['collision_rate']:.2f} | "
                  f"{m['min_clearance_m']:.3f} | {m['median_min_clearance_m']:.3f} | {m['mean_position_error_m']:.3f} "
                  f"| {m['fallbacks']} | {gl} |")
-    L.append("\n![obstacle](obstacle_top.png)\n")
+    _figure(L, "obstacle_top.png", "obstacle")
     L.append("## ℓ1 design (rampc analyze)\n")
     L.append("| axis | k_m | k_g | ‖G‖ℓ1 | λθ | λξ | (6) holds |\n|---|---|---|---|---|---|---|")
     for a, d in s["l1_analysis"].items():
