@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -48,8 +49,29 @@ class QuadrotorParams:
     turbulence_time_constant_s: float = 1.0
     position_noise_std_m: float = 0.0002
     velocity_filter_alpha: float = 0.5
+    # actuators: "ideal" (the autopilot's total thrust clipped to [0, T_max]; attitude a first-order lag) or
+    # "motors" (four motors within [0, T_max/4] each behind a mixer, rotational dynamics with an attitude PD
+    # of natural frequency 2/τ_att, motor lag; thrust and torques share the motors: rampc.plants.actuators)
+    actuator_model: Literal["ideal", "motors"] = "ideal"
+    arm_length_m: float = 0.17
+    inertia_kg_m2: tuple[float, float] = (2.0e-3, 2.0e-3)
+    motor_time_constant_s: float = 0.03
+    attitude_damping: float = 0.9
+    saturation_policy: Literal["proportional", "vertical_priority"] = "proportional"
 
     def __post_init__(self) -> None:
+        if self.actuator_model not in ("ideal", "motors"):
+            raise ConfigurationError(f"plant.actuator_model must be 'ideal' or 'motors'; got {self.actuator_model!r}")
+        if self.saturation_policy not in ("proportional", "vertical_priority"):
+            raise ConfigurationError(f"plant.saturation_policy must be 'proportional' or 'vertical_priority'; got "
+                                     f"{self.saturation_policy!r}")
+        for k in ("arm_length_m", "motor_time_constant_s", "attitude_damping"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigurationError(f"plant.{k} must be a finite number > 0; got {v}")
+        if len(self.inertia_kg_m2) != 2 or not all(math.isfinite(float(c)) and c > 0 for c in self.inertia_kg_m2):
+            raise ConfigurationError(f"plant.inertia_kg_m2 must be 2 numbers > 0 (roll, pitch); got "
+                                     f"{self.inertia_kg_m2}")
         for k in ("nominal_mass_kg", "mass_kg", "attitude_time_constant_s", "vertical_velocity_gain_1_s",
                   "max_tilt_deg", "max_thrust_to_weight", "turbulence_time_constant_s"):
             v = getattr(self, k)
@@ -66,6 +88,20 @@ class QuadrotorParams:
             v = getattr(self, k)
             if len(v) != 3 or not all(math.isfinite(float(c)) for c in v):
                 raise ConfigurationError(f"plant.{k} must be 3 finite numbers; got {v}")
+
+
+    @classmethod
+    def small_quadrotor(cls, mass_scale: float = 1.0, **changes: object) -> QuadrotorParams:
+        """The documented "small quadrotor" (docs/quadrotor.md): 33 g, thrust-to-weight 1.49 at the nominal mass,
+        tilt ≤ 35°, per-motor limits behind a mixer; ``mass_scale`` × the nominal mass is the true mass
+        (1.3: thrust-to-weight 1.15)."""
+        import dataclasses
+
+        p = QuadrotorParams(nominal_mass_kg=0.033, mass_kg=0.033 * mass_scale, drag_linear_N_s_m=(0.01, 0.01, 0.007),
+                            drag_quadratic_N_s2_m2=(0.0013, 0.0013, 0.0013), attitude_time_constant_s=0.08,
+                            max_tilt_deg=35.0, max_thrust_to_weight=1.49, actuator_model="motors", arm_length_m=0.046,
+                            inertia_kg_m2=(1.4e-5, 1.4e-5), motor_time_constant_s=0.03)
+        return dataclasses.replace(p, **changes)  # type: ignore[arg-type]
 
 
 class Quadrotor:
@@ -95,7 +131,14 @@ class Quadrotor:
         self._consts = (params.attitude_time_constant_s, params.nominal_mass_kg, params.mass_kg,
                         params.vertical_velocity_gain_1_s, d1[0], d1[1], d1[2], d2[0], d2[1], d2[2], self._tmax)
         self._rng = np.random.default_rng(0)
+        self.motors = params.actuator_model == "motors"
+        if self.motors:
+            from rampc.plants.actuators import MotorMixer
+
+            self.mixer = MotorMixer(params.arm_length_m, self._tmax / 4.0, params.saturation_policy)
+        self.saturated_fraction = 0.0
         self.reset((0.0, 0.0, 1.0))
+
 
     # ------------------------------------------------------------------
     def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> np.ndarray:
@@ -109,8 +152,12 @@ class Quadrotor:
                                      f"v_z] (6); got {p.size} entries")
         check_finite("Quadrotor.reset state", p)
         self._rng = rng if rng is not None else np.random.default_rng(0)
-        # p, v, roll, pitch
+        # p, v, roll, pitch (+ roll rate, pitch rate, four motor forces at hover of the true mass with motors)
         self.s = [float(p[0]), float(p[2]), float(p[4]), float(p[1]), float(p[3]), float(p[5]), 0.0, 0.0]
+        if self.motors:
+            f0 = min(self.p.mass_kg * G / 4.0, self.mixer.f_max_N)
+            self.s += [0.0, 0.0, f0, f0, f0, f0]
+        self.saturated_fraction = 0.0
         self.t = 0.0
         tp = self.p
         self._wind_turb = [0.0, 0.0, 0.0]
@@ -196,11 +243,17 @@ class Quadrotor:
         deriv, sps = self._deriv, self._setpoints(applied)
         hh, h6 = 0.5 * h, h / 6.0
         rng8 = range(8)
+        n_sat = 0
         for j in range(self.substeps):
             if kick > 0:
                 n = self._rng.normal(0.0, 1.0, 3)
                 self._wind_turb = [decay * self._wind_turb[i] + kick * n[i] for i in range(3)]
             wind = [mean[i] + self._wind_turb[i] for i in range(3)]
+            if self.motors:
+                s, sat = self._integrate_motors(s, applied, wind, sps)
+                n_sat += sat
+                pos[j] = s[:3]
+                continue
             # classical RK4 (hh = 0.5 h and h6 = h / 6 are the same numbers as written inline)
             k1 = deriv(s, applied, wind, sps)
             k2 = deriv([s[i] + hh * k1[i] for i in rng8], applied, wind, sps)
@@ -211,9 +264,47 @@ class Quadrotor:
         self.s = s
         self.t += self.dt
         self.substep_positions = pos
+        self.saturated_fraction = n_sat / self.substeps  # integration steps whose motor demand hit a limit
         pm = self._measure_position()
         a = tp.velocity_filter_alpha
         prev = self._p_meas_prev
         self._v_filt = [a * (pm[i] - prev[i]) / self.dt + (1 - a) * self._v_filt[i] for i in range(3)]
         self._p_meas_prev = pm
         return self.measurement()
+
+    # ------------------------------------------------------------------ the motors model
+    def _deriv_motors(self, s: list[float], cmd: tuple[float, float, float], wind: list[float],
+                      setpoints: tuple[float, float]) -> tuple[list[float], bool]:
+        """Derivative with rotational dynamics, the mixer and motor lag; and whether the mixer saturated."""
+        p = self.p
+        roll_sp, pitch_sp = setpoints
+        vz_c = cmd[2]
+        tau, m_nom, m, kvz, d1x, d1y, d1z, d2x, d2y, d2z, _ = self._consts
+        roll, pitch, wr, wp = s[6], s[7], s[8], s[9]
+        Ixx, Iyy = p.inertia_kg_m2
+        wa, za = 2.0 / tau, p.attitude_damping
+        tau_phi = Ixx * (wa * wa * (roll_sp - roll) - 2 * za * wa * wr)
+        tau_theta = Iyy * (wa * wa * (pitch_sp - pitch) - 2 * za * wa * wp)
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        T_cmd = m_nom * (G + kvz * (vz_c - s[5])) / (cr * cp)
+        f_cmd, sat = self.mixer.allocate(T_cmd, tau_phi, tau_theta)
+        f = s[10:14]
+        T, t_phi, t_theta = self.mixer.wrench(f)
+        tm = p.motor_time_constant_s
+        rx, ry, rz = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
+        ax_t = (T * cr * sp - d1x * rx - d2x * abs(rx) * rx) / m
+        ay_t = (-T * sr - d1y * ry - d2y * abs(ry) * ry) / m
+        az_t = (T * cr * cp - d1z * rz - d2z * abs(rz) * rz) / m - G
+        return ([s[3], s[4], s[5], ax_t, ay_t, az_t, wr, wp, t_phi / Ixx, t_theta / Iyy]
+                + [(f_cmd[i] - f[i]) / tm for i in range(4)], sat)
+
+    def _integrate_motors(self, s: list[float], applied: tuple[float, float, float], wind: list[float],
+                          sps: tuple[float, float]) -> tuple[list[float], bool]:
+        h = self.h
+        hh, h6 = 0.5 * h, h / 6.0
+        n = len(s)
+        k1, sat = self._deriv_motors(s, applied, wind, sps)
+        k2, _ = self._deriv_motors([s[i] + hh * k1[i] for i in range(n)], applied, wind, sps)
+        k3, _ = self._deriv_motors([s[i] + hh * k2[i] for i in range(n)], applied, wind, sps)
+        k4, _ = self._deriv_motors([s[i] + h * k3[i] for i in range(n)], applied, wind, sps)
+        return [s[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(n)], sat

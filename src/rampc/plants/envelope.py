@@ -1,0 +1,116 @@
+"""The command envelope: which paper commands ``[a_x, a_y, v_z]`` a quadrotor can follow without saturating.
+
+The autopilot turns the commands into attitude set-points (``tan θ = a_x/g``, ``tan φ = −a_y cos θ/g``) and a
+thrust ``T = m_nom (g + a_z)/(cos φ cos θ)`` with ``a_z = k_vz (v_z,cmd − v_z)``. For these set-points
+``cos φ cos θ = g/√(g² + a_x² + a_y²)`` exactly, so in steady flight the demand is
+
+    T = m_nom (g + a_z) √(g² + a_h²) / g,   a_h = √(a_x² + a_y²),
+
+which the four motors (each ``≤ f_max = TW m_nom g/4``) deliver while keeping a share ``ρ`` of every motor for
+the attitude torques iff ``(g + a_z) √(g² + a_h²) ≤ (1 − ρ) TW g²``. :func:`command_envelope` splits that budget
+into a vertical range ``a_z ∈ [a_z_min, a_z_max]`` (``a_z_max`` first: the reserve to hold altitude, including a
+heavier true mass) and a horizontal disc ``a_h ≤ a_h_max`` (also within the tilt limit), and returns a
+polyhedral inner approximation: the regular octagon inscribed in the disc and the vertical interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from rampc.errors import ConfigurationError
+from rampc.linear.lti import Array
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class CommandEnvelope:
+    """``rows @ [a_x, a_y, a_z] ≤ b``: 8 octagon rows on ``(a_x, a_y)`` and 2 rows on ``a_z``; the numbers it
+    came from."""
+
+    rows: Array
+    b: Array
+    a_h_max: float
+    a_z_min: float
+    a_z_max: float
+    torque_reserve: float
+    thrust_to_weight: float
+
+    def contains(self, a: ArrayLike, tol: float = 1e-12) -> bool:
+        return bool(np.all(self.rows @ np.asarray(a, dtype=float) <= self.b + tol))
+
+    def command_rows(self, k_vz: float) -> tuple[Array, Array]:
+        """The rows on the paper's command and the vertical velocity, ``[a_x, a_y, v_z,cmd, v_z]``
+        (``a_z = k_vz (v_z,cmd − v_z)``)."""
+        R = np.zeros((self.rows.shape[0], 4))
+        R[:, :2] = self.rows[:, :2]
+        R[:, 2] = k_vz * self.rows[:, 2]
+        R[:, 3] = -k_vz * self.rows[:, 2]
+        return R, self.b.copy()
+
+
+def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale_max: float = 1.0,
+                     vertical_margin_m_s2: float = 1.0, torque_reserve: float = 0.1,
+                     descent_m_s2: float | None = None) -> CommandEnvelope:
+    """The envelope from the vehicle's stated limits (see the module docstring).
+
+    Parameters
+    ----------
+    thrust_to_weight : the motors' total thrust over the *nominal* weight ``m_nom g``.
+    max_tilt_deg : the autopilot's tilt limit.
+    mass_scale_max : the heaviest true mass the vehicle may carry, over the nominal mass: hovering it takes
+        ``a_z = (mass_scale_max − 1) g`` in the nominal-mass autopilot's units, reserved in ``a_z_max``.
+    vertical_margin_m_s2 : the vertical acceleration kept beyond that for manoeuvres.
+    torque_reserve : the share ``ρ`` of each motor kept for the attitude torques.
+    descent_m_s2 : the largest commanded downward acceleration (default ``g/2``).
+
+    Raises
+    ------
+    ConfigurationError : when the vertical reserve alone exceeds the thrust (the vehicle cannot carry the mass).
+    """
+    for name, v in (("thrust_to_weight", thrust_to_weight), ("max_tilt_deg", max_tilt_deg),
+                    ("mass_scale_max", mass_scale_max)):
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigurationError(f"command_envelope: {name} must be a finite number > 0; got {v}")
+    if not 0 < max_tilt_deg < 89:
+        raise ConfigurationError(f"command_envelope: max_tilt_deg must be in (0, 89); got {max_tilt_deg}")
+    if not 0 <= torque_reserve < 1:
+        raise ConfigurationError(f"command_envelope: torque_reserve must be in [0, 1); got {torque_reserve}")
+    if not (math.isfinite(vertical_margin_m_s2) and vertical_margin_m_s2 >= 0):
+        raise ConfigurationError(f"command_envelope: vertical_margin_m_s2 must be ≥ 0; got {vertical_margin_m_s2}")
+    budget = (1.0 - torque_reserve) * thrust_to_weight * G * G  # (g + a_z) √(g² + a_h²) ≤ budget
+    a_z_max = (mass_scale_max - 1.0) * G + vertical_margin_m_s2
+    if (G + a_z_max) * G > budget:
+        raise ConfigurationError(
+            f"command_envelope: no horizontal authority left: holding {mass_scale_max:g} × the nominal mass with "
+            f"{vertical_margin_m_s2:g} m/s² of margin needs a thrust-to-weight of "
+            f"{(G + a_z_max) / G / (1 - torque_reserve):.3f}, the vehicle has {thrust_to_weight:g}; lower the mass "
+            "or the margin")
+    a_h_budget = math.sqrt(max((budget / (G + a_z_max)) ** 2 - G * G, 0.0))
+    a_h_max = min(a_h_budget, G * math.tan(math.radians(max_tilt_deg)))
+    a_z_min = -(G / 2 if descent_m_s2 is None else float(descent_m_s2))
+    inr = a_h_max * math.cos(math.pi / 8)  # the regular octagon inscribed in the disc of radius a_h_max
+    ang = np.arange(8) * math.pi / 4
+    rows = np.zeros((10, 3))
+    rows[:8, 0], rows[:8, 1] = np.cos(ang), np.sin(ang)
+    rows[8, 2], rows[9, 2] = 1.0, -1.0
+    b = np.concatenate([np.full(8, inr), [a_z_max, -a_z_min]])
+    return CommandEnvelope(rows, b, a_h_max, a_z_min, a_z_max, torque_reserve, thrust_to_weight)
+
+
+def steady_thrust(a: ArrayLike, nominal_mass_kg: float) -> float:
+    """The autopilot's thrust demand for ``[a_x, a_y, a_z]`` in steady flight (tilt at its set-point)."""
+    ax, ay, az = (float(v) for v in np.asarray(a, dtype=float))
+    return nominal_mass_kg * (G + az) * math.sqrt(G * G + ax * ax + ay * ay) / G
+
+
+def tube_tightening(rows: Array, Z_generators: Array, Z_center: Array | None = None) -> Array:
+    """The support ``h_Z(c_j)`` of a zonotope ``Z = c ⊕ G[−1, 1]^p`` in each row direction ``c_j``: what a row
+    on the real command loses to the tube (rows already mapped into the state space, e.g. ``(F + G K)``)."""
+    R = np.atleast_2d(np.asarray(rows, dtype=float))
+    h = np.abs(R @ np.asarray(Z_generators, dtype=float)).sum(axis=1)
+    return h if Z_center is None else h + R @ np.asarray(Z_center, dtype=float)
