@@ -137,3 +137,51 @@ def test_reset_at_equilibrium_holds_hover_without_kick() -> None:
     assert abs(u) < 1e-12  # u = −k_mᵀx + u_ℓ1 = 0: the double integrator stays at rest
     ctrl.reset(x0)  # the paper's zero start kicks: u = −k_mᵀ x0
     assert ctrl.step(x0, 1.2) == pytest.approx(-ctrl.k_m @ x0)
+
+
+def _saturated_run(anti_windup: bool, lim: float = 2.5, steps: int = 6000):
+    """Plant (1) with θ = (0.03, −0.4), ξ = 1.5 and the input limited to ±lim; square-wave reference ±1 m."""
+    from rampc.plants import PaperPlant
+
+    ctrl = make_controller(input_limits=(-lim, lim) if anti_windup else None)
+    m = double_integrator()
+    plant = PaperPlant(m.A, m.b_m, [0.03, -0.4], 1.5, dt=0.02)
+    x = plant.reset(np.zeros(2))
+    ctrl.reset(x)
+    xs, states, sat = [], [], 0
+    for k in range(steps):
+        r = 1.0 if (k // 300) % 2 == 0 else -1.0
+        u = ctrl.step(x, r)
+        assert ctrl.params.contains(ctrl.rho_hat)  # the projection keeps the estimates in Θ × Ξ
+        sat += abs(u) > lim
+        states.append(max(np.max(np.abs(ctrl.x_hat)), np.max(np.abs(ctrl._w))))
+        x = plant.step(np.clip(u, -lim, lim))
+        xs.append(abs(x[0] - r))
+    return np.array(xs), np.array(states), (ctrl.saturated_steps if anti_windup else sat)
+
+
+def test_anti_windup_keeps_the_l1_state_bounded_under_saturation() -> None:
+    err, states, sat = _saturated_run(True)
+    err_plain, _, sat_plain = _saturated_run(False)
+    assert sat > 500  # the input really saturates
+    assert np.all(np.isfinite(states))
+    half = states.size // 2
+    assert np.max(states[half:]) <= 1.05 * np.max(states[:half])  # no wind-up: the ℓ1 state does not grow
+    # fed the applied input, the loop saturates less and tracks better than the same law clipped outside
+    assert sat < sat_plain
+    assert np.mean(err) < np.mean(err_plain)
+
+
+def test_input_limits_that_never_bind_change_nothing(rng: np.random.Generator) -> None:
+    a, b = make_controller(), make_controller(input_limits=(-1e6, 1e6))
+    x0 = np.array([0.1, -0.2])
+    a.reset(x0, r0=0.3)
+    b.reset(x0, r0=0.3)
+    for _ in range(500):
+        x = rng.normal(0, 1, 2)
+        r = float(rng.uniform(-2, 2))
+        assert a.step(x, r) == b.step(x, r)
+    np.testing.assert_array_equal(a.rho_hat, b.rho_hat)
+    assert b.saturated_steps == 0
+    with pytest.raises(ConfigurationError, match="input_limits"):
+        make_controller(input_limits=(1.0, -1.0))

@@ -161,6 +161,7 @@ class L1AdaptiveController:
         rho0: ArrayLike | None = None,
         adaptation_gain: float = 1.0,
         require_condition: bool = True,
+        input_limits: tuple[float, float] | None = None,
     ) -> None:
         if params.n != model.n:
             raise ConfigurationError(
@@ -205,7 +206,17 @@ class L1AdaptiveController:
         self._c_Ac = tuple(tuple(float(v) for v in row) for row in self._Ac)
         self._c_Bc = tuple(float(v) for v in self._Bc)
         self._c_Cc = tuple(float(v) for v in self._Cc)
-        self._fast2 = self._n == 2 and self.filter.n_states == 1
+        # saturation-aware ℓ1 (anti-windup): the plant input is limited to [lo, hi]; the predictor and C(z) are fed
+        # the input actually applied (see step); without limits the paper's law exactly
+        self.input_limits: tuple[float, float] | None = None
+        if input_limits is not None:
+            lo_u, hi_u = (float(v) for v in input_limits)
+            if not (lo_u < hi_u) or np.isnan(lo_u) or np.isnan(hi_u):
+                raise ConfigurationError(f"axis '{model.name}': input_limits must be (lo, hi) with lo < hi; got "
+                                         f"{input_limits}")
+            self.input_limits = (lo_u, hi_u)
+        self._cc2 = sum(c * c for c in self._c_Cc)
+        self._fast2 = self._n == 2 and self.filter.n_states == 1 and self.input_limits is None
         if self._fast2:
             self._c2 = (*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
                         *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain)
@@ -258,6 +269,7 @@ class L1AdaptiveController:
         self._u_l1 = 0.0
         self._k = 0
         self._eta_hat = 0.0
+        self.saturated_steps = 0
 
     def step(self, x: ArrayLike, r: float) -> float:
         """One sample: measured state ``x(k)`` [state units], reference ``r(k)`` → plant input ``u(k)``.
@@ -386,6 +398,21 @@ class L1AdaptiveController:
         w_new = [sum([a * v for a, v in zip(row, w, strict=True)]) + bc * e for row, bc in zip(self._c_Ac, self._c_Bc,
                                                                                                    strict=True)]
         u += u_l1
+        sat = False
+        if self.input_limits is not None:
+            lo_u, hi_u = self.input_limits
+            if u < lo_u or u > hi_u:
+                # anti-windup: the share of u_ℓ1 that was not applied is removed from the predictor's input
+                # (u_ℓ1 := u_applied + k_mᵀx) and from C(z)'s state (conditioning: w_c = w + d·C/‖C‖², so that
+                # the filter's output −C·w_c is the applied share), then the filter advances from w_c
+                ua = min(max(u, lo_u), hi_u)
+                d = u - ua
+                u_l1 -= d
+                w_c = [v + d * c / self._cc2 for v, c in zip(w, self._c_Cc, strict=True)]
+                w_new = [sum([a * v for a, v in zip(row, w_c, strict=True)]) + bc * e
+                         for row, bc in zip(self._c_Ac, self._c_Bc, strict=True)]
+                u = ua
+                sat = True
         if not math.isfinite(u + eta_hat + sum(x_hat) + sum(w_new)):
             self._overflow(xs, r)
         # commit: the state changes only after every new value is known to be finite
@@ -396,6 +423,7 @@ class L1AdaptiveController:
         self._u_l1 = u_l1
         self._x_prev = xs
         self._k += 1
+        self.saturated_steps += sat
         return u
 
     # ------------------------------------------------------------------ readable state (copies)

@@ -289,7 +289,7 @@ class Quadrotor:
         T_cmd = m_nom * (G + kvz * (vz_c - s[5])) / (cr * cp)
         f_cmd, sat = self.mixer.allocate(T_cmd, tau_phi, tau_theta)
         f = s[10:14]
-        T, t_phi, t_theta = self.mixer.wrench(f)
+        T, t_phi, t_theta = self.mixer.wrench(tuple(f))
         tm = p.motor_time_constant_s
         rx, ry, rz = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
         ax_t = (T * cr * sp - d1x * rx - d2x * abs(rx) * rx) / m
