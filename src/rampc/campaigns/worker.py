@@ -51,7 +51,9 @@ def run_one(run: dict[str, Any], gamma: dict[str, Any] | list[float] | None) -> 
         if run["task"] == "obstacle":
             res = run_obstacle(cfg, W, run["controller"], int(run["seed"]))
         else:
-            res = run_tracking(cfg, W, run["task"], run["controller"])
+            # the run's seed: the plant's noise/turbulence and the start offset (seed 0: the single run of
+            # `rampc track`); earlier releases ignored it for tracking tasks, so every seed was the same run
+            res = run_tracking(cfg, W, run["task"], run["controller"], seed=int(run["seed"]))
         series_dir = run.get("series_dir")
         if series_dir:
             from pathlib import Path
