@@ -287,3 +287,38 @@ def test_full_reproduce_on_rotorpy(tmp_path) -> None:
     for traj, row in s["tracking"].items():
         assert row["rampc"]["fallbacks"] == 0, traj
     assert s["obstacle"]["rampc"]["seeds"] == 20
+
+
+def test_obstacles_are_the_controllers_constraints() -> None:
+    """Two cylinders: per stage the nearest one's tangent half-plane; a generator is called with the window and
+    the previous verified plan; the half-planes reach the MPC (its plan keeps out of the cylinder)."""
+    from rampc.closed_loop.obstacles import cylinder_generator
+
+    near, far = Cylinder((1.0, 0.0), 0.2, 0.1), Cylinder((-5.0, 0.0), 0.2, 0.1)
+    gen = cylinder_generator((near, far), 6, 0, 2)
+    window = np.zeros((21, 6))
+    window[:, 0] = np.linspace(0.0, 0.6, 21)
+    a, b = gen(window, None)
+    one_a, one_b = near.halfplanes(window[:, [0, 2]])
+    np.testing.assert_array_equal(a, one_a)
+    np.testing.assert_array_equal(b, one_b)
+    seen = []
+
+    def spy(w, plan):
+        seen.append(plan is None)
+        return near.halfplanes(w[:, [0, 2]])
+
+    c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+    c.add_halfplane_generator(spy)
+    with pytest.raises(ConfigurationError, match="one half-plane per stage"):
+        c.add_obstacle(far)  # a cylinder and a generator would be two rows per stage
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x)
+    goal = lambda t: np.array([1.0, 0.0, 1.0])  # noqa: E731 — the goal is inside the obstacle
+    for k in range(3):
+        cmd = c.step(k * 0.02, x, goal)
+    assert seen == [True, False, False]  # the previous verified plan from the second step on
+    d = np.linalg.norm(cmd.mpc.x_plan[:, [0, 2]] - np.array(near.center_m), axis=1)
+    assert np.all(d >= near.keep_out_m - 1e-6)
+    c.clear_obstacles()
+    assert c.obstacles == () and c.halfplanes(cmd.window) is None
