@@ -107,3 +107,22 @@ def test_tube_tightening_is_the_support_of_z() -> None:
         for j in range(4):
             lp = linprog(-(rows[j] @ Gz), bounds=[(-1, 1)] * p, method="highs")
             assert h[j] == pytest.approx(-lp.fun + rows[j] @ c, rel=1e-9, abs=1e-12)
+
+
+def test_runs_report_saturation_and_the_longest_fallback_run() -> None:
+    import dataclasses
+
+    from rampc.closed_loop import simulate
+    from rampc.design import QuadrotorDesign
+    from rampc.trajectories import make_trajectory
+
+    c = QuadrotorDesign().build("l1_only")
+    traj = make_trajectory("circle", 3.0)
+    r = simulate(c, Quadrotor(QuadrotorParams.small_quadrotor(1.3), 0.02), traj, np.random.default_rng(0))
+    m = r.metrics()
+    assert 0.0 <= m["motor_saturation_fraction"] <= 1.0 and m["longest_fallback_run"] == 0
+    ideal = simulate(c, Quadrotor(QuadrotorParams(), 0.02), traj, np.random.default_rng(0)).metrics()
+    assert "motor_saturation_fraction" not in ideal  # ideal actuators: nothing to report
+    fb = np.zeros(r.t.size, dtype=bool)
+    fb[[3, 4, 5, 10, 20, 21]] = True
+    assert dataclasses.replace(r, fallback=fb).metrics()["longest_fallback_run"] == 3

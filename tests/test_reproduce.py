@@ -61,6 +61,10 @@ def test_quick_reproduce_writes_valid_summary_and_artifacts(quick_run: Path) -> 
     assert (quick_run / "runs" / "track_circle_rampc.csv").exists()
     report = (quick_run / "report.md").read_text()
     assert "claims, checked" in report and "![obstacle](obstacle_top.png)" in report
+    # per run: the longest run of fallback steps (and, for plants that report it, motor saturation)
+    assert all("longest_fallback_run" in m for row in s["tracking"].values() for m in row.values())
+    assert all("longest_fallback_run" in m for m in s["obstacle"].values())
+    assert "longest fallback run" in report and "motors saturated" in report
 
 
 def test_same_seed_same_numbers(quick_run: Path, tmp_path: Path) -> None:

@@ -43,6 +43,7 @@ class SimulationResult:
     meta: dict[str, Any] = field(default_factory=dict)
     gamma_ratio: Array | None = None  # (T,) max_i |γ_i(k−1)|/Γ_i from the Γ monitor (NaN at k = 0); None: no monitor
     position_columns: tuple[int, ...] | None = None  # the positions in the stacked state (None: 0, 2, 4)
+    saturation: Array | None = None  # (T,) the plant's share of the period with saturated actuators; None: not told
 
     def position_error(self) -> Array:
         cols = list(self.position_columns) if self.position_columns is not None else slice(0, None, 2)
@@ -66,6 +67,13 @@ class SimulationResult:
         if clr.size:
             out["min_clearance_m"] = float(np.min(clr))
             out["collision"] = bool(np.min(clr) < 0)
+        fb = np.asarray(self.fallback, dtype=bool)
+        if fb.size:  # the longest run of consecutive fallback steps
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], fb.astype(np.int8), [0]])))
+            out["longest_fallback_run"] = int(np.max(edges[1::2] - edges[::2])) if edges.size else 0
+        if self.saturation is not None:
+            out["motor_saturation_fraction"] = float(np.mean(self.saturation))
+            out["steps_with_saturation"] = int(np.sum(self.saturation > 0))
         if self.gamma_ratio is not None:
             g = self.gamma_ratio[np.isfinite(self.gamma_ratio)]
             out["gamma_exceedance_rate"] = float(np.mean(g > 1.0)) if g.size else None
@@ -80,6 +88,8 @@ class SimulationResult:
                                                  "solve_ms", "fallback", "clearance_m", "state_violation")}
         if self.gamma_ratio is not None:
             arrays["gamma_ratio"] = self.gamma_ratio
+        if self.saturation is not None:
+            arrays["saturation"] = self.saturation
         for k, v in self.plans.items():
             arrays[f"plan_{k}"] = v
         np.savez_compressed(p.with_suffix(".npz"), **arrays)
@@ -136,7 +146,7 @@ class Recorder:
         self._keep = {int(round(s / self.dt)) for s in keep_plans_at_s}
         self._rows: dict[str, list[Any]] = {k: [] for k in (
             "t", "x_meas", "x_true", "ref", "r", "u", "x0_plan", "rho_hat", "solve_ms", "fallback", "clearance_m",
-            "state_violation", "gamma_ratio")}
+            "state_violation", "gamma_ratio", "saturation")}
         self.plans: dict[int, Array] = {}
         self._t_wall = time.perf_counter()
         self._pending = False
@@ -171,12 +181,17 @@ class Recorder:
         R["state_violation"].append(False)
         self._pending = True
 
-    def record_plant(self, x_true_next: Array | None = None, positions: Array | None = None) -> None:
-        """After the plant's step: clearance of ``positions`` (M, 3) (default the next true positions) and the
-        box check of ``x_true_next``."""
+    def record_plant(self, x_true_next: Array | None = None, positions: Array | None = None,
+                     saturation: float | None = None) -> None:
+        """After the plant's step: clearance of ``positions`` (M, 3) (default the next true positions), the
+        box check of ``x_true_next`` and the share of the period with saturated actuators (when the plant
+        reports it)."""
         if not self._pending:
             raise ConfigurationError("Recorder.record_plant follows record (one of each per step)")
         self._pending = False
+        if saturation is not None:
+            self._rows["saturation"].extend([float("nan")] * (len(self) - 1 - len(self._rows["saturation"])))
+            self._rows["saturation"].append(float(saturation))
         viol = False
         if self.obstacle is not None:
             pts = positions
@@ -207,6 +222,7 @@ class Recorder:
             state_violation=np.asarray(R["state_violation"], dtype=bool), plans=dict(self.plans),
             gamma_ratio=np.asarray(R["gamma_ratio"], dtype=float) if c.monitor is not None else None,
             position_columns=None if pcols == (0, 2, 4) else pcols,
+            saturation=np.asarray(R["saturation"], dtype=float) if len(R["saturation"]) == T and T else None,
             meta={"wall_time_s": time.perf_counter() - self._t_wall, "steps": T, "horizon": c.horizon,
                   **(meta or {})},
         )
@@ -260,5 +276,5 @@ def simulate(
         rec.record(cmd, x, plant.true_state if has_true else None)  # type: ignore[attr-defined]
         x = plant.step(cmd.u)
         xt = plant.true_state if has_true else x  # type: ignore[attr-defined]
-        rec.record_plant(xt, getattr(plant, "substep_positions", None))
+        rec.record_plant(xt, getattr(plant, "substep_positions", None), getattr(plant, "saturated_fraction", None))
     return rec.result()

@@ -157,6 +157,12 @@ def aggregate_seeds(rs: list[dict[str, Any]]) -> dict[str, Any]:
         "solve_ms_p99": float(np.max(p99)) if p99 else None,
         "fallbacks": int(sum(m["fallbacks"] for m in ms)),
     }
+    lf = [m["longest_fallback_run"] for m in ms if m.get("longest_fallback_run") is not None]
+    if lf:
+        out["longest_fallback_run"] = int(max(lf))
+    sat = [m["motor_saturation_fraction"] for m in ms if m.get("motor_saturation_fraction") is not None]
+    if sat:
+        out["motor_saturation_fraction"] = float(np.mean(sat))
     g = [m["gamma_exceedance_rate"] for m in ms if m.get("gamma_exceedance_rate") is not None]
     if g:
         out["gamma_exceedance_rate"] = float(np.mean(g))
@@ -307,10 +313,15 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
             "mean_position_error_m": float(np.mean([r["metrics"]["mean_position_error_m"] for r in rs])),
             "constraint_violations": int(sum(r["metrics"]["constraint_violations"] for r in rs)),
             "fallbacks": int(sum(r["metrics"]["fallbacks"] for r in rs)),
+            "longest_fallback_run": int(max(r["metrics"].get("longest_fallback_run", 0) for r in rs)),
             "solve_ms_median": _median([r["metrics"]["solve_ms_median"] for r in rs
                                         if r["metrics"]["solve_ms_median"] is not None]),
             "per_seed_min_clearance_m": clr,
         }
+        sat = [r["metrics"]["motor_saturation_fraction"] for r in rs
+               if r["metrics"].get("motor_saturation_fraction") is not None]
+        if sat:  # plants that report actuator saturation (the motors model, rotorpy)
+            summary["obstacle"][c]["motor_saturation_fraction"] = float(np.mean(sat))
         rates = [r["metrics"]["gamma_exceedance_rate"] for r in rs if r["metrics"].get("gamma_exceedance_rate")
                  is not None]
         if rates:  # the Γ monitor (RAMPC): the fraction of steps whose one-step residual left Γ

@@ -136,7 +136,7 @@ class Quadrotor:
             from rampc.plants.actuators import MotorMixer
 
             self.mixer = MotorMixer(params.arm_length_m, self._tmax / 4.0, params.saturation_policy)
-        self.saturated_fraction = 0.0
+        self.saturated_fraction: float | None = 0.0 if self.motors else None
         self.reset((0.0, 0.0, 1.0))
 
 
@@ -157,7 +157,7 @@ class Quadrotor:
         if self.motors:
             f0 = min(self.p.mass_kg * G / 4.0, self.mixer.f_max_N)
             self.s += [0.0, 0.0, f0, f0, f0, f0]
-        self.saturated_fraction = 0.0
+        self.saturated_fraction = 0.0 if self.motors else None
         self.t = 0.0
         tp = self.p
         self._wind_turb = [0.0, 0.0, 0.0]
@@ -264,7 +264,8 @@ class Quadrotor:
         self.s = s
         self.t += self.dt
         self.substep_positions = pos
-        self.saturated_fraction = n_sat / self.substeps  # integration steps whose motor demand hit a limit
+        if self.motors:  # the share of integration steps whose motor demand hit a limit (None: ideal actuators)
+            self.saturated_fraction = n_sat / self.substeps
         pm = self._measure_position()
         a = tp.velocity_filter_alpha
         prev = self._p_meas_prev

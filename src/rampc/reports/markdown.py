@@ -212,13 +212,14 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
     L.append("\nΓ left = the share of steps whose one-step model residual left Γ (the tube's premise; RAMPC's "
              "run-time monitor), beside the constraint violations it is meant to prevent.\n")
     L.append("\n| trajectory | controller | RMSE [m] | max error [m] | violations | Γ left | solve median / p99 [ms] | "
-             "fallbacks |\n|---|---|---|---|---|---|---|---|")
+             "fallbacks | longest fallback run | motors saturated |\n|---|---|---|---|---|---|---|---|---|---|")
     for tr, row in s["tracking"].items():
         for cn in CONTROLLERS:
             m = row[cn]
             L.append(f"| {tr} | {cn} | {_f(m['rmse_m'])} | {_f(m['max_error_m'])} | {m['constraint_violations']} | "
                      f"{_pct(m.get('gamma_exceedance_rate'))} | "
-                     f"{_f(m['solve_ms_median'])} / {_f(m['solve_ms_p99'])} | {m['fallbacks']} |")
+                     f"{_f(m['solve_ms_median'])} / {_f(m['solve_ms_p99'])} | {m['fallbacks']} | "
+                     f"{m.get('longest_fallback_run', '–')} | {_pct(m.get('motor_saturation_fraction'))} |")
     _figure(L, "tracking_error.png", "tracking error")
     _figure(L, "trajectories_3d.png", "trajectories")
     tn = s.get("tracking_terminal_none") or {}
@@ -257,13 +258,15 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
              "previous plan, tightened by Z for RAMPC only. Collision: the position (plus the vehicle radius) inside "
              "the cylinder at any integration instant.\n")
     L.append("| controller | seeds | collisions | collision rate | min clearance [m] | median min clearance [m] | "
-             "e [m] | fallbacks | Γ left (mean / max over seeds) |\n|---|---|---|---|---|---|---|---|---|")
+             "e [m] | fallbacks (longest run) | motors saturated | Γ left (mean / max over seeds) |\n"
+             "|---|---|---|---|---|---|---|---|---|---|")
     for cn, m in ob.items():
         gl = (f"{_pct(m['gamma_exceedance_rate'])} / {_pct(m['gamma_exceedance_rate_max'])}"
               if "gamma_exceedance_rate" in m else "–")
         L.append(f"| {cn} | {m['seeds']} | {m['collisions']} | {m['collision_rate']:.2f} | "
                  f"{m['min_clearance_m']:.3f} | {m['median_min_clearance_m']:.3f} | {m['mean_position_error_m']:.3f} "
-                 f"| {m['fallbacks']} | {gl} |")
+                 f"| {m['fallbacks']} ({m.get('longest_fallback_run', '–')}) | "
+                 f"{_pct(m.get('motor_saturation_fraction'))} | {gl} |")
     _figure(L, "obstacle_top.png", "obstacle")
     L.append("## ℓ1 design (rampc analyze)\n")
     L.append("| axis | k_m | k_g | ‖G‖ℓ1 | λθ | λξ | (6) holds |\n|---|---|---|---|---|---|---|")
