@@ -45,6 +45,7 @@ from rampc.mpc.core import LinearMPC
 from rampc.sets import Zonotope
 from rampc.sets.polytope import paired_rows
 from rampc.trajectories.library import make_trajectory
+from rampc.trajectories.reference import Reference
 
 W_BENCH = Zonotope.box([0.003, 0.04] * 3)
 OBSTACLE = Cylinder((0.0, 0.0), 0.7, 0.2)  # keep-out 0.9 m inside the 1.2 m circle: often near, sometimes active
@@ -177,13 +178,15 @@ def run(N: int, steps: int, seed: int) -> dict:
     x = plant.reset(traj.sample(np.array([0.0]))[0][0], rng)
     ctrl.reset(x)
     problems, t_loop, t_loop_mpc, u_loop = [], [], [], []
+    shadow = Reference(traj)  # a second reference object: the replay's record without touching the controller's
     for k in range(steps):
         t = k * cfg.dt
-        window = ctrl.window(t, traj)  # what the step builds itself: kept for the replay (not timed)
-        hp = ctrl.halfplanes(window)
+        # the half-planes the step will build (from the previous plan; from the window only on the first step)
+        hp = ctrl.halfplanes(shadow.window(t, N, cfg.dt, ctrl.orders))
         t0 = time.perf_counter()
         co = ctrl.step(t, x, traj)  # the host's call: window, half-planes, tube MPC, 3 ℓ1 updates
         t_loop.append(time.perf_counter() - t0)
+        window = co.window  # the window the step used
         t_loop_mpc.append(co.mpc.solve_time_s)
         problems.append((x.copy(), window, hp))
         u_loop.append(co.u.copy())

@@ -208,6 +208,8 @@ class Reference:
         ``t + i dt`` by rounding, ~1e-15 s)."""
         key = (int(N), float(dt), tuple(orders))
         last = self._last_window
+        if last is not None and last[0] == key and t == last[1]:  # the same window again
+            return last[2].copy()
         if last is not None and last[0] == key and abs(t - (last[1] + dt)) <= 1e-9 * dt:
             out = np.empty_like(last[2])
             out[:-1] = last[2][1:]
