@@ -275,7 +275,7 @@ def test_rotorpy_plant_uses_the_nominal_mass() -> None:
 @pytest.mark.slow
 def test_full_reproduce_on_rotorpy(tmp_path) -> None:
     """`rampc reproduce --plant rotorpy`: the six trajectories and the obstacle task on rotorpy with Γ
-    characterised on rotorpy (≈ 6 min on 2 cores; the README states its numbers)."""
+    characterised on rotorpy (≈ 22 min on 2 cores: 370 runs, both variants; the README states its numbers)."""
     from rampc.experiments.reproduce import reproduce
     from rampc.experiments.schema import validate_summary
 
