@@ -242,31 +242,41 @@ plant_help = ("the plant flown: the project's quadrotor (default) or rotorpy's m
               "its [rotorpy] config section: vehicle, mass_scale, wind)")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    from rampc.cli.checks import MAX_WORKERS, count, seed
-    from rampc.trajectories import TRAJECTORY_NAMES
+cfg_help = "TOML file overriding the built-in scenario (every key: rampc/experiments/config.py)"
+seed_help = "random seed, an integer ≥ 0 (default: the configuration's, 0)"
+quiet_help = "no progress lines on stderr"
 
-    cfg_help = "TOML file overriding the built-in scenario (every key: rampc/experiments/config.py)"
-    seed_help = "random seed, an integer ≥ 0 (default: the configuration's, 0)"
-    quiet_help = "no progress lines on stderr"
+
+def _run_options(p: argparse.ArgumentParser, json: bool = True) -> None:
+    """The options every experiment command shares: seed, config, output format, quiet, plant."""
+    from rampc.cli.checks import seed
+
+    p.add_argument("--seed", type=seed, default=None, help=seed_help)
+    p.add_argument("--config", help=cfg_help)
+    if json:
+        p.add_argument("--json", action="store_true", help="emit one JSON object")
+    p.add_argument("--quiet", action="store_true", help=quiet_help)
+    p.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from rampc.cli.checks import MAX_WORKERS, count
+    from rampc.trajectories import TRAJECTORY_NAMES
 
     r = sub.add_parser("reproduce", help="the paper's experiments end to end: summary.json, figures, report.md")
     r.add_argument("--out", default="results", help="results folder: new, empty, or an earlier run's with --force "
                    "(default: results)")
     r.add_argument("--force", action="store_true", help="replace the results of an earlier run in --out")
-    r.add_argument("--seed", type=seed, default=None, help=seed_help)
     r.add_argument("--quick", action="store_true", help="short runs and few seeds (smoke test)")
-    r.add_argument("--config", help=cfg_help)
     r.add_argument("--workers", type=count("--workers", MAX_WORKERS), default=None,
                    help="processes, ≥ 1 (default: min(2, CPUs))")
     r.add_argument("--no-progress", action="store_true", help="no progress bar (phase lines stay)")
     r.add_argument("--progress", action="store_true", help="force the progress bar even without a terminal")
-    r.add_argument("--quiet", action="store_true", help=quiet_help)
-    r.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
     r.add_argument("--variant", choices=["ours", "paper"], default="ours",
                    help="ours (default: the departures listed in the report) or paper (adaptation gain 1, Γ from step "
                         "responses, C(z) from zero, no terminal set); the other one's headline numbers are "
                         "reported beside")
+    _run_options(r, json=False)
     r.set_defaults(func=cmd_reproduce)
 
     t = sub.add_parser("track", help="tracking runs (Γ is characterised first)")
@@ -275,11 +285,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--condition", default="nominal", choices=["nominal", "disturbed"],
                    help="nominal plant, or +30 %% mass and wind (default: nominal)")
     t.add_argument("--out", help="folder for the runs' .npz/.json/.csv (created; not an existing file)")
-    t.add_argument("--seed", type=seed, default=None, help=seed_help)
-    t.add_argument("--config", help=cfg_help)
-    t.add_argument("--json", action="store_true", help="emit one JSON object")
-    t.add_argument("--quiet", action="store_true", help=quiet_help)
-    t.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
+    _run_options(t)
     t.set_defaults(func=cmd_track)
 
     o = sub.add_parser("obstacle", help="the obstacle task over seeds")
@@ -287,20 +293,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="number of seeds, ≥ 1 (default: obstacle.seeds = 20)")
     o.add_argument("--controller", default="all", choices=["all", *CONTROLLERS], help="default: all")
     o.add_argument("--out", help="folder for the runs (created; not an existing file)")
-    o.add_argument("--seed", type=seed, default=None, help=seed_help)
-    o.add_argument("--config", help=cfg_help)
-    o.add_argument("--json", action="store_true", help="emit one JSON object")
-    o.add_argument("--quiet", action="store_true", help=quiet_help)
-    o.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
+    _run_options(o)
     o.set_defaults(func=cmd_obstacle)
 
     c = sub.add_parser("characterize", help="Γ from step responses and residuals, per axis, vs. the bound (16)")
-    c.add_argument("--config", help=cfg_help)
-    c.add_argument("--seed", type=seed, default=None, help=seed_help)
     c.add_argument("--out", help="folder for characterization.json (created; not an existing file)")
-    c.add_argument("--json", action="store_true", help="emit one JSON object")
-    c.add_argument("--quiet", action="store_true", help=quiet_help)
-    c.add_argument("--plant", choices=PLANT_CHOICES, default=None, help=plant_help)
+    _run_options(c)
     c.set_defaults(func=cmd_characterize)
 
     w = sub.add_parser("sweep", help="a Monte-Carlo sweep on Dask (local cluster or --scheduler), results in SQLite")

@@ -189,9 +189,7 @@ class Recorder:
         if not self._pending:
             raise ConfigurationError("Recorder.record_plant follows record (one of each per step)")
         self._pending = False
-        if saturation is not None:
-            self._rows["saturation"].extend([float("nan")] * (len(self) - 1 - len(self._rows["saturation"])))
-            self._rows["saturation"].append(float(saturation))
+        self._rows["saturation"].append(float("nan") if saturation is None else float(saturation))
         viol = False
         if self.obstacle is not None:
             pts = positions
@@ -212,6 +210,7 @@ class Recorder:
         R = self._rows
         T = len(self)
         pcols = tuple(c._out_idx)
+        sat = np.asarray(R["saturation"], dtype=float)  # kept when the plant told it at every step
         return SimulationResult(
             controller=c.name, task=self.task, dt=self.dt, t=np.asarray(R["t"], dtype=float).reshape(T),
             x_meas=np.asarray(R["x_meas"]).reshape(T, c.nx), x_true=np.asarray(R["x_true"]).reshape(T, c.nx),
@@ -222,7 +221,7 @@ class Recorder:
             state_violation=np.asarray(R["state_violation"], dtype=bool), plans=dict(self.plans),
             gamma_ratio=np.asarray(R["gamma_ratio"], dtype=float) if c.monitor is not None else None,
             position_columns=None if pcols == (0, 2, 4) else pcols,
-            saturation=np.asarray(R["saturation"], dtype=float) if len(R["saturation"]) == T and T else None,
+            saturation=sat if sat.size == T and T and np.isfinite(sat).all() else None,
             meta={"wall_time_s": time.perf_counter() - self._t_wall, "steps": T, "horizon": c.horizon,
                   **(meta or {})},
         )

@@ -42,6 +42,14 @@ def discrete_poles(frequency_rad_s: float, damping: float, dt: float) -> Array:
     return np.exp(frequency_rad_s * np.array([-damping + 1j * root, -damping - 1j * root]) * dt)
 
 
+def axis_poles(frequency_rad_s: float, damping: float, n: int, dt: float) -> Array:
+    """The discrete poles placed for an axis of ``n`` states: the pair of :func:`discrete_poles` for two states,
+    real poles ``−ω (1, 1.1, …)`` mapped by ``z = e^{s dt}`` for other sizes."""
+    if n == 2:
+        return discrete_poles(frequency_rad_s, damping, dt)
+    return np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt)
+
+
 @dataclass(frozen=True, eq=False)
 class AxisDesign:
     """One axis: nominal model ``x+ = A x + b_m u`` (``model``), gain ``k_m`` (A_m = A − b_m k_mᵀ), the filter
@@ -70,8 +78,7 @@ class AxisDesign:
         c[0] = 1.0
         names = state_names or tuple(f"{name}{i}" for i in range(n))
         model = AxisModel(A, B[:, 0], c, dt, name, names)
-        k_m = place_poles(A, model.b_m, discrete_poles(pole_frequency_rad_s, pole_damping, dt)[:n]) if n == 2 else \
-            place_poles(A, model.b_m, np.exp(-pole_frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt))
+        k_m = place_poles(A, model.b_m, axis_poles(pole_frequency_rad_s, pole_damping, n, dt))
         return cls(model, k_m, LowPassFilter(filter_bandwidth_rad_s, dt, filter_order),
                    ParameterBox(np.asarray(theta_min, float), np.asarray(theta_max, float), xi_min, xi_max),
                    adaptation_gain)
@@ -252,15 +259,12 @@ def stacked_ideal_model(controllers: Sequence[L1AdaptiveController]) -> tuple[Ar
 
 def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,
                    dt: float) -> Array:
-    """K block diagonal: per axis, the poles of ``A_a + b_a K_a`` at ``ω(−ζ ± j√(1−ζ²))`` (2 states) or real
-    poles ``−ω(1, 1.1, …)`` (other sizes)."""
+    """K block diagonal: per axis, the poles of ``A_a + b_a K_a`` at :func:`axis_poles`."""
     K = np.zeros((B.shape[1], A.shape[0]))
     off = 0
     for i, n in enumerate(orders):
         idx = slice(off, off + n)
-        poles = discrete_poles(frequency_rad_s, damping, dt) if n == 2 else \
-            np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt)
-        K[i, idx] = -place_poles(A[idx, idx], B[idx, i], poles)
+        K[i, idx] = -place_poles(A[idx, idx], B[idx, i], axis_poles(frequency_rad_s, damping, n, dt))
         off += n
     return K
 

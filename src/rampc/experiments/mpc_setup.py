@@ -38,7 +38,5 @@ def make_mpc(
         over["horizon"] = horizon
     if solver is not None:
         over["solver"] = solver
-    if kind == "tube" and W is None:
-        raise ValueError("the tube MPC needs W")
     out: LinearMPC = outer_mpc(kind, mpc_design(cfg), [controllers[a] for a in AXES], W, **over)
     return out

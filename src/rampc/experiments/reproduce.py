@@ -68,8 +68,6 @@ class Progress:
 
 def quick_config(cfg: ScenarioConfig) -> ScenarioConfig:
     """The ``--quick`` variant: shorter runs, fewer seeds and a lighter characterisation."""
-    import dataclasses
-
     return dataclasses.replace(
         cfg,
         tracking=dataclasses.replace(cfg.tracking, duration_s=6.0, seeds=min(cfg.tracking.seeds, 2)),
@@ -219,7 +217,7 @@ def variant_headline(vcfg: ScenarioConfig, variant: str, ch: Characterization, r
         obstacle["mpc_no_l1"] = {k: m[k] for k in ("seeds", "collisions", "min_clearance_m", "fallbacks")}
     return {"gamma_method": ch.method,
             "gamma": {a: ch.gamma(a).tolist() for a in ch.axes},
-            "changes": [d for d in departures(vcfg)][:4],
+            "changes": departures(vcfg)[:4],
             "tracking": tracking, "obstacle": obstacle,
             "note": "mpc_no_l1 is the main run's: it has no adaptation, no filter, no Γ and no terminal set"}
 

@@ -32,6 +32,15 @@ class Conditions:
     wind_mean_m_s: tuple[float, float, float] | None = None
     turbulence_std_m_s: float | None = None
 
+    def wind_changes(self) -> dict[str, Any]:
+        """The wind keys to replace in a plant's parameters (the same names for every plant)."""
+        out: dict[str, Any] = {}
+        if self.wind_mean_m_s is not None:
+            out["wind_mean_m_s"] = tuple(self.wind_mean_m_s)
+        if self.turbulence_std_m_s is not None:
+            out["turbulence_std_m_s"] = self.turbulence_std_m_s
+        return out
+
 
 PLANTS = ("quadrotor", "rotorpy")
 
@@ -47,26 +56,17 @@ def make_plant(cfg: ScenarioConfig, conditions: Conditions | PlantConfig | None 
     c = conditions or Conditions()
     if cfg.plant_model == "quadrotor":
         pc = cfg.plant
-        changes: dict[str, Any] = {}
+        changes = c.wind_changes()
         if c.mass_scale is not None:
             changes["mass_kg"] = pc.nominal_mass_kg * c.mass_scale
-        if c.wind_mean_m_s is not None:
-            changes["wind_mean_m_s"] = tuple(c.wind_mean_m_s)
-        if c.turbulence_std_m_s is not None:
-            changes["turbulence_std_m_s"] = c.turbulence_std_m_s
         return Quadrotor(dataclasses.replace(pc, **changes), cfg.dt, cfg.integration_substeps)
     if cfg.plant_model == "rotorpy":
         from rampc.plants.rotorpy import RotorpyQuadrotor
 
-        rp = cfg.rotorpy
-        rchanges: dict[str, Any] = {}
+        rchanges = c.wind_changes()
         if c.mass_scale is not None:
             rchanges["mass_scale"] = c.mass_scale
-        if c.wind_mean_m_s is not None:
-            rchanges["wind_mean_m_s"] = tuple(c.wind_mean_m_s)
-        if c.turbulence_std_m_s is not None:
-            rchanges["turbulence_std_m_s"] = c.turbulence_std_m_s
-        return RotorpyQuadrotor(dataclasses.replace(rp, **rchanges), cfg.dt)
+        return RotorpyQuadrotor(dataclasses.replace(cfg.rotorpy, **rchanges), cfg.dt)
     raise ConfigurationError(f"unknown plant {cfg.plant_model!r}; valid: {list(PLANTS)}")
 
 
@@ -120,10 +120,3 @@ DISTURBED = {"mass_factor": 1.3, "wind_m_s": 3.0}
 def disturbed_conditions() -> Conditions:
     """+30 % mass and a 3 m/s constant wind (along +x): the adaptation check of the report."""
     return Conditions(DISTURBED["mass_factor"], (DISTURBED["wind_m_s"], 0.0, 0.0), None)
-
-
-def obstacle_plant_config(cfg: ScenarioConfig, seed: int) -> PlantConfig:
-    """The project's quadrotor of one obstacle run (:func:`obstacle_conditions` applied to ``cfg.plant``)."""
-    c = obstacle_conditions(cfg, seed)
-    assert c.wind_mean_m_s is not None and c.turbulence_std_m_s is not None
-    return dataclasses.replace(cfg.plant, wind_mean_m_s=c.wind_mean_m_s, turbulence_std_m_s=c.turbulence_std_m_s)

@@ -16,6 +16,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc.errors import ConfigurationError, check_finite
+
 
 @runtime_checkable
 class Plant(Protocol):
@@ -24,3 +26,16 @@ class Plant(Protocol):
     def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> Any: ...
 
     def step(self, command: ArrayLike) -> Any: ...
+
+
+def quadrotor_start(state: ArrayLike, who: str) -> np.ndarray:
+    """A quadrotor's start as the stacked ``[p_x, v_x, p_y, v_y, p_z, v_z]``: given as a position (3, at rest) or
+    that state (6); anything else, or a non-finite entry, is refused naming ``who``."""
+    x = np.asarray(state, dtype=float).ravel()
+    if x.size == 3:
+        x = np.array([x[0], 0.0, x[1], 0.0, x[2], 0.0])
+    if x.size != 6:
+        raise ConfigurationError(f"{who}.reset: state must be a position (3) or [p_x, v_x, p_y, v_y, p_z, v_z] (6); "
+                                 f"got {x.size} entries")
+    check_finite(f"{who}.reset state", x)
+    return x

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc.errors import ConfigurationError, check_finite
+from rampc.plants.base import quadrotor_start
 
 G = 9.81
 
@@ -144,13 +145,7 @@ class Quadrotor:
     def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> np.ndarray:
         """Start at ``state``: a position ``[p_x, p_y, p_z]`` (at rest) or a stacked state
         ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (moving; level attitude); returns the first measurement."""
-        p = np.asarray(state, dtype=float).ravel()
-        if p.size == 3:
-            p = np.array([p[0], 0.0, p[1], 0.0, p[2], 0.0])
-        if p.size != 6:
-            raise ConfigurationError(f"Quadrotor.reset: state must be a position (3) or [p_x, v_x, p_y, v_y, p_z, "
-                                     f"v_z] (6); got {p.size} entries")
-        check_finite("Quadrotor.reset state", p)
+        p = quadrotor_start(state, "Quadrotor")
         self._rng = rng if rng is not None else np.random.default_rng(0)
         # p, v, roll, pitch (+ roll rate, pitch rate, four motor forces at hover of the true mass with motors)
         self.s = [float(p[0]), float(p[2]), float(p[4]), float(p[1]), float(p[3]), float(p[5]), 0.0, 0.0]
@@ -210,9 +205,10 @@ class Quadrotor:
         return roll_sp, pitch_sp
 
     def _deriv(self, s: list[float], cmd: tuple[float, float, float], wind: list[float],
-               setpoints: tuple[float, float] | None = None) -> list[float]:
-        """The state derivative: autopilot (nominal mass), rigid body (true mass), drag, wind."""
-        roll_sp, pitch_sp = self._setpoints(cmd) if setpoints is None else setpoints
+               setpoints: tuple[float, float]) -> list[float]:
+        """The state derivative: autopilot (nominal mass; ``setpoints`` = :meth:`_setpoints` of ``cmd``), rigid
+        body (true mass), drag, wind."""
+        roll_sp, pitch_sp = setpoints
         vz_c = cmd[2]
         tau, m_nom, m, kvz, d1x, d1y, d1z, d2x, d2y, d2z, tmax = self._consts
         roll, pitch = s[6], s[7]

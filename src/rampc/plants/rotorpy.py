@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation as _Rotation
 
 from rampc.errors import ConfigurationError, check_finite
+from rampc.plants.base import quadrotor_start
 
 G = 9.81
 VEHICLES = ("hummingbird", "crazyflie")
@@ -191,13 +192,7 @@ class RotorpyQuadrotor:
     def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> np.ndarray:
         """Start at a position (3, at rest) or a stacked state (6), level, rotors at the hover speed of the
         true mass; returns the first measurement."""
-        x = np.asarray(state, dtype=float).ravel()
-        if x.size == 3:
-            x = np.array([x[0], 0.0, x[1], 0.0, x[2], 0.0])
-        if x.size != 6:
-            raise ConfigurationError(f"RotorpyQuadrotor.reset: state must be a position (3) or [p_x, v_x, p_y, v_y, "
-                                     f"p_z, v_z] (6); got {x.size} entries")
-        check_finite("RotorpyQuadrotor.reset state", x)
+        x = quadrotor_start(state, "RotorpyQuadrotor")
         self._rng = rng if rng is not None else np.random.default_rng(0)
         qp = self._qp
         hover = math.sqrt(self.mass_kg * G / (qp["num_rotors"] * qp["k_eta"]))
