@@ -330,7 +330,7 @@ def test_plants_refuse_a_bad_start_and_accept_a_moving_one() -> None:
     p = Quadrotor(QuadrotorParams(position_noise_std_m=0.0), 0.02)
     with pytest.raises(ConfigurationError, match=r"Quadrotor\.reset: state must be a position \(3\)"):
         p.reset(np.zeros(4))
-    with pytest.raises(NonFiniteInputError, match="Quadrotor.reset state"):
+    with pytest.raises(NonFiniteInputError, match=r"Quadrotor\.reset state"):
         p.reset([0.0, np.nan, 1.0])
     m = p.reset([0.1, 1.0, 0.2, 0.0, 1.0, -0.5])  # moving start: the measurement carries the velocity
     np.testing.assert_array_equal(m, [0.1, 1.0, 0.2, 0.0, 1.0, -0.5])
