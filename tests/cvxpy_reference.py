@@ -14,6 +14,14 @@ import numpy as np
 from rampc.mpc.core import LinearMPC
 
 
+def _lp_support(Z, c):
+    """``max cᵀe over e ∈ Z = c_Z ⊕ G[−1, 1]^p`` by an LP (independent of the zonotope's closed form)."""
+    from scipy.optimize import linprog
+
+    res = linprog(-(c @ Z.G), bounds=[(-1, 1)] * Z.G.shape[1], method="highs")
+    return float(-res.fun + c @ Z.c)
+
+
 class CvxpyMPC:
     HIGH_ACCURACY: typing.ClassVar[dict[str, float]] = dict(
         tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9, max_iter=400
@@ -58,6 +66,14 @@ class CvxpyMPC:
             if fin.any():
                 cons.append(F[fin] @ X[i] <= g[fin])
             cons.append(self.a[i] @ X[i] <= self.b[i])
+        sc = getattr(mpc, "stage_constraints", None)
+        if sc is not None:  # F x_i + G u_i ≤ h on stages 0 … N−1, tightened by an LP support of Z (tube)
+            h = sc.h.copy()
+            if mpc.tube:
+                h = h - np.array([_lp_support(mpc.Z, row) for row in sc.F + sc.G @ mpc.K])
+            fs = np.isfinite(h)
+            for i in range(N):
+                cons.append(sc.F[fs] @ X[i] + sc.G[fs] @ U[i] <= h[fs])
         # errors as variables keep the problem DPP (a parameter inside quad_form is not)
         Ex = cp.Variable((N + 1, nx))
         Eu = cp.Variable((N, nu))

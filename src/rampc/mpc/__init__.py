@@ -1,7 +1,7 @@
 """MPC: problem data → condensed QP (built once) → solver backend → solution; nominal and tube MPC."""
 
-from rampc.mpc.core import LinearMPC, MPCSolution
+from rampc.mpc.core import LinearMPC, MPCSolution, StageConstraints
 from rampc.mpc.nominal import NominalMPC
 from rampc.mpc.tube import TubeMPC
 
-__all__ = ["LinearMPC", "MPCSolution", "NominalMPC", "TubeMPC"]
+__all__ = ["LinearMPC", "MPCSolution", "NominalMPC", "StageConstraints", "TubeMPC"]

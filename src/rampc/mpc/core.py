@@ -31,12 +31,55 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
-from rampc.mpc.qp import VALUE_LIMIT, KKTReport, QPResult, VerifiedQP
+from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, VerifiedQP
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
 
-FailurePolicy = Literal["raise", "hold", "ancillary"]
+FailurePolicy = Literal["raise", "hold", "ancillary", "recover"]
+
+
+@dataclass(frozen=True)
+class StageConstraints:
+    """Mixed state–input rows ``F x_i + G u_i ≤ h`` on every stage ``i = 0 … N−1`` (e.g. a command envelope:
+    rows on what the plant is asked to do, which depends on the state and the MPC's input).
+
+    In the tube MPC the rows hold for the nominal plan and are tightened so that they hold for the real
+    state and input of the tube, ``x = x_i + e``, ``u = u_i + K e``, ``e ∈ Z``: ``h − h_Z((F + G K)ᵀ)`` row by
+    row (the exact support of the zonotope Z). ``names`` label the rows in messages.
+    """
+
+    F: Array
+    G: Array
+    h: Array
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        F = np.atleast_2d(np.asarray(self.F, dtype=float))
+        G = np.atleast_2d(np.asarray(self.G, dtype=float))
+        h = np.asarray(self.h, dtype=float).ravel()
+        if F.shape[0] != h.size or G.shape[0] != h.size:
+            raise ConfigurationError(f"StageConstraints: F {F.shape}, G {G.shape} and h ({h.size},) must have as "
+                                     "many rows")
+        for name, v in (("F", F), ("G", G)):
+            if not np.isfinite(v).all() or (np.abs(v) > VALUE_LIMIT).any():
+                raise ConfigurationError(f"StageConstraints.{name} must be finite with |value| ≤ {VALUE_LIMIT:.0e}")
+        if np.isnan(h).any() or (np.isfinite(h) & (np.abs(h) > VALUE_LIMIT)).any() or (h == -np.inf).any():
+            raise ConfigurationError(f"StageConstraints.h must be finite (or +inf: no bound) with |h| ≤ "
+                                     f"{VALUE_LIMIT:.0e}; got {h.tolist()}")
+        if self.names and len(self.names) != h.size:
+            raise ConfigurationError(f"StageConstraints.names: {len(self.names)} names for {h.size} rows")
+        object.__setattr__(self, "F", F)
+        object.__setattr__(self, "G", G)
+        object.__setattr__(self, "h", h)
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.h.size)
+
+    def residual(self, x: ArrayLike, u: ArrayLike) -> Array:
+        """``F x + G u − h`` (≤ 0 where the rows hold)."""
+        return self.F @ np.asarray(x, dtype=float) + self.G @ np.asarray(u, dtype=float) - self.h
 
 
 @dataclass(frozen=True)
@@ -50,7 +93,9 @@ class MPCSolution:
     u0, x0 : first nominal input and nominal initial state (``x0 = x`` for the nominal MPC).
     x_plan, u_plan : planned nominal states ``(N+1, nx)`` and inputs ``(N, nu)``.
     cost : the value of the tracking cost at the plan (NaN on failure).
-    fallback : ``None`` if the QP solution is applied, else ``"hold"`` or ``"ancillary"``.
+    fallback : ``None`` if the QP solution is applied, else ``"hold"``, ``"ancillary"`` or ``"recover"``.
+    violation : with ``fallback="recover"``, the largest violation of a softened row in the recovery plan, per
+        stage ``0 … N`` (distance units of the normalised rows; 0 where the stage is feasible); else None.
     fallbacks_total : fallbacks since construction/reset.
     solve_time_s : wall time of the whole step; solver_time_s : inside DAQP (0 on the warm path).
     kkt : the verification of the plan against the full QP (:class:`~rampc.mpc.qp.KKTReport`); ``OPTIMAL``
@@ -73,6 +118,7 @@ class MPCSolution:
     kkt: KKTReport | None = None
     path: str = ""
     theta: Array | None = None
+    violation: Array | None = None
     _cost_data: tuple[Array, Array, Array, Array | None, tuple[Array, ...]] | None = field(
         default=None, repr=False, compare=False
     )
@@ -178,7 +224,22 @@ class LinearMPC:
     solver : ``"daqp"``, the only backend (the QP core is :class:`~rampc.mpc.qp.VerifiedQP`).
     on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous successful plan; once it is used
         up, or if there is none, ``"ancillary"``), ``"ancillary"`` (``u = u^r_0 + K(x − r_0)``, no
-        optimisation). Every fallback is counted (``fallbacks_total``) and marked in the solution.
+        optimisation), ``"recover"`` (the recovery QP below; ``"ancillary"`` if that fails too). Every
+        fallback is counted (``fallbacks_total``) and marked in the solution.
+
+        **Recovery QP** (``"recover"``): the same problem with the state rows (X ⊖ Z), the stage constraints,
+        the terminal set and the half-planes softened by one slack per stage, ``ε_i ≥ 0`` for stage ``i``
+        (each normalised row ``â_iᵀz ≤ b̂_i + ε_i``), and the exact penalty ``ρ Σ ε_i + ½ μ Σ ε_i²`` added to
+        the cost (ρ = ``recovery_penalty`` × the largest entry of H, μ = that entry); the input box and the
+        tube's ``x(k) ∈ x_0 ⊕ Z`` stay hard, so the problem is always feasible. When the original problem is
+        feasible and ρ exceeds its multipliers' sum, the recovery plan is its optimum (exactness of the ℓ1
+        penalty); otherwise it is the plan with the smallest sum of per-stage violations — the one that
+        re-enters the constraints as early as the dynamics allow — and, among those, the lowest cost. Its
+        plan is applied like an optimal one (``u = u_0 + K(x − x_0)`` in the tube), reported with
+        ``fallback="recover"``, the original failure status and the per-stage ``violation``; it is verified
+        (KKT) like every solution.
+    stage_constraints : mixed rows ``F x_i + G u_i ≤ h`` on stages ``0 … N−1`` (:class:`StageConstraints`),
+        tightened by the tube in the tube MPC and part of the invariant set for tracking.
     screening_capacity : rows handed to DAQP in its first screened attempt when the previous active set does
         not verify (:class:`~rampc.mpc.qp.VerifiedQP`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None``
         gives DAQP every row at once. It changes the speed, never the answer.
@@ -218,6 +279,8 @@ class LinearMPC:
         terminal_set: Literal["none", "tracking", "auto"] | TrackingSet = "none",
         terminal_lambda: float = 0.95,
         offset_weight: ArrayLike | None = None,
+        stage_constraints: StageConstraints | None = None,
+        recovery_penalty: float = 1e4,
     ) -> None:
         self.A = as_matrix("A", A)
         nx = self.A.shape[0]
@@ -233,8 +296,12 @@ class LinearMPC:
             raise ConfigurationError("R must be positive definite")
         if np.min(np.linalg.eigvalsh(0.5 * (self.Q + self.Q.T))) < -1e-12:
             raise ConfigurationError("Q must be positive semidefinite")
-        if on_failure not in ("raise", "hold", "ancillary"):
-            raise ConfigurationError(f"on_failure must be 'raise', 'hold' or 'ancillary'; got {on_failure!r}")
+        if on_failure not in ("raise", "hold", "ancillary", "recover"):
+            raise ConfigurationError(
+                f"on_failure must be 'raise', 'hold', 'ancillary' or 'recover'; got {on_failure!r}")
+        if not (np.isfinite(recovery_penalty) and recovery_penalty > 0):
+            raise ConfigurationError(f"recovery_penalty must be a finite number > 0; got {recovery_penalty}")
+        self.recovery_penalty = float(recovery_penalty)
         if solver != "daqp":
             raise ConfigurationError(
                 f"unknown solver {solver!r}; valid: ['daqp'] (the 'osqp' backend was removed: it was 24–130× slower "
@@ -289,6 +356,23 @@ class LinearMPC:
         else:
             self.u_lo_t, self.u_hi_t = lo.copy(), hi.copy()
             self.X_t = X
+        # ---- mixed stage rows F x + G u ≤ h, tightened for the tube by h_Z((F + G K)ᵀ)
+        sc_in = stage_constraints
+        if sc_in is not None and not isinstance(sc_in, StageConstraints):
+            raise ConfigurationError(f"stage_constraints must be a StageConstraints; got {type(sc_in).__name__}")
+        if sc_in is not None and (sc_in.F.shape[1] != nx or sc_in.G.shape[1] != nu):
+            raise ConfigurationError(f"stage_constraints: F must have {nx} columns and G {nu}; got {sc_in.F.shape}, "
+                                     f"{sc_in.G.shape}")
+        self.stage_constraints = sc_in
+        if sc_in is not None and self.tube:
+            assert Z is not None
+            tight = Z.support(sc_in.F + sc_in.G @ self.K)
+            h_t = sc_in.h - np.atleast_1d(tight)
+            self.stage_tightening = np.atleast_1d(tight)
+        else:
+            h_t = sc_in.h.copy() if sc_in is not None else np.zeros(0)
+            self.stage_tightening = np.zeros(h_t.size)
+        self.stage_h_t = h_t
         # the generators of Z, for the support function of the half-planes' tightening
         self._z_centred = Z is None or not np.any(Z.c)
         self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
@@ -308,8 +392,11 @@ class LinearMPC:
         elif terminal_set == "tracking":
             if not self.tube:
                 raise ConfigurationError("terminal_set='tracking' is implemented for the tube MPC only")
+            fin_s = np.isfinite(self.stage_h_t)
+            mixed = ((sc_in.F[fin_s], sc_in.G[fin_s], self.stage_h_t[fin_s])
+                     if sc_in is not None and fin_s.any() else None)
             self.terminal = cached_tracking_set(self.A, self.B, self.K, self.X_t, self.u_lo_t, self.u_hi_t,
-                                                float(terminal_lambda))
+                                                float(terminal_lambda), mixed)
             if self.terminal_note == "none requested":
                 self.terminal_note = "tracking"
         elif terminal_set != "none":
@@ -375,6 +462,27 @@ class LinearMPC:
         self._x_rhs = (
             np.vstack([Fp @ Phi[i * nx : (i + 1) * nx] for i in self._stages]) if Fp.size and not self.tube else None
         )
+        self._row_stage_x = np.repeat(self._stages, Fp.shape[0])
+        # stage rows on i = 0 … N−1: (F M_x,i + G M_u,i) z ≤ h_t (− F Φ_i x for the nominal MPC)
+        if sc_in is not None and np.isfinite(h_t).any():
+            fs = np.flatnonzero(np.isfinite(h_t))
+            Fs, Gs = sc_in.F[fs], sc_in.G[fs]
+            Mu_stage = Mu.reshape(N, nu, nz)
+            rows_s = np.vstack([Fs @ Mx_stage[i] + Gs @ Mu_stage[i] for i in range(N)])
+            keep_s = np.linalg.norm(rows_s, axis=1) > 0  # nominal MPC: a pure state row on stage 0 is data
+            self._s_up0 = np.tile(h_t[fs], N)
+            self._s_rhs = (None if self.tube else
+                           np.vstack([Fs @ Phi[i * nx : (i + 1) * nx] for i in range(N)]))
+            # (a stage-0 row without an input term constrains only the measurement in the nominal MPC: dropped)
+            rows_s = rows_s[keep_s]
+            self._s_up0 = self._s_up0[keep_s]
+            if self._s_rhs is not None:
+                self._s_rhs = self._s_rhs[keep_s]
+            self._row_stage_s = np.repeat(np.arange(N), fs.size)[keep_s]
+        else:
+            rows_s = np.zeros((0, nz))
+            self._s_up0, self._s_rhs = np.zeros(0), None
+            self._row_stage_s = np.zeros(0, dtype=int)
         if self.tube:
             FZp, zlo, zup = paired_rows(self._FZ, self._gZ)
             self._FZp, self._zlo, self._zup = FZp, zlo, zup
@@ -388,8 +496,9 @@ class LinearMPC:
             rows_t[:, self._th] += ts.G_theta
         else:
             rows_t = np.zeros((0, nz))
-        A_static = np.vstack([rows_u, rows_x, rows_z, rows_t])
+        A_static = np.vstack([rows_u, rows_x, rows_s, rows_z, rows_t])
         self._nu_rows, self._nx_rows, self._nz_rows = rows_u.shape[0], rows_x.shape[0], rows_z.shape[0]
+        self._ns_rows = rows_s.shape[0]
         self._nt_rows = rows_t.shape[0]
         m = A_static.shape[0] + ns_stage
         self._bl = np.full(m, -np.inf)
@@ -400,23 +509,34 @@ class LinearMPC:
         if self._x_rhs is None and self._nx_rows:  # tube: the state rows do not depend on x
             self._bu[o : o + self._nx_rows] = self._x_up0
             self._bl[o : o + self._nx_rows] = self._x_lo0
+        if self._s_rhs is None and self._ns_rows:
+            self._bu[o + self._nx_rows : o + self._nx_rows + self._ns_rows] = self._s_up0
         if self._nt_rows:
-            ot = self._nu_rows + self._nx_rows + self._nz_rows
+            ot = self._nu_rows + self._nx_rows + self._ns_rows + self._nz_rows
             self._bu[ot : ot + self._nt_rows] = self.terminal.g if self.terminal is not None else np.inf
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
             screening_capacity = min(m, max(24, nz // 2))
         self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
+        self._A_static_raw = A_static
+        self._recovery_qp: VerifiedQP | None = None
+        self._soft_map: Index = np.zeros(0, dtype=np.intp)
+        self._soft_side: Index = np.zeros(0, dtype=np.intp)
+        self._soft_stage_dyn: Index = np.zeros(0, dtype=np.intp)
+        self._soft_rho = 0.0
         self.solver = solver
         # bounds in the units of the normalised rows (the QP core's), so that a step scales nothing constant
         sc = self.qp.static_scale
         self._bl *= np.concatenate([sc, np.ones(ns_stage)])
         self._bu *= np.concatenate([sc, np.ones(ns_stage)])
-        o, nxr, nzr = self._nu_rows, self._nx_rows, self._nz_rows
+        o, nxr, nzr, nsr = self._nu_rows, self._nx_rows, self._nz_rows, self._ns_rows
         if self._x_rhs is not None:
             sx_ = sc[o : o + nxr]
             self._x_up0, self._x_lo0, self._x_rhs = self._x_up0 * sx_, self._x_lo0 * sx_, self._x_rhs * sx_[:, None]
+        if self._s_rhs is not None:
+            ss_ = sc[o + nxr : o + nxr + nsr]
+            self._s_up0, self._s_rhs = self._s_up0 * ss_, self._s_rhs * ss_[:, None]
         if nzr:
-            sz_ = sc[o + nxr : o + nxr + nzr]
+            sz_ = sc[o + nxr + nsr : o + nxr + nsr + nzr]
             self._FZp_s, self._zlo_s, self._zup_s = self._FZp * sz_[:, None], self._zlo * sz_, self._zup * sz_
             self._FZp_sT = np.ascontiguousarray(self._FZp_s.T)
         # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z
@@ -528,6 +648,10 @@ class LinearMPC:
             np.subtract(self._x_up0, sx, out=bu[o : o + nxr])
             np.subtract(self._x_lo0, sx, out=bl[o : o + nxr])
         o += nxr
+        nsr = self._ns_rows
+        if nsr and self._s_rhs is not None:
+            np.subtract(self._s_up0, self._s_rhs @ x, out=bu[o : o + nsr])
+        o += nsr
         nzr = self._nz_rows
         if nzr:
             # F(x − x_0) ∈ [lo, up]  ⇔  −F x_0 ∈ [lo − F x, up − F x]
@@ -608,11 +732,88 @@ class LinearMPC:
             self.qp.reset()
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
                            0, 0.0, reason, "", None)
-            return self._failure(res, xv, R, Ur, t0, k)
+            return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
         res = self.qp.solve(f, self._bl, self._bu, rows, warm=warm_start, static_scaled=True)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
-        return self._failure(res, xv, R, Ur, t0, k)
+        return self._failure(res, xv, R, Ur, t0, k, (f, rows))
+
+    # ------------------------------------------------------------------ recovery
+    def _soft_qp(self) -> tuple[VerifiedQP, Index, Index, Index]:
+        """The recovery QP (built on first use): z' = (z, ε_0 … ε_N); returns it, the row map of its constant
+        rows onto the original rows (index, side: +1 upper, −1 lower, 0 hard copy), and the stage of each."""
+        if self._recovery_qp is not None:
+            return self._recovery_qp, self._soft_map, self._soft_side, self._soft_stage_dyn
+        nz, N = self.nz, self.N
+        ne = N + 1
+        A0 = self._A_static_raw
+        o = self._nu_rows
+        stage = np.full(A0.shape[0], -1)
+        stage[o : o + self._nx_rows] = self._row_stage_x
+        o += self._nx_rows
+        stage[o : o + self._ns_rows] = self._row_stage_s
+        o += self._ns_rows + self._nz_rows
+        stage[o : o + self._nt_rows] = N
+        rows, idx, side = [], [], []
+        for j in range(A0.shape[0]):
+            a = A0[j]
+            if stage[j] < 0:
+                rows.append(np.concatenate([a, np.zeros(ne)]))
+                idx.append(j)
+                side.append(0)
+                continue
+            e = np.zeros(ne)
+            e[stage[j]] = -np.linalg.norm(a)
+            rows.append(np.concatenate([a, e]))  # a z − ‖a‖ ε ≤ bu
+            rows.append(np.concatenate([-a, e]))  # −a z − ‖a‖ ε ≤ −bl
+            idx += [j, j]
+            side += [1, -1]
+        for i in range(ne):  # ε_i ≥ 0
+            e = np.zeros(nz + ne)
+            e[nz + i] = 1.0
+            rows.append(e)
+            idx.append(-1)
+            side.append(0)
+        Hs = np.zeros((nz + ne, nz + ne))
+        Hs[:nz, :nz] = self._H
+        mu = float(np.max(np.abs(self._H)))
+        Hs[nz:, nz:] = mu * np.eye(ne)
+        self._soft_rho = self.recovery_penalty * mu
+        self._recovery_qp = VerifiedQP(Hs, np.vstack(rows), self.qp.md, screening_capacity=None)
+        self._soft_map, self._soft_side = np.asarray(idx), np.asarray(side)
+        self._soft_stage_dyn = self._stages.copy()
+        return self._recovery_qp, self._soft_map, self._soft_side, self._soft_stage_dyn
+
+    def _recover(self, f: Array, rows: Array) -> QPResult:
+        qp, idx, side, st_dyn = self._soft_qp()
+        ne = self.N + 1
+        ms = self.qp.ms
+        sc = self.qp.static_scale
+        bl = self._bl[:ms] / sc
+        bu = self._bu[:ms] / sc
+        m2 = idx.size
+        bl2 = np.full(m2 + qp.md, -np.inf)
+        bu2 = np.full(m2 + qp.md, np.inf)
+        hard = side == 0
+        hj = idx[hard]
+        own = hj >= 0
+        hard_pos = np.flatnonzero(hard)
+        bl2[hard_pos[own]] = bl[hj[own]]
+        bu2[hard_pos[own]] = bu[hj[own]]
+        bl2[hard_pos[~own]] = 0.0  # ε ≥ 0
+        up = np.flatnonzero(side == 1)
+        lo = np.flatnonzero(side == -1)
+        bu2[up] = bu[idx[up]]
+        bu2[lo] = -bl[idx[lo]]
+        f2 = np.concatenate([f, np.full(ne, self._soft_rho)])
+        dyn = None
+        if qp.md:
+            nrm = np.linalg.norm(rows, axis=1)
+            E = np.zeros((qp.md, ne))
+            E[np.arange(qp.md), st_dyn] = -nrm
+            dyn = np.hstack([rows, E])
+            bu2[m2:] = self._bu[ms:]
+        return qp.solve(f2, bl2, bu2, dyn, warm=False)
 
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float) -> MPCSolution:
         U, x0, X = self._plan(res.z, x)
@@ -631,7 +832,8 @@ class LinearMPC:
         self._shift = 0
         return sol
 
-    def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float, k: int) -> MPCSolution:
+    def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float, k: int,
+                 problem: tuple[Array, Array] | None = None) -> MPCSolution:
         what = (
             f"{'tube' if self.tube else 'nominal'} MPC solve failed at step k={k}: status {res.status.value} "
             f"({res.message}, {res.iterations} iterations)"
@@ -643,6 +845,19 @@ class LinearMPC:
             raise MPCSolveError(what + ". Raise the iteration limit or check the problem data.", res.status)
         self._fallbacks += 1
         nan = np.full(self.nu, np.nan)
+        if self.on_failure == "recover" and problem is not None:
+            soft = self._recover(problem[0], problem[1])
+            if soft.status.ok:
+                U, x0, X = self._plan(soft.z[: self.nz], x)
+                u = U[0] + self.K @ (x - x0) if self.tube else U[0].copy()
+                return MPCSolution(
+                    status=res.status, message=what + "; recovery QP applied", u=np.clip(u, self.input_lower,
+                                                                                         self.input_upper),
+                    u0=U[0].copy(), x0=x0.copy(), x_plan=X, u_plan=U, iterations=res.iterations + soft.iterations,
+                    solve_time_s=time.perf_counter() - t0, solver_time_s=res.solver_time_s + soft.solver_time_s,
+                    fallback="recover", fallbacks_total=self._fallbacks, kkt=soft.kkt, path=soft.path,
+                    violation=np.maximum(soft.z[self.nz :], 0.0),
+                )
         prev = self._prev
         j = self._shift + 1
         if self.on_failure == "hold" and prev is not None and j < self.N:

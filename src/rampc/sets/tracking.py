@@ -4,7 +4,8 @@ Camacho 2008; tube version: Alvarado et al. 2007, Limon et al. 2010).
 Steady states of ``x+ = A x + B u`` are parametrised as ``(x_s, u_s) = (M_x θ, M_u θ)`` with ``[M_x; M_u]`` a
 basis of the null space of ``[A − I, B]``. Under the terminal law ``u = u_s + K(x − x_s)`` the augmented state
 ``w = (x, θ)`` evolves as ``w+ = Φ w`` with ``Φ = [[A + BK, B(M_u − K M_x)], [0, I]]``. The set is the maximal
-positively invariant set of ``w+ = Φ w`` in which ``x ∈ X``, ``u ∈ U`` (the tube's tightened sets) and the
+positively invariant set of ``w+ = Φ w`` in which ``x ∈ X``, ``u ∈ U``, the mixed rows ``F_s x + G_s u ≤ h_s``
+if any (a command envelope; all of them the tube's tightened sets) and the
 artificial steady state lies in the λ-contracted sets (``λ < 1``, about their centres), which makes it finitely
 determined (Gilbert & Tan 1991): rows ``H Φ^k w ≤ h`` are added for ``k = 0, 1, …`` until every row of a step is
 redundant (one LP per row), and the result is certified by LPs: ``max_{w ∈ Ω} G_i Φ w ≤ g_i`` (invariance) and
@@ -113,8 +114,9 @@ def _remove_redundant(A: Array, b: Array, tol: float) -> tuple[Array, Array]:
     return A[keep], b[keep]
 
 
-def _blocks(A: Array, B: Array, K: Array, F: Array) -> list[tuple[Array, Array]]:
-    """Independent (state, input) blocks: coupled by A, B, K or a constraint row."""
+def _blocks(A: Array, B: Array, K: Array, F: Array, FU: Array | None = None) -> list[tuple[Array, Array]]:
+    """Independent (state, input) blocks: coupled by A, B, K, a state row of ``F`` or a state–input row of
+    ``FU`` (over ``(x, u)``)."""
     nx, nu = B.shape
     n = nx + nu
     P = np.zeros((n, n), dtype=bool)
@@ -122,6 +124,9 @@ def _blocks(A: Array, B: Array, K: Array, F: Array) -> list[tuple[Array, Array]]
     P[:nx, nx:] = (B != 0) | (K.T != 0)
     P[nx:, :nx] = P[:nx, nx:].T
     for row in F:
+        idx = np.flatnonzero(row != 0)
+        P[np.ix_(idx, idx)] = True
+    for row in FU if FU is not None else ():
         idx = np.flatnonzero(row != 0)
         P[np.ix_(idx, idx)] = True
     k, lab = connected_components(P, directed=False)
@@ -144,9 +149,13 @@ def tracking_invariant_set(
     lam: float = 0.99,
     max_steps: int = 400,
     tol: float = 1e-9,
+    mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
 ) -> TrackingSet:
     """The invariant set for tracking of ``x+ = Ax + Bu`` under ``u = u_s + K(x − x_s)`` within ``X`` and
     ``u_lower ≤ u ≤ u_upper`` (pass the tube's tightened X ⊖ Z, U ⊖ KZ), steady states λ-contracted.
+
+    ``mixed = (F_s, G_s, h_s)`` adds the state–input rows ``F_s x + G_s u ≤ h_s`` (finite ``h_s``), with
+    ``u = K x + (M_u − K M_x) θ`` inside the set and ``(F_s M_x + G_s M_u) θ`` λ-contracted for the steady state.
 
     Raises
     ------
@@ -173,13 +182,18 @@ def tracking_invariant_set(
     if loose.size:
         raise ConfigurationError(f"the invariant set for tracking needs a bounded state set X (x[{int(loose[0])}] is "
                                  "unbounded); add bounds or use terminal_set='none'")
+    Fs, Gs, hs = _mixed_rows(mixed, nx, nu)
+    FU = np.hstack([Fs, Gs])
     parts = []
-    for xs, us in _blocks(A, B, K, F):
+    for xs, us in _blocks(A, B, K, F, FU):
         rows = np.flatnonzero(np.all(F[:, np.setdiff1d(np.arange(nx), xs)] == 0, axis=1) & np.any(F[:, xs] != 0,
                                                                                                     axis=1))
         Ab, Bb, Kb = A[np.ix_(xs, xs)], B[np.ix_(xs, us)], K[np.ix_(us, xs)]
         Fb, gb = F[np.ix_(rows, xs)], g[rows]
-        parts.append((xs, us, *_block_set(Ab, Bb, Kb, Fb, gb, lo[us], hi[us], lam, max_steps, tol)))
+        inside = np.concatenate([xs, nx + us])
+        mrows = np.flatnonzero(np.all(np.delete(FU, inside, axis=1) == 0, axis=1) & np.any(FU != 0, axis=1))
+        mb = (Fs[np.ix_(mrows, xs)], Gs[np.ix_(mrows, us)], hs[mrows])
+        parts.append((xs, us, *_block_set(Ab, Bb, Kb, Fb, gb, lo[us], hi[us], lam, max_steps, tol, mb)))
     # assemble: θ ordered block by block
     n_theta = sum(p[2].shape[1] for p in parts)
     Mx = np.zeros((nx, n_theta))
@@ -202,16 +216,34 @@ def tracking_invariant_set(
         o += nt
         k_star = max(k_star, ks)
     Gx, Gt, gv = np.vstack(Gx_rows), np.vstack(Gt_rows), np.concatenate(g_rows)
-    margin = _certify(A, B, K, Mx, Mu, Gx, Gt, gv, F, g, lo, hi)
+    margin = _certify(A, B, K, Mx, Mu, Gx, Gt, gv, F, g, lo, hi, (Fs, Gs, hs))
     return TrackingSet(Gx, Gt, gv, Mx, Mu, float(lam), k_star, margin >= -1e-7, margin)
 
 
+def _mixed_rows(mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None, nx: int, nu: int) -> tuple[Array, Array, Array]:
+    if mixed is None:
+        return np.zeros((0, nx)), np.zeros((0, nu)), np.zeros(0)
+    Fs = np.atleast_2d(np.asarray(mixed[0], dtype=float))
+    Gs = np.atleast_2d(np.asarray(mixed[1], dtype=float))
+    hs = np.asarray(mixed[2], dtype=float).ravel()
+    m = hs.size
+    if Fs.shape != (m, nx) or Gs.shape != (m, nu):
+        raise ConfigurationError(f"mixed rows must be F ({m}, {nx}), G ({m}, {nu}), h ({m},); got {Fs.shape}, "
+                                 f"{Gs.shape}, {hs.shape}")
+    if not np.isfinite(hs).all():
+        raise ConfigurationError("mixed rows need finite offsets h_s")
+    return Fs, Gs, hs
+
+
 def _constraint_rows(Kb: Array, Mx: Array, Mu: Array, F: Array, g: Array, lo: Array, hi: Array,
-                     nx: int) -> tuple[Array, Array]:
-    """Rows on w = (x, θ): x ∈ X, u = K x + (M_u − K M_x) θ ∈ [lo, hi] (finite sides)."""
+                     nx: int, mixed: tuple[Array, Array, Array] | None = None) -> tuple[Array, Array]:
+    """Rows on w = (x, θ): x ∈ X, u = K x + (M_u − K M_x) θ ∈ [lo, hi] (finite sides), F_s x + G_s u ≤ h_s."""
     nt = Mx.shape[1]
     rows, rhs = [np.hstack([F, np.zeros((F.shape[0], nt))])], [g]
     Cu = np.hstack([Kb, Mu - Kb @ Mx])
+    if mixed is not None and mixed[2].size:
+        rows.append(mixed[0] @ np.hstack([np.eye(nx), np.zeros((nx, nt))]) + mixed[1] @ Cu)
+        rhs.append(mixed[2])
     for j in range(Cu.shape[0]):
         if np.isfinite(hi[j]):
             rows.append(Cu[j : j + 1])
@@ -222,12 +254,12 @@ def _constraint_rows(Kb: Array, Mx: Array, Mu: Array, F: Array, g: Array, lo: Ar
     return np.vstack(rows), np.concatenate(rhs)
 
 
-def _block_set(Ab, Bb, Kb, Fb, gb, lo, hi, lam, max_steps, tol):
+def _block_set(Ab, Bb, Kb, Fb, gb, lo, hi, lam, max_steps, tol, mixed=None):
     nx = Ab.shape[0]
     Mx, Mu = steady_state_basis(Ab, Bb)
     nt = Mx.shape[1]
     Phi = np.block([[Ab + Bb @ Kb, Bb @ (Mu - Kb @ Mx)], [np.zeros((nt, nx)), np.eye(nt)]])
-    H, h = _constraint_rows(Kb, Mx, Mu, Fb, gb, lo, hi, nx)
+    H, h = _constraint_rows(Kb, Mx, Mu, Fb, gb, lo, hi, nx, mixed)
     # steady state in the λ-contracted sets, about their centres: F x_s ≤ F c + λ(g − F c)
     c = HPolytope(Fb, gb).interior_point() if Fb.shape[0] else np.zeros(nx)
     S_rows, s_rhs = [], []
@@ -242,6 +274,11 @@ def _block_set(Ab, Bb, Kb, Fb, gb, lo, hi, lam, max_steps, tol):
         if np.isfinite(lo[j]):
             S_rows.append(np.hstack([np.zeros((1, nx)), -Mu[j : j + 1]]))
             s_rhs.append(np.array([-(uc[j] + lam * (lo[j] - uc[j]))]))
+    if mixed is not None and mixed[2].size:  # about the same centre (c, u_c)
+        Fs, Gs, hs = mixed
+        cm = Fs @ c + Gs @ uc
+        S_rows.append(np.hstack([np.zeros((hs.size, nx)), Fs @ Mx + Gs @ Mu]))
+        s_rhs.append(cm + lam * (hs - cm))
     S = np.vstack(S_rows) if S_rows else np.zeros((0, nx + nt))
     s = np.concatenate(s_rhs) if s_rhs else np.zeros(0)
     G, gg, ks = _mpi(Phi, H, h, S, s, max_steps, tol)
@@ -249,12 +286,12 @@ def _block_set(Ab, Bb, Kb, Fb, gb, lo, hi, lam, max_steps, tol):
     return Mx, Mu, G, gg, ks
 
 
-def _certify(A, B, K, Mx, Mu, Gx, Gt, g, F, gX, lo, hi) -> float:
+def _certify(A, B, K, Mx, Mu, Gx, Gt, g, F, gX, lo, hi, mixed=None) -> float:
     """min over the checks of (bound − LP max): invariance of each row under Φ, and every constraint row."""
     nx, nt = A.shape[0], Mx.shape[1]
     G = np.hstack([Gx, Gt])
     Phi = np.block([[A + B @ K, B @ (Mu - K @ Mx)], [np.zeros((nt, nx)), np.eye(nt)]])
-    H, h = _constraint_rows(K, Mx, Mu, F, gX, lo, hi, nx)
+    H, h = _constraint_rows(K, Mx, Mu, F, gX, lo, hi, nx, mixed)
     margin = np.inf
     for row, b in [*zip(G @ Phi, g, strict=True), *zip(H, h, strict=True)]:
         v = _lp_max(row, G, g)
@@ -266,12 +303,12 @@ _CACHE: dict[tuple, TrackingSet] = {}
 
 
 def cached_tracking_set(A: Array, B: Array, K: Array, X: HPolytope, u_lower: Array, u_upper: Array,
-                        lam: float) -> TrackingSet:
+                        lam: float, mixed: tuple[Array, Array, Array] | None = None) -> TrackingSet:
     """:func:`tracking_invariant_set`, computed once per design in this process (keyed by the exact data)."""
-    data = (A, B, K, X.F, X.g, u_lower, u_upper)
+    data = (A, B, K, X.F, X.g, u_lower, u_upper, *(mixed or ()))
     key = (*(np.ascontiguousarray(a, dtype=float).tobytes() for a in data), float(lam))
     if key not in _CACHE:
         if len(_CACHE) > 64:
             _CACHE.clear()
-        _CACHE[key] = tracking_invariant_set(A, B, K, X, u_lower, u_upper, lam=lam)
+        _CACHE[key] = tracking_invariant_set(A, B, K, X, u_lower, u_upper, lam=lam, mixed=mixed)
     return _CACHE[key]
