@@ -41,6 +41,22 @@ def count(name: str, limit: int = MAX_COUNT):
     return parse
 
 
+def real_in(name: str, lo: float, hi: float):
+    """An argparse type: a finite number in ``[lo, hi]``."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number in [{lo:g}, {hi:g}]; got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be a number in [{lo:g}, {hi:g}]; got {v:g}")
+        return v
+
+    parse.__name__ = name
+    return parse
+
+
 def seed(text: str) -> int:
     """An argparse type: a seed, an integer in [0, 2³²)."""
     try:

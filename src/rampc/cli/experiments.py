@@ -1,4 +1,5 @@
-"""Experiment subcommands (registered by :mod:`rampc.cli.main`): reproduce, track, obstacle, characterize."""
+"""Experiment subcommands (registered by :mod:`rampc.cli.main`): reproduce, track, obstacle, characterize,
+authority."""
 
 from __future__ import annotations
 
@@ -171,6 +172,25 @@ def cmd_obstacle(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_authority(args: argparse.Namespace) -> int:
+    from rampc.experiments.authority import authority_markdown, run_authority
+    from rampc.trajectories import TRAJECTORY_NAMES
+
+    _check_out(args)
+    cfg = _cfg(args)
+    seeds = args.seeds if args.seeds is not None else (3 if args.quick else cfg.obstacle.seeds)
+    trajs = list(TRAJECTORY_NAMES[:2] if args.quick else TRAJECTORY_NAMES)
+    res = run_authority(seeds, trajs, args.mass_scale, cfg, workers=args.workers or 1,
+                        progress=None if args.quiet else (lambda s: _say(args, s)))
+    md = authority_markdown(res)
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "authority.json").write_text(json.dumps(res, indent=2))
+        (Path(args.out) / "authority.md").write_text(md)
+    print(_dump(res) if args.json else md, end="" if not args.json else "\n")
+    return 0 if res["summary"]["envelope"]["passes"] else 1
+
+
 def cmd_characterize(args: argparse.Namespace) -> int:
     from rampc.experiments.characterize import characterize
 
@@ -260,7 +280,7 @@ def _run_options(p: argparse.ArgumentParser, json: bool = True) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from rampc.cli.checks import MAX_WORKERS, count
+    from rampc.cli.checks import MAX_WORKERS, count, real_in
     from rampc.trajectories import TRAJECTORY_NAMES
 
     r = sub.add_parser("reproduce", help="the paper's experiments end to end: summary.json, figures, report.md")
@@ -300,6 +320,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", help="folder for characterization.json (created; not an existing file)")
     _run_options(c)
     c.set_defaults(func=cmd_characterize)
+
+    au = sub.add_parser("authority", help="the small quadrotor near its thrust limit: RAMPC with and without the "
+                        "command envelope (obstacle seeds, six trajectories); exit 1 if the envelope fails the bar")
+    au.add_argument("--seeds", type=count("--seeds", 100_000), default=None,
+                    help="obstacle seeds, ≥ 1 (default: obstacle.seeds = 20; 3 with --quick)")
+    au.add_argument("--mass-scale", type=real_in("--mass-scale", 1.0, 3.0), default=1.3,
+                    help="true mass over the nominal, in [1, 3] (default 1.3)")
+    au.add_argument("--quick", action="store_true", help="3 seeds and two trajectories")
+    au.add_argument("--workers", type=count("--workers", MAX_WORKERS), default=None, help="processes, ≥ 1 "
+                    "(default 1)")
+    au.add_argument("--out", help="folder for authority.json and authority.md (created; not an existing file)")
+    _run_options(au)
+    au.set_defaults(func=cmd_authority)
 
     w = sub.add_parser("sweep", help="a Monte-Carlo sweep on Dask (local cluster or --scheduler), results in SQLite")
     w.add_argument("spec", nargs="?", default=None, help="sweep spec TOML (default: the shipped robustness sweep)")

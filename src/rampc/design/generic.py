@@ -60,6 +60,7 @@ class AxisDesign:
     filter: LowPassFilter
     box: ParameterBox
     adaptation_gain: float = 1.0
+    input_limits: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.controller()  # every check of the ℓ1 controller (Schur A_m, shapes, box, filter) at construction
@@ -89,7 +90,121 @@ class AxisDesign:
 
     def controller(self) -> L1AdaptiveController:
         """A fresh ℓ1 controller of this axis."""
-        return L1AdaptiveController(self.model, self.k_m, self.filter, self.box, adaptation_gain=self.adaptation_gain)
+        return L1AdaptiveController(self.model, self.k_m, self.filter, self.box, adaptation_gain=self.adaptation_gain,
+                                    input_limits=self.input_limits)
+
+
+@dataclass(frozen=True, eq=False)
+class CommandConstraints:
+    """Rows on what the plant is asked to do: ``E c + D x ≤ d``, with ``c`` the plant command of every axis
+    (``c_a = −k_mᵀx_a + u_ℓ1,a``, the ℓ1 controller's output) and ``x`` the stacked state.
+
+    The MPC plans with the ideal command ``c_id,a = −k_mᵀx_a + k_g r_a`` of the ideal model (15); the real
+    command differs from it by the ℓ1 layer's adaptive share ``c_a − c_id,a``, bounded per axis by ``δ_a``
+    (``adaptive_share``: ``"box"`` — :func:`adaptive_share_bound` from Θ × Ξ, the filter and X, a bound that
+    holds by construction since the estimates are projected into Θ × Ξ; or ``δ`` given per axis, e.g. the
+    share a stated heavier mass needs). The MPC's stage rows are then
+    ``E c_id + D x ≤ d − |E| δ`` (:func:`command_stage_constraints`), tightened further by the tube
+    (``tube_tightening=False``: not — the rows then hold for the plan only, see
+    :class:`~rampc.mpc.StageConstraints`).
+    """
+
+    E: Array
+    D: Array
+    d: Array
+    adaptive_share: str | tuple[float, ...] = "box"
+    names: tuple[str, ...] = ()
+    tube_tightening: bool = True
+
+    def __post_init__(self) -> None:
+        E = np.atleast_2d(np.asarray(self.E, dtype=float))
+        D = np.atleast_2d(np.asarray(self.D, dtype=float))
+        d = np.asarray(self.d, dtype=float).ravel()
+        if E.shape[0] != d.size or D.shape[0] != d.size:
+            raise ConfigurationError(f"CommandConstraints: E {E.shape}, D {D.shape}, d ({d.size},) need as many rows")
+        if not (np.isfinite(E).all() and np.isfinite(D).all() and np.isfinite(d).all()):
+            raise ConfigurationError("CommandConstraints: E, D and d must be finite")
+        share = self.adaptive_share
+        if isinstance(share, str):
+            if share != "box":
+                raise ConfigurationError(f"CommandConstraints.adaptive_share must be 'box' or one number ≥ 0 per "
+                                         f"axis; got {share!r}")
+        else:
+            sh = tuple(float(v) for v in share)
+            if len(sh) != E.shape[1] or not all(np.isfinite(v) and v >= 0 for v in sh):
+                raise ConfigurationError(f"CommandConstraints.adaptive_share must be {E.shape[1]} numbers ≥ 0 (one "
+                                         f"per axis); got {list(share)}")
+            object.__setattr__(self, "adaptive_share", sh)
+        object.__setattr__(self, "E", E)
+        object.__setattr__(self, "D", D)
+        object.__setattr__(self, "d", d)
+
+
+def adaptive_share_bound(axis: AxisDesign | L1AdaptiveController, x_min: ArrayLike, x_max: ArrayLike) -> float:
+    """The largest adaptive share ``|u_ℓ1 − k_g r|`` the ℓ1 layer of ``axis`` can add at steady reference, for
+    states in the box ``[x_min, x_max]``: ``‖C‖ℓ1 · max |θᵀx + ξ|`` over ``(θ, ξ) ∈ Θ × Ξ`` and the box (exact for
+    the maximum: the bilinear terms are independent, each extreme at a corner).
+
+    ``u_ℓ1 = −C(z)(η̂ − k_g r)`` with ``η̂ = θ̂ᵀx + ξ̂`` and the estimates projected into Θ × Ξ, so the bound holds
+    for every plant. It leaves out the filter lag on a moving reference, ``(1 − C(z)) k_g r``, which is zero
+    for a constant reference and small for a smooth one.
+    """
+    from rampc.linear.norms import l1_norm
+
+    ctrl = axis.controller() if isinstance(axis, AxisDesign) else axis
+    lo, hi = np.asarray(x_min, dtype=float).ravel(), np.asarray(x_max, dtype=float).ravel()
+    if lo.size != ctrl.model.n or hi.size != ctrl.model.n or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ConfigurationError(f"adaptive_share_bound: the state box of axis '{ctrl.model.name}' must have "
+                                 f"{ctrl.model.n} finite bounds per side; got {lo.tolist()}, {hi.tolist()}")
+    b = ctrl.params
+    corners = np.stack([b.theta_min * lo, b.theta_min * hi, b.theta_max * lo, b.theta_max * hi])
+    up = corners.max(axis=0).sum() + b.xi_max
+    down = corners.min(axis=0).sum() + b.xi_min
+    return float(l1_norm(ctrl.filter).upper * max(up, -down))
+
+
+def command_stage_constraints(cc: CommandConstraints, controllers: Sequence[L1AdaptiveController],
+                              x_min: ArrayLike, x_max: ArrayLike) -> tuple[Any, Array]:
+    """The MPC's :class:`~rampc.mpc.StageConstraints` of ``cc`` on the stacked ideal models, and the per-axis
+    adaptive share ``δ`` used: rows ``E(−K_m x + k_g r) + D x ≤ d − |E| δ`` (see :class:`CommandConstraints`).
+
+    Raises
+    ------
+    EmptyTightenedSetError : a row's bound is used up by the adaptive share (named with the numbers).
+    """
+    from rampc.errors import EmptyTightenedSetError
+    from rampc.mpc.core import StageConstraints
+
+    n_ax = len(controllers)
+    orders = [c.model.n for c in controllers]
+    nx = sum(orders)
+    if cc.E.shape[1] != n_ax or cc.D.shape[1] != nx:
+        raise ConfigurationError(f"CommandConstraints: E must have {n_ax} columns (axes) and D {nx} (states); got "
+                                 f"{cc.E.shape}, {cc.D.shape}")
+    lo, hi = np.asarray(x_min, dtype=float).ravel(), np.asarray(x_max, dtype=float).ravel()
+    Cx = np.zeros((n_ax, nx))
+    Cu = np.zeros((n_ax, n_ax))
+    off = 0
+    share = np.zeros(n_ax)
+    for i, c in enumerate(controllers):
+        idx = slice(off, off + orders[i])
+        Cx[i, idx] = -c.k_m
+        Cu[i, i] = c.k_g
+        share[i] = (adaptive_share_bound(c, lo[idx], hi[idx]) if cc.adaptive_share == "box"
+                    else float(cc.adaptive_share[i]))  # type: ignore[index]
+        off += orders[i]
+    h = cc.d - np.abs(cc.E) @ share
+    names = cc.names or tuple(f"command row {j}" for j in range(cc.d.size))
+    # a pair of opposite rows whose bounds cross leaves no command at all
+    F, G = cc.E @ Cx + cc.D, cc.E @ Cu
+    for j in range(h.size):
+        for k in range(j + 1, h.size):
+            if np.allclose(cc.E[j], -cc.E[k]) and np.allclose(cc.D[j], -cc.D[k]) and h[j] + h[k] < 0:
+                raise EmptyTightenedSetError(
+                    f"the command rows '{names[j]}' and '{names[k]}' are used up by the ℓ1 layer's adaptive share "
+                    f"δ = {np.round(share, 4).tolist()}: bounds {cc.d[j]:.4g} and {cc.d[k]:.4g} shrink to {h[j]:.4g} "
+                    f"and {h[k]:.4g}. Shrink Θ × Ξ, give the share per axis, or relax the limits.")
+    return StageConstraints(F, G, h, tuple(names), tighten=cc.tube_tightening), share
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,9 +228,10 @@ class MPCDesign:
     terminal_lambda: float = 0.95
     mrpi_epsilon: float = 2e-3
     mrpi_max_generators: int = 0
-    on_failure: Literal["raise", "hold", "ancillary"] = "hold"
+    on_failure: Literal["raise", "hold", "ancillary", "recover"] = "hold"
     solver: str = "daqp"
     constraint_names: tuple[str, ...] | None = None
+    commands: CommandConstraints | None = None
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -288,6 +404,8 @@ def outer_mpc(kind: str, m: MPCDesign, controllers: Sequence[L1AdaptiveControlle
         P=P, state_constraints=m.state_set(), constraint_names=list(m.constraint_names) if m.constraint_names
         else None, input_lower=np.asarray(m.u_min, float), input_upper=np.asarray(m.u_max, float), K=K,
         solver=m.solver, on_failure=m.on_failure)
+    if m.commands is not None:
+        common["stage_constraints"], _ = command_stage_constraints(m.commands, controllers, m.x_min, m.x_max)
     common.update(overrides)
     N = common.pop("horizon", m.horizon)
     Q, R = np.asarray(m.Q, float), np.asarray(m.R, float)

@@ -23,7 +23,14 @@ from rampc.adaptive.controller import L1AdaptiveController
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.closed_loop.controllers import ComposedController
 from rampc.design.checks import MAX_HORIZON, MAX_RATE_HZ, _at_most, _positive
-from rampc.design.generic import AxisDesign, ControllerDesign, MPCDesign, _half_widths, discrete_poles
+from rampc.design.generic import (
+    AxisDesign,
+    CommandConstraints,
+    ControllerDesign,
+    MPCDesign,
+    _half_widths,
+    discrete_poles,
+)
 from rampc.errors import ConfigurationError
 from rampc.linear.filters import LowPassFilter
 from rampc.linear.lti import Array, place_poles, zoh
@@ -31,6 +38,7 @@ from rampc.sets.polytope import HPolytope
 from rampc.sets.zonotope import Zonotope
 
 AXES = ("x", "y", "z")
+G = 9.81
 STATE_NAMES = ("p_x [m]", "v_x [m/s]", "p_y [m]", "v_y [m/s]", "p_z [m]", "v_z [m/s]")
 
 
@@ -114,7 +122,7 @@ class MPCConfig:
     input_min_m: tuple[float, float, float] = (-3.5, -3.5, 0.0)
     input_max_m: tuple[float, float, float] = (3.5, 3.5, 3.0)
     solver: Literal["daqp"] = "daqp"
-    on_failure: Literal["raise", "hold", "ancillary"] = "hold"
+    on_failure: Literal["raise", "hold", "ancillary", "recover"] = "hold"
     ancillary_frequency_rad_s: float = 5.0
     ancillary_damping: float = 0.9
     mrpi_epsilon: float = 2e-3
@@ -149,6 +157,42 @@ class MPCConfig:
             if not ulo < uhi:
                 raise ConfigurationError(f"mpc.input_min_m[{i}] = {ulo} must be < mpc.input_max_m[{i}] = {uhi} "
                                          f"(axis {a})")
+
+
+@dataclass(frozen=True)
+class EnvelopeConfig:
+    """The command envelope as a constraint of the MPC (``[envelope]``; off by default: the paper has none).
+
+    From the vehicle's stated limits (:class:`~rampc.plants.envelope.VehicleLimits`: thrust-to-weight, tilt,
+    vertical gain) :func:`~rampc.plants.envelope.command_envelope` gives the commands the motors can follow
+    with ``torque_reserve`` of each motor kept for attitude torques and the thrust to carry
+    ``mass_scale_max`` × the nominal mass plus ``vertical_margin_m_s2``; the MPC constrains its ideal command
+    to that envelope minus the ℓ1 layer's adaptive share (``adaptive_share``: empty = the worst case over
+    Θ × Ξ and X, :func:`~rampc.design.generic.adaptive_share_bound`; or 3 numbers [m/s², m/s², m/s]) and the
+    tube (``tube_tightening = false``: not by the tube — the plan's commands only, a weaker guarantee for a
+    vehicle whose tightened envelope is empty). ``anti_windup`` (independent of ``enabled``; off by default):
+    the x, y ℓ1 controllers know the autopilot's tilt clip (±g·tan(tilt)) and feed the applied command to the
+    predictor and the filter (``docs/theory.md``).
+    """
+
+    enabled: bool = False
+    mass_scale_max: float = 1.0
+    vertical_margin_m_s2: float = 1.0
+    torque_reserve: float = 0.1
+    adaptive_share: tuple[float, ...] = ()
+    anti_windup: bool = False
+    tube_tightening: bool = True
+
+    def __post_init__(self) -> None:
+        _positive("envelope", mass_scale_max=self.mass_scale_max)
+        if not (np.isfinite(self.vertical_margin_m_s2) and self.vertical_margin_m_s2 >= 0):
+            raise ConfigurationError(f"envelope.vertical_margin_m_s2 must be ≥ 0; got {self.vertical_margin_m_s2}")
+        if not 0 <= self.torque_reserve < 1:
+            raise ConfigurationError(f"envelope.torque_reserve must be in [0, 1); got {self.torque_reserve}")
+        if self.adaptive_share and (len(self.adaptive_share) != 3
+                                    or not all(np.isfinite(v) and v >= 0 for v in self.adaptive_share)):
+            raise ConfigurationError(f"envelope.adaptive_share must be empty (worst case over Θ × Ξ) or 3 numbers ≥ 0 "
+                                     f"[a_x m/s², a_y m/s², v_z m/s]; got {list(self.adaptive_share)}")
 
 
 # ---------------------------------------------------------------------------- the per-axis models
@@ -204,8 +248,9 @@ def state_bounds(cfg: MPCConfig) -> tuple[Array, Array]:
     return lo, hi
 
 
-def mpc_design(cfg: MPCConfig) -> MPCDesign:
-    """The :class:`MPCDesign` of :class:`MPCConfig`: ``Q = qI``, ``R = rI``, ``P = pI`` (or DARE)."""
+def mpc_design(cfg: MPCConfig, commands: Any = None) -> MPCDesign:
+    """The :class:`MPCDesign` of :class:`MPCConfig`: ``Q = qI``, ``R = rI``, ``P = pI`` (or DARE); ``commands``
+    a :class:`~rampc.design.generic.CommandConstraints` (the command envelope) or None."""
     lo, hi = state_bounds(cfg)
     _, names = state_constraints(cfg)
     return MPCDesign(
@@ -215,7 +260,7 @@ def mpc_design(cfg: MPCConfig) -> MPCDesign:
         ancillary_frequency_rad_s=cfg.ancillary_frequency_rad_s, ancillary_damping=cfg.ancillary_damping,
         terminal_set=cfg.terminal_set, terminal_lambda=cfg.terminal_lambda, mrpi_epsilon=cfg.mrpi_epsilon,
         mrpi_max_generators=cfg.mrpi_max_generators, on_failure=cfg.on_failure, solver=cfg.solver,
-        constraint_names=tuple(names))
+        constraint_names=tuple(names), commands=commands)
 
 
 # ---------------------------------------------------------------------------- the design object
@@ -233,6 +278,8 @@ class QuadrotorDesign:
     l1: L1Config = field(default_factory=L1Config)
     mpc: MPCConfig = field(default_factory=MPCConfig)
     gamma: tuple[float, ...] | None = None
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
+    vehicle: Any = None  # rampc.plants.envelope.VehicleLimits: needed when the envelope is enabled
 
     def __post_init__(self) -> None:
         _positive("QuadrotorDesign", dt=self.dt)
@@ -243,24 +290,64 @@ class QuadrotorDesign:
                 raise ConfigurationError(f"QuadrotorDesign.gamma must be 6 finite half-widths > 0 "
                                          f"[p_x, v_x, p_y, v_y, p_z, v_z]; got {list(self.gamma)}")
             object.__setattr__(self, "gamma", g)
+        if (self.envelope.enabled or self.envelope.anti_windup) and self.vehicle is None:
+            raise ConfigurationError("QuadrotorDesign: the command envelope and the anti-windup need the vehicle's "
+                                     "limits (vehicle="
+                                     "VehicleLimits(thrust_to_weight, max_tilt_deg, vertical_velocity_gain_1_s))")
         self.controller_design()  # every ℓ1 check (Schur A_m, the box, the filter) at construction
 
     @classmethod
     def from_scenario(cls, cfg: Any, gamma: ArrayLike | Zonotope | None = None) -> QuadrotorDesign:
         """The design part of an experiment's :class:`~rampc.experiments.config.ScenarioConfig`."""
+        from rampc.plants.envelope import VehicleLimits
+
         g = _half_widths(gamma)
-        return cls(dt=cfg.dt, l1=cfg.l1, mpc=cfg.mpc, gamma=None if g is None else tuple(g.tolist()))
+        env = getattr(cfg, "envelope", EnvelopeConfig())
+        vehicle = None
+        if env.enabled or env.anti_windup:
+            if cfg.plant_model != "quadrotor":
+                raise ConfigurationError("envelope.enabled: the command envelope is derived from the [plant] limits of "
+                                         f"the project's quadrotor; plant_model is {cfg.plant_model!r}")
+            vehicle = VehicleLimits.of(cfg.plant)
+        return cls(dt=cfg.dt, l1=cfg.l1, mpc=cfg.mpc, gamma=None if g is None else tuple(g.tolist()), envelope=env,
+                   vehicle=vehicle)
 
     def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> QuadrotorDesign:
         g = _half_widths(gamma)
         return dataclasses.replace(self, gamma=None if g is None else tuple(g.tolist()))
 
     def axes(self) -> tuple[AxisDesign, ...]:
-        return tuple(axis_design(a, self.dt, self.l1) for a in AXES)
+        axes = tuple(axis_design(a, self.dt, self.l1) for a in AXES)
+        if self.envelope.anti_windup:
+            lim = G * float(np.tan(np.radians(self.vehicle.max_tilt_deg)))
+            axes = tuple(dataclasses.replace(a, input_limits=(-lim, lim)) if a.name in ("x", "y") else a for a in axes)
+        return axes
+
+    def command_envelope(self) -> Any:
+        """The :class:`~rampc.plants.envelope.CommandEnvelope` of the vehicle's limits (None when disabled)."""
+        from rampc.plants.envelope import command_envelope
+
+        e = self.envelope
+        if not e.enabled:
+            return None
+        v = self.vehicle
+        return command_envelope(v.thrust_to_weight, v.max_tilt_deg, mass_scale_max=e.mass_scale_max,
+                                vertical_margin_m_s2=e.vertical_margin_m_s2, torque_reserve=e.torque_reserve)
+
+    def command_constraints(self) -> CommandConstraints | None:
+        """The envelope as :class:`~rampc.design.generic.CommandConstraints` on the paper's commands."""
+        from rampc.plants.envelope import quadrotor_command_rows
+
+        env = self.command_envelope()
+        if env is None:
+            return None
+        E, D, d, names = quadrotor_command_rows(env, self.vehicle.vertical_velocity_gain_1_s)
+        share: Any = tuple(self.envelope.adaptive_share) or "box"
+        return CommandConstraints(E, D, d, share, names, self.envelope.tube_tightening)
 
     def controller_design(self) -> ControllerDesign:
         """The generic :class:`ControllerDesign` this quadrotor design is."""
-        return ControllerDesign(self.axes(), mpc_design(self.mpc),
+        return ControllerDesign(self.axes(), mpc_design(self.mpc, self.command_constraints()),
                                 None if self.gamma is None else np.asarray(self.gamma), STATE_NAMES,
                                 filter_start=self.l1.filter_start)
 

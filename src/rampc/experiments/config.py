@@ -22,7 +22,7 @@ from rampc.design.checks import (  # noqa: F401  (re-exported: the limits are pa
     _at_most,
     _positive,
 )
-from rampc.design.quadrotor import L1Config, MPCConfig
+from rampc.design.quadrotor import EnvelopeConfig, L1Config, MPCConfig
 from rampc.errors import ConfigurationError
 from rampc.plants.quadrotor import QuadrotorParams
 from rampc.plants.rotorpy import RotorpyParams
@@ -124,6 +124,7 @@ class ScenarioConfig:
     seed: int = 0
     l1: L1Config = field(default_factory=L1Config)
     mpc: MPCConfig = field(default_factory=MPCConfig)
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
     # which plant the experiments fly: the project's quadrotor ([plant]) or rotorpy's multirotor ([rotorpy])
     plant_model: Literal["quadrotor", "rotorpy"] = "quadrotor"

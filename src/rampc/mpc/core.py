@@ -46,13 +46,16 @@ class StageConstraints:
 
     In the tube MPC the rows hold for the nominal plan and are tightened so that they hold for the real
     state and input of the tube, ``x = x_i + e``, ``u = u_i + K e``, ``e ∈ Z``: ``h − h_Z((F + G K)ᵀ)`` row by
-    row (the exact support of the zonotope Z). ``names`` label the rows in messages.
+    row (the exact support of the zonotope Z). ``names`` label the rows in messages. ``tighten=False`` keeps
+    the rows on the plan only (no margin for the tube): the real command may then exceed them by up to that
+    support — a weaker, explicitly chosen guarantee for when the tightened rows leave nothing.
     """
 
     F: Array
     G: Array
     h: Array
     names: tuple[str, ...] = ()
+    tighten: bool = True
 
     def __post_init__(self) -> None:
         F = np.atleast_2d(np.asarray(self.F, dtype=float))
@@ -364,7 +367,7 @@ class LinearMPC:
             raise ConfigurationError(f"stage_constraints: F must have {nx} columns and G {nu}; got {sc_in.F.shape}, "
                                      f"{sc_in.G.shape}")
         self.stage_constraints = sc_in
-        if sc_in is not None and self.tube:
+        if sc_in is not None and self.tube and sc_in.tighten:
             assert Z is not None
             tight = Z.support(sc_in.F + sc_in.G @ self.K)
             h_t = sc_in.h - np.atleast_1d(tight)

@@ -53,6 +53,63 @@ class CommandEnvelope:
         return R, self.b.copy()
 
 
+@dataclass(frozen=True)
+class VehicleLimits:
+    """What a quadrotor states about its authority: total thrust over the nominal weight, the autopilot's tilt
+    limit, and its vertical-velocity gain ``k_vz`` (``a_z = k_vz (v_z,cmd − v_z)``)."""
+
+    thrust_to_weight: float
+    max_tilt_deg: float
+    vertical_velocity_gain_1_s: float
+
+    def __post_init__(self) -> None:
+        for name in ("thrust_to_weight", "max_tilt_deg", "vertical_velocity_gain_1_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigurationError(f"VehicleLimits.{name} must be a finite number > 0; got {v}")
+
+    @classmethod
+    def of(cls, params: object) -> VehicleLimits:
+        """The limits stated by a :class:`~rampc.plants.QuadrotorParams` (its nominal-mass autopilot)."""
+        return cls(float(params.max_thrust_to_weight), float(params.max_tilt_deg),  # type: ignore[attr-defined]
+                   float(params.vertical_velocity_gain_1_s))  # type: ignore[attr-defined]
+
+
+def quadrotor_adaptive_share(params: object, mass_scale_max: float, wind_m_s: float) -> tuple[float, float, float]:
+    """The adaptive share ``δ`` of the paper's commands that a quadrotor with these parameters
+    (:class:`~rampc.plants.QuadrotorParams`) needs from its ℓ1 layer to carry ``mass_scale_max`` × its nominal mass
+    in a wind of ``wind_m_s``: laterally the drag at that relative speed over the nominal mass,
+    ``(D₁ v + D₂ v²)/m_nom`` [m/s²] (the lightest vehicle feels the most), vertically the velocity-command offset
+    that makes the nominal-mass autopilot lift the heavier vehicle, ``(mass_scale_max − 1) g / k_vz`` [m/s].
+
+    This is the share the plant's *stated* uncertainty needs, not the worst case the ℓ1 layer could add
+    (:func:`~rampc.design.generic.adaptive_share_bound`, over Θ × Ξ), which for a small vehicle exceeds its whole
+    authority."""
+    if not (math.isfinite(wind_m_s) and wind_m_s >= 0):
+        raise ConfigurationError(f"quadrotor_adaptive_share: wind_m_s must be ≥ 0; got {wind_m_s}")
+    if not (math.isfinite(mass_scale_max) and mass_scale_max >= 1):
+        raise ConfigurationError(f"quadrotor_adaptive_share: mass_scale_max must be ≥ 1; got {mass_scale_max}")
+    m = float(params.nominal_mass_kg)  # type: ignore[attr-defined]
+    d1, d2 = params.drag_linear_N_s_m, params.drag_quadratic_N_s2_m2  # type: ignore[attr-defined]
+    lat = [(float(d1[i]) * wind_m_s + float(d2[i]) * wind_m_s**2) / m for i in range(2)]
+    vz = (mass_scale_max - 1.0) * G / float(params.vertical_velocity_gain_1_s)  # type: ignore[attr-defined]
+    return (lat[0], lat[1], vz)
+
+
+def quadrotor_command_rows(env: CommandEnvelope, k_vz: float) -> tuple[Array, Array, Array, tuple[str, ...]]:
+    """The envelope as rows ``E c + D x ≤ d`` on the paper's commands ``c = [a_x, a_y, v_z,cmd]`` and the
+    stacked state ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (``a_z = k_vz (v_z,cmd − v_z)``): 8 octagon rows, 2 on a_z."""
+    m = env.rows.shape[0]
+    E = np.zeros((m, 3))
+    D = np.zeros((m, 6))
+    E[:, :2] = env.rows[:, :2]
+    E[:, 2] = k_vz * env.rows[:, 2]
+    D[:, 5] = -k_vz * env.rows[:, 2]
+    names = tuple([f"tilt octagon {j} (≤ {env.b[j]:.3g} m/s²)" for j in range(8)]
+                  + [f"a_z ≤ {env.a_z_max:.3g} m/s²", f"a_z ≥ {env.a_z_min:.3g} m/s²"])
+    return E, D, env.b.copy(), names
+
+
 def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale_max: float = 1.0,
                      vertical_margin_m_s2: float = 1.0, torque_reserve: float = 0.1,
                      descent_m_s2: float | None = None) -> CommandEnvelope:
