@@ -80,7 +80,8 @@ def test_tube_tightening_of_the_envelope_is_the_support_of_z_in_the_command_dire
     vehicle has); each row's margin is the LP maximum of the real command's deviation (−k_mᵀ + k_g K) e, e ∈ Z."""
     from scipy.optimize import linprog
 
-    d = QuadrotorDesign(gamma=tuple(g / 5 for g in GAMMA), envelope=EnvelopeConfig(True, 1.0, 2.0, 0.1, (0.5, 0.5, 0.05)),
+    d = QuadrotorDesign(gamma=tuple(g / 5 for g in GAMMA),
+                        envelope=EnvelopeConfig(True, 1.0, 2.0, 0.1, (0.5, 0.5, 0.05)),
                         vehicle=VehicleLimits.of(QuadrotorParams()))
     m = d.build("rampc").mpc
     sc = m.stage_constraints
@@ -97,6 +98,7 @@ def test_adaptive_share_worst_case_and_the_stated_one() -> None:
     assert adaptive_share_bound(x_axis, [-3, -2.5], [3, 2.5]) == pytest.approx(0.3 + 1.5 + 4.0, rel=1e-6)
     p = QuadrotorParams.small_quadrotor()
     lat_x, lat_y, vz = quadrotor_adaptive_share(p, 1.3, 2.0)
+    assert lat_y == lat_x
     assert lat_x == pytest.approx((0.01 * 2 + 0.0013 * 4) / 0.033)
     assert vz == pytest.approx(0.3 * G / p.vertical_velocity_gain_1_s)
     # the worst case uses up the small vehicle's whole envelope: refused with the numbers
@@ -124,6 +126,7 @@ def test_envelope_config_and_design_refuse_bad_input() -> None:
 def test_envelope_rows_of_the_quadrotor() -> None:
     env = command_envelope(1.49, 35.0, mass_scale_max=1.3, vertical_margin_m_s2=0.5, torque_reserve=0.05)
     E, D, d, names = quadrotor_command_rows(env, 3.333)
+    np.testing.assert_array_equal(d, env.b)
     assert E.shape == (10, 3) and D.shape == (10, 6) and len(names) == 10
     np.testing.assert_array_equal(D[:8], 0.0)
     assert D[8, 5] == pytest.approx(-3.333) and E[8, 2] == pytest.approx(3.333)

@@ -4,7 +4,8 @@ envelope, on the obstacle task (seeds) and the six tracking trajectories (``ramp
 Both variants share everything but the envelope: the same Γ (characterised on the small quadrotor at its
 nominal mass, the obstacle task's wind), weights, constraints, seeds and plant. The envelope variant derives
 its limits from the vehicle's stated numbers (:class:`~rampc.plants.envelope.VehicleLimits`) and its adaptive
-share from the mass it is designed to carry and the task's wind (:func:`~rampc.plants.envelope.quadrotor_adaptive_share`);
+share from the mass it is designed to carry and the task's wind
+(:func:`~rampc.plants.envelope.quadrotor_adaptive_share`);
 its rows hold for the plan (``tube_tightening = false``): the tube-tightened envelope of this vehicle is empty
 (the numbers are in the result's ``design`` entry).
 
