@@ -191,7 +191,7 @@ def command_stage_constraints(cc: CommandConstraints, controllers: Sequence[L1Ad
         Cx[i, idx] = -c.k_m
         Cu[i, i] = c.k_g
         share[i] = (adaptive_share_bound(c, lo[idx], hi[idx]) if cc.adaptive_share == "box"
-                    else float(cc.adaptive_share[i]))  # type: ignore[index]
+                    else float(cc.adaptive_share[i]))
         off += orders[i]
     h = cc.d - np.abs(cc.E) @ share
     names = cc.names or tuple(f"command row {j}" for j in range(cc.d.size))
