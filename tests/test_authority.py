@@ -121,6 +121,7 @@ def test_envelope_config_and_design_refuse_bad_input() -> None:
     cfgs = study_configs(1.3)
     assert cfgs["envelope"].envelope == envelope_config(cfgs["nominal"], 1.3)
     assert dataclasses.replace(cfgs["no_envelope"], envelope=cfgs["envelope"].envelope) == cfgs["envelope"]
+    assert cfgs["no_envelope"].envelope == dataclasses.replace(cfgs["envelope"].envelope, enabled=False)
 
 
 def test_envelope_rows_of_the_quadrotor() -> None:

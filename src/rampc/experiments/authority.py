@@ -1,8 +1,9 @@
 """Actuator authority study: the documented small quadrotor at +30 % mass, RAMPC with and without the command
 envelope, on the obstacle task (seeds) and the six tracking trajectories (``rampc authority``).
 
-Both variants share everything but the envelope: the same Γ (characterised on the small quadrotor at its
-nominal mass, the obstacle task's wind), weights, constraints, seeds and plant. The envelope variant derives
+Both variants share everything but the envelope in the MPC (the ℓ1 anti-windup is on in both): the same Γ
+(characterised on the small quadrotor at its nominal mass, the obstacle task's wind), weights, constraints,
+seeds and plant. The envelope variant derives
 its limits from the vehicle's stated numbers (:class:`~rampc.plants.envelope.VehicleLimits`) and its adaptive
 share from the mass it is designed to carry and the task's wind
 (:func:`~rampc.plants.envelope.quadrotor_adaptive_share`);
@@ -63,9 +64,9 @@ def study_configs(mass_scale: float = 1.3, base: ScenarioConfig | None = None) -
                              y=dataclasses.replace(base.l1.y, filter_bandwidth_rad_s=bw))
     nominal = dataclasses.replace(base, plant=QuadrotorParams.small_quadrotor(1.0), l1=l1)
     heavy = dataclasses.replace(base, plant=QuadrotorParams.small_quadrotor(mass_scale), l1=l1)
-    return {"nominal": nominal,
-            "envelope": dataclasses.replace(heavy, envelope=envelope_config(nominal, mass_scale)),
-            "no_envelope": dataclasses.replace(heavy, envelope=EnvelopeConfig())}
+    env = envelope_config(nominal, mass_scale)
+    return {"nominal": nominal, "envelope": dataclasses.replace(heavy, envelope=env),
+            "no_envelope": dataclasses.replace(heavy, envelope=dataclasses.replace(env, enabled=False))}
 
 
 def _run(spec: dict[str, Any]) -> dict[str, Any]:
