@@ -1,5 +1,13 @@
 """Bounds of the ℓ1 controller: theory (12), (13), (16) and empirical model-error sets Γ."""
 
+from rampc.bounds.characterize import (
+    Characterization,
+    CharacterizationPlan,
+    StepTest,
+    SumOfSines,
+    characterize,
+)
+from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, residual_box
 from rampc.bounds.theory import (
     IdealDeviationTerms,
     L1BoundsReport,
@@ -10,10 +18,19 @@ from rampc.bounds.theory import (
 )
 
 __all__ = [
+    "Characterization",
+    "CharacterizationPlan",
+    "GammaBox",
     "IdealDeviationTerms",
     "L1BoundsReport",
+    "StepTest",
+    "SumOfSines",
+    "characterize",
+    "coverage_statement",
+    "deviation_box",
     "h1_coefficient",
     "h1_transfer",
     "l1_bounds",
     "prediction_error_bound",
+    "residual_box",
 ]

@@ -78,7 +78,7 @@ class GammaMonitor:
 
     def stats(self) -> dict[str, object]:
         """Counts for a report: steps, rate, and per component the exceedances, their rate, the largest excess
-        beyond Γ and the largest |γ|/Γ."""
+        beyond Γ and the largest ``|γ|/Γ``."""
         return {
             "steps": self.steps,
             "gamma_exceedance_rate": self.rate,

@@ -59,6 +59,20 @@ def is_schur(A: ArrayLike, margin: float = 0.0) -> bool:
 
 
 def controllability_matrix(A: ArrayLike, B: ArrayLike) -> Array:
+    """``[B, AB, …, A^{n−1}B]``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        The state matrix.
+    B : array_like, shape (n, m)
+        The input matrix (a vector is read as one column).
+
+    Returns
+    -------
+    ndarray, shape (n, n·m)
+        The controllability matrix; ``(A, B)`` is controllable iff its rank is n.
+    """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     cols = [B]

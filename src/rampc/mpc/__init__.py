@@ -2,6 +2,8 @@
 
 from rampc.mpc.core import LinearMPC, MPCSolution, StageConstraints
 from rampc.mpc.nominal import NominalMPC
+from rampc.mpc.qp import KKTReport, QPResult, VerifiedQP
 from rampc.mpc.tube import TubeMPC
 
-__all__ = ["LinearMPC", "MPCSolution", "NominalMPC", "StageConstraints", "TubeMPC"]
+__all__ = ["KKTReport", "LinearMPC", "MPCSolution", "NominalMPC", "QPResult", "StageConstraints", "TubeMPC",
+           "VerifiedQP"]
