@@ -29,7 +29,22 @@ def _in_domain(name: str, values: list[float], axis: str, k: int) -> None:
 
 
 def input_to_state(A_m: Array, b_m: Array, dt: float) -> StateSpace:
-    """``H(z) = (zI − A_m)^{-1} b_m`` of (7), all n states as outputs."""
+    """``H(z) = (zI − A_m)^{-1} b_m`` of (7), all n states as outputs.
+
+    Parameters
+    ----------
+    A_m : ndarray, shape (n, n)
+        The closed-loop state matrix.
+    b_m : ndarray, shape (n,)
+        Input vector.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    StateSpace
+        H.
+    """
     n = A_m.shape[0]
     return StateSpace(A_m, b_m.reshape(n, 1), np.eye(n), np.zeros((n, 1)), dt)
 
@@ -40,13 +55,44 @@ def one_minus(C: StateSpace) -> StateSpace:
 
 
 def g_transfer(A_m: Array, b_m: Array, C: StateSpace) -> StateSpace:
-    """``G(z) = H(z)(1 − C(z))`` of (7)."""
+    """``G(z) = H(z)(1 − C(z))`` of (7).
+
+    Parameters
+    ----------
+    A_m : ndarray, shape (n, n)
+        The closed-loop state matrix.
+    b_m : ndarray, shape (n,)
+        Input vector.
+    C : StateSpace
+        The filter.
+
+    Returns
+    -------
+    StateSpace
+        G with all n states as outputs.
+    """
     return input_to_state(A_m, b_m, C.dt) @ one_minus(C)
 
 
 @dataclass(frozen=True)
 class L1Design:
-    """Offline quantities of one ℓ1 design (everything (6)-(16) need)."""
+    """Offline quantities of one ℓ1 design (everything (6)–(16) need; :func:`design_quantities`).
+
+    Parameters
+    ----------
+    A_m : ndarray, shape (n, n)
+        ``A − b_m k_mᵀ`` of (2).
+    b_m : ndarray, shape (n,)
+        Input vector.
+    k_m : ndarray, shape (n,)
+        State feedback.
+    k_g : float
+        Reference gain of (5).
+    norm_G : L1NormResult
+        The certified ``‖G‖ℓ1`` of (7).
+    lambda_theta, lambda_xi : float
+        ``λθ = ‖G‖ℓ1 Lθ`` and ``λξ = ‖G‖ℓ1 Lξ`` of (6), (9), (10).
+    """
 
     A_m: Array
     b_m: Array
@@ -59,7 +105,7 @@ class L1Design:
     @property
     def condition_holds(self) -> bool:
         """The ℓ1-norm condition (6): ``λθ < 1`` (λξ is finite by construction)."""
-        return self.lambda_theta < 1.0 and np.isfinite(self.lambda_xi)
+        return bool(self.lambda_theta < 1.0 and np.isfinite(self.lambda_xi))
 
 
 def _filter_ss(filt: StateSpace | LowPassFilter, dt: float) -> StateSpace:
@@ -73,7 +119,29 @@ def _filter_ss(filt: StateSpace | LowPassFilter, dt: float) -> StateSpace:
 
 
 def design_quantities(model: AxisModel, k_m: ArrayLike, filt: StateSpace, params: ParameterBox) -> L1Design:
-    """Compute ``A_m``, ``k_g``, ``‖G‖ℓ1``, ``λθ``, ``λξ`` (equations (2), (5), (6), (7))."""
+    """Compute ``A_m``, ``k_g``, ``‖G‖ℓ1``, ``λθ``, ``λξ`` (equations (2), (5), (6), (7)).
+
+    Parameters
+    ----------
+    model : AxisModel
+        The nominal model ``(A, b_m)``.
+    k_m : array_like, shape (n,)
+        The state feedback (``A_m`` must be Schur).
+    filt : StateSpace
+        The filter C(z).
+    params : ParameterBox
+        Θ × Ξ.
+
+    Returns
+    -------
+    L1Design
+        The design quantities.
+
+    Raises
+    ------
+    DesignConditionError
+        ``A_m`` not Schur.
+    """
     km = as_vector("k_m", k_m, model.n)
     A_m = model.A - np.outer(model.b_m, km)
     rho = spectral_radius(A_m)
@@ -104,9 +172,26 @@ def bandwidth_scan(
 ) -> list[dict[str, float | bool]]:
     """Which filter bandwidths ω [rad/s] satisfy the ℓ1 condition (6) for this Θ, Ξ.
 
-    Returns one row per bandwidth: ``{"bandwidth_rad_s", "norm_G_l1", "lambda_theta", "lambda_xi",
-    "condition_holds"}``. The default grid is 40 log-spaced values from 0.1 rad/s to 0.9·π/dt.
-    (λθ need not be monotone in ω, so a grid is scanned rather than bisected.)
+    λθ need not be monotone in ω, so a grid is scanned rather than bisected.
+
+    Parameters
+    ----------
+    model : AxisModel
+        The axis's nominal model.
+    k_m : array_like, shape (n,)
+        The state feedback.
+    params : ParameterBox
+        Θ × Ξ.
+    bandwidths : array_like or None
+        The grid [rad/s]; default 40 log-spaced values from 0.1 rad/s to 0.9·π/dt.
+    order : int, default 1
+        The order of the low-pass filter.
+
+    Returns
+    -------
+    list of dict
+        One row per bandwidth: ``bandwidth_rad_s``, ``norm_G_l1``, ``lambda_theta``, ``lambda_xi``,
+        ``condition_holds``.
     """
     if bandwidths is None:
         bandwidths = np.geomspace(0.1, 0.9 * np.pi / model.dt, 40)
@@ -144,6 +229,21 @@ class L1AdaptiveController:
     rho0 : initial estimate ``ρ̂(0) ∈ Θ × Ξ`` (default: the projection of 0).
     adaptation_gain : γ ∈ (0, 2) scaling the update of (4); 1 is the paper's law.
     require_condition : refuse a design violating (6) (default True).
+    input_limits : (lo, hi) or None
+        The limits of the plant input ``u``; when ``u`` saturates, the predictor (3) and C(z) are fed the input
+        actually applied (anti-windup, ``docs/theory.md``). None (default): the paper's law exactly.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rampc.design import QuadrotorDesign
+    >>> ctrl = QuadrotorDesign().axes()[0].controller()       # the quadrotor's x axis
+    >>> ctrl.reset(np.zeros(2))
+    >>> u = ctrl.step(np.zeros(2), 0.5)                        # state [p, v], reference r = 0.5 m
+    >>> abs(u) < 1e-12                                        # C(z) is strictly proper: no reaction yet
+    True
+    >>> ctrl.design.condition_holds                           # the ℓ1-norm condition (6)
+    True
 
     Raises
     ------

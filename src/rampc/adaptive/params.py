@@ -16,6 +16,21 @@ class ParameterBox:
     """Θ × Ξ: boxes ``θ_min ≤ θ ≤ θ_max`` (Assumption 1) and ``ξ_min ≤ ξ ≤ ξ_max``.
 
     Orthogonal projection onto a box is component-wise clipping, so the projection in (4) is exact.
+
+    Parameters
+    ----------
+    theta_min, theta_max : ndarray, shape (n,)
+        The bounds of θ (``theta_min ≤ theta_max``).
+    xi_min, xi_max : float
+        The bounds of ξ (finite, ``xi_min ≤ xi_max``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rampc.adaptive import ParameterBox
+    >>> box = ParameterBox(np.array([-0.1, -0.6]), np.array([0.1, 0.2]), -4.0, 4.0)
+    >>> box.project(np.array([0.5, 0.0, -9.0])).tolist()
+    [0.1, 0.0, -4.0]
     """
 
     theta_min: Array

@@ -15,10 +15,26 @@ from rampc.linear.lti import Array, as_vector
 
 @dataclass(frozen=True)
 class L1LoopResult:
-    """Time series of one ℓ1 closed-loop run, ``T`` steps (arrays have ``T+1`` rows for states).
+    """Time series of one ℓ1 closed-loop run of ``T`` steps (:func:`simulate_l1_paper_plant`).
 
-    ``x``: plant state, ``x_hat``: predictor (3), ``x_ref``: reference system (8), ``x_id``: ideal system
-    (15), ``rho_hat``: estimates after each step, ``u``: plant input, ``u_l1``: adaptive component, ``r``.
+    Parameters
+    ----------
+    x : ndarray, shape (T+1, n)
+        The plant state.
+    x_hat : ndarray, shape (T+1, n)
+        The predictor (3).
+    x_ref : ndarray, shape (T+1, n)
+        The reference system (8).
+    x_id : ndarray, shape (T+1, n)
+        The ideal system (15).
+    rho_hat : ndarray, shape (T, n+1)
+        The estimates ``(θ̂, ξ̂)`` after each step.
+    u : ndarray, shape (T,)
+        The plant input.
+    u_l1 : ndarray, shape (T,)
+        Its adaptive component.
+    r : ndarray, shape (T,)
+        The reference.
     """
 
     x: Array
@@ -58,10 +74,25 @@ def simulate_l1_paper_plant(
     xi: float | Callable[[int], float],
     x0: ArrayLike | None = None,
 ) -> L1LoopResult:
-    """Run the ℓ1 controller on plant (1) and, alongside, the reference system (8) and ideal system (15).
+    """Run the ℓ1 controller on plant (1) and, alongside, the reference system (8) and the ideal system (15).
 
-    ``r`` is the reference sequence ``r(0..T−1)``; θ, ξ constant or functions of ``k``. The controller is
-    reset to ``x0`` (zero by default).
+    Parameters
+    ----------
+    ctrl : L1AdaptiveController
+        The controller (reset to ``x0`` first).
+    r : array_like, shape (T,)
+        The reference sequence ``r(0 … T−1)``.
+    theta : array_like or callable
+        θ of (1): constant, or a function ``k ↦ θ(k)``.
+    xi : float or callable
+        ξ of (1): constant, or a function ``k ↦ ξ(k)``.
+    x0 : array_like or None
+        The initial state (zero by default).
+
+    Returns
+    -------
+    L1LoopResult
+        The time series.
     """
     model = ctrl.model
     n = model.n

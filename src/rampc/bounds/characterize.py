@@ -30,7 +30,19 @@ from rampc.sets.zonotope import Zonotope
 
 @dataclass(frozen=True)
 class StepTest:
-    """A step of ``amplitude`` on axis ``axis`` (index) at ``at_s``, the other axes held; lasts ``duration_s``."""
+    """A step of ``amplitude`` on one axis at ``at_s``, the other axes held; it lasts ``duration_s``.
+
+    Parameters
+    ----------
+    axis : int
+        The axis index.
+    amplitude : float
+        The step [the axis output's unit].
+    duration_s : float
+        The run's duration [s].
+    at_s : float, default 0.5
+        When the step happens [s].
+    """
 
     axis: int
     amplitude: float
@@ -46,8 +58,17 @@ class StepTest:
 
 @dataclass(frozen=True)
 class SumOfSines:
-    """A smooth excitation: ``home + ramp(t)·Σ a sin(2π f t + φ)`` per axis; ``terms`` are
-    ``(axis, amplitude, frequency_hz, phase_rad)``; ``ramp(t) = min(t / ramp_s, 1)``."""
+    """A smooth excitation ``home + ramp(t)·Σ a sin(2π f t + φ)`` per axis, ``ramp(t) = min(t / ramp_s, 1)``.
+
+    Parameters
+    ----------
+    duration_s : float
+        The run's duration [s].
+    terms : tuple of (axis, amplitude, frequency_hz, phase_rad)
+        The sine terms.
+    ramp_s : float, default 2.0
+        The ramp-in time [s].
+    """
 
     duration_s: float
     terms: tuple[tuple[int, float, float, float], ...]
@@ -66,9 +87,26 @@ class SumOfSines:
 
 @dataclass(frozen=True)
 class CharacterizationPlan:
-    """What to run: step tests, excitations, the hold position, the margin on the boxes, the coverage target,
-    the method whose box is Γ, and the seeds (``seed`` and ``seed_offset``: the plant of the j-th run gets
-    ``seed_offset + j``)."""
+    """What :func:`characterize` runs: step tests, excitations, the hold position, the margin on the boxes, the coverage
+    target, the method whose box is Γ, and the seeds.
+
+    Parameters
+    ----------
+    home : tuple of float
+        The hold position, one per axis.
+    steps : tuple of StepTest
+        The step tests.
+    excitations : tuple of SumOfSines
+        The smooth excitations for the residuals.
+    margin : float, default 1.2
+        The factor on the observed maxima.
+    method : str, default "residual"
+        Which box is Γ: ``"residual"`` (one-step residuals of all runs) or ``"step"`` (the paper's step deviation).
+    coverage_epsilon, coverage_beta : float
+        The scenario-approach target: a new residual outside Γ with probability ≤ ε, at confidence 1 − β.
+    seed, seed_offset : int
+        The plant of the j-th run is built with the seed ``seed_offset + j`` (and ``seed`` for the excitations).
+    """
 
     home: tuple[float, ...]
     steps: tuple[StepTest, ...]
@@ -130,7 +168,30 @@ class CharacterizationPlan:
 
 @dataclass(frozen=True)
 class Characterization:
-    """Per axis: the step-deviation box, the residual box, the (16) bound; and W for the tube."""
+    """The result of :func:`characterize`: per axis the step-deviation box, the residual box, the (16) bound, and W for
+    the tube (:meth:`gamma_vector`, :attr:`W`).
+
+    Parameters
+    ----------
+    step_deviation : dict of str to GammaBox
+        Per axis, ``max |x − x_id|`` over the step tests (the paper's method), times the margin.
+    residual : dict of str to GammaBox
+        Per axis, the one-step residual box over all runs (Γ of this project's default method).
+    step_residual : dict of str to GammaBox
+        Per axis, the one-step residual box over the step tests only.
+    theory_ideal_deviation : dict of str to float
+        Per axis, the a-priori bound (16).
+    method : str
+        Which box is Γ: ``"residual"`` or ``"step"``.
+    runs : dict of str to list of dict
+        What was run (per kind), for the record.
+    coverage : dict or None
+        Per axis, the scenario-approach statement of the residual box (:func:`coverage_statement`).
+    conditions : dict or None
+        The plant conditions the characterisation covers (recorded from the caller).
+    axes : tuple of str
+        The axis names, in the stacked order.
+    """
 
     step_deviation: dict[str, GammaBox]
     residual: dict[str, GammaBox]
@@ -201,14 +262,32 @@ def characterize(plant_factory: Callable[[int], Plant], design: Any, plan: Chara
                  conditions: Mapping[str, Any] | None = None,
                  progress: Callable[[int, int], None] | None = None, *,
                  reference_bounds: Sequence[float] | None = None) -> Characterization:
-    """Run ``plan`` on plants from ``plant_factory(seed)`` with the ℓ1 controllers of ``design`` (a
-    :class:`~rampc.design.ControllerDesign`, :class:`~rampc.design.QuadrotorDesign` or a sequence of
-    :class:`~rampc.design.AxisDesign`); ``conditions`` describes the plant's conditions and is recorded.
+    """Characterise Γ on any plant: run ``plan`` on plants from ``plant_factory(seed)`` with the ℓ1 controllers of
+    ``design``.
 
-    Returns the per-axis boxes, the (16) bound, and the coverage statement of the residual box (scenario
-    approach). The (16) bound is for ``‖r‖∞ ≤`` the plan's largest reference from the hold state, or, with
-    ``reference_bounds`` (one per axis, e.g. the MPC's input box: what the closed loop may command), for
-    those from the bound's default initial state.
+    The (16) bound is for ``‖r‖∞ ≤`` the plan's largest reference from the hold state, or, with
+    ``reference_bounds`` (one per axis, e.g. the MPC's input box: what the closed loop may command), for those
+    from the bound's default initial state.
+
+    Parameters
+    ----------
+    plant_factory : callable
+        ``seed ↦`` a fresh :class:`~rampc.plants.Plant` at the design's rate.
+    design : ControllerDesign, QuadrotorDesign or sequence of AxisDesign
+        Whose ℓ1 controllers fly the tests.
+    plan : CharacterizationPlan
+        What to run.
+    conditions : mapping or None
+        The plant's conditions, recorded in the result.
+    progress : callable or None
+        ``(done, total) ↦ None``, called after each run.
+    reference_bounds : sequence of float or None
+        Per axis, the reference bound of (16).
+
+    Returns
+    -------
+    Characterization
+        The per-axis boxes, the (16) bound, and the coverage statement of the residual box (scenario approach).
     """
     axes = _axes_of(design)
     names = tuple(a.name for a in axes)

@@ -19,7 +19,19 @@ from rampc.linear.lti import Array
 
 @dataclass(frozen=True)
 class GammaBox:
-    """A symmetric box: ``half_widths`` (per state component) = ``margin`` × observed maximum."""
+    """A symmetric box: ``half_widths`` (per state component) = ``margin`` × the observed maximum.
+
+    Parameters
+    ----------
+    half_widths : ndarray, shape (n,)
+        The box.
+    observed_max : ndarray, shape (n,)
+        The largest observed magnitude per component.
+    margin : float
+        The factor applied.
+    samples : int
+        The number of samples observed.
+    """
 
     half_widths: Array
     observed_max: Array
@@ -59,6 +71,21 @@ def coverage_statement(samples: int, components: int, epsilon: float) -> dict[st
     enlarges the box. Closed-loop residuals are correlated in time and depend on the operating condition, so
     the i.i.d. premise is an idealisation: the run-time monitor (:class:`~rampc.closed_loop.GammaMonitor`)
     measures the actual exceedance rate.
+
+    Parameters
+    ----------
+    samples : int
+        The number n of residual samples per component.
+    components : int
+        The number c of components of the box.
+    epsilon : float
+        The violation level ε.
+
+    Returns
+    -------
+    dict
+        ``samples``, ``components``, ``epsilon``, ``violation_probability_bound`` (c·ε), ``confidence``, a
+        ``statement`` and its ``reference``.
     """
     beta = float(min(1.0, components * (1.0 - epsilon) ** samples))
     return {
@@ -76,6 +103,24 @@ def residuals(x: Array, r: Array, A: Array, B: Array) -> Array:
 
 
 def residual_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, margin: float) -> GammaBox:
+    """The box of the one-step residuals ``γ(k) = x(k+1) − A x(k) − B r(k)`` of (17) over runs.
+
+    Parameters
+    ----------
+    x_runs : list of ndarray, each (T+1, n)
+        The measured states of each run.
+    r_runs : list of ndarray, each (T, m)
+        The references applied.
+    A, B : ndarray
+        The ideal model ``(A_m, b_m k_g)``.
+    margin : float
+        The factor on the observed maximum.
+
+    Returns
+    -------
+    GammaBox
+        The box.
+    """
     return _box(np.vstack([residuals(x, r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]), margin)
 
 
@@ -94,5 +139,23 @@ def ideal_response(x0: Array, r: Array, A: Array, B: Array) -> Array:
 
 
 def deviation_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, margin: float) -> GammaBox:
+    """The paper's step method: the box of ``x − x_id`` over runs, ``x_id`` the ideal model (15) from the same start.
+
+    Parameters
+    ----------
+    x_runs : list of ndarray, each (T+1, n)
+        The measured states of each run.
+    r_runs : list of ndarray, each (T, m)
+        The references applied.
+    A, B : ndarray
+        The ideal model ``(A_m, b_m k_g)``.
+    margin : float
+        The factor on the observed maximum.
+
+    Returns
+    -------
+    GammaBox
+        The box.
+    """
     devs = [x - ideal_response(x[0], r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]
     return _box(np.vstack(devs), margin)

@@ -30,7 +30,20 @@ from rampc.linear.norms import l1_norm
 
 
 def h1_coefficient(A_m: Array, b_m: Array) -> Array:
-    """``c0`` with ``c0ᵀ (zI − A_m)^{-1} b_m = z^{n−1} / det(zI − A_m)``."""
+    """``c0`` with ``c0ᵀ (zI − A_m)^{-1} b_m = z^{n−1} / det(zI − A_m)`` (for ``H1`` of Theorem 2).
+
+    Parameters
+    ----------
+    A_m : ndarray, shape (n, n)
+        The closed-loop state matrix.
+    b_m : ndarray, shape (n,)
+        Input vector.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``c0``.
+    """
     n = A_m.shape[0]
     d = np.real(np.poly(A_m))  # [1, d1, ..., dn]
     Mc = controllability_matrix(A_m, b_m)  # Markov parameters m_k = c0ᵀ A^{k-1} b = (Mcᵀ c0)_k
@@ -45,7 +58,20 @@ def h1_coefficient(A_m: Array, b_m: Array) -> Array:
 
 
 def h1_transfer(ctrl: L1AdaptiveController) -> tuple[StateSpace, Array]:
-    """``H1(z)`` (n inputs x̃, 1 output) of Theorem 2, and the ``c0`` used."""
+    """``H1(z)`` of Theorem 2 (n inputs x̃, 1 output) with ``C η̃ = H1 x̃``, and the ``c0`` used.
+
+    Parameters
+    ----------
+    ctrl : L1AdaptiveController
+        The controller.
+
+    Returns
+    -------
+    H1 : StateSpace
+        The transfer function.
+    c0 : ndarray, shape (n,)
+        The coefficients (:func:`h1_coefficient`).
+    """
     A_m, b = ctrl.design.A_m, ctrl.model.b_m
     n = A_m.shape[0]
     c0 = h1_coefficient(A_m, b)
@@ -61,7 +87,19 @@ def h1_transfer(ctrl: L1AdaptiveController) -> tuple[StateSpace, Array]:
 
 @dataclass(frozen=True)
 class IdealDeviationTerms:
-    """The four terms of (16), each in the state's units."""
+    """The four terms of (16), each in the state's units.
+
+    Parameters
+    ----------
+    reference : float
+        The reference term.
+    prediction : float
+        The prediction-error term (through ``H H1``).
+    parametric : float
+        The term of the parametric uncertainty (``λθ``).
+    disturbance : float
+        The term of the disturbance (``λξ``).
+    """
 
     reference: float  # ‖H(z) k_g (C(z) − 1)‖ℓ1 ‖r‖ℓ∞
     prediction: float  # ‖H(z) H1(z)‖ℓ1 ‖x̃‖ℓ∞
@@ -80,10 +118,44 @@ class IdealDeviationTerms:
 
 @dataclass(frozen=True)
 class L1BoundsReport:
-    """The bounds (12), (13), (16) of one axis with every ingredient, for a reference with ``‖r‖∞ ≤ r_max``.
+    """The bounds (12), (13), (16) of one axis with every ingredient, for a reference with ``‖r‖∞ ≤ r_max``
+    (:func:`l1_bounds`).
 
-    ``prediction_error_used`` is ``‖x̃‖ℓ∞`` as it enters (13) and (16): the bound (12), unless an observed
-    value was passed (to check the implications of Theorems 1 and 2 on a given run).
+    Parameters
+    ----------
+    axis : str
+        The axis name.
+    r_max : float
+        The reference bound.
+    w, mu : float
+        The constants of (12).
+    lambda_min_P : float
+        ``λmin(P)`` of (12).
+    rho_max : float
+        The largest ``‖ρ‖`` over Θ × Ξ.
+    prediction_error : float
+        The bound (12) on ``‖x̃‖ℓ∞``.
+    prediction_error_used : float
+        ``‖x̃‖ℓ∞`` as it enters (13) and (16): the bound (12), unless an observed value was passed (to check the
+        implications of Theorems 1 and 2 on a given run).
+    norm_C_l1, norm_G_l1, norm_HkgC_l1, norm_HkgCm1_l1, norm_HH1_l1 : float
+        The certified ℓ1 norms that enter (11)–(16).
+    lambda_theta, lambda_xi : float
+        ``λθ``, ``λξ`` of (6).
+    reference_system_bound : float
+        (11).
+    reference_deviation : float
+        (13): ``‖x − x_ref‖ℓ∞``.
+    state_bound : float
+        ``‖x‖ ≤ (11) + (13)``.
+    predictor_bound : float
+        ``‖x̂‖ ≤ ‖x‖ + ‖x̃‖``.
+    ideal_deviation : float
+        (16): ``‖x − x_id‖ℓ∞``.
+    ideal_deviation_terms : IdealDeviationTerms
+        Its four terms.
+    c0 : tuple of float
+        The coefficients of ``H1`` (:func:`h1_coefficient`).
     """
 
     axis: str
@@ -119,7 +191,24 @@ class L1BoundsReport:
 
 def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float = 1.0,
                            R: ArrayLike | None = None) -> tuple[float, float]:
-    """(12): ``sqrt((e^{w ρ_max} − 1) / (μ λmin(P)))`` with ``P = A_mᵀ P A_m + R + I``. Returns (bound, λmin)."""
+    """The bound (12): ``sqrt((e^{w ρ_max} − 1) / (μ λmin(P)))`` with ``P = A_mᵀ P A_m + R + I``.
+
+    Parameters
+    ----------
+    ctrl : L1AdaptiveController
+        The controller.
+    w, mu : float, default 1.0
+        The constants of (12), > 0.
+    R : array_like or None
+        Positive definite (identity by default).
+
+    Returns
+    -------
+    bound : float
+        (12).
+    lambda_min : float
+        ``λmin(P)``.
+    """
     if not (w > 0 and mu > 0):
         raise ConfigurationError(f"(12) needs w > 0 and μ > 0; got w = {w}, μ = {mu}")
     n = ctrl.model.n
@@ -146,9 +235,30 @@ def l1_bounds(
 
     Parameters
     ----------
-    observed_prediction_error, observed_predictor_norm : if given, ``‖x̃‖ℓ∞`` and ``‖x̂‖ℓ∞`` of a run are
-        used in (13) and (16) in place of their a-priori bounds: the result then bounds that run's
-        deviations by the theorems' derivations alone (independent of the loose constants of (12)).
+    ctrl : L1AdaptiveController
+        The controller; (6) must hold.
+    r_max : float
+        The reference bound, ≥ 0.
+    x0 : array_like or None
+        The initial state (zero by default).
+    w, mu : float, default 1.0
+        The constants of (12).
+    R : array_like or None
+        The weight of the Lyapunov equation of (12) (identity by default).
+    observed_prediction_error, observed_predictor_norm : float or None
+        If given, ``‖x̃‖ℓ∞`` and ``‖x̂‖ℓ∞`` of a run are used in (13) and (16) in place of their a-priori bounds:
+        the result then bounds that run's deviations by the theorems' derivations alone (independent of the loose
+        constants of (12)).
+
+    Returns
+    -------
+    L1BoundsReport
+        Every bound with its ingredients.
+
+    Raises
+    ------
+    DesignConditionError
+        (6) does not hold.
     """
     if not (np.isfinite(r_max) and r_max >= 0):
         raise ConfigurationError(f"r_max must be ≥ 0; got {r_max}")

@@ -16,7 +16,20 @@ from rampc.linear.lti import StateSpace, spectral_radius
 
 
 def validate_filter(C: StateSpace, tol: float = 1e-9) -> None:
-    """Raise :class:`DesignConditionError` naming the property of C(z) that fails."""
+    """Check that C(z) is admissible for the control law (5): SISO, Schur stable, strictly proper, unit DC gain.
+
+    Parameters
+    ----------
+    C : StateSpace
+        The filter.
+    tol : float, default 1e-9
+        Tolerance of the DC-gain and feed-through checks.
+
+    Raises
+    ------
+    DesignConditionError
+        Naming the property of C(z) that fails.
+    """
     if C.n_inputs != 1 or C.n_outputs != 1:
         raise DesignConditionError(
             f"C(z) must be single-input single-output; got {C.n_inputs} inputs, {C.n_outputs} outputs"

@@ -46,7 +46,18 @@ def as_vector(name: str, value: ArrayLike, n: int | None = None) -> Array:
 
 
 def spectral_radius(A: ArrayLike) -> float:
-    """Largest eigenvalue modulus of a square matrix."""
+    """Largest eigenvalue modulus of a square matrix.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        A square matrix.
+
+    Returns
+    -------
+    float
+        ``max |λ_i(A)|``.
+    """
     A = np.asarray(A, dtype=float)
     if A.size == 0:
         return 0.0
@@ -54,7 +65,20 @@ def spectral_radius(A: ArrayLike) -> float:
 
 
 def is_schur(A: ArrayLike, margin: float = 0.0) -> bool:
-    """True if every eigenvalue of ``A`` lies strictly inside the circle of radius ``1 - margin``."""
+    """Whether every eigenvalue of ``A`` lies strictly inside the circle of radius ``1 − margin``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        A square matrix.
+    margin : float, default 0.0
+        Stability margin.
+
+    Returns
+    -------
+    bool
+        True for a Schur-stable ``A`` (with the margin).
+    """
     return spectral_radius(A) < 1.0 - margin
 
 
@@ -82,7 +106,22 @@ def controllability_matrix(A: ArrayLike, B: ArrayLike) -> Array:
 
 
 def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
-    """Rank test on the controllability matrix, relative tolerance ``tol``."""
+    """Whether ``(A, B)`` is controllable: the rank test on ``[B, AB, …, A^{n−1}B]``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    tol : float, default 1e-9
+        Relative tolerance of the rank test (on the singular values).
+
+    Returns
+    -------
+    bool
+        True when the controllability matrix has rank n.
+    """
     Mc = controllability_matrix(A, B)
     s = np.linalg.svd(Mc, compute_uv=False)
     return bool(s.size and s[-1] > tol * max(1.0, s[0])) and np.linalg.matrix_rank(Mc) == np.shape(A)[0]
@@ -90,7 +129,21 @@ def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
 
 @dataclass(frozen=True)
 class StateSpace:
-    """A discrete-time LTI system ``(A, B, C, D)`` with sample time ``dt`` [s]."""
+    """A discrete-time LTI system ``x+ = A x + B u``, ``y = C x + D u`` with sample time ``dt`` [s].
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix.
+    B : ndarray, shape (n, m)
+        Input matrix.
+    C : ndarray, shape (p, n)
+        Output matrix.
+    D : ndarray, shape (p, m)
+        Feed-through matrix.
+    dt : float, default 1.0
+        Sample time [s].
+    """
 
     A: Array
     B: Array
@@ -193,7 +246,20 @@ class StateSpace:
 
 
 def tf2ss(num: ArrayLike, den: ArrayLike, dt: float) -> StateSpace:
-    """SISO transfer function in powers of ``z`` (highest first) → controllable-canonical state space."""
+    """SISO transfer function in powers of ``z`` (highest first) → controllable-canonical state space.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Numerator and denominator coefficients, highest power first; ``len(num) ≤ len(den)``.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    StateSpace
+        A realisation with one input and one output.
+    """
     nu: Array = np.atleast_1d(np.asarray(num, dtype=float))
     de: Array = np.atleast_1d(np.asarray(den, dtype=float))
     nu = np.asarray(np.trim_zeros(nu, "f"), dtype=float) if np.any(nu) else np.zeros(1)
@@ -222,7 +288,24 @@ def tf2ss(num: ArrayLike, den: ArrayLike, dt: float) -> StateSpace:
 
 
 def zoh(A_c: ArrayLike, B_c: ArrayLike, dt: float) -> tuple[Array, Array]:
-    """Zero-order-hold discretisation of ``ẋ = A_c x + B_c u`` with sample time ``dt`` [s]."""
+    """Zero-order-hold discretisation of ``ẋ = A_c x + B_c u`` with sample time ``dt`` [s].
+
+    Parameters
+    ----------
+    A_c : array_like, shape (n, n)
+        Continuous-time state matrix.
+    B_c : array_like, shape (n, m)
+        Continuous-time input matrix.
+    dt : float
+        Sample time [s], > 0.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        ``e^{A_c dt}``.
+    B : ndarray, shape (n, m)
+        ``∫₀^dt e^{A_c s} ds B_c``.
+    """
     A_c = as_matrix("A_c", A_c)
     n = A_c.shape[0]
     B_c = as_matrix("B_c", B_c, (n, None))
@@ -237,7 +320,26 @@ def zoh(A_c: ArrayLike, B_c: ArrayLike, dt: float) -> tuple[Array, Array]:
 
 
 def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array, Array]:
-    """Discrete LQR: returns ``(K, P)`` with ``u = −K x`` optimal for ``Σ xᵀQx + uᵀRu`` and ``P`` the DARE."""
+    """Discrete LQR: ``u = −K x`` optimal for ``Σ xᵀQx + uᵀRu`` on ``x+ = A x + B u``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    Q : array_like, shape (n, n)
+        State weight, positive semidefinite.
+    R : array_like, shape (m, m)
+        Input weight, positive definite.
+
+    Returns
+    -------
+    K : ndarray, shape (m, n)
+        The optimal gain (``u = −K x``).
+    P : ndarray, shape (n, n)
+        The stabilising solution of the discrete algebraic Riccati equation.
+    """
     A = as_matrix("A", A)
     B = as_matrix("B", B, (A.shape[0], None))
     Q = as_matrix("Q", Q, A.shape)
@@ -254,7 +356,27 @@ def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array,
 
 
 def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
-    """Single-input pole placement (Ackermann): ``k`` with ``eig(A − b kᵀ) = poles``."""
+    """Single-input pole placement (Ackermann): ``k`` with ``eig(A − b kᵀ) = poles``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    b : array_like, shape (n,)
+        Input vector; ``(A, b)`` must be controllable.
+    poles : array_like, shape (n,)
+        The desired eigenvalues (complex ones in conjugate pairs).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The gain ``k``.
+
+    Raises
+    ------
+    ConfigurationError
+        Wrong shapes, or ``(A, b)`` not controllable.
+    """
     A = as_matrix("A", A)
     n = A.shape[0]
     b = as_vector("b", b, n).reshape(n, 1)
@@ -277,7 +399,22 @@ def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
 
 
 def reference_gain(A_m: ArrayLike, b_m: ArrayLike, c_m: ArrayLike) -> float:
-    """``k_g = (c_mᵀ (I − A_m)^{-1} b_m)^{-1}`` of the control law (5): unit DC gain from r to y."""
+    """``k_g = (c_mᵀ (I − A_m)^{-1} b_m)^{-1}`` of the control law (5): unit DC gain from ``r`` to ``y = c_mᵀx``.
+
+    Parameters
+    ----------
+    A_m : array_like, shape (n, n)
+        The closed-loop state matrix ``A − b_m k_mᵀ`` (Schur).
+    b_m : array_like, shape (n,)
+        Input vector.
+    c_m : array_like, shape (n,)
+        Output vector.
+
+    Returns
+    -------
+    float
+        ``k_g``.
+    """
     A_m = as_matrix("A_m", A_m)
     n = A_m.shape[0]
     b = as_vector("b_m", b_m, n)

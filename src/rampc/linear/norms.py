@@ -74,10 +74,20 @@ def l1_norm(
 
     Parameters
     ----------
-    sys : the system; it must be Schur stable (else the norm is infinite and this raises).
-    atol, rtol : stop once the certified tail of every output is ≤ ``max(atol, rtol·partial)``.
-    max_samples : hard cap on summed samples; reaching it is not an error: ``upper`` stays certified.
-    block : samples computed per vectorised block.
+    sys : StateSpace
+        The system; it must be Schur stable (else the norm is infinite and this raises).
+    atol, rtol : float
+        Stop once the certified tail of every output is ≤ ``max(atol, rtol·partial)``.
+    max_samples : int
+        Hard cap on summed samples; reaching it is not an error: ``upper`` stays certified.
+    block : int
+        Samples computed per vectorised block.
+
+    Returns
+    -------
+    L1NormResult
+        ``lower`` (the partial sum), ``upper`` (partial sum plus the certified tail bound) and the samples used;
+        the norm lies in ``[lower, upper]``.
 
     Raises
     ------

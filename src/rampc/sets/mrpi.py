@@ -22,16 +22,24 @@ from rampc.sets.zonotope import Zonotope
 
 @dataclass(frozen=True)
 class MRPIResult:
-    """Z with its certificate.
+    """Z with its certificate (:func:`mrpi_outer`).
 
-    Attributes
+    Parameters
     ----------
-    Z : the invariant set (a zonotope).
-    s, alpha : the Raković parameters (per block: the largest s, the largest α).
-    epsilon_requested, epsilon_achieved : ``α/(1−α)·M(s)`` achieved (≤ requested).
-    certified : ``A_K Z ⊕ W ⊆ Z`` verified by support functions on every facet normal of Z.
-    certificate_margin : ``min_i (h_Z(f_i) − h_{A_K Z}(f_i) − h_W(f_i))`` (≥ −tol when certified).
-    reduced_from : number of generators before order reduction (0 if none was applied).
+    Z : Zonotope
+        The invariant set.
+    s : int
+        The Raković truncation index (per block: the largest).
+    alpha : float
+        The Raković contraction ``A_K^s W ⊆ α W`` (per block: the largest).
+    epsilon_requested, epsilon_achieved : float
+        The requested accuracy and the achieved ``α/(1−α)·M(s)`` (≤ requested; including an order reduction).
+    certified : bool
+        ``A_K Z ⊕ W ⊆ Z`` verified by support functions on every facet normal of Z.
+    certificate_margin : float
+        ``min_i (h_Z(f_i) − h_{A_K Z}(f_i) − h_W(f_i))`` (≥ −tol when certified).
+    reduced_from : int, default 0
+        Number of generators before order reduction (0 if none was applied).
     """
 
     Z: Zonotope
@@ -87,6 +95,18 @@ def hausdorff_inf_outer(Zo: Zonotope, Z: Zonotope) -> float:
     kinks where ``d ⟂ g`` for a generator g of either set, so its maximum is at a kink or an edge end (growth
     along the coordinate axes alone is not enough: the difference is not convex). In other dimensions, the
     valid upper bound ``max_i h_Zo(±e_i) ∓ c_i`` (``h_Z(d) ≥ dᵀc`` since Z contains its centre c).
+
+    Parameters
+    ----------
+    Zo : Zonotope
+        The outer set.
+    Z : Zonotope
+        The inner set.
+
+    Returns
+    -------
+    float
+        The distance (exact in 2-D, an upper bound otherwise).
     """
     n = Zo.dim
     if n != 2:
@@ -166,7 +186,24 @@ def _blocks(A: Array, W: Zonotope) -> list[np.ndarray]:
 
 
 def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> float:
-    """``min over facets f of Z: h_Z(f) − h_{A_K Z}(f) − h_W(f)`` (≥ −tol ⇔ ``A_K Z ⊕ W ⊆ Z``)."""
+    """The invariance certificate of Z: ``min over facets f of Z: h_Z(f) − h_{A_K Z}(f) − h_W(f)``.
+
+    Parameters
+    ----------
+    A_K : array_like, shape (n, n)
+        The closed-loop matrix ``A + B K``.
+    W : Zonotope
+        The disturbance set.
+    Z : Zonotope
+        The candidate invariant set.
+    tol : float, default 1e-9
+        Tolerance used for the facet enumeration.
+
+    Returns
+    -------
+    float
+        The margin; ``≥ −tol`` ⇔ ``A_K Z ⊕ W ⊆ Z``.
+    """
     A = as_matrix("A_K", A_K)
     H = Z.to_hpolytope()
     lhs = np.atleast_1d(Z.linear_map(A).support(H.F)) + np.atleast_1d(W.support(H.F))
@@ -180,10 +217,26 @@ def mrpi_outer(
     max_terms: int = 20000,
     max_generators: int | None = None,
 ) -> MRPIResult:
-    """ε-outer mRPI approximation Z for ``e+ = A_K e + w``, ``w ∈ W`` (W a zonotope centred at 0).
+    """ε-outer mRPI approximation Z for ``e+ = A_K e + w``, ``w ∈ W`` (W a zonotope centred at 0; Raković et al. 2005).
 
-    ``max_generators`` (per block) enables the certified outer order reduction :func:`reduce_rpi`; the
-    reported ``epsilon_achieved`` then includes what the reduction added.
+    Parameters
+    ----------
+    A_K : array_like, shape (n, n)
+        The Schur-stable closed-loop matrix.
+    W : Zonotope
+        The disturbance set.
+    epsilon : float, default 1e-3
+        The accuracy in the ∞-norm (Hausdorff distance to the true mRPI set).
+    max_terms : int, default 20000
+        The largest truncation index tried.
+    max_generators : int or None
+        Per block, enables the certified outer order reduction :func:`reduce_rpi`; the reported
+        ``epsilon_achieved`` then includes what the reduction added.
+
+    Returns
+    -------
+    MRPIResult
+        Z with its certificate.
 
     Raises
     ------

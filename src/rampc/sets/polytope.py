@@ -36,7 +36,15 @@ def _directions(d: ArrayLike, dim: int) -> tuple[Array, bool]:
 
 @dataclass(frozen=True)
 class HPolytope:
-    """``{x : F x ≤ g}``; rows with ``g = +inf`` are allowed (and ignored)."""
+    """The polytope ``{x : F x ≤ g}``; rows with ``g = +inf`` are allowed (and ignored).
+
+    Parameters
+    ----------
+    F : ndarray, shape (m, n)
+        Row normals.
+    g : ndarray, shape (m,)
+        Offsets (``+inf``: no bound; NaN is refused).
+    """
 
     F: Array
     g: Array
@@ -169,7 +177,13 @@ class HPolytope:
 
 @dataclass(frozen=True)
 class VPolytope:
-    """Convex hull of the rows of ``V``."""
+    """The convex hull of the rows of ``V``.
+
+    Parameters
+    ----------
+    V : ndarray, shape (k, n)
+        The points (vertices or a superset of them).
+    """
 
     V: Array
 

@@ -30,16 +30,24 @@ from rampc.sets.polytope import HPolytope
 
 @dataclass(frozen=True)
 class TrackingSet:
-    """``Ω = {(x, θ) : G_x x + G_θ θ ≤ g}`` with ``x_s = M_x θ``, ``u_s = M_u θ``.
+    """The invariant set for tracking ``Ω = {(x, θ) : G_x x + G_θ θ ≤ g}`` with ``x_s = M_x θ``, ``u_s = M_u θ``.
 
-    Attributes
+    Parameters
     ----------
-    G_x, G_theta, g : the rows.
-    M_x, M_u : the steady-state parametrisation.
-    lam : the contraction of the steady-state constraints.
-    k_star : the largest k whose rows were needed (per block: the largest).
-    certified : invariance and constraint satisfaction verified by LPs; ``certificate_margin`` the smallest
-        slack of those checks (≥ −tol when certified).
+    G_x, G_theta : ndarray
+        The rows on x (m, nx) and on θ (m, nθ).
+    g : ndarray, shape (m,)
+        The offsets.
+    M_x, M_u : ndarray
+        The steady-state parametrisation (:func:`steady_state_basis`).
+    lam : float
+        The contraction λ of the steady-state constraints.
+    k_star : int
+        The largest k whose rows were needed (per block: the largest).
+    certified : bool
+        Invariance and constraint satisfaction verified by LPs.
+    certificate_margin : float
+        The smallest slack of those checks (≥ −tol when certified).
     """
 
     G_x: Array
@@ -62,7 +70,27 @@ class TrackingSet:
 
 
 def steady_state_basis(A: Array, B: Array) -> tuple[Array, Array]:
-    """``(M_x, M_u)``: an orthonormal basis of ``{(x, u) : x = A x + B u}``."""
+    """An orthonormal basis ``(M_x, M_u)`` of the steady states ``{(x, u) : x = A x + B u}``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix.
+    B : ndarray, shape (n, m)
+        Input matrix.
+
+    Returns
+    -------
+    M_x : ndarray, shape (n, k)
+        The state part of the basis.
+    M_u : ndarray, shape (m, k)
+        The input part.
+
+    Raises
+    ------
+    SetComputationError
+        The model has no steady state other than the origin.
+    """
     nx = A.shape[0]
     N = sla.null_space(np.hstack([A - np.eye(nx), B]))
     if N.shape[1] == 0:
@@ -151,16 +179,41 @@ def tracking_invariant_set(
     tol: float = 1e-9,
     mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
 ) -> TrackingSet:
-    """The invariant set for tracking of ``x+ = Ax + Bu`` under ``u = u_s + K(x − x_s)`` within ``X`` and
-    ``u_lower ≤ u ≤ u_upper`` (pass the tube's tightened X ⊖ Z, U ⊖ KZ), steady states λ-contracted.
+    """The invariant set for tracking of ``x+ = Ax + Bu`` under ``u = u_s + K(x − x_s)``, steady states λ-contracted.
 
-    ``mixed = (F_s, G_s, h_s)`` adds the state–input rows ``F_s x + G_s u ≤ h_s`` (finite ``h_s``), with
-    ``u = K x + (M_u − K M_x) θ`` inside the set and ``(F_s M_x + G_s M_u) θ`` λ-contracted for the steady state.
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    K : array_like, shape (m, n)
+        The terminal gain (``A + BK`` Schur).
+    X : HPolytope
+        The state constraints (pass the tube's tightened X ⊖ Z); bounded.
+    u_lower, u_upper : array_like, shape (m,)
+        The input box (the tube's U ⊖ KZ); finite.
+    lam : float, default 0.99
+        The contraction of the steady-state constraints, in (0, 1).
+    max_steps : int, default 400
+        The largest k of the rows ``H Φ^k w ≤ h`` tried.
+    tol : float, default 1e-9
+        Redundancy and certificate tolerance.
+    mixed : tuple (F_s, G_s, h_s) or None
+        State–input rows ``F_s x + G_s u ≤ h_s`` (finite ``h_s``), with ``u = K x + (M_u − K M_x) θ`` inside the set
+        and ``(F_s M_x + G_s M_u) θ`` λ-contracted for the steady state.
+
+    Returns
+    -------
+    TrackingSet
+        The set with its certificate.
 
     Raises
     ------
-    ConfigurationError : bad shapes, ``A + BK`` not Schur, λ outside (0, 1), unbounded constraint sets.
-    SetComputationError : empty, or not determined within ``max_steps``.
+    ConfigurationError
+        Bad shapes, ``A + BK`` not Schur, λ outside (0, 1), unbounded constraint sets.
+    SetComputationError
+        Empty, or not determined within ``max_steps``.
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)

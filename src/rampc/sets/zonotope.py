@@ -19,7 +19,26 @@ from rampc.sets.polytope import HPolytope, _directions
 
 @dataclass(frozen=True)
 class Zonotope:
-    """``{c + G λ : ‖λ‖∞ ≤ 1}`` with centre ``c`` (n,) and generators ``G`` (n, p)."""
+    """The zonotope ``{c + G λ : ‖λ‖∞ ≤ 1}``.
+
+    Parameters
+    ----------
+    c : ndarray, shape (n,)
+        Centre.
+    G : ndarray, shape (n, p)
+        Generators (columns).
+    blocks : tuple of tuple of int, default ()
+        Optional independent coordinate blocks (a product of lower-dimensional zonotopes, e.g. one per axis):
+        operations that need facets work block by block.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rampc.sets import Zonotope
+    >>> Z = Zonotope.box([0.1, 0.5])
+    >>> float(Z.support(np.array([1.0, 1.0])))
+    0.6
+    """
 
     c: Array
     G: Array
