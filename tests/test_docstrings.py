@@ -41,7 +41,8 @@ def _signature_params(obj: object) -> list[str]:
     except (TypeError, ValueError):
         return []
     return [p.name for p in sig.parameters.values()
-            if p.name not in ("self", "cls") and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+            if p.name not in ("self", "cls") and not p.name.startswith("_")
+            and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 
 
 def _is_enum(obj: type) -> bool:

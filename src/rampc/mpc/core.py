@@ -46,9 +46,21 @@ class StageConstraints:
 
     In the tube MPC the rows hold for the nominal plan and are tightened so that they hold for the real
     state and input of the tube, ``x = x_i + e``, ``u = u_i + K e``, ``e ∈ Z``: ``h − h_Z((F + G K)ᵀ)`` row by
-    row (the exact support of the zonotope Z). ``names`` label the rows in messages. ``tighten=False`` keeps
-    the rows on the plan only (no margin for the tube): the real command may then exceed them by up to that
-    support — a weaker, explicitly chosen guarantee for when the tightened rows leave nothing.
+    row (the exact support of the zonotope Z).
+
+    Parameters
+    ----------
+    F : ndarray, shape (m, nx)
+        The rows on the state.
+    G : ndarray, shape (m, nu)
+        The rows on the input.
+    h : ndarray, shape (m,)
+        The bounds (finite, or ``+inf``: no bound).
+    names : tuple of str, default ()
+        Labels of the rows in messages.
+    tighten : bool, default True
+        ``False`` keeps the rows on the plan only (no margin for the tube): the real command may then exceed them
+        by up to that support — a weaker, explicitly chosen guarantee for when the tightened rows leave nothing.
     """
 
     F: Array
@@ -87,23 +99,44 @@ class StageConstraints:
 
 @dataclass(frozen=True)
 class MPCSolution:
-    """One MPC step.
+    """One MPC step (what :meth:`LinearMPC.solve` returns); :attr:`cost` is the tracking cost at the plan (NaN on
+    failure), computed on first access.
 
-    Attributes
+    Parameters
     ----------
-    status : the QP's status (``SolveStatus.OPTIMAL`` when ``ok``).
-    u : the input to apply: ``u_0* + K(x − x_0*)`` (tube) or ``u_0*`` (nominal), or the fallback's input.
-    u0, x0 : first nominal input and nominal initial state (``x0 = x`` for the nominal MPC).
-    x_plan, u_plan : planned nominal states ``(N+1, nx)`` and inputs ``(N, nu)``.
-    cost : the value of the tracking cost at the plan (NaN on failure).
-    fallback : ``None`` if the QP solution is applied, else ``"hold"``, ``"ancillary"`` or ``"recover"``.
-    violation : with ``fallback="recover"``, the largest violation of a softened row in the recovery plan, per
-        stage ``0 … N`` (distance units of the normalised rows; 0 where the stage is feasible); else None.
-    fallbacks_total : fallbacks since construction/reset.
-    solve_time_s : wall time of the whole step; solver_time_s : inside DAQP (0 on the warm path).
-    kkt : the verification of the plan against the full QP (:class:`~rampc.mpc.qp.KKTReport`); ``OPTIMAL``
-        only when ``kkt.ok``.
-    path : how the active set was found: ``"warm"``, ``"screened"``, ``"full"`` (see :mod:`rampc.mpc.qp`).
+    status : SolveStatus
+        The QP's status (``SolveStatus.OPTIMAL`` when ``ok``: verified against every row).
+    message : str
+        What happened, in words (the failure and the policy applied, or the path of a verified solve).
+    u : ndarray, shape (nu,)
+        The input to apply: ``u_0* + K(x − x_0*)`` (tube) or ``u_0*`` (nominal), or the fallback's input.
+    u0 : ndarray, shape (nu,)
+        The first nominal input.
+    x0 : ndarray, shape (nx,)
+        The nominal initial state (``x0 = x`` for the nominal MPC).
+    x_plan : ndarray, shape (N+1, nx)
+        The planned nominal states.
+    u_plan : ndarray, shape (N, nu)
+        The planned inputs.
+    iterations : int
+        DAQP iterations of this step.
+    solve_time_s : float
+        Wall time of the whole step [s].
+    solver_time_s : float
+        Time inside DAQP [s] (0 on the warm path).
+    fallback : str or None
+        ``None`` if the QP solution is applied, else ``"hold"``, ``"ancillary"`` or ``"recover"``.
+    fallbacks_total : int
+        Fallbacks since construction or :meth:`LinearMPC.reset`.
+    kkt : KKTReport or None
+        The verification of the plan against the full QP; ``OPTIMAL`` only when ``kkt.ok``.
+    path : str
+        How the active set was found: ``"warm"``, ``"updated"``, ``"screened"``, ``"full"`` (:class:`VerifiedQP`).
+    theta : ndarray or None
+        The artificial steady state's parameter with terminal ingredients for tracking (:attr:`x_s` = ``M_x θ``).
+    violation : ndarray or None
+        With ``fallback="recover"``, the largest violation of a softened row in the recovery plan, per stage
+        ``0 … N`` (distance units of the normalised rows; 0 where the stage is feasible); else None.
     """
 
     status: SolveStatus
@@ -220,7 +253,8 @@ class LinearMPC:
     Q, R : stage weights (Q ⪰ 0 with a positive-definite condensed Hessian, R ≻ 0).
     horizon : N ≥ 1.
     P : terminal weight: a matrix, or ``"dare"`` (default) for the DARE solution of (A, B, Q, R).
-    state_constraints : X as an :class:`HPolytope` (or None); ``state_names`` label its rows in messages.
+    state_constraints : X as an :class:`HPolytope` (or None).
+    constraint_names : labels of X's rows in messages (default ``"state row i: …"``).
     input_lower, input_upper : the box U (±inf for no bound; NaN is refused).
     K : ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
     Z : the disturbance-invariant set (tube MPC only).
@@ -243,6 +277,7 @@ class LinearMPC:
         (KKT) like every solution.
     stage_constraints : mixed rows ``F x_i + G u_i ≤ h`` on stages ``0 … N−1`` (:class:`StageConstraints`),
         tightened by the tube in the tube MPC and part of the invariant set for tracking.
+    recovery_penalty : ρ of the recovery QP relative to the largest entry of H (default 1e4).
     screening_capacity : rows handed to DAQP in its first screened attempt when the previous active set does
         not verify (:class:`~rampc.mpc.qp.VerifiedQP`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None``
         gives DAQP every row at once. It changes the speed, never the answer.
@@ -252,6 +287,7 @@ class LinearMPC:
         on the tightened constraints (:func:`~rampc.sets.tracking.tracking_invariant_set`, λ =
         ``terminal_lambda``, computed once per design and cached). ``"none"``: the paper's (20)–(21). A
         precomputed :class:`~rampc.sets.tracking.TrackingSet` is accepted too.
+    terminal_lambda : λ ∈ (0, 1) of the invariant set for tracking (default 0.95).
     offset_weight : T of the offset cost (default: P).
 
     Numeric domain: measurements, references, bounds and half-plane data must be NaN-free with finite

@@ -94,11 +94,20 @@ def _small_solve(S: Array, r: Array) -> Array | None:
 
 @dataclass(frozen=True, slots=True)
 class KKTReport:
-    """Residuals of the KKT conditions at a candidate solution (see the module docstring).
+    """Residuals of the KKT conditions at a candidate solution (:meth:`VerifiedQP.verify`).
 
-    ``primal``, ``complementarity`` are distances in z (scaled rows), ``dual`` the largest wrong-sign
-    multiplier relative to ``max(1, ‖λ‖∞)``, ``stationarity`` relative to ``1 + ‖f‖∞ + ‖Hz‖∞``; ``ok`` when
-    each is within its tolerance and z is finite.
+    Parameters
+    ----------
+    primal : float
+        The largest bound violation, a distance in z (rows normalised).
+    dual : float
+        The largest wrong-sign multiplier relative to ``max(1, ‖λ‖∞)``.
+    complementarity : float
+        The largest ``|λ_i| · slack_i`` (distance units).
+    stationarity : float
+        ``‖Hz + f + Âᵀλ‖∞`` relative to ``1 + ‖f‖∞ + ‖Hz‖∞``.
+    ok : bool
+        Each residual within its tolerance and z finite.
     """
 
     primal: float
@@ -112,11 +121,27 @@ class KKTReport:
 class QPResult:
     """Outcome of :meth:`VerifiedQP.solve`.
 
-    ``z`` the solution (NaN unless ``status`` is OPTIMAL); ``active`` and ``lam`` the active rows (indices into
-    the stacked rows) and their multipliers (of the normalised rows); ``path`` how the active set was found:
-    ``"warm"`` (previous active set), ``"updated"`` (a primal-dual update of it), ``"screened"`` (DAQP on a
-    subset), ``"full"`` (DAQP on all rows) or
-    ``""`` (no solution); ``kkt`` the verification of the returned z (None if there was none to verify).
+    Parameters
+    ----------
+    status : SolveStatus
+        ``OPTIMAL`` only when verified.
+    z : ndarray
+        The solution (NaN unless ``status`` is OPTIMAL).
+    active : ndarray of int
+        The active rows (indices into the stacked rows).
+    lam : ndarray
+        Their multipliers (of the normalised rows).
+    iterations : int
+        DAQP iterations.
+    solver_time_s : float
+        Time inside DAQP [s].
+    message : str
+        What happened.
+    path : str
+        How the active set was found: ``"warm"`` (previous active set), ``"updated"`` (a primal-dual update of it),
+        ``"screened"`` (DAQP on a subset), ``"full"`` (DAQP on all rows) or ``""`` (no solution).
+    kkt : KKTReport or None
+        The verification of the returned z (None if there was none to verify).
     """
 
     status: SolveStatus

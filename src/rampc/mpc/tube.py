@@ -15,18 +15,53 @@ from rampc.sets.zonotope import Zonotope
 
 
 class TubeMPC(LinearMPC):
-    """Tube MPC: nominal initial state ``x_0`` free with ``x(k) ∈ x_0 ⊕ Z``; constraints ``X ⊖ Z``,
-    ``U ⊖ KZ`` (21); applied input ``u_0* + K(x(k) − x_0*)``.
+    """Tube MPC (Mayne, Seron, Raković 2005): nominal initial state ``x_0`` free with ``x(k) ∈ x_0 ⊕ Z``; constraints
+    ``X ⊖ Z``, ``U ⊖ KZ`` (21); applied input ``u_0* + K(x(k) − x_0*)``.
 
-    Give either ``Z`` or the disturbance set ``W`` (a :class:`Zonotope`, e.g. ``Zonotope.box(γ)``), from
-    which Z is the ε-outer mRPI approximation for ``A + B K`` (``mrpi_epsilon``), optionally reduced to at
-    most ``max_generators`` generators per block by a certified outer reduction (fewer QP rows). See
-    :class:`~rampc.mpc.core.LinearMPC` for the other parameters. ``terminal_set="auto"`` (default:
-    "tracking" when the tightened sets are bounded, else "none"); ``"tracking"``: terminal ingredients for
-    tracking — an artificial steady state, an offset cost and the invariant set for tracking as terminal
-    constraint — which make the tube MPC recursively feasible for any piecewise-constant
-    reference while the disturbances stay in W (Limon et al. 2010, Theorem 1); ``"none"``: the paper's (20)–(21),
-    without that guarantee.
+    ``terminal_set="auto"`` (default) is "tracking" when the tightened sets are bounded, else "none";
+    ``"tracking"``: terminal ingredients for tracking — an artificial steady state, an offset cost and the
+    invariant set for tracking as terminal constraint — which make the tube MPC recursively feasible for any
+    piecewise-constant reference while the disturbances stay in W (Limon et al. 2010, Theorem 1); ``"none"``:
+    the paper's (20)–(21), without that guarantee.
+
+    Parameters
+    ----------
+    A, B : array_like
+        The model ``x+ = A x + B u`` (the paper: the ℓ1 ideal model ``(A_m, b_m k_g)``).
+    Q, R : array_like
+        Stage weights.
+    horizon : int
+        N ≥ 1.
+    W : Zonotope or None
+        The disturbance set (e.g. ``Zonotope.box(Γ)``), from which Z is the ε-outer mRPI approximation for
+        ``A + B K``.
+    Z : Zonotope or None
+        A disturbance-invariant set given directly (instead of W).
+    K : array_like or None
+        The ancillary gain (default: the LQR gain of (A, B, Q, R)).
+    mrpi_epsilon : float, default 1e-3
+        The accuracy of Z.
+    max_generators : int or None
+        Reduce Z to at most this many generators per block (certified outer reduction: fewer QP rows).
+    terminal_set : str or TrackingSet, default "auto"
+        See above.
+
+    Other Parameters
+    ----------------
+    **kwargs
+        Every other keyword of :class:`~rampc.mpc.LinearMPC`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rampc import TubeMPC
+    >>> from rampc.sets import HPolytope, Zonotope
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> mpc = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=Zonotope.box([0.001, 0.01]),
+    ...               state_constraints=HPolytope.box([-1, -1], [1, 1]), input_lower=[-2], input_upper=[2])
+    >>> sol = mpc.solve([0.5, 0.0], np.zeros((11, 2)))
+    >>> sol.status.value, bool(sol.kkt.ok)
+    ('optimal', True)
     """
 
     tube = True
