@@ -69,8 +69,14 @@ def test_public_docstring(name: str, obj: object) -> None:
     documented = _documented(doc, "Parameters") + _documented(doc, "Other Parameters")
     if params:
         assert documented, f"{name}: no Parameters section (signature: {params})"
+    target = obj.__init__ if inspect.isclass(obj) else obj  # type: ignore[misc]
+    try:
+        var = [p.name for p in inspect.signature(target).parameters.values()  # type: ignore[arg-type]
+               if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    except (TypeError, ValueError):
+        var = []
     missing = [p for p in params if p not in documented]
-    extra = [p for p in documented if p not in params]
+    extra = [p for p in documented if p not in params and p not in var]
     assert not missing, f"{name}: parameters not documented: {missing}"
     assert not extra, f"{name}: documented parameters not in the signature: {extra}"
     if inspect.isfunction(obj):

@@ -86,7 +86,29 @@ def is_plant_param(name: str) -> bool:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run: the design scenario (for Γ), the effective scenario (the truth), task, controller, seed."""
+    """One run of a sweep: the design scenario (for Γ), the effective scenario (the truth), task, controller, seed.
+
+    Parameters
+    ----------
+    sweep : str
+        The sweep's name.
+    task : str
+        A trajectory name or ``"obstacle"``.
+    controller : str
+        One of the controllers (``rampc``, ``ampc``, ``l1_only``, ``mpc_no_l1``).
+    seed : int
+        The run's seed.
+    params : dict
+        The swept parameters of this point (dotted config keys → values).
+    design : dict
+        The scenario the controller is designed for (Γ is characterised on it).
+    config : dict
+        The effective scenario the plant runs (design plus the point's truth).
+    id : str
+        Content hash of the run (deduplicates reruns).
+    design_id : str
+        Content hash of the design (Γ is characterised once per design).
+    """
 
     sweep: str
     task: str
@@ -106,6 +128,32 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class SweepSpec:
+    """A sweep: tasks × controllers × seeds over a grid and random draws of scenario parameters (a TOML spec,
+    :func:`load_sweep_spec`; :meth:`runs` expands it).
+
+    Parameters
+    ----------
+    name : str
+        The sweep's name (the database's default file name).
+    tasks : tuple of str
+        Trajectory names and/or ``"obstacle"``.
+    controllers : tuple of str
+        The controllers to compare.
+    seeds : tuple of int
+        The seeds of every point.
+    base : dict
+        Scenario overrides shared by every point (config sections).
+    grid : dict
+        Dotted config keys → lists of values (the Cartesian product).
+    random_draws : int
+        Random points drawn in addition to the grid.
+    random_seed : int
+        Seed of those draws.
+    random_params : dict
+        Dotted config keys → ``(low, high)`` of the uniform draws.
+    description : str
+        Free text for the report.
+    """
     name: str
     tasks: tuple[str, ...]
     controllers: tuple[str, ...]
@@ -257,7 +305,18 @@ class SweepSpec:
 
 
 def load_sweep_spec(path: str | Path | None) -> SweepSpec:
-    """A spec file, or the default spec shipped with rampc (``None``)."""
+    """A sweep spec file, or the default spec shipped with rampc.
+
+    Parameters
+    ----------
+    path : str, Path or None
+        The TOML file; ``None``: the shipped robustness sweep.
+
+    Returns
+    -------
+    SweepSpec
+        The validated spec.
+    """
     if path is None:
         path = Path(__file__).resolve().parents[1] / "data" / "robustness.toml"
     return SweepSpec.from_dict(load_toml(path))

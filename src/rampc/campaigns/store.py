@@ -70,7 +70,13 @@ def _dead_local_client(client: str) -> bool:
 
 
 class ResultStore:
-    """The database of a sweep. Every write is one transaction: a killed process leaves no half row."""
+    """The SQLite database of a sweep. Every write is one transaction: a killed process leaves no half row.
+
+    Parameters
+    ----------
+    path : str or Path
+        The database file (created if missing; an existing file must be a rampc sweep database).
+    """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)

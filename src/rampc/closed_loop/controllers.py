@@ -45,13 +45,26 @@ class RateMismatchError(ConfigurationError):
 
 @dataclass(frozen=True)
 class Command:
-    """One control step.
+    """One control step (what :meth:`ComposedController.step` returns).
 
-    ``u`` the plant command (one entry per axis; the quadrotor's ``[a_x, a_y, v_z]``); ``r`` the references of
-    the inner loops (the MPC input); ``mpc`` the MPC's solution (None without MPC); ``gamma`` the Γ monitor's
-    check of the previous step (None without a monitor or on the first step); ``estimates`` the ℓ1 estimates
-    ``[θ̂_x, ξ̂_x, …]``; ``window`` the reference window used (row 0 is the desired state now; empty when the
-    caller passed a window); ``t`` the time; ``step_ms`` the wall time of the whole step.
+    Parameters
+    ----------
+    u : ndarray, shape (n_axes,)
+        The plant command (the quadrotor's ``[a_x, a_y, v_z]``).
+    r : ndarray, shape (n_axes,)
+        The references of the inner loops (the MPC input).
+    mpc : MPCSolution or None
+        The MPC's solution (None without MPC).
+    gamma : GammaCheck or None
+        The Γ monitor's check of the previous step (None without a monitor or on the first step).
+    estimates : ndarray or None
+        The ℓ1 estimates ``[θ̂_x, ξ̂_x, …]``.
+    window : ndarray or None
+        The reference window used (row 0 is the desired state now; empty when the caller passed a window).
+    t : float
+        The time [s].
+    step_ms : float
+        The wall time of the whole step [ms].
     """
 
     u: Array

@@ -20,7 +20,17 @@ from rampc.linear.lti import Array
 
 @dataclass(frozen=True)
 class GammaCheck:
-    """One step's residual ``γ`` (n,), ``excess = max(|γ| − Γ, 0)`` (n,) and whether any component left Γ."""
+    """One step's check by the Γ monitor.
+
+    Parameters
+    ----------
+    residual : ndarray, shape (n,)
+        The one-step residual ``γ``.
+    excess : ndarray, shape (n,)
+        ``max(|γ| − Γ, 0)``.
+    exceeded : bool
+        Whether any component left Γ.
+    """
 
     residual: Array
     excess: Array

@@ -22,7 +22,17 @@ HalfplaneGenerator = Callable[[Array, Array | None], tuple[Array, Array]]
 
 @dataclass(frozen=True)
 class Cylinder:
-    """A vertical cylinder (infinite height) that a vehicle of radius ``vehicle_radius_m`` must not touch."""
+    """A vertical cylinder (infinite height) that a vehicle of radius ``vehicle_radius_m`` must not touch.
+
+    Parameters
+    ----------
+    center_m : tuple of float
+        ``(x, y)`` of the axis [m].
+    radius_m : float
+        The cylinder's radius [m].
+    vehicle_radius_m : float, default 0.0
+        Added to the radius for the constraint [m].
+    """
 
     center_m: tuple[float, float]
     radius_m: float
@@ -62,7 +72,22 @@ class Cylinder:
 
 def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: int) -> HalfplaneGenerator:
     """The convexification of one or more cylinders: per stage, the tangent half-plane of the cylinder nearest
-    (by clearance) to the previous plan's point for that stage (the MPC takes one half-plane per stage)."""
+    (by clearance) to the previous plan's point for that stage (the MPC takes one half-plane per stage).
+
+    Parameters
+    ----------
+    cylinders : tuple of Cylinder
+        The obstacles.
+    nx : int
+        The stacked state's size.
+    ix, iy : int
+        The positions of x and y in the stacked state.
+
+    Returns
+    -------
+    callable
+        ``(plan, window) ↦ (normals (N+1, nx), offsets (N+1,))``, the half-planes of one solve.
+    """
     if not cylinders:
         raise ConfigurationError("cylinder_generator needs at least one Cylinder")
 

@@ -22,7 +22,49 @@ from rampc.plants.base import Plant
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """Time series of one run at the control rate (T steps); see :meth:`save`."""
+    """Time series of one run at the control rate (T steps); :meth:`metrics` summarises it, :meth:`save` writes it.
+
+    Parameters
+    ----------
+    controller, task : str
+        What ran.
+    dt : float
+        The control period [s].
+    t : ndarray, shape (T,)
+        Times [s].
+    x_meas : ndarray, shape (T, nx)
+        The measurement used at step k.
+    x_true : ndarray, shape (T, nx)
+        The true state.
+    ref : ndarray, shape (T, nx)
+        The desired state.
+    r : ndarray, shape (T, n_axes)
+        The references of the inner loops (MPC inputs).
+    u : ndarray, shape (T, n_axes)
+        The plant commands.
+    x0_plan : ndarray, shape (T, nx)
+        The MPC's nominal initial state (NaN without MPC).
+    rho_hat : ndarray
+        The ℓ1 estimates per step.
+    solve_ms : ndarray, shape (T,)
+        The MPC step time (NaN without MPC).
+    fallback : ndarray of bool, shape (T,)
+        Steps whose input came from a failure policy.
+    clearance_m : ndarray, shape (T,)
+        The minimum clearance over the period's substeps (NaN without obstacle).
+    state_violation : ndarray of bool, shape (T,)
+        True state outside X (box) or inside the obstacle.
+    plans : dict
+        Step → planned states (N+1, nx), at the requested times.
+    meta : dict
+        Conditions, seeds, wall time.
+    gamma_ratio : ndarray or None
+        ``max_i |γ_i(k−1)|/Γ_i`` from the Γ monitor (NaN at k = 0); None without a monitor.
+    position_columns : tuple of int or None
+        The positions in the stacked state (None: 0, 2, 4).
+    saturation : ndarray or None
+        The plant's share of each period with saturated actuators; None when the plant does not tell.
+    """
 
     controller: str
     task: str
@@ -250,6 +292,39 @@ def simulate(
     reference's end). ``obstacle`` is only *measured* (clearance, collisions): the constraint is the
     controller's (:meth:`ComposedController.add_obstacle`). The plant's sample time must equal the
     controller's (:class:`RateMismatchError` otherwise).
+
+    Parameters
+    ----------
+    controller : ComposedController
+        The controller (reset by this function).
+    plant : Plant
+        The plant (reset by this function), at the controller's rate.
+    reference : callable, array, mapping or Trajectory
+        The reference (:class:`~rampc.trajectories.Reference`).
+    rng : numpy.random.Generator or None
+        The plant's noise and turbulence (a fixed default seed when None).
+    task : str or None
+        A label recorded in the result.
+    duration_s : float or None
+        The run's length [s] (default: the reference's end).
+    x0 : array_like or None
+        The plant's initial stacked state.
+    obstacle : Cylinder or None
+        Measured only (clearance, collisions).
+    X_bounds : tuple of ndarray or None
+        ``(lower, upper)`` of the state box whose violations are counted.
+    keep_plans_at_s : tuple of float
+        Times at which the MPC's plan is kept in the result (for figures).
+
+    Returns
+    -------
+    SimulationResult
+        The run's time series and metadata.
+
+    Raises
+    ------
+    RateMismatchError
+        The plant's sample time differs from the controller's.
     """
     dt = controller.dt
     pdt = float(getattr(plant, "dt", dt))

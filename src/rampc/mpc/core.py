@@ -290,6 +290,8 @@ class LinearMPC:
     terminal_lambda : λ ∈ (0, 1) of the invariant set for tracking (default 0.95).
     offset_weight : T of the offset cost (default: P).
 
+    Notes
+    -----
     Numeric domain: measurements, references, bounds and half-plane data must be NaN-free with finite
     magnitudes ≤ :data:`~rampc.mpc.qp.VALUE_LIMIT` (``±inf`` is allowed for bounds and half-plane offsets);
     anything else is refused with :class:`NonFiniteInputError` / :class:`ConfigurationError`.

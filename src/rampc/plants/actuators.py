@@ -29,7 +29,17 @@ _PITCH = (1.0, -1.0, -1.0, 1.0)
 
 @dataclass(frozen=True)
 class MotorMixer:
-    """Allocation of ``(T, τ_φ, τ_θ)`` to four motors within ``[0, f_max_N]`` each (see the module docstring)."""
+    """Allocation of ``(T, τ_φ, τ_θ)`` to four motors within ``[0, f_max_N]`` each (see :mod:`rampc.plants.actuators`).
+
+    Parameters
+    ----------
+    arm_m : float
+        The arm length [m].
+    f_max_N : float
+        The largest thrust of one motor [N].
+    policy : str, default "proportional"
+        ``"proportional"`` (scale the whole demand) or ``"vertical_priority"`` (keep the thrust, scale the torques).
+    """
 
     arm_m: float
     f_max_N: float

@@ -29,8 +29,24 @@ G = 9.81
 
 @dataclass(frozen=True)
 class CommandEnvelope:
-    """``rows @ [a_x, a_y, a_z] ≤ b``: 8 octagon rows on ``(a_x, a_y)`` and 2 rows on ``a_z``; the numbers it
-    came from."""
+    """The envelope ``rows @ [a_x, a_y, a_z] ≤ b``: 8 octagon rows on ``(a_x, a_y)`` and 2 rows on ``a_z``
+    (:func:`command_envelope`), and the numbers it came from.
+
+    Parameters
+    ----------
+    rows : ndarray, shape (10, 3)
+        The rows.
+    b : ndarray, shape (10,)
+        The bounds [m/s²].
+    a_h_max : float
+        The radius of the horizontal disc the octagon is inscribed in [m/s²].
+    a_z_min, a_z_max : float
+        The vertical range [m/s²] (in the nominal-mass autopilot's units).
+    torque_reserve : float
+        The share of each motor kept for attitude torques.
+    thrust_to_weight : float
+        The vehicle's thrust over its nominal weight.
+    """
 
     rows: Array
     b: Array
@@ -55,8 +71,17 @@ class CommandEnvelope:
 
 @dataclass(frozen=True)
 class VehicleLimits:
-    """What a quadrotor states about its authority: total thrust over the nominal weight, the autopilot's tilt
-    limit, and its vertical-velocity gain ``k_vz`` (``a_z = k_vz (v_z,cmd − v_z)``)."""
+    """What a quadrotor states about its authority (:meth:`of` reads them from :class:`QuadrotorParams`).
+
+    Parameters
+    ----------
+    thrust_to_weight : float
+        The motors' total thrust over the nominal weight.
+    max_tilt_deg : float
+        The autopilot's tilt limit [deg].
+    vertical_velocity_gain_1_s : float
+        The autopilot's ``k_vz`` (``a_z = k_vz (v_z,cmd − v_z)``) [1/s].
+    """
 
     thrust_to_weight: float
     max_tilt_deg: float
@@ -84,7 +109,22 @@ def quadrotor_adaptive_share(params: object, mass_scale_max: float, wind_m_s: fl
 
     This is the share the plant's *stated* uncertainty needs, not the worst case the ℓ1 layer could add
     (:func:`~rampc.design.generic.adaptive_share_bound`, over Θ × Ξ), which for a small vehicle exceeds its whole
-    authority."""
+    authority.
+
+    Parameters
+    ----------
+    params : QuadrotorParams
+        The vehicle (nominal mass, drag, ``k_vz``).
+    mass_scale_max : float
+        The heaviest true mass over the nominal, ≥ 1.
+    wind_m_s : float
+        The relative air speed the share must cover [m/s], ≥ 0.
+
+    Returns
+    -------
+    tuple of float
+        ``(δ_x [m/s²], δ_y [m/s²], δ_z [m/s])``.
+    """
     if not (math.isfinite(wind_m_s) and wind_m_s >= 0):
         raise ConfigurationError(f"quadrotor_adaptive_share: wind_m_s must be ≥ 0; got {wind_m_s}")
     if not (math.isfinite(mass_scale_max) and mass_scale_max >= 1):
@@ -98,7 +138,26 @@ def quadrotor_adaptive_share(params: object, mass_scale_max: float, wind_m_s: fl
 
 def quadrotor_command_rows(env: CommandEnvelope, k_vz: float) -> tuple[Array, Array, Array, tuple[str, ...]]:
     """The envelope as rows ``E c + D x ≤ d`` on the paper's commands ``c = [a_x, a_y, v_z,cmd]`` and the
-    stacked state ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (``a_z = k_vz (v_z,cmd − v_z)``): 8 octagon rows, 2 on a_z."""
+    stacked state ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (``a_z = k_vz (v_z,cmd − v_z)``): 8 octagon rows, 2 on a_z.
+
+    Parameters
+    ----------
+    env : CommandEnvelope
+        The envelope.
+    k_vz : float
+        The autopilot's vertical-velocity gain [1/s].
+
+    Returns
+    -------
+    E : ndarray, shape (10, 3)
+        Rows on the commands.
+    D : ndarray, shape (10, 6)
+        Rows on the stacked state.
+    d : ndarray, shape (10,)
+        The bounds.
+    names : tuple of str
+        The rows' labels.
+    """
     m = env.rows.shape[0]
     E = np.zeros((m, 3))
     D = np.zeros((m, 6))
@@ -124,6 +183,11 @@ def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale
     vertical_margin_m_s2 : the vertical acceleration kept beyond that for manoeuvres.
     torque_reserve : the share ``ρ`` of each motor kept for the attitude torques.
     descent_m_s2 : the largest commanded downward acceleration (default ``g/2``).
+
+    Returns
+    -------
+    CommandEnvelope
+        The octagon and vertical rows with the numbers they came from.
 
     Raises
     ------
@@ -160,14 +224,42 @@ def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale
 
 
 def steady_thrust(a: ArrayLike, nominal_mass_kg: float) -> float:
-    """The autopilot's thrust demand for ``[a_x, a_y, a_z]`` in steady flight (tilt at its set-point)."""
+    """The autopilot's thrust demand for ``[a_x, a_y, a_z]`` in steady flight (tilt at its set-point).
+
+    Parameters
+    ----------
+    a : array_like, shape (3,)
+        The commanded accelerations [m/s²].
+    nominal_mass_kg : float
+        The mass the autopilot believes [kg].
+
+    Returns
+    -------
+    float
+        ``m_nom (g + a_z) √(g² + a_x² + a_y²) / g`` [N].
+    """
     ax, ay, az = (float(v) for v in np.asarray(a, dtype=float))
     return nominal_mass_kg * (G + az) * math.sqrt(G * G + ax * ax + ay * ay) / G
 
 
 def tube_tightening(rows: Array, Z_generators: Array, Z_center: Array | None = None) -> Array:
-    """The support ``h_Z(c_j)`` of a zonotope ``Z = c ⊕ G[−1, 1]^p`` in each row direction ``c_j``: what a row
-    on the real command loses to the tube (rows already mapped into the state space, e.g. ``(F + G K)``)."""
+    """The support ``h_Z(c_j)`` of a zonotope ``Z = c ⊕ G[−1, 1]^p`` in each row direction ``c_j``: what a row on the
+    real command loses to the tube (rows already mapped into the state space, e.g. ``F + G K``).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (m, n)
+        The directions.
+    Z_generators : ndarray, shape (n, p)
+        The generators of Z.
+    Z_center : ndarray or None
+        The centre of Z (zero when None).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        The support per row.
+    """
     R = np.atleast_2d(np.asarray(rows, dtype=float))
     h = np.abs(R @ np.asarray(Z_generators, dtype=float)).sum(axis=1)
     return h if Z_center is None else h + R @ np.asarray(Z_center, dtype=float)

@@ -161,7 +161,22 @@ TRAJECTORY_NAMES = tuple(TRAJECTORY_PARAMETERS)
 
 
 def make_trajectory(name: str, duration_s: float = 20.0, speed_scale: float = 1.0) -> Trajectory:
-    """One of :data:`TRAJECTORY_NAMES`; ``speed_scale`` > 1 shortens every period (a faster trajectory)."""
+    """One of the six tracking trajectories (:data:`~rampc.trajectories.TRAJECTORY_NAMES`).
+
+    Parameters
+    ----------
+    name : str
+        ``circle``, ``figure_eight``, ``rounded_square``, ``helix``, ``lissajous`` or ``zigzag``.
+    duration_s : float, default 20.0
+        The length [s].
+    speed_scale : float, default 1.0
+        > 1 shortens every period (a faster trajectory).
+
+    Returns
+    -------
+    Trajectory
+        Positions, velocities and accelerations as functions of time.
+    """
     if name not in TRAJECTORY_PARAMETERS:
         raise ConfigurationError(f"unknown trajectory {name!r}; valid: {list(TRAJECTORY_NAMES)}")
     if not speed_scale > 0:
@@ -193,6 +208,19 @@ class ObstacleDetour:
 
     The default R is the obstacle radius plus the vehicle radius: the desired path grazes the obstacle,
     as the desired trajectory of the paper's Fig. 4 wraps around it.
+
+    Parameters
+    ----------
+    center_m : tuple of float
+        The cylinder's axis ``(x, y)`` [m].
+    path_radius_m : float
+        R, the radius of the half circle [m].
+    speed_m_s : float
+        The constant path speed [m/s].
+    approach_m : float
+        The length of each straight leg [m].
+    altitude_m : float
+        The constant altitude [m].
     """
 
     center_m: tuple[float, float]
