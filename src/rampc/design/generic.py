@@ -35,7 +35,22 @@ ControllerKind = Literal["rampc", "ampc", "l1_only", "mpc_no_l1"]
 
 
 def discrete_poles(frequency_rad_s: float, damping: float, dt: float) -> Array:
-    """The pair ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}`` (ζ = 1: ``ω·{−1, −1.1}``, distinct poles)."""
+    """The pair ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}`` (ζ = 1: ``ω·{−1, −1.1}``, distinct poles).
+
+    Parameters
+    ----------
+    frequency_rad_s : float
+        ω [rad/s].
+    damping : float
+        ζ in (0, 1].
+    dt : float
+        The sample time [s].
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        The discrete poles.
+    """
     root = np.sqrt(max(0.0, 1 - damping**2))
     if root == 0.0:
         return np.exp(frequency_rad_s * np.array([-1.0, -1.1]) * dt)
@@ -52,8 +67,24 @@ def axis_poles(frequency_rad_s: float, damping: float, n: int, dt: float) -> Arr
 
 @dataclass(frozen=True, eq=False)
 class AxisDesign:
-    """One axis: nominal model ``x+ = A x + b_m u`` (``model``), gain ``k_m`` (A_m = A − b_m k_mᵀ), the filter
-    C(z), the box Θ × Ξ and the adaptation gain of (4). Validated by building the controller once."""
+    """One axis's ℓ1 design: nominal model ``x+ = A x + b_m u``, gain ``k_m`` (``A_m = A − b_m k_mᵀ``), the filter C(z),
+    the box Θ × Ξ and the adaptation gain of (4). Validated by building the controller once.
+
+    Parameters
+    ----------
+    model : AxisModel
+        The nominal model.
+    k_m : ndarray, shape (n,)
+        The state feedback (``A_m`` Schur).
+    filter : LowPassFilter
+        C(z).
+    box : ParameterBox
+        Θ × Ξ.
+    adaptation_gain : float, default 1.0
+        γ of (4), in (0, 2) (1 is the paper's law).
+    input_limits : tuple of float or None
+        The plant input's limits for the anti-windup (:class:`~rampc.adaptive.L1AdaptiveController`).
+    """
 
     model: AxisModel
     k_m: Array
@@ -107,6 +138,21 @@ class CommandConstraints:
     ``E c_id + D x ≤ d − |E| δ`` (:func:`command_stage_constraints`), tightened further by the tube
     (``tube_tightening=False``: not — the rows then hold for the plan only, see
     :class:`~rampc.mpc.StageConstraints`).
+
+    Parameters
+    ----------
+    E : ndarray, shape (m, n_axes)
+        Rows on the commands.
+    D : ndarray, shape (m, nx)
+        Rows on the stacked state.
+    d : ndarray, shape (m,)
+        Bounds (finite).
+    adaptive_share : "box" or tuple of float
+        The per-axis bound δ on the ℓ1 layer's share (see above).
+    names : tuple of str
+        Labels of the rows.
+    tube_tightening : bool, default True
+        Tighten the rows by the tube as well (False: on the plan only).
     """
 
     E: Array
@@ -148,6 +194,18 @@ def adaptive_share_bound(axis: AxisDesign | L1AdaptiveController, x_min: ArrayLi
     ``u_ℓ1 = −C(z)(η̂ − k_g r)`` with ``η̂ = θ̂ᵀx + ξ̂`` and the estimates projected into Θ × Ξ, so the bound holds
     for every plant. It leaves out the filter lag on a moving reference, ``(1 − C(z)) k_g r``, which is zero
     for a constant reference and small for a smooth one.
+
+    Parameters
+    ----------
+    axis : AxisDesign or L1AdaptiveController
+        The axis.
+    x_min, x_max : array_like, shape (n,)
+        The state box (finite).
+
+    Returns
+    -------
+    float
+        δ, in the axis input's unit.
     """
     from rampc.linear.norms import l1_norm
 
@@ -168,9 +226,26 @@ def command_stage_constraints(cc: CommandConstraints, controllers: Sequence[L1Ad
     """The MPC's :class:`~rampc.mpc.StageConstraints` of ``cc`` on the stacked ideal models, and the per-axis
     adaptive share ``δ`` used: rows ``E(−K_m x + k_g r) + D x ≤ d − |E| δ`` (see :class:`CommandConstraints`).
 
+    Parameters
+    ----------
+    cc : CommandConstraints
+        The rows on the commands.
+    controllers : sequence of L1AdaptiveController
+        The axes' controllers (their k_m, k_g, Θ × Ξ and filters), in order.
+    x_min, x_max : array_like
+        The stacked state box (for the worst-case share).
+
+    Returns
+    -------
+    stage : StageConstraints
+        The MPC's rows on (x, r).
+    share : ndarray, shape (n_axes,)
+        The adaptive share δ used.
+
     Raises
     ------
-    EmptyTightenedSetError : a row's bound is used up by the adaptive share (named with the numbers).
+    EmptyTightenedSetError
+        A row's bound is used up by the adaptive share (named with the numbers).
     """
     from rampc.errors import EmptyTightenedSetError
     from rampc.mpc.core import StageConstraints
@@ -211,7 +286,41 @@ def command_stage_constraints(cc: CommandConstraints, controllers: Sequence[L1Ad
 class MPCDesign:
     """The outer MPC on the stacked ideal models: ``Q``, ``R``, ``P`` (array, ``"dare"``, or None = Q), the box X
     on the stacked state and U on the references (±inf: unbounded), the ancillary gain ``K`` (None: placed per
-    axis at ``ω(−ζ ± j√(1−ζ²))``), the tube's mRPI accuracy and the terminal ingredients."""
+    axis at ``ω(−ζ ± j√(1−ζ²))``), the tube's mRPI accuracy and the terminal ingredients.
+
+    Parameters
+    ----------
+    horizon : int
+        N ≥ 1.
+    Q, R : ndarray
+        Stage weights (nx × nx, nu × nu).
+    x_min, x_max : ndarray, shape (nx,)
+        The box X (±inf: unbounded).
+    u_min, u_max : ndarray, shape (nu,)
+        The box U on the references.
+    P : ndarray, "dare" or None
+        The terminal weight (None: Q).
+    K : ndarray or None
+        The ancillary gain (None: placed per axis).
+    ancillary_frequency_rad_s, ancillary_damping : float
+        The poles of ``A + B K`` per axis when K is None.
+    terminal_set : str, default "tracking"
+        ``"tracking"`` or ``"none"``.
+    terminal_lambda : float, default 0.95
+        λ of the invariant set for tracking.
+    mrpi_epsilon : float, default 2e-3
+        The accuracy of Z.
+    mrpi_max_generators : int, default 0
+        > 0: a certified reduction of Z.
+    on_failure : str, default "hold"
+        The failure policy (:class:`~rampc.mpc.LinearMPC`).
+    solver : str, default "daqp"
+        The QP core.
+    constraint_names : tuple of str or None
+        Labels of X's rows.
+    commands : CommandConstraints or None
+        Rows on the plant commands (a command envelope).
+    """
 
     horizon: int
     Q: Array
@@ -283,8 +392,36 @@ class MPCDesign:
 
 @dataclass(frozen=True, eq=False)
 class ControllerDesign:
-    """Axes (in order), the MPC (None: only ``l1_only`` can be built) and Γ, the one-step model-error box of
-    the tube (half-widths per stacked state; needed for ``rampc``)."""
+    """The controller design of any plant made of independent axes: axes (in order), the MPC (None: only
+    ``l1_only`` can be built) and Γ, the one-step model-error box of the tube (needed for ``rampc``).
+
+    Parameters
+    ----------
+    axes : tuple of AxisDesign
+        The axes, in the stacked order.
+    mpc : MPCDesign or None
+        The outer MPC.
+    gamma : ndarray or None
+        Γ's half-widths, one per stacked state.
+    state_names : tuple of str
+        Labels of the stacked state.
+    filter_start : str, default "equilibrium"
+        C(z) at reset: ``"equilibrium"`` (holding the start) or ``"zero"`` (the paper's).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rampc.design import AxisDesign, ControllerDesign, MPCDesign
+    >>> axis = AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, pole_frequency_rad_s=3,
+    ...     pole_damping=0.85, filter_bandwidth_rad_s=20, theta_min=[-0.1, -0.5], theta_max=[0.1, 0.5],
+    ...     xi_min=-1, xi_max=1)
+    >>> mpc = MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3])
+    >>> ctrl = ControllerDesign((axis,), mpc, np.array([0.002, 0.02])).build("rampc")
+    >>> ctrl.reset(np.zeros(2), lambda t: np.array([1.0]))
+    >>> cmd = ctrl.step(0.0, np.zeros(2), lambda t: np.array([1.0]))
+    >>> cmd.mpc.status.value
+    'optimal'
+    """
 
     axes: tuple[AxisDesign, ...]
     mpc: MPCDesign | None = None
@@ -375,7 +512,24 @@ def stacked_ideal_model(controllers: Sequence[L1AdaptiveController]) -> tuple[Ar
 
 def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,
                    dt: float) -> Array:
-    """K block diagonal: per axis, the poles of ``A_a + b_a K_a`` at :func:`axis_poles`."""
+    """The ancillary gain K, block diagonal: per axis, the poles of ``A_a + b_a K_a`` at :func:`axis_poles`.
+
+    Parameters
+    ----------
+    A, B : ndarray
+        The stacked (block-diagonal) model.
+    orders : sequence of int
+        The state size of each axis, in order.
+    frequency_rad_s, damping : float
+        ω and ζ of the poles.
+    dt : float
+        The sample time [s].
+
+    Returns
+    -------
+    ndarray, shape (n_axes, nx)
+        K (``u = u_0 + K(x − x_0)``).
+    """
     K = np.zeros((B.shape[1], A.shape[0]))
     off = 0
     for i, n in enumerate(orders):
@@ -388,9 +542,29 @@ def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: f
 def outer_mpc(kind: str, m: MPCDesign, controllers: Sequence[L1AdaptiveController],
               gamma: ArrayLike | Zonotope | None,
               **overrides: Any) -> Any:
-    """The MPC of ``m`` on the stacked ideal models of ``controllers``: ``"tube"`` (with Γ half-widths
-    ``gamma``: W = box; or W itself as a zonotope) or ``"nominal"``; ``overrides`` replace constructor
-    arguments (e.g. ``horizon``)."""
+    """The MPC of ``m`` on the stacked ideal models of ``controllers``.
+
+    Parameters
+    ----------
+    kind : str
+        ``"tube"`` (needs Γ) or ``"nominal"``.
+    m : MPCDesign
+        Weights and constraints.
+    controllers : sequence of L1AdaptiveController
+        The axes' ℓ1 controllers (their ideal models (15)).
+    gamma : array_like, Zonotope or None
+        Γ half-widths (W = box), or W itself.
+
+    Other Parameters
+    ----------------
+    **overrides
+        Replace constructor arguments of the MPC (e.g. ``horizon``).
+
+    Returns
+    -------
+    TubeMPC or NominalMPC
+        The MPC.
+    """
     from rampc.mpc.nominal import NominalMPC
     from rampc.mpc.tube import TubeMPC
 

@@ -48,6 +48,23 @@ class AxisL1Config:
 
     ``pole_frequency_rad_s`` and ``pole_damping`` give the continuous-time pair
     ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}``: the eigenvalues of A_m.
+
+    Parameters
+    ----------
+    pole_frequency_rad_s : float, default 3.0
+        ω of the poles of A_m [rad/s].
+    pole_damping : float, default 0.85
+        ζ of the poles of A_m, in (0, 1).
+    filter_bandwidth_rad_s : float, default 20.0
+        The bandwidth of the low-pass C(z) [rad/s].
+    filter_order : int, default 1
+        The order of C(z).
+    theta_min, theta_max : tuple of float
+        The box Θ (per state: position, velocity).
+    xi_min, xi_max : float
+        The interval Ξ [the axis input's unit].
+    adaptation_gain : float, default 0.02
+        γ of (4) (the paper: 1; ``docs/quadrotor.md`` has why 0.02).
     """
 
     pole_frequency_rad_s: float = 3.0
@@ -84,7 +101,19 @@ def _z_axis_default() -> AxisL1Config:
 
 @dataclass(frozen=True)
 class L1Config:
-    """The three axis designs; z's nominal model is a first-order vertical-velocity loop."""
+    """The three axis designs of the quadrotor (``[l1]``, ``[l1.x]``, ``[l1.y]``, ``[l1.z]``); z's nominal model is a
+    first-order vertical-velocity loop.
+
+    Parameters
+    ----------
+    x, y, z : AxisL1Config
+        The axes.
+    z_velocity_time_constant_s : float, default 0.3
+        τ of the z model ``v̇ = (u − v)/τ`` [s] (1/k_vz of the autopilot).
+    filter_start : str, default "equilibrium"
+        C(z) at reset: ``"equilibrium"`` (holding the start position: no start-up kick) or ``"zero"`` (the paper's,
+        the one the bounds (12)–(16) assume).
+    """
 
     x: AxisL1Config = field(default_factory=AxisL1Config)
     y: AxisL1Config = field(default_factory=AxisL1Config)
@@ -109,6 +138,35 @@ class MPCConfig:
 
     The MPC input is the reference of the ℓ1 controllers (position-like, [m]); constraining it keeps the
     vehicle in the arena, as in the paper.
+
+    Parameters
+    ----------
+    horizon : int, default 20
+        N.
+    q, r, p : float
+        ``Q = qI``, ``R = rI``, ``P = pI``.
+    terminal : str, default "pI"
+        ``"pI"`` or ``"dare"`` (P from the Riccati equation).
+    position_min_m, position_max_m : tuple of float
+        The position box of X [m].
+    velocity_max_m_s : tuple of float
+        The velocity bounds of X [m/s].
+    input_min_m, input_max_m : tuple of float
+        The box U on the ℓ1 references [m].
+    solver : str, default "daqp"
+        The QP core (the only one).
+    on_failure : str, default "hold"
+        ``"raise"``, ``"hold"``, ``"ancillary"`` or ``"recover"`` (:class:`~rampc.mpc.LinearMPC`).
+    ancillary_frequency_rad_s, ancillary_damping : float
+        The poles of ``A + B K`` per axis.
+    mrpi_epsilon : float, default 2e-3
+        The accuracy of Z.
+    mrpi_max_generators : int, default 0
+        0: the exact ε-outer mRPI set; > 0: a certified reduction to at most this many generators per axis.
+    terminal_set : str, default "tracking"
+        ``"tracking"`` (terminal ingredients for tracking) or ``"none"`` (the paper's (20)–(21)).
+    terminal_lambda : float, default 0.95
+        λ of the invariant set for tracking.
     """
 
     horizon: int = 20
@@ -173,6 +231,23 @@ class EnvelopeConfig:
     vehicle whose tightened envelope is empty). ``anti_windup`` (independent of ``enabled``; off by default):
     the x, y ℓ1 controllers know the autopilot's tilt clip (±g·tan(tilt)) and feed the applied command to the
     predictor and the filter (``docs/theory.md``).
+
+    Parameters
+    ----------
+    enabled : bool, default False
+        The envelope as a constraint of the MPC.
+    mass_scale_max : float, default 1.0
+        The heaviest true mass over the nominal that the envelope reserves thrust for.
+    vertical_margin_m_s2 : float, default 1.0
+        Vertical acceleration kept beyond that [m/s²].
+    torque_reserve : float, default 0.1
+        The share of each motor kept for attitude torques, in [0, 1).
+    adaptive_share : tuple of float
+        Empty: the worst case over Θ × Ξ; or ``(δ_x [m/s²], δ_y [m/s²], δ_z [m/s])``.
+    anti_windup : bool, default False
+        The x, y ℓ1 controllers know the tilt clip.
+    tube_tightening : bool, default True
+        Tighten the envelope by the tube too.
     """
 
     enabled: bool = False
@@ -272,6 +347,32 @@ class QuadrotorDesign:
 
     ``QuadrotorDesign(dt=0.02).with_gamma(Γ).build("rampc")`` is RAMPC; ``build("ampc" | "l1_only" |
     "mpc_no_l1")`` the comparisons, with the same weights and constraints.
+
+    Parameters
+    ----------
+    dt : float, default 0.02
+        The control period [s].
+    l1 : L1Config
+        The ℓ1 designs.
+    mpc : MPCConfig
+        The MPC's weights and constraints.
+    gamma : tuple of float or None
+        Γ: 6 half-widths ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (:meth:`with_gamma`).
+    envelope : EnvelopeConfig
+        The command envelope and the anti-windup (off by default).
+    vehicle : VehicleLimits or None
+        The vehicle's stated limits (needed by the envelope and the anti-windup).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rampc.design import QuadrotorDesign
+    >>> rampc = QuadrotorDesign().with_gamma([0.002, 0.05, 0.002, 0.05, 0.002, 0.045]).build("rampc")
+    >>> hover = lambda t: np.array([0.0, 0.0, 1.0])
+    >>> x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    >>> rampc.reset(x, hover)
+    >>> rampc.step(0.0, x, hover).mpc.status.value
+    'optimal'
     """
 
     dt: float = 0.02

@@ -34,7 +34,49 @@ G = 9.81
 
 @dataclass(frozen=True)
 class QuadrotorParams:
-    """The nonlinear quadrotor (Bebop-2-like numbers; ``docs/quadrotor.md``); the ``[plant]`` config section."""
+    """The nonlinear quadrotor (Bebop-2-like numbers; ``docs/quadrotor.md``); the ``[plant]`` config section.
+
+    Parameters
+    ----------
+    nominal_mass_kg : float, default 0.5
+        The mass the autopilot believes [kg].
+    mass_kg : float, default 0.5
+        The true mass [kg].
+    drag_linear_N_s_m, drag_quadratic_N_s2_m2 : tuple of float
+        Linear and quadratic drag per axis.
+    attitude_time_constant_s : float, default 0.08
+        τ_att of the attitude loop [s].
+    vertical_velocity_gain_1_s : float, default 3.333
+        k_vz of the vertical-velocity loop [1/s].
+    max_tilt_deg : float, default 25.0
+        The autopilot's tilt limit [deg].
+    max_thrust_to_weight : float, default 2.0
+        The total thrust over the nominal weight.
+    command_delay_s : float, default 0.02
+        The command's transport delay [s].
+    wind_mean_m_s : tuple of float
+        The mean wind [m/s].
+    turbulence_std_m_s : float, default 0.0
+        The Ornstein–Uhlenbeck gust's standard deviation [m/s].
+    turbulence_time_constant_s : float, default 1.0
+        Its time constant [s].
+    position_noise_std_m : float, default 2e-4
+        Motion-capture noise [m].
+    velocity_filter_alpha : float, default 0.5
+        The velocity estimate's filter constant, in (0, 1].
+    actuator_model : str, default "ideal"
+        ``"ideal"`` or ``"motors"`` (four motors behind a mixer, rotational dynamics, motor lag).
+    arm_length_m : float, default 0.17
+        The arm length of the motors model [m].
+    inertia_kg_m2 : tuple of float
+        Roll and pitch inertia of the motors model [kg·m²].
+    motor_time_constant_s : float, default 0.03
+        The motors' lag [s].
+    attitude_damping : float, default 0.9
+        The attitude PD's damping of the motors model.
+    saturation_policy : str, default "proportional"
+        The mixer's policy (:class:`MotorMixer`).
+    """
 
     nominal_mass_kg: float = 0.5
     mass_kg: float = 0.5
