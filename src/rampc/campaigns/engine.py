@@ -25,6 +25,23 @@ from rampc.errors import ConfigurationError
 
 @dataclass(frozen=True)
 class SweepOutcome:
+    """What :func:`run_sweep` did.
+
+    Parameters
+    ----------
+    total : int
+        Runs in the spec.
+    skipped : int
+        Already in the database (finished, or failed without ``retry_failed``).
+    executed : int
+        Run now.
+    failed : int
+        Of those, recorded as failed.
+    wall_time_s : float
+        The sweep's wall time [s].
+    interrupted : bool, default False
+        Stopped by Ctrl-C (what finished is kept; rerun to resume).
+    """
     total: int
     skipped: int
     executed: int
@@ -67,23 +84,42 @@ def run_sweep(
     lease_s: float = 120.0,
     validate: bool = True,
 ) -> SweepOutcome:
-    """Execute every run of ``spec`` not yet in ``db``.
+    """Execute every run of ``spec`` not yet in ``db`` on Dask (a local cluster or a running scheduler); resumable.
 
     Parameters
     ----------
-    scheduler : ``tcp://host:port`` of a running Dask scheduler; default a local cluster.
-    workers : local cluster size (default: the number of CPUs).
-    retry_failed : rerun runs recorded as failed (default: a failed run counts as finished).
-    series_dir : save each run's time series (``<id>.npz`` + ``.json``) there (a path the workers can see).
-    inject : fault-injection hook for tests, ``run dict → extra fields`` (``fail``: raise that message;
+    spec : SweepSpec
+        The sweep.
+    db : str or Path
+        The SQLite results database (created, or resumed).
+    scheduler : str or None
+        ``tcp://host:port`` of a running Dask scheduler; default a local cluster.
+    workers : int or None
+        Local cluster size (default: the number of CPUs).
+    retry_failed : bool, default False
+        Rerun runs recorded as failed (default: a failed run counts as finished).
+    series_dir : str, Path or None
+        Save each run's time series (``<id>.npz`` + ``.json``) there (a path the workers can see).
+    inject : callable or None
+        Fault-injection hook for tests, ``run dict → extra fields`` (``fail``: raise that message;
         ``kill_once_marker``: the worker kills itself the first time, i.e. while that file does not exist).
-    dashboard : start Dask's dashboard (off by default).
-    validate : check every grid value and random bound against the scenario before anything starts
+    log : callable or None
+        Progress lines (default: stderr).
+    dashboard : bool, default False
+        Start Dask's dashboard.
+    lease_s : float, default 120.0
+        How long this client's claim on a run lasts without renewal (renewed as runs finish); another client on
+        the same database skips claimed runs and takes over expired claims, or at once those of a client on the
+        same host whose process is gone.
+    validate : bool, default True
+        Check every grid value and random bound against the scenario before anything starts
         (:meth:`SweepSpec.validate_on_client`); ``False`` lets invalid values reach the workers, where they are
         recorded as failed runs (a fault-injection path for tests).
-    lease_s : how long this client's claim on a run lasts without renewal (renewed as runs finish); another
-        client on the same database skips claimed runs and takes over expired claims, or at once those of a
-        client on the same host whose process is gone.
+
+    Returns
+    -------
+    SweepOutcome
+        Counts and the wall time.
     """
     say = log or (lambda s: print(s, file=sys.stderr, flush=True))
     t0 = time.perf_counter()

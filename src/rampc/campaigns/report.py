@@ -90,6 +90,21 @@ def _figures(agg: dict[str, Any], out: Path) -> list[str]:
 
 
 def sweep_report(db: str | Path, out: str | Path) -> dict[str, Any]:
+    """Tables and figures over a sweep database: ``sweep_report.md``, ``sweep_summary.json`` and PNG figures in ``out``.
+
+    Parameters
+    ----------
+    db : str or Path
+        A database written by :func:`run_sweep`.
+    out : str or Path
+        The report folder (created).
+
+    Returns
+    -------
+    dict
+        The aggregate: runs, ok, failed, the swept parameters and one row per (task, controller, point) with the
+        median and quartiles of e, the collision rate, the minimum clearance and the fallbacks.
+    """
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     with ResultStore(db) as store:

@@ -13,5 +13,7 @@ from rampc.trajectories.library import (
     Trajectory,
     make_trajectory,
 )
+from rampc.trajectories.reference import Reference
 
-__all__ = ["TRAJECTORY_NAMES", "TRAJECTORY_PARAMETERS", "ObstacleDetour", "Trajectory", "make_trajectory"]
+__all__ = ["TRAJECTORY_NAMES", "TRAJECTORY_PARAMETERS", "ObstacleDetour", "Reference", "Trajectory",
+           "make_trajectory"]
