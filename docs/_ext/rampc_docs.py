@@ -198,7 +198,7 @@ def valid_range(path: list[str], default: Any) -> str:
     integer = isinstance(default, int) and not isinstance(default, bool)
     probes = [-1e9, -1e3, -1.0, 0.0, 1e-6, 0.5, 1.0, 2.0, 10.0, 1e3, 1e9]
     if integer:
-        probes = [-10**9, -1000, -1, 0, 1, 2, 10, 1000, 10**9]
+        probes = [-10**9, -1000, -1, 0, 1, 2, 10, 1000, 10**9, 10**12]
     base = default
     if not _accepts(path, base):
         return "see the validation message"
