@@ -406,10 +406,7 @@ class QuadrotorDesign:
         env = getattr(cfg, "envelope", EnvelopeConfig())
         vehicle = None
         if env.enabled or env.anti_windup:
-            if cfg.plant_model != "quadrotor":
-                raise ConfigurationError("envelope.enabled: the command envelope is derived from the [plant] limits of "
-                                         f"the project's quadrotor; plant_model is {cfg.plant_model!r}")
-            vehicle = VehicleLimits.of(cfg.plant)
+            vehicle = VehicleLimits.of(cfg.rotorpy if cfg.plant_model == "rotorpy" else cfg.plant)
         return cls(dt=cfg.dt, l1=cfg.l1, mpc=cfg.mpc, gamma=None if g is None else tuple(g.tolist()), envelope=env,
                    vehicle=vehicle)
 

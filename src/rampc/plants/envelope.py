@@ -95,7 +95,24 @@ class VehicleLimits:
 
     @classmethod
     def of(cls, params: object) -> VehicleLimits:
-        """The limits stated by a :class:`~rampc.plants.QuadrotorParams` (its nominal-mass autopilot)."""
+        """The limits stated by a :class:`~rampc.plants.QuadrotorParams` (its nominal-mass autopilot), or by a
+        :class:`~rampc.plants.rotorpy.RotorpyParams` (thrust-to-weight from rotorpy's vehicle parameters,
+        ``n k_η ω_max² / (m g)``, and the tilt limit and vertical gain of rampc's autopilot for it).
+
+        Parameters
+        ----------
+        params : QuadrotorParams or RotorpyParams
+            The plant's parameters.
+
+        Returns
+        -------
+        VehicleLimits
+            The stated limits.
+        """
+        if hasattr(params, "quad_params") and hasattr(params, "vehicle"):  # rotorpy
+            q = params.quad_params()
+            tw = q["num_rotors"] * q["k_eta"] * q["rotor_speed_max"] ** 2 / (q["mass"] * G)
+            return cls(float(tw), float(params.max_tilt_deg), float(params.vertical_velocity_gain_1_s))
         return cls(float(params.max_thrust_to_weight), float(params.max_tilt_deg),  # type: ignore[attr-defined]
                    float(params.vertical_velocity_gain_1_s))  # type: ignore[attr-defined]
 
