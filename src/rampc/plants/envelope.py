@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -109,10 +110,11 @@ class VehicleLimits:
         VehicleLimits
             The stated limits.
         """
-        if hasattr(params, "quad_params") and hasattr(params, "vehicle"):  # rotorpy
-            q = params.quad_params()
+        p: Any = params
+        if hasattr(p, "quad_params") and hasattr(p, "vehicle"):  # rotorpy
+            q = p.quad_params()
             tw = q["num_rotors"] * q["k_eta"] * q["rotor_speed_max"] ** 2 / (q["mass"] * G)
-            return cls(float(tw), float(params.max_tilt_deg), float(params.vertical_velocity_gain_1_s))
+            return cls(float(tw), float(p.max_tilt_deg), float(p.vertical_velocity_gain_1_s))
         return cls(float(params.max_thrust_to_weight), float(params.max_tilt_deg),  # type: ignore[attr-defined]
                    float(params.vertical_velocity_gain_1_s))  # type: ignore[attr-defined]
 
