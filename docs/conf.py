@@ -75,3 +75,5 @@ html_theme_options = {
 html_static_path: list[str] = []
 html_show_sourcelink = False
 suppress_warnings: list[str] = []
+nitpicky = True  # a cross-reference that does not resolve is a warning (an error under -W)
+nitpick_ignore = [("py:class", "enum.Enum")]  # the standard library is not cross-referenced (no network)

@@ -14,9 +14,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from rampc.closed_loop import simulate
+from rampc.design import QuadrotorDesign
 from rampc.experiments.characterize import characterize
 from rampc.experiments.config import ScenarioConfig
-from rampc.design import QuadrotorDesign
 from rampc.plants import Quadrotor, QuadrotorParams
 from rampc.trajectories import Reference, make_trajectory
 

@@ -41,7 +41,7 @@ ax.fill(0.3 * np.cos(th), 0.3 * np.sin(th), color="0.5", label="obstacle")
 ax.plot(0.5 * np.cos(th), 0.5 * np.sin(th), "0.5", ls=":", lw=1, label="obstacle + vehicle radius")
 ax.plot(res.ref[:, 0], res.ref[:, 2], "k--", lw=1, label="desired")
 ax.plot(res.x_true[:, 0], res.x_true[:, 2], "C0", lw=1.5, label="RAMPC (flown)")
-for j, (k, plan) in enumerate(sorted(res.plans.items())):
+for j, (_, plan) in enumerate(sorted(res.plans.items())):
     ax.plot(plan[:, 0], plan[:, 2], "C1.-", ms=3, lw=0.8, label="nominal plan" if j == 0 else None)
     for p in plan[::4]:
         ax.fill(V[:, 0] + p[0], V[:, 1] + p[2], color="C1", alpha=0.15, lw=0)

@@ -5,7 +5,7 @@ RAMPC on a third-party simulator: rotorpy, stepped by the host
 rampc's controllers do not own the simulation: a host loop measures the state, calls
 ``controller.step(t, state, reference)`` once per control period and applies ``cmd.u``. Here the host steps
 rotorpy's ``Multirotor`` (the hummingbird parameters, +30 % mass, 2 m/s wind) at 200 Hz;
-:func:`rampc.plants.rotorpy.ctatt_command` turns the paper's commands ``[a_x, a_y, v_z]`` into rotorpy's
+``rampc.plants.rotorpy.ctatt_command`` turns the paper's commands ``[a_x, a_y, v_z]`` into rotorpy's
 collective thrust and attitude using the *nominal* mass — the model error the ℓ1 layer must absorb. Γ is the
 one characterised on rotorpy (``rampc characterize --plant rotorpy``). RAMPC and the ℓ1 controllers alone
 (tracking the desired position directly) fly the same circle.

@@ -138,7 +138,7 @@ def _options_table(p: argparse.ArgumentParser) -> list[str]:
         what = (a.help or "").replace("|", "\\|").replace("%%", "%")
         rows.append(f"| `{flag}` | {default} | {choices} | {what} |")
         n += 1
-    return (rows + [""]) if n else []
+    return [*rows, ""] if n else []
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -371,7 +371,7 @@ def _theory(app: Sphinx, docname: str, source: list[str]) -> None:
         linked = [0]
         unknown: list[str] = []
 
-        def repl(m: re.Match[str]) -> str:
+        def repl(m: re.Match[str], linked: list[int] = linked, unknown: list[str] = unknown) -> str:
             raw = m.group(1)
             target = _resolve(raw, known, short)
             if target is None:

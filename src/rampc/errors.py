@@ -55,6 +55,7 @@ class SolveStatus(enum.Enum):
 
     @property
     def ok(self) -> bool:
+        """True for a verified optimal solution."""
         return self is SolveStatus.OPTIMAL
 
 

@@ -18,7 +18,7 @@ _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's
 
 
 def _in_domain(name: str, values: list[float], axis: str, k: int) -> None:
-    """Raise :class:`NonFiniteInputError` naming the first value that is NaN, infinite or beyond ``_LIMIT``."""
+    """Raise :class:`~rampc.NonFiniteInputError` naming the first value that is NaN, infinite or beyond ``_LIMIT``."""
     for i, v in enumerate(values):
         if not -_LIMIT <= v <= _LIMIT:
             kind = "is not finite" if not math.isfinite(v) else f"is beyond the numeric domain |value| ≤ {_LIMIT:.0e}"
@@ -224,7 +224,8 @@ class L1AdaptiveController:
     ----------
     model : the known part of (1).
     k_m : feedback gain making ``A_m = A − b_m k_mᵀ`` Schur.
-    filt : C(z), a :class:`LowPassFilter` or a strictly proper SISO :class:`StateSpace` with C(1) = 1.
+    filt : C(z), a :class:`~rampc.linear.LowPassFilter` or a strictly proper SISO
+        :class:`~rampc.linear.StateSpace` with C(1) = 1.
     params : Θ × Ξ.
     rho0 : initial estimate ``ρ̂(0) ∈ Θ × Ξ`` (default: the projection of 0).
     adaptation_gain : γ ∈ (0, 2) scaling the update of (4); 1 is the paper's law.
@@ -325,18 +326,22 @@ class L1AdaptiveController:
     # ------------------------------------------------------------------ design quantities
     @property
     def A_m(self) -> Array:
+        """``A_m = A − b_m k_mᵀ`` of (2) (a copy)."""
         return self.design.A_m.copy()
 
     @property
     def b_m(self) -> Array:
+        """The input vector ``b_m`` of (1) (a copy)."""
         return self.model.b_m.copy()
 
     @property
     def k_m(self) -> Array:
+        """The state feedback ``k_m`` (a copy)."""
         return self.design.k_m.copy()
 
     @property
     def k_g(self) -> float:
+        """The reference gain ``k_g`` of (5)."""
         return self.design.k_g
 
     @property
@@ -374,7 +379,7 @@ class L1AdaptiveController:
     def step(self, x: ArrayLike, r: float) -> float:
         """One sample: measured state ``x(k)`` [state units], reference ``r(k)`` → plant input ``u(k)``.
 
-        Raises :class:`NonFiniteInputError` (and changes nothing) if ``x`` or ``r`` is NaN, infinite or beyond
+        Raises :class:`~rampc.NonFiniteInputError` (and changes nothing) if ``x`` or ``r`` is NaN, infinite or beyond
         the numeric domain ``|value| ≤ 1e12``, or if the update would overflow.
         """
         if isinstance(x, np.ndarray) and x.shape == (self._n,):
@@ -529,14 +534,17 @@ class L1AdaptiveController:
     # ------------------------------------------------------------------ readable state (copies)
     @property
     def theta_hat(self) -> Array:
+        """The current estimate θ̂ (a copy)."""
         return np.array(self._rho[:-1])
 
     @property
     def xi_hat(self) -> float:
+        """The current estimate ξ̂."""
         return float(self._rho[-1])
 
     @property
     def rho_hat(self) -> Array:
+        """The current estimates ``ρ̂ = (θ̂, ξ̂)`` (a copy)."""
         return np.array(self._rho)
 
     @property
@@ -551,6 +559,7 @@ class L1AdaptiveController:
 
     @property
     def eta_hat(self) -> float:
+        """``η̂(k) = θ̂ᵀx(k) + ξ̂`` of the last step."""
         return self._eta_hat
 
     @property

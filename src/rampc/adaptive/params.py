@@ -57,11 +57,13 @@ class ParameterBox:
 
     @classmethod
     def symmetric(cls, theta_half_width: ArrayLike, xi_half_width: float) -> ParameterBox:
+        """The symmetric box ``|θ_i| ≤ theta_half_width_i``, ``|ξ| ≤ xi_half_width`` (a class method)."""
         w = np.abs(as_vector("theta_half_width", theta_half_width))
         return cls(-w, w, -abs(float(xi_half_width)), abs(float(xi_half_width)))
 
     @property
     def n(self) -> int:
+        """The dimension of θ."""
         return int(self.theta_min.size)
 
     @property
@@ -71,6 +73,7 @@ class ParameterBox:
 
     @property
     def upper(self) -> Array:
+        """``(θ_max, ξ_max)`` stacked."""
         return np.concatenate([self.theta_max, [self.xi_max]])
 
     @property
@@ -93,6 +96,7 @@ class ParameterBox:
         return np.minimum(np.maximum(rho, self.lower), self.upper)
 
     def contains(self, rho: ArrayLike, tol: float = 0.0) -> bool:
+        """Whether ``ρ = (θ, ξ)`` lies in Θ × Ξ (within ``tol``)."""
         r = np.asarray(rho, dtype=float)
         return bool(np.all(r >= self.lower - tol) and np.all(r <= self.upper + tol))
 
@@ -104,9 +108,11 @@ class ParameterBox:
         return np.where(idx == 1, hi, lo)
 
     def sample(self, rng: np.random.Generator, size: int) -> Array:
+        """A uniform random ``(θ, ξ)`` in the box from ``rng``."""
         return rng.uniform(self.lower, self.upper, size=(size, self.lower.size))
 
     def to_dict(self) -> dict[str, object]:
+        """The bounds as plain lists (for JSON)."""
         return {
             "theta_min": self.theta_min.tolist(),
             "theta_max": self.theta_max.tolist(),
@@ -161,6 +167,7 @@ class AxisModel:
 
     @property
     def n(self) -> int:
+        """The state dimension."""
         return int(self.A.shape[0])
 
     @property

@@ -50,6 +50,7 @@ class StepTest:
     at_s: float = 0.5
 
     def references(self, home: Array, dt: float) -> Array:
+        """The references ``(T, n_axes)`` of this test at the sample time ``dt`` (``home`` on the other axes)."""
         T = int(round(self.duration_s / dt))
         refs = np.tile(np.asarray(home, dtype=float), (T, 1))
         refs[int(self.at_s / dt) :, self.axis] += self.amplitude
@@ -75,6 +76,7 @@ class SumOfSines:
     ramp_s: float = 2.0
 
     def references(self, home: Array, dt: float) -> Array:
+        """The references ``(T, n_axes)`` of this excitation at the sample time ``dt``, about ``home``."""
         T = int(round(self.duration_s / dt))
         t = np.arange(T) * dt
         ramp = np.clip(t / self.ramp_s, 0, 1)[:, None] if self.ramp_s > 0 else np.ones((T, 1))
@@ -169,7 +171,7 @@ class CharacterizationPlan:
 @dataclass(frozen=True)
 class Characterization:
     """The result of :func:`characterize`: per axis the step-deviation box, the residual box, the (16) bound, and W for
-    the tube (:meth:`gamma_vector`, :attr:`W`).
+    the tube (:meth:`~rampc.bounds.Characterization.gamma_vector`, :attr:`~rampc.bounds.Characterization.W`).
 
     Parameters
     ----------
@@ -204,6 +206,7 @@ class Characterization:
     axes: tuple[str, ...] = ("x", "y", "z")
 
     def gamma(self, axis: str) -> Array:
+        """Γ's half-widths per axis (the box of ``method``)."""
         box = self.residual[axis] if self.method == "residual" else self.step_deviation[axis]
         return box.half_widths
 
@@ -212,9 +215,11 @@ class Characterization:
         return np.concatenate([self.gamma(a) for a in self.axes])
 
     def W(self) -> Zonotope:
+        """Γ as a box zonotope in the stacked state (the tube's W)."""
         return Zonotope.box(self.gamma_vector())
 
     def to_dict(self) -> dict[str, Any]:
+        """Everything as plain JSON types."""
         return {
             "method": self.method,
             "gamma": {a: self.gamma(a).tolist() for a in self.axes},

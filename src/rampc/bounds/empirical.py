@@ -39,6 +39,7 @@ class GammaBox:
     samples: int
 
     def to_dict(self) -> dict[str, object]:
+        """The box as plain lists (for JSON)."""
         return {"half_widths": self.half_widths.tolist(), "observed_max": self.observed_max.tolist(),
                 "margin": self.margin, "samples": self.samples}
 

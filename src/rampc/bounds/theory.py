@@ -108,10 +108,12 @@ class IdealDeviationTerms:
 
     @property
     def total(self) -> float:
+        """The bound (16): the sum of the four terms."""
         return self.reference + self.prediction + self.parametric + self.disturbance
 
     @property
     def dominant(self) -> str:
+        """The name of the largest term."""
         d = asdict(self)
         return max(d, key=lambda k: d[k])
 
@@ -182,6 +184,7 @@ class L1BoundsReport:
     c0: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, object]:
+        """Everything as plain JSON types, with the dominant term of (16)."""
         d = asdict(self)
         d["ideal_deviation_terms"] = asdict(self.ideal_deviation_terms)
         d["ideal_deviation_dominant_term"] = self.ideal_deviation_terms.dominant

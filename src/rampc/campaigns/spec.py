@@ -121,6 +121,7 @@ class RunSpec:
     design_id: str = ""
 
     def to_dict(self) -> dict[str, Any]:
+        """The run as plain JSON types."""
         return {"sweep": self.sweep, "task": self.task, "controller": self.controller, "seed": self.seed,
                 "params": self.params, "design": self.design, "config": self.config, "id": self.id,
                 "design_id": self.design_id}
@@ -129,7 +130,7 @@ class RunSpec:
 @dataclass(frozen=True)
 class SweepSpec:
     """A sweep: tasks × controllers × seeds over a grid and random draws of scenario parameters (a TOML spec,
-    :func:`load_sweep_spec`; :meth:`runs` expands it).
+    :func:`load_sweep_spec`; :meth:`~rampc.campaigns.SweepSpec.runs` expands it).
 
     Parameters
     ----------
@@ -167,6 +168,7 @@ class SweepSpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SweepSpec:
+        """A validated spec from a TOML dict (a class method; unknown keys are refused)."""
         unknown = sorted(set(d) - SPEC_KEYS)
         if unknown:
             raise ConfigurationError(f"unknown key(s) {unknown} in the sweep spec; valid keys: {sorted(SPEC_KEYS)}")
@@ -277,6 +279,7 @@ class SweepSpec:
         return combos or [{}]
 
     def runs(self) -> list[RunSpec]:
+        """The runs the spec expands to (grid × random draws × tasks × controllers × seeds)."""
         out = []
         base_cfg = to_dict(ScenarioConfig())
         for point in self.points():

@@ -98,6 +98,7 @@ class ResultStore:
         self.conn.execute("COMMIT")
 
     def close(self) -> None:
+        """Close the database."""
         self.conn.close()
 
     def __enter__(self) -> ResultStore:
@@ -107,6 +108,7 @@ class ResultStore:
         self.close()
 
     def finished_ids(self, sweep: str | None = None, include_failed: bool = True) -> set[str]:
+        """The ids of finished runs (of ``sweep``, or all), with the failed ones unless ``include_failed=False``."""
         q = "SELECT id FROM runs" + (" WHERE sweep = ?" if sweep else "")
         rows = self.conn.execute(q, (sweep,) if sweep else ()).fetchall()
         ids = {r[0] for r in rows}
@@ -172,21 +174,25 @@ class ResultStore:
             self.conn.execute("DELETE FROM claims WHERE client = ?", (client,))
 
     def write_sweep(self, name: str, spec: dict[str, Any]) -> None:
+        """Record a sweep's spec (one transaction)."""
         with self._tx():
             self.conn.execute("INSERT OR REPLACE INTO sweeps (name, spec, updated_at) VALUES (?, ?, ?)",
                               (name, json.dumps(spec, sort_keys=True, default=float), time.time()))
 
     def gamma(self, design_id: str) -> list[float] | None:
+        """The Γ stored for a design id, or None."""
         row = self.conn.execute("SELECT gamma FROM gammas WHERE design_id = ?", (design_id,)).fetchone()
         return json.loads(row[0]) if row else None
 
     def write_gamma(self, design_id: str, gamma: list[float], characterization: dict[str, Any]) -> None:
+        """Store the Γ of a design id (one transaction)."""
         with self._tx():
             self.conn.execute("INSERT OR REPLACE INTO gammas VALUES (?, ?, ?, ?)",
                               (design_id, json.dumps(gamma), json.dumps(characterization, default=float),
                                time.time()))
 
     def rows(self, sweep: str | None = None) -> list[dict[str, Any]]:
+        """Every run's row (spec, metrics or error) as dicts."""
         q = f"SELECT {', '.join(COLUMNS)} FROM runs" + (" WHERE sweep = ?" if sweep else "") + " ORDER BY id"
         out = []
         for r in self.conn.execute(q, (sweep,) if sweep else ()).fetchall():
@@ -197,5 +203,6 @@ class ResultStore:
         return out
 
     def count(self) -> dict[str, int]:
+        """The number of runs recorded per status (``ok``, ``failed``, …)."""
         rows = self.conn.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall()
         return {s: n for s, n in rows}

@@ -95,7 +95,7 @@ class ComposedController:
 
     Parameters
     ----------
-    name : one of :data:`CONTROLLERS` (what the composition is: ``rampc`` needs a tube MPC, ...).
+    name : one of ``CONTROLLERS`` (what the composition is: ``rampc`` needs a tube MPC, ...).
     l1 : the per-axis ℓ1 controllers in axis order (their names are the axes).
     mpc : the outer MPC over the stacked ideal models, or None.
     adaptive : False for ``mpc_no_l1``: the inner loop is the fixed ``u = −k_mᵀx + k_g r``.
@@ -167,10 +167,12 @@ class ComposedController:
 
     @property
     def uses_mpc(self) -> bool:
+        """Whether the controller has an MPC (``rampc``, ``ampc``, ``mpc_no_l1``)."""
         return self.mpc is not None
 
     @property
     def horizon(self) -> int:
+        """The MPC's horizon N (0 without MPC)."""
         return self.mpc.N if self.mpc is not None else 0
 
     # ------------------------------------------------------------------ obstacles
@@ -201,12 +203,14 @@ class ComposedController:
         self._rebuild_generator()
 
     def clear_obstacles(self) -> None:
+        """Remove every obstacle and half-plane generator."""
         self._cylinders.clear()
         self._generators.clear()
         self._gen = None
 
     @property
     def obstacles(self) -> tuple[Cylinder, ...]:
+        """The obstacles the controller avoids."""
         return tuple(self._cylinders)
 
     def _rebuild_generator(self) -> None:
@@ -229,7 +233,7 @@ class ComposedController:
 
     # ------------------------------------------------------------------ reference
     def reference(self, reference: Any) -> Reference:
-        """The :class:`Reference` of ``reference`` (cached while the same object is passed)."""
+        """The :class:`~rampc.trajectories.Reference` of ``reference`` (cached while the same object is passed)."""
         if self._ref_cache is not None and self._ref_cache[0] is reference:
             return self._ref_cache[1]
         ref = Reference.of(reference, self.dt, len(self.axes))
@@ -281,7 +285,7 @@ class ComposedController:
     def step(self, t: float, state: ArrayLike, reference: Any) -> Command:
         """One sample at time ``t`` [s]: the measured ``state`` (stacked) and the ``reference`` (callable,
         arrays sampled at the control rate, :class:`~rampc.trajectories.library.Trajectory` or
-        :class:`Reference`) → :class:`Command`.
+        :class:`~rampc.trajectories.Reference`) → :class:`Command`.
 
         Raises :class:`RateMismatchError` when ``t`` does not advance by the design's sample time since the
         previous step (the ℓ1 law and the MPC are discrete-time at that rate).

@@ -61,6 +61,7 @@ class GammaMonitor:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the previous step and the counts."""
         self.steps = 0
         self.exceeded_steps = 0
         self.exceedances = np.zeros(self.gamma.size, dtype=int)

@@ -50,6 +50,7 @@ class Cylinder:
 
     @property
     def keep_out_m(self) -> float:
+        """The radius the vehicle's centre must stay outside of: cylinder plus vehicle."""
         return self.radius_m + self.vehicle_radius_m
 
     def halfplanes(self, positions_xy: Array, nx: int = 6, ix: int = 0, iy: int = 2) -> tuple[Array, Array]:

@@ -22,7 +22,8 @@ from rampc.plants.base import Plant
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """Time series of one run at the control rate (T steps); :meth:`metrics` summarises it, :meth:`save` writes it.
+    """Time series of one run at the control rate (T steps); :meth:`~rampc.closed_loop.SimulationResult.metrics`
+    summarises it, :meth:`~rampc.closed_loop.SimulationResult.save` writes it.
 
     Parameters
     ----------
@@ -88,6 +89,7 @@ class SimulationResult:
     saturation: Array | None = None  # (T,) the plant's share of the period with saturated actuators; None: not told
 
     def position_error(self) -> Array:
+        """``‖p_desired − p_true‖`` per step [m]."""
         cols = list(self.position_columns) if self.position_columns is not None else slice(0, None, 2)
         return np.linalg.norm(self.ref[:, cols] - self.x_true[:, cols], axis=1)
 
@@ -141,6 +143,7 @@ class SimulationResult:
              "metrics": self.metrics(), **extra}, indent=2, default=float))
 
     def save_csv(self, path: str | Path) -> None:
+        """One CSV row per step (time, states, commands, flags)."""
         cols = ["t"] + [f"{k}_{s}" for k in ("x_true", "x_meas", "ref") for s in
                         ("px", "vx", "py", "vy", "pz", "vz")] + [f"r_{a}" for a in "xyz"] + [f"u_{a}" for a in "xyz"]
         cols += ["solve_ms", "fallback", "clearance_m", "state_violation"]
@@ -151,6 +154,8 @@ class SimulationResult:
 
     @classmethod
     def load(cls, path: str | Path) -> SimulationResult:
+        """A result written by :meth:`~rampc.closed_loop.SimulationResult.save` (``.npz`` + ``.json``), a class method.
+        """
         p = Path(path)
         meta = json.loads(p.with_suffix(".json").read_text())
         z = np.load(p.with_suffix(".npz"))
@@ -248,6 +253,7 @@ class Recorder:
         self._rows["state_violation"][-1] = viol
 
     def result(self, meta: dict[str, Any] | None = None) -> SimulationResult:
+        """The recorded steps as a :class:`SimulationResult`."""
         c = self.controller
         R = self._rows
         T = len(self)
@@ -269,6 +275,7 @@ class Recorder:
         )
 
     def metrics(self) -> dict[str, Any]:
+        """The metrics of the recorded steps (:meth:`SimulationResult.metrics`)."""
         return self.result().metrics()
 
 
@@ -285,7 +292,7 @@ def simulate(
     X_bounds: tuple[Array, Array] | None = None,
     keep_plans_at_s: tuple[float, ...] = (),
 ) -> SimulationResult:
-    """Run ``controller`` on ``plant`` along ``reference`` (any form :class:`Reference` takes).
+    """Run ``controller`` on ``plant`` along ``reference`` (any form :class:`~rampc.trajectories.Reference` takes).
 
     The plant starts at ``x0`` (stacked state; default the reference's desired state at t = 0), the
     controller at the plant's first measurement (hovering there); the run lasts ``duration_s`` (default the

@@ -117,6 +117,7 @@ class AxisDesign:
 
     @property
     def name(self) -> str:
+        """The axis name (the model's)."""
         return self.model.name
 
     def controller(self) -> L1AdaptiveController:
@@ -369,6 +370,7 @@ class MPCDesign:
 
     @property
     def nx(self) -> int:
+        """The state dimension (of Q)."""
         return int(np.atleast_2d(self.Q).shape[0])
 
     def state_set(self) -> HPolytope:
@@ -454,10 +456,12 @@ class ControllerDesign:
 
     @property
     def dt(self) -> float:
+        """The sample time [s] (every axis's)."""
         return float(self.axes[0].model.dt)
 
     @property
     def nx(self) -> int:
+        """The stacked state's dimension."""
         return int(sum(a.model.n for a in self.axes))
 
     def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> ControllerDesign:
@@ -512,7 +516,8 @@ def stacked_ideal_model(controllers: Sequence[L1AdaptiveController]) -> tuple[Ar
 
 def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,
                    dt: float) -> Array:
-    """The ancillary gain K, block diagonal: per axis, the poles of ``A_a + b_a K_a`` at :func:`axis_poles`.
+    """The ancillary gain K, block diagonal: per axis, the poles of ``A_a + b_a K_a`` at ``axis_poles`` (the pair
+    for two states, real poles otherwise).
 
     Parameters
     ----------

@@ -129,6 +129,7 @@ class L1Config:
             raise ConfigurationError(f"l1.filter_start must be 'equilibrium' or 'zero'; got {self.filter_start!r}")
 
     def axis(self, name: str) -> AxisL1Config:
+        """The design of axis ``name`` (``x``, ``y`` or ``z``)."""
         return {"x": self.x, "y": self.y, "z": self.z}[name]
 
 
@@ -222,11 +223,11 @@ class EnvelopeConfig:
     """The command envelope as a constraint of the MPC (``[envelope]``; off by default: the paper has none).
 
     From the vehicle's stated limits (:class:`~rampc.plants.envelope.VehicleLimits`: thrust-to-weight, tilt,
-    vertical gain) :func:`~rampc.plants.envelope.command_envelope` gives the commands the motors can follow
+    vertical gain) :func:`~rampc.plants.command_envelope` gives the commands the motors can follow
     with ``torque_reserve`` of each motor kept for attitude torques and the thrust to carry
     ``mass_scale_max`` × the nominal mass plus ``vertical_margin_m_s2``; the MPC constrains its ideal command
     to that envelope minus the ℓ1 layer's adaptive share (``adaptive_share``: empty = the worst case over
-    Θ × Ξ and X, :func:`~rampc.design.generic.adaptive_share_bound`; or 3 numbers [m/s², m/s², m/s]) and the
+    Θ × Ξ and X, :func:`~rampc.design.adaptive_share_bound`; or 3 numbers [m/s², m/s², m/s]) and the
     tube (``tube_tightening = false``: not by the tube — the plan's commands only, a weaker guarantee for a
     vehicle whose tightened envelope is empty). ``anti_windup`` (independent of ``enabled``; off by default):
     the x, y ℓ1 controllers know the autopilot's tilt clip (±g·tan(tilt)) and feed the applied command to the
@@ -357,7 +358,7 @@ class QuadrotorDesign:
     mpc : MPCConfig
         The MPC's weights and constraints.
     gamma : tuple of float or None
-        Γ: 6 half-widths ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (:meth:`with_gamma`).
+        Γ: 6 half-widths ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (:meth:`~rampc.design.QuadrotorDesign.with_gamma`).
     envelope : EnvelopeConfig
         The command envelope and the anti-windup (off by default).
     vehicle : VehicleLimits or None
@@ -399,7 +400,7 @@ class QuadrotorDesign:
 
     @classmethod
     def from_scenario(cls, cfg: Any, gamma: ArrayLike | Zonotope | None = None) -> QuadrotorDesign:
-        """The design part of an experiment's :class:`~rampc.experiments.config.ScenarioConfig`."""
+        """The design part of an experiment's ``ScenarioConfig`` (``rampc.experiments.config``)."""
         from rampc.plants.envelope import VehicleLimits
 
         g = _half_widths(gamma)
@@ -411,10 +412,12 @@ class QuadrotorDesign:
                    vehicle=vehicle)
 
     def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> QuadrotorDesign:
+        """This design with Γ (6 half-widths, or a box zonotope centred at 0; None: without)."""
         g = _half_widths(gamma)
         return dataclasses.replace(self, gamma=None if g is None else tuple(g.tolist()))
 
     def axes(self) -> tuple[AxisDesign, ...]:
+        """The three :class:`AxisDesign` (with the anti-windup's limits on x, y when it is on)."""
         axes = tuple(axis_design(a, self.dt, self.l1) for a in AXES)
         if self.envelope.anti_windup:
             lim = G * float(np.tan(np.radians(self.vehicle.max_tilt_deg)))
@@ -454,6 +457,7 @@ class QuadrotorDesign:
         return self.controller_design().build(kind)
 
     def make_mpc(self, kind: Literal["tube", "nominal"], **overrides: Any) -> Any:
+        """The outer MPC alone: ``tube`` (needs Γ) or ``nominal``; ``overrides`` replace constructor arguments."""
         return self.controller_design().make_mpc(kind, **overrides)
 
 

@@ -71,9 +71,11 @@ class LowPassFilter:
 
     @property
     def pole(self) -> float:
+        """The discrete pole ``e^{−ω dt}`` of each first-order section."""
         return float(np.exp(-self.bandwidth * self.dt))
 
     def state_space(self) -> StateSpace:
+        """C(z) as a :class:`~rampc.linear.StateSpace` (unit DC gain, strictly proper)."""
         a = self.pole
         m = int(self.order)
         A = np.diag(np.full(m, a)) + np.diag(np.full(m - 1, 1.0 - a), -1)

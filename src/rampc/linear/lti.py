@@ -167,17 +167,21 @@ class StateSpace:
 
     @property
     def n_states(self) -> int:
+        """The number of states."""
         return int(self.A.shape[0])
 
     @property
     def n_inputs(self) -> int:
+        """The number of inputs."""
         return int(self.B.shape[1])
 
     @property
     def n_outputs(self) -> int:
+        """The number of outputs."""
         return int(self.C.shape[0])
 
     def is_stable(self) -> bool:
+        """Whether A is Schur stable."""
         return is_schur(self.A)
 
     def series(self, other: StateSpace) -> StateSpace:
@@ -207,10 +211,12 @@ class StateSpace:
         return StateSpace(A, B, C, self.D - other.D, self.dt)
 
     def scale_output(self, M: ArrayLike) -> StateSpace:
+        """The system with its outputs multiplied by the matrix ``M`` (``y → M y``)."""
         M = np.atleast_2d(np.asarray(M, dtype=float))
         return StateSpace(self.A, self.B, M @ self.C, M @ self.D, self.dt)
 
     def scale_input(self, M: ArrayLike) -> StateSpace:
+        """The system with its inputs multiplied by the matrix ``M`` (``u → M u``)."""
         M = np.atleast_2d(np.asarray(M, dtype=float))
         return StateSpace(self.A, self.B @ M, self.C, self.D @ M, self.dt)
 

@@ -90,6 +90,7 @@ class StageConstraints:
 
     @property
     def n_rows(self) -> int:
+        """The number of rows per stage."""
         return int(self.h.size)
 
     def residual(self, x: ArrayLike, u: ArrayLike) -> Array:
@@ -99,8 +100,8 @@ class StageConstraints:
 
 @dataclass(frozen=True)
 class MPCSolution:
-    """One MPC step (what :meth:`LinearMPC.solve` returns); :attr:`cost` is the tracking cost at the plan (NaN on
-    failure), computed on first access.
+    """One MPC step (what :meth:`LinearMPC.solve` returns); :attr:`~rampc.mpc.MPCSolution.cost` is the tracking cost
+    at the plan (NaN on failure), computed on first access.
 
     Parameters
     ----------
@@ -161,6 +162,7 @@ class MPCSolution:
 
     @property
     def ok(self) -> bool:
+        """True when the plan is verified optimal and applied (no fallback)."""
         return self.status.ok and self.fallback is None
 
     @property
@@ -209,7 +211,7 @@ _LIMIT2 = VALUE_LIMIT**2
 
 
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
-    """Refuse NaN, and finite magnitudes beyond :data:`~rampc.mpc.qp.VALUE_LIMIT` (and ±inf unless allowed).
+    """Refuse NaN, and finite magnitudes beyond ``VALUE_LIMIT`` (1e12) (and ±inf unless allowed).
 
     Called only when the caller's one-dot-product check ``vᵀv ≤ LIMIT²`` failed (NaN, inf or a large entry)."""
     a = np.abs(v)
@@ -253,7 +255,7 @@ class LinearMPC:
     Q, R : stage weights (Q ⪰ 0 with a positive-definite condensed Hessian, R ≻ 0).
     horizon : N ≥ 1.
     P : terminal weight: a matrix, or ``"dare"`` (default) for the DARE solution of (A, B, Q, R).
-    state_constraints : X as an :class:`HPolytope` (or None).
+    state_constraints : X as an :class:`~rampc.sets.HPolytope` (or None).
     constraint_names : labels of X's rows in messages (default ``"state row i: …"``).
     input_lower, input_upper : the box U (±inf for no bound; NaN is refused).
     K : ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
@@ -284,7 +286,7 @@ class LinearMPC:
     terminal_set : tube MPC only. ``"tracking"``: terminal ingredients for tracking (Limon et al. 2008, 2010):
         an artificial steady state ``(x_s, u_s) = (M_x θ, M_u θ)`` as decision variables, the offset cost
         ``½‖x_s − r_N‖²_T``, and the terminal constraint ``(x_N, θ) ∈ Ω`` with Ω the invariant set for tracking
-        on the tightened constraints (:func:`~rampc.sets.tracking.tracking_invariant_set`, λ =
+        on the tightened constraints (:func:`~rampc.sets.tracking_invariant_set`, λ =
         ``terminal_lambda``, computed once per design and cached). ``"none"``: the paper's (20)–(21). A
         precomputed :class:`~rampc.sets.tracking.TrackingSet` is accepted too.
     terminal_lambda : λ ∈ (0, 1) of the invariant set for tracking (default 0.95).
@@ -293,8 +295,8 @@ class LinearMPC:
     Notes
     -----
     Numeric domain: measurements, references, bounds and half-plane data must be NaN-free with finite
-    magnitudes ≤ :data:`~rampc.mpc.qp.VALUE_LIMIT` (``±inf`` is allowed for bounds and half-plane offsets);
-    anything else is refused with :class:`NonFiniteInputError` / :class:`ConfigurationError`.
+    magnitudes ≤ ``VALUE_LIMIT`` (1e12) (``±inf`` is allowed for bounds and half-plane offsets);
+    anything else is refused with :class:`~rampc.NonFiniteInputError` / :class:`~rampc.ConfigurationError`.
     """
 
     tube: bool = False
@@ -593,7 +595,7 @@ class LinearMPC:
 
     @property
     def backend(self) -> VerifiedQP:
-        """The QP core (alias of :attr:`qp`)."""
+        """The QP core (:class:`~rampc.mpc.VerifiedQP`; the attribute ``qp`` is the same object)."""
         return self.qp
 
     # ------------------------------------------------------------------
@@ -925,4 +927,5 @@ class LinearMPC:
 
     @property
     def fallbacks(self) -> int:
+        """The number of fallbacks since construction or :meth:`reset`."""
         return self._fallbacks

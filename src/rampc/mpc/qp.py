@@ -295,7 +295,7 @@ class VerifiedQP:
         """KKT residuals of ``(z, λ on rows act)`` for the full problem (scaled bounds); also returns ``Âz``.
 
         ``f = None`` skips the stationarity residual: only for a z built as ``z = −H⁻¹(f + Â_𝒜ᵀλ)``
-        (:meth:`_on_active_set`), where stationarity holds by construction (reported as 0).
+        (``_on_active_set``), where stationarity holds by construction (reported as 0).
         """
         za = np.abs(z)
         zscale = 1.0 + float(za[za.argmax()]) if z.size else 1.0

@@ -103,4 +103,5 @@ class TubeMPC(LinearMPC):
 
     @property
     def A_K(self) -> np.ndarray:
+        """The closed loop of the ancillary feedback, ``A + B K``."""
         return self.A + self.B @ self.K

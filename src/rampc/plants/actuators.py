@@ -29,7 +29,8 @@ _PITCH = (1.0, -1.0, -1.0, 1.0)
 
 @dataclass(frozen=True)
 class MotorMixer:
-    """Allocation of ``(T, τ_φ, τ_θ)`` to four motors within ``[0, f_max_N]`` each (see :mod:`rampc.plants.actuators`).
+    """Allocation of ``(T, τ_φ, τ_θ)`` to four motors within ``[0, f_max_N]`` each (the equations: the module
+    docstring of ``rampc.plants.actuators``).
 
     Parameters
     ----------
@@ -55,6 +56,7 @@ class MotorMixer:
 
     @property
     def d(self) -> float:
+        """The moment arm of each motor about the roll and pitch axes, ``l/√2`` [m]."""
         return self.arm_m / math.sqrt(2.0)
 
     def unsaturated(self, T: float, tau_phi: float, tau_theta: float) -> tuple[float, float, float, float]:

@@ -21,11 +21,21 @@ from rampc.errors import ConfigurationError, check_finite
 
 @runtime_checkable
 class Plant(Protocol):
+    """What :func:`~rampc.closed_loop.simulate` and :func:`~rampc.bounds.characterize` need of a plant: its
+    control period ``dt`` [s], ``reset(state, rng)`` and ``step(command)``, each returning the measurement (the
+    stacked state the controllers use). :class:`~rampc.plants.Quadrotor`, :class:`~rampc.plants.PaperPlant` and
+    ``rampc.plants.rotorpy.RotorpyQuadrotor`` implement it; a plant may also offer ``true_state`` and
+    ``saturated_fraction``, which the recorder reports when present."""
+
     dt: float
 
-    def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> Any: ...
+    def reset(self, state: ArrayLike, rng: np.random.Generator | None = None) -> Any:
+        """Start at ``state`` (with ``rng`` for noise and disturbances); return the first measurement."""
+        ...
 
-    def step(self, command: ArrayLike) -> Any: ...
+    def step(self, command: ArrayLike) -> Any:
+        """Apply ``command`` for one period ``dt``; return the next measurement."""
+        ...
 
 
 def quadrotor_start(state: ArrayLike, who: str) -> np.ndarray:

@@ -58,6 +58,7 @@ class CommandEnvelope:
     thrust_to_weight: float
 
     def contains(self, a: ArrayLike, tol: float = 1e-12) -> bool:
+        """Whether the command ``[a_x, a_y, a_z]`` satisfies every row within ``tol``."""
         return bool(np.all(self.rows @ np.asarray(a, dtype=float) <= self.b + tol))
 
     def command_rows(self, k_vz: float) -> tuple[Array, Array]:
@@ -72,7 +73,8 @@ class CommandEnvelope:
 
 @dataclass(frozen=True)
 class VehicleLimits:
-    """What a quadrotor states about its authority (:meth:`of` reads them from :class:`QuadrotorParams`).
+    """What a quadrotor states about its authority (:meth:`~rampc.plants.VehicleLimits.of` reads them from
+    :class:`~rampc.plants.QuadrotorParams`).
 
     Parameters
     ----------
@@ -97,7 +99,7 @@ class VehicleLimits:
     @classmethod
     def of(cls, params: object) -> VehicleLimits:
         """The limits stated by a :class:`~rampc.plants.QuadrotorParams` (its nominal-mass autopilot), or by a
-        :class:`~rampc.plants.rotorpy.RotorpyParams` (thrust-to-weight from rotorpy's vehicle parameters,
+        ``rampc.plants.rotorpy.RotorpyParams`` (thrust-to-weight from rotorpy's vehicle parameters,
         ``n k_η ω_max² / (m g)``, and the tilt limit and vertical gain of rampc's autopilot for it).
 
         Parameters
@@ -127,7 +129,7 @@ def quadrotor_adaptive_share(params: object, mass_scale_max: float, wind_m_s: fl
     that makes the nominal-mass autopilot lift the heavier vehicle, ``(mass_scale_max − 1) g / k_vz`` [m/s].
 
     This is the share the plant's *stated* uncertainty needs, not the worst case the ℓ1 layer could add
-    (:func:`~rampc.design.generic.adaptive_share_bound`, over Θ × Ξ), which for a small vehicle exceeds its whole
+    (:func:`~rampc.design.adaptive_share_bound`, over Θ × Ξ), which for a small vehicle exceeds its whole
     authority.
 
     Parameters

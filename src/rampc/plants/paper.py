@@ -43,13 +43,16 @@ class PaperPlant:
 
     @property
     def n(self) -> int:
+        """The state dimension."""
         return int(self.A.shape[0])
 
     def theta(self, k: int) -> Array:
+        """θ(k) at step ``k``."""
         th = self._theta(k) if callable(self._theta) else self._theta
         return np.asarray(th, dtype=float).ravel()
 
     def xi(self, k: int) -> float:
+        """ξ(k) at step ``k``."""
         return float(self._xi(k) if callable(self._xi) else self._xi)
 
     def reset(self, x0: ArrayLike, rng: np.random.Generator | None = None) -> Array:
@@ -60,10 +63,12 @@ class PaperPlant:
 
     @property
     def state(self) -> Array:
+        """The current state (a copy)."""
         return self._x.copy()
 
     @property
     def true_state(self) -> Array:
+        """The current state (a copy; plant (1) is measured exactly)."""
         return self._x.copy()
 
     def step(self, u: float | ArrayLike) -> Array:

@@ -231,6 +231,7 @@ class Quadrotor:
         return [self.s[0], self.s[1], self.s[2]]
 
     def measurement(self) -> np.ndarray:
+        """The measured stacked state ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (noisy positions, filtered velocities)."""
         pm = self._p_meas_prev
         v = self._v_filt
         return np.array([pm[0], v[0], pm[1], v[1], pm[2], v[2]])

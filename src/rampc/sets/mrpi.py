@@ -230,7 +230,7 @@ def mrpi_outer(
     max_terms : int, default 20000
         The largest truncation index tried.
     max_generators : int or None
-        Per block, enables the certified outer order reduction :func:`reduce_rpi`; the reported
+        Per block, enables the certified outer order reduction ``reduce_rpi``; the reported
         ``epsilon_achieved`` then includes what the reduction added.
 
     Returns

@@ -65,6 +65,7 @@ class HPolytope:
 
     @classmethod
     def box(cls, lower: ArrayLike, upper: ArrayLike) -> HPolytope:
+        """The box ``lower ≤ x ≤ upper`` (±inf: no bound)."""
         lo = np.asarray(lower, dtype=float).ravel()
         hi = np.asarray(upper, dtype=float).ravel()
         if lo.size != hi.size:
@@ -77,6 +78,7 @@ class HPolytope:
 
     @property
     def dim(self) -> int:
+        """The dimension n."""
         return int(self.F.shape[1])
 
     def _finite(self) -> tuple[Array, Array]:
@@ -102,11 +104,13 @@ class HPolytope:
         return np.flatnonzero(~np.isfinite(h[: self.dim]) | ~np.isfinite(h[self.dim :]))
 
     def is_empty(self) -> bool:
+        """Whether no point satisfies the rows (an LP)."""
         F, g = self._finite()
         res = linprog(np.zeros(self.dim), A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
         return bool(res.status == 2)
 
     def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:
+        """Whether ``x`` satisfies every row within ``tol``."""
         F, g = self._finite()
         return bool(np.all(F @ np.asarray(x, dtype=float) <= g + tol))
 
@@ -149,6 +153,7 @@ class HPolytope:
         return HPolytope(self.F @ M2, self.g)
 
     def intersect(self, other: HPolytope) -> HPolytope:
+        """The intersection (the rows of both)."""
         return HPolytope(np.vstack([self.F, other.F]), np.concatenate([self.g, other.g]))
 
     def interior_point(self) -> Array:
@@ -196,14 +201,17 @@ class VPolytope:
 
     @property
     def dim(self) -> int:
+        """The dimension n."""
         return int(self.V.shape[1])
 
     def support(self, d: ArrayLike) -> Array | float:
+        """The support function ``h(d) = max_v dᵀv`` for one or several directions (rows of ``d``)."""
         D, single = _directions(d, self.dim)
         h = (self.V @ D.T).max(axis=0)
         return float(h[0]) if single else h
 
     def minkowski_sum(self, other: VPolytope) -> VPolytope:
+        """The Minkowski sum (all pairwise sums of the points)."""
         S = (self.V[:, None, :] + other.V[None, :, :]).reshape(-1, self.dim)
         if S.shape[0] > self.dim + 1:
             try:
@@ -213,6 +221,7 @@ class VPolytope:
         return VPolytope(S)
 
     def to_hpolytope(self) -> HPolytope:
+        """The facet description (scipy's convex hull; full-dimensional sets)."""
         hull = ConvexHull(self.V)
         return HPolytope(hull.equations[:, :-1], -hull.equations[:, -1])
 

@@ -62,9 +62,11 @@ class TrackingSet:
 
     @property
     def n_theta(self) -> int:
+        """The dimension of θ."""
         return self.M_x.shape[1]
 
     def contains(self, x: ArrayLike, theta: ArrayLike, tol: float = 1e-9) -> bool:
+        """Whether ``(x, θ)`` lies in Ω within a relative ``tol``."""
         w = self.G_x @ np.asarray(x, dtype=float) + self.G_theta @ np.asarray(theta, dtype=float)
         return bool(np.all(w <= self.g + tol * (1.0 + np.abs(self.g))))
 

@@ -62,6 +62,7 @@ class Zonotope:
 
     @classmethod
     def box(cls, half_widths: ArrayLike, center: ArrayLike | None = None) -> Zonotope:
+        """The box ``center ± half_widths`` as a zonotope (a class method)."""
         w = np.abs(np.asarray(half_widths, dtype=float).ravel())
         c = np.zeros(w.size) if center is None else np.asarray(center, dtype=float).ravel()
         return cls(c, np.diag(w), tuple((i,) for i in range(w.size)))
@@ -83,10 +84,12 @@ class Zonotope:
 
     @property
     def dim(self) -> int:
+        """The dimension n."""
         return int(self.c.size)
 
     @property
     def n_generators(self) -> int:
+        """The number p of generators."""
         return int(self.G.shape[1])
 
     def support(self, d: ArrayLike) -> Array | float:
@@ -96,20 +99,24 @@ class Zonotope:
         return float(h[0]) if single else h
 
     def linear_map(self, M: ArrayLike) -> Zonotope:
+        """The image ``M Z`` (a zonotope)."""
         M2 = np.atleast_2d(np.asarray(M, dtype=float))
         if M2.shape[1] != self.dim:
             raise ConfigurationError(f"linear map needs {self.dim} columns; got {M2.shape}")
         return Zonotope(M2 @ self.c, M2 @ self.G)
 
     def scale(self, s: float) -> Zonotope:
+        """``s Z``: centre and generators multiplied by ``s``."""
         return Zonotope(self.c * s, self.G * s, self.blocks)
 
     def minkowski_sum(self, other: Zonotope) -> Zonotope:
+        """``Z ⊕ other`` (the generators side by side)."""
         if other.dim != self.dim:
             raise ConfigurationError(f"Minkowski sum of sets in R^{self.dim} and R^{other.dim}")
         return Zonotope(self.c + other.c, np.hstack([self.G, other.G]))
 
     def interval_hull(self) -> tuple[Array, Array]:
+        """The tightest box around Z: ``(lower, upper)``."""
         r = np.abs(self.G).sum(axis=1)
         return self.c - r, self.c + r
 
@@ -209,6 +216,7 @@ class Zonotope:
         return bool(seen.all())
 
     def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:
+        """Whether ``x ∈ Z``, within ``tol`` (on the facet description of Z)."""
         H = self.to_hpolytope()
         return H.contains_point(x, tol)
 
@@ -229,5 +237,6 @@ class Zonotope:
         return np.array(pts[:-1])
 
     def project(self, idx: ArrayLike) -> Zonotope:
+        """The projection onto the coordinates ``idx``."""
         i = np.asarray(idx, dtype=int)
         return Zonotope(self.c[i], self.G[i])

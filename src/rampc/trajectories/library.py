@@ -161,7 +161,7 @@ TRAJECTORY_NAMES = tuple(TRAJECTORY_PARAMETERS)
 
 
 def make_trajectory(name: str, duration_s: float = 20.0, speed_scale: float = 1.0) -> Trajectory:
-    """One of the six tracking trajectories (:data:`~rampc.trajectories.TRAJECTORY_NAMES`).
+    """One of the six tracking trajectories (``TRAJECTORY_NAMES``).
 
     Parameters
     ----------
@@ -231,6 +231,7 @@ class ObstacleDetour:
 
     @property
     def length_m(self) -> float:
+        """The path length [m]."""
         return 2 * self.approach_m + np.pi * self.path_radius_m
 
     @property
@@ -254,6 +255,7 @@ class ObstacleDetour:
         return np.stack([x, y, np.full_like(s, self.altitude_m)], axis=1)
 
     def trajectory(self) -> Trajectory:
+        """The detour as a :class:`Trajectory`."""
         v, T = self.speed_m_s, 1.0
         total = self.length_m
 
