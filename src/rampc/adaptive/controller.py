@@ -222,14 +222,21 @@ class L1AdaptiveController:
 
     Parameters
     ----------
-    model : the known part of (1).
-    k_m : feedback gain making ``A_m = A − b_m k_mᵀ`` Schur.
-    filt : C(z), a :class:`~rampc.linear.LowPassFilter` or a strictly proper SISO
+    model
+        the known part of (1).
+    k_m
+        feedback gain making ``A_m = A − b_m k_mᵀ`` Schur.
+    filt
+        C(z), a :class:`~rampc.linear.LowPassFilter` or a strictly proper SISO
         :class:`~rampc.linear.StateSpace` with C(1) = 1.
-    params : Θ × Ξ.
-    rho0 : initial estimate ``ρ̂(0) ∈ Θ × Ξ`` (default: the projection of 0).
-    adaptation_gain : γ ∈ (0, 2) scaling the update of (4); 1 is the paper's law.
-    require_condition : refuse a design violating (6) (default True).
+    params
+        Θ × Ξ.
+    rho0
+        initial estimate ``ρ̂(0) ∈ Θ × Ξ`` (default: the projection of 0).
+    adaptation_gain
+        γ ∈ (0, 2) scaling the update of (4); 1 is the paper's law.
+    require_condition
+        refuse a design violating (6) (default True).
     input_limits : (lo, hi) or None
         The limits of the plant input ``u``; when ``u`` saturates, the predictor (3) and C(z) are fed the input
         actually applied (anti-windup, ``docs/theory.md``). None (default): the paper's law exactly.

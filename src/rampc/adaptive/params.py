@@ -127,12 +127,18 @@ class AxisModel:
 
     Parameters
     ----------
-    A : (n, n) known state matrix.
-    b_m : (n,) input vector; (A, b_m) must be controllable.
-    c_m : (n,) output vector (the regulated output, e.g. position).
-    dt : sample time [s].
-    name : a label used in messages (e.g. the axis ``'x'``).
-    state_names : names (with units) of the state components.
+    A
+        (n, n) known state matrix.
+    b_m
+        (n,) input vector; (A, b_m) must be controllable.
+    c_m
+        (n,) output vector (the regulated output, e.g. position).
+    dt
+        sample time [s].
+    name
+        a label used in messages (e.g. the axis ``'x'``).
+    state_names
+        names (with units) of the state components.
     """
 
     A: Array

@@ -65,7 +65,8 @@ class SumOfSines:
     ----------
     duration_s : float
         The run's duration [s].
-    terms : tuple of (axis, amplitude, frequency_hz, phase_rad)
+    terms
+        tuple of (axis, amplitude, frequency_hz, phase_rad)
         The sine terms.
     ramp_s : float, default 2.0
         The ramp-in time [s].
@@ -278,7 +279,8 @@ def characterize(plant_factory: Callable[[int], Plant], design: Any, plan: Chara
     ----------
     plant_factory : callable
         ``seed ↦`` a fresh :class:`~rampc.plants.Plant` at the design's rate.
-    design : ControllerDesign, QuadrotorDesign or sequence of AxisDesign
+    design
+        ControllerDesign, QuadrotorDesign or sequence of AxisDesign
         Whose ℓ1 controllers fly the tests.
     plan : CharacterizationPlan
         What to run.

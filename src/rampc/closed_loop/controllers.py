@@ -95,13 +95,19 @@ class ComposedController:
 
     Parameters
     ----------
-    name : one of ``CONTROLLERS`` (what the composition is: ``rampc`` needs a tube MPC, ...).
-    l1 : the per-axis ℓ1 controllers in axis order (their names are the axes).
-    mpc : the outer MPC over the stacked ideal models, or None.
-    adaptive : False for ``mpc_no_l1``: the inner loop is the fixed ``u = −k_mᵀx + k_g r``.
-    gamma : half-widths of Γ (the W of the tube), one per stacked state, to monitor every step (see
+    name
+        one of ``CONTROLLERS`` (what the composition is: ``rampc`` needs a tube MPC, ...).
+    l1
+        the per-axis ℓ1 controllers in axis order (their names are the axes).
+    mpc
+        the outer MPC over the stacked ideal models, or None.
+    adaptive
+        False for ``mpc_no_l1``: the inner loop is the fixed ``u = −k_mᵀx + k_g r``.
+    gamma
+        half-widths of Γ (the W of the tube), one per stacked state, to monitor every step (see
         :class:`~rampc.closed_loop.monitor.GammaMonitor`); None: no monitor.
-    filter_start : ``"equilibrium"`` (the filters start holding ``r0``, see :meth:`reset`) or ``"zero"`` (the
+    filter_start
+        ``"equilibrium"`` (the filters start holding ``r0``, see :meth:`reset`) or ``"zero"`` (the
         paper's zero initial state of C(z), which the bounds (12)–(16) assume).
     """
 

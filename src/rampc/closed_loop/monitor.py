@@ -42,9 +42,12 @@ class GammaMonitor:
 
     Parameters
     ----------
-    A, B : the ideal model (the MPC's model), ``(n, n)`` and ``(n, m)``.
-    gamma : half-widths of the box Γ, ``(n,)``, > 0.
-    names : component names for reports (default ``x0, x1, …``).
+    A, B
+        the ideal model (the MPC's model), ``(n, n)`` and ``(n, m)``.
+    gamma
+        half-widths of the box Γ, ``(n,)``, > 0.
+    names
+        component names for reports (default ``x0, x1, …``).
     """
 
     def __init__(self, A: ArrayLike, B: ArrayLike, gamma: ArrayLike, names: tuple[str, ...] | None = None) -> None:

@@ -176,11 +176,16 @@ class Recorder:
 
     Parameters
     ----------
-    controller : the controller (its name, axes, monitor and MPC horizon are read).
-    task : label of the run.
-    obstacle : a :class:`Cylinder` to measure clearance to (the constraint itself is the controller's).
-    X_bounds : ``(lower, upper)`` of the true state, for the violation count.
-    keep_plans_at_s : times whose MPC plans are kept.
+    controller
+        the controller (its name, axes, monitor and MPC horizon are read).
+    task
+        label of the run.
+    obstacle
+        a :class:`Cylinder` to measure clearance to (the constraint itself is the controller's).
+    X_bounds
+        ``(lower, upper)`` of the true state, for the violation count.
+    keep_plans_at_s
+        times whose MPC plans are kept.
     """
 
     def __init__(self, controller: ComposedController, task: str = "", *, obstacle: Cylinder | None = None,

@@ -52,9 +52,12 @@ class LowPassFilter:
 
     Parameters
     ----------
-    bandwidth : corner frequency ω of each section [rad/s], > 0.
-    dt : sample time [s].
-    order : number of identical first-order sections, ≥ 1.
+    bandwidth
+        corner frequency ω of each section [rad/s], > 0.
+    dt
+        sample time [s].
+    order
+        number of identical first-order sections, ≥ 1.
     """
 
     bandwidth: float

@@ -26,11 +26,16 @@ class L1NormResult:
 
     Attributes
     ----------
-    lower : partial sum over the first ``n_samples`` samples (a lower bound of the norm).
-    upper : ``lower`` plus the certified bound on the neglected tail (an upper bound of the norm).
-    per_output_lower, per_output_upper : the same per output row ``i``.
-    truncation_bound : ``upper − lower`` (the largest tail over the outputs).
-    n_samples : number of impulse-response samples summed.
+    lower
+        partial sum over the first ``n_samples`` samples (a lower bound of the norm).
+    upper
+        ``lower`` plus the certified bound on the neglected tail (an upper bound of the norm).
+    per_output_lower, per_output_upper
+        the same per output row ``i``.
+    truncation_bound
+        ``upper − lower`` (the largest tail over the outputs).
+    n_samples
+        number of impulse-response samples summed.
     """
 
     lower: float

@@ -251,17 +251,28 @@ class LinearMPC:
 
     Parameters
     ----------
-    A, B : model ``x+ = A x + B u`` (any pair; the paper uses the ℓ1 ideal model ``(A_m, b_m k_g)``).
-    Q, R : stage weights (Q ⪰ 0 with a positive-definite condensed Hessian, R ≻ 0).
-    horizon : N ≥ 1.
-    P : terminal weight: a matrix, or ``"dare"`` (default) for the DARE solution of (A, B, Q, R).
-    state_constraints : X as an :class:`~rampc.sets.HPolytope` (or None).
-    constraint_names : labels of X's rows in messages (default ``"state row i: …"``).
-    input_lower, input_upper : the box U (±inf for no bound; NaN is refused).
-    K : ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
-    Z : the disturbance-invariant set (tube MPC only).
-    solver : ``"daqp"``, the only backend (the QP core is :class:`~rampc.mpc.qp.VerifiedQP`).
-    on_failure : ``"raise"`` (default), ``"hold"`` (the shifted previous successful plan; once it is used
+    A, B
+        model ``x+ = A x + B u`` (any pair; the paper uses the ℓ1 ideal model ``(A_m, b_m k_g)``).
+    Q, R
+        stage weights (Q ⪰ 0 with a positive-definite condensed Hessian, R ≻ 0).
+    horizon
+        N ≥ 1.
+    P
+        terminal weight: a matrix, or ``"dare"`` (default) for the DARE solution of (A, B, Q, R).
+    state_constraints
+        X as an :class:`~rampc.sets.HPolytope` (or None).
+    constraint_names
+        labels of X's rows in messages (default ``"state row i: …"``).
+    input_lower, input_upper
+        the box U (±inf for no bound; NaN is refused).
+    K
+        ancillary gain (``u = u_0 + K(x − x_0)``); default the LQR gain ``−K_lqr`` of (A, B, Q, R).
+    Z
+        the disturbance-invariant set (tube MPC only).
+    solver
+        ``"daqp"``, the only backend (the QP core is :class:`~rampc.mpc.qp.VerifiedQP`).
+    on_failure
+        ``"raise"`` (default), ``"hold"`` (the shifted previous successful plan; once it is used
         up, or if there is none, ``"ancillary"``), ``"ancillary"`` (``u = u^r_0 + K(x − r_0)``, no
         optimisation), ``"recover"`` (the recovery QP below; ``"ancillary"`` if that fails too). Every
         fallback is counted (``fallbacks_total``) and marked in the solution.
@@ -277,20 +288,26 @@ class LinearMPC:
         plan is applied like an optimal one (``u = u_0 + K(x − x_0)`` in the tube), reported with
         ``fallback="recover"``, the original failure status and the per-stage ``violation``; it is verified
         (KKT) like every solution.
-    stage_constraints : mixed rows ``F x_i + G u_i ≤ h`` on stages ``0 … N−1`` (:class:`StageConstraints`),
+    stage_constraints
+        mixed rows ``F x_i + G u_i ≤ h`` on stages ``0 … N−1`` (:class:`StageConstraints`),
         tightened by the tube in the tube MPC and part of the invariant set for tracking.
-    recovery_penalty : ρ of the recovery QP relative to the largest entry of H (default 1e4).
-    screening_capacity : rows handed to DAQP in its first screened attempt when the previous active set does
+    recovery_penalty
+        ρ of the recovery QP relative to the largest entry of H (default 1e4).
+    screening_capacity
+        rows handed to DAQP in its first screened attempt when the previous active set does
         not verify (:class:`~rampc.mpc.qp.VerifiedQP`); ``-1`` (default) picks ``max(24, n_z/2)``, ``None``
         gives DAQP every row at once. It changes the speed, never the answer.
-    terminal_set : tube MPC only. ``"tracking"``: terminal ingredients for tracking (Limon et al. 2008, 2010):
+    terminal_set
+        tube MPC only. ``"tracking"``: terminal ingredients for tracking (Limon et al. 2008, 2010):
         an artificial steady state ``(x_s, u_s) = (M_x θ, M_u θ)`` as decision variables, the offset cost
         ``½‖x_s − r_N‖²_T``, and the terminal constraint ``(x_N, θ) ∈ Ω`` with Ω the invariant set for tracking
         on the tightened constraints (:func:`~rampc.sets.tracking_invariant_set`, λ =
         ``terminal_lambda``, computed once per design and cached). ``"none"``: the paper's (20)–(21). A
         precomputed :class:`~rampc.sets.tracking.TrackingSet` is accepted too.
-    terminal_lambda : λ ∈ (0, 1) of the invariant set for tracking (default 0.95).
-    offset_weight : T of the offset cost (default: P).
+    terminal_lambda
+        λ ∈ (0, 1) of the invariant set for tracking (default 0.95).
+    offset_weight
+        T of the offset cost (default: P).
 
     Notes
     -----
@@ -746,25 +763,33 @@ class LinearMPC:
 
         Parameters
         ----------
-        x : measured state (nx,).
-        x_ref : reference window ``r_0 … r_N``, shape ``(N+1, nx)``.
-        u_ref : input reference ``(N, nu)``; default the feed-forward ``B⁺(r_{i+1} − A r_i)``.
-        halfplanes : per-stage ``(a_i, b_i)`` for ``a_iᵀ x_i ≤ b_i``, shapes ``(N+1, nx)`` and ``(N+1,)``;
+        x
+            measured state (nx,).
+        x_ref
+            reference window ``r_0 … r_N``, shape ``(N+1, nx)``.
+        u_ref
+            input reference ``(N, nu)``; default the feed-forward ``B⁺(r_{i+1} − A r_i)``.
+        halfplanes
+            per-stage ``(a_i, b_i)`` for ``a_iᵀ x_i ≤ b_i``, shapes ``(N+1, nx)`` and ``(N+1,)``;
             a zero row or ``b_i = +inf`` leaves stage i unconstrained, ``b_i = −inf`` (with a non-zero row)
             makes the problem infeasible. Tightened by ``h_Z(a_i)`` (tube). Row 0 of the nominal MPC is the
             measured state, not a decision: it is ignored there.
-        warm_start : start from the previous verified active set (default); the answer is the same either way.
+        warm_start
+            start from the previous verified active set (default); the answer is the same either way.
 
         Returns
         -------
-        MPCSolution : ``status`` is ``OPTIMAL`` only for a plan verified against every row of the QP
+        MPCSolution
+            ``status`` is ``OPTIMAL`` only for a plan verified against every row of the QP
             (:class:`~rampc.mpc.qp.VerifiedQP`); otherwise the failure policy's input, marked as a fallback.
 
         Raises
         ------
-        NonFiniteInputError : NaN, or a magnitude beyond the numeric domain, in the state or data (nothing
+        NonFiniteInputError
+            NaN, or a magnitude beyond the numeric domain, in the state or data (nothing
             changes).
-        MPCInfeasibleError, MPCSolveError : with ``on_failure="raise"``.
+        MPCInfeasibleError, MPCSolveError
+            with ``on_failure="raise"``.
         """
         t0 = time.perf_counter()
         xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)

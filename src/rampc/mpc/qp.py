@@ -160,15 +160,23 @@ class VerifiedQP:
 
     Parameters
     ----------
-    H : (n, n) positive definite.
-    A_static : (m_s, n) constant rows (no all-zero row).
-    n_dynamic : number of rows supplied with each solve (after the constant rows).
-    primal_tol, dual_tol, stationarity_tol : ε_p, ε_d, ε_s of the verification (module docstring).
-    screening_capacity : rows handed to DAQP in the first screened attempt (``None``: all rows at once).
-    screening_rounds : screened attempts before all rows are used.
-    active_set_updates : primal-dual updates of the previous active set (drop wrong-sign rows, add violated
+    H
+        (n, n) positive definite.
+    A_static
+        (m_s, n) constant rows (no all-zero row).
+    n_dynamic
+        number of rows supplied with each solve (after the constant rows).
+    primal_tol, dual_tol, stationarity_tol
+        ε_p, ε_d, ε_s of the verification (module docstring).
+    screening_capacity
+        rows handed to DAQP in the first screened attempt (``None``: all rows at once).
+    screening_rounds
+        screened attempts before all rows are used.
+    active_set_updates
+        primal-dual updates of the previous active set (drop wrong-sign rows, add violated
         ones) tried before DAQP; each result is verified like any other.
-    iter_limit : DAQP's iteration limit per call.
+    iter_limit
+        DAQP's iteration limit per call.
     """
 
     def __init__(

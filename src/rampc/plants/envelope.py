@@ -197,13 +197,19 @@ def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale
 
     Parameters
     ----------
-    thrust_to_weight : the motors' total thrust over the *nominal* weight ``m_nom g``.
-    max_tilt_deg : the autopilot's tilt limit.
-    mass_scale_max : the heaviest true mass the vehicle may carry, over the nominal mass: hovering it takes
+    thrust_to_weight
+        the motors' total thrust over the *nominal* weight ``m_nom g``.
+    max_tilt_deg
+        the autopilot's tilt limit.
+    mass_scale_max
+        the heaviest true mass the vehicle may carry, over the nominal mass: hovering it takes
         ``a_z = (mass_scale_max − 1) g`` in the nominal-mass autopilot's units, reserved in ``a_z_max``.
-    vertical_margin_m_s2 : the vertical acceleration kept beyond that for manoeuvres.
-    torque_reserve : the share ``ρ`` of each motor kept for the attitude torques.
-    descent_m_s2 : the largest commanded downward acceleration (default ``g/2``).
+    vertical_margin_m_s2
+        the vertical acceleration kept beyond that for manoeuvres.
+    torque_reserve
+        the share ``ρ`` of each motor kept for the attitude torques.
+    descent_m_s2
+        the largest commanded downward acceleration (default ``g/2``).
 
     Returns
     -------
@@ -212,7 +218,8 @@ def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale
 
     Raises
     ------
-    ConfigurationError : when the vertical reserve alone exceeds the thrust (the vehicle cannot carry the mass).
+    ConfigurationError
+        when the vertical reserve alone exceeds the thrust (the vehicle cannot carry the mass).
     """
     for name, v in (("thrust_to_weight", thrust_to_weight), ("max_tilt_deg", max_tilt_deg),
                     ("mass_scale_max", mass_scale_max)):

@@ -23,10 +23,14 @@ class PaperPlant:
 
     Parameters
     ----------
-    A, b_m : the plant matrices (the same as the controller's model in the paper's setting).
-    theta : a constant vector θ or a function ``k ↦ θ(k)``.
-    xi : a constant ξ or a function ``k ↦ ξ(k)``.
-    dt : the sample time [s] (a :class:`~rampc.plants.base.Plant` attribute; (1) itself is in samples).
+    A, b_m
+        the plant matrices (the same as the controller's model in the paper's setting).
+    theta
+        a constant vector θ or a function ``k ↦ θ(k)``.
+    xi
+        a constant ξ or a function ``k ↦ ξ(k)``.
+    dt
+        the sample time [s] (a :class:`~rampc.plants.base.Plant` attribute; (1) itself is in samples).
     """
 
     def __init__(self, A: ArrayLike, b_m: ArrayLike, theta: ThetaSource, xi: XiSource, dt: float = 1.0) -> None:

@@ -153,9 +153,12 @@ class Quadrotor:
 
     Parameters
     ----------
-    params : physical and autopilot parameters.
-    dt : control period [s].
-    substeps : RK4 steps per control period (≥ 10).
+    params
+        physical and autopilot parameters.
+    dt
+        control period [s].
+    substeps
+        RK4 steps per control period (≥ 10).
     """
 
     def __init__(self, params: QuadrotorParams, dt: float, substeps: int = 10) -> None:

@@ -150,8 +150,10 @@ class RotorpyQuadrotor:
 
     Parameters
     ----------
-    params : vehicle, mass scale, wind, autopilot, sensing.
-    dt : control period [s]; the physics runs at ``params.physics_rate_hz`` (a whole number of steps per
+    params
+        vehicle, mass scale, wind, autopilot, sensing.
+    dt
+        control period [s]; the physics runs at ``params.physics_rate_hz`` (a whole number of steps per
         period, at least one).
     """
 

@@ -31,11 +31,16 @@ class Trajectory:
 
     Parameters
     ----------
-    name : label.
-    position : ``s ↦ p`` (vectorised), positions in m.
-    duration_s : length of the experiment.
-    ramp_s : the start-from-rest ramp.
-    params : the parameters, for reports.
+    name
+        label.
+    position
+        ``s ↦ p`` (vectorised), positions in m.
+    duration_s
+        length of the experiment.
+    ramp_s
+        the start-from-rest ramp.
+    params
+        the parameters, for reports.
     """
 
     name: str

@@ -50,11 +50,16 @@ class Reference:
 
     Parameters
     ----------
-    source : callable, arrays, mapping or :class:`Trajectory`.
-    dt : the sample time of array sources (required for them).
-    n_axes : expected number of axes (checked; inferred from the source when None).
-    t0 : time of the first array sample [s].
-    end_s : for a callable, the time after which the end is held (None: the callable is sampled everywhere).
+    source
+        callable, arrays, mapping or :class:`Trajectory`.
+    dt
+        the sample time of array sources (required for them).
+    n_axes
+        expected number of axes (checked; inferred from the source when None).
+    t0
+        time of the first array sample [s].
+    end_s
+        for a callable, the time after which the end is held (None: the callable is sampled everywhere).
     """
 
     def __init__(self, source: Any, dt: float | None = None, n_axes: int | None = None, *, t0: float = 0.0,
