@@ -61,14 +61,6 @@ class CommandEnvelope:
         """Whether the command ``[a_x, a_y, a_z]`` satisfies every row within ``tol``."""
         return bool(np.all(self.rows @ np.asarray(a, dtype=float) <= self.b + tol))
 
-    def command_rows(self, k_vz: float) -> tuple[Array, Array]:
-        """The rows on the paper's command and the vertical velocity, ``[a_x, a_y, v_z,cmd, v_z]``
-        (``a_z = k_vz (v_z,cmd − v_z)``)."""
-        R = np.zeros((self.rows.shape[0], 4))
-        R[:, :2] = self.rows[:, :2]
-        R[:, 2] = k_vz * self.rows[:, 2]
-        R[:, 3] = -k_vz * self.rows[:, 2]
-        return R, self.b.copy()
 
 
 @dataclass(frozen=True)
@@ -288,6 +280,9 @@ def tube_tightening(rows: Array, Z_generators: Array, Z_center: Array | None = N
     ndarray, shape (m,)
         The support per row.
     """
-    R = np.atleast_2d(np.asarray(rows, dtype=float))
-    h = np.abs(R @ np.asarray(Z_generators, dtype=float)).sum(axis=1)
-    return h if Z_center is None else h + R @ np.asarray(Z_center, dtype=float)
+    from rampc.sets.zonotope import Zonotope
+
+    gens = np.asarray(Z_generators, dtype=float)
+    c = np.zeros(gens.shape[0]) if Z_center is None else np.asarray(Z_center, dtype=float)
+    h = Zonotope(c, gens).support(np.atleast_2d(np.asarray(rows, dtype=float)))
+    return np.atleast_1d(np.asarray(h, dtype=float))
