@@ -160,6 +160,8 @@ CASES: list[Case] = [
     Case("authority --seeds 0", "--seeds", fix="an integer ≥ 1"),
     Case("authority --plant rotorpy", "plant", fix="the project's quadrotor (the study derives its envelope from "
          "[plant])"),
+    Case("track --config {cfg}", "envelope", "[envelope]\nenabled = true\n",
+         "state envelope.adaptive_share: the worst case over Θ × Ξ uses up the vehicle's envelope"),
     Case("analyze --config {cfg}", "envelope.torque_reserve", "[envelope]\ntorque_reserve = 1.5\n", "in [0, 1)"),
     Case("analyze --config {cfg}", "envelope.adaptive_share", "[envelope]\nadaptive_share = [1.0]\n",
          "empty, or 3 numbers ≥ 0"),

@@ -396,7 +396,17 @@ class QuadrotorDesign:
             raise ConfigurationError("QuadrotorDesign: the command envelope and the anti-windup need the vehicle's "
                                      "limits (vehicle="
                                      "VehicleLimits(thrust_to_weight, max_tilt_deg, vertical_velocity_gain_1_s))")
-        self.controller_design()  # every ℓ1 check (Schur A_m, the box, the filter) at construction
+        cd = self.controller_design()  # every ℓ1 check (Schur A_m, the box, the filter) at construction
+        if cd.mpc is not None and cd.mpc.commands is not None:  # an envelope used up by the adaptive share: now
+            from rampc.design.generic import command_stage_constraints
+            from rampc.errors import EmptyTightenedSetError
+
+            try:
+                command_stage_constraints(cd.mpc.commands, [a.controller() for a in cd.axes], cd.mpc.x_min,
+                                          cd.mpc.x_max)
+            except EmptyTightenedSetError as e:
+                raise EmptyTightenedSetError(f"envelope: {e} (envelope.adaptive_share states the share per axis; "
+                                             "empty = the worst case over Θ × Ξ)") from None
 
     @classmethod
     def from_scenario(cls, cfg: Any, gamma: ArrayLike | Zonotope | None = None) -> QuadrotorDesign:
