@@ -33,7 +33,7 @@ import numpy as np
 from rampc.design.quadrotor import EnvelopeConfig
 from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
 from rampc.experiments.config import ScenarioConfig
-from rampc.plants.envelope import VehicleLimits, command_envelope, quadrotor_adaptive_share
+from rampc.plants.envelope import quadrotor_adaptive_share
 from rampc.plants.quadrotor import QuadrotorParams
 from rampc.trajectories import TRAJECTORY_NAMES
 
@@ -116,9 +116,9 @@ def run_authority(seeds: int = 20, trajectories: Sequence[str] = TRAJECTORY_NAME
     say = progress or (lambda _s: None)
     cfgs = study_configs(mass_scale, base)
     env_cfg = cfgs["envelope"].envelope
-    v = VehicleLimits.of(cfgs["nominal"].plant)
-    env = command_envelope(v.thrust_to_weight, v.max_tilt_deg, mass_scale_max=env_cfg.mass_scale_max,
-                           vertical_margin_m_s2=env_cfg.vertical_margin_m_s2, torque_reserve=env_cfg.torque_reserve)
+    qd = QuadrotorDesign.from_scenario(cfgs["envelope"])  # the vehicle's limits and the envelope, as RAMPC's
+    env = qd.command_envelope()
+    v = qd.vehicle
     say("characterising Γ on the small quadrotor at its nominal mass")
     gamma = [float(v) for v in characterize(cfgs["nominal"]).gamma_vector()]
     try:  # the guarantee the tube would give: the envelope tightened by Z as well
