@@ -127,6 +127,15 @@ def test_recovery_qp_returns_to_the_constraints_and_is_exact_when_feasible() -> 
         steps += 1
         x = A @ x + B @ s.u
     assert s.ok and steps <= first_ok + 3
+    # after infeasible steps and the recovery QP, reset() leaves an object that answers as a fresh one
+    soft.reset()
+    fresh = _mpc("tube", on_failure="recover")
+    for k in range(5):
+        xk = np.array([0.2 - 0.05 * k, 0.1])
+        a, b = soft.solve(xk, _ref(k, soft.N, 1.0)), fresh.solve(xk, _ref(k, fresh.N, 1.0))
+        assert a.ok and b.ok
+        np.testing.assert_array_equal(a.u, b.u)
+        assert a.fallbacks_total == b.fallbacks_total == 0
 
 
 def test_stage_constraints_refuse_bad_data() -> None:
