@@ -529,11 +529,11 @@ class LinearMPC:
             Fs, Gs = sc_in.F[fs], sc_in.G[fs]
             Mu_stage = Mu.reshape(N, nu, nz)
             rows_s = np.vstack([Fs @ Mx_stage[i] + Gs @ Mu_stage[i] for i in range(N)])
-            keep_s = np.linalg.norm(rows_s, axis=1) > 0  # nominal MPC: a pure state row on stage 0 is data
+            # a stage-0 row without an input term constrains only the measurement in the nominal MPC: dropped
+            keep_s = np.linalg.norm(rows_s, axis=1) > 0
             self._s_up0 = np.tile(h_t[fs], N)
             self._s_rhs = (None if self.tube else
                            np.vstack([Fs @ Phi[i * nx : (i + 1) * nx] for i in range(N)]))
-            # (a stage-0 row without an input term constrains only the measurement in the nominal MPC: dropped)
             rows_s = rows_s[keep_s]
             self._s_up0 = self._s_up0[keep_s]
             if self._s_rhs is not None:
