@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -188,6 +189,14 @@ class MPCSolution:
             d = off[0] @ self.theta - Xr[-1]
             total += d @ off[1] @ d
         return float(0.5 * total)
+
+
+def _new_solution(**values: object) -> MPCSolution:
+    """An :class:`MPCSolution` from all its fields, without the frozen dataclass's per-field ``__setattr__``
+    (a tenth of the time); the result is the same object the dataclass constructor would build."""
+    sol = object.__new__(MPCSolution)
+    sol.__dict__.update(values)
+    return sol
 
 
 def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
@@ -576,7 +585,8 @@ class LinearMPC:
             self._bu[ot : ot + self._nt_rows] = self.terminal.g if self.terminal is not None else np.inf
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
             screening_capacity = min(m, max(24, nz // 2))
-        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
+        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity,
+                             static_eval=self._eval_static)
         self._A_static_raw = A_static
         self._recovery_qp: VerifiedQP | None = None
         self._soft_map: Index = np.zeros(0, dtype=np.intp)
@@ -603,12 +613,87 @@ class LinearMPC:
         self._Mx_hp = np.ascontiguousarray(Mx_stage[self._stages])
         self._s0 = int(self._stages[0])
         self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
-        self._hp_zero = np.zeros((ns_stage, nz))
         self.n_constraints = m
+        self._setup_step_maps(ubounded, Fp)
         self._prev: MPCSolution | None = None
         self._shift = 0
         self._fallbacks = 0
         self._k = 0
+
+    def _setup_step_maps(self, ubounded: Index, Fp: Array) -> None:
+        """The per-step maps folded once, and the structured evaluation of the constant rows.
+
+        ``solve`` writes the bounds and the normalised half-plane rows straight into the QP core's buffers
+        (:meth:`VerifiedQP.solve_buffered`) and computes ``z_u = −H⁻¹f`` with one product; the constant rows are
+        evaluated from the predicted states ``X = M_x z`` (:meth:`_eval_static`), which the plan then reuses.
+        """
+        qp, N, nx, nu = self.qp, self.N, self.nx, self.nu
+        nU = N * nu
+        self._nU = nU
+        Hinv = qp._Hinv
+        self._Gzu = np.ascontiguousarray(-(Hinv @ self._Lff))  # z_u = −H⁻¹f = G_zu r (default feed-forward)
+        self._Gzx = None if self.tube else np.ascontiguousarray(-(Hinv @ self._L1Phi))
+        sc = qp.static_scale
+        o = self._nu_rows
+        self._ev_u_all = bool(ubounded.size == nU and np.array_equal(ubounded, np.arange(nU)))
+        self._ev_u_idx = ubounded
+        self._ev_u_sc = sc[:o].copy()
+        nxr, nsr, nzr, ntr = self._nx_rows, self._ns_rows, self._nz_rows, self._nt_rows
+        nfp = Fp.shape[0] if Fp.size else 0
+        self._ev_nfp = nfp
+        self._ev_FpT = np.ascontiguousarray(Fp.T) if nfp else np.zeros((nx, 0))
+        self._ev_sc_x = sc[o : o + nxr].reshape(-1, nfp) if nfp else np.zeros((0, 0))
+        o += nxr
+        self._ev_As = np.ascontiguousarray(self._A_static_raw[o : o + nsr] * sc[o : o + nsr, None])
+        o += nsr
+        self._ev_FZ = (np.ascontiguousarray(-self._FZp * sc[o : o + nzr, None]) if nzr else np.zeros((0, nx)))
+        o += nzr
+        if ntr:
+            ts = self.terminal
+            assert ts is not None
+            self._ev_Gt = np.ascontiguousarray(np.hstack([ts.G_x, ts.G_theta]) * sc[o : o + ntr, None])
+        else:
+            self._ev_Gt = np.zeros((0, nx))
+        self._X_last: tuple[Array | None, Array] = (None, np.zeros(0))
+        # the half-plane machinery: a view of the dynamic rows as (stages, 1, nz) for one batched product
+        ns = self._stages.size
+        self._dyn3 = qp.dynamic_rows.reshape(ns, 1, self.nz)
+        self._hz_buf = np.empty((ns, self._ZG.shape[1]))
+        self._hz_ones = np.ones(self._ZG.shape[1])
+        self._dyn_zero = False
+        self._fills_seen = -1
+
+    def _eval_static(self, z: Array, out: Array) -> None:
+        """``Â_static z`` from the predicted states (the QP core's ``static_eval``): the input rows are entries of
+        z, the state rows ``F_p x_i`` per stage, the tube rows ``−F_Z x_0``, the terminal rows
+        ``G_x x_N + G_θ θ`` — equal to the dense product up to rounding, with a fraction of its work."""
+        N, nx = self.N, self.nx
+        X = self._Mx @ z
+        self._X_last = (z, X)
+        o = self._nu_rows
+        if o:
+            if self._ev_u_all:
+                out[:o] = z[:o]
+            else:
+                np.multiply(z[self._ev_u_idx], self._ev_u_sc, out=out[:o])
+        nxr = self._nx_rows
+        if nxr:
+            v = out[o : o + nxr].reshape(-1, self._ev_nfp)
+            np.matmul(X.reshape(N + 1, nx)[self._s0 :], self._ev_FpT, out=v)
+            v *= self._ev_sc_x
+        o += nxr
+        nsr = self._ns_rows
+        if nsr:
+            np.matmul(self._ev_As, z, out=out[o : o + nsr])
+        o += nsr
+        nzr = self._nz_rows
+        if nzr:
+            nU = self._nU
+            np.matmul(self._ev_FZ, z[nU : nU + nx], out=out[o : o + nzr])
+        o += nzr
+        ntr = self._nt_rows
+        if ntr:
+            np.matmul(self._ev_Gt, np.concatenate((X[N * nx :], z[self._th])), out=out[o : o + ntr])
 
     @property
     def backend(self) -> VerifiedQP:
@@ -685,22 +770,39 @@ class LinearMPC:
             hp = (a, b)
         return xv, R, Ur, hp
 
-    def _assemble(
+    def _fill(
         self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None
-    ) -> tuple[Array, Array, str]:
-        """Per-step linear term, bounds (written into ``self._bl/_bu``) and the half-plane rows (z-space).
-
-        Returns ``(f, rows, infeasible_reason)``; the reason is non-empty when a half-plane is ``b = −inf``.
-        """
+    ) -> tuple[Array, Callable[[], Array], str]:
+        """Write this step's bounds and normalised half-plane rows into the QP core's buffers; return
+        ``z_u = −H⁻¹f``, ``f`` (lazily) and a non-empty reason when a half-plane is ``b = −inf``."""
+        qp = self.qp
+        if qp.fills != self._fills_seen:  # first step, or the core's buffers were written by someone else
+            qp.bl_buffer[:] = self._bl
+            qp.bu_buffer[:] = self._bu
+            qp.dynamic_rows[:] = 0.0
+            self._dyn_zero = True
+            self._fills_seen = qp.fills
+        bl, bu = qp.bl_buffer, qp.bu_buffer
+        Rf = R.ravel()
         if Ur is None:
-            f = self._Lff @ R.ravel()  # = −L1 r − L2 B⁺(r_{i+1} − A r_i) (− M_xᵀT r_N with the offset cost)
+            zu = self._Gzu @ Rf
+            if self.tube:
+                def f_of() -> Array:
+                    return self._Lff @ Rf  # = −L1 r − L2 B⁺(r_{i+1} − A r_i) (− M_xᵀT r_N with the offset cost)
+            else:
+                def f_of() -> Array:
+                    return self._Lff @ Rf + self._L1Phi @ x
+                zu += self._Gzx @ x
         else:
-            f = self._L1 @ (-R.ravel()) - self._L2 @ Ur.ravel()
+            f = self._L1 @ (-Rf) - self._L2 @ Ur.ravel()
             if self.terminal is not None:
-                f = f + self._Loff @ R.ravel()
-        if not self.tube:
-            f = f + self._L1Phi @ x
-        bl, bu = self._bl, self._bu
+                f = f + self._Loff @ Rf
+            if not self.tube:
+                f = f + self._L1Phi @ x
+            zu = -(qp._Hinv @ f)
+
+            def f_of() -> Array:
+                return f
         o = self._nu_rows
         nxr = self._nx_rows
         if nxr and self._x_rhs is not None:  # nominal MPC: the stage-1.. rows depend on the measured x
@@ -718,36 +820,55 @@ class LinearMPC:
             fx = x @ self._FZp_sT
             np.subtract(self._zup_s, fx, out=bu[o : o + nzr])
             np.subtract(self._zlo_s, fx, out=bl[o : o + nzr])
-        o += nzr + self._nt_rows
+        ms = qp.ms
         if hp is None:
-            bu[o:] = np.inf
-            return f, self._hp_zero, ""
+            if not self._dyn_zero:
+                bu[ms:] = np.inf
+                qp.dynamic_rows[:] = 0.0
+                self._dyn_zero = True
+            return zu, f_of, ""
+        self._dyn_zero = False
         s0 = self._s0
         a, b = (hp[0][s0:], hp[1][s0:]) if s0 else hp
-        rows = np.matmul(a[:, None, :], self._Mx_hp)[:, 0, :]
-        rhs = b - self.support_of_tube(a) if self.tube else b - np.einsum("ij,ij->i", a, self._Phi_hp @ x)
-        nonzero = (a != 0).any(axis=1)
+        rows = qp.dynamic_rows
+        np.matmul(a[:, None, :], self._Mx_hp, out=self._dyn3)  # a_iᵀ M_x,i: the rows in z
+        nd = np.sqrt(np.einsum("ij,ij->i", rows, rows))
+        bud = bu[ms:]
+        zero = nd[nd.argmin()] == 0.0
+        if zero:
+            nd[nd == 0.0] = 1.0  # an all-zero row leaves its stage unconstrained (bound +inf below)
+        inv = 1.0 / nd
+        rows *= inv[:, None]
+        if self.tube:
+            hz = self._hz_buf
+            np.matmul(a, self._ZG, out=hz)  # h_Z(a) = aᵀc + Σ_k |aᵀg_k| (exact, zonotope)
+            np.abs(hz, out=hz)
+            rhs = np.subtract(b, np.matmul(hz, self._hz_ones), out=bud)
+            if not self._z_centred:
+                rhs -= a @ self.Z.c
+        else:
+            rhs = np.subtract(b, np.einsum("ij,ij->i", a, self._Phi_hp @ x), out=bud)
         if rhs[rhs.argmin()] == -np.inf:
-            bad = np.flatnonzero((rhs == -np.inf) & nonzero)
+            bad = np.flatnonzero((rhs == -np.inf) & (a != 0).any(axis=1))
             if bad.size:
                 i = int(bad[0]) + s0
-                return f, rows, f"the half-plane of stage {i} has offset b = −inf (no point satisfies it)"
-        if nonzero.all():
-            bu[o:] = rhs
-        else:
-            rows[~nonzero] = 0.0
-            bu[o:] = np.where(nonzero, rhs, np.inf)  # a zero row leaves its stage unconstrained
-        return f, rows, ""
+                return zu, f_of, f"the half-plane of stage {i} has offset b = −inf (no point satisfies it)"
+        rhs *= inv
+        if zero:
+            bud[~(a != 0).any(axis=1)] = np.inf
+        return zu, f_of, ""
 
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
-        nU = self.N * self.nu
+        nU = self._nU
         U = z[:nU].reshape(self.N, self.nu)
-        X = self._Mx @ z
+        zl, X = self._X_last
+        if zl is not z:  # the verification evaluated the rows at this z: its predicted states are reused
+            X = self._Mx @ z
         if self.tube:
             x0 = z[nU : nU + self.nx]
         else:
             x0 = x.copy()
-            X += self._Phi @ x
+            X = X + self._Phi @ x
         return U, x0, X.reshape(self.N + 1, self.nx)
 
     def solve(
@@ -793,7 +914,7 @@ class LinearMPC:
         """
         t0 = time.perf_counter()
         xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
-        f, rows, reason = self._assemble(xv, R, Ur, hp)
+        zu, f_of, reason = self._fill(xv, R, Ur, hp)
         k = self._k
         self._k += 1
         if reason:
@@ -801,10 +922,10 @@ class LinearMPC:
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
                            0, 0.0, reason, "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
-        res = self.qp.solve(f, self._bl, self._bu, rows, warm=warm_start, static_scaled=True)
+        res = self.qp.solve_buffered(f_of, zu, warm=warm_start)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
-        return self._failure(res, xv, R, Ur, t0, k, (f, rows))
+        return self._failure(res, xv, R, Ur, t0, k, f_of)
 
     # ------------------------------------------------------------------ recovery
     def _soft_qp(self) -> tuple[VerifiedQP, Index, Index, Index]:
@@ -852,13 +973,14 @@ class LinearMPC:
         self._soft_stage_dyn = self._stages.copy()
         return self._recovery_qp, self._soft_map, self._soft_side, self._soft_stage_dyn
 
-    def _recover(self, f: Array, rows: Array) -> QPResult:
+    def _recover(self, f: Array) -> QPResult:
         qp, idx, side, st_dyn = self._soft_qp()
         ne = self.N + 1
         ms = self.qp.ms
         sc = self.qp.static_scale
-        bl = self._bl[:ms] / sc
-        bu = self._bu[:ms] / sc
+        bl = self.qp.bl_buffer[:ms] / sc  # this step's bounds, as the failed solve saw them
+        bu = self.qp.bu_buffer[:ms] / sc
+        rows = self.qp.dynamic_rows  # normalised (the recovery core normalises [rows, −ε] again)
         m2 = idx.size
         bl2 = np.full(m2 + qp.md, -np.inf)
         bu2 = np.full(m2 + qp.md, np.inf)
@@ -880,28 +1002,29 @@ class LinearMPC:
             E = np.zeros((qp.md, ne))
             E[np.arange(qp.md), st_dyn] = -nrm
             dyn = np.hstack([rows, E])
-            bu2[m2:] = self._bu[ms:]
+            bu2[m2:] = self.qp.bu_buffer[ms:]
         return qp.solve(f2, bl2, bu2, dyn, warm=False)
 
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float) -> MPCSolution:
-        U, x0, X = self._plan(res.z, x)
+        z = res.z
+        U, x0, X = self._plan(z, x)
         u0 = U[0].copy()
         u = u0 + self.K @ (x - x0) if self.tube else u0
-        sol = MPCSolution(
+        term = self.terminal
+        sol = _new_solution(
             status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
             iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=res.kkt,
             path=res.path, _cost_data=(X, U, R, Ur, self._cost_mats),
-            theta=res.z[self._th].copy() if self.terminal is not None else None,
+            theta=z[self._th].copy() if term is not None else None, violation=None,
+            _offset=(term.M_x, self.T_offset) if term is not None else None,
         )
-        if self.terminal is not None:
-            object.__setattr__(sol, "_offset", (self.terminal.M_x, self.T_offset))
         self._prev = sol
         self._shift = 0
         return sol
 
     def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float, k: int,
-                 problem: tuple[Array, Array] | None = None) -> MPCSolution:
+                 f_of: Callable[[], Array] | None = None) -> MPCSolution:
         what = (
             f"{'tube' if self.tube else 'nominal'} MPC solve failed at step k={k}: status {res.status.value} "
             f"({res.message}, {res.iterations} iterations)"
@@ -913,8 +1036,8 @@ class LinearMPC:
             raise MPCSolveError(what + ". Raise the iteration limit or check the problem data.", res.status)
         self._fallbacks += 1
         nan = np.full(self.nu, np.nan)
-        if self.on_failure == "recover" and problem is not None:
-            soft = self._recover(problem[0], problem[1])
+        if self.on_failure == "recover" and f_of is not None:
+            soft = self._recover(f_of())
             if soft.status.ok:
                 U, x0, X = self._plan(soft.z[: self.nz], x)
                 u = U[0] + self.K @ (x - x0) if self.tube else U[0].copy()

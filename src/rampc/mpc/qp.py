@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import daqp
@@ -177,6 +178,16 @@ class VerifiedQP:
         ones) tried before DAQP; each result is verified like any other.
     iter_limit
         DAQP's iteration limit per call.
+    static_eval
+        ``static_eval(z, out)`` writes ``Â_static z`` (the constant rows, normalised) into ``out`` (m_s,): a caller that
+        knows the rows' structure evaluates them with less work than the dense product (the MPC: from the predicted
+        states). Default: the dense product. Used for every verification; its answer must equal the dense product
+        up to rounding (tested for the MPC).
+
+    Notes
+    -----
+    The buffered form :meth:`solve_buffered` lets a caller write the scaled bounds (:attr:`bl_buffer`,
+    :attr:`bu_buffer`) and the normalised dynamic rows (:attr:`dynamic_rows`) in place, without copies.
     """
 
     def __init__(
@@ -192,6 +203,7 @@ class VerifiedQP:
         screening_rounds: int = 3,
         active_set_updates: int = 3,
         iter_limit: int = 2000,
+        static_eval: Callable[[Array, Array], object] | None = None,
     ) -> None:
         H = np.asarray(H, dtype=float)
         n = H.shape[0]
@@ -236,6 +248,16 @@ class VerifiedQP:
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
+        self._static_eval = static_eval
+        self.fills = 0
+        """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
+        data in them rewrites it when this changed)."""
+        self.bl_buffer = self._bb[: self.m]
+        """The scaled lower bounds of :meth:`solve_buffered` (a view the caller writes; ``−inf``: no bound)."""
+        self.bu_buffer = self._bb[self.m :]
+        """The scaled upper bounds of :meth:`solve_buffered`."""
+        self.dynamic_rows = self._A[self.ms :]
+        """The normalised dynamic rows (m_d, n) of :meth:`solve_buffered` (a view the caller writes)."""
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -265,6 +287,7 @@ class VerifiedQP:
         """The bounds of the normalised rows, as views of one buffer ``[bl; bu]`` (the bound of active row i on
         side s is ``_bb[i + m·(s > 0)]``); the caller's arrays are not modified. ``static_scaled``: the constant
         rows' bounds are already multiplied by :attr:`static_scale`."""
+        self.fills += 1
         inv = self._normalise_dynamic(A_dyn)
         bb = self._bb
         bl, bu = bb[: self.m], bb[self.m :]
@@ -296,6 +319,16 @@ class VerifiedQP:
             return None
         return zu - HiA @ lam, lam
 
+    def row_values(self, z: Array) -> Array:
+        """``Â z`` for every row (constant then dynamic; normalised), a new array."""
+        if self._static_eval is None:
+            return self._A @ z
+        out = np.empty(self.m)
+        self._static_eval(z, out[: self.ms])
+        if self.md:
+            np.matmul(self._A[self.ms :], z, out=out[self.ms :])
+        return out
+
     def verify(
         self, z: Array, act: Index, side: Index, lam: Array, f: Array | None, bl: Array, bu: Array,
         Az: Array | None = None,
@@ -310,7 +343,7 @@ class VerifiedQP:
         if not zscale < 1e150:  # non-finite (or absurd) z: nothing to verify
             return KKTReport(math.inf, math.inf, math.inf, math.inf, False), np.full(self.m, np.nan)
         if Az is None:
-            Az = self._A @ z
+            Az = self.row_values(z)
         t1, t2 = self._t1, self._t2
         np.subtract(Az, bu, out=t1)
         np.subtract(bl, Az, out=t2)
@@ -385,9 +418,29 @@ class VerifiedQP:
         if self.md and (A_dyn is None or A_dyn.shape != (self.md, self.n)):
             shape = None if A_dyn is None else A_dyn.shape
             raise ConfigurationError(f"A_dyn must have shape ({self.md}, {self.n}); got {shape}")
-        bl_s, bu_s = self._scaled(bl, bu, A_dyn, static_scaled)
-        if zu is None:
-            zu = -(self._Hinv @ f)
+        self._scaled(bl, bu, A_dyn, static_scaled)
+        return self.solve_buffered(f, zu, warm=warm)
+
+    def solve_buffered(
+        self, f: Array | Callable[[], Array], zu: Array | None = None, *, warm: bool = True
+    ) -> QPResult:
+        """:meth:`solve` on the data the caller wrote in place: :attr:`bl_buffer`, :attr:`bu_buffer` (the bounds
+        of the normalised rows) and :attr:`dynamic_rows` (normalised, ``‖row‖ = 1``, or all-zero).
+
+        ``f`` may be a zero-argument callable returning the linear term; it is then evaluated only when a DAQP
+        solve or a stationarity check needs it, and ``zu = −H⁻¹f`` must be given.
+        """
+        m = self.m
+        bl_s, bu_s = self._bb[:m], self._bb[m:]
+        if callable(f):
+            if zu is None:
+                raise ConfigurationError("solve_buffered: a lazy f needs zu = −H⁻¹f")
+            f_of = f
+        else:
+            f_arr = f
+            f_of = lambda: f_arr  # noqa: E731
+            if zu is None:
+                zu = -(self._Hinv @ f_arr)
         iters, t_solver = 0, 0.0
         # 1. the previous verified active set
         act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
@@ -428,12 +481,13 @@ class VerifiedQP:
             width = bu_s - bl_s  # NaN for a pair of equal infinities, negative for bl > bu
         if self.m and not (width >= 0).all():
             i = int(np.flatnonzero(~(width >= 0))[0])
-            return self._fail(SolveStatus.INFEASIBLE, f"row {i} has lower bound {bl[i]:.6g} > upper bound {bu[i]:.6g}",
-                              iters, t_solver)
+            return self._fail(SolveStatus.INFEASIBLE, f"row {i} has lower bound > upper bound ({bl_s[i]:.6g} > "
+                              f"{bu_s[i]:.6g} for the normalised row)", iters, t_solver)
+        f = f_of()
         v = self._Rinv.T @ f
         Md = self._A[self.ms :] @ self._Rinv if self.md else None
         if Az is None:
-            Az = self._A @ z
+            Az = self.row_values(z)
         slack = np.minimum(bu_s - Az, Az - bl_s)
         if self._cap < self.m:
             mask = np.zeros(self.m, dtype=bool)
@@ -473,7 +527,7 @@ class VerifiedQP:
                 rows = np.arange(self.m)  # a failed subset proves nothing: go to the full problem
                 continue
             zd = self._Rinv @ y
-            Azd = self._A @ zd
+            Azd = self.row_values(zd)
             viol = np.maximum(Azd - bu_s, bl_s - Azd)
             tol_p = self.primal_tol * (1.0 + float(np.max(np.abs(zd))))
             bad = np.flatnonzero(viol > tol_p)
