@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import math
 from dataclasses import dataclass
 
@@ -316,13 +318,13 @@ class L1AdaptiveController:
         self._c_Cc = tuple(float(v) for v in self._Cc)
         # saturation-aware ℓ1 (anti-windup): the plant input is limited to [lo, hi]; the predictor and C(z) are fed
         # the input actually applied (see step); without limits the paper's law exactly
-        self.input_limits: tuple[float, float] | None = None
+        self._input_limits: tuple[float, float] | None = None
         if input_limits is not None:
             lo_u, hi_u = (float(v) for v in input_limits)
             if not (lo_u < hi_u) or np.isnan(lo_u) or np.isnan(hi_u):
                 raise ConfigurationError(f"axis '{model.name}': input_limits must be (lo, hi) with lo < hi; got "
                                          f"{input_limits}")
-            self.input_limits = (lo_u, hi_u)
+            self._input_limits = (lo_u, hi_u)
         self._cc2 = sum(c * c for c in self._c_Cc)
         self._fast2 = self._n == 2 and self.filter.n_states == 1 and self.input_limits is None
         if self._fast2:
@@ -331,6 +333,17 @@ class L1AdaptiveController:
         self.reset(np.zeros(model.n))
 
     # ------------------------------------------------------------------ design quantities
+    @property
+    def input_limits(self) -> tuple[float, float] | None:
+        """The plant input limits ``(lo, hi)`` of the anti-windup (None: the paper's law); fixed at construction."""
+        return self._input_limits
+
+    @property
+    def step_function(self) -> Callable[[list[float], float], float]:
+        """:meth:`step_floats` resolved once: the specialised two-state update when it applies (a host loop calling
+        it directly saves one Python call per sample)."""
+        return self._step2 if self._fast2 else self._step_n
+
     @property
     def A_m(self) -> Array:
         """``A_m = A − b_m k_mᵀ`` of (2) (a copy)."""

@@ -131,6 +131,7 @@ class ComposedController:
         self.l1 = dict(l1)
         self.axes = tuple(self.l1)
         self._l1_list = tuple(self.l1[a] for a in self.axes)
+        self._l1_steps = tuple(c.step_function for c in self._l1_list)
         dts = {c.model.dt for c in self._l1_list}
         if len(dts) != 1:
             raise ConfigurationError(f"every axis must have the same sample time; got {sorted(dts)}")
@@ -234,7 +235,7 @@ class ComposedController:
         if self._gen is None:
             return None
         last = self.last.mpc if self.last is not None else None
-        plan = last.x_plan if last is not None and np.all(np.isfinite(last.x_plan)) else None
+        plan = last.x_plan if last is not None and np.isfinite(last.x_plan).all() else None
         return self._gen(window, plan)
 
     # ------------------------------------------------------------------ reference
@@ -330,8 +331,7 @@ class ComposedController:
             raise ConfigurationError(f"state must have {self.nx} entries; got {len(xs)}")
         offs, ords = self._offsets, self.orders
         if self.adaptive:
-            u = np.array([c.step_floats(xs[offs[i] : offs[i] + ords[i]], rs[i])
-                          for i, c in enumerate(self._l1_list)])
+            u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
         else:
             u = np.empty(len(self._l1_list))
             xv = np.asarray(xs)
@@ -343,11 +343,12 @@ class ComposedController:
             if self._prev_xr is not None:
                 chk = self.monitor.check(self._prev_xr[0], self._prev_xr[1], xa)
             self._prev_xr = (xa, np.array(rs))
-        out = Command(u, np.array(rs), sol, chk, self.estimates(), ref_window, t,
-                      (time.perf_counter() - t0) * 1e3)
+        out = object.__new__(Command)  # the frozen dataclass without its per-field setattr (a tenth of the time)
+        out.__dict__.update(u=u, r=np.array(rs), mpc=sol, gamma=chk, estimates=self.estimates(), window=ref_window,
+                            t=t, step_ms=(time.perf_counter() - t0) * 1e3)
         self.last = out
         return out
 
     def estimates(self) -> Array:
         """The ℓ1 estimates ``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, …]`` flattened (n_a θ + 1 ξ per axis)."""
-        return np.concatenate([c.rho_hat for c in self._l1_list])
+        return np.array([v for c in self._l1_list for v in c._rho])

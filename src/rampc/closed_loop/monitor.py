@@ -61,6 +61,8 @@ class GammaMonitor:
         if not (np.isfinite(self.gamma).all() and (self.gamma > 0).all()):
             raise ConfigurationError(f"GammaMonitor: Γ half-widths must be finite and > 0; got {self.gamma.tolist()}")
         self.names = names or tuple(f"x{i}" for i in range(n))
+        self._AB = np.ascontiguousarray(np.hstack([self.A, self.B]).T)  # (x_prev, r_prev) @ [A B]ᵀ: one product
+        self._inv_gamma = 1.0 / self.gamma
         self.reset()
 
     def reset(self) -> None:
@@ -73,17 +75,20 @@ class GammaMonitor:
 
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
-        g = x - self.A @ x_prev - self.B @ r_prev
+        g = x - np.concatenate((x_prev, r_prev)) @ self._AB
         a = np.abs(g)
-        excess = np.maximum(a - self.gamma, 0.0)
-        out = excess > 0
-        hit = bool(out.any())
+        excess = a - self.gamma
+        hit = bool(excess.max() > 0)  # NaN (a non-finite sample) counts as no excess, as before
+        np.maximum(self.max_ratio, a * self._inv_gamma, out=self.max_ratio)
+        np.maximum(excess, 0.0, out=excess)
         self.steps += 1
-        self.exceeded_steps += hit
-        self.exceedances += out
-        np.maximum(self.max_excess, excess, out=self.max_excess)
-        np.maximum(self.max_ratio, a / self.gamma, out=self.max_ratio)
-        return GammaCheck(g, excess, hit)
+        if hit:
+            self.exceeded_steps += 1
+            self.exceedances += excess > 0
+            np.maximum(self.max_excess, excess, out=self.max_excess)
+        check = object.__new__(GammaCheck)  # the frozen dataclass without its per-field setattr
+        check.__dict__.update(residual=g, excess=excess, exceeded=hit)
+        return check
 
     @property
     def rate(self) -> float:

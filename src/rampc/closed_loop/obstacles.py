@@ -58,10 +58,10 @@ class Cylinder:
         ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with the positions at ``ix``, ``iy``."""
         c = np.asarray(self.center_m)
         d = positions_xy - c
-        nrm = np.linalg.norm(d, axis=1, keepdims=True)
+        nrm = np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
         n = d / np.maximum(nrm, 1e-9)
         a = np.zeros((positions_xy.shape[0], nx))
-        a[:, ix], a[:, iy] = -n[:, 0], -n[:, 1]
+        a[:, (ix, iy)] = -n
         b = -(self.keep_out_m + n @ c)
         return a, b
 
@@ -91,13 +91,15 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     """
     if not cylinders:
         raise ConfigurationError("cylinder_generator needs at least one Cylinder")
+    cols = np.array([ix, iy])
 
     def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
-        if plan is not None and np.all(np.isfinite(plan)):
+        if plan is not None and np.isfinite(plan).all():
             # the previous plan shifted by one stage (its last point repeated): the prediction for this step
-            pts = np.vstack([plan[1:, [ix, iy]], plan[-1:, [ix, iy]]])
+            n1 = plan.shape[0]
+            pts = plan[np.minimum(np.arange(1, n1 + 1), n1 - 1)[:, None], cols]
         else:
-            pts = window[:, [ix, iy]]
+            pts = window[:, cols]
         if len(cylinders) == 1:
             return cylinders[0].halfplanes(pts, nx, ix, iy)
         pts3 = np.column_stack([pts, np.zeros(len(pts))])

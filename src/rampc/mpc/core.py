@@ -217,6 +217,7 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
 
 
 _LIMIT2 = VALUE_LIMIT**2
+_rowdot = getattr(np, "vecdot", None) or (lambda p, q: np.einsum("ij,ij->i", p, q))  # numpy ≥ 2: one ufunc call
 
 
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
@@ -548,10 +549,12 @@ class LinearMPC:
             if self._s_rhs is not None:
                 self._s_rhs = self._s_rhs[keep_s]
             self._row_stage_s = np.repeat(np.arange(N), fs.size)[keep_s]
+            self._row_pos_s = np.tile(np.arange(fs.size), N)[keep_s]
         else:
             rows_s = np.zeros((0, nz))
             self._s_up0, self._s_rhs = np.zeros(0), None
             self._row_stage_s = np.zeros(0, dtype=int)
+            self._row_pos_s = np.zeros(0, dtype=int)
         if self.tube:
             FZp, zlo, zup = paired_rows(self._FZ, self._gZ)
             self._FZp, self._zlo, self._zup = FZp, zlo, zup
@@ -610,22 +613,24 @@ class LinearMPC:
             self._FZp_s, self._zlo_s, self._zup_s = self._FZp * sz_[:, None], self._zlo * sz_, self._zup * sz_
             self._FZp_sT = np.ascontiguousarray(self._FZp_s.T)
         # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z
-        self._Mx_hp = np.ascontiguousarray(Mx_stage[self._stages])
+        self._Mx_hp = Mx_stage[int(self._stages[0]) :]  # a view of M_x (the stages are 0 or 1 … N)
         self._s0 = int(self._stages[0])
         self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
         self.n_constraints = m
-        self._setup_step_maps(ubounded, Fp)
+        self._ev_ubounded = ubounded
+        self._setup_step_maps()
+        self._setup_successors(ubounded, Fp.shape[0] if Fp.size else 0)
         self._prev: MPCSolution | None = None
         self._shift = 0
         self._fallbacks = 0
         self._k = 0
 
-    def _setup_step_maps(self, ubounded: Index, Fp: Array) -> None:
-        """The per-step maps folded once, and the structured evaluation of the constant rows.
+    def _setup_step_maps(self) -> None:
+        """The per-step maps folded once, and the evaluation of the constant rows by blocks.
 
         ``solve`` writes the bounds and the normalised half-plane rows straight into the QP core's buffers
         (:meth:`VerifiedQP.solve_buffered`) and computes ``z_u = −H⁻¹f`` with one product; the constant rows are
-        evaluated from the predicted states ``X = M_x z`` (:meth:`_eval_static`), which the plan then reuses.
+        evaluated by :meth:`_eval_static`.
         """
         qp, N, nx, nu = self.qp, self.N, self.nx, self.nu
         nU = N * nu
@@ -634,66 +639,92 @@ class LinearMPC:
         self._Gzu = np.ascontiguousarray(-(Hinv @ self._Lff))  # z_u = −H⁻¹f = G_zu r (default feed-forward)
         self._Gzx = None if self.tube else np.ascontiguousarray(-(Hinv @ self._L1Phi))
         sc = qp.static_scale
-        o = self._nu_rows
-        self._ev_u_all = bool(ubounded.size == nU and np.array_equal(ubounded, np.arange(nU)))
-        self._ev_u_idx = ubounded
-        self._ev_u_sc = sc[:o].copy()
-        nxr, nsr, nzr, ntr = self._nx_rows, self._ns_rows, self._nz_rows, self._nt_rows
-        nfp = Fp.shape[0] if Fp.size else 0
-        self._ev_nfp = nfp
-        self._ev_FpT = np.ascontiguousarray(Fp.T) if nfp else np.zeros((nx, 0))
-        self._ev_sc_x = sc[o : o + nxr].reshape(-1, nfp) if nfp else np.zeros((0, 0))
-        o += nxr
-        self._ev_As = np.ascontiguousarray(self._A_static_raw[o : o + nsr] * sc[o : o + nsr, None])
-        o += nsr
-        self._ev_FZ = (np.ascontiguousarray(-self._FZp * sc[o : o + nzr, None]) if nzr else np.zeros((0, nx)))
-        o += nzr
-        if ntr:
+        A_n = qp._A  # the normalised rows
+        o0 = self._nu_rows
+        o1 = o0 + self._nx_rows + self._ns_rows
+        o2 = o1 + self._nz_rows
+        self._ev_o1, self._ev_o2 = o1, o2
+        ub = np.asarray(self._ev_ubounded)
+        self._ev_u_all = bool(ub.size == nU and np.array_equal(ub, np.arange(nU)))
+        self._ev_u_idx, self._ev_u_sc = ub, sc[:o0].copy()
+        self._ev_head = np.ascontiguousarray(A_n[o0:o1])
+        # stored transposed: a vector–matrix product with few rows is 2–4× faster than the matrix–vector one
+        self._ev_FZT = np.ascontiguousarray((-self._FZp * sc[o1:o2, None]).T) if o2 > o1 else np.zeros((nx, 0))
+        if self._nt_rows:
             ts = self.terminal
             assert ts is not None
-            self._ev_Gt = np.ascontiguousarray(np.hstack([ts.G_x, ts.G_theta]) * sc[o : o + ntr, None])
-        else:
-            self._ev_Gt = np.zeros((0, nx))
-        self._X_last: tuple[Array | None, Array] = (None, np.zeros(0))
+            self._ev_MxN = np.ascontiguousarray(self._Mx[N * nx :])
+            self._ev_GtT = np.ascontiguousarray((np.hstack([ts.G_x, ts.G_theta]) * sc[o2 : qp.ms, None]).T)
+            self._ev_w = np.empty(nx + self.n_theta)
         # the half-plane machinery: a view of the dynamic rows as (stages, 1, nz) for one batched product
         ns = self._stages.size
         self._dyn3 = qp.dynamic_rows.reshape(ns, 1, self.nz)
         self._hz_buf = np.empty((ns, self._ZG.shape[1]))
         self._hz_ones = np.ones(self._ZG.shape[1])
+        # h_Z(a) = Σ_k |aᵀg_k| = Σ_c |a_c| Σ_k |g_ck| when no generator has two non-zeros among a's non-zero columns
+        # (the obstacle's normals act on the positions only, each generator of Z on one axis): decided once per
+        # column pattern
+        self._hz_colsum = np.abs(self._ZG).sum(axis=1)
+        self._hz_separable: dict[bytes, bool] = {}
         self._dyn_zero = False
         self._fills_seen = -1
 
+    def _setup_successors(self, ubounded: Index, nfp: int) -> None:
+        """Tell the QP core which row of the next step continues each row of this one: the row of the same
+        block and position one stage earlier (the plan moves one stage per step), so that an active set that
+        travels along the horizon — a half-plane touched at stage i, then i−1 — is found without a solve. Rows of
+        the last stage of their block stay there; rows without a stage (the tube's, the terminal set's) stay.
+        Only a candidate: it is verified like any other (:meth:`VerifiedQP.set_successors`)."""
+        nu = self.nu
+        blocks: list[tuple[str, Index, Index]] = [
+            ("u", ubounded // nu, ubounded % nu),
+            ("x", self._row_stage_x, np.arange(self._nx_rows) % max(nfp, 1)),
+            ("s", self._row_stage_s, self._row_pos_s),
+            ("z", np.full(self._nz_rows, -1), np.arange(self._nz_rows)),
+            ("t", np.full(self._nt_rows, -1), np.arange(self._nt_rows)),
+            ("h", self._stages, np.zeros(self._stages.size, dtype=int)),
+        ]
+        succ = np.full(self.qp.m, -1, dtype=np.intp)
+        keep = np.zeros(self.qp.m, dtype=bool)
+        o = 0
+        for _name, stage, pos in blocks:
+            n = stage.size
+            if n:
+                index = {(int(st), int(ps)): o + j for j, (st, ps) in enumerate(zip(stage, pos, strict=True))}
+                last = int(stage.max())
+                for j in range(n):
+                    st = int(stage[j])
+                    if st < 0:  # no stage: the row continues as itself
+                        succ[o + j] = o + j
+                        continue
+                    if st == last:  # the last stage stays the last stage
+                        keep[o + j] = True
+                    else:
+                        succ[o + j] = index.get((st - 1, int(pos[j])), -1)
+            o += n
+        self.qp.set_successors(succ, keep)
+
     def _eval_static(self, z: Array, out: Array) -> None:
-        """``Â_static z`` from the predicted states (the QP core's ``static_eval``): the input rows are entries of
-        z, the state rows ``F_p x_i`` per stage, the tube rows ``−F_Z x_0``, the terminal rows
-        ``G_x x_N + G_θ θ`` — equal to the dense product up to rounding, with a fraction of its work."""
-        N, nx = self.N, self.nx
-        X = self._Mx @ z
-        self._X_last = (z, X)
-        o = self._nu_rows
-        if o:
+        """``Â_static z`` (the QP core's ``static_eval``) by blocks, touching a quarter of the dense rows' data: the
+        input rows are entries of z, the state and stage rows dense, the tube's rows ``−F_Z x_0`` on the entries of
+        ``x_0``, the terminal rows ``G_x x_N + G_θ θ`` on ``(x_N, θ)`` — equal to the dense product up to
+        rounding (tested)."""
+        o0, o1, o2 = self._nu_rows, self._ev_o1, self._ev_o2
+        if o0:
             if self._ev_u_all:
-                out[:o] = z[:o]
+                out[:o0] = z[:o0]
             else:
-                np.multiply(z[self._ev_u_idx], self._ev_u_sc, out=out[:o])
-        nxr = self._nx_rows
-        if nxr:
-            v = out[o : o + nxr].reshape(-1, self._ev_nfp)
-            np.matmul(X.reshape(N + 1, nx)[self._s0 :], self._ev_FpT, out=v)
-            v *= self._ev_sc_x
-        o += nxr
-        nsr = self._ns_rows
-        if nsr:
-            np.matmul(self._ev_As, z, out=out[o : o + nsr])
-        o += nsr
-        nzr = self._nz_rows
-        if nzr:
+                np.multiply(z[self._ev_u_idx], self._ev_u_sc, out=out[:o0])
+        if o1 > o0:
+            np.matmul(self._ev_head, z, out=out[o0:o1])
+        if o2 > o1:
             nU = self._nU
-            np.matmul(self._ev_FZ, z[nU : nU + nx], out=out[o : o + nzr])
-        o += nzr
-        ntr = self._nt_rows
-        if ntr:
-            np.matmul(self._ev_Gt, np.concatenate((X[N * nx :], z[self._th])), out=out[o : o + ntr])
+            np.matmul(z[nU : nU + self.nx], self._ev_FZT, out=out[o1:o2])
+        if self._nt_rows:
+            w = self._ev_w
+            np.matmul(self._ev_MxN, z, out=w[: self.nx])
+            w[self.nx :] = z[self._th]
+            np.matmul(w, self._ev_GtT, out=out[o2:])
 
     @property
     def backend(self) -> VerifiedQP:
@@ -832,7 +863,7 @@ class LinearMPC:
         a, b = (hp[0][s0:], hp[1][s0:]) if s0 else hp
         rows = qp.dynamic_rows
         np.matmul(a[:, None, :], self._Mx_hp, out=self._dyn3)  # a_iᵀ M_x,i: the rows in z
-        nd = np.sqrt(np.einsum("ij,ij->i", rows, rows))
+        nd = np.sqrt(_rowdot(rows, rows))
         bud = bu[ms:]
         zero = nd[nd.argmin()] == 0.0
         if zero:
@@ -840,10 +871,18 @@ class LinearMPC:
         inv = 1.0 / nd
         rows *= inv[:, None]
         if self.tube:
-            hz = self._hz_buf
-            np.matmul(a, self._ZG, out=hz)  # h_Z(a) = aᵀc + Σ_k |aᵀg_k| (exact, zonotope)
-            np.abs(hz, out=hz)
-            rhs = np.subtract(b, np.matmul(hz, self._hz_ones), out=bud)
+            cols = (a != 0).any(axis=0)
+            key = cols.tobytes()
+            sep = self._hz_separable.get(key)
+            if sep is None:
+                sep = self._hz_separable[key] = bool(((self._ZG[cols] != 0).sum(axis=0) <= 1).all())
+            if sep:  # the same terms Σ_k |a_c g_ck|, summed per column first
+                rhs = np.subtract(b, np.abs(a) @ self._hz_colsum, out=bud)
+            else:
+                hz = self._hz_buf
+                np.matmul(a, self._ZG, out=hz)  # h_Z(a) = aᵀc + Σ_k |aᵀg_k| (exact, zonotope)
+                np.abs(hz, out=hz)
+                rhs = np.subtract(b, np.matmul(hz, self._hz_ones), out=bud)
             if not self._z_centred:
                 rhs -= a @ self.Z.c
         else:
@@ -861,9 +900,7 @@ class LinearMPC:
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
         nU = self._nU
         U = z[:nU].reshape(self.N, self.nu)
-        zl, X = self._X_last
-        if zl is not z:  # the verification evaluated the rows at this z: its predicted states are reused
-            X = self._Mx @ z
+        X = self._Mx @ z
         if self.tube:
             x0 = z[nU : nU + self.nx]
         else:

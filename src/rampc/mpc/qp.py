@@ -201,7 +201,7 @@ class VerifiedQP:
         stationarity_tol: float = 1e-8,
         screening_capacity: int | None = 32,
         screening_rounds: int = 3,
-        active_set_updates: int = 3,
+        active_set_updates: int = 8,
         iter_limit: int = 2000,
         static_eval: Callable[[Array, Array], object] | None = None,
     ) -> None:
@@ -249,6 +249,8 @@ class VerifiedQP:
         self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
         self._static_eval = static_eval
+        self._succ: Index | None = None
+        self._keep: Index = np.zeros(0, dtype=bool)
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
         data in them rewrites it when this changed)."""
@@ -263,6 +265,28 @@ class VerifiedQP:
     def reset(self) -> None:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
         self._guess = (_EMPTY_I, _EMPTY_I)
+
+    def set_successors(self, succ: Index, keep: Index) -> None:
+        """A guess of how the active set moves between consecutive solves: row ``i`` continues as row
+        ``succ[i]`` (``−1``: no successor) and also as itself where ``keep[i]``. After the previous active set, its
+        image under this map is tried (verified like any candidate); the answer never depends on it."""
+        succ = np.asarray(succ, dtype=np.intp).ravel()
+        keep = np.asarray(keep, dtype=bool).ravel()
+        if succ.size != self.m or keep.size != self.m or (succ >= self.m).any() or (succ < -1).any():
+            raise ConfigurationError(f"set_successors: succ and keep need {self.m} entries with succ in [−1, m)")
+        self._succ = succ
+        self._keep = keep
+
+    def _shifted(self, act: Index, side: Index) -> tuple[Index, Index]:
+        """The image of an active set under :meth:`set_successors`' map (sorted, no duplicates)."""
+        assert self._succ is not None
+        nxt = self._succ[act]
+        has = nxt >= 0
+        stay = self._keep[act]
+        new_act = np.concatenate((nxt[has], act))
+        new_side = np.concatenate((side[has], side))
+        new_act, first = np.unique(new_act, return_index=True)
+        return new_act, new_side[first]
 
     def set_iteration_limit(self, n: int) -> None:
         """DAQP's iteration limit per call (≥ 1)."""
@@ -309,6 +333,15 @@ class VerifiedQP:
         k = act.size
         if k == 0:
             return zu, _EMPTY_F
+        if k == 1:  # one row (the commonest warm start): the same formulas in scalars
+            i = int(act[0])
+            a = self._A[i]
+            h = self._Hinv @ a
+            s = float(a @ h)
+            lam1 = (float(a @ zu) - float(self._bb[i + self.m if side[0] > 0 else i])) / s if s > 0 else math.inf
+            if not abs(lam1) < 1e150:
+                return None
+            return zu - lam1 * h, np.array([lam1])
         Aa = self._A[act]
         HiA = self._Hinv @ Aa.T
         S = Aa @ HiA
@@ -331,15 +364,15 @@ class VerifiedQP:
 
     def verify(
         self, z: Array, act: Index, side: Index, lam: Array, f: Array | None, bl: Array, bu: Array,
-        Az: Array | None = None,
+        Az: Array | None = None, *, complete: bool = True,
     ) -> tuple[KKTReport, Array]:
         """KKT residuals of ``(z, λ on rows act)`` for the full problem (scaled bounds); also returns ``Âz``.
 
         ``f = None`` skips the stationarity residual: only for a z built as ``z = −H⁻¹(f + Â_𝒜ᵀλ)``
-        (``_on_active_set``), where stationarity holds by construction (reported as 0).
+        (``_on_active_set``), where stationarity holds by construction (reported as 0). ``complete=False``
+        stops after a failed primal check (the other residuals are then reported as NaN: not computed).
         """
-        za = np.abs(z)
-        zscale = 1.0 + float(za[za.argmax()]) if z.size else 1.0
+        zscale = 1.0 + float(np.abs(z).max()) if z.size else 1.0
         if not zscale < 1e150:  # non-finite (or absurd) z: nothing to verify
             return KKTReport(math.inf, math.inf, math.inf, math.inf, False), np.full(self.m, np.nan)
         if Az is None:
@@ -349,16 +382,20 @@ class VerifiedQP:
         np.subtract(bl, Az, out=t2)
         np.fmax(t1, t2, out=t1)  # rows are never NaN: z is finite here and the bounds are not NaN
         primal = max(float(t1[t1.argmax()]), 0.0) if self.m else 0.0
+        if not complete and primal > self.primal_tol * zscale:
+            return KKTReport(primal / zscale, math.nan, math.nan, math.nan, False), Az
         k = act.size
         if k and k <= 8:  # a few active rows: Python floats beat ten numpy calls
             lscale = 1.0
             dual = comp = 0.0
-            lams, sides, azs = lam.tolist(), side.tolist(), Az[act].tolist()
-            bus, bls = bu[act].tolist(), bl[act].tolist()
-            for li, si, ai, ui, wi in zip(lams, sides, azs, bus, bls, strict=True):
+            if bl is self.bl_buffer and bu is self.bu_buffer:  # the bound of each active row at its side
+                gap = self._bb[act + self.m * (side > 0)] - Az[act]
+            else:
+                gap = np.where(side > 0, bu[act], bl[act]) - Az[act]
+            for li, si, gi in zip(lam.tolist(), side.tolist(), gap.tolist(), strict=True):
                 lscale = max(lscale, abs(li))
                 dual = max(dual, -li * si)
-                comp = max(comp, abs(li) * abs((ui if si > 0 else wi) - ai))
+                comp = max(comp, abs(li) * abs(gi))
             dual /= lscale
             comp /= lscale
         elif k:
@@ -430,8 +467,7 @@ class VerifiedQP:
         ``f`` may be a zero-argument callable returning the linear term; it is then evaluated only when a DAQP
         solve or a stationarity check needs it, and ``zu = −H⁻¹f`` must be given.
         """
-        m = self.m
-        bl_s, bu_s = self._bb[:m], self._bb[m:]
+        bl_s, bu_s = self.bl_buffer, self.bu_buffer
         if callable(f):
             if zu is None:
                 raise ConfigurationError("solve_buffered: a lazy f needs zu = −H⁻¹f")
@@ -442,39 +478,61 @@ class VerifiedQP:
             if zu is None:
                 zu = -(self._Hinv @ f_arr)
         iters, t_solver = 0, 0.0
-        # 1. the previous verified active set
+        # 1. the previous verified active set, then its successor (the rows one stage earlier, when the caller
+        # gave the map); the one with the smaller violation is the start of the updates
         act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
-        cand = self._on_active_set(act, side, zu, bl_s, bu_s)
-        Az = None
-        if cand is not None:
+        start = None  # (primal violation, act, side, z, lam, Az, row residuals)
+        for kind in ("warm", "shifted"):
+            if kind == "shifted":
+                if self._succ is None or not act.size:
+                    break
+                act, side = self._shifted(self._guess[0], self._guess[1])
+                if act.size == self._guess[0].size and np.array_equal(act, self._guess[0]):
+                    break
+            cand = self._on_active_set(act, side, zu, bl_s, bu_s)
+            if cand is None:
+                continue
             z, lam = cand
-            rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s)
+            rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s, complete=False)
             if rep.ok:
-                return self._accept(z, act, side, lam, rep, 0, 0.0, "warm", True)
-            # 1b. a few primal-dual active-set updates: drop rows whose multiplier has the wrong sign, add the
-            # violated rows (at the side they violate), solve on the new set, verify again
+                return self._accept(z, act, side, lam, rep, 0, 0.0, kind, kind == "warm")
+            if start is None or rep.primal < start[0]:
+                start = (rep.primal, act, side, z, lam, Az, self._t1.copy())
+        if start is not None:
+            # 1b. dual active-set updates: drop the rows whose multiplier has the wrong sign, add the most violated
+            # row (at the side it violates), solve on the new set, verify again; each result is verified like any
+            # other, so a wrong guess costs time, never the answer
+            _, act, side, z, lam, Az, t1 = start
+            seen = {act.tobytes()}
             for _ in range(self._updates):
-                tol_p = self.primal_tol * (1.0 + float(np.max(np.abs(z))))
-                viol = np.flatnonzero(self._t1 > tol_p)
+                tol_p = self.primal_tol * (1.0 + float(np.abs(z).max()))
+                i_max = int(t1.argmax())
                 keep = lam * side > 0
-                if viol.size > 8 or (viol.size == 0 and keep.all()):
+                violated = t1[i_max] > tol_p
+                if not violated and keep.all():
                     break
-                new_act = np.concatenate([act[keep], viol])
-                new_side = np.concatenate([side[keep], np.where(Az[viol] > bu_s[viol], 1, -1)])
-                order = np.argsort(new_act, kind="stable")
-                act, side = new_act[order], new_side[order]
-                if act.size > self.n:
+                if violated:
+                    new_act = np.append(act[keep], i_max)
+                    new_side = np.append(side[keep], 1 if Az[i_max] > bu_s[i_max] else -1)
+                    order = np.argsort(new_act, kind="stable")
+                    act, side = new_act[order], new_side[order]
+                else:
+                    act, side = act[keep], side[keep]
+                key = act.tobytes()
+                if act.size > self.n or key in seen:
                     break
+                seen.add(key)
                 cand = self._on_active_set(act, side, zu, bl_s, bu_s)
                 if cand is None:
                     break
                 z, lam = cand
-                rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s)
+                rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s, complete=False)
                 if rep.ok:
                     return self._accept(z, act, side, lam, rep, 0, 0.0, "updated")
+                t1 = self._t1
             act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         else:
-            z = zu
+            z, Az = zu, None
         # 2. DAQP on screened rows, then on all rows. First: a row no point can satisfy (bl > bu, bu = −inf,
         # bl = +inf) is infeasible without a solve (the verification above cannot pass with one).
         with np.errstate(invalid="ignore"):

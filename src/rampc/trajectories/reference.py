@@ -73,6 +73,8 @@ class Reference:
         self.has_velocity = True
         self.has_acceleration = True
         self._last_window: tuple[tuple[int, float, tuple[int, ...]], float, Array] | None = None
+        # rows sampled ahead for a Trajectory (a pure function of t): (key, time of row 0, rows, next row index)
+        self._ahead: tuple[tuple[int, float, tuple[int, ...]], float, Array, int] | None = None
         if isinstance(source, Trajectory):
             self.kind = "trajectory"
             self.end_s = source.duration_s
@@ -218,7 +220,7 @@ class Reference:
         if last is not None and last[0] == key and abs(t - (last[1] + dt)) <= 1e-9 * dt:
             out = np.empty_like(last[2])
             out[:-1] = last[2][1:]
-            out[-1] = self._rows(np.array([t + N * dt]), orders)[0]
+            out[-1] = self._next_row(t + N * dt, key, orders)
         else:
             if len(orders) != self.n:
                 raise ConfigurationError(f"reference has {self.n} axes; the controller has {len(orders)}")
@@ -229,6 +231,24 @@ class Reference:
             out = self._rows(np.asarray(t + np.arange(N + 1) * dt, dtype=float), orders)
         self._last_window = (key, float(t), out)
         return out.copy()
+
+    _AHEAD_ROWS = 256
+
+    def _next_row(self, t_new: float, key: tuple[int, float, tuple[int, ...]], orders: Sequence[int]) -> Array:
+        """The window's new last row at ``t_new``. A :class:`~rampc.trajectories.library.Trajectory` is a pure
+        function of time, so its rows are sampled :attr:`_AHEAD_ROWS` at a time (one vectorised call instead of
+        one per step; the times ``t_first + j dt`` equal the per-step ``t + N dt`` up to rounding); a callable is
+        called at each step, never ahead of time (it may be live input)."""
+        if self.kind != "trajectory":
+            return self._rows(np.array([t_new]), orders)[0]
+        dt = key[1]
+        ah = self._ahead
+        if ah is not None and ah[0] == key and ah[3] < ah[2].shape[0] and abs(t_new - (ah[1] + ah[3] * dt)) <= 1e-9 * dt:
+            self._ahead = (key, ah[1], ah[2], ah[3] + 1)
+            return ah[2][ah[3]]
+        rows = self._rows(t_new + np.arange(self._AHEAD_ROWS) * dt, orders)
+        self._ahead = (key, t_new, rows, 1)
+        return rows[0]
 
     def _rows(self, ts: Array, orders: Sequence[int]) -> Array:
         p, v, a = self.sample(np.asarray(ts, dtype=float), order=max(orders, default=1))
