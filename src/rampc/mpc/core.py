@@ -15,9 +15,9 @@ Per step only vectors (and the half-plane rows) are updated; H is constant.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -637,7 +637,7 @@ class LinearMPC:
         self._nU = nU
         Hinv = qp._Hinv
         self._Gzu = np.ascontiguousarray(-(Hinv @ self._Lff))  # z_u = −H⁻¹f = G_zu r (default feed-forward)
-        self._Gzx = None if self.tube else np.ascontiguousarray(-(Hinv @ self._L1Phi))
+        self._Gzx = np.ascontiguousarray(-(Hinv @ self._L1Phi)) if not self.tube else np.zeros((self.nz, nx))
         sc = qp.static_scale
         A_n = qp._A  # the normalised rows
         o0 = self._nu_rows
@@ -672,37 +672,27 @@ class LinearMPC:
     def _setup_successors(self, ubounded: Index, nfp: int) -> None:
         """Tell the QP core which row of the next step continues each row of this one: the row of the same
         block and position one stage earlier (the plan moves one stage per step), so that an active set that
-        travels along the horizon — a half-plane touched at stage i, then i−1 — is found without a solve. Rows of
-        the last stage of their block stay there; rows without a stage (the tube's, the terminal set's) stay.
-        Only a candidate: it is verified like any other (:meth:`VerifiedQP.set_successors`)."""
+        travels along the horizon — a half-plane touched at stage i, then i−1 — is found without a solve. Rows
+        without a stage (the tube's, the terminal set's) continue as themselves. Only a candidate: it is verified
+        like any other (:meth:`VerifiedQP.set_successors`)."""
         nu = self.nu
-        blocks: list[tuple[str, Index, Index]] = [
-            ("u", ubounded // nu, ubounded % nu),
-            ("x", self._row_stage_x, np.arange(self._nx_rows) % max(nfp, 1)),
-            ("s", self._row_stage_s, self._row_pos_s),
-            ("z", np.full(self._nz_rows, -1), np.arange(self._nz_rows)),
-            ("t", np.full(self._nt_rows, -1), np.arange(self._nt_rows)),
-            ("h", self._stages, np.zeros(self._stages.size, dtype=int)),
+        blocks: list[tuple[Index, Index]] = [
+            (ubounded // nu, ubounded % nu),
+            (self._row_stage_x, np.arange(self._nx_rows) % max(nfp, 1)),
+            (self._row_stage_s, self._row_pos_s),
+            (np.full(self._nz_rows, -1), np.arange(self._nz_rows)),
+            (np.full(self._nt_rows, -1), np.arange(self._nt_rows)),
+            (self._stages, np.zeros(self._stages.size, dtype=int)),
         ]
         succ = np.full(self.qp.m, -1, dtype=np.intp)
-        keep = np.zeros(self.qp.m, dtype=bool)
         o = 0
-        for _name, stage, pos in blocks:
-            n = stage.size
-            if n:
-                index = {(int(st), int(ps)): o + j for j, (st, ps) in enumerate(zip(stage, pos, strict=True))}
-                last = int(stage.max())
-                for j in range(n):
-                    st = int(stage[j])
-                    if st < 0:  # no stage: the row continues as itself
-                        succ[o + j] = o + j
-                        continue
-                    if st == last:  # the last stage stays the last stage
-                        keep[o + j] = True
-                    else:
-                        succ[o + j] = index.get((st - 1, int(pos[j])), -1)
-            o += n
-        self.qp.set_successors(succ, keep)
+        for stage, pos in blocks:
+            index = {(int(st), int(ps)): o + j for j, (st, ps) in enumerate(zip(stage, pos, strict=True))}
+            for j in range(stage.size):
+                st = int(stage[j])
+                succ[o + j] = o + j if st < 0 else index.get((st - 1, int(pos[j])), -1)
+            o += stage.size
+        self.qp.set_successors(succ)
 
     def _eval_static(self, z: Array, out: Array) -> None:
         """``Â_static z`` (the QP core's ``static_eval``) by blocks, touching a quarter of the dense rows' data: the
@@ -884,6 +874,7 @@ class LinearMPC:
                 np.abs(hz, out=hz)
                 rhs = np.subtract(b, np.matmul(hz, self._hz_ones), out=bud)
             if not self._z_centred:
+                assert self.Z is not None
                 rhs -= a @ self.Z.c
         else:
             rhs = np.subtract(b, np.einsum("ij,ij->i", a, self._Phi_hp @ x), out=bud)

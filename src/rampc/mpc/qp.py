@@ -42,8 +42,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import daqp
@@ -250,7 +250,6 @@ class VerifiedQP:
         self._t2 = np.empty(self.m)
         self._static_eval = static_eval
         self._succ: Index | None = None
-        self._keep: Index = np.zeros(0, dtype=bool)
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
         data in them rewrites it when this changed)."""
@@ -266,23 +265,21 @@ class VerifiedQP:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
         self._guess = (_EMPTY_I, _EMPTY_I)
 
-    def set_successors(self, succ: Index, keep: Index) -> None:
-        """A guess of how the active set moves between consecutive solves: row ``i`` continues as row
-        ``succ[i]`` (``−1``: no successor) and also as itself where ``keep[i]``. After the previous active set, its
-        image under this map is tried (verified like any candidate); the answer never depends on it."""
+    def set_successors(self, succ: Index) -> None:
+        """A guess of how the active set moves between consecutive solves: row ``i`` continues as row ``succ[i]``
+        (``−1``: no successor). After the previous active set fails, the previous set together with its image
+        under this map is tried (verified like any candidate; the answer never depends on it)."""
         succ = np.asarray(succ, dtype=np.intp).ravel()
-        keep = np.asarray(keep, dtype=bool).ravel()
-        if succ.size != self.m or keep.size != self.m or (succ >= self.m).any() or (succ < -1).any():
-            raise ConfigurationError(f"set_successors: succ and keep need {self.m} entries with succ in [−1, m)")
+        if succ.size != self.m or (succ >= self.m).any() or (succ < -1).any():
+            raise ConfigurationError(f"set_successors: succ needs {self.m} entries in [−1, m)")
         self._succ = succ
-        self._keep = keep
 
     def _shifted(self, act: Index, side: Index) -> tuple[Index, Index]:
-        """The image of an active set under :meth:`set_successors`' map (sorted, no duplicates)."""
+        """An active set together with its image under :meth:`set_successors`' map (sorted, no duplicates; a row
+        that is both keeps the side of the row it succeeds)."""
         assert self._succ is not None
         nxt = self._succ[act]
         has = nxt >= 0
-        stay = self._keep[act]
         new_act = np.concatenate((nxt[has], act))
         new_side = np.concatenate((side[has], side))
         new_act, first = np.unique(new_act, return_index=True)
@@ -482,6 +479,7 @@ class VerifiedQP:
         # gave the map); the one with the smaller violation is the start of the updates
         act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         start = None  # (primal violation, act, side, z, lam, Az, row residuals)
+        Az: Array | None = None
         for kind in ("warm", "shifted"):
             if kind == "shifted":
                 if self._succ is None or not act.size:
@@ -532,7 +530,7 @@ class VerifiedQP:
                 t1 = self._t1
             act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         else:
-            z, Az = zu, None
+            z = zu
         # 2. DAQP on screened rows, then on all rows. First: a row no point can satisfy (bl > bu, bu = −inf,
         # bl = +inf) is infeasible without a solve (the verification above cannot pass with one).
         with np.errstate(invalid="ignore"):

@@ -243,10 +243,11 @@ class Reference:
             return self._rows(np.array([t_new]), orders)[0]
         dt = key[1]
         ah = self._ahead
-        if ah is not None and ah[0] == key and ah[3] < ah[2].shape[0] and abs(t_new - (ah[1] + ah[3] * dt)) <= 1e-9 * dt:
+        if (ah is not None and ah[0] == key and ah[3] < ah[2].shape[0]
+                and abs(t_new - (ah[1] + ah[3] * dt)) <= 1e-9 * dt):
             self._ahead = (key, ah[1], ah[2], ah[3] + 1)
             return ah[2][ah[3]]
-        rows = self._rows(t_new + np.arange(self._AHEAD_ROWS) * dt, orders)
+        rows = self._rows(np.asarray(t_new + np.arange(self._AHEAD_ROWS) * dt, dtype=float), orders)
         self._ahead = (key, t_new, rows, 1)
         return rows[0]
 

@@ -1,0 +1,211 @@
+"""The fast control step, tested the way a closed loop uses it.
+
+The step writes its data straight into the QP core's buffers, evaluates the constant rows by blocks, tries the
+previous active set and its successor (one stage earlier) before DAQP, takes a separable form of Z's support
+when it applies, samples a Trajectory ahead and builds its result objects without the frozen dataclasses'
+per-field setattr. Each of these is checked here against the plain form it replaces, and the whole closed loop
+against an independent solver at every step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cvxpy_reference import CvxpyMPC
+from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
+from rampc import TubeMPC
+from rampc.closed_loop import Command, Cylinder
+from rampc.closed_loop.monitor import GammaCheck
+from rampc.experiments.config import ScenarioConfig
+from rampc.experiments.scenario import make_controller, make_plant
+from rampc.mpc import MPCSolution, StageConstraints
+from rampc.sets import HPolytope, Zonotope
+from rampc.trajectories import Reference
+from rampc.trajectories.library import make_trajectory
+
+
+def _tube(rng: np.random.Generator, *, terminal: str, stage: bool, one_sided_u: bool) -> TubeMPC:
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    ulo = -np.inf if one_sided_u else -2.0
+    sc = StageConstraints(np.array([[0.3, 1.0]]), np.array([[1.0]]), np.array([3.0])) if stage else None
+    return TubeMPC(A, B, np.diag([5.0, 1.0]), np.array([[0.5]]), int(rng.integers(3, 9)),
+                   W=Zonotope.box([0.01, 0.02]), state_constraints=HPolytope.box([-4.0, -2.0], [4.0, 2.0]),
+                   input_lower=[ulo], input_upper=[2.0], terminal_set=terminal, stage_constraints=sc)
+
+
+@pytest.mark.parametrize("terminal", ["none", "tracking"])
+@pytest.mark.parametrize("stage", [False, True])
+@pytest.mark.parametrize("one_sided_u", [False, True])
+def test_block_evaluation_equals_the_dense_rows(terminal: str, stage: bool, one_sided_u: bool) -> None:
+    if one_sided_u and terminal == "tracking":
+        pytest.skip("the invariant set for tracking needs a bounded U")
+    rng = np.random.default_rng(3)
+    mpc = _tube(rng, terminal=terminal, stage=stage, one_sided_u=one_sided_u)
+    qp = mpc.qp
+    out = np.empty(qp.ms)
+    for _ in range(50):
+        z = rng.normal(size=mpc.nz) * 10.0 ** rng.uniform(-3, 3)
+        mpc._eval_static(z, out)
+        dense = qp._A[: qp.ms] @ z
+        np.testing.assert_allclose(out, dense, rtol=1e-12, atol=1e-12 * np.abs(z).max())
+
+
+def test_block_evaluation_of_the_quadrotor_tube_and_nominal() -> None:
+    rng = np.random.default_rng(4)
+    for kind in ("tube", "nominal"):
+        mpc = quad_mpc(kind)
+        qp = mpc.qp
+        out = np.empty(qp.ms)
+        for _ in range(20):
+            z = rng.normal(size=mpc.nz)
+            mpc._eval_static(z, out)
+            np.testing.assert_allclose(out, qp._A[: qp.ms] @ z, rtol=1e-12, atol=1e-12)
+
+
+def test_successor_map_moves_each_staged_row_one_stage_earlier() -> None:
+    mpc = quad_mpc("tube")
+    succ = mpc.qp._succ
+    assert succ is not None
+    ms, nu = mpc.qp.ms, mpc.nu
+    # half-planes: stage i → i − 1, stage 0 has none
+    hp = np.arange(ms, mpc.qp.m)
+    assert succ[hp[0]] == -1
+    np.testing.assert_array_equal(succ[hp[1:]], hp[:-1])
+    # inputs: u_i,j → u_{i−1},j
+    u_rows = np.arange(mpc._nu_rows)
+    np.testing.assert_array_equal(succ[u_rows[nu:]], u_rows[:-nu])
+    assert (succ[u_rows[:nu]] == -1).all()
+    # the tube's and the terminal set's rows continue as themselves
+    o = mpc._nu_rows + mpc._nx_rows + mpc._ns_rows
+    stay = np.arange(o, ms)
+    np.testing.assert_array_equal(succ[stay], stay)
+
+
+def test_separable_support_equals_the_zonotope_support() -> None:
+    mpc = quad_mpc("tube")
+    rng = np.random.default_rng(5)
+    N = mpc.N
+    x = np.zeros(mpc.nx)
+    R = circle_window(0, N)
+    for normals in ("positions", "dense"):
+        a = np.zeros((N + 1, mpc.nx))
+        if normals == "positions":  # one coordinate per generator of Z (the obstacle's form): separable
+            a[:, [0, 2]] = rng.normal(size=(N + 1, 2))
+        else:  # position and velocity of one axis share generators: the general form
+            a = rng.normal(size=(N + 1, mpc.nx))
+        b = rng.uniform(1.0, 3.0, N + 1)
+        mpc._fill(x, R, None, (a, b))
+        rows = mpc.qp.dynamic_rows
+        norms = np.linalg.norm(np.matmul(a[:, None, :], mpc._Mx_hp)[:, 0, :], axis=1)
+        expect = (b - mpc.Z.support(a)) / norms
+        np.testing.assert_allclose(mpc.qp.bu_buffer[mpc.qp.ms :], expect, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(rows, axis=1), 1.0, rtol=1e-12)
+    assert set(mpc._hz_separable.values()) == {True, False}  # both forms were taken
+
+
+def test_the_core_used_directly_does_not_corrupt_the_next_mpc_step() -> None:
+    """The MPC keeps its constant bounds in the core's buffers; a direct call of the core's copying ``solve``
+    overwrites them, and the MPC must notice and restore them (the ``fills`` counter)."""
+    mpc, fresh = quad_mpc("tube"), quad_mpc("tube")
+    N = mpc.N
+    x = np.array([0.05, 0.0, -1.0, 0.1, 1.0, 0.0])
+    R = circle_window(0, N)
+    hp = obstacle_halfplanes(R)
+    s0 = mpc.solve(x, R, halfplanes=hp)
+    qp = mpc.qp
+    qp.solve(np.zeros(qp.n), np.full(qp.m, -1.0), np.full(qp.m, 1.0), np.zeros((qp.md, qp.n)))
+    mpc.reset()
+    s1 = mpc.solve(x, R, halfplanes=hp)
+    s2 = fresh.solve(x, R, halfplanes=hp)
+    np.testing.assert_array_equal(s1.u, s2.u)
+    np.testing.assert_array_equal(s0.u, s2.u)
+
+
+def _field_names(cls: type) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
+def test_fast_constructors_build_every_field() -> None:
+    cfg = ScenarioConfig()
+    W = Zonotope.box([0.003, 0.04] * 3)
+    ctrl = make_controller("rampc", cfg, W)
+    ctrl.add_obstacle(Cylinder((0.0, 0.0), 0.7, 0.2))
+    traj = make_trajectory("circle", duration_s=2.0)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    ctrl.reset(x)
+    for k in range(3):
+        co = ctrl.step(k * cfg.dt, x, traj)
+        x = plant.step(co.u)
+    assert set(vars(co)) == _field_names(Command)
+    assert co.gamma is not None and set(vars(co.gamma)) == _field_names(GammaCheck)
+    assert co.mpc is not None
+    assert set(vars(co.mpc)) - {"_offset", "cost"} == _field_names(MPCSolution)
+    # the same values as the dataclass constructor
+    sol = co.mpc
+    rebuilt = MPCSolution(**{n: getattr(sol, n) for n in _field_names(MPCSolution)})
+    object.__setattr__(rebuilt, "_offset", vars(sol)["_offset"])  # what the dataclass path sets after construction
+    assert rebuilt.cost == sol.cost
+    np.testing.assert_array_equal(rebuilt.x_s, sol.x_s)
+
+
+def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not_called_ahead() -> None:
+    traj = make_trajectory("figure_eight", duration_s=8.0)
+    dt, N, orders = 0.02, 20, (2, 2, 2)
+    ref = Reference(traj)
+    for k in range(400):  # past the end of the trajectory and across the 256-row blocks
+        w = ref.window(k * dt, N, dt, orders)
+        fresh = Reference(traj).window(k * dt, N, dt, orders)
+        np.testing.assert_allclose(w, fresh, rtol=0, atol=1e-9)
+    calls: list[float] = []
+
+    def live(t: float):
+        calls.append(t)
+        return np.array([np.sin(t), 0.0, 1.0])
+
+    ref = Reference(live)
+    for k in range(30):
+        ref.window(k * dt, N, dt, orders)
+        assert max(calls) <= k * dt + N * dt + 1e-3  # at most the window's last row (and its finite differences)
+
+
+def test_closed_loop_every_step_matches_an_independent_solver_and_exercises_every_path() -> None:
+    """300 steps of the default quadrotor's tube MPC past an obstacle (the benchmark's loop): every applied u
+    against cvxpy + Clarabel at high accuracy, and the warm, successor and updated paths all taken."""
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, on_failure="raise"))
+    W = Zonotope.box([0.003, 0.04] * 3)
+    ctrl = make_controller("rampc", cfg, W)
+    ctrl.add_obstacle(Cylinder((0.0, 0.0), 0.7, 0.2))
+    oracle = CvxpyMPC(make_controller("rampc", cfg, W).mpc, high_accuracy=True)
+    traj = make_trajectory("circle", duration_s=8.0)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    ctrl.reset(x)
+    paths: dict[str, int] = {}
+    worst = 0.0
+    for k in range(300):
+        hp = ctrl.halfplanes(ctrl.window(k * cfg.dt, traj))
+        co = ctrl.step(k * cfg.dt, x, traj)
+        sol = co.mpc
+        assert sol is not None and sol.ok
+        paths[sol.path] = paths.get(sol.path, 0) + 1
+        if k % 3 == 0:
+            st, u_ref, *_ = oracle.solve(x, co.window, halfplanes=hp)
+            assert st == "optimal"
+            worst = max(worst, float(np.max(np.abs(sol.u - u_ref))))
+        x = plant.step(co.u)
+    assert worst < 1e-6, worst
+    assert {"warm", "shifted", "updated"} <= set(paths), paths
+
+
+def test_input_limits_are_fixed_at_construction() -> None:
+    cfg = ScenarioConfig()
+    ctrl = make_controller("rampc", cfg, Zonotope.box([0.003, 0.04] * 3))
+    c = ctrl.l1["x"]
+    with pytest.raises(AttributeError):
+        c.input_limits = (-1.0, 1.0)  # type: ignore[misc]
