@@ -154,11 +154,11 @@ class OSQPDirect:
 def lean_daqp_data(mpc: LinearMPC, x, ref, hp):
     """rampc's condensed QP in DAQP's least-distance form, all rows (outside the timing)."""
     xv, R, Ur, h = mpc._check_inputs(x, ref, None, hp)
-    f, rows, _ = mpc._assemble(xv, R, Ur, h)
+    _zu, f_of, _ = mpc._fill(xv, R, Ur, h)  # the step's data, written into the core's buffers
     qp = mpc.qp
-    bl, bu = qp._scaled(mpc._bl, mpc._bu, rows, True)
+    bl, bu = qp.bl_buffer.copy(), qp.bu_buffer.copy()
     M = np.ascontiguousarray(qp._A @ qp._Rinv)
-    return np.eye(qp.n), qp._Rinv.T @ f, M, np.ascontiguousarray(bu), np.ascontiguousarray(bl), qp._Rinv
+    return np.eye(qp.n), qp._Rinv.T @ f_of(), M, bu, bl, qp._Rinv
 
 
 def stats(ts: list[float]) -> dict[str, float]:

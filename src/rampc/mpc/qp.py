@@ -4,13 +4,16 @@
 every solve (the per-stage half-planes of an obstacle). One path, in three visible steps:
 
 1. **Candidate active set.** First the active set of the previous *verified* solve (the warm start; the only
-   state this object keeps, dropped after any failure and by :meth:`VerifiedQP.reset`). If that does not
-   verify: DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to
-   activity at the candidate point — enlarged by every violated row and solved again, at most
-   ``screening_rounds`` times; then DAQP on *all* rows. Between the two, up to ``active_set_updates``
-   primal-dual updates of the previous set (drop rows with a wrong-sign multiplier, add the violated rows).
-   Each DAQP call is a pure function of the data passed
-   to it (``daqp.solve``, nothing persists between calls).
+   state this object keeps, dropped after any failure and by :meth:`VerifiedQP.reset`); then, when the caller
+   gave a successor map (:meth:`VerifiedQP.set_successors`: the MPC's rows one stage earlier, because its
+   plan moves one stage per step), that set together with its image. From the better of the two (smaller
+   violation), up to ``active_set_updates`` dual active-set updates: drop the rows with a wrong-sign
+   multiplier, add the most violated row, solve on the new set (a repeated set ends them). If none verifies:
+   DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to activity at the
+   candidate point — enlarged by every violated row and solved again, at most ``screening_rounds`` times;
+   then DAQP on *all* rows. Each DAQP call is a pure function of the data passed to it (``daqp.solve``,
+   nothing persists between calls). The candidates only decide how fast an answer is found, never which:
+   every one is verified (step 3), and a failed candidate is only a starting point for the next.
 2. **Solution on the active set.** ``z = z_u − H⁻¹Â_𝒜ᵀλ`` with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` and
    ``z_u = −H⁻¹f`` (the equality-constrained QP of the active rows, exact up to rounding).
 3. **Verification against the full problem** (:meth:`VerifiedQP.verify`, the KKT conditions; every row is
