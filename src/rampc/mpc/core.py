@@ -138,7 +138,8 @@ class MPCSolution:
         The artificial steady state's parameter with terminal ingredients for tracking (:attr:`x_s` = ``M_x θ``).
     violation : ndarray or None
         With ``fallback="recover"``, the largest violation of a softened row in the recovery plan, per stage
-        ``0 … N`` (distance units of the normalised rows; 0 where the stage is feasible); else None.
+        ``0 … N`` (distance units of the normalised rows; 0 where the stage is feasible to the verification's
+        primal tolerance); else None.
     """
 
     status: SolveStatus
@@ -1033,6 +1034,14 @@ class LinearMPC:
             bu2[m2:] = self.qp.bu_buffer[ms:]
         return qp.solve(f2, bl2, bu2, dyn, warm=False)
 
+    def _stage_violation(self, z_soft: Array) -> Array:
+        """The recovery plan's slack per stage, 0 where it is within the verification's primal tolerance (the
+        stage is feasible to the accuracy every plan is verified to)."""
+        eps = np.maximum(z_soft[self.nz :], 0.0)
+        tol = self.qp.primal_tol * (1.0 + float(np.abs(z_soft).max()))
+        eps[eps <= tol] = 0.0
+        return eps
+
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float) -> MPCSolution:
         z = res.z
         U, x0, X = self._plan(z, x)
@@ -1075,7 +1084,7 @@ class LinearMPC:
                     u0=U[0].copy(), x0=x0.copy(), x_plan=X, u_plan=U, iterations=res.iterations + soft.iterations,
                     solve_time_s=time.perf_counter() - t0, solver_time_s=res.solver_time_s + soft.solver_time_s,
                     fallback="recover", fallbacks_total=self._fallbacks, kkt=soft.kkt, path=soft.path,
-                    violation=np.maximum(soft.z[self.nz :], 0.0),
+                    violation=self._stage_violation(soft.z),
                 )
         prev = self._prev
         j = self._shift + 1
