@@ -177,8 +177,8 @@ class VerifiedQP:
     screening_rounds
         screened attempts before all rows are used.
     active_set_updates
-        primal-dual updates of the previous active set (drop wrong-sign rows, add violated
-        ones) tried before DAQP; each result is verified like any other.
+        dual active-set updates of the best candidate (drop the wrong-sign rows, add the most
+        violated row) tried before DAQP; each result is verified like any other.
     iter_limit
         DAQP's iteration limit per call.
     static_eval
