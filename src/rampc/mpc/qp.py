@@ -75,13 +75,10 @@ _EMPTY_F = np.zeros(0)
 
 
 def _small_solve(S: Array, r: Array) -> Array | None:
-    """``S⁻¹r`` for the small SPD Gram matrix of the active rows (closed form for 1 and 2 rows, where
-    ``np.linalg.solve``'s call overhead is most of the cost); None when S is numerically singular."""
+    """``S⁻¹r`` for the small SPD Gram matrix of two or more active rows (closed form for 2, where a LAPACK call's
+    overhead is most of the cost; one row is solved in scalars by the caller); None when S is numerically
+    singular."""
     k = r.size
-    if k == 1:
-        s = float(S[0, 0])
-        lam = float(r[0]) / s if s > 0 else math.inf
-        return np.array([lam]) if abs(lam) < 1e150 else None
     if k == 2:
         a, b, c, d = S.ravel().tolist()
         det = a * d - b * c
