@@ -225,7 +225,6 @@ class VerifiedQP:
         self.md = int(n_dynamic)
         self.m = self.ms + self.md
         self._H = 0.5 * (H + H.T)
-        self._R = R
         self._Rinv = sla.solve_triangular(R, np.eye(n), lower=False)
         self._Hinv = self._Rinv @ self._Rinv.T
         static_inv_norm = 1.0 / norms
@@ -250,10 +249,6 @@ class VerifiedQP:
         self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
         self._static_eval = static_eval
-        # the dynamic rows in least-distance form (Â_d R⁻¹), filled row by row as active sets need them
-        self._Md = np.empty((self.md, n))
-        self._Md_ok = np.zeros(self.md, dtype=bool)
-        self._yu = np.zeros(n)
         self._succ: Index | None = None
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
@@ -330,46 +325,29 @@ class VerifiedQP:
             np.multiply(bu_in, self._inv_norm, out=bu)
         return bl, bu
 
-    def _M_rows(self, act: Index) -> Array:
-        """``Â_𝒜 R⁻¹`` (H = RᵀR) for the sorted rows ``act``: the constant rows precomputed, the dynamic rows of
-        this solve computed on first use."""
-        ms = self.ms
-        if not act.size or act[-1] < ms:
-            return self._M_static[act]
-        j = int(np.searchsorted(act, ms))
-        d = act[j:] - ms
-        need = d[~self._Md_ok[d]]
-        if need.size:
-            self._Md[need] = self._A[ms + need] @ self._Rinv
-            self._Md_ok[need] = True
-        return self._Md[d] if j == 0 else np.concatenate((self._M_static[act[:j]], self._Md[d]))
-
     def _on_active_set(self, act: Index, side: Index, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
-        """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular).
-
-        In least-distance form ``y = Rz`` (H = RᵀR): ``M_𝒜 = Â_𝒜R⁻¹``, ``(M_𝒜M_𝒜ᵀ)λ = M_𝒜y_u − b̂_𝒜``,
-        ``z = z_u − R⁻¹M_𝒜ᵀλ`` with ``y_u = R z_u`` — the same solution as with ``H⁻¹`` at a fraction of the work
-        for many rows (the rows' ``M`` are precomputed)."""
+        """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular)."""
         k = act.size
         if k == 0:
             return zu, _EMPTY_F
-        Ma = self._M_rows(act)
-        yu = self._yu
         if k == 1:  # one row (the commonest warm start): the same formulas in scalars
             i = int(act[0])
-            mrow = Ma[0]
-            s = float(mrow @ mrow)
-            lam1 = (float(mrow @ yu) - float(self._bb[i + self.m if side[0] > 0 else i])) / s if s > 0 else math.inf
+            a = self._A[i]
+            h = self._Hinv @ a
+            s = float(a @ h)
+            lam1 = (float(a @ zu) - float(self._bb[i + self.m if side[0] > 0 else i])) / s if s > 0 else math.inf
             if not abs(lam1) < 1e150:
                 return None
-            return zu - self._Rinv @ (lam1 * mrow), np.array([lam1])
-        S = Ma @ Ma.T
+            return zu - lam1 * h, np.array([lam1])
+        Aa = self._A[act]
+        HiA = self._Hinv @ Aa.T
+        S = Aa @ HiA
         b = self._bb[act + self.m * (side > 0)]
-        rhs = Ma @ yu - b
+        rhs = Aa @ zu - b
         lam = _small_solve(S, rhs)
         if lam is None:
             return None
-        return zu - self._Rinv @ (lam @ Ma), lam
+        return zu - HiA @ lam, lam
 
     def row_values(self, z: Array) -> Array:
         """``Â z`` for every row (constant then dynamic; normalised), a new array."""
@@ -496,9 +474,6 @@ class VerifiedQP:
             f_of = lambda: f_arr  # noqa: E731
             if zu is None:
                 zu = -(self._Hinv @ f_arr)
-        self._yu = self._R @ zu
-        if self.md:
-            self._Md_ok[:] = False  # this solve's dynamic rows are new
         iters, t_solver = 0, 0.0
         # 1. the previous verified active set, then its successor (the rows one stage earlier, when the caller
         # gave the map); the one with the smaller violation is the start of the updates
@@ -566,13 +541,7 @@ class VerifiedQP:
                               f"{bu_s[i]:.6g} for the normalised row)", iters, t_solver)
         f = f_of()
         v = self._Rinv.T @ f
-        Md = None
-        if self.md:
-            need = np.flatnonzero(~self._Md_ok)
-            if need.size:  # the dynamic rows not yet in least-distance form
-                self._Md[need] = self._A[self.ms + need] @ self._Rinv
-                self._Md_ok[need] = True
-            Md = self._Md
+        Md = self._A[self.ms :] @ self._Rinv if self.md else None
         if Az is None:
             Az = self.row_values(z)
         slack = np.minimum(bu_s - Az, Az - bl_s)
