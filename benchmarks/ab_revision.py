@@ -1,0 +1,113 @@
+"""In-process A/B of the control step against an earlier revision, on the same recorded problems, interleaved.
+
+On a shared machine the speed of separate runs drifts by ±50 % from minute to minute; only a comparison made
+side by side in one process is worth quoting. This script exports ``src/rampc`` of ``REV`` (any git revision)
+to a temporary folder as the package ``rampc_rev`` (imports rewritten), records a closed loop of the
+benchmark's scenario (``bench_mpc.py``: circle, obstacle, N steps) with the working tree's controller, and
+replays every problem through both versions in alternating order: the tube MPC alone and the whole step
+(``step_window``). It prints the median / p90 / p99 per version, the ratio of the medians, and the largest
+difference of the applied inputs.
+
+    python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def export_revision(rev: str, dest: Path) -> None:
+    """``src/rampc`` at ``rev`` as the package ``dest/rampc_rev``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src/rampc"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    pkg = dest / "rampc_rev"
+    (dest / "src" / "rampc").rename(pkg)
+    pat = re.compile(r"\brampc(?=[.\s])")
+    for f in pkg.rglob("*.py"):
+        f.write_text(pat.sub("rampc_rev", f.read_text()))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("rev")
+    ap.add_argument("--horizon", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--passes", type=int, default=2)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="rampc_ab_"))
+    export_revision(args.rev, tmp)
+    sys.path.insert(0, str(tmp))
+    import rampc_rev.experiments.config as rev_config  # type: ignore[import-not-found]
+    import rampc_rev.experiments.scenario as rev_scenario  # type: ignore[import-not-found]
+    from bench_mpc import OBSTACLE, W_BENCH
+    from rampc_rev.sets import Zonotope as RevZonotope  # type: ignore[import-not-found]
+
+    from rampc.experiments.config import ScenarioConfig
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.trajectories.library import make_trajectory
+    from rampc.trajectories.reference import Reference
+
+    N, steps = args.horizon, args.steps
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, horizon=N, on_failure="hold"))
+    rcfg = rev_config.ScenarioConfig()
+    rcfg = dataclasses.replace(rcfg, mpc=dataclasses.replace(rcfg.mpc, horizon=N, on_failure="hold"))
+    W_rev = RevZonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
+    traj = make_trajectory("circle", duration_s=max(20.0, steps * cfg.dt))
+    ctrl = make_controller("rampc", cfg, W_BENCH)
+    ctrl.add_obstacle(OBSTACLE)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    ctrl.reset(x)
+    shadow = Reference(traj)
+    problems = []
+    for k in range(steps):
+        t = k * cfg.dt
+        hp = ctrl.halfplanes(shadow.window(t, N, cfg.dt, ctrl.orders))
+        co = ctrl.step(t, x, traj)
+        problems.append((x.copy(), co.window, hp))
+        x = plant.step(co.u)
+    objs = {
+        "rev_mpc": rev_scenario.make_controller("rampc", rcfg, W_rev).mpc,
+        "new_mpc": make_controller("rampc", cfg, W_BENCH).mpc,
+        "rev_step": rev_scenario.make_controller("rampc", rcfg, W_rev),
+        "new_step": make_controller("rampc", cfg, W_BENCH),
+    }
+    objs["rev_step"].reset(problems[0][0])
+    objs["new_step"].reset(problems[0][0])
+    times: dict[str, list[float]] = {k: [] for k in objs}
+    du = 0.0
+    for _ in range(args.passes):
+        for k, (xk, w, hp) in enumerate(problems):
+            us = {}
+            for pair in (("rev_mpc", "new_mpc"), ("rev_step", "new_step")):
+                for name in (pair if k % 2 else pair[::-1]):
+                    o = objs[name]
+                    t0 = time.perf_counter()
+                    out = o.solve(xk, w, halfplanes=hp) if name.endswith("mpc") else o.step_window(xk, w, hp)
+                    times[name].append(time.perf_counter() - t0)
+                    us[name] = out.u
+            du = max(du, float(np.max(np.abs(us["rev_mpc"] - us["new_mpc"]))))
+    for name, v in times.items():
+        a = np.asarray(v) * 1e3
+        print(f"{name:9s} median {np.median(a):.4f}  p90 {np.percentile(a, 90):.4f}  p99 {np.percentile(a, 99):.4f} ms")
+    r_mpc = np.median(times["new_mpc"]) / np.median(times["rev_mpc"])
+    r_step = np.median(times["new_step"]) / np.median(times["rev_step"])
+    print(f"median ratio (working tree / {args.rev}): MPC {r_mpc:.3f}, step {r_step:.3f}; max |Δu| {du:.2e}")
+
+
+if __name__ == "__main__":
+    main()
