@@ -447,6 +447,11 @@ class LinearMPC:
         # the generators of Z, for the support function of the half-planes' tightening
         self._z_centred = Z is None or not np.any(Z.c)
         self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
+        # h_Z(a) = Σ_k |aᵀg_k| = Σ_c |a_c| Σ_k |g_ck| when no generator has two non-zeros among a's non-zero columns
+        # (the obstacle's normals act on the positions only, each generator of Z on one axis): decided once per
+        # column pattern (support_of_tube)
+        self._hz_colsum = np.abs(self._ZG).sum(axis=1)
+        self._hz_separable: dict[bytes, bool] = {}
 
         # ---- terminal ingredients for tracking (tube MPC)
         self.terminal: TrackingSet | None = None
@@ -660,13 +665,6 @@ class LinearMPC:
         # the half-plane machinery: a view of the dynamic rows as (stages, 1, nz) for one batched product
         ns = self._stages.size
         self._dyn3 = qp.dynamic_rows.reshape(ns, 1, self.nz)
-        self._hz_buf = np.empty((ns, self._ZG.shape[1]))
-        self._hz_ones = np.ones(self._ZG.shape[1])
-        # h_Z(a) = Σ_k |aᵀg_k| = Σ_c |a_c| Σ_k |g_ck| when no generator has two non-zeros among a's non-zero columns
-        # (the obstacle's normals act on the positions only, each generator of Z on one axis): decided once per
-        # column pattern
-        self._hz_colsum = np.abs(self._ZG).sum(axis=1)
-        self._hz_separable: dict[bytes, bool] = {}
         self._dyn_zero = False
         self._fills_seen = -1
 
@@ -735,11 +733,20 @@ class LinearMPC:
     def support_of_tube(self, a: Array) -> Array:
         """``h_Z(a_i)`` for rows ``a_i`` (zeros for the nominal MPC).
 
-        For the zonotope ``Z = c ⊕ G[−1, 1]^p``: ``h_Z(a) = aᵀc + Σ_k |aᵀg_k|`` (exact).
+        For the zonotope ``Z = c ⊕ G[−1, 1]^p``: ``h_Z(a) = aᵀc + Σ_k |aᵀg_k|`` (exact); summed per column of ``a``
+        first when no generator has two non-zeros among the columns the rows use (the same terms).
         """
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
-        h = np.abs(a @ self._ZG).sum(axis=-1)  # exact: h_Z(a) = aᵀc + Σ_k |aᵀg_k| for a zonotope
+        cols = (a != 0).reshape(-1, a.shape[-1]).any(axis=0)
+        key = cols.tobytes()
+        sep = self._hz_separable.get(key)
+        if sep is None:
+            sep = self._hz_separable[key] = bool(((self._ZG[cols] != 0).sum(axis=0) <= 1).all())
+        if sep:  # the same terms Σ_k |a_c g_ck|, summed per column first
+            h = np.abs(a) @ self._hz_colsum
+        else:
+            h = np.abs(a @ self._ZG).sum(axis=-1)  # exact: h_Z(a) = aᵀc + Σ_k |aᵀg_k| for a zonotope
         return h if self._z_centred else h + a @ self.Z.c
 
     def feedforward(self, x_ref: Array) -> Array:
@@ -862,21 +869,7 @@ class LinearMPC:
         inv = 1.0 / nd
         rows *= inv[:, None]
         if self.tube:
-            cols = (a != 0).any(axis=0)
-            key = cols.tobytes()
-            sep = self._hz_separable.get(key)
-            if sep is None:
-                sep = self._hz_separable[key] = bool(((self._ZG[cols] != 0).sum(axis=0) <= 1).all())
-            if sep:  # the same terms Σ_k |a_c g_ck|, summed per column first
-                rhs = np.subtract(b, np.abs(a) @ self._hz_colsum, out=bud)
-            else:
-                hz = self._hz_buf
-                np.matmul(a, self._ZG, out=hz)  # h_Z(a) = aᵀc + Σ_k |aᵀg_k| (exact, zonotope)
-                np.abs(hz, out=hz)
-                rhs = np.subtract(b, np.matmul(hz, self._hz_ones), out=bud)
-            if not self._z_centred:
-                assert self.Z is not None
-                rhs -= a @ self.Z.c
+            rhs = np.subtract(b, self.support_of_tube(a), out=bud)
         else:
             rhs = np.subtract(b, np.einsum("ij,ij->i", a, self._Phi_hp @ x), out=bud)
         if rhs[rhs.argmin()] == -np.inf:

@@ -382,13 +382,10 @@ class VerifiedQP:
         if not complete and primal > self.primal_tol * zscale:
             return KKTReport(primal / zscale, math.nan, math.nan, math.nan, False), Az
         k = act.size
+        gap = np.where(side > 0, bu[act], bl[act]) - Az[act] if k else _EMPTY_F  # active rows: bound − value
         if k and k <= 8:  # a few active rows: Python floats beat ten numpy calls
             lscale = 1.0
             dual = comp = 0.0
-            if bl is self.bl_buffer and bu is self.bu_buffer:  # the bound of each active row at its side
-                gap = self._bb[act + self.m * (side > 0)] - Az[act]
-            else:
-                gap = np.where(side > 0, bu[act], bl[act]) - Az[act]
             for li, si, gi in zip(lam.tolist(), side.tolist(), gap.tolist(), strict=True):
                 lscale = max(lscale, abs(li))
                 dual = max(dual, -li * si)
@@ -400,7 +397,7 @@ class VerifiedQP:
             lscale = max(1.0, float(lmax[lmax.argmax()]))
             wrong = lam * side  # ≥ 0 when the sign is right
             dual = max(0.0, -float(wrong[wrong.argmin()])) / lscale
-            slack = np.abs(np.where(side > 0, bu[act], bl[act]) - Az[act]) * lmax
+            slack = np.abs(gap) * lmax
             comp = float(slack[slack.argmax()]) / lscale
         else:
             dual = comp = 0.0
