@@ -52,34 +52,17 @@ def main() -> None:
     sys.path.insert(0, str(tmp))
     import rampc_rev.experiments.config as rev_config  # type: ignore[import-not-found]
     import rampc_rev.experiments.scenario as rev_scenario  # type: ignore[import-not-found]
-    from bench_mpc import OBSTACLE, W_BENCH
+    from bench_mpc import W_BENCH, bench_config, record_closed_loop
     from rampc_rev.sets import Zonotope as RevZonotope  # type: ignore[import-not-found]
 
-    from rampc.experiments.config import ScenarioConfig
-    from rampc.experiments.scenario import make_controller, make_plant
-    from rampc.trajectories.library import make_trajectory
-    from rampc.trajectories.reference import Reference
+    from rampc.experiments.scenario import make_controller
 
-    N, steps = args.horizon, args.steps
-    cfg = ScenarioConfig()
-    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, horizon=N, on_failure="hold"))
+    N = args.horizon
+    cfg = bench_config(N)
     rcfg = rev_config.ScenarioConfig()
     rcfg = dataclasses.replace(rcfg, mpc=dataclasses.replace(rcfg.mpc, horizon=N, on_failure="hold"))
     W_rev = RevZonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
-    traj = make_trajectory("circle", duration_s=max(20.0, steps * cfg.dt))
-    ctrl = make_controller("rampc", cfg, W_BENCH)
-    ctrl.add_obstacle(OBSTACLE)
-    plant = make_plant(cfg)
-    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
-    ctrl.reset(x)
-    shadow = Reference(traj)
-    problems = []
-    for k in range(steps):
-        t = k * cfg.dt
-        hp = ctrl.halfplanes(shadow.window(t, N, cfg.dt, ctrl.orders))
-        co = ctrl.step(t, x, traj)
-        problems.append((x.copy(), co.window, hp))
-        x = plant.step(co.u)
+    problems = record_closed_loop(N, args.steps, 0)["problems"]
     objs = {
         "rev_mpc": rev_scenario.make_controller("rampc", rcfg, W_rev).mpc,
         "new_mpc": make_controller("rampc", cfg, W_BENCH).mpc,

@@ -166,12 +166,18 @@ def stats(ts: list[float]) -> dict[str, float]:
     return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
-def run(N: int, steps: int, seed: int) -> dict:
+def bench_config(N: int) -> ScenarioConfig:
+    """The benchmark's scenario: the defaults at horizon N, failures held (a benchmark must not stop)."""
     cfg = ScenarioConfig()
-    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, horizon=N, on_failure="hold"))
+    return dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, horizon=N, on_failure="hold"))
+
+
+def record_closed_loop(N: int, steps: int, seed: int) -> dict:
+    """The closed loop with the plant between steps (circle past ``OBSTACLE``): per step the problem the MPC saw
+    ``(x, window, half-planes)``, the host's step time, the MPC's solve time and the applied input."""
+    cfg = bench_config(N)
     traj = make_trajectory("circle", duration_s=max(20.0, steps * cfg.dt))
     rng = np.random.default_rng(seed)
-    # ---- closed loop: the plant between steps
     ctrl = make_controller("rampc", cfg, W_BENCH)
     ctrl.add_obstacle(OBSTACLE)
     plant = make_plant(cfg)
@@ -186,11 +192,17 @@ def run(N: int, steps: int, seed: int) -> dict:
         t0 = time.perf_counter()
         co = ctrl.step(t, x, traj)  # the host's call: window, half-planes, tube MPC, 3 ℓ1 updates
         t_loop.append(time.perf_counter() - t0)
-        window = co.window  # the window the step used
         t_loop_mpc.append(co.mpc.solve_time_s)
-        problems.append((x.copy(), window, hp))
+        problems.append((x.copy(), co.window, hp))  # the window the step used
         u_loop.append(co.u.copy())
         x = plant.step(co.u)
+    return {"cfg": cfg, "problems": problems, "t_loop": t_loop, "t_loop_mpc": t_loop_mpc, "u_loop": u_loop}
+
+
+def run(N: int, steps: int, seed: int) -> dict:
+    loop = record_closed_loop(N, steps, seed)
+    cfg, problems, u_loop = loop["cfg"], loop["problems"], loop["u_loop"]
+    t_loop, t_loop_mpc = loop["t_loop"], loop["t_loop_mpc"]
     # ---- replay, interleaved
     rep = make_controller("rampc", cfg, W_BENCH)
     rep.reset(problems[0][0])
