@@ -46,10 +46,9 @@ def test_block_evaluation_equals_the_dense_rows(terminal: str, stage: bool, one_
     rng = np.random.default_rng(3)
     mpc = _tube(rng, terminal=terminal, stage=stage, one_sided_u=one_sided_u)
     qp = mpc.qp
-    out = np.empty(qp.ms)
     for _ in range(50):
         z = rng.normal(size=mpc.nz) * 10.0 ** rng.uniform(-3, 3)
-        mpc._eval_static(z, out)
+        out = qp.row_values(z)[: qp.ms]
         dense = qp._A[: qp.ms] @ z
         np.testing.assert_allclose(out, dense, rtol=1e-12, atol=1e-12 * np.abs(z).max())
 
@@ -59,10 +58,9 @@ def test_block_evaluation_of_the_quadrotor_tube_and_nominal() -> None:
     for kind in ("tube", "nominal"):
         mpc = quad_mpc(kind)
         qp = mpc.qp
-        out = np.empty(qp.ms)
         for _ in range(20):
             z = rng.normal(size=mpc.nz)
-            mpc._eval_static(z, out)
+            out = qp.row_values(z)[: qp.ms]
             np.testing.assert_allclose(out, qp._A[: qp.ms] @ z, rtol=1e-12, atol=1e-12)
 
 
@@ -104,7 +102,9 @@ def test_separable_support_equals_the_zonotope_support() -> None:
         expect = (b - mpc.Z.support(a)) / norms
         np.testing.assert_allclose(mpc.qp.bu_buffer[mpc.qp.ms :], expect, rtol=1e-11, atol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(rows, axis=1), 1.0, rtol=1e-12)
-    assert set(mpc._hz_separable.values()) == {True, False}  # both forms were taken
+    # both forms were taken: no generator of Z has two non-zeros among the positions' columns, many among all
+    assert ((mpc._ZG[[0, 2]] != 0).sum(axis=0) <= 1).all()
+    assert ((mpc._ZG != 0).sum(axis=0) > 1).any()
 
 
 def test_the_core_used_directly_does_not_corrupt_the_next_mpc_step() -> None:

@@ -32,10 +32,14 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
+from rampc.mpc import _kernel as _k
 from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, VerifiedQP
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
+
+_NO_HP = np.zeros((0, 0))  # the kernel's half-plane arguments when there are none
+_NO_B = np.zeros(0)
 
 FailurePolicy = Literal["raise", "hold", "ancillary", "recover"]
 
@@ -218,7 +222,6 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
 
 
 _LIMIT2 = VALUE_LIMIT**2
-_rowdot = getattr(np, "vecdot", None) or (lambda p, q: np.einsum("ij,ij->i", p, q))  # numpy ≥ 2: one ufunc call
 
 
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
@@ -448,10 +451,8 @@ class LinearMPC:
         self._z_centred = Z is None or not np.any(Z.c)
         self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
         # h_Z(a) = Σ_k |aᵀg_k| = Σ_c |a_c| Σ_k |g_ck| when no generator has two non-zeros among a's non-zero columns
-        # (the obstacle's normals act on the positions only, each generator of Z on one axis): decided once per
-        # column pattern (support_of_tube)
+        # (the obstacle's normals act on the positions only, each generator of Z on one axis; support_of_tube)
         self._hz_colsum = np.abs(self._ZG).sum(axis=1)
-        self._hz_separable: dict[bytes, bool] = {}
 
         # ---- terminal ingredients for tracking (tube MPC)
         self.terminal: TrackingSet | None = None
@@ -594,8 +595,21 @@ class LinearMPC:
             self._bu[ot : ot + self._nt_rows] = self.terminal.g if self.terminal is not None else np.inf
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
             screening_capacity = min(m, max(24, nz // 2))
-        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity,
-                             static_eval=self._eval_static)
+        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
+        # the rows' structure for the verification: the input rows pick entries of z, the state and stage rows are
+        # dense, the tube's rows are −F_Z on x_0, the terminal set's [G_x G_θ] on (x_N, θ) = (M_x,N z, z_θ)
+        o1 = rows_u.shape[0] + rows_x.shape[0] + rows_s.shape[0]
+        factored = []
+        if rows_z.shape[0]:
+            E0 = np.zeros((nx, nz))
+            E0[:, nU : nU + nx] = np.eye(nx)
+            factored.append((E0, -self._FZp))
+        if rows_t.shape[0]:
+            assert self.terminal is not None
+            Eth = np.zeros((nth, nz))
+            Eth[:, self._th] = np.eye(nth)
+            factored.append((np.vstack([Mx_stage[N], Eth]), np.hstack([self.terminal.G_x, self.terminal.G_theta])))
+        self.qp.set_static_blocks(ubounded, A_static[rows_u.shape[0] : o1], factored)
         self._A_static_raw = A_static
         self._recovery_qp: VerifiedQP | None = None
         self._soft_map: Index = np.zeros(0, dtype=np.intp)
@@ -617,13 +631,11 @@ class LinearMPC:
         if nzr:
             sz_ = sc[o + nxr + nsr : o + nxr + nsr + nzr]
             self._FZp_s, self._zlo_s, self._zup_s = self._FZp * sz_[:, None], self._zlo * sz_, self._zup * sz_
-            self._FZp_sT = np.ascontiguousarray(self._FZp_s.T)
         # half-plane rows a_iᵀ x_i = a_iᵀ Mx_i z
         self._Mx_hp = Mx_stage[int(self._stages[0]) :]  # a view of M_x (the stages are 0 or 1 … N)
         self._s0 = int(self._stages[0])
         self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
         self.n_constraints = m
-        self._ev_ubounded = ubounded
         self._setup_step_maps()
         self._setup_successors(ubounded, Fp.shape[0] if Fp.size else 0)
         self._prev: MPCSolution | None = None
@@ -632,11 +644,10 @@ class LinearMPC:
         self._k = 0
 
     def _setup_step_maps(self) -> None:
-        """The per-step maps folded once, and the evaluation of the constant rows by blocks.
+        """The per-step maps folded once and packed for :func:`rampc.mpc._kernel.fill`.
 
         ``solve`` writes the bounds and the normalised half-plane rows straight into the QP core's buffers
-        (:meth:`VerifiedQP.solve_buffered`) and computes ``z_u = −H⁻¹f`` with one product; the constant rows are
-        evaluated by :meth:`_eval_static`.
+        (:meth:`VerifiedQP.solve_buffered`) and computes ``z_u = −H⁻¹f`` with one product (``G_zu = −H⁻¹L_ff``).
         """
         qp, N, nx, nu = self.qp, self.N, self.nx, self.nu
         nU = N * nu
@@ -644,27 +655,32 @@ class LinearMPC:
         Hinv = qp._Hinv
         self._Gzu = np.ascontiguousarray(-(Hinv @ self._Lff))  # z_u = −H⁻¹f = G_zu r (default feed-forward)
         self._Gzx = np.ascontiguousarray(-(Hinv @ self._L1Phi)) if not self.tube else np.zeros((self.nz, nx))
-        sc = qp.static_scale
-        A_n = qp._A  # the normalised rows
-        o0 = self._nu_rows
-        o1 = o0 + self._nx_rows + self._ns_rows
-        o2 = o1 + self._nz_rows
-        self._ev_o1, self._ev_o2 = o1, o2
-        ub = np.asarray(self._ev_ubounded)
-        self._ev_u_all = bool(ub.size == nU and np.array_equal(ub, np.arange(nU)))
-        self._ev_u_idx, self._ev_u_sc = ub, sc[:o0].copy()
-        self._ev_head = np.ascontiguousarray(A_n[o0:o1])
-        # stored transposed: a vector–matrix product with few rows is 2–4× faster than the matrix–vector one
-        self._ev_FZT = np.ascontiguousarray((-self._FZp * sc[o1:o2, None]).T) if o2 > o1 else np.zeros((nx, 0))
-        if self._nt_rows:
-            ts = self.terminal
-            assert ts is not None
-            self._ev_MxN = np.ascontiguousarray(self._Mx[N * nx :])
-            self._ev_GtT = np.ascontiguousarray((np.hstack([ts.G_x, ts.G_theta]) * sc[o2 : qp.ms, None]).T)
-            self._ev_w = np.empty(nx + self.n_theta)
-        # the half-plane machinery: a view of the dynamic rows as (stages, 1, nz) for one batched product
         ns = self._stages.size
-        self._dyn3 = qp.dynamic_rows.reshape(ns, 1, self.nz)
+        ZG = self._ZG
+        o_x = self._nu_rows
+        o_s = o_x + self._nx_rows
+        o_z = o_s + self._ns_rows
+        parts: list[Array] = []
+        offs: list[int] = []
+        pos = 0
+        for v in (self._Gzu, self._Gzx,
+                  self._x_rhs if self._x_rhs is not None else np.zeros(0), self._x_up0, self._x_lo0,
+                  self._s_rhs if self._s_rhs is not None else np.zeros(0), self._s_up0,
+                  self._FZp_s if self._nz_rows else np.zeros(0),
+                  self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
+                  self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), self._hz_colsum,
+                  self.Z.c if self.Z is not None else np.zeros(nx)):
+            flat = np.ascontiguousarray(v, dtype=float).ravel()
+            parts.append(flat)
+            offs.append(pos)
+            pos += flat.size
+        self._mf = np.concatenate(parts)
+        mi = np.zeros(_k.M_HEADER, dtype=np.int64)
+        mi[: _k.M_OGZU] = (self.nz, nx, (N + 1) * nx, qp.ms, o_x, self._nx_rows, o_s, self._ns_rows, o_z,
+                           self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
+        mi[_k.M_OGZU :] = offs
+        self._mi = mi
+        self._zu = np.empty(self.nz)
         self._dyn_zero = False
         self._fills_seen = -1
 
@@ -693,28 +709,6 @@ class LinearMPC:
             o += stage.size
         self.qp.set_successors(succ)
 
-    def _eval_static(self, z: Array, out: Array) -> None:
-        """``Â_static z`` (the QP core's ``static_eval``) by blocks, touching a quarter of the dense rows' data: the
-        input rows are entries of z, the state and stage rows dense, the tube's rows ``−F_Z x_0`` on the entries of
-        ``x_0``, the terminal rows ``G_x x_N + G_θ θ`` on ``(x_N, θ)`` — equal to the dense product up to
-        rounding (tested)."""
-        o0, o1, o2 = self._nu_rows, self._ev_o1, self._ev_o2
-        if o0:
-            if self._ev_u_all:
-                out[:o0] = z[:o0]
-            else:
-                np.multiply(z[self._ev_u_idx], self._ev_u_sc, out=out[:o0])
-        if o1 > o0:
-            np.matmul(self._ev_head, z, out=out[o0:o1])
-        if o2 > o1:
-            nU = self._nU
-            np.matmul(z[nU : nU + self.nx], self._ev_FZT, out=out[o1:o2])
-        if self._nt_rows:
-            w = self._ev_w
-            np.matmul(self._ev_MxN, z, out=w[: self.nx])
-            w[self.nx :] = z[self._th]
-            np.matmul(w, self._ev_GtT, out=out[o2:])
-
     @property
     def backend(self) -> VerifiedQP:
         """The QP core (:class:`~rampc.mpc.VerifiedQP`; the attribute ``qp`` is the same object)."""
@@ -738,16 +732,10 @@ class LinearMPC:
         """
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
-        cols = (a != 0).reshape(-1, a.shape[-1]).any(axis=0)
-        key = cols.tobytes()
-        sep = self._hz_separable.get(key)
-        if sep is None:
-            sep = self._hz_separable[key] = bool(((self._ZG[cols] != 0).sum(axis=0) <= 1).all())
-        if sep:  # the same terms Σ_k |a_c g_ck|, summed per column first
-            h = np.abs(a) @ self._hz_colsum
-        else:
-            h = np.abs(a @ self._ZG).sum(axis=-1)  # exact: h_Z(a) = aᵀc + Σ_k |aᵀg_k| for a zonotope
-        return h if self._z_centred else h + a @ self.Z.c
+        a2 = np.ascontiguousarray(np.atleast_2d(a), dtype=float)
+        if a2.ndim != 2 or a2.shape[1] != self.nx:
+            raise ConfigurationError(f"support_of_tube: rows of {self.nx} entries expected; got shape {a2.shape}")
+        return _k.tube_support(self._mf, self._mi, a2)
 
     def feedforward(self, x_ref: Array) -> Array:
         """``u^r_i = B⁺(r_{i+1} − A r_i)``, shape ``(N, nu)``."""
@@ -811,75 +799,39 @@ class LinearMPC:
             qp.dynamic_rows[:] = 0.0
             self._dyn_zero = True
             self._fills_seen = qp.fills
-        bl, bu = qp.bl_buffer, qp.bu_buffer
         Rf = R.ravel()
+        zu = self._zu
         if Ur is None:
-            zu = self._Gzu @ Rf
             if self.tube:
                 def f_of() -> Array:
                     return self._Lff @ Rf  # = −L1 r − L2 B⁺(r_{i+1} − A r_i) (− M_xᵀT r_N with the offset cost)
             else:
                 def f_of() -> Array:
                     return self._Lff @ Rf + self._L1Phi @ x
-                zu += self._Gzx @ x
         else:
             f = self._L1 @ (-Rf) - self._L2 @ Ur.ravel()
             if self.terminal is not None:
                 f = f + self._Loff @ Rf
             if not self.tube:
                 f = f + self._L1Phi @ x
-            zu = -(qp._Hinv @ f)
+            zu[:] = -(qp._Hinv @ f)
 
             def f_of() -> Array:
                 return f
-        o = self._nu_rows
-        nxr = self._nx_rows
-        if nxr and self._x_rhs is not None:  # nominal MPC: the stage-1.. rows depend on the measured x
-            sx = self._x_rhs @ x
-            np.subtract(self._x_up0, sx, out=bu[o : o + nxr])
-            np.subtract(self._x_lo0, sx, out=bl[o : o + nxr])
-        o += nxr
-        nsr = self._ns_rows
-        if nsr and self._s_rhs is not None:
-            np.subtract(self._s_up0, self._s_rhs @ x, out=bu[o : o + nsr])
-        o += nsr
-        nzr = self._nz_rows
-        if nzr:
-            # F(x − x_0) ∈ [lo, up]  ⇔  −F x_0 ∈ [lo − F x, up − F x]
-            fx = x @ self._FZp_sT
-            np.subtract(self._zup_s, fx, out=bu[o : o + nzr])
-            np.subtract(self._zlo_s, fx, out=bl[o : o + nzr])
-        ms = qp.ms
         if hp is None:
+            _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb, qp.dynamic_rows)
             if not self._dyn_zero:
-                bu[ms:] = np.inf
+                qp.bu_buffer[qp.ms :] = np.inf
                 qp.dynamic_rows[:] = 0.0
                 self._dyn_zero = True
             return zu, f_of, ""
         self._dyn_zero = False
         s0 = self._s0
         a, b = (hp[0][s0:], hp[1][s0:]) if s0 else hp
-        rows = qp.dynamic_rows
-        np.matmul(a[:, None, :], self._Mx_hp, out=self._dyn3)  # a_iᵀ M_x,i: the rows in z
-        nd = np.sqrt(_rowdot(rows, rows))
-        bud = bu[ms:]
-        zero = nd[nd.argmin()] == 0.0
-        if zero:
-            nd[nd == 0.0] = 1.0  # an all-zero row leaves its stage unconstrained (bound +inf below)
-        inv = 1.0 / nd
-        rows *= inv[:, None]
-        if self.tube:
-            rhs = np.subtract(b, self.support_of_tube(a), out=bud)
-        else:
-            rhs = np.subtract(b, np.einsum("ij,ij->i", a, self._Phi_hp @ x), out=bud)
-        if rhs[rhs.argmin()] == -np.inf:
-            bad = np.flatnonzero((rhs == -np.inf) & (a != 0).any(axis=1))
-            if bad.size:
-                i = int(bad[0]) + s0
-                return zu, f_of, f"the half-plane of stage {i} has offset b = −inf (no point satisfies it)"
-        rhs *= inv
-        if zero:
-            bud[~(a != 0).any(axis=1)] = np.inf
+        bad = _k.fill(self._mf, self._mi, x, Rf, np.ascontiguousarray(a), np.ascontiguousarray(b), True,
+                      Ur is not None, zu, qp._bb, qp.dynamic_rows)
+        if bad:
+            return zu, f_of, f"the half-plane of stage {bad - 1 + s0} has offset b = −inf (no point satisfies it)"
         return zu, f_of, ""
 
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:

@@ -53,9 +53,9 @@ import daqp
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.linalg.lapack import dposv as _dposv
 
 from rampc.errors import ConfigurationError, SolveStatus
+from rampc.mpc import _kernel as _k
 from rampc.linear.lti import Array
 
 Index = NDArray[Any]  # row indices, sides (+1 upper, −1 lower), DAQP senses
@@ -70,27 +70,9 @@ _DAQP_STATUS = {
     -1: SolveStatus.INFEASIBLE,
     -4: SolveStatus.ITERATION_LIMIT,
 }
-_EMPTY_I = np.zeros(0, dtype=np.intp)
+_EMPTY_I = np.zeros(0, dtype=np.int64)
+_PATHS = {_k.WARM: "warm", _k.SHIFTED: "shifted", _k.UPDATED: "updated"}
 _EMPTY_F = np.zeros(0)
-
-
-def _small_solve(S: Array, r: Array) -> Array | None:
-    """``S⁻¹r`` for the small SPD Gram matrix of two or more active rows (closed form for 2, where a LAPACK call's
-    overhead is most of the cost; one row is solved in scalars by the caller); None when S is numerically
-    singular."""
-    k = r.size
-    if k == 2:
-        a, b, c, d = S.ravel().tolist()
-        det = a * d - b * c
-        if not det > 1e-14 * max(a * d, 1e-300):
-            return None
-        r0, r1 = r.tolist()
-        l0, l1 = (d * r0 - b * r1) / det, (a * r1 - c * r0) / det
-        return np.array([l0, l1]) if abs(l0) < 1e150 and abs(l1) < 1e150 else None
-    _c, lam, info = _dposv(S, r)  # Cholesky: S is the Gram matrix of the active rows (SPD unless degenerate)
-    if info != 0:
-        return None
-    return lam if (np.abs(lam) < 1e150).all() else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,16 +160,13 @@ class VerifiedQP:
         violated row) tried before DAQP; each result is verified like any other.
     iter_limit
         DAQP's iteration limit per call.
-    static_eval
-        ``static_eval(z, out)`` writes ``Â_static z`` (the constant rows, normalised) into ``out`` (m_s,): a caller that
-        knows the rows' structure evaluates them with less work than the dense product (the MPC: from the predicted
-        states). Default: the dense product. Used for every verification; its answer must equal the dense product
-        up to rounding (tested for the MPC).
-
     Notes
     -----
     The buffered form :meth:`solve_buffered` lets a caller write the scaled bounds (:attr:`bl_buffer`,
     :attr:`bu_buffer`) and the normalised dynamic rows (:attr:`dynamic_rows`) in place, without copies.
+    :meth:`set_static_blocks` tells the core the structure of its constant rows (rows that pick entries of z,
+    dense rows, factored rows ``D (P z)``), so that a verification touches less data than the dense product.
+    The candidates and their verification run in :mod:`rampc.mpc._kernel` (compiled when numba is installed).
     """
 
     def __init__(
@@ -203,7 +182,6 @@ class VerifiedQP:
         screening_rounds: int = 3,
         active_set_updates: int = 8,
         iter_limit: int = 2000,
-        static_eval: Callable[[Array, Array], object] | None = None,
     ) -> None:
         H = np.asarray(H, dtype=float)
         n = H.shape[0]
@@ -248,8 +226,14 @@ class VerifiedQP:
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
-        self._static_eval = static_eval
         self._succ: Index | None = None
+        # the kernel's packed data (rampc.mpc._kernel): by default the constant rows as one dense block
+        self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [])
+        self._z_k = np.empty(n)  # the kernel's outputs
+        self._az_k = np.empty(self.m)
+        self._oi_k = np.zeros(1 + 2 * n, dtype=np.int64)
+        self._lam_k = np.empty(n)
+        self._rep_k = np.empty(3)
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
         data in them rewrites it when this changed)."""
@@ -269,21 +253,88 @@ class VerifiedQP:
         """A guess of how the active set moves between consecutive solves: row ``i`` continues as row ``succ[i]``
         (``−1``: no successor). After the previous active set fails, the previous set together with its image
         under this map is tried (verified like any candidate; the answer never depends on it)."""
-        succ = np.asarray(succ, dtype=np.intp).ravel()
+        succ = np.asarray(succ, dtype=np.int64).ravel()
         if succ.size != self.m or (succ >= self.m).any() or (succ < -1).any():
             raise ConfigurationError(f"set_successors: succ needs {self.m} entries in [−1, m)")
         self._succ = succ
+        o = int(self._ki[_k.Q_ISUCC])
+        self._ki[o : o + self.m] = succ
+        self._ki[_k.Q_HASSUCC] = 1
 
-    def _shifted(self, act: Index, side: Index) -> tuple[Index, Index]:
-        """An active set together with its image under :meth:`set_successors`' map (sorted, no duplicates; a row
-        that is both keeps the side of the row it succeeds)."""
-        assert self._succ is not None
-        nxt = self._succ[act]
-        has = nxt >= 0
-        new_act = np.concatenate((nxt[has], act))
-        new_side = np.concatenate((side[has], side))
-        new_act, first = np.unique(new_act, return_index=True)
-        return new_act, new_side[first]
+    def set_static_blocks(
+        self,
+        select: Index | None = None,
+        dense: Array | None = None,
+        factored: list[tuple[Array, Array]] | None = None,
+    ) -> None:
+        """The structure of the constant rows, in their order: first rows that pick entries of z (``A_i = e_j``
+        for ``j`` in ``select``), then ``dense`` rows, then for each ``(P, D)`` of ``factored`` the rows ``D P``
+        (evaluated as ``D (P z)``; all ``P`` are stacked into one product). Given unnormalised, as the rows of
+        ``A_static``; the core normalises them. Checked against ``A_static`` (relative 1e-9 on random points):
+        a description that does not reproduce the rows is refused."""
+        n = self.n
+        sel = np.zeros(0, dtype=np.intp) if select is None else np.asarray(select, dtype=np.intp).ravel()
+        D0 = np.zeros((0, n)) if dense is None else np.asarray(dense, dtype=float).reshape(-1, n)
+        blocks = [(np.asarray(P, dtype=float).reshape(-1, n), np.asarray(D, dtype=float)) for P, D in factored or []]
+        rows = sel.size + D0.shape[0] + sum(D.shape[0] for _, D in blocks)
+        if rows != self.ms or any(D.shape[1] != P.shape[0] for P, D in blocks) or (sel >= n).any() or (sel < 0).any():
+            raise ConfigurationError(f"set_static_blocks: the blocks describe {rows} rows of {n} columns; the core has "
+                                     f"{self.ms} constant rows")
+        sc = self.static_scale
+        o = sel.size + D0.shape[0]
+        scaled = []
+        for P, D in blocks:
+            scaled.append((P, D * sc[o : o + D.shape[0], None]))
+            o += D.shape[0]
+        kf_old, ki_old = self._kf, self._ki
+        self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled)
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            z = rng.standard_normal(n)
+            got = self.row_values(z)[: self.ms]
+            ref = self._A[: self.ms] @ z
+            if not np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.abs(ref).max(initial=0.0)))):
+                self._kf, self._ki = kf_old, ki_old
+                raise ConfigurationError("set_static_blocks: the blocks do not reproduce the constant rows (largest "
+                                         f"difference {float(np.abs(got - ref).max()):.3g})")
+
+    def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]]) -> None:
+        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in :mod:`rampc.mpc._kernel`)."""
+        n, m = self.n, self.m
+        fl: list[Array] = []
+        pos = 0
+
+        def put(v: Array) -> int:
+            nonlocal pos
+            o = pos
+            fl.append(np.ascontiguousarray(v, dtype=float).ravel())
+            pos += fl[-1].size
+            return o
+
+        o_hinv = put(self._Hinv)
+        o_selsc = put(np.ones(0) if sel_sc is None else sel_sc)
+        o_dense = put(dense)
+        P = np.vstack([P for P, _ in blocks]) if blocks else np.zeros((0, n))
+        o_p = put(P)
+        blk = []
+        w0 = 0
+        for Pk, D in blocks:
+            blk += [D.shape[0], w0, Pk.shape[0], put(D)]
+            w0 += Pk.shape[0]
+        ki = np.zeros(_k.Q_HEADER + sel.size + len(blk) + m, dtype=np.int64)
+        ki[[_k.Q_M, _k.Q_MS, _k.Q_N, _k.Q_NSEL, _k.Q_ND, _k.Q_NP, _k.Q_NBLK]] = (
+            m, self.ms, n, sel.size, dense.shape[0], P.shape[0], len(blocks))
+        ki[[_k.Q_OHINV, _k.Q_OSELSC, _k.Q_ODENSE, _k.Q_OP]] = (o_hinv, o_selsc, o_dense, o_p)
+        h = _k.Q_HEADER
+        ki[_k.Q_ISEL], ki[_k.Q_IBLK], ki[_k.Q_ISUCC] = h, h + sel.size, h + sel.size + len(blk)
+        ki[h : h + sel.size] = sel
+        ki[h + sel.size : h + sel.size + len(blk)] = blk
+        ki[_k.Q_NUPD] = self._updates
+        if self._succ is not None:
+            ki[h + sel.size + len(blk) :] = self._succ
+            ki[_k.Q_HASSUCC] = 1
+        self._kf = np.concatenate(fl) if fl else np.zeros(0)
+        self._ki = ki
 
     def set_iteration_limit(self, n: int) -> None:
         """DAQP's iteration limit per call (≥ 1)."""
@@ -326,37 +377,21 @@ class VerifiedQP:
         return bl, bu
 
     def _on_active_set(self, act: Index, side: Index, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
-        """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular)."""
-        k = act.size
-        if k == 0:
-            return zu, _EMPTY_F
-        if k == 1:  # one row (the commonest warm start): the same formulas in scalars
-            i = int(act[0])
-            a = self._A[i]
-            h = self._Hinv @ a
-            s = float(a @ h)
-            lam1 = (float(a @ zu) - float(self._bb[i + self.m if side[0] > 0 else i])) / s if s > 0 else math.inf
-            if not abs(lam1) < 1e150:
-                return None
-            return zu - lam1 * h, np.array([lam1])
-        Aa = self._A[act]
-        HiA = self._Hinv @ Aa.T
-        S = Aa @ HiA
-        b = self._bb[act + self.m * (side > 0)]
-        rhs = Aa @ zu - b
-        lam = _small_solve(S, rhs)
-        if lam is None:
+        """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular); the
+        bounds are the core's buffers (``bl``, ``bu`` are views of them)."""
+        assert bl.base is self._bb and bu.base is self._bb
+        z = np.empty(self.n)
+        lam = np.empty(max(act.size, 1))
+        act = np.ascontiguousarray(act, dtype=np.int64)
+        side = np.ascontiguousarray(side, dtype=np.int64)
+        if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam):
             return None
-        return zu - HiA @ lam, lam
+        return z, lam[: act.size]
 
     def row_values(self, z: Array) -> Array:
         """``Â z`` for every row (constant then dynamic; normalised), a new array."""
-        if self._static_eval is None:
-            return self._A @ z
         out = np.empty(self.m)
-        self._static_eval(z, out[: self.ms])
-        if self.md:
-            np.matmul(self._A[self.ms :], z, out=out[self.ms :])
+        _k.static_rows(self._kf, self._ki, self._A, np.ascontiguousarray(z, dtype=float), out)
         return out
 
     def verify(
@@ -473,61 +508,23 @@ class VerifiedQP:
                 zu = -(self._Hinv @ f_arr)
         iters, t_solver = 0, 0.0
         # 1. the previous verified active set, then its successor (the rows one stage earlier, when the caller
-        # gave the map); the one with the smaller violation is the start of the updates
-        act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
-        start = None  # (primal violation, act, side, z, lam, Az, row residuals)
-        Az: Array | None = None
-        for kind in ("warm", "shifted"):
-            if kind == "shifted":
-                if self._succ is None or not act.size:
-                    break
-                act, side = self._shifted(self._guess[0], self._guess[1])
-                if act.size == self._guess[0].size and np.array_equal(act, self._guess[0]):
-                    break
-            cand = self._on_active_set(act, side, zu, bl_s, bu_s)
-            if cand is None:
-                continue
-            z, lam = cand
-            rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s, complete=False)
-            if rep.ok:
-                return self._accept(z, act, side, lam, rep, 0, 0.0, kind, kind == "warm")
-            if start is None or rep.primal < start[0]:
-                start = (rep.primal, act, side, z, lam, Az, self._t1.copy())
-        if start is not None:
-            # 1b. dual active-set updates: drop the rows whose multiplier has the wrong sign, add the most violated
-            # row (at the side it violates), solve on the new set, verify again; each result is verified like any
-            # other, so a wrong guess costs time, never the answer
-            _, act, side, z, lam, Az, t1 = start
-            seen = {act.tobytes()}
-            for _ in range(self._updates):
-                tol_p = self.primal_tol * (1.0 + float(np.abs(z).max()))
-                i_max = int(t1.argmax())
-                keep = lam * side > 0
-                violated = t1[i_max] > tol_p
-                if not violated and keep.all():
-                    break
-                if violated:
-                    new_act = np.append(act[keep], i_max)
-                    new_side = np.append(side[keep], 1 if Az[i_max] > bu_s[i_max] else -1)
-                    order = np.argsort(new_act, kind="stable")
-                    act, side = new_act[order], new_side[order]
-                else:
-                    act, side = act[keep], side[keep]
-                key = act.tobytes()
-                if act.size > self.n or key in seen:
-                    break
-                seen.add(key)
-                cand = self._on_active_set(act, side, zu, bl_s, bu_s)
-                if cand is None:
-                    break
-                z, lam = cand
-                rep, Az = self.verify(z, act, side, lam, None, bl_s, bu_s, complete=False)
-                if rep.ok:
-                    return self._accept(z, act, side, lam, rep, 0, 0.0, "updated")
-                t1 = self._t1
-            act, side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
-        else:
-            z = zu
+        # gave the map), then dual active-set updates of the better of the two (drop the rows with a wrong-sign
+        # multiplier, add the most violated row; a repeated set ends them) — each candidate verified on every
+        # row (primal, dual, complementarity; stationarity holds by construction), in the kernel
+        g_act, g_side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
+        code = _k.candidates(self._kf, self._ki, self._A, self._bb, zu, g_act, g_side, self.primal_tol,
+                             self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k)
+        if code != _k.NONE:
+            n, oi = self.n, self._oi_k
+            k = int(oi[0])
+            act, side = oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy()
+            p, d, c = self._rep_k.tolist()
+            rep = KKTReport(p, d, c, 0.0, True)
+            return self._accept(self._z_k.copy(), act, side, self._lam_k[:k].copy(), rep, 0, 0.0,
+                                _PATHS[code], code == _k.WARM)
+        act, side = g_act, g_side
+        z = self._z_k.copy()  # the last candidate's point (z_u without any): where the screening starts
+        Az = None
         # 2. DAQP on screened rows, then on all rows. First: a row no point can satisfy (bl > bu, bu = −inf,
         # bl = +inf) is infeasible without a solve (the verification above cannot pass with one).
         with np.errstate(invalid="ignore"):

@@ -1,0 +1,359 @@
+"""The inner loop of the control step, compiled with numba when it is installed (``pip install rampc[fast]``).
+
+One implementation: every function here is plain numpy code that runs as it is without numba (set
+``RAMPC_JIT=0``, or numba absent) and is compiled with ``numba.njit(cache=True)`` otherwise — the same
+operations in the same order, so both give the same answers up to rounding (tested: ``tests/test_kernel.py``
+runs each function both ways). What is compiled:
+
+* :func:`static_rows` — ``Â z`` for every row of the QP core, by blocks (rows that pick entries of z, dense rows,
+  and factored rows ``D_k (P z)``) and the per-step dynamic rows;
+* :func:`candidates` — the QP core's active-set candidates and their verification
+  (:class:`~rampc.mpc.qp.VerifiedQP`, step 1 and 3 of its docstring): the previous active set, its successor,
+  dual active-set updates; the equality-constrained solve on a candidate set; primal, dual and complementarity
+  residuals on all rows;
+* :func:`fill` and :func:`tube_support` — the MPC's per-step data (:class:`~rampc.mpc.core.LinearMPC`):
+  ``z_u = −H⁻¹f``, the bounds of the rows that depend on the measurement, the half-plane rows ``a_iᵀ M_{x,i}``
+  normalised, their bounds tightened by the support of Z.
+
+The data are packed by the callers into one float and one int array each (a numba call costs ≈ 0.2 µs per
+array argument): the layout is the ``_Q*`` and ``_M*`` header indices below. Compilation happens on first use
+and is cached on disk (``__pycache__``), so only the first process on a machine pays it (≈ 10 s).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+try:  # pragma: no cover - which branch runs depends on the environment
+    if os.environ.get("RAMPC_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        raise ImportError("disabled by RAMPC_JIT")
+    import numba as _numba
+except ImportError:
+    _numba = None
+
+JIT: bool = _numba is not None
+"""Whether the functions of this module are compiled (numba installed and ``RAMPC_JIT`` not ``0``)."""
+
+
+def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
+    if _numba is None:
+        return f
+    # error_model="numpy": a division by zero gives inf/NaN as in numpy (never an exception); no fastmath
+    return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)  # type: ignore[no-any-return]
+
+
+# ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
+Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
+Q_HASSUCC, Q_NUPD = 14, 15
+Q_HEADER = 16
+# ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
+(M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
+ M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
+ M_OZGNZ, M_OCOLSUM, M_OZC) = range(31)
+M_HEADER = 31
+
+# candidate codes returned by `candidates`
+NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
+
+
+@_jit
+def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
+    """``Â z`` for every row (the constant rows by blocks, then the dynamic rows), written into ``out`` (m,)."""
+    m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]
+    nsel, nd, npr, nblk = ki[Q_NSEL], ki[Q_ND], ki[Q_NP], ki[Q_NBLK]
+    o = 0
+    if nsel > 0:
+        idx = ki[ki[Q_ISEL] : ki[Q_ISEL] + nsel]
+        out[:nsel] = z[idx] * kf[ki[Q_OSELSC] : ki[Q_OSELSC] + nsel]
+        o = nsel
+    if nd > 0:
+        D = kf[ki[Q_ODENSE] : ki[Q_ODENSE] + nd * n].reshape((nd, n))
+        out[o : o + nd] = D @ z
+        o += nd
+    if npr > 0:
+        P = kf[ki[Q_OP] : ki[Q_OP] + npr * n].reshape((npr, n))
+        w = P @ z
+        for k in range(nblk):
+            b0 = ki[Q_IBLK] + 4 * k
+            rows, w0, r, od = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
+            Dk = kf[od : od + rows * r].reshape((rows, r))
+            out[o : o + rows] = Dk @ w[w0 : w0 + r]
+            o += rows
+    if m > ms:
+        out[ms:m] = A[ms:m] @ z
+
+
+@_jit
+def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: Any, z_out: Any, lam_out: Any) -> bool:
+    """The equality-constrained optimum of the rows ``act`` held at their bounds: ``z = z_u − H⁻¹Â_𝒜ᵀλ`` with
+    ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular)."""
+    m, n = ki[Q_M], ki[Q_N]
+    k = act.size
+    if k == 0:
+        z_out[:] = zu
+        return True
+    Hinv = kf[ki[Q_OHINV] : ki[Q_OHINV] + n * n].reshape((n, n))
+    if k == 1:  # the commonest warm start: scalars
+        i = act[0]
+        a = A[i]
+        h = Hinv @ a
+        s = a @ h
+        bnd = bb[i + m] if side[0] > 0 else bb[i]
+        if not s > 0.0:
+            return False
+        lam1 = (a @ zu - bnd) / s
+        if not abs(lam1) < 1e150:
+            return False
+        z_out[:] = zu - lam1 * h
+        lam_out[0] = lam1
+        return True
+    Aa = A[act]
+    HiA = Hinv @ Aa.T
+    S = Aa @ HiA
+    rhs = Aa @ zu
+    for j in range(k):
+        rhs[j] -= bb[act[j] + m] if side[j] > 0 else bb[act[j]]
+    # S = L Lᵀ, column by column (Lt = Lᵀ holds the columns as rows); a pivot that lost all but 1e-14 of its
+    # diagonal: the rows are dependent
+    L = np.zeros((k, k))
+    Lt = np.zeros((k, k))
+    for j in range(k):
+        d = S[j, j] - L[j, :j] @ L[j, :j]
+        if not d > 1e-14 * S[j, j]:
+            return False
+        L[j, j] = Lt[j, j] = math.sqrt(d)
+        if j + 1 < k:
+            col = (S[j, j + 1 :] - np.ascontiguousarray(L[j + 1 :, :j]) @ L[j, :j]) / L[j, j]
+            L[j + 1 :, j] = col
+            Lt[j, j + 1 :] = col
+    y = np.empty(k)
+    for j in range(k):
+        y[j] = (rhs[j] - L[j, :j] @ y[:j]) / L[j, j]
+    lam = np.empty(k)
+    for j in range(k - 1, -1, -1):
+        lam[j] = (y[j] - Lt[j, j + 1 :] @ lam[j + 1 :]) / L[j, j]
+    if not np.abs(lam).max() < 1e150:
+        return False
+    z_out[:] = zu - HiA @ lam
+    lam_out[:k] = lam
+    return True
+
+
+@_jit
+def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
+           az: Any, t1: Any, rep: Any) -> bool:
+    """Primal, dual and complementarity residuals of ``(z, λ on act)`` on every row (``rep`` = [primal, dual,
+    complementarity], primal and complementarity relative to ``1 + ‖z‖∞``); stops after a failed primal check
+    (dual and complementarity NaN). Stationarity holds by construction for ``_active_solve``'s z."""
+    m = ki[Q_M]
+    k = act.size
+    zscale = 1.0 + np.abs(z).max()
+    if not zscale < 1e150:
+        rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
+        return False
+    static_rows(kf, ki, A, z, az)
+    bl, bu = bb[:m], bb[m:]
+    t1[:] = np.fmax(az - bu, bl - az)  # rows are never NaN: z is finite and the bounds are not NaN
+    primal = max(t1.max(), 0.0) if m > 0 else 0.0
+    tol_p = ptol * zscale
+    rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
+    if primal > tol_p:
+        return False
+    lscale, dual, comp = 1.0, 0.0, 0.0
+    for j in range(k):
+        i = act[j]
+        gap = (bu[i] if side[j] > 0 else bl[i]) - az[i]
+        lscale = max(lscale, abs(lam[j]))
+        dual = max(dual, -lam[j] * side[j])
+        comp = max(comp, abs(lam[j]) * abs(gap))
+    dual /= lscale
+    comp /= lscale
+    rep[1], rep[2] = dual, comp / zscale
+    return dual <= dtol and comp <= tol_p
+
+
+@_jit
+def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
+    """Rows sorted ascending, a repeated row once with the side of its first occurrence."""
+    order = np.argsort(act, kind="mergesort")
+    a, s = act[order], side[order]
+    keep = np.ones(a.size, dtype=np.bool_)
+    for j in range(1, a.size):
+        keep[j] = a[j] != a[j - 1]
+    return a[keep], s[keep]
+
+
+@_jit
+def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: Any, ptol: float, dtol: float,
+               z: Any, az: Any, outi: Any, lam_out: Any, rep: Any) -> int:
+    """The QP core's candidates before DAQP (:class:`~rampc.mpc.qp.VerifiedQP`, step 1), each verified.
+
+    ``A`` (m, n) holds the normalised rows (the constant ones and this step's dynamic ones). Returns the code of
+    the candidate that verified (``WARM``, ``SHIFTED``, ``UPDATED``) or ``NONE``. On
+    success ``z`` holds the solution, ``outi[0]`` the size k of its active set, ``outi[1:1+k]`` the rows,
+    ``outi[1+n:1+n+k]`` their sides, ``lam_out[:k]`` the multipliers and ``rep`` [primal, dual,
+    complementarity]; on ``NONE``, ``z`` holds the last candidate's point (where DAQP's screening starts).
+    """
+    m, n = ki[Q_M], ki[Q_N]
+    t1 = np.empty(m)
+    best = math.inf
+    s_act, s_side = g_act[:0].copy(), g_side[:0].copy()
+    s_z, s_lam, s_az, s_t1 = np.empty(n), np.empty(n), np.empty(m), np.empty(m)
+    lam = np.empty(n)
+    found = NONE
+    act, side = g_act, g_side
+    z[:] = zu
+    for kind in range(2):
+        if kind == 1:
+            if ki[Q_HASSUCC] == 0 or g_act.size == 0:
+                break
+            succ = ki[ki[Q_ISUCC] : ki[Q_ISUCC] + m]
+            nxt = succ[g_act]
+            has = nxt >= 0
+            act, side = _sorted_set(np.concatenate((nxt[has], g_act)), np.concatenate((g_side[has], g_side)))
+            if act.size == g_act.size and (act == g_act).all():
+                break
+        if act.size > n or not _active_solve(kf, ki, A, act, side, zu, bb, z, lam):
+            continue  # more rows than unknowns are dependent
+        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
+            found = WARM if kind == 0 else SHIFTED
+            break
+        if np.isfinite(rep[0]) and (s_act.size == 0 and best == math.inf or rep[0] < best):
+            best = rep[0]
+            s_act, s_side = act.copy(), side.copy()
+            s_z[:], s_lam[: act.size], s_az[:], s_t1[:] = z, lam[: act.size], az, t1
+    if found == NONE and best < math.inf:
+        # dual active-set updates from the better candidate: drop the wrong-sign rows, add the most violated
+        act, side = s_act, s_side
+        z[:], az[:], t1[:] = s_z, s_az, s_t1
+        lam[: act.size] = s_lam[: act.size]
+        nupd = ki[Q_NUPD]
+        seen = np.full((nupd + 1, n + 1), -1, dtype=np.int64)  # the sets tried (a repeated set ends the updates)
+        seen_k = 0
+        if act.size <= n:
+            seen[0, : act.size] = act
+            seen[0, n] = act.size
+            seen_k = 1
+        for _ in range(nupd):
+            tol_p = ptol * (1.0 + np.abs(z).max())
+            i_max = t1.argmax()
+            keep = lam[: act.size] * side > 0
+            violated = t1[i_max] > tol_p
+            if not violated and keep.all():
+                break
+            if violated:
+                new_act = np.append(act[keep], i_max)
+                new_side = np.append(side[keep], 1 if az[i_max] > bb[m + i_max] else -1)
+                act, side = _sorted_set(new_act, new_side)
+            else:
+                act, side = act[keep], side[keep]
+            k = act.size
+            if k > n:
+                break
+            repeated = False
+            for q in range(seen_k):
+                if seen[q, n] == k and (seen[q, :k] == act).all():
+                    repeated = True
+                    break
+            if repeated:
+                break
+            seen[seen_k, :k] = act
+            seen[seen_k, n] = k
+            seen_k += 1
+            if not _active_solve(kf, ki, A, act, side, zu, bb, z, lam):
+                break
+            if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
+                found = UPDATED
+                break
+            if not np.isfinite(rep[0]):
+                break
+    if found == NONE:
+        return NONE
+    k = act.size
+    outi[0] = k
+    outi[1 : 1 + k] = act
+    outi[1 + n : 1 + n + k] = side
+    lam_out[:k] = lam[:k]
+    return found
+
+
+@_jit
+def tube_support(mf: Any, mi: Any, a: Any) -> Any:
+    """``h_Z(a_i)`` for the rows ``a_i`` (ns, nx) of the zonotope ``Z = c ⊕ G[−1, 1]^p``: ``aᵀc + Σ_k |aᵀg_k|``
+    (exact); summed per column of ``a`` first when no generator has two non-zeros among the columns the rows
+    use (the same terms)."""
+    nx, p = mi[M_NX], mi[M_NG]
+    ZG = mf[mi[M_OZG] : mi[M_OZG] + nx * p].reshape((nx, p))
+    nnz = np.zeros(p)
+    for j in range(nx):
+        if (a[:, j] != 0.0).any():
+            nnz += mf[mi[M_OZGNZ] + j * p : mi[M_OZGNZ] + (j + 1) * p]
+    if p == 0 or nnz.max() <= 1.0:
+        h = np.abs(a) @ mf[mi[M_OCOLSUM] : mi[M_OCOLSUM] + nx]
+    else:
+        h = np.abs(a @ ZG) @ np.ones(p)
+    if mi[M_CENTRED] == 0:
+        h += a @ mf[mi[M_OZC] : mi[M_OZC] + nx]
+    return h
+
+
+@_jit
+def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, zu: Any, bb: Any,
+         dyn: Any) -> int:
+    """The MPC's per-step data written into the QP core's buffers: ``z_u = −H⁻¹f = G_zu r (+ G_zx x)`` (unless
+    given), the bounds of the rows that depend on ``x`` (nominal state and stage rows, the tube's rows
+    ``F(x − x_0) ∈ [lo, up]``) and, with half-planes ``(a, b)`` (stages s0 … N), their normalised rows and
+    tightened bounds. Returns 0, or ``i + 1`` for the first stage (counted from s0) whose half-plane has
+    ``b = −inf`` with a non-zero normal (infeasible)."""
+    nz, nx, nr, ms = mi[M_NZ], mi[M_NX], mi[M_NR], mi[M_MS]
+    m = ms + mi[M_NS]
+    tube = mi[M_TUBE] != 0
+    if not zu_given:
+        zu[:] = mf[mi[M_OGZU] : mi[M_OGZU] + nz * nr].reshape((nz, nr)) @ rf
+        if not tube:
+            zu += mf[mi[M_OGZX] : mi[M_OGZX] + nz * nx].reshape((nz, nx)) @ x
+    o, k = mi[M_O_X], mi[M_NXR]
+    if k > 0 and not tube:
+        sx = mf[mi[M_OXRHS] : mi[M_OXRHS] + k * nx].reshape((k, nx)) @ x
+        bb[m + o : m + o + k] = mf[mi[M_OXUP] : mi[M_OXUP] + k] - sx
+        bb[o : o + k] = mf[mi[M_OXLO] : mi[M_OXLO] + k] - sx
+    o, k = mi[M_O_S], mi[M_NSR]
+    if k > 0 and not tube:
+        bb[m + o : m + o + k] = (mf[mi[M_OSUP] : mi[M_OSUP] + k]
+                                 - mf[mi[M_OSRHS] : mi[M_OSRHS] + k * nx].reshape((k, nx)) @ x)
+    o, k = mi[M_O_Z], mi[M_NZR]
+    if k > 0:
+        fx = mf[mi[M_OFZ] : mi[M_OFZ] + k * nx].reshape((k, nx)) @ x
+        bb[m + o : m + o + k] = mf[mi[M_OZUP] : mi[M_OZUP] + k] - fx
+        bb[o : o + k] = mf[mi[M_OZLO] : mi[M_OZLO] + k] - fx
+    if not has_hp:
+        return 0
+    ns = mi[M_NS]
+    Mx = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
+    inv = np.empty(ns)
+    for i in range(ns):
+        dyn[i] = a[i] @ Mx[i]  # a_iᵀ M_x,i: the row in z
+        nd = math.sqrt(dyn[i] @ dyn[i])
+        inv[i] = 1.0 / nd if nd > 0.0 else 1.0
+        dyn[i] *= inv[i]
+    if tube:
+        rhs = b - tube_support(mf, mi, a)
+    else:
+        Phi = mf[mi[M_OPHIHP] : mi[M_OPHIHP] + ns * nx * nx].reshape((ns, nx, nx))
+        rhs = np.empty(ns)
+        for i in range(ns):
+            rhs[i] = b[i] - a[i] @ (Phi[i] @ x)
+    bad = 0
+    for i in range(ns):
+        nonzero = (a[i] != 0.0).any()
+        if rhs[i] == -math.inf and nonzero:
+            bad = i + 1
+            break
+        bb[m + ms + i] = rhs[i] * inv[i] if nonzero else math.inf
+        bb[ms + i] = -math.inf
+    return bad
