@@ -35,7 +35,8 @@ def _signature_params(obj: object) -> list[str]:
     if inspect.isclass(obj):
         if issubclass(obj, BaseException) or issubclass(obj, typing.Protocol) or _is_enum(obj):  # type: ignore[arg-type]
             return []
-        target = obj.__init__  # type: ignore[misc]
+        # a named tuple's fields are the arguments of its __new__ (the class's own signature)
+        target = obj if issubclass(obj, tuple) and hasattr(obj, "_fields") else obj.__init__  # type: ignore[misc]
     try:
         sig = inspect.signature(target)  # type: ignore[arg-type]
     except (TypeError, ValueError):

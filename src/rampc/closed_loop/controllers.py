@@ -325,8 +325,9 @@ class ComposedController:
         else:
             # ℓ1 alone: the desired positions are the references
             r = np.asarray(ref_window)[0, self._out_idx]
-        xs = np.asarray(x, dtype=float).tolist()
-        rs = np.asarray(r, dtype=float).tolist()
+        xa = np.array(x, dtype=float).reshape(-1)  # copies: the monitor keeps them for the next step, the
+        ra = np.array(r, dtype=float)  # Command holds r (read only)
+        xs, rs = xa.tolist(), ra.tolist()
         if len(xs) != self.nx:
             raise ConfigurationError(f"state must have {self.nx} entries; got {len(xs)}")
         offs, ords = self._offsets, self.orders
@@ -334,17 +335,15 @@ class ComposedController:
             u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
         else:
             u = np.empty(len(self._l1_list))
-            xv = np.asarray(xs)
             for i, c in enumerate(self._l1_list):
-                u[i] = float(-c.design.k_m @ xv[offs[i] : offs[i] + ords[i]] + c.design.k_g * r[i])
+                u[i] = float(-c.design.k_m @ xa[offs[i] : offs[i] + ords[i]] + c.design.k_g * r[i])
         chk = None
         if self.monitor is not None:
-            xa = np.asarray(xs)
             if self._prev_xr is not None:
                 chk = self.monitor.check(self._prev_xr[0], self._prev_xr[1], xa)
-            self._prev_xr = (xa, np.array(rs))
+            self._prev_xr = (xa, ra)
         out = object.__new__(Command)  # the frozen dataclass without its per-field setattr (a tenth of the time)
-        out.__dict__.update(u=u, r=np.array(rs), mpc=sol, gamma=chk, estimates=self.estimates(), window=ref_window,
+        out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=self.estimates(), window=ref_window,
                             t=t, step_ms=(time.perf_counter() - t0) * 1e3)
         self.last = out
         return out

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc import _kernel as _k
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -69,23 +70,19 @@ class GammaMonitor:
         """Forget the previous step and the counts."""
         self.steps = 0
         self.exceeded_steps = 0
-        self.exceedances = np.zeros(self.gamma.size, dtype=int)
+        self.exceedances = np.zeros(self.gamma.size, dtype=np.int64)
         self.max_excess = np.zeros(self.gamma.size)
         self.max_ratio = np.zeros(self.gamma.size)
 
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
-        g = x - np.concatenate((x_prev, r_prev)) @ self._AB
-        a = np.abs(g)
-        excess = a - self.gamma
-        hit = bool(excess.max() > 0)  # NaN (a non-finite sample) counts as no excess, as before
-        np.maximum(self.max_ratio, a * self._inv_gamma, out=self.max_ratio)
-        np.maximum(excess, 0.0, out=excess)
+        c = np.ascontiguousarray
+        g, excess, hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, c(x_prev, dtype=float),
+                                        c(r_prev, dtype=float), c(x, dtype=float), self.max_ratio, self.max_excess,
+                                        self.exceedances)
         self.steps += 1
         if hit:
             self.exceeded_steps += 1
-            self.exceedances += excess > 0
-            np.maximum(self.max_excess, excess, out=self.max_excess)
         check = object.__new__(GammaCheck)  # the frozen dataclass without its per-field setattr
         check.__dict__.update(residual=g, excess=excess, exceeded=hit)
         return check

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rampc import _kernel as _k
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -56,14 +57,11 @@ class Cylinder:
     def halfplanes(self, positions_xy: Array, nx: int = 6, ix: int = 0, iy: int = 2) -> tuple[Array, Array]:
         """Tangent half-planes at the points ``positions_xy`` (N+1, 2): ``n_iᵀ(p − c) ≥ R + r_v`` written as
         ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with the positions at ``ix``, ``iy``."""
-        c = np.asarray(self.center_m)
-        d = positions_xy - c
-        nrm = np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
-        n = d / np.maximum(nrm, 1e-9)
-        a = np.zeros((positions_xy.shape[0], nx))
-        a[:, (ix, iy)] = -n
-        b = -(self.keep_out_m + n @ c)
-        return a, b
+        p = np.ascontiguousarray(positions_xy, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise ConfigurationError(f"Cylinder.halfplanes takes points of shape (k, 2); got {p.shape}")
+        cx, cy = self.center_m
+        return _k.tangent_halfplanes(p, 0, 1, False, float(cx), float(cy), self.keep_out_m, nx, ix, iy)
 
     def clearance(self, positions_xyz: Array) -> Array:
         """Distance of each point to the inflated cylinder (< 0: collision)."""
@@ -92,16 +90,20 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     if not cylinders:
         raise ConfigurationError("cylinder_generator needs at least one Cylinder")
     cols = np.array([ix, iy])
+    one = cylinders[0]
+    c1 = (float(one.center_m[0]), float(one.center_m[1]), one.keep_out_m)
 
     def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
-        if plan is not None and np.isfinite(plan).all():
-            # the previous plan shifted by one stage (its last point repeated): the prediction for this step
-            n1 = plan.shape[0]
-            pts = plan[np.minimum(np.arange(1, n1 + 1), n1 - 1)[:, None], cols]
-        else:
-            pts = window[:, cols]
+        # the previous plan shifted by one stage (its last point repeated): the prediction for this step
+        shifted = plan is not None and bool(np.isfinite(plan).all())
+        src = np.ascontiguousarray(plan if shifted else window, dtype=float)
         if len(cylinders) == 1:
-            return cylinders[0].halfplanes(pts, nx, ix, iy)
+            return _k.tangent_halfplanes(src, ix, iy, shifted, c1[0], c1[1], c1[2], nx, ix, iy)
+        if shifted:
+            n1 = src.shape[0]
+            pts = src[np.minimum(np.arange(1, n1 + 1), n1 - 1)[:, None], cols]
+        else:
+            pts = src[:, cols]
         pts3 = np.column_stack([pts, np.zeros(len(pts))])
         clr = np.stack([c.clearance(pts3) for c in cylinders])  # (n_cyl, N+1)
         pick = np.argmin(clr, axis=0)

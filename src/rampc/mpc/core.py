@@ -23,6 +23,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc import _kernel as _k
 from rampc.errors import (
     ConfigurationError,
     EmptyTightenedSetError,
@@ -32,7 +33,6 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
-from rampc.mpc import _kernel as _k
 from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, VerifiedQP
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
@@ -644,7 +644,7 @@ class LinearMPC:
         self._k = 0
 
     def _setup_step_maps(self) -> None:
-        """The per-step maps folded once and packed for :func:`rampc.mpc._kernel.fill`.
+        """The per-step maps folded once and packed for :func:`rampc._kernel.fill`.
 
         ``solve`` writes the bounds and the normalised half-plane rows straight into the QP core's buffers
         (:meth:`VerifiedQP.solve_buffered`) and computes ``z_u = −H⁻¹f`` with one product (``G_zu = −H⁻¹L_ff``).
@@ -666,7 +666,7 @@ class LinearMPC:
         for v in (self._Gzu, self._Gzx,
                   self._x_rhs if self._x_rhs is not None else np.zeros(0), self._x_up0, self._x_lo0,
                   self._s_rhs if self._s_rhs is not None else np.zeros(0), self._s_up0,
-                  self._FZp_s if self._nz_rows else np.zeros(0),
+                  self._FZp_s.T if self._nz_rows else np.zeros(0),  # transposed: a sum of its 6 rows
                   self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
                   self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), self._hz_colsum,
                   self.Z.c if self.Z is not None else np.zeros(nx)):
@@ -675,10 +675,12 @@ class LinearMPC:
             offs.append(pos)
             pos += flat.size
         self._mf = np.concatenate(parts)
-        mi = np.zeros(_k.M_HEADER, dtype=np.int64)
+        nsep = 2**nx if nx <= 12 else 0  # the support's separability, decided once per column pattern (−1: not yet)
+        mi = np.full(_k.M_HEADER + nsep, -1, dtype=np.int64)
         mi[: _k.M_OGZU] = (self.nz, nx, (N + 1) * nx, qp.ms, o_x, self._nx_rows, o_s, self._ns_rows, o_z,
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
-        mi[_k.M_OGZU :] = offs
+        mi[_k.M_OGZU : _k.M_NSEP] = offs
+        mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         self._mi = mi
         self._zu = np.empty(self.nz)
         self._dyn_zero = False

@@ -46,16 +46,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import daqp
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from rampc import _kernel as _k
 from rampc.errors import ConfigurationError, SolveStatus
-from rampc.mpc import _kernel as _k
 from rampc.linear.lti import Array
 
 Index = NDArray[Any]  # row indices, sides (+1 upper, −1 lower), DAQP senses
@@ -75,9 +74,9 @@ _PATHS = {_k.WARM: "warm", _k.SHIFTED: "shifted", _k.UPDATED: "updated"}
 _EMPTY_F = np.zeros(0)
 
 
-@dataclass(frozen=True, slots=True)
-class KKTReport:
-    """Residuals of the KKT conditions at a candidate solution (:meth:`VerifiedQP.verify`).
+class KKTReport(NamedTuple):
+    """Residuals of the KKT conditions at a candidate solution (:meth:`VerifiedQP.verify`); immutable (a named
+    tuple: built once per solve, ten times cheaper than a frozen dataclass).
 
     Parameters
     ----------
@@ -100,9 +99,8 @@ class KKTReport:
     ok: bool
 
 
-@dataclass(frozen=True, slots=True)
-class QPResult:
-    """Outcome of :meth:`VerifiedQP.solve`.
+class QPResult(NamedTuple):
+    """Outcome of :meth:`VerifiedQP.solve`; immutable (a named tuple).
 
     Parameters
     ----------
@@ -160,14 +158,18 @@ class VerifiedQP:
         violated row) tried before DAQP; each result is verified like any other.
     iter_limit
         DAQP's iteration limit per call.
+
     Notes
     -----
     The buffered form :meth:`solve_buffered` lets a caller write the scaled bounds (:attr:`bl_buffer`,
     :attr:`bu_buffer`) and the normalised dynamic rows (:attr:`dynamic_rows`) in place, without copies.
     :meth:`set_static_blocks` tells the core the structure of its constant rows (rows that pick entries of z,
     dense rows, factored rows ``D (P z)``), so that a verification touches less data than the dense product.
-    The candidates and their verification run in :mod:`rampc.mpc._kernel` (compiled when numba is installed).
+    The candidates and their verification run in :mod:`rampc._kernel` (compiled when numba is installed).
     """
+
+    _kf: Array  # the kernel's packed data (_pack)
+    _ki: Index
 
     def __init__(
         self,
@@ -227,7 +229,7 @@ class VerifiedQP:
         self._bb = np.empty(2 * self.m)
         self._t2 = np.empty(self.m)
         self._succ: Index | None = None
-        # the kernel's packed data (rampc.mpc._kernel): by default the constant rows as one dense block
+        # the kernel's packed data (rampc._kernel): by default the constant rows as one dense block
         self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [])
         self._z_k = np.empty(n)  # the kernel's outputs
         self._az_k = np.empty(self.m)
@@ -290,7 +292,7 @@ class VerifiedQP:
         self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled)
         rng = np.random.default_rng(0)
         for _ in range(3):
-            z = rng.standard_normal(n)
+            z = rng.standard_normal(size=(n,))
             got = self.row_values(z)[: self.ms]
             ref = self._A[: self.ms] @ z
             if not np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.abs(ref).max(initial=0.0)))):
@@ -299,7 +301,7 @@ class VerifiedQP:
                                          f"difference {float(np.abs(got - ref).max()):.3g})")
 
     def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]]) -> None:
-        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in :mod:`rampc.mpc._kernel`)."""
+        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in :mod:`rampc._kernel`)."""
         n, m = self.n, self.m
         fl: list[Array] = []
         pos = 0
@@ -319,7 +321,7 @@ class VerifiedQP:
         blk = []
         w0 = 0
         for Pk, D in blocks:
-            blk += [D.shape[0], w0, Pk.shape[0], put(D)]
+            blk += [D.shape[0], w0, Pk.shape[0], put(D.T)]  # Dᵀ: evaluated as a sum of its rows
             w0 += Pk.shape[0]
         ki = np.zeros(_k.Q_HEADER + sel.size + len(blk) + m, dtype=np.int64)
         ki[[_k.Q_M, _k.Q_MS, _k.Q_N, _k.Q_NSEL, _k.Q_ND, _k.Q_NP, _k.Q_NBLK]] = (
@@ -619,10 +621,9 @@ class VerifiedQP:
         self, z: Array, act: Index, side: Index, lam: Array, rep: KKTReport, iters: int, t: float, path: str,
         same: bool = False,
     ) -> QPResult:
-        if not same:  # the warm path keeps its (sorted) active set
+        if not same:  # the warm path keeps its active set; every active set here is sorted by row
             keep = lam != 0
-            order = np.argsort(act[keep], kind="stable")
-            self._guess = (act[keep][order], side[keep][order])
+            self._guess = (act, side) if keep.all() else (act[keep], side[keep])
         return QPResult(SolveStatus.OPTIMAL, z, act, lam, iters, t, f"optimal ({path}, verified)", path, rep)
 
     def _fail(

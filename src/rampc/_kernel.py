@@ -1,8 +1,8 @@
-"""The inner loop of the control step, compiled with numba when it is installed (``pip install rampc[fast]``).
+"""The inner loop of the control step, compiled with numba (a dependency; ``RAMPC_JIT=0`` runs it uncompiled).
 
-One implementation: every function here is plain numpy code that runs as it is without numba (set
-``RAMPC_JIT=0``, or numba absent) and is compiled with ``numba.njit(cache=True)`` otherwise — the same
-operations in the same order, so both give the same answers up to rounding (tested: ``tests/test_kernel.py``
+One implementation: every function here is plain Python/numpy code, compiled with ``numba.njit(cache=True)``;
+with ``RAMPC_JIT=0`` (or without numba) it runs as it is — the same operations in the same order, several times
+slower, so both give the same answers up to rounding (tested: ``tests/test_kernel.py``
 runs each function both ways). What is compiled:
 
 * :func:`static_rows` — ``Â z`` for every row of the QP core, by blocks (rows that pick entries of z, dense rows,
@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+_numba: Any
 try:  # pragma: no cover - which branch runs depends on the environment
     if os.environ.get("RAMPC_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
         raise ImportError("disabled by RAMPC_JIT")
@@ -44,7 +45,7 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
     if _numba is None:
         return f
     # error_model="numpy": a division by zero gives inf/NaN as in numpy (never an exception); no fastmath
-    return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)  # type: ignore[no-any-return]
+    return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)
 
 
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
@@ -54,11 +55,25 @@ Q_HEADER = 16
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
- M_OZGNZ, M_OCOLSUM, M_OZC) = range(31)
-M_HEADER = 31
+ M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP) = range(33)
+M_HEADER = 33
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
+
+
+@_jit
+def _vm(x: Any, MT: Any, out: Any) -> None:
+    """``out = MT ᵀ x`` (= ``x @ MT``) as a sum of scaled rows of ``MT``, skipping zero entries of x: for the tall
+    and thin blocks (a few columns, hundreds of rows) of the step, several times faster than a BLAS call."""
+    out[:] = 0.0
+    n = out.size
+    for i in range(x.size):
+        xi = x[i]
+        if xi != 0.0:
+            row = MT[i]
+            for j in range(n):  # compiled: a vectorised loop without temporaries (slow uncompiled: RAMPC_JIT=0)
+                out[j] += xi * row[j]
 
 
 @_jit
@@ -81,8 +96,7 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
         for k in range(nblk):
             b0 = ki[Q_IBLK] + 4 * k
             rows, w0, r, od = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
-            Dk = kf[od : od + rows * r].reshape((rows, r))
-            out[o : o + rows] = Dk @ w[w0 : w0 + r]
+            _vm(w[w0 : w0 + r], kf[od : od + rows * r].reshape((r, rows)), out[o : o + rows])  # stored as D_kᵀ
             o += rows
     if m > ms:
         out[ms:m] = A[ms:m] @ z
@@ -223,7 +237,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
             found = WARM if kind == 0 else SHIFTED
             break
-        if np.isfinite(rep[0]) and (s_act.size == 0 and best == math.inf or rep[0] < best):
+        if np.isfinite(rep[0]) and ((s_act.size == 0 and best == math.inf) or rep[0] < best):
             best = rep[0]
             s_act, s_side = act.copy(), side.copy()
             s_z[:], s_lam[: act.size], s_az[:], s_t1[:] = z, lam[: act.size], az, t1
@@ -289,12 +303,29 @@ def tube_support(mf: Any, mi: Any, a: Any) -> Any:
     use (the same terms)."""
     nx, p = mi[M_NX], mi[M_NG]
     ZG = mf[mi[M_OZG] : mi[M_OZG] + nx * p].reshape((nx, p))
-    nnz = np.zeros(p)
-    for j in range(nx):
-        if (a[:, j] != 0.0).any():
-            nnz += mf[mi[M_OZGNZ] + j * p : mi[M_OZGNZ] + (j + 1) * p]
-    if p == 0 or nnz.max() <= 1.0:
-        h = np.abs(a) @ mf[mi[M_OCOLSUM] : mi[M_OCOLSUM] + nx]
+    ns = a.shape[0]
+    mask = 0  # the columns the rows use, as bits
+    for i in range(ns):
+        for j in range(nx):
+            if a[i, j] != 0.0:
+                mask |= 1 << j
+    sep = -1
+    if mi[M_NSEP] > mask:  # decided before for this column pattern (a cache of 2^nx entries, nx ≤ 12)
+        sep = mi[mi[M_OSEP] + mask]
+    if sep < 0:
+        nnz = np.zeros(p)
+        for j in range(nx):
+            if mask & (1 << j):
+                nnz += mf[mi[M_OZGNZ] + j * p : mi[M_OZGNZ] + (j + 1) * p]
+        sep = 1 if p == 0 or nnz.max() <= 1.0 else 0
+        if mi[M_NSEP] > mask:
+            mi[mi[M_OSEP] + mask] = sep
+    if sep == 1:
+        colsum = mf[mi[M_OCOLSUM] : mi[M_OCOLSUM] + nx]
+        h = np.zeros(ns)
+        for i in range(ns):
+            for j in range(nx):
+                h[i] += abs(a[i, j]) * colsum[j]
     else:
         h = np.abs(a @ ZG) @ np.ones(p)
     if mi[M_CENTRED] == 0:
@@ -328,7 +359,8 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
                                  - mf[mi[M_OSRHS] : mi[M_OSRHS] + k * nx].reshape((k, nx)) @ x)
     o, k = mi[M_O_Z], mi[M_NZR]
     if k > 0:
-        fx = mf[mi[M_OFZ] : mi[M_OFZ] + k * nx].reshape((k, nx)) @ x
+        fx = np.empty(k)
+        _vm(x, mf[mi[M_OFZ] : mi[M_OFZ] + k * nx].reshape((nx, k)), fx)  # stored as F_Zᵀ
         bb[m + o : m + o + k] = mf[mi[M_OZUP] : mi[M_OZUP] + k] - fx
         bb[o : o + k] = mf[mi[M_OZLO] : mi[M_OZLO] + k] - fx
     if not has_hp:
@@ -337,7 +369,7 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     Mx = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
     inv = np.empty(ns)
     for i in range(ns):
-        dyn[i] = a[i] @ Mx[i]  # a_iᵀ M_x,i: the row in z
+        _vm(a[i], Mx[i], dyn[i])  # a_iᵀ M_x,i: the row in z
         nd = math.sqrt(dyn[i] @ dyn[i])
         inv[i] = 1.0 / nd if nd > 0.0 else 1.0
         dyn[i] *= inv[i]
@@ -357,3 +389,49 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
         bb[m + ms + i] = rhs[i] * inv[i] if nonzero else math.inf
         bb[ms + i] = -math.inf
     return bad
+
+
+@_jit
+def tangent_halfplanes(pts: Any, jx: int, jy: int, shift: bool, cx: float, cy: float, keep_out: float, nx: int,
+                       ix: int, iy: int) -> tuple[Any, Any]:
+    """Per row ``i`` of ``pts`` (row ``min(i + 1, k − 1)`` with ``shift``: a plan moved one stage on), the
+    half-plane tangent to the circle of radius ``keep_out`` around ``(cx, cy)`` at the point ``(pts[·, jx],
+    pts[·, jy])``: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with
+    the positions at ``ix``, ``iy`` (:class:`~rampc.closed_loop.obstacles.Cylinder`)."""
+    k = pts.shape[0]
+    a = np.zeros((k, nx))
+    b = np.empty(k)
+    for i in range(k):
+        r = min(i + 1, k - 1) if shift else i
+        dx, dy = pts[r, jx] - cx, pts[r, jy] - cy
+        nrm = max(math.sqrt(dx * dx + dy * dy), 1e-9)
+        nx_, ny_ = dx / nrm, dy / nrm
+        a[i, ix] = -nx_
+        a[i, iy] = -ny_
+        b[i] = -(keep_out + (nx_ * cx + ny_ * cy))
+    return a, b
+
+
+@_jit
+def gamma_check(AB: Any, gamma: Any, inv_gamma: Any, x_prev: Any, r_prev: Any, x: Any, max_ratio: Any,
+                max_excess: Any, exceedances: Any) -> tuple[Any, Any, bool]:
+    """One step of the Γ monitor (:class:`~rampc.closed_loop.monitor.GammaMonitor`): the residual
+    ``γ = x − [x_prev; r_prev]ᵀ[A B]ᵀ``, its excess ``max(|γ| − Γ, 0)`` and whether any component left Γ (a NaN
+    counts as no excess); the running maxima and counts are updated in place."""
+    n = x.size
+    g = x - (x_prev @ AB[: x_prev.size] + r_prev @ AB[x_prev.size :])
+    excess = np.zeros(n)
+    hit = False
+    for i in range(n):
+        a = abs(g[i])
+        e = a - gamma[i]
+        max_ratio[i] = max(max_ratio[i], a * inv_gamma[i])
+        if e > 0.0:
+            hit = True
+            excess[i] = e
+    if hit:
+        for i in range(n):
+            if excess[i] > 0.0:
+                exceedances[i] += 1
+                max_excess[i] = max(max_excess[i], excess[i])
+    return g, excess, hit

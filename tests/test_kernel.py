@@ -1,0 +1,158 @@
+"""The step's kernel (rampc._kernel) compiled and as plain numpy: the same answers.
+
+Every kernel function is one implementation that runs both compiled (numba) and as it is; here each is run both
+ways on the data of the default quadrotor's tube and nominal MPC in a closed loop past the obstacle (warm, shifted
+and updated candidates, DAQP steps), and on the core's edge cases (empty, singular and oversized active sets).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from mpc_fixtures import circle_window, quad_mpc
+from rampc import _kernel as K
+from rampc.closed_loop import Cylinder
+from rampc.closed_loop.obstacles import cylinder_generator
+
+pytestmark = pytest.mark.skipif(not K.JIT, reason="numba is not installed: the kernel runs as plain numpy only")
+
+
+def test_the_test_environment_compiles_the_kernel() -> None:
+    # the test extra installs numba: CI must exercise the compiled path (the plain one is tested against it below)
+    assert importlib.util.find_spec("numba") is not None and K.JIT
+
+
+def _both(f, *args):
+    """f compiled and as plain Python on copies of the same arguments: (result, written arrays) for each."""
+    out = []
+    for fn in (f, f.py_func):
+        a = tuple(np.array(v, copy=True) if isinstance(v, np.ndarray) else v for v in args)
+        out.append((fn(*a), a))
+    return out
+
+
+def _close(p, q) -> None:
+    if isinstance(p, tuple):
+        for u, v in zip(p, q, strict=True):
+            _close(u, v)
+    elif isinstance(p, np.ndarray):
+        assert p.shape == q.shape and p.dtype.kind == q.dtype.kind
+        np.testing.assert_allclose(p, q, rtol=1e-11, atol=1e-11 * (1.0 + float(np.nanmax(np.abs(q), initial=0.0))))
+    else:
+        assert p == q or (np.isnan(p) and np.isnan(q))
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
+    mpc = quad_mpc(kind)
+    qp = mpc.qp
+    N = mpc.N
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    rng = np.random.default_rng(7)
+    x = circle_window(0, N)[0] + rng.normal(scale=0.02, size=mpc.nx)
+    plan = None
+    codes = set()
+    for k in range(0, 120, 3):
+        R = circle_window(k, N)
+        a, b = gen(R, plan)
+        # the fill
+        xv, Rv, _, hp = mpc._check_inputs(x, R, None, (a, b))
+        s0 = mpc._s0
+        ah, bh = np.ascontiguousarray(hp[0][s0:]), np.ascontiguousarray(hp[1][s0:])
+        if qp.fills != mpc._fills_seen:
+            mpc._fill(xv, Rv, None, hp)
+        res = _both(K.fill, mpc._mf, mpc._mi, xv, Rv.ravel(), ah, bh, True, False, mpc._zu, qp._bb, qp.dynamic_rows)
+        _close(res[0][0], res[1][0])
+        for i in (8, 9, 10):  # zu, bounds, dynamic rows
+            _close(res[0][1][i], res[1][1][i])
+        _, args = res[0]
+        zu, bb, dyn = args[8], args[9], args[10]
+        qp._bb[:] = bb
+        qp.dynamic_rows[:] = dyn
+        # the rows, the tube's support, the candidates from the object's own warm start
+        z = rng.normal(size=mpc.nz)
+        r = _both(K.static_rows, qp._kf, qp._ki, qp._A, z, np.empty(qp.m))
+        _close(r[0][1][4], r[1][1][4])
+        if mpc.tube:
+            _close(*(v[0] for v in _both(K.tube_support, mpc._mf, mpc._mi, ah)))
+        g_act, g_side = qp._guess
+        c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
+                  np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
+                  np.empty(3))
+        assert c[0][0] == c[1][0]
+        codes.add(int(c[0][0]))
+        if c[0][0] != K.NONE:
+            kk = int(c[0][1][11][0])
+            for i in (9,):  # z
+                _close(c[0][1][i], c[1][1][i])
+            _close(c[0][1][11][: 1 + kk], c[1][1][11][: 1 + kk])
+            _close(c[0][1][12][:kk], c[1][1][12][:kk])
+            _close(c[0][1][13], c[1][1][13])
+        # advance the loop with the library's own solve
+        sol = mpc.solve(x, R, halfplanes=(a, b))
+        assert sol.ok
+        plan = sol.x_plan
+        x = sol.x_plan[1] + rng.normal(scale=0.005, size=mpc.nx)
+    assert K.WARM in codes and len(codes) >= 2
+
+
+def test_active_set_solve_edge_cases_agree() -> None:
+    mpc = quad_mpc("tube")
+    qp = mpc.qp
+    mpc.solve(circle_window(0, mpc.N)[0], circle_window(0, mpc.N))
+    zu = np.random.default_rng(1).normal(size=mpc.nz)
+    n = mpc.nz
+    sets = [np.zeros(0, dtype=np.int64), np.array([3], dtype=np.int64), np.array([0, 1, 2, 100], dtype=np.int64),
+            np.array([5, 5 + 0], dtype=np.int64)[:1], np.arange(0, 2 * n, 2, dtype=np.int64)[:n]]
+    for act in sets:
+        side = np.where(np.arange(act.size) % 2 == 0, 1, -1).astype(np.int64)
+        res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n))
+        assert res[0][0] == res[1][0]
+        if res[0][0]:
+            _close(res[0][1][7], res[1][1][7])
+            _close(res[0][1][8][: act.size], res[1][1][8][: act.size])
+    # a dependent pair (the same row twice) is refused, both ways
+    act = np.array([3, 3], dtype=np.int64)
+    res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, np.array([1, 1], dtype=np.int64), zu, qp._bb,
+                np.empty(n), np.empty(n))
+    assert res[0][0] is False and res[1][0] is False
+
+
+def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(21, 6))
+    for shift in (False, True):
+        (a1, b1), (a2, b2) = (v[0] for v in _both(K.tangent_halfplanes, pts, 0, 2, shift, 0.3, -0.2, 0.9, 6, 0, 2))
+        _close(a1, a2)
+        _close(b1, b2)
+        src = pts[np.minimum(np.arange(1, 22), 20)] if shift else pts
+        d = src[:, [0, 2]] - np.array([0.3, -0.2])
+        n = d / np.linalg.norm(d, axis=1, keepdims=True)
+        np.testing.assert_allclose(-a1[:, [0, 2]], n, rtol=1e-14)
+        # the tangent point c + 0.9 n lies on the boundary a·x = b
+        tp = np.array([0.3, -0.2]) + 0.9 * n
+        np.testing.assert_allclose(np.einsum("ij,ij->i", a1[:, [0, 2]], tp), b1, rtol=1e-13, atol=1e-14)
+
+
+def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:
+    rng = np.random.default_rng(3)
+    A, B = rng.normal(size=(4, 4)), rng.normal(size=(4, 2))
+    AB = np.ascontiguousarray(np.hstack([A, B]).T)
+    gamma = np.array([0.1, 0.2, 0.3, 0.4])
+    for _ in range(20):
+        xp, rp, x = rng.normal(size=4), rng.normal(size=2), rng.normal(size=4)
+        res = _both(K.gamma_check, AB, gamma, 1.0 / gamma, xp, rp, x, np.zeros(4), np.zeros(4),
+                    np.zeros(4, dtype=np.int64))
+        (g1, e1, h1), args = res[0]
+        (g2, e2, h2), _ = res[1]
+        g = x - A @ xp - B @ rp
+        np.testing.assert_allclose(g1, g, rtol=1e-13, atol=1e-14)
+        _close(g1, g2)
+        _close(e1, e2)
+        np.testing.assert_allclose(e1, np.maximum(np.abs(g) - gamma, 0.0), rtol=1e-13, atol=1e-14)
+        assert h1 == h2 == bool((np.abs(g) > gamma).any())
+        np.testing.assert_array_equal(args[8], (np.abs(g) > gamma).astype(int))  # the counts
+        np.testing.assert_allclose(args[6], np.abs(g) / gamma, rtol=1e-13)  # the largest ratio
