@@ -50,8 +50,8 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
 
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
 Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
-Q_HASSUCC, Q_NUPD = 14, 15
-Q_HEADER = 16
+Q_HASSUCC, Q_NUPD, Q_OHA = 14, 15, 16
+Q_HEADER = 17
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
@@ -112,10 +112,12 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         z_out[:] = zu
         return True
     Hinv = kf[ki[Q_OHINV] : ki[Q_OHINV] + n * n].reshape((n, n))
+    ms = ki[Q_MS]
+    HA = kf[ki[Q_OHA] : ki[Q_OHA] + ms * n].reshape((ms, n))  # H⁻¹Â_iᵀ of the constant rows, precomputed
     if k == 1:  # the commonest warm start: scalars
         i = act[0]
         a = A[i]
-        h = Hinv @ a
+        h = HA[i] if i < ms else Hinv @ a
         s = a @ h
         bnd = bb[i + m] if side[0] > 0 else bb[i]
         if not s > 0.0:
@@ -127,7 +129,11 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         lam_out[0] = lam1
         return True
     Aa = A[act]
-    HiA = Hinv @ Aa.T
+    HiAt = np.empty((k, n))  # rows H⁻¹Â_iᵀ
+    for j in range(k):
+        i = act[j]
+        HiAt[j] = HA[i] if i < ms else Hinv @ A[i]
+    HiA = HiAt.T
     S = Aa @ HiA
     rhs = Aa @ zu
     for j in range(k):
@@ -153,7 +159,7 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         lam[j] = (y[j] - Lt[j, j + 1 :] @ lam[j + 1 :]) / L[j, j]
     if not np.abs(lam).max() < 1e150:
         return False
-    z_out[:] = zu - HiA @ lam
+    z_out[:] = zu - lam @ HiAt
     lam_out[:k] = lam
     return True
 
@@ -172,8 +178,11 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
         return False
     static_rows(kf, ki, A, z, az)
     bl, bu = bb[:m], bb[m:]
-    t1[:] = np.fmax(az - bu, bl - az)  # rows are never NaN: z is finite and the bounds are not NaN
-    primal = max(t1.max(), 0.0) if m > 0 else 0.0
+    primal = 0.0
+    for i in range(m):  # rows are never NaN: z is finite and the bounds are not NaN
+        v = max(az[i] - bu[i], bl[i] - az[i])
+        t1[i] = v
+        primal = max(primal, v)
     tol_p = ptol * zscale
     rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
     if primal > tol_p:

@@ -314,6 +314,7 @@ class VerifiedQP:
             return o
 
         o_hinv = put(self._Hinv)
+        o_ha = put(self._A[: self.ms] @ self._Hinv)  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
         o_selsc = put(np.ones(0) if sel_sc is None else sel_sc)
         o_dense = put(dense)
         P = np.vstack([P for P, _ in blocks]) if blocks else np.zeros((0, n))
@@ -332,6 +333,7 @@ class VerifiedQP:
         ki[h : h + sel.size] = sel
         ki[h + sel.size : h + sel.size + len(blk)] = blk
         ki[_k.Q_NUPD] = self._updates
+        ki[_k.Q_OHA] = o_ha
         if self._succ is not None:
             ki[h + sel.size + len(blk) :] = self._succ
             ki[_k.Q_HASSUCC] = 1
