@@ -81,7 +81,7 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         g_act, g_side = qp._guess
         c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
                   np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
-                  np.empty(3))
+                  np.empty(3), np.empty(2 * mpc.nz**2), np.zeros(1 + mpc.nz, dtype=np.int64))
         assert c[0][0] == c[1][0]
         codes.add(int(c[0][0]))
         if c[0][0] != K.NONE:
@@ -109,15 +109,17 @@ def test_active_set_solve_edge_cases_agree() -> None:
             np.array([5, 5 + 0], dtype=np.int64)[:1], np.arange(0, 2 * n, 2, dtype=np.int64)[:n]]
     for act in sets:
         side = np.where(np.arange(act.size) % 2 == 0, 1, -1).astype(np.int64)
-        res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n))
+        cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)))
+        res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n), *cache)
         assert res[0][0] == res[1][0]
         if res[0][0]:
             _close(res[0][1][7], res[1][1][7])
             _close(res[0][1][8][: act.size], res[1][1][8][: act.size])
     # a dependent pair (the same row twice) is refused, both ways
     act = np.array([3, 3], dtype=np.int64)
+    cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)))
     res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, np.array([1, 1], dtype=np.int64), zu, qp._bb,
-                np.empty(n), np.empty(n))
+                np.empty(n), np.empty(n), *cache)
     assert res[0][0] is False and res[1][0] is False
 
 

@@ -103,9 +103,14 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
 
 
 @_jit
-def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: Any, z_out: Any, lam_out: Any) -> bool:
-    """The equality-constrained optimum of the rows ``act`` held at their bounds: ``z = z_u − H⁻¹Â_𝒜ᵀλ`` with
-    ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular)."""
+def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: Any, z_out: Any, lam_out: Any,
+                  c_act: Any, c_k: Any, c_hat: Any, c_S: Any) -> bool:
+    """The equality-constrained optimum of the rows ``act`` (sorted) held at their bounds: ``z = z_u − H⁻¹Â_𝒜ᵀλ``
+    with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular).
+
+    ``c_act[:c_k[0]]``, ``c_hat``, ``c_S`` cache the rows ``H⁻¹Â_iᵀ`` and the Gram entries of the last set solved
+    (they depend on the rows only): a set that differs from it by a few rows costs ``O(k n)`` new products
+    instead of ``O(k² n)``; the cache then holds this set."""
     m, n = ki[Q_M], ki[Q_N]
     k = act.size
     if k == 0:
@@ -128,16 +133,47 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         z_out[:] = zu - lam1 * h
         lam_out[0] = lam1
         return True
-    Aa = A[act]
+    # where each row sits in the cache (both sorted: one merge walk)
+    kc = c_k[0]
+    pos = np.full(k, -1, dtype=np.int64)
+    q = 0
+    for j in range(k):
+        while q < kc and c_act[q] < act[j]:
+            q += 1
+        if q < kc and c_act[q] == act[j]:
+            pos[j] = q
     HiAt = np.empty((k, n))  # rows H⁻¹Â_iᵀ
     for j in range(k):
         i = act[j]
-        HiAt[j] = HA[i] if i < ms else Hinv @ A[i]
-    HiA = HiAt.T
-    S = Aa @ HiA
-    rhs = Aa @ zu
+        if pos[j] >= 0:
+            HiAt[j] = c_hat[pos[j]]
+        else:
+            HiAt[j] = HA[i] if i < ms else Hinv @ A[i]
+    n_new = 0
     for j in range(k):
-        rhs[j] -= bb[act[j] + m] if side[j] > 0 else bb[act[j]]
+        if pos[j] < 0:
+            n_new += 1
+    if n_new * 2 > k:  # mostly new rows: the Gram matrix in one product
+        S = A[act] @ HiAt.T
+    else:  # the cached entries, and a row and column per new row
+        S = np.empty((k, k))
+        for p in range(k):
+            if pos[p] >= 0:
+                for j in range(k):
+                    if pos[j] >= 0:
+                        S[p, j] = c_S[pos[p], pos[j]]
+        for p in range(k):
+            if pos[p] < 0:
+                col = HiAt @ A[act[p]]
+                S[p, :] = col
+                S[:, p] = col
+    c_act[:k] = act
+    c_hat[:k] = HiAt
+    c_S[:k, :k] = S
+    c_k[0] = k
+    rhs = np.empty(k)
+    for j in range(k):
+        rhs[j] = A[act[j]] @ zu - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
     # S = L Lᵀ, column by column (Lt = Lᵀ holds the columns as rows); a pivot that lost all but 1e-14 of its
     # diagonal: the rows are dependent
     L = np.zeros((k, k))
@@ -213,7 +249,7 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 
 @_jit
 def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: Any, ptol: float, dtol: float,
-               z: Any, az: Any, outi: Any, lam_out: Any, rep: Any) -> int:
+               z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any) -> int:
     """The QP core's candidates before DAQP (:class:`~rampc.mpc.qp.VerifiedQP`, step 1), each verified.
 
     ``A`` (m, n) holds the normalised rows (the constant ones and this step's dynamic ones). Returns the code of
@@ -221,6 +257,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     success ``z`` holds the solution, ``outi[0]`` the size k of its active set, ``outi[1:1+k]`` the rows,
     ``outi[1+n:1+n+k]`` their sides, ``lam_out[:k]`` the multipliers and ``rep`` [primal, dual,
     complementarity]; on ``NONE``, ``z`` holds the last candidate's point (where DAQP's screening starts).
+    ``cf`` (2n², floats) and ``ci`` (1 + n, ints) are work arrays.
     """
     m, n = ki[Q_M], ki[Q_N]
     t1 = np.empty(m)
@@ -228,6 +265,11 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     s_act, s_side = g_act[:0].copy(), g_side[:0].copy()
     s_z, s_lam, s_az, s_t1 = np.empty(n), np.empty(n), np.empty(m), np.empty(m)
     lam = np.empty(n)
+    # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n², floats) and ci (1 + n):
+    # emptied here, since the dynamic rows changed since the last call
+    c_k, c_act = ci[:1], ci[1 : 1 + n]
+    c_hat, c_S = cf[: n * n].reshape((n, n)), cf[n * n : 2 * n * n].reshape((n, n))
+    c_k[0] = 0
     found = NONE
     act, side = g_act, g_side
     z[:] = zu
@@ -241,7 +283,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             act, side = _sorted_set(np.concatenate((nxt[has], g_act)), np.concatenate((g_side[has], g_side)))
             if act.size == g_act.size and (act == g_act).all():
                 break
-        if act.size > n or not _active_solve(kf, ki, A, act, side, zu, bb, z, lam):
+        if act.size > n or not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
             continue  # more rows than unknowns are dependent
         if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
             found = WARM if kind == 0 else SHIFTED
@@ -288,7 +330,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             seen[seen_k, :k] = act
             seen[seen_k, n] = k
             seen_k += 1
-            if not _active_solve(kf, ki, A, act, side, zu, bb, z, lam):
+            if not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
                 break
             if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
                 found = UPDATED

@@ -236,6 +236,8 @@ class VerifiedQP:
         self._oi_k = np.zeros(1 + 2 * n, dtype=np.int64)
         self._lam_k = np.empty(n)
         self._rep_k = np.empty(3)
+        self._cf_k = np.empty(2 * n * n)  # the kernel's work arrays (the active-set solves' cache)
+        self._ci_k = np.zeros(1 + n, dtype=np.int64)
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
         data in them rewrites it when this changed)."""
@@ -388,7 +390,11 @@ class VerifiedQP:
         lam = np.empty(max(act.size, 1))
         act = np.ascontiguousarray(act, dtype=np.int64)
         side = np.ascontiguousarray(side, dtype=np.int64)
-        if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam):
+        n = self.n
+        self._ci_k[0] = 0  # an empty cache (the work arrays of the candidates, free here)
+        cf, ci = self._cf_k, self._ci_k
+        if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam, ci[1:], ci[:1],
+                                cf[: n * n].reshape(n, n), cf[n * n :].reshape(n, n)):
             return None
         return z, lam[: act.size]
 
@@ -517,7 +523,8 @@ class VerifiedQP:
         # row (primal, dual, complementarity; stationarity holds by construction), in the kernel
         g_act, g_side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         code = _k.candidates(self._kf, self._ki, self._A, self._bb, zu, g_act, g_side, self.primal_tol,
-                             self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k)
+                             self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k, self._cf_k,
+                             self._ci_k)
         if code != _k.NONE:
             n, oi = self.n, self._oi_k
             k = int(oi[0])
