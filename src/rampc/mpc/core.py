@@ -644,7 +644,7 @@ class LinearMPC:
         self._k = 0
 
     def _setup_step_maps(self) -> None:
-        """The per-step maps folded once and packed for :func:`rampc._kernel.fill`.
+        """The per-step maps folded once and packed for ``rampc._kernel.fill``.
 
         ``solve`` writes the bounds and the normalised half-plane rows straight into the QP core's buffers
         (:meth:`VerifiedQP.solve_buffered`) and computes ``z_u = −H⁻¹f`` with one product (``G_zu = −H⁻¹L_ff``).

@@ -155,7 +155,9 @@ class VerifiedQP:
         screened attempts before all rows are used.
     active_set_updates
         dual active-set updates of the best candidate (drop the wrong-sign rows, add the most
-        violated row) tried before DAQP; each result is verified like any other.
+        violated row) tried before DAQP; each result is verified like any other. 32 by default: in the
+        quadrotor's closed loop past the obstacle at N = 50, every step's active set was found within 32 (up to
+        16 on a fifth of the steps), each update costing a few tens of µs where DAQP costs milliseconds.
     iter_limit
         DAQP's iteration limit per call.
 
@@ -165,7 +167,7 @@ class VerifiedQP:
     :attr:`bu_buffer`) and the normalised dynamic rows (:attr:`dynamic_rows`) in place, without copies.
     :meth:`set_static_blocks` tells the core the structure of its constant rows (rows that pick entries of z,
     dense rows, factored rows ``D (P z)``), so that a verification touches less data than the dense product.
-    The candidates and their verification run in :mod:`rampc._kernel` (compiled when numba is installed).
+    The candidates and their verification run in ``rampc._kernel`` (compiled by numba).
     """
 
     _kf: Array  # the kernel's packed data (_pack)
@@ -182,7 +184,7 @@ class VerifiedQP:
         stationarity_tol: float = 1e-8,
         screening_capacity: int | None = 32,
         screening_rounds: int = 3,
-        active_set_updates: int = 8,
+        active_set_updates: int = 32,
         iter_limit: int = 2000,
     ) -> None:
         H = np.asarray(H, dtype=float)
@@ -303,7 +305,7 @@ class VerifiedQP:
                                          f"difference {float(np.abs(got - ref).max()):.3g})")
 
     def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]]) -> None:
-        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in :mod:`rampc._kernel`)."""
+        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in ``rampc._kernel``)."""
         n, m = self.n, self.m
         fl: list[Array] = []
         pos = 0
