@@ -419,11 +419,24 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     ns = mi[M_NS]
     Mx = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
     inv = np.empty(ns)
+    nonzero = np.zeros(ns, dtype=np.bool_)
     for i in range(ns):
-        _vm(a[i], Mx[i], dyn[i])  # a_iᵀ M_x,i: the row in z
-        nd = math.sqrt(dyn[i] @ dyn[i])
+        row = dyn[i]
+        row[:] = 0.0
+        for j in range(nx):  # a_iᵀ M_x,i: the row in z, from the non-zero entries of a_i
+            aij = a[i, j]
+            if aij != 0.0:
+                nonzero[i] = True
+                Mij = Mx[i, j]
+                for c in range(nz):
+                    row[c] += aij * Mij[c]
+        nd = 0.0
+        for c in range(nz):
+            nd += row[c] * row[c]
+        nd = math.sqrt(nd)
         inv[i] = 1.0 / nd if nd > 0.0 else 1.0
-        dyn[i] *= inv[i]
+        for c in range(nz):
+            row[c] *= inv[i]
     if tube:
         rhs = b - tube_support(mf, mi, a)
     else:
@@ -433,11 +446,10 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
             rhs[i] = b[i] - a[i] @ (Phi[i] @ x)
     bad = 0
     for i in range(ns):
-        nonzero = (a[i] != 0.0).any()
-        if rhs[i] == -math.inf and nonzero:
+        if rhs[i] == -math.inf and nonzero[i]:
             bad = i + 1
             break
-        bb[m + ms + i] = rhs[i] * inv[i] if nonzero else math.inf
+        bb[m + ms + i] = rhs[i] * inv[i] if nonzero[i] else math.inf
         bb[ms + i] = -math.inf
     return bad
 
