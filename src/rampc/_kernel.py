@@ -63,6 +63,15 @@ NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
 
 
 @_jit
+def _dot(x: Any, y: Any) -> float:
+    """``x · y`` of two 1-D arrays as a loop (compiles in a fraction of the time of a BLAS dot's instances)."""
+    acc = 0.0
+    for i in range(x.size):
+        acc += x[i] * y[i]
+    return acc
+
+
+@_jit
 def _vm(x: Any, MT: Any, out: Any) -> None:
     """``out = MT ᵀ x`` (= ``x @ MT``) as a sum of scaled rows of ``MT``, skipping zero entries of x: for the tall
     and thin blocks (a few columns, hundreds of rows) of the step, several times faster than a BLAS call."""
@@ -123,11 +132,11 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         i = act[0]
         a = A[i]
         h = HA[i] if i < ms else Hinv @ a
-        s = a @ h
+        s = _dot(a, h)
         bnd = bb[i + m] if side[0] > 0 else bb[i]
         if not s > 0.0:
             return False
-        lam1 = (a @ zu - bnd) / s
+        lam1 = (_dot(a, zu) - bnd) / s
         if not abs(lam1) < 1e150:
             return False
         z_out[:] = zu - lam1 * h
@@ -173,13 +182,13 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
     c_k[0] = k
     rhs = np.empty(k)
     for j in range(k):
-        rhs[j] = A[act[j]] @ zu - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
+        rhs[j] = _dot(A[act[j]], zu) - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
     # S = L Lᵀ, column by column (Lt = Lᵀ holds the columns as rows); a pivot that lost all but 1e-14 of its
     # diagonal: the rows are dependent
     L = np.zeros((k, k))
     Lt = np.zeros((k, k))
     for j in range(k):
-        d = S[j, j] - L[j, :j] @ L[j, :j]
+        d = S[j, j] - _dot(L[j, :j], L[j, :j])
         if not d > 1e-14 * S[j, j]:
             return False
         L[j, j] = Lt[j, j] = math.sqrt(d)
@@ -189,10 +198,10 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
             Lt[j, j + 1 :] = col
     y = np.empty(k)
     for j in range(k):
-        y[j] = (rhs[j] - L[j, :j] @ y[:j]) / L[j, j]
+        y[j] = (rhs[j] - _dot(L[j, :j], y[:j])) / L[j, j]
     lam = np.empty(k)
     for j in range(k - 1, -1, -1):
-        lam[j] = (y[j] - Lt[j, j + 1 :] @ lam[j + 1 :]) / L[j, j]
+        lam[j] = (y[j] - _dot(Lt[j, j + 1 :], lam[j + 1 :])) / L[j, j]
     if not np.abs(lam).max() < 1e150:
         return False
     z_out[:] = zu - lam @ HiAt
@@ -238,13 +247,26 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
 
 @_jit
 def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
-    """Rows sorted ascending, a repeated row once with the side of its first occurrence."""
-    order = np.argsort(act, kind="mergesort")
-    a, s = act[order], side[order]
-    keep = np.ones(a.size, dtype=np.bool_)
-    for j in range(1, a.size):
-        keep[j] = a[j] != a[j - 1]
-    return a[keep], s[keep]
+    """Rows sorted ascending, a repeated row once with the side of its first occurrence (an insertion sort:
+    active sets are small, and it compiles in no time)."""
+    k = act.size
+    a = np.empty(k, dtype=np.int64)
+    s = np.empty(k, dtype=np.int64)
+    n = 0
+    for j in range(k):
+        v = act[j]
+        q = n
+        while q > 0 and a[q - 1] > v:
+            q -= 1
+        if q > 0 and a[q - 1] == v:
+            continue  # already there, with the side of its first occurrence
+        for r in range(n, q, -1):
+            a[r] = a[r - 1]
+            s[r] = s[r - 1]
+        a[q] = v
+        s[q] = side[j]
+        n += 1
+    return a[:n].copy(), s[:n].copy()
 
 
 @_jit
