@@ -16,6 +16,7 @@ from mpc_fixtures import circle_window, quad_mpc
 from rampc import _kernel as K
 from rampc.closed_loop import Cylinder
 from rampc.closed_loop.obstacles import cylinder_generator
+from rampc.mpc.qp import VALUE_LIMIT
 
 pytestmark = pytest.mark.skipif(not K.JIT, reason="numba is not installed: the kernel runs as plain numpy only")
 
@@ -60,11 +61,11 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         a, b = gen(R, plan)
         # the fill
         xv, Rv, _, hp = mpc._check_inputs(x, R, None, (a, b))
-        s0 = mpc._s0
-        ah, bh = np.ascontiguousarray(hp[0][s0:]), np.ascontiguousarray(hp[1][s0:])
+        ah, bh = np.ascontiguousarray(hp[0]), np.ascontiguousarray(hp[1])
         if qp.fills != mpc._fills_seen:
             mpc._fill(xv, Rv, None, hp)
-        res = _both(K.fill, mpc._mf, mpc._mi, xv, Rv.ravel(), ah, bh, True, False, mpc._zu, qp._bb, qp.dynamic_rows)
+        res = _both(K.fill, mpc._mf, mpc._mi, xv, Rv.ravel(), ah, bh, True, False, mpc._zu, qp._bb, qp.dynamic_rows,
+                    VALUE_LIMIT)
         _close(res[0][0], res[1][0])
         for i in (8, 9, 10):  # zu, bounds, dynamic rows
             _close(res[0][1][i], res[1][1][i])
@@ -158,3 +159,26 @@ def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:
         assert h1 == h2 == bool((np.abs(g) > gamma).any())
         np.testing.assert_array_equal(args[8], (np.abs(g) > gamma).astype(int))  # the counts
         np.testing.assert_allclose(args[6], np.abs(g) / gamma, rtol=1e-13)  # the largest ratio
+
+
+def test_fill_refuses_values_outside_the_domain_before_writing_anything() -> None:
+    mpc = quad_mpc("tube")
+    qp = mpc.qp
+    R = circle_window(0, mpc.N)
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    a, b = gen(R, None)
+    x = R[0].copy()
+    cases = {-1: ("x", 3, np.nan), -2: ("R", 5, 2e12), -3: ("a", 4, np.inf), -4: ("b", 2, np.nan)}
+    for code, (which, i, v) in cases.items():
+        args = {"x": x.copy(), "R": R.copy(), "a": a.copy(), "b": b.copy()}
+        args[which].flat[i] = v
+        for f in (K.fill, K.fill.py_func):
+            bb, dyn, zu = qp._bb.copy(), qp.dynamic_rows.copy(), mpc._zu.copy()
+            got = f(mpc._mf, mpc._mi, args["x"], args["R"].ravel(), args["a"], args["b"], True, False, zu, bb, dyn,
+                    VALUE_LIMIT)
+            assert got == code
+            assert np.array_equal(bb, qp._bb, equal_nan=True) and np.array_equal(dyn, qp.dynamic_rows)
+    b_inf = b.copy()
+    b_inf[3] = np.inf  # +inf: no bound, inside the domain
+    assert K.fill(mpc._mf, mpc._mi, x, R.ravel(), a, b_inf, True, False, mpc._zu.copy(), qp._bb.copy(),
+                  qp.dynamic_rows.copy(), VALUE_LIMIT) == 0

@@ -106,6 +106,7 @@ def test_fault_injection_iteration_limit_then_recovers() -> None:
     mpc = quad_mpc("nominal", on_failure="raise")
     ref = circle_window(0, mpc.N, radius=4.0, speed=3.0)  # outside the arena: many active constraints
     x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    mpc.backend.set_active_set_updates(0)  # DAQP decides (the updates alone find this set)
     mpc.backend.set_iteration_limit(2)
     with pytest.raises(MPCSolveError) as ei:
         mpc.solve(x, ref, warm_start=False)
@@ -114,7 +115,9 @@ def test_fault_injection_iteration_limit_then_recovers() -> None:
     sol = mpc.solve(x, ref)
     assert sol.ok and sol.iterations > 2
     # the failure dropped the warm start: the answer is bit-identical to a fresh object's cold solve
-    fresh = quad_mpc("nominal").solve(x, ref, warm_start=False)
+    fresh_mpc = quad_mpc("nominal")
+    fresh_mpc.backend.set_active_set_updates(0)
+    fresh = fresh_mpc.solve(x, ref, warm_start=False)
     np.testing.assert_array_equal(sol.u_plan, fresh.u_plan)
     np.testing.assert_array_equal(sol.u, fresh.u)
 

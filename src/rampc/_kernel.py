@@ -408,15 +408,32 @@ def tube_support(mf: Any, mi: Any, a: Any) -> Any:
 
 @_jit
 def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, zu: Any, bb: Any,
-         dyn: Any) -> int:
+         dyn: Any, limit: float) -> int:
     """The MPC's per-step data written into the QP core's buffers: ``z_u = −H⁻¹f = G_zu r (+ G_zx x)`` (unless
     given), the bounds of the rows that depend on ``x`` (nominal state and stage rows, the tube's rows
-    ``F(x − x_0) ∈ [lo, up]``) and, with half-planes ``(a, b)`` (stages s0 … N), their normalised rows and
-    tightened bounds. Returns 0, or ``i + 1`` for the first stage (counted from s0) whose half-plane has
-    ``b = −inf`` with a non-zero normal (infeasible)."""
+    ``F(x − x_0) ∈ [lo, up]``) and, with half-planes ``(a, b)`` (stages 0 … N; rows from stage s0), their
+    normalised rows and tightened bounds. Returns 0, or ``i + 1`` for the first stage (counted from s0) whose
+    half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1, −2, −3, −4 when ``x``, the window,
+    the normals or the offsets leave the numeric domain (``|value| ≤ limit``; NaN refused; offsets may be ±inf)
+    — checked before anything is written."""
     nz, nx, nr, ms = mi[M_NZ], mi[M_NX], mi[M_NR], mi[M_MS]
     m = ms + mi[M_NS]
     tube = mi[M_TUBE] != 0
+    # the numeric domain first (nothing is written before): |value| ≤ VALUE_LIMIT, NaN refused; b may be ±inf
+    for v in x:
+        if not abs(v) <= limit:
+            return -1
+    for v in rf:
+        if not abs(v) <= limit:
+            return -2
+    if has_hp:
+        for i in range(a.shape[0]):
+            for j in range(a.shape[1]):
+                if not abs(a[i, j]) <= limit:
+                    return -3
+        for v in b:
+            if not (abs(v) <= limit or v == math.inf or v == -math.inf):
+                return -4
     if not zu_given:
         zu[:] = mf[mi[M_OGZU] : mi[M_OGZU] + nz * nr].reshape((nz, nr)) @ rf
         if not tube:
@@ -439,6 +456,9 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     if not has_hp:
         return 0
     ns = mi[M_NS]
+    s0 = mi[M_S0]  # the rows of stages s0 … N (the nominal MPC's stage 0 is the measurement: not a row)
+    a = a[s0:]
+    b = b[s0:]
     Mx = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
     inv = np.empty(ns)
     nonzero = np.zeros(ns, dtype=np.bool_)

@@ -221,7 +221,6 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     return Phi, Gam
 
 
-_LIMIT2 = VALUE_LIMIT**2
 
 
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
@@ -755,13 +754,9 @@ class LinearMPC:
             raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
         if xv.size != self.nx:
             raise ConfigurationError(f"state must have {self.nx} entries; got {xv.size}")
-        if not xv @ xv <= _LIMIT2:  # one dot product: NaN, inf and anything large fail it
-            _limited("measured state", xv, k)
         if R.shape != (self.N + 1, self.nx):
             raise ConfigurationError(f"x_ref must have shape (N+1, nx) = ({self.N + 1}, {self.nx}); got {R.shape}")
-        Rf = R.ravel()
-        if not Rf @ Rf <= _LIMIT2:
-            _limited("reference window", R, k)
+        # the numeric domain of x, the window and the half-planes is checked by the kernel (_fill), first
         if u_ref is None:
             Ur = None  # the feed-forward is linear in the window: folded into the cost's linear term
         else:
@@ -781,11 +776,6 @@ class LinearMPC:
                     f"halfplanes must be (normals (N+1, nx), offsets (N+1,)) = (({self.N + 1}, {self.nx}), "
                     f"({self.N + 1},)); got {a.shape}, {b.shape}"
                 )
-            af = a.ravel()
-            if not af @ af <= _LIMIT2:
-                _limited("half-plane normals", a, k)
-            if not b @ b <= _LIMIT2:
-                _limited("half-plane offsets", b, k, allow_inf=True)
             hp = (a, b)
         return xv, R, Ur, hp
 
@@ -793,7 +783,8 @@ class LinearMPC:
         self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None
     ) -> tuple[Array, Callable[[], Array], str]:
         """Write this step's bounds and normalised half-plane rows into the QP core's buffers; return
-        ``z_u = −H⁻¹f``, ``f`` (lazily) and a non-empty reason when a half-plane is ``b = −inf``."""
+        ``z_u = −H⁻¹f``, ``f`` (lazily) and a non-empty reason when a half-plane is ``b = −inf``. Raises
+        :class:`NonFiniteInputError` (before anything is written) for a value outside the numeric domain."""
         qp = self.qp
         if qp.fills != self._fills_seen:  # first step, or the core's buffers were written by someone else
             qp.bl_buffer[:] = self._bl
@@ -821,20 +812,38 @@ class LinearMPC:
             def f_of() -> Array:
                 return f
         if hp is None:
-            _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb, qp.dynamic_rows)
+            code = _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb,
+                           qp.dynamic_rows, VALUE_LIMIT)
+            if code < 0:
+                self._refuse(code, x, R, None)
             if not self._dyn_zero:
                 qp.bu_buffer[qp.ms :] = np.inf
                 qp.dynamic_rows[:] = 0.0
                 self._dyn_zero = True
             return zu, f_of, ""
         self._dyn_zero = False
-        s0 = self._s0
-        a, b = (hp[0][s0:], hp[1][s0:]) if s0 else hp
+        a, b = hp
         bad = _k.fill(self._mf, self._mi, x, Rf, np.ascontiguousarray(a), np.ascontiguousarray(b), True,
-                      Ur is not None, zu, qp._bb, qp.dynamic_rows)
+                      Ur is not None, zu, qp._bb, qp.dynamic_rows, VALUE_LIMIT)
+        if bad < 0:
+            self._refuse(bad, x, R, hp)
         if bad:
-            return zu, f_of, f"the half-plane of stage {bad - 1 + s0} has offset b = −inf (no point satisfies it)"
+            stage = bad - 1 + self._s0
+            return zu, f_of, f"the half-plane of stage {stage} has offset b = −inf (no point satisfies it)"
         return zu, f_of, ""
+
+    def _refuse(self, code: int, x: Array, R: Array, hp: tuple[Array, Array] | None) -> None:
+        """Raise the numeric-domain error the kernel's ``fill`` found (code −1 … −4)."""
+        k = self._k
+        if code == -1:
+            _limited("measured state", x, k)
+        elif code == -2:
+            _limited("reference window", R, k)
+        elif code == -3 and hp is not None:
+            _limited("half-plane normals", hp[0], k)
+        elif code == -4 and hp is not None:
+            _limited("half-plane offsets", hp[1], k, allow_inf=True)
+        raise AssertionError(f"the kernel refused an input (code {code}) that _limited accepts")  # pragma: no cover
 
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
         nU = self._nU

@@ -344,6 +344,14 @@ class VerifiedQP:
         self._kf = np.concatenate(fl) if fl else np.zeros(0)
         self._ki = ki
 
+    def set_active_set_updates(self, n: int) -> None:
+        """The number of dual active-set updates tried before DAQP (≥ 0; 0: straight to DAQP after the previous
+        set and its successor)."""
+        if int(n) < 0:
+            raise ConfigurationError(f"active-set updates must be ≥ 0; got {n}")
+        self._updates = int(n)
+        self._ki[_k.Q_NUPD] = self._updates
+
     def set_iteration_limit(self, n: int) -> None:
         """DAQP's iteration limit per call (≥ 1)."""
         if int(n) < 1:
