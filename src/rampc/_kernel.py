@@ -12,12 +12,14 @@ runs each function both ways). What is compiled:
   dual active-set updates; the equality-constrained solve on a candidate set; primal, dual and complementarity
   residuals on all rows;
 * :func:`fill` and :func:`tube_support` — the MPC's per-step data (:class:`~rampc.mpc.core.LinearMPC`):
-  ``z_u = −H⁻¹f``, the bounds of the rows that depend on the measurement, the half-plane rows ``a_iᵀ M_{x,i}``
-  normalised, their bounds tightened by the support of Z.
+  the numeric-domain check of the inputs, ``z_u = −H⁻¹f``, the bounds of the rows that depend on the
+  measurement, the half-plane rows ``a_iᵀ M_{x,i}`` normalised, their bounds tightened by the support of Z;
+* :func:`tangent_halfplanes` (the obstacle's convexification) and :func:`gamma_check` (the Γ monitor's step).
 
 The data are packed by the callers into one float and one int array each (a numba call costs ≈ 0.2 µs per
-array argument): the layout is the ``_Q*`` and ``_M*`` header indices below. Compilation happens on first use
-and is cached on disk (``__pycache__``), so only the first process on a machine pays it (≈ 10 s).
+array argument): the layout is the ``Q_*`` and ``M_*`` header indices below. Compilation happens on first use
+and is cached on disk (``__pycache__``), so only the first process on a machine pays it (≈ 33 s for all of them
+here; loading them from the cache ≈ 0.1 s).
 """
 
 from __future__ import annotations
