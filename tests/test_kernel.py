@@ -182,3 +182,18 @@ def test_fill_refuses_values_outside_the_domain_before_writing_anything() -> Non
     b_inf[3] = np.inf  # +inf: no bound, inside the domain
     assert K.fill(mpc._mf, mpc._mi, x, R.ravel(), a, b_inf, True, False, mpc._zu.copy(), qp._bb.copy(),
                   qp.dynamic_rows.copy(), VALUE_LIMIT) == 0
+
+
+def test_the_wrappers_refuse_wrong_sizes_instead_of_reading_past_them() -> None:
+    from rampc.closed_loop import GammaMonitor
+    from rampc.errors import ConfigurationError
+
+    mon = GammaMonitor(np.eye(2), np.ones((2, 1)), [0.1, 0.1])
+    with pytest.raises(ConfigurationError, match=r"GammaMonitor\.check"):
+        mon.check(np.zeros(1), np.zeros(2), np.zeros(2))
+    assert mon.steps == 0
+    mpc = quad_mpc("tube")
+    with pytest.raises(ConfigurationError, match="row_values"):
+        mpc.qp.row_values(np.zeros(mpc.nz + 1))
+    with pytest.raises(ConfigurationError, match="shape"):
+        Cylinder((0.0, 0.0), 1.0).halfplanes(np.zeros((3, 3)))

@@ -77,9 +77,13 @@ class GammaMonitor:
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
         c = np.ascontiguousarray
-        g, excess, hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, c(x_prev, dtype=float),
-                                        c(r_prev, dtype=float), c(x, dtype=float), self.max_ratio, self.max_excess,
-                                        self.exceedances)
+        xp, rp, xv = c(x_prev, dtype=float).ravel(), c(r_prev, dtype=float).ravel(), c(x, dtype=float).ravel()
+        n = self.gamma.size
+        if xp.size != n or xv.size != n or rp.size != self.B.shape[1]:
+            raise ConfigurationError(f"GammaMonitor.check: x_prev ({xp.size},), r_prev ({rp.size},), x ({xv.size},); "
+                                     f"the model needs ({n},), ({self.B.shape[1]},), ({n},)")
+        g, excess, hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, xp, rp, xv, self.max_ratio,
+                                        self.max_excess, self.exceedances)
         self.steps += 1
         if hit:
             self.exceeded_steps += 1

@@ -410,8 +410,11 @@ class VerifiedQP:
 
     def row_values(self, z: Array) -> Array:
         """``Â z`` for every row (constant then dynamic; normalised), a new array."""
+        zc = np.ascontiguousarray(z, dtype=float).ravel()
+        if zc.size != self.n:
+            raise ConfigurationError(f"row_values: z needs {self.n} entries; got {zc.size}")
         out = np.empty(self.m)
-        _k.static_rows(self._kf, self._ki, self._A, np.ascontiguousarray(z, dtype=float), out)
+        _k.static_rows(self._kf, self._ki, self._A, zc, out)
         return out
 
     def verify(
