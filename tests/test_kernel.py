@@ -197,3 +197,29 @@ def test_the_wrappers_refuse_wrong_sizes_instead_of_reading_past_them() -> None:
         mpc.qp.row_values(np.zeros(mpc.nz + 1))
     with pytest.raises(ConfigurationError, match="shape"):
         Cylinder((0.0, 0.0), 1.0).halfplanes(np.zeros((3, 3)))
+
+
+def test_verify_uses_the_kernels_check_and_adds_stationarity() -> None:
+    mpc = quad_mpc("tube")
+    qp = mpc.qp
+    R = circle_window(0, mpc.N)
+    a, b = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)(R, None)
+    sol = mpc.solve(R[0], R, halfplanes=(a, b))
+    assert sol.ok
+    act, side = qp._guess
+    assert act.size >= 1  # an active row: the dual check below has something to refuse
+    zu, f_of, _ = mpc._fill(R[0], R, None, (a, b))
+    z, lam = qp._on_active_set(act, side, zu)
+    bl, bu = qp.bl_buffer, qp.bu_buffer
+    rep, az = qp.verify(z, act, side, lam, f_of(), bl, bu)
+    assert rep.ok and rep.stationarity < 1e-12 and rep.primal <= qp.primal_tol
+    np.testing.assert_allclose(az, qp._A @ z, rtol=1e-12, atol=1e-12)
+    # a point moved off the optimum: the primal check fails; complete=False stops there, complete=True goes on
+    zb = z + 0.5
+    early, _ = qp.verify(zb, act, side, lam, None, bl, bu, complete=False)
+    full, _ = qp.verify(zb, act, side, lam, f_of(), bl, bu)
+    assert not early.ok and not full.ok and early.primal == full.primal > qp.primal_tol
+    assert np.isnan(early.dual) and np.isfinite(full.dual) and full.stationarity > 1e-6
+    # a wrong-sign multiplier fails the dual check at the optimum
+    bad, _ = qp.verify(z, act, side, -np.abs(lam) * side - 1.0 * side, None, bl, bu)
+    assert bad.primal <= qp.primal_tol and bad.dual > qp.dual_tol and not bad.ok

@@ -213,17 +213,20 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
 
 @_jit
 def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
-           az: Any, t1: Any, rep: Any) -> bool:
+           az: Any, t1: Any, rep: Any, complete: bool, az_given: bool) -> bool:
     """Primal, dual and complementarity residuals of ``(z, λ on act)`` on every row (``rep`` = [primal, dual,
-    complementarity], primal and complementarity relative to ``1 + ‖z‖∞``); stops after a failed primal check
-    (dual and complementarity NaN). Stationarity holds by construction for ``_active_solve``'s z."""
+    complementarity], primal and complementarity relative to ``1 + ‖z‖∞``; ``t1`` the rows' violations; ``az``
+    the rows' values, computed unless ``az_given``); True when all three are within tolerance. Without
+    ``complete`` it stops after a failed primal check (dual and complementarity NaN). Stationarity is not
+    checked: it holds by construction for ``_active_solve``'s z (``VerifiedQP.verify`` adds it otherwise)."""
     m = ki[Q_M]
     k = act.size
     zscale = 1.0 + np.abs(z).max()
     if not zscale < 1e150:
         rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
         return False
-    static_rows(kf, ki, A, z, az)
+    if not az_given:
+        static_rows(kf, ki, A, z, az)
     bl, bu = bb[:m], bb[m:]
     primal = 0.0
     for i in range(m):  # rows are never NaN: z is finite and the bounds are not NaN
@@ -232,7 +235,7 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
         primal = max(primal, v)
     tol_p = ptol * zscale
     rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
-    if primal > tol_p:
+    if primal > tol_p and not complete:
         return False
     lscale, dual, comp = 1.0, 0.0, 0.0
     for j in range(k):
@@ -244,7 +247,7 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
     dual /= lscale
     comp /= lscale
     rep[1], rep[2] = dual, comp / zscale
-    return dual <= dtol and comp <= tol_p
+    return primal <= tol_p and dual <= dtol and comp <= tol_p
 
 
 @_jit
@@ -309,7 +312,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
                 break
         if act.size > n or not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
             continue  # more rows than unknowns are dependent
-        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
+        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
             found = WARM if kind == 0 else SHIFTED
             break
         if np.isfinite(rep[0]) and ((s_act.size == 0 and best == math.inf) or rep[0] < best):
@@ -356,7 +359,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             seen_k += 1
             if not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
                 break
-            if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep):
+            if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
                 found = UPDATED
                 break
             if not np.isfinite(rep[0]):

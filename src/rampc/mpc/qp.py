@@ -229,7 +229,6 @@ class VerifiedQP:
         self._guess: tuple[Index, Index] = (_EMPTY_I, _EMPTY_I)
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
-        self._t2 = np.empty(self.m)
         self._succ: Index | None = None
         # the kernel's packed data (rampc._kernel): by default the constant rows as one dense block
         self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [])
@@ -392,15 +391,16 @@ class VerifiedQP:
             np.multiply(bu_in, self._inv_norm, out=bu)
         return bl, bu
 
-    def _on_active_set(self, act: Index, side: Index, zu: Array, bl: Array, bu: Array) -> tuple[Array, Array] | None:
-        """The equality-constrained optimum of the rows ``act`` held at their bounds (None if singular); the
-        bounds are the core's buffers (``bl``, ``bu`` are views of them)."""
-        assert bl.base is self._bb and bu.base is self._bb
-        z = np.empty(self.n)
+    def _on_active_set(self, act: Index, side: Index, zu: Array) -> tuple[Array, Array] | None:
+        """The equality-constrained optimum of the rows ``act`` held at their bounds in the core's buffers (None
+        if singular, or more rows than unknowns: dependent)."""
+        n = self.n
+        if act.size > n:
+            return None
+        z = np.empty(n)
         lam = np.empty(max(act.size, 1))
         act = np.ascontiguousarray(act, dtype=np.int64)
         side = np.ascontiguousarray(side, dtype=np.int64)
-        n = self.n
         self._ci_k[0] = 0  # an empty cache (the work arrays of the candidates, free here)
         cf, ci = self._cf_k, self._ci_k
         if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam, ci[1:], ci[:1],
@@ -430,35 +430,17 @@ class VerifiedQP:
         zscale = 1.0 + float(np.abs(z).max()) if z.size else 1.0
         if not zscale < 1e150:  # non-finite (or absurd) z: nothing to verify
             return KKTReport(math.inf, math.inf, math.inf, math.inf, False), np.full(self.m, np.nan)
-        if Az is None:
-            Az = self.row_values(z)
-        t1, t2 = self._t1, self._t2
-        np.subtract(Az, bu, out=t1)
-        np.subtract(bl, Az, out=t2)
-        np.fmax(t1, t2, out=t1)  # rows are never NaN: z is finite here and the bounds are not NaN
-        primal = max(float(t1[t1.argmax()]), 0.0) if self.m else 0.0
-        if not complete and primal > self.primal_tol * zscale:
-            return KKTReport(primal / zscale, math.nan, math.nan, math.nan, False), Az
-        k = act.size
-        gap = np.where(side > 0, bu[act], bl[act]) - Az[act] if k else _EMPTY_F  # active rows: bound − value
-        if k and k <= 8:  # a few active rows: Python floats beat ten numpy calls
-            lscale = 1.0
-            dual = comp = 0.0
-            for li, si, gi in zip(lam.tolist(), side.tolist(), gap.tolist(), strict=True):
-                lscale = max(lscale, abs(li))
-                dual = max(dual, -li * si)
-                comp = max(comp, abs(li) * abs(gi))
-            dual /= lscale
-            comp /= lscale
-        elif k:
-            lmax = np.abs(lam)
-            lscale = max(1.0, float(lmax[lmax.argmax()]))
-            wrong = lam * side  # ≥ 0 when the sign is right
-            dual = max(0.0, -float(wrong[wrong.argmin()])) / lscale
-            slack = np.abs(gap) * lmax
-            comp = float(slack[slack.argmax()]) / lscale
-        else:
-            dual = comp = 0.0
+        # primal, dual, complementarity on every row: the kernel's check (the one the candidates pass)
+        az = np.empty(self.m) if Az is None else np.array(Az, dtype=float)
+        rep = np.empty(3)
+        i64 = np.int64
+        ok = _k._check(self._kf, self._ki, self._A, np.ascontiguousarray(z, dtype=float),
+                       np.ascontiguousarray(act, dtype=i64), np.ascontiguousarray(side, dtype=i64),
+                       np.ascontiguousarray(lam, dtype=float), np.concatenate((bl, bu)), self.primal_tol,
+                       self.dual_tol, az, self._t1, rep, complete, Az is not None)
+        primal, dual, comp = rep.tolist()
+        if math.isnan(dual):  # stopped after the failed primal check (complete=False)
+            return KKTReport(primal, math.nan, math.nan, math.nan, False), az
         if f is not None:
             Hz = self._H @ z
             r = Hz + f
@@ -468,9 +450,8 @@ class VerifiedQP:
             stat = float(np.max(np.abs(r))) / sscale
         else:
             stat = 0.0
-        tol_p = self.primal_tol * zscale
-        ok = primal <= tol_p and dual <= self.dual_tol and comp <= tol_p and stat <= self.stationarity_tol
-        return KKTReport(primal / zscale, dual, comp / zscale, stat, bool(ok and math.isfinite(stat))), Az
+        ok = bool(ok) and stat <= self.stationarity_tol and math.isfinite(stat)
+        return KKTReport(primal, dual, comp, stat, ok), az
 
     def _daqp_solve(self, rows: Index, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Index) -> tuple:
         """DAQP on the given rows in least-distance form (``y = Rz``); a pure function of its arguments."""
@@ -609,7 +590,7 @@ class VerifiedQP:
             act_d, side_d, lam_a = rows[nzl], np.where(lam_d[nzl] > 0, 1, -1), lam_d[nzl]
             if bad.size == 0 or full:
                 path = "full" if full else "screened"
-                cand = self._on_active_set(act_d, side_d, zu, bl_s, bu_s)
+                cand = self._on_active_set(act_d, side_d, zu)
                 if cand is not None:
                     z, lam = cand
                     rep, _ = self.verify(z, act_d, side_d, lam, None, bl_s, bu_s)
