@@ -315,7 +315,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
             found = WARM if kind == 0 else SHIFTED
             break
-        if np.isfinite(rep[0]) and ((s_act.size == 0 and best == math.inf) or rep[0] < best):
+        if rep[0] < best:  # (a finite violation: the start of the updates)
             best = rep[0]
             s_act, s_side = act.copy(), side.copy()
             s_z[:], s_lam[: act.size], s_az[:], s_t1[:] = z, lam[: act.size], az, t1
@@ -496,8 +496,7 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
         if rhs[i] == -math.inf and nonzero[i]:
             bad = i + 1
             break
-        bb[m + ms + i] = rhs[i] * inv[i] if nonzero[i] else math.inf
-        bb[ms + i] = -math.inf
+        bb[m + ms + i] = rhs[i] * inv[i] if nonzero[i] else math.inf  # (the lower bounds stay −inf)
     return bad
 
 

@@ -449,9 +449,6 @@ class LinearMPC:
         # the generators of Z, for the support function of the half-planes' tightening
         self._z_centred = Z is None or not np.any(Z.c)
         self._ZG = np.ascontiguousarray(Z.G) if Z is not None else np.zeros((nx, 0))
-        # h_Z(a) = Σ_k |aᵀg_k| = Σ_c |a_c| Σ_k |g_ck| when no generator has two non-zeros among a's non-zero columns
-        # (the obstacle's normals act on the positions only, each generator of Z on one axis; support_of_tube)
-        self._hz_colsum = np.abs(self._ZG).sum(axis=1)
 
         # ---- terminal ingredients for tracking (tube MPC)
         self.terminal: TrackingSet | None = None
@@ -652,8 +649,11 @@ class LinearMPC:
         nU = N * nu
         self._nU = nU
         Hinv = qp._Hinv
-        self._Gzu = np.ascontiguousarray(-(Hinv @ self._Lff))  # z_u = −H⁻¹f = G_zu r (default feed-forward)
-        self._Gzx = np.ascontiguousarray(-(Hinv @ self._L1Phi)) if not self.tube else np.zeros((self.nz, nx))
+        Gzu = -(Hinv @ self._Lff)  # z_u = −H⁻¹f = G_zu r (default feed-forward)
+        Gzx = -(Hinv @ self._L1Phi) if not self.tube else np.zeros((self.nz, nx))  # + G_zx x (nominal MPC)
+        # h_Z(a) = Σ_k |aᵀg_k| = Σ_c |a_c| Σ_k |g_ck| when no generator has two non-zeros among a's non-zero columns
+        # (the obstacle's normals act on the positions only, each generator of Z on one axis; support_of_tube)
+        colsum = np.abs(self._ZG).sum(axis=1)
         ns = self._stages.size
         ZG = self._ZG
         o_x = self._nu_rows
@@ -662,12 +662,12 @@ class LinearMPC:
         parts: list[Array] = []
         offs: list[int] = []
         pos = 0
-        for v in (self._Gzu, self._Gzx,
+        for v in (Gzu, Gzx,
                   self._x_rhs if self._x_rhs is not None else np.zeros(0), self._x_up0, self._x_lo0,
                   self._s_rhs if self._s_rhs is not None else np.zeros(0), self._s_up0,
                   self._FZp_s.T if self._nz_rows else np.zeros(0),  # transposed: a sum of its 6 rows
                   self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
-                  self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), self._hz_colsum,
+                  self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), colsum,
                   self.Z.c if self.Z is not None else np.zeros(nx)):
             flat = np.ascontiguousarray(v, dtype=float).ravel()
             parts.append(flat)

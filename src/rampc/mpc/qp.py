@@ -231,7 +231,8 @@ class VerifiedQP:
         self._bb = np.empty(2 * self.m)
         self._succ: Index | None = None
         # the kernel's packed data (rampc._kernel): by default the constant rows as one dense block
-        self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [])
+        self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [],
+                   self._A[: self.ms] @ self._Hinv)  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
         self._z_k = np.empty(n)  # the kernel's outputs
         self._az_k = np.empty(self.m)
         self._oi_k = np.zeros(1 + 2 * n, dtype=np.int64)
@@ -292,7 +293,9 @@ class VerifiedQP:
             scaled.append((P, D * sc[o : o + D.shape[0], None]))
             o += D.shape[0]
         kf_old, ki_old = self._kf, self._ki
-        self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled)
+        o_ha = int(ki_old[_k.Q_OHA])
+        ha = kf_old[o_ha : o_ha + self.ms * n].reshape(self.ms, n)  # the rows' H⁻¹Â_iᵀ do not change
+        self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled, ha)
         rng = np.random.default_rng(0)
         for _ in range(3):
             z = rng.standard_normal(size=(n,))
@@ -303,8 +306,10 @@ class VerifiedQP:
                 raise ConfigurationError("set_static_blocks: the blocks do not reproduce the constant rows (largest "
                                          f"difference {float(np.abs(got - ref).max()):.3g})")
 
-    def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]]) -> None:
-        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in ``rampc._kernel``)."""
+    def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]],
+              ha: Array) -> None:
+        """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in ``rampc._kernel``); ``ha`` holds
+        ``H⁻¹Â_iᵀ`` of the constant rows."""
         n, m = self.n, self.m
         fl: list[Array] = []
         pos = 0
@@ -317,7 +322,7 @@ class VerifiedQP:
             return o
 
         o_hinv = put(self._Hinv)
-        o_ha = put(self._A[: self.ms] @ self._Hinv)  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
+        o_ha = put(ha)
         o_selsc = put(np.ones(0) if sel_sc is None else sel_sc)
         o_dense = put(dense)
         P = np.vstack([P for P, _ in blocks]) if blocks else np.zeros((0, n))
