@@ -126,18 +126,26 @@ def test_active_set_solve_edge_cases_agree() -> None:
 
 def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
     rng = np.random.default_rng(2)
-    pts = rng.normal(size=(21, 6))
-    for shift in (False, True):
-        (a1, b1), (a2, b2) = (v[0] for v in _both(K.tangent_halfplanes, pts, 0, 2, shift, 0.3, -0.2, 0.9, 6, 0, 2))
-        _close(a1, a2)
-        _close(b1, b2)
-        src = pts[np.minimum(np.arange(1, 22), 20)] if shift else pts
-        d = src[:, [0, 2]] - np.array([0.3, -0.2])
-        n = d / np.linalg.norm(d, axis=1, keepdims=True)
-        np.testing.assert_allclose(-a1[:, [0, 2]], n, rtol=1e-14)
-        # the tangent point c + 0.9 n lies on the boundary a·x = b
-        tp = np.array([0.3, -0.2]) + 0.9 * n
-        np.testing.assert_allclose(np.einsum("ij,ij->i", a1[:, [0, 2]], tp), b1, rtol=1e-13, atol=1e-14)
+    pts = np.ascontiguousarray(rng.normal(size=(21, 2)))
+    (a1, b1), (a2, b2) = (v[0] for v in _both(K.tangent_halfplanes, pts, 0.3, -0.2, 0.9, 6, 0, 2))
+    _close(a1, a2)
+    _close(b1, b2)
+    d = pts - np.array([0.3, -0.2])
+    n = d / np.linalg.norm(d, axis=1, keepdims=True)
+    np.testing.assert_allclose(-a1[:, [0, 2]], n, rtol=1e-14)
+    # the tangent point c + 0.9 n lies on the boundary a·x = b
+    tp = np.array([0.3, -0.2]) + 0.9 * n
+    np.testing.assert_allclose(np.einsum("ij,ij->i", a1[:, [0, 2]], tp), b1, rtol=1e-13, atol=1e-14)
+    # the generator: at the previous plan moved one stage on (its last point repeated), else at the window
+    cyl = Cylinder((0.3, -0.2), 0.7, 0.2)
+    gen = cylinder_generator((cyl,), 6, 0, 2)
+    plan, window = rng.normal(size=(21, 6)), rng.normal(size=(21, 6))
+    shifted = plan[np.r_[1:21, 20]][:, [0, 2]]
+    for got, at in ((gen(window, plan), shifted), (gen(window, None), window[:, [0, 2]]),
+                    (gen(window, np.full((21, 6), np.nan)), window[:, [0, 2]])):
+        want = cyl.halfplanes(np.ascontiguousarray(at), 6, 0, 2)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
 
 
 def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:

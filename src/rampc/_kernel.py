@@ -501,18 +501,15 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
 
 
 @_jit
-def tangent_halfplanes(pts: Any, jx: int, jy: int, shift: bool, cx: float, cy: float, keep_out: float, nx: int,
-                       ix: int, iy: int) -> tuple[Any, Any]:
-    """Per row ``i`` of ``pts`` (row ``min(i + 1, k − 1)`` with ``shift``: a plan moved one stage on), the
-    half-plane tangent to the circle of radius ``keep_out`` around ``(cx, cy)`` at the point ``(pts[·, jx],
-    pts[·, jy])``: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with
+def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, nx: int, ix: int, iy: int) -> tuple[Any, Any]:
+    """Per point ``pts[i] = (x, y)``, the half-plane tangent to the circle of radius ``keep_out`` around
+    ``(cx, cy)`` there: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with
     the positions at ``ix``, ``iy`` (:class:`~rampc.closed_loop.obstacles.Cylinder`)."""
     k = pts.shape[0]
     a = np.zeros((k, nx))
     b = np.empty(k)
     for i in range(k):
-        r = min(i + 1, k - 1) if shift else i
-        dx, dy = pts[r, jx] - cx, pts[r, jy] - cy
+        dx, dy = pts[i, 0] - cx, pts[i, 1] - cy
         nrm = max(math.sqrt(dx * dx + dy * dy), 1e-9)
         nx_, ny_ = dx / nrm, dy / nrm
         a[i, ix] = -nx_

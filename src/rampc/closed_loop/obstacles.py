@@ -61,7 +61,7 @@ class Cylinder:
         if p.ndim != 2 or p.shape[1] != 2:
             raise ConfigurationError(f"Cylinder.halfplanes takes points of shape (k, 2); got {p.shape}")
         cx, cy = self.center_m
-        return _k.tangent_halfplanes(p, 0, 1, False, float(cx), float(cy), self.keep_out_m, nx, ix, iy)
+        return _k.tangent_halfplanes(p, float(cx), float(cy), self.keep_out_m, nx, ix, iy)
 
     def clearance(self, positions_xyz: Array) -> Array:
         """Distance of each point to the inflated cylinder (< 0: collision)."""
@@ -90,20 +90,16 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     if not cylinders:
         raise ConfigurationError("cylinder_generator needs at least one Cylinder")
     cols = np.array([ix, iy])
-    one = cylinders[0]
-    c1 = (float(one.center_m[0]), float(one.center_m[1]), one.keep_out_m)
 
     def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
-        # the previous plan shifted by one stage (its last point repeated): the prediction for this step
-        shifted = plan is not None and bool(np.isfinite(plan).all())
-        src = np.ascontiguousarray(plan if shifted else window, dtype=float)
-        if len(cylinders) == 1:
-            return _k.tangent_halfplanes(src, ix, iy, shifted, c1[0], c1[1], c1[2], nx, ix, iy)
-        if shifted:
-            n1 = src.shape[0]
-            pts = src[np.minimum(np.arange(1, n1 + 1), n1 - 1)[:, None], cols]
+        if plan is not None and np.isfinite(plan).all():
+            # the previous plan shifted by one stage (its last point repeated): the prediction for this step
+            n1 = plan.shape[0]
+            pts = plan[np.minimum(np.arange(1, n1 + 1), n1 - 1)[:, None], cols]
         else:
-            pts = src[:, cols]
+            pts = window[:, cols]
+        if len(cylinders) == 1:
+            return cylinders[0].halfplanes(pts, nx, ix, iy)
         pts3 = np.column_stack([pts, np.zeros(len(pts))])
         clr = np.stack([c.clearance(pts3) for c in cylinders])  # (n_cyl, N+1)
         pick = np.argmin(clr, axis=0)
