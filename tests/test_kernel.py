@@ -1,13 +1,16 @@
-"""The step's kernel (rampc._kernel) compiled and as plain numpy: the same answers.
+"""The step's kernel (rampc._kernel) compiled and as plain numpy: the same answers (with RAMPC_JIT=0 both runs
+are the plain code, and the tests still check the answers against their formulas and the library's solves).
 
 Every kernel function is one implementation that runs both compiled (numba) and as it is; here each is run both
-ways on the data of the default quadrotor's tube and nominal MPC in a closed loop past the obstacle (warm, shifted
-and updated candidates, DAQP steps), and on the core's edge cases (empty, singular and oversized active sets).
+ways on the data of the default quadrotor's tube and nominal MPC in a closed loop past the obstacle (the previous
+active set and at least one other outcome of the candidates are taken), and on the active-set solve's edge cases
+(empty, one row, several, n rows, a dependent pair).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 
 import numpy as np
 import pytest
@@ -18,18 +21,25 @@ from rampc.closed_loop import Cylinder
 from rampc.closed_loop.obstacles import cylinder_generator
 from rampc.mpc.qp import VALUE_LIMIT
 
-pytestmark = pytest.mark.skipif(not K.JIT, reason="numba is not installed: the kernel runs as plain numpy only")
+
+def _plain(f):
+    """The uncompiled function (itself when the kernel runs uncompiled)."""
+    return getattr(f, "py_func", f)
 
 
 def test_the_test_environment_compiles_the_kernel() -> None:
-    # the test extra installs numba: CI must exercise the compiled path (the plain one is tested against it below)
-    assert importlib.util.find_spec("numba") is not None and K.JIT
+    # numba is a dependency: unless RAMPC_JIT=0 asks for the plain code, the kernel must be compiled (CI exercises
+    # the compiled path; the plain one is tested against it below)
+    if os.environ.get("RAMPC_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        pytest.skip("RAMPC_JIT=0: the plain code was asked for")
+    assert importlib.util.find_spec("numba") is not None
+    assert K.JIT
 
 
 def _both(f, *args):
     """f compiled and as plain Python on copies of the same arguments: (result, written arrays) for each."""
     out = []
-    for fn in (f, f.py_func):
+    for fn in (f, _plain(f)):
         a = tuple(np.array(v, copy=True) if isinstance(v, np.ndarray) else v for v in args)
         out.append((fn(*a), a))
     return out
@@ -180,7 +190,7 @@ def test_fill_refuses_values_outside_the_domain_before_writing_anything() -> Non
     for code, (which, i, v) in cases.items():
         args = {"x": x.copy(), "R": R.copy(), "a": a.copy(), "b": b.copy()}
         args[which].flat[i] = v
-        for f in (K.fill, K.fill.py_func):
+        for f in (K.fill, _plain(K.fill)):
             bb, dyn, zu = qp._bb.copy(), qp.dynamic_rows.copy(), mpc._zu.copy()
             got = f(mpc._mf, mpc._mi, args["x"], args["R"].ravel(), args["a"], args["b"], True, False, zu, bb, dyn,
                     VALUE_LIMIT)
