@@ -140,31 +140,41 @@ def _mrpi_block(
         raise ConfigurationError("W must contain the origin in its interior (every facet offset > 0)")
     if np.any(np.abs(W.c) > 0):
         raise ConfigurationError("W must be centred at the origin for the mRPI approximation")
-    E = np.vstack([np.eye(n), -np.eye(n)])
-    gens = [W.G]
-    Ai = np.eye(n)
-    Msum = np.abs(E @ W.G).sum(axis=1)  # h_{F_1}(±e_j)
-    s = 1
-    alpha = 1.0
+    # The terms A^s G_W in batches (doubling): α(s) = max_i Σ|f_iᵀ A^s G_W| / g_i and
+    # M(s) = max_j Σ_{k<s} Σ|(A^k G_W)_j·| (the support of F_s on ±e_j) for the whole batch at once; the first
+    # s with α(s) < 1 and α(s)/(1 − α(s))·M(s) ≤ ε ends the recursion.
+    terms = [W.G]  # A^k G_W, k = 0, 1, …
+    cum = np.abs(W.G).sum(axis=1)  # Σ_{k<s} Σ|(A^k G_W)_j·|, for the next s
+    s, batch = 1, 16
     while True:
-        Ai = A @ Ai  # A^s
-        # α(s) = max_i h_W((A^s)ᵀ f_i) / g_i = max_i Σ |f_iᵀ A^s G_W| / g_i
-        alpha = float(np.max(np.abs(F @ Ai @ W.G).sum(axis=1) / g))
-        M = float(np.max(Msum))
-        if alpha < 1.0 and alpha / (1.0 - alpha) * M <= eps:
+        hi = min(s + batch, max_s + 1)
+        P = terms[-1]
+        for _ in range(s, hi):
+            P = A @ P
+            terms.append(P)
+        T = np.stack(terms[s:hi])  # A^s G_W … A^(hi−1) G_W: (b, n, m)
+        R = np.abs(T).sum(axis=2)  # the rows' sums of each term
+        al = np.max(np.abs(np.einsum("in,bnm->bim", F, T)).sum(axis=2) / g, axis=1)
+        C = np.cumsum(np.vstack([cum[None, :], R[:-1]]), axis=0)  # C[b] = Σ_{k<s+b}, summed in order
+        Ms = np.max(C, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ok = (al < 1.0) & (al / (1.0 - al) * Ms <= eps)
+        if ok.any():
+            j = int(np.argmax(ok))
+            s, alpha, M = s + j, float(al[j]), float(Ms[j])
             break
-        if s >= max_s:
-            ach = alpha / (1.0 - alpha) * M if alpha < 1 else np.inf
+        if hi > max_s:
+            a_l, M_l = float(al[-1]), float(Ms[-1])
+            ach = a_l / (1.0 - a_l) * M_l if a_l < 1 else np.inf
             raise SetComputationError(
-                f"mRPI approximation did not reach ε = {eps:.3g} within s = {max_s} terms: α(s) = {alpha:.4g}, "
+                f"mRPI approximation did not reach ε = {eps:.3g} within s = {max_s} terms: α(s) = {a_l:.4g}, "
                 f"ε achieved = {ach:.4g}. Raise max_terms or ε, or use a faster ancillary gain K."
             )
-        Gs = Ai @ W.G
-        gens.append(Gs)
-        Msum = Msum + np.abs(E @ Gs).sum(axis=1)
-        s += 1
+        cum = C[-1] + R[-1]
+        s, batch = hi, 2 * batch
+    gens = terms[:s]
     Z = Zonotope(np.zeros(n), np.hstack(gens) / (1.0 - alpha)).reduced()
-    eps_ach = alpha / (1.0 - alpha) * float(np.max(Msum))
+    eps_ach = alpha / (1.0 - alpha) * M
     n_before = 0
     if max_generators is not None:
         Zo = reduce_rpi(A, W, Z, max_generators)
@@ -206,8 +216,30 @@ def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> floa
     """
     A = as_matrix("A_K", A_K)
     H = Z.to_hpolytope()
-    lhs = np.atleast_1d(Z.linear_map(A).support(H.F)) + np.atleast_1d(W.support(H.F))
+    FA = H.F @ A  # h_{A_K Z}(f) = h_Z(A_Kᵀ f)
+    lhs = support_by_pattern(FA, Z.c, Z.G) + np.atleast_1d(W.support(H.F))
     return float(np.min(H.g - lhs))
+
+
+def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
+    """``h(d) = dᵀc + Σ_j |dᵀ g_j|`` for every row d of ``D``, skipping the exact zeros of a block structure.
+
+    Rows with the same non-zero coordinates are taken together, and only the generators with a non-zero entry
+    on those coordinates enter their product (the others contribute exactly 0): for a product set with
+    facets per block (an mRPI set per axis), a fraction of the dense ``D G``.
+    """
+    nz = D != 0
+    pats, inv = np.unique(nz, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    h = D @ c
+    for k in range(pats.shape[0]):
+        rows = np.flatnonzero(inv == k)
+        coords = np.flatnonzero(pats[k])
+        if coords.size == 0:
+            continue
+        gens = np.flatnonzero(np.any(G[coords] != 0, axis=0))
+        h[rows] += np.abs(D[np.ix_(rows, coords)] @ G[np.ix_(coords, gens)]).sum(axis=1)
+    return h
 
 
 def mrpi_outer(

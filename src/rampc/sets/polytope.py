@@ -232,25 +232,32 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
     Returns ``(F', lo, up)``; unpaired rows get ``lo = −inf``.
     """
     m = F.shape[0]
-    used = np.zeros(m, dtype=bool)
-    rows, lo, up = [], [], []
     scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
     Fn = F / scale[:, None]
     keys = (np.round(Fn, 12) + 0.0).tolist()  # + 0.0: −0.0 and 0.0 hash alike
     neg = (np.round(-Fn, 12) + 0.0).tolist()
     key = {tuple(r): i for i, r in enumerate(keys)}
-    for i in range(m):
+    partner = np.array([key.get(tuple(r), -1) for r in neg], dtype=np.intp)
+    close = np.zeros(m, dtype=bool)
+    has = np.flatnonzero(partner >= 0)
+    if has.size:
+        close[has] = np.max(np.abs(Fn[partner[has]] + Fn[has]), axis=1) <= tol
+    # in row order: a row not yet taken keeps its place and takes its opposite row when that is still free
+    used = [False] * m
+    order, pairs = [], []
+    for i, j, ok in zip(range(m), partner.tolist(), close.tolist(), strict=True):
         if used[i]:
             continue
         used[i] = True
-        j = key.get(tuple(neg[i]))
-        if j is not None and not used[j] and float(np.max(np.abs(Fn[j] + Fn[i]))) <= tol:
+        if ok and not used[j]:
             used[j] = True
-            rows.append(F[i])
-            up.append(g[i])
-            lo.append(-g[j] * scale[i] / scale[j])
         else:
-            rows.append(F[i])
-            up.append(g[i])
-            lo.append(-np.inf)
-    return np.array(rows).reshape(-1, F.shape[1]), np.array(lo), np.array(up)
+            j = -1
+        order.append(i)
+        pairs.append(j)
+    oi = np.array(order, dtype=np.intp)
+    pj = np.array(pairs, dtype=np.intp)
+    lo = np.full(oi.size, -np.inf)
+    p = pj >= 0
+    lo[p] = -g[pj[p]] * scale[oi[p]] / scale[pj[p]]
+    return F[oi].reshape(-1, F.shape[1]), lo, np.asarray(g, dtype=float)[oi]

@@ -80,7 +80,11 @@ class Zonotope:
             blocks.append(tuple(range(r, r + p.dim)))
             r += p.dim
             k += p.n_generators
-        return cls(c, G, tuple(blocks))
+        out = cls(c, G, tuple(blocks))
+        tols = {p.__dict__.get("_reduced_tol") for p in parts}
+        if len(tols) == 1 and None not in tols:  # reduced factors: no zero column, none parallel to another
+            out._mark_reduced(tols.pop())
+        return out
 
     @property
     def dim(self) -> int:
@@ -121,10 +125,13 @@ class Zonotope:
         return self.c - r, self.c + r
 
     def reduced(self, tol: float = 1e-12) -> Zonotope:
-        """Same set: drop zero generators and merge parallel ones (exact)."""
+        """Same set: drop zero generators and merge parallel ones (exact). A reduced zonotope is its own
+        reduction (remembered: reducing it again returns it)."""
+        if self.__dict__.get("_reduced_tol") == tol:
+            return self
         G = self.G[:, np.linalg.norm(self.G, axis=0) > tol * max(1.0, float(np.abs(self.G).max(initial=0)))]
         if G.shape[1] == 0:
-            return Zonotope(self.c, G, self.blocks)
+            return Zonotope(self.c, G, self.blocks)._mark_reduced(tol)
         nrm = np.linalg.norm(G, axis=0)
         U = G / nrm
         # canonical sign: first significant entry positive
@@ -132,11 +139,22 @@ class Zonotope:
         sgn = np.sign(U[idx, np.arange(U.shape[1])])
         U = U * sgn
         keys = np.round(U, 10)
-        _, inv = np.unique(keys.T, axis=0, return_inverse=True)
-        merged = np.zeros((self.dim, int(inv.max()) + 1))
-        for j, gidx in enumerate(inv.ravel()):
-            merged[:, gidx] += U[:, j] * nrm[j]
-        return Zonotope(self.c, merged, self.blocks)
+        # group equal keys: the columns sorted lexicographically (first row first), a new group at each change;
+        # group ids in sorted key order (as np.unique(keys.T, axis=0) numbers them)
+        order = np.lexsort(keys[::-1])
+        ks = keys[:, order]
+        new_group = np.ones(order.size, dtype=bool)
+        new_group[1:] = np.any(ks[:, 1:] != ks[:, :-1], axis=0)
+        inv = np.empty(order.size, dtype=np.intp)
+        inv[order] = np.cumsum(new_group) - 1
+        k = int(inv.max()) + 1
+        S = U * nrm  # the generators with the canonical sign; the parallel ones summed (in column order)
+        merged = np.stack([np.bincount(inv, weights=S[r], minlength=k) for r in range(self.dim)])
+        return Zonotope(self.c, merged, self.blocks)._mark_reduced(tol)
+
+    def _mark_reduced(self, tol: float) -> Zonotope:
+        self.__dict__["_reduced_tol"] = tol
+        return self
 
     def _facets_dense(self, max_facets: int) -> tuple[Array, Array]:
         n = self.dim
@@ -195,6 +213,8 @@ class Zonotope:
             idx = np.array(b)
             cols = np.flatnonzero(np.any(self.G[idx] != 0, axis=0))
             sub = Zonotope(self.c[idx], self.G[np.ix_(idx, cols)])
+            if "_reduced_tol" in self.__dict__:  # a valid block of a reduced set: its columns are the same vectors
+                sub._mark_reduced(self.__dict__["_reduced_tol"])
             F, g = sub._facets_dense(max_facets)
             Ff = np.zeros((F.shape[0], self.dim))
             Ff[:, idx] = F
