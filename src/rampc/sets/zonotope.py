@@ -82,8 +82,9 @@ class Zonotope:
             k += p.n_generators
         out = cls(c, G, tuple(blocks))
         tols = {p.__dict__.get("_reduced_tol") for p in parts}
-        if len(tols) == 1 and None not in tols:  # reduced factors: no zero column, none parallel to another
-            out._mark_reduced(tols.pop())
+        tol = tols.pop() if len(tols) == 1 else None
+        if tol is not None:  # reduced factors: no zero column, none parallel to another
+            out._mark_reduced(float(tol))
         return out
 
     @property
@@ -149,7 +150,7 @@ class Zonotope:
         inv[order] = np.cumsum(new_group) - 1
         k = int(inv.max()) + 1
         S = U * nrm  # the generators with the canonical sign; the parallel ones summed (in column order)
-        merged = np.stack([np.bincount(inv, weights=S[r], minlength=k) for r in range(self.dim)])
+        merged = np.stack([np.bincount(inv, weights=S[r], minlength=k).astype(float) for r in range(self.dim)])
         return Zonotope(self.c, merged, self.blocks)._mark_reduced(tol)
 
     def _mark_reduced(self, tol: float) -> Zonotope:
