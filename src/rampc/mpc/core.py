@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._blas import one_blas_thread
 from rampc.errors import (
     ConfigurationError,
     EmptyTightenedSetError,
@@ -331,6 +332,7 @@ class LinearMPC:
 
     tube: bool = False
 
+    @one_blas_thread
     def __init__(
         self,
         A: ArrayLike,
@@ -702,12 +704,23 @@ class LinearMPC:
         ]
         succ = np.full(self.qp.m, -1, dtype=np.intp)
         o = 0
-        for stage, pos in blocks:
-            index = {(int(st), int(ps)): o + j for j, (st, ps) in enumerate(zip(stage, pos, strict=True))}
-            for j in range(stage.size):
-                st = int(stage[j])
-                succ[o + j] = o + j if st < 0 else index.get((st - 1, int(pos[j])), -1)
-            o += stage.size
+        for stage_, pos_ in blocks:
+            stage = np.asarray(stage_, dtype=np.intp)
+            pos = np.asarray(pos_, dtype=np.intp)
+            k = stage.size
+            rows = o + np.arange(k)
+            staged = stage >= 0
+            succ[rows[~staged]] = rows[~staged]  # no stage: continues as itself
+            if staged.any():
+                st, ps = stage[staged], pos[staged]
+                table = np.full((int(st.max()) + 1, int(ps.max()) + 1), -1, dtype=np.intp)
+                table[st, ps] = rows[staged]  # (stage, position) → row (each pair once per block)
+                prev = st - 1
+                has = prev >= 0
+                out = np.full(st.size, -1, dtype=np.intp)
+                out[has] = table[prev[has], ps[has]]
+                succ[rows[staged]] = out
+            o += k
         self.qp.set_successors(succ)
 
     @property

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.sparse.csgraph import connected_components
 
+from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, spectral_radius
 from rampc.sets.zonotope import Zonotope
@@ -229,7 +230,12 @@ def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
     facets per block (an mRPI set per axis), a fraction of the dense ``D G``.
     """
     nz = D != 0
-    pats, inv = np.unique(nz, axis=0, return_inverse=True)
+    if D.shape[1] <= 62:  # each row's pattern as the bits of one integer
+        code = nz.astype(np.int64) @ (np.int64(1) << np.arange(D.shape[1], dtype=np.int64))
+        _, first, inv = np.unique(code, return_index=True, return_inverse=True)
+        pats = nz[first]
+    else:
+        pats, inv = np.unique(nz, axis=0, return_inverse=True)
     inv = inv.ravel()
     h = D @ c
     for k in range(pats.shape[0]):
@@ -242,6 +248,7 @@ def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
     return h
 
 
+@one_blas_thread
 def mrpi_outer(
     A_K: ArrayLike,
     W: Zonotope,

@@ -104,8 +104,17 @@ class HPolytope:
         return np.flatnonzero(~np.isfinite(h[: self.dim]) | ~np.isfinite(h[self.dim :]))
 
     def is_empty(self) -> bool:
-        """Whether no point satisfies the rows (an LP)."""
+        """Whether no point satisfies the rows: ``False`` at once when a candidate point satisfies every row (the
+        origin, or the least-squares centre of the two-sided rows' midpoints: a box's centre), else an LP."""
         F, g = self._finite()
+        if F.shape[0] == 0 or np.all(g >= 0):
+            return False
+        Fp, lo, up = paired_rows(F, g)
+        both = np.isfinite(lo)
+        if both.any():
+            x = np.linalg.lstsq(Fp[both], 0.5 * (lo[both] + up[both]), rcond=None)[0]
+            if np.all(F @ x <= g):
+                return False
         res = linprog(np.zeros(self.dim), A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
         return bool(res.status == 2)
 
@@ -234,29 +243,43 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
     m = F.shape[0]
     scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
     Fn = F / scale[:, None]
-    keys = (np.round(Fn, 12) + 0.0).tolist()  # + 0.0: −0.0 and 0.0 hash alike
-    neg = (np.round(-Fn, 12) + 0.0).tolist()
-    key = {tuple(r): i for i, r in enumerate(keys)}
-    partner = np.array([key.get(tuple(r), -1) for r in neg], dtype=np.intp)
+    n = F.shape[1]
+    # each row's rounded normal as one byte string (+ 0.0: −0.0 and 0.0 alike); j = the last row whose key is
+    # row i's negated key (−1: none)
+    keys = np.ascontiguousarray(np.round(Fn, 12) + 0.0).view(np.dtype((np.void, 8 * n))).ravel()
+    neg = np.ascontiguousarray(np.round(-Fn, 12) + 0.0).view(np.dtype((np.void, 8 * n))).ravel()
+    _, inv = np.unique(np.concatenate([keys, neg]), return_inverse=True)
+    inv = inv.ravel()
+    last = np.full(2 * m + 1, -1, dtype=np.intp)
+    np.maximum.at(last, inv[:m], np.arange(m, dtype=np.intp))
+    partner = last[inv[m:]] if m else np.zeros(0, dtype=np.intp)
     close = np.zeros(m, dtype=bool)
     has = np.flatnonzero(partner >= 0)
     if has.size:
         close[has] = np.max(np.abs(Fn[partner[has]] + Fn[has]), axis=1) <= tol
     # in row order: a row not yet taken keeps its place and takes its opposite row when that is still free
-    used = [False] * m
-    order, pairs = [], []
-    for i, j, ok in zip(range(m), partner.tolist(), close.tolist(), strict=True):
-        if used[i]:
-            continue
-        used[i] = True
-        if ok and not used[j]:
-            used[j] = True
-        else:
-            j = -1
-        order.append(i)
-        pairs.append(j)
-    oi = np.array(order, dtype=np.intp)
-    pj = np.array(pairs, dtype=np.intp)
+    if np.unique(inv[:m]).size == m:
+        # distinct normals: the pairing is mutual (j is i's partner ⇔ i is j's), so row i is taken exactly when
+        # its partner comes before it and is close; the others keep their place
+        idx = np.arange(m, dtype=np.intp)
+        taken = close & (partner < idx) & (partner >= 0)
+        oi = idx[~taken]
+        pj = np.where(close[oi] & (partner[oi] > oi), partner[oi], -1)
+    else:
+        used = [False] * m
+        order, pairs = [], []
+        for i, j, ok in zip(range(m), partner.tolist(), close.tolist(), strict=True):
+            if used[i]:
+                continue
+            used[i] = True
+            if ok and not used[j]:
+                used[j] = True
+            else:
+                j = -1
+            order.append(i)
+            pairs.append(j)
+        oi = np.array(order, dtype=np.intp)
+        pj = np.array(pairs, dtype=np.intp)
     lo = np.full(oi.size, -np.inf)
     p = pj >= 0
     lo[p] = -g[pj[p]] * scale[oi[p]] / scale[pj[p]]

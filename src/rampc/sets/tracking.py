@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import linprog
 from scipy.sparse.csgraph import connected_components
 
+from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array
 from rampc.sets.polytope import HPolytope
@@ -169,6 +170,7 @@ def _blocks(A: Array, B: Array, K: Array, F: Array, FU: Array | None = None) -> 
     return out
 
 
+@one_blas_thread
 def tracking_invariant_set(
     A: ArrayLike,
     B: ArrayLike,

@@ -1,0 +1,68 @@
+"""Construction-time linear algebra on one BLAS thread.
+
+The matrices rampc builds (the condensed QP, the mRPI recursion, the invariant sets) are small: tens to a few
+hundred rows. For these a multi-threaded BLAS (OpenBLAS by default with numpy's wheels) spends more time waking
+and joining its threads than computing; on a loaded 2-core machine the tube MPC's construction took 15–25 ms with
+two BLAS threads and 11–13 ms with one (``benchmarks/bench_mpc.py``, construction). The constructors therefore run
+under :func:`one_blas_thread`, which limits the BLAS thread pool (``threadpoolctl``) while they run and restores it
+afterwards. The limit is process-wide for that time: another Python thread using BLAS concurrently runs on one
+thread until the constructor returns.
+
+``RAMPC_BLAS_THREADS`` sets the limit (default 1); ``RAMPC_BLAS_THREADS=0`` leaves the thread pool alone (for
+very long horizons, where the products become large enough to gain from threads).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_state: dict[str, Any] = {}
+
+
+def _limit() -> int:
+    raw = os.environ.get("RAMPC_BLAS_THREADS", "1")
+    try:
+        n = int(raw)
+    except ValueError:
+        return 1
+    return max(0, n)
+
+
+def _controller() -> Any:
+    if "c" not in _state:
+        try:
+            from threadpoolctl import ThreadpoolController
+
+            _state["c"] = ThreadpoolController()
+        except Exception:  # no threadpoolctl or an unknown BLAS: leave the thread pool as it is
+            _state["c"] = None
+    return _state["c"]
+
+
+@contextmanager
+def blas_threads_limited() -> Iterator[None]:
+    """The BLAS thread pool limited to ``RAMPC_BLAS_THREADS`` (default 1) inside the block."""
+    n = _limit()
+    c = _controller() if n > 0 else None
+    if c is None:
+        yield
+        return
+    with c.limit(limits=n, user_api="blas"):
+        yield
+
+
+def one_blas_thread(f: F) -> F:
+    """Decorator: ``f`` runs inside :func:`blas_threads_limited`."""
+
+    @functools.wraps(f)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        with blas_threads_limited():
+            return f(*args, **kwargs)
+
+    return wrapped  # type: ignore[return-value]
