@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.sparse.csgraph import connected_components
 
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
@@ -192,8 +191,30 @@ def _blocks(A: Array, W: Zonotope) -> list[np.ndarray]:
     pattern = (np.abs(A) > tol) | (np.abs(A.T) > tol)
     Gp = np.abs(W.G) > 0
     pattern = pattern | ((Gp.astype(int) @ Gp.T.astype(int)) > 0)
-    k, labels = connected_components(pattern, directed=False)
-    return [np.flatnonzero(labels == i) for i in range(k)]
+    return components(pattern)
+
+
+def components(pattern: Array) -> list[np.ndarray]:
+    """The connected components of the undirected graph with adjacency ``pattern | patternᵀ`` (n × n boolean),
+    each as its sorted node indices, in the order of their smallest node (as scipy's ``connected_components``
+    numbers them; a breadth-first search, for the small graphs of a system's coupling structure)."""
+    adj = np.asarray(pattern, dtype=bool)
+    adj = adj | adj.T
+    n = adj.shape[0]
+    label = np.full(n, -1, dtype=np.intp)
+    out: list[np.ndarray] = []
+    for start in range(n):
+        if label[start] >= 0:
+            continue
+        k = len(out)
+        label[start] = k
+        frontier = np.array([start])
+        while frontier.size:
+            nxt = np.flatnonzero(adj[frontier].any(axis=0) & (label < 0))
+            label[nxt] = k
+            frontier = nxt
+        out.append(np.flatnonzero(label == k))
+    return out
 
 
 def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> float:
