@@ -1,0 +1,194 @@
+"""The construction's fast paths against plain reference computations written here.
+
+The tube MPC's construction (mRPI set, certificate, H-representation, paired rows, tightening) was made faster by
+batching and vectorising (issue 8); each piece is compared with the textbook form of the same computation, on
+random data including the cases the fast path treats specially (duplicate rows, zero rows, coupled blocks).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from scipy.sparse.csgraph import connected_components
+
+from rampc import _blas
+from rampc.sets import HPolytope, Zonotope, certify, mrpi_outer
+from rampc.sets.mrpi import components, support_by_pattern
+from rampc.sets.polytope import paired_rows
+
+
+def _mrpi_reference(A: np.ndarray, G: np.ndarray, eps: float) -> tuple[int, float, np.ndarray]:
+    """Raković et al. 2005 term by term: the first s with α(s)/(1 − α(s))·M(s) ≤ ε; Z's generators."""
+    Wz = Zonotope(np.zeros(A.shape[0]), G)
+    H = Wz.to_hpolytope()
+    gens, Ai, s = [G], np.eye(A.shape[0]), 1
+    while True:
+        Ai = A @ Ai
+        alpha = max(np.abs(f @ Ai @ G).sum() / gi for f, gi in zip(H.F, H.g, strict=True))
+        M = np.abs(np.hstack(gens)).sum(axis=1).max()
+        if alpha < 1 and alpha / (1 - alpha) * M <= eps:
+            return s, alpha, np.hstack(gens) / (1 - alpha)
+        gens.append(Ai @ G)
+        s += 1
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_mrpi_batches_equal_the_term_by_term_recursion(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 3))  # (in 3-D the set's facets grow as p²: the certificate's limit, not tested here)
+    A = rng.normal(size=(n, n))
+    A *= rng.uniform(0.2, 0.9) / max(abs(np.linalg.eigvals(A)))
+    G = np.diag(rng.uniform(0.01, 1.0, n)) if seed % 2 else rng.normal(size=(n, n + 1))
+    eps = float(rng.choice([1e-2, 1e-3]))
+    s, alpha, Gz = _mrpi_reference(A, G, eps)
+    res = mrpi_outer(A, Zonotope(np.zeros(n), G), eps)
+    assert res.s == s
+    assert res.alpha == pytest.approx(alpha, rel=1e-12)
+    D = rng.normal(size=(50, n))
+    ref = Zonotope(np.zeros(n), Gz).support(D)
+    assert np.allclose(res.Z.support(D), ref, rtol=1e-12, atol=1e-14)
+    assert res.certified
+
+
+def test_mrpi_of_coupled_and_separate_blocks_agree() -> None:
+    """A block-diagonal system split into blocks gives the same set as each block alone."""
+    A1 = np.array([[0.9, 0.1], [-0.2, 0.7]])
+    A2 = np.array([[0.5]])
+    A = np.zeros((3, 3))
+    A[:2, :2], A[2:, 2:] = A1, A2
+    W = Zonotope.box([0.1, 0.2, 0.3])
+    res = mrpi_outer(A, W, 1e-4)
+    r1 = mrpi_outer(A1, Zonotope.box([0.1, 0.2]), 1e-4)
+    r2 = mrpi_outer(A2, Zonotope.box([0.3]), 1e-4)
+    E = np.vstack([np.eye(3), -np.eye(3), np.ones((1, 3))])
+    h = np.atleast_1d(res.Z.support(E))
+    h12 = np.atleast_1d(r1.Z.support(E[:, :2])) + np.atleast_1d(r2.Z.support(E[:, 2:]))
+    assert np.allclose(h, h12, rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_support_by_pattern_equals_the_dense_support(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    parts = [Zonotope(rng.normal(size=k), rng.normal(size=(k, int(rng.integers(1, 6))))) for k in (1, 2, 3)]
+    Z = Zonotope.product(parts)
+    D = rng.normal(size=(30, Z.dim)) * (rng.random((30, Z.dim)) < 0.5)
+    dense = D @ Z.c + np.abs(D @ Z.G).sum(axis=1)
+    assert np.allclose(support_by_pattern(D, Z.c, Z.G), dense, rtol=1e-13, atol=1e-13)
+
+
+def test_certify_matches_the_dense_certificate_with_coupling() -> None:
+    rng = np.random.default_rng(3)
+    A = np.diag([0.5, 0.6, 0.7, 0.8])
+    A[0, 3] = 1e-3  # a coupling between the blocks: the certificate must see it
+    W = Zonotope.box([0.01, 0.02, 0.01, 0.02])
+    Z = Zonotope.product([Zonotope(np.zeros(2), rng.normal(size=(2, 5)) * 0.1) for _ in range(2)])
+    H = Z.to_hpolytope()
+    dense = float(np.min(H.g - np.atleast_1d(Z.linear_map(A).support(H.F)) - np.atleast_1d(W.support(H.F))))
+    assert certify(A, W, Z) == pytest.approx(dense, rel=1e-12, abs=1e-15)
+
+
+def _paired_reference(F: np.ndarray, g: np.ndarray, tol: float = 1e-12):
+    """Row by row: a row not yet taken keeps its place and takes the last row with the opposite normal."""
+    m = F.shape[0]
+    scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
+    Fn = F / scale[:, None]
+    key = {tuple((np.round(r, 12) + 0.0).tolist()): i for i, r in enumerate(Fn)}
+    used = np.zeros(m, dtype=bool)
+    rows, lo, up = [], [], []
+    for i in range(m):
+        if used[i]:
+            continue
+        used[i] = True
+        j = key.get(tuple((np.round(-Fn[i], 12) + 0.0).tolist()))
+        if j is not None and not used[j] and float(np.max(np.abs(Fn[j] + Fn[i]))) <= tol:
+            used[j] = True
+            rows.append(F[i]), up.append(g[i]), lo.append(-g[j] * scale[i] / scale[j])
+        else:
+            rows.append(F[i]), up.append(g[i]), lo.append(-np.inf)
+    return np.array(rows).reshape(-1, F.shape[1]), np.array(lo), np.array(up)
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_paired_rows_equal_the_row_by_row_pairing(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m, n = int(rng.integers(0, 16)), int(rng.integers(1, 4))
+    if seed % 3 == 0:  # duplicates and zero rows: the sequential rule decides
+        F = rng.integers(-2, 3, size=(m, n)).astype(float) * rng.choice([1.0, 0.5, 3.0], size=(m, 1))
+    else:  # distinct normals, some negated copies at another scale
+        F = rng.normal(size=(m, n))
+        k = int(rng.integers(0, m + 1))
+        F[:k] = -F[rng.permutation(m)[:k]] * rng.choice([1.0, 2.0], size=(k, 1))
+    g = rng.normal(size=m)
+    for got, ref in zip(paired_rows(F, g), _paired_reference(F, g), strict=True):
+        assert got.shape == ref.shape and np.array_equal(got, ref)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_is_empty_agrees_with_the_lp(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 4))
+    m = int(rng.integers(1, 8))
+    P = HPolytope(rng.normal(size=(m, n)), rng.normal(size=m))
+    res = linprog(np.zeros(n), A_ub=P.F, b_ub=P.g, bounds=[(None, None)] * n, method="highs")
+    assert P.is_empty() == (res.status == 2)
+
+
+def test_is_empty_of_boxes() -> None:
+    box = HPolytope.box([1.0, 2.0], [3.0, 2.5])  # the origin is outside; its centre is a witness
+    assert not box.is_empty()
+    empty = HPolytope(np.array([[1.0], [-1.0]]), np.array([-1.0, -1.0]))  # x ≤ −1 and x ≥ 1
+    assert empty.is_empty()
+
+
+def test_components_number_like_scipy() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        n = int(rng.integers(1, 10))
+        P = rng.random((n, n)) < rng.uniform(0, 0.4)
+        k, lab = connected_components(P, directed=False)
+        ref = [np.flatnonzero(lab == i) for i in range(k)]
+        got = components(P)
+        assert len(got) == len(ref) and all(np.array_equal(a, b) for a, b in zip(got, ref, strict=True))
+
+
+def test_reduced_is_remembered_and_exact() -> None:
+    rng = np.random.default_rng(1)
+    G = rng.normal(size=(2, 4))
+    Z = Zonotope(np.zeros(2), np.hstack([G, -2.0 * G[:, :1], np.zeros((2, 1))]))
+    R = Z.reduced()
+    assert R.n_generators == 4 and R.reduced() is R
+    D = rng.normal(size=(20, 2))
+    assert np.allclose(R.support(D), Z.support(D), rtol=1e-13)
+    P = Zonotope.product([R, Zonotope.box([0.5]).reduced()])
+    assert P.reduced() is P
+    fresh = Zonotope(P.c, P.G, P.blocks)  # the same data without the mark: the same facets
+    assert np.array_equal(P.to_hpolytope().F, fresh.to_hpolytope().F)
+    assert np.array_equal(P.to_hpolytope().g, fresh.to_hpolytope().g)
+
+
+def test_blas_limit_inside_the_constructors_and_restored() -> None:
+    tpc = pytest.importorskip("threadpoolctl")
+    ctl = tpc.ThreadpoolController()
+    blas = [i for i in ctl.info() if i["user_api"] == "blas"]
+    if not blas:
+        pytest.skip("no BLAS found by threadpoolctl")
+    before = [i["num_threads"] for i in blas]
+    seen = []
+
+    @_blas.one_blas_thread
+    def probe() -> None:
+        seen.extend(i["num_threads"] for i in tpc.ThreadpoolController().info() if i["user_api"] == "blas")
+
+    probe()
+    assert seen and all(t == 1 for t in seen)
+    assert [i["num_threads"] for i in tpc.ThreadpoolController().info() if i["user_api"] == "blas"] == before
+    os.environ["RAMPC_BLAS_THREADS"] = "0"
+    try:
+        seen.clear()
+        probe()
+        assert seen == before
+    finally:
+        del os.environ["RAMPC_BLAS_THREADS"]
