@@ -289,12 +289,17 @@ def l1_and_build(cfg: ScenarioConfig) -> dict:
     c = ctrl.l1["x"]
     c.reset(np.zeros(2))
     xs = [0.01, 0.0]
-    ts = []
+    step = c.step_function  # what ComposedController calls per axis (step_floats adds one method call)
+    ts, ts_f = [], []
     for _ in range(5):
         t0 = time.perf_counter()
         for _ in range(20000):
-            c.step_floats(xs, 0.1)
+            step(xs, 0.1)
         ts.append((time.perf_counter() - t0) / 20000)
+        t0 = time.perf_counter()
+        for _ in range(20000):
+            c.step_floats(xs, 0.1)
+        ts_f.append((time.perf_counter() - t0) / 20000)
     x = np.array([0.01, 0.0])
     t0 = time.perf_counter()
     for _ in range(20000):
@@ -314,13 +319,18 @@ def l1_and_build(cfg: ScenarioConfig) -> dict:
         t0 = time.perf_counter()
         make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W_BENCH)  # the same design again: the set comes from the cache
         cached.append(time.perf_counter() - t0)
+    for _ in range(12):  # more samples of the cached build (milliseconds each)
+        t0 = time.perf_counter()
+        make_mpc("tube", cfg.mpc, l1, cfg.dt, W=W_BENCH)
+        cached.append(time.perf_counter() - t0)
     nt = dataclasses.replace(cfg.mpc, terminal_set="none")
     plain = []
-    for _ in range(3):
+    for _ in range(15):
         t0 = time.perf_counter()
         make_mpc("tube", nt, l1, cfg.dt, W=W_BENCH)
         plain.append(time.perf_counter() - t0)
-    return {"l1_step_us_floats": float(np.median(ts) * 1e6), "l1_step_us_ndarray": t_arr * 1e6,
+    return {"l1_step_us_floats": float(np.median(ts) * 1e6), "l1_step_us_step_floats": float(np.median(ts_f) * 1e6),
+            "l1_step_us_ndarray": t_arr * 1e6,
             "tube_build_ms_median": float(np.median(builds) * 1e3),
             "tube_build_ms_cached_terminal_set": float(np.median(cached) * 1e3),
             "tube_build_ms_no_terminal_set": float(np.median(plain) * 1e3)}

@@ -94,8 +94,10 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
         if plan is not None and np.isfinite(plan).all():
             # the previous plan shifted by one stage (its last point repeated): the prediction for this step
-            n1 = plan.shape[0]
-            pts = plan[np.minimum(np.arange(1, n1 + 1), n1 - 1)[:, None], cols]
+            pts = np.empty((plan.shape[0], 2))
+            pts[:-1, 0] = plan[1:, ix]
+            pts[:-1, 1] = plan[1:, iy]
+            pts[-1] = pts[-2] if plan.shape[0] > 1 else plan[-1, cols]
         else:
             pts = window[:, cols]
         if len(cylinders) == 1:
