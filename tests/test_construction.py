@@ -192,3 +192,21 @@ def test_blas_limit_inside_the_constructors_and_restored() -> None:
         assert seen == before
     finally:
         del os.environ["RAMPC_BLAS_THREADS"]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_paired_facets_are_the_paired_rows_of_the_hrep(seed: int) -> None:
+    """Zonotope.paired_facets (used for the tube's rows x − x_0 ∈ Z) equals pairing its H-representation."""
+    rng = np.random.default_rng(seed)
+    dims = rng.integers(1, 4, size=int(rng.integers(1, 4)))
+    parts = [Zonotope(rng.normal(size=k), rng.normal(size=(k, int(rng.integers(k, 6))))) for k in dims]
+    Z = Zonotope.product(parts) if len(parts) > 1 else parts[0]
+    H = Z.to_hpolytope()
+    F_ref, lo_ref, up_ref = paired_rows(H.F, H.g)
+    F, lo, up = Z.paired_facets()
+    assert np.array_equal(F, F_ref) and np.array_equal(up, up_ref)
+    assert np.allclose(lo, lo_ref, rtol=1e-15, atol=0)  # −g·s/s there, −g here
+    x = rng.normal(size=(200, Z.dim)) * 3
+    inside_h = np.all(x @ H.F.T <= H.g, axis=1)
+    inside_p = np.all((x @ F.T <= up) & (x @ F.T >= lo), axis=1)
+    assert np.array_equal(inside_h, inside_p)

@@ -216,9 +216,9 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     AiB = [B]
     for _ in range(N - 1):
         AiB.append(A @ AiB[-1])  # A^k B
-    for i in range(1, N + 1):
-        for j in range(i):
-            Gam[i * nx : (i + 1) * nx, j * nu : (j + 1) * nu] = AiB[i - 1 - j]
+    G4 = Gam.reshape(N + 1, nx, N, nu)  # a view: block (i, j) = A^(i−1−j) B for j < i
+    for k in range(N):  # the k-th block diagonal below the main one at once
+        G4[np.arange(k + 1, N + 1), :, np.arange(0, N - k), :] = AiB[k]
     return Phi, Gam
 
 
@@ -426,8 +426,6 @@ class LinearMPC:
                     )
             self.u_lo_t, self.u_hi_t = lo_t, hi_t
             self.X_t = X.pontryagin_difference(Z, names) if X.F.shape[0] else X
-            HZ = Z.to_hpolytope()
-            self._FZ, self._gZ = HZ.F, HZ.g
         else:
             self.u_lo_t, self.u_hi_t = lo.copy(), hi.copy()
             self.X_t = X
@@ -561,7 +559,8 @@ class LinearMPC:
             self._row_stage_s = np.zeros(0, dtype=int)
             self._row_pos_s = np.zeros(0, dtype=int)
         if self.tube:
-            FZp, zlo, zup = paired_rows(self._FZ, self._gZ)
+            assert Z is not None
+            FZp, zlo, zup = Z.paired_facets()
             self._FZp, self._zlo, self._zup = FZp, zlo, zup
             rows_z = np.zeros((FZp.shape[0], nz))
             rows_z[:, nU : nU + nx] = -FZp

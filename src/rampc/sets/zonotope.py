@@ -207,9 +207,17 @@ class Zonotope:
             cache[max_facets] = self._to_hpolytope(max_facets)
         return cache[max_facets]
 
+    def paired_facets(self, max_facets: int = 20000) -> tuple[Array, Array, Array]:
+        """The H-representation as double-sided rows ``lo ≤ F' x ≤ up``: each facet normal with its opposite
+        (a zonotope is centrally symmetric: every facet has one). Returns ``(F', lo, up)``, the rows of
+        :meth:`to_hpolytope` with ``F = [F'; −F']`` per block and ``g = [up; −lo]``."""
+        self.to_hpolytope(max_facets)
+        return self.__dict__["_paired_cache"][max_facets]
+
     def _to_hpolytope(self, max_facets: int) -> HPolytope:
         blocks = self.blocks if self.blocks and self._blocks_are_valid() else (tuple(range(self.dim)),)
         Fs, gs = [], []
+        Fp, lo, up = [], [], []
         for b in blocks:
             idx = np.array(b)
             cols = np.flatnonzero(np.any(self.G[idx] != 0, axis=0))
@@ -221,6 +229,12 @@ class Zonotope:
             Ff[:, idx] = F
             Fs.append(Ff)
             gs.append(g)
+            k = F.shape[0] // 2  # _facets_dense returns [N; −N]
+            Fp.append(Ff[:k])
+            up.append(g[:k])
+            lo.append(-g[k:])
+        self.__dict__.setdefault("_paired_cache", {})[max_facets] = (np.vstack(Fp), np.concatenate(lo),
+                                                                     np.concatenate(up))
         return HPolytope(np.vstack(Fs), np.concatenate(gs))
 
     def _blocks_are_valid(self) -> bool:
