@@ -240,10 +240,11 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
 
     Returns ``(F', lo, up)``; unpaired rows get ``lo = −inf``.
     """
-    m = F.shape[0]
+    F = np.asarray(F, dtype=float)
+    g = np.asarray(g, dtype=float)
+    m, n = F.shape
     scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
     Fn = F / scale[:, None]
-    n = F.shape[1]
     # each row's rounded normal as one byte string (+ 0.0: −0.0 and 0.0 alike); j = the last row whose key is
     # row i's negated key (−1: none)
     keys = np.ascontiguousarray(np.round(Fn, 12) + 0.0).view(np.dtype((np.void, 8 * n))).ravel()
@@ -283,4 +284,4 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
     lo = np.full(oi.size, -np.inf)
     p = pj >= 0
     lo[p] = -g[pj[p]] * scale[oi[p]] / scale[pj[p]]
-    return F[oi].reshape(-1, F.shape[1]), lo, np.asarray(g, dtype=float)[oi]
+    return F[oi].reshape(-1, n), lo, g[oi]

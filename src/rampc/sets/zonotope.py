@@ -233,8 +233,10 @@ class Zonotope:
             Fp.append(Ff[:k])
             up.append(g[:k])
             lo.append(-g[k:])
-        self.__dict__.setdefault("_paired_cache", {})[max_facets] = (np.vstack(Fp), np.concatenate(lo),
-                                                                     np.concatenate(up))
+        paired = (np.vstack(Fp), np.concatenate(lo), np.concatenate(up))
+        for a in paired:
+            a.setflags(write=False)  # cached and shared, like the set's own data
+        self.__dict__.setdefault("_paired_cache", {})[max_facets] = paired
         return HPolytope(np.vstack(Fs), np.concatenate(gs))
 
     def _blocks_are_valid(self) -> bool:
