@@ -210,3 +210,12 @@ def test_paired_facets_are_the_paired_rows_of_the_hrep(seed: int) -> None:
     inside_h = np.all(x @ H.F.T <= H.g, axis=1)
     inside_p = np.all((x @ F.T <= up) & (x @ F.T >= lo), axis=1)
     assert np.array_equal(inside_h, inside_p)
+
+
+@pytest.mark.parametrize("bad", ["two", "-1", "1.5"])
+def test_bad_blas_thread_setting_is_refused_by_name(bad: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rampc.errors import ConfigurationError
+
+    monkeypatch.setenv("RAMPC_BLAS_THREADS", bad)
+    with pytest.raises(ConfigurationError, match="RAMPC_BLAS_THREADS"):
+        mrpi_outer(np.array([[0.5]]), Zonotope.box([0.1]))

@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
+from rampc.errors import ConfigurationError
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 _state: dict[str, Any] = {}
@@ -30,8 +32,13 @@ def _limit() -> int:
     try:
         n = int(raw)
     except ValueError:
-        return 1
-    return max(0, n)
+        n = -1
+    if n < 0:
+        raise ConfigurationError(
+            f"RAMPC_BLAS_THREADS must be an integer ≥ 0 (the BLAS threads of rampc's constructors; 0 leaves BLAS "
+            f"alone); got {raw!r}. Unset it for the default (1)."
+        )
+    return n
 
 
 def _controller() -> Any:
