@@ -171,7 +171,7 @@ def _mrpi_block(
                 f"ε achieved = {ach:.4g}. Raise max_terms or ε, or use a faster ancillary gain K."
             )
         cum = C[-1] + R[-1]
-        s, batch = hi, 2 * batch
+        s, batch = hi, _next_batch(al, float(Ms[-1]), eps, batch)
     gens = terms[:s]
     Z = Zonotope(np.zeros(n), np.hstack(gens) / (1.0 - alpha)).reduced()
     eps_ach = alpha / (1.0 - alpha) * M
@@ -184,6 +184,21 @@ def _mrpi_block(
             n_before = Z.n_generators
             Z = Zo
     return Z, s, alpha, eps_ach, n_before
+
+
+def _next_batch(al: Array, M: float, eps: float, batch: int) -> int:
+    """How many terms the mRPI recursion computes next: from the decay of α over the last batch, the terms
+    until ``α/(1−α)·M ≤ ε`` (+10 %, with M grown 5 %), between 4 and 4× the last batch; doubling when α does
+    not decay geometrically there. Only the work per batch depends on it, never the result."""
+    b = al.size
+    a_end, a_mid = float(al[-1]), float(al[b // 2])
+    if b >= 4 and 0.0 < a_end < min(a_mid, 1.0):
+        rate = (a_end / a_mid) ** (1.0 / (b - 1 - b // 2))
+        target = eps / (1.05 * M + eps)  # α/(1−α)·M ≤ ε ⇔ α ≤ ε/(M + ε)
+        if target < a_end and rate < 1.0:
+            need = np.log(target / a_end) / np.log(rate)
+            return int(min(max(1.1 * need + 2.0, 4.0), 4.0 * batch))
+    return 2 * batch
 
 
 def _blocks(A: Array, W: Zonotope) -> list[np.ndarray]:
