@@ -211,7 +211,9 @@ class Zonotope:
         """The H-representation as double-sided rows ``lo ≤ F' x ≤ up``: each facet normal with its opposite
         (a zonotope is centrally symmetric: every facet has one). Returns ``(F', lo, up)``, the rows of
         :meth:`to_hpolytope` with ``F = [F'; −F']`` per block and ``g = [up; −lo]``."""
-        self.to_hpolytope(max_facets)
+        paired = self.__dict__.get("_paired_cache", {})
+        if max_facets not in paired:  # (computed with the H-representation; an unpickled set may lack it)
+            self.__dict__.setdefault("_hpoly_cache", {})[max_facets] = self._to_hpolytope(max_facets)
         return self.__dict__["_paired_cache"][max_facets]
 
     def _to_hpolytope(self, max_facets: int) -> HPolytope:
