@@ -219,3 +219,43 @@ def test_bad_blas_thread_setting_is_refused_by_name(bad: str, monkeypatch: pytes
     monkeypatch.setenv("RAMPC_BLAS_THREADS", bad)
     with pytest.raises(ConfigurationError, match="RAMPC_BLAS_THREADS"):
         mrpi_outer(np.array([[0.5]]), Zonotope.box([0.1]))
+
+
+def test_blas_limit_restored_after_concurrent_constructions() -> None:
+    """Constructors in several threads at once: the pool is limited while any runs and restored after all."""
+    import threading
+
+    tpc = pytest.importorskip("threadpoolctl")
+    ctl = tpc.ThreadpoolController()
+    if not [i for i in ctl.info() if i["user_api"] == "blas"]:
+        pytest.skip("no BLAS found by threadpoolctl")
+
+    def threads() -> list[int]:
+        return [i["num_threads"] for i in tpc.ThreadpoolController().info() if i["user_api"] == "blas"]
+
+    before = threads()
+    inside: list[list[int]] = []
+    errors: list[BaseException] = []
+    gate = threading.Barrier(4)
+
+    @_blas.one_blas_thread
+    def work() -> None:
+        gate.wait(timeout=30)
+        inside.append(threads())
+        mrpi_outer(np.array([[0.5, 0.1], [0.0, 0.6]]), Zonotope.box([0.1, 0.2]), 1e-3)
+
+    def run() -> None:
+        try:
+            for _ in range(5):
+                work()
+        except BaseException as e:  # pragma: no cover - reported below
+            errors.append(e)
+
+    ts = [threading.Thread(target=run) for _ in range(4)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join(timeout=120)
+    assert not errors
+    assert inside and all(all(n == 1 for n in v) for v in inside)
+    assert threads() == before

@@ -6,7 +6,8 @@ and joining its threads than computing; on a loaded 2-core machine the tube MPC'
 two BLAS threads and 11–13 ms with one (``benchmarks/bench_mpc.py``, construction). The constructors therefore run
 under :func:`one_blas_thread`, which limits the BLAS thread pool (``threadpoolctl``) while they run and restores it
 afterwards. The limit is process-wide for that time: another Python thread using BLAS concurrently runs on one
-thread until the constructor returns.
+thread until the constructor returns (constructors in several threads share one limit, restored when the last
+one returns).
 
 ``RAMPC_BLAS_THREADS`` sets the limit (default 1); ``RAMPC_BLAS_THREADS=0`` leaves the thread pool alone (for
 very long horizons, where the products become large enough to gain from threads).
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
@@ -52,16 +54,33 @@ def _controller() -> Any:
     return _state["c"]
 
 
+_lock = threading.Lock()
+
+
 @contextmanager
 def blas_threads_limited() -> Iterator[None]:
-    """The BLAS thread pool limited to ``RAMPC_BLAS_THREADS`` (default 1) inside the block."""
+    """The BLAS thread pool limited to ``RAMPC_BLAS_THREADS`` (default 1) inside the block.
+
+    Safe for constructors running in several threads at once: the first one in sets the limit and the last one
+    out restores the pool (a count under a lock), so that no interleaving leaves the limit in place."""
     n = _limit()
     c = _controller() if n > 0 else None
     if c is None:
         yield
         return
-    with c.limit(limits=n, user_api="blas"):
+    with _lock:
+        if _state.get("depth", 0) == 0:
+            ctx = c.limit(limits=n, user_api="blas")
+            ctx.__enter__()
+            _state["ctx"] = ctx
+        _state["depth"] = _state.get("depth", 0) + 1
+    try:
         yield
+    finally:
+        with _lock:
+            _state["depth"] -= 1
+            if _state["depth"] == 0:
+                _state.pop("ctx").__exit__(None, None, None)
 
 
 def one_blas_thread(f: F) -> F:
