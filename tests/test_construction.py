@@ -1,8 +1,10 @@
 """The construction's fast paths against plain reference computations written here.
 
-The tube MPC's construction (mRPI set, certificate, H-representation, paired rows, tightening) was made faster by
-batching and vectorising (issue 8); each piece is compared with the textbook form of the same computation, on
-random data including the cases the fast path treats specially (duplicate rows, zero rows, coupled blocks).
+The tube MPC's construction (mRPI set, certificate, H-representation, the tube's paired facets, tightening) was
+made faster by batching and vectorising (issue 8); each piece is compared with the textbook form of the same
+computation, on random data including the cases the fast path treats specially (duplicate rows, zero rows,
+coupled blocks). ``paired_rows`` keeps its row-by-row rule (the tube's 816 rows no longer go through it) and is
+pinned to a transcription of that rule.
 """
 
 from __future__ import annotations

@@ -222,8 +222,6 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     return Phi, Gam
 
 
-
-
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
     """Refuse NaN, and finite magnitudes beyond ``VALUE_LIMIT`` (1e12) (and ±inf unless allowed).
 

@@ -243,45 +243,25 @@ def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, A
     F = np.asarray(F, dtype=float)
     g = np.asarray(g, dtype=float)
     m, n = F.shape
+    used = np.zeros(m, dtype=bool)
+    rows, lo, up = [], [], []
     scale = np.maximum(np.abs(F).max(axis=1, initial=0.0), 1e-300)
     Fn = F / scale[:, None]
-    # each row's rounded normal as one byte string (+ 0.0: −0.0 and 0.0 alike); j = the last row whose key is
-    # row i's negated key (−1: none)
-    keys = np.ascontiguousarray(np.round(Fn, 12) + 0.0).view(np.dtype((np.void, 8 * n))).ravel()
-    neg = np.ascontiguousarray(np.round(-Fn, 12) + 0.0).view(np.dtype((np.void, 8 * n))).ravel()
-    _, inv = np.unique(np.concatenate([keys, neg]), return_inverse=True)
-    inv = inv.ravel()
-    last = np.full(2 * m + 1, -1, dtype=np.intp)
-    np.maximum.at(last, inv[:m], np.arange(m, dtype=np.intp))
-    partner = last[inv[m:]] if m else np.zeros(0, dtype=np.intp)
-    close = np.zeros(m, dtype=bool)
-    has = np.flatnonzero(partner >= 0)
-    if has.size:
-        close[has] = np.max(np.abs(Fn[partner[has]] + Fn[has]), axis=1) <= tol
-    # in row order: a row not yet taken keeps its place and takes its opposite row when that is still free
-    if np.unique(inv[:m]).size == m:
-        # distinct normals: the pairing is mutual (j is i's partner ⇔ i is j's), so row i is taken exactly when
-        # its partner comes before it and is close; the others keep their place
-        idx = np.arange(m, dtype=np.intp)
-        taken = close & (partner < idx) & (partner >= 0)
-        oi = idx[~taken]
-        pj = np.where(close[oi] & (partner[oi] > oi), partner[oi], -1)
-    else:
-        used = [False] * m
-        order, pairs = [], []
-        for i, j, ok in zip(range(m), partner.tolist(), close.tolist(), strict=True):
-            if used[i]:
-                continue
-            used[i] = True
-            if ok and not used[j]:
-                used[j] = True
-            else:
-                j = -1
-            order.append(i)
-            pairs.append(j)
-        oi = np.array(order, dtype=np.intp)
-        pj = np.array(pairs, dtype=np.intp)
-    lo = np.full(oi.size, -np.inf)
-    p = pj >= 0
-    lo[p] = -g[pj[p]] * scale[oi[p]] / scale[pj[p]]
-    return F[oi].reshape(-1, n), lo, g[oi]
+    keys = (np.round(Fn, 12) + 0.0).tolist()  # + 0.0: −0.0 and 0.0 hash alike
+    neg = (np.round(-Fn, 12) + 0.0).tolist()
+    key = {tuple(r): i for i, r in enumerate(keys)}
+    for i in range(m):
+        if used[i]:
+            continue
+        used[i] = True
+        j = key.get(tuple(neg[i]))
+        if j is not None and not used[j] and float(np.max(np.abs(Fn[j] + Fn[i]))) <= tol:
+            used[j] = True
+            rows.append(F[i])
+            up.append(g[i])
+            lo.append(-g[j] * scale[i] / scale[j])
+        else:
+            rows.append(F[i])
+            up.append(g[i])
+            lo.append(-np.inf)
+    return np.array(rows).reshape(-1, n), np.array(lo), np.array(up)
