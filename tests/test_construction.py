@@ -261,3 +261,16 @@ def test_blas_limit_restored_after_concurrent_constructions() -> None:
     assert not errors
     assert inside and all(all(n == 1 for n in v) for v in inside)
     assert threads() == before
+
+
+def test_bad_blas_thread_setting_on_the_command_line_exits_2_before_any_work(
+    tmp_path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rampc.cli.main import main
+
+    monkeypatch.setenv("RAMPC_BLAS_THREADS", "two")
+    out = tmp_path / "run"
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [err[0]] and "RAMPC_BLAS_THREADS" in err[0] and "'two'" in err[0]
+    assert not out.exists()  # nothing written

@@ -43,6 +43,12 @@ def _limit() -> int:
     return n
 
 
+def check_environment() -> None:
+    """Refuse a ``RAMPC_BLAS_THREADS`` that is not an integer ≥ 0 (:class:`~rampc.ConfigurationError`): the
+    command line calls it before it starts any work, the constructors on each call."""
+    _limit()
+
+
 def _controller() -> Any:
     if "c" not in _state:
         try:

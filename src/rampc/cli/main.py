@@ -173,6 +173,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        from rampc._blas import check_environment
+
+        check_environment()  # a bad RAMPC_BLAS_THREADS is refused here, before any work or file
         return int(args.func(args))
     except RampcError as exc:
         print(f"rampc: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
