@@ -51,7 +51,11 @@ def _close(p, q) -> None:
             _close(u, v)
     elif isinstance(p, np.ndarray):
         assert p.shape == q.shape and p.dtype.kind == q.dtype.kind
-        np.testing.assert_allclose(p, q, rtol=1e-11, atol=1e-11 * (1.0 + float(np.nanmax(np.abs(q), initial=0.0))))
+        # infinities (the bounds' "no bound") must match exactly; the scale is that of the finite entries
+        fin = np.isfinite(q)
+        assert np.array_equal(np.isfinite(p), fin) and np.array_equal(p[~fin], q[~fin], equal_nan=True)
+        scale = float(np.abs(q[fin]).max(initial=0.0))
+        np.testing.assert_allclose(p[fin], q[fin], rtol=1e-11, atol=1e-11 * (1.0 + scale))
     else:
         assert p == q or (np.isnan(p) and np.isnan(q))
 
@@ -75,12 +79,14 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         if qp.fills != mpc._fills_seen:
             mpc._fill(xv, Rv, None, hp)
         res = _both(K.fill, mpc._mf, mpc._mi, xv, Rv.ravel(), ah, bh, True, False, mpc._zu, qp._bb, qp.dynamic_rows,
-                    VALUE_LIMIT)
+                    qp.dynamic_hinv_rows, VALUE_LIMIT)
         _close(res[0][0], res[1][0])
-        for i in (8, 9, 10):  # zu, bounds, dynamic rows
+        for i in (8, 9, 10, 11):  # zu, bounds, dynamic rows, their H⁻¹Â_iᵀ
             _close(res[0][1][i], res[1][1][i])
         _, args = res[0]
-        zu, bb, dyn = args[8], args[9], args[10]
+        zu, bb, dyn, hdyn = args[8], args[9], args[10], args[11]
+        # the rows' H⁻¹Â_iᵀ from the packed H⁻¹M_x: the product they stand for
+        np.testing.assert_allclose(hdyn, dyn @ qp._Hinv, rtol=1e-9, atol=1e-12 * float(np.abs(hdyn).max()))
         qp._bb[:] = bb
         qp.dynamic_rows[:] = dyn
         # the rows, the tube's support, the candidates from the object's own warm start
@@ -192,14 +198,16 @@ def test_fill_refuses_values_outside_the_domain_before_writing_anything() -> Non
         args[which].flat[i] = v
         for f in (K.fill, _plain(K.fill)):
             bb, dyn, zu = qp._bb.copy(), qp.dynamic_rows.copy(), mpc._zu.copy()
+            hdyn = qp.dynamic_hinv_rows.copy()
             got = f(mpc._mf, mpc._mi, args["x"], args["R"].ravel(), args["a"], args["b"], True, False, zu, bb, dyn,
-                    VALUE_LIMIT)
+                    hdyn, VALUE_LIMIT)
             assert got == code
             assert np.array_equal(bb, qp._bb, equal_nan=True) and np.array_equal(dyn, qp.dynamic_rows)
+            assert np.array_equal(hdyn, qp.dynamic_hinv_rows)
     b_inf = b.copy()
     b_inf[3] = np.inf  # +inf: no bound, inside the domain
     assert K.fill(mpc._mf, mpc._mi, x, R.ravel(), a, b_inf, True, False, mpc._zu.copy(), qp._bb.copy(),
-                  qp.dynamic_rows.copy(), VALUE_LIMIT) == 0
+                  qp.dynamic_rows.copy(), qp.dynamic_hinv_rows.copy(), VALUE_LIMIT) == 0
 
 
 def test_the_wrappers_refuse_wrong_sizes_instead_of_reading_past_them() -> None:
@@ -241,3 +249,79 @@ def test_verify_uses_the_kernels_check_and_adds_stationarity() -> None:
     # a wrong-sign multiplier fails the dual check at the optimum
     bad, _ = qp.verify(z, act, side, -np.abs(lam) * side - 1.0 * side, None, bl, bu)
     assert bad.primal <= qp.primal_tol and bad.dual > qp.dual_tol and not bad.ok
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_staged_rows_equal_the_rows_written_out_in_z(seed: int) -> None:
+    """StagedRows through the recursion = the same rows written out in z (random, also unstable, systems; x_0 in
+    z or 0; rows at every stage, with and without input terms); a description that does not fit is refused."""
+    from rampc.errors import ConfigurationError
+    from rampc.mpc.qp import StagedRows, VerifiedQP
+
+    rng = np.random.default_rng(seed)
+    nx, nu, N = int(rng.integers(1, 5)), int(rng.integers(1, 3)), int(rng.integers(1, 12))
+    A = rng.normal(size=(nx, nx)) * (1.3 if seed % 2 else 0.6)
+    A[rng.random((nx, nx)) < 0.3] = 0.0  # sparse entries: the packed non-zeros
+    B = rng.normal(size=(nx, nu))
+    x0_col = None if seed % 3 == 0 else N * nu
+    n = N * nu + (0 if x0_col is None else nx) + 1  # one more column (as θ) the rows do not touch
+    # M_x,i, M_u,i written out in z
+    Mx = np.zeros((N + 1, nx, n))
+    if x0_col is not None:
+        Mx[0][:, x0_col : x0_col + nx] = np.eye(nx)
+    for i in range(N):
+        Mx[i + 1] = A @ Mx[i]
+        Mx[i + 1][:, i * nu : (i + 1) * nu] += B
+    stages = rng.integers(0, N + 1, size=25)
+    coef = rng.normal(size=(25, nx + nu))
+    coef[rng.random(coef.shape) < 0.4] = 0.0
+    coef[stages == N, nx:] = 0.0  # no input at stage N
+    coef[np.abs(coef).sum(axis=1) == 0, 0] = 1.0
+    rows = np.array([coef[r, :nx] @ Mx[s] + (np.eye(n)[s * nu : (s + 1) * nu].T @ coef[r, nx:] if s < N else 0.0)
+                     for r, s in enumerate(stages)])
+    keep = np.linalg.norm(rows, axis=1) > 1e-9
+    rows, stages, coef = rows[keep], stages[keep], coef[keep]
+    qp = VerifiedQP(np.eye(n), rows, 0)
+    qp.set_static_blocks(None, None, None, StagedRows(A, B, N, x0_col, stages, coef))
+    for _ in range(5):
+        z = rng.normal(size=n)
+        got = qp.row_values(z)
+        ref = (rows / np.linalg.norm(rows, axis=1)[:, None]) @ z
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10 * (1 + np.abs(ref).max()))
+    bad = coef.copy()
+    bad[0] += 1.0  # (at stage 0 with x_0 = 0 only the input terms count; at stage N only the state ones)
+    if stages[0] == N:
+        bad[0, nx:] = 0.0
+    with pytest.raises(ConfigurationError, match="do not reproduce"):
+        qp.set_static_blocks(None, None, None, StagedRows(A, B, N, x0_col, stages, bad))
+    with pytest.raises(ConfigurationError, match="do not fit"):  # a coefficient too many per row
+        qp.set_static_blocks(None, None, None, StagedRows(A, B, N, x0_col, stages, np.hstack([coef, coef[:, :1]])))
+    with pytest.raises(ConfigurationError, match=r"do not fit|do not reproduce"):  # another horizon
+        qp.set_static_blocks(None, None, None, StagedRows(A, B, N + 1 + n, x0_col, stages, coef))
+    got = qp.row_values(z)  # a refused description leaves the core as it was
+    np.testing.assert_allclose(got, (rows / np.linalg.norm(rows, axis=1)[:, None]) @ z, rtol=1e-10, atol=1e-9)
+
+
+def test_dynamic_hinv_rows_are_used_for_one_call_only_and_give_the_same_answers() -> None:
+    """The MPC writes H⁻¹Â_iᵀ of its half-plane rows with them (solve_buffered(dynamic_hinv=True)); the flag is
+    cleared after the call, so a later generic solve computes them itself; both routes give the same plans."""
+    mpc = quad_mpc("tube")
+    qp = mpc.qp
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    rng = np.random.default_rng(3)
+    x = circle_window(0, mpc.N)[0]
+    plan = None
+    for k in range(0, 60, 2):
+        R = circle_window(k, mpc.N)
+        a, b = gen(R, plan)
+        sol = mpc.solve(x, R, halfplanes=(a, b))
+        assert qp._ki[K.Q_HDYN] == 0  # per call
+        assert sol.ok
+        np.testing.assert_allclose(qp.dynamic_hinv_rows, qp.dynamic_rows @ qp._Hinv, rtol=1e-9, atol=1e-12)
+        # the same data through the generic route (rows' H⁻¹Â_iᵀ computed by the core)
+        res = qp.solve(qp._H @ -mpc._zu, qp.bl_buffer.copy(), qp.bu_buffer.copy(), qp.dynamic_rows.copy(),
+                       static_scaled=True, warm=False)
+        assert res.status.ok
+        np.testing.assert_allclose(res.z[: mpc.nu], sol.u0, atol=1e-7)
+        plan = sol.x_plan
+        x = sol.x_plan[1] + rng.normal(scale=0.005, size=mpc.nx)

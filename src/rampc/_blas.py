@@ -70,16 +70,20 @@ def blas_threads_limited() -> Iterator[None]:
     Safe for constructors running in several threads at once: the first one in sets the limit and the last one
     out restores the pool (a count under a lock), so that no interleaving leaves the limit in place."""
     n = _limit()
-    c = _controller() if n > 0 else None
+    if n <= 0:
+        yield
+        return
+    with _lock:  # the controller too is made under the lock (two threads' first calls made two)
+        c = _controller()
+        if c is not None:
+            if _state.get("depth", 0) == 0:
+                ctx = c.limit(limits=n, user_api="blas")
+                ctx.__enter__()
+                _state["ctx"] = ctx
+            _state["depth"] = _state.get("depth", 0) + 1
     if c is None:
         yield
         return
-    with _lock:
-        if _state.get("depth", 0) == 0:
-            ctx = c.limit(limits=n, user_api="blas")
-            ctx.__enter__()
-            _state["ctx"] = ctx
-        _state["depth"] = _state.get("depth", 0) + 1
     try:
         yield
     finally:

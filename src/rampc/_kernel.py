@@ -52,13 +52,17 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
 
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
 Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
-Q_HASSUCC, Q_NUPD, Q_OHA = 14, 15, 16
-Q_HEADER = 17
+Q_HASSUCC, Q_NUPD, Q_OHA, Q_HDYN, Q_NST, Q_IST = 14, 15, 16, 17, 18, 19
+Q_HEADER = 20
+# the staged rows' header at ki[Q_IST]: horizon, nx, nu, column of x_0 in z (−1: x_0 = 0), the kf offsets of the
+# non-zeros of [A B] and of the rows' coefficients (by rows), the ki offsets of their row pointers and columns, of
+# the rows' stages
+(ST_N, ST_NX, ST_NU, ST_X0, ST_OABV, ST_OCV, ST_IABP, ST_IABC, ST_ICP, ST_ICC, ST_ISTG, ST_HEADER) = range(12)
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
- M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP) = range(33)
-M_HEADER = 33
+ M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP) = range(34)
+M_HEADER = 34
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
@@ -88,10 +92,47 @@ def _vm(x: Any, MT: Any, out: Any) -> None:
 
 
 @_jit
+def _staged_rows(kf: Any, ki: Any, z: Any, out: Any) -> None:
+    """The staged rows ``c_rᵀ [x_s; u_s]`` (s = the row's stage; no input term at stage N) on the states of the
+    recursion ``x_{i+1} = A x_i + B u_i`` from ``x_0`` (z's entries at column ST_X0, or 0) with ``u_i =
+    z[i nu : (i+1) nu]``: ``O(N nx (nx + nu))`` for the states instead of a dense row each (plain loops: the
+    blocks are a few entries wide)."""
+    h = ki[Q_IST]
+    N, nx, nu, x0c = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU], ki[h + ST_X0]
+    nst = ki[Q_NST]
+    abv, cv = kf[ki[h + ST_OABV] :], kf[ki[h + ST_OCV] :]  # the non-zeros, by rows (CSR)
+    abp, abc = ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :]
+    cp, cc = ki[ki[h + ST_ICP] :], ki[ki[h + ST_ICC] :]
+    stage = ki[ki[h + ST_ISTG] :]
+    xu = np.empty((N + 1) * (nx + nu))  # [x_i; u_i] per stage (u_N = 0)
+    w = nx + nu
+    for j in range(nx):
+        xu[j] = z[x0c + j] if x0c >= 0 else 0.0
+    for i in range(N + 1):
+        o = i * w
+        for c in range(nu):
+            xu[o + nx + c] = z[i * nu + c] if i < N else 0.0
+        if i == N:
+            break
+        for r in range(nx):
+            v = 0.0
+            for q in range(abp[r], abp[r + 1]):
+                v += abv[q] * xu[o + abc[q]]
+            xu[o + w + r] = v
+    for r in range(nst):
+        o = stage[r] * w
+        v = 0.0
+        for q in range(cp[r], cp[r + 1]):
+            v += cv[q] * xu[o + cc[q]]
+        out[r] = v
+
+
+@_jit
 def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
     """``Â z`` for every row (the constant rows by blocks, then the dynamic rows), written into ``out`` (m,)."""
     m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]
     nsel, nd, npr, nblk = ki[Q_NSEL], ki[Q_ND], ki[Q_NP], ki[Q_NBLK]
+    nst = ki[Q_NST]
     o = 0
     if nsel > 0:
         idx = ki[ki[Q_ISEL] : ki[Q_ISEL] + nsel]
@@ -101,6 +142,9 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
         D = kf[ki[Q_ODENSE] : ki[Q_ODENSE] + nd * n].reshape((nd, n))
         out[o : o + nd] = D @ z
         o += nd
+    if nst > 0:
+        _staged_rows(kf, ki, z, out[o : o + nst])
+        o += nst
     if npr > 0:
         P = kf[ki[Q_OP] : ki[Q_OP] + npr * n].reshape((npr, n))
         w = P @ z
@@ -128,8 +172,10 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         z_out[:] = zu
         return True
     Hinv = kf[ki[Q_OHINV] : ki[Q_OHINV] + n * n].reshape((n, n))
-    ms = ki[Q_MS]
-    HA = kf[ki[Q_OHA] : ki[Q_OHA] + ms * n].reshape((ms, n))  # H⁻¹Â_iᵀ of the constant rows, precomputed
+    # H⁻¹Â_iᵀ of every row: precomputed for the constant rows; for the dynamic rows written by the caller with
+    # this solve's rows (ki[Q_HDYN] = 1, VerifiedQP.solve_buffered(dynamic_hinv=True)), or computed here
+    ms = m if ki[Q_HDYN] != 0 else ki[Q_MS]
+    HA = kf[ki[Q_OHA] : ki[Q_OHA] + m * n].reshape((m, n))
     if k == 1:  # the commonest warm start: scalars
         i = act[0]
         a = A[i]
@@ -185,25 +231,37 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
     rhs = np.empty(k)
     for j in range(k):
         rhs[j] = _dot(A[act[j]], zu) - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
-    # S = L Lᵀ, column by column (Lt = Lᵀ holds the columns as rows); a pivot that lost all but 1e-14 of its
-    # diagonal: the rows are dependent
+    # S = L Lᵀ, row by row of L with plain loops (k is small: a BLAS call or a temporary per column cost more than
+    # the k³/6 flops); a pivot that lost all but 1e-14 of its diagonal: the rows are dependent
     L = np.zeros((k, k))
-    Lt = np.zeros((k, k))
     for j in range(k):
-        d = S[j, j] - _dot(L[j, :j], L[j, :j])
+        Lj = L[j]
+        d = S[j, j]
+        for q in range(j):
+            d -= Lj[q] * Lj[q]
         if not d > 1e-14 * S[j, j]:
             return False
-        L[j, j] = Lt[j, j] = math.sqrt(d)
-        if j + 1 < k:
-            col = (S[j, j + 1 :] - np.ascontiguousarray(L[j + 1 :, :j]) @ L[j, :j]) / L[j, j]
-            L[j + 1 :, j] = col
-            Lt[j, j + 1 :] = col
+        piv = math.sqrt(d)
+        Lj[j] = piv
+        for i in range(j + 1, k):
+            Li = L[i]
+            v = S[j, i]
+            for q in range(j):
+                v -= Li[q] * Lj[q]
+            Li[j] = v / piv
     y = np.empty(k)
     for j in range(k):
-        y[j] = (rhs[j] - _dot(L[j, :j], y[:j])) / L[j, j]
+        v = rhs[j]
+        Lj = L[j]
+        for q in range(j):
+            v -= Lj[q] * y[q]
+        y[j] = v / Lj[j]
     lam = np.empty(k)
     for j in range(k - 1, -1, -1):
-        lam[j] = (y[j] - _dot(Lt[j, j + 1 :], lam[j + 1 :])) / L[j, j]
+        v = y[j]
+        for q in range(j + 1, k):
+            v -= L[q, j] * lam[q]
+        lam[j] = v / L[j, j]
     if not np.abs(lam).max() < 1e150:
         return False
     z_out[:] = zu - lam @ HiAt
@@ -413,11 +471,13 @@ def tube_support(mf: Any, mi: Any, a: Any) -> Any:
 
 @_jit
 def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, zu: Any, bb: Any,
-         dyn: Any, limit: float) -> int:
+         dyn: Any, hdyn: Any, limit: float) -> int:
     """The MPC's per-step data written into the QP core's buffers: ``z_u = −H⁻¹f = G_zu r (+ G_zx x)`` (unless
     given), the bounds of the rows that depend on ``x`` (nominal state and stage rows, the tube's rows
     ``F(x − x_0) ∈ [lo, up]``) and, with half-planes ``(a, b)`` (stages 0 … N; rows from stage s0), their
-    normalised rows and tightened bounds. Returns 0, or ``i + 1`` for the first stage (counted from s0) whose
+    normalised rows ``dyn`` and tightened bounds, and the rows' ``H⁻¹Â_iᵀ`` in ``hdyn`` (from the packed
+    ``H⁻¹M_x,iᵀ``: ``O(nnz(a_i) n)`` per row instead of ``O(n²)``).
+    Returns 0, or ``i + 1`` for the first stage (counted from s0) whose
     half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1, −2, −3, −4 when ``x``, the window,
     the normals or the offsets leave the numeric domain (``|value| ≤ limit``; NaN refused; offsets may be ±inf)
     — checked before anything is written."""
@@ -465,18 +525,23 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     a = a[s0:]
     b = b[s0:]
     Mx = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
+    HMx = mf[mi[M_OHMXHP] : mi[M_OHMXHP] + ns * nx * nz].reshape((ns, nx, nz))  # H⁻¹ M_x,i[j]ᵀ
     inv = np.empty(ns)
     nonzero = np.zeros(ns, dtype=np.bool_)
     for i in range(ns):
         row = dyn[i]
+        hrow = hdyn[i]
         row[:] = 0.0
-        for j in range(nx):  # a_iᵀ M_x,i: the row in z, from the non-zero entries of a_i
+        hrow[:] = 0.0
+        for j in range(nx):  # a_iᵀ M_x,i: the row in z, from the non-zero entries of a_i (and H⁻¹ of it)
             aij = a[i, j]
             if aij != 0.0:
                 nonzero[i] = True
                 Mij = Mx[i, j]
+                HMij = HMx[i, j]
                 for c in range(nz):
                     row[c] += aij * Mij[c]
+                    hrow[c] += aij * HMij[c]
         nd = 0.0
         for c in range(nz):
             nd += row[c] * row[c]
@@ -484,6 +549,7 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
         inv[i] = 1.0 / nd if nd > 0.0 else 1.0
         for c in range(nz):
             row[c] *= inv[i]
+            hrow[c] *= inv[i]
     if tube:
         rhs = b - tube_support(mf, mi, a)
     else:

@@ -34,7 +34,7 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
-from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, VerifiedQP
+from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, StagedRows, VerifiedQP
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
@@ -592,8 +592,8 @@ class LinearMPC:
             screening_capacity = min(m, max(24, nz // 2))
         self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
         # the rows' structure for the verification: the input rows pick entries of z, the state and stage rows are
-        # dense, the tube's rows are −F_Z on x_0, the terminal set's [G_x G_θ] on (x_N, θ) = (M_x,N z, z_θ)
-        o1 = rows_u.shape[0] + rows_x.shape[0] + rows_s.shape[0]
+        # rows on the predicted states, the tube's rows −F_Z on x_0, the terminal set's [G_x G_θ] on (x_N, θ) =
+        # (M_x,N z, z_θ)
         factored = []
         if rows_z.shape[0]:
             E0 = np.zeros((nx, nz))
@@ -604,7 +604,16 @@ class LinearMPC:
             Eth = np.zeros((nth, nz))
             Eth[:, self._th] = np.eye(nth)
             factored.append((np.vstack([Mx_stage[N], Eth]), np.hstack([self.terminal.G_x, self.terminal.G_theta])))
-        self.qp.set_static_blocks(ubounded, A_static[rows_u.shape[0] : o1], factored)
+        # the state and stage rows through the prediction's recursion (x_0 = z's x_0 for the tube MPC; 0 for the
+        # nominal one, whose measurement term is in the bounds)
+        coef_x = np.hstack([Fp, np.zeros((Fp.shape[0], nu))]) if Fp.size else np.zeros((0, nx + nu))
+        coef = [np.tile(coef_x, (self._stages.size, 1))]
+        if rows_s.shape[0]:
+            coef.append(np.tile(np.hstack([Fs, Gs]), (N, 1))[keep_s])
+        staged = StagedRows(self.A, self.B, N, nU if self.tube else None,
+                            np.concatenate([self._row_stage_x, self._row_stage_s]).astype(np.int64),
+                            np.vstack(coef))
+        self.qp.set_static_blocks(ubounded, None, factored, staged)
         self._A_static_raw = A_static
         self._recovery_qp: VerifiedQP | None = None
         self._soft_map: Index = np.zeros(0, dtype=np.intp)
@@ -667,7 +676,8 @@ class LinearMPC:
                   self._FZp_s.T if self._nz_rows else np.zeros(0),  # transposed: a sum of its 6 rows
                   self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
                   self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), colsum,
-                  self.Z.c if self.Z is not None else np.zeros(nx)):
+                  self.Z.c if self.Z is not None else np.zeros(nx),
+                  self._Mx_hp @ Hinv):  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
             flat = np.ascontiguousarray(v, dtype=float).ravel()
             parts.append(flat)
             offs.append(pos)
@@ -677,7 +687,8 @@ class LinearMPC:
         mi = np.full(_k.M_HEADER + nsep, -1, dtype=np.int64)
         mi[: _k.M_OGZU] = (self.nz, nx, (N + 1) * nx, qp.ms, o_x, self._nx_rows, o_s, self._ns_rows, o_z,
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
-        mi[_k.M_OGZU : _k.M_NSEP] = offs
+        mi[_k.M_OGZU : _k.M_NSEP] = offs[:-1]
+        mi[_k.M_OHMXHP] = offs[-1]
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         self._mi = mi
         self._zu = np.empty(self.nz)
@@ -823,7 +834,7 @@ class LinearMPC:
                 return f
         if hp is None:
             code = _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb,
-                           qp.dynamic_rows, VALUE_LIMIT)
+                           qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT)
             if code < 0:
                 self._refuse(code, x, R, None)
             if not self._dyn_zero:
@@ -834,7 +845,7 @@ class LinearMPC:
         self._dyn_zero = False
         a, b = hp
         bad = _k.fill(self._mf, self._mi, x, Rf, np.ascontiguousarray(a), np.ascontiguousarray(b), True,
-                      Ur is not None, zu, qp._bb, qp.dynamic_rows, VALUE_LIMIT)
+                      Ur is not None, zu, qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT)
         if bad < 0:
             self._refuse(bad, x, R, hp)
         if bad:
@@ -917,7 +928,8 @@ class LinearMPC:
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
                            0, 0.0, reason, "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
-        res = self.qp.solve_buffered(f_of, zu, warm=warm_start)
+        # the half-plane rows' H⁻¹Â_iᵀ were written with them by _fill (none without half-planes: all-zero rows)
+        res = self.qp.solve_buffered(f_of, zu, warm=warm_start, dynamic_hinv=not self._dyn_zero)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
         return self._failure(res, xv, R, Ur, t0, k, f_of)

@@ -136,6 +136,34 @@ class QPResult(NamedTuple):
     kkt: KKTReport | None
 
 
+class StagedRows(NamedTuple):
+    """Constant rows on the states and inputs of a linear recursion (:meth:`VerifiedQP.set_static_blocks`):
+    row r is ``coef[r] · [x_s; u_s]`` at its stage ``s = stages[r]`` (no input term at s = ``horizon``), with
+    ``x_{i+1} = A x_i + B u_i``, ``u_i = z[i nu : (i+1) nu]`` and ``x_0 = z[x0_col : x0_col + nx]`` (``None``:
+    x_0 = 0, a term of the measurement kept in the bounds). Evaluated through the recursion, ``O(N nx (nx + nu))``
+    for all the states, where the same rows written out in z cost ``O(n)`` each."""
+
+    A: Array
+    B: Array
+    horizon: int
+    x0_col: int | None
+    stages: Index
+    coef: Array
+
+    def check(self, n: int) -> int:
+        """The number of rows; refuses a description that does not fit a z of ``n`` entries."""
+        nx, nu = np.shape(self.B)
+        N = int(self.horizon)
+        st = np.asarray(self.stages)
+        ok = (np.shape(self.A) == (nx, nx) and np.shape(self.coef) == (st.size, nx + nu) and N * nu <= n
+              and (st.size == 0 or (st.min() >= 0 and st.max() <= N))
+              and (self.x0_col is None or 0 <= int(self.x0_col) <= n - nx))
+        if not ok:
+            raise ConfigurationError(f"set_static_blocks: staged rows do not fit (A {np.shape(self.A)}, B {(nx, nu)}, "
+                                     f"horizon {N}, coefficients {np.shape(self.coef)}, n = {n})")
+        return int(st.size)
+
+
 class VerifiedQP:
     """A strictly convex QP with constant ``H`` and constant rows ``A_static``, solved and verified.
 
@@ -272,30 +300,37 @@ class VerifiedQP:
         select: Index | None = None,
         dense: Array | None = None,
         factored: list[tuple[Array, Array]] | None = None,
+        staged: StagedRows | None = None,
     ) -> None:
         """The structure of the constant rows, in their order: first rows that pick entries of z (``A_i = e_j``
-        for ``j`` in ``select``), then ``dense`` rows, then for each ``(P, D)`` of ``factored`` the rows ``D P``
-        (evaluated as ``D (P z)``; all ``P`` are stacked into one product). Given unnormalised, as the rows of
-        ``A_static``; the core normalises them. Checked against ``A_static`` (relative 1e-9 on random points):
-        a description that does not reproduce the rows is refused."""
+        for ``j`` in ``select``), then ``dense`` rows, then the ``staged`` rows (:class:`StagedRows`: rows on the
+        states and inputs of a linear recursion, evaluated through it), then for each ``(P, D)`` of ``factored``
+        the rows ``D P`` (evaluated as ``D (P z)``; all ``P`` are stacked into one product). Given unnormalised, as
+        the rows of ``A_static``; the core normalises them. Checked against ``A_static`` (relative 1e-9 on random
+        points): a description that does not reproduce the rows is refused."""
         n = self.n
         sel = np.zeros(0, dtype=np.intp) if select is None else np.asarray(select, dtype=np.intp).ravel()
         D0 = np.zeros((0, n)) if dense is None else np.asarray(dense, dtype=float).reshape(-1, n)
         blocks = [(np.asarray(P, dtype=float).reshape(-1, n), np.asarray(D, dtype=float)) for P, D in factored or []]
-        rows = sel.size + D0.shape[0] + sum(D.shape[0] for _, D in blocks)
+        nst = 0 if staged is None else staged.check(n)
+        rows = sel.size + D0.shape[0] + nst + sum(D.shape[0] for _, D in blocks)
         if rows != self.ms or any(D.shape[1] != P.shape[0] for P, D in blocks) or (sel >= n).any() or (sel < 0).any():
             raise ConfigurationError(f"set_static_blocks: the blocks describe {rows} rows of {n} columns; the core has "
                                      f"{self.ms} constant rows")
         sc = self.static_scale
         o = sel.size + D0.shape[0]
+        st_scaled = None
+        if staged is not None:
+            st_scaled = staged._replace(coef=staged.coef * sc[o : o + nst, None])
+            o += nst
         scaled = []
         for P, D in blocks:
             scaled.append((P, D * sc[o : o + D.shape[0], None]))
             o += D.shape[0]
         kf_old, ki_old = self._kf, self._ki
         o_ha = int(ki_old[_k.Q_OHA])
-        ha = kf_old[o_ha : o_ha + self.ms * n].reshape(self.ms, n)  # the rows' H⁻¹Â_iᵀ do not change
-        self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled, ha)
+        ha = kf_old[o_ha : o_ha + self.ms * n].reshape(self.ms, n).copy()  # the rows' H⁻¹Â_iᵀ do not change
+        self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled, ha, st_scaled)
         rng = np.random.default_rng(0)
         for _ in range(3):
             z = rng.standard_normal(size=(n,))
@@ -303,13 +338,14 @@ class VerifiedQP:
             ref = self._A[: self.ms] @ z
             if not np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.abs(ref).max(initial=0.0)))):
                 self._kf, self._ki = kf_old, ki_old
+                self._dyn_hinv_view()
                 raise ConfigurationError("set_static_blocks: the blocks do not reproduce the constant rows (largest "
                                          f"difference {float(np.abs(got - ref).max()):.3g})")
 
     def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]],
-              ha: Array) -> None:
+              ha: Array, staged: StagedRows | None = None) -> None:
         """The kernel's packed data (``_kf`` floats, ``_ki`` ints; layout in ``rampc._kernel``); ``ha`` holds
-        ``H⁻¹Â_iᵀ`` of the constant rows."""
+        ``H⁻¹Â_iᵀ`` of the constant rows (followed by room for the dynamic rows': :attr:`dynamic_hinv_rows`)."""
         n, m = self.n, self.m
         fl: list[Array] = []
         pos = 0
@@ -322,7 +358,7 @@ class VerifiedQP:
             return o
 
         o_hinv = put(self._Hinv)
-        o_ha = put(ha)
+        o_ha = put(np.vstack([ha, np.zeros((self.md, n))]))
         o_selsc = put(np.ones(0) if sel_sc is None else sel_sc)
         o_dense = put(dense)
         P = np.vstack([P for P, _ in blocks]) if blocks else np.zeros((0, n))
@@ -332,7 +368,21 @@ class VerifiedQP:
         for Pk, D in blocks:
             blk += [D.shape[0], w0, Pk.shape[0], put(D.T)]  # Dᵀ: evaluated as a sum of its rows
             w0 += Pk.shape[0]
-        ki = np.zeros(_k.Q_HEADER + sel.size + len(blk) + m, dtype=np.int64)
+        st_hdr: list[int] = []
+        st_int: list[Index] = []
+        if staged is not None:  # the non-zeros of [A B] and of the coefficients, by rows; ints after the header
+            nx, nu = staged.B.shape
+            AB = np.hstack([staged.A, staged.B])
+            C = np.asarray(staged.coef, dtype=float)
+            st_hdr = [staged.horizon, nx, nu, -1 if staged.x0_col is None else int(staged.x0_col),
+                      put(AB[AB != 0]), put(C[C != 0])]
+            for M in (AB, C):
+                nzr, nzc = np.nonzero(M)
+                st_int += [np.concatenate([[0], np.cumsum(np.bincount(nzr, minlength=M.shape[0]))]), nzc]
+            st_int.append(np.asarray(staged.stages, dtype=np.int64))
+            st_hdr += [0] * (len(st_int))  # the ki offsets, set below
+        n_st = len(st_hdr) + sum(v.size for v in st_int)
+        ki = np.zeros(_k.Q_HEADER + sel.size + len(blk) + m + n_st, dtype=np.int64)
         ki[[_k.Q_M, _k.Q_MS, _k.Q_N, _k.Q_NSEL, _k.Q_ND, _k.Q_NP, _k.Q_NBLK]] = (
             m, self.ms, n, sel.size, dense.shape[0], P.shape[0], len(blocks))
         ki[[_k.Q_OHINV, _k.Q_OSELSC, _k.Q_ODENSE, _k.Q_OP]] = (o_hinv, o_selsc, o_dense, o_p)
@@ -343,10 +393,27 @@ class VerifiedQP:
         ki[_k.Q_NUPD] = self._updates
         ki[_k.Q_OHA] = o_ha
         if self._succ is not None:
-            ki[h + sel.size + len(blk) :] = self._succ
+            ki[h + sel.size + len(blk) : h + sel.size + len(blk) + m] = self._succ
             ki[_k.Q_HASSUCC] = 1
+        if staged is not None:
+            o_st = h + sel.size + len(blk) + m
+            o = o_st + len(st_hdr)
+            for j, v in enumerate(st_int):  # (ST_IABP, ST_IABC, ST_ICP, ST_ICC, ST_ISTG)
+                st_hdr[_k.ST_IABP + j] = o
+                ki[o : o + v.size] = v
+                o += v.size
+            ki[o_st : o_st + len(st_hdr)] = st_hdr
+            ki[_k.Q_IST], ki[_k.Q_NST] = o_st, staged.coef.shape[0]
         self._kf = np.concatenate(fl) if fl else np.zeros(0)
         self._ki = ki
+        self._dyn_hinv_view()
+
+    def _dyn_hinv_view(self) -> None:
+        o = int(self._ki[_k.Q_OHA]) + self.ms * self.n
+        self.dynamic_hinv_rows = self._kf[o : o + self.md * self.n].reshape(self.md, self.n)
+        """``H⁻¹Â_iᵀ`` of the normalised dynamic rows (m_d, n): a view a caller of :meth:`solve_buffered` may
+        write with :attr:`dynamic_rows` (then ``dynamic_hinv=True``), so that an active-set solve takes them
+        instead of computing ``H⁻¹Â_iᵀ`` (``O(n²)`` per row)."""
 
     def set_active_set_updates(self, n: int) -> None:
         """The number of dual active-set updates tried before DAQP (≥ 0; 0: straight to DAQP after the previous
@@ -497,14 +564,26 @@ class VerifiedQP:
         return self.solve_buffered(f, zu, warm=warm)
 
     def solve_buffered(
-        self, f: Array | Callable[[], Array], zu: Array | None = None, *, warm: bool = True
+        self, f: Array | Callable[[], Array], zu: Array | None = None, *, warm: bool = True,
+        dynamic_hinv: bool = False,
     ) -> QPResult:
         """:meth:`solve` on the data the caller wrote in place: :attr:`bl_buffer`, :attr:`bu_buffer` (the bounds
         of the normalised rows) and :attr:`dynamic_rows` (normalised, ``‖row‖ = 1``, or all-zero).
 
         ``f`` may be a zero-argument callable returning the linear term; it is then evaluated only when a DAQP
         solve or a stationarity check needs it, and ``zu = −H⁻¹f`` must be given.
+
+        ``dynamic_hinv=True``: the caller also wrote :attr:`dynamic_hinv_rows` = ``H⁻¹Â_iᵀ`` of these dynamic rows
+        (this call only; by default the core computes them). The candidates' stationarity rests on them (it holds
+        by construction when they are exact), so pass it only with rows computed from the same ``Â_i``.
         """
+        self._ki[_k.Q_HDYN] = 1 if dynamic_hinv else 0
+        try:
+            return self._solve_buffered(f, zu, warm)
+        finally:
+            self._ki[_k.Q_HDYN] = 0
+
+    def _solve_buffered(self, f: Array | Callable[[], Array], zu: Array | None, warm: bool) -> QPResult:
         bl_s, bu_s = self.bl_buffer, self.bu_buffer
         if callable(f):
             if zu is None:
