@@ -365,7 +365,10 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             succ = ki[ki[Q_ISUCC] : ki[Q_ISUCC] + m]
             nxt = succ[g_act]
             has = nxt >= 0
-            act, side = _sorted_set(np.concatenate((nxt[has], g_act)), np.concatenate((g_side[has], g_side)))
+            # the image alone (rows without a stage are their own image): with the previous set beside it, the
+            # rows of consecutive stages (near-parallel half-planes) took alternating signs and the updates more
+            # solves (quadrotor at N = 50: 4.2 instead of 6.9 active-set solves per step)
+            act, side = _sorted_set(nxt[has], g_side[has])
             if act.size == g_act.size and (act == g_act).all():
                 break
         if act.size > n or not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
@@ -378,7 +381,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             s_act, s_side = act.copy(), side.copy()
             s_z[:], s_lam[: act.size], s_az[:], s_t1[:] = z, lam[: act.size], az, t1
     if found == NONE and best < math.inf:
-        # dual active-set updates from the better candidate: drop the wrong-sign rows, add the most violated
+        # dual active-set updates from the better candidate: drop the most wrong-sign row, add the most violated
         act, side = s_act, s_side
         z[:], az[:], t1[:] = s_z, s_az, s_t1
         lam[: act.size] = s_lam[: act.size]
@@ -396,6 +399,10 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             violated = t1[i_max] > tol_p
             if not violated and keep.all():
                 break
+            if not keep.all():  # drop only the row of the most wrong-sign multiplier (dropping all of them at
+                # once removed every other row of a stretch of near-parallel rows, to be added back one per solve)
+                keep[:] = True
+                keep[np.argmin(lam[: act.size] * side)] = False
             if violated:
                 new_act = np.append(act[keep], i_max)
                 new_side = np.append(side[keep], 1 if az[i_max] > bb[m + i_max] else -1)

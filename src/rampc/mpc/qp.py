@@ -6,8 +6,8 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
 1. **Candidate active set.** First the active set of the previous *verified* solve (the warm start; the only
    state this object keeps, dropped after any failure and by :meth:`VerifiedQP.reset`); then, when the caller
    gave a successor map (:meth:`VerifiedQP.set_successors`: the MPC's rows one stage earlier, because its
-   plan moves one stage per step), that set together with its image. From the better of the two (smaller
-   violation), up to ``active_set_updates`` dual active-set updates: drop the rows with a wrong-sign
+   plan moves one stage per step), the image of that set. From the better of the two (smaller
+   violation), up to ``active_set_updates`` dual active-set updates: drop the row with the most wrong-sign
    multiplier, add the most violated row, solve on the new set (a repeated set ends them). If none verifies:
    DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to activity at the
    candidate point — enlarged by every violated row and solved again, at most ``screening_rounds`` times;
@@ -182,7 +182,7 @@ class VerifiedQP:
     screening_rounds
         screened attempts before all rows are used.
     active_set_updates
-        dual active-set updates of the best candidate (drop the wrong-sign rows, add the most
+        dual active-set updates of the best candidate (drop the most wrong-sign row, add the most
         violated row) tried before DAQP; each result is verified like any other. 32 by default: in the
         quadrotor's closed loop past the obstacle at N = 50, every step's active set was found within 32 (up to
         16 on a fifth of the steps), each update costing a few tens of µs where DAQP costs milliseconds.
@@ -285,7 +285,7 @@ class VerifiedQP:
 
     def set_successors(self, succ: Index) -> None:
         """A guess of how the active set moves between consecutive solves: row ``i`` continues as row ``succ[i]``
-        (``−1``: no successor). After the previous active set fails, the previous set together with its image
+        (``−1``: no successor). After the previous active set fails, the image of the previous set
         under this map is tried (verified like any candidate; the answer never depends on it)."""
         succ = np.asarray(succ, dtype=np.int64).ravel()
         if succ.size != self.m or (succ >= self.m).any() or (succ < -1).any():
@@ -596,7 +596,7 @@ class VerifiedQP:
                 zu = -(self._Hinv @ f_arr)
         iters, t_solver = 0, 0.0
         # 1. the previous verified active set, then its successor (the rows one stage earlier, when the caller
-        # gave the map), then dual active-set updates of the better of the two (drop the rows with a wrong-sign
+        # gave the map), then dual active-set updates of the better of the two (drop the row with the most wrong-sign
         # multiplier, add the most violated row; a repeated set ends them) — each candidate verified on every
         # row (primal, dual, complementarity; stationarity holds by construction), in the kernel
         g_act, g_side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
