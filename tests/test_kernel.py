@@ -325,3 +325,19 @@ def test_dynamic_hinv_rows_are_used_for_one_call_only_and_give_the_same_answers(
         np.testing.assert_allclose(res.z[: mpc.nu], sol.u0, atol=1e-7)
         plan = sol.x_plan
         x = sol.x_plan[1] + rng.normal(scale=0.005, size=mpc.nx)
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_the_plan_by_the_recursion_equals_the_condensed_prediction(kind: str) -> None:
+    """_plan's states (the model's recursion, ``rampc._kernel.rollout``) = ``M_x z (+ Φ x)``, compiled and plain."""
+    mpc = quad_mpc(kind)
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        z = rng.normal(size=mpc.nz)
+        x = rng.normal(size=mpc.nx)
+        U, x0, X = mpc._plan(z, x)
+        ref = mpc._Mx @ z + (0.0 if mpc.tube else mpc._Phi @ x)
+        np.testing.assert_allclose(X.ravel(), ref, rtol=1e-12, atol=1e-12 * (1 + np.abs(ref).max()))
+        np.testing.assert_array_equal(X[0], z[mpc.N * mpc.nu : mpc.N * mpc.nu + mpc.nx] if mpc.tube else x)
+        outs = _both(K.rollout, *mpc._ab_csr, np.ascontiguousarray(x0), U, np.empty_like(X))
+        _close(outs[0][1][5], outs[1][1][5])

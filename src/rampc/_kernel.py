@@ -128,6 +128,23 @@ def _staged_rows(kf: Any, ki: Any, z: Any, out: Any) -> None:
 
 
 @_jit
+def rollout(ptr: Any, col: Any, val: Any, x0: Any, U: Any, X: Any) -> None:
+    """The plan's states ``X[i+1] = A X[i] + B U[i]`` from ``X[0] = x0`` (``X`` (N+1, nx), ``U`` (N, nu));
+    ``[A B]`` by the non-zeros of its rows (``ptr``, ``col``, ``val``): ``O(N nnz)`` instead of the condensed
+    ``M_x z`` (``O(N² nx nu)``, the largest matrix the step would read)."""
+    N, nu = U.shape
+    nx = x0.size
+    X[0] = x0
+    for i in range(N):
+        for r in range(nx):
+            v = 0.0
+            for q in range(ptr[r], ptr[r + 1]):
+                c = col[q]
+                v += val[q] * (X[i, c] if c < nx else U[i, c - nx])
+            X[i + 1, r] = v
+
+
+@_jit
 def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
     """``Â z`` for every row (the constant rows by blocks, then the dynamic rows), written into ``out`` (m,)."""
     m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]

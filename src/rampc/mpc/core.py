@@ -640,6 +640,10 @@ class LinearMPC:
         self._s0 = int(self._stages[0])
         self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
         self.n_constraints = m
+        AB = np.hstack([self.A, self.B])  # [A B] by the non-zeros of its rows (the plan's recursion, _plan)
+        nzr, nzc = np.nonzero(AB)
+        self._ab_csr = (np.concatenate([[0], np.cumsum(np.bincount(nzr, minlength=nx))]).astype(np.int64),
+                        nzc.astype(np.int64), np.ascontiguousarray(AB[nzr, nzc]))
         self._setup_step_maps()
         self._setup_successors(ubounded, Fp.shape[0] if Fp.size else 0)
         self._prev: MPCSolution | None = None
@@ -867,15 +871,14 @@ class LinearMPC:
         raise AssertionError(f"the kernel refused an input (code {code}) that _limited accepts")  # pragma: no cover
 
     def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
+        """The plan ``(U, x_0, X)`` of a solution z: the states by the model's recursion from x_0 (z's for the
+        tube MPC, the measurement for the nominal one), the same states as ``M_x z (+ Φ x)``."""
         nU = self._nU
         U = z[:nU].reshape(self.N, self.nu)
-        X = self._Mx @ z
-        if self.tube:
-            x0 = z[nU : nU + self.nx]
-        else:
-            x0 = x.copy()
-            X = X + self._Phi @ x
-        return U, x0, X.reshape(self.N + 1, self.nx)
+        x0 = z[nU : nU + self.nx] if self.tube else x.copy()
+        X = np.empty((self.N + 1, self.nx))
+        _k.rollout(*self._ab_csr, np.ascontiguousarray(x0), U, X)
+        return U, x0, X
 
     def solve(
         self,
