@@ -132,7 +132,7 @@ def rollout(ptr: Any, col: Any, val: Any, x0: Any, U: Any, X: Any) -> None:
     """The plan's states ``X[i+1] = A X[i] + B U[i]`` from ``X[0] = x0`` (``X`` (N+1, nx), ``U`` (N, nu));
     ``[A B]`` by the non-zeros of its rows (``ptr``, ``col``, ``val``): ``O(N nnz)`` instead of the condensed
     ``M_x z`` (``O(N² nx nu)``, the largest matrix the step would read)."""
-    N, nu = U.shape
+    N = U.shape[0]
     nx = x0.size
     X[0] = x0
     for i in range(N):
