@@ -1,6 +1,9 @@
 """Benchmark: the whole control step (3 × ℓ1 + the 3-axis tube MPC with one half-plane per stage), measured
 in a closed loop with the quadrotor simulated between steps, then replayed — interleaved, the same recorded
-problems — through every route a user could pick:
+problems — through every route a user could pick, twice: *tight* (each route on a block of ``--block``
+consecutive problems before the next route takes the same ones; the route order rotates from block to block:
+a controller running alone) and *every step* (each problem through every route in turn: each route starts its
+step with data and code the others, cvxpy above all, evicted from the caches):
 
 * ``rampc_full_step``: closed loop ``ComposedController.step(t, x, reference)`` (window and half-planes built by
   the controller, tube MPC, 3 ℓ1 updates); in the replay ``step_window`` on the recorded window; verification included;
@@ -15,7 +18,7 @@ Every route's applied input is compared with rampc's verified solution (max |Δu
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
 steps are dropped (cvxpy compiles, caches warm). Also: the ℓ1 update per axis, the tube's construction.
 
-    python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--readme]
+    python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--block 50] [--readme]
 
 Results: ``benchmarks/results/mpc.json``; ``--readme`` rewrites the table between the README's markers.
 """
@@ -199,88 +202,130 @@ def record_closed_loop(N: int, steps: int, seed: int) -> dict:
     return {"cfg": cfg, "problems": problems, "t_loop": t_loop, "t_loop_mpc": t_loop_mpc, "u_loop": u_loop}
 
 
-def run(N: int, steps: int, seed: int) -> dict:
-    loop = record_closed_loop(N, steps, seed)
-    cfg, problems, u_loop = loop["cfg"], loop["problems"], loop["u_loop"]
-    t_loop, t_loop_mpc = loop["t_loop"], loop["t_loop_mpc"]
-    # ---- replay, interleaved
+def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict, dict]:
+    """Fresh objects for every route, and per route a callable ``k ↦ (seconds, applied input or None)`` on the
+    recorded problem k (each object sees the problems in their order: its warm start is the previous one's)."""
     rep = make_controller("rampc", cfg, W_BENCH)
     rep.reset(problems[0][0])
     mpc = make_controller("rampc", cfg, W_BENCH).mpc
     cfg_nt = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, terminal_set="none"))
     mpc_nt = make_controller("rampc", cfg_nt, W_BENCH).mpc
     cvx = CvxpyMPC(mpc, high_accuracy=False)
-    exact = CvxpyMPC(mpc, high_accuracy=True)
     osq = OSQPDirect(mpc)
     lean = [lean_daqp_data(make_controller("rampc", cfg, W_BENCH).mpc, *p) for p in problems]
-    times: dict[str, list[float]] = {r: [] for r in ROUTES}
+    info = {"full_equal": True, "paths": {}}
+
+    def full(k: int):
+        xk, window, hp = problems[k]
+        t0 = time.perf_counter()
+        co = rep.step_window(xk, window, hp)
+        dt = time.perf_counter() - t0
+        info["full_equal"] &= bool(np.array_equal(co.u, u_loop[k]))
+        return dt, co.r
+
+    def mpc_alone(k: int):
+        xk, window, hp = problems[k]
+        t0 = time.perf_counter()
+        sol = mpc.solve(xk, window, halfplanes=hp)
+        dt = time.perf_counter() - t0
+        info["paths"][sol.path] = info["paths"].get(sol.path, 0) + 1
+        return dt, (sol.u if sol.ok else None)
+
+    def no_terminal(k: int):
+        xk, window, hp = problems[k]
+        t0 = time.perf_counter()
+        mpc_nt.solve(xk, window, halfplanes=hp)
+        return time.perf_counter() - t0, None  # another problem: not compared with the terminal-set solution
+
+    def osqp_route(k: int):
+        xk, window, hp = problems[k]
+        t0 = time.perf_counter()
+        u = osq.solve(xk, window, hp)
+        return time.perf_counter() - t0, u
+
+    def cvxpy_route(k: int):
+        xk, window, hp = problems[k]
+        t0 = time.perf_counter()
+        st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
+        return time.perf_counter() - t0, (u_c if st == "optimal" else None)
+
+    def daqp_route(k: int):
+        H, v, M, bu, bl, Rinv = lean[k]
+        t0 = time.perf_counter()
+        y, _f, flag, _i = daqp.solve(H, v, M, bu, bl)
+        dt = time.perf_counter() - t0
+        if flag != 1:
+            return dt, None
+        z = Rinv @ y
+        xk = problems[k][0]
+        return dt, z[: mpc.nu] + mpc.K @ (xk - z[mpc.N * mpc.nu : mpc.N * mpc.nu + mpc.nx])
+
+    routes = {"rampc_full_step": full, "rampc_mpc": mpc_alone, "rampc_mpc_no_terminal": no_terminal,
+              "osqp_direct": osqp_route, "cvxpy": cvxpy_route, "daqp_lean": daqp_route}
+    return routes, info
+
+
+def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tuple[dict, dict, dict, dict]:
+    """Every route on the recorded problems, interleaved: ``block`` consecutive problems per route before the
+    next route takes the same ones (the order of the routes rotates from block to block). ``block = 1``: each
+    problem through every route in turn (each route's data and code evicted from the caches by the others at
+    every step); larger blocks: a tight loop per route, as in a controller that runs alone."""
+    routes, info = make_routes(cfg, problems, u_loop)
+    times: dict[str, list[float]] = {r: [None] * len(problems) for r in ROUTES}  # type: ignore[misc]
+    ur: dict[str, list] = {r: [None] * len(problems) for r in ROUTES}
+    starts = list(range(0, len(problems), block))
+    for b, k0 in enumerate(starts):
+        order = ROUTES[b % len(ROUTES):] + ROUTES[: b % len(ROUTES)]
+        for route in order:
+            f = routes[route]
+            for k in range(k0, min(k0 + block, len(problems))):
+                times[route][k], ur[route][k] = f(k)
+    return times, ur, info, routes
+
+
+def run(N: int, steps: int, seed: int, block: int) -> dict:
+    loop = record_closed_loop(N, steps, seed)
+    cfg, problems, u_loop = loop["cfg"], loop["problems"], loop["u_loop"]
+    t_loop, t_loop_mpc = loop["t_loop"], loop["t_loop_mpc"]
+    mpc = make_controller("rampc", cfg, W_BENCH).mpc
+    exact = CvxpyMPC(mpc, high_accuracy=True)
+    # ---- replay interleaved at every step (cold caches), then in blocks (tight loops)
+    times, ur, info, _ = replay(cfg, problems, u_loop, 1)
+    times_t, ur_t, info_t, _ = replay(cfg, problems, u_loop, block)
     du = {r: 0.0 for r in ROUTES}
     fails = {r: 0 for r in ROUTES}
     du_exact = 0.0
-    full_equal = True
-    paths: dict[str, int] = {}
     for k, (xk, window, hp) in enumerate(problems):
-        order = ROUTES[k % len(ROUTES):] + ROUTES[: k % len(ROUTES)]
-        ur: dict[str, np.ndarray | None] = {}
-        for route in order:
-            if route == "rampc_full_step":
-                t0 = time.perf_counter()
-                co = rep.step_window(xk, window, hp)
-                times[route].append(time.perf_counter() - t0)
-                full_equal &= bool(np.array_equal(co.u, u_loop[k]))
-                ur[route] = co.r
-            elif route == "rampc_mpc":
-                t0 = time.perf_counter()
-                sol = mpc.solve(xk, window, halfplanes=hp)
-                times[route].append(time.perf_counter() - t0)
-                ur[route] = sol.u if sol.ok else None
-                paths[sol.path] = paths.get(sol.path, 0) + 1
-            elif route == "rampc_mpc_no_terminal":
-                t0 = time.perf_counter()
-                mpc_nt.solve(xk, window, halfplanes=hp)
-                times[route].append(time.perf_counter() - t0)
-                ur[route] = None  # another problem: not compared with the terminal-set solution
-            elif route == "osqp_direct":
-                t0 = time.perf_counter()
-                ur[route] = osq.solve(xk, window, hp)
-                times[route].append(time.perf_counter() - t0)
-            elif route == "cvxpy":
-                t0 = time.perf_counter()
-                st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
-                times[route].append(time.perf_counter() - t0)
-                ur[route] = u_c if st == "optimal" else None
-            else:
-                H, v, M, bu, bl, Rinv = lean[k]
-                t0 = time.perf_counter()
-                y, _f, flag, _i = daqp.solve(H, v, M, bu, bl)
-                times[route].append(time.perf_counter() - t0)
-                if flag == 1:
-                    z = Rinv @ y
-                    ur[route] = z[: mpc.nu] + mpc.K @ (xk - z[mpc.N * mpc.nu : mpc.N * mpc.nu + mpc.nx])
-                else:
-                    ur[route] = None
-        ref_u = ur["rampc_mpc"]
+        ref_u = ur["rampc_mpc"][k]
         for route in ROUTES:
             if route == "rampc_mpc_no_terminal":
                 continue
-            if ur[route] is None or ref_u is None:
+            if ur[route][k] is None or ref_u is None:
                 fails[route] += 1
             else:
-                du[route] = max(du[route], float(np.max(np.abs(ur[route] - ref_u))))
+                du[route] = max(du[route], float(np.max(np.abs(ur[route][k] - ref_u))))
+        if ref_u is not None and ur_t["rampc_mpc"][k] is not None:
+            du["rampc_mpc_tight_vs_interleaved"] = max(du.get("rampc_mpc_tight_vs_interleaved", 0.0),
+                                                       float(np.max(np.abs(ur_t["rampc_mpc"][k] - ref_u))))
         if k % 10 == 0 and ref_u is not None:
             st, u_e, *_ = exact.solve(xk, window, halfplanes=hp)
             if st == "optimal":
                 du_exact = max(du_exact, float(np.max(np.abs(u_e - ref_u))))
     out: dict = {"horizon": N, "steps": steps, "n_constraints": mpc.n_constraints, "n_variables": mpc.nz,
-                 "n_constraints_no_terminal": mpc_nt.n_constraints,
+                 "n_constraints_no_terminal": make_controller("rampc", dataclasses.replace(
+                     cfg, mpc=dataclasses.replace(cfg.mpc, terminal_set="none")), W_BENCH).mpc.n_constraints,
                  "closed_loop": {"rampc_full_step": stats(t_loop), "rampc_mpc": stats(t_loop_mpc)},
                  "replay": {r: stats(times[r]) for r in ROUTES},
+                 "replay_tight": {r: stats(times_t[r]) for r in ROUTES},
+                 "replay_tight_block": block,
                  "max_abs_du_vs_rampc": du, "failures": fails,
                  "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
-                 "replay_full_step_bit_identical_to_closed_loop": full_equal, "rampc_paths": paths}
-    base = out["replay"]["osqp_direct"]["median_ms"]
-    for r in ROUTES:
-        out["replay"][r]["x_osqp_direct"] = out["replay"][r]["median_ms"] / base
+                 "replay_full_step_bit_identical_to_closed_loop": bool(info["full_equal"] and info_t["full_equal"]),
+                 "rampc_paths": info["paths"]}
+    for key in ("replay", "replay_tight"):
+        base = out[key]["osqp_direct"]["median_ms"]
+        for r in ROUTES:
+            out[key][r]["x_osqp_direct"] = out[key][r]["median_ms"] / base
     return out
 
 
@@ -337,21 +382,33 @@ def l1_and_build(cfg: ScenarioConfig) -> dict:
 
 
 def readme_table(results: dict) -> str:
-    lines = ["| N | rows | closed loop: full step | replay: full step | rampc MPC | rampc MPC, no terminal set | "
+    lines = ["| N | rows | replay | closed loop: full step | full step | rampc MPC | rampc MPC, no terminal set | "
              "OSQP direct | cvxpy | DAQP alone | max \\|Δu\\| OSQP / cvxpy / vs exact |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["horizons"]:
-        rp, cl = r["replay"], r["closed_loop"]
+        cl = r["closed_loop"]
         f = lambda d: f"{d['median_ms']:.3f} / {d['p99_ms']:.3f}"  # noqa: E731
         du = r["max_abs_du_vs_rampc"]
-        lines.append(
-            f"| {r['horizon']} | {r['n_constraints']} | {f(cl['rampc_full_step'])} | {f(rp['rampc_full_step'])} | "
-            f"{f(rp['rampc_mpc'])} | {f(rp.get('rampc_mpc_no_terminal', rp['rampc_mpc']))} | "
-            f"{f(rp['osqp_direct'])} | {f(rp['cvxpy'])} | {f(rp['daqp_lean'])} | "
-            f"{du['osqp_direct']:.1e} / {du['cvxpy']:.1e} / {r['rampc_vs_cvxpy_high_accuracy_max_abs_du']:.1e} |")
+        for key, label in (("replay_tight", f"tight (blocks of {r.get('replay_tight_block', 50)})"),
+                           ("replay", "every step")):
+            if key not in r:
+                continue
+            rp = r[key]
+            first = key == "replay_tight" or "replay_tight" not in r
+            lines.append(
+                f"| {r['horizon'] if first else ''} | {r['n_constraints'] if first else ''} | {label} | "
+                f"{f(cl['rampc_full_step']) if first else ''} | {f(rp['rampc_full_step'])} | "
+                f"{f(rp['rampc_mpc'])} | {f(rp.get('rampc_mpc_no_terminal', rp['rampc_mpc']))} | "
+                f"{f(rp['osqp_direct'])} | {f(rp['cvxpy'])} | {f(rp['daqp_lean'])} | "
+                + (f"{du['osqp_direct']:.1e} / {du['cvxpy']:.1e} / {r['rampc_vs_cvxpy_high_accuracy_max_abs_du']:.1e} |"
+                   if first else " |"))
     m = results["misc"]
     lines.append("")
-    lines.append(f"Median / p99 per step in ms. ℓ1 update: {m['l1_step_us_floats']:.2f} µs per axis "
+    lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
+                 "before the next route takes them (a controller running alone); *every step*: each problem through "
+                 "every route in turn, so that each route starts with caches the others emptied.")
+    lines.append("")
+    lines.append(f"ℓ1 update: {m['l1_step_us_floats']:.2f} µs per axis "
                  f"({m['l1_step_us_ndarray']:.2f} µs through `step(ndarray)`). Default tube construction (mRPI + "
                  f"certificate, tightening, invariant set for tracking, QP build): {m['tube_build_ms_median']:.0f} ms "
                  f"for a new design, {m['tube_build_ms_cached_terminal_set']:.0f} ms when the set is cached, "
@@ -364,15 +421,17 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--horizons", type=int, nargs="+", default=[20, 50])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--block", type=int, default=50, help="problems per route in the tight replay")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "mpc.json"))
     ap.add_argument("--readme", action="store_true", help="rewrite the README's benchmark table")
     args = ap.parse_args()
     res = {"machine": f"{platform.processor() or platform.machine()}, Python {platform.python_version()}",
            "seed": args.seed, "horizons": []}
     for N in args.horizons:
-        r = run(N, args.steps, args.seed)
+        r = run(N, args.steps, args.seed, args.block)
         res["horizons"].append(r)
-        print(json.dumps({k: r[k] for k in ("horizon", "closed_loop", "replay", "max_abs_du_vs_rampc", "failures",
+        print(json.dumps({k: r[k] for k in ("horizon", "closed_loop", "replay", "replay_tight", "max_abs_du_vs_rampc",
+                                            "failures",
                                             "rampc_vs_cvxpy_high_accuracy_max_abs_du", "rampc_paths",
                                             "replay_full_step_bit_identical_to_closed_loop")}, indent=1), flush=True)
     res["misc"] = l1_and_build(ScenarioConfig())
