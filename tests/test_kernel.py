@@ -294,6 +294,8 @@ def test_staged_rows_equal_the_rows_written_out_in_z(seed: int) -> None:
         bad[0, nx:] = 0.0
     with pytest.raises(ConfigurationError, match="do not reproduce"):
         qp.set_static_blocks(None, None, None, StagedRows(A, B, N, x0_col, stages, bad))
+    with pytest.raises(ConfigurationError, match="do not fit"):  # B not a matrix
+        qp.set_static_blocks(None, None, None, StagedRows(A, B.ravel(), N, x0_col, stages, coef))
     with pytest.raises(ConfigurationError, match="do not fit"):  # a coefficient too many per row
         qp.set_static_blocks(None, None, None, StagedRows(A, B, N, x0_col, stages, np.hstack([coef, coef[:, :1]])))
     with pytest.raises(ConfigurationError, match=r"do not fit|do not reproduce"):  # another horizon

@@ -152,14 +152,15 @@ class StagedRows(NamedTuple):
 
     def check(self, n: int) -> int:
         """The number of rows; refuses a description that does not fit a z of ``n`` entries."""
-        nx, nu = np.shape(self.B)
+        shape_b = np.shape(self.B)
+        nx, nu = shape_b if len(shape_b) == 2 else (-1, -1)
         N = int(self.horizon)
         st = np.asarray(self.stages)
-        ok = (np.shape(self.A) == (nx, nx) and np.shape(self.coef) == (st.size, nx + nu) and N * nu <= n
-              and (st.size == 0 or (st.min() >= 0 and st.max() <= N))
+        ok = (nx > 0 and nu > 0 and np.shape(self.A) == (nx, nx) and np.shape(self.coef) == (st.size, nx + nu)
+              and N * nu <= n and (st.size == 0 or (st.min() >= 0 and st.max() <= N))
               and (self.x0_col is None or 0 <= int(self.x0_col) <= n - nx))
         if not ok:
-            raise ConfigurationError(f"set_static_blocks: staged rows do not fit (A {np.shape(self.A)}, B {(nx, nu)}, "
+            raise ConfigurationError(f"set_static_blocks: staged rows do not fit (A {np.shape(self.A)}, B {shape_b}, "
                                      f"horizon {N}, coefficients {np.shape(self.coef)}, n = {n})")
         return int(st.size)
 
