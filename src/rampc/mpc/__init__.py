@@ -2,8 +2,8 @@
 
 from rampc.mpc.core import LinearMPC, MPCSolution, StageConstraints
 from rampc.mpc.nominal import NominalMPC
-from rampc.mpc.qp import KKTReport, QPResult, VerifiedQP
+from rampc.mpc.qp import KKTReport, QPResult, StagedRows, VerifiedQP
 from rampc.mpc.tube import TubeMPC
 
-__all__ = ["KKTReport", "LinearMPC", "MPCSolution", "NominalMPC", "QPResult", "StageConstraints", "TubeMPC",
-           "VerifiedQP"]
+__all__ = ["KKTReport", "LinearMPC", "MPCSolution", "NominalMPC", "QPResult", "StageConstraints", "StagedRows",
+           "TubeMPC", "VerifiedQP"]

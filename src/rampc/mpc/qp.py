@@ -411,10 +411,14 @@ class VerifiedQP:
 
     def _dyn_hinv_view(self) -> None:
         o = int(self._ki[_k.Q_OHA]) + self.ms * self.n
-        self.dynamic_hinv_rows = self._kf[o : o + self.md * self.n].reshape(self.md, self.n)
+        self._dyn_hinv = self._kf[o : o + self.md * self.n].reshape(self.md, self.n)
+
+    @property
+    def dynamic_hinv_rows(self) -> Array:
         """``H⁻¹Â_iᵀ`` of the normalised dynamic rows (m_d, n): a view a caller of :meth:`solve_buffered` may
         write with :attr:`dynamic_rows` (then ``dynamic_hinv=True``), so that an active-set solve takes them
         instead of computing ``H⁻¹Â_iᵀ`` (``O(n²)`` per row)."""
+        return self._dyn_hinv
 
     def set_active_set_updates(self, n: int) -> None:
         """The number of dual active-set updates tried before DAQP (≥ 0; 0: straight to DAQP after the previous
