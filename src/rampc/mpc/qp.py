@@ -141,7 +141,23 @@ class StagedRows(NamedTuple):
     row r is ``coef[r] · [x_s; u_s]`` at its stage ``s = stages[r]`` (no input term at s = ``horizon``), with
     ``x_{i+1} = A x_i + B u_i``, ``u_i = z[i nu : (i+1) nu]`` and ``x_0 = z[x0_col : x0_col + nx]`` (``None``:
     x_0 = 0, a term of the measurement kept in the bounds). Evaluated through the recursion, ``O(N nx (nx + nu))``
-    for all the states, where the same rows written out in z cost ``O(n)`` each."""
+    for all the states, where the same rows written out in z cost ``O(n)`` each.
+
+    Parameters
+    ----------
+    A : ndarray
+        (nx, nx) the recursion's state matrix.
+    B : ndarray
+        (nx, nu) its input matrix.
+    horizon : int
+        N: the inputs ``u_0 … u_{N−1}`` are the first ``N nu`` entries of z; stages run 0 … N.
+    x0_col : int or None
+        Where x_0 sits in z (None: x_0 = 0).
+    stages : ndarray of int
+        (r,) each row's stage.
+    coef : ndarray
+        (r, nx + nu) each row's coefficients on ``[x_s; u_s]`` (unnormalised, as the row of ``A_static``).
+    """
 
     A: Array
     B: Array
