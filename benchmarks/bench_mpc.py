@@ -213,7 +213,7 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
     cvx = CvxpyMPC(mpc, high_accuracy=False)
     osq = OSQPDirect(mpc)
     lean = [lean_daqp_data(make_controller("rampc", cfg, W_BENCH).mpc, *p) for p in problems]
-    info = {"full_equal": True, "paths": {}}
+    info = {"full_equal": True, "paths": {}, "n_constraints_no_terminal": mpc_nt.n_constraints}
 
     def full(k: int):
         xk, window, hp = problems[k]
@@ -265,7 +265,7 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
     return routes, info
 
 
-def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tuple[dict, dict, dict, dict]:
+def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tuple[dict, dict, dict]:
     """Every route on the recorded problems, interleaved: ``block`` consecutive problems per route before the
     next route takes the same ones (the order of the routes rotates from block to block). ``block = 1``: each
     problem through every route in turn (each route's data and code evicted from the caches by the others at
@@ -280,7 +280,7 @@ def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tup
             f = routes[route]
             for k in range(k0, min(k0 + block, len(problems))):
                 times[route][k], ur[route][k] = f(k)
-    return times, ur, info, routes
+    return times, ur, info
 
 
 def run(N: int, steps: int, seed: int, block: int) -> dict:
@@ -290,8 +290,8 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
     mpc = make_controller("rampc", cfg, W_BENCH).mpc
     exact = CvxpyMPC(mpc, high_accuracy=True)
     # ---- replay interleaved at every step (cold caches), then in blocks (tight loops)
-    times, ur, info, _ = replay(cfg, problems, u_loop, 1)
-    times_t, ur_t, info_t, _ = replay(cfg, problems, u_loop, block)
+    times, ur, info = replay(cfg, problems, u_loop, 1)
+    times_t, ur_t, info_t = replay(cfg, problems, u_loop, block)
     du = {r: 0.0 for r in ROUTES}
     fails = {r: 0 for r in ROUTES}
     du_exact = 0.0
@@ -312,8 +312,7 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
             if st == "optimal":
                 du_exact = max(du_exact, float(np.max(np.abs(u_e - ref_u))))
     out: dict = {"horizon": N, "steps": steps, "n_constraints": mpc.n_constraints, "n_variables": mpc.nz,
-                 "n_constraints_no_terminal": make_controller("rampc", dataclasses.replace(
-                     cfg, mpc=dataclasses.replace(cfg.mpc, terminal_set="none")), W_BENCH).mpc.n_constraints,
+                 "n_constraints_no_terminal": info["n_constraints_no_terminal"],
                  "closed_loop": {"rampc_full_step": stats(t_loop), "rampc_mpc": stats(t_loop_mpc)},
                  "replay": {r: stats(times[r]) for r in ROUTES},
                  "replay_tight": {r: stats(times_t[r]) for r in ROUTES},

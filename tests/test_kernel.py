@@ -337,9 +337,10 @@ def test_the_plan_by_the_recursion_equals_the_condensed_prediction(kind: str) ->
     for _ in range(5):
         z = rng.normal(size=mpc.nz)
         x = rng.normal(size=mpc.nx)
-        U, x0, X = mpc._plan(z, x)
+        _U, x0, X = mpc._plan(z, x)
         ref = mpc._Mx @ z + (0.0 if mpc.tube else mpc._Phi @ x)
         np.testing.assert_allclose(X.ravel(), ref, rtol=1e-12, atol=1e-12 * (1 + np.abs(ref).max()))
         np.testing.assert_array_equal(X[0], z[mpc.N * mpc.nu : mpc.N * mpc.nu + mpc.nx] if mpc.tube else x)
-        outs = _both(K.rollout, *mpc._ab_csr, np.ascontiguousarray(x0), U, np.empty_like(X))
-        _close(outs[0][1][5], outs[1][1][5])
+        outs = _both(K.rollout, *mpc._ab_csr, np.ascontiguousarray(x0), z, mpc.nu, np.empty_like(X))
+        _close(outs[0][1][6], outs[1][1][6])
+        _close(outs[0][1][6], X)

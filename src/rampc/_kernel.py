@@ -92,47 +92,11 @@ def _vm(x: Any, MT: Any, out: Any) -> None:
 
 
 @_jit
-def _staged_rows(kf: Any, ki: Any, z: Any, out: Any) -> None:
-    """The staged rows ``c_rᵀ [x_s; u_s]`` (s = the row's stage; no input term at stage N) on the states of the
-    recursion ``x_{i+1} = A x_i + B u_i`` from ``x_0`` (z's entries at column ST_X0, or 0) with ``u_i =
-    z[i nu : (i+1) nu]``: ``O(N nx (nx + nu))`` for the states instead of a dense row each (plain loops: the
-    blocks are a few entries wide)."""
-    h = ki[Q_IST]
-    N, nx, nu, x0c = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU], ki[h + ST_X0]
-    nst = ki[Q_NST]
-    abv, cv = kf[ki[h + ST_OABV] :], kf[ki[h + ST_OCV] :]  # the non-zeros, by rows (CSR)
-    abp, abc = ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :]
-    cp, cc = ki[ki[h + ST_ICP] :], ki[ki[h + ST_ICC] :]
-    stage = ki[ki[h + ST_ISTG] :]
-    xu = np.empty((N + 1) * (nx + nu))  # [x_i; u_i] per stage (u_N = 0)
-    w = nx + nu
-    for j in range(nx):
-        xu[j] = z[x0c + j] if x0c >= 0 else 0.0
-    for i in range(N + 1):
-        o = i * w
-        for c in range(nu):
-            xu[o + nx + c] = z[i * nu + c] if i < N else 0.0
-        if i == N:
-            break
-        for r in range(nx):
-            v = 0.0
-            for q in range(abp[r], abp[r + 1]):
-                v += abv[q] * xu[o + abc[q]]
-            xu[o + w + r] = v
-    for r in range(nst):
-        o = stage[r] * w
-        v = 0.0
-        for q in range(cp[r], cp[r + 1]):
-            v += cv[q] * xu[o + cc[q]]
-        out[r] = v
-
-
-@_jit
-def rollout(ptr: Any, col: Any, val: Any, x0: Any, U: Any, X: Any) -> None:
-    """The plan's states ``X[i+1] = A X[i] + B U[i]`` from ``X[0] = x0`` (``X`` (N+1, nx), ``U`` (N, nu));
-    ``[A B]`` by the non-zeros of its rows (``ptr``, ``col``, ``val``): ``O(N nnz)`` instead of the condensed
-    ``M_x z`` (``O(N² nx nu)``, the largest matrix the step would read)."""
-    N = U.shape[0]
+def rollout(ptr: Any, col: Any, val: Any, x0: Any, u: Any, nu: int, X: Any) -> None:
+    """The states ``X[i+1] = A X[i] + B u_i`` from ``X[0] = x0`` (``X`` (N+1, nx); ``u_i = u[i nu : (i+1) nu]``,
+    u flat); ``[A B]`` by the non-zeros of its rows (``ptr``, ``col``, ``val``; columns ≥ nx are inputs):
+    ``O(N nnz)`` instead of the condensed ``M_x z`` (``O(N² nx nu)``, the largest matrix the step would read)."""
+    N = X.shape[0] - 1
     nx = x0.size
     X[0] = x0
     for i in range(N):
@@ -140,8 +104,35 @@ def rollout(ptr: Any, col: Any, val: Any, x0: Any, U: Any, X: Any) -> None:
             v = 0.0
             for q in range(ptr[r], ptr[r + 1]):
                 c = col[q]
-                v += val[q] * (X[i, c] if c < nx else U[i, c - nx])
+                v += val[q] * (X[i, c] if c < nx else u[i * nu + c - nx])
             X[i + 1, r] = v
+
+
+@_jit
+def _staged_rows(kf: Any, ki: Any, z: Any, out: Any) -> None:
+    """The staged rows ``c_rᵀ [x_s; u_s]`` (s = the row's stage; no input term at stage N) on the states of
+    :func:`rollout` from ``x_0`` (z's entries at column ST_X0, or 0) with ``u_i = z[i nu : (i+1) nu]``:
+    ``O(N nx (nx + nu))`` for the states instead of a dense row each (plain loops: the blocks are a few entries
+    wide)."""
+    h = ki[Q_IST]
+    N, nx, nu, x0c = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU], ki[h + ST_X0]
+    nst = ki[Q_NST]
+    cv = kf[ki[h + ST_OCV] :]  # the rows' non-zeros, by rows (CSR; columns ≥ nx are inputs)
+    cp, cc = ki[ki[h + ST_ICP] :], ki[ki[h + ST_ICC] :]
+    stage = ki[ki[h + ST_ISTG] :]
+    X = np.empty((N + 1, nx))
+    x0 = z[x0c : x0c + nx] if x0c >= 0 else np.zeros(nx)
+    rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
+    for r in range(nst):
+        s = stage[r]
+        v = 0.0
+        for q in range(cp[r], cp[r + 1]):
+            c = cc[q]
+            if c < nx:
+                v += cv[q] * X[s, c]
+            elif s < N:
+                v += cv[q] * z[s * nu + c - nx]
+        out[r] = v
 
 
 @_jit
@@ -500,11 +491,10 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     given), the bounds of the rows that depend on ``x`` (nominal state and stage rows, the tube's rows
     ``F(x − x_0) ∈ [lo, up]``) and, with half-planes ``(a, b)`` (stages 0 … N; rows from stage s0), their
     normalised rows ``dyn`` and tightened bounds, and the rows' ``H⁻¹Â_iᵀ`` in ``hdyn`` (from the packed
-    ``H⁻¹M_x,iᵀ``: ``O(nnz(a_i) n)`` per row instead of ``O(n²)``).
-    Returns 0, or ``i + 1`` for the first stage (counted from s0) whose
-    half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1, −2, −3, −4 when ``x``, the window,
-    the normals or the offsets leave the numeric domain (``|value| ≤ limit``; NaN refused; offsets may be ±inf)
-    — checked before anything is written."""
+    ``H⁻¹M_x,iᵀ``: ``O(nnz(a_i) n)`` per row instead of ``O(n²)``). Returns 0, or ``i + 1`` for the first stage
+    (counted from s0) whose half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1, −2, −3, −4
+    when ``x``, the window, the normals or the offsets leave the numeric domain (``|value| ≤ limit``; NaN
+    refused; offsets may be ±inf) — checked before anything is written."""
     nz, nx, nr, ms = mi[M_NZ], mi[M_NX], mi[M_NR], mi[M_MS]
     m = ms + mi[M_NS]
     tube = mi[M_TUBE] != 0

@@ -34,7 +34,7 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
-from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, StagedRows, VerifiedQP
+from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, StagedRows, VerifiedQP, csr_rows
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
@@ -640,10 +640,7 @@ class LinearMPC:
         self._s0 = int(self._stages[0])
         self._Phi_hp = Phi.reshape(N + 1, nx, nx)[self._stages]
         self.n_constraints = m
-        AB = np.hstack([self.A, self.B])  # [A B] by the non-zeros of its rows (the plan's recursion, _plan)
-        nzr, nzc = np.nonzero(AB)
-        self._ab_csr = (np.concatenate([[0], np.cumsum(np.bincount(nzr, minlength=nx))]).astype(np.int64),
-                        nzc.astype(np.int64), np.ascontiguousarray(AB[nzr, nzc]))
+        self._ab_csr = csr_rows(np.hstack([self.A, self.B]))  # the plan's recursion (_plan)
         self._setup_step_maps()
         self._setup_successors(ubounded, Fp.shape[0] if Fp.size else 0)
         self._prev: MPCSolution | None = None
@@ -877,7 +874,7 @@ class LinearMPC:
         U = z[:nU].reshape(self.N, self.nu)
         x0 = z[nU : nU + self.nx] if self.tube else x.copy()
         X = np.empty((self.N + 1, self.nx))
-        _k.rollout(*self._ab_csr, np.ascontiguousarray(x0), U, X)
+        _k.rollout(*self._ab_csr, np.ascontiguousarray(x0), np.ascontiguousarray(z), self.nu, X)
         return U, x0, X
 
     def solve(

@@ -136,6 +136,13 @@ class QPResult(NamedTuple):
     kkt: KKTReport | None
 
 
+def csr_rows(M: Array) -> tuple[Index, Index, Array]:
+    """The non-zeros of ``M`` by rows: row pointers (rows + 1), columns, values (the kernel's sparse loops)."""
+    r, c = np.nonzero(M)
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=M.shape[0]))]).astype(np.int64)
+    return ptr, c.astype(np.int64), np.ascontiguousarray(M[r, c], dtype=float)
+
+
 class StagedRows(NamedTuple):
     """Constant rows on the states and inputs of a linear recursion (:meth:`VerifiedQP.set_static_blocks`):
     row r is ``coef[r] · [x_s; u_s]`` at its stage ``s = stages[r]`` (no input term at s = ``horizon``), with
@@ -346,7 +353,7 @@ class VerifiedQP:
             o += D.shape[0]
         kf_old, ki_old = self._kf, self._ki
         o_ha = int(ki_old[_k.Q_OHA])
-        ha = kf_old[o_ha : o_ha + self.ms * n].reshape(self.ms, n).copy()  # the rows' H⁻¹Â_iᵀ do not change
+        ha = kf_old[o_ha : o_ha + self.ms * n].reshape(self.ms, n)  # the rows' H⁻¹Â_iᵀ do not change (_pack copies)
         self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled, ha, st_scaled)
         rng = np.random.default_rng(0)
         for _ in range(3):
@@ -391,12 +398,9 @@ class VerifiedQP:
             nx, nu = staged.B.shape
             AB = np.hstack([staged.A, staged.B])
             C = np.asarray(staged.coef, dtype=float)
-            st_hdr = [staged.horizon, nx, nu, -1 if staged.x0_col is None else int(staged.x0_col),
-                      put(AB[AB != 0]), put(C[C != 0])]
-            for M in (AB, C):
-                nzr, nzc = np.nonzero(M)
-                st_int += [np.concatenate([[0], np.cumsum(np.bincount(nzr, minlength=M.shape[0]))]), nzc]
-            st_int.append(np.asarray(staged.stages, dtype=np.int64))
+            (abp, abc, abv), (cp, cc, cv) = csr_rows(AB), csr_rows(C)
+            st_hdr = [staged.horizon, nx, nu, -1 if staged.x0_col is None else int(staged.x0_col), put(abv), put(cv)]
+            st_int += [abp, abc, cp, cc, np.asarray(staged.stages, dtype=np.int64)]
             st_hdr += [0] * (len(st_int))  # the ki offsets, set below
         n_st = len(st_hdr) + sum(v.size for v in st_int)
         ki = np.zeros(_k.Q_HEADER + sel.size + len(blk) + m + n_st, dtype=np.int64)
