@@ -263,6 +263,56 @@ def test_blas_limit_restored_after_concurrent_constructions() -> None:
     assert threads() == before
 
 
+def test_blas_limit_restored_by_a_thread_other_than_the_one_that_set_it() -> None:
+    """The interleaving behind a rare failure of the test above, made deterministic: thread A sets the limit and
+    stays alive, thread B is the last one out and restores it. threadpoolctl (≥ 3.7) ignores a pool change from
+    any thread but the one that first set a limit, so a restore through its limiter did nothing here and the
+    pool stayed at one thread. Afterwards the caller's own threadpoolctl limits must still work."""
+    import threading
+
+    tpc = pytest.importorskip("threadpoolctl")
+    if not [i for i in tpc.ThreadpoolController().info() if i["user_api"] == "blas"]:
+        pytest.skip("no BLAS found by threadpoolctl")
+
+    def threads() -> list[int]:
+        return [i["num_threads"] for i in tpc.ThreadpoolController().info() if i["user_api"] == "blas"]
+
+    before = threads()
+    if max(before) < 2:
+        pytest.skip("the BLAS pool has one thread already: a lost restore could not be seen")
+    a_in, b_in, a_out, done = (threading.Event() for _ in range(4))
+    seen: dict[str, list[int]] = {}
+
+    def a() -> None:
+        with _blas.blas_threads_limited():
+            a_in.set()
+            b_in.wait(10)
+        a_out.set()
+        done.wait(10)  # A stays alive while B restores
+
+    def b() -> None:
+        a_in.wait(10)
+        with _blas.blas_threads_limited():
+            b_in.set()
+            a_out.wait(10)
+            seen["inside"] = threads()
+        seen["after"] = threads()
+
+    ta, tb = threading.Thread(target=a), threading.Thread(target=b)
+    ta.start()
+    tb.start()
+    tb.join(30)
+    try:
+        assert seen["inside"] == [1] * len(before)
+        assert seen["after"] == before
+        with tpc.threadpool_limits(limits=1, user_api="blas"):  # the caller's limits are not blocked by ours
+            assert threads() == [1] * len(before)
+        assert threads() == before
+    finally:
+        done.set()
+        ta.join(30)
+
+
 def test_bad_blas_thread_setting_on_the_command_line_exits_2_before_any_work(
     tmp_path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -63,12 +63,41 @@ def _controller() -> Any:
 _lock = threading.Lock()
 
 
+def _release_control() -> None:
+    """Let any thread set OpenBLAS's pool again.
+
+    threadpoolctl (≥ 3.7) lets only one thread, the first to set a limit, change a process-wide (pthreads)
+    OpenBLAS pool; the calls of any other thread are silently ignored. Constructors in several threads enter and
+    leave the limit in different threads (the first one in sets it, the last one out restores it), so without
+    this the restore of a thread that did not set the limit did nothing, and the pool stayed at one thread
+    after every constructor had returned. We hold :data:`_lock` around every change, so no other rampc thread
+    is between a limit and its restore here."""
+    try:
+        from threadpoolctl import OpenBLASController
+    except ImportError:  # threadpoolctl < 3.7 has no controlling thread
+        return
+    clear = getattr(OpenBLASController, "clear_controlling_thread", None)
+    if clear is not None:
+        clear(force=True)
+
+
+def _set_threads(libs: list[tuple[Any, int]]) -> None:
+    _release_control()
+    try:
+        for lib, n in libs:
+            lib.set_num_threads(n)
+    finally:
+        _release_control()  # and leave no thread of ours in control (a later limit by the caller must work)
+
+
 @contextmanager
 def blas_threads_limited() -> Iterator[None]:
     """The BLAS thread pool limited to ``RAMPC_BLAS_THREADS`` (default 1) inside the block.
 
     Safe for constructors running in several threads at once: the first one in sets the limit and the last one
-    out restores the pool (a count under a lock), so that no interleaving leaves the limit in place."""
+    out restores the pool (a count under a lock), so that no interleaving leaves the limit in place. The limit
+    is set on the BLAS libraries directly, not by a threadpoolctl limiter, whose restore must come from the
+    thread that set it."""
     n = _limit()
     if n <= 0:
         yield
@@ -77,9 +106,10 @@ def blas_threads_limited() -> Iterator[None]:
         c = _controller()
         if c is not None:
             if _state.get("depth", 0) == 0:
-                ctx = c.limit(limits=n, user_api="blas")
-                ctx.__enter__()
-                _state["ctx"] = ctx
+                libs = [lib for lib in c.lib_controllers if lib.user_api == "blas"]
+                before = [(lib, k) for lib in libs if (k := lib.get_num_threads()) is not None]
+                _set_threads([(lib, n) for lib, _ in before])
+                _state["before"] = before
             _state["depth"] = _state.get("depth", 0) + 1
     if c is None:
         yield
@@ -90,7 +120,7 @@ def blas_threads_limited() -> Iterator[None]:
         with _lock:
             _state["depth"] -= 1
             if _state["depth"] == 0:
-                _state.pop("ctx").__exit__(None, None, None)
+                _set_threads(_state.pop("before"))
 
 
 def one_blas_thread(f: F) -> F:
