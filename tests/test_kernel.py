@@ -19,6 +19,9 @@ from mpc_fixtures import circle_window, quad_mpc
 from rampc import _kernel as K
 from rampc.closed_loop import Cylinder
 from rampc.closed_loop.obstacles import cylinder_generator
+from rampc.errors import NonFiniteInputError
+from rampc.mpc.core import _NO_B as K_NO_B
+from rampc.mpc.core import _NO_HP as K_NO_HP
 from rampc.mpc.qp import VALUE_LIMIT
 
 
@@ -344,3 +347,63 @@ def test_the_plan_by_the_recursion_equals_the_condensed_prediction(kind: str) ->
         outs = _both(K.rollout, *mpc._ab_csr, np.ascontiguousarray(x0), z, mpc.nu, np.empty_like(X))
         _close(outs[0][1][6], outs[1][1][6])
         _close(outs[0][1][6], X)
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
+    """``solve`` runs fill, the candidates and the plan's recursion in one kernel call (``mpc_step``); a second
+    MPC takes the separate route (``_fill``, ``VerifiedQP.solve_buffered``, ``_plan``). Over a closed loop that
+    switches the half-planes on and off, restarts cold and meets a refused input, both give the same plans,
+    bit for bit, and the one-call kernel compiled gives what it gives as plain Python."""
+    one, sep = quad_mpc(kind), quad_mpc(kind)
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), one.nx, 0, 2)
+    rng = np.random.default_rng(21)
+    x = circle_window(0, one.N)[0]
+    plan = None
+    paths = set()
+    for k in range(0, 90, 2):
+        R = circle_window(k, one.N)
+        hp = gen(R, plan) if (k // 10) % 2 == 0 else None
+        warm = k % 30 != 14
+        if k == 40:  # a refused input changes nothing, in either route
+            bad = x.copy()
+            bad[0] = np.nan
+            for m in (one, sep):
+                with pytest.raises(NonFiniteInputError):
+                    m.solve(bad, R, halfplanes=hp)
+        if k == 42:  # the plain kernel on copies of this step's arguments
+            xv, Rv, _, hpp = one._check_inputs(x, R, None, hp)
+            Rf, _, given = one._linear_term(xv, Rv, None)
+            a, b = (K_NO_HP, K_NO_B) if hpp is None else (np.ascontiguousarray(hpp[0]), np.ascontiguousarray(hpp[1]))
+            qp = one.qp
+            g = qp._guess
+            outs = _both(K.mpc_step, one._mf, one._mi, xv, Rf, a, b, hpp is not None, given, False, one._zu,
+                         qp._kf, qp._ki, qp._A, qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT, g[0],
+                         g[1], qp.primal_tol, qp.dual_tol, qp._z_k, qp._az_k, qp._oi_k, qp._lam_k, qp._rep_k,
+                         qp._cf_k, qp._ci_k, *one._ab_csr, one._x0_col, one.nu, np.empty((one.N + 1, one.nx)))
+            assert outs[0][0] == outs[1][0]
+            for i in (9, 13, 14, 15, 21, 33):  # zu, bb, dyn rows, H⁻¹ rows, z, X
+                _close(outs[0][1][i], outs[1][1][i])
+        s1 = one.solve(x, R, halfplanes=hp, warm_start=warm)
+        xv, Rv, Ur, hpp = sep._check_inputs(x, R, None, hp)
+        zu, f_of, reason = sep._fill(xv, Rv, Ur, hpp)
+        assert not reason
+        res = sep.qp.solve_buffered(f_of, zu, warm=warm, dynamic_hinv=hpp is not None)
+        assert s1.status == res.status
+        if not res.status.ok:  # (the nominal MPC meets infeasible steps here) the same fallback
+            s2 = sep._failure(res, xv, Rv, Ur, 0.0, 0, f_of)
+            np.testing.assert_array_equal(s1.u, s2.u)
+            assert s1.fallback == s2.fallback
+            paths.add("failed")
+            x = s1.x_plan[1] + rng.normal(scale=0.005, size=one.nx) if s1.fallback == "hold" else x
+            continue
+        U, x0, X = sep._plan(res.z, xv)
+        np.testing.assert_array_equal(s1.u_plan, U)
+        np.testing.assert_array_equal(s1.x0, x0)
+        np.testing.assert_array_equal(s1.x_plan, X)
+        assert s1.path == res.path
+        paths.add(s1.path)
+        sep._success(res, xv, Rv, Ur, 0.0)  # keeps the separate route's MPC state in step (its plan, shift)
+        plan = s1.x_plan
+        x = s1.x_plan[1] + rng.normal(scale=0.005, size=one.nx)
+    assert {"warm", "updated"} <= paths

@@ -581,6 +581,34 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
 
 
 @_jit
+def mpc_step(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool,
+             zu: Any, kf: Any, ki: Any, A: Any, bb: Any, dyn: Any, hdyn: Any, limit: float, g_act: Any, g_side: Any,
+             ptol: float, dtol: float, z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any,
+             ab_ptr: Any, ab_col: Any, ab_val: Any, x0_col: int, nu: int, X: Any) -> tuple[int, int]:
+    """One MPC step's kernels in one call: :func:`fill`, then (when it returned 0) :func:`candidates` with the
+    half-plane rows' ``H⁻¹Â_iᵀ`` written by ``fill`` (``ki[Q_HDYN]`` set for this call only) and, for a verified
+    candidate, the plan's states by :func:`rollout` into ``X`` (from ``z[x0_col:x0_col+nx]``, or from ``x`` when
+    ``x0_col < 0``). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows are zeroed
+    and their bounds opened (after fill's checks passed: a refused input changes nothing). Returns
+    ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0."""
+    code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, dyn, hdyn, limit)
+    if code != 0:
+        return code, NONE
+    m, ms = ki[Q_M], ki[Q_MS]
+    if clear_dyn:
+        bb[m + ms : 2 * m] = math.inf
+        dyn[:] = 0.0
+    ki[Q_HDYN] = 1 if has_hp else 0
+    found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci)
+    ki[Q_HDYN] = 0
+    if found != NONE:
+        nx = X.shape[1]
+        x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
+        rollout(ab_ptr, ab_col, ab_val, x0, z, nu, X)
+    return 0, found
+
+
+@_jit
 def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, nx: int, ix: int, iy: int) -> tuple[Any, Any]:
     """Per point ``pts[i] = (x, y)``, the half-plane tangent to the circle of radius ``keep_out`` around
     ``(cx, cy)`` there: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with

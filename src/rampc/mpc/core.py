@@ -39,6 +39,7 @@ from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
 
+_EMPTY_I = np.zeros(0, dtype=np.int64)  # a cold start's active set
 _NO_HP = np.zeros((0, 0))  # the kernel's half-plane arguments when there are none
 _NO_B = np.zeros(0)
 
@@ -693,6 +694,7 @@ class LinearMPC:
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         self._mi = mi
         self._zu = np.empty(self.nz)
+        self._x0_col = self._nU if self.tube else -1  # where the plan's recursion starts: z's x_0, or the measurement
         self._dyn_zero = False
         self._fills_seen = -1
 
@@ -801,12 +803,10 @@ class LinearMPC:
             hp = (a, b)
         return xv, R, Ur, hp
 
-    def _fill(
-        self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None
-    ) -> tuple[Array, Callable[[], Array], str]:
-        """Write this step's bounds and normalised half-plane rows into the QP core's buffers; return
-        ``z_u = −H⁻¹f``, ``f`` (lazily) and a non-empty reason when a half-plane is ``b = −inf``. Raises
-        :class:`NonFiniteInputError` (before anything is written) for a value outside the numeric domain."""
+    def _linear_term(self, x: Array, R: Array, Ur: Array | None) -> tuple[Array, Callable[[], Array], bool]:
+        """The step's linear term: the window flat, ``f`` (lazily) and whether ``z_u = −H⁻¹f`` was written here
+        (with an input reference; otherwise the kernel forms it from the window). Also (re)initialises the
+        core's bound buffers on the first step or after someone else wrote them."""
         qp = self.qp
         if qp.fills != self._fills_seen:  # first step, or the core's buffers were written by someone else
             qp.bl_buffer[:] = self._bl
@@ -815,7 +815,6 @@ class LinearMPC:
             self._dyn_zero = True
             self._fills_seen = qp.fills
         Rf = R.ravel()
-        zu = self._zu
         if Ur is None:
             if self.tube:
                 def f_of() -> Array:
@@ -823,16 +822,28 @@ class LinearMPC:
             else:
                 def f_of() -> Array:
                     return self._Lff @ Rf + self._L1Phi @ x
-        else:
-            f = self._L1 @ (-Rf) - self._L2 @ Ur.ravel()
-            if self.terminal is not None:
-                f = f + self._Loff @ Rf
-            if not self.tube:
-                f = f + self._L1Phi @ x
-            zu[:] = -(qp._Hinv @ f)
+            return Rf, f_of, False
+        f = self._L1 @ (-Rf) - self._L2 @ Ur.ravel()
+        if self.terminal is not None:
+            f = f + self._Loff @ Rf
+        if not self.tube:
+            f = f + self._L1Phi @ x
+        self._zu[:] = -(qp._Hinv @ f)
 
-            def f_of() -> Array:
-                return f
+        def f_given() -> Array:
+            return f
+        return Rf, f_given, True
+
+    def _fill(
+        self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None
+    ) -> tuple[Array, Callable[[], Array], str]:
+        """Write this step's bounds and normalised half-plane rows into the QP core's buffers; return
+        ``z_u = −H⁻¹f``, ``f`` (lazily) and a non-empty reason when a half-plane is ``b = −inf``. Raises
+        :class:`NonFiniteInputError` (before anything is written) for a value outside the numeric domain.
+        (:meth:`solve` does the same and the solve in one kernel call, ``_kernel.mpc_step``.)"""
+        qp = self.qp
+        Rf, f_of, _ = self._linear_term(x, R, Ur)
+        zu = self._zu
         if hp is None:
             code = _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb,
                            qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT)
@@ -867,14 +878,16 @@ class LinearMPC:
             _limited("half-plane offsets", hp[1], k, allow_inf=True)
         raise AssertionError(f"the kernel refused an input (code {code}) that _limited accepts")  # pragma: no cover
 
-    def _plan(self, z: Array, x: Array) -> tuple[Array, Array, Array]:
+    def _plan(self, z: Array, x: Array, X: Array | None = None) -> tuple[Array, Array, Array]:
         """The plan ``(U, x_0, X)`` of a solution z: the states by the model's recursion from x_0 (z's for the
-        tube MPC, the measurement for the nominal one), the same states as ``M_x z (+ Φ x)``."""
+        tube MPC, the measurement for the nominal one), the same states as ``M_x z (+ Φ x)``; ``X`` when the
+        kernel already computed them (``_kernel.mpc_step``)."""
         nU = self._nU
         U = z[:nU].reshape(self.N, self.nu)
         x0 = z[nU : nU + self.nx] if self.tube else x.copy()
-        X = np.empty((self.N + 1, self.nx))
-        _k.rollout(*self._ab_csr, np.ascontiguousarray(x0), np.ascontiguousarray(z), self.nu, X)
+        if X is None:
+            X = np.empty((self.N + 1, self.nx))
+            _k.rollout(*self._ab_csr, np.ascontiguousarray(x0), np.ascontiguousarray(z), self.nu, X)
         return U, x0, X
 
     def solve(
@@ -920,16 +933,37 @@ class LinearMPC:
         """
         t0 = time.perf_counter()
         xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
-        zu, f_of, reason = self._fill(xv, R, Ur, hp)
+        qp = self.qp
+        Rf, f_of, zu_given = self._linear_term(xv, R, Ur)
+        if hp is None:
+            a, b, clear = _NO_HP, _NO_B, not self._dyn_zero
+        else:
+            a, b, clear = np.ascontiguousarray(hp[0]), np.ascontiguousarray(hp[1]), False
+        g_act, g_side = qp._guess if warm_start else (_EMPTY_I, _EMPTY_I)
+        X = np.empty((self.N + 1, self.nx))
+        # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
+        # dual updates: VerifiedQP.solve_buffered's step 1) and the plan's states of a verified one, in one call;
+        # the half-plane rows' H⁻¹Â_iᵀ are written with the rows (none without half-planes: all-zero rows)
+        fcode, code = _k.mpc_step(
+            self._mf, self._mi, xv, Rf, a, b, hp is not None, zu_given, clear, self._zu, qp._kf, qp._ki, qp._A,
+            qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT, g_act, g_side, qp.primal_tol, qp.dual_tol,
+            qp._z_k, qp._az_k, qp._oi_k, qp._lam_k, qp._rep_k, qp._cf_k, qp._ci_k, *self._ab_csr, self._x0_col,
+            self.nu, X)
+        if fcode < 0:
+            self._refuse(fcode, xv, R, hp)  # raises; nothing was written
+        self._dyn_zero = hp is None
         k = self._k
         self._k += 1
-        if reason:
-            self.qp.reset()
+        if fcode > 0:
+            stage = fcode - 1 + self._s0
+            qp.reset()
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
-                           0, 0.0, reason, "", None)
+                           0, 0.0, f"the half-plane of stage {stage} has offset b = −inf (no point satisfies it)",
+                           "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
-        # the half-plane rows' H⁻¹Â_iᵀ were written with them by _fill (none without half-planes: all-zero rows)
-        res = self.qp.solve_buffered(f_of, zu, warm=warm_start, dynamic_hinv=not self._dyn_zero)
+        if code != _k.NONE:
+            return self._success(qp._take_candidate(code), xv, R, Ur, t0, X)
+        res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
         return self._failure(res, xv, R, Ur, t0, k, f_of)
@@ -1020,9 +1054,10 @@ class LinearMPC:
         eps[eps <= tol] = 0.0
         return eps
 
-    def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float) -> MPCSolution:
+    def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float,
+                 X: Array | None = None) -> MPCSolution:
         z = res.z
-        U, x0, X = self._plan(z, x)
+        U, x0, X = self._plan(z, x, X)
         u0 = U[0].copy()
         u = u0 + self.K @ (x - x0) if self.tube else u0
         term = self.terminal

@@ -609,7 +609,6 @@ class VerifiedQP:
             self._ki[_k.Q_HDYN] = 0
 
     def _solve_buffered(self, f: Array | Callable[[], Array], zu: Array | None, warm: bool) -> QPResult:
-        bl_s, bu_s = self.bl_buffer, self.bu_buffer
         if callable(f):
             if zu is None:
                 raise ConfigurationError("solve_buffered: a lazy f needs zu = −H⁻¹f")
@@ -619,7 +618,6 @@ class VerifiedQP:
             f_of = lambda: f_arr  # noqa: E731
             if zu is None:
                 zu = -(self._Hinv @ f_arr)
-        iters, t_solver = 0, 0.0
         # 1. the previous verified active set, then its successor (the rows one stage earlier, when the caller
         # gave the map), then dual active-set updates of the better of the two (drop the row with the most wrong-sign
         # multiplier, add the most violated row; a repeated set ends them) — each candidate verified on every
@@ -629,13 +627,34 @@ class VerifiedQP:
                              self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k, self._cf_k,
                              self._ci_k)
         if code != _k.NONE:
-            n, oi = self.n, self._oi_k
-            k = int(oi[0])
-            act, side = oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy()
-            p, d, c = self._rep_k.tolist()
-            rep = KKTReport(p, d, c, 0.0, True)
-            return self._accept(self._z_k.copy(), act, side, self._lam_k[:k].copy(), rep, 0, 0.0,
-                                _PATHS[code], code == _k.WARM)
+            return self._take_candidate(code)
+        return self._screened(f_of, zu, g_act, g_side)
+
+    def _after_candidates(self, f_of: Callable[[], Array], zu: Array, g_act: Index, g_side: Index, *,
+                          dynamic_hinv: bool) -> QPResult:
+        """:meth:`solve_buffered` after its candidates ran elsewhere (the MPC's one-call step,
+        ``_kernel.mpc_step``) and none verified."""
+        self._ki[_k.Q_HDYN] = 1 if dynamic_hinv else 0
+        try:
+            return self._screened(f_of, zu, g_act, g_side)
+        finally:
+            self._ki[_k.Q_HDYN] = 0
+
+    def _take_candidate(self, code: int) -> QPResult:
+        """The verified candidate the kernel's ``candidates`` left in the work arrays (code ≠ NONE)."""
+        n, oi = self.n, self._oi_k
+        k = int(oi[0])
+        act, side = oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy()
+        p, d, c = self._rep_k.tolist()
+        rep = KKTReport(p, d, c, 0.0, True)
+        return self._accept(self._z_k.copy(), act, side, self._lam_k[:k].copy(), rep, 0, 0.0, _PATHS[code],
+                            code == _k.WARM)
+
+    def _screened(self, f_of: Callable[[], Array], zu: Array, g_act: Index, g_side: Index) -> QPResult:
+        """Step 2 of :meth:`solve_buffered`, after no candidate verified (``_z_k`` holds the last candidate's
+        point): DAQP on screened rows, then on all rows."""
+        bl_s, bu_s = self.bl_buffer, self.bu_buffer
+        iters, t_solver = 0, 0.0
         act, side = g_act, g_side
         z = self._z_k.copy()  # the last candidate's point (z_u without any): where the screening starts
         Az = None
