@@ -377,12 +377,12 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
             a, b = (K_NO_HP, K_NO_B) if hpp is None else (np.ascontiguousarray(hpp[0]), np.ascontiguousarray(hpp[1]))
             qp = one.qp
             g = qp._guess
-            outs = _both(K.mpc_step, one._mf, one._mi, xv, Rf, a, b, hpp is not None, given, False, one._zu,
-                         qp._kf, qp._ki, qp._A, qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT, g[0],
-                         g[1], qp.primal_tol, qp.dual_tol, qp._z_k, qp._az_k, qp._oi_k, qp._lam_k, qp._rep_k,
-                         qp._cf_k, qp._ci_k, *one._ab_csr, one._x0_col, one.nu, np.empty((one.N + 1, one.nx)))
+            outs = _both(K.mpc_step, xv, Rf, a, b, hpp is not None, given, False, g[0], g[1],
+                         np.empty((one.N + 1, one.nx)), np.empty(one.nu), one.K, qp.primal_tol, qp.dual_tol,
+                         VALUE_LIMIT, one._mf, one._mi, one._zu, *one._ab_csr, one._x0_col, one.nu,
+                         *qp.kernel_arrays())
             assert outs[0][0] == outs[1][0]
-            for i in (9, 13, 14, 15, 21, 33):  # zu, bb, dyn rows, H⁻¹ rows, z, X
+            for i in (17, 26, 27, 28, 29, 9, 10):  # zu, bb, dyn rows, H⁻¹ rows, z, X, u
                 _close(outs[0][1][i], outs[1][1][i])
         s1 = one.solve(x, R, halfplanes=hp, warm_start=warm)
         xv, Rv, Ur, hpp = sep._check_inputs(x, R, None, hp)
@@ -401,6 +401,8 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
         np.testing.assert_array_equal(s1.u_plan, U)
         np.testing.assert_array_equal(s1.x0, x0)
         np.testing.assert_array_equal(s1.x_plan, X)
+        u = U[0] + sep.K @ (xv - x0) if sep.tube else U[0]
+        np.testing.assert_allclose(s1.u, u, rtol=0, atol=1e-14)  # (the kernel's sum, in another order)
         assert s1.path == res.path
         paths.add(s1.path)
         sep._success(res, xv, Rv, Ur, 0.0)  # keeps the separate route's MPC state in step (its plan, shift)

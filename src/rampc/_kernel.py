@@ -581,16 +581,19 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
 
 
 @_jit
-def mpc_step(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool,
-             zu: Any, kf: Any, ki: Any, A: Any, bb: Any, dyn: Any, hdyn: Any, limit: float, g_act: Any, g_side: Any,
-             ptol: float, dtol: float, z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any,
-             ab_ptr: Any, ab_col: Any, ab_val: Any, x0_col: int, nu: int, X: Any) -> tuple[int, int]:
+def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool, g_act: Any,
+             g_side: Any, X: Any, u: Any, K: Any, ptol: float, dtol: float, limit: float, mf: Any, mi: Any, zu: Any,
+             ab_ptr: Any, ab_col: Any, ab_val: Any, x0_col: int, nu: int, kf: Any, ki: Any, A: Any, bb: Any,
+             dyn: Any, hdyn: Any, z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any,
+             ci: Any) -> tuple[int, int]:
     """One MPC step's kernels in one call: :func:`fill`, then (when it returned 0) :func:`candidates` with the
     half-plane rows' ``H⁻¹Â_iᵀ`` written by ``fill`` (``ki[Q_HDYN]`` set for this call only) and, for a verified
     candidate, the plan's states by :func:`rollout` into ``X`` (from ``z[x0_col:x0_col+nx]``, or from ``x`` when
+    ``x0_col < 0``), and the input ``u = u_0 + K(x − x_0)`` (the tube's ancillary feedback; ``u_0`` with
     ``x0_col < 0``). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows are zeroed
     and their bounds opened (after fill's checks passed: a refused input changes nothing). Returns
-    ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0."""
+    ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0. The arguments
+    after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP.kernel_arrays``)."""
     code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, dyn, hdyn, limit)
     if code != 0:
         return code, NONE
@@ -605,6 +608,12 @@ def mpc_step(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu
         nx = X.shape[1]
         x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
         rollout(ab_ptr, ab_col, ab_val, x0, z, nu, X)
+        for i in range(nu):
+            v = z[i]
+            if x0_col >= 0:
+                for j in range(nx):
+                    v += K[i, j] * (x[j] - X[0, j])
+            u[i] = v
     return 0, found
 
 

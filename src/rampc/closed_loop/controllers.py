@@ -340,7 +340,7 @@ class ComposedController:
         chk = None
         if self.monitor is not None:
             if self._prev_xr is not None:
-                chk = self.monitor.check(self._prev_xr[0], self._prev_xr[1], xa)
+                chk = self.monitor._check(self._prev_xr[0], self._prev_xr[1], xa)  # (sizes checked here)
             self._prev_xr = (xa, ra)
         out = object.__new__(Command)  # the frozen dataclass without its per-field setattr (a tenth of the time)
         out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=self.estimates(), window=ref_window,

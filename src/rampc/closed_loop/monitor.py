@@ -64,6 +64,7 @@ class GammaMonitor:
         self.names = names or tuple(f"x{i}" for i in range(n))
         self._AB = np.ascontiguousarray(np.hstack([self.A, self.B]).T)  # (x_prev, r_prev) @ [A B]ᵀ: one product
         self._inv_gamma = 1.0 / self.gamma
+        self._nr = self.B.shape[1]
         self.reset()
 
     def reset(self) -> None:
@@ -77,11 +78,14 @@ class GammaMonitor:
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
         c = np.ascontiguousarray
-        xp, rp, xv = c(x_prev, dtype=float).ravel(), c(r_prev, dtype=float).ravel(), c(x, dtype=float).ravel()
+        return self._check(c(x_prev, dtype=float).ravel(), c(r_prev, dtype=float).ravel(), c(x, dtype=float).ravel())
+
+    def _check(self, xp: Array, rp: Array, xv: Array) -> GammaCheck:
+        """:meth:`check` on contiguous float vectors (the controller's own: no conversions)."""
         n = self.gamma.size
-        if xp.size != n or xv.size != n or rp.size != self.B.shape[1]:
+        if xp.size != n or xv.size != n or rp.size != self._nr:
             raise ConfigurationError(f"GammaMonitor.check: x_prev ({xp.size},), r_prev ({rp.size},), x ({xv.size},); "
-                                     f"the model needs ({n},), ({self.B.shape[1]},), ({n},)")
+                                     f"the model needs ({n},), ({self._nr},), ({n},)")
         g, excess, hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, xp, rp, xv, self.max_ratio,
                                         self.max_excess, self.exceedances)
         self.steps += 1

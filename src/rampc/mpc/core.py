@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -695,6 +695,8 @@ class LinearMPC:
         self._mi = mi
         self._zu = np.empty(self.nz)
         self._x0_col = self._nU if self.tube else -1  # where the plan's recursion starts: z's x_0, or the measurement
+        self._fixed: tuple[Any, ...] = ()
+        self._fixed_rev = -1
         self._dyn_zero = False
         self._fills_seen = -1
 
@@ -941,14 +943,15 @@ class LinearMPC:
             a, b, clear = np.ascontiguousarray(hp[0]), np.ascontiguousarray(hp[1]), False
         g_act, g_side = qp._guess if warm_start else (_EMPTY_I, _EMPTY_I)
         X = np.empty((self.N + 1, self.nx))
+        u = np.empty(self.nu)
+        if self._fixed_rev != qp.packing:  # the arguments that stay the same objects from step to step
+            self._fixed = (self._mf, self._mi, self._zu, *self._ab_csr, self._x0_col, self.nu, *qp.kernel_arrays())
+            self._fixed_rev = qp.packing
         # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
-        # dual updates: VerifiedQP.solve_buffered's step 1) and the plan's states of a verified one, in one call;
-        # the half-plane rows' H⁻¹Â_iᵀ are written with the rows (none without half-planes: all-zero rows)
-        fcode, code = _k.mpc_step(
-            self._mf, self._mi, xv, Rf, a, b, hp is not None, zu_given, clear, self._zu, qp._kf, qp._ki, qp._A,
-            qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT, g_act, g_side, qp.primal_tol, qp.dual_tol,
-            qp._z_k, qp._az_k, qp._oi_k, qp._lam_k, qp._rep_k, qp._cf_k, qp._ci_k, *self._ab_csr, self._x0_col,
-            self.nu, X)
+        # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
+        # in one call; the half-plane rows' H⁻¹Â_iᵀ are written with the rows (none without half-planes)
+        fcode, code = _k.mpc_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
+                                  np.ascontiguousarray(self.K), qp.primal_tol, qp.dual_tol, VALUE_LIMIT, *self._fixed)
         if fcode < 0:
             self._refuse(fcode, xv, R, hp)  # raises; nothing was written
         self._dyn_zero = hp is None
@@ -962,7 +965,7 @@ class LinearMPC:
                            "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
         if code != _k.NONE:
-            return self._success(qp._take_candidate(code), xv, R, Ur, t0, X)
+            return self._success(qp._take_candidate(code), xv, R, Ur, t0, X, u)
         res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
@@ -1055,11 +1058,12 @@ class LinearMPC:
         return eps
 
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float,
-                 X: Array | None = None) -> MPCSolution:
+                 X: Array | None = None, u: Array | None = None) -> MPCSolution:
         z = res.z
         U, x0, X = self._plan(z, x, X)
         u0 = U[0].copy()
-        u = u0 + self.K @ (x - x0) if self.tube else u0
+        if u is None:
+            u = u0 + self.K @ (x - x0) if self.tube else u0
         term = self.terminal
         sol = _new_solution(
             status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
