@@ -862,10 +862,11 @@ class LinearMPC:
                       Ur is not None, zu, qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT)
         if bad < 0:
             self._refuse(bad, x, R, hp)
-        if bad:
-            stage = bad - 1 + self._s0
-            return zu, f_of, f"the half-plane of stage {stage} has offset b = −inf (no point satisfies it)"
-        return zu, f_of, ""
+        return zu, f_of, self._minus_inf_reason(bad) if bad else ""
+
+    def _minus_inf_reason(self, code: int) -> str:
+        """Why the step is infeasible when the kernel's ``fill`` returned ``code > 0`` (a half-plane b = −inf)."""
+        return f"the half-plane of stage {code - 1 + self._s0} has offset b = −inf (no point satisfies it)"
 
     def _refuse(self, code: int, x: Array, R: Array, hp: tuple[Array, Array] | None) -> None:
         """Raise the numeric-domain error the kernel's ``fill`` found (code −1 … −4)."""
@@ -958,11 +959,9 @@ class LinearMPC:
         k = self._k
         self._k += 1
         if fcode > 0:
-            stage = fcode - 1 + self._s0
             qp.reset()
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
-                           0, 0.0, f"the half-plane of stage {stage} has offset b = −inf (no point satisfies it)",
-                           "", None)
+                           0, 0.0, self._minus_inf_reason(fcode), "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
         if code != _k.NONE:
             return self._success(qp._take_candidate(code), xv, R, Ur, t0, X, u)

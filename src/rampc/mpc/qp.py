@@ -439,7 +439,7 @@ class VerifiedQP:
         its per-call arguments: ``(kf, ki, A, bb, dynamic rows, their H⁻¹ rows, z, Az, ints out, λ, report,
         float work, int work)``. The arrays are written in place by every solve; they are replaced only when the
         packing is rebuilt (:meth:`set_static_blocks`), which increments :attr:`packing`."""
-        return (self._kf, self._ki, self._A, self._bb, self.dynamic_rows, self._dyn_hinv, self._z_k, self._az_k,
+        return (self._kf, self._ki, self._A, self._bb, self._A[self.ms :], self._dyn_hinv, self._z_k, self._az_k,
                 self._oi_k, self._lam_k, self._rep_k, self._cf_k, self._ci_k)
 
     @property
