@@ -380,7 +380,7 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
             outs = _both(K.mpc_step, xv, Rf, a, b, hpp is not None, given, False, g[0], g[1],
                          np.empty((one.N + 1, one.nx)), np.empty(one.nu), one.K, qp.primal_tol, qp.dual_tol,
                          VALUE_LIMIT, one._mf, one._mi, one._zu, *one._ab_csr, one._x0_col, one.nu,
-                         *qp.kernel_arrays())
+                         *qp._kernel_arrays())
             assert outs[0][0] == outs[1][0]
             for i in (17, 26, 27, 28, 29, 9, 10):  # zu, bb, dyn rows, H⁻¹ rows, z, X, u
                 _close(outs[0][1][i], outs[1][1][i])

@@ -593,7 +593,7 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
     ``x0_col < 0``). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows are zeroed
     and their bounds opened (after fill's checks passed: a refused input changes nothing). Returns
     ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0. The arguments
-    after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP.kernel_arrays``)."""
+    after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP._kernel_arrays``)."""
     code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, dyn, hdyn, limit)
     if code != 0:
         return code, NONE

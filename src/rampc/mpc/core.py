@@ -945,9 +945,9 @@ class LinearMPC:
         g_act, g_side = qp._guess if warm_start else (_EMPTY_I, _EMPTY_I)
         X = np.empty((self.N + 1, self.nx))
         u = np.empty(self.nu)
-        if self._fixed_rev != qp.packing:  # the arguments that stay the same objects from step to step
-            self._fixed = (self._mf, self._mi, self._zu, *self._ab_csr, self._x0_col, self.nu, *qp.kernel_arrays())
-            self._fixed_rev = qp.packing
+        if self._fixed_rev != qp._packing:  # the arguments that stay the same objects from step to step
+            self._fixed = (self._mf, self._mi, self._zu, *self._ab_csr, self._x0_col, self.nu, *qp._kernel_arrays())
+            self._fixed_rev = qp._packing
         # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
         # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
         # in one call; the half-plane rows' H⁻¹Â_iᵀ are written with the rows (none without half-planes)

@@ -432,13 +432,13 @@ class VerifiedQP:
     def _dyn_hinv_view(self) -> None:
         o = int(self._ki[_k.Q_OHA]) + self.ms * self.n
         self._dyn_hinv = self._kf[o : o + self.md * self.n].reshape(self.md, self.n)
-        self.packing = self.__dict__.get("packing", 0) + 1  # the packed data were (re)built: see kernel_arrays
+        self._packing = self.__dict__.get("_packing", 0) + 1  # the packed data were (re)built: see _kernel_arrays
 
-    def kernel_arrays(self) -> tuple[Array, ...]:
+    def _kernel_arrays(self) -> tuple[Array, ...]:
         """The core's packed data, buffers and work arrays in the order of the kernel's ``candidates`` after
         its per-call arguments: ``(kf, ki, A, bb, dynamic rows, their H⁻¹ rows, z, Az, ints out, λ, report,
         float work, int work)``. The arrays are written in place by every solve; they are replaced only when the
-        packing is rebuilt (:meth:`set_static_blocks`), which increments :attr:`packing`."""
+        packing is rebuilt (:meth:`set_static_blocks`), which increments ``_packing``."""
         return (self._kf, self._ki, self._A, self._bb, self._A[self.ms :], self._dyn_hinv, self._z_k, self._az_k,
                 self._oi_k, self._lam_k, self._rep_k, self._cf_k, self._ci_k)
 
