@@ -17,7 +17,6 @@ import pytest
 from cvxpy_reference import CvxpyMPC
 from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
 from rampc import TubeMPC
-from rampc import _kernel as K
 from rampc.closed_loop import Command, Cylinder
 from rampc.closed_loop.monitor import GammaCheck
 from rampc.experiments.config import ScenarioConfig
@@ -67,11 +66,8 @@ def test_block_evaluation_of_the_quadrotor_tube_and_nominal() -> None:
 
 def test_successor_map_moves_each_staged_row_one_stage_earlier() -> None:
     mpc = quad_mpc("tube")
-    assert mpc.qp._succ is None and mpc.qp._ki[K.Q_HASSUCC] == 0  # not used unless asked for
-    succ = mpc.successor_map
-    mpc.qp.set_successors(succ)
-    np.testing.assert_array_equal(mpc.qp._succ, succ)
-    assert mpc.qp._ki[K.Q_HASSUCC] == 1
+    succ = mpc.qp._succ
+    assert succ is not None
     ms, nu = mpc.qp.ms, mpc.nu
     # half-planes: stage i → i − 1, stage 0 has none
     hp = np.arange(ms, mpc.qp.m)
@@ -177,22 +173,20 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
         assert max(calls) <= k * dt + N * dt + 1e-3  # at most the window's last row (and its finite differences)
 
 
-@pytest.mark.parametrize(("horizon", "steps", "every", "successors", "expected"), [
-    (20, 300, 3, False, {"warm", "updated"}),
-    (40, 160, 10, True, {"warm", "shifted", "updated"}),  # with the successor map the image verifies at N = 40
+@pytest.mark.parametrize(("horizon", "steps", "every", "expected"), [
+    (20, 300, 3, {"warm", "updated"}),
+    (40, 160, 10, {"warm", "shifted", "updated"}),  # the successor's image verifies at N = 40 (steps 1 and 149)
 ])
 def test_closed_loop_every_step_matches_an_independent_solver_and_exercises_every_path(
-    horizon: int, steps: int, every: int, successors: bool, expected: set[str]
+    horizon: int, steps: int, every: int, expected: set[str]
 ) -> None:
     """Steps of the default quadrotor's tube MPC past an obstacle (the benchmark's loop): the applied u against
     cvxpy + Clarabel at high accuracy (every few steps, and at every step the successor's image verified), and
-    the warm, successor (with the MPC's successor map installed) and updated paths all taken."""
+    the warm, successor and updated paths all taken."""
     cfg = ScenarioConfig()
     cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, on_failure="raise", horizon=horizon))
     W = Zonotope.box([0.003, 0.04] * 3)
     ctrl = make_controller("rampc", cfg, W)
-    if successors:
-        ctrl.mpc.qp.set_successors(ctrl.mpc.successor_map)
     ctrl.add_obstacle(Cylinder((0.0, 0.0), 0.7, 0.2))
     oracle = CvxpyMPC(make_controller("rampc", cfg, W).mpc, high_accuracy=True)
     traj = make_trajectory("circle", duration_s=8.0)

@@ -701,9 +701,11 @@ class LinearMPC:
         self._fills_seen = -1
 
     def _setup_successors(self, ubounded: Index, nfp: int) -> None:
-        """Which row of the next step continues each row of this one (:attr:`successor_map`): the row of the
-        same block and position one stage earlier (the plan moves one stage per step). Rows without a stage
-        (the tube's, the terminal set's) continue as themselves."""
+        """Tell the QP core which row of the next step continues each row of this one: the row of the same
+        block and position one stage earlier (the plan moves one stage per step), so that an active set that
+        travels along the horizon — a half-plane touched at stage i, then i−1 — is found without a solve. Rows
+        without a stage (the tube's, the terminal set's) continue as themselves. Only a candidate: it is verified
+        like any other (:meth:`VerifiedQP.set_successors`)."""
         nu = self.nu
         blocks: list[tuple[Index, Index]] = [
             (ubounded // nu, ubounded % nu),
@@ -732,18 +734,7 @@ class LinearMPC:
                 out[has] = table[prev[has], ps[has]]
                 succ[rows[staged]] = out
             o += k
-        self._successor_map = succ
-        self._successor_map.setflags(write=False)
-
-    @property
-    def successor_map(self) -> Index:
-        """Row ``i`` of this step's QP continues as row ``successor_map[i]`` of the next (−1: none): the row of
-        the same block one stage earlier. Not used by default: ``mpc.qp.set_successors(mpc.successor_map)`` makes
-        the core try the image of the previous active set under it when the previous set fails (a candidate,
-        verified like any other). On the quadrotor's scenarios that image verified on ≤ 1.3 % of the steps,
-        and trying it first cost one active-set solve on every other step the previous set did not solve: with
-        it, 3–8 % more solves per step (N = 20 and 50; README, Speed)."""
-        return self._successor_map
+        self.qp.set_successors(succ)
 
     @property
     def backend(self) -> VerifiedQP:

@@ -5,11 +5,10 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
 
 1. **Candidate active set.** First the active set of the previous *verified* solve (the warm start; the only
    state this object keeps, dropped after any failure and by :meth:`VerifiedQP.reset`); then, when the caller
-   gave a successor map (:meth:`VerifiedQP.set_successors`, e.g. the MPC's ``successor_map``: its rows one
-   stage earlier, because its plan moves one stage per step; not set by default), the image of that set.
-   From the better of the two (smaller violation), up to ``active_set_updates`` dual active-set updates: drop
-   the row with the most wrong-sign multiplier, add the most violated row, solve on the new set (a repeated
-   set ends them). If none verifies:
+   gave a successor map (:meth:`VerifiedQP.set_successors`: the MPC's rows one stage earlier, because its
+   plan moves one stage per step), the image of that set. From the better of the two (smaller
+   violation), up to ``active_set_updates`` dual active-set updates: drop the row with the most wrong-sign
+   multiplier, add the most violated row, solve on the new set (a repeated set ends them). If none verifies:
    DAQP (dual active set, MIT licence) on a screened subset of the rows — the rows nearest to activity at the
    candidate point — enlarged by every violated row and solved again, at most ``screening_rounds`` times;
    then DAQP on *all* rows. Each DAQP call is a pure function of the data passed to it (``daqp.solve``,
@@ -308,15 +307,10 @@ class VerifiedQP:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
         self._guess = (_EMPTY_I, _EMPTY_I)
 
-    def set_successors(self, succ: Index | None) -> None:
+    def set_successors(self, succ: Index) -> None:
         """A guess of how the active set moves between consecutive solves: row ``i`` continues as row ``succ[i]``
         (``−1``: no successor). After the previous active set fails, the image of the previous set
-        under this map is tried (verified like any candidate; the answer never depends on it). ``None``
-        removes the map (the default: no such candidate)."""
-        if succ is None:
-            self._succ = None
-            self._ki[_k.Q_HASSUCC] = 0
-            return
+        under this map is tried (verified like any candidate; the answer never depends on it)."""
         succ = np.asarray(succ, dtype=np.int64).ravel()
         if succ.size != self.m or (succ >= self.m).any() or (succ < -1).any():
             raise ConfigurationError(f"set_successors: succ needs {self.m} entries in [−1, m)")
@@ -419,10 +413,6 @@ class VerifiedQP:
         ki[h + sel.size : h + sel.size + len(blk)] = blk
         ki[_k.Q_NUPD] = self._updates
         ki[_k.Q_OHA] = o_ha
-        succ = self.__dict__.get("_succ")
-        if succ is not None:  # a successor map set before a repacking stays set
-            ki[ki[_k.Q_ISUCC] : ki[_k.Q_ISUCC] + m] = succ
-            ki[_k.Q_HASSUCC] = 1
         if self._succ is not None:
             ki[h + sel.size + len(blk) : h + sel.size + len(blk) + m] = self._succ
             ki[_k.Q_HASSUCC] = 1
