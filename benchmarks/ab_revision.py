@@ -8,7 +8,10 @@ replays every problem through both versions in alternating order: the tube MPC a
 (``step_window``). It prints the median / p90 / p99 per version, the ratio of the medians, and the largest
 difference of the applied inputs.
 
-    python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2]
+``--closed-loop``: instead of the replay, both versions fly the scenario at once, each its own quadrotor with the
+host's call ``step(t, x, reference)``, alternating which steps first; the whole step and the MPC's own time.
+
+    python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop]
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ def main() -> None:
     ap.add_argument("--horizon", type=int, default=20)
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--passes", type=int, default=2)
+    ap.add_argument("--closed-loop", action="store_true", help="both versions in a closed loop, interleaved")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rampc_ab_"))
     export_revision(args.rev, tmp)
@@ -62,6 +66,10 @@ def main() -> None:
     rcfg = rev_config.ScenarioConfig()
     rcfg = dataclasses.replace(rcfg, mpc=dataclasses.replace(rcfg.mpc, horizon=N, on_failure="hold"))
     W_rev = RevZonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
+    if args.closed_loop:
+        closed_loop(args.rev, rev_scenario.make_controller("rampc", rcfg, W_rev),
+                    make_controller("rampc", cfg, W_BENCH), cfg, args.steps)
+        return
     problems = record_closed_loop(N, args.steps, 0)["problems"]
     objs = {
         "rev_mpc": rev_scenario.make_controller("rampc", rcfg, W_rev).mpc,
@@ -91,6 +99,46 @@ def main() -> None:
     r_step = np.median(times["new_step"]) / np.median(times["rev_step"])
     print(f"median ratio (working tree / {args.rev}): MPC {r_mpc:.3f}, step {r_step:.3f}; max |Δu| {du:.2e}")
 
+
+def closed_loop(rev: str, old, new, cfg, steps: int) -> None:
+    """Both controllers (the revision's and the working tree's) fly the benchmark's circle past its obstacle,
+    each its own plant from the same start, stepping alternately (which one first alternates)."""
+    from bench_mpc import OBSTACLE
+
+    from rampc.experiments.scenario import make_plant
+
+    loops = {}
+    for name, ctrl in (("rev", old), ("new", new)):
+        ctrl.add_obstacle(_own(ctrl, "closed_loop").Cylinder(OBSTACLE.center_m, OBSTACLE.radius_m,
+                                                              OBSTACLE.vehicle_radius_m))
+        # the trajectory of the controller's own package (its reference checks the type)
+        traj = _own(ctrl, "trajectories.library").make_trajectory("circle", duration_s=max(20.0, steps * cfg.dt))
+        plant = make_plant(cfg)
+        x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+        ctrl.reset(x)
+        loops[name] = {"ctrl": ctrl, "traj": traj, "plant": plant, "x": x, "step": [], "mpc": []}
+    for k in range(steps):
+        for name in (("rev", "new") if k % 2 else ("new", "rev")):
+            lp = loops[name]
+            t0 = time.perf_counter()
+            co = lp["ctrl"].step(k * cfg.dt, lp["x"], lp["traj"])
+            lp["step"].append(time.perf_counter() - t0)
+            lp["mpc"].append(co.mpc.solve_time_s)
+            lp["x"] = lp["plant"].step(co.u)
+    for name in ("rev", "new"):
+        for what in ("step", "mpc"):
+            a = np.asarray(loops[name][what][20:]) * 1e3
+            print(f"{name} {what:4s} median {np.median(a):.4f}  p90 {np.percentile(a, 90):.4f}  p99 "
+                  f"{np.percentile(a, 99):.4f} ms")
+    r = {w: np.median(loops["new"][w][20:]) / np.median(loops["rev"][w][20:]) for w in ("step", "mpc")}
+    print(f"closed loop, median ratio (working tree / {rev}): MPC {r['mpc']:.3f}, step {r['step']:.3f}")
+
+
+def _own(ctrl, module: str):
+    """The module ``module`` of the controller's own package (rampc or rampc_rev)."""
+    import importlib
+
+    return importlib.import_module(type(ctrl).__module__.split(".")[0] + "." + module)
 
 if __name__ == "__main__":
     main()
