@@ -611,9 +611,14 @@ class VerifiedQP:
         (this call only; by default the core computes them). The candidates' stationarity rests on them (it holds
         by construction when they are exact), so pass it only with rows computed from the same ``Â_i``.
         """
+        return self._with_hdyn(dynamic_hinv, self._solve_buffered, f, zu, warm)
+
+    def _with_hdyn(self, dynamic_hinv: bool, solve: Callable[..., QPResult], *args: Any) -> QPResult:
+        """``solve(*args)`` with the caller's ``H⁻¹Â_iᵀ`` of the dynamic rows in use (``dynamic_hinv``) for this
+        call only: the flag is cleared afterwards, whatever happens."""
         self._ki[_k.Q_HDYN] = 1 if dynamic_hinv else 0
         try:
-            return self._solve_buffered(f, zu, warm)
+            return solve(*args)
         finally:
             self._ki[_k.Q_HDYN] = 0
 
@@ -643,11 +648,7 @@ class VerifiedQP:
                           dynamic_hinv: bool) -> QPResult:
         """:meth:`solve_buffered` after its candidates ran elsewhere (the MPC's one-call step,
         ``_kernel.mpc_step``) and none verified."""
-        self._ki[_k.Q_HDYN] = 1 if dynamic_hinv else 0
-        try:
-            return self._screened(f_of, zu, g_act, g_side)
-        finally:
-            self._ki[_k.Q_HDYN] = 0
+        return self._with_hdyn(dynamic_hinv, self._screened, f_of, zu, g_act, g_side)
 
     def _take_candidate(self, code: int) -> QPResult:
         """The verified candidate the kernel's ``candidates`` left in the work arrays (code ≠ NONE)."""
