@@ -1,7 +1,7 @@
 """The fast control step, tested the way a closed loop uses it.
 
 The step writes its data straight into the QP core's buffers, evaluates the constant rows by blocks, tries the
-previous active set and its successor (one stage earlier) before DAQP, takes a separable form of Z's support
+previous active set, dual updates and its successor (one stage earlier) before DAQP, takes a separable form of Z's support
 when it applies, samples a Trajectory ahead and builds its result objects without the frozen dataclasses'
 per-field setattr. Each of these is checked here against the plain form it replaces, and the whole closed loop
 against an independent solver at every step.
@@ -17,6 +17,7 @@ import pytest
 from cvxpy_reference import CvxpyMPC
 from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
 from rampc import TubeMPC
+from rampc import _kernel as _k
 from rampc.closed_loop import Command, Cylinder
 from rampc.closed_loop.monitor import GammaCheck
 from rampc.experiments.config import ScenarioConfig
@@ -173,16 +174,19 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
         assert max(calls) <= k * dt + N * dt + 1e-3  # at most the window's last row (and its finite differences)
 
 
-@pytest.mark.parametrize(("horizon", "steps", "every", "expected"), [
-    (20, 300, 3, {"warm", "updated"}),
-    (40, 160, 10, {"warm", "shifted", "updated"}),  # the successor's image verifies at N = 40 (steps 1 and 149)
+@pytest.mark.parametrize(("horizon", "steps", "every", "expected", "image_first"), [
+    (20, 300, 3, {"warm", "updated"}, False),
+    (50, 160, 10, {"warm", "updated"}, False),
+    # the successor's image tried right after the previous set at every step (the order `candidates` takes after
+    # a step the first updates did not solve): it verifies at N = 40 (steps 1 and 149)
+    (40, 160, 10, {"warm", "shifted", "updated"}, True),
 ])
 def test_closed_loop_every_step_matches_an_independent_solver_and_exercises_every_path(
-    horizon: int, steps: int, every: int, expected: set[str]
+    horizon: int, steps: int, every: int, expected: set[str], image_first: bool
 ) -> None:
     """Steps of the default quadrotor's tube MPC past an obstacle (the benchmark's loop): the applied u against
     cvxpy + Clarabel at high accuracy (every few steps, and at every step the successor's image verified), and
-    the warm, successor and updated paths all taken."""
+    the warm, successor and updated paths all taken, in both orders of the candidates."""
     cfg = ScenarioConfig()
     cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, on_failure="raise", horizon=horizon))
     W = Zonotope.box([0.003, 0.04] * 3)
@@ -197,6 +201,8 @@ def test_closed_loop_every_step_matches_an_independent_solver_and_exercises_ever
     worst = 0.0
     for k in range(steps):
         hp = ctrl.halfplanes(ctrl.window(k * cfg.dt, traj))
+        if image_first:
+            ctrl.mpc.qp._ki[_k.Q_IMAGE_FIRST] = 1
         co = ctrl.step(k * cfg.dt, x, traj)
         sol = co.mpc
         assert sol is not None and sol.ok

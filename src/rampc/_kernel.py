@@ -53,7 +53,9 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
 Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
 Q_HASSUCC, Q_NUPD, Q_OHA, Q_HDYN, Q_NST, Q_IST = 14, 15, 16, 17, 18, 19
-Q_HEADER = 20
+# Q_IMAGE_FIRST: state of `candidates` between calls (1: try the successor's image before the updates)
+Q_IMAGE_FIRST = 20
+Q_HEADER = 21
 # the staged rows' header at ki[Q_IST]: horizon, nx, nu, column of x_0 in z (−1: x_0 = 0), the kf offsets of the
 # non-zeros of [A B] and of the rows' coefficients (by rows), the ki offsets of their row pointers and columns, of
 # the rows' stages
@@ -66,6 +68,9 @@ M_HEADER = 34
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
+# dual active-set updates tried before the successor's image, unless the previous call's set came from the image,
+# from more updates than these or from DAQP (`candidates`)
+FIRST_UPDATES = 6
 
 
 @_jit
@@ -341,6 +346,60 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 
 
 @_jit
+def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z: Any, az: Any, t1: Any, lam: Any,
+             rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
+             c_hat: Any, c_S: Any) -> tuple[int, Any, Any, int, int, bool]:
+    """Up to ``budget`` dual active-set updates from the candidate ``(act, side)`` with its point ``z``, rows
+    ``az``, violations ``t1`` and multipliers ``lam`` (as :func:`_check` left them): drop the row of the most
+    wrong-sign multiplier, add the most violated row; each new set solved and verified. A repeated set (``seen``,
+    ``seen_k`` rows filled), a dependent set, a non-finite point or a point with nothing to add or drop ends them.
+    Returns ``(UPDATED or NONE, the last set, its sides, seen_k, the solves used, alive)``; ``alive``: the budget
+    ran out on a set whose point, rows, violations and multipliers are those in ``z``, ``az``, ``t1``, ``lam``
+    (more updates can follow from it)."""
+    m, n = ki[Q_M], ki[Q_N]
+    used = 0
+    for _ in range(budget):
+        tol_p = ptol * (1.0 + np.abs(z).max())
+        i_max = t1.argmax()
+        keep = lam[: act.size] * side > 0
+        violated = t1[i_max] > tol_p
+        if not violated and keep.all():
+            return NONE, act, side, seen_k, used, False
+        if not keep.all():  # drop only the row of the most wrong-sign multiplier (dropping all of them at
+            # once removed every other row of a stretch of near-parallel rows, to be added back one per solve)
+            keep[:] = True
+            keep[np.argmin(lam[: act.size] * side)] = False
+        if violated:
+            new_act = np.append(act[keep], i_max)
+            new_side = np.append(side[keep], 1 if az[i_max] > bb[m + i_max] else -1)
+            n_act, n_side = _sorted_set(new_act, new_side)
+        else:
+            n_act, n_side = act[keep], side[keep]
+        k = n_act.size
+        if k > n:
+            return NONE, act, side, seen_k, used, False
+        repeated = False
+        for q in range(seen_k):
+            if seen[q, n] == k and (seen[q, :k] == n_act).all():
+                repeated = True
+                break
+        if repeated or seen_k >= seen.shape[0]:
+            return NONE, act, side, seen_k, used, False
+        seen[seen_k, :k] = n_act
+        seen[seen_k, n] = k
+        seen_k += 1
+        used += 1
+        if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
+            return NONE, act, side, seen_k, used, False
+        act, side = n_act, n_side
+        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
+            return UPDATED, act, side, seen_k, used, True
+        if not np.isfinite(rep[0]):
+            return NONE, act, side, seen_k, used, False
+    return NONE, act, side, seen_k, used, True
+
+
+@_jit
 def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: Any, ptol: float, dtol: float,
                z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any) -> int:
     """The QP core's candidates before DAQP (:class:`~rampc.mpc.qp.VerifiedQP`, step 1), each verified.
@@ -355,8 +414,6 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     m, n = ki[Q_M], ki[Q_N]
     t1 = np.empty(m)
     best = math.inf
-    s_act, s_side = g_act[:0].copy(), g_side[:0].copy()
-    s_z, s_lam, s_az, s_t1 = np.empty(n), np.empty(n), np.empty(m), np.empty(m)
     lam = np.empty(n)
     # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n², floats) and ci (1 + n):
     # emptied here, since the dynamic rows changed since the last call
@@ -366,77 +423,61 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     found = NONE
     act, side = g_act, g_side
     z[:] = zu
-    for kind in range(2):
-        if kind == 1:
-            if ki[Q_HASSUCC] == 0 or g_act.size == 0:
-                break
-            succ = ki[ki[Q_ISUCC] : ki[Q_ISUCC] + m]
-            nxt = succ[g_act]
-            has = nxt >= 0
-            # the image alone (rows without a stage are their own image): with the previous set beside it, the
-            # rows of consecutive stages (near-parallel half-planes) took alternating signs and the updates more
-            # solves (quadrotor at N = 50: 4.2 instead of 6.9 active-set solves per step)
-            act, side = _sorted_set(nxt[has], g_side[has])
-            if act.size == g_act.size and (act == g_act).all():
-                break
-        if act.size > n or not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
-            continue  # more rows than unknowns are dependent
+    # 1. the previous active set
+    if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
         if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
-            found = WARM if kind == 0 else SHIFTED
-            break
-        if rep[0] < best:  # (a finite violation: the start of the updates)
-            best = rep[0]
-            s_act, s_side = act.copy(), side.copy()
-            s_z[:], s_lam[: act.size], s_az[:], s_t1[:] = z, lam[: act.size], az, t1
-    if found == NONE and best < math.inf:
-        # dual active-set updates from the better candidate: drop the most wrong-sign row, add the most violated
-        act, side = s_act, s_side
-        z[:], az[:], t1[:] = s_z, s_az, s_t1
-        lam[: act.size] = s_lam[: act.size]
-        nupd = ki[Q_NUPD]
-        seen = np.full((nupd + 1, n + 1), -1, dtype=np.int64)  # the sets tried (a repeated set ends the updates)
-        seen_k = 0
-        if act.size <= n:
-            seen[0, : act.size] = act
-            seen[0, n] = act.size
-            seen_k = 1
-        for _ in range(nupd):
-            tol_p = ptol * (1.0 + np.abs(z).max())
-            i_max = t1.argmax()
-            keep = lam[: act.size] * side > 0
-            violated = t1[i_max] > tol_p
-            if not violated and keep.all():
-                break
-            if not keep.all():  # drop only the row of the most wrong-sign multiplier (dropping all of them at
-                # once removed every other row of a stretch of near-parallel rows, to be added back one per solve)
-                keep[:] = True
-                keep[np.argmin(lam[: act.size] * side)] = False
-            if violated:
-                new_act = np.append(act[keep], i_max)
-                new_side = np.append(side[keep], 1 if az[i_max] > bb[m + i_max] else -1)
-                act, side = _sorted_set(new_act, new_side)
-            else:
-                act, side = act[keep], side[keep]
-            k = act.size
-            if k > n:
-                break
-            repeated = False
-            for q in range(seen_k):
-                if seen[q, n] == k and (seen[q, :k] == act).all():
-                    repeated = True
-                    break
-            if repeated:
-                break
-            seen[seen_k, :k] = act
-            seen[seen_k, n] = k
-            seen_k += 1
-            if not _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
-                break
-            if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
-                found = UPDATED
-                break
-            if not np.isfinite(rep[0]):
-                break
+            found = WARM
+        else:
+            best = rep[0]  # a finite violation: the updates start from this point (z, its rows az, t1, λ)
+    # (more rows than unknowns are dependent: no solve, and no updates)
+    nupd = ki[Q_NUPD]
+    seen = np.full((nupd + 2, n + 1), -1, dtype=np.int64)  # the sets tried (a repeated set ends the updates)
+    seen_k = 0
+    used = 0
+    alive = best < math.inf
+    from_image = False
+    image_first = ki[Q_IMAGE_FIRST] != 0  # the previous call's set came from the image, many updates or DAQP
+    if found == NONE and alive and not image_first:
+        # 2. dual active-set updates from it (a few: most steps the previous set does not solve need one or two)
+        seen[0, : act.size] = act
+        seen[0, n] = act.size
+        seen_k = 1
+        found, act, side, seen_k, used, alive = _updates(kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol,
+                                                         dtol, seen, seen_k, min(nupd, FIRST_UPDATES), c_act, c_k,
+                                                         c_hat, c_S)
+    if found == NONE and ki[Q_HASSUCC] != 0 and g_act.size > 0:
+        # 3. the image of the previous set one stage earlier (rows without a stage are their own image), alone:
+        # with the previous set beside it, the rows of consecutive stages (near-parallel half-planes) took
+        # alternating signs. A stretch of active rows that moves one stage per step (a half-plane's contact
+        # travelling along the horizon) takes a solve per row by updates, one by its image
+        succ = ki[ki[Q_ISUCC] : ki[Q_ISUCC] + m]
+        nxt = succ[g_act]
+        has = nxt >= 0
+        i_act, i_side = _sorted_set(nxt[has], g_side[has])
+        if not (i_act.size == g_act.size and (i_act == g_act).all()) and i_act.size <= n:
+            # the updates' point, kept in case the image is the worse start
+            p_z, p_az, p_t1, p_lam, p_rep = z.copy(), az.copy(), t1.copy(), lam.copy(), rep.copy()
+            ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S)
+            if ok and _check(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False):
+                found, act, side = SHIFTED, i_act, i_side
+                from_image = True
+            elif ok and rep[0] < math.inf and (not alive or rep[0] < p_rep[0]):
+                act, side = i_act, i_side  # the image is the better start of the remaining updates
+                alive = True
+                from_image = True
+                if seen_k < seen.shape[0]:
+                    seen[seen_k, : act.size] = act
+                    seen[seen_k, n] = act.size
+                    seen_k += 1
+            else:  # the updates' point stays the start
+                z[:], az[:], t1[:], lam[:], rep[:] = p_z, p_az, p_t1, p_lam, p_rep
+    if found == NONE and alive and used < nupd:
+        # 4. the remaining updates, from the better of the two
+        found, act, side, seen_k, used2, alive = _updates(kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol,
+                                                          dtol, seen, seen_k, nupd - used, c_act, c_k, c_hat, c_S)
+        used += used2
+    # the next call tries the image first after a step the quick updates from the previous set did not solve
+    ki[Q_IMAGE_FIRST] = 1 if found == NONE or from_image or used > FIRST_UPDATES else 0
     if found == NONE:
         return NONE
     k = act.size

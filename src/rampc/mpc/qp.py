@@ -306,6 +306,7 @@ class VerifiedQP:
     def reset(self) -> None:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
         self._guess = (_EMPTY_I, _EMPTY_I)
+        self._ki[_k.Q_IMAGE_FIRST] = 0  # the candidates' order (_kernel.candidates)
 
     def set_successors(self, succ: Index) -> None:
         """A guess of how the active set moves between consecutive solves: row ``i`` continues as row ``succ[i]``
