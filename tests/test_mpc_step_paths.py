@@ -1,8 +1,8 @@
 """The fast control step, tested the way a closed loop uses it.
 
 The step writes its data straight into the QP core's buffers, evaluates the constant rows by blocks, tries the
-previous active set, dual updates and its successor (one stage earlier) before DAQP, takes a separable form of Z's support
-when it applies, samples a Trajectory ahead and builds its result objects without the frozen dataclasses'
+previous active set, dual updates and its successor (one stage earlier) before DAQP, takes a separable form of
+Z's support when it applies, samples a Trajectory ahead and builds its result objects without the frozen dataclasses'
 per-field setattr. Each of these is checked here against the plain form it replaces, and the whole closed loop
 against an independent solver at every step.
 """
