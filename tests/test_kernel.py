@@ -409,3 +409,100 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
         plan = s1.x_plan
         x = s1.x_plan[1] + rng.normal(scale=0.005, size=one.nx)
     assert {"warm", "updated"} <= paths
+
+
+def _general_twin(c):
+    """A copy of the two-state ℓ1 controller ``c`` that runs the general update (``_step_n``, Python floats)."""
+    import copy
+
+    g = copy.deepcopy(c)
+    g._fast2, g._s = False, None
+    g.reset(np.zeros(2))
+    return g
+
+
+def test_the_compiled_l1_step_equals_the_general_update_and_the_plain_kernel() -> None:
+    """The two-state axis's compiled update (``l1_step2``) against the general update of the same controller
+    (``_step_n``, another implementation of the same operations) and against itself uncompiled: bit for bit along
+    a noisy closed loop with resets; a refused NaN sample and a refused overflow change nothing."""
+    from conftest import make_controller
+
+    c = make_controller()
+    assert c._s is not None  # the paper's axis: the compiled path
+    g = _general_twin(c)
+    cp, sp = c._c2.copy(), c._s.copy()
+    rng = np.random.default_rng(3)
+    x = np.zeros(2)
+    for k in range(400):
+        if k in (0, 150):
+            x0 = rng.normal(size=2)
+            c.reset(x0, r0=0.3)
+            g.reset(x0, r0=0.3)
+            sp[:] = c._s
+        r = float(np.sin(0.05 * k))
+        u1, u2 = c.step(x, r), g.step(x, r)
+        code, u3 = _plain(K.l1_step2)(cp, sp, float(x[0]), float(x[1]), r, 1e12)
+        assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
+        assert np.array_equal(c.rho_hat, g.rho_hat) and np.array_equal(c.x_hat, g.x_hat)
+        assert c.u_l1 == g.u_l1 and c.eta_hat == g.eta_hat and c.k == g.k
+        assert np.array_equal(sp, c._s)
+        x = x + 0.02 * np.array([x[1], u1]) + rng.normal(scale=1e-3, size=2)
+        if k == 200:
+            before = c._s.copy()
+            with pytest.raises(NonFiniteInputError, match="measured state"):
+                c.step([np.nan, 0.0], r)
+            assert np.array_equal(c._s, before)
+    # an update beyond the float range (a state no in-domain sample reaches: x̂ and w at 1.79e308): refused both ways
+    big = c._s.copy()
+    big[0] = big[1] = big[5] = 1.79e308
+    for f in (K.l1_step2, _plain(K.l1_step2)):
+        s2 = big.copy()
+        code, u = f(c._c2, s2, 0.1, 0.0, 0.0, 1e12)
+        assert code == 2 and np.isnan(u) and np.array_equal(s2, big)
+    c._s[:] = big
+    with pytest.raises(NonFiniteInputError, match="overflows"):
+        c.step([0.1, 0.0], 0.0)
+    assert np.array_equal(c._s, big)
+
+
+def test_the_batched_l1_updates_equal_the_axes_own_steps_all_or_nothing() -> None:
+    """The composed controller's one call for the ℓ1 updates of all axes (``l1_batch``) against the same
+    controller stepping each axis on its own: the same commands and estimates bit for bit along a closed loop
+    with a reset; a sample one axis refuses changes no axis; a deep copy keeps its own, linked state."""
+    import copy
+
+    from rampc.experiments.config import ScenarioConfig
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.sets import Zonotope
+    from rampc.trajectories.library import make_trajectory
+
+    cfg = ScenarioConfig()
+    W = Zonotope.box([0.003, 0.04] * 3)
+    a, b = make_controller("rampc", cfg, W), make_controller("rampc", cfg, W)
+    assert a._l1_batch
+    b._l1_batch = False  # the per-axis route
+    traj = make_trajectory("circle", duration_s=4.0)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    for k in range(120):
+        if k in (0, 60):
+            a.reset(x, traj, k * cfg.dt)
+            b.reset(x, traj, k * cfg.dt)
+        ca, cb = a.step(k * cfg.dt, x, traj), b.step(k * cfg.dt, x, traj)
+        assert np.array_equal(ca.u, cb.u) and np.array_equal(ca.estimates, cb.estimates), k
+        assert np.array_equal(ca.estimates, a.estimates())
+        x = plant.step(ca.u)
+    # all or nothing: the third axis's sample refused, no axis's state changed
+    S = tuple(s.copy() for s in a._l1_S)
+    xs = x.copy()
+    xs[4] = np.nan
+    u, est = np.empty(3), np.empty(9)
+    for f in (K.l1_batch, _plain(K.l1_batch)):
+        assert f(a._l1_C, a._l1_S, xs, a._l1_offs, np.zeros(3), u, est, 1e12) == -3
+        assert all(np.array_equal(s, s0) for s, s0 in zip(a._l1_S, S, strict=True))
+    # a deep copy steps its own axes (the batch's states are the copied axes' arrays), not the original's
+    c = copy.deepcopy(a)
+    k0 = [ax.k for ax in a._l1_list]
+    c.step(120 * cfg.dt, x, traj)
+    assert [ax.k for ax in a._l1_list] == k0 and [ax.k for ax in c._l1_list] == [v + 1 for v in k0]
+    assert all(s is ax._s for s, ax in zip(c._l1_S, c._l1_list, strict=True))

@@ -154,7 +154,7 @@ def _saturated_run(anti_windup: bool, lim: float = 2.5, steps: int = 6000):
         u = ctrl.step(x, r)
         assert ctrl.params.contains(ctrl.rho_hat)  # the projection keeps the estimates in Θ × Ξ
         sat += abs(u) > lim
-        states.append(max(np.max(np.abs(ctrl.x_hat)), np.max(np.abs(ctrl._w))))
+        states.append(max(np.max(np.abs(ctrl.x_hat)), np.max(np.abs(ctrl._state()[2]))))
         x = plant.step(np.clip(u, -lim, lim))
         xs.append(abs(x[0] - r))
     return np.array(xs), np.array(states), (ctrl.saturated_steps if anti_windup else sat)

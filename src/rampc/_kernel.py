@@ -699,3 +699,84 @@ def gamma_check(AB: Any, gamma: Any, inv_gamma: Any, x_prev: Any, r_prev: Any, x
                 exceedances[i] += 1
                 max_excess[i] = max(max_excess[i], excess[i])
     return g, excess, hit
+
+
+# ---- the ℓ1 update of a two-state axis with a first-order C(z) (L1AdaptiveController, the paper's axes): the
+# constants c (21) = A_m (row-major), b_m, b_0, Θ×Ξ lower and upper, k_m, A_c, B_c, C_c, k_g, the adaptation gain;
+# the state s (11) = x̂ (2), ρ̂ (3), C(z)'s state w, x(k−1) (2), u_ℓ1(k−1), η̂(k−1), k (the steps since the reset)
+L1_NC, L1_NS = 21, 11
+
+
+@_jit
+def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, out: Any) -> float:
+    """The new state of :func:`l1_step2` written into ``out`` (11), the input returned; ``s`` unchanged. The
+    operations of ``L1AdaptiveController._step_n`` for n = 2 in the same order (the same floats)."""
+    a00, a01, a10, a11, b0_, b1_, c0, c1 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    lo0, lo1, lo2, hi0, hi1, hi2, k0, k1 = c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
+    ac, bc, cc, kg, gain = c[16], c[17], c[18], c[19], c[20]
+    r0, r1, r2 = s[2], s[3], s[4]
+    if s[10] > 0.0:  # a previous step: the predictor (3) and the adaptation law (4) with its projection
+        p0, p1 = s[6], s[7]
+        u1 = s[8]
+        h0, h1 = s[0], s[1]
+        eta_prev = r2 + r0 * p0 + r1 * p1
+        sm = u1 + eta_prev
+        xh0 = a00 * h0 + a01 * h1 + b0_ * sm
+        xh1 = a10 * h0 + a11 * h1 + b1_ * sm
+        eta = c0 * (x0 - (b0_ * u1 + a00 * p0 + a01 * p1)) + c1 * (x1 - (b1_ * u1 + a10 * p0 + a11 * p1))
+        g = gain * (eta - eta_prev) / (1.0 + p0 * p0 + p1 * p1)
+        r0 += g * p0
+        r0 = lo0 if r0 < lo0 else (hi0 if r0 > hi0 else r0)
+        r1 += g * p1
+        r1 = lo1 if r1 < lo1 else (hi1 if r1 > hi1 else r1)
+        r2 += g
+        r2 = lo2 if r2 < lo2 else (hi2 if r2 > hi2 else r2)
+    else:
+        xh0, xh1 = s[0], s[1]
+    eta_hat = r2 + r0 * x0 + r1 * x1
+    w = s[5]
+    u_l1 = -(cc * w)  # the control law (5): C(z) strictly proper
+    w1 = ac * w + bc * (eta_hat - kg * r)
+    u = -k0 * x0 - k1 * x1 + u_l1
+    out[0], out[1], out[2], out[3], out[4], out[5] = xh0, xh1, r0, r1, r2, w1
+    out[6], out[7], out[8], out[9], out[10] = x0, x1, u_l1, eta_hat, s[10] + 1.0
+    return u + eta_hat + xh0 + xh1 + w1  # (finite when everything is: the caller's check)
+
+
+@_jit
+def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tuple[int, float]:
+    """One ℓ1 step of a two-state axis (layout above): ``(0, u)`` with the state ``s`` advanced, or ``(1, nan)``
+    when ``x0``, ``x1`` or ``r`` is NaN or beyond ``limit`` and ``(2, nan)`` when the update overflows; then
+    ``s`` is unchanged."""
+    if not (abs(x0) <= limit and abs(x1) <= limit and abs(r) <= limit):
+        return 1, math.nan
+    out = np.empty(L1_NS)
+    fin = _l1_new(c, s, x0, x1, r, out)
+    if not math.isfinite(fin):
+        return 2, math.nan
+    u = -c[14] * x0 - c[15] * x1 + out[8]
+    s[:] = out
+    return 0, u
+
+
+@_jit
+def l1_batch(C: Any, S: Any, x: Any, offs: Any, r: Any, u: Any, est: Any, limit: float) -> int:
+    """:func:`l1_step2` for every axis i (constants ``C[i]``, state ``S[i]``, its states ``x[offs[i]:offs[i]+2]``,
+    reference ``r[i]``) into ``u``, and the estimates ρ̂ of all axes into ``est`` (3 per axis). All or nothing:
+    returns 0, or −(i + 1) when axis i's sample leaves the numeric domain and i + 1 when its update overflows,
+    and then no state changed."""
+    na = C.shape[0]
+    new = np.empty((na, L1_NS))
+    for i in range(na):
+        x0, x1, ri = x[offs[i]], x[offs[i] + 1], r[i]
+        if not (abs(x0) <= limit and abs(x1) <= limit and abs(ri) <= limit):
+            return -(i + 1)
+        c = C[i]
+        fin = _l1_new(c, S[i], x0, x1, ri, new[i])
+        if not math.isfinite(fin):
+            return i + 1
+        u[i] = -c[14] * x0 - c[15] * x1 + new[i, 8]
+    for i in range(na):
+        S[i][:] = new[i]
+        est[3 * i], est[3 * i + 1], est[3 * i + 2] = new[i, 2], new[i, 3], new[i, 4]
+    return 0

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc import _kernel as _k
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
 from rampc.linear.filters import LowPassFilter, validate_filter
@@ -326,9 +327,13 @@ class L1AdaptiveController:
             self._input_limits = (lo_u, hi_u)
         self._cc2 = sum(c * c for c in self._c_Cc)
         self._fast2 = self._n == 2 and self.filter.n_states == 1 and self.input_limits is None
+        # the two-state axes with a first-order C(z) (the paper's): the update is one compiled call
+        # (_kernel.l1_step2) on the state kept in an array (layout: _kernel.L1_NS), the constants in another
+        self._s: Array | None = None
         if self._fast2:
-            self._c2 = (*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
-                        *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain)
+            self._c2 = np.array((*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
+                                 *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain))
+            self._s = np.zeros(_k.L1_NS)
         self.reset(np.zeros(model.n))
 
     # ------------------------------------------------------------------ design quantities
@@ -386,6 +391,10 @@ class L1AdaptiveController:
             n_c = self.filter.n_states
             rhs = self._Bc * (eta0 - self.design.k_g * float(r0))
             w = np.asarray(np.linalg.solve(np.eye(n_c) - self._Ac, rhs), dtype=float)
+        self.saturated_steps = 0
+        if self._s is not None:  # in place: a composed controller holds this array (ComposedController._l1_S)
+            self._s[:] = (*x.tolist(), *self._rho0.tolist(), float(w[0]), 0.0, 0.0, 0.0, 0.0, 0.0)
+            return
         self._x_hat: list[float] = x.tolist()
         self._rho: list[float] = self._rho0.tolist()
         self._w: list[float] = w.tolist()
@@ -393,7 +402,14 @@ class L1AdaptiveController:
         self._u_l1 = 0.0
         self._k = 0
         self._eta_hat = 0.0
-        self.saturated_steps = 0
+
+    def _state(self) -> tuple[list[float], list[float], list[float], list[float] | None, float, float, int]:
+        """``(x̂, ρ̂, w, x(k−1) or None, u_ℓ1, η̂, k)`` as Python floats, whichever way the state is kept."""
+        s = self._s
+        if s is None:
+            return self._x_hat, self._rho, self._w, self._x_prev, self._u_l1, self._eta_hat, self._k
+        v = s.tolist()
+        return v[0:2], v[2:5], [v[5]], (v[6:8] if v[10] > 0 else None), v[8], v[9], int(v[10])
 
     def step(self, x: ArrayLike, r: float) -> float:
         """One sample: measured state ``x(k)`` [state units], reference ``r(k)`` → plant input ``u(k)``.
@@ -423,52 +439,23 @@ class L1AdaptiveController:
         return self._step_n(xs, r)
 
     def _step2(self, xs: list[float], r: float) -> float:
-        """:meth:`_step_n` written out for two states and a first-order filter (the paper's axes): the same
-        operations in the same order, without loops (a Python loop costs more than the arithmetic)."""
-        x0, x1 = xs
-        if not (-_LIMIT <= x0 <= _LIMIT and -_LIMIT <= x1 <= _LIMIT and -_LIMIT <= r <= _LIMIT):
-            _in_domain("measured state x", xs, self.model.name, self._k)
-            _in_domain("reference r", [r], self.model.name, self._k)
-        a00, a01, a10, a11, b0_, b1_, c0, c1, lo0, lo1, lo2, hi0, hi1, hi2, k0, k1, ac, bc, cc, kg, gain = self._c2
-        r0, r1, r2 = rho = self._rho
-        xp = self._x_prev
-        if xp is not None:
-            p0, p1 = xp
-            u1 = self._u_l1
-            h0, h1 = self._x_hat
-            eta_prev = r2 + r0 * p0 + r1 * p1
-            s = u1 + eta_prev
-            x_hat = [a00 * h0 + a01 * h1 + b0_ * s, a10 * h0 + a11 * h1 + b1_ * s]
-            eta = c0 * (x0 - (b0_ * u1 + a00 * p0 + a01 * p1)) + c1 * (x1 - (b1_ * u1 + a10 * p0 + a11 * p1))
-            g = gain * (eta - eta_prev) / (1.0 + p0 * p0 + p1 * p1)
-            r0 += g * p0
-            r0 = lo0 if r0 < lo0 else (hi0 if r0 > hi0 else r0)
-            r1 += g * p1
-            r1 = lo1 if r1 < lo1 else (hi1 if r1 > hi1 else r1)
-            r2 += g
-            r2 = lo2 if r2 < lo2 else (hi2 if r2 > hi2 else r2)
-            rho = [r0, r1, r2]
-        else:
-            x_hat = self._x_hat
-        eta_hat = r2 + r0 * x0 + r1 * x1
-        (w,) = self._w
-        u_l1 = -(cc * w)
-        w1 = ac * w + bc * (eta_hat - kg * r)
-        u = -k0 * x0 - k1 * x1 + u_l1
-        if not math.isfinite(u + eta_hat + x_hat[0] + x_hat[1] + w1):
-            self._overflow(xs, r)
-        self._x_hat = x_hat
-        self._rho = rho
-        self._w = [w1]
-        self._eta_hat = eta_hat
-        self._u_l1 = u_l1
-        self._x_prev = xs
-        self._k += 1
+        """:meth:`_step_n` for two states and a first-order filter (the paper's axes): the same operations in the
+        same order, compiled (``_kernel.l1_step2``), on the state array ``_s``."""
+        code, u = _k.l1_step2(self._c2, self._s, xs[0], xs[1], r, _LIMIT)
+        if code:
+            self._refuse(code, xs, r)
         return u
+
+    def _refuse(self, code: int, xs: list[float], r: float) -> None:
+        """Raise the error of a refused sample (the kernel's code: 1 outside the numeric domain, 2 overflow)."""
+        if code == 1:
+            _in_domain("measured state x", xs, self.model.name, self.k)
+            _in_domain("reference r", [r], self.model.name, self.k)
+        self._overflow(xs, r)
 
     def _overflow(self, xs: list[float], r: float) -> None:
         raise NonFiniteInputError(
-            f"axis '{self.model.name}' at step k={self._k}: the update from x = {xs}, r = {r} overflows "
+            f"axis '{self.model.name}' at step k={self.k}: the update from x = {xs}, r = {r} overflows "
             "(non-finite predictor, estimate or filter state); the sample was refused and nothing changed"
         )
 
@@ -554,34 +541,34 @@ class L1AdaptiveController:
     @property
     def theta_hat(self) -> Array:
         """The current estimate θ̂ (a copy)."""
-        return np.array(self._rho[:-1])
+        return np.array(self._state()[1][:-1])
 
     @property
     def xi_hat(self) -> float:
         """The current estimate ξ̂."""
-        return float(self._rho[-1])
+        return float(self._state()[1][-1])
 
     @property
     def rho_hat(self) -> Array:
         """The current estimates ``ρ̂ = (θ̂, ξ̂)`` (a copy)."""
-        return np.array(self._rho)
+        return np.array(self._state()[1])
 
     @property
     def x_hat(self) -> Array:
         """Predicted state ``x̂(k)`` of (3) at the last step."""
-        return np.array(self._x_hat)
+        return np.array(self._state()[0])
 
     @property
     def u_l1(self) -> float:
         """Adaptive component ``u_ℓ1(k)`` of the last step."""
-        return self._u_l1
+        return self._state()[4]
 
     @property
     def eta_hat(self) -> float:
         """``η̂(k) = θ̂ᵀx(k) + ξ̂`` of the last step."""
-        return self._eta_hat
+        return self._state()[5]
 
     @property
     def k(self) -> int:
         """Number of steps taken since the last reset."""
-        return self._k
+        return int(self._s[10]) if self._s is not None else self._k

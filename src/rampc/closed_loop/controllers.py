@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc import _kernel as _k
+from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
 from rampc.closed_loop.obstacles import Cylinder, HalfplaneGenerator, cylinder_generator
@@ -164,6 +166,13 @@ class ComposedController:
             names = tuple(f"{n.split(' ')[0]}" for c in self._l1_list for n in c.model.state_names)
             self.monitor = GammaMonitor(A, B, gamma, names if len(names) == self.nx else None)
         self.adaptive = adaptive
+        # every axis a two-state one with a first-order C(z) (the paper's): the ℓ1 updates of all axes in one
+        # compiled call (_kernel.l1_batch) on the axes' own state arrays, all or nothing
+        self._l1_batch = adaptive and all(c._s is not None for c in self._l1_list)
+        if self._l1_batch:
+            self._l1_C = np.stack([c._c2 for c in self._l1_list])
+            self._l1_S = tuple(c._s for c in self._l1_list)
+            self._l1_offs = np.array(self._offsets, dtype=np.int64)
         self._generators: list[HalfplaneGenerator] = []
         self._cylinders: list[Cylinder] = []
         self._gen: HalfplaneGenerator | None = None
@@ -327,11 +336,20 @@ class ComposedController:
             r = np.asarray(ref_window)[0, self._out_idx]
         xa = np.array(x, dtype=float).reshape(-1)  # copies: the monitor keeps them for the next step, the
         ra = np.array(r, dtype=float)  # Command holds r (read only)
-        xs, rs = xa.tolist(), ra.tolist()
-        if len(xs) != self.nx:
-            raise ConfigurationError(f"state must have {self.nx} entries; got {len(xs)}")
+        if xa.size != self.nx:
+            raise ConfigurationError(f"state must have {self.nx} entries; got {xa.size}")
         offs, ords = self._offsets, self.orders
-        if self.adaptive:
+        est = None
+        if self._l1_batch:
+            u = np.empty(ra.size)
+            est = np.empty(3 * ra.size)
+            code = _k.l1_batch(self._l1_C, self._l1_S, xa, self._l1_offs, ra, u, est, _L1_LIMIT)
+            if code:  # the axis's own step raises its error (nothing changed on any axis)
+                i = abs(code) - 1
+                self._l1_list[i]._refuse(1 if code < 0 else 2, xa[offs[i] : offs[i] + 2].tolist(), float(ra[i]))
+                raise AssertionError(f"l1_batch refused axis {i} (code {code}) and its step did not")  # pragma: no cover
+        elif self.adaptive:
+            xs, rs = xa.tolist(), ra.tolist()
             u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
         else:
             u = np.empty(len(self._l1_list))
@@ -343,11 +361,12 @@ class ComposedController:
                 chk = self.monitor._check(self._prev_xr[0], self._prev_xr[1], xa)  # (sizes checked here)
             self._prev_xr = (xa, ra)
         out = object.__new__(Command)  # the frozen dataclass without its per-field setattr (a tenth of the time)
-        out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=self.estimates(), window=ref_window,
+        out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=self.estimates() if est is None else est,
+                            window=ref_window,
                             t=t, step_ms=(time.perf_counter() - t0) * 1e3)
         self.last = out
         return out
 
     def estimates(self) -> Array:
         """The ℓ1 estimates ``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, …]`` flattened (n_a θ + 1 ξ per axis)."""
-        return np.array([v for c in self._l1_list for v in c._rho])
+        return np.array([v for c in self._l1_list for v in c._state()[1]])
