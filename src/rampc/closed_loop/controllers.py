@@ -347,7 +347,7 @@ class ComposedController:
             if code:  # the axis's own step raises its error (nothing changed on any axis)
                 i = abs(code) - 1
                 self._l1_list[i]._refuse(1 if code < 0 else 2, xa[offs[i] : offs[i] + 2].tolist(), float(ra[i]))
-                raise AssertionError(f"l1_batch refused axis {i} (code {code}) and its step did not")  # pragma: no cover
+                raise AssertionError(f"l1_batch refused axis {i} (code {code}) and its step did not")
         elif self.adaptive:
             xs, rs = xa.tolist(), ra.tolist()
             u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
