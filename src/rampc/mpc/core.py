@@ -34,7 +34,17 @@ from rampc.errors import (
     SolveStatus,
 )
 from rampc.linear.lti import Array, as_matrix, dlqr
-from rampc.mpc.qp import VALUE_LIMIT, Index, KKTReport, QPResult, StagedRows, VerifiedQP, csr_rows
+from rampc.mpc.qp import (
+    _OPTIMAL_MESSAGES,
+    _PATHS,
+    VALUE_LIMIT,
+    Index,
+    KKTReport,
+    QPResult,
+    StagedRows,
+    VerifiedQP,
+    csr_rows,
+)
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
@@ -963,8 +973,10 @@ class LinearMPC:
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
                            0, 0.0, self._minus_inf_reason(fcode), "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
-        if code != _k.NONE:
-            return self._success(qp._take_candidate(code), xv, R, Ur, t0, X, u)
+        if code != _k.NONE:  # a verified candidate: the solution from the kernel's buffers
+            z, _act, _lam, rep = qp._commit_candidate(code)
+            return self._solution(z, xv, R, Ur, t0, X, u, SolveStatus.OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, rep,
+                                  _PATHS[code])
         res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)
@@ -1058,17 +1070,23 @@ class LinearMPC:
 
     def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float,
                  X: Array | None = None, u: Array | None = None) -> MPCSolution:
-        z = res.z
+        return self._solution(res.z, x, R, Ur, t0, X, u, res.status, res.message, res.iterations,
+                              res.solver_time_s, res.kkt, res.path)
+
+    def _solution(self, z: Array, x: Array, R: Array, Ur: Array | None, t0: float, X: Array | None,
+                  u: Array | None, status: SolveStatus, message: str, iterations: int, solver_time_s: float,
+                  kkt: KKTReport | None, path: str) -> MPCSolution:
+        """The solution of a verified ``z`` (a copy the solution owns: its plan arrays are views of it)."""
         U, x0, X = self._plan(z, x, X)
         u0 = U[0].copy()
         if u is None:
             u = u0 + self.K @ (x - x0) if self.tube else u0
         term = self.terminal
         sol = _new_solution(
-            status=res.status, message=res.message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
-            iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
-            solver_time_s=res.solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=res.kkt,
-            path=res.path, _cost_data=(X, U, R, Ur, self._cost_mats),
+            status=status, message=message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
+            iterations=iterations, solve_time_s=time.perf_counter() - t0,
+            solver_time_s=solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=kkt,
+            path=path, _cost_data=(X, U, R, Ur, self._cost_mats),
             theta=z[self._th].copy() if term is not None else None, violation=None,
             _offset=(term.M_x, self.T_offset) if term is not None else None,
         )

@@ -71,6 +71,7 @@ _DAQP_STATUS = {
 }
 _EMPTY_I = np.zeros(0, dtype=np.int64)
 _PATHS = {_k.WARM: "warm", _k.SHIFTED: "shifted", _k.UPDATED: "updated"}
+_OPTIMAL_MESSAGES = {c: f"optimal ({p}, verified)" for c, p in _PATHS.items()}
 _EMPTY_F = np.zeros(0)
 
 
@@ -653,13 +654,23 @@ class VerifiedQP:
 
     def _take_candidate(self, code: int) -> QPResult:
         """The verified candidate the kernel's ``candidates`` left in the work arrays (code ≠ NONE)."""
+        z, act, lam, rep = self._commit_candidate(code)
+        return QPResult(SolveStatus.OPTIMAL, z, act, lam, 0, 0.0, _OPTIMAL_MESSAGES[code], _PATHS[code], rep)
+
+    def _commit_candidate(self, code: int) -> tuple[Array, Index, Array, KKTReport]:
+        """:meth:`_accept` for the kernel's verified candidate (code ≠ NONE): the warm start becomes its active
+        set (unchanged on the warm path); returns copies of ``z``, the active rows, their multipliers and the
+        report (the MPC's one-call step builds its solution from these without a :class:`QPResult`)."""
         n, oi = self.n, self._oi_k
         k = int(oi[0])
-        act, side = oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy()
+        act = oi[1 : 1 + k].copy()
+        lam = self._lam_k[:k].copy()
+        if code != _k.WARM:  # the warm path keeps its active set; every active set here is sorted by row
+            side = oi[1 + n : 1 + n + k].copy()
+            keep = lam != 0
+            self._guess = (act, side) if keep.all() else (act[keep], side[keep])
         p, d, c = self._rep_k.tolist()
-        rep = KKTReport(p, d, c, 0.0, True)
-        return self._accept(self._z_k.copy(), act, side, self._lam_k[:k].copy(), rep, 0, 0.0, _PATHS[code],
-                            code == _k.WARM)
+        return self._z_k.copy(), act, lam, KKTReport(p, d, c, 0.0, True)
 
     def _screened(self, f_of: Callable[[], Array], zu: Array, g_act: Index, g_side: Index) -> QPResult:
         """Step 2 of :meth:`solve_buffered`, after no candidate verified (``_z_k`` holds the last candidate's
