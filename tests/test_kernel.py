@@ -146,7 +146,8 @@ def test_active_set_solve_edge_cases_agree() -> None:
 def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
     rng = np.random.default_rng(2)
     pts = np.ascontiguousarray(rng.normal(size=(21, 2)))
-    (a1, b1), (a2, b2) = (v[0] for v in _both(K.tangent_halfplanes, pts, 0.3, -0.2, 0.9, 6, 0, 2))
+    (a1, b1), (a2, b2) = (v[1][6:] for v in _both(K.tangent_halfplanes, pts, 0.3, -0.2, 0.9, 0, 2,
+                                                   np.zeros((pts.shape[0], 6)), np.empty(pts.shape[0])))
     _close(a1, a2)
     _close(b1, b2)
     d = pts - np.array([0.3, -0.2])
@@ -175,9 +176,10 @@ def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:
     for _ in range(20):
         xp, rp, x = rng.normal(size=4), rng.normal(size=2), rng.normal(size=4)
         res = _both(K.gamma_check, AB, gamma, 1.0 / gamma, xp, rp, x, np.zeros(4), np.zeros(4),
-                    np.zeros(4, dtype=np.int64))
-        (g1, e1, h1), args = res[0]
-        (g2, e2, h2), _ = res[1]
+                    np.zeros(4, dtype=np.int64), np.empty(4), np.full(4, np.nan))
+        h1, args = res[0]
+        h2, args2 = res[1]
+        g1, e1, g2, e2 = args[9], args[10], args2[9], args2[10]
         g = x - A @ xp - B @ rp
         np.testing.assert_allclose(g1, g, rtol=1e-13, atol=1e-14)
         _close(g1, g2)

@@ -659,13 +659,12 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
 
 
 @_jit
-def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, nx: int, ix: int, iy: int) -> tuple[Any, Any]:
+def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, ix: int, iy: int, a: Any, b: Any) -> None:
     """Per point ``pts[i] = (x, y)``, the half-plane tangent to the circle of radius ``keep_out`` around
-    ``(cx, cy)`` there: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with
-    the positions at ``ix``, ``iy`` (:class:`~rampc.closed_loop.obstacles.Cylinder`)."""
+    ``(cx, cy)`` there: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` into the caller's zeroed ``a``
+    (k, nx) and ``b`` (k,), on a state with the positions at ``ix``, ``iy``
+    (:class:`~rampc.closed_loop.obstacles.Cylinder`; arrays made here cost ≈ 1.4 µs each to hand back)."""
     k = pts.shape[0]
-    a = np.zeros((k, nx))
-    b = np.empty(k)
     for i in range(k):
         dx, dy = pts[i, 0] - cx, pts[i, 1] - cy
         nrm = max(math.sqrt(dx * dx + dy * dy), 1e-9)
@@ -673,18 +672,25 @@ def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, nx: int,
         a[i, ix] = -nx_
         a[i, iy] = -ny_
         b[i] = -(keep_out + (nx_ * cx + ny_ * cy))
-    return a, b
 
 
 @_jit
 def gamma_check(AB: Any, gamma: Any, inv_gamma: Any, x_prev: Any, r_prev: Any, x: Any, max_ratio: Any,
-                max_excess: Any, exceedances: Any) -> tuple[Any, Any, bool]:
+                max_excess: Any, exceedances: Any, g: Any, excess: Any) -> bool:
     """One step of the Γ monitor (:class:`~rampc.closed_loop.monitor.GammaMonitor`): the residual
-    ``γ = x − [x_prev; r_prev]ᵀ[A B]ᵀ``, its excess ``max(|γ| − Γ, 0)`` and whether any component left Γ (a NaN
-    counts as no excess); the running maxima and counts are updated in place."""
-    n = x.size
-    g = x - (x_prev @ AB[: x_prev.size] + r_prev @ AB[x_prev.size :])
-    excess = np.zeros(n)
+    ``γ = x − [x_prev; r_prev]ᵀ[A B]ᵀ`` into ``g``, its excess ``max(|γ| − Γ, 0)`` into ``excess``; returns whether
+    any component left Γ (a NaN counts as no excess); the running maxima and counts are updated in place. (The
+    outputs are the caller's arrays: an array made here costs ≈ 1.4 µs to hand back to Python.)"""
+    n, nx, nr = x.size, x_prev.size, r_prev.size
+    for i in range(n):  # plain loops: a BLAS call per product costs more than these few dozen flops
+        v = 0.0
+        for j in range(nx):
+            v += x_prev[j] * AB[j, i]
+        w = 0.0
+        for j in range(nr):
+            w += r_prev[j] * AB[nx + j, i]
+        g[i] = x[i] - (v + w)
+    excess[:] = 0.0
     hit = False
     for i in range(n):
         a = abs(g[i])
@@ -698,7 +704,7 @@ def gamma_check(AB: Any, gamma: Any, inv_gamma: Any, x_prev: Any, r_prev: Any, x
             if excess[i] > 0.0:
                 exceedances[i] += 1
                 max_excess[i] = max(max_excess[i], excess[i])
-    return g, excess, hit
+    return hit
 
 
 # ---- the ℓ1 update of a two-state axis with a first-order C(z) (L1AdaptiveController, the paper's axes): the

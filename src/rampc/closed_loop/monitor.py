@@ -86,8 +86,9 @@ class GammaMonitor:
         if xp.size != n or xv.size != n or rp.size != self._nr:
             raise ConfigurationError(f"GammaMonitor.check: x_prev ({xp.size},), r_prev ({rp.size},), x ({xv.size},); "
                                      f"the model needs ({n},), ({self._nr},), ({n},)")
-        g, excess, hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, xp, rp, xv, self.max_ratio,
-                                        self.max_excess, self.exceedances)
+        g, excess = np.empty(n), np.empty(n)
+        hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, xp, rp, xv, self.max_ratio, self.max_excess,
+                             self.exceedances, g, excess)
         self.steps += 1
         if hit:
             self.exceeded_steps += 1

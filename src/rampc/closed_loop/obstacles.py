@@ -61,7 +61,12 @@ class Cylinder:
         if p.ndim != 2 or p.shape[1] != 2:
             raise ConfigurationError(f"Cylinder.halfplanes takes points of shape (k, 2); got {p.shape}")
         cx, cy = self.center_m
-        return _k.tangent_halfplanes(p, float(cx), float(cy), self.keep_out_m, nx, ix, iy)
+        if not (0 <= ix < nx and 0 <= iy < nx):
+            raise ConfigurationError(f"Cylinder.halfplanes: the positions at ix = {ix}, iy = {iy} need "
+                                     f"0 ≤ index < nx = {nx}")
+        a, b = np.zeros((p.shape[0], nx)), np.empty(p.shape[0])
+        _k.tangent_halfplanes(p, float(cx), float(cy), self.keep_out_m, ix, iy, a, b)
+        return a, b
 
     def clearance(self, positions_xyz: Array) -> Array:
         """Distance of each point to the inflated cylinder (< 0: collision)."""
