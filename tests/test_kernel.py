@@ -19,7 +19,7 @@ from mpc_fixtures import circle_window, quad_mpc
 from rampc import _kernel as K
 from rampc.closed_loop import Cylinder
 from rampc.closed_loop.obstacles import cylinder_generator
-from rampc.errors import NonFiniteInputError
+from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.mpc.core import _NO_B as K_NO_B
 from rampc.mpc.core import _NO_HP as K_NO_HP
 from rampc.mpc.qp import VALUE_LIMIT
@@ -166,6 +166,17 @@ def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
         want = cyl.halfplanes(np.ascontiguousarray(at), 6, 0, 2)
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
+    # the one-call generator compiled and plain; a one-row window (its plan's only point)
+    for w, pl in ((window, plan), (window[:1].copy(), plan[:1].copy())):
+        (_, a1), (_, a2) = _both(K.plan_tangents, w, pl, True, 0.3, -0.2, 0.9, 0, 2, np.zeros(w.shape),
+                                 np.empty(len(w)))
+        _close(a1[8:], a2[8:])
+    a, b = gen(window[:1].copy(), plan[:1].copy())
+    want = cyl.halfplanes(np.ascontiguousarray(plan[:1, [0, 2]]), 6, 0, 2)
+    np.testing.assert_array_equal(a, want[0])
+    np.testing.assert_array_equal(b, want[1])
+    with pytest.raises(ConfigurationError):
+        gen(window, plan[:5])
 
 
 def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:

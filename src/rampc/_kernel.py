@@ -659,19 +659,46 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
 
 
 @_jit
+def _tangent(px: float, py: float, cx: float, cy: float, keep_out: float, ix: int, iy: int, a_row: Any) -> float:
+    """:func:`tangent_halfplanes` at one point: the normal into ``a_row`` (zeroed), the offset returned."""
+    dx, dy = px - cx, py - cy
+    nrm = max(math.sqrt(dx * dx + dy * dy), 1e-9)
+    nx_, ny_ = dx / nrm, dy / nrm
+    a_row[ix] = -nx_
+    a_row[iy] = -ny_
+    return -(keep_out + (nx_ * cx + ny_ * cy))
+
+
+@_jit
+def plan_tangents(window: Any, plan: Any, has_plan: bool, cx: float, cy: float, keep_out: float, ix: int, iy: int,
+                  a: Any, b: Any) -> None:
+    """The one-cylinder generator (:func:`~rampc.closed_loop.obstacles.cylinder_generator`) in one call: the
+    tangent half-planes (into the zeroed ``a`` (N+1, nx) and ``b``) at the previous plan's points moved one stage
+    on (its last point repeated) when ``has_plan`` and the plan is finite, else at the window's points."""
+    k = window.shape[0]
+    use = has_plan
+    if use:
+        for i in range(plan.shape[0]):
+            for j in range(plan.shape[1]):
+                if not math.isfinite(plan[i, j]):
+                    use = False
+    for i in range(k):
+        if use:
+            q = min(i + 1, k - 1)  # the plan moved one stage on, its last point repeated
+            px, py = plan[q, ix], plan[q, iy]
+        else:
+            px, py = window[i, ix], window[i, iy]
+        b[i] = _tangent(px, py, cx, cy, keep_out, ix, iy, a[i])
+
+
+@_jit
 def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, ix: int, iy: int, a: Any, b: Any) -> None:
     """Per point ``pts[i] = (x, y)``, the half-plane tangent to the circle of radius ``keep_out`` around
     ``(cx, cy)`` there: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` into the caller's zeroed ``a``
     (k, nx) and ``b`` (k,), on a state with the positions at ``ix``, ``iy``
     (:class:`~rampc.closed_loop.obstacles.Cylinder`; arrays made here cost ≈ 1.4 µs each to hand back)."""
-    k = pts.shape[0]
-    for i in range(k):
-        dx, dy = pts[i, 0] - cx, pts[i, 1] - cy
-        nrm = max(math.sqrt(dx * dx + dy * dy), 1e-9)
-        nx_, ny_ = dx / nrm, dy / nrm
-        a[i, ix] = -nx_
-        a[i, iy] = -ny_
-        b[i] = -(keep_out + (nx_ * cx + ny_ * cy))
+    for i in range(pts.shape[0]):
+        b[i] = _tangent(pts[i, 0], pts[i, 1], cx, cy, keep_out, ix, iy, a[i])
 
 
 @_jit

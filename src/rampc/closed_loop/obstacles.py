@@ -95,6 +95,27 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     if not cylinders:
         raise ConfigurationError("cylinder_generator needs at least one Cylinder")
     cols = np.array([ix, iy])
+    if len(cylinders) == 1:
+        c0 = cylinders[0]
+        if not (0 <= ix < nx and 0 <= iy < nx):
+            raise ConfigurationError(f"cylinder_generator: the positions at ix = {ix}, iy = {iy} need "
+                                     f"0 ≤ index < nx = {nx}")
+        cx, cy = (float(v) for v in c0.center_m)
+        ko = float(c0.keep_out_m)
+
+        def gen1(window: Array, plan: Array | None) -> tuple[Array, Array]:
+            # the same half-planes as the general form below, in one compiled call (_kernel.plan_tangents)
+            w = np.ascontiguousarray(window, dtype=float)
+            if w.ndim != 2 or w.shape[1] != nx:
+                raise ConfigurationError(f"the half-plane generator takes a window (N+1, {nx}); got {w.shape}")
+            p = w if plan is None else np.ascontiguousarray(plan, dtype=float)
+            if p.shape != w.shape:
+                raise ConfigurationError(f"the previous plan {p.shape} and the window {w.shape} differ in shape")
+            a, b = np.zeros((w.shape[0], nx)), np.empty(w.shape[0])
+            _k.plan_tangents(w, p, plan is not None, cx, cy, ko, ix, iy, a, b)
+            return a, b
+
+        return gen1
 
     def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
         if plan is not None and np.isfinite(plan).all():
