@@ -413,7 +413,6 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     """
     m, n = ki[Q_M], ki[Q_N]
     t1 = np.empty(m)
-    best = math.inf
     lam = np.empty(n)
     # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n², floats) and ci (1 + n):
     # emptied here, since the dynamic rows changed since the last call
@@ -423,18 +422,18 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     found = NONE
     act, side = g_act, g_side
     z[:] = zu
-    # 1. the previous active set
+    # 1. the previous active set; alive: the updates can start from its point (z, its rows az, t1, λ: a finite
+    # violation); more rows than unknowns are dependent: no solve, and no updates
+    alive = False
     if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
         if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
             found = WARM
         else:
-            best = rep[0]  # a finite violation: the updates start from this point (z, its rows az, t1, λ)
-    # (more rows than unknowns are dependent: no solve, and no updates)
+            alive = rep[0] < math.inf
     nupd = ki[Q_NUPD]
     seen = np.full((nupd + 2, n + 1), -1, dtype=np.int64)  # the sets tried (a repeated set ends the updates)
     seen_k = 0
     used = 0
-    alive = best < math.inf
     from_image = False
     image_first = ki[Q_IMAGE_FIRST] != 0  # the previous call's set came from the image, many updates or DAQP
     if found == NONE and alive and not image_first:
@@ -741,9 +740,13 @@ L1_NC, L1_NS = 21, 11
 
 
 @_jit
-def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, out: Any) -> float:
-    """The new state of :func:`l1_step2` written into ``out`` (11), the input returned; ``s`` unchanged. The
-    operations of ``L1AdaptiveController._step_n`` for n = 2 in the same order (the same floats)."""
+def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, limit: float, out: Any) -> tuple[int, float]:
+    """One ℓ1 step of a two-state axis (layout above) from the state ``s`` (unchanged): the new state written into
+    ``out`` (11) and ``(0, u)``, or ``(1, nan)`` when ``x0``, ``x1`` or ``r`` is NaN or beyond ``limit`` and
+    ``(2, nan)`` when the update overflows. The operations of ``L1AdaptiveController._step_n`` for n = 2 in the
+    same order (the same floats)."""
+    if not (abs(x0) <= limit and abs(x1) <= limit and abs(r) <= limit):
+        return 1, math.nan
     a00, a01, a10, a11, b0_, b1_, c0, c1 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     lo0, lo1, lo2, hi0, hi1, hi2, k0, k1 = c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
     ac, bc, cc, kg, gain = c[16], c[17], c[18], c[19], c[20]
@@ -771,44 +774,35 @@ def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, out: Any) -> float:
     u_l1 = -(cc * w)  # the control law (5): C(z) strictly proper
     w1 = ac * w + bc * (eta_hat - kg * r)
     u = -k0 * x0 - k1 * x1 + u_l1
+    if not math.isfinite(u + eta_hat + xh0 + xh1 + w1):
+        return 2, math.nan
     out[0], out[1], out[2], out[3], out[4], out[5] = xh0, xh1, r0, r1, r2, w1
     out[6], out[7], out[8], out[9], out[10] = x0, x1, u_l1, eta_hat, s[10] + 1.0
-    return u + eta_hat + xh0 + xh1 + w1  # (finite when everything is: the caller's check)
-
-
-@_jit
-def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tuple[int, float]:
-    """One ℓ1 step of a two-state axis (layout above): ``(0, u)`` with the state ``s`` advanced, or ``(1, nan)``
-    when ``x0``, ``x1`` or ``r`` is NaN or beyond ``limit`` and ``(2, nan)`` when the update overflows; then
-    ``s`` is unchanged."""
-    if not (abs(x0) <= limit and abs(x1) <= limit and abs(r) <= limit):
-        return 1, math.nan
-    out = np.empty(L1_NS)
-    fin = _l1_new(c, s, x0, x1, r, out)
-    if not math.isfinite(fin):
-        return 2, math.nan
-    u = -c[14] * x0 - c[15] * x1 + out[8]
-    s[:] = out
     return 0, u
 
 
 @_jit
+def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tuple[int, float]:
+    """:func:`_l1_new` committed: on code 0 the state ``s`` advanced; otherwise ``s`` is unchanged."""
+    out = np.empty(L1_NS)
+    code, u = _l1_new(c, s, x0, x1, r, limit, out)
+    if code == 0:
+        s[:] = out
+    return code, u
+
+
+@_jit
 def l1_batch(C: Any, S: Any, x: Any, offs: Any, r: Any, u: Any, est: Any, limit: float) -> int:
-    """:func:`l1_step2` for every axis i (constants ``C[i]``, state ``S[i]``, its states ``x[offs[i]:offs[i]+2]``,
+    """:func:`_l1_new` for every axis i (constants ``C[i]``, state ``S[i]``, its states ``x[offs[i]:offs[i]+2]``,
     reference ``r[i]``) into ``u``, and the estimates ρ̂ of all axes into ``est`` (3 per axis). All or nothing:
     returns 0, or −(i + 1) when axis i's sample leaves the numeric domain and i + 1 when its update overflows,
     and then no state changed."""
     na = C.shape[0]
     new = np.empty((na, L1_NS))
     for i in range(na):
-        x0, x1, ri = x[offs[i]], x[offs[i] + 1], r[i]
-        if not (abs(x0) <= limit and abs(x1) <= limit and abs(ri) <= limit):
-            return -(i + 1)
-        c = C[i]
-        fin = _l1_new(c, S[i], x0, x1, ri, new[i])
-        if not math.isfinite(fin):
-            return i + 1
-        u[i] = -c[14] * x0 - c[15] * x1 + new[i, 8]
+        code, u[i] = _l1_new(C[i], S[i], x[offs[i]], x[offs[i] + 1], r[i], limit, new[i])
+        if code != 0:
+            return -(i + 1) if code == 1 else i + 1
     for i in range(na):
         S[i][:] = new[i]
         est[3 * i], est[3 * i + 1], est[3 * i + 2] = new[i, 2], new[i, 3], new[i, 4]

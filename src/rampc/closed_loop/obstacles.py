@@ -61,9 +61,7 @@ class Cylinder:
         if p.ndim != 2 or p.shape[1] != 2:
             raise ConfigurationError(f"Cylinder.halfplanes takes points of shape (k, 2); got {p.shape}")
         cx, cy = self.center_m
-        if not (0 <= ix < nx and 0 <= iy < nx):
-            raise ConfigurationError(f"Cylinder.halfplanes: the positions at ix = {ix}, iy = {iy} need "
-                                     f"0 ≤ index < nx = {nx}")
+        _check_columns("Cylinder.halfplanes", nx, ix, iy)
         a, b = np.zeros((p.shape[0], nx)), np.empty(p.shape[0])
         _k.tangent_halfplanes(p, float(cx), float(cy), self.keep_out_m, ix, iy, a, b)
         return a, b
@@ -72,6 +70,12 @@ class Cylinder:
         """Distance of each point to the inflated cylinder (< 0: collision)."""
         d = np.linalg.norm(positions_xyz[:, :2] - np.asarray(self.center_m), axis=1)
         return d - self.keep_out_m
+
+
+def _check_columns(where: str, nx: int, ix: int, iy: int) -> None:
+    """The positions' columns inside the state (the kernels write ``a[i, ix]``, ``a[i, iy]`` unchecked)."""
+    if not (0 <= ix < nx and 0 <= iy < nx):
+        raise ConfigurationError(f"{where}: the positions at ix = {ix}, iy = {iy} need 0 ≤ index < nx = {nx}")
 
 
 def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: int) -> HalfplaneGenerator:
@@ -97,9 +101,7 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     cols = np.array([ix, iy])
     if len(cylinders) == 1:
         c0 = cylinders[0]
-        if not (0 <= ix < nx and 0 <= iy < nx):
-            raise ConfigurationError(f"cylinder_generator: the positions at ix = {ix}, iy = {iy} need "
-                                     f"0 ≤ index < nx = {nx}")
+        _check_columns("cylinder_generator", nx, ix, iy)
         cx, cy = (float(v) for v in c0.center_m)
         ko = float(c0.keep_out_m)
 

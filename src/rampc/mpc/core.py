@@ -974,7 +974,7 @@ class LinearMPC:
                            0, 0.0, self._minus_inf_reason(fcode), "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
         if code != _k.NONE:  # a verified candidate: the solution from the kernel's buffers
-            z, _act, _lam, rep = qp._commit_candidate(code)
+            z, rep = qp._commit_candidate(code)
             return self._solution(z, xv, R, Ur, t0, X, u, SolveStatus.OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, rep,
                                   _PATHS[code])
         res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)

@@ -654,23 +654,21 @@ class VerifiedQP:
 
     def _take_candidate(self, code: int) -> QPResult:
         """The verified candidate the kernel's ``candidates`` left in the work arrays (code ≠ NONE)."""
-        z, act, lam, rep = self._commit_candidate(code)
-        return QPResult(SolveStatus.OPTIMAL, z, act, lam, 0, 0.0, _OPTIMAL_MESSAGES[code], _PATHS[code], rep)
+        z, rep = self._commit_candidate(code)
+        k = int(self._oi_k[0])
+        return QPResult(SolveStatus.OPTIMAL, z, self._oi_k[1 : 1 + k].copy(), self._lam_k[:k].copy(), 0, 0.0,
+                        _OPTIMAL_MESSAGES[code], _PATHS[code], rep)
 
-    def _commit_candidate(self, code: int) -> tuple[Array, Index, Array, KKTReport]:
+    def _commit_candidate(self, code: int) -> tuple[Array, KKTReport]:
         """:meth:`_accept` for the kernel's verified candidate (code ≠ NONE): the warm start becomes its active
-        set (unchanged on the warm path); returns copies of ``z``, the active rows, their multipliers and the
-        report (the MPC's one-call step builds its solution from these without a :class:`QPResult`)."""
-        n, oi = self.n, self._oi_k
-        k = int(oi[0])
-        act = oi[1 : 1 + k].copy()
-        lam = self._lam_k[:k].copy()
-        if code != _k.WARM:  # the warm path keeps its active set; every active set here is sorted by row
-            side = oi[1 + n : 1 + n + k].copy()
-            keep = lam != 0
-            self._guess = (act, side) if keep.all() else (act[keep], side[keep])
+        set (unchanged on the warm path); returns a copy of ``z`` and the report (the MPC's one-call step builds
+        its solution from these without a :class:`QPResult`)."""
+        if code != _k.WARM:
+            n, oi = self.n, self._oi_k
+            k = int(oi[0])
+            self._keep_guess(oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy(), self._lam_k[:k])
         p, d, c = self._rep_k.tolist()
-        return self._z_k.copy(), act, lam, KKTReport(p, d, c, 0.0, True)
+        return self._z_k.copy(), KKTReport(p, d, c, 0.0, True)
 
     def _screened(self, f_of: Callable[[], Array], zu: Array, g_act: Index, g_side: Index) -> QPResult:
         """Step 2 of :meth:`solve_buffered`, after no candidate verified (``_z_k`` holds the last candidate's
@@ -774,10 +772,14 @@ class VerifiedQP:
         self, z: Array, act: Index, side: Index, lam: Array, rep: KKTReport, iters: int, t: float, path: str,
         same: bool = False,
     ) -> QPResult:
-        if not same:  # the warm path keeps its active set; every active set here is sorted by row
-            keep = lam != 0
-            self._guess = (act, side) if keep.all() else (act[keep], side[keep])
+        if not same:  # the warm path keeps its active set
+            self._keep_guess(act, side, lam)
         return QPResult(SolveStatus.OPTIMAL, z, act, lam, iters, t, f"optimal ({path}, verified)", path, rep)
+
+    def _keep_guess(self, act: Index, side: Index, lam: Array) -> None:
+        """The next warm start: the verified active set without its zero multipliers (sorted by row)."""
+        keep = lam != 0
+        self._guess = (act, side) if keep.all() else (act[keep], side[keep])
 
     def _fail(
         self, status: SolveStatus, message: str, iters: int = 0, t: float = 0.0, rep: KKTReport | None = None
