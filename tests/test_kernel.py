@@ -177,6 +177,10 @@ def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
     np.testing.assert_array_equal(b, want[1])
     with pytest.raises(ConfigurationError):
         gen(window, plan[:5])
+    with pytest.raises(ConfigurationError, match="ix = 0, iy = 6"):  # the kernels write a[i, iy] unchecked
+        cyl.halfplanes(pts, 6, 0, 6)
+    with pytest.raises(ConfigurationError, match="ix = 7, iy = 2"):
+        cylinder_generator((cyl,), 6, 7, 2)
 
 
 def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:

@@ -222,3 +222,37 @@ def test_input_limits_are_fixed_at_construction() -> None:
     c = ctrl.l1["x"]
     with pytest.raises(AttributeError):
         c.input_limits = (-1.0, 1.0)  # type: ignore[misc]
+
+
+def test_reset_forgets_the_candidates_order_and_then_equals_a_fresh_object() -> None:
+    """The candidates' order is state between steps (``_kernel.candidates``: the image first after a step the
+    first updates did not solve). Along the benchmark's loop at N = 50 it is set on some steps; after ``reset()``
+    it is cleared, and the next steps equal a fresh object's bit for bit, paths included."""
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, on_failure="raise", horizon=50))
+    W = Zonotope.box([0.003, 0.04] * 3)
+    ctrl = make_controller("rampc", cfg, W)
+    ctrl.add_obstacle(Cylinder((0.0, 0.0), 0.7, 0.2))
+    traj = make_trajectory("circle", duration_s=8.0)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    ctrl.reset(x)
+    flags = []
+    for k in range(120):
+        co = ctrl.step(k * cfg.dt, x, traj)
+        flags.append(int(ctrl.mpc.qp._ki[_k.Q_IMAGE_FIRST]))
+        x = plant.step(co.u)
+    assert 1 in flags and 0 in flags, flags
+    ctrl.mpc.qp._ki[_k.Q_IMAGE_FIRST] = 1  # whatever the last step left
+    ctrl.reset(x, traj, 120 * cfg.dt)
+    assert ctrl.mpc.qp._ki[_k.Q_IMAGE_FIRST] == 0
+    fresh = make_controller("rampc", cfg, W)
+    fresh.reset(x, traj, 120 * cfg.dt)
+    # the same problems to both (the window and half-planes from the reused controller: a reference sampled ahead
+    # from another start time differs from a fresh one's by rounding, ~1e-12 here)
+    for k in range(120, 160):
+        w = ctrl.window(k * cfg.dt, traj)
+        hp = ctrl.halfplanes(w)
+        ca, cb = ctrl.step_window(x, w, hp), fresh.step_window(x, w, hp)
+        assert np.array_equal(ca.u, cb.u) and ca.mpc.path == cb.mpc.path, (k, ca.u - cb.u)
+        x = plant.step(ca.u)
