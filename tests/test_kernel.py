@@ -24,6 +24,9 @@ from rampc.mpc.core import _NO_B as K_NO_B
 from rampc.mpc.core import _NO_HP as K_NO_HP
 from rampc.mpc.qp import VALUE_LIMIT
 
+# _active_solve's staged dynamic rows when the rows are dense (coefficients, M, H⁻¹M, built flags)
+NO_STAGED = (np.zeros((0, 1)), np.zeros((0, 1, 1)), np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64))
+
 
 def _plain(f):
     """The uncompiled function (itself when the kernel runs uncompiled)."""
@@ -81,27 +84,52 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         ah, bh = np.ascontiguousarray(hp[0]), np.ascontiguousarray(hp[1])
         if qp.fills != mpc._fills_seen:
             mpc._fill(xv, Rv, None, hp)
-        res = _both(K.fill, mpc._mf, mpc._mi, xv, Rv.ravel(), ah, bh, True, False, mpc._zu, qp._bb, qp.dynamic_rows,
-                    qp.dynamic_hinv_rows, VALUE_LIMIT)
+        res = _both(K.fill, mpc._mf, mpc._mi, xv, Rv.ravel(), ah, bh, True, False, mpc._zu, qp._bb, mpc._lz_c,
+                    mpc._built, VALUE_LIMIT)
         _close(res[0][0], res[1][0])
-        for i in (8, 9, 10, 11):  # zu, bounds, dynamic rows, their H⁻¹Â_iᵀ
+        for i in (8, 9, 10, 11):  # zu, bounds, the half-plane rows' coefficients, the built flags
             _close(res[0][1][i], res[1][1][i])
         _, args = res[0]
-        zu, bb, dyn, hdyn = args[8], args[9], args[10], args[11]
+        zu, bb, lz_c, built = args[8], args[9], args[10], args[11]
+        assert not built.any()  # none in dense form yet
+        # the coefficients: a_i / ‖a_iᵀ M_x,i‖ (rows with a zero normal: a_i itself)
+        a_s = ah[mpc._s0 :]
+        rows = np.einsum("ij,ijk->ik", a_s, mpc._lz_M)
+        nrm = np.linalg.norm(rows, axis=1)
+        want = a_s / np.where(nrm > 0, nrm, 1.0)[:, None]
+        np.testing.assert_allclose(lz_c, want, rtol=1e-12, atol=1e-15)
+        # their dense form (build_rows, both ways): the normalised rows a_iᵀ M_x,i and H⁻¹ of them
+        qp._bb[:] = bb
+        mpc._lz_c[:] = lz_c
+        mpc._built[:] = 0
+        b2 = _both(K.build_rows, qp._kf, qp._ki, qp._A, mpc._lz_c, mpc._lz_M, mpc._lz_HM, mpc._built)
+        for i in (0, 2, 6):  # the packed H⁻¹ rows, the dense rows, the flags
+            _close(b2[0][1][i], b2[1][1][i])
+        qp._kf[:], qp._A[:], mpc._built[:] = b2[0][1][0], b2[0][1][2], b2[0][1][6]
+        assert mpc._built.all()
+        dyn, hdyn = qp.dynamic_rows, qp.dynamic_hinv_rows
+        np.testing.assert_allclose(dyn, rows / np.where(nrm > 0, nrm, 1.0)[:, None], rtol=1e-12, atol=1e-14)
         # the rows' H⁻¹Â_iᵀ from the packed H⁻¹M_x: the product they stand for
         np.testing.assert_allclose(hdyn, dyn @ qp._Hinv, rtol=1e-9, atol=1e-12 * float(np.abs(hdyn).max()))
-        qp._bb[:] = bb
-        qp.dynamic_rows[:] = dyn
-        # the rows, the tube's support, the candidates from the object's own warm start
+        # the rows, the tube's support, the candidates from the object's own warm start; the staged dynamic
+        # rows evaluated on the recursion = their dense form
         z = rng.normal(size=mpc.nz)
-        r = _both(K.static_rows, qp._kf, qp._ki, qp._A, z, np.empty(qp.m))
+        lz = (mpc._lz_c, mpc._lz_stage)
+        r = _both(K.static_rows, qp._kf, qp._ki, qp._A, z, np.empty(qp.m), *lz)
         _close(r[0][1][4], r[1][1][4])
+        dense = _both(K.static_rows, qp._kf, qp._ki, qp._A, z, np.empty(qp.m), np.zeros((0, 1)),
+                      np.zeros(0, dtype=np.int64))
+        np.testing.assert_allclose(r[0][1][4], dense[0][1][4], rtol=1e-12, atol=1e-12 * (1 + np.abs(z).max()))
+        np.testing.assert_allclose(dense[0][1][4], qp._A @ z, rtol=1e-12, atol=1e-12 * (1 + np.abs(z).max()))
         if mpc.tube:
             _close(*(v[0] for v in _both(K.tube_support, mpc._mf, mpc._mi, ah)))
         g_act, g_side = qp._guess
+        mpc._built[:] = 0  # the candidates build what they use (both ways, on copies)
         c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
                   np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
-                  np.empty(3), np.empty(2 * mpc.nz**2), np.zeros(1 + mpc.nz, dtype=np.int64))
+                  np.empty(3), np.empty(2 * mpc.nz**2 + mpc.nz), np.zeros(1 + mpc.nz, dtype=np.int64), mpc._lz_c,
+                  mpc._lz_stage, mpc._lz_M, mpc._lz_HM, mpc._built)
+        mpc._built[:] = 1
         assert c[0][0] == c[1][0]
         codes.add(int(c[0][0]))
         if c[0][0] != K.NONE:
@@ -129,7 +157,8 @@ def test_active_set_solve_edge_cases_agree() -> None:
             np.array([5, 5 + 0], dtype=np.int64)[:1], np.arange(0, 2 * n, 2, dtype=np.int64)[:n]]
     for act in sets:
         side = np.where(np.arange(act.size) % 2 == 0, 1, -1).astype(np.int64)
-        cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)))
+        cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
+                 np.empty(n), *NO_STAGED)
         res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n), *cache)
         assert res[0][0] == res[1][0]
         if res[0][0]:
@@ -137,7 +166,8 @@ def test_active_set_solve_edge_cases_agree() -> None:
             _close(res[0][1][8][: act.size], res[1][1][8][: act.size])
     # a dependent pair (the same row twice) is refused, both ways
     act = np.array([3, 3], dtype=np.int64)
-    cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)))
+    cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
+             np.empty(n), *NO_STAGED)
     res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, np.array([1, 1], dtype=np.int64), zu, qp._bb,
                 np.empty(n), np.empty(n), *cache)
     assert res[0][0] is False and res[1][0] is False
@@ -217,17 +247,16 @@ def test_fill_refuses_values_outside_the_domain_before_writing_anything() -> Non
         args = {"x": x.copy(), "R": R.copy(), "a": a.copy(), "b": b.copy()}
         args[which].flat[i] = v
         for f in (K.fill, _plain(K.fill)):
-            bb, dyn, zu = qp._bb.copy(), qp.dynamic_rows.copy(), mpc._zu.copy()
-            hdyn = qp.dynamic_hinv_rows.copy()
-            got = f(mpc._mf, mpc._mi, args["x"], args["R"].ravel(), args["a"], args["b"], True, False, zu, bb, dyn,
-                    hdyn, VALUE_LIMIT)
+            bb, lz_c, zu, built = qp._bb.copy(), mpc._lz_c.copy(), mpc._zu.copy(), mpc._built.copy()
+            got = f(mpc._mf, mpc._mi, args["x"], args["R"].ravel(), args["a"], args["b"], True, False, zu, bb, lz_c,
+                    built, VALUE_LIMIT)
             assert got == code
-            assert np.array_equal(bb, qp._bb, equal_nan=True) and np.array_equal(dyn, qp.dynamic_rows)
-            assert np.array_equal(hdyn, qp.dynamic_hinv_rows)
+            assert np.array_equal(bb, qp._bb, equal_nan=True) and np.array_equal(lz_c, mpc._lz_c)
+            assert np.array_equal(zu, mpc._zu, equal_nan=True) and np.array_equal(built, mpc._built)
     b_inf = b.copy()
     b_inf[3] = np.inf  # +inf: no bound, inside the domain
     assert K.fill(mpc._mf, mpc._mi, x, R.ravel(), a, b_inf, True, False, mpc._zu.copy(), qp._bb.copy(),
-                  qp.dynamic_rows.copy(), qp.dynamic_hinv_rows.copy(), VALUE_LIMIT) == 0
+                  mpc._lz_c.copy(), mpc._built.copy(), VALUE_LIMIT) == 0
 
 
 def test_the_wrappers_refuse_wrong_sizes_instead_of_reading_past_them() -> None:
@@ -339,6 +368,7 @@ def test_dynamic_hinv_rows_are_used_for_one_call_only_and_give_the_same_answers(
         sol = mpc.solve(x, R, halfplanes=(a, b))
         assert qp._ki[K.Q_HDYN] == 0  # per call
         assert sol.ok
+        mpc._build_rows()  # (the one-call step built only the rows its solves used)
         np.testing.assert_allclose(qp.dynamic_hinv_rows, qp.dynamic_rows @ qp._Hinv, rtol=1e-9, atol=1e-12)
         # the same data through the generic route (rows' H⁻¹Â_iᵀ computed by the core)
         res = qp.solve(qp._H @ -mpc._zu, qp.bl_buffer.copy(), qp.bu_buffer.copy(), qp.dynamic_rows.copy(),
@@ -396,10 +426,10 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
             g = qp._guess
             outs = _both(K.mpc_step, xv, Rf, a, b, hpp is not None, given, False, g[0], g[1],
                          np.empty((one.N + 1, one.nx)), np.empty(one.nu), one.K, qp.primal_tol, qp.dual_tol,
-                         VALUE_LIMIT, one._mf, one._mi, one._zu, *one._ab_csr, one._x0_col, one.nu,
-                         *qp._kernel_arrays())
+                         VALUE_LIMIT, one._mf, one._mi, one._zu, *one._ab_csr, one._x0_col, one.nu, one._lz_c,
+                         one._lz_stage, one._lz_M, one._lz_HM, one._built, *qp._kernel_arrays())
             assert outs[0][0] == outs[1][0]
-            for i in (17, 26, 27, 28, 29, 9, 10):  # zu, bb, dyn rows, H⁻¹ rows, z, X, u
+            for i in (17, 23, 27, 28, 29, 30, 31, 32, 9, 10):  # zu, coefficients, built, kf, ki, A, bb, z, X, u
                 _close(outs[0][1][i], outs[1][1][i])
         s1 = one.solve(x, R, halfplanes=hp, warm_start=warm)
         xv, Rv, Ur, hpp = sep._check_inputs(x, R, None, hp)

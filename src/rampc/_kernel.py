@@ -63,8 +63,8 @@ Q_HEADER = 21
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
- M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP) = range(34)
-M_HEADER = 34
+ M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP) = range(35)
+M_HEADER = 35
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
@@ -75,11 +75,20 @@ FIRST_UPDATES = 6
 
 @_jit
 def _dot(x: Any, y: Any) -> float:
-    """``x · y`` of two 1-D arrays as a loop (compiles in a fraction of the time of a BLAS dot's instances)."""
-    acc = 0.0
-    for i in range(x.size):
-        acc += x[i] * y[i]
-    return acc
+    """``x · y`` of two 1-D arrays as a loop with four partial sums, combined as ``(s0 + s1) + (s2 + s3)`` (one
+    running sum waits for each add: four independent ones run about four times as fast, compiled; the order is
+    fixed, so compiled and plain runs give the same bits; a loop compiles in a fraction of a BLAS dot's time)."""
+    n = x.size
+    s0 = s1 = s2 = s3 = 0.0
+    n4 = n - n % 4
+    for i in range(0, n4, 4):
+        s0 += x[i] * y[i]
+        s1 += x[i + 1] * y[i + 1]
+        s2 += x[i + 2] * y[i + 2]
+        s3 += x[i + 3] * y[i + 3]
+    for i in range(n4, n):
+        s0 += x[i] * y[i]
+    return (s0 + s1) + (s2 + s3)
 
 
 @_jit
@@ -114,20 +123,28 @@ def rollout(ptr: Any, col: Any, val: Any, x0: Any, u: Any, nu: int, X: Any) -> N
 
 
 @_jit
-def _staged_rows(kf: Any, ki: Any, z: Any, out: Any) -> None:
-    """The staged rows ``c_rᵀ [x_s; u_s]`` (s = the row's stage; no input term at stage N) on the states of
-    :func:`rollout` from ``x_0`` (z's entries at column ST_X0, or 0) with ``u_i = z[i nu : (i+1) nu]``:
-    ``O(N nx (nx + nu))`` for the states instead of a dense row each (plain loops: the blocks are a few entries
-    wide)."""
+def _staged_states(kf: Any, ki: Any, z: Any) -> Any:
+    """The states ``X`` (N+1, nx) of the staged rows' recursion (:func:`rollout`) from ``x_0`` (z's entries at
+    column ST_X0, or 0) with ``u_i = z[i nu : (i+1) nu]``."""
     h = ki[Q_IST]
     N, nx, nu, x0c = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU], ki[h + ST_X0]
+    X = np.empty((N + 1, nx))
+    x0 = z[x0c : x0c + nx] if x0c >= 0 else np.zeros(nx)
+    rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
+    return X
+
+
+@_jit
+def _staged_rows(kf: Any, ki: Any, z: Any, X: Any, out: Any) -> None:
+    """The staged rows ``c_rᵀ [x_s; u_s]`` (s = the row's stage; no input term at stage N) on the states ``X`` of
+    :func:`_staged_states` with ``u_i = z[i nu : (i+1) nu]``: ``O(N nx (nx + nu))`` for the states instead of a
+    dense row each (plain loops: the blocks are a few entries wide)."""
+    h = ki[Q_IST]
+    N, nx, nu = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU]
     nst = ki[Q_NST]
     cv = kf[ki[h + ST_OCV] :]  # the rows' non-zeros, by rows (CSR; columns ≥ nx are inputs)
     cp, cc = ki[ki[h + ST_ICP] :], ki[ki[h + ST_ICC] :]
     stage = ki[ki[h + ST_ISTG] :]
-    X = np.empty((N + 1, nx))
-    x0 = z[x0c : x0c + nx] if x0c >= 0 else np.zeros(nx)
-    rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
     for r in range(nst):
         s = stage[r]
         v = 0.0
@@ -141,11 +158,15 @@ def _staged_rows(kf: Any, ki: Any, z: Any, out: Any) -> None:
 
 
 @_jit
-def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
-    """``Â z`` for every row (the constant rows by blocks, then the dynamic rows), written into ``out`` (m,)."""
+def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage: Any) -> None:
+    """``Â z`` for every row (the constant rows by blocks, then the dynamic rows), written into ``out`` (m,).
+
+    With staged dynamic rows (``lz_c`` (m_d, nx) non-empty: :func:`build_rows`) the dynamic row r is
+    ``lz_c[r]ᵀ x_s`` (s = ``lz_stage[r]``) on the staged rows' states, ``O(nx)`` per row instead of ``O(n)``."""
     m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]
     nsel, nd, npr, nblk = ki[Q_NSEL], ki[Q_ND], ki[Q_NP], ki[Q_NBLK]
     nst = ki[Q_NST]
+    lazy = lz_c.shape[0] > 0 and m > ms
     o = 0
     if nsel > 0:
         idx = ki[ki[Q_ISEL] : ki[Q_ISEL] + nsel]
@@ -155,9 +176,19 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
         D = kf[ki[Q_ODENSE] : ki[Q_ODENSE] + nd * n].reshape((nd, n))
         out[o : o + nd] = D @ z
         o += nd
-    if nst > 0:
-        _staged_rows(kf, ki, z, out[o : o + nst])
-        o += nst
+    if nst > 0 or lazy:
+        X = _staged_states(kf, ki, z)
+        if nst > 0:
+            _staged_rows(kf, ki, z, X, out[o : o + nst])
+            o += nst
+        if lazy:
+            for r in range(m - ms):
+                row = lz_c[r]
+                xs = X[lz_stage[r]]
+                v = 0.0
+                for j in range(row.size):
+                    v += row[j] * xs[j]
+                out[ms + r] = v
     if npr > 0:
         P = kf[ki[Q_OP] : ki[Q_OP] + npr * n].reshape((npr, n))
         w = P @ z
@@ -166,28 +197,72 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any) -> None:
             rows, w0, r, od = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
             _vm(w[w0 : w0 + r], kf[od : od + rows * r].reshape((r, rows)), out[o : o + rows])  # stored as D_kᵀ
             o += rows
-    if m > ms:
+    if m > ms and not lazy:
         out[ms:m] = A[ms:m] @ z
 
 
 @_jit
+def _build_row(kf: Any, ki: Any, A: Any, lz_c: Any, lz_M: Any, lz_HM: Any, built: Any, r: int) -> None:
+    """The staged dynamic row r in the dense form the solves use: ``Â_{ms+r} = lz_c[r]ᵀ M[r]`` into ``A`` and
+    its ``H⁻¹Â_iᵀ = lz_c[r]ᵀ (H⁻¹M[r]ᵀ)ᵀ`` into the core's rows (from the non-zero coefficients; ``built[r]``
+    set)."""
+    ms, n = ki[Q_MS], ki[Q_N]
+    row = A[ms + r]
+    hrow = kf[ki[Q_OHA] + (ms + r) * n : ki[Q_OHA] + (ms + r + 1) * n]
+    row[:] = 0.0
+    hrow[:] = 0.0
+    c = lz_c[r]
+    for j in range(c.size):
+        cj = c[j]
+        if cj != 0.0:
+            Mj = lz_M[r, j]
+            HMj = lz_HM[r, j]
+            for q in range(n):
+                row[q] += cj * Mj[q]
+                hrow[q] += cj * HMj[q]
+    built[r] = 1
+
+
+@_jit
+def build_rows(kf: Any, ki: Any, A: Any, lz_c: Any, lz_M: Any, lz_HM: Any, built: Any) -> None:
+    """Every staged dynamic row not yet built (:func:`_build_row`): the dense rows and their ``H⁻¹Â_iᵀ`` for a
+    path that reads them all (DAQP, the recovery QP, a caller of the buffers).
+
+    Staged dynamic rows: the dynamic row r is ``lz_c[r]ᵀ x_s`` on the state ``x_s = M[r] z`` of a stage of the
+    core's staged rows (``lz_stage``, ``lz_M`` = the stage's ``M_x``, ``lz_HM`` = ``M[r] H⁻¹``, per state). The
+    verification evaluates it on the staged recursion (:func:`static_rows`); its dense form is built only when
+    an active-set solve uses it (:func:`_active_solve`) or by this function (``built[r]`` = 0: not yet)."""
+    for r in range(built.size):
+        if built[r] == 0:
+            _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r)
+
+
+@_jit
 def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: Any, z_out: Any, lam_out: Any,
-                  c_act: Any, c_k: Any, c_hat: Any, c_S: Any) -> bool:
+                  c_act: Any, c_k: Any, c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_M: Any, lz_HM: Any,
+                  built: Any) -> bool:
     """The equality-constrained optimum of the rows ``act`` (sorted) held at their bounds: ``z = z_u − H⁻¹Â_𝒜ᵀλ``
     with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular).
 
-    ``c_act[:c_k[0]]``, ``c_hat``, ``c_S`` cache the rows ``H⁻¹Â_iᵀ`` and the Gram entries of the last set solved
-    (they depend on the rows only): a set that differs from it by a few rows costs ``O(k n)`` new products
-    instead of ``O(k² n)``; the cache then holds this set."""
+    ``c_act[:c_k[0]]``, ``c_hat``, ``c_S``, ``c_b`` cache, by slots, the rows ``H⁻¹Â_iᵀ``, their Gram entries and
+    ``Â_i z_u`` of the last set solved (they depend on the rows and z_u only: the caller empties the cache when
+    those change): a set that differs from it by a few rows costs ``O(k n)`` new products instead of ``O(k² n)``;
+    the cache then holds this set. Staged dynamic rows of the set not yet in dense form are built first
+    (:func:`build_rows`)."""
     m, n = ki[Q_M], ki[Q_N]
     k = act.size
     if k == 0:
         z_out[:] = zu
         return True
+    if lz_c.shape[0] > 0:
+        for j in range(k):
+            r = act[j] - ki[Q_MS]
+            if r >= 0 and built[r] == 0:
+                _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r)
     Hinv = kf[ki[Q_OHINV] : ki[Q_OHINV] + n * n].reshape((n, n))
     # H⁻¹Â_iᵀ of every row: precomputed for the constant rows; for the dynamic rows written by the caller with
     # this solve's rows (ki[Q_HDYN] = 1, VerifiedQP.solve_buffered(dynamic_hinv=True)), or computed here
-    ms = m if ki[Q_HDYN] != 0 else ki[Q_MS]
+    ms = m if ki[Q_HDYN] != 0 or lz_c.shape[0] > 0 else ki[Q_MS]
     HA = kf[ki[Q_OHA] : ki[Q_OHA] + m * n].reshape((m, n))
     if k == 1:  # the commonest warm start: scalars
         i = act[0]
@@ -203,47 +278,64 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         z_out[:] = zu - lam1 * h
         lam_out[0] = lam1
         return True
-    # where each row sits in the cache (both sorted: one merge walk)
+    # the cache by slots: c_act[s] the row in slot s (−1: free), c_hat[s] its H⁻¹Â_iᵀ, c_S[s, t] the Gram entries
+    # of the occupied slots (= the last set solved). A row of the last set not in this one frees its slot; a new
+    # row takes a free slot, then its Gram entries with this set's rows: no cached row is copied or moved
     kc = c_k[0]
-    pos = np.full(k, -1, dtype=np.int64)
-    q = 0
-    for j in range(k):
-        while q < kc and c_act[q] < act[j]:
-            q += 1
-        if q < kc and c_act[q] == act[j]:
-            pos[j] = q
-    HiAt = np.empty((k, n))  # rows H⁻¹Â_iᵀ
-    for j in range(k):
-        i = act[j]
-        if pos[j] >= 0:
-            HiAt[j] = c_hat[pos[j]]
-        else:
-            HiAt[j] = HA[i] if i < ms else Hinv @ A[i]
-    n_new = 0
-    for j in range(k):
-        if pos[j] < 0:
-            n_new += 1
-    if n_new * 2 > k:  # mostly new rows: the Gram matrix in one product
-        S = A[act] @ HiAt.T
-    else:  # the cached entries, and a row and column per new row
-        S = np.empty((k, k))
-        for p in range(k):
-            if pos[p] >= 0:
-                for j in range(k):
-                    if pos[j] >= 0:
-                        S[p, j] = c_S[pos[p], pos[j]]
-        for p in range(k):
-            if pos[p] < 0:
-                col = HiAt @ A[act[p]]
-                S[p, :] = col
-                S[:, p] = col
-    c_act[:k] = act
-    c_hat[:k] = HiAt
-    c_S[:k, :k] = S
-    c_k[0] = k
+    slot = np.full(k, -1, dtype=np.int64)
+    kept = 0
+    for s in range(kc):
+        r = c_act[s]
+        if r >= 0:
+            j = np.searchsorted(act, r)
+            if j < k and act[j] == r:
+                slot[j] = s
+                kept += 1
+            else:
+                c_act[s] = -1
+    if (k - kept) * 2 > k:  # mostly new rows: a fresh cache, the Gram matrix in one product
+        for j in range(k):
+            i = act[j]
+            c_act[j] = i
+            c_hat[j] = HA[i] if i < ms else Hinv @ A[i]
+            c_b[j] = _dot(A[i], zu)
+            slot[j] = j
+        kc = k
+        c_S[:k, :k] = A[act] @ c_hat[:k].T
+    elif kept < k:  # a row and column of the Gram matrix per new row
+        new = slot < 0
+        s = 0
+        for j in range(k):
+            if new[j]:
+                while s < kc and c_act[s] >= 0:
+                    s += 1
+                i = act[j]
+                c_act[s] = i
+                c_hat[s] = HA[i] if i < ms else Hinv @ A[i]
+                c_b[s] = _dot(A[i], zu)
+                slot[j] = s
+                if s == kc:
+                    kc += 1
+        for j in range(k):
+            if new[j]:
+                a_j = A[act[j]]
+                sj = slot[j]
+                for p in range(k):
+                    if new[p] and p < j:
+                        continue  # (set with row p's column)
+                    sp = slot[p]
+                    v = _dot(c_hat[sp], a_j)
+                    c_S[sp, sj] = v
+                    c_S[sj, sp] = v
+    c_k[0] = kc
+    S = np.empty((k, k))
+    for p in range(k):
+        sp = slot[p]
+        for j in range(k):
+            S[p, j] = c_S[sp, slot[j]]
     rhs = np.empty(k)
     for j in range(k):
-        rhs[j] = _dot(A[act[j]], zu) - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
+        rhs[j] = c_b[slot[j]] - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
     # S = L Lᵀ, row by row of L with plain loops (k is small: a BLAS call or a temporary per column cost more than
     # the k³/6 flops); a pivot that lost all but 1e-14 of its diagonal: the rows are dependent
     L = np.zeros((k, k))
@@ -277,14 +369,19 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         lam[j] = v / L[j, j]
     if not np.abs(lam).max() < 1e150:
         return False
-    z_out[:] = zu - lam @ HiAt
+    z_out[:] = zu
+    for j in range(k):
+        hj = c_hat[slot[j]]
+        lj = lam[j]
+        for q in range(n):
+            z_out[q] -= lj * hj[q]
     lam_out[:k] = lam
     return True
 
 
 @_jit
 def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
-           az: Any, t1: Any, rep: Any, complete: bool, az_given: bool) -> bool:
+           az: Any, t1: Any, rep: Any, complete: bool, az_given: bool, lz_c: Any, lz_stage: Any) -> bool:
     """Primal, dual and complementarity residuals of ``(z, λ on act)`` on every row (``rep`` = [primal, dual,
     complementarity], primal and complementarity relative to ``1 + ‖z‖∞``; ``t1`` the rows' violations; ``az``
     the rows' values, computed unless ``az_given``); True when all three are within tolerance. Without
@@ -297,7 +394,7 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
         rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
         return False
     if not az_given:
-        static_rows(kf, ki, A, z, az)
+        static_rows(kf, ki, A, z, az, lz_c, lz_stage)
     bl, bu = bb[:m], bb[m:]
     primal = 0.0
     for i in range(m):  # rows are never NaN: z is finite and the bounds are not NaN
@@ -348,7 +445,8 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 @_jit
 def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z: Any, az: Any, t1: Any, lam: Any,
              rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
-             c_hat: Any, c_S: Any) -> tuple[int, Any, Any, int, int, bool]:
+             c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_stage: Any, lz_M: Any, lz_HM: Any,
+             built: Any) -> tuple[int, Any, Any, int, int, bool]:
     """Up to ``budget`` dual active-set updates from the candidate ``(act, side)`` with its point ``z``, rows
     ``az``, violations ``t1`` and multipliers ``lam`` (as :func:`_check` left them): drop the row of the most
     wrong-sign multiplier, add the most violated row; each new set solved and verified. A repeated set (``seen``,
@@ -389,10 +487,11 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
         seen[seen_k, n] = k
         seen_k += 1
         used += 1
-        if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
+        if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
+                             built):
             return NONE, act, side, seen_k, used, False
         act, side = n_act, n_side
-        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
+        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
             return UPDATED, act, side, seen_k, used, True
         if not np.isfinite(rep[0]):
             return NONE, act, side, seen_k, used, False
@@ -401,7 +500,8 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
 
 @_jit
 def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: Any, ptol: float, dtol: float,
-               z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any) -> int:
+               z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any, lz_c: Any, lz_stage: Any,
+               lz_M: Any, lz_HM: Any, built: Any) -> int:
     """The QP core's candidates before DAQP (:class:`~rampc.mpc.qp.VerifiedQP`, step 1), each verified.
 
     ``A`` (m, n) holds the normalised rows (the constant ones and this step's dynamic ones). Returns the code of
@@ -409,15 +509,17 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     success ``z`` holds the solution, ``outi[0]`` the size k of its active set, ``outi[1:1+k]`` the rows,
     ``outi[1+n:1+n+k]`` their sides, ``lam_out[:k]`` the multipliers and ``rep`` [primal, dual,
     complementarity]; on ``NONE``, ``z`` holds the last candidate's point (where DAQP's screening starts).
-    ``cf`` (2n², floats) and ``ci`` (1 + n, ints) are work arrays.
+    ``cf`` (2n² + n, floats) and ``ci`` (1 + n, ints) are work arrays. ``lz_*``, ``built``: the staged dynamic rows
+    (:func:`build_rows`; empty ``lz_c``: the dynamic rows are dense in ``A``).
     """
     m, n = ki[Q_M], ki[Q_N]
     t1 = np.empty(m)
     lam = np.empty(n)
-    # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n², floats) and ci (1 + n):
+    # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n² + n, floats) and ci (1 + n):
     # emptied here, since the dynamic rows changed since the last call
     c_k, c_act = ci[:1], ci[1 : 1 + n]
     c_hat, c_S = cf[: n * n].reshape((n, n)), cf[n * n : 2 * n * n].reshape((n, n))
+    c_b = cf[2 * n * n : 2 * n * n + n]
     c_k[0] = 0
     found = NONE
     act, side = g_act, g_side
@@ -425,8 +527,9 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     # 1. the previous active set; alive: the updates can start from its point (z, its rows az, t1, λ: a finite
     # violation); more rows than unknowns are dependent: no solve, and no updates
     alive = False
-    if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S):
-        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False):
+    if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M,
+                                       lz_HM, built):
+        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
             found = WARM
         else:
             alive = rep[0] < math.inf
@@ -443,7 +546,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         seen_k = 1
         found, act, side, seen_k, used, alive = _updates(kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol,
                                                          dtol, seen, seen_k, min(nupd, FIRST_UPDATES), c_act, c_k,
-                                                         c_hat, c_S)
+                                                         c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, built)
     if found == NONE and ki[Q_HASSUCC] != 0 and g_act.size > 0:
         # 3. the image of the previous set one stage earlier (rows without a stage are their own image), alone:
         # with the previous set beside it, the rows of consecutive stages (near-parallel half-planes) took
@@ -456,8 +559,10 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         if not (i_act.size == g_act.size and (i_act == g_act).all()) and i_act.size <= n:
             # the updates' point, kept in case the image is the worse start
             p_z, p_az, p_t1, p_lam, p_rep = z.copy(), az.copy(), t1.copy(), lam.copy(), rep.copy()
-            ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S)
-            if ok and _check(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False):
+            ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
+                               built)
+            if ok and _check(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
+                             lz_stage):
                 found, act, side = SHIFTED, i_act, i_side
                 from_image = True
             elif ok and rep[0] < math.inf and (not alive or rep[0] < p_rep[0]):
@@ -473,7 +578,8 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     if found == NONE and alive and used < nupd:
         # 4. the remaining updates, from the better of the two
         found, act, side, seen_k, used2, alive = _updates(kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol,
-                                                          dtol, seen, seen_k, nupd - used, c_act, c_k, c_hat, c_S)
+                                                          dtol, seen, seen_k, nupd - used, c_act, c_k, c_hat, c_S,
+                                                          c_b, lz_c, lz_stage, lz_M, lz_HM, built)
         used += used2
     # the next call tries the image first after a step the quick updates from the previous set did not solve
     ki[Q_IMAGE_FIRST] = 1 if found == NONE or from_image or used > FIRST_UPDATES else 0
@@ -526,15 +632,16 @@ def tube_support(mf: Any, mi: Any, a: Any) -> Any:
 
 @_jit
 def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, zu: Any, bb: Any,
-         dyn: Any, hdyn: Any, limit: float) -> int:
+         lz_c: Any, built: Any, limit: float) -> int:
     """The MPC's per-step data written into the QP core's buffers: ``z_u = −H⁻¹f = G_zu r (+ G_zx x)`` (unless
     given), the bounds of the rows that depend on ``x`` (nominal state and stage rows, the tube's rows
     ``F(x − x_0) ∈ [lo, up]``) and, with half-planes ``(a, b)`` (stages 0 … N; rows from stage s0), their
-    normalised rows ``dyn`` and tightened bounds, and the rows' ``H⁻¹Â_iᵀ`` in ``hdyn`` (from the packed
-    ``H⁻¹M_x,iᵀ``: ``O(nnz(a_i) n)`` per row instead of ``O(n²)``). Returns 0, or ``i + 1`` for the first stage
-    (counted from s0) whose half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1, −2, −3, −4
-    when ``x``, the window, the normals or the offsets leave the numeric domain (``|value| ≤ limit``; NaN
-    refused; offsets may be ±inf) — checked before anything is written."""
+    tightened bounds and the coefficients of their normalised rows ``a_iᵀ M_x,i / ‖a_iᵀ M_x,i‖`` as staged
+    dynamic rows of the core (``lz_c``, ``built`` zeroed: :func:`build_rows`; the norm from the packed
+    ``M_x,i M_x,iᵀ``, ``O(nnz(a_i)²)`` per row instead of ``O(nnz(a_i) n)``). Returns 0, or ``i + 1`` for the
+    first stage (counted from s0) whose half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1,
+    −2, −3, −4 when ``x``, the window, the normals or the offsets leave the numeric domain (``|value| ≤ limit``;
+    NaN refused; offsets may be ±inf) — checked before anything is written."""
     nz, nx, nr, ms = mi[M_NZ], mi[M_NX], mi[M_NR], mi[M_MS]
     m = ms + mi[M_NS]
     tube = mi[M_TUBE] != 0
@@ -578,32 +685,31 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     s0 = mi[M_S0]  # the rows of stages s0 … N (the nominal MPC's stage 0 is the measurement: not a row)
     a = a[s0:]
     b = b[s0:]
-    Mx = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
-    HMx = mf[mi[M_OHMXHP] : mi[M_OHMXHP] + ns * nx * nz].reshape((ns, nx, nz))  # H⁻¹ M_x,i[j]ᵀ
+    Gm = mf[mi[M_OGMHP] : mi[M_OGMHP] + ns * nx * nx].reshape((ns, nx, nx))  # M_x,i M_x,iᵀ
     inv = np.empty(ns)
     nonzero = np.zeros(ns, dtype=np.bool_)
     for i in range(ns):
-        row = dyn[i]
-        hrow = hdyn[i]
-        row[:] = 0.0
-        hrow[:] = 0.0
-        for j in range(nx):  # a_iᵀ M_x,i: the row in z, from the non-zero entries of a_i (and H⁻¹ of it)
-            aij = a[i, j]
-            if aij != 0.0:
-                nonzero[i] = True
-                Mij = Mx[i, j]
-                HMij = HMx[i, j]
-                for c in range(nz):
-                    row[c] += aij * Mij[c]
-                    hrow[c] += aij * HMij[c]
+        ai = a[i]
+        amax = 0.0
+        for j in range(nx):
+            amax = max(amax, abs(ai[j]))
         nd = 0.0
-        for c in range(nz):
-            nd += row[c] * row[c]
-        nd = math.sqrt(nd)
+        if amax > 0.0:  # ‖a_iᵀM_x,i‖ = amax √(âᵀ(M Mᵀ)â), â = a_i/amax (no overflow for any a_i in the domain)
+            nonzero[i] = True
+            G = Gm[i]
+            nd2 = 0.0
+            for j in range(nx):
+                if ai[j] != 0.0:
+                    v = 0.0
+                    for q in range(nx):
+                        if ai[q] != 0.0:
+                            v += G[j, q] * (ai[q] / amax)
+                    nd2 += (ai[j] / amax) * v
+            nd = amax * math.sqrt(nd2) if nd2 > 0.0 else 0.0
         inv[i] = 1.0 / nd if nd > 0.0 else 1.0
-        for c in range(nz):
-            row[c] *= inv[i]
-            hrow[c] *= inv[i]
+        for j in range(nx):
+            lz_c[i, j] = ai[j] * inv[i]
+        built[i] = 0
     if tube:
         rhs = b - tube_support(mf, mi, a)
     else:
@@ -623,27 +729,28 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
 @_jit
 def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool, g_act: Any,
              g_side: Any, X: Any, u: Any, K: Any, ptol: float, dtol: float, limit: float, mf: Any, mi: Any, zu: Any,
-             ab_ptr: Any, ab_col: Any, ab_val: Any, x0_col: int, nu: int, kf: Any, ki: Any, A: Any, bb: Any,
-             dyn: Any, hdyn: Any, z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any,
-             ci: Any) -> tuple[int, int]:
-    """One MPC step's kernels in one call: :func:`fill`, then (when it returned 0) :func:`candidates` with the
-    half-plane rows' ``H⁻¹Â_iᵀ`` written by ``fill`` (``ki[Q_HDYN]`` set for this call only) and, for a verified
-    candidate, the plan's states by :func:`rollout` into ``X`` (from ``z[x0_col:x0_col+nx]``, or from ``x`` when
+             ab_ptr: Any, ab_col: Any, ab_val: Any, x0_col: int, nu: int, lz_c: Any, lz_stage: Any, lz_M: Any,
+             lz_HM: Any, built: Any, kf: Any, ki: Any, A: Any, bb: Any, z: Any, az: Any, outi: Any, lam_out: Any,
+             rep: Any, cf: Any, ci: Any) -> tuple[int, int]:
+    """One MPC step's kernels in one call: :func:`fill`, then (when it returned 0) :func:`candidates` on the
+    half-plane rows as staged dynamic rows (``lz_*``, ``built``: only the rows a solve uses are built in dense
+    form; :func:`build_rows` builds the rest for a path that needs them) and, for a verified candidate, the
+    plan's states by :func:`rollout` into ``X`` (from ``z[x0_col:x0_col+nx]``, or from ``x`` when
     ``x0_col < 0``), and the input ``u = u_0 + K(x − x_0)`` (the tube's ancillary feedback; ``u_0`` with
-    ``x0_col < 0``). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows are zeroed
-    and their bounds opened (after fill's checks passed: a refused input changes nothing). Returns
+    ``x0_col < 0``). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows become zero
+    rows and their bounds open (after fill's checks passed: a refused input changes nothing). Returns
     ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0. The arguments
     after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP._kernel_arrays``)."""
-    code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, dyn, hdyn, limit)
+    code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, lz_c, built, limit)
     if code != 0:
         return code, NONE
     m, ms = ki[Q_M], ki[Q_MS]
     if clear_dyn:
         bb[m + ms : 2 * m] = math.inf
-        dyn[:] = 0.0
-    ki[Q_HDYN] = 1 if has_hp else 0
-    found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci)
-    ki[Q_HDYN] = 0
+        lz_c[:] = 0.0
+        built[:] = 0
+    found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci, lz_c,
+                       lz_stage, lz_M, lz_HM, built)
     if found != NONE:
         nx = X.shape[1]
         x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x

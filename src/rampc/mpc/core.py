@@ -689,7 +689,8 @@ class LinearMPC:
                   self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
                   self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), colsum,
                   self.Z.c if self.Z is not None else np.zeros(nx),
-                  self._Mx_hp @ Hinv):  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
+                  self._Mx_hp @ Hinv,  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
+                  self._Mx_hp @ self._Mx_hp.transpose(0, 2, 1)):  # M_x,i M_x,iᵀ: the rows' norms
             flat = np.ascontiguousarray(v, dtype=float).ravel()
             parts.append(flat)
             offs.append(pos)
@@ -699,10 +700,20 @@ class LinearMPC:
         mi = np.full(_k.M_HEADER + nsep, -1, dtype=np.int64)
         mi[: _k.M_OGZU] = (self.nz, nx, (N + 1) * nx, qp.ms, o_x, self._nx_rows, o_s, self._ns_rows, o_z,
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
-        mi[_k.M_OGZU : _k.M_NSEP] = offs[:-1]
-        mi[_k.M_OHMXHP] = offs[-1]
+        mi[_k.M_OGZU : _k.M_NSEP] = offs[:-2]
+        mi[_k.M_OHMXHP], mi[_k.M_OGMHP] = offs[-2], offs[-1]
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         self._mi = mi
+        # the half-plane rows as the core's staged dynamic rows (_kernel.build_rows): row i is c_iᵀ x_{s0+i}; its
+        # dense form (c_iᵀ M_x,i and H⁻¹ of it) is built only when a solve uses it (built[i] = 0: not yet)
+        if ns != qp.md:  # pragma: no cover - one dynamic row per half-plane stage by construction
+            raise AssertionError(f"{ns} half-plane stages but {qp.md} dynamic rows")
+        o_m, o_h = int(mi[_k.M_OMXHP]), int(mi[_k.M_OHMXHP])
+        self._lz_c = np.zeros((ns, nx))
+        self._lz_stage = np.arange(self._s0, self._s0 + ns, dtype=np.int64)
+        self._lz_M = self._mf[o_m : o_m + ns * nx * self.nz].reshape(ns, nx, self.nz)
+        self._lz_HM = self._mf[o_h : o_h + ns * nx * self.nz].reshape(ns, nx, self.nz)
+        self._built = np.ones(ns, dtype=np.int64)  # the core's dynamic rows start as zero rows, built
         self._zu = np.empty(self.nz)
         self._x0_col = self._nU if self.tube else -1  # where the plan's recursion starts: z's x_0, or the measurement
         self._fixed: tuple[Any, ...] = ()
@@ -823,8 +834,7 @@ class LinearMPC:
         if qp.fills != self._fills_seen:  # first step, or the core's buffers were written by someone else
             qp.bl_buffer[:] = self._bl
             qp.bu_buffer[:] = self._bu
-            qp.dynamic_rows[:] = 0.0
-            self._dyn_zero = True
+            self._zero_dynamic()
             self._fills_seen = qp.fills
         Rf = R.ravel()
         if Ur is None:
@@ -858,21 +868,35 @@ class LinearMPC:
         zu = self._zu
         if hp is None:
             code = _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb,
-                           qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT)
+                           self._lz_c, self._built, VALUE_LIMIT)
             if code < 0:
                 self._refuse(code, x, R, None)
             if not self._dyn_zero:
                 qp.bu_buffer[qp.ms :] = np.inf
-                qp.dynamic_rows[:] = 0.0
-                self._dyn_zero = True
+                self._zero_dynamic()
+            self._build_rows()  # (after the one-call step cleared them: zero rows, not yet built)
             return zu, f_of, ""
-        self._dyn_zero = False
         a, b = hp
         bad = _k.fill(self._mf, self._mi, x, Rf, np.ascontiguousarray(a), np.ascontiguousarray(b), True,
-                      Ur is not None, zu, qp._bb, qp.dynamic_rows, qp.dynamic_hinv_rows, VALUE_LIMIT)
+                      Ur is not None, zu, qp._bb, self._lz_c, self._built, VALUE_LIMIT)
         if bad < 0:
             self._refuse(bad, x, R, hp)
+        self._dyn_zero = False
+        self._build_rows()  # the dense rows and their H⁻¹Â_iᵀ in the core's buffers, for solve_buffered
         return zu, f_of, self._minus_inf_reason(bad) if bad else ""
+
+    def _zero_dynamic(self) -> None:
+        """The core's dynamic rows as zero rows, built (no half-planes)."""
+        self.qp.dynamic_rows[:] = 0.0
+        self._lz_c[:] = 0.0
+        self._built[:] = 1
+        self._dyn_zero = True
+
+    def _build_rows(self) -> None:
+        """The half-plane rows not yet in dense form built into the core's buffers (``_kernel.build_rows``): the
+        one-call step builds only the rows its solves use; DAQP, the recovery QP and the buffered form read all."""
+        qp = self.qp
+        _k.build_rows(qp._kf, qp._ki, qp._A, self._lz_c, self._lz_M, self._lz_HM, self._built)
 
     def _minus_inf_reason(self, code: int) -> str:
         """Why the step is infeasible when the kernel's ``fill`` returned ``code > 0`` (a half-plane b = −inf)."""
@@ -956,11 +980,12 @@ class LinearMPC:
         X = np.empty((self.N + 1, self.nx))
         u = np.empty(self.nu)
         if self._fixed_rev != qp._packing:  # the arguments that stay the same objects from step to step
-            self._fixed = (self._mf, self._mi, self._zu, *self._ab_csr, self._x0_col, self.nu, *qp._kernel_arrays())
+            self._fixed = (self._mf, self._mi, self._zu, *self._ab_csr, self._x0_col, self.nu, self._lz_c,
+                           self._lz_stage, self._lz_M, self._lz_HM, self._built, *qp._kernel_arrays())
             self._fixed_rev = qp._packing
         # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
         # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
-        # in one call; the half-plane rows' H⁻¹Â_iᵀ are written with the rows (none without half-planes)
+        # in one call; the half-plane rows are the core's staged dynamic rows (built in dense form when used)
         fcode, code = _k.mpc_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
                                   np.ascontiguousarray(self.K), qp.primal_tol, qp.dual_tol, VALUE_LIMIT, *self._fixed)
         if fcode < 0:
@@ -968,6 +993,8 @@ class LinearMPC:
         self._dyn_zero = hp is None
         k = self._k
         self._k += 1
+        if code == _k.NONE:  # DAQP, the recovery QP or the failure policy read every dynamic row
+            self._build_rows()
         if fcode > 0:
             qp.reset()
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),

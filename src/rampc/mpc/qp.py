@@ -73,6 +73,9 @@ _EMPTY_I = np.zeros(0, dtype=np.int64)
 _PATHS = {_k.WARM: "warm", _k.SHIFTED: "shifted", _k.UPDATED: "updated"}
 _OPTIMAL_MESSAGES = {c: f"optimal ({p}, verified)" for c, p in _PATHS.items()}
 _EMPTY_F = np.zeros(0)
+# the kernel's staged dynamic rows when the dynamic rows are dense (_kernel.build_rows: the coefficients, M, H⁻¹M)
+_NO_C = np.zeros((0, 1))
+_NO_M = np.zeros((0, 1, 1))
 
 
 class KKTReport(NamedTuple):
@@ -291,7 +294,7 @@ class VerifiedQP:
         self._oi_k = np.zeros(1 + 2 * n, dtype=np.int64)
         self._lam_k = np.empty(n)
         self._rep_k = np.empty(3)
-        self._cf_k = np.empty(2 * n * n)  # the kernel's work arrays (the active-set solves' cache)
+        self._cf_k = np.empty(2 * n * n + n)  # the kernel's work arrays (the active-set solves' cache)
         self._ci_k = np.zeros(1 + n, dtype=np.int64)
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
@@ -438,11 +441,11 @@ class VerifiedQP:
 
     def _kernel_arrays(self) -> tuple[Array, ...]:
         """The core's packed data, buffers and work arrays in the order of the kernel's ``candidates`` after
-        its per-call arguments: ``(kf, ki, A, bb, dynamic rows, their H⁻¹ rows, z, Az, ints out, λ, report,
-        float work, int work)``. The arrays are written in place by every solve; they are replaced only when the
-        packing is rebuilt (:meth:`set_static_blocks`), which increments ``_packing``."""
-        return (self._kf, self._ki, self._A, self._bb, self._A[self.ms :], self._dyn_hinv, self._z_k, self._az_k,
-                self._oi_k, self._lam_k, self._rep_k, self._cf_k, self._ci_k)
+        its per-call arguments and the staged dynamic rows: ``(kf, ki, A, bb, z, Az, ints out, λ, report, float
+        work, int work)``. The arrays are written in place by every solve; they are replaced only when the packing
+        is rebuilt (:meth:`set_static_blocks`), which increments ``_packing``."""
+        return (self._kf, self._ki, self._A, self._bb, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k,
+                self._cf_k, self._ci_k)
 
     @property
     def dynamic_hinv_rows(self) -> Array:
@@ -512,7 +515,8 @@ class VerifiedQP:
         self._ci_k[0] = 0  # an empty cache (the work arrays of the candidates, free here)
         cf, ci = self._cf_k, self._ci_k
         if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam, ci[1:], ci[:1],
-                                cf[: n * n].reshape(n, n), cf[n * n :].reshape(n, n)):
+                                cf[: n * n].reshape(n, n), cf[n * n : 2 * n * n].reshape(n, n), cf[2 * n * n :], _NO_C,
+                                _NO_M, _NO_M, _EMPTY_I):
             return None
         return z, lam[: act.size]
 
@@ -522,7 +526,7 @@ class VerifiedQP:
         if zc.size != self.n:
             raise ConfigurationError(f"row_values: z needs {self.n} entries; got {zc.size}")
         out = np.empty(self.m)
-        _k.static_rows(self._kf, self._ki, self._A, zc, out)
+        _k.static_rows(self._kf, self._ki, self._A, zc, out, _NO_C, _EMPTY_I)
         return out
 
     def verify(
@@ -545,7 +549,7 @@ class VerifiedQP:
         ok = _k._check(self._kf, self._ki, self._A, np.ascontiguousarray(z, dtype=float),
                        np.ascontiguousarray(act, dtype=i64), np.ascontiguousarray(side, dtype=i64),
                        np.ascontiguousarray(lam, dtype=float), np.concatenate((bl, bu)), self.primal_tol,
-                       self.dual_tol, az, self._t1, rep, complete, Az is not None)
+                       self.dual_tol, az, self._t1, rep, complete, Az is not None, _NO_C, _EMPTY_I)
         primal, dual, comp = rep.tolist()
         if math.isnan(dual):  # stopped after the failed primal check (complete=False)
             return KKTReport(primal, math.nan, math.nan, math.nan, False), az
@@ -641,7 +645,7 @@ class VerifiedQP:
         g_act, g_side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         code = _k.candidates(self._kf, self._ki, self._A, self._bb, zu, g_act, g_side, self.primal_tol,
                              self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k, self._cf_k,
-                             self._ci_k)
+                             self._ci_k, _NO_C, _EMPTY_I, _NO_M, _NO_M, _EMPTY_I)
         if code != _k.NONE:
             return self._take_candidate(code)
         return self._screened(f_of, zu, g_act, g_side)
