@@ -553,3 +553,29 @@ def test_the_batched_l1_updates_equal_the_axes_own_steps_all_or_nothing() -> Non
     c.step(120 * cfg.dt, x, traj)
     assert [ax.k for ax in a._l1_list] == k0 and [ax.k for ax in c._l1_list] == [v + 1 for v in k0]
     assert all(s is ax._s for s, ax in zip(c._l1_S, c._l1_list, strict=True))
+
+
+def test_the_linear_term_by_blocks_equals_the_dense_product() -> None:
+    """``z_u = G_zu r`` by the connected blocks of ``G_zu`` (``rampc._kernel._gzu``): the quadrotor's three
+    decoupled axes give three blocks; a coupled matrix one; zero rows and columns belong to none; compiled and
+    plain agree, and both equal the dense product."""
+    from rampc.mpc.core import _blocks
+
+    for kind in ("tube", "nominal"):
+        mpc = quad_mpc(kind)
+        G = -(mpc.qp._Hinv @ mpc._Lff)
+        assert mpc._mi[K.M_NGB] == 3 == len(_blocks(G))
+        rf = np.random.default_rng(5).normal(size=G.shape[1])
+        (_, a1), (_, a2) = _both(K._gzu, mpc._mf, mpc._mi, rf, np.empty(mpc.nz))
+        _close(a1[3], a2[3])
+        np.testing.assert_allclose(a1[3], G @ rf, rtol=1e-13, atol=1e-13 * np.abs(G @ rf).max())
+    rng = np.random.default_rng(6)
+    G = rng.normal(size=(7, 9))
+    G[2] = 0.0  # a zero row
+    G[:, 4] = 0.0  # a zero column
+    assert len(_blocks(G)) == 1
+    blocks = _blocks(np.kron(np.eye(3), np.ones((2, 2))))
+    assert [(list(r), list(c)) for r, c in blocks] == [([0, 1], [0, 1]), ([2, 3], [2, 3]), ([4, 5], [4, 5])]
+    rows, cols = _blocks(G)[0]
+    assert 2 not in rows and 4 not in cols
+    assert _blocks(np.zeros((3, 4))) == []

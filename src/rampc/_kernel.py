@@ -63,8 +63,8 @@ Q_HEADER = 21
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
- M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP) = range(35)
-M_HEADER = 35
+ M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP, M_NGB, M_IGB) = range(37)
+M_HEADER = 37
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
@@ -631,6 +631,23 @@ def tube_support(mf: Any, mi: Any, a: Any) -> Any:
 
 
 @_jit
+def _gzu(mf: Any, mi: Any, rf: Any, zu: Any) -> None:
+    """``z_u = G_zu r`` by the blocks of ``G_zu`` (its connected components: the rows and columns of each, a dense
+    block; the quadrotor's three axes are three blocks, a third of the dense product). Block b's header at
+    ``mi[mi[M_IGB] + 5 b]``: rows, columns, the mi offsets of their indices, the mf offset of its values."""
+    zu[:] = 0.0  # (rows in no block: G_zu's zero rows)
+    for q in range(mi[M_NGB]):
+        h = mi[M_IGB] + 5 * q
+        nr, nc, ir, ic, ov = mi[h], mi[h + 1], mi[h + 2], mi[h + 3], mi[h + 4]
+        rb = np.empty(nc)
+        for j in range(nc):
+            rb[j] = rf[mi[ic + j]]
+        zb = mf[ov : ov + nr * nc].reshape((nr, nc)) @ rb
+        for i in range(nr):
+            zu[mi[ir + i]] = zb[i]
+
+
+@_jit
 def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, zu: Any, bb: Any,
          lz_c: Any, built: Any, limit: float) -> int:
     """The MPC's per-step data written into the QP core's buffers: ``z_u = −H⁻¹f = G_zu r (+ G_zx x)`` (unless
@@ -661,7 +678,7 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
             if not (abs(v) <= limit or v == math.inf or v == -math.inf):
                 return -4
     if not zu_given:
-        zu[:] = mf[mi[M_OGZU] : mi[M_OGZU] + nz * nr].reshape((nz, nr)) @ rf
+        _gzu(mf, mi, rf, zu)
         if not tube:
             zu += mf[mi[M_OGZX] : mi[M_OGZX] + nz * nx].reshape((nz, nx)) @ x
     o, k = mi[M_O_X], mi[M_NXR]

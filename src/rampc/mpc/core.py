@@ -233,6 +233,23 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     return Phi, Gam
 
 
+def _blocks(G: Array) -> list[tuple[Index, Index]]:
+    """The connected components of the non-zeros of ``G``: (rows, columns) of each block (rows or columns
+    without a non-zero belong to none), so that ``G x`` is the sum of its dense blocks' products."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nr, nc = G.shape
+    ri, ci = np.nonzero(G)
+    graph = coo_matrix((np.ones(ri.size), (ri, nr + ci)), shape=(nr + nc, nr + nc))
+    _n, lab = connected_components(graph, directed=False)
+    out = []
+    for c in np.unique(lab[nr + ci]) if ri.size else []:
+        rows, cols = np.flatnonzero(lab[:nr] == c), np.flatnonzero(lab[nr:] == c)
+        out.append((rows.astype(np.int64), cols.astype(np.int64)))
+    return out
+
+
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
     """Refuse NaN, and finite magnitudes beyond ``VALUE_LIMIT`` (1e12) (and ±inf unless allowed).
 
@@ -682,7 +699,9 @@ class LinearMPC:
         parts: list[Array] = []
         offs: list[int] = []
         pos = 0
-        for v in (Gzu, Gzx,
+        gzu_blocks = _blocks(Gzu)  # z_u = G_zu r by its blocks (_kernel._gzu)
+        for v in (np.concatenate([Gzu[np.ix_(r, c)].ravel() for r, c in gzu_blocks]) if gzu_blocks else np.zeros(0),
+                  Gzx,
                   self._x_rhs if self._x_rhs is not None else np.zeros(0), self._x_up0, self._x_lo0,
                   self._s_rhs if self._s_rhs is not None else np.zeros(0), self._s_up0,
                   self._FZp_s.T if self._nz_rows else np.zeros(0),  # transposed: a sum of its 6 rows
@@ -697,12 +716,23 @@ class LinearMPC:
             pos += flat.size
         self._mf = np.concatenate(parts)
         nsep = 2**nx if nx <= 12 else 0  # the support's separability, decided once per column pattern (−1: not yet)
-        mi = np.full(_k.M_HEADER + nsep, -1, dtype=np.int64)
+        ib = _k.M_HEADER + nsep  # the blocks of G_zu: headers (rows, columns, their index offsets, values), indices
+        idx_off = ib + 5 * len(gzu_blocks)
+        mi = np.full(idx_off + sum(r.size + c.size for r, c in gzu_blocks), -1, dtype=np.int64)
+        o_val = 0
+        for q, (r, c) in enumerate(gzu_blocks):
+            mi[ib + 5 * q : ib + 5 * q + 5] = (r.size, c.size, idx_off, idx_off + r.size, o_val)
+            mi[idx_off : idx_off + r.size] = r
+            mi[idx_off + r.size : idx_off + r.size + c.size] = c
+            idx_off += r.size + c.size
+            o_val += r.size * c.size
         mi[: _k.M_OGZU] = (self.nz, nx, (N + 1) * nx, qp.ms, o_x, self._nx_rows, o_s, self._ns_rows, o_z,
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
         mi[_k.M_OGZU : _k.M_NSEP] = offs[:-2]
         mi[_k.M_OHMXHP], mi[_k.M_OGMHP] = offs[-2], offs[-1]
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
+        mi[_k.M_NGB], mi[_k.M_IGB] = len(gzu_blocks), ib
+        mi[ib + 4 : ib + 5 * len(gzu_blocks) : 5] += offs[0]  # the blocks' values in mf
         self._mi = mi
         # the half-plane rows as the core's staged dynamic rows (_kernel.build_rows): row i is c_iᵀ x_{s0+i}; its
         # dense form (c_iᵀ M_x,i and H⁻¹ of it) is built only when a solve uses it (built[i] = 0: not yet)
