@@ -19,6 +19,7 @@ from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
 from rampc import TubeMPC
 from rampc import _kernel as _k
 from rampc.closed_loop import Command, Cylinder
+from rampc.closed_loop.obstacles import cylinder_generator
 from rampc.closed_loop.monitor import GammaCheck
 from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.scenario import make_controller, make_plant
@@ -124,6 +125,48 @@ def test_the_core_used_directly_does_not_corrupt_the_next_mpc_step() -> None:
     s2 = fresh.solve(x, R, halfplanes=hp)
     np.testing.assert_array_equal(s1.u, s2.u)
     np.testing.assert_array_equal(s0.u, s2.u)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_a_copied_mpc_keeps_its_buffers_shared_and_steps_like_the_original(how: str, kind: str) -> None:
+    """The core's buffers (bounds, dynamic rows, their H⁻¹ rows) are views the MPC and the kernel share; a copy
+    (deepcopy, pickle) rebuilds them as views of its own arrays, so that a copy taken mid-run, and then driven
+    through steps with and without half-planes and a direct call of its core, steps bit for bit like the
+    original (before, a copy's writes through a detached view never reached its kernel)."""
+    import copy
+    import pickle
+
+    mpc = quad_mpc(kind)
+    N = mpc.N
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    rng = np.random.default_rng(4)
+    x = circle_window(0, N)[0]
+    plan = None
+    for k in range(0, 20, 2):
+        R = circle_window(k, N)
+        s = mpc.solve(x, R, halfplanes=gen(R, plan))
+        plan = s.x_plan
+        x = s.x_plan[1] + rng.normal(scale=0.003, size=mpc.nx)
+    cp = copy.deepcopy(mpc) if how == "deepcopy" else pickle.loads(pickle.dumps(mpc))
+    for m in (mpc, cp):
+        q = m.qp
+        assert np.shares_memory(q.bl_buffer, q._bb) and np.shares_memory(q.bu_buffer, q._bb)
+        assert np.shares_memory(q.dynamic_rows, q._A) and np.shares_memory(q.dynamic_hinv_rows, q._kf)
+    assert not np.shares_memory(cp.qp._bb, mpc.qp._bb)
+    for k in range(20, 100, 2):
+        R = circle_window(k, N)
+        hp = gen(R, plan) if (k // 10) % 3 != 1 else None
+        if k == 60:  # a direct call of each core overwrites its buffers: each MPC must restore its own
+            for m in (mpc, cp):
+                q = m.qp
+                q.solve(np.zeros(q.n), np.full(q.m, -1.0), np.full(q.m, 1.0), np.zeros((q.md, q.n)))
+        s1, s2 = mpc.solve(x, R, halfplanes=hp), cp.solve(x, R, halfplanes=hp)
+        assert s1.status == s2.status
+        np.testing.assert_array_equal(s1.u, s2.u)
+        if s1.ok:
+            plan = s1.x_plan
+            x = s1.x_plan[1] + rng.normal(scale=0.003, size=mpc.nx)
 
 
 def _field_names(cls: type) -> set[str]:

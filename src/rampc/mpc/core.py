@@ -751,6 +751,20 @@ class LinearMPC:
         self._dyn_zero = False
         self._fills_seen = -1
 
+    def __getstate__(self) -> dict[str, Any]:
+        # views of the packed data and the kernel's argument tuple: rebuilt on a copy (pickle, deepcopy), so that
+        # they stay views of the copy's arrays (VerifiedQP.__getstate__)
+        return {k: v for k, v in self.__dict__.items() if k not in ("_lz_M", "_lz_HM", "_fixed")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        ns, nx, nz = self._lz_c.shape[0], self.nx, self.nz
+        o_m, o_h = int(self._mi[_k.M_OMXHP]), int(self._mi[_k.M_OHMXHP])
+        self._lz_M = self._mf[o_m : o_m + ns * nx * nz].reshape(ns, nx, nz)
+        self._lz_HM = self._mf[o_h : o_h + ns * nx * nz].reshape(ns, nx, nz)
+        self._fixed = ()
+        self._fixed_rev = -1
+
     def _setup_successors(self, ubounded: Index, nfp: int) -> None:
         """Tell the QP core which row of the next step continues each row of this one: the row of the same
         block and position one stage earlier (the plan moves one stage per step), so that an active set that

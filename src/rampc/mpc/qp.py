@@ -307,6 +307,20 @@ class VerifiedQP:
         """The normalised dynamic rows (m_d, n) of :meth:`solve_buffered` (a view the caller writes)."""
 
     # ------------------------------------------------------------------ state
+    _VIEWS = ("bl_buffer", "bu_buffer", "dynamic_rows", "_dyn_hinv")
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the buffers the caller and the kernel share are views of the core's arrays: a copy (pickle, deepcopy)
+        # would detach them, so that writes through a view no longer reach the kernel; they are rebuilt instead
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.bl_buffer = self._bb[: self.m]
+        self.bu_buffer = self._bb[self.m :]
+        self.dynamic_rows = self._A[self.ms :]
+        self._dyn_hinv_view()
+
     def reset(self) -> None:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
         self._guess = (_EMPTY_I, _EMPTY_I)
