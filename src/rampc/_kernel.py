@@ -659,7 +659,7 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     first stage (counted from s0) whose half-plane has ``b = −inf`` with a non-zero normal (infeasible), or −1,
     −2, −3, −4 when ``x``, the window, the normals or the offsets leave the numeric domain (``|value| ≤ limit``;
     NaN refused; offsets may be ±inf) — checked before anything is written."""
-    nz, nx, nr, ms = mi[M_NZ], mi[M_NX], mi[M_NR], mi[M_MS]
+    nz, nx, ms = mi[M_NZ], mi[M_NX], mi[M_MS]
     m = ms + mi[M_NS]
     tube = mi[M_TUBE] != 0
     # the numeric domain first (nothing is written before): |value| ≤ VALUE_LIMIT, NaN refused; b may be ±inf
