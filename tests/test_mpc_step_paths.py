@@ -19,8 +19,8 @@ from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
 from rampc import TubeMPC
 from rampc import _kernel as _k
 from rampc.closed_loop import Command, Cylinder
-from rampc.closed_loop.obstacles import cylinder_generator
 from rampc.closed_loop.monitor import GammaCheck
+from rampc.closed_loop.obstacles import cylinder_generator
 from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.scenario import make_controller, make_plant
 from rampc.mpc import MPCSolution, StageConstraints
