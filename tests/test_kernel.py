@@ -579,3 +579,48 @@ def test_the_linear_term_by_blocks_equals_the_dense_product() -> None:
     rows, cols = _blocks(G)[0]
     assert 2 not in rows and 4 not in cols
     assert _blocks(np.zeros((3, 4))) == []
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_the_solves_cache_gives_what_a_fresh_solve_gives_along_changing_sets(kind: str) -> None:
+    """The active-set solves' cache (by slots: rows kept, freed, new ones in free slots) against a solve from an
+    empty cache, over a sequence of sets that add and drop rows one and several at a time — constant rows and
+    the half-plane rows, in dense form or built on first use from their coefficients — compiled and plain."""
+    mpc = quad_mpc(kind)
+    qp = mpc.qp
+    N = mpc.N
+    R = circle_window(0, N)
+    a, b = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)(R, None)
+    assert mpc.solve(R[0], R, halfplanes=(a, b)).ok
+    n = qp.n
+    zu = mpc._zu.copy()
+    rng = np.random.default_rng(8)
+    # well-separated rows: every third half-plane row, a few input rows
+    pool = np.concatenate([qp.ms + np.arange(0, qp.md, 3), np.arange(0, 3 * mpc.nu * 2, 2)]).astype(np.int64)
+    for staged in (False, True):
+        mpc._built[:] = 0  # (staged: built by the solves that use them)
+        if not staged:
+            mpc._build_rows()
+        lz = (mpc._lz_c, mpc._lz_M, mpc._lz_HM, mpc._built) if staged else NO_STAGED
+        cache = (np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
+                 np.empty(n))
+        cur = set(rng.choice(pool, 4, replace=False).tolist())
+        for _ in range(40):
+            out = [r for r in cur if rng.random() < 0.3]
+            add = [int(r) for r in rng.choice(pool, int(rng.integers(0, 3)), replace=False) if r not in cur]
+            cur = (cur - set(out)) | set(add) or {int(pool[0])}
+            act = np.array(sorted(cur), dtype=np.int64)
+            side = np.where((rng.random(act.size) < 0.5) | (act >= qp.ms), 1, -1).astype(np.int64)  # (b = −inf
+            z1, l1 = np.empty(n), np.empty(n)  # below a half-plane row: its upper side only)
+            ok1 = K._active_solve(qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, z1, l1, *cache, *lz)
+            fresh = (np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
+                     np.empty(n))
+            res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n),
+                        *fresh, *lz)
+            assert ok1 == res[0][0] == res[1][0] is True
+            z0, l0 = res[0][1][7], res[0][1][8][: act.size]
+            np.testing.assert_allclose(z1, z0, rtol=1e-9, atol=1e-9 * (1 + np.abs(z0).max()))
+            np.testing.assert_allclose(l1[: act.size], l0, rtol=1e-7, atol=1e-9 * (1 + np.abs(l0).max()))
+            _close(res[0][1][7], res[1][1][7])
+        assert not staged or mpc._built.any()  # the half-plane rows the solves used were built
+    mpc._build_rows()
