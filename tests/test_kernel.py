@@ -425,12 +425,11 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
             qp = one.qp
             g = qp._guess
             outs = _both(K.mpc_step, xv, Rf, a, b, hpp is not None, given, False, g[0], g[1],
-                         np.empty((one.N + 1, one.nx)), np.empty(one.nu), one.K, qp.primal_tol, qp.dual_tol,
-                         VALUE_LIMIT, one._mf, one._mi, one._zu, *one._ab_csr, one._x0_col, one.nu, one._lz_c,
-                         one._lz_stage, one._lz_M, one._lz_HM, one._built, *qp._kernel_arrays())
+                         np.empty((one.N + 1, one.nx)), np.empty(one.nu), qp.primal_tol, qp.dual_tol,
+                         VALUE_LIMIT, one._mf, one._mi, one._zu, one._lz_c, one._built, *qp._step_arrays())
             assert outs[0][0] == outs[1][0]
-            for i in (17, 23, 27, 28, 29, 30, 31, 32, 9, 10):  # zu, coefficients, built, kf, ki, A, bb, z, X, u
-                _close(outs[0][1][i], outs[1][1][i])
+            for i in (16, 17, 18, 19, 20, 21, 22, 23, 24, 9, 10):  # zu, coefficients, built, kf, ki, A, bb, floats
+                _close(outs[0][1][i], outs[1][1][i])  # (z, Âz, λ, …), ints (the set, the cache), X, u
         s1 = one.solve(x, R, halfplanes=hp, warm_start=warm)
         xv, Rv, Ur, hpp = sep._check_inputs(x, R, None, hp)
         zu, f_of, reason = sep._fill(xv, Rv, Ur, hpp)

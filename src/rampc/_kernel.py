@@ -63,8 +63,8 @@ Q_HEADER = 21
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
- M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP, M_NGB, M_IGB) = range(37)
-M_HEADER = 37
+ M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP, M_NGB, M_IGB, M_OK) = range(38)
+M_HEADER = 38
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
@@ -745,19 +745,20 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
 
 @_jit
 def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool, g_act: Any,
-             g_side: Any, X: Any, u: Any, K: Any, ptol: float, dtol: float, limit: float, mf: Any, mi: Any, zu: Any,
-             ab_ptr: Any, ab_col: Any, ab_val: Any, x0_col: int, nu: int, lz_c: Any, lz_stage: Any, lz_M: Any,
-             lz_HM: Any, built: Any, kf: Any, ki: Any, A: Any, bb: Any, z: Any, az: Any, outi: Any, lam_out: Any,
-             rep: Any, cf: Any, ci: Any) -> tuple[int, int]:
+             g_side: Any, X: Any, u: Any, ptol: float, dtol: float, limit: float, mf: Any, mi: Any, zu: Any,
+             lz_c: Any, built: Any, kf: Any, ki: Any, A: Any, bb: Any, wf: Any, wi: Any) -> tuple[int, int]:
     """One MPC step's kernels in one call: :func:`fill`, then (when it returned 0) :func:`candidates` on the
-    half-plane rows as staged dynamic rows (``lz_*``, ``built``: only the rows a solve uses are built in dense
-    form; :func:`build_rows` builds the rest for a path that needs them) and, for a verified candidate, the
-    plan's states by :func:`rollout` into ``X`` (from ``z[x0_col:x0_col+nx]``, or from ``x`` when
-    ``x0_col < 0``), and the input ``u = u_0 + K(x − x_0)`` (the tube's ancillary feedback; ``u_0`` with
-    ``x0_col < 0``). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows become zero
+    half-plane rows as staged dynamic rows (their coefficients ``lz_c``, ``M_x`` and ``H⁻¹M_x`` from ``mf``; only
+    the rows a solve uses are built in dense form: :func:`build_rows` builds the rest for a path that needs
+    them) and, for a verified candidate, the plan's states into ``X`` by the staged rows' recursion (:func:`rollout`
+    of the core's ``[A B]``, from z's ``x_0``, or from ``x`` when the core's ``x_0`` is not in z), and the input
+    ``u = u_0 + K(x − x_0)`` (the tube's ancillary feedback ``K``, packed in ``mf``; ``u_0`` when ``x_0`` is the
+    measurement). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows become zero
     rows and their bounds open (after fill's checks passed: a refused input changes nothing). Returns
     ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0. The arguments
-    after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP._kernel_arrays``)."""
+    after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP._step_arrays``: the candidates'
+    outputs and work arrays as the float and int array they are views of): the fewer arrays a call passes, the
+    less it costs (≈ 0.1 µs each)."""
     code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, lz_c, built, limit)
     if code != 0:
         return code, NONE
@@ -766,12 +767,22 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
         bb[m + ms : 2 * m] = math.inf
         lz_c[:] = 0.0
         built[:] = 0
+    ns, nx, nz = mi[M_NS], mi[M_NX], mi[M_NZ]
+    lz_M = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
+    lz_HM = mf[mi[M_OHMXHP] : mi[M_OHMXHP] + ns * nx * nz].reshape((ns, nx, nz))
+    lz_stage = np.arange(mi[M_S0], mi[M_S0] + ns)
+    n = ki[Q_N]  # the views of VerifiedQP._work_views
+    z, az, lam_out = wf[:n], wf[n : n + m], wf[n + m : 2 * n + m]
+    rep, cf = wf[2 * n + m : 2 * n + m + 3], wf[2 * n + m + 3 :]
+    outi, ci = wi[: 1 + 2 * n], wi[1 + 2 * n :]
     found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci, lz_c,
                        lz_stage, lz_M, lz_HM, built)
     if found != NONE:
-        nx = X.shape[1]
+        h = ki[Q_IST]
+        nu, x0_col = ki[h + ST_NU], ki[h + ST_X0]
         x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
-        rollout(ab_ptr, ab_col, ab_val, x0, z, nu, X)
+        rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
+        K = mf[mi[M_OK] : mi[M_OK] + nu * nx].reshape((nu, nx))
         for i in range(nu):
             v = z[i]
             if x0_col >= 0:

@@ -709,7 +709,8 @@ class LinearMPC:
                   self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), colsum,
                   self.Z.c if self.Z is not None else np.zeros(nx),
                   self._Mx_hp @ Hinv,  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
-                  self._Mx_hp @ self._Mx_hp.transpose(0, 2, 1)):  # M_x,i M_x,iᵀ: the rows' norms
+                  self._Mx_hp @ self._Mx_hp.transpose(0, 2, 1),  # M_x,i M_x,iᵀ: the rows' norms
+                  self.K):  # the ancillary feedback (mpc_step's input)
             flat = np.ascontiguousarray(v, dtype=float).ravel()
             parts.append(flat)
             offs.append(pos)
@@ -728,8 +729,8 @@ class LinearMPC:
             o_val += r.size * c.size
         mi[: _k.M_OGZU] = (self.nz, nx, (N + 1) * nx, qp.ms, o_x, self._nx_rows, o_s, self._ns_rows, o_z,
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
-        mi[_k.M_OGZU : _k.M_NSEP] = offs[:-2]
-        mi[_k.M_OHMXHP], mi[_k.M_OGMHP] = offs[-2], offs[-1]
+        mi[_k.M_OGZU : _k.M_NSEP] = offs[:-3]
+        mi[_k.M_OHMXHP], mi[_k.M_OGMHP], mi[_k.M_OK] = offs[-3], offs[-2], offs[-1]
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         mi[_k.M_NGB], mi[_k.M_IGB] = len(gzu_blocks), ib
         mi[ib + 4 : ib + 5 * len(gzu_blocks) : 5] += offs[0]  # the blocks' values in mf
@@ -1024,14 +1025,13 @@ class LinearMPC:
         X = np.empty((self.N + 1, self.nx))
         u = np.empty(self.nu)
         if self._fixed_rev != qp._packing:  # the arguments that stay the same objects from step to step
-            self._fixed = (self._mf, self._mi, self._zu, *self._ab_csr, self._x0_col, self.nu, self._lz_c,
-                           self._lz_stage, self._lz_M, self._lz_HM, self._built, *qp._kernel_arrays())
+            self._fixed = (self._mf, self._mi, self._zu, self._lz_c, self._built, *qp._step_arrays())
             self._fixed_rev = qp._packing
         # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
         # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
         # in one call; the half-plane rows are the core's staged dynamic rows (built in dense form when used)
-        fcode, code = _k.mpc_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
-                                  np.ascontiguousarray(self.K), qp.primal_tol, qp.dual_tol, VALUE_LIMIT, *self._fixed)
+        fcode, code = _k.mpc_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u, qp.primal_tol,
+                                  qp.dual_tol, VALUE_LIMIT, *self._fixed)
         if fcode < 0:
             self._refuse(fcode, xv, R, hp)  # raises; nothing was written
         self._dyn_zero = hp is None

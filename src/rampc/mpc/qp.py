@@ -289,13 +289,11 @@ class VerifiedQP:
         # the kernel's packed data (rampc._kernel): by default the constant rows as one dense block
         self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [],
                    self._A[: self.ms] @ self._Hinv)  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
-        self._z_k = np.empty(n)  # the kernel's outputs
-        self._az_k = np.empty(self.m)
-        self._oi_k = np.zeros(1 + 2 * n, dtype=np.int64)
-        self._lam_k = np.empty(n)
-        self._rep_k = np.empty(3)
-        self._cf_k = np.empty(2 * n * n + n)  # the kernel's work arrays (the active-set solves' cache)
-        self._ci_k = np.zeros(1 + n, dtype=np.int64)
+        # the kernel's outputs (z, Âz, the active set, λ, the report) and work arrays (the active-set solves'
+        # cache): views of one float and one int array, one argument each of the MPC's one-call step
+        self._wf = np.empty(n + self.m + n + 3 + 2 * n * n + n)
+        self._wi = np.zeros(1 + 2 * n + 1 + n, dtype=np.int64)
+        self._work_views()
         self.fills = 0
         """How often :meth:`solve` has written the buffers (a caller of :meth:`solve_buffered` that keeps constant
         data in them rewrites it when this changed)."""
@@ -307,7 +305,8 @@ class VerifiedQP:
         """The normalised dynamic rows (m_d, n) of :meth:`solve_buffered` (a view the caller writes)."""
 
     # ------------------------------------------------------------------ state
-    _VIEWS = ("bl_buffer", "bu_buffer", "dynamic_rows", "_dyn_hinv")
+    _VIEWS = ("bl_buffer", "bu_buffer", "dynamic_rows", "_dyn_hinv", "_z_k", "_az_k", "_lam_k", "_rep_k", "_cf_k",
+              "_oi_k", "_ci_k")
 
     def __getstate__(self) -> dict[str, Any]:
         # the buffers the caller and the kernel share are views of the core's arrays: a copy (pickle, deepcopy)
@@ -320,6 +319,7 @@ class VerifiedQP:
         self.bu_buffer = self._bb[self.m :]
         self.dynamic_rows = self._A[self.ms :]
         self._dyn_hinv_view()
+        self._work_views()
 
     def reset(self) -> None:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
@@ -448,6 +448,13 @@ class VerifiedQP:
         self._ki = ki
         self._dyn_hinv_view()
 
+    def _work_views(self) -> None:
+        n, m = self.n, self.m
+        wf, wi = self._wf, self._wi
+        self._z_k, self._az_k, self._lam_k = wf[:n], wf[n : n + m], wf[n + m : 2 * n + m]
+        self._rep_k, self._cf_k = wf[2 * n + m : 2 * n + m + 3], wf[2 * n + m + 3 :]
+        self._oi_k, self._ci_k = wi[: 1 + 2 * n], wi[1 + 2 * n :]
+
     def _dyn_hinv_view(self) -> None:
         o = int(self._ki[_k.Q_OHA]) + self.ms * self.n
         self._dyn_hinv = self._kf[o : o + self.md * self.n].reshape(self.md, self.n)
@@ -460,6 +467,11 @@ class VerifiedQP:
         is rebuilt (:meth:`set_static_blocks`), which increments ``_packing``."""
         return (self._kf, self._ki, self._A, self._bb, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k,
                 self._cf_k, self._ci_k)
+
+    def _step_arrays(self) -> tuple[Array, ...]:
+        """:meth:`_kernel_arrays` for ``_kernel.mpc_step``: ``(kf, ki, A, bb, floats, ints)``, the outputs and work
+        arrays as the two arrays they are views of (split again in the kernel)."""
+        return (self._kf, self._ki, self._A, self._bb, self._wf, self._wi)
 
     @property
     def dynamic_hinv_rows(self) -> Array:
