@@ -16,7 +16,9 @@ step with data and code the others, cvxpy above all, evicted from the caches):
 
 Every route's applied input is compared with rampc's verified solution (max |Δu|), and rampc's with cvxpy +
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
-steps are dropped (cvxpy compiles, caches warm). Also: the ℓ1 update per axis, the tube's construction.
+steps are dropped (cvxpy compiles, caches warm). The tight replay's rampc step is also split into the first step
+of each block (right after the other routes ran) and the others. Also: the ℓ1 update per axis, the tube's
+construction.
 
     python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--block 50] [--readme]
 
@@ -164,8 +166,10 @@ def lean_daqp_data(mpc: LinearMPC, x, ref, hp):
     return np.eye(qp.n), qp._Rinv.T @ f_of(), M, bu, bl, qp._Rinv
 
 
-def stats(ts: list[float]) -> dict[str, float]:
-    a = np.asarray(ts[20:]) * 1e3
+def stats(ts: list[float | None], skip_none: bool = False) -> dict[str, float]:
+    """Median and p99 (ms) of the steps after the first 20 (``skip_none``: of those that are not None)."""
+    kept = [t for t in ts[20:] if t is not None] if skip_none else ts[20:]
+    a = np.asarray(kept, dtype=float) * 1e3
     return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
@@ -317,6 +321,14 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                  "replay": {r: stats(times[r]) for r in ROUTES},
                  "replay_tight": {r: stats(times_t[r]) for r in ROUTES},
                  "replay_tight_block": block,
+                 # the same tight replay without each block's first step (the one that starts right after the other
+                 # routes ran: cold caches): a breakdown of the p99 above, not a replacement for it
+                 "replay_tight_without_block_starts": {
+                     r: stats([t if k % block else None for k, t in enumerate(times_t[r])], skip_none=True)
+                     for r in ("rampc_full_step", "rampc_mpc")},
+                 "replay_tight_block_starts": {
+                     r: stats([t if k % block == 0 else None for k, t in enumerate(times_t[r])], skip_none=True)
+                     for r in ("rampc_full_step", "rampc_mpc")},
                  "max_abs_du_vs_rampc": du, "failures": fails,
                  "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
                  "replay_full_step_bit_identical_to_closed_loop": bool(info["full_equal"] and info_t["full_equal"]),
@@ -384,9 +396,9 @@ def readme_table(results: dict) -> str:
     lines = ["| N | rows | replay | closed loop: full step | full step | rampc MPC | rampc MPC, no terminal set | "
              "OSQP direct | cvxpy | DAQP alone | max \\|Δu\\| OSQP / cvxpy / vs exact |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    f = lambda d: f"{d['median_ms']:.3f} / {d['p99_ms']:.3f}"  # noqa: E731
     for r in results["horizons"]:
         cl = r["closed_loop"]
-        f = lambda d: f"{d['median_ms']:.3f} / {d['p99_ms']:.3f}"  # noqa: E731
         du = r["max_abs_du_vs_rampc"]
         for key, label in (("replay_tight", f"tight (blocks of {r.get('replay_tight_block', 50)})"),
                            ("replay", "every step")):
@@ -402,6 +414,16 @@ def readme_table(results: dict) -> str:
                 + (f"{du['osqp_direct']:.1e} / {du['cvxpy']:.1e} / {r['rampc_vs_cvxpy_high_accuracy_max_abs_du']:.1e} |"
                    if first else " |"))
     m = results["misc"]
+    split = [r for r in results["horizons"] if "replay_tight_without_block_starts" in r]
+    if split:
+        lines.append("")
+        lines.append("The tight replay's full step split by where in its block a step falls (median / p99, ms): "
+                     + "; ".join(
+                         f"N = {r['horizon']}: the {r['replay_tight_block_starts']['rampc_full_step']['n']} first "
+                         f"steps of a block (right after the other routes ran) "
+                         f"{f(r['replay_tight_block_starts']['rampc_full_step'])}, the other "
+                         f"{r['replay_tight_without_block_starts']['rampc_full_step']['n']} "
+                         f"{f(r['replay_tight_without_block_starts']['rampc_full_step'])}" for r in split) + ".")
     lines.append("")
     lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
                  "before the next route takes them (a controller running alone); *every step*: each problem through "
