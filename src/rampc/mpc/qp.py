@@ -302,7 +302,9 @@ class VerifiedQP:
         self.bu_buffer = self._bb[self.m :]
         """The scaled upper bounds of :meth:`solve_buffered`."""
         self.dynamic_rows = self._A[self.ms :]
-        """The normalised dynamic rows (m_d, n) of :meth:`solve_buffered` (a view the caller writes)."""
+        """The normalised dynamic rows (m_d, n) of :meth:`solve_buffered` (a view the caller writes). A
+        ``LinearMPC`` keeps its half-plane rows here as staged rows: its one-call step forms
+        in z only the rows its solves used (``rampc._kernel.build_rows`` forms all of them before DAQP)."""
 
     # ------------------------------------------------------------------ state
     _VIEWS = ("bl_buffer", "bu_buffer", "dynamic_rows", "_dyn_hinv", "_z_k", "_az_k", "_lam_k", "_rep_k", "_cf_k",
