@@ -6,17 +6,19 @@ slower, so both give the same answers up to rounding (tested: ``tests/test_kerne
 runs each function both ways). What is compiled:
 
 * :func:`static_rows` — ``Â z`` for every row of the QP core, by blocks (rows that pick entries of z, dense rows,
-  and factored rows ``D_k (P z)``) and the per-step dynamic rows;
+  rows on the states of the model's recursion, and factored rows ``D_k (P z)``) and the per-step dynamic rows
+  (dense, or staged on the recursion's states: :func:`build_rows`);
 * :func:`candidates` — the QP core's active-set candidates and their verification
   (:class:`~rampc.mpc.qp.VerifiedQP`, step 1 and 3 of its docstring): the previous active set, its successor,
   dual active-set updates; the equality-constrained solve on a candidate set; primal, dual and complementarity
   residuals on all rows;
 * :func:`fill` and :func:`tube_support` — the MPC's per-step data (:class:`~rampc.mpc.core.LinearMPC`):
-  the numeric-domain check of the inputs, ``z_u = −H⁻¹f``, the bounds of the rows that depend on the
-  measurement, the half-plane rows ``a_iᵀ M_{x,i}`` normalised, their bounds tightened by the support of Z;
+  the numeric-domain check of the inputs, ``z_u = −H⁻¹f`` (by the blocks of ``G_zu``), the bounds of the rows
+  that depend on the measurement, the coefficients of the half-plane rows ``a_iᵀ M_{x,i}`` normalised, their
+  bounds tightened by the support of Z; :func:`mpc_step` runs them, the candidates and the plan in one call;
 * :func:`tangent_halfplanes` (the obstacle's convexification) and :func:`gamma_check` (the Γ monitor's step).
 
-The data are packed by the callers into one float and one int array each (a numba call costs ≈ 0.2 µs per
+The data are packed by the callers into one float and one int array each (a numba call costs ≈ 0.1 µs per
 array argument): the layout is the ``Q_*`` and ``M_*`` header indices below. Compilation happens on first use
 and is cached on disk (``__pycache__``), so only the first process on a machine pays it (≈ 33 s for all of them
 here; loading them from the cache ≈ 0.1 s).
