@@ -28,6 +28,11 @@ from rampc.mpc.qp import VALUE_LIMIT
 NO_STAGED = (np.zeros((0, 1)), np.zeros((0, 1, 1)), np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64))
 
 
+def _stages(mpc):
+    """The stages of the MPC's half-plane rows (the kernel's ``mpc_step`` derives them the same way)."""
+    return np.arange(mpc._s0, mpc._s0 + mpc.qp.md, dtype=np.int64)
+
+
 def _plain(f):
     """The uncompiled function (itself when the kernel runs uncompiled)."""
     return getattr(f, "py_func", f)
@@ -114,7 +119,7 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         # the rows, the tube's support, the candidates from the object's own warm start; the staged dynamic
         # rows evaluated on the recursion = their dense form
         z = rng.normal(size=mpc.nz)
-        lz = (mpc._lz_c, mpc._lz_stage)
+        lz = (mpc._lz_c, _stages(mpc))
         r = _both(K.static_rows, qp._kf, qp._ki, qp._A, z, np.empty(qp.m), *lz)
         _close(r[0][1][4], r[1][1][4])
         dense = _both(K.static_rows, qp._kf, qp._ki, qp._A, z, np.empty(qp.m), np.zeros((0, 1)),
@@ -128,7 +133,7 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
                   np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
                   np.empty(3), np.empty(2 * mpc.nz**2 + mpc.nz), np.zeros(1 + mpc.nz, dtype=np.int64), mpc._lz_c,
-                  mpc._lz_stage, mpc._lz_M, mpc._lz_HM, mpc._built)
+                  _stages(mpc), mpc._lz_M, mpc._lz_HM, mpc._built)
         mpc._built[:] = 1
         assert c[0][0] == c[1][0]
         codes.add(int(c[0][0]))

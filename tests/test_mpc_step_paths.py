@@ -173,15 +173,24 @@ def _field_names(cls: type) -> set[str]:
     return {f.name for f in dataclasses.fields(cls)}
 
 
-def test_fast_constructors_build_every_field() -> None:
-    cfg = ScenarioConfig()
-    W = Zonotope.box([0.003, 0.04] * 3)
-    ctrl = make_controller("rampc", cfg, W)
+_W_QUAD = Zonotope.box([0.003, 0.04] * 3)  # the quadrotor's model error bound in these closed loops
+
+
+def _flying(cfg: ScenarioConfig, duration_s: float):
+    """The quadrotor's controller (with the obstacle), a circle and the plant reset at its start: (ctrl, traj,
+    plant, x)."""
+    ctrl = make_controller("rampc", cfg, _W_QUAD)
     ctrl.add_obstacle(Cylinder((0.0, 0.0), 0.7, 0.2))
-    traj = make_trajectory("circle", duration_s=2.0)
+    traj = make_trajectory("circle", duration_s=duration_s)
     plant = make_plant(cfg)
     x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
     ctrl.reset(x)
+    return ctrl, traj, plant, x
+
+
+def test_fast_constructors_build_every_field() -> None:
+    cfg = ScenarioConfig()
+    ctrl, traj, plant, x = _flying(cfg, 2.0)
     for k in range(3):
         co = ctrl.step(k * cfg.dt, x, traj)
         x = plant.step(co.u)
@@ -273,13 +282,7 @@ def test_reset_forgets_the_candidates_order_and_then_equals_a_fresh_object() -> 
     it is cleared, and the next steps equal a fresh object's bit for bit, paths included."""
     cfg = ScenarioConfig()
     cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, on_failure="raise", horizon=50))
-    W = Zonotope.box([0.003, 0.04] * 3)
-    ctrl = make_controller("rampc", cfg, W)
-    ctrl.add_obstacle(Cylinder((0.0, 0.0), 0.7, 0.2))
-    traj = make_trajectory("circle", duration_s=8.0)
-    plant = make_plant(cfg)
-    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
-    ctrl.reset(x)
+    ctrl, traj, plant, x = _flying(cfg, 8.0)
     flags = []
     for k in range(120):
         co = ctrl.step(k * cfg.dt, x, traj)
@@ -289,7 +292,7 @@ def test_reset_forgets_the_candidates_order_and_then_equals_a_fresh_object() -> 
     ctrl.mpc.qp._ki[_k.Q_IMAGE_FIRST] = 1  # whatever the last step left
     ctrl.reset(x, traj, 120 * cfg.dt)
     assert ctrl.mpc.qp._ki[_k.Q_IMAGE_FIRST] == 0
-    fresh = make_controller("rampc", cfg, W)
+    fresh = make_controller("rampc", cfg, _W_QUAD)
     fresh.reset(x, traj, 120 * cfg.dt)
     # the same problems to both (the window and half-planes from the reused controller: a reference sampled ahead
     # from another start time differs from a fresh one's by rounding, ~1e-12 here)

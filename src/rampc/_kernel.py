@@ -184,8 +184,8 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage:
             _staged_rows(kf, ki, z, X, out[o : o + nst])
             o += nst
         if lazy:
-            for r in range(m - ms):
-                row = lz_c[r]
+            for r in range(m - ms):  # (nx entries: a plain sum; _dot's four partial sums measured 3–5 % slower
+                row = lz_c[r]  # on the whole MPC step at N = 20 and 50)
                 xs = X[lz_stage[r]]
                 v = 0.0
                 for j in range(row.size):

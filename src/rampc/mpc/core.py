@@ -739,11 +739,8 @@ class LinearMPC:
         # dense form (c_iᵀ M_x,i and H⁻¹ of it) is built only when a solve uses it (built[i] = 0: not yet)
         if ns != qp.md:  # pragma: no cover - one dynamic row per half-plane stage by construction
             raise AssertionError(f"{ns} half-plane stages but {qp.md} dynamic rows")
-        o_m, o_h = int(mi[_k.M_OMXHP]), int(mi[_k.M_OHMXHP])
         self._lz_c = np.zeros((ns, nx))
-        self._lz_stage = np.arange(self._s0, self._s0 + ns, dtype=np.int64)
-        self._lz_M = self._mf[o_m : o_m + ns * nx * self.nz].reshape(ns, nx, self.nz)
-        self._lz_HM = self._mf[o_h : o_h + ns * nx * self.nz].reshape(ns, nx, self.nz)
+        self._staged_views()
         self._built = np.ones(ns, dtype=np.int64)  # the core's dynamic rows start as zero rows, built
         self._zu = np.empty(self.nz)
         self._x0_col = self._nU if self.tube else -1  # where the plan's recursion starts: z's x_0, or the measurement
@@ -759,12 +756,16 @@ class LinearMPC:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        self._staged_views()
+        self._fixed = ()
+        self._fixed_rev = -1
+
+    def _staged_views(self) -> None:
+        """The half-plane rows' ``M_x,i`` and ``H⁻¹M_x,i`` (per stage and state) as views of the packed data."""
         ns, nx, nz = self._lz_c.shape[0], self.nx, self.nz
         o_m, o_h = int(self._mi[_k.M_OMXHP]), int(self._mi[_k.M_OHMXHP])
         self._lz_M = self._mf[o_m : o_m + ns * nx * nz].reshape(ns, nx, nz)
         self._lz_HM = self._mf[o_h : o_h + ns * nx * nz].reshape(ns, nx, nz)
-        self._fixed = ()
-        self._fixed_rev = -1
 
     def _setup_successors(self, ubounded: Index, nfp: int) -> None:
         """Tell the QP core which row of the next step continues each row of this one: the row of the same

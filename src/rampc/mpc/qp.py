@@ -460,19 +460,14 @@ class VerifiedQP:
     def _dyn_hinv_view(self) -> None:
         o = int(self._ki[_k.Q_OHA]) + self.ms * self.n
         self._dyn_hinv = self._kf[o : o + self.md * self.n].reshape(self.md, self.n)
-        self._packing = self.__dict__.get("_packing", 0) + 1  # the packed data were (re)built: see _kernel_arrays
-
-    def _kernel_arrays(self) -> tuple[Array, ...]:
-        """The core's packed data, buffers and work arrays in the order of the kernel's ``candidates`` after
-        its per-call arguments and the staged dynamic rows: ``(kf, ki, A, bb, z, Az, ints out, λ, report, float
-        work, int work)``. The arrays are written in place by every solve; they are replaced only when the packing
-        is rebuilt (:meth:`set_static_blocks`), which increments ``_packing``."""
-        return (self._kf, self._ki, self._A, self._bb, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k,
-                self._cf_k, self._ci_k)
+        self._packing = self.__dict__.get("_packing", 0) + 1  # the packed data were (re)built: see _step_arrays
 
     def _step_arrays(self) -> tuple[Array, ...]:
-        """:meth:`_kernel_arrays` for ``_kernel.mpc_step``: ``(kf, ki, A, bb, floats, ints)``, the outputs and work
-        arrays as the two arrays they are views of (split again in the kernel)."""
+        """The core's packed data, buffers and work arrays in the order of ``_kernel.mpc_step``'s last arguments:
+        ``(kf, ki, A, bb, floats, ints)``, the candidates' outputs and work arrays as the two arrays they are views
+        of (:meth:`_work_views`; split again in the kernel). The arrays are written in place by every solve; they
+        are replaced only when the packing is rebuilt (:meth:`set_static_blocks`), which increments
+        ``_packing``."""
         return (self._kf, self._ki, self._A, self._bb, self._wf, self._wi)
 
     @property
