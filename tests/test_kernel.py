@@ -628,3 +628,27 @@ def test_the_solves_cache_gives_what_a_fresh_solve_gives_along_changing_sets(kin
             _close(res[0][1][7], res[1][1][7])
         assert not staged or mpc._built.any()  # the half-plane rows the solves used were built
     mpc._build_rows()
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_half_planes_scaled_to_the_edges_of_the_domain_give_the_same_plan(kind: str) -> None:
+    """The half-plane rows are normalised from their coefficients (``fill``: ``‖a_iᵀM_x,i‖`` from the packed
+    ``M_x,i M_x,iᵀ``, after scaling ``a_i`` by its largest entry): a half-plane ``(s a_i, s b_i)`` is the same
+    constraint for any ``s > 0``, so normals scaled to 1e-12 and to the domain's limit give the plan of the
+    unscaled ones, on one object reused across the scales and the steps."""
+    mpc = quad_mpc(kind)
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    x = circle_window(0, mpc.N)[0]
+    plan = None
+    for k in range(0, 30, 3):
+        R = circle_window(k, mpc.N)
+        a, b = gen(R, plan)
+        ref = mpc.solve(x, R, halfplanes=(a, b))
+        assert ref.ok
+        top = max(np.abs(a).max(), np.abs(b[np.isfinite(b)]).max())
+        for s in (1e-12, 0.999 * VALUE_LIMIT / top, 1.0):  # (normals and offsets inside the domain)
+            sol = mpc.solve(x, R, halfplanes=(a * s, b * s))
+            assert sol.ok and sol.path in ("warm", "updated", "shifted")
+            np.testing.assert_allclose(sol.u, ref.u, rtol=0, atol=1e-9)
+        plan = ref.x_plan
+        x = ref.x_plan[1]
