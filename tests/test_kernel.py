@@ -15,7 +15,7 @@ import os
 import numpy as np
 import pytest
 
-from mpc_fixtures import circle_window, quad_mpc
+from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
 from rampc import _kernel as K
 from rampc.closed_loop import Cylinder
 from rampc.closed_loop.obstacles import cylinder_generator
@@ -652,3 +652,79 @@ def test_half_planes_scaled_to_the_edges_of_the_domain_give_the_same_plan(kind: 
             np.testing.assert_allclose(sol.u, ref.u, rtol=0, atol=1e-9)
         plan = ref.x_plan
         x = ref.x_plan[1]
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal", "dense"])
+def test_the_watched_rows_equal_every_rows_values_and_leave_the_others(kind: str) -> None:
+    """``_watched_rows`` (the updates' first check) on any subset of rows: each row's value as ``static_rows``
+    gives it, for every kind of row (rows that pick entries of z, staged rows, factored rows, staged and dense
+    dynamic rows; a core without blocks: dense rows), compiled and plain; the rows not asked for are not
+    written. ``_check_watched`` on all rows decides as ``_check`` does, with the same residuals."""
+    from rampc.mpc.qp import VerifiedQP
+
+    rng = np.random.default_rng(3)
+    if kind == "dense":
+        n = 9
+        rows = rng.normal(size=(30, n))
+        qp = VerifiedQP(np.eye(n) * 2.0, rows, 4)  # no blocks: 26 dense constant rows, 4 dynamic rows
+        lz = (np.zeros((0, 1)), np.zeros(0, dtype=np.int64))
+        ms = qp.ms
+        assert qp._ki[K.Q_ND] == ms
+    else:
+        mpc = quad_mpc(kind)
+        qp = mpc.qp
+        R = circle_window(0, mpc.N)
+        x = R[0] + 0.01
+        xv, Rv, _, hp = mpc._check_inputs(x, R, None, obstacle_halfplanes(R))
+        mpc._fill(xv, Rv, None, hp)
+        lz = (mpc._lz_c, _stages(mpc))
+        n = mpc.nz
+        ki = qp._ki
+        assert ki[K.Q_NSEL] > 0 and ki[K.Q_NST] > 0 and qp.md > 0
+        assert kind == "nominal" or ki[K.Q_NBLK] > 0
+    m = qp.m
+    for trial in range(6):
+        z = rng.normal(size=n) * 10.0 ** rng.integers(-2, 3)
+        want = np.empty(m)
+        K.static_rows(qp._kf, qp._ki, qp._A, z, want, *lz)
+        wl = rng.choice(m, size=int(rng.integers(1, m + 1)), replace=False).astype(np.int64)
+        for fn in (K._watched_rows, _plain(K._watched_rows)):
+            out = np.full(m, np.nan)
+            fn(qp._kf, qp._ki, qp._A, z, wl, wl.size, out, *lz)
+            np.testing.assert_allclose(out[wl], want[wl], rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max()))
+            others = np.setdiff1d(np.arange(m), wl)
+            assert np.isnan(out[others]).all()
+        # on all rows, the watched check is the check
+        act = np.sort(rng.choice(m, size=3, replace=False)).astype(np.int64)
+        side = rng.choice([-1, 1], size=3).astype(np.int64)
+        lam = rng.normal(size=3)
+        bb = qp._bb.copy()
+        if trial % 2:  # a point that satisfies every row
+            bb[:m] = np.minimum(bb[:m], want - 1.0)
+            bb[m:] = np.maximum(bb[m:], want + 1.0)
+        all_rows = np.arange(m, dtype=np.int64)
+        r1, r2 = np.empty(3), np.empty(3)
+        t1, t2 = np.empty(m), np.empty(m)
+        ok1 = K._check(qp._kf, qp._ki, qp._A, z, act, side, lam, bb, 1e-9, 1e-9, np.empty(m), t1, r1, False, False,
+                       *lz)
+        ok2 = K._check_watched(qp._kf, qp._ki, qp._A, z, act, side, lam, bb, 1e-9, 1e-9, np.empty(m), t2, r2,
+                               all_rows, m, *lz)
+        assert ok1 == ok2
+        np.testing.assert_allclose(t2, t1, rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max()))
+        np.testing.assert_allclose(r2, r1, rtol=1e-12, atol=1e-15)
+
+
+def test_a_point_the_watched_rows_accept_is_verified_on_every_row() -> None:
+    """The updates check the watched rows first (the dynamic rows, the set's rows, rows found violated): here
+    adding the violated dynamic row z_1 ≥ 1 gives z = (1, 0), which every watched row accepts but the constant
+    row z_1 + z_2 ≤ 0.5 (satisfied at the start, so not watched) does not. The answer must be the optimum of
+    all rows, (1, −0.5), from the candidates (no DAQP), and each time the same on a reused core."""
+    from rampc.mpc.qp import VerifiedQP
+
+    qp = VerifiedQP(np.eye(2), np.array([[1.0, 1.0]]), 1)
+    for _ in range(3):
+        res = qp.solve(np.zeros(2), np.array([-np.inf, -np.inf]), np.array([0.5, -1.0]), np.array([[-1.0, 0.0]]),
+                       warm=False)
+        assert res.status.ok and res.path == "updated", (res.status, res.path)
+        np.testing.assert_allclose(res.z, [1.0, -0.5], atol=1e-12)
+        assert sorted(res.active.tolist()) == [0, 1]

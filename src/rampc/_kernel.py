@@ -11,7 +11,8 @@ runs each function both ways). What is compiled:
 * :func:`candidates` — the QP core's active-set candidates and their verification
   (:class:`~rampc.mpc.qp.VerifiedQP`, step 1 and 3 of its docstring): the previous active set, its successor,
   dual active-set updates; the equality-constrained solve on a candidate set; primal, dual and complementarity
-  residuals on all rows;
+  residuals on all rows (an update's point is checked on the rows it watches first — the dynamic rows, the
+  sets' rows and the rows found violated — and on all rows when those pass: :func:`_updates`);
 * :func:`fill` and :func:`tube_support` — the MPC's per-step data (:class:`~rampc.mpc.core.LinearMPC`):
   the numeric-domain check of the inputs, ``z_u = −H⁻¹f`` (by the blocks of ``G_zu``), the bounds of the rows
   that depend on the measurement, the coefficients of the half-plane rows ``a_iᵀ M_{x,i}`` normalised, their
@@ -147,7 +148,7 @@ def _staged_rows(kf: Any, ki: Any, z: Any, X: Any, out: Any) -> None:
     cv = kf[ki[h + ST_OCV] :]  # the rows' non-zeros, by rows (CSR; columns ≥ nx are inputs)
     cp, cc = ki[ki[h + ST_ICP] :], ki[ki[h + ST_ICC] :]
     stage = ki[ki[h + ST_ISTG] :]
-    for r in range(nst):
+    for r in range(nst):  # (a function per row, called here, made the whole check ≈ 35 % slower)
         s = stage[r]
         v = 0.0
         for q in range(cp[r], cp[r + 1]):
@@ -390,7 +391,6 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
     ``complete`` it stops after a failed primal check (dual and complementarity NaN). Stationarity is not
     checked: it holds by construction for ``_active_solve``'s z (``VerifiedQP.verify`` adds it otherwise)."""
     m = ki[Q_M]
-    k = act.size
     zscale = 1.0 + np.abs(z).max()
     if not zscale < 1e150:
         rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
@@ -407,17 +407,132 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
     rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
     if primal > tol_p and not complete:
         return False
+    return _dual_comp(act, side, lam, az, bb, m, tol_p, dtol, zscale, rep) and primal <= tol_p
+
+
+@_jit
+def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, lz_c: Any, lz_stage: Any) -> None:
+    """``Â_i z`` of the rows ``wl[:nw]`` only, into ``out[i]`` (the same values :func:`static_rows` writes): the
+    staged rows' states once when a staged or staged dynamic row is among them, ``P z`` once when a factored row
+    is."""
+    m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]
+    nsel, nd, npr, nblk, nst = ki[Q_NSEL], ki[Q_ND], ki[Q_NP], ki[Q_NBLK], ki[Q_NST]
+    lazy = lz_c.shape[0] > 0 and m > ms
+    o_st, o_f = nsel + nd, nsel + nd + nst
+    need_x, need_w = False, False
+    for j in range(nw):
+        i = wl[j]
+        if (i >= ms and lazy) or (o_st <= i < o_f):
+            need_x = True
+        elif o_f <= i < ms:
+            need_w = True
+    h = ki[Q_IST]
+    N, nx, nu = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU]
+    X = _staged_states(kf, ki, z) if need_x else np.empty((1, 1))
+    w = np.empty(npr)
+    if need_w:
+        w[:] = kf[ki[Q_OP] : ki[Q_OP] + npr * n].reshape((npr, n)) @ z
+    for j in range(nw):
+        i = wl[j]
+        if i >= ms:
+            if lazy:
+                r = i - ms
+                row = lz_c[r]
+                xs = X[lz_stage[r]]
+                v = 0.0
+                for q in range(row.size):
+                    v += row[q] * xs[q]
+                out[i] = v
+            else:
+                out[i] = _dot(A[i], z)
+        elif i < nsel:
+            out[i] = z[ki[ki[Q_ISEL] + i]] * kf[ki[Q_OSELSC] + i]
+        elif i < o_st:
+            out[i] = _dot(kf[ki[Q_ODENSE] + (i - nsel) * n : ki[Q_ODENSE] + (i - nsel + 1) * n], z)
+        elif i < o_f:  # a staged row (as in _staged_rows)
+            r = i - o_st
+            s = ki[ki[h + ST_ISTG] + r]
+            v = 0.0
+            for q in range(ki[ki[h + ST_ICP] + r], ki[ki[h + ST_ICP] + r + 1]):
+                c = ki[ki[h + ST_ICC] + q]
+                if c < nx:
+                    v += kf[ki[h + ST_OCV] + q] * X[s, c]
+                elif s < N:
+                    v += kf[ki[h + ST_OCV] + q] * z[s * nu + c - nx]
+            out[i] = v
+        else:  # a factored row: the block's D_k (stored as D_kᵀ) on its part of P z
+            o = o_f
+            for k in range(nblk):
+                b0 = ki[Q_IBLK] + 4 * k
+                rows, w0, r, od = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
+                if i < o + rows:
+                    v = 0.0
+                    for q in range(r):
+                        v += w[w0 + q] * kf[od + q * rows + i - o]
+                    out[i] = v
+                    break
+                o += rows
+
+
+@_jit
+def _check_watched(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float,
+                   dtol: float, az: Any, t1: Any, rep: Any, wl: Any, nw: int, lz_c: Any, lz_stage: Any) -> bool:
+    """:func:`_check` on the watched rows ``wl[:nw]`` only (which hold the set ``act``): their values ``az`` and
+    violations ``t1`` (the other rows' entries are left as they are); ``rep[0]`` their primal residual. A pass is
+    necessary, not sufficient: the candidate is verified by :func:`_check` on every row after it."""
+    m = ki[Q_M]
+    zscale = 1.0 + np.abs(z).max()
+    if not zscale < 1e150:
+        rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
+        return False
+    _watched_rows(kf, ki, A, z, wl, nw, az, lz_c, lz_stage)
+    primal = 0.0
+    for j in range(nw):
+        i = wl[j]
+        v = max(az[i] - bb[m + i], bb[i] - az[i])
+        t1[i] = v
+        primal = max(primal, v)
+    tol_p = ptol * zscale
+    rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
+    if primal > tol_p:
+        return False
+    return _dual_comp(act, side, lam, az, bb, m, tol_p, dtol, zscale, rep)
+
+
+@_jit
+def _dual_comp(act: Any, side: Any, lam: Any, az: Any, bb: Any, m: int, tol_p: float, dtol: float, zscale: float,
+               rep: Any) -> bool:
+    """The dual and complementarity residuals of ``λ`` on ``act`` into ``rep[1]``, ``rep[2]`` (:func:`_check`);
+    True when both are within tolerance."""
     lscale, dual, comp = 1.0, 0.0, 0.0
-    for j in range(k):
+    for j in range(act.size):
         i = act[j]
-        gap = (bu[i] if side[j] > 0 else bl[i]) - az[i]
+        gap = (bb[m + i] if side[j] > 0 else bb[i]) - az[i]
         lscale = max(lscale, abs(lam[j]))
         dual = max(dual, -lam[j] * side[j])
         comp = max(comp, abs(lam[j]) * abs(gap))
     dual /= lscale
     comp /= lscale
     rep[1], rep[2] = dual, comp / zscale
-    return primal <= tol_p and dual <= dtol and comp <= tol_p
+    return dual <= dtol and comp <= tol_p
+
+
+@_jit
+def _watch(wmask: Any, wl: Any, nwa: Any, i: int) -> None:
+    """Row i into the watched rows (once)."""
+    if not wmask[i]:
+        wmask[i] = True
+        wl[nwa[0]] = i
+        nwa[0] += 1
+
+
+@_jit
+def _watch_violated(t1: Any, tol: float, wmask: Any, wl: Any, nwa: Any) -> None:
+    """Every row violated by more than ``tol`` in the violations ``t1`` of a check on every row into the
+    watched rows."""
+    for i in range(t1.size):
+        if t1[i] > tol:
+            _watch(wmask, wl, nwa, i)
 
 
 @_jit
@@ -448,28 +563,41 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z: Any, az: Any, t1: Any, lam: Any,
              rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
              c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_stage: Any, lz_M: Any, lz_HM: Any,
-             built: Any) -> tuple[int, Any, Any, int, int, bool]:
+             built: Any, wmask: Any, wl: Any, nwa: Any, t1_all: bool) -> tuple[int, Any, Any, int, int, bool, bool]:
     """Up to ``budget`` dual active-set updates from the candidate ``(act, side)`` with its point ``z``, rows
     ``az``, violations ``t1`` and multipliers ``lam`` (as :func:`_check` left them): drop the row of the most
     wrong-sign multiplier, add the most violated row; each new set solved and verified. A repeated set (``seen``,
     ``seen_k`` rows filled), a dependent set, a non-finite point or a point with nothing to add or drop ends them.
-    Returns ``(UPDATED or NONE, the last set, its sides, seen_k, the solves used, alive)``; ``alive``: the budget
-    ran out on a set whose point, rows, violations and multipliers are those in ``z``, ``az``, ``t1``, ``lam``
-    (more updates can follow from it)."""
+
+    The watched rows (``wmask``, ``wl[:nwa[0]]``: the dynamic rows, the sets' rows and every row a check on all
+    rows found violated) are checked first (:func:`_check_watched`); all rows only when they pass — the
+    verification — and the rows that one finds violated join them. ``t1_all``: ``t1`` is from a check on all
+    rows (the most violated row is sought among all of them; otherwise among the watched ones).
+
+    Returns ``(UPDATED or NONE, the last set, its sides, seen_k, the solves used, alive, t1_all)``; ``alive``: the
+    budget ran out on a set whose point, rows, violations and multipliers are those in ``z``, ``az``, ``t1``,
+    ``lam`` (more updates can follow from it)."""
     m, n = ki[Q_M], ki[Q_N]
     used = 0
     for _ in range(budget):
         tol_p = ptol * (1.0 + np.abs(z).max())
-        i_max = t1.argmax()
+        if t1_all or nwa[0] == 0:
+            i_max = t1.argmax()
+        else:
+            i_max = wl[0]
+            for j in range(1, nwa[0]):
+                if t1[wl[j]] > t1[i_max]:
+                    i_max = wl[j]
         keep = lam[: act.size] * side > 0
         violated = t1[i_max] > tol_p
         if not violated and keep.all():
-            return NONE, act, side, seen_k, used, False
+            return NONE, act, side, seen_k, used, False, t1_all
         if not keep.all():  # drop only the row of the most wrong-sign multiplier (dropping all of them at
             # once removed every other row of a stretch of near-parallel rows, to be added back one per solve)
             keep[:] = True
             keep[np.argmin(lam[: act.size] * side)] = False
         if violated:
+            _watch(wmask, wl, nwa, i_max)
             new_act = np.append(act[keep], i_max)
             new_side = np.append(side[keep], 1 if az[i_max] > bb[m + i_max] else -1)
             n_act, n_side = _sorted_set(new_act, new_side)
@@ -477,27 +605,32 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
             n_act, n_side = act[keep], side[keep]
         k = n_act.size
         if k > n:
-            return NONE, act, side, seen_k, used, False
+            return NONE, act, side, seen_k, used, False, t1_all
         repeated = False
         for q in range(seen_k):
             if seen[q, n] == k and (seen[q, :k] == n_act).all():
                 repeated = True
                 break
         if repeated or seen_k >= seen.shape[0]:
-            return NONE, act, side, seen_k, used, False
+            return NONE, act, side, seen_k, used, False, t1_all
         seen[seen_k, :k] = n_act
         seen[seen_k, n] = k
         seen_k += 1
         used += 1
         if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
                              built):
-            return NONE, act, side, seen_k, used, False
+            return NONE, act, side, seen_k, used, False, t1_all
         act, side = n_act, n_side
-        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
-            return UPDATED, act, side, seen_k, used, True
+        t1_all = False
+        if _check_watched(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, wl, nwa[0], lz_c, lz_stage):
+            # the watched rows pass: the verification on all rows
+            if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
+                return UPDATED, act, side, seen_k, used, True, True
+            t1_all = True
+            _watch_violated(t1, ptol * (1.0 + np.abs(z).max()), wmask, wl, nwa)
         if not np.isfinite(rep[0]):
-            return NONE, act, side, seen_k, used, False
-    return NONE, act, side, seen_k, used, True
+            return NONE, act, side, seen_k, used, False, t1_all
+    return NONE, act, side, seen_k, used, True, t1_all
 
 
 @_jit
@@ -526,6 +659,15 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     found = NONE
     act, side = g_act, g_side
     z[:] = zu
+    # the watched rows (_updates): the dynamic rows, the previous set's rows, the rows a check on all rows found
+    # violated
+    wmask = np.zeros(m, dtype=np.bool_)
+    wl = np.empty(m, dtype=np.int64)
+    nwa = np.zeros(1, dtype=np.int64)
+    for i in range(ki[Q_MS], m):
+        _watch(wmask, wl, nwa, i)
+    for i in g_act:
+        _watch(wmask, wl, nwa, i)
     # 1. the previous active set; alive: the updates can start from its point (z, its rows az, t1, λ: a finite
     # violation); more rows than unknowns are dependent: no solve, and no updates
     alive = False
@@ -535,6 +677,8 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             found = WARM
         else:
             alive = rep[0] < math.inf
+            _watch_violated(t1, ptol * (1.0 + np.abs(z).max()), wmask, wl, nwa)
+    t1_all = True
     nupd = ki[Q_NUPD]
     seen = np.full((nupd + 2, n + 1), -1, dtype=np.int64)  # the sets tried (a repeated set ends the updates)
     seen_k = 0
@@ -546,9 +690,9 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         seen[0, : act.size] = act
         seen[0, n] = act.size
         seen_k = 1
-        found, act, side, seen_k, used, alive = _updates(kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol,
-                                                         dtol, seen, seen_k, min(nupd, FIRST_UPDATES), c_act, c_k,
-                                                         c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, built)
+        found, act, side, seen_k, used, alive, t1_all = _updates(
+            kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, min(nupd, FIRST_UPDATES),
+            c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, built, wmask, wl, nwa, t1_all)
     if found == NONE and ki[Q_HASSUCC] != 0 and g_act.size > 0:
         # 3. the image of the previous set one stage earlier (rows without a stage are their own image), alone:
         # with the previous set beside it, the rows of consecutive stages (near-parallel half-planes) took
@@ -561,6 +705,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         if not (i_act.size == g_act.size and (i_act == g_act).all()) and i_act.size <= n:
             # the updates' point, kept in case the image is the worse start
             p_z, p_az, p_t1, p_lam, p_rep = z.copy(), az.copy(), t1.copy(), lam.copy(), rep.copy()
+            p_all = t1_all
             ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
                                built)
             if ok and _check(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
@@ -571,17 +716,22 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
                 act, side = i_act, i_side  # the image is the better start of the remaining updates
                 alive = True
                 from_image = True
+                t1_all = True
+                for i in i_act:
+                    _watch(wmask, wl, nwa, i)
+                _watch_violated(t1, ptol * (1.0 + np.abs(z).max()), wmask, wl, nwa)
                 if seen_k < seen.shape[0]:
                     seen[seen_k, : act.size] = act
                     seen[seen_k, n] = act.size
                     seen_k += 1
             else:  # the updates' point stays the start
                 z[:], az[:], t1[:], lam[:], rep[:] = p_z, p_az, p_t1, p_lam, p_rep
+                t1_all = p_all
     if found == NONE and alive and used < nupd:
         # 4. the remaining updates, from the better of the two
-        found, act, side, seen_k, used2, alive = _updates(kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol,
-                                                          dtol, seen, seen_k, nupd - used, c_act, c_k, c_hat, c_S,
-                                                          c_b, lz_c, lz_stage, lz_M, lz_HM, built)
+        found, act, side, seen_k, used2, alive, t1_all = _updates(
+            kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, nupd - used, c_act, c_k,
+            c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, built, wmask, wl, nwa, t1_all)
         used += used2
     # the next call tries the image first after a step the quick updates from the previous set did not solve
     ki[Q_IMAGE_FIRST] = 1 if found == NONE or from_image or used > FIRST_UPDATES else 0
