@@ -25,12 +25,20 @@ from rampc.mpc.core import _NO_HP as K_NO_HP
 from rampc.mpc.qp import VALUE_LIMIT
 
 # _active_solve's staged dynamic rows when the rows are dense (coefficients, M, H⁻¹M, built flags)
-NO_STAGED = (np.zeros((0, 1)), np.zeros((0, 1, 1)), np.zeros((0, 1, 1)), np.zeros(0, dtype=np.int64))
+NO_STAGED = (np.zeros((0, 1)), np.zeros((0, 1, 1)), np.zeros((0, 1, 1)), np.zeros((0, 0, 0, 0)),
+             np.zeros(0, dtype=np.int64))
 
 
 def _stages(mpc):
     """The stages of the MPC's half-plane rows (the kernel's ``mpc_step`` derives them the same way)."""
     return np.arange(mpc._s0, mpc._s0 + mpc.qp.md, dtype=np.int64)
+
+
+def _gram_table(mpc):
+    """The MPC's packed Gram table of its half-plane rows (as the kernel's ``mpc_step`` views it)."""
+    ns, nx = mpc.qp.md, mpc.nx
+    o = int(mpc._mi[K.M_OTHP])
+    return mpc._mf[o : o + nx * nx * ns * ns].reshape(nx, nx, ns, ns)
 
 
 def _plain(f):
@@ -133,7 +141,7 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
                   np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
                   np.empty(3), np.empty(2 * mpc.nz**2 + mpc.nz), np.zeros(1 + mpc.nz, dtype=np.int64), mpc._lz_c,
-                  _stages(mpc), mpc._lz_M, mpc._lz_HM, mpc._built)
+                  _stages(mpc), mpc._lz_M, mpc._lz_HM, _gram_table(mpc), mpc._built)
         mpc._built[:] = 1
         assert c[0][0] == c[1][0]
         codes.add(int(c[0][0]))
@@ -405,8 +413,9 @@ def test_the_plan_by_the_recursion_equals_the_condensed_prediction(kind: str) ->
 def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
     """``solve`` runs fill, the candidates and the plan's recursion in one kernel call (``mpc_step``); a second
     MPC takes the separate route (``_fill``, ``VerifiedQP.solve_buffered``, ``_plan``). Over a closed loop that
-    switches the half-planes on and off, restarts cold and meets a refused input, both give the same plans,
-    bit for bit, and the one-call kernel compiled gives what it gives as plain Python."""
+    switches the half-planes on and off, restarts cold and meets a refused input, both give the same plans
+    (to rounding: the one-call step's solves use the half-plane rows' Gram table), the same paths, and the
+    one-call kernel compiled gives what it gives as plain Python."""
     one, sep = quad_mpc(kind), quad_mpc(kind)
     gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), one.nx, 0, 2)
     rng = np.random.default_rng(21)
@@ -449,11 +458,12 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
             x = s1.x_plan[1] + rng.normal(scale=0.005, size=one.nx) if s1.fallback == "hold" else x
             continue
         U, x0, X = sep._plan(res.z, xv)
-        np.testing.assert_array_equal(s1.u_plan, U)
-        np.testing.assert_array_equal(s1.x0, x0)
-        np.testing.assert_array_equal(s1.x_plan, X)
+        # the same solution; not bit for bit: the one-call step's solves take the half-plane rows' Gram entries
+        # from the Gram table, the separate route from the rows in z (another order of the same sums)
+        for got, want in ((s1.u_plan, U), (s1.x0, x0), (s1.x_plan, X)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * (1 + np.abs(want).max()))
         u = U[0] + sep.K @ (xv - x0) if sep.tube else U[0]
-        np.testing.assert_allclose(s1.u, u, rtol=0, atol=1e-14)  # (the kernel's sum, in another order)
+        np.testing.assert_allclose(s1.u, u, rtol=0, atol=1e-11)
         assert s1.path == res.path
         paths.add(s1.path)
         sep._success(res, xv, Rv, Ur, 0.0)  # keeps the separate route's MPC state in step (its plan, shift)
@@ -605,7 +615,7 @@ def test_the_solves_cache_gives_what_a_fresh_solve_gives_along_changing_sets(kin
         mpc._built[:] = 0  # (staged: built by the solves that use them)
         if not staged:
             mpc._build_rows()
-        lz = (mpc._lz_c, mpc._lz_M, mpc._lz_HM, mpc._built) if staged else NO_STAGED
+        lz = (mpc._lz_c, mpc._lz_M, mpc._lz_HM, _gram_table(mpc), mpc._built) if staged else NO_STAGED
         cache = (np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
                  np.empty(n))
         cur = set(rng.choice(pool, 4, replace=False).tolist())
@@ -728,3 +738,36 @@ def test_a_point_the_watched_rows_accept_is_verified_on_every_row() -> None:
         assert res.status.ok and res.path == "updated", (res.status, res.path)
         np.testing.assert_allclose(res.z, [1.0, -0.5], atol=1e-12)
         assert sorted(res.active.tolist()) == [0, 1]
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_the_gram_table_of_the_half_plane_rows_and_the_mpc_without_it(kind: str, monkeypatch) -> None:
+    """The packed Gram table is ``(M_x,r H⁻¹ M_x,tᵀ)_{qp}`` for every pair of half-plane stages and states; an MPC
+    whose table would be too large (here: a limit of 0) packs none (offset −1), and its solves, which then build
+    the rows in z, give the same plans and paths as the MPC with the table along a closed loop past the
+    obstacle (to rounding: the same sums in another order)."""
+    import rampc.mpc.core as core
+
+    mpc = quad_mpc(kind)
+    T = _gram_table(mpc)
+    Mx = mpc._lz_M
+    want = np.einsum("rqk,kl,tpl->qprt", Mx, mpc.qp._Hinv, Mx)
+    np.testing.assert_allclose(T, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    monkeypatch.setattr(core, "_GRAM_TABLE_LIMIT", 0)
+    plain = quad_mpc(kind)
+    assert int(plain._mi[K.M_OTHP]) == -1 and int(mpc._mi[K.M_OTHP]) >= 0
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    x, plan, paths = circle_window(0, mpc.N)[0], None, set()
+    for k in range(0, 80, 2):
+        R = circle_window(k, mpc.N)
+        hp = gen(R, plan)
+        s1, s2 = mpc.solve(x, R, halfplanes=hp), plain.solve(x, R, halfplanes=hp)
+        assert s1.status == s2.status and s1.path == s2.path
+        if not s1.ok:
+            continue
+        np.testing.assert_allclose(s1.x_plan, s2.x_plan, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(s1.u, s2.u, rtol=0, atol=1e-10)
+        paths.add(s1.path)
+        plan = s1.x_plan
+        x = s1.x_plan[1]
+    assert "updated" in paths or "shifted" in paths

@@ -53,6 +53,14 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)
 
 
+def _jit_inline(f: Callable[..., Any]) -> Callable[..., Any]:
+    """:func:`_jit` for a small function called in an inner loop: inlined into its callers (numba's IR-level
+    inlining; a call passes every array as a struct, which cost more than the function's work)."""
+    if _numba is None:
+        return f
+    return _numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(f)
+
+
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
 Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
 Q_HASSUCC, Q_NUPD, Q_OHA, Q_HDYN, Q_NST, Q_IST = 14, 15, 16, 17, 18, 19
@@ -66,8 +74,8 @@ Q_HEADER = 21
 # ---- layout of the MPC's packed data (LinearMPC._mf, ._mi)
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
- M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP, M_NGB, M_IGB, M_OK) = range(38)
-M_HEADER = 38
+ M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP, M_NGB, M_IGB, M_OK, M_OTHP) = range(39)
+M_HEADER = 39
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
@@ -205,25 +213,28 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage:
 
 
 @_jit
-def _build_row(kf: Any, ki: Any, A: Any, lz_c: Any, lz_M: Any, lz_HM: Any, built: Any, r: int) -> None:
-    """The staged dynamic row r in the dense form the solves use: ``Â_{ms+r} = lz_c[r]ᵀ M[r]`` into ``A`` and
-    its ``H⁻¹Â_iᵀ = lz_c[r]ᵀ (H⁻¹M[r]ᵀ)ᵀ`` into the core's rows (from the non-zero coefficients; ``built[r]``
-    set)."""
+def _build_row(kf: Any, ki: Any, A: Any, lz_c: Any, lz_M: Any, lz_HM: Any, built: Any, r: int, dense: bool) -> None:
+    """The staged dynamic row r in the dense form the solves use: its ``H⁻¹Â_iᵀ = lz_c[r]ᵀ (H⁻¹M[r]ᵀ)ᵀ`` into the
+    core's rows and, with ``dense``, ``Â_{ms+r} = lz_c[r]ᵀ M[r]`` into ``A`` (from the non-zero coefficients;
+    ``built[r]`` = 1, or 2 for the first alone: what an active-set solve with the Gram table needs)."""
     ms, n = ki[Q_MS], ki[Q_N]
     row = A[ms + r]
     hrow = kf[ki[Q_OHA] + (ms + r) * n : ki[Q_OHA] + (ms + r + 1) * n]
-    row[:] = 0.0
     hrow[:] = 0.0
+    if dense:
+        row[:] = 0.0
     c = lz_c[r]
     for j in range(c.size):
         cj = c[j]
         if cj != 0.0:
-            Mj = lz_M[r, j]
             HMj = lz_HM[r, j]
             for q in range(n):
-                row[q] += cj * Mj[q]
                 hrow[q] += cj * HMj[q]
-    built[r] = 1
+            if dense:
+                Mj = lz_M[r, j]
+                for q in range(n):
+                    row[q] += cj * Mj[q]
+    built[r] = 1 if dense else 2
 
 
 @_jit
@@ -234,16 +245,69 @@ def build_rows(kf: Any, ki: Any, A: Any, lz_c: Any, lz_M: Any, lz_HM: Any, built
     Staged dynamic rows: the dynamic row r is ``lz_c[r]ᵀ x_s`` on the state ``x_s = M[r] z`` of a stage of the
     core's staged rows (``lz_stage``, ``lz_M`` = the stage's ``M_x``, ``lz_HM`` = ``M[r] H⁻¹``, per state). The
     verification evaluates it on the staged recursion (:func:`static_rows`); its dense form is built only when
-    an active-set solve uses it (:func:`_active_solve`) or by this function (``built[r]`` = 0: not yet)."""
+    an active-set solve uses it (:func:`_active_solve`: its ``H⁻¹Â_iᵀ`` alone when the Gram table is given) or by
+    this function (``built[r]``: 0 not yet, 2 ``H⁻¹Â_iᵀ`` only, 1 both)."""
     for r in range(built.size):
-        if built[r] == 0:
-            _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r)
+        if built[r] != 1:
+            _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r, True)
+
+
+@_jit_inline
+def _gram_col(A: Any, ms0: int, use_t: bool, lz_c: Any, lz_T: Any, act: Any, slot: Any, new: Any, c_hat: Any,
+              c_S: Any, j: int) -> None:
+    """The Gram entries ``Â_p H⁻¹Â_jᵀ`` of row ``act[j]`` with the set's rows p (all but the new rows before j,
+    which have them already), into the cache's slots (``c_hat[slot[p]]`` = ``H⁻¹Â_pᵀ``). With the Gram table
+    (``use_t``: ``lz_T[q, p, r, t] = (M[r] H⁻¹ M[t]ᵀ)_{qp}`` of the staged dynamic rows) a pair of staged dynamic
+    rows from their coefficients, ``O(nnz(c_r) nnz(c_t))``, and a staged dynamic row with a constant one from the
+    constant row's dense form (the dynamic one's is not built then); otherwise ``Â_j · H⁻¹Â_pᵀ``. (Inline loops:
+    a function call per entry cost more than the entry.)"""
+    ij = act[j]
+    sj = slot[j]
+    nc = lz_c.shape[1]
+    for p in range(act.size):
+        if new[p] and p < j:
+            continue
+        ip = act[p]
+        sp = slot[p]
+        if use_t and ip >= ms0 and ij >= ms0:
+            rp, rj = ip - ms0, ij - ms0
+            v = 0.0
+            for q in range(nc):
+                cq = lz_c[rp, q]
+                if cq != 0.0:
+                    w = 0.0
+                    for pp in range(nc):
+                        cp = lz_c[rj, pp]
+                        if cp != 0.0:
+                            w += cp * lz_T[q, pp, rp, rj]
+                    v += cq * w
+        elif use_t and ij >= ms0:
+            v = _dot(A[ip], c_hat[sj])
+        else:
+            v = _dot(A[ij], c_hat[sp])
+        c_S[sp, sj] = v
+        c_S[sj, sp] = v
+
+
+@_jit
+def _row_at(A: Any, ms0: int, use_t: bool, lz_c: Any, lz_M: Any, i: int, v: Any) -> float:
+    """``Â_i · v``; a staged dynamic row with the Gram table (its dense form not built) from its coefficients,
+    ``Σ_q c_q (M[r, q] · v)``."""
+    if use_t and i >= ms0:
+        r = i - ms0
+        c = lz_c[r]
+        s = 0.0
+        for q in range(c.size):
+            if c[q] != 0.0:
+                s += c[q] * _dot(lz_M[r, q], v)
+        return s
+    return _dot(A[i], v)
 
 
 @_jit
 def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: Any, z_out: Any, lam_out: Any,
                   c_act: Any, c_k: Any, c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_M: Any, lz_HM: Any,
-                  built: Any) -> bool:
+                  lz_T: Any, built: Any) -> bool:
     """The equality-constrained optimum of the rows ``act`` (sorted) held at their bounds: ``z = z_u − H⁻¹Â_𝒜ᵀλ``
     with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular).
 
@@ -251,17 +315,20 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
     ``Â_i z_u`` of the last set solved (they depend on the rows and z_u only: the caller empties the cache when
     those change): a set that differs from it by a few rows costs ``O(k n)`` new products instead of ``O(k² n)``;
     the cache then holds this set. Staged dynamic rows of the set not yet in dense form are built first
-    (:func:`build_rows`)."""
+    (:func:`build_rows`); with the Gram table ``lz_T`` (non-empty) only their ``H⁻¹Â_iᵀ``: their Gram entries
+    and values come from their coefficients (:func:`_gram`, :func:`_row_at`)."""
     m, n = ki[Q_M], ki[Q_N]
+    ms0 = ki[Q_MS]
     k = act.size
     if k == 0:
         z_out[:] = zu
         return True
+    use_t = lz_T.shape[0] > 0 and lz_c.shape[0] > 0
     if lz_c.shape[0] > 0:
         for j in range(k):
-            r = act[j] - ki[Q_MS]
+            r = act[j] - ms0
             if r >= 0 and built[r] == 0:
-                _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r)
+                _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r, not use_t)
     Hinv = kf[ki[Q_OHINV] : ki[Q_OHINV] + n * n].reshape((n, n))
     # H⁻¹Â_iᵀ of every row: precomputed for the constant rows; for the dynamic rows written by the caller with
     # this solve's rows (ki[Q_HDYN] = 1, VerifiedQP.solve_buffered(dynamic_hinv=True)), or computed here
@@ -269,13 +336,19 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
     HA = kf[ki[Q_OHA] : ki[Q_OHA] + m * n].reshape((m, n))
     if k == 1:  # the commonest warm start: scalars
         i = act[0]
-        a = A[i]
-        h = HA[i] if i < ms else Hinv @ a
-        s = _dot(a, h)
+        h = HA[i] if i < ms else Hinv @ A[i]
+        if use_t and i >= ms0:
+            r = i - ms0
+            s = 0.0
+            for q in range(lz_c.shape[1]):
+                for p in range(lz_c.shape[1]):
+                    s += lz_c[r, q] * lz_c[r, p] * lz_T[q, p, r, r]
+        else:
+            s = _dot(A[i], h)
         bnd = bb[i + m] if side[0] > 0 else bb[i]
         if not s > 0.0:
             return False
-        lam1 = (_dot(a, zu) - bnd) / s
+        lam1 = (_row_at(A, ms0, use_t, lz_c, lz_M, i, zu) - bnd) / s
         if not abs(lam1) < 1e150:
             return False
         z_out[:] = zu - lam1 * h
@@ -301,10 +374,15 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
             i = act[j]
             c_act[j] = i
             c_hat[j] = HA[i] if i < ms else Hinv @ A[i]
-            c_b[j] = _dot(A[i], zu)
+            c_b[j] = _row_at(A, ms0, use_t, lz_c, lz_M, i, zu)
             slot[j] = j
         kc = k
-        c_S[:k, :k] = A[act] @ c_hat[:k].T
+        if use_t:  # by columns: the staged dynamic rows' entries from the table
+            every = np.ones(k, dtype=np.bool_)
+            for j in range(k):
+                _gram_col(A, ms0, use_t, lz_c, lz_T, act, slot, every, c_hat, c_S, j)
+        else:
+            c_S[:k, :k] = A[act] @ c_hat[:k].T
     elif kept < k:  # a row and column of the Gram matrix per new row
         new = slot < 0
         s = 0
@@ -315,21 +393,13 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
                 i = act[j]
                 c_act[s] = i
                 c_hat[s] = HA[i] if i < ms else Hinv @ A[i]
-                c_b[s] = _dot(A[i], zu)
+                c_b[s] = _row_at(A, ms0, use_t, lz_c, lz_M, i, zu)
                 slot[j] = s
                 if s == kc:
                     kc += 1
         for j in range(k):
             if new[j]:
-                a_j = A[act[j]]
-                sj = slot[j]
-                for p in range(k):
-                    if new[p] and p < j:
-                        continue  # (set with row p's column)
-                    sp = slot[p]
-                    v = _dot(c_hat[sp], a_j)
-                    c_S[sp, sj] = v
-                    c_S[sj, sp] = v
+                _gram_col(A, ms0, use_t, lz_c, lz_T, act, slot, new, c_hat, c_S, j)
     c_k[0] = kc
     S = np.empty((k, k))
     for p in range(k):
@@ -562,7 +632,7 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 @_jit
 def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z: Any, az: Any, t1: Any, lam: Any,
              rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
-             c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_stage: Any, lz_M: Any, lz_HM: Any,
+             c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_stage: Any, lz_M: Any, lz_HM: Any, lz_T: Any,
              built: Any, wmask: Any, wl: Any, nwa: Any, t1_all: bool) -> tuple[int, Any, Any, int, int, bool, bool]:
     """Up to ``budget`` dual active-set updates from the candidate ``(act, side)`` with its point ``z``, rows
     ``az``, violations ``t1`` and multipliers ``lam`` (as :func:`_check` left them): drop the row of the most
@@ -618,7 +688,7 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
         seen_k += 1
         used += 1
         if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
-                             built):
+                             lz_T, built):
             return NONE, act, side, seen_k, used, False, t1_all
         act, side = n_act, n_side
         t1_all = False
@@ -636,7 +706,7 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
 @_jit
 def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: Any, ptol: float, dtol: float,
                z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any, lz_c: Any, lz_stage: Any,
-               lz_M: Any, lz_HM: Any, built: Any) -> int:
+               lz_M: Any, lz_HM: Any, lz_T: Any, built: Any) -> int:
     """The QP core's candidates before DAQP (:class:`~rampc.mpc.qp.VerifiedQP`, step 1), each verified.
 
     ``A`` (m, n) holds the normalised rows (the constant ones and this step's dynamic ones). Returns the code of
@@ -672,7 +742,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     # violation); more rows than unknowns are dependent: no solve, and no updates
     alive = False
     if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M,
-                                       lz_HM, built):
+                                       lz_HM, lz_T, built):
         if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
             found = WARM
         else:
@@ -692,7 +762,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         seen_k = 1
         found, act, side, seen_k, used, alive, t1_all = _updates(
             kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, min(nupd, FIRST_UPDATES),
-            c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, built, wmask, wl, nwa, t1_all)
+            c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all)
     if found == NONE and ki[Q_HASSUCC] != 0 and g_act.size > 0:
         # 3. the image of the previous set one stage earlier (rows without a stage are their own image), alone:
         # with the previous set beside it, the rows of consecutive stages (near-parallel half-planes) took
@@ -707,7 +777,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             p_z, p_az, p_t1, p_lam, p_rep = z.copy(), az.copy(), t1.copy(), lam.copy(), rep.copy()
             p_all = t1_all
             ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
-                               built)
+                               lz_T, built)
             if ok and _check(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
                              lz_stage):
                 found, act, side = SHIFTED, i_act, i_side
@@ -731,7 +801,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         # 4. the remaining updates, from the better of the two
         found, act, side, seen_k, used2, alive, t1_all = _updates(
             kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, nupd - used, c_act, c_k,
-            c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, built, wmask, wl, nwa, t1_all)
+            c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all)
         used += used2
     # the next call tries the image first after a step the quick updates from the previous set did not solve
     ki[Q_IMAGE_FIRST] = 1 if found == NONE or from_image or used > FIRST_UPDATES else 0
@@ -923,12 +993,17 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
     lz_M = mf[mi[M_OMXHP] : mi[M_OMXHP] + ns * nx * nz].reshape((ns, nx, nz))
     lz_HM = mf[mi[M_OHMXHP] : mi[M_OHMXHP] + ns * nx * nz].reshape((ns, nx, nz))
     lz_stage = np.arange(mi[M_S0], mi[M_S0] + ns)
+    ot = mi[M_OTHP]  # the Gram table of the half-plane rows (−1: not built, too large)
+    if ot >= 0:
+        lz_T = mf[ot : ot + nx * nx * ns * ns].reshape((nx, nx, ns, ns))
+    else:
+        lz_T = np.zeros((0, 0, 0, 0))
     n = ki[Q_N]  # the views of VerifiedQP._work_views
     z, az, lam_out = wf[:n], wf[n : n + m], wf[n + m : 2 * n + m]
     rep, cf = wf[2 * n + m : 2 * n + m + 3], wf[2 * n + m + 3 :]
     outi, ci = wi[: 1 + 2 * n], wi[1 + 2 * n :]
     found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci, lz_c,
-                       lz_stage, lz_M, lz_HM, built)
+                       lz_stage, lz_M, lz_HM, lz_T, built)
     if found != NONE:
         h = ki[Q_IST]
         nu, x0_col = ki[h + ST_NU], ki[h + ST_X0]

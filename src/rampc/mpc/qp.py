@@ -76,6 +76,7 @@ _EMPTY_F = np.zeros(0)
 # the kernel's staged dynamic rows when the dynamic rows are dense (_kernel.build_rows: the coefficients, M, H⁻¹M)
 _NO_C = np.zeros((0, 1))
 _NO_M = np.zeros((0, 1, 1))
+_NO_T = np.zeros((0, 0, 0, 0))  # (no Gram table of staged dynamic rows)
 
 
 class KKTReport(NamedTuple):
@@ -539,7 +540,7 @@ class VerifiedQP:
         cf, ci = self._cf_k, self._ci_k
         if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam, ci[1:], ci[:1],
                                 cf[: n * n].reshape(n, n), cf[n * n : 2 * n * n].reshape(n, n), cf[2 * n * n :], _NO_C,
-                                _NO_M, _NO_M, _EMPTY_I):
+                                _NO_M, _NO_M, _NO_T, _EMPTY_I):
             return None
         return z, lam[: act.size]
 
@@ -668,7 +669,7 @@ class VerifiedQP:
         g_act, g_side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         code = _k.candidates(self._kf, self._ki, self._A, self._bb, zu, g_act, g_side, self.primal_tol,
                              self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k, self._cf_k,
-                             self._ci_k, _NO_C, _EMPTY_I, _NO_M, _NO_M, _EMPTY_I)
+                             self._ci_k, _NO_C, _EMPTY_I, _NO_M, _NO_M, _NO_T, _EMPTY_I)
         if code != _k.NONE:
             return self._take_candidate(code)
         return self._screened(f_of, zu, g_act, g_side)
