@@ -750,7 +750,9 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             _watch_violated(t1, ptol * (1.0 + np.abs(z).max()), wmask, wl, nwa)
     t1_all = True
     nupd = ki[Q_NUPD]
-    seen = np.full((nupd + 2, n + 1), -1, dtype=np.int64)  # the sets tried (a repeated set ends the updates)
+    # the sets tried (a repeated set ends the updates): row q < seen_k holds a set's k rows and, at column n, k;
+    # nothing else is read (not initialised: the array is (nupd + 2) (n + 1) entries, 19 kB at N = 20)
+    seen = np.empty((nupd + 2, n + 1), dtype=np.int64)
     seen_k = 0
     used = 0
     from_image = False
