@@ -316,7 +316,7 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
     those change): a set that differs from it by a few rows costs ``O(k n)`` new products instead of ``O(k² n)``;
     the cache then holds this set. Staged dynamic rows of the set not yet in dense form are built first
     (:func:`build_rows`); with the Gram table ``lz_T`` (non-empty) only their ``H⁻¹Â_iᵀ``: their Gram entries
-    and values come from their coefficients (:func:`_gram`, :func:`_row_at`)."""
+    and values come from their coefficients (:func:`_gram_col`, :func:`_row_at`)."""
     m, n = ki[Q_M], ki[Q_N]
     ms0 = ki[Q_MS]
     k = act.size
