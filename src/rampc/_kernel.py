@@ -53,14 +53,6 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)
 
 
-def _jit_inline(f: Callable[..., Any]) -> Callable[..., Any]:
-    """:func:`_jit` for a small function called in an inner loop: inlined into its callers (numba's IR-level
-    inlining; a call passes every array as a struct, which cost more than the function's work)."""
-    if _numba is None:
-        return f
-    return _numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(f)
-
-
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
 Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
 Q_HASSUCC, Q_NUPD, Q_OHA, Q_HDYN, Q_NST, Q_IST = 14, 15, 16, 17, 18, 19
@@ -252,15 +244,15 @@ def build_rows(kf: Any, ki: Any, A: Any, lz_c: Any, lz_M: Any, lz_HM: Any, built
             _build_row(kf, ki, A, lz_c, lz_M, lz_HM, built, r, True)
 
 
-@_jit_inline
+@_jit
 def _gram_col(A: Any, ms0: int, use_t: bool, lz_c: Any, lz_T: Any, act: Any, slot: Any, new: Any, c_hat: Any,
               c_S: Any, j: int) -> None:
     """The Gram entries ``Â_p H⁻¹Â_jᵀ`` of row ``act[j]`` with the set's rows p (all but the new rows before j,
     which have them already), into the cache's slots (``c_hat[slot[p]]`` = ``H⁻¹Â_pᵀ``). With the Gram table
     (``use_t``: ``lz_T[q, p, r, t] = (M[r] H⁻¹ M[t]ᵀ)_{qp}`` of the staged dynamic rows) a pair of staged dynamic
     rows from their coefficients, ``O(nnz(c_r) nnz(c_t))``, and a staged dynamic row with a constant one from the
-    constant row's dense form (the dynamic one's is not built then); otherwise ``Â_j · H⁻¹Â_pᵀ``. (Inline loops:
-    a function call per entry cost more than the entry.)"""
+    constant row's dense form (the dynamic one's is not built then); otherwise ``Â_j · H⁻¹Â_pᵀ``. (A column per
+    call, the entries in its loop: a function call per entry cost more than the entry.)"""
     ij = act[j]
     sj = slot[j]
     nc = lz_c.shape[1]
