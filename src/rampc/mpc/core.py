@@ -702,6 +702,7 @@ class LinearMPC:
         offs: list[int] = []
         pos = 0
         gzu_blocks = _blocks(Gzu)  # z_u = G_zu r by its blocks (_kernel._gzu)
+        MxH = self._Mx_hp @ Hinv  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
         for v in (np.concatenate([Gzu[np.ix_(r, c)].ravel() for r, c in gzu_blocks]) if gzu_blocks else np.zeros(0),
                   Gzx,
                   self._x_rhs if self._x_rhs is not None else np.zeros(0), self._x_up0, self._x_lo0,
@@ -710,7 +711,7 @@ class LinearMPC:
                   self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
                   self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), colsum,
                   self.Z.c if self.Z is not None else np.zeros(nx),
-                  self._Mx_hp @ Hinv,  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
+                  MxH,
                   self._Mx_hp @ self._Mx_hp.transpose(0, 2, 1),  # M_x,i M_x,iᵀ: the rows' norms
                   self.K):  # the ancillary feedback (mpc_step's input)
             flat = np.ascontiguousarray(v, dtype=float).ravel()
@@ -733,7 +734,7 @@ class LinearMPC:
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
         mi[_k.M_OGZU : _k.M_NSEP] = offs[:-3]
         mi[_k.M_OHMXHP], mi[_k.M_OGMHP], mi[_k.M_OK] = offs[-3], offs[-2], offs[-1]
-        mi[_k.M_OTHP] = self._pack_gram_table(Hinv)
+        mi[_k.M_OTHP] = self._pack_gram_table(MxH)
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         mi[_k.M_NGB], mi[_k.M_IGB] = len(gzu_blocks), ib
         mi[ib + 4 : ib + 5 * len(gzu_blocks) : 5] += offs[0]  # the blocks' values in mf
@@ -752,17 +753,17 @@ class LinearMPC:
         self._dyn_zero = False
         self._fills_seen = -1
 
-    def _pack_gram_table(self, Hinv: Array) -> int:
+    def _pack_gram_table(self, MxH: Array) -> int:
         """The half-plane rows' Gram table ``T[q, p, r, t] = (M_x,r H⁻¹ M_x,tᵀ)_{qp}`` (per pair of states, a
-        matrix over pairs of stages) appended to the packed data; returns its offset, or −1 when it would exceed
-        ``_GRAM_TABLE_LIMIT`` entries (the solves then take the rows' dense forms). With it an active-set solve
-        forms the Gram entry of two half-plane rows ``c_rᵀ T[:, :, r, t] c_t`` from their coefficients
-        (``_kernel._gram``) instead of building the rows in z and an ``O(n)`` product per entry."""
+        matrix over pairs of stages; ``MxH`` = ``M_x,i H⁻¹`` per stage, as packed) appended to the packed data;
+        returns its offset, or −1 when it would exceed ``_GRAM_TABLE_LIMIT`` entries (the solves then take the
+        rows' dense forms). With it an active-set solve forms the Gram entry of two half-plane rows
+        ``c_rᵀ T[:, :, r, t] c_t`` from their coefficients (``_kernel._gram_col``) instead of building the rows in
+        z and an ``O(n)`` product per entry."""
         ns, nx = self._Mx_hp.shape[0], self.nx
         if (ns * nx) ** 2 > _GRAM_TABLE_LIMIT or ns == 0:
             return -1
-        Mf = self._Mx_hp.reshape(ns * nx, -1)
-        G = (Mf @ Hinv) @ Mf.T  # ((r, q), (t, p))
+        G = MxH.reshape(ns * nx, -1) @ self._Mx_hp.reshape(ns * nx, -1).T  # ((r, q), (t, p))
         T = np.ascontiguousarray(G.reshape(ns, nx, ns, nx).transpose(1, 3, 0, 2))
         off = self._mf.size
         self._mf = np.concatenate((self._mf, T.ravel()))
