@@ -472,6 +472,45 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
     assert {"warm", "updated"} <= paths
 
 
+def test_the_step_by_address_equals_the_step_by_arrays_and_the_table_checks_its_layout() -> None:
+    """``mpc_step_t`` (the fixed arguments as a table of addresses, what ``solve`` calls) gives bit for bit what
+    ``mpc_step`` gives on copies of the same arguments; a table is refused for arrays of another kind."""
+    mpc = quad_mpc("tube")
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), mpc.nx, 0, 2)
+    x, plan = circle_window(0, mpc.N)[0], None
+    for k in range(0, 30, 3):
+        R = circle_window(k, mpc.N)
+        hp = gen(R, plan)
+        xv, Rv, _, hpp = mpc._check_inputs(x, R, None, hp)
+        Rf, _, given = mpc._linear_term(xv, Rv, None)
+        a, b = np.ascontiguousarray(hpp[0]), np.ascontiguousarray(hpp[1])
+        g = mpc.qp._guess
+        outs = []
+        for by_table in (False, True):
+            fixed = [v.copy() for v in mpc._fixed or (mpc._mf, mpc._mi, mpc._zu, mpc._lz_c, mpc._built,
+                                                      *mpc.qp._step_arrays())]
+            X, u = np.empty((mpc.N + 1, mpc.nx)), np.empty(mpc.nu)
+            head = (xv, Rf, a, b, True, given, False, g[0].copy(), g[1].copy(), X, u, mpc.qp.primal_tol,
+                    mpc.qp.dual_tol, VALUE_LIMIT)
+            codes = K.mpc_step_t(*head, K.fixed_table(tuple(fixed))) if by_table else K.mpc_step(*head, *fixed)
+            outs.append((codes, X, u, fixed))
+        assert outs[0][0] == outs[1][0]
+        for i in (1, 2):
+            np.testing.assert_array_equal(outs[0][i], outs[1][i])
+        for p, q in zip(outs[0][3], outs[1][3], strict=True):
+            np.testing.assert_array_equal(p, q)
+        s = mpc.solve(x, R, halfplanes=hp)
+        plan, x = s.x_plan, s.x_plan[1]
+    fixed = list(mpc._fixed)
+    # (mf as float32, mi as floats, lz_c transposed, A every other column: not C-contiguous)
+    for i, bad in ((0, fixed[0].astype(np.float32)), (1, fixed[1].astype(float)), (3, fixed[3].T),
+                   (7, fixed[7][:, ::2])):
+        with pytest.raises(ValueError, match="fixed_table"):
+            K.fixed_table((*fixed[:i], bad, *fixed[i + 1 :]))
+    with pytest.raises(ValueError, match="fixed_table"):
+        K.fixed_table(tuple(fixed[:-1]))
+
+
 def _general_twin(c):
     """A copy of the two-state ℓ1 controller ``c`` that runs the general update (``_step_n``, Python floats)."""
     import copy

@@ -154,6 +154,14 @@ def test_a_copied_mpc_keeps_its_buffers_shared_and_steps_like_the_original(how: 
         assert np.shares_memory(q.bl_buffer, q._bb) and np.shares_memory(q.bu_buffer, q._bb)
         assert np.shares_memory(q.dynamic_rows, q._A) and np.shares_memory(q.dynamic_hinv_rows, q._kf)
     assert not np.shares_memory(cp.qp._bb, mpc.qp._bb)
+    # the copy's kernel calls take its own arrays (the fixed arguments go by address: _kernel.fixed_table): a step
+    # of the copy leaves the original's memory as it was
+    before = [a.copy() for a in mpc._fixed]
+    cp.solve(x, circle_window(20, N), halfplanes=gen(circle_window(20, N), plan))
+    for a, b in zip(mpc._fixed, before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(cp._fixed, mpc._fixed, strict=True):
+        assert not np.shares_memory(a, b)
     for k in range(20, 100, 2):
         R = circle_window(k, N)
         hp = gen(R, plan) if (k // 10) % 3 != 1 else None

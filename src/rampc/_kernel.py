@@ -19,8 +19,10 @@ runs each function both ways). What is compiled:
   bounds tightened by the support of Z; :func:`mpc_step` runs them, the candidates and the plan in one call;
 * :func:`tangent_halfplanes` (the obstacle's convexification) and :func:`gamma_check` (the Γ monitor's step).
 
-The data are packed by the callers into one float and one int array each (a numba call costs ≈ 0.1 µs per
-array argument): the layout is the ``Q_*`` and ``M_*`` header indices below. Compilation happens on first use
+The data are packed by the callers into one float and one int array each (a numba call costs ≈ 0.2 µs per
+array argument, ≈ 1 µs after the caches were emptied): the layout is the ``Q_*`` and ``M_*`` header indices below;
+the MPC's step passes its arrays that stay the same from step to step as one table of their addresses
+(:func:`fixed_table`, :func:`mpc_step_t`). Compilation happens on first use
 and is cached on disk (``__pycache__``), so only the first process on a machine pays it (≈ 33 s for all of them
 here; loading them from the cache ≈ 0.1 s).
 """
@@ -974,7 +976,7 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
     ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0. The arguments
     after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP._step_arrays``: the candidates'
     outputs and work arrays as the float and int array they are views of): the fewer arrays a call passes, the
-    less it costs (≈ 0.1 µs each)."""
+    less it costs (:func:`mpc_step_t` takes them as one table)."""
     code = fill(mf, mi, x, rf, a, b, has_hp, zu_given, zu, bb, lz_c, built, limit)
     if code != 0:
         return code, NONE
@@ -1011,6 +1013,78 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
                     v += K[i, j] * (x[j] - X[0, j])
             u[i] = v
     return 0, found
+
+
+# ---- mpc_step's fixed arguments by address. A numba call wraps every array argument (≈ 0.2 µs each, ≈ 1 µs
+# after the caches were emptied); the arrays that stay the same from step to step (mf, mi, zu, lz_c, built, kf, ki,
+# A, bb, wf, wi) are passed as one int64 table of their addresses and shapes instead (fixed_table), viewed again in
+# the call (_fixed_arrays). The table is valid while its arrays live and are not reallocated: its owner keeps them
+# (LinearMPC._fixed) and rebuilds it when they are replaced. Without numba the "table" is the arrays themselves.
+FIXED_LAYOUT = ("f1", "i1", "f1", "f2", "i1", "f1", "i1", "f2", "f1", "f1", "i1")
+
+
+def fixed_table(arrays: tuple[Any, ...]) -> Any:
+    """The table of ``arrays`` (``FIXED_LAYOUT``: float64/int64, 1-D/2-D, C-contiguous) for :func:`mpc_step_t`:
+    their addresses and shapes (compiled) or the arrays (plain)."""
+    if len(arrays) != len(FIXED_LAYOUT):
+        raise ValueError(f"fixed_table: {len(arrays)} arrays for a layout of {len(FIXED_LAYOUT)}")
+    for i, (arr, kind) in enumerate(zip(arrays, FIXED_LAYOUT, strict=True)):
+        dt = np.float64 if kind[0] == "f" else np.int64
+        if arr.dtype != dt or arr.ndim != int(kind[1]) or not arr.flags.c_contiguous:
+            raise ValueError(f"fixed_table: array {i} is {arr.dtype} {arr.shape} (contiguous "
+                             f"{arr.flags.c_contiguous}); the layout asks for {kind} C-contiguous")
+    if _numba is None:
+        return tuple(arrays)
+    T = np.zeros(3 * len(arrays), dtype=np.int64)
+    for i, arr in enumerate(arrays):
+        T[3 * i] = arr.ctypes.data
+        T[3 * i + 1] = arr.shape[0]
+        T[3 * i + 2] = arr.shape[1] if arr.ndim == 2 else 0
+    return T
+
+
+if _numba is not None:
+    from numba.core import types as _nt
+    from numba.extending import intrinsic
+
+    _intrinsic: Any = intrinsic  # (typed Any: the decorated functions are called with the typing context implied)
+
+    @_intrinsic
+    def _f64_at(typingctx: Any, addr: Any) -> Any:  # pragma: no cover - compiled
+        sig = _nt.CPointer(_nt.float64)(_nt.int64)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], context.get_value_type(_nt.CPointer(_nt.float64)))
+        return sig, codegen
+
+    @_intrinsic
+    def _i64_at(typingctx: Any, addr: Any) -> Any:  # pragma: no cover - compiled
+        sig = _nt.CPointer(_nt.int64)(_nt.int64)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], context.get_value_type(_nt.CPointer(_nt.int64)))
+        return sig, codegen
+
+    @_jit
+    def _fixed_arrays(T: Any) -> Any:  # pragma: no cover - compiled
+        """The arrays of a :func:`fixed_table` (views of the owner's memory)."""
+        c = _numba.carray
+        return (c(_f64_at(T[0]), (T[1],)), c(_i64_at(T[3]), (T[4],)), c(_f64_at(T[6]), (T[7],)),
+                c(_f64_at(T[9]), (T[10], T[11])), c(_i64_at(T[12]), (T[13],)), c(_f64_at(T[15]), (T[16],)),
+                c(_i64_at(T[18]), (T[19],)), c(_f64_at(T[21]), (T[22], T[23])), c(_f64_at(T[24]), (T[25],)),
+                c(_f64_at(T[27]), (T[28],)), c(_i64_at(T[30]), (T[31],)))
+else:
+    def _fixed_arrays(T: Any) -> Any:
+        return T
+
+
+@_jit
+def mpc_step_t(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool, g_act: Any,
+               g_side: Any, X: Any, u: Any, ptol: float, dtol: float, limit: float, T: Any) -> tuple[int, int]:
+    """:func:`mpc_step` with its fixed arguments (``mf`` … ``wi``) as a :func:`fixed_table`."""
+    mf, mi, zu, lz_c, built, kf, ki, A, bb, wf, wi = _fixed_arrays(T)
+    return mpc_step(x, rf, a, b, has_hp, zu_given, clear_dyn, g_act, g_side, X, u, ptol, dtol, limit, mf, mi, zu,
+                    lz_c, built, kf, ki, A, bb, wf, wi)
 
 
 @_jit

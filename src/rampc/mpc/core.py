@@ -749,6 +749,7 @@ class LinearMPC:
         self._zu = np.empty(self.nz)
         self._x0_col = self._nU if self.tube else -1  # where the plan's recursion starts: z's x_0, or the measurement
         self._fixed: tuple[Any, ...] = ()
+        self._fixed_table: Any = None
         self._fixed_rev = -1
         self._dyn_zero = False
         self._fills_seen = -1
@@ -772,12 +773,13 @@ class LinearMPC:
     def __getstate__(self) -> dict[str, Any]:
         # views of the packed data and the kernel's argument tuple: rebuilt on a copy (pickle, deepcopy), so that
         # they stay views of the copy's arrays (VerifiedQP.__getstate__)
-        return {k: v for k, v in self.__dict__.items() if k not in ("_lz_M", "_lz_HM", "_fixed")}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_lz_M", "_lz_HM", "_fixed", "_fixed_table")}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._staged_views()
         self._fixed = ()
+        self._fixed_table = None
         self._fixed_rev = -1
 
     def _staged_views(self) -> None:
@@ -1047,12 +1049,13 @@ class LinearMPC:
         u = np.empty(self.nu)
         if self._fixed_rev != qp._packing:  # the arguments that stay the same objects from step to step
             self._fixed = (self._mf, self._mi, self._zu, self._lz_c, self._built, *qp._step_arrays())
+            self._fixed_table = _k.fixed_table(self._fixed)  # (their addresses: valid while _fixed holds them)
             self._fixed_rev = qp._packing
         # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
         # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
         # in one call; the half-plane rows are the core's staged dynamic rows (built in dense form when used)
-        fcode, code = _k.mpc_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u, qp.primal_tol,
-                                  qp.dual_tol, VALUE_LIMIT, *self._fixed)
+        fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
+                                    qp.primal_tol, qp.dual_tol, VALUE_LIMIT, self._fixed_table)
         if fcode < 0:
             self._refuse(fcode, xv, R, hp)  # raises; nothing was written
         self._dyn_zero = hp is None
