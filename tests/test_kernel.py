@@ -608,6 +608,101 @@ def test_the_batched_l1_updates_equal_the_axes_own_steps_all_or_nothing() -> Non
     assert all(s is ax._s for s, ax in zip(c._l1_S, c._l1_list, strict=True))
 
 
+def _same_command(ca, cb) -> None:
+    assert np.array_equal(ca.u, cb.u) and np.array_equal(ca.r, cb.r)
+    assert np.array_equal(ca.estimates, cb.estimates)
+    assert ca.mpc.path == cb.mpc.path and ca.mpc.status == cb.mpc.status and ca.mpc.fallback == cb.mpc.fallback
+    np.testing.assert_array_equal(ca.mpc.x_plan, cb.mpc.x_plan)
+    assert (ca.gamma is None) == (cb.gamma is None)
+    if ca.gamma is not None:
+        assert ca.gamma.exceeded == cb.gamma.exceeded
+        np.testing.assert_array_equal(ca.gamma.residual, cb.gamma.residual)
+        np.testing.assert_array_equal(ca.gamma.excess, cb.gamma.excess)
+
+
+def test_the_one_call_control_step_equals_the_separate_calls() -> None:
+    """A composed controller's step in one kernel call (``control_step``: the MPC, the ℓ1 updates and the Γ
+    check) against the same controller making the separate calls: bit for bit along a closed loop with an
+    obstacle, a reset, steps that need DAQP (half-planes of the caller's that move, without dual updates: the one
+    call hands over to the separate route), an infeasible step (a fallback), the monitor removed and given back,
+    a deep copy taken mid-run, and an ℓ1 update that overflows (refused by both with the same error, no axis
+    changed, and the loop goes on alike); the monitors' counts agree."""
+    import copy
+
+    from rampc.experiments.config import ScenarioConfig
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.sets import Zonotope
+    from rampc.trajectories.library import make_trajectory
+
+    cfg = ScenarioConfig()
+    W = Zonotope.box([0.003, 0.04] * 3)
+    a, b = make_controller("rampc", cfg, W), make_controller("rampc", cfg, W)
+    b._fuse = False
+    for c in (a, b):
+        c.add_obstacle(Cylinder((0.6, 0.3), 0.15))
+    traj = make_trajectory("circle", duration_s=6.0)
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(1))
+    paths, handed_over = set(), 0
+    mon_a, mon_b = a.monitor, b.monitor
+    cp = None
+    nupd = a.mpc.qp._updates
+    for k in range(200):
+        if k in (0, 90):
+            a.reset(x, traj, k * cfg.dt)
+            b.reset(x, traj, k * cfg.dt)
+        if k in (60, 66):  # no dual updates while the half-planes below move: the steps need DAQP
+            for c in (a, b):
+                c.mpc.qp.set_active_set_updates(0 if k == 60 else nupd)
+        if k == 40:  # without the monitor, then with it again
+            a.monitor = b.monitor = None
+        if k == 55:
+            a.monitor, b.monitor = mon_a, mon_b
+        if k == 120:
+            cp = copy.deepcopy(a)
+        if k == 150:  # an ℓ1 state that makes the update overflow: refused, nothing changed on any axis
+            ax_a, ax_b = a._l1_list[1], b._l1_list[1]
+            saved = [s.copy() for s in a._l1_S], [s.copy() for s in b._l1_S]
+            for ax in (ax_a, ax_b):
+                ax._s[0] = ax._s[1] = ax._s[5] = 1.79e308
+            big = [s.copy() for s in a._l1_S], [s.copy() for s in b._l1_S]
+            for c, bg in ((a, big[0]), (b, big[1])):
+                with pytest.raises(NonFiniteInputError, match="overflow"):
+                    c.step(k * cfg.dt, x, traj)
+                assert all(np.array_equal(s, s0) for s, s0 in zip(c._l1_S, bg, strict=True))
+            for c, sv in ((a, saved[0]), (b, saved[1])):
+                for s, s0 in zip(c._l1_S, sv, strict=True):
+                    s[:] = s0
+                c._t_prev = None  # (the refused step's clock: step again at the same time)
+        if 60 <= k <= 66:  # half-planes of the caller's: a new active set (DAQP), then none feasible (a fallback)
+            win = a.window(k * cfg.dt, traj)
+            np.testing.assert_array_equal(b.window(k * cfg.dt, traj), win)  # (each samples its own reference)
+            an = np.zeros((a.mpc.N + 1, a.nx))
+            an[:, 0] = 1.0
+            bn = np.full(a.mpc.N + 1, a.last.mpc.x_plan[:, 0].max() - 0.01 * (k - 59))
+            bn[0] = np.inf
+            if k == 66:
+                bn[3] = -np.inf
+            ca, cb = a.step_window(x, win, (an, bn)), b.step_window(x, win, (an, bn))
+            for c in (a, b):
+                c._t_prev = k * cfg.dt
+        else:
+            ca, cb = a.step(k * cfg.dt, x, traj), b.step(k * cfg.dt, x, traj)
+        _same_command(ca, cb)
+        paths.add(ca.mpc.path or ca.mpc.fallback)
+        handed_over += a.mpc._post_codes[0] == K.POST_NOT_RUN
+        if cp is not None:  # (to rounding: the copy samples its copy of the reference afresh, from this step on)
+            cc = cp.step(k * cfg.dt, x, traj)
+            np.testing.assert_allclose(cc.u, ca.u, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(cc.estimates, ca.estimates, rtol=0, atol=1e-9)
+            assert cc.mpc.path == ca.mpc.path
+        x = plant.step(ca.u)
+    assert mon_a.stats() == mon_b.stats() and mon_a.steps > 0
+    assert cp.monitor.steps == mon_a.steps and cp.monitor.exceeded_steps == mon_a.exceeded_steps
+    assert {"warm", "updated", "hold"} <= paths and paths & {"screened", "full"} and handed_over > 1, (paths,
+                                                                                                  handed_over)
+
+
 def test_the_linear_term_by_blocks_equals_the_dense_product() -> None:
     """``z_u = G_zu r`` by the connected blocks of ``G_zu`` (``rampc._kernel._gzu``): the quadrotor's three
     decoupled axes give three blocks; a coupled matrix one; zero rows and columns belong to none; compiled and

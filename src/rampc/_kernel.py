@@ -1087,6 +1087,103 @@ def mpc_step_t(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, cl
                     lz_c, built, kf, ki, A, bb, wf, wi)
 
 
+
+# ---- a composed controller's step (ComposedController.step_window) in one call: the MPC's step, then the ℓ1
+# updates of its axes and the Γ monitor's check. The controller's fixed arrays (the ℓ1 constants, offsets and
+# states, the monitor's model, Γ and counts) go as a second table (post_table, views again in _post_arrays; the
+# same validity rule as fixed_table: their owner keeps them and rebuilds it when they are replaced).
+def post_table(l1_C: Any, l1_S: tuple[Any, ...], l1_offs: Any, monitor: tuple[Any, ...] | None) -> Any:
+    """The table of :func:`control_step`: the ℓ1 constants ``(na, L1_NC)``, the axes' state arrays (``L1_NS``
+    each), their offsets in the stacked state, and with a monitor ``(AB, gamma, inv_gamma, max_ratio, max_excess,
+    exceedances)`` (:func:`gamma_check`'s). Addresses (compiled) or the arrays (plain)."""
+    na = len(l1_S)
+    mon = monitor if monitor is not None else (np.zeros((0, 0)), *(np.zeros(0),) * 4, np.zeros(0, dtype=np.int64))
+    arrays = (l1_C, l1_offs, *l1_S, *mon)
+    kinds = ("f2", "i1", *("f1",) * na, "f2", "f1", "f1", "f1", "f1", "i1")
+    for i, (arr, kind) in enumerate(zip(arrays, kinds, strict=True)):
+        dt = np.float64 if kind[0] == "f" else np.int64
+        if arr.dtype != dt or arr.ndim != int(kind[1]) or not arr.flags.c_contiguous:
+            raise ValueError(f"post_table: array {i} is {arr.dtype} {arr.shape}; {kind} C-contiguous expected")
+    if l1_C.shape != (na, L1_NC) or any(v.size != L1_NS for v in l1_S) or l1_offs.size != na:
+        raise ValueError(f"post_table: {na} axes need constants ({na}, {L1_NC}), states of {L1_NS} and {na} offsets")
+    if _numba is None:
+        return (l1_C, l1_offs, l1_S, *mon)
+    T = np.zeros(3 + na + 10, dtype=np.int64)
+    AB = mon[0]
+    T[0], T[1], T[2] = na, mon[1].size, AB.shape[0]
+    T[3], T[4] = l1_C.ctypes.data, l1_offs.ctypes.data
+    for i, v in enumerate(l1_S):
+        T[5 + i] = v.ctypes.data
+    for j, v in enumerate(mon):
+        T[5 + na + j] = v.ctypes.data
+    return T
+
+
+if _numba is not None:
+    @_jit
+    def _post_arrays(T: Any) -> Any:  # pragma: no cover - compiled
+        """The arrays of a :func:`post_table`; the axes' states copied into one ``(na, L1_NS)`` array (written back
+        by :func:`_post_states`)."""
+        c = _numba.carray
+        na, n, nab = T[0], T[1], T[2]
+        C, offs = c(_f64_at(T[3]), (na, L1_NC)), c(_i64_at(T[4]), (na,))
+        S = np.empty((na, L1_NS))
+        for i in range(na):
+            S[i] = c(_f64_at(T[5 + i]), (L1_NS,))
+        o = 5 + na
+        return (C, offs, S, c(_f64_at(T[o]), (nab, n)), c(_f64_at(T[o + 1]), (n,)), c(_f64_at(T[o + 2]), (n,)),
+                c(_f64_at(T[o + 3]), (n,)), c(_f64_at(T[o + 4]), (n,)), c(_i64_at(T[o + 5]), (n,)))
+
+    @_jit
+    def _post_states(T: Any, S: Any) -> None:  # pragma: no cover - compiled
+        for i in range(T[0]):
+            _numba.carray(_f64_at(T[5 + i]), (L1_NS,))[:] = S[i]
+else:
+    def _post_arrays(T: Any) -> Any:
+        C, offs, S, *mon = T
+        return (C, offs, np.array(S), *mon)
+
+    def _post_states(T: Any, S: Any) -> None:
+        for i, v in enumerate(T[2]):
+            v[:] = S[i]
+
+
+@_jit
+def control_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clear_dyn: bool, g_act: Any,
+                 g_side: Any, X: Any, u: Any, ptol: float, dtol: float, limit: float, T: Any, PT: Any, out: Any,
+                 has_prev: bool, x_prev: Any, r_prev: Any, l1_limit: float) -> tuple[int, int, int, int]:
+    """A composed controller's step: :func:`mpc_step_t`, and when it verified a candidate, into ``out`` the copies
+    ``xa = x`` and ``ra = u`` (the MPC's input: the axes' references), the ℓ1 updates of the :func:`post_table`'s
+    axes (:func:`l1_batch` on ``xa``, ``ra``: their inputs and estimates) and, with a monitor and ``has_prev``,
+    :func:`gamma_check` of ``(x_prev, r_prev) → xa`` (its residual and excess): ``out = [xa, ra, u_ℓ1, est, γ,
+    excess]``. Returns ``(fill's code, the candidate's code, l1_batch's code, Γ left)`` (1 / 0, −1 when not
+    checked); the third is ``POST_NOT_RUN`` when no candidate verified (the caller goes on as after
+    :func:`mpc_step`). The same operations in the same order as the separate calls: the same floats."""
+    fcode, found = mpc_step_t(x, rf, a, b, has_hp, zu_given, clear_dyn, g_act, g_side, X, u, ptol, dtol, limit, T)
+    if fcode != 0 or found == NONE:
+        return fcode, found, POST_NOT_RUN, -1
+    C, offs, S, AB, gamma, inv_gamma, max_ratio, max_excess, exceedances = _post_arrays(PT)
+    nx, na, n = x.size, u.size, gamma.size
+    xa, ra = out[:nx], out[nx : nx + na]
+    u_l1, est = out[nx + na : nx + 2 * na], out[nx + 2 * na : nx + 5 * na]
+    g, excess = out[nx + 5 * na : nx + 5 * na + n], out[nx + 5 * na + n : nx + 5 * na + 2 * n]
+    xa[:] = x
+    ra[:] = u
+    code = l1_batch(C, S, xa, offs, ra, u_l1, est, l1_limit)
+    if code != 0:
+        return fcode, found, code, -1
+    _post_states(PT, S)
+    hit = -1
+    if n > 0 and has_prev:
+        hit = 1 if gamma_check(AB, gamma, inv_gamma, x_prev, r_prev, xa, max_ratio, max_excess, exceedances, g,
+                               excess) else 0
+    return fcode, found, 0, hit
+
+
+# control_step's third code when the MPC step gave no verified candidate (the ℓ1 updates and the check not run)
+POST_NOT_RUN = -(1 << 30)
+
+
 @_jit
 def _tangent(px: float, py: float, cx: float, cy: float, keep_out: float, ix: int, iy: int, a_row: Any) -> float:
     """:func:`tangent_halfplanes` at one point: the normal into ``a_row`` (zeroed), the offset returned."""

@@ -37,6 +37,8 @@ from rampc.linear.lti import Array
 from rampc.mpc.core import LinearMPC, MPCSolution
 from rampc.trajectories.reference import Reference
 
+_NO_F = np.zeros(0)  # x_prev, r_prev of _kernel.control_step on the first step (not read)
+
 CONTROLLERS = ("rampc", "ampc", "l1_only", "mpc_no_l1")
 AXES = ("x", "y", "z")
 
@@ -173,6 +175,11 @@ class ComposedController:
             self._l1_C = np.stack([c._c2 for c in self._l1_list])
             self._l1_S = tuple(c._s for c in self._l1_list)
             self._l1_offs = np.array(self._offsets, dtype=np.int64)
+        # with an MPC: its step, the ℓ1 updates and the Γ check in one compiled call (_kernel.control_step) when
+        # the MPC's step verifies a candidate; the ℓ1 axes' and the monitor's arrays as a table (_post_table)
+        self._fuse = True  # (False: the separate calls, for a test of the one call)
+        self._post_tab: Any = None
+        self._post_refs: tuple[Any, ...] | None = None  # (the monitor, the arrays of the table: kept alive)
         self._generators: list[HalfplaneGenerator] = []
         self._cylinders: list[Cylinder] = []
         self._gen: HalfplaneGenerator | None = None
@@ -327,6 +334,8 @@ class ComposedController:
                     t: float = float("nan"), _t0: float | None = None) -> Command:
         """The step on a ready window ``(N+1, nx)`` (row 0 = now) and half-planes (the low-level form)."""
         t0 = time.perf_counter() if _t0 is None else _t0
+        if self._fuse and self._l1_batch and self.mpc is not None:
+            return self._step_fused(x, ref_window, halfplanes, t, t0)
         sol = None
         if self.mpc is not None:
             sol = self.mpc.solve(x, ref_window, halfplanes=halfplanes)
@@ -336,18 +345,76 @@ class ComposedController:
             r = np.asarray(ref_window)[0, self._out_idx]
         xa = np.array(x, dtype=float).reshape(-1)  # copies: the monitor keeps them for the next step, the
         ra = np.array(r, dtype=float)  # Command holds r (read only)
+        return self._after_mpc(sol, xa, ra, ref_window, t, t0)
+
+    def _post_table(self) -> Any:
+        """The table of the ℓ1 axes' and the monitor's arrays for ``_kernel.control_step`` (built for the
+        current monitor; dropped on a copy: :meth:`__getstate__`)."""
+        mon = self.monitor
+        if self._post_refs is None or self._post_refs[0] is not mon:
+            arrays = None if mon is None else (mon._AB, mon.gamma, mon._inv_gamma, mon.max_ratio, mon.max_excess,
+                                               mon.exceedances)
+            self._post_tab = _k.post_table(self._l1_C, self._l1_S, self._l1_offs, arrays)
+            self._post_refs = (mon, arrays, self._l1_C, self._l1_S, self._l1_offs)
+        return self._post_tab
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the tables hold addresses: a copy (deepcopy, pickle) builds its own from its own arrays
+        return {k: (None if k in ("_post_tab", "_post_refs") else v) for k, v in self.__dict__.items()}
+
+    def _step_fused(self, x: ArrayLike, ref_window: Array, halfplanes: tuple[Array, Array] | None, t: float,
+                    t0: float) -> Command:
+        """:meth:`step_window` with the MPC's step, the ℓ1 updates and the Γ check in one compiled call
+        (``_kernel.control_step``: the same floats as the separate calls; its outputs are views of one array).
+        When the MPC's step needs more than its verified candidates (DAQP, a failure), the ℓ1 updates and the
+        check run after it as separate calls."""
+        mpc, mon = self.mpc, self.monitor
+        tab = self._post_table()
+        nx, na = self.nx, self._l1_offs.size
+        n = 0 if mon is None else nx
+        out = np.empty(nx + 5 * na + 2 * n)
+        prev = self._prev_xr
+        xp, rp = prev if prev is not None else (_NO_F, _NO_F)
+        sol = mpc.solve(x, ref_window, halfplanes=halfplanes,  # type: ignore[union-attr]
+                        _post=(tab, out, prev is not None, xp, rp, _L1_LIMIT))
+        code, hit = mpc._post_codes  # type: ignore[union-attr]
+        if code == _k.POST_NOT_RUN:  # no verified candidate: the MPC went on alone; the rest as separate calls
+            return self._after_mpc(sol, np.array(x, dtype=float).reshape(-1), np.array(sol.u, dtype=float),
+                                   ref_window, t, t0)
+        xa, ra = out[:nx], out[nx : nx + na]
+        if code:
+            self._l1_refused(code, xa, ra)
+        chk = None
+        if mon is not None:
+            if prev is not None:
+                o = nx + 5 * na
+                chk = mon._record(out[o : o + n], out[o + n :], hit == 1)
+            self._prev_xr = (xa, ra)
+        return self._command(out[nx + na : nx + 2 * na], ra, sol, chk, out[nx + 2 * na : nx + 5 * na], ref_window,
+                             t, t0)
+
+    def _l1_refused(self, code: int, xa: Array, ra: Array) -> None:
+        """Raise the error of the axis ``_kernel.l1_batch`` refused (its code; nothing changed on any axis)."""
+        i = abs(code) - 1
+        offs = self._offsets
+        self._l1_list[i]._refuse(1 if code < 0 else 2, xa[offs[i] : offs[i] + 2].tolist(), float(ra[i]))
+        raise AssertionError(f"l1_batch refused axis {i} (code {code}) and its step did not")
+
+    def _after_mpc(self, sol: MPCSolution | None, xa: Array, ra: Array, ref_window: Array, t: float,
+                   t0: float) -> Command:
+        """The ℓ1 updates on the state ``xa`` and the references ``ra`` (the MPC's input, or the reference
+        positions without MPC), the Γ check and the command (``xa``, ``ra``: copies the step owns)."""
         if xa.size != self.nx:
             raise ConfigurationError(f"state must have {self.nx} entries; got {xa.size}")
         offs, ords = self._offsets, self.orders
+        r = ra
         est = None
         if self._l1_batch:
             u = np.empty(ra.size)
             est = np.empty(3 * ra.size)
             code = _k.l1_batch(self._l1_C, self._l1_S, xa, self._l1_offs, ra, u, est, _L1_LIMIT)
             if code:  # the axis's own step raises its error (nothing changed on any axis)
-                i = abs(code) - 1
-                self._l1_list[i]._refuse(1 if code < 0 else 2, xa[offs[i] : offs[i] + 2].tolist(), float(ra[i]))
-                raise AssertionError(f"l1_batch refused axis {i} (code {code}) and its step did not")
+                self._l1_refused(code, xa, ra)
         elif self.adaptive:
             xs, rs = xa.tolist(), ra.tolist()
             u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
@@ -360,6 +427,10 @@ class ComposedController:
             if self._prev_xr is not None:
                 chk = self.monitor._check(self._prev_xr[0], self._prev_xr[1], xa)  # (sizes checked here)
             self._prev_xr = (xa, ra)
+        return self._command(u, ra, sol, chk, est, ref_window, t, t0)
+
+    def _command(self, u: Array, ra: Array, sol: MPCSolution | None, chk: GammaCheck | None, est: Array | None,
+                 ref_window: Array, t: float, t0: float) -> Command:
         out = object.__new__(Command)  # the frozen dataclass without its per-field setattr (a tenth of the time)
         out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=self.estimates() if est is None else est,
                             window=ref_window,

@@ -65,15 +65,19 @@ class GammaMonitor:
         self._AB = np.ascontiguousarray(np.hstack([self.A, self.B]).T)  # (x_prev, r_prev) @ [A B]ᵀ: one product
         self._inv_gamma = 1.0 / self.gamma
         self._nr = self.B.shape[1]
+        self.exceedances: Array = np.zeros(self.gamma.size, dtype=np.int64)
+        self.max_excess: Array = np.zeros(self.gamma.size)
+        self.max_ratio: Array = np.zeros(self.gamma.size)
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous step and the counts."""
         self.steps = 0
         self.exceeded_steps = 0
-        self.exceedances = np.zeros(self.gamma.size, dtype=np.int64)
-        self.max_excess = np.zeros(self.gamma.size)
-        self.max_ratio = np.zeros(self.gamma.size)
+        # in place: a composed controller's one-call step holds these arrays (ComposedController._post_table)
+        self.exceedances[:] = 0
+        self.max_excess[:] = 0.0
+        self.max_ratio[:] = 0.0
 
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
@@ -89,6 +93,11 @@ class GammaMonitor:
         g, excess = np.empty(n), np.empty(n)
         hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, xp, rp, xv, self.max_ratio, self.max_excess,
                              self.exceedances, g, excess)
+        return self._record(g, excess, hit)
+
+    def _record(self, g: Array, excess: Array, hit: bool) -> GammaCheck:
+        """The counts of a step ``_kernel.gamma_check`` checked into ``g`` and ``excess`` (also called by a
+        composed controller whose one-call step ran the check: ``_kernel.control_step``)."""
         self.steps += 1
         if hit:
             self.exceeded_steps += 1

@@ -210,14 +210,6 @@ class MPCSolution:
         return float(0.5 * total)
 
 
-def _new_solution(**values: object) -> MPCSolution:
-    """An :class:`MPCSolution` from all its fields, without the frozen dataclass's per-field ``__setattr__``
-    (a tenth of the time); the result is the same object the dataclass constructor would build."""
-    sol = object.__new__(MPCSolution)
-    sol.__dict__.update(values)
-    return sol
-
-
 def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     nx, nu = B.shape
     Phi = np.zeros(((N + 1) * nx, nx))
@@ -751,6 +743,7 @@ class LinearMPC:
         self._fixed: tuple[Any, ...] = ()
         self._fixed_table: Any = None
         self._fixed_rev = -1
+        self._post_codes = (_k.POST_NOT_RUN, -1)
         self._dyn_zero = False
         self._fills_seen = -1
 
@@ -1003,6 +996,7 @@ class LinearMPC:
         halfplanes: tuple[ArrayLike, ArrayLike] | None = None,
         *,
         warm_start: bool = True,
+        _post: tuple[Any, ...] | None = None,
     ) -> MPCSolution:
         """One receding-horizon step from the measured state ``x``.
 
@@ -1054,8 +1048,14 @@ class LinearMPC:
         # the step's data (fill), the verified candidates before DAQP (the previous active set, its successor,
         # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
         # in one call; the half-plane rows are the core's staged dynamic rows (built in dense form when used)
-        fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
-                                    qp.primal_tol, qp.dual_tol, VALUE_LIMIT, self._fixed_table)
+        if _post is None:
+            fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
+                                        qp.primal_tol, qp.dual_tol, VALUE_LIMIT, self._fixed_table)
+        else:  # a composed controller's step: its ℓ1 updates and Γ check in the same call (_kernel.control_step)
+            fcode, code, l1_code, hit = _k.control_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side,
+                                                        X, u, qp.primal_tol, qp.dual_tol, VALUE_LIMIT,
+                                                        self._fixed_table, *_post)
+            self._post_codes = (l1_code, hit)  # read by ComposedController._step_fused
         if fcode < 0:
             self._refuse(fcode, xv, R, hp)  # raises; nothing was written
         self._dyn_zero = hp is None
@@ -1171,18 +1171,20 @@ class LinearMPC:
     def _solution(self, z: Array, x: Array, R: Array, Ur: Array | None, t0: float, X: Array | None,
                   u: Array | None, status: SolveStatus, message: str, iterations: int, solver_time_s: float,
                   kkt: KKTReport | None, path: str) -> MPCSolution:
-        """The solution of a verified ``z`` (a copy the solution owns: its plan arrays are views of it)."""
+        """The solution of a verified ``z`` (a copy the solution owns: its plan, ``u0``, the tube's ``x0`` and
+        ``theta`` are views of it)."""
         U, x0, X = self._plan(z, x, X)
-        u0 = U[0].copy()
+        u0 = U[0]
         if u is None:
             u = u0 + self.K @ (x - x0) if self.tube else u0
         term = self.terminal
-        sol = _new_solution(
-            status=status, message=message, u=u, u0=u0, x0=x0.copy(), x_plan=X, u_plan=U,
+        sol = object.__new__(MPCSolution)  # the frozen dataclass without its per-field __setattr__
+        sol.__dict__.update(
+            status=status, message=message, u=u, u0=u0, x0=x0, x_plan=X, u_plan=U,
             iterations=iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=kkt,
             path=path, _cost_data=(X, U, R, Ur, self._cost_mats),
-            theta=z[self._th].copy() if term is not None else None, violation=None,
+            theta=z[self._th] if term is not None else None, violation=None,
             _offset=(term.M_x, self.T_offset) if term is not None else None,
         )
         self._prev = sol
