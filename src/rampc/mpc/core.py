@@ -52,6 +52,7 @@ from rampc.sets.zonotope import Zonotope
 _EMPTY_I = np.zeros(0, dtype=np.int64)  # a cold start's active set
 _NO_HP = np.zeros((0, 0))  # the kernel's half-plane arguments when there are none
 _NO_B = np.zeros(0)
+_F8 = np.dtype(np.float64)
 # the largest Gram table of the half-plane rows packed (entries: (N+1)² nx²; 16 MB), LinearMPC._pack_gram_table
 _GRAM_TABLE_LIMIT = 2_000_000
 
@@ -679,6 +680,7 @@ class LinearMPC:
         qp, N, nx, nu = self.qp, self.N, self.nx, self.nu
         nU = N * nu
         self._nU = nU
+        self._shape_x, self._shape_R, self._shape_b = (nx,), (N + 1, nx), (N + 1,)  # (_check_inputs' fast path)
         Hinv = qp._Hinv
         Gzu = -(Hinv @ self._Lff)  # z_u = −H⁻¹f = G_zu r (default feed-forward)
         Gzx = -(Hinv @ self._L1Phi) if not self.tube else np.zeros((self.nz, nx))  # + G_zx x (nominal MPC)
@@ -854,6 +856,16 @@ class LinearMPC:
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
     ) -> tuple[Array, Array, Array | None, tuple[Array, Array] | None]:
         # read-only views of the caller's arrays: nothing here writes to them
+        if (type(x) is np.ndarray and type(x_ref) is np.ndarray and x.dtype is _F8 and x_ref.dtype is _F8
+                and u_ref is None and x.shape == self._shape_x and x_ref.shape == self._shape_R):
+            # the host's usual call: float arrays of the right shapes (the rest below checks the same)
+            if halfplanes is None:
+                return x, x_ref, None, None
+            if type(halfplanes) is tuple and len(halfplanes) == 2:
+                a, b = halfplanes
+                if (type(a) is np.ndarray and type(b) is np.ndarray and a.dtype is _F8 and b.dtype is _F8
+                        and a.shape == self._shape_R and b.shape == self._shape_b):
+                    return x, x_ref, None, (a, b)
         k = self._k
         try:
             xv = np.asarray(x, dtype=float).reshape(-1)
