@@ -703,6 +703,30 @@ def test_the_one_call_control_step_equals_the_separate_calls() -> None:
                                                                                                   handed_over)
 
 
+def test_the_post_table_checks_its_layout() -> None:
+    """``post_table`` (the ℓ1 axes' and the monitor's arrays of ``control_step``) refuses arrays of another kind
+    or size: the kernel would read them by address, past their end."""
+    from rampc.experiments.config import ScenarioConfig
+    from rampc.experiments.scenario import make_controller
+    from rampc.sets import Zonotope
+
+    c = make_controller("rampc", ScenarioConfig(), Zonotope.box([0.003, 0.04] * 3))
+    mon = c.monitor
+    good = (mon._AB, mon.gamma, mon._inv_gamma, mon.max_ratio, mon.max_excess, mon.exceedances)
+    K.post_table(c._l1_C, c._l1_S, c._l1_offs, good)
+    K.post_table(c._l1_C, c._l1_S, c._l1_offs, None)
+    bad_monitors = [(mon._AB[:, :-1].copy(), *good[1:]),  # [A B]ᵀ of another width
+                    (*good[:3], good[3][:-1].copy(), *good[4:]),  # a count vector too short
+                    (*good[:5], good[5].astype(float))]  # the exceedances as floats
+    for bad in bad_monitors:
+        with pytest.raises(ValueError, match="post_table"):
+            K.post_table(c._l1_C, c._l1_S, c._l1_offs, bad)
+    with pytest.raises(ValueError, match="post_table"):
+        K.post_table(c._l1_C[:2].copy(), c._l1_S, c._l1_offs, good)  # constants of two axes for three
+    with pytest.raises(ValueError, match="post_table"):
+        K.post_table(c._l1_C, (*c._l1_S[:2], c._l1_S[2][:-1].copy()), c._l1_offs, good)
+
+
 def test_the_linear_term_by_blocks_equals_the_dense_product() -> None:
     """``z_u = G_zu r`` by the connected blocks of ``G_zu`` (``rampc._kernel._gzu``): the quadrotor's three
     decoupled axes give three blocks; a coupled matrix one; zero rows and columns belong to none; compiled and

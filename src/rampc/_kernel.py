@@ -1023,16 +1023,21 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
 FIXED_LAYOUT = ("f1", "i1", "f1", "f2", "i1", "f1", "i1", "f2", "f1", "f1", "i1")
 
 
+def _check_layout(who: str, arrays: tuple[Any, ...], kinds: tuple[str, ...]) -> None:
+    """Each array of a table as its kind asks (``"f1"``: float64 1-D, ``"i2"``: int64 2-D, …), C-contiguous."""
+    if len(arrays) != len(kinds):
+        raise ValueError(f"{who}: {len(arrays)} arrays for a layout of {len(kinds)}")
+    for i, (arr, kind) in enumerate(zip(arrays, kinds, strict=True)):
+        dt = np.float64 if kind[0] == "f" else np.int64
+        if arr.dtype != dt or arr.ndim != int(kind[1]) or not arr.flags.c_contiguous:
+            raise ValueError(f"{who}: array {i} is {arr.dtype} {arr.shape} (contiguous {arr.flags.c_contiguous}); "
+                             f"the layout asks for {kind} C-contiguous")
+
+
 def fixed_table(arrays: tuple[Any, ...]) -> Any:
     """The table of ``arrays`` (``FIXED_LAYOUT``: float64/int64, 1-D/2-D, C-contiguous) for :func:`mpc_step_t`:
     their addresses and shapes (compiled) or the arrays (plain)."""
-    if len(arrays) != len(FIXED_LAYOUT):
-        raise ValueError(f"fixed_table: {len(arrays)} arrays for a layout of {len(FIXED_LAYOUT)}")
-    for i, (arr, kind) in enumerate(zip(arrays, FIXED_LAYOUT, strict=True)):
-        dt = np.float64 if kind[0] == "f" else np.int64
-        if arr.dtype != dt or arr.ndim != int(kind[1]) or not arr.flags.c_contiguous:
-            raise ValueError(f"fixed_table: array {i} is {arr.dtype} {arr.shape} (contiguous "
-                             f"{arr.flags.c_contiguous}); the layout asks for {kind} C-contiguous")
+    _check_layout("fixed_table", arrays, FIXED_LAYOUT)
     if _numba is None:
         return tuple(arrays)
     T = np.zeros(3 * len(arrays), dtype=np.int64)
@@ -1049,21 +1054,18 @@ if _numba is not None:
 
     _intrinsic: Any = intrinsic  # (typed Any: the decorated functions are called with the typing context implied)
 
-    @_intrinsic
-    def _f64_at(typingctx: Any, addr: Any) -> Any:  # pragma: no cover - compiled
-        sig = _nt.CPointer(_nt.float64)(_nt.int64)
+    def _pointer_at(dtype: Any) -> Any:
+        """A compiled ``address (int64) → pointer to dtype`` (for ``numba.carray``)."""
+        ptr = _nt.CPointer(dtype)
 
-        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            return builder.inttoptr(args[0], context.get_value_type(_nt.CPointer(_nt.float64)))
-        return sig, codegen
+        @_intrinsic
+        def at(typingctx: Any, addr: Any) -> Any:  # pragma: no cover - compiled
+            def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+                return builder.inttoptr(args[0], context.get_value_type(ptr))
+            return ptr(_nt.int64), codegen
+        return at
 
-    @_intrinsic
-    def _i64_at(typingctx: Any, addr: Any) -> Any:  # pragma: no cover - compiled
-        sig = _nt.CPointer(_nt.int64)(_nt.int64)
-
-        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            return builder.inttoptr(args[0], context.get_value_type(_nt.CPointer(_nt.int64)))
-        return sig, codegen
+    _f64_at, _i64_at = _pointer_at(_nt.float64), _pointer_at(_nt.int64)
 
     @_jit
     def _fixed_arrays(T: Any) -> Any:  # pragma: no cover - compiled
@@ -1087,7 +1089,6 @@ def mpc_step_t(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, cl
                     lz_c, built, kf, ki, A, bb, wf, wi)
 
 
-
 # ---- a composed controller's step (ComposedController.step_window) in one call: the MPC's step, then the ℓ1
 # updates of its axes and the Γ monitor's check. The controller's fixed arrays (the ℓ1 constants, offsets and
 # states, the monitor's model, Γ and counts) go as a second table (post_table, views again in _post_arrays; the
@@ -1098,14 +1099,14 @@ def post_table(l1_C: Any, l1_S: tuple[Any, ...], l1_offs: Any, monitor: tuple[An
     exceedances)`` (:func:`gamma_check`'s). Addresses (compiled) or the arrays (plain)."""
     na = len(l1_S)
     mon = monitor if monitor is not None else (np.zeros((0, 0)), *(np.zeros(0),) * 4, np.zeros(0, dtype=np.int64))
-    arrays = (l1_C, l1_offs, *l1_S, *mon)
-    kinds = ("f2", "i1", *("f1",) * na, "f2", "f1", "f1", "f1", "f1", "i1")
-    for i, (arr, kind) in enumerate(zip(arrays, kinds, strict=True)):
-        dt = np.float64 if kind[0] == "f" else np.int64
-        if arr.dtype != dt or arr.ndim != int(kind[1]) or not arr.flags.c_contiguous:
-            raise ValueError(f"post_table: array {i} is {arr.dtype} {arr.shape}; {kind} C-contiguous expected")
+    _check_layout("post_table", (l1_C, l1_offs, *l1_S, *mon), ("f2", "i1", *("f1",) * na, "f2", "f1", "f1", "f1",
+                                                               "f1", "i1"))
     if l1_C.shape != (na, L1_NC) or any(v.size != L1_NS for v in l1_S) or l1_offs.size != na:
         raise ValueError(f"post_table: {na} axes need constants ({na}, {L1_NC}), states of {L1_NS} and {na} offsets")
+    n = mon[1].size  # the monitored states (0: no monitor); [A B]ᵀ is (n + inputs, n)
+    if mon[0].shape[1] != n or any(v.size != n for v in mon[2:]):
+        raise ValueError(f"post_table: the monitor's [A B]ᵀ {mon[0].shape} and vectors "
+                         f"{[v.size for v in mon[1:]]} do not match its {n} states")
     if _numba is None:
         return (l1_C, l1_offs, l1_S, *mon)
     T = np.zeros(3 + na + 10, dtype=np.int64)
