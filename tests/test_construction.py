@@ -324,3 +324,105 @@ def test_bad_blas_thread_setting_on_the_command_line_exits_2_before_any_work(
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [err[0]] and "RAMPC_BLAS_THREADS" in err[0] and "'two'" in err[0]
     assert not out.exists()  # nothing written
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_facet_rows_of_w_give_the_alpha_of_its_h_representation(seed: int) -> None:
+    """The mRPI recursion's rows of W (in 2-D its generators turned by 90°, unreduced: parallel, repeated and zero
+    generators kept) give α(s) = max_i h_{A^s W}(f_i)/g_i equal to the exact H-representation's."""
+    from rampc.sets.mrpi import _facets_of
+
+    rng = np.random.default_rng(seed)
+    n = 1 + seed % 2
+    G = rng.normal(size=(n, int(rng.integers(n, 5))))
+    G = np.hstack([G, -2.5 * G[:, :1], np.zeros((n, 1)), G[:, -1:]])  # parallel, zero and repeated generators
+    W = Zonotope(np.zeros(n), G)
+    F, g = _facets_of(W)
+    H = Zonotope(np.zeros(n), G).to_hpolytope()
+    assert np.allclose(g, W.support(F), rtol=1e-13)  # every row is a valid inequality of W, tight
+    for _ in range(5):
+        As = rng.normal(size=(n, n))
+        AW = W.linear_map(As)
+        a_rows = np.max(np.atleast_1d(AW.support(F)) / g)
+        a_hrep = np.max(np.atleast_1d(AW.support(H.F)) / H.g)
+        assert a_rows == pytest.approx(a_hrep, rel=1e-12)
+
+
+def test_a_degenerate_or_off_centre_w_is_refused_as_before() -> None:
+    from rampc.errors import ConfigurationError, SetComputationError
+
+    A = np.array([[0.5, 0.1], [0.0, 0.4]])
+    with pytest.raises(SetComputationError, match="degenerate"):  # parallel generators: a segment
+        mrpi_outer(A, Zonotope(np.zeros(2), np.array([[1.0, -2.0], [0.5, -1.0]])))
+    with pytest.raises(SetComputationError, match="degenerate"):  # one generator
+        mrpi_outer(A, Zonotope(np.zeros(2), np.array([[1.0, 0.0], [0.5, 0.0]])))
+    with pytest.raises(ConfigurationError, match="interior"):  # the origin outside W
+        mrpi_outer(A, Zonotope(np.array([3.0, 0.0]), np.eye(2)))
+
+
+def test_blocks_are_valid_is_the_partition_rule() -> None:
+    """A zonotope's blocks are used when they partition the coordinates and no generator has non-zeros in two
+    blocks; checked against the rule written out generator by generator."""
+
+    def rule(Z: Zonotope) -> bool:
+        flat = [i for b in Z.blocks for i in b]
+        if sorted(flat) != list(range(Z.dim)):
+            return False
+        owner = {i: k for k, b in enumerate(Z.blocks) for i in b}
+        return all(len({owner[i] for i in np.flatnonzero(Z.G[:, j])}) <= 1 for j in range(Z.n_generators))
+
+    rng = np.random.default_rng(3)
+    seen = {True: 0, False: 0}
+    for _ in range(3000):
+        n, p = int(rng.integers(1, 6)), int(rng.integers(0, 7))
+        G = rng.normal(size=(n, p)) * (rng.random((n, p)) < 0.4)
+        perm = rng.permutation(n)
+        cuts = sorted(rng.choice(np.arange(1, n), size=int(rng.integers(0, n)), replace=False)) if n > 1 else []
+        blocks = [tuple(int(i) for i in b) for b in np.split(perm, cuts)]
+        if rng.random() < 0.15 and len(blocks) > 1:
+            blocks = blocks[:-1]  # a coordinate in no block
+        if rng.random() < 0.1:
+            blocks = blocks + [blocks[0]]  # a block twice
+        Z = Zonotope(np.zeros(n), G, tuple(blocks))
+        want = rule(Z)
+        assert Z._blocks_are_valid() == want
+        seen[want] += 1
+    assert min(seen.values()) > 300
+
+
+def test_the_linear_terms_blocks_are_the_connected_components_of_its_non_zeros() -> None:
+    """``core._blocks`` (the blocks of G_zu that the kernel multiplies): the bipartite row–column components of the
+    non-zeros (scipy's numbering as the oracle), rows and columns ascending, in the order of their first row."""
+    from scipy.sparse import coo_matrix
+
+    from rampc.mpc.core import _blocks
+
+    rng = np.random.default_rng(4)
+    for _ in range(1000):
+        nr, nc = (int(v) for v in rng.integers(1, 12, size=2))
+        G = rng.normal(size=(nr, nc)) * (rng.random((nr, nc)) < rng.uniform(0, 0.4))
+        ri, ci = np.nonzero(G)
+        graph = coo_matrix((np.ones(ri.size), (ri, nr + ci)), shape=(nr + nc, nr + nc))
+        _n, lab = connected_components(graph, directed=False)
+        ref = [(np.flatnonzero(lab[:nr] == c), np.flatnonzero(lab[nr:] == c)) for c in np.unique(lab[nr + ci])]
+        got = _blocks(G)
+        assert len(got) == len(ref)
+        for (r1, c1), (r2, c2) in zip(got, ref, strict=True):
+            assert np.array_equal(r1, r2) and np.array_equal(c1, c2)
+        S = np.zeros_like(G)
+        for r, c in got:
+            S[np.ix_(r, c)] += G[np.ix_(r, c)]
+        assert np.array_equal(S, G)
+
+
+def test_a_singular_condensed_hessian_is_refused() -> None:
+    """The Hessian's check (λ_min(H) > 1e-12·max(1, max|H|), by a Cholesky factor of H − τI): with Q = P = 0 the
+    tube's x_0 has no cost; a tiny positive weight passes."""
+    from rampc.errors import ConfigurationError
+    from rampc.mpc import TubeMPC
+
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    kw = dict(W=Zonotope.box([1e-3, 1e-3]), K=np.array([[-10.0, -5.0]]), input_lower=[-1.0], input_upper=[1.0])
+    with pytest.raises(ConfigurationError, match="singular"):
+        TubeMPC(A, B, np.zeros((2, 2)), np.eye(1), 5, P=np.zeros((2, 2)), **kw)
+    TubeMPC(A, B, 1e-6 * np.eye(2), np.eye(1), 5, P=np.zeros((2, 2)), **kw)

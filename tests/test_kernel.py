@@ -364,6 +364,14 @@ def test_staged_rows_equal_the_rows_written_out_in_z(seed: int) -> None:
         qp.set_static_blocks(None, None, None, StagedRows(A, B, N + 1 + n, x0_col, stages, coef))
     got = qp.row_values(z)  # a refused description leaves the core as it was
     np.testing.assert_allclose(got, (rows / np.linalg.norm(rows, axis=1)[:, None]) @ z, rtol=1e-10, atol=1e-9)
+    # the structure given at construction packs the same data as the dense packing followed by set_static_blocks
+    staged = StagedRows(A, B, N, x0_col, stages, coef)
+    qp.set_static_blocks(None, None, None, staged)
+    at_once = VerifiedQP(np.eye(n), rows, 0, static_blocks=(None, None, None, staged))
+    assert np.array_equal(at_once._kf, qp._kf) and np.array_equal(at_once._ki, qp._ki)
+    np.testing.assert_array_equal(at_once.row_values(z), qp.row_values(z))
+    with pytest.raises(ConfigurationError, match="do not reproduce"):
+        VerifiedQP(np.eye(n), rows, 0, static_blocks=(None, None, None, StagedRows(A, B, N, x0_col, stages, bad)))
 
 
 def test_dynamic_hinv_rows_are_used_for_one_call_only_and_give_the_same_answers() -> None:

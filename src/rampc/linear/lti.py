@@ -397,8 +397,9 @@ def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
         )
     coeffs = np.real(np.poly(poles))
     phi = np.zeros((n, n))
+    eye = np.eye(n)
     for c in coeffs:
-        phi = phi @ A + c * np.eye(n)
+        phi = phi @ A + c * eye
     e_n = np.zeros(n)
     e_n[-1] = 1.0
     return np.asarray(e_n @ np.linalg.solve(Mc, phi), dtype=float)

@@ -21,6 +21,7 @@ from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
@@ -230,18 +231,19 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
 
 def _blocks(G: Array) -> list[tuple[Index, Index]]:
     """The connected components of the non-zeros of ``G``: (rows, columns) of each block (rows or columns
-    without a non-zero belong to none), so that ``G x`` is the sum of its dense blocks' products."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    without a non-zero belong to none), so that ``G x`` is the sum of its dense blocks' products. In the order
+    of their first row, rows and columns ascending."""
+    from rampc.sets.mrpi import components
 
-    nr, nc = G.shape
-    ri, ci = np.nonzero(G)
-    graph = coo_matrix((np.ones(ri.size), (ri, nr + ci)), shape=(nr + nc, nr + nc))
-    _n, lab = connected_components(graph, directed=False)
+    nzp = G != 0
+    live = np.flatnonzero(nzp.any(axis=1))
+    if live.size == 0:
+        return []
+    P = nzp[live].astype(np.float64)
     out = []
-    for c in np.unique(lab[nr + ci]) if ri.size else []:
-        rows, cols = np.flatnonzero(lab[:nr] == c), np.flatnonzero(lab[nr:] == c)
-        out.append((rows.astype(np.int64), cols.astype(np.int64)))
+    for comp in components((P @ P.T) > 0):  # rows that share a column are in one block
+        rows = live[comp]
+        out.append((rows.astype(np.int64), np.flatnonzero(nzp[rows].any(axis=0)).astype(np.int64)))
     return out
 
 
@@ -511,18 +513,20 @@ class LinearMPC:
         Rb = np.kron(np.eye(N), self.R)
         self._Mx = Mx
         Mx_stage = Mx.reshape(N + 1, nx, nz)
-        H = Mx.T @ Qb @ Mx + Mu.T @ Rb @ Mu
+        self._L1 = Mx.T @ Qb
+        self._L2 = Mu.T @ Rb
+        H = self._L1 @ Mx + self._L2 @ Mu
         self._th = slice(nz - nth, nz)
         if self.terminal is not None:  # offset cost ½‖M_x θ − r_N‖²_T
             MxT = self.terminal.M_x
             H[self._th, self._th] += MxT.T @ self.T_offset @ MxT
         H = 0.5 * (H + H.T)
-        if np.min(np.linalg.eigvalsh(H)) <= 1e-12 * max(1.0, float(np.max(np.abs(H)))):
-            raise ConfigurationError("the condensed Hessian is singular; use Q ≻ 0 or a positive-definite P")
+        try:  # λ_min(H) > τ = 1e-12·max(1, max|H|) ⇔ H − τI has a Cholesky factor
+            sla.cholesky(H - 1e-12 * max(1.0, float(np.max(np.abs(H)))) * np.eye(nz), lower=False)
+        except np.linalg.LinAlgError:
+            raise ConfigurationError("the condensed Hessian is singular; use Q ≻ 0 or a positive-definite P") from None
         self._H = H
-        self._L1 = Mx.T @ Qb
         self._L1Phi = self._L1 @ Phi
-        self._L2 = Mu.T @ Rb
         self._Bpinv: Array = np.asarray(np.linalg.pinv(self.B), dtype=float)
         # the default feed-forward u^r = B⁺(r_{i+1} − A r_i) as a matrix on the stacked window
         Fff = np.zeros((nU, (N + 1) * nx))
@@ -613,7 +617,6 @@ class LinearMPC:
             self._bu[ot : ot + self._nt_rows] = self.terminal.g if self.terminal is not None else np.inf
         if screening_capacity == -1:  # auto (measured in benchmarks/bench_mpc.py)
             screening_capacity = min(m, max(24, nz // 2))
-        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity)
         # the rows' structure for the verification: the input rows pick entries of z, the state and stage rows are
         # rows on the predicted states, the tube's rows −F_Z on x_0, the terminal set's [G_x G_θ] on (x_N, θ) =
         # (M_x,N z, z_θ)
@@ -636,7 +639,8 @@ class LinearMPC:
         staged = StagedRows(self.A, self.B, N, nU if self.tube else None,
                             np.concatenate([self._row_stage_x, self._row_stage_s]).astype(np.int64),
                             np.vstack(coef))
-        self.qp.set_static_blocks(ubounded, None, factored, staged)
+        self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity,
+                             static_blocks=(ubounded, None, factored, staged))
         self._A_static_raw = A_static
         self._recovery_qp: VerifiedQP | None = None
         self._soft_map: Index = np.zeros(0, dtype=np.intp)

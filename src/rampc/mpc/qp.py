@@ -193,6 +193,20 @@ class StagedRows(NamedTuple):
         return int(st.size)
 
 
+_CHECK_POINTS: dict[int, Array] = {}
+
+
+def _check_points(n: int) -> Array:
+    """Three fixed standard-normal points of R^n (seed 0; computed once per n) on which
+    :meth:`VerifiedQP.set_static_blocks` compares a structure with the rows it describes."""
+    pts = _CHECK_POINTS.get(n)
+    if pts is None:
+        pts = np.random.default_rng(0).standard_normal(size=(3, n))
+        pts.setflags(write=False)
+        _CHECK_POINTS[n] = pts
+    return pts
+
+
 class VerifiedQP:
     """A strictly convex QP with constant ``H`` and constant rows ``A_static``, solved and verified.
 
@@ -217,6 +231,9 @@ class VerifiedQP:
         16 on a fifth of the steps), each update costing a few tens of µs where DAQP costs milliseconds.
     iter_limit
         DAQP's iteration limit per call.
+    static_blocks
+        ``(select, dense, factored, staged)``: the structure of the constant rows at once, as
+        :meth:`set_static_blocks` takes it (checked the same way), instead of a dense packing first.
 
     Notes
     -----
@@ -243,6 +260,8 @@ class VerifiedQP:
         screening_rounds: int = 3,
         active_set_updates: int = 32,
         iter_limit: int = 2000,
+        static_blocks: tuple[Index | None, Array | None, list[tuple[Array, Array]] | None, StagedRows | None]
+        | None = None,
     ) -> None:
         H = np.asarray(H, dtype=float)
         n = H.shape[0]
@@ -287,9 +306,13 @@ class VerifiedQP:
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
         self._succ: Index | None = None
-        # the kernel's packed data (rampc._kernel): by default the constant rows as one dense block
-        self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [],
-                   self._A[: self.ms] @ self._Hinv)  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
+        ha = self._A[: self.ms] @ self._Hinv  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
+        # the kernel's packed data (rampc._kernel): the structure given, else the constant rows as one dense block
+        if static_blocks is None:
+            self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [], ha)
+        else:
+            self._kf, self._ki = np.zeros(0), np.zeros(0, dtype=np.int64)
+            self._set_static_blocks(*static_blocks, ha=ha)
         # the kernel's outputs (z, Âz, the active set, λ, the report) and work arrays (the active-set solves'
         # cache): views of one float and one int array, one argument each of the MPC's one-call step
         self._wf = np.empty(n + self.m + n + 3 + 2 * n * n + n)
@@ -354,6 +377,12 @@ class VerifiedQP:
         the rows ``D P`` (evaluated as ``D (P z)``; all ``P`` are stacked into one product). Given unnormalised, as
         the rows of ``A_static``; the core normalises them. Checked against ``A_static`` (relative 1e-9 on random
         points): a description that does not reproduce the rows is refused."""
+        o_ha = int(self._ki[_k.Q_OHA])  # the rows' H⁻¹Â_iᵀ do not change (_pack copies them)
+        self._set_static_blocks(select, dense, factored, staged,
+                                ha=self._kf[o_ha : o_ha + self.ms * self.n].reshape(self.ms, self.n))
+
+    def _set_static_blocks(self, select: Index | None, dense: Array | None, factored: list[tuple[Array, Array]] | None,
+                           staged: StagedRows | None, *, ha: Array) -> None:
         n = self.n
         sel = np.zeros(0, dtype=np.intp) if select is None else np.asarray(select, dtype=np.intp).ravel()
         D0 = np.zeros((0, n)) if dense is None else np.asarray(dense, dtype=float).reshape(-1, n)
@@ -374,19 +403,20 @@ class VerifiedQP:
             scaled.append((P, D * sc[o : o + D.shape[0], None]))
             o += D.shape[0]
         kf_old, ki_old = self._kf, self._ki
-        o_ha = int(ki_old[_k.Q_OHA])
-        ha = kf_old[o_ha : o_ha + self.ms * n].reshape(self.ms, n)  # the rows' H⁻¹Â_iᵀ do not change (_pack copies)
         self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled, ha, st_scaled)
-        rng = np.random.default_rng(0)
-        for _ in range(3):
-            z = rng.standard_normal(size=(n,))
-            got = self.row_values(z)[: self.ms]
-            ref = self._A[: self.ms] @ z
-            if not np.allclose(got, ref, rtol=1e-9, atol=1e-9 * (1.0 + float(np.abs(ref).max(initial=0.0)))):
-                self._kf, self._ki = kf_old, ki_old
+        Zc = _check_points(n)  # three fixed random points
+        ref = Zc @ self._A[: self.ms].T
+        got = np.empty_like(ref)
+        for i in range(Zc.shape[0]):
+            got[i] = self.row_values(Zc[i])[: self.ms]
+        err = np.abs(got - ref)
+        tol = 1e-9 * (1.0 + np.abs(ref).max(axis=1, initial=0.0))[:, None] + 1e-9 * np.abs(ref)
+        if not np.all(err <= tol):
+            self._kf, self._ki = kf_old, ki_old
+            if kf_old.size:
                 self._dyn_hinv_view()
-                raise ConfigurationError("set_static_blocks: the blocks do not reproduce the constant rows (largest "
-                                         f"difference {float(np.abs(got - ref).max()):.3g})")
+            raise ConfigurationError("set_static_blocks: the blocks do not reproduce the constant rows (largest "
+                                     f"difference {float(np.max(err)):.3g})")
 
     def _pack(self, sel: Index, sel_sc: Array | None, dense: Array, blocks: list[tuple[Array, Array]],
               ha: Array, staged: StagedRows | None = None) -> None:

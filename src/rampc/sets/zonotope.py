@@ -196,9 +196,10 @@ class Zonotope:
                 normals.append(Vt[-1])
             N = np.array(normals)
         N = N / np.linalg.norm(N, axis=1, keepdims=True)
-        N = np.vstack([N, -N])
-        h = np.atleast_1d(Z.support(N))
-        return N, h
+        # h(±f) = ±fᵀc + Σ_j |fᵀg_j|: the sum once for both signs (the same floating-point values)
+        s = np.abs(N @ G).sum(axis=1)
+        Nc = N @ Z.c
+        return np.vstack([N, -N]), np.concatenate([Nc + s, -Nc + s])
 
     def to_hpolytope(self, max_facets: int = 20000) -> HPolytope:
         """Exact H-representation (per block for a Cartesian product); computed once per set."""
@@ -242,17 +243,24 @@ class Zonotope:
         return HPolytope(np.vstack(Fs), np.concatenate(gs))
 
     def _blocks_are_valid(self) -> bool:
-        seen = np.zeros(self.dim, dtype=bool)
-        for b in self.blocks:
-            idx = np.array(b)
-            if seen[idx].any():
+        """Whether the blocks partition the coordinates and no generator has non-zeros in two blocks."""
+        label = np.full(self.dim, -1, dtype=np.intp)
+        for k, b in enumerate(self.blocks):
+            idx = np.asarray(b, dtype=np.intp)
+            if idx.size == 0 or idx.min() < 0 or idx.max() >= self.dim or (label[idx] >= 0).any() \
+                    or np.unique(idx).size != idx.size:
                 return False
-            seen[idx] = True
-            others = np.setdiff1d(np.arange(self.dim), idx)
-            cols = np.any(self.G[idx] != 0, axis=0)
-            if others.size and np.any(self.G[np.ix_(others, np.flatnonzero(cols))] != 0):
-                return False
-        return bool(seen.all())
+            label[idx] = k
+        if (label < 0).any():
+            return False
+        if self.G.shape[1] == 0:
+            return True
+        nz = self.G != 0  # each generator's non-zeros must carry one block's label
+        lab = label[:, None]
+        lo = np.where(nz, lab, self.dim).min(axis=0)
+        hi = np.where(nz, lab, -1).max(axis=0)
+        used = nz.any(axis=0)
+        return bool(np.all(lo[used] == hi[used]))
 
     def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:
         """Whether ``x ∈ Z``, within ``tol`` (on the facet description of Z)."""
