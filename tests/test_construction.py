@@ -382,7 +382,7 @@ def test_blocks_are_valid_is_the_partition_rule() -> None:
         if rng.random() < 0.15 and len(blocks) > 1:
             blocks = blocks[:-1]  # a coordinate in no block
         if rng.random() < 0.1:
-            blocks = blocks + [blocks[0]]  # a block twice
+            blocks = [*blocks, blocks[0]]  # a block twice
         Z = Zonotope(np.zeros(n), G, tuple(blocks))
         want = rule(Z)
         assert Z._blocks_are_valid() == want

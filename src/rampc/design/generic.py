@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
 from rampc.adaptive.controller import L1AdaptiveController
