@@ -426,3 +426,24 @@ def test_a_singular_condensed_hessian_is_refused() -> None:
     with pytest.raises(ConfigurationError, match="singular"):
         TubeMPC(A, B, np.zeros((2, 2)), np.eye(1), 5, P=np.zeros((2, 2)), **kw)
     TubeMPC(A, B, 1e-6 * np.eye(2), np.eye(1), 5, P=np.zeros((2, 2)), **kw)
+
+
+def test_the_rows_products_by_groups_equal_the_dense_product() -> None:
+    """``H⁻¹Âᵀ`` of the constant rows by groups of rows on their non-zero columns = the dense product (random
+    groups, some touching few columns, some none); a structure whose sizes do not add up is one dense group."""
+    from rampc.mpc.qp import StagedRows, _group_bounds, _rows_times
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        n = int(rng.integers(2, 30))
+        sizes = [int(k) for k in rng.integers(0, 15, size=int(rng.integers(1, 5)))]
+        A = np.vstack([rng.normal(size=(k, n)) * (rng.random(n) < rng.uniform(0.05, 1.0)) for k in sizes] +
+                      [np.zeros((0, n))])
+        X = rng.normal(size=(n, n))
+        bounds = list(np.cumsum([0, *sizes]))
+        got = _rows_times(A, X, bounds)
+        np.testing.assert_allclose(got, A @ X, rtol=1e-13, atol=1e-13 * (1 + np.abs(A @ X).max(initial=0.0)))
+    st = StagedRows(np.eye(2), np.ones((2, 1)), 3, None, np.zeros(4, dtype=np.int64), np.ones((4, 3)))
+    assert _group_bounds(12, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 3, 7, 12]
+    assert _group_bounds(13, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 13]
+    assert _group_bounds(9, None) == [0, 9]

@@ -46,6 +46,8 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from functools import cached_property
+from itertools import pairwise
 from typing import Any, NamedTuple
 
 import daqp
@@ -193,6 +195,38 @@ class StagedRows(NamedTuple):
         return int(st.size)
 
 
+def _group_bounds(ms: int, static_blocks: tuple | None) -> list[int]:
+    """Where the kinds of constant rows of ``static_blocks`` start and end (selected, dense, staged, each factored
+    block), as row offsets; one group without a structure."""
+    if static_blocks is None:
+        return [0, ms]
+    sel, dense, factored, staged = static_blocks
+    sizes = [0 if sel is None else int(np.size(sel)), 0 if dense is None else int(np.shape(dense)[0]),
+             0 if staged is None else int(np.shape(staged.coef)[0])]
+    sizes += [int(np.shape(D)[0]) for _, D in factored or []]
+    bounds = [0]
+    for k in sizes:
+        if k:
+            bounds.append(bounds[-1] + k)
+    if bounds[-1] != ms:  # (the structure is refused by its check; the product is then the dense one)
+        return [0, ms]
+    return bounds
+
+
+def _rows_times(A: Array, X: Array, bounds: list[int]) -> Array:
+    """``A @ X`` by groups of rows ``bounds[i]:bounds[i+1]``, each on the columns where it has non-zeros (the
+    tube's rows −F_Z touch the 6 columns of x_0 of 69): the terms skipped are exact zeros."""
+    out = np.empty((A.shape[0], X.shape[1]))
+    for a, b in pairwise(bounds):
+        blk = A[a:b]
+        cols = np.flatnonzero(blk.any(axis=0))
+        if cols.size * 2 > A.shape[1]:
+            out[a:b] = blk @ X
+        else:
+            out[a:b] = blk[:, cols] @ X[cols]
+    return out
+
+
 _CHECK_POINTS: dict[int, Array] = {}
 
 
@@ -291,7 +325,6 @@ class VerifiedQP:
         # every row normalised; the dynamic block is overwritten at each solve
         self._A = np.zeros((self.m, n))
         self._A[: self.ms] = A_static * static_inv_norm[:, None]
-        self._M_static = self._A[: self.ms] @ self._Rinv  # the constant rows in DAQP's least-distance form
         self._inv_norm = np.ones(self.m)
         self._inv_norm[: self.ms] = static_inv_norm
         self.primal_tol, self.dual_tol, self.stationarity_tol = float(primal_tol), float(dual_tol), float(
@@ -306,7 +339,8 @@ class VerifiedQP:
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
         self._succ: Index | None = None
-        ha = self._A[: self.ms] @ self._Hinv  # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
+        # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric), by groups of rows on the columns they touch
+        ha = _rows_times(self._A[: self.ms], self._Hinv, _group_bounds(self.ms, static_blocks))
         # the kernel's packed data (rampc._kernel): the structure given, else the constant rows as one dense block
         if static_blocks is None:
             self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [], ha)
@@ -618,6 +652,12 @@ class VerifiedQP:
             stat = 0.0
         ok = bool(ok) and stat <= self.stationarity_tol and math.isfinite(stat)
         return KKTReport(primal, dual, comp, stat, ok), az
+
+    @cached_property
+    def _M_static(self) -> Array:
+        """The constant rows in DAQP's least-distance form (``Â R⁻¹``), formed when DAQP is first needed (most
+        controllers never call it: the candidates verify), then kept."""
+        return self._A[: self.ms] @ self._Rinv
 
     def _daqp_solve(self, rows: Index, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Index) -> tuple:
         """DAQP on the given rows in least-distance form (``y = Rz``); a pure function of its arguments."""
