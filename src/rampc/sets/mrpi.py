@@ -165,16 +165,19 @@ def _mrpi_block(
     # The terms A^s G_W in batches (doubling): α(s) = max_i Σ|f_iᵀ A^s G_W| / g_i and
     # M(s) = max_j Σ_{k<s} Σ|(A^k G_W)_j·| (the support of F_s on ±e_j) for the whole batch at once; the first
     # s with α(s) < 1 and α(s)/(1 − α(s))·M(s) ≤ ε ends the recursion.
-    terms = [W.G]  # A^k G_W, k = 0, 1, …
+    terms = np.empty((64, n, W.G.shape[1]))  # A^k G_W, k = 0, 1, … (grown as needed)
+    terms[0] = W.G
     cum = np.abs(W.G).sum(axis=1)  # Σ_{k<s} Σ|(A^k G_W)_j·|, for the next s
     s, batch = 1, 16
     while True:
         hi = min(s + batch, max_s + 1)
-        P = terms[-1]
-        for _ in range(s, hi):
-            P = A @ P
-            terms.append(P)
-        T = np.stack(terms[s:hi])  # A^s G_W … A^(hi−1) G_W: (b, n, m)
+        if hi > terms.shape[0]:
+            grown = np.empty((max(hi, 2 * terms.shape[0]), *terms.shape[1:]))
+            grown[:s] = terms[:s]
+            terms = grown
+        for k in range(s, hi):
+            np.matmul(A, terms[k - 1], out=terms[k])
+        T = terms[s:hi]  # A^s G_W … A^(hi−1) G_W: (b, n, m)
         R = np.abs(T).sum(axis=2)  # the rows' sums of each term
         al = np.max(np.abs(np.einsum("in,bnm->bim", F, T)).sum(axis=2) / g, axis=1)
         C = np.cumsum(np.vstack([cum[None, :], R[:-1]]), axis=0)  # C[b] = Σ_{k<s+b}, summed in order
@@ -194,8 +197,8 @@ def _mrpi_block(
             )
         cum = C[-1] + R[-1]
         s, batch = hi, _next_batch(al, float(Ms[-1]), eps, batch)
-    gens = terms[:s]
-    Z = Zonotope(np.zeros(n), np.hstack(gens) / (1.0 - alpha)).reduced()
+    gens = terms[:s].transpose(1, 0, 2).reshape(n, -1)  # [G_W, A G_W, …, A^(s−1) G_W]
+    Z = Zonotope(np.zeros(n), gens / (1.0 - alpha)).reduced()
     eps_ach = alpha / (1.0 - alpha) * M
     n_before = 0
     if max_generators is not None:

@@ -130,10 +130,12 @@ class Zonotope:
         reduction (remembered: reducing it again returns it)."""
         if self.__dict__.get("_reduced_tol") == tol:
             return self
-        G = self.G[:, np.linalg.norm(self.G, axis=0) > tol * max(1.0, float(np.abs(self.G).max(initial=0)))]
+        norms = np.linalg.norm(self.G, axis=0)
+        keep = norms > tol * max(1.0, float(np.abs(self.G).max(initial=0)))
+        G = self.G[:, keep]
         if G.shape[1] == 0:
             return Zonotope(self.c, G, self.blocks)._mark_reduced(tol)
-        nrm = np.linalg.norm(G, axis=0)
+        nrm = norms[keep]
         U = G / nrm
         # canonical sign: first significant entry positive
         idx = np.argmax(np.abs(U) > 1e-9, axis=0)
