@@ -324,7 +324,7 @@ class VerifiedQP:
         """``1/‖A_i‖`` of the constant rows: bounds passed with ``static_scaled=True`` are pre-multiplied by it."""
         # every row normalised; the dynamic block is overwritten at each solve
         self._A = np.zeros((self.m, n))
-        self._A[: self.ms] = A_static * static_inv_norm[:, None]
+        np.multiply(A_static, static_inv_norm[:, None], out=self._A[: self.ms])
         self._inv_norm = np.ones(self.m)
         self._inv_norm[: self.ms] = static_inv_norm
         self.primal_tol, self.dual_tol, self.stationarity_tol = float(primal_tol), float(dual_tol), float(
@@ -468,7 +468,8 @@ class VerifiedQP:
             return o
 
         o_hinv = put(self._Hinv)
-        o_ha = put(np.vstack([ha, np.zeros((self.md, n))]))
+        o_ha = put(ha)  # followed by room for the dynamic rows' (contiguous in the packing)
+        put(np.zeros(self.md * n))
         o_selsc = put(np.ones(0) if sel_sc is None else sel_sc)
         o_dense = put(dense)
         P = np.vstack([P for P, _ in blocks]) if blocks else np.zeros((0, n))
