@@ -447,3 +447,43 @@ def test_the_rows_products_by_groups_equal_the_dense_product() -> None:
     assert _group_bounds(12, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 3, 7, 12]
     assert _group_bounds(13, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 13]
     assert _group_bounds(9, None) == [0, 9]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_blocks_of_one_shape_share_the_recursion_and_give_each_blocks_own_set(seed: int) -> None:
+    """Blocks of the same shape run the recursion together (one call per term for all of them); each block's s,
+    α and set equal, bit for bit, what the block alone gives — also when their s differ by far (a slow and a fast
+    block) and when blocks of another shape are in between. A block that cannot reach ε names its own numbers."""
+    from rampc.errors import SetComputationError
+
+    rng = np.random.default_rng(seed)
+    shapes = [2, 2, 1, 2, 1]
+    mats, boxes = [], []
+    for n in shapes:
+        M = rng.normal(size=(n, n))
+        mats.append(M * rng.uniform(0.2, 0.97) / max(abs(np.linalg.eigvals(M))))
+        boxes.append(rng.uniform(0.01, 0.5, n))
+    nt = sum(shapes)
+    A = np.zeros((nt, nt))
+    o = 0
+    for M in mats:
+        A[o : o + M.shape[0], o : o + M.shape[0]] = M
+        o += M.shape[0]
+    res = mrpi_outer(A, Zonotope.box(np.concatenate(boxes)), 1e-3)
+    alone = [mrpi_outer(M, Zonotope.box(w), 1e-3) for M, w in zip(mats, boxes, strict=True)]
+    o = 0
+    for r in alone:
+        n = r.Z.dim
+        cols = np.flatnonzero(np.any(res.Z.G[o : o + n] != 0, axis=0))
+        assert np.array_equal(res.Z.G[o : o + n][:, cols], r.Z.G)
+        o += n
+    assert res.s == max(r.s for r in alone) and res.alpha == max(r.alpha for r in alone)
+    assert res.certified
+    slow = np.array([[0.999, 0.0], [0.001, 0.998]])  # a block of the same shape that needs far more terms
+    A2 = np.zeros((4, 4))
+    A2[:2, :2], A2[2:, 2:] = mats[0], slow
+    with pytest.raises(SetComputationError, match=r"within s = 300 terms: α\(s\) = 0\.7") as e:
+        mrpi_outer(A2, Zonotope.box([0.1, 0.1, 0.1, 0.1]), 1e-6, max_terms=300)
+    with pytest.raises(SetComputationError) as e1:
+        mrpi_outer(slow, Zonotope.box([0.1, 0.1]), 1e-6, max_terms=300)
+    assert str(e.value) == str(e1.value)

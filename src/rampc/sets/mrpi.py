@@ -153,50 +153,70 @@ def _facets_of(W: Zonotope) -> tuple[Array, Array]:
     return F, g
 
 
-def _mrpi_block(
-    A: Array, W: Zonotope, eps: float, max_s: int, max_generators: int | None
-) -> tuple[Zonotope, int, float, float, int]:
-    n = A.shape[0]
+def _checked_facets(W: Zonotope) -> tuple[Array, Array]:
     F, g = _facets_of(W)
     if np.any(g <= 0):
         raise ConfigurationError("W must contain the origin in its interior (every facet offset > 0)")
     if np.any(np.abs(W.c) > 0):
         raise ConfigurationError("W must be centred at the origin for the mRPI approximation")
-    # The terms A^s G_W in batches (doubling): α(s) = max_i Σ|f_iᵀ A^s G_W| / g_i and
-    # M(s) = max_j Σ_{k<s} Σ|(A^k G_W)_j·| (the support of F_s on ±e_j) for the whole batch at once; the first
-    # s with α(s) < 1 and α(s)/(1 − α(s))·M(s) ≤ ε ends the recursion.
-    terms = np.empty((64, n, W.G.shape[1]))  # A^k G_W, k = 0, 1, … (grown as needed)
-    terms[0] = W.G
-    cum = np.abs(W.G).sum(axis=1)  # Σ_{k<s} Σ|(A^k G_W)_j·|, for the next s
+    return F, g
+
+
+def _mrpi_recursion(A: Array, G: Array, F: Array, g: Array, eps: float, max_s: int
+                    ) -> tuple[Array, Array, Array, Array]:
+    """The recursion of Raković et al. (2005) for B blocks of the same shape at once: ``A`` (B, n, n), W's
+    generators ``G`` (B, n, m) and facet rows ``F`` (B, f, n), ``g`` (B, f). Returns per block the first s with
+    ``α(s) < 1`` and ``α(s)/(1 − α(s))·M(s) ≤ ε``, α(s), M(s), and the terms ``A^k G_W`` (B, ≥ s, n, m).
+
+    The terms ``A^s G_W`` in batches: ``α(s) = max_i Σ|f_iᵀ A^s G_W| / g_i`` and
+    ``M(s) = max_j Σ_{k<s} Σ|(A^k G_W)_j·|`` (the support of F_s on ±e_j) for the whole batch at once. The blocks
+    share the calls (each value is the one the block alone gives: the same products and sums, per block); a
+    block keeps the first s it meets, the batches go on until every block has one."""
+    nb, n, m = G.shape
+    terms = np.empty((nb, 64, n, m))  # A^k G_W, k = 0, 1, … (grown as needed)
+    terms[:, 0] = G
+    cum = np.abs(G).sum(axis=2)  # Σ_{k<s} Σ|(A^k G_W)_j·|, for the next s
+    s_out = np.zeros(nb, dtype=np.intp)
+    a_out, m_out = np.zeros(nb), np.zeros(nb)
     s, batch = 1, 16
     while True:
         hi = min(s + batch, max_s + 1)
-        if hi > terms.shape[0]:
-            grown = np.empty((max(hi, 2 * terms.shape[0]), *terms.shape[1:]))
-            grown[:s] = terms[:s]
+        if hi > terms.shape[1]:
+            grown = np.empty((nb, max(hi, 2 * terms.shape[1]), n, m))
+            grown[:, :s] = terms[:, :s]
             terms = grown
         for k in range(s, hi):
-            np.matmul(A, terms[k - 1], out=terms[k])
-        T = terms[s:hi]  # A^s G_W … A^(hi−1) G_W: (b, n, m)
-        R = np.abs(T).sum(axis=2)  # the rows' sums of each term
-        al = np.max(np.abs(np.einsum("in,bnm->bim", F, T)).sum(axis=2) / g, axis=1)
-        C = np.cumsum(np.vstack([cum[None, :], R[:-1]]), axis=0)  # C[b] = Σ_{k<s+b}, summed in order
-        Ms = np.max(C, axis=1)
+            np.matmul(A, terms[:, k - 1], out=terms[:, k])
+        T = terms[:, s:hi]  # A^s G_W … A^(hi−1) G_W: (B, b, n, m)
+        R = np.abs(T).sum(axis=3)  # the rows' sums of each term
+        al = np.max(np.abs(np.einsum("xin,xbnm->xbim", F, T)).sum(axis=3) / g[:, None, :], axis=2)
+        C = np.cumsum(np.concatenate([cum[:, None, :], R[:, :-1]], axis=1), axis=1)  # C[b] = Σ_{k<s+b}, in order
+        Ms = np.max(C, axis=2)
         with np.errstate(divide="ignore", invalid="ignore"):
             ok = (al < 1.0) & (al / (1.0 - al) * Ms <= eps)
-        if ok.any():
-            j = int(np.argmax(ok))
-            s, alpha, M = s + j, float(al[j]), float(Ms[j])
-            break
+        todo = np.flatnonzero(s_out == 0)
+        for x in todo:
+            if ok[x].any():
+                j = int(np.argmax(ok[x]))
+                s_out[x], a_out[x], m_out[x] = s + j, al[x, j], Ms[x, j]
+        todo = np.flatnonzero(s_out == 0)
+        if todo.size == 0:
+            return s_out, a_out, m_out, terms
         if hi > max_s:
-            a_l, M_l = float(al[-1]), float(Ms[-1])
+            x = int(todo[0])
+            a_l, M_l = float(al[x, -1]), float(Ms[x, -1])
             ach = a_l / (1.0 - a_l) * M_l if a_l < 1 else np.inf
             raise SetComputationError(
                 f"mRPI approximation did not reach ε = {eps:.3g} within s = {max_s} terms: α(s) = {a_l:.4g}, "
                 f"ε achieved = {ach:.4g}. Raise max_terms or ε, or use a faster ancillary gain K."
             )
-        cum = C[-1] + R[-1]
-        s, batch = hi, _next_batch(al, float(Ms[-1]), eps, batch)
+        cum = C[:, -1] + R[:, -1]
+        s, batch = hi, max(_next_batch(al[x], float(Ms[x, -1]), eps, batch) for x in todo)
+
+
+def _mrpi_finish(A: Array, W: Zonotope, terms: Array, s: int, alpha: float, M: float, max_generators: int | None
+                 ) -> tuple[Zonotope, int, float, float, int]:
+    n = A.shape[0]
     gens = terms[:s].transpose(1, 0, 2).reshape(n, -1)  # [G_W, A G_W, …, A^(s−1) G_W]
     Z = Zonotope(np.zeros(n), gens / (1.0 - alpha)).reduced()
     eps_ach = alpha / (1.0 - alpha) * M
@@ -356,12 +376,29 @@ def mrpi_outer(
         )
     if not (epsilon > 0):
         raise ConfigurationError(f"epsilon must be > 0; got {epsilon}")
-    parts, smax, amax, emax, nred = [], 0, 0.0, 0.0, 0
-    order: list[int] = []
+    # the blocks (coupled by A or by W's generators), their W and facet rows; the recursion runs once for the
+    # blocks of the same shape (the quadrotor's three axes)
+    blocks = []
     for idx in _blocks(A, W):
         cols = np.flatnonzero(np.any(W.G[idx] != 0, axis=0))
         Wb = Zonotope(W.c[idx], W.G[np.ix_(idx, cols)])
-        Zb, s, a, e, nb = _mrpi_block(A[np.ix_(idx, idx)], Wb, epsilon, max_terms, max_generators)
+        blocks.append((idx, A[np.ix_(idx, idx)], Wb, *_checked_facets(Wb)))
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for q, (_idx, _Ab, Wb, F, _g) in enumerate(blocks):
+        groups.setdefault((Wb.dim, Wb.n_generators, F.shape[0]), []).append(q)
+    found: dict[int, tuple[int, float, float, Array]] = {}
+    for members in groups.values():
+        s_, a_, M_, T_ = _mrpi_recursion(np.stack([blocks[q][1] for q in members]),
+                                         np.stack([blocks[q][2].G for q in members]),
+                                         np.stack([blocks[q][3] for q in members]),
+                                         np.stack([blocks[q][4] for q in members]), epsilon, max_terms)
+        for x, q in enumerate(members):
+            found[q] = (int(s_[x]), float(a_[x]), float(M_[x]), T_[x])
+    parts, smax, amax, emax, nred = [], 0, 0.0, 0.0, 0
+    order: list[int] = []
+    for q, (idx, Ab, Wb, _F, _g) in enumerate(blocks):
+        s, a, M, T = found[q]
+        Zb, s, a, e, nb = _mrpi_finish(Ab, Wb, T, s, a, M, max_generators)
         nred += nb
         parts.append(Zb)
         order.extend(idx.tolist())
