@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
@@ -163,7 +163,7 @@ def _checked_facets(W: Zonotope) -> tuple[Array, Array]:
 
 
 def _mrpi_recursion(A: Array, G: Array, F: Array, g: Array, eps: float, max_s: int
-                    ) -> tuple[Array, Array, Array, Array]:
+                    ) -> tuple[NDArray[np.intp], Array, Array, Array]:
     """The recursion of Raković et al. (2005) for B blocks of the same shape at once: ``A`` (B, n, n), W's
     generators ``G`` (B, n, m) and facet rows ``F`` (B, f, n), ``g`` (B, f). Returns per block the first s with
     ``α(s) < 1`` and ``α(s)/(1 − α(s))·M(s) ≤ ε``, α(s), M(s), and the terms ``A^k G_W`` (B, ≥ s, n, m).
@@ -203,8 +203,8 @@ def _mrpi_recursion(A: Array, G: Array, F: Array, g: Array, eps: float, max_s: i
         if todo.size == 0:
             return s_out, a_out, m_out, terms
         if hi > max_s:
-            x = int(todo[0])
-            a_l, M_l = float(al[x, -1]), float(Ms[x, -1])
+            first = int(todo[0])
+            a_l, M_l = float(al[first, -1]), float(Ms[first, -1])
             ach = a_l / (1.0 - a_l) * M_l if a_l < 1 else np.inf
             raise SetComputationError(
                 f"mRPI approximation did not reach ε = {eps:.3g} within s = {max_s} terms: α(s) = {a_l:.4g}, "
