@@ -54,7 +54,7 @@ _EMPTY_I = np.zeros(0, dtype=np.int64)  # a cold start's active set
 _NO_HP = np.zeros((0, 0))  # the kernel's half-plane arguments when there are none
 _NO_B = np.zeros(0)
 _F8 = np.dtype(np.float64)
-# the largest Gram table of the half-plane rows packed (entries: (N+1)² nx²; 16 MB), LinearMPC._pack_gram_table
+# the largest Gram table of the half-plane rows packed (entries: (N+1)² nx²; 16 MB), LinearMPC._gram_table
 _GRAM_TABLE_LIMIT = 2_000_000
 
 FailurePolicy = Literal["raise", "hold", "ancillary", "recover"]
@@ -716,6 +716,9 @@ class LinearMPC:
             parts.append(flat)
             offs.append(pos)
             pos += flat.size
+        gram = self._gram_table(MxH)
+        if gram is not None:
+            parts.append(gram)
         self._mf = np.concatenate(parts)
         nsep = 2**nx if nx <= 12 else 0  # the support's separability, decided once per column pattern (−1: not yet)
         ib = _k.M_HEADER + nsep  # the blocks of G_zu: headers (rows, columns, their index offsets, values), indices
@@ -732,7 +735,7 @@ class LinearMPC:
                            self._nz_rows, ns, self._s0, int(self.tube), ZG.shape[1], int(self._z_centred))
         mi[_k.M_OGZU : _k.M_NSEP] = offs[:-3]
         mi[_k.M_OHMXHP], mi[_k.M_OGMHP], mi[_k.M_OK] = offs[-3], offs[-2], offs[-1]
-        mi[_k.M_OTHP] = self._pack_gram_table(MxH)
+        mi[_k.M_OTHP] = pos if gram is not None else -1
         mi[_k.M_NSEP], mi[_k.M_OSEP] = nsep, _k.M_HEADER
         mi[_k.M_NGB], mi[_k.M_IGB] = len(gzu_blocks), ib
         mi[ib + 4 : ib + 5 * len(gzu_blocks) : 5] += offs[0]  # the blocks' values in mf
@@ -753,21 +756,18 @@ class LinearMPC:
         self._dyn_zero = False
         self._fills_seen = -1
 
-    def _pack_gram_table(self, MxH: Array) -> int:
+    def _gram_table(self, MxH: Array) -> Array | None:
         """The half-plane rows' Gram table ``T[q, p, r, t] = (M_x,r H⁻¹ M_x,tᵀ)_{qp}`` (per pair of states, a
-        matrix over pairs of stages; ``MxH`` = ``M_x,i H⁻¹`` per stage, as packed) appended to the packed data;
-        returns its offset, or −1 when it would exceed ``_GRAM_TABLE_LIMIT`` entries (the solves then take the
-        rows' dense forms). With it an active-set solve forms the Gram entry of two half-plane rows
+        matrix over pairs of stages; ``MxH`` = ``M_x,i H⁻¹`` per stage, as packed), flat, to be appended to the
+        packed data; None when it would exceed ``_GRAM_TABLE_LIMIT`` entries (the solves then take the rows'
+        dense forms). With it an active-set solve forms the Gram entry of two half-plane rows
         ``c_rᵀ T[:, :, r, t] c_t`` from their coefficients (``_kernel._gram_col``) instead of building the rows in
         z and an ``O(n)`` product per entry."""
         ns, nx = self._Mx_hp.shape[0], self.nx
         if (ns * nx) ** 2 > _GRAM_TABLE_LIMIT or ns == 0:
-            return -1
+            return None
         G = MxH.reshape(ns * nx, -1) @ self._Mx_hp.reshape(ns * nx, -1).T  # ((r, q), (t, p))
-        T = np.ascontiguousarray(G.reshape(ns, nx, ns, nx).transpose(1, 3, 0, 2))
-        off = self._mf.size
-        self._mf = np.concatenate((self._mf, T.ravel()))
-        return off
+        return np.ascontiguousarray(G.reshape(ns, nx, ns, nx).transpose(1, 3, 0, 2)).ravel()
 
     def __getstate__(self) -> dict[str, Any]:
         # views of the packed data and the kernel's argument tuple: rebuilt on a copy (pickle, deepcopy), so that
