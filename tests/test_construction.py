@@ -447,6 +447,12 @@ def test_the_rows_products_by_groups_equal_the_dense_product() -> None:
     assert _group_bounds(12, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 3, 7, 12]
     assert _group_bounds(13, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 13]
     assert _group_bounds(9, None) == [0, 9]
+    assert _group_bounds(9, (None, None, None, "not staged rows")) == [0, 9]  # refused later, by its check
+    from rampc.errors import ConfigurationError
+    from rampc.mpc.qp import VerifiedQP
+
+    with pytest.raises(ConfigurationError, match="describe 0 rows"):
+        VerifiedQP(np.eye(2), np.eye(2), 0, static_blocks=(None, None, None, None))
 
 
 @pytest.mark.parametrize("seed", range(8))

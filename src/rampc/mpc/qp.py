@@ -200,10 +200,13 @@ def _group_bounds(ms: int, static_blocks: tuple | None) -> list[int]:
     block), as row offsets; one group without a structure."""
     if static_blocks is None:
         return [0, ms]
-    sel, dense, factored, staged = static_blocks
-    sizes = [0 if sel is None else int(np.size(sel)), 0 if dense is None else int(np.shape(dense)[0]),
-             0 if staged is None else int(np.shape(staged.coef)[0])]
-    sizes += [int(np.shape(D)[0]) for _, D in factored or []]
+    try:  # (a malformed structure is refused by set_static_blocks with its own message)
+        sel, dense, factored, staged = static_blocks
+        sizes = [0 if sel is None else int(np.size(sel)), 0 if dense is None else int(np.shape(dense)[0]),
+                 0 if staged is None else int(np.shape(staged.coef)[0])]
+        sizes += [int(np.shape(D)[0]) for _, D in factored or []]
+    except (AttributeError, TypeError, ValueError, IndexError):
+        return [0, ms]
     bounds = [0]
     for k in sizes:
         if k:
