@@ -189,7 +189,7 @@ def _mrpi_recursion(A: Array, G: Array, F: Array, g: Array, eps: float, max_s: i
             np.matmul(A, terms[:, k - 1], out=terms[:, k])
         T = terms[:, s:hi]  # A^s G_W … A^(hi−1) G_W: (B, b, n, m)
         R = np.abs(T).sum(axis=3)  # the rows' sums of each term
-        al = np.max(np.abs(np.einsum("xin,xbnm->xbim", F, T)).sum(axis=3) / g[:, None, :], axis=2)
+        al = np.max(np.abs(np.matmul(F[:, None], T)).sum(axis=3) / g[:, None, :], axis=2)  # f_iᵀ A^s G_W
         C = np.cumsum(np.concatenate([cum[:, None, :], R[:, :-1]], axis=1), axis=1)  # C[b] = Σ_{k<s+b}, in order
         Ms = np.max(C, axis=2)
         with np.errstate(divide="ignore", invalid="ignore"):
