@@ -493,3 +493,24 @@ def test_blocks_of_one_shape_share_the_recursion_and_give_each_blocks_own_set(se
     with pytest.raises(SetComputationError) as e1:
         mrpi_outer(slow, Zonotope.box([0.1, 0.1]), 1e-6, max_terms=300)
     assert str(e.value) == str(e1.value)
+
+
+def test_certify_on_the_paired_facets_equals_every_facet_written_out() -> None:
+    """The certificate takes the generator sums once per pair ±f of Z's facets; the same value as
+    ``min_f h_Z(f) − h_{A_K Z}(f) − h_W(f)`` over every facet of the H-representation, to rounding (random sets,
+    centred or not, product sets with blocks); mismatched dimensions are refused."""
+    from rampc.errors import ConfigurationError
+
+    rng = np.random.default_rng(6)
+    for t in range(600):
+        n = int(rng.integers(1, 4))
+        Z = Zonotope(rng.normal(size=n) * (t % 2), rng.normal(size=(n, int(rng.integers(n, n + 5)))))
+        if t % 5 == 0:
+            Z = Zonotope.product([Z, Zonotope.box(rng.uniform(0.1, 1.0, 2))])
+        A = rng.normal(size=(Z.dim, Z.dim)) * 0.5
+        W = Zonotope(rng.normal(size=Z.dim) * 0.1 * (t % 3 == 0), rng.normal(size=(Z.dim, 2)) * 0.1)
+        H = Z.to_hpolytope()
+        ref = float(np.min(H.g - (np.atleast_1d(Z.linear_map(A).support(H.F)) + np.atleast_1d(W.support(H.F)))))
+        assert certify(A, W, Z) == pytest.approx(ref, rel=1e-12, abs=1e-14)
+    with pytest.raises(ConfigurationError, match="do not match"):
+        certify(np.eye(2), Zonotope.box([0.1]), Zonotope.box([1.0, 1.0]))

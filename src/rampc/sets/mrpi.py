@@ -297,10 +297,19 @@ def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> floa
         The margin; ``≥ −tol`` ⇔ ``A_K Z ⊕ W ⊆ Z``.
     """
     A = as_matrix("A_K", A_K)
-    H = Z.to_hpolytope()
-    FA = H.F @ A  # h_{A_K Z}(f) = h_Z(A_Kᵀ f)
-    lhs = support_by_pattern(FA, Z.c, Z.G) + np.atleast_1d(W.support(H.F))
-    return float(np.min(H.g - lhs))
+    if A.shape != (Z.dim, Z.dim) or W.dim != Z.dim:
+        raise ConfigurationError(f"certify: A_K {A.shape}, W in R^{W.dim} and Z in R^{Z.dim} do not match")
+    # Z's facets come in opposite pairs ±f (Z.paired_facets: lo ≤ fᵀx ≤ up): the generator sums Σ_j |fᵀM g_j| are
+    # those of −f, only the centre terms change sign (the same values as on every facet written out)
+    F, lo, up = Z.paired_facets()
+    FA = F @ A  # h_{A_K Z}(f) = h_Z(A_Kᵀ f)
+    s_az = support_by_pattern(FA, np.zeros(Z.dim), Z.G)
+    l_az = FA @ Z.c
+    s_w = np.abs(F @ W.G).sum(axis=1)
+    l_w = F @ W.c
+    m_up = up - ((l_az + s_az) + (l_w + s_w))
+    m_lo = -lo - ((-l_az + s_az) + (-l_w + s_w))
+    return float(min(np.min(m_up, initial=np.inf), np.min(m_lo, initial=np.inf)))
 
 
 def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
