@@ -229,6 +229,15 @@ def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
     return Phi, Gam
 
 
+def _block_diagonal(M: Array, k: int) -> Array:
+    """``k`` copies of the square ``M`` on the diagonal (``kron(I_k, M)`` without its products)."""
+    n = M.shape[0]
+    out = np.zeros((k * n, k * n))
+    i = np.arange(k)
+    out.reshape(k, n, k, n)[i, :, i, :] = M
+    return out
+
+
 def _blocks(G: Array) -> list[tuple[Index, Index]]:
     """The connected components of the non-zeros of ``G``: (rows, columns) of each block (rows or columns
     without a non-zero belong to none), so that ``G x`` is the sum of its dense blocks' products. In the order
@@ -513,9 +522,9 @@ class LinearMPC:
         self.nz = nz = nU + (nx if self.tube else 0) + nth
         Mx = np.hstack([Gam, Phi, np.zeros((Phi.shape[0], nth))]) if self.tube else Gam
         Mu = np.hstack([np.eye(nU), np.zeros((nU, nz - nU))])
-        Qb = np.kron(np.eye(N + 1), self.Q)
+        Qb = _block_diagonal(self.Q, N + 1)
         Qb[N * nx :, N * nx :] = self.P
-        Rb = np.kron(np.eye(N), self.R)
+        Rb = _block_diagonal(self.R, N)
         self._Mx = Mx
         Mx_stage = Mx.reshape(N + 1, nx, nz)
         self._L1 = Mx.T @ Qb
@@ -535,9 +544,10 @@ class LinearMPC:
         self._Bpinv: Array = np.asarray(np.linalg.pinv(self.B), dtype=float)
         # the default feed-forward u^r = B⁺(r_{i+1} − A r_i) as a matrix on the stacked window
         Fff = np.zeros((nU, (N + 1) * nx))
-        for i in range(N):
-            Fff[i * nu : (i + 1) * nu, (i + 1) * nx : (i + 2) * nx] = self._Bpinv
-            Fff[i * nu : (i + 1) * nu, i * nx : (i + 1) * nx] = -self._Bpinv @ self.A
+        F4 = Fff.reshape(N, nu, N + 1, nx)  # a view: block (i, j) of the stages
+        stg = np.arange(N)
+        F4[stg, :, stg + 1, :] = self._Bpinv
+        F4[stg, :, stg, :] = -self._Bpinv @ self.A
         self._Lff = -(self._L1 + self._L2 @ Fff)
         self._Loff = np.zeros((nz, (N + 1) * nx))  # the offset cost's linear term −M_xᵀ T r_N
         if self.terminal is not None:
@@ -559,7 +569,7 @@ class LinearMPC:
         F, g = self.X_t.F, self.X_t.g
         finite = np.isfinite(g)
         Fp, glo, gup = paired_rows(F[finite], g[finite])
-        rows_x = np.vstack([Fp @ Mx_stage[i] for i in self._stages]) if Fp.size else np.zeros((0, nz))
+        rows_x = np.matmul(Fp, Mx_stage[self._stages]).reshape(-1, nz) if Fp.size else np.zeros((0, nz))
         self._x_up0 = np.tile(gup, ns_stage)
         self._x_lo0 = np.tile(glo, ns_stage)
         self._x_rhs = (
