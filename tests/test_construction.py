@@ -453,6 +453,10 @@ def test_the_rows_products_by_groups_equal_the_dense_product() -> None:
 
     with pytest.raises(ConfigurationError, match="describe 0 rows"):
         VerifiedQP(np.eye(2), np.eye(2), 0, static_blocks=(None, None, None, None))
+    with pytest.raises(ConfigurationError, match="StagedRows or None; got str"):
+        VerifiedQP(np.eye(2), np.eye(2), 0, static_blocks=(None, None, None, "not staged rows"))
+    with pytest.raises(ConfigurationError, match="StagedRows or None; got tuple"):
+        VerifiedQP(np.eye(2), np.eye(2), 0).set_static_blocks(None, None, None, (1, 2))
 
 
 @pytest.mark.parametrize("seed", range(8))

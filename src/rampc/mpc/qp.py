@@ -424,6 +424,9 @@ class VerifiedQP:
         sel = np.zeros(0, dtype=np.intp) if select is None else np.asarray(select, dtype=np.intp).ravel()
         D0 = np.zeros((0, n)) if dense is None else np.asarray(dense, dtype=float).reshape(-1, n)
         blocks = [(np.asarray(P, dtype=float).reshape(-1, n), np.asarray(D, dtype=float)) for P, D in factored or []]
+        if staged is not None and not isinstance(staged, StagedRows):
+            raise ConfigurationError("set_static_blocks: staged must be a StagedRows or None; got "
+                                     f"{type(staged).__name__}")
         nst = 0 if staged is None else staged.check(n)
         rows = sel.size + D0.shape[0] + nst + sum(D.shape[0] for _, D in blocks)
         if rows != self.ms or any(D.shape[1] != P.shape[0] for P, D in blocks) or (sel >= n).any() or (sel < 0).any():
