@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
 from rampc.adaptive.controller import L1AdaptiveController
@@ -510,17 +511,7 @@ def _half_widths(gamma: ArrayLike | Zonotope | None) -> Array | None:
 def stacked_ideal_model(controllers: Sequence[L1AdaptiveController]) -> tuple[Array, Array]:
     """Block-diagonal ``(A, B)`` of the ideal models (15) of ``controllers`` (in axis order)."""
     mats = [c.ideal_model for c in controllers]
-    return _block_diag([m[0] for m in mats]), _block_diag([m[1] for m in mats])
-
-
-def _block_diag(parts: list[Array]) -> Array:
-    """``scipy.linalg.block_diag`` of 2-D float arrays (without its input handling: a few per build)."""
-    out = np.zeros((sum(p.shape[0] for p in parts), sum(p.shape[1] for p in parts)))
-    r = c = 0
-    for p in parts:
-        out[r : r + p.shape[0], c : c + p.shape[1]] = p
-        r, c = r + p.shape[0], c + p.shape[1]
-    return out
+    return sla.block_diag(*[m[0] for m in mats]), sla.block_diag(*[m[1] for m in mats])
 
 
 def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,

@@ -390,16 +390,12 @@ def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
     if poles.size != n:
         raise ConfigurationError(f"place_poles needs {n} poles; got {poles.size}")
     Mc = controllability_matrix(A, b)
-    sv = np.linalg.svd(Mc, compute_uv=False)  # numpy.linalg.matrix_rank's rule: σ_i > σ_max·n·eps
-    rank = int(np.count_nonzero(sv > sv.max(initial=0.0) * n * np.finfo(float).eps))
+    rank = int(np.linalg.matrix_rank(Mc))
     if rank < n:
         raise DesignConditionError(
             f"(A, b) is not controllable (controllability matrix rank {rank} < {n}); the poles cannot be placed"
         )
-    coeffs = np.ones(1, dtype=complex)  # Π (s − p_i), as numpy.poly forms it (then its real part)
-    for p in poles:
-        coeffs = np.convolve(coeffs, np.array([1, -p], dtype=complex), mode="full")
-    coeffs = coeffs.real
+    coeffs = np.real(np.poly(poles))
     phi = np.zeros((n, n))
     eye = np.eye(n)
     for c in coeffs:

@@ -46,6 +46,7 @@ from rampc.mpc.qp import (
     VerifiedQP,
     csr_rows,
 )
+from rampc.sets.mrpi import components
 from rampc.sets.polytope import HPolytope, paired_rows
 from rampc.sets.tracking import TrackingSet, cached_tracking_set
 from rampc.sets.zonotope import Zonotope
@@ -241,24 +242,16 @@ def _block_diagonal(M: Array, k: int) -> Array:
 def _blocks(G: Array) -> list[tuple[Index, Index]]:
     """The connected components of the non-zeros of ``G``: (rows, columns) of each block (rows or columns
     without a non-zero belong to none), so that ``G x`` is the sum of its dense blocks' products. In the order
-    of their first row, rows and columns ascending.
-
-    By label propagation: every row starts with its own index; each column takes the smallest label of its
-    rows, each row the smallest of its columns', until nothing changes; a block's label is then its first row."""
+    of their first row, rows and columns ascending: rows that share a column are linked
+    (:func:`rampc.sets.mrpi.components` of that graph)."""
     nzp = G != 0
-    live = nzp.any(axis=1)
-    if not live.any():
-        return []
-    nr = G.shape[0]
-    lab = np.arange(nr)
-    while True:
-        cmin = np.where(nzp, lab[:, None], nr).min(axis=0)  # per column: the smallest label of its rows
-        new = np.minimum(lab, np.where(nzp, cmin[None, :], nr).min(axis=1))
-        if np.array_equal(new, lab):
-            break
-        lab = new
-    return [(np.flatnonzero((lab == c) & live).astype(np.int64), np.flatnonzero(cmin == c).astype(np.int64))
-            for c in np.unique(lab[live])]
+    live = np.flatnonzero(nzp.any(axis=1))
+    P = nzp[live].astype(np.float64)
+    out = []
+    for comp in components((P @ P.T) > 0):  # (0/1 products: exact counts of the shared columns)
+        rows = live[comp]
+        out.append((rows.astype(np.int64), np.flatnonzero(nzp[rows].any(axis=0)).astype(np.int64)))
+    return out
 
 
 def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:

@@ -129,28 +129,15 @@ def hausdorff_inf_outer(Zo: Zonotope, Z: Zonotope) -> float:
 def _facets_of(W: Zonotope) -> tuple[Array, Array]:
     """Rows ``F x ≤ g`` of W that contain its facets (for ``α(s) = max_i h_{A^s W}(f_i) / g_i``: rows that are not
     facets, or repeated ones, leave that maximum unchanged, since ``h_{A^s W}(f) ≤ α h_W(f)`` holds for every f
-    once it holds on the facets). In 1-D and 2-D the rows come straight from the generators (a 2-D zonotope's
-    facet normals are its generators turned by 90°); otherwise the exact H-representation."""
-    if W.dim == 1:
-        F = np.array([[1.0], [-1.0]])
-    elif W.dim == 2:
-        G = W.G
-        N = np.stack([-G[1], G[0]], axis=1)
-        nrm = np.sqrt(np.einsum("ij,ij->i", N, N))
-        keep = nrm > 1e-12 * max(1.0, float(np.abs(G).max(initial=0.0)))
-        if np.count_nonzero(keep) < 2:  # degenerate: the H-representation says so (SetComputationError)
-            H = W.to_hpolytope()
-            return H.F, H.g
-        N = N[keep] / nrm[keep, None]
-        F = np.vstack([N, -N])
-    else:
-        H = W.to_hpolytope()
-        return H.F, H.g
-    g = F @ W.c + np.abs(F @ W.G).sum(axis=1)
-    if not np.all(g > 0):  # degenerate, or the origin not inside: the exact H-representation reports which
-        H = W.to_hpolytope()
-        return H.F, H.g
-    return F, g
+    once it holds on the facets). In 1-D and 2-D the facets of W's generators as they are (no reduction: a 2-D
+    zonotope's facet normals are its generators turned by 90°); otherwise, or when those rows do not describe a
+    full-dimensional set with the origin inside, the exact H-representation (and its errors)."""
+    if W.dim <= 2 and W.dim <= W.n_generators <= 10000:  # (2p facet rows: within to_hpolytope's max_facets)
+        F, g = W._facets_dense(20000, reduce=False)
+        if F.shape[0] >= 2 * W.dim and np.all(g > 0):
+            return F, g
+    H = W.to_hpolytope()
+    return H.F, H.g
 
 
 def _checked_facets(W: Zonotope) -> tuple[Array, Array]:

@@ -159,9 +159,11 @@ class Zonotope:
         self.__dict__["_reduced_tol"] = tol
         return self
 
-    def _facets_dense(self, max_facets: int) -> tuple[Array, Array]:
+    def _facets_dense(self, max_facets: int, reduce: bool = True) -> tuple[Array, Array]:
+        """``(F, g)`` with the facets ``F x ≤ g`` of the set, ``F = [N; −N]``. ``reduce=False`` takes the
+        generators as they are (parallel ones give repeated rows: a valid description, not a minimal one)."""
         n = self.dim
-        Z = self.reduced()
+        Z = self.reduced() if reduce else self
         G = Z.G
         p = G.shape[1]
         if n == 1:
