@@ -430,8 +430,11 @@ def test_a_singular_condensed_hessian_is_refused() -> None:
 
 def test_the_rows_products_by_groups_equal_the_dense_product() -> None:
     """``H⁻¹Âᵀ`` of the constant rows by groups of rows on their non-zero columns = the dense product (random
-    groups, some touching few columns, some none); a structure whose sizes do not add up is one dense group."""
-    from rampc.mpc.qp import StagedRows, _group_bounds, _rows_times
+    groups, some touching few columns, some none); so is what a tube MPC's QP core packs from the kinds of rows
+    its structure names; a structure whose sizes do not add up is refused."""
+    from rampc import _kernel as K
+    from rampc.mpc import TubeMPC
+    from rampc.mpc.qp import _rows_times
 
     rng = np.random.default_rng(5)
     for _ in range(200):
@@ -443,11 +446,15 @@ def test_the_rows_products_by_groups_equal_the_dense_product() -> None:
         bounds = list(np.cumsum([0, *sizes]))
         got = _rows_times(A, X, bounds)
         np.testing.assert_allclose(got, A @ X, rtol=1e-13, atol=1e-13 * (1 + np.abs(A @ X).max(initial=0.0)))
-    st = StagedRows(np.eye(2), np.ones((2, 1)), 3, None, np.zeros(4, dtype=np.int64), np.ones((4, 3)))
-    assert _group_bounds(12, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 3, 7, 12]
-    assert _group_bounds(13, (np.arange(3), None, [(np.eye(2), np.ones((5, 2)))], st)) == [0, 13]
-    assert _group_bounds(9, None) == [0, 9]
-    assert _group_bounds(9, (None, None, None, "not staged rows")) == [0, 9]  # refused later, by its check
+    A2, B2 = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    mpc = TubeMPC(A2, B2, np.eye(2), np.eye(1), 8, W=Zonotope.box([1e-3, 1e-3]), K=np.array([[-10.0, -5.0]]),
+                  state_constraints=HPolytope.box([-1.0, -2.0], [1.0, 2.0]), input_lower=[-1.0], input_upper=[1.0])
+    qp = mpc.qp
+    o = int(qp._ki[K.Q_OHA])
+    packed = qp._kf[o : o + qp.ms * qp.n].reshape(qp.ms, qp.n)
+    dense = qp._A[: qp.ms] @ qp._Hinv
+    assert mpc._nz_rows > 0 and mpc._nx_rows > 0 and mpc._nu_rows > 0  # selected, staged and factored rows
+    np.testing.assert_allclose(packed, dense, rtol=1e-13, atol=1e-13 * np.abs(dense).max())
     from rampc.errors import ConfigurationError
     from rampc.mpc.qp import VerifiedQP
 

@@ -195,27 +195,6 @@ class StagedRows(NamedTuple):
         return int(st.size)
 
 
-def _group_bounds(ms: int, static_blocks: tuple | None) -> list[int]:
-    """Where the kinds of constant rows of ``static_blocks`` start and end (selected, dense, staged, each factored
-    block), as row offsets; one group without a structure."""
-    if static_blocks is None:
-        return [0, ms]
-    try:  # (a malformed structure is refused by set_static_blocks with its own message)
-        sel, dense, factored, staged = static_blocks
-        sizes = [0 if sel is None else int(np.size(sel)), 0 if dense is None else int(np.shape(dense)[0]),
-                 0 if staged is None else int(np.shape(staged.coef)[0])]
-        sizes += [int(np.shape(D)[0]) for _, D in factored or []]
-    except (AttributeError, TypeError, ValueError, IndexError):
-        return [0, ms]
-    bounds = [0]
-    for k in sizes:
-        if k:
-            bounds.append(bounds[-1] + k)
-    if bounds[-1] != ms:  # (the structure is refused by its check; the product is then the dense one)
-        return [0, ms]
-    return bounds
-
-
 def _rows_times(A: Array, X: Array, bounds: list[int]) -> Array:
     """``A @ X`` by groups of rows ``bounds[i]:bounds[i+1]``, each on the columns where it has non-zeros (the
     tube's rows −F_Z touch the 6 columns of x_0 of 69): the terms skipped are exact zeros."""
@@ -342,14 +321,13 @@ class VerifiedQP:
         self._t1 = np.empty(self.m)
         self._bb = np.empty(2 * self.m)
         self._succ: Index | None = None
-        # H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric), by groups of rows on the columns they touch
-        ha = _rows_times(self._A[: self.ms], self._Hinv, _group_bounds(self.ms, static_blocks))
         # the kernel's packed data (rampc._kernel): the structure given, else the constant rows as one dense block
+        # with H⁻¹Â_iᵀ of each constant row (H⁻¹ symmetric)
         if static_blocks is None:
-            self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [], ha)
+            self._pack(np.zeros(0, dtype=np.intp), None, self._A[: self.ms], [], self._A[: self.ms] @ self._Hinv)
         else:
             self._kf, self._ki = np.zeros(0), np.zeros(0, dtype=np.int64)
-            self._set_static_blocks(*static_blocks, ha=ha)
+            self._set_static_blocks(*static_blocks, ha=None)
         # the kernel's outputs (z, Âz, the active set, λ, the report) and work arrays (the active-set solves'
         # cache): views of one float and one int array, one argument each of the MPC's one-call step
         self._wf = np.empty(n + self.m + n + 3 + 2 * n * n + n)
@@ -419,7 +397,9 @@ class VerifiedQP:
                                 ha=self._kf[o_ha : o_ha + self.ms * self.n].reshape(self.ms, self.n))
 
     def _set_static_blocks(self, select: Index | None, dense: Array | None, factored: list[tuple[Array, Array]] | None,
-                           staged: StagedRows | None, *, ha: Array) -> None:
+                           staged: StagedRows | None, *, ha: Array | None) -> None:
+        """:meth:`set_static_blocks` with the rows' ``H⁻¹Â_iᵀ`` given, or (None) formed here by the kinds of rows
+        the structure names, each kind on the columns it touches."""
         n = self.n
         sel = np.zeros(0, dtype=np.intp) if select is None else np.asarray(select, dtype=np.intp).ravel()
         D0 = np.zeros((0, n)) if dense is None else np.asarray(dense, dtype=float).reshape(-1, n)
@@ -442,6 +422,9 @@ class VerifiedQP:
         for P, D in blocks:
             scaled.append((P, D * sc[o : o + D.shape[0], None]))
             o += D.shape[0]
+        if ha is None:
+            kinds = [sel.size, D0.shape[0], nst, *(D.shape[0] for _, D in blocks)]
+            ha = _rows_times(self._A[: self.ms], self._Hinv, np.cumsum([0, *kinds]).tolist())
         kf_old, ki_old = self._kf, self._ki
         self._pack(sel, sc[: sel.size], D0 * sc[sel.size : sel.size + D0.shape[0], None], scaled, ha, st_scaled)
         Zc = _check_points(n)  # three fixed random points
