@@ -698,7 +698,7 @@ def test_the_one_call_control_step_equals_the_separate_calls() -> None:
             ca, cb = a.step(k * cfg.dt, x, traj), b.step(k * cfg.dt, x, traj)
         _same_command(ca, cb)
         paths.add(ca.mpc.path or ca.mpc.fallback)
-        handed_over += a.mpc._post_codes[0] == K.POST_NOT_RUN
+        handed_over += a._post_codes[0] == K.POST_NOT_RUN
         if cp is not None:  # (to rounding: the copy samples its copy of the reference afresh, from this step on)
             cc = cp.step(k * cfg.dt, x, traj)
             np.testing.assert_allclose(cc.u, ca.u, rtol=0, atol=1e-9)

@@ -760,7 +760,6 @@ class LinearMPC:
         self._fixed: tuple[Any, ...] = ()
         self._fixed_table: Any = None
         self._fixed_rev = -1
-        self._post_codes = (_k.POST_NOT_RUN, -1)
         self._dyn_zero = False
         self._fills_seen = -1
 
@@ -1075,11 +1074,12 @@ class LinearMPC:
         if _post is None:
             fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
                                         qp.primal_tol, qp.dual_tol, VALUE_LIMIT, self._fixed_table)
-        else:  # a composed controller's step: its ℓ1 updates and Γ check in the same call (_kernel.control_step)
-            fcode, code, l1_code, hit = _k.control_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side,
-                                                        X, u, qp.primal_tol, qp.dual_tol, VALUE_LIMIT,
-                                                        self._fixed_table, *_post)
-            self._post_codes = (l1_code, hit)  # read by ComposedController._step_fused
+        else:  # a composed controller's step: its ℓ1 updates and Γ check in the same call (_kernel.control_step);
+            # their codes into the caller's array (_post's last)
+            *post, codes = _post
+            fcode, code, codes[0], codes[1] = _k.control_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act,
+                                                              g_side, X, u, qp.primal_tol, qp.dual_tol, VALUE_LIMIT,
+                                                              self._fixed_table, *post)
         if fcode < 0:
             self._refuse(fcode, xv, R, hp)  # raises; nothing was written
         self._dyn_zero = hp is None
