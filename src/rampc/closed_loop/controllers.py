@@ -180,7 +180,7 @@ class ComposedController:
         self._fuse = True  # (False: the separate calls, for a test of the one call)
         self._post_tab: Any = None
         self._post_refs: tuple[Any, ...] | None = None  # (the monitor, the arrays of the table: kept alive)
-        self._post_codes = np.array([_k.POST_NOT_RUN, -1], dtype=np.int64)  # the last one-call step's codes
+        self._post_codes = [_k.POST_NOT_RUN, -1]  # the last one-call step's codes (l1_batch's, the Γ check's)
         self._generators: list[HalfplaneGenerator] = []
         self._cylinders: list[Cylinder] = []
         self._gen: HalfplaneGenerator | None = None
@@ -376,11 +376,10 @@ class ComposedController:
         out = np.empty(nx + 5 * na + 2 * n)
         prev = self._prev_xr
         xp, rp = prev if prev is not None else (_NO_F, _NO_F)
-        codes = self._post_codes  # (written by the call: l1_batch's code, the Γ check's hit)
-        codes[:] = (_k.POST_NOT_RUN, -1)
+        codes = self._post_codes  # (solve writes l1_batch's code and the Γ check's hit on every call, or raises)
         sol = mpc.solve(x, ref_window, halfplanes=halfplanes,  # type: ignore[union-attr]
                         _post=(tab, out, prev is not None, xp, rp, _L1_LIMIT, codes))
-        code, hit = int(codes[0]), int(codes[1])
+        code, hit = codes
         if code == _k.POST_NOT_RUN:  # no verified candidate: the MPC went on alone; the rest as separate calls
             return self._after_mpc(sol, np.array(x, dtype=float).reshape(-1), np.array(sol.u, dtype=float),
                                    ref_window, t, t0)

@@ -1075,11 +1075,11 @@ class LinearMPC:
             fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
                                         qp.primal_tol, qp.dual_tol, VALUE_LIMIT, self._fixed_table)
         else:  # a composed controller's step: its ℓ1 updates and Γ check in the same call (_kernel.control_step);
-            # their codes into the caller's array (_post's last)
-            *post, codes = _post
+            # their codes into the caller's list (_post's last)
+            tab, out, has_prev, xp, rp, l1_limit, codes = _post
             fcode, code, codes[0], codes[1] = _k.control_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act,
                                                               g_side, X, u, qp.primal_tol, qp.dual_tol, VALUE_LIMIT,
-                                                              self._fixed_table, *post)
+                                                              self._fixed_table, tab, out, has_prev, xp, rp, l1_limit)
         if fcode < 0:
             self._refuse(fcode, xv, R, hp)  # raises; nothing was written
         self._dyn_zero = hp is None
