@@ -4,7 +4,8 @@ the benchmark's closed loop (``bench_mpc.py``), each step right after one kind o
 
 Kinds of work before a step:
 
-* ``none`` — the step follows the previous one (a tight loop);
+* ``none`` — the step right after the previous step (which itself followed one of the other kinds: not a tight
+  loop, whose median ``bench_mpc.py``'s tight replay gives);
 * ``cvxpy``, ``osqp`` — one solve of the same problem by cvxpy (Clarabel) or OSQP used directly (what the
   benchmark's tight replay runs between blocks);
 * ``code`` — a fixed set of small numpy/scipy routines on 5 × 5 matrices: much code, little data;
