@@ -1,17 +1,21 @@
 """What makes a control step slow after other work: the step (``step_window``, N = 20) on the recorded problems of
 the benchmark's closed loop (``bench_mpc.py``), each step right after one kind of work, the kinds in rotation
-(so every kind sees every part of the flight, and the controller replays the problems in their order).
+(so every kind sees every part of the flight, and the controller replays the problems in their order). A twin
+controller of the same design replays the same problems: its step on problem k comes before the work (so the
+work evicts it too), except in ``read64+twin``.
 
 Kinds of work before a step:
 
-* ``none`` — the step right after the previous step (which itself followed one of the other kinds: not a tight
-  loop, whose median ``bench_mpc.py``'s tight replay gives);
+* ``none`` — the step right after the twin's step on the same problem (code and shared data warm; not a tight
+  loop's median, which ``bench_mpc.py``'s tight replay gives);
 * ``cvxpy``, ``osqp`` — one solve of the same problem by cvxpy (Clarabel) or OSQP used directly (what the
   benchmark's tight replay runs between blocks);
 * ``code`` — a fixed set of small numpy/scipy routines on 5 × 5 matrices: much code, little data;
 * ``read64``, ``write64`` — one pass reading or writing a preallocated 64 MB array: data, no code, no allocation;
 * ``read64+data`` — ``read64``, then the controller's fixed arrays (its MPC's packed data, 1.4 MB at N = 20)
-  read again before the step: how much of a cold step is that data.
+  read again before the step: how much of a cold step is that data;
+* ``read64+twin`` — ``read64``, then the twin's step: the code and everything the two objects share warm again,
+  the timed object's own data still cold.
 
 Beside the step, the floor of any call after ``read64``: a Python no-op, ``np.empty(69)``, a numba call with one
 and with 13 array arguments. Prints median and p90 per kind (µs) and the ratio to ``none``; ``--json`` writes
@@ -69,12 +73,14 @@ def main() -> None:
     N = 20
     loop = record_closed_loop(N, args.steps, 0)
     cfg, problems = loop["cfg"], loop["problems"]
-    ctrl = make_controller("rampc", cfg, W_BENCH)
+    ctrl, twin = make_controller("rampc", cfg, W_BENCH), make_controller("rampc", cfg, W_BENCH)
     ctrl.reset(problems[0][0])
+    twin.reset(problems[0][0])
     mpc = make_controller("rampc", cfg, W_BENCH).mpc
     cvx, osq = CvxpyMPC(mpc, high_accuracy=False), OSQPDirect(mpc)
     buf = np.ones(8_000_000)  # 64 MB, allocated once
     ctrl.step_window(*problems[0])  # (the fixed arrays exist after the first step)
+    twin.step_window(*problems[0])
     fixed = _arrays(ctrl.mpc._fixed, [])
 
     def touch() -> None:
@@ -89,11 +95,14 @@ def main() -> None:
         "read64": lambda k: buf.sum(),
         "write64": lambda k: buf.fill(1.0),
         "read64+data": lambda k: (buf.sum(), touch()),
+        "read64+twin": lambda k: (buf.sum(), twin.step_window(*problems[k])),
     }
     kinds = list(work)
     times: dict[str, list[float]] = {w: [] for w in kinds}
     for k in range(1, len(problems)):
         w = kinds[k % len(kinds)]
+        if w != "read64+twin":
+            twin.step_window(*problems[k])
         work[w](k)
         t0 = time.perf_counter()
         ctrl.step_window(*problems[k])
@@ -135,7 +144,7 @@ def main() -> None:
     res = {"steps": {w: st(v) for w, v in times.items()}, "floor": {k: st(v) for k, v in floor.items()},
            "horizon": N, "jit": JIT, "machine": platform.processor() or platform.machine()}
     base = res["steps"]["none"]["median_us"]
-    print(f"the step (N = {N}) after each kind of work, µs   (median / p90, × the tight loop's median)")
+    print(f"the step (N = {N}) after each kind of work, µs   (median / p90, × none's median)")
     for w, s in res["steps"].items():
         print(f"  {w:12s} {s['median_us']:7.1f} / {s['p90_us']:7.1f}   {s['median_us'] / base:4.1f}×   (n = {s['n']})")
     print("the floor of a call, µs (median / p90)")
