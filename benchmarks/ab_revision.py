@@ -11,7 +11,9 @@ difference of the applied inputs.
 ``--closed-loop``: instead of the replay, both versions fly the scenario at once, each its own quadrotor with the
 host's call ``step(t, x, reference)``, alternating which steps first; the whole step and the MPC's own time.
 
-    python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop]
+``--anti-windup``: both versions with the anti-windup's input limits on the x and y axes (``envelope.anti_windup``).
+
+    python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop] [--anti-windup]
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--passes", type=int, default=2)
     ap.add_argument("--closed-loop", action="store_true", help="both versions in a closed loop, interleaved")
+    ap.add_argument("--anti-windup", action="store_true", help="both versions with envelope.anti_windup on")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rampc_ab_"))
     export_revision(args.rev, tmp)
@@ -65,6 +68,9 @@ def main() -> None:
     cfg = bench_config(N)
     rcfg = rev_config.ScenarioConfig()
     rcfg = dataclasses.replace(rcfg, mpc=dataclasses.replace(rcfg.mpc, horizon=N, on_failure="hold"))
+    if args.anti_windup:
+        cfg = dataclasses.replace(cfg, envelope=dataclasses.replace(cfg.envelope, anti_windup=True))
+        rcfg = dataclasses.replace(rcfg, envelope=dataclasses.replace(rcfg.envelope, anti_windup=True))
     W_rev = RevZonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
     if args.closed_loop:
         closed_loop(args.rev, rev_scenario.make_controller("rampc", rcfg, W_rev),

@@ -573,6 +573,72 @@ def test_the_compiled_l1_step_equals_the_general_update_and_the_plain_kernel() -
     assert np.array_equal(c._s, big)
 
 
+def test_the_compiled_l1_step_with_input_limits_equals_the_general_update() -> None:
+    """The anti-windup on the compiled path: a two-state axis with input limits (``l1_step2``) against the general
+    update of the same controller (``_step_n``) and against the kernel uncompiled, bit for bit along a loop whose
+    input saturates on about half of the steps, both signs, with a reset; the saturated steps counted alike."""
+    from conftest import make_controller
+
+    lim = 0.8
+    c = make_controller(input_limits=(-lim, lim))
+    assert c._s is not None  # input limits no longer leave the compiled path
+    g = _general_twin(c)
+    cp, sp = c._c2.copy(), c._s.copy()
+    rng = np.random.default_rng(5)
+    x = np.zeros(2)
+    sat = 0
+    for k in range(600):
+        if k in (0, 300):
+            x0 = rng.normal(size=2)
+            c.reset(x0, r0=0.2)
+            g.reset(x0, r0=0.2)
+            sp[:] = c._s
+            sat = 0
+        r = 2.0 if (k // 40) % 2 == 0 else -2.0  # steps of ±2 m: ±lim binds for a while after each
+        u1, u2 = c.step(x, r), g.step(x, r)
+        code, u3 = _plain(K.l1_step2)(cp, sp, float(x[0]), float(x[1]), r, 1e12)
+        assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
+        assert abs(u1) <= lim
+        sat += abs(u1) == lim
+        assert np.array_equal(c.rho_hat, g.rho_hat) and np.array_equal(c.x_hat, g.x_hat)
+        assert c.u_l1 == g.u_l1 and c.eta_hat == g.eta_hat and c._state()[2] == g._state()[2]
+        assert c.saturated_steps == g.saturated_steps == int(sp[11]), k
+        assert np.array_equal(sp, c._s)
+        x = x + 0.02 * np.array([x[1], u1]) + rng.normal(scale=1e-3, size=2)
+    assert c.saturated_steps >= 150 and c.saturated_steps <= sat  # it saturated (a limited u equals ±lim)
+
+
+def test_the_anti_windup_quadrotor_steps_in_one_call_as_the_separate_calls() -> None:
+    """A composed controller whose x and y axes have the anti-windup's limits (``envelope.anti_windup``) takes
+    the one-call step (``control_step``, ``l1_batch``) and gives the same commands, estimates and saturated steps
+    bit for bit as the same controller stepping each axis on its own, along a closed loop that saturates."""
+    import dataclasses
+
+    from rampc.experiments.config import ScenarioConfig
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.sets import Zonotope
+    from rampc.trajectories.library import make_trajectory
+
+    cfg = ScenarioConfig()
+    cfg = dataclasses.replace(cfg, envelope=dataclasses.replace(cfg.envelope, anti_windup=True))
+    W = Zonotope.box([0.003, 0.04] * 3)
+    a, b = make_controller("rampc", cfg, W), make_controller("rampc", cfg, W)
+    assert [ax.input_limits is not None for ax in a._l1_list] == [True, True, False]
+    assert a._l1_batch and a._fuse
+    b._l1_batch = False  # the per-axis route
+    traj = make_trajectory("figure_eight", duration_s=6.0, speed_scale=2.5)  # fast: the tilt limit binds
+    plant = make_plant(cfg)
+    x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(1))
+    a.reset(x, traj, 0.0)
+    b.reset(x, traj, 0.0)
+    for k in range(250):
+        ca, cb = a.step(k * cfg.dt, x, traj), b.step(k * cfg.dt, x, traj)
+        assert np.array_equal(ca.u, cb.u) and np.array_equal(ca.estimates, cb.estimates), k
+        assert [ax.saturated_steps for ax in a._l1_list] == [ax.saturated_steps for ax in b._l1_list], k
+        x = plant.step(ca.u)
+    assert sum(ax.saturated_steps for ax in a._l1_list) > 0  # the limits bound
+
+
 def test_the_batched_l1_updates_equal_the_axes_own_steps_all_or_nothing() -> None:
     """The composed controller's one call for the ℓ1 updates of all axes (``l1_batch``) against the same
     controller stepping each axis on its own: the same commands and estimates bit for bit along a closed loop

@@ -1262,9 +1262,10 @@ def gamma_check(AB: Any, gamma: Any, inv_gamma: Any, x_prev: Any, r_prev: Any, x
 
 
 # ---- the ℓ1 update of a two-state axis with a first-order C(z) (L1AdaptiveController, the paper's axes): the
-# constants c (21) = A_m (row-major), b_m, b_0, Θ×Ξ lower and upper, k_m, A_c, B_c, C_c, k_g, the adaptation gain;
-# the state s (11) = x̂ (2), ρ̂ (3), C(z)'s state w, x(k−1) (2), u_ℓ1(k−1), η̂(k−1), k (the steps since the reset)
-L1_NC, L1_NS = 21, 11
+# constants c (25) = A_m (row-major), b_m, b_0, Θ×Ξ lower and upper, k_m, A_c, B_c, C_c, k_g, the adaptation gain,
+# then the anti-windup's: 1 with input limits (0 without), the limits lo and hi of u, C_c²; the state s (12) = x̂ (2),
+# ρ̂ (3), C(z)'s state w, x(k−1) (2), u_ℓ1(k−1), η̂(k−1), k (the steps since the reset), the saturated steps
+L1_NC, L1_NS = 25, 12
 
 
 @_jit
@@ -1272,7 +1273,8 @@ def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, limit: float, out: A
     """One ℓ1 step of a two-state axis (layout above) from the state ``s`` (unchanged): the new state written into
     ``out`` (11) and ``(0, u)``, or ``(1, nan)`` when ``x0``, ``x1`` or ``r`` is NaN or beyond ``limit`` and
     ``(2, nan)`` when the update overflows. The operations of ``L1AdaptiveController._step_n`` for n = 2 in the
-    same order (the same floats)."""
+    same order (the same floats), the anti-windup's included (``c[21]`` ≠ 0: ``u`` outside ``[c[22], c[23]]`` is
+    limited, the predictor's input and C(z)'s state conditioned as there)."""
     if not (abs(x0) <= limit and abs(x1) <= limit and abs(r) <= limit):
         return 1, math.nan
     a00, a01, a10, a11, b0_, b1_, c0, c1 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
@@ -1300,12 +1302,23 @@ def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, limit: float, out: A
     eta_hat = r2 + r0 * x0 + r1 * x1
     w = s[5]
     u_l1 = -(cc * w)  # the control law (5): C(z) strictly proper
-    w1 = ac * w + bc * (eta_hat - kg * r)
+    e = eta_hat - kg * r
+    w1 = ac * w + bc * e
     u = -k0 * x0 - k1 * x1 + u_l1
+    sat = 0.0
+    if c[21] != 0.0 and (u < c[22] or u > c[23]):
+        # anti-windup: the share of u_ℓ1 not applied leaves the predictor's input, and C(z)'s state is conditioned
+        # (w_c = w + d C_c / C_c²) before it advances
+        ua = min(max(u, c[22]), c[23])
+        d = u - ua
+        u_l1 -= d
+        w1 = ac * (w + d * cc / c[24]) + bc * e
+        u = ua
+        sat = 1.0
     if not math.isfinite(u + eta_hat + xh0 + xh1 + w1):
         return 2, math.nan
     out[0], out[1], out[2], out[3], out[4], out[5] = xh0, xh1, r0, r1, r2, w1
-    out[6], out[7], out[8], out[9], out[10] = x0, x1, u_l1, eta_hat, s[10] + 1.0
+    out[6], out[7], out[8], out[9], out[10], out[11] = x0, x1, u_l1, eta_hat, s[10] + 1.0, s[11] + sat
     return 0, u
 
 

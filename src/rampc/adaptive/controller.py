@@ -326,13 +326,16 @@ class L1AdaptiveController:
                                          f"{input_limits}")
             self._input_limits = (lo_u, hi_u)
         self._cc2 = sum(c * c for c in self._c_Cc)
-        self._fast2 = self._n == 2 and self.filter.n_states == 1 and self.input_limits is None
-        # the two-state axes with a first-order C(z) (the paper's): the update is one compiled call
-        # (_kernel.l1_step2) on the state kept in an array (layout: _kernel.L1_NS), the constants in another
+        self._fast2 = self._n == 2 and self.filter.n_states == 1
+        # the two-state axes with a first-order C(z) (the paper's), with or without input limits: the update is one
+        # compiled call (_kernel.l1_step2) on the state kept in an array (layout: _kernel.L1_NS), the constants in
+        # another
         self._s: Array | None = None
         if self._fast2:
+            lim = self._input_limits
             self._c2 = np.array((*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
-                                 *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain))
+                                 *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain,
+                                 0.0 if lim is None else 1.0, *((0.0, 0.0) if lim is None else lim), self._cc2))
             self._s = np.zeros(_k.L1_NS)
         self.reset(np.zeros(model.n))
 
@@ -391,9 +394,9 @@ class L1AdaptiveController:
             n_c = self.filter.n_states
             rhs = self._Bc * (eta0 - self.design.k_g * float(r0))
             w = np.asarray(np.linalg.solve(np.eye(n_c) - self._Ac, rhs), dtype=float)
-        self.saturated_steps = 0
+        self._sat = 0
         if self._s is not None:  # in place: a composed controller holds this array (ComposedController._l1_S)
-            self._s[:] = (*x.tolist(), *self._rho0.tolist(), float(w[0]), 0.0, 0.0, 0.0, 0.0, 0.0)
+            self._s[:] = (*x.tolist(), *self._rho0.tolist(), float(w[0]), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             return
         self._x_hat: list[float] = x.tolist()
         self._rho: list[float] = self._rho0.tolist()
@@ -534,10 +537,15 @@ class L1AdaptiveController:
         self._u_l1 = u_l1
         self._x_prev = xs
         self._k += 1
-        self.saturated_steps += sat
+        self._sat += sat
         return u
 
     # ------------------------------------------------------------------ readable state (copies)
+    @property
+    def saturated_steps(self) -> int:
+        """The steps since the last :meth:`reset` whose input the anti-windup limited (0 without input limits)."""
+        return self._sat if self._s is None else int(self._s[11])
+
     @property
     def theta_hat(self) -> Array:
         """The current estimate θ̂ (a copy)."""
