@@ -520,12 +520,12 @@ def test_the_step_by_address_equals_the_step_by_arrays_and_the_table_checks_its_
 
 
 def _general_twin(c):
-    """A copy of the two-state ℓ1 controller ``c`` that runs the general update (``_step_n``, Python floats)."""
+    """A copy of the ℓ1 controller ``c`` that runs the Python reference update (``_step_n``, Python floats)."""
     import copy
 
     g = copy.deepcopy(c)
     g._fast2, g._s = False, None
-    g.reset(np.zeros(2))
+    g.reset(np.zeros(c.model.n))
     return g
 
 
@@ -637,6 +637,92 @@ def test_the_anti_windup_quadrotor_steps_in_one_call_as_the_separate_calls() -> 
         assert [ax.saturated_steps for ax in a._l1_list] == [ax.saturated_steps for ax in b._l1_list], k
         x = plant.step(ca.u)
     assert sum(ax.saturated_steps for ax in a._l1_list) > 0  # the limits bound
+
+
+def _axis(n: int, order: int, **kw):
+    """An ℓ1 axis of ``n`` states (a chain of integrators; n = 1: a velocity axis) with a C(z) of ``order``."""
+    from rampc.adaptive import AxisModel, L1AdaptiveController, ParameterBox
+    from rampc.linear import LowPassFilter, place_poles
+
+    dt = 0.02
+    Ac = np.zeros((n, n))
+    for i in range(n - 1):
+        Ac[i, i + 1] = 1.0
+    bc = np.zeros(n)
+    bc[-1] = 1.0
+    import scipy.linalg as sla
+
+    M = sla.expm(np.block([[Ac, bc[:, None]], [np.zeros((1, n + 1))]]) * dt)
+    A, b = M[:n, :n], M[:n, n]
+    model = AxisModel(A, b, np.eye(n)[0], dt, "axis")
+    km = place_poles(A, b, np.exp(-np.linspace(2.0, 4.0, n) * dt))
+    box = ParameterBox([-0.05] * n, [0.05] * n, -2.5, 2.5)
+    return L1AdaptiveController(model, km, LowPassFilter(20.0, dt, order), box, require_condition=False, **kw)
+
+
+@pytest.mark.parametrize(("n", "order", "limits"), [(1, 1, None), (3, 1, None), (2, 2, None), (3, 2, (-0.6, 0.6)),
+                                                    (1, 2, (-0.4, 0.4))])
+def test_the_compiled_general_l1_step_equals_the_python_reference(n, order, limits) -> None:
+    """Axes other than the paper's (1 or 3 states, a second-order C(z), input limits): the compiled general update
+    (``l1_step_n``) against the Python reference (``_step_n`` on lists) and against itself uncompiled, bit for bit
+    along a noisy loop with a reset; a refused NaN sample and (without limits) a refused overflow change nothing."""
+    c = _axis(n, order, input_limits=limits)
+    assert c._s is not None and not c._fast2
+    g = _general_twin(c)
+    cp, sp = c._cn.copy(), c._s.copy()
+    rng = np.random.default_rng(11)
+    x = np.zeros(n)
+    for k in range(300):
+        if k in (0, 150):
+            x0 = rng.normal(scale=0.3, size=n)
+            c.reset(x0, r0=0.2)
+            g.reset(x0, r0=0.2)
+            sp[:] = c._s
+        r = 1.5 if (k // 50) % 2 == 0 else -1.5
+        u1, u2 = c.step(x, r), g.step(x, r)
+        code, u3 = _plain(K.l1_step_n)(cp, sp, x.copy(), r, 1e12)
+        assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
+        assert c._state() == g._state() and c.saturated_steps == g.saturated_steps, k
+        assert np.array_equal(sp, c._s)
+        x = np.clip(x + 0.02 * np.append(x[1:], u1) + rng.normal(scale=1e-3, size=n), -50, 50)
+        if k == 100:
+            before = c._s.copy()
+            with pytest.raises(NonFiniteInputError, match="measured state"):
+                c.step(np.full(n, np.nan), r)
+            with pytest.raises(NonFiniteInputError, match="reference"):
+                c.step(x, 1e13)
+            assert np.array_equal(c._s, before)
+    if limits is not None:
+        assert c.saturated_steps > 0
+        return  # (the anti-windup takes a huge filter state back into the limits: the overflow below without them)
+    big = c._s.copy()
+    # x̂ and w at the float range's edge, w of the sign that makes u_ℓ1 = −C_c w add to x̂: the update overflows
+    big[:n] = 1.79e308
+    big[2 * n + 1 : 2 * n + 1 + order] = -np.sign(c._c_Cc) * 1.79e308
+    for f in (K.l1_step_n, _plain(K.l1_step_n)):
+        s2 = big.copy()
+        with np.errstate(over="ignore"):  # (uncompiled: numpy's scalars warn on the overflow)
+            code, u = f(c._cn, s2, np.full(n, 0.1), 0.0, 1e12)
+        assert code == 2 and np.isnan(u) and np.array_equal(s2, big)
+
+
+def test_the_general_l1_kernel_equals_the_two_state_kernel_on_the_papers_axis() -> None:
+    """On a two-state axis with a first-order C(z) the general update (``l1_step_n``) and the specialised one
+    (``l1_step2``) share the state's layout and give the same floats, with and without input limits."""
+    from conftest import make_controller
+
+    for kw in ({}, {"input_limits": (-0.8, 0.8)}):
+        c = make_controller(**kw)
+        assert c._fast2
+        c.reset(np.array([0.3, -0.1]))
+        s1, s2 = c._s.copy(), c._s.copy()
+        rng = np.random.default_rng(2)
+        for k in range(200):
+            x = rng.normal(size=2)
+            r = float(rng.uniform(-2, 2))
+            a, u1 = K.l1_step2(c._c2, s1, float(x[0]), float(x[1]), r, 1e12)
+            b, u2 = K.l1_step_n(c._cn, s2, x, r, 1e12)
+            assert a == b == 0 and u1 == u2 and np.array_equal(s1, s2), k
 
 
 def test_the_batched_l1_updates_equal_the_axes_own_steps_all_or_nothing() -> None:

@@ -1322,6 +1322,110 @@ def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, limit: float, out: A
     return 0, u
 
 
+def l1_sizes(n: int, nc: int) -> tuple[int, int]:
+    """The sizes of :func:`l1_step_n`'s constants and state for an axis of ``n`` states and a filter of ``nc``."""
+    return 2 + n * n + 6 * n + 2 + nc * nc + 2 * nc + 6, 3 * n + nc + 5
+
+
+@_jit
+def l1_step_n(c: Any, s: Any, x: Any, r: float, limit: float) -> tuple[int, float]:
+    """The ℓ1 step of an axis of any size, committed: ``L1AdaptiveController._step_n``'s operations in the same
+    order (the same floats), on arrays. Constants ``c`` (:func:`l1_sizes`) = n, n_c, A_m (row-major), b_m, b_0,
+    Θ×Ξ lower and upper (n + 1 each), k_m, A_c (row-major), B_c, C_c, k_g, the adaptation gain, the anti-windup's
+    flag, lower and upper limit and C_cᵀC_c; state ``s`` = x̂ (n), ρ̂ (n + 1), w (n_c), x(k−1) (n), u_ℓ1(k−1),
+    η̂(k−1), k, the saturated steps (for n = 2, n_c = 1 the layout of :func:`_l1_new`'s state). Returns ``(0, u)``
+    with ``s`` advanced, or ``(1, nan)`` (a sample outside the numeric domain) and ``(2, nan)`` (the update
+    overflows) with ``s`` unchanged."""
+    n, nc = int(c[0]), int(c[1])
+    for i in range(n):
+        if not abs(x[i]) <= limit:
+            return 1, math.nan
+    if not abs(r) <= limit:
+        return 1, math.nan
+    oA = 2
+    ob = oA + n * n
+    ob0 = ob + n
+    olo = ob0 + n
+    ohi = olo + n + 1
+    okm = ohi + n + 1
+    oAc = okm + n
+    oBc = oAc + nc * nc
+    oCc = oBc + nc
+    o = oCc + nc
+    kg, gain, lim, lo_u, hi_u, cc2 = c[o], c[o + 1], c[o + 2], c[o + 3], c[o + 4], c[o + 5]
+    sr, sw = n, 2 * n + 1
+    sp = sw + nc
+    su = sp + n
+    out = np.empty(s.size)
+    if s[su + 2] > 0.0:  # a previous step: the predictor (3) and the adaptation law (4) with its projection
+        u1 = s[su]
+        eta_prev = s[sr + n]
+        for i in range(n):
+            eta_prev += s[sr + i] * s[sp + i]
+        sm = u1 + eta_prev
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += c[oA + i * n + j] * s[j]
+            out[i] = acc + c[ob + i] * sm
+        eta = 0.0
+        nrm = 1.0
+        for i in range(n):
+            pred = c[ob + i] * u1
+            for j in range(n):
+                pred += c[oA + i * n + j] * s[sp + j]
+            eta += c[ob0 + i] * (x[i] - pred)
+            nrm += s[sp + i] * s[sp + i]
+        g = gain * (eta - eta_prev) / nrm
+        for i in range(n + 1):
+            v = s[sr + i] + (g * s[sp + i] if i < n else g)
+            v = c[olo + i] if c[olo + i] > v else v  # (Python's min(max(v, lo), hi), in its order)
+            out[sr + i] = c[ohi + i] if c[ohi + i] < v else v
+    else:
+        for i in range(2 * n + 1):
+            out[i] = s[i]
+    eta_hat = out[sr + n]
+    u = 0.0
+    for i in range(n):
+        eta_hat += out[sr + i] * x[i]
+        u -= c[okm + i] * x[i]
+    u_l1 = 0.0  # the control law (5): C(z) strictly proper
+    for j in range(nc):
+        u_l1 -= c[oCc + j] * s[sw + j]
+    e = eta_hat - kg * r
+    for i in range(nc):
+        acc = 0.0
+        for j in range(nc):
+            acc += c[oAc + i * nc + j] * s[sw + j]
+        out[sw + i] = acc + c[oBc + i] * e
+    u += u_l1
+    sat = 0.0
+    if lim != 0.0 and (u < lo_u or u > hi_u):  # the anti-windup (as in _l1_new)
+        ua = lo_u if lo_u > u else u
+        ua = hi_u if hi_u < ua else ua
+        d = u - ua
+        u_l1 -= d
+        for i in range(nc):
+            acc = 0.0
+            for j in range(nc):
+                acc += c[oAc + i * nc + j] * (s[sw + j] + d * c[oCc + j] / cc2)
+            out[sw + i] = acc + c[oBc + i] * e
+        u = ua
+        sat = 1.0
+    sx, sww = 0.0, 0.0
+    for i in range(n):
+        sx += out[i]
+    for i in range(nc):
+        sww += out[sw + i]
+    if not math.isfinite(u + eta_hat + sx + sww):
+        return 2, math.nan
+    for i in range(n):
+        out[sp + i] = x[i]
+    out[su], out[su + 1], out[su + 2], out[su + 3] = u_l1, eta_hat, s[su + 2] + 1.0, s[su + 3] + sat
+    s[:] = out
+    return 0, u
+
+
 @_jit
 def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tuple[int, float]:
     """:func:`_l1_new` committed: on code 0 the state ``s`` advanced; otherwise ``s`` is unchanged."""

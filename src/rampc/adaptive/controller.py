@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +17,23 @@ from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spect
 from rampc.linear.norms import L1NormResult, l1_norm
 
 _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
+
+
+def _dot(a: Sequence[float], v: Sequence[float]) -> float:
+    """``Σ a_i v_i`` from 0.0, left to right (not ``sum()``, which compensates floats from Python 3.12 on): the
+    order of the compiled updates (``_kernel.l1_step2``, ``_kernel.l1_step_n``)."""
+    acc = 0.0
+    for x, y in zip(a, v, strict=True):
+        acc += x * y
+    return acc
+
+
+def _total(v: Sequence[float]) -> float:
+    """``Σ v_i`` from 0.0, left to right (see :func:`_dot`)."""
+    acc = 0.0
+    for x in v:
+        acc += x
+    return acc
 
 
 def _in_domain(name: str, values: list[float], axis: str, k: int) -> None:
@@ -330,13 +347,21 @@ class L1AdaptiveController:
         # the two-state axes with a first-order C(z) (the paper's), with or without input limits: the update is one
         # compiled call (_kernel.l1_step2) on the state kept in an array (layout: _kernel.L1_NS), the constants in
         # another
-        self._s: Array | None = None
+        # Any other axis: one compiled call of the general update (_kernel.l1_step_n) on the same kind of state
+        # array (for two states and a first-order C(z) it is the same layout). _s is None only for a copy made to
+        # run the Python reference (_step_n on lists; the tests' twin).
+        lim = self._input_limits
+        aw = (0.0 if lim is None else 1.0, *((0.0, 0.0) if lim is None else lim), self._cc2)
+        nc = self.filter.n_states
+        Am_flat, Ac_flat = (v for row in self._c_Am for v in row), (v for row in self._c_Ac for v in row)
+        self._cn = np.array((float(self._n), float(nc), *Am_flat, *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
+                             *self._c_km, *Ac_flat, *self._c_Bc, *self._c_Cc, self._c_kg, self._gain, *aw))
+        self._s: Array | None = np.zeros(_k.l1_sizes(self._n, nc)[1])
+        self._so = 3 * self._n + nc + 1  # the offset of u_ℓ1 in _s (then η̂, k, the saturated steps)
         if self._fast2:
-            lim = self._input_limits
             self._c2 = np.array((*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
                                  *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain,
-                                 0.0 if lim is None else 1.0, *((0.0, 0.0) if lim is None else lim), self._cc2))
-            self._s = np.zeros(_k.L1_NS)
+                                 *aw))
         self.reset(np.zeros(model.n))
 
     # ------------------------------------------------------------------ design quantities
@@ -349,7 +374,9 @@ class L1AdaptiveController:
     def step_function(self) -> Callable[[list[float], float], float]:
         """:meth:`step_floats` resolved once: the specialised two-state update when it applies (a host loop calling
         it directly saves one Python call per sample)."""
-        return self._step2 if self._fast2 else self._step_n
+        if self._s is None:
+            return self._step_n
+        return self._step2 if self._fast2 else self._step_general
 
     @property
     def A_m(self) -> Array:
@@ -396,7 +423,7 @@ class L1AdaptiveController:
             w = np.asarray(np.linalg.solve(np.eye(n_c) - self._Ac, rhs), dtype=float)
         self._sat = 0
         if self._s is not None:  # in place: a composed controller holds this array (ComposedController._l1_S)
-            self._s[:] = (*x.tolist(), *self._rho0.tolist(), float(w[0]), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            self._s[:] = (*x.tolist(), *self._rho0.tolist(), *w.tolist(), *([0.0] * self._n), 0.0, 0.0, 0.0, 0.0)
             return
         self._x_hat: list[float] = x.tolist()
         self._rho: list[float] = self._rho0.tolist()
@@ -412,7 +439,9 @@ class L1AdaptiveController:
         if s is None:
             return self._x_hat, self._rho, self._w, self._x_prev, self._u_l1, self._eta_hat, self._k
         v = s.tolist()
-        return v[0:2], v[2:5], [v[5]], (v[6:8] if v[10] > 0 else None), v[8], v[9], int(v[10])
+        n, o = self._n, self._so
+        return (v[0:n], v[n : 2 * n + 1], v[2 * n + 1 : o - n], (v[o - n : o] if v[o + 2] > 0 else None), v[o],
+                v[o + 1], int(v[o + 2]))
 
     def step(self, x: ArrayLike, r: float) -> float:
         """One sample: measured state ``x(k)`` [state units], reference ``r(k)`` → plant input ``u(k)``.
@@ -437,14 +466,24 @@ class L1AdaptiveController:
 
     def step_floats(self, xs: list[float], r: float) -> float:
         """:meth:`step` for a state given as a list of ``n`` Python floats (the composed controllers' path)."""
+        if self._s is None:
+            return self._step_n(xs, r)
         if self._fast2:
             return self._step2(xs, r)
-        return self._step_n(xs, r)
+        return self._step_general(xs, r)
 
     def _step2(self, xs: list[float], r: float) -> float:
         """:meth:`_step_n` for two states and a first-order filter (the paper's axes): the same operations in the
         same order, compiled (``_kernel.l1_step2``), on the state array ``_s``."""
         code, u = _k.l1_step2(self._c2, self._s, xs[0], xs[1], r, _LIMIT)
+        if code:
+            self._refuse(code, xs, r)
+        return u
+
+    def _step_general(self, xs: list[float], r: float) -> float:
+        """:meth:`_step_n` for any other axis: the same operations in the same order, compiled
+        (``_kernel.l1_step_n``), on the state array ``_s``."""
+        code, u = _k.l1_step_n(self._cn, self._s, np.array(xs, dtype=float), r, _LIMIT)
         if code:
             self._refuse(code, xs, r)
         return u
@@ -482,7 +521,7 @@ class L1AdaptiveController:
                 eta_prev += rho[i] * xp[i]
             # predictor (3), advanced with the estimate of the previous step
             s = u1 + eta_prev
-            x_hat = [sum([a * v for a, v in zip(Am[i], xh, strict=True)]) + b[i] * s for i in range(n)]
+            x_hat = [_dot(Am[i], xh) + b[i] * s for i in range(n)]
             # adaptation law (4) with η from measurements, then the orthogonal projection onto Θ×Ξ (a box)
             eta = 0.0
             nrm = 1.0
@@ -509,8 +548,7 @@ class L1AdaptiveController:
         for c, v in zip(self._c_Cc, w, strict=True):
             u_l1 -= c * v
         e = eta_hat - self._c_kg * r
-        w_new = [sum([a * v for a, v in zip(row, w, strict=True)]) + bc * e for row, bc in zip(self._c_Ac, self._c_Bc,
-                                                                                                   strict=True)]
+        w_new = [_dot(row, w) + bc * e for row, bc in zip(self._c_Ac, self._c_Bc, strict=True)]
         u += u_l1
         sat = False
         if self.input_limits is not None:
@@ -523,11 +561,10 @@ class L1AdaptiveController:
                 d = u - ua
                 u_l1 -= d
                 w_c = [v + d * c / self._cc2 for v, c in zip(w, self._c_Cc, strict=True)]
-                w_new = [sum([a * v for a, v in zip(row, w_c, strict=True)]) + bc * e
-                         for row, bc in zip(self._c_Ac, self._c_Bc, strict=True)]
+                w_new = [_dot(row, w_c) + bc * e for row, bc in zip(self._c_Ac, self._c_Bc, strict=True)]
                 u = ua
                 sat = True
-        if not math.isfinite(u + eta_hat + sum(x_hat) + sum(w_new)):
+        if not math.isfinite(u + eta_hat + _total(x_hat) + _total(w_new)):
             self._overflow(xs, r)
         # commit: the state changes only after every new value is known to be finite
         self._x_hat = x_hat
@@ -544,7 +581,7 @@ class L1AdaptiveController:
     @property
     def saturated_steps(self) -> int:
         """The steps since the last :meth:`reset` whose input the anti-windup limited (0 without input limits)."""
-        return self._sat if self._s is None else int(self._s[11])
+        return self._sat if self._s is None else int(self._s[self._so + 3])
 
     @property
     def theta_hat(self) -> Array:
@@ -579,4 +616,4 @@ class L1AdaptiveController:
     @property
     def k(self) -> int:
         """Number of steps taken since the last reset."""
-        return int(self._s[10]) if self._s is not None else self._k
+        return int(self._s[self._so + 2]) if self._s is not None else self._k

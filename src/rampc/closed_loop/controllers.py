@@ -170,7 +170,7 @@ class ComposedController:
         self.adaptive = adaptive
         # every axis a two-state one with a first-order C(z) (the paper's): the ℓ1 updates of all axes in one
         # compiled call (_kernel.l1_batch) on the axes' own state arrays, all or nothing
-        self._l1_batch = adaptive and all(c._s is not None for c in self._l1_list)
+        self._l1_batch = adaptive and all(c._fast2 for c in self._l1_list)
         if self._l1_batch:
             self._l1_C = np.stack([c._c2 for c in self._l1_list])
             self._l1_S = tuple(c._s for c in self._l1_list)
