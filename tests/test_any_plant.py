@@ -335,3 +335,32 @@ def test_plants_refuse_a_bad_start_and_accept_a_moving_one() -> None:
     m = p.reset([0.1, 1.0, 0.2, 0.0, 1.0, -0.5])  # moving start: the measurement carries the velocity
     np.testing.assert_array_equal(m, [0.1, 1.0, 0.2, 0.0, 1.0, -0.5])
     np.testing.assert_array_equal(quadrotor_start([1.0, 2.0, 3.0], "x"), [1.0, 0.0, 2.0, 0.0, 3.0, 0.0])
+
+
+def test_a_refused_sample_changes_no_axis_on_the_axis_by_axis_route() -> None:
+    """Axes that are not the paper's (a second-order C(z)) step one by one, not in the batched call: a sample the
+    second axis refuses (NaN) must leave the first axis unchanged too, and the controller then steps bit for bit
+    as a copy that never saw the sample."""
+    import copy
+
+    dt = 0.02
+    m = double_integrator(dt)
+    km = place_poles(m.A, m.b_m, np.exp(np.array([-3 + 2j, -3 - 2j]) * dt))
+    ax = AxisDesign(m, km, LowPassFilter(20.0, dt, 2), ParameterBox([-0.05, -0.6], [0.05, 0.1], -2.5, 2.5), 1.0)
+    ay = dataclasses.replace(ax, model=dataclasses.replace(m, name="y"))
+    c = ControllerDesign((ax, ay)).build("l1_only")
+    assert not c._l1_batch  # the axis-by-axis route
+    c.reset(np.zeros(4))
+
+    def ref(t: float) -> np.ndarray:
+        return np.array([0.5, -0.5])
+
+    for k in range(5):
+        c.step(k * dt, np.array([0.1, 0.0, -0.1, 0.0]) * k, ref)
+    twin = copy.deepcopy(c)
+    with pytest.raises(NonFiniteInputError, match="axis 'y'"):
+        c.step(5 * dt, np.array([0.1, 0.0, np.nan, 0.0]), ref)
+    assert all(np.array_equal(a._s, b._s) for a, b in zip(c._l1_list, twin._l1_list, strict=True))
+    for k in range(5, 15):
+        x = np.array([0.1, 0.02, -0.1, -0.02]) * k
+        assert np.array_equal(c.step(k * dt, x, ref).u, twin.step(k * dt, x, ref).u)

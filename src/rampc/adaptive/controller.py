@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -479,6 +480,18 @@ class L1AdaptiveController:
         if code:
             self._refuse(code, xs, r)
         return u
+
+    def _snapshot(self) -> Any:
+        """The run-time state, for :meth:`_restore` (a composed controller's all-or-nothing step over its axes)."""
+        if self._s is not None:
+            return self._s.copy()
+        return (self._x_hat, self._rho, self._w, self._x_prev, self._u_l1, self._k, self._eta_hat, self._sat)
+
+    def _restore(self, snap: Any) -> None:
+        if self._s is not None:
+            self._s[:] = snap  # in place: a composed controller holds this array
+        else:
+            (self._x_hat, self._rho, self._w, self._x_prev, self._u_l1, self._k, self._eta_hat, self._sat) = snap
 
     def _step_general(self, xs: list[float], r: float) -> float:
         """:meth:`_step_n` for any other axis: the same operations in the same order, compiled

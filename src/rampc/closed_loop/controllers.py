@@ -417,9 +417,15 @@ class ComposedController:
             code = _k.l1_batch(self._l1_C, self._l1_S, xa, self._l1_offs, ra, u, est, _L1_LIMIT)
             if code:  # the axis's own step raises its error (nothing changed on any axis)
                 self._l1_refused(code, xa, ra)
-        elif self.adaptive:
+        elif self.adaptive:  # axis by axis, all or nothing: a sample one axis refuses leaves every axis unchanged
             xs, rs = xa.tolist(), ra.tolist()
-            u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
+            saved = [c._snapshot() for c in self._l1_list]
+            try:
+                u = np.array([step(xs[offs[i] : offs[i] + ords[i]], rs[i]) for i, step in enumerate(self._l1_steps)])
+            except BaseException:
+                for c, snap in zip(self._l1_list, saved, strict=True):
+                    c._restore(snap)
+                raise
         else:
             u = np.empty(len(self._l1_list))
             for i, c in enumerate(self._l1_list):
