@@ -538,7 +538,7 @@ def test_the_compiled_l1_step_equals_the_general_update_and_the_plain_kernel() -
     c = make_controller()
     assert c._s is not None  # the paper's axis: the compiled path
     g = _general_twin(c)
-    cp, sp = c._c2.copy(), c._s.copy()
+    cp, sp = c._cn.copy(), c._s.copy()
     rng = np.random.default_rng(3)
     x = np.zeros(2)
     for k in range(400):
@@ -565,7 +565,7 @@ def test_the_compiled_l1_step_equals_the_general_update_and_the_plain_kernel() -
     big[0] = big[1] = big[5] = 1.79e308
     for f in (K.l1_step2, _plain(K.l1_step2)):
         s2 = big.copy()
-        code, u = f(c._c2, s2, 0.1, 0.0, 0.0, 1e12)
+        code, u = f(c._cn, s2, 0.1, 0.0, 0.0, 1e12)
         assert code == 2 and np.isnan(u) and np.array_equal(s2, big)
     c._s[:] = big
     with pytest.raises(NonFiniteInputError, match="overflows"):
@@ -583,7 +583,7 @@ def test_the_compiled_l1_step_with_input_limits_equals_the_general_update() -> N
     c = make_controller(input_limits=(-lim, lim))
     assert c._s is not None  # input limits no longer leave the compiled path
     g = _general_twin(c)
-    cp, sp = c._c2.copy(), c._s.copy()
+    cp, sp = c._cn.copy(), c._s.copy()
     rng = np.random.default_rng(5)
     x = np.zeros(2)
     sat = 0
@@ -667,7 +667,8 @@ def test_the_compiled_general_l1_step_equals_the_python_reference(n, order, limi
     (``l1_step_n``) against the Python reference (``_step_n`` on lists) and against itself uncompiled, bit for bit
     along a noisy loop with a reset; a refused NaN sample and (without limits) a refused overflow change nothing."""
     c = _axis(n, order, input_limits=limits)
-    assert c._s is not None and not c._fast2
+    assert c._s is not None and (n == 2 and order == 1) == c._fast2
+    assert (c._cn.size, c._s.size) == K.l1_sizes(n, order)
     g = _general_twin(c)
     cp, sp = c._cn.copy(), c._s.copy()
     rng = np.random.default_rng(11)
@@ -720,7 +721,7 @@ def test_the_general_l1_kernel_equals_the_two_state_kernel_on_the_papers_axis() 
         for k in range(200):
             x = rng.normal(size=2)
             r = float(rng.uniform(-2, 2))
-            a, u1 = K.l1_step2(c._c2, s1, float(x[0]), float(x[1]), r, 1e12)
+            a, u1 = K.l1_step2(c._cn, s1, float(x[0]), float(x[1]), r, 1e12)
             b, u2 = K.l1_step_n(c._cn, s2, x, r, 1e12)
             assert a == b == 0 and u1 == u2 and np.array_equal(s1, s2), k
 

@@ -1261,81 +1261,26 @@ def gamma_check(AB: Any, gamma: Any, inv_gamma: Any, x_prev: Any, r_prev: Any, x
     return hit
 
 
-# ---- the ℓ1 update of a two-state axis with a first-order C(z) (L1AdaptiveController, the paper's axes): the
-# constants c (25) = A_m (row-major), b_m, b_0, Θ×Ξ lower and upper, k_m, A_c, B_c, C_c, k_g, the adaptation gain,
-# then the anti-windup's: 1 with input limits (0 without), the limits lo and hi of u, C_c²; the state s (12) = x̂ (2),
-# ρ̂ (3), C(z)'s state w, x(k−1) (2), u_ℓ1(k−1), η̂(k−1), k (the steps since the reset), the saturated steps
-L1_NC, L1_NS = 25, 12
-
-
-@_jit
-def _l1_new(c: Any, s: Any, x0: float, x1: float, r: float, limit: float, out: Any) -> tuple[int, float]:
-    """One ℓ1 step of a two-state axis (layout above) from the state ``s`` (unchanged): the new state written into
-    ``out`` (11) and ``(0, u)``, or ``(1, nan)`` when ``x0``, ``x1`` or ``r`` is NaN or beyond ``limit`` and
-    ``(2, nan)`` when the update overflows. The operations of ``L1AdaptiveController._step_n`` for n = 2 in the
-    same order (the same floats), the anti-windup's included (``c[21]`` ≠ 0: ``u`` outside ``[c[22], c[23]]`` is
-    limited, the predictor's input and C(z)'s state conditioned as there)."""
-    if not (abs(x0) <= limit and abs(x1) <= limit and abs(r) <= limit):
-        return 1, math.nan
-    a00, a01, a10, a11, b0_, b1_, c0, c1 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
-    lo0, lo1, lo2, hi0, hi1, hi2, k0, k1 = c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
-    ac, bc, cc, kg, gain = c[16], c[17], c[18], c[19], c[20]
-    r0, r1, r2 = s[2], s[3], s[4]
-    if s[10] > 0.0:  # a previous step: the predictor (3) and the adaptation law (4) with its projection
-        p0, p1 = s[6], s[7]
-        u1 = s[8]
-        h0, h1 = s[0], s[1]
-        eta_prev = r2 + r0 * p0 + r1 * p1
-        sm = u1 + eta_prev
-        xh0 = a00 * h0 + a01 * h1 + b0_ * sm
-        xh1 = a10 * h0 + a11 * h1 + b1_ * sm
-        eta = c0 * (x0 - (b0_ * u1 + a00 * p0 + a01 * p1)) + c1 * (x1 - (b1_ * u1 + a10 * p0 + a11 * p1))
-        g = gain * (eta - eta_prev) / (1.0 + p0 * p0 + p1 * p1)
-        r0 += g * p0
-        r0 = lo0 if r0 < lo0 else (hi0 if r0 > hi0 else r0)
-        r1 += g * p1
-        r1 = lo1 if r1 < lo1 else (hi1 if r1 > hi1 else r1)
-        r2 += g
-        r2 = lo2 if r2 < lo2 else (hi2 if r2 > hi2 else r2)
-    else:
-        xh0, xh1 = s[0], s[1]
-    eta_hat = r2 + r0 * x0 + r1 * x1
-    w = s[5]
-    u_l1 = -(cc * w)  # the control law (5): C(z) strictly proper
-    e = eta_hat - kg * r
-    w1 = ac * w + bc * e
-    u = -k0 * x0 - k1 * x1 + u_l1
-    sat = 0.0
-    if c[21] != 0.0 and (u < c[22] or u > c[23]):
-        # anti-windup: the share of u_ℓ1 not applied leaves the predictor's input, and C(z)'s state is conditioned
-        # (w_c = w + d C_c / C_c²) before it advances
-        ua = min(max(u, c[22]), c[23])
-        d = u - ua
-        u_l1 -= d
-        w1 = ac * (w + d * cc / c[24]) + bc * e
-        u = ua
-        sat = 1.0
-    if not math.isfinite(u + eta_hat + xh0 + xh1 + w1):
-        return 2, math.nan
-    out[0], out[1], out[2], out[3], out[4], out[5] = xh0, xh1, r0, r1, r2, w1
-    out[6], out[7], out[8], out[9], out[10], out[11] = x0, x1, u_l1, eta_hat, s[10] + 1.0, s[11] + sat
-    return 0, u
-
-
+# ---- the ℓ1 update (L1AdaptiveController): one implementation for every axis (_l1_new), the layouts of its
+# constants and state in its docstring; the paper's axes (two states, a first-order C(z): L1_NC constants, L1_NS
+# state entries) are the ones a composed controller updates together (l1_batch, control_step)
 def l1_sizes(n: int, nc: int) -> tuple[int, int]:
     """The sizes of :func:`l1_step_n`'s constants and state for an axis of ``n`` states and a filter of ``nc``."""
-    return 2 + n * n + 6 * n + 2 + nc * nc + 2 * nc + 6, 3 * n + nc + 5
+    return 2 + n * n + 5 * n + 2 + nc * nc + 2 * nc + 6, 3 * n + nc + 5
+
+
+L1_NC, L1_NS = l1_sizes(2, 1)
 
 
 @_jit
-def l1_step_n(c: Any, s: Any, x: Any, r: float, limit: float) -> tuple[int, float]:
-    """The ℓ1 step of an axis of any size, committed: ``L1AdaptiveController._step_n``'s operations in the same
-    order (the same floats), on arrays. Constants ``c`` (:func:`l1_sizes`) = n, n_c, A_m (row-major), b_m, b_0,
-    Θ×Ξ lower and upper (n + 1 each), k_m, A_c (row-major), B_c, C_c, k_g, the adaptation gain, the anti-windup's
-    flag, lower and upper limit and C_cᵀC_c; state ``s`` = x̂ (n), ρ̂ (n + 1), w (n_c), x(k−1) (n), u_ℓ1(k−1),
-    η̂(k−1), k, the saturated steps (for n = 2, n_c = 1 the layout of :func:`_l1_new`'s state). Returns ``(0, u)``
-    with ``s`` advanced, or ``(1, nan)`` (a sample outside the numeric domain) and ``(2, nan)`` (the update
-    overflows) with ``s`` unchanged."""
+def _l1_new(c: Any, s: Any, x: Any, r: float, limit: float, out: Any) -> tuple[int, float]:
+    """One ℓ1 step of an axis of any size from the state ``s`` (unchanged), the new state written into ``out``:
+    ``L1AdaptiveController._step_n``'s operations in the same order (the same floats), on arrays. Constants ``c``
+    (:func:`l1_sizes`) = n, n_c, A_m (row-major), b_m, b_0, Θ×Ξ lower and upper (n + 1 each), k_m, A_c
+    (row-major), B_c, C_c, k_g, the adaptation gain, the anti-windup's flag (1 with input limits, 0 without),
+    lower and upper limit of u and C_cᵀC_c; state ``s`` = x̂ (n), ρ̂ (n + 1), w (n_c), x(k−1) (n), u_ℓ1(k−1),
+    η̂(k−1), k (the steps since the reset), the saturated steps. Returns ``(0, u)``, or ``(1, nan)`` when the
+    sample is NaN or beyond ``limit`` and ``(2, nan)`` when the update overflows."""
     n, nc = int(c[0]), int(c[1])
     for i in range(n):
         if not abs(x[i]) <= limit:
@@ -1356,7 +1301,6 @@ def l1_step_n(c: Any, s: Any, x: Any, r: float, limit: float) -> tuple[int, floa
     sr, sw = n, 2 * n + 1
     sp = sw + nc
     su = sp + n
-    out = np.empty(s.size)
     if s[su + 2] > 0.0:  # a previous step: the predictor (3) and the adaptation law (4) with its projection
         u1 = s[su]
         eta_prev = s[sr + n]
@@ -1400,7 +1344,9 @@ def l1_step_n(c: Any, s: Any, x: Any, r: float, limit: float) -> tuple[int, floa
         out[sw + i] = acc + c[oBc + i] * e
     u += u_l1
     sat = 0.0
-    if lim != 0.0 and (u < lo_u or u > hi_u):  # the anti-windup (as in _l1_new)
+    if lim != 0.0 and (u < lo_u or u > hi_u):
+        # anti-windup: the share of u_ℓ1 not applied leaves the predictor's input, and C(z)'s state is conditioned
+        # (w_c = w + d C_c / C_cᵀC_c) before it advances
         ua = lo_u if lo_u > u else u
         ua = hi_u if hi_u < ua else ua
         d = u - ua
@@ -1422,30 +1368,38 @@ def l1_step_n(c: Any, s: Any, x: Any, r: float, limit: float) -> tuple[int, floa
     for i in range(n):
         out[sp + i] = x[i]
     out[su], out[su + 1], out[su + 2], out[su + 3] = u_l1, eta_hat, s[su + 2] + 1.0, s[su + 3] + sat
-    s[:] = out
     return 0, u
 
 
 @_jit
-def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tuple[int, float]:
+def l1_step_n(c: Any, s: Any, x: Any, r: float, limit: float) -> tuple[int, float]:
     """:func:`_l1_new` committed: on code 0 the state ``s`` advanced; otherwise ``s`` is unchanged."""
-    out = np.empty(L1_NS)
-    code, u = _l1_new(c, s, x0, x1, r, limit, out)
+    out = np.empty(s.size)
+    code, u = _l1_new(c, s, x, r, limit, out)
     if code == 0:
         s[:] = out
     return code, u
 
 
 @_jit
+def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tuple[int, float]:
+    """:func:`l1_step_n` for a two-state axis with its state as two floats (no array to build in the caller)."""
+    x = np.empty(2)
+    x[0], x[1] = x0, x1
+    return l1_step_n(c, s, x, r, limit)
+
+
+@_jit
 def l1_batch(C: Any, S: Any, x: Any, offs: Any, r: Any, u: Any, est: Any, limit: float) -> int:
-    """:func:`_l1_new` for every axis i (constants ``C[i]``, state ``S[i]``, its states ``x[offs[i]:offs[i]+2]``,
+    """:func:`_l1_new` for every two-state axis i with a first-order C(z) (constants ``C[i]``, state ``S[i]``, its
+    states ``x[offs[i]:offs[i]+2]``,
     reference ``r[i]``) into ``u``, and the estimates ρ̂ of all axes into ``est`` (3 per axis). All or nothing:
     returns 0, or −(i + 1) when axis i's sample leaves the numeric domain and i + 1 when its update overflows,
     and then no state changed."""
     na = C.shape[0]
     new = np.empty((na, L1_NS))
     for i in range(na):
-        code, u[i] = _l1_new(C[i], S[i], x[offs[i]], x[offs[i] + 1], r[i], limit, new[i])
+        code, u[i] = _l1_new(C[i], S[i], x[offs[i] : offs[i] + 2], r[i], limit, new[i])
         if code != 0:
             return -(i + 1) if code == 1 else i + 1
     for i in range(na):

@@ -344,25 +344,19 @@ class L1AdaptiveController:
                                          f"{input_limits}")
             self._input_limits = (lo_u, hi_u)
         self._cc2 = sum(c * c for c in self._c_Cc)
+        # the update is one compiled call (_kernel.l1_step_n; l1_step2 for two states and a first-order C(z), the
+        # paper's axes, which a composed controller also updates together) on the state kept in an array (layout:
+        # _kernel._l1_new), the constants in another. _s is None only for a copy made to run the Python reference
+        # (_step_n on lists; the tests' twin).
         self._fast2 = self._n == 2 and self.filter.n_states == 1
-        # the two-state axes with a first-order C(z) (the paper's), with or without input limits: the update is one
-        # compiled call (_kernel.l1_step2) on the state kept in an array (layout: _kernel.L1_NS), the constants in
-        # another
-        # Any other axis: one compiled call of the general update (_kernel.l1_step_n) on the same kind of state
-        # array (for two states and a first-order C(z) it is the same layout). _s is None only for a copy made to
-        # run the Python reference (_step_n on lists; the tests' twin).
         lim = self._input_limits
-        aw = (0.0 if lim is None else 1.0, *((0.0, 0.0) if lim is None else lim), self._cc2)
         nc = self.filter.n_states
         Am_flat, Ac_flat = (v for row in self._c_Am for v in row), (v for row in self._c_Ac for v in row)
         self._cn = np.array((float(self._n), float(nc), *Am_flat, *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
-                             *self._c_km, *Ac_flat, *self._c_Bc, *self._c_Cc, self._c_kg, self._gain, *aw))
+                             *self._c_km, *Ac_flat, *self._c_Bc, *self._c_Cc, self._c_kg, self._gain,
+                             0.0 if lim is None else 1.0, *((0.0, 0.0) if lim is None else lim), self._cc2))
         self._s: Array | None = np.zeros(_k.l1_sizes(self._n, nc)[1])
         self._so = 3 * self._n + nc + 1  # the offset of u_ℓ1 in _s (then η̂, k, the saturated steps)
-        if self._fast2:
-            self._c2 = np.array((*self._c_Am[0], *self._c_Am[1], *self._c_b, *self._c_b0, *self._c_lo, *self._c_hi,
-                                 *self._c_km, self._c_Ac[0][0], self._c_Bc[0], self._c_Cc[0], self._c_kg, self._gain,
-                                 *aw))
         self.reset(np.zeros(model.n))
 
     # ------------------------------------------------------------------ design quantities
@@ -476,7 +470,7 @@ class L1AdaptiveController:
     def _step2(self, xs: list[float], r: float) -> float:
         """:meth:`_step_n` for two states and a first-order filter (the paper's axes): the same operations in the
         same order, compiled (``_kernel.l1_step2``), on the state array ``_s``."""
-        code, u = _k.l1_step2(self._c2, self._s, xs[0], xs[1], r, _LIMIT)
+        code, u = _k.l1_step2(self._cn, self._s, xs[0], xs[1], r, _LIMIT)
         if code:
             self._refuse(code, xs, r)
         return u

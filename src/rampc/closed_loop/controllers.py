@@ -172,7 +172,7 @@ class ComposedController:
         # compiled call (_kernel.l1_batch) on the axes' own state arrays, all or nothing
         self._l1_batch = adaptive and all(c._fast2 for c in self._l1_list)
         if self._l1_batch:
-            self._l1_C = np.stack([c._c2 for c in self._l1_list])
+            self._l1_C = np.stack([c._cn for c in self._l1_list])
             self._l1_S = tuple(c._s for c in self._l1_list)
             self._l1_offs = np.array(self._offsets, dtype=np.int64)
         # with an MPC: its step, the ℓ1 updates and the Γ check in one compiled call (_kernel.control_step) when
