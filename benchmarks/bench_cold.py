@@ -85,7 +85,7 @@ def main() -> None:
 
     def touch() -> None:
         for a in fixed:
-            float(a[::8].sum()) if a.dtype.kind == "f" else int(a[::8].sum())
+            a[::8].sum()  # every cache line of the array (8 entries of 8 bytes each)
 
     work = {
         "none": lambda k: None,
