@@ -13,7 +13,11 @@ host's call ``step(t, x, reference)``, alternating which steps first; the whole 
 
 ``--anti-windup``: both versions with the anti-windup's input limits on the x and y axes (``envelope.anti_windup``).
 
+``--cold``: in the replay, every timed call right after a read of a 64 MB array (the caches emptied of the
+step's code and data: what a step costs after other work, ``bench_cold.py``'s ``read64``).
+
     python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop] [--anti-windup]
+                                         [--cold]
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ def main() -> None:
     ap.add_argument("--passes", type=int, default=2)
     ap.add_argument("--closed-loop", action="store_true", help="both versions in a closed loop, interleaved")
     ap.add_argument("--anti-windup", action="store_true", help="both versions with envelope.anti_windup on")
+    ap.add_argument("--cold", action="store_true", help="every timed call right after a 64 MB read")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rampc_ab_"))
     export_revision(args.rev, tmp)
@@ -86,6 +91,7 @@ def main() -> None:
     objs["rev_step"].reset(problems[0][0])
     objs["new_step"].reset(problems[0][0])
     times: dict[str, list[float]] = {k: [] for k in objs}
+    big = np.ones(8_000_000) if args.cold else None  # 64 MB
     du = 0.0
     for _ in range(args.passes):
         for k, (xk, w, hp) in enumerate(problems):
@@ -93,6 +99,8 @@ def main() -> None:
             for pair in (("rev_mpc", "new_mpc"), ("rev_step", "new_step")):
                 for name in (pair if k % 2 else pair[::-1]):
                     o = objs[name]
+                    if big is not None:
+                        big.sum()
                     t0 = time.perf_counter()
                     out = o.solve(xk, w, halfplanes=hp) if name.endswith("mpc") else o.step_window(xk, w, hp)
                     times[name].append(time.perf_counter() - t0)

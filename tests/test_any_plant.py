@@ -324,6 +324,39 @@ def test_obstacles_are_the_controllers_constraints() -> None:
     assert c.obstacles == () and c.halfplanes(cmd.window) is None
 
 
+def test_a_plan_that_is_not_finite_is_not_used_for_the_half_planes() -> None:
+    """After a step without a finite plan (a fallback's NaN plan), the cylinders' half-planes are the window's
+    tangents, and a user's generator is called with plan None (the generator's contract)."""
+    from rampc.closed_loop.obstacles import cylinder_generator
+
+    near = Cylinder((1.0, 0.0), 0.2, 0.1)
+    seen: list[bool] = []
+
+    def spy(w, plan):
+        seen.append(plan is None)
+        return near.halfplanes(w[:, [0, 2]])
+
+    goal = lambda t: np.array([0.4, 0.3, 1.0])  # noqa: E731
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    for add in ("add_obstacle", "add_halfplane_generator"):
+        c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+        getattr(c, add)(near if add == "add_obstacle" else spy)
+        c.reset(x)
+        for k in range(2):
+            cmd = c.step(k * 0.02, x, goal)
+        assert cmd.mpc.ok
+        finite = c.halfplanes(cmd.window)
+        nan_plan = dataclasses.replace(cmd.mpc, x_plan=np.full_like(cmd.mpc.x_plan, np.nan))
+        object.__setattr__(cmd, "mpc", nan_plan)  # as after a fallback without a plan
+        a, b = c.halfplanes(cmd.window)
+        want = cylinder_generator((near,), 6, 0, 2)(cmd.window, None)
+        np.testing.assert_array_equal(a, want[0])
+        np.testing.assert_array_equal(b, want[1])
+        if add == "add_obstacle":  # (the finite plan's tangents differ from the window's)
+            assert not np.array_equal(finite[0], want[0])
+    assert seen == [True, False, False, True]
+
+
 def test_plants_refuse_a_bad_start_and_accept_a_moving_one() -> None:
     from rampc.plants.base import quadrotor_start
 

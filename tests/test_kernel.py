@@ -442,7 +442,8 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
                     m.solve(bad, R, halfplanes=hp)
         if k == 42:  # the plain kernel on copies of this step's arguments
             xv, Rv, _, hpp = one._check_inputs(x, R, None, hp)
-            Rf, _, given = one._linear_term(xv, Rv, None)
+            Rf, f_given = one._linear_term(xv, Rv, None)
+            given = f_given is not None
             a, b = (K_NO_HP, K_NO_B) if hpp is None else (np.ascontiguousarray(hpp[0]), np.ascontiguousarray(hpp[1]))
             qp = one.qp
             g = qp._guess
@@ -490,7 +491,8 @@ def test_the_step_by_address_equals_the_step_by_arrays_and_the_table_checks_its_
         R = circle_window(k, mpc.N)
         hp = gen(R, plan)
         xv, Rv, _, hpp = mpc._check_inputs(x, R, None, hp)
-        Rf, _, given = mpc._linear_term(xv, Rv, None)
+        Rf, f_given = mpc._linear_term(xv, Rv, None)
+        given = f_given is not None
         a, b = np.ascontiguousarray(hpp[0]), np.ascontiguousarray(hpp[1])
         g = mpc.qp._guess
         outs = []

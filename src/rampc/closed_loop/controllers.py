@@ -19,6 +19,7 @@ The stacked state is the concatenation of the axis states in axis order (for the
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -184,6 +185,7 @@ class ComposedController:
         self._generators: list[HalfplaneGenerator] = []
         self._cylinders: list[Cylinder] = []
         self._gen: HalfplaneGenerator | None = None
+        self._gen_any_plan = False
         self._ref_cache: tuple[Any, Reference] | None = None
         self._prev_xr: tuple[Array, Array] | None = None
         self._t_prev: float | None = None
@@ -231,6 +233,7 @@ class ComposedController:
         self._cylinders.clear()
         self._generators.clear()
         self._gen = None
+        self._gen_any_plan = False
 
     @property
     def obstacles(self) -> tuple[Cylinder, ...]:
@@ -246,13 +249,17 @@ class ComposedController:
             raise ConfigurationError("the MPC takes one half-plane per stage: combine the constraints in one "
                                      "generator (several cylinders are combined for you)")
         self._gen = gens[0] if gens else None
+        # the cylinders' generator takes any plan (a non-finite one: the window's points); a user's gets None then
+        self._gen_any_plan = bool(self._cylinders)
 
     def halfplanes(self, window: Array) -> tuple[Array, Array] | None:
         """This step's half-planes from the obstacles and generators (None without any)."""
         if self._gen is None:
             return None
         last = self.last.mpc if self.last is not None else None
-        plan = last.x_plan if last is not None and np.isfinite(last.x_plan).all() else None
+        plan = None if last is None else last.x_plan
+        if plan is not None and not self._gen_any_plan and not np.isfinite(plan).all():
+            plan = None
         return self._gen(window, plan)
 
     # ------------------------------------------------------------------ reference
@@ -316,7 +323,7 @@ class ComposedController:
         """
         t0 = time.perf_counter()
         t = float(t)
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise NonFiniteInputError(f"step time t must be finite; got {t}")
         if self._t_prev is not None:
             gap = t - self._t_prev

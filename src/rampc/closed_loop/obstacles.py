@@ -94,7 +94,8 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
     Returns
     -------
     callable
-        ``(plan, window) ↦ (normals (N+1, nx), offsets (N+1,))``, the half-planes of one solve.
+        ``(window, plan) ↦ (normals (N+1, nx), offsets (N+1,))``, the half-planes of one solve; a plan that is
+        None or not finite everywhere is not used (the tangents are at the window's points).
     """
     if not cylinders:
         raise ConfigurationError("cylinder_generator needs at least one Cylinder")

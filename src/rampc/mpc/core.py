@@ -910,10 +910,10 @@ class LinearMPC:
             hp = (a, b)
         return xv, R, Ur, hp
 
-    def _linear_term(self, x: Array, R: Array, Ur: Array | None) -> tuple[Array, Callable[[], Array], bool]:
-        """The step's linear term: the window flat, ``f`` (lazily) and whether ``z_u = −H⁻¹f`` was written here
-        (with an input reference; otherwise the kernel forms it from the window). Also (re)initialises the
-        core's bound buffers on the first step or after someone else wrote them."""
+    def _linear_term(self, x: Array, R: Array, Ur: Array | None) -> tuple[Array, Array | None]:
+        """The step's linear term: the window flat and, with an input reference, ``f`` (``z_u = −H⁻¹f`` written
+        here; None: the kernel forms ``z_u`` from the window, and :meth:`_f_of` forms ``f`` when needed). Also
+        (re)initialises the core's bound buffers on the first step or after someone else wrote them."""
         qp = self.qp
         if qp.fills != self._fills_seen:  # first step, or the core's buffers were written by someone else
             qp.bl_buffer[:] = self._bl
@@ -922,23 +922,25 @@ class LinearMPC:
             self._fills_seen = qp.fills
         Rf = R.ravel()
         if Ur is None:
-            if self.tube:
-                def f_of() -> Array:
-                    return self._Lff @ Rf  # = −L1 r − L2 B⁺(r_{i+1} − A r_i) (− M_xᵀT r_N with the offset cost)
-            else:
-                def f_of() -> Array:
-                    return self._Lff @ Rf + self._L1Phi @ x
-            return Rf, f_of, False
+            return Rf, None
         f = self._L1 @ (-Rf) - self._L2 @ Ur.ravel()
         if self.terminal is not None:
             f = f + self._Loff @ Rf
         if not self.tube:
             f = f + self._L1Phi @ x
         self._zu[:] = -(qp._Hinv @ f)
+        return Rf, f
 
-        def f_given() -> Array:
-            return f
-        return Rf, f_given, True
+    def _f_of(self, x: Array, Rf: Array, f: Array | None) -> Callable[[], Array]:
+        """``f`` of the step on demand (DAQP, the recovery QP): the one :meth:`_linear_term` gave, or formed from
+        the window (the feed-forward is linear in it: ``−L1 r − L2 B⁺(r_{i+1} − A r_i)`` (− ``M_xᵀT r_N`` with the
+        offset cost), + ``L1 Φ x`` for the nominal MPC)."""
+        if f is not None:
+            given = f
+            return lambda: given
+        if self.tube:
+            return lambda: self._Lff @ Rf
+        return lambda: self._Lff @ Rf + self._L1Phi @ x
 
     def _fill(
         self, x: Array, R: Array, Ur: Array | None, hp: tuple[Array, Array] | None
@@ -948,7 +950,8 @@ class LinearMPC:
         :class:`NonFiniteInputError` (before anything is written) for a value outside the numeric domain.
         (:meth:`solve` does the same and the solve in one kernel call, ``_kernel.mpc_step``.)"""
         qp = self.qp
-        Rf, f_of, _ = self._linear_term(x, R, Ur)
+        Rf, f = self._linear_term(x, R, Ur)
+        f_of = self._f_of(x, Rf, f)
         zu = self._zu
         if hp is None:
             code = _k.fill(self._mf, self._mi, x, Rf, _NO_HP, _NO_B, False, Ur is not None, zu, qp._bb,
@@ -1056,7 +1059,7 @@ class LinearMPC:
         t0 = time.perf_counter()
         xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
         qp = self.qp
-        Rf, f_of, zu_given = self._linear_term(xv, R, Ur)
+        Rf, f = self._linear_term(xv, R, Ur)
         if hp is None:
             a, b, clear = _NO_HP, _NO_B, not self._dyn_zero
         else:
@@ -1072,12 +1075,12 @@ class LinearMPC:
         # dual updates: VerifiedQP.solve_buffered's step 1), the plan's states and the input of a verified one,
         # in one call; the half-plane rows are the core's staged dynamic rows (built in dense form when used)
         if _post is None:
-            fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, zu_given, clear, g_act, g_side, X, u,
+            fcode, code = _k.mpc_step_t(xv, Rf, a, b, hp is not None, f is not None, clear, g_act, g_side, X, u,
                                         qp.primal_tol, qp.dual_tol, VALUE_LIMIT, self._fixed_table)
         else:  # a composed controller's step: its ℓ1 updates and Γ check in the same call (_kernel.control_step);
             # their codes into the caller's list (_post's last)
             tab, out, has_prev, xp, rp, l1_limit, codes = _post
-            fcode, code, codes[0], codes[1] = _k.control_step(xv, Rf, a, b, hp is not None, zu_given, clear, g_act,
+            fcode, code, codes[0], codes[1] = _k.control_step(xv, Rf, a, b, hp is not None, f is not None, clear, g_act,
                                                               g_side, X, u, qp.primal_tol, qp.dual_tol, VALUE_LIMIT,
                                                               self._fixed_table, tab, out, has_prev, xp, rp, l1_limit)
         if fcode < 0:
@@ -1096,6 +1099,7 @@ class LinearMPC:
             z, rep = qp._commit_candidate(code)
             return self._solution(z, xv, R, Ur, t0, X, u, SolveStatus.OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, rep,
                                   _PATHS[code])
+        f_of = self._f_of(xv, Rf, f)
         res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
         if res.status.ok:
             return self._success(res, xv, R, Ur, t0)

@@ -73,8 +73,8 @@ class Reference:
         self.has_velocity = True
         self.has_acceleration = True
         self._last_window: tuple[tuple[int, float, tuple[int, ...]], float, Array] | None = None
-        # rows sampled ahead for a Trajectory (a pure function of t): (key, time of row 0, rows, next row index)
-        self._ahead: tuple[tuple[int, float, tuple[int, ...]], float, Array, int] | None = None
+        # a Trajectory's rows (a pure function of t): (time of row 0, N, dt, orders, rows), see window
+        self._table: tuple[float, int, float, tuple[int, ...], Array] | None = None
         if isinstance(source, Trajectory):
             self.kind = "trajectory"
             self.end_s = source.duration_s
@@ -210,46 +210,42 @@ class Reference:
     def window(self, t: float, N: int, dt: float, orders: Sequence[int]) -> Array:
         """Rows at ``t + i dt`` (i = 0 … N), per axis ``[p, v, a][:n_a]`` with ``n_a = orders[axis]``.
 
-        Consecutive windows (``t`` one ``dt`` after the previous call's, same ``N``, ``dt``, ``orders``) reuse the
-        ``N`` overlapping rows and sample only the new last one (their sample times then differ from a fresh
-        ``t + i dt`` by rounding, ~1e-15 s)."""
+        A :class:`~rampc.trajectories.library.Trajectory` is a pure function of time: its rows are sampled
+        :attr:`AHEAD_ROWS` beyond a window at a time (one vectorised call), and a window on that table's time grid
+        is a copy of ``N + 1`` of its rows (their times ``t_first + j dt`` equal a fresh ``t + i dt`` up to
+        rounding, ~1e-15 s). Other sources: consecutive windows (``t`` one ``dt`` after the previous call's, same
+        ``N``, ``dt``, ``orders``) reuse the ``N`` overlapping rows and sample only the new last one; a callable
+        is called at each step, never ahead of time (it may be live input)."""
+        tab = self._table
+        if tab is not None and tab[1] == N and tab[2] == dt and (tab[3] is orders or tab[3] == tuple(orders)):
+            j = round((t - tab[0]) / dt)  # the window's first row in the table
+            if 0 <= j <= tab[4].shape[0] - N - 1 and abs(t - (tab[0] + j * dt)) <= 1e-9 * dt:
+                return tab[4][j : j + N + 1].copy()
         key = (int(N), float(dt), tuple(orders))
+        if len(orders) != self.n:
+            raise ConfigurationError(f"reference has {self.n} axes; the controller has {len(orders)}")
+        for j, na in enumerate(orders):
+            if not 1 <= na <= 3:
+                raise ConfigurationError(f"axis {j} has {na} states; a reference gives position, velocity and "
+                                         "acceleration (1 to 3 states per axis)")
+        if self.kind == "trajectory":
+            rows = self._rows(np.asarray(t + np.arange(N + 1 + self.AHEAD_ROWS) * dt, dtype=float), orders)
+            self._table = (float(t), key[0], key[1], key[2], rows)
+            return rows[: N + 1].copy()
         last = self._last_window
         if last is not None and last[0] == key and t == last[1]:  # the same window again
             return last[2].copy()
         if last is not None and last[0] == key and abs(t - (last[1] + dt)) <= 1e-9 * dt:
             out = np.empty_like(last[2])
             out[:-1] = last[2][1:]
-            out[-1] = self._next_row(t + N * dt, key, orders)
+            out[-1] = self._rows(np.array([t + N * dt]), orders)[0]
         else:
-            if len(orders) != self.n:
-                raise ConfigurationError(f"reference has {self.n} axes; the controller has {len(orders)}")
-            for j, na in enumerate(orders):
-                if not 1 <= na <= 3:
-                    raise ConfigurationError(f"axis {j} has {na} states; a reference gives position, velocity and "
-                                             "acceleration (1 to 3 states per axis)")
             out = self._rows(np.asarray(t + np.arange(N + 1) * dt, dtype=float), orders)
         self._last_window = (key, float(t), out)
         return out.copy()
 
-    _AHEAD_ROWS = 256
-
-    def _next_row(self, t_new: float, key: tuple[int, float, tuple[int, ...]], orders: Sequence[int]) -> Array:
-        """The window's new last row at ``t_new``. A :class:`~rampc.trajectories.library.Trajectory` is a pure
-        function of time, so its rows are sampled :attr:`_AHEAD_ROWS` at a time (one vectorised call instead of
-        one per step; the times ``t_first + j dt`` equal the per-step ``t + N dt`` up to rounding); a callable is
-        called at each step, never ahead of time (it may be live input)."""
-        if self.kind != "trajectory":
-            return self._rows(np.array([t_new]), orders)[0]
-        dt = key[1]
-        ah = self._ahead
-        if (ah is not None and ah[0] == key and ah[3] < ah[2].shape[0]
-                and abs(t_new - (ah[1] + ah[3] * dt)) <= 1e-9 * dt):
-            self._ahead = (key, ah[1], ah[2], ah[3] + 1)
-            return ah[2][ah[3]]
-        rows = self._rows(np.asarray(t_new + np.arange(self._AHEAD_ROWS) * dt, dtype=float), orders)
-        self._ahead = (key, t_new, rows, 1)
-        return rows[0]
+    #: rows a Trajectory's table holds beyond one window (:meth:`window`)
+    AHEAD_ROWS = 256
 
     def _rows(self, ts: Array, orders: Sequence[int]) -> Array:
         p, v, a = self.sample(np.asarray(ts, dtype=float), order=max(orders, default=1))
