@@ -218,6 +218,7 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
     traj = make_trajectory("figure_eight", duration_s=8.0)
     dt, N, orders = 0.02, 20, (2, 2, 2)
     ref = Reference(traj)
+    ref.AHEAD_ROWS = 100  # (tables of 121 rows: 101 windows each)
     sampled: list[int] = []
     rows = ref._rows
     ref._rows = lambda ts, o: (sampled.append(len(ts)), rows(ts, o))[1]  # type: ignore[method-assign]
@@ -226,8 +227,8 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
         fresh = Reference(traj).window(k * dt, N, dt, orders)
         np.testing.assert_allclose(w, fresh, rtol=0, atol=1e-9)
         w[:] = np.nan  # the window is the caller's copy
-    # one table per N + 1 + AHEAD_ROWS rows: 400 windows from two vectorised samples
-    assert sampled == [N + 1 + Reference.AHEAD_ROWS] * 2
+    # one table per N + 1 + AHEAD_ROWS rows: 400 windows from four vectorised samples
+    assert sampled == [N + 1 + 100] * 4
     assert np.isfinite(ref.window(0.0, N, dt, orders)).all()
     calls: list[float] = []
 

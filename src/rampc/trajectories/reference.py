@@ -244,8 +244,10 @@ class Reference:
         self._last_window = (key, float(t), out)
         return out.copy()
 
-    #: rows a Trajectory's table holds beyond one window (:meth:`window`)
-    AHEAD_ROWS = 256
+    #: rows a Trajectory's table holds beyond one window (:meth:`window`): a vectorised sample costs ≈ 0.1 ms
+    #: warm and up to ≈ 0.5 ms after other work, for a few rows or a thousand; a table of 1024 pays it once per
+    #: 1024 steps (20 s at 50 Hz) for 1045 × 6 floats (50 kB)
+    AHEAD_ROWS = 1024
 
     def _rows(self, ts: Array, orders: Sequence[int]) -> Array:
         p, v, a = self.sample(np.asarray(ts, dtype=float), order=max(orders, default=1))
