@@ -21,6 +21,7 @@ from rampc import _kernel as _k
 from rampc.closed_loop import Command, Cylinder
 from rampc.closed_loop.monitor import GammaCheck
 from rampc.closed_loop.obstacles import cylinder_generator
+from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.experiments.config import ScenarioConfig
 from rampc.experiments.scenario import make_controller, make_plant
 from rampc.mpc import MPCSolution, StageConstraints
@@ -230,6 +231,20 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
     # one table per N + 1 + AHEAD_ROWS rows: 400 windows from four vectorised samples
     assert sampled == [N + 1 + 100] * 4
     assert np.isfinite(ref.window(0.0, N, dt, orders)).all()
+    # a time that is not finite is refused with a typed error, with a table in hand or not (not a ValueError
+    # of the table's row index), and the table still serves
+    for t_bad in (np.nan, np.inf, -np.inf):
+        for r in (ref, Reference(traj)):
+            with pytest.raises(NonFiniteInputError, match="sample times must be finite"):
+                r.window(t_bad, N, dt, orders)
+    for bad_N, bad_dt in ((N, 0.0), (N, -dt), (N, np.nan), (-1, dt)):  # (no table with dt = 0: no division by 0)
+        for _ in range(2):
+            with pytest.raises(ConfigurationError, match="N ≥ 0 and a sample time dt > 0"):
+                ref.window(0.0, bad_N, bad_dt, orders)
+    n_sampled = len(sampled)  # (the table sampled at t = 0 above)
+    np.testing.assert_allclose(ref.window(5 * dt, N, dt, orders), Reference(traj).window(5 * dt, N, dt, orders),
+                               rtol=0, atol=1e-9)
+    assert len(sampled) == n_sampled
     calls: list[float] = []
 
     def live(t: float):

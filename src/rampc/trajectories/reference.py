@@ -16,6 +16,7 @@ axis model of the library).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -218,10 +219,14 @@ class Reference:
         is called at each step, never ahead of time (it may be live input)."""
         tab = self._table
         if tab is not None and tab[1] == N and tab[2] == dt and (tab[3] is orders or tab[3] == tuple(orders)):
-            j = round((t - tab[0]) / dt)  # the window's first row in the table
-            if 0 <= j <= tab[4].shape[0] - N - 1 and abs(t - (tab[0] + j * dt)) <= 1e-9 * dt:
-                return tab[4][j : j + N + 1].copy()
+            d = (t - tab[0]) / dt  # the window's first row in the table (NaN and ±inf: not in it)
+            if 0.0 <= d <= tab[4].shape[0] - N - 1:
+                j = round(d)
+                if abs(t - (tab[0] + j * dt)) <= 1e-9 * dt:
+                    return tab[4][j : j + N + 1].copy()
         key = (int(N), float(dt), tuple(orders))
+        if not (key[0] >= 0 and math.isfinite(key[1]) and key[1] > 0):
+            raise ConfigurationError(f"a window needs N ≥ 0 and a sample time dt > 0; got N = {N}, dt = {dt}")
         if len(orders) != self.n:
             raise ConfigurationError(f"reference has {self.n} axes; the controller has {len(orders)}")
         for j, na in enumerate(orders):
