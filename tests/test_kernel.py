@@ -531,6 +531,21 @@ def _general_twin(c):
     return g
 
 
+def _step_three_ways(c, g, cp, sp, x, r: float, k: int) -> float:
+    """One sample through the compiled axis ``c``, its Python twin ``g`` (:func:`_general_twin`) and the kernel
+    uncompiled (``l1_step2`` for the paper's axes, ``l1_step_n`` for the others) on ``cp``, ``sp``, copies of c's
+    constants and state: the same input, the same state (saturated steps included) bit for bit; returns the input."""
+    u1, u2 = c.step(x, r), g.step(x, r)
+    if c._fast2:
+        code, u3 = _plain(K.l1_step2)(cp, sp, float(x[0]), float(x[1]), r, 1e12)
+    else:
+        code, u3 = _plain(K.l1_step_n)(cp, sp, np.array(x, dtype=float), r, 1e12)
+    assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
+    assert c._state() == g._state() and c.saturated_steps == g.saturated_steps == int(sp[c._so + 3]), k
+    assert np.array_equal(sp, c._s), k
+    return u1
+
+
 def test_the_compiled_l1_step_equals_the_general_update_and_the_plain_kernel() -> None:
     """The two-state axis's compiled update (``l1_step2``) against the general update of the same controller
     (``_step_n``, another implementation of the same operations) and against itself uncompiled: bit for bit along
@@ -550,12 +565,9 @@ def test_the_compiled_l1_step_equals_the_general_update_and_the_plain_kernel() -
             g.reset(x0, r0=0.3)
             sp[:] = c._s
         r = float(np.sin(0.05 * k))
-        u1, u2 = c.step(x, r), g.step(x, r)
-        code, u3 = _plain(K.l1_step2)(cp, sp, float(x[0]), float(x[1]), r, 1e12)
-        assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
+        u1 = _step_three_ways(c, g, cp, sp, x, r, k)
         assert np.array_equal(c.rho_hat, g.rho_hat) and np.array_equal(c.x_hat, g.x_hat)
         assert c.u_l1 == g.u_l1 and c.eta_hat == g.eta_hat and c.k == g.k
-        assert np.array_equal(sp, c._s)
         x = x + 0.02 * np.array([x[1], u1]) + rng.normal(scale=1e-3, size=2)
         if k == 200:
             before = c._s.copy()
@@ -597,15 +609,12 @@ def test_the_compiled_l1_step_with_input_limits_equals_the_general_update() -> N
             sp[:] = c._s
             sat = 0
         r = 2.0 if (k // 40) % 2 == 0 else -2.0  # steps of ±2 m: ±lim binds for a while after each
-        u1, u2 = c.step(x, r), g.step(x, r)
-        code, u3 = _plain(K.l1_step2)(cp, sp, float(x[0]), float(x[1]), r, 1e12)
-        assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
+        u1 = _step_three_ways(c, g, cp, sp, x, r, k)
         assert abs(u1) <= lim
         sat += abs(u1) == lim
         assert np.array_equal(c.rho_hat, g.rho_hat) and np.array_equal(c.x_hat, g.x_hat)
         assert c.u_l1 == g.u_l1 and c.eta_hat == g.eta_hat and c._state()[2] == g._state()[2]
-        assert c.saturated_steps == g.saturated_steps == int(sp[11]), k
-        assert np.array_equal(sp, c._s)
+        assert int(sp[11]) == c.saturated_steps, k
         x = x + 0.02 * np.array([x[1], u1]) + rng.normal(scale=1e-3, size=2)
     assert c.saturated_steps >= 150 and c.saturated_steps <= sat  # it saturated (a limited u equals ±lim)
 
@@ -682,11 +691,7 @@ def test_the_compiled_general_l1_step_equals_the_python_reference(n, order, limi
             g.reset(x0, r0=0.2)
             sp[:] = c._s
         r = 1.5 if (k // 50) % 2 == 0 else -1.5
-        u1, u2 = c.step(x, r), g.step(x, r)
-        code, u3 = _plain(K.l1_step_n)(cp, sp, x.copy(), r, 1e12)
-        assert code == 0 and u1 == u2 == u3, (k, u1, u2, u3)
-        assert c._state() == g._state() and c.saturated_steps == g.saturated_steps, k
-        assert np.array_equal(sp, c._s)
+        u1 = _step_three_ways(c, g, cp, sp, x, r, k)
         x = np.clip(x + 0.02 * np.append(x[1:], u1) + rng.normal(scale=1e-3, size=n), -50, 50)
         if k == 100:
             before = c._s.copy()

@@ -1392,10 +1392,9 @@ def l1_step2(c: Any, s: Any, x0: float, x1: float, r: float, limit: float) -> tu
 @_jit
 def l1_batch(C: Any, S: Any, x: Any, offs: Any, r: Any, u: Any, est: Any, limit: float) -> int:
     """:func:`_l1_new` for every two-state axis i with a first-order C(z) (constants ``C[i]``, state ``S[i]``, its
-    states ``x[offs[i]:offs[i]+2]``,
-    reference ``r[i]``) into ``u``, and the estimates ρ̂ of all axes into ``est`` (3 per axis). All or nothing:
-    returns 0, or −(i + 1) when axis i's sample leaves the numeric domain and i + 1 when its update overflows,
-    and then no state changed."""
+    states ``x[offs[i]:offs[i]+2]``, reference ``r[i]``) into ``u``, and the estimates ρ̂ of all axes into ``est``
+    (3 per axis). All or nothing: returns 0, or −(i + 1) when axis i's sample leaves the numeric domain and i + 1
+    when its update overflows, and then no state changed."""
     na = C.shape[0]
     new = np.empty((na, L1_NS))
     for i in range(na):

@@ -185,7 +185,6 @@ class ComposedController:
         self._generators: list[HalfplaneGenerator] = []
         self._cylinders: list[Cylinder] = []
         self._gen: HalfplaneGenerator | None = None
-        self._gen_any_plan = False
         self._ref_cache: tuple[Any, Reference] | None = None
         self._prev_xr: tuple[Array, Array] | None = None
         self._t_prev: float | None = None
@@ -233,7 +232,6 @@ class ComposedController:
         self._cylinders.clear()
         self._generators.clear()
         self._gen = None
-        self._gen_any_plan = False
 
     @property
     def obstacles(self) -> tuple[Cylinder, ...]:
@@ -249,8 +247,6 @@ class ComposedController:
             raise ConfigurationError("the MPC takes one half-plane per stage: combine the constraints in one "
                                      "generator (several cylinders are combined for you)")
         self._gen = gens[0] if gens else None
-        # the cylinders' generator takes any plan (a non-finite one: the window's points); a user's gets None then
-        self._gen_any_plan = bool(self._cylinders)
 
     def halfplanes(self, window: Array) -> tuple[Array, Array] | None:
         """This step's half-planes from the obstacles and generators (None without any)."""
@@ -258,7 +254,9 @@ class ComposedController:
             return None
         last = self.last.mpc if self.last is not None else None
         plan = None if last is None else last.x_plan
-        if plan is not None and not self._gen_any_plan and not np.isfinite(plan).all():
+        # with cylinders the generator is theirs, which takes any plan (a non-finite one: the window's points); a
+        # user's generator gets None then
+        if plan is not None and not self._cylinders and not np.isfinite(plan).all():
             plan = None
         return self._gen(window, plan)
 
