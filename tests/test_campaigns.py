@@ -152,6 +152,39 @@ def test_store_precedence_ok_row_is_never_replaced(tmp_path: Path) -> None:
     assert rows["b"]["status"] == "ok"
 
 
+
+def _open_store_at_once(db: str, barrier, results) -> None:
+    barrier.wait()  # every process opens the new file at the same moment
+    try:
+        with ResultStore(db):
+            pass
+        results.put("ok")
+    except Exception as e:  # (reported to the parent, which asserts)
+        results.put(f"{type(e).__name__}: {e}")
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
+def test_clients_opening_one_new_database_at_once_all_succeed(tmp_path: Path) -> None:
+    """Four processes open the same new database at the same moment, 150 times: SQLite refused the switch to WAL
+    at once as "database is locked" (without waiting for the busy timeout) in ≈ 1.4 % of the opens before the
+    store retried it; every open succeeds now."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    got: dict[str, int] = {}
+    for trial in range(150):
+        barrier, results = ctx.Barrier(4), ctx.Queue()
+        procs = [ctx.Process(target=_open_store_at_once, args=(str(tmp_path / f"{trial}.db"), barrier, results))
+                 for _ in range(4)]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join(timeout=60)
+        for _ in procs:
+            r = results.get(timeout=10)
+            got[r] = got.get(r, 0) + 1
+    assert got == {"ok": 600}
+
 _CLIENT = """
 import json, sys
 from pathlib import Path

@@ -10,6 +10,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+_BUSY_S = 30.0  # how long a client waits for another one's lock [s]
+
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
     id TEXT PRIMARY KEY,
@@ -81,10 +83,25 @@ class ResultStore:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)  # explicit transactions
-        self.conn.execute("PRAGMA journal_mode=WAL")
+        self.conn = sqlite3.connect(self.path, timeout=_BUSY_S, isolation_level=None)  # explicit transactions
+        self._wal()
         self.conn.execute("PRAGMA synchronous=NORMAL")
         self.conn.executescript(SCHEMA)
+
+    def _wal(self) -> None:
+        """The database in WAL mode (kept in the file). Switching the mode can be refused at once as "database is
+        locked" while another client opens the same new file (SQLite does not wait there for the busy timeout:
+        11 of 800 opens of four processes at once, before this retry), so it is retried for up to the same
+        timeout."""
+        deadline = time.monotonic() + _BUSY_S
+        while True:
+            try:
+                self.conn.execute("PRAGMA journal_mode=WAL")
+                return
+            except sqlite3.OperationalError as e:
+                if "locked" not in str(e) or time.monotonic() > deadline:
+                    raise
+                time.sleep(0.005)
 
     @contextlib.contextmanager
     def _tx(self) -> Iterator[None]:
