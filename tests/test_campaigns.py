@@ -216,8 +216,12 @@ def test_two_concurrent_clients_one_failing_keep_every_ok_row(tmp_path: Path) ->
         f = tmp_path / f"{k}.json"
         f.write_text(json.dumps(sd))
         procs[k] = subprocess.Popen([sys.executable, "-c", _CLIENT, str(f), str(db), str(logs[k]), k],
-                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    outs = {k: json.loads(p.communicate(timeout=300)[0].strip().splitlines()[-1]) for k, p in procs.items()}
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    outs = {}
+    for k, p in procs.items():
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0 and out.strip(), f"client {k!r} exited {p.returncode}: {err.strip()[-2000:]}"
+        outs[k] = json.loads(out.strip().splitlines()[-1])
     ids = {k: set(logs[k].read_text().split()) if logs[k].exists() else set() for k in logs}
     assert not (ids["clean"] & ids["failing"]), "a run was executed by both clients"
     assert outs["clean"]["executed"] + outs["failing"]["executed"] == 12
