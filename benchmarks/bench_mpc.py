@@ -1,9 +1,10 @@
 """Benchmark: the whole control step (3 × ℓ1 + the 3-axis tube MPC with one half-plane per stage), measured
 in a closed loop with the quadrotor simulated between steps, then replayed — interleaved, the same recorded
 problems — through every route a user could pick, twice: *tight* (each route on a block of ``--block``
-consecutive problems before the next route takes the same ones; the route order rotates from block to block:
-a controller running alone) and *every step* (each problem through every route in turn: each route starts its
-step with data and code the others, cvxpy above all, evicted from the caches):
+consecutive problems before the next route takes the same ones: a controller running alone) and *every step*
+(each problem through every route in turn: each route starts its step with data and code the others evicted
+from the caches). The routes' order changes from block to block so that each route follows each other route
+equally often (:func:`route_orders`; a fixed cyclic order would start one route always after the same one):
 
 * ``rampc_full_step``: closed loop ``ComposedController.step(t, x, reference)`` (window and half-planes built by
   the controller, tube MPC, 3 ℓ1 updates); in the replay ``step_window`` on the recorded window; verification included;
@@ -17,8 +18,8 @@ step with data and code the others, cvxpy above all, evicted from the caches):
 Every route's applied input is compared with rampc's verified solution (max |Δu|), and rampc's with cvxpy +
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
 steps are dropped (cvxpy compiles, caches warm). The tight replay's rampc step is also split into the first step
-of each block (right after the other routes ran) and the others. Also: the ℓ1 update per axis, the tube's
-construction.
+of each block (right after another route ran; also by that route) and the others. Also: the ℓ1 update per axis,
+the tube's construction.
 
     python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--block 50] [--readme]
 
@@ -173,6 +174,16 @@ def stats(ts: list[float | None], skip_none: bool = False) -> dict[str, float]:
     return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
+def starts_after(ts: list[float], after: list[str | None], block: int) -> dict[str, dict[str, float]]:
+    """:func:`stats` of the block starts in ``ts`` by the route that ran before them (``after``; unseen: left out)."""
+    out = {}
+    for p in ROUTES:
+        sel = [t if k % block == 0 and a == p else None for k, (t, a) in enumerate(zip(ts, after, strict=True))]
+        if any(t is not None for t in sel[20:]):
+            out[p] = stats(sel, skip_none=True)
+    return out
+
+
 def bench_config(N: int) -> ScenarioConfig:
     """The benchmark's scenario: the defaults at horizon N, failures held (a benchmark must not stop)."""
     cfg = ScenarioConfig()
@@ -269,21 +280,54 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
     return routes, info
 
 
+def route_orders(n_blocks: int, n: int) -> list[list[int]]:
+    """The routes' order in each of ``n_blocks`` blocks: every ordered pair of different routes is adjacent
+    equally often (±1), across the blocks' boundaries too, and no route follows itself.
+
+    Each block is a row of a Williams design (``0, 1, n−1, 2, n−2, …``, shifted by ``c``: within a row every
+    difference ``b − a`` mod n occurs once, so over the shifts 0…n−1 every ordered pair once); the shifts follow
+    an Euler circuit of the graph ``c → c'`` over all ``c' − c`` but the one that would repeat a row's last route
+    as the next row's first, so that the boundaries' pairs (last of a row, first of the next) are all different.
+    """
+    row, lo, hi = [0], 1, n - 1
+    while len(row) < n:
+        row.append(lo)
+        lo += 1
+        if len(row) < n:
+            row.append(hi)
+            hi -= 1
+    bad = row[-1] % n  # c' − c = the last entry: the next row would start with this row's last route
+    adj = {u: [v for v in range(n) if (v - u) % n != bad] for u in range(n)}
+    stack, circuit = [0], []  # Hierholzer
+    while stack:
+        if adj[stack[-1]]:
+            stack.append(adj[stack[-1]].pop(0))
+        else:
+            circuit.append(stack.pop())
+    shifts = circuit[::-1][:-1]  # n (n − 1) shifts, each value n − 1 times
+    return [[(v + shifts[b % len(shifts)]) % n for v in row] for b in range(n_blocks)]
+
+
 def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tuple[dict, dict, dict]:
     """Every route on the recorded problems, interleaved: ``block`` consecutive problems per route before the
-    next route takes the same ones (the order of the routes rotates from block to block). ``block = 1``: each
-    problem through every route in turn (each route's data and code evicted from the caches by the others at
-    every step); larger blocks: a tight loop per route, as in a controller that runs alone."""
+    next route takes the same ones (the routes' order from :func:`route_orders`). ``block = 1``: each problem
+    through every route in turn (each route's data and code evicted from the caches by the others at every
+    step); larger blocks: a tight loop per route, as in a controller that runs alone. ``info["after"][route][k]``:
+    the route that ran just before the route's call on problem k (itself inside a block)."""
     routes, info = make_routes(cfg, problems, u_loop)
     times: dict[str, list[float]] = {r: [None] * len(problems) for r in ROUTES}  # type: ignore[misc]
     ur: dict[str, list] = {r: [None] * len(problems) for r in ROUTES}
+    after: dict[str, list] = {r: [None] * len(problems) for r in ROUTES}
     starts = list(range(0, len(problems), block))
-    for b, k0 in enumerate(starts):
-        order = ROUTES[b % len(ROUTES):] + ROUTES[: b % len(ROUTES)]
-        for route in order:
+    prev = None
+    for k0, order in zip(starts, route_orders(len(starts), len(ROUTES)), strict=True):
+        for route in (ROUTES[i] for i in order):
             f = routes[route]
             for k in range(k0, min(k0 + block, len(problems))):
                 times[route][k], ur[route][k] = f(k)
+                after[route][k] = prev
+                prev = route
+    info["after"] = after
     return times, ur, info
 
 
@@ -329,6 +373,9 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                  "replay_tight_block_starts": {
                      r: stats([t if k % block == 0 else None for k, t in enumerate(times_t[r])], skip_none=True)
                      for r in ("rampc_full_step", "rampc_mpc")},
+                 # the block starts by the route that ran just before (each other route ≈ equally often)
+                 "replay_tight_block_starts_after": {
+                     r: starts_after(times_t[r], info_t["after"][r], block) for r in ("rampc_full_step", "rampc_mpc")},
                  "max_abs_du_vs_rampc": du, "failures": fails,
                  "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
                  "replay_full_step_bit_identical_to_closed_loop": bool(info["full_equal"] and info_t["full_equal"]),
@@ -420,10 +467,20 @@ def readme_table(results: dict) -> str:
         lines.append("The tight replay's full step split by where in its block a step falls (median / p99, ms): "
                      + "; ".join(
                          f"N = {r['horizon']}: the {r['replay_tight_block_starts']['rampc_full_step']['n']} first "
-                         f"steps of a block (right after the other routes ran) "
+                         f"steps of a block (right after another route ran) "
                          f"{f(r['replay_tight_block_starts']['rampc_full_step'])}, the other "
                          f"{r['replay_tight_without_block_starts']['rampc_full_step']['n']} "
                          f"{f(r['replay_tight_without_block_starts']['rampc_full_step'])}" for r in split) + ".")
+    by = [r for r in results["horizons"] if "replay_tight_block_starts_after" in r]
+    if by:
+        lines.append("")
+        lines.append("The first steps of a block by the route that ran just before (median ms, number of steps): "
+                     + "; ".join(f"N = {r['horizon']}: full step " + ", ".join(
+                         f"after {p} {d['median_ms']:.3f} ({d['n']})"
+                         for p, d in r["replay_tight_block_starts_after"]["rampc_full_step"].items()) + "; MPC alone "
+                         + ", ".join(f"after {p} {d['median_ms']:.3f} ({d['n']})"
+                                     for p, d in r["replay_tight_block_starts_after"]["rampc_mpc"].items())
+                         for r in by) + ".")
     lines.append("")
     lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
                  "before the next route takes them (a controller running alone); *every step*: each problem through "
