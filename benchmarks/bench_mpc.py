@@ -288,7 +288,11 @@ def route_orders(n_blocks: int, n: int) -> list[list[int]]:
     difference ``b − a`` mod n occurs once, so over the shifts 0…n−1 every ordered pair once); the shifts follow
     an Euler circuit of the graph ``c → c'`` over all ``c' − c`` but the one that would repeat a row's last route
     as the next row's first, so that the boundaries' pairs (last of a row, first of the next) are all different.
+    Exactly balanced when ``n_blocks`` is a multiple of ``n (n − 1)`` (the circuit's length: 30 for 6 routes);
+    ``n`` must be even (a Williams design for odd ``n`` needs two rows per shift).
     """
+    if n < 2 or n % 2:
+        raise ValueError(f"route_orders needs an even number of routes ≥ 2; got {n} (add or drop a route)")
     row, lo, hi = [0], 1, n - 1
     while len(row) < n:
         row.append(lo)
