@@ -742,7 +742,8 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         else:
             alive = rep[0] < math.inf
             _watch_violated(t1, ptol * (1.0 + np.abs(z).max()), wmask, wl, nwa)
-    t1_all = True
+    # bool(): a plain True types as a literal, and numba would compile _updates once more for it (3 600 instructions)
+    t1_all = bool(True)  # noqa: UP018
     nupd = ki[Q_NUPD]
     # the sets tried (a repeated set ends the updates): row q < seen_k holds a set's k rows and, at column n, k;
     # nothing else is read (not initialised: the array is (nupd + 2) (n + 1) entries, 19 kB at N = 20)
@@ -755,7 +756,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         # 2. dual active-set updates from it (a few: most steps the previous set does not solve need one or two)
         seen[0, : act.size] = act
         seen[0, n] = act.size
-        seen_k = 1
+        seen_k += 1  # (not `= 1`: a literal argument would compile _updates a second time)
         found, act, side, seen_k, used, alive, t1_all = _updates(
             kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, min(nupd, FIRST_UPDATES),
             c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all)
