@@ -4,7 +4,7 @@ problems — through every route a user could pick, twice: *tight* (each route o
 consecutive problems before the next route takes the same ones: a controller running alone) and *every step*
 (each problem through every route in turn: each route starts its step with data and code the others evicted
 from the caches). The routes' order changes from block to block so that each route follows each other route
-equally often (:func:`route_orders`; a fixed cyclic order would start one route always after the same one):
+equally often (:func:`route_orders`; a rotated order stays cyclic: a route's blocks start mostly after one other):
 
 * ``rampc_full_step``: closed loop ``ComposedController.step(t, x, reference)`` (window and half-planes built by
   the controller, tube MPC, 3 ℓ1 updates); in the replay ``step_window`` on the recorded window; verification included;
