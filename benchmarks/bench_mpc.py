@@ -281,15 +281,16 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
 
 
 def route_orders(n_blocks: int, n: int) -> list[list[int]]:
-    """The routes' order in each of ``n_blocks`` blocks: every ordered pair of different routes is adjacent
-    equally often (±1), across the blocks' boundaries too, and no route follows itself.
+    """The routes' order in each of ``n_blocks`` blocks: no route follows itself, and every ordered pair of
+    different routes is adjacent equally often (±1: one boundary fewer), across the blocks' boundaries too, when
+    ``n_blocks`` is a multiple of ``n (n − 1)``.
 
     Each block is a row of a Williams design (``0, 1, n−1, 2, n−2, …``, shifted by ``c``: within a row every
     difference ``b − a`` mod n occurs once, so over the shifts 0…n−1 every ordered pair once); the shifts follow
     an Euler circuit of the graph ``c → c'`` over all ``c' − c`` but the one that would repeat a row's last route
     as the next row's first, so that the boundaries' pairs (last of a row, first of the next) are all different.
-    Exactly balanced when ``n_blocks`` is a multiple of ``n (n − 1)`` (the circuit's length: 30 for 6 routes);
-    ``n`` must be even (a Williams design for odd ``n`` needs two rows per shift).
+    ``n (n − 1)`` is the circuit's length (30 for 6 routes; other counts of blocks end inside a circuit and are
+    balanced up to it); ``n`` must be even (a Williams design for odd ``n`` needs two rows per shift).
     """
     if n < 2 or n % 2:
         raise ValueError(f"route_orders needs an even number of routes ≥ 2; got {n} (add or drop a route)")
@@ -477,14 +478,15 @@ def readme_table(results: dict) -> str:
                          f"{f(r['replay_tight_without_block_starts']['rampc_full_step'])}" for r in split) + ".")
     by = [r for r in results["horizons"] if "replay_tight_block_starts_after" in r]
     if by:
+
+        def after(d: dict) -> str:
+            return ", ".join(f"after {p} {s['median_ms']:.3f} ({s['n']})" for p, s in d.items())
+
         lines.append("")
         lines.append("The first steps of a block by the route that ran just before (median ms, number of steps): "
-                     + "; ".join(f"N = {r['horizon']}: full step " + ", ".join(
-                         f"after {p} {d['median_ms']:.3f} ({d['n']})"
-                         for p, d in r["replay_tight_block_starts_after"]["rampc_full_step"].items()) + "; MPC alone "
-                         + ", ".join(f"after {p} {d['median_ms']:.3f} ({d['n']})"
-                                     for p, d in r["replay_tight_block_starts_after"]["rampc_mpc"].items())
-                         for r in by) + ".")
+                     + "; ".join(f"N = {r['horizon']}: full step "
+                                 f"{after(r['replay_tight_block_starts_after']['rampc_full_step'])}; MPC alone "
+                                 f"{after(r['replay_tight_block_starts_after']['rampc_mpc'])}" for r in by) + ".")
     lines.append("")
     lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
                  "before the next route takes them (a controller running alone); *every step*: each problem through "

@@ -152,7 +152,6 @@ def test_store_precedence_ok_row_is_never_replaced(tmp_path: Path) -> None:
     assert rows["b"]["status"] == "ok"
 
 
-
 def _open_store_at_once(db: str, barrier, results) -> None:
     barrier.wait()  # every process opens the new file at the same moment
     try:
@@ -184,6 +183,7 @@ def test_clients_opening_one_new_database_at_once_all_succeed(tmp_path: Path) ->
             r = results.get(timeout=10)
             got[r] = got.get(r, 0) + 1
     assert got == {"ok": 600}
+
 
 _CLIENT = """
 import json, sys
