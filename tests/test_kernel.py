@@ -374,6 +374,65 @@ def test_staged_rows_equal_the_rows_written_out_in_z(seed: int) -> None:
         VerifiedQP(np.eye(n), rows, 0, static_blocks=(None, None, None, StagedRows(A, B, N, x0_col, stages, bad)))
 
 
+def _product_block(rng: np.random.Generator) -> np.ndarray:
+    """Rows as the tube's facets: groups of consecutive rows on one axis's two columns, a few on one of them."""
+    D = np.zeros((3 * 40, 6))
+    for g in range(3):
+        D[40 * g : 40 * g + 40, 2 * g : 2 * g + 2] = rng.normal(size=(40, 2))
+        D[40 * g, 2 * g + 1] = 0.0
+        D[40 * g + 39, 2 * g] = 0.0
+    return D
+
+
+@pytest.mark.parametrize("kind", ["product", "three columns", "sparse", "dense", "zero rows", "one row", "empty"])
+def test_row_runs_store_the_nonzeros_and_give_the_dense_rows_sums(kind: str) -> None:
+    """``row_runs`` + ``_runs_mv`` / ``_runs_row`` = each row's dense sum in column order, to the bit (the zeros it
+    skips add nothing), storing at most 1.5 × the non-zeros + 4 per run; the tube's facet structure (rows on one
+    axis's two states) is stored at the size of its non-zeros in one run per axis."""
+    from rampc.mpc.qp import _shift_run_values, row_runs
+
+    rng = np.random.default_rng(3)
+    D = {"product": _product_block(rng), "three columns": np.kron(np.eye(2), rng.normal(size=(30, 3))),
+         "sparse": rng.normal(size=(50, 9)) * (rng.random((50, 9)) < 0.25),
+         "dense": rng.normal(size=(20, 5)), "zero rows": np.zeros((7, 4)), "one row": rng.normal(size=(1, 3)),
+         "empty": np.zeros((0, 4))}[kind]
+    ints, vals, nruns = row_runs(D)
+    p, stored, r0 = 0, 0, 0
+    for _ in range(nruns):  # every run within the storage bound, on the columns of its rows, ascending
+        L, c, off = (int(v) for v in ints[p : p + 3])
+        cols = ints[p + 3 : p + 3 + c]
+        rows = D[r0 : r0 + L]
+        assert L >= 1 and off == stored and np.all(np.diff(cols) > 0)
+        assert L * c <= 1.5 * np.count_nonzero(rows) + 4
+        assert not np.any(np.delete(rows, cols, axis=1))  # no non-zero outside the run's columns
+        stored += L * c
+        r0 += L
+        p += 3 + c
+    assert p == ints.size and stored == vals.size and r0 == D.shape[0]
+    assert vals.size <= 1.5 * np.count_nonzero(D) + 4 * nruns
+    if kind in ("product", "three columns"):  # one run per group of rows on the same 2 or 3 columns
+        width = 2 if kind == "product" else 3
+        assert nruns == (3 if kind == "product" else 2) and vals.size == width * D.shape[0]
+    x = rng.normal(size=D.shape[1])
+    x[0] = 0.0  # (a zero entry of x: its terms are zeros too)
+    ref = np.zeros(D.shape[0])
+    for j in range(D.shape[0]):  # the dense row's sum, left to right
+        v = 0.0
+        for q in range(D.shape[1]):
+            v += D[j, q] * x[q]
+        ref[j] = v
+    out = np.full(D.shape[0], np.nan)
+    K._runs_mv(x, vals, ints, 0, nruns, out)
+    assert np.array_equal(out, ref)
+    assert all(K._runs_row(x, vals, ints, 0, nruns, j) == ref[j] for j in range(D.shape[0]))
+    # packed after other data: the values' offsets shifted, the same results
+    shifted = ints.copy()
+    _shift_run_values(shifted, nruns, 5)
+    out2 = np.full(D.shape[0], np.nan)
+    K._runs_mv(x, np.concatenate([np.full(5, np.nan), vals]), shifted, 0, nruns, out2)
+    assert np.array_equal(out2, ref)
+
+
 def test_dynamic_hinv_rows_are_used_for_one_call_only_and_give_the_same_answers() -> None:
     """The MPC writes H⁻¹Â_iᵀ of its half-plane rows with them (solve_buffered(dynamic_hinv=True)); the flag is
     cleared after the call, so a later generic solve computes them itself; both routes give the same plans."""

@@ -60,7 +60,9 @@ Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q
 Q_HASSUCC, Q_NUPD, Q_OHA, Q_HDYN, Q_NST, Q_IST = 14, 15, 16, 17, 18, 19
 # Q_IMAGE_FIRST: state of `candidates` between calls (1: try the successor's image before the updates)
 Q_IMAGE_FIRST = 20
-Q_HEADER = 21
+# the factored blocks' stacked P by runs (rampc.mpc.qp.row_runs; at ki[Q_OP]): their number
+Q_NPRUNS = 21
+Q_HEADER = 22
 # the staged rows' header at ki[Q_IST]: horizon, nx, nu, column of x_0 in z (−1: x_0 = 0), the kf offsets of the
 # non-zeros of [A B] and of the rows' coefficients (by rows), the ki offsets of their row pointers and columns, of
 # the rows' stages
@@ -69,7 +71,9 @@ Q_HEADER = 21
 (M_NZ, M_NX, M_NR, M_MS, M_O_X, M_NXR, M_O_S, M_NSR, M_O_Z, M_NZR, M_NS, M_S0, M_TUBE, M_NG, M_CENTRED,
  M_OGZU, M_OGZX, M_OXRHS, M_OXUP, M_OXLO, M_OSRHS, M_OSUP, M_OFZ, M_OZUP, M_OZLO, M_OMXHP, M_OPHIHP, M_OZG,
  M_OZGNZ, M_OCOLSUM, M_OZC, M_NSEP, M_OSEP, M_OHMXHP, M_OGMHP, M_NGB, M_IGB, M_OK, M_OTHP) = range(39)
-M_HEADER = 39
+# the tube's rows F_Z by runs (rampc.mpc.qp.row_runs): the mi offset of the runs, their number
+M_IFZR, M_NFZR = 39, 40
+M_HEADER = 41
 
 # candidate codes returned by `candidates`
 NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
@@ -97,17 +101,45 @@ def _dot(x: Any, y: Any) -> float:
 
 
 @_jit
-def _vm(x: Any, MT: Any, out: Any) -> None:
-    """``out = MT ᵀ x`` (= ``x @ MT``) as a sum of scaled rows of ``MT``, skipping zero entries of x: for the tall
-    and thin blocks (a few columns, hundreds of rows) of the step, several times faster than a BLAS call."""
-    out[:] = 0.0
-    n = out.size
-    for i in range(x.size):
-        xi = x[i]
-        if xi != 0.0:
-            row = MT[i]
-            for j in range(n):  # compiled: a vectorised loop without temporaries (slow uncompiled: RAMPC_JIT=0)
-                out[j] += xi * row[j]
+def _runs_mv(x: Any, vals: Any, ints: Any, p: int, nruns: int, out: Any) -> None:
+    """``out = D x`` for a tall, thin D stored by runs of rows on shared columns (``rampc.mpc.qp.row_runs``) at
+    ``ints[p:]``: per run its rows L, columns c, the offset of its values in ``vals`` (L × c by rows), its c
+    columns. Each row is the dense row's sum in the same order without its zero terms (the same floats), over
+    the non-zeros only: the tube's facets touch two of the six states each, a third of a dense block's data."""
+    j = 0
+    for _ in range(nruns):
+        L, c, off = ints[p], ints[p + 1], ints[p + 2]
+        if c == 2:  # (the tube's facets; the terminal set's rows have 3: the loops over rows without indices)
+            x0, x1 = x[ints[p + 3]], x[ints[p + 4]]
+            for i in range(L):
+                out[j + i] = 0.0 + vals[off + 2 * i] * x0 + vals[off + 2 * i + 1] * x1
+        elif c == 3:
+            x0, x1, x2 = x[ints[p + 3]], x[ints[p + 4]], x[ints[p + 5]]
+            for i in range(L):
+                out[j + i] = 0.0 + vals[off + 3 * i] * x0 + vals[off + 3 * i + 1] * x1 + vals[off + 3 * i + 2] * x2
+        else:
+            for i in range(L):
+                v = 0.0
+                for q in range(c):
+                    v += vals[off + i * c + q] * x[ints[p + 3 + q]]
+                out[j + i] = v
+        j += L
+        p += 3 + c
+
+
+@_jit
+def _runs_row(x: Any, vals: Any, ints: Any, p: int, nruns: int, j: int) -> float:
+    """Row ``j`` of :func:`_runs_mv`'s ``D x`` alone."""
+    for _ in range(nruns):
+        L, c, off = ints[p], ints[p + 1], ints[p + 2]
+        if j < L:
+            v = 0.0
+            for q in range(c):
+                v += vals[off + j * c + q] * x[ints[p + 3 + q]]
+            return v
+        j -= L
+        p += 3 + c
+    return 0.0
 
 
 @_jit
@@ -195,12 +227,12 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage:
                     v += row[j] * xs[j]
                 out[ms + r] = v
     if npr > 0:
-        P = kf[ki[Q_OP] : ki[Q_OP] + npr * n].reshape((npr, n))
-        w = P @ z
+        w = np.empty(npr)
+        _runs_mv(z, kf, ki, ki[Q_OP], ki[Q_NPRUNS], w)  # P z (P by its runs of rows)
         for k in range(nblk):
             b0 = ki[Q_IBLK] + 4 * k
-            rows, w0, r, od = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
-            _vm(w[w0 : w0 + r], kf[od : od + rows * r].reshape((r, rows)), out[o : o + rows])  # stored as D_kᵀ
+            rows, w0, nr, pr = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
+            _runs_mv(w[w0:], kf, ki, pr, nr, out[o : o + rows])  # D_k by its runs of rows
             o += rows
     if m > ms and not lazy:
         out[ms:m] = A[ms:m] @ z
@@ -495,7 +527,7 @@ def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, 
     X = _staged_states(kf, ki, z) if need_x else np.empty((1, 1))
     w = np.empty(npr)
     if need_w:
-        w[:] = kf[ki[Q_OP] : ki[Q_OP] + npr * n].reshape((npr, n)) @ z
+        _runs_mv(z, kf, ki, ki[Q_OP], ki[Q_NPRUNS], w)
     for j in range(nw):
         i = wl[j]
         if i >= ms:
@@ -524,16 +556,13 @@ def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, 
                 elif s < N:
                     v += kf[ki[h + ST_OCV] + q] * z[s * nu + c - nx]
             out[i] = v
-        else:  # a factored row: the block's D_k (stored as D_kᵀ) on its part of P z
+        else:  # a factored row: the block's D_k (by runs) on its part of P z
             o = o_f
             for k in range(nblk):
                 b0 = ki[Q_IBLK] + 4 * k
-                rows, w0, r, od = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
+                rows, w0, nr, pr = ki[b0], ki[b0 + 1], ki[b0 + 2], ki[b0 + 3]
                 if i < o + rows:
-                    v = 0.0
-                    for q in range(r):
-                        v += w[w0 + q] * kf[od + q * rows + i - o]
-                    out[i] = v
+                    out[i] = _runs_row(w[w0:], kf, ki, pr, nr, i - o)
                     break
                 o += rows
 
@@ -912,7 +941,7 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     o, k = mi[M_O_Z], mi[M_NZR]
     if k > 0:
         fx = np.empty(k)
-        _vm(x, mf[mi[M_OFZ] : mi[M_OFZ] + k * nx].reshape((nx, k)), fx)  # stored as F_Zᵀ
+        _runs_mv(x, mf, mi, mi[M_IFZR], mi[M_NFZR], fx)  # F_Z by its runs of rows
         bb[m + o : m + o + k] = mf[mi[M_OZUP] : mi[M_OZUP] + k] - fx
         bb[o : o + k] = mf[mi[M_OZLO] : mi[M_OZLO] + k] - fx
     if not has_hp:

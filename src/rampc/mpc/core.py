@@ -44,7 +44,9 @@ from rampc.mpc.qp import (
     QPResult,
     StagedRows,
     VerifiedQP,
+    _shift_run_values,
     csr_rows,
+    row_runs,
 )
 from rampc.sets.mrpi import components
 from rampc.sets.polytope import HPolytope, paired_rows
@@ -708,12 +710,15 @@ class LinearMPC:
         offs: list[int] = []
         pos = 0
         gzu_blocks = _blocks(Gzu)  # z_u = G_zu r by its blocks (_kernel._gzu)
+        # F_Z x by runs of rows on shared columns (row_runs: each facet of the quadrotor's Z on one axis's states)
+        fz_int, fz_val, fz_runs = row_runs(self._FZp_s) if self._nz_rows else (np.zeros(0, dtype=np.int64),
+                                                                               np.zeros(0), 0)
         MxH = self._Mx_hp @ Hinv  # H⁻¹M_x,i[j]ᵀ per stage i, state j (H⁻¹ symmetric): the rows' H⁻¹Â_iᵀ
         for v in (np.concatenate([Gzu[np.ix_(r, c)].ravel() for r, c in gzu_blocks]) if gzu_blocks else np.zeros(0),
                   Gzx,
                   self._x_rhs if self._x_rhs is not None else np.zeros(0), self._x_up0, self._x_lo0,
                   self._s_rhs if self._s_rhs is not None else np.zeros(0), self._s_up0,
-                  self._FZp_s.T if self._nz_rows else np.zeros(0),  # transposed: a sum of its 6 rows
+                  fz_val,
                   self._zup_s if self._nz_rows else np.zeros(0), self._zlo_s if self._nz_rows else np.zeros(0),
                   self._Mx_hp, self._Phi_hp, ZG, (ZG != 0).astype(float), colsum,
                   self.Z.c if self.Z is not None else np.zeros(nx),
@@ -731,7 +736,11 @@ class LinearMPC:
         nsep = 2**nx if nx <= 12 else 0  # the support's separability, decided once per column pattern (−1: not yet)
         ib = _k.M_HEADER + nsep  # the blocks of G_zu: headers (rows, columns, their index offsets, values), indices
         idx_off = ib + 5 * len(gzu_blocks)
-        mi = np.full(idx_off + sum(r.size + c.size for r, c in gzu_blocks), -1, dtype=np.int64)
+        o_fz = idx_off + sum(r.size + c.size for r, c in gzu_blocks)  # F_Z's runs after G_zu's indices
+        mi = np.full(o_fz + fz_int.size, -1, dtype=np.int64)
+        _shift_run_values(fz_int, fz_runs, offs[_k.M_OFZ - _k.M_OGZU])  # where fz_val is in mf
+        mi[o_fz:] = fz_int
+        mi[_k.M_IFZR], mi[_k.M_NFZR] = o_fz, fz_runs
         o_val = 0
         for q, (r, c) in enumerate(gzu_blocks):
             mi[ib + 5 * q : ib + 5 * q + 5] = (r.size, c.size, idx_off, idx_off + r.size, o_val)

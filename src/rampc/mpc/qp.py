@@ -150,6 +150,44 @@ def csr_rows(M: Array) -> tuple[Index, Index, Array]:
     return ptr, c.astype(np.int64), np.ascontiguousarray(M[r, c], dtype=float)
 
 
+def row_runs(M: Array, slack: float = 1.5) -> tuple[Index, Array, int]:
+    """The rows of a tall, thin ``M`` by runs of consecutive rows on a shared set of columns (the kernel's
+    ``_runs_mv``): per run its rows L, columns c, the offset of its values (L × c by rows, from 0), then its c
+    columns (ascending), as one int array; the values as one float array; the number of runs.
+
+    A run grows while its stored entries (L c) stay within ``slack`` times its non-zeros plus 4, so that a
+    product-structured block (the tube's facets: each row on one axis's two states) is stored at the size of its
+    non-zeros and evaluated in as many products, instead of densely; the zeros a run stores are exact (each row
+    is the same sum in the same order as the dense product, without terms that are 0)."""
+    M = np.asarray(M, dtype=float)
+    ints: list[int] = []
+    vals: list[Array] = []
+    pos, nruns, j, m = 0, 0, 0, M.shape[0]
+    pats = [frozenset(np.flatnonzero(M[i]).tolist()) for i in range(m)]
+    while j < m:
+        cols, nnz, k = pats[j], len(pats[j]), j + 1
+        while k < m:
+            u = cols | pats[k]
+            if (k + 1 - j) * len(u) > slack * (nnz + len(pats[k])) + 4:
+                break
+            cols, nnz, k = u, nnz + len(pats[k]), k + 1
+        c = sorted(cols)
+        ints += [k - j, len(c), pos, *c]
+        vals.append(np.ascontiguousarray(M[j:k][:, c]).ravel())
+        pos += (k - j) * len(c)
+        nruns += 1
+        j = k
+    return (np.asarray(ints, dtype=np.int64), np.concatenate(vals) if vals else np.zeros(0), nruns)
+
+
+def _shift_run_values(ints: Index, nruns: int, offset: int) -> None:
+    """Add ``offset`` to the value offsets of :func:`row_runs`' runs (in place): where the values were packed."""
+    p = 0
+    for _ in range(nruns):
+        ints[p + 2] += offset
+        p += 3 + int(ints[p + 1])
+
+
 class StagedRows(NamedTuple):
     """Constant rows on the states and inputs of a linear recursion (:meth:`VerifiedQP.set_static_blocks`):
     row r is ``coef[r] · [x_s; u_s]`` at its stage ``s = stages[r]`` (no input term at s = ``horizon``), with
@@ -462,11 +500,16 @@ class VerifiedQP:
         o_selsc = put(np.ones(0) if sel_sc is None else sel_sc)
         o_dense = put(dense)
         P = np.vstack([P for P, _ in blocks]) if blocks else np.zeros((0, n))
-        o_p = put(P)
+        p_int, p_val, p_runs = row_runs(P)  # P z by runs of rows (P's rows pick x_0 or sum one axis's inputs)
+        _shift_run_values(p_int, p_runs, put(p_val))
         blk = []
+        runs: list[Index] = []  # each block's D by runs of rows on shared columns (row_runs; ints after the rest)
         w0 = 0
         for Pk, D in blocks:
-            blk += [D.shape[0], w0, Pk.shape[0], put(D.T)]  # Dᵀ: evaluated as a sum of its rows
+            r_int, r_val, n_runs = row_runs(D)
+            _shift_run_values(r_int, n_runs, put(r_val))
+            blk += [D.shape[0], w0, n_runs, 0]  # (the ki offset of its runs, set below)
+            runs.append(r_int)
             w0 += Pk.shape[0]
         st_hdr: list[int] = []
         st_int: list[Index] = []
@@ -479,7 +522,15 @@ class VerifiedQP:
             st_int += [abp, abc, cp, cc, np.asarray(staged.stages, dtype=np.int64)]
             st_hdr += [0] * (len(st_int))  # the ki offsets, set below
         n_st = len(st_hdr) + sum(v.size for v in st_int)
-        ki = np.zeros(_k.Q_HEADER + sel.size + len(blk) + m + n_st, dtype=np.int64)
+        o_runs = _k.Q_HEADER + sel.size + len(blk) + m + n_st
+        for k in range(len(runs)):
+            blk[4 * k + 3] = o_runs + sum(v.size for v in runs[:k])
+        o_p = o_runs + sum(v.size for v in runs)
+        ki = np.zeros(o_p + p_int.size, dtype=np.int64)
+        for k, r_int in enumerate(runs):
+            ki[blk[4 * k + 3] : blk[4 * k + 3] + r_int.size] = r_int
+        ki[o_p:] = p_int
+        ki[_k.Q_NPRUNS] = p_runs
         ki[[_k.Q_M, _k.Q_MS, _k.Q_N, _k.Q_NSEL, _k.Q_ND, _k.Q_NP, _k.Q_NBLK]] = (
             m, self.ms, n, sel.size, dense.shape[0], P.shape[0], len(blocks))
         ki[[_k.Q_OHINV, _k.Q_OSELSC, _k.Q_ODENSE, _k.Q_OP]] = (o_hinv, o_selsc, o_dense, o_p)
