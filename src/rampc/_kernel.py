@@ -940,10 +940,13 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
                                  - mf[mi[M_OSRHS] : mi[M_OSRHS] + k * nx].reshape((k, nx)) @ x)
     o, k = mi[M_O_Z], mi[M_NZR]
     if k > 0:
-        fx = np.empty(k)
-        _runs_mv(x, mf, mi, mi[M_IFZR], mi[M_NFZR], fx)  # F_Z by its runs of rows
-        bb[m + o : m + o + k] = mf[mi[M_OZUP] : mi[M_OZUP] + k] - fx
-        bb[o : o + k] = mf[mi[M_OZLO] : mi[M_OZLO] + k] - fx
+        lo = bb[o : o + k]
+        _runs_mv(x, mf, mi, mi[M_IFZR], mi[M_NFZR], lo)  # F_Z x (F_Z by its runs of rows), then the bounds
+        zup, zlo = mi[M_OZUP], mi[M_OZLO]
+        for i in range(k):
+            fx = lo[i]
+            bb[m + o + i] = mf[zup + i] - fx
+            lo[i] = mf[zlo + i] - fx
     if not has_hp:
         return 0
     ns = mi[M_NS]
