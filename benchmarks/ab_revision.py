@@ -2,8 +2,9 @@
 
 On a shared machine the speed of separate runs drifts by ±50 % from minute to minute; only a comparison made
 side by side in one process is worth quoting. This script exports ``src/rampc`` of ``REV`` (any git revision)
-to a temporary folder as the package ``rampc_rev`` (imports rewritten), records a closed loop of the
-benchmark's scenario (``bench_mpc.py``: circle, obstacle, N steps) with the working tree's controller, and
+to a temporary folder as the package ``rampc_rev`` and the working tree's as ``rampc_new`` (imports rewritten;
+both compiled afresh in the process, so that the two sides differ only in their code), records a closed loop of
+the benchmark's scenario (``bench_mpc.py``: circle, obstacle, N steps) with the installed package, and
 replays every problem through both versions in alternating order: the tube MPC alone and the whole step
 (``step_window``). It prints the median / p90 / p99 per version, the ratio of the medians, and the largest
 difference of the applied inputs.
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -42,11 +44,23 @@ def export_revision(rev: str, dest: Path) -> None:
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src/rampc"], check=True,
                              capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
-    pkg = dest / "rampc_rev"
-    (dest / "src" / "rampc").rename(pkg)
+    _rename(dest / "src" / "rampc", dest / "rampc_rev")
+
+
+def export_working_tree(dest: Path) -> None:
+    """The working tree's ``src/rampc`` as the package ``dest/rampc_new``: compiled into its own fresh cache
+    like the revision's, so that neither version has its code loaded from numba's cache and the other compiled
+    in the process (with the working tree's own package on one side, the same code measured 3 % faster on
+    that side in ``--cold`` runs)."""
+    shutil.copytree(ROOT / "src" / "rampc", dest / "src_new", ignore=shutil.ignore_patterns("__pycache__"))
+    _rename(dest / "src_new", dest / "rampc_new")
+
+
+def _rename(src: Path, pkg: Path) -> None:
+    src.rename(pkg)
     pat = re.compile(r"\brampc(?=[.\s])")
     for f in pkg.rglob("*.py"):
-        f.write_text(pat.sub("rampc_rev", f.read_text()))
+        f.write_text(pat.sub(pkg.name, f.read_text()))
 
 
 def main() -> None:
@@ -61,32 +75,36 @@ def main() -> None:
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rampc_ab_"))
     export_revision(args.rev, tmp)
+    export_working_tree(tmp)
     sys.path.insert(0, str(tmp))
-    import rampc_rev.experiments.config as rev_config  # type: ignore[import-not-found]
-    import rampc_rev.experiments.scenario as rev_scenario  # type: ignore[import-not-found]
-    from bench_mpc import W_BENCH, bench_config, record_closed_loop
-    from rampc_rev.sets import Zonotope as RevZonotope  # type: ignore[import-not-found]
+    import importlib
 
-    from rampc.experiments.scenario import make_controller
+    from bench_mpc import W_BENCH, bench_config, record_closed_loop
 
     N = args.horizon
     cfg = bench_config(N)
-    rcfg = rev_config.ScenarioConfig()
-    rcfg = dataclasses.replace(rcfg, mpc=dataclasses.replace(rcfg.mpc, horizon=N, on_failure="hold"))
+
+    def version(pkg: str) -> object:
+        """A controller of the benchmark's scenario built by the package ``pkg`` (rampc_rev or rampc_new)."""
+        config = importlib.import_module(f"{pkg}.experiments.config")
+        c = config.ScenarioConfig()
+        c = dataclasses.replace(c, mpc=dataclasses.replace(c.mpc, horizon=N, on_failure="hold"))
+        if args.anti_windup:
+            c = dataclasses.replace(c, envelope=dataclasses.replace(c.envelope, anti_windup=True))
+        W = importlib.import_module(f"{pkg}.sets").Zonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
+        return importlib.import_module(f"{pkg}.experiments.scenario").make_controller("rampc", c, W)
+
     if args.anti_windup:
         cfg = dataclasses.replace(cfg, envelope=dataclasses.replace(cfg.envelope, anti_windup=True))
-        rcfg = dataclasses.replace(rcfg, envelope=dataclasses.replace(rcfg.envelope, anti_windup=True))
-    W_rev = RevZonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
     if args.closed_loop:
-        closed_loop(args.rev, rev_scenario.make_controller("rampc", rcfg, W_rev),
-                    make_controller("rampc", cfg, W_BENCH), cfg, args.steps)
+        closed_loop(args.rev, version("rampc_rev"), version("rampc_new"), cfg, args.steps)
         return
     problems = record_closed_loop(N, args.steps, 0)["problems"]
     objs = {
-        "rev_mpc": rev_scenario.make_controller("rampc", rcfg, W_rev).mpc,
-        "new_mpc": make_controller("rampc", cfg, W_BENCH).mpc,
-        "rev_step": rev_scenario.make_controller("rampc", rcfg, W_rev),
-        "new_step": make_controller("rampc", cfg, W_BENCH),
+        "rev_mpc": version("rampc_rev").mpc,
+        "new_mpc": version("rampc_new").mpc,
+        "rev_step": version("rampc_rev"),
+        "new_step": version("rampc_new"),
     }
     objs["rev_step"].reset(problems[0][0])
     objs["new_step"].reset(problems[0][0])
