@@ -433,6 +433,41 @@ def test_row_runs_store_the_nonzeros_and_give_the_dense_rows_sums(kind: str) -> 
     assert np.array_equal(out2, ref)
 
 
+def test_row_runs_by_groups_of_rows_equal_the_row_by_row_greedy() -> None:
+    """``row_runs`` adds a group of consecutive rows with the run's own columns at once: the same runs as growing
+    the run one row at a time (the rule as stated), on random blocks with and without repeated patterns."""
+    from rampc.mpc.qp import row_runs
+
+    def by_rows(M: np.ndarray, slack: float = 1.5) -> tuple[list[int], list[float], int]:
+        ints: list[int] = []
+        vals: list[float] = []
+        j, runs = 0, 0
+        while j < M.shape[0]:
+            cols, nnz, k = set(np.flatnonzero(M[j])), np.count_nonzero(M[j]), j + 1
+            while k < M.shape[0]:
+                p = set(np.flatnonzero(M[k]))
+                if (k + 1 - j) * len(cols | p) > slack * (nnz + len(p)) + 4:
+                    break
+                cols, nnz, k = cols | p, nnz + len(p), k + 1
+            c = sorted(cols)
+            ints += [k - j, len(c), len(vals), *c]
+            vals += M[j:k][:, c].ravel().tolist()
+            j, runs = k, runs + 1
+        return ints, vals, runs
+
+    rng = np.random.default_rng(11)
+    for t in range(300):
+        m, n = int(rng.integers(0, 30)), int(rng.integers(1, 8))
+        D = rng.normal(size=(m, n)) * (rng.random((m, n)) < rng.random())
+        if t % 2 and m:  # runs of identical patterns, as in the tube's facets
+            D = np.repeat(D[: -(-m // 4)], 4, axis=0)[:m] * rng.normal(size=(m, 1))
+        ints, vals, nruns = row_runs(D)
+        ref_i, ref_v, ref_n = by_rows(D)
+        assert ints.tolist() == ref_i and vals.tolist() == ref_v and nruns == ref_n
+    with pytest.raises(ValueError, match="slack"):
+        row_runs(np.eye(3), slack=0.5)
+
+
 def test_dynamic_hinv_rows_are_used_for_one_call_only_and_give_the_same_answers() -> None:
     """The MPC writes H⁻¹Â_iᵀ of its half-plane rows with them (solve_buffered(dynamic_hinv=True)); the flag is
     cleared after the call, so a later generic solve computes them itself; both routes give the same plans."""

@@ -155,28 +155,56 @@ def row_runs(M: Array, slack: float = 1.5) -> tuple[Index, Array, int]:
     ``_runs_mv``): per run its rows L, columns c, the offset of its values (L × c by rows, from 0), then its c
     columns (ascending), as one int array; the values as one float array; the number of runs.
 
-    A run grows while its stored entries (L c) stay within ``slack`` times its non-zeros plus 4, so that a
-    product-structured block (the tube's facets: each row on one axis's two states) is stored at the size of its
-    non-zeros and evaluated in as many products, instead of densely; the zeros a run stores are exact (each row
-    is the same sum in the same order as the dense product, without terms that are 0)."""
+    A run grows row by row while its stored entries (L c) stay within ``slack`` (≥ 1) times its non-zeros plus
+    4, so that a product-structured block (the tube's facets: each row on one axis's two states) is stored at the
+    size of its non-zeros and evaluated in as many products, instead of densely; the zeros a run stores are exact
+    (each row is the same sum in the same order as the dense product, without terms that are 0). Consecutive rows
+    with the run's own columns join it at once (they keep it within the bound), so the cost is per group of rows
+    with one pattern, not per row."""
+    if not slack >= 1.0:
+        raise ValueError(f"row_runs: slack must be ≥ 1; got {slack}")
     M = np.asarray(M, dtype=float)
+    m = M.shape[0]
+    nzm = M != 0.0
+    change = np.ones(m, dtype=bool)
+    if m > 1:
+        change[1:] = np.any(nzm[1:] != nzm[:-1], axis=1)
+    g_start = np.flatnonzero(change)
+    g_end = np.append(g_start[1:], m) if m else g_start
     ints: list[int] = []
     vals: list[Array] = []
-    pos, nruns, j, m = 0, 0, 0, M.shape[0]
-    pats = [frozenset(np.flatnonzero(M[i]).tolist()) for i in range(m)]
-    while j < m:
-        cols, nnz, k = pats[j], len(pats[j]), j + 1
-        while k < m:
-            u = cols | pats[k]
-            if (k + 1 - j) * len(u) > slack * (nnz + len(pats[k])) + 4:
-                break
-            cols, nnz, k = u, nnz + len(pats[k]), k + 1
-        c = sorted(cols)
-        ints += [k - j, len(c), pos, *c]
-        vals.append(np.ascontiguousarray(M[j:k][:, c]).ravel())
-        pos += (k - j) * len(c)
-        nruns += 1
-        j = k
+    pos = 0
+    run: list[Any] = []  # [first row, rows, columns, non-zeros] of the open run
+
+    def close() -> None:
+        nonlocal pos
+        j0, L, cols = run[0], run[1], sorted(run[2])
+        ints.extend([L, len(cols), pos, *cols])
+        vals.append(np.ascontiguousarray(M[j0 : j0 + L][:, cols]).ravel())
+        pos += L * len(cols)
+
+    for s, e in zip(g_start.tolist(), g_end.tolist(), strict=True):
+        p = frozenset(np.flatnonzero(nzm[s]).tolist())
+        r = s
+        while r < e:
+            if not run:
+                run[:] = [r, 1, p, len(p)]
+                r += 1
+            elif p == run[2]:  # (L + t) c ≤ slack (nnz + t c) + 4 holds for every t when it holds for t = 0
+                run[1] += e - r
+                run[3] += (e - r) * len(p)
+                r = e
+            else:
+                u = run[2] | p
+                if (run[1] + 1) * len(u) > slack * (run[3] + len(p)) + 4:
+                    close()
+                    run.clear()
+                    continue
+                run[1:] = [run[1] + 1, u, run[3] + len(p)]
+                r += 1
+    if run:
+        close()
+    nruns = len(vals)
     return (np.asarray(ints, dtype=np.int64), np.concatenate(vals) if vals else np.zeros(0), nruns)
 
 
