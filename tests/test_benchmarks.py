@@ -58,3 +58,43 @@ def test_route_orders_of_the_benchmark_start_each_route_after_each_other_about_e
 def test_route_orders_refuse_an_odd_number_of_routes(bench_mpc) -> None:
     with pytest.raises(ValueError, match="even"):
         bench_mpc.route_orders(10, 5)
+
+
+_FOOTPRINT = """# callgrind format
+version: 1
+events: Ir Dr Dw I1mr D1mr D1mw ILmr DLmr DLmw
+ob=(1) /usr/lib/libpython3.11.so.1.0
+fn=(1) _PyEval_EvalFrameDefault
+0 100 10 5 3 2 1 3 2 1
++2 50 5 0 1 0 0 1 0 0
+cob=(2) ???
+cfn=(2) 0x0000000000401000
+calls=1 0
+0 999 999 999 999 999 999 999 999 999
+ob=(2)
+fn=(2)
+0 40 4 4 2 2 2 2 2 2
+fn=(3) 0x0000000000402010
+0 7 1 1 1 1 1 1 1 1
+"""
+
+
+def test_footprint_counts_self_costs_and_names_the_kernels_functions(tmp_path) -> None:
+    """footprint.py's reading of a callgrind dump: a call's inclusive cost is not added to the caller, names given
+    once are reused by id, and code without symbols goes to the kernel function whose symbol precedes it."""
+    spec = importlib.util.spec_from_file_location("footprint", _PATH.parent / "footprint.py")
+    fp = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fp)
+    dump = tmp_path / "cg.out.1"
+    dump.write_text(_FOOTPRINT)
+    cost = fp.parse(dump)
+    py = cost[("/usr/lib/libpython3.11.so.1.0", "_PyEval_EvalFrameDefault")]
+    assert py == [150, 15, 5, 4, 2, 1, 4, 2, 1]  # the two cost lines, not the call's 999s
+    assert cost[("???", "0x0000000000401000")][0] == 40 and cost[("???", "0x0000000000402010")][0] == 7
+    jit = [{"dispatcher": "control_step", "entry": 0x401000, "base": 0x401000,
+            "symbols": [(0, "control_step"), (0x1000, "fill")]}]
+    by_lib, by_fn = fp.attribute(cost, jit)
+    assert by_lib["compiled kernel (numba)"][0] == 47 and by_lib["libpython3.11"][0] == 150
+    assert by_fn["control_step"][0] == 40 and by_fn["fill (in control_step)"][0] == 7
+    assert fp.lines(by_lib["compiled kernel (numba)"]) == {"instructions": 47, "code_lines": 3, "data_lines": 6,
+                                                          "l1i_misses": 3, "data_lines_written": 3}
