@@ -17,8 +17,14 @@ host's call ``step(t, x, reference)``, alternating which steps first; the whole 
 ``--cold``: in the replay, every timed call right after a read of a 64 MB array (the caches emptied of the
 step's code and data: what a step costs after other work, ``bench_cold.py``'s ``read64``).
 
+``--build``: instead of the steps, the construction of the benchmark's tube MPC (``make_mpc('tube', …)``, the
+invariant set for tracking from each package's cache after its first build), the two versions alternately
+(``--builds`` each); prints the median / p90 per version, their ratio, and the arrays of the two MPCs that differ
+(every array attribute of the MPC and of the objects it holds, compared bit for bit; work buffers, which
+differ between two builds of one version, are left out).
+
     python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop] [--anti-windup]
-                                         [--cold]
+                                         [--cold] [--build [--builds 40]]
 """
 
 from __future__ import annotations
@@ -72,6 +78,8 @@ def main() -> None:
     ap.add_argument("--closed-loop", action="store_true", help="both versions in a closed loop, interleaved")
     ap.add_argument("--anti-windup", action="store_true", help="both versions with envelope.anti_windup on")
     ap.add_argument("--cold", action="store_true", help="every timed call right after a 64 MB read")
+    ap.add_argument("--build", action="store_true", help="the tube MPC's construction instead of the steps")
+    ap.add_argument("--builds", type=int, default=40, help="constructions per version with --build")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rampc_ab_"))
     export_revision(args.rev, tmp)
@@ -96,6 +104,9 @@ def main() -> None:
 
     if args.anti_windup:
         cfg = dataclasses.replace(cfg, envelope=dataclasses.replace(cfg.envelope, anti_windup=True))
+    if args.build:
+        build(args.rev, N, args.builds)
+        return
     if args.closed_loop:
         closed_loop(args.rev, version("rampc_rev"), version("rampc_new"), cfg, args.steps)
         return
@@ -164,6 +175,57 @@ def closed_loop(rev: str, old, new, cfg, steps: int) -> None:
                   f"{np.percentile(a, 99):.4f} ms")
     r = {w: np.median(loops["new"][w][20:]) / np.median(loops["rev"][w][20:]) for w in ("step", "mpc")}
     print(f"closed loop, median ratio (working tree / {rev}): MPC {r['mpc']:.3f}, step {r['step']:.3f}")
+
+
+def build(rev: str, N: int, builds: int) -> None:
+    """The benchmark's tube MPC built by both versions alternately (which one first alternates)."""
+    import importlib
+
+    from bench_mpc import W_BENCH, bench_config
+
+    makers = {}
+    for pkg in ("rampc_rev", "rampc_new"):
+        axes = importlib.import_module(f"{pkg}.experiments.axes")
+        setup = importlib.import_module(f"{pkg}.experiments.mpc_setup")
+        c = importlib.import_module(f"{pkg}.experiments.config").ScenarioConfig()
+        mc = dataclasses.replace(c.mpc, horizon=N, on_failure="hold")
+        l1 = axes.axis_controllers(bench_config(N).dt, c.l1)
+        W = importlib.import_module(f"{pkg}.sets").Zonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
+        makers[pkg] = (lambda setup=setup, mc=mc, l1=l1, W=W: setup.make_mpc("tube", mc, l1, c.dt, W=W))
+    built = {pkg: make() for pkg, make in makers.items()}  # (the invariant set for tracking: computed once)
+    times: dict[str, list[float]] = {pkg: [] for pkg in makers}
+    for k in range(builds):
+        for pkg in (("rampc_rev", "rampc_new") if k % 2 else ("rampc_new", "rampc_rev")):
+            t0 = time.perf_counter()
+            makers[pkg]()
+            times[pkg].append(time.perf_counter() - t0)
+    for pkg, v in times.items():
+        a = np.asarray(v) * 1e3
+        print(f"{pkg} build median {np.median(a):.3f}  p90 {np.percentile(a, 90):.3f} ms")
+    ratio = np.median(times["rampc_new"]) / np.median(times["rampc_rev"])
+    def differ(a, b) -> list[str]:
+        return [name for name, x, y in _arrays(a, b, "mpc")
+                if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes()]
+
+    scratch = set(differ(built["rampc_rev"], makers["rampc_rev"]())) | set(
+        differ(built["rampc_new"], makers["rampc_new"]()))  # work buffers (np.empty): not the construction's result
+    diff = [name for name in differ(built["rampc_rev"], built["rampc_new"]) if name not in scratch]
+    print(f"build median ratio (working tree / {rev}): {ratio:.3f}; arrays that differ: {diff or 'none'} "
+          f"({len(scratch)} work buffers, which differ between two builds of one version, not compared)")
+
+
+def _arrays(a, b, name: str, depth: int = 0, seen: set | None = None):
+    """Pairs of array attributes of ``a`` and ``b`` (and of the objects of their own packages they hold)."""
+    seen = set() if seen is None else seen
+    if id(a) in seen or depth > 3 or not hasattr(a, "__dict__"):
+        return
+    seen.add(id(a))
+    for k, va in sorted(vars(a).items()):
+        vb = vars(b).get(k)
+        if isinstance(va, np.ndarray) and va.dtype != object:
+            yield f"{name}.{k}", va, np.asarray(vb)
+        elif hasattr(va, "__dict__") and type(va).__module__.split(".")[0].startswith("rampc"):
+            yield from _arrays(va, vb, f"{name}.{k}", depth + 1, seen)
 
 
 def _own(ctrl, module: str):

@@ -171,38 +171,45 @@ def row_runs(M: Array, slack: float = 1.5) -> tuple[Index, Array, int]:
         change[1:] = np.any(nzm[1:] != nzm[:-1], axis=1)
     g_start = np.flatnonzero(change)
     g_end = np.append(g_start[1:], m) if m else g_start
+    # each group's pattern as the bits of one (arbitrary-size) integer: unions and counts without sets
+    packed = np.packbits(nzm[g_start], axis=1, bitorder="little")
+    pats = [int.from_bytes(row.tobytes(), "little") for row in packed]
     ints: list[int] = []
     vals: list[Array] = []
     pos = 0
-    run: list[Any] = []  # [first row, rows, columns, non-zeros] of the open run
+    j0 = L = nnz = cols = 0  # the open run: first row, rows, non-zeros, columns (bits); L = 0: none open
 
     def close() -> None:
         nonlocal pos
-        j0, L, cols = run[0], run[1], sorted(run[2])
-        ints.extend([L, len(cols), pos, *cols])
-        vals.append(np.ascontiguousarray(M[j0 : j0 + L][:, cols]).ravel())
-        pos += L * len(cols)
+        c, x = [], cols  # the union of its rows' patterns, ascending
+        while x:
+            low = x & -x
+            c.append(low.bit_length() - 1)
+            x ^= low
+        ints.extend([L, len(c), pos, *c])
+        vals.append(M[j0 : j0 + L].take(c, axis=1).ravel())
+        pos += L * len(c)
 
-    for s, e in zip(g_start.tolist(), g_end.tolist(), strict=True):
-        p = frozenset(np.flatnonzero(nzm[s]).tolist())
+    for s, e, p in zip(g_start.tolist(), g_end.tolist(), pats, strict=True):
+        n_p = p.bit_count()
         r = s
         while r < e:
-            if not run:
-                run[:] = [r, 1, p, len(p)]
+            if not L:
+                j0, L, nnz, cols = r, 1, n_p, p
                 r += 1
-            elif p == run[2]:  # (L + t) c ≤ slack (nnz + t c) + 4 holds for every t when it holds for t = 0
-                run[1] += e - r
-                run[3] += (e - r) * len(p)
+            elif p == cols:  # (L + t) c ≤ slack (nnz + t c) + 4 holds for every t when it holds for t = 0
+                L += e - r
+                nnz += (e - r) * n_p
                 r = e
             else:
-                u = run[2] | p
-                if (run[1] + 1) * len(u) > slack * (run[3] + len(p)) + 4:
+                u = cols | p
+                if (L + 1) * u.bit_count() > slack * (nnz + n_p) + 4:
                     close()
-                    run.clear()
+                    L = 0
                     continue
-                run[1:] = [run[1] + 1, u, run[3] + len(p)]
+                L, nnz, cols = L + 1, nnz + n_p, u
                 r += 1
-    if run:
+    if L:
         close()
     nruns = len(vals)
     return (np.asarray(ints, dtype=np.int64), np.concatenate(vals) if vals else np.zeros(0), nruns)
