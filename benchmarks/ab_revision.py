@@ -21,7 +21,7 @@ step's code and data: what a step costs after other work, ``bench_cold.py``'s ``
 invariant set for tracking from each package's cache after its first build), the two versions alternately
 (``--builds`` each); prints the median / p90 per version, their ratio, and the arrays of the two MPCs that differ
 (every array attribute of the MPC and of the objects it holds, compared bit for bit; work buffers, which
-differ between two builds of one version, are left out).
+differ between builds of one version (three more builds each), are left out).
 
     python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop] [--anti-windup]
                                          [--cold] [--build [--builds 40]]
@@ -191,7 +191,7 @@ def build(rev: str, N: int, builds: int) -> None:
         mc = dataclasses.replace(c.mpc, horizon=N, on_failure="hold")
         l1 = axes.axis_controllers(bench_config(N).dt, c.l1)
         W = importlib.import_module(f"{pkg}.sets").Zonotope(np.asarray(W_BENCH.c), np.asarray(W_BENCH.G))
-        makers[pkg] = (lambda setup=setup, mc=mc, l1=l1, W=W: setup.make_mpc("tube", mc, l1, c.dt, W=W))
+        makers[pkg] = (lambda setup=setup, mc=mc, l1=l1, W=W, dt=c.dt: setup.make_mpc("tube", mc, l1, dt, W=W))
     built = {pkg: make() for pkg, make in makers.items()}  # (the invariant set for tracking: computed once)
     times: dict[str, list[float]] = {pkg: [] for pkg in makers}
     for k in range(builds):
@@ -207,11 +207,14 @@ def build(rev: str, N: int, builds: int) -> None:
         return [name for name, x, y in _arrays(a, b, "mpc")
                 if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes()]
 
-    scratch = set(differ(built["rampc_rev"], makers["rampc_rev"]())) | set(
-        differ(built["rampc_new"], makers["rampc_new"]()))  # work buffers (np.empty): not the construction's result
+    scratch: set[str] = set()  # work buffers (np.empty): they differ between builds of one version
+    for pkg in makers:
+        for _ in range(3):
+            scratch |= set(differ(built[pkg], makers[pkg]()))
     diff = [name for name in differ(built["rampc_rev"], built["rampc_new"]) if name not in scratch]
     print(f"build median ratio (working tree / {rev}): {ratio:.3f}; arrays that differ: {diff or 'none'} "
-          f"({len(scratch)} work buffers, which differ between two builds of one version, not compared)")
+          f"({len(scratch)} work buffers, which differ between builds of one version, not compared; a buffer that "
+          "np.empty happened to fill alike in those builds can still be listed)")
 
 
 def _arrays(a, b, name: str, depth: int = 0, seen: set | None = None):

@@ -147,13 +147,49 @@ def test_is_empty_of_boxes() -> None:
 
 def test_components_number_like_scipy() -> None:
     rng = np.random.default_rng(0)
-    for _ in range(300):
-        n = int(rng.integers(1, 10))
-        P = rng.random((n, n)) < rng.uniform(0, 0.4)
+    for t in range(400):
+        n = int(rng.integers(1, 10 if t < 300 else 40))
+        P = rng.random((n, n)) < rng.uniform(0, 0.4 if t < 300 else 0.05)
+        if t % 4 == 0:  # a path through a random order of the nodes (as many label rounds as nodes)
+            perm = rng.permutation(n)
+            P[perm[:-1], perm[1:]] = True
         k, lab = connected_components(P, directed=False)
         ref = [np.flatnonzero(lab == i) for i in range(k)]
         got = components(P)
         assert len(got) == len(ref) and all(np.array_equal(a, b) for a, b in zip(got, ref, strict=True))
+
+
+def _reduced_reference(G: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """Zonotope.reduced's generators written out: the canonical sign, groups of equal rounded directions in
+    sorted order, each group's generators summed by bincount in column order."""
+    norms = np.linalg.norm(G, axis=0)
+    keep = norms > tol * max(1.0, float(np.abs(G).max(initial=0)))
+    U = G[:, keep] / norms[keep]
+    idx = np.argmax(np.abs(U) > 1e-9, axis=0)
+    U = U * np.sign(U[idx, np.arange(U.shape[1])])
+    keys = [tuple(col) for col in np.round(U, 10).T]
+    groups = sorted(set(keys))
+    inv = np.array([groups.index(k) for k in keys], dtype=np.intp)
+    S = U * norms[keep]
+    return np.stack([np.bincount(inv, weights=S[r], minlength=len(groups)) for r in range(G.shape[0])])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_reduced_equals_the_grouped_sums_bit_for_bit(seed: int) -> None:
+    """With and without parallel generators (the set without any takes a shortcut: its generators in the
+    groups' order, −0.0 turned into 0.0 as the sums do)."""
+    rng = np.random.default_rng(seed)
+    for t in range(300):
+        n, p = int(rng.integers(1, 4)), int(rng.integers(1, 25))
+        G = rng.normal(size=(n, p)) * (rng.random((n, p)) > 0.3)
+        G[G == 0] = -0.0 if t % 2 else 0.0
+        if t % 3 == 0 and p > 1:  # parallel pairs
+            G[:, -1] = -2.5 * G[:, 0]
+        if not np.any(np.linalg.norm(G, axis=0) > 1e-12 * max(1.0, float(np.abs(G).max()))):
+            continue
+        ref = _reduced_reference(G)
+        got = Zonotope(np.zeros(n), G).reduced().G
+        assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
 
 
 def test_reduced_is_remembered_and_exact() -> None:

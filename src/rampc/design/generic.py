@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
 from rampc.adaptive.controller import L1AdaptiveController
@@ -511,7 +510,20 @@ def _half_widths(gamma: ArrayLike | Zonotope | None) -> Array | None:
 def stacked_ideal_model(controllers: Sequence[L1AdaptiveController]) -> tuple[Array, Array]:
     """Block-diagonal ``(A, B)`` of the ideal models (15) of ``controllers`` (in axis order)."""
     mats = [c.ideal_model for c in controllers]
-    return sla.block_diag(*[m[0] for m in mats]), sla.block_diag(*[m[1] for m in mats])
+    return _block_diag([m[0] for m in mats]), _block_diag([m[1] for m in mats])
+
+
+def _block_diag(blocks: Sequence[Array]) -> Array:
+    """The 2-D ``blocks`` on the diagonal of a float matrix of zeros (``scipy.linalg.block_diag`` for float
+    arrays, the same entries: a copy, no arithmetic)."""
+    r = sum(b.shape[0] for b in blocks)
+    c = sum(b.shape[1] for b in blocks)
+    out = np.zeros((r, c))
+    i = j = 0
+    for b in blocks:
+        out[i : i + b.shape[0], j : j + b.shape[1]] = b
+        i, j = i + b.shape[0], j + b.shape[1]
+    return out
 
 
 def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,

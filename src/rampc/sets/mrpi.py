@@ -244,24 +244,23 @@ def _blocks(A: Array, W: Zonotope) -> list[np.ndarray]:
 def components(pattern: Array) -> list[np.ndarray]:
     """The connected components of the undirected graph with adjacency ``pattern | patternᵀ`` (n × n boolean),
     each as its sorted node indices, in the order of their smallest node (as scipy's ``connected_components``
-    numbers them; a breadth-first search, for the small graphs of a system's coupling structure)."""
+    numbers them). Each node takes the smallest label among itself and its neighbours until no label changes
+    (as many rounds as the graph's diameter, each one vectorised: for the small graphs of a system's coupling
+    structure); every node then carries the smallest node of its component."""
     adj = np.asarray(pattern, dtype=bool)
     adj = adj | adj.T
     n = adj.shape[0]
-    label = np.full(n, -1, dtype=np.intp)
-    out: list[np.ndarray] = []
-    for start in range(n):
-        if label[start] >= 0:
-            continue
-        k = len(out)
-        label[start] = k
-        frontier = np.array([start])
-        while frontier.size:
-            nxt = np.flatnonzero(adj[frontier].any(axis=0) & (label < 0))
-            label[nxt] = k
-            frontier = nxt
-        out.append(np.flatnonzero(label == k))
-    return out
+    label = np.arange(n)
+    while True:
+        new = np.where(adj, label, n).min(axis=1, initial=n)
+        np.minimum(new, label, out=new)
+        if np.array_equal(new, label):
+            break
+        label = new
+    heads = np.flatnonzero(label == np.arange(n))  # each component's smallest node, ascending
+    order = np.argsort(label, kind="stable")  # nodes by component, ascending within each
+    cuts = np.searchsorted(label[order], heads[1:])
+    return np.split(order, cuts) if n else []
 
 
 def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> float:

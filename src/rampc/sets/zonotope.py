@@ -152,7 +152,10 @@ class Zonotope:
         inv[order] = np.cumsum(new_group) - 1
         k = int(inv.max()) + 1
         S = U * nrm  # the generators with the canonical sign; the parallel ones summed (in column order)
-        merged = np.stack([np.bincount(inv, weights=S[r], minlength=k).astype(float) for r in range(self.dim)])
+        if k == order.size:  # no two parallel: each group's sum is 0.0 + its one generator (−0.0 becomes 0.0)
+            merged = S[:, order] + 0.0
+        else:
+            merged = np.stack([np.bincount(inv, weights=S[r], minlength=k).astype(float) for r in range(self.dim)])
         return Zonotope(self.c, merged, self.blocks)._mark_reduced(tol)
 
     def _mark_reduced(self, tol: float) -> Zonotope:
