@@ -561,3 +561,58 @@ def test_certify_on_the_paired_facets_equals_every_facet_written_out() -> None:
         assert certify(A, W, Z) == pytest.approx(ref, rel=1e-12, abs=1e-14)
     with pytest.raises(ConfigurationError, match="do not match"):
         certify(np.eye(2), Zonotope.box([0.1]), Zonotope.box([1.0, 1.0]))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_identical_blocks_are_computed_once_and_give_what_each_gives_alone(seed: int, monkeypatch) -> None:
+    """Blocks equal bit for bit (a vehicle's x and y axes) share one recursion, one finished set and one set of
+    facets; the product is what the blocks give alone, and so are the H-representation's blocks and the ancillary
+    gain's rows. A block that differs from its twin in one bit of A or W is computed on its own."""
+    import rampc.sets.mrpi as mrpi
+    import rampc.sets.zonotope as zonotope
+    from rampc.design.generic import ancillary_gain
+
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(2, 2))
+    M *= rng.uniform(0.3, 0.95) / max(abs(np.linalg.eigvals(M)))
+    w = rng.uniform(0.01, 0.3, 2)
+    near = M.copy()
+    near[0, 1] = np.nextafter(near[0, 1], np.inf)  # one bit away: not a twin
+    mats = [M, M, near, M]
+    A = np.zeros((8, 8))
+    for k, Mk in enumerate(mats):
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = Mk
+    calls = {"finish": 0, "facets": 0}
+    finish, facets = mrpi._mrpi_finish, zonotope.Zonotope._facets_dense
+
+    def count_finish(*a, **k):
+        calls["finish"] += 1
+        return finish(*a, **k)
+
+    def count_facets(self, *a, **k):
+        calls["facets"] += 1
+        return facets(self, *a, **k)
+
+    monkeypatch.setattr(mrpi, "_mrpi_finish", count_finish)
+    monkeypatch.setattr(zonotope.Zonotope, "_facets_dense", count_facets)
+    res = mrpi_outer(A, Zonotope.box(np.tile(w, 4)), 1e-3)
+    assert calls["finish"] == 2  # M once, near once
+    # W's four equal blocks once (the α of the recursion), Z's blocks twice (M, near: the certificate's facets)
+    assert calls["facets"] == 3
+    H = res.Z.to_hpolytope()
+    monkeypatch.undo()
+    o = 0
+    for Mk in mats:
+        alone = mrpi_outer(Mk, Zonotope.box(w), 1e-3)
+        cols = np.flatnonzero(np.any(res.Z.G[o : o + 2] != 0, axis=0))
+        assert np.array_equal(res.Z.G[o : o + 2][:, cols], alone.Z.G)
+        Ha = alone.Z.to_hpolytope()
+        rows = np.flatnonzero(np.any(H.F[:, o : o + 2] != 0, axis=1))
+        assert np.array_equal(H.F[rows][:, o : o + 2], Ha.F) and np.array_equal(H.g[rows], Ha.g)
+        o += 2
+    B = np.zeros((8, 4))
+    B[1::2, :] = np.eye(4) * 0.1
+    K = ancillary_gain(A, B, [2, 2, 2, 2], 8.0, 0.8, 0.01)
+    for k, Mk in enumerate(mats):
+        Kk = ancillary_gain(Mk, B[2 * k : 2 * k + 2, k : k + 1], [2], 8.0, 0.8, 0.01)
+        assert np.array_equal(K[k, 2 * k : 2 * k + 2], Kk[0])

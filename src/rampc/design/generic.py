@@ -549,9 +549,14 @@ def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: f
     """
     K = np.zeros((B.shape[1], A.shape[0]))
     off = 0
+    done: dict[tuple[bytes, bytes], Array] = {}  # axes with the same model (a vehicle's x and y): placed once
     for i, n in enumerate(orders):
         idx = slice(off, off + n)
-        K[i, idx] = -place_poles(A[idx, idx], B[idx, i], axis_poles(frequency_rad_s, damping, n, dt))
+        Ai, bi = np.ascontiguousarray(A[idx, idx]), np.ascontiguousarray(B[idx, i])
+        key = (Ai.tobytes(), bi.tobytes())
+        if key not in done:
+            done[key] = place_poles(Ai, bi, axis_poles(frequency_rad_s, damping, n, dt))
+        K[i, idx] = -done[key]
         off += n
     return K
 

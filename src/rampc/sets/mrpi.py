@@ -373,14 +373,26 @@ def mrpi_outer(
         raise ConfigurationError(f"epsilon must be > 0; got {epsilon}")
     # the blocks (coupled by A or by W's generators), their W and facet rows; the recursion runs once for the
     # blocks of the same shape (the quadrotor's three axes)
-    blocks = []
+    # blocks equal bit for bit (a vehicle's identical x and y axes) are computed once: the same data give the same
+    # set, facets and numbers
+    blocks: list[tuple[np.ndarray, Array, Zonotope, Array, Array]] = []
+    twin: list[int] = []  # twin[q]: the first block with q's data
+    seen_w: dict[tuple[bytes, ...], tuple[Array, Array]] = {}
+    seen: dict[tuple[bytes, ...], int] = {}
     for idx in _blocks(A, W):
         cols = np.flatnonzero(np.any(W.G[idx] != 0, axis=0))
         Wb = Zonotope(W.c[idx], W.G[np.ix_(idx, cols)])
-        blocks.append((idx, A[np.ix_(idx, idx)], Wb, *_checked_facets(Wb)))
+        Ab = A[np.ix_(idx, idx)]
+        kw = (str(Wb.G.shape).encode(), Wb.c.tobytes(), Wb.G.tobytes())
+        if kw not in seen_w:
+            seen_w[kw] = _checked_facets(Wb)
+        key = (*kw, Ab.tobytes())
+        twin.append(seen.setdefault(key, len(blocks)))
+        blocks.append((idx, Ab, Wb, *seen_w[kw]))
     groups: dict[tuple[int, ...], list[int]] = {}
     for q, (_idx, _Ab, Wb, F, _g) in enumerate(blocks):
-        groups.setdefault((Wb.dim, Wb.n_generators, F.shape[0]), []).append(q)
+        if twin[q] == q:
+            groups.setdefault((Wb.dim, Wb.n_generators, F.shape[0]), []).append(q)
     found: dict[int, tuple[int, float, float, Array]] = {}
     for members in groups.values():
         s_, a_, M_, T_ = _mrpi_recursion(np.stack([blocks[q][1] for q in members]),
@@ -391,9 +403,12 @@ def mrpi_outer(
             found[q] = (int(s_[x]), float(a_[x]), float(M_[x]), T_[x])
     parts, smax, amax, emax, nred = [], 0, 0.0, 0.0, 0
     order: list[int] = []
+    done: dict[int, tuple[Zonotope, int, float, float, int]] = {}
     for q, (idx, Ab, Wb, _F, _g) in enumerate(blocks):
-        s, a, M, T = found[q]
-        Zb, s, a, e, nb = _mrpi_finish(Ab, Wb, T, s, a, M, max_generators)
+        if twin[q] not in done:
+            s, a, M, T = found[q]
+            done[q] = _mrpi_finish(Ab, Wb, T, s, a, M, max_generators)
+        Zb, s, a, e, nb = done[twin[q]]
         nred += nb
         parts.append(Zb)
         order.extend(idx.tolist())

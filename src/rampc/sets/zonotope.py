@@ -228,13 +228,18 @@ class Zonotope:
         blocks = self.blocks if self.blocks and self._blocks_are_valid() else (tuple(range(self.dim)),)
         Fs, gs = [], []
         Fp, lo, up = [], [], []
+        done: dict[tuple[bytes, ...], tuple[Array, Array]] = {}  # blocks with the same data (identical axes): once
         for b in blocks:
             idx = np.array(b)
             cols = np.flatnonzero(np.any(self.G[idx] != 0, axis=0))
-            sub = Zonotope(self.c[idx], self.G[np.ix_(idx, cols)])
-            if "_reduced_tol" in self.__dict__:  # a valid block of a reduced set: its columns are the same vectors
-                sub._mark_reduced(self.__dict__["_reduced_tol"])
-            F, g = sub._facets_dense(max_facets)
+            c_b, G_b = self.c[idx], self.G[np.ix_(idx, cols)]
+            key = (str(G_b.shape).encode(), c_b.tobytes(), G_b.tobytes())
+            if key not in done:
+                sub = Zonotope(c_b, G_b)
+                if "_reduced_tol" in self.__dict__:  # a valid block of a reduced set: its columns are the same vectors
+                    sub._mark_reduced(self.__dict__["_reduced_tol"])
+                done[key] = sub._facets_dense(max_facets)
+            F, g = done[key]
             Ff = np.zeros((F.shape[0], self.dim))
             Ff[:, idx] = F
             Fs.append(Ff)
