@@ -79,6 +79,18 @@ def test_support_by_pattern_equals_the_dense_support(seed: int) -> None:
     D = rng.normal(size=(30, Z.dim)) * (rng.random((30, Z.dim)) < 0.5)
     dense = D @ Z.c + np.abs(D @ Z.G).sum(axis=1)
     assert np.allclose(support_by_pattern(D, Z.c, Z.G), dense, rtol=1e-13, atol=1e-13)
+    # identical blocks (twins share their product) with the same rows: the same values on both, bit for bit, and
+    # each what its block alone gives (centred: the centre's term is 0 in both)
+    P = Zonotope(np.zeros(2), parts[1].G)
+    Z2 = Zonotope.product([P, P, P, parts[0]])
+    E, E2 = rng.normal(size=(12, 2)), rng.normal(size=(12, 2))  # the third block's rows differ: not a twin
+    D2 = np.zeros((37, 7))
+    D2[:12, :2], D2[12:24, 2:4], D2[24:36, 4:6], D2[36, 6] = E, E, E2, 1.0
+    got = support_by_pattern(D2, Z2.c, Z2.G)
+    alone = support_by_pattern(E, P.c, P.G)
+    assert got[:12].tobytes() == got[12:24].tobytes() == alone.tobytes()
+    assert got[24:36].tobytes() == support_by_pattern(E2, P.c, P.G).tobytes()
+    assert np.allclose(got, D2 @ Z2.c + np.abs(D2 @ Z2.G).sum(axis=1), rtol=1e-13, atol=1e-13)
 
 
 def test_certify_matches_the_dense_certificate_with_coupling() -> None:

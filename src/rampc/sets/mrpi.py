@@ -314,13 +314,18 @@ def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
         pats, inv = np.unique(nz, axis=0, return_inverse=True)
     inv = inv.ravel()
     h = D @ c
+    done: dict[tuple[bytes, ...], Array] = {}  # equal products (the facets of identical blocks): once
     for k in range(pats.shape[0]):
         rows = np.flatnonzero(inv == k)
         coords = np.flatnonzero(pats[k])
         if coords.size == 0:
             continue
         gens = np.flatnonzero(np.any(G[coords] != 0, axis=0))
-        h[rows] += np.abs(D[np.ix_(rows, coords)] @ G[np.ix_(coords, gens)]).sum(axis=1)
+        Dk, Gk = D[np.ix_(rows, coords)], G[np.ix_(coords, gens)]
+        key = (str((Dk.shape, Gk.shape)).encode(), Dk.tobytes(), Gk.tobytes())
+        if key not in done:
+            done[key] = np.abs(Dk @ Gk).sum(axis=1)
+        h[rows] += done[key]
     return h
 
 

@@ -256,15 +256,15 @@ class Zonotope:
 
     def _blocks_are_valid(self) -> bool:
         """Whether the blocks partition the coordinates and no generator has non-zeros in two blocks."""
-        label = np.full(self.dim, -1, dtype=np.intp)
-        for k, b in enumerate(self.blocks):
-            idx = np.asarray(b, dtype=np.intp)
-            if idx.size == 0 or idx.min() < 0 or idx.max() >= self.dim or (label[idx] >= 0).any() \
-                    or np.unique(idx).size != idx.size:
-                return False
-            label[idx] = k
-        if (label < 0).any():
+        sizes = [len(b) for b in self.blocks]
+        if min(sizes, default=1) == 0 or sum(sizes) != self.dim:
             return False
+        idx = np.fromiter((i for b in self.blocks for i in b), dtype=np.intp, count=self.dim)
+        # dim indices, each in range and none twice: every coordinate in exactly one block
+        if self.dim and (idx.min() < 0 or idx.max() >= self.dim or np.bincount(idx, minlength=self.dim).max() != 1):
+            return False
+        label = np.empty(self.dim, dtype=np.intp)
+        label[idx] = np.repeat(np.arange(len(sizes)), sizes)
         if self.G.shape[1] == 0:
             return True
         nz = self.G != 0  # each generator's non-zeros must carry one block's label
