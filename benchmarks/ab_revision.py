@@ -203,18 +203,21 @@ def build(rev: str, N: int, builds: int) -> None:
         a = np.asarray(v) * 1e3
         print(f"{pkg} build median {np.median(a):.3f}  p90 {np.percentile(a, 90):.3f} ms")
     ratio = np.median(times["rampc_new"]) / np.median(times["rampc_rev"])
-    def differ(a, b) -> list[str]:
-        return [name for name, x, y in _arrays(a, b, "mpc")
-                if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes()]
-
     scratch: set[str] = set()  # work buffers (np.empty): they differ between builds of one version
     for pkg in makers:
         for _ in range(3):
-            scratch |= set(differ(built[pkg], makers[pkg]()))
-    diff = [name for name in differ(built["rampc_rev"], built["rampc_new"]) if name not in scratch]
+            scratch |= set(differing_arrays(built[pkg], makers[pkg]()))
+    diff = [name for name in differing_arrays(built["rampc_rev"], built["rampc_new"]) if name not in scratch]
     print(f"build median ratio (working tree / {rev}): {ratio:.3f}; arrays that differ: {diff or 'none'} "
           f"({len(scratch)} work buffers, which differ between builds of one version, not compared; a buffer that "
           "np.empty happened to fill alike in those builds can still be listed)")
+
+
+def differing_arrays(a, b, name: str = "mpc") -> list[str]:
+    """The array attributes in which ``a`` and ``b`` differ bit for bit (shape, dtype or bytes), with those of the
+    objects of their own packages they hold (``mpc.qp._kf``)."""
+    return [n for n, x, y in _arrays(a, b, name)
+            if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes()]
 
 
 def _arrays(a, b, name: str, depth: int = 0, seen: set | None = None):

@@ -98,3 +98,22 @@ def test_footprint_counts_self_costs_and_names_the_kernels_functions(tmp_path) -
     assert by_fn["control_step"][0] == 40 and by_fn["fill (in control_step)"][0] == 7
     assert fp.lines(by_lib["compiled kernel (numba)"]) == {"instructions": 47, "code_lines": 3, "data_lines": 6,
                                                           "l1i_misses": 3, "data_lines_written": 3}
+
+
+def test_ab_revision_build_lists_the_arrays_that_differ_bit_for_bit() -> None:
+    """ab_revision.py --build's comparison: two MPCs built alike differ in no array of their own (work buffers
+    aside), one built with another weight differs in that weight and in what the QP core derives from it."""
+    spec = importlib.util.spec_from_file_location("ab_revision", _PATH.parent / "ab_revision.py")
+    ab = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ab)
+    from rampc.mpc.core import LinearMPC
+
+    def make(q: float) -> LinearMPC:
+        return LinearMPC([[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]], np.diag([q, 1.0]), [[0.1]], 5,
+                         input_lower=[-1.0], input_upper=[1.0])
+
+    a, b, c = make(1.0), make(1.0), make(1.0 + 2.0**-40)
+    scratch = set(ab.differing_arrays(a, b))
+    assert "mpc.Q" not in scratch and "mpc.qp._kf" not in scratch
+    diff = set(ab.differing_arrays(a, c)) - scratch
+    assert {"mpc.Q", "mpc.P", "mpc.qp._kf"} <= diff
