@@ -142,3 +142,83 @@ def test_terminal_ingredients_unstable_loops_slow() -> None:
     tot = _campaign(500, 200)
     assert tot["tracking"] == [0, 0], tot
     assert tot["none"][0] > 0, tot
+
+
+def _stacked(blocks):
+    """Block-diagonal (A, B, K) and a box X of the 2-state, 1-input blocks ``[(A, B, K), …]``."""
+    from scipy.linalg import block_diag
+
+    A = block_diag(*[b[0] for b in blocks])
+    B = block_diag(*[b[1] for b in blocks])
+    K = block_diag(*[b[2] for b in blocks])
+    n = A.shape[0]
+    return A, B, K, HPolytope.box([-2.0] * n, [2.0] * n)
+
+
+def _full_certificate(S, A, B, K, X, lo, hi) -> float:
+    """The certificate written out on the whole set: every LP over all of Ω's rows (the tracking module's
+    _certify before its LPs were split by components)."""
+    from rampc.sets.tracking import _constraint_rows, _lp_max
+
+    nx, nt = A.shape[0], S.n_theta
+    G = np.hstack([S.G_x, S.G_theta])
+    Phi = np.block([[A + B @ K, B @ (S.M_u - K @ S.M_x)], [np.zeros((nt, nx)), np.eye(nt)]])
+    H, h = _constraint_rows(K, S.M_x, S.M_u, X.F, X.g, np.asarray(lo, float), np.asarray(hi, float), nx)
+    checks = [*zip(G @ Phi, S.g, strict=True), *zip(H, h, strict=True)]
+    margins = [(b - _lp_max(r, G, S.g)) / (1.0 + abs(b)) for r, b in checks]
+    return float(min(margins))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_twin_blocks_are_computed_once_and_the_certificate_by_components_equals_the_whole(seed: int,
+                                                                                            monkeypatch) -> None:
+    """Blocks equal bit for bit (the quadrotor's x and y) give one block set, computed once; the set equals the
+    one of each block alone; the certificate, whose LPs are split by the components of the assembled rows, equals
+    the certificate with every LP over the whole set; a set made too large (one block's rows moved out) is refused
+    by both."""
+    import dataclasses
+
+    import rampc.sets.tracking as tracking
+
+    a = _small_case(seed)
+    b = _small_case(seed + 10)
+    A, B, K, X = _stacked([a, a, b, a])
+    lo, hi = [-3.0] * 4, [3.0] * 4
+    calls = []
+    orig = tracking._block_set
+    monkeypatch.setattr(tracking, "_block_set", lambda *args, **kw: calls.append(1) or orig(*args, **kw))
+    S = tracking_invariant_set(A, B, K, X, lo, hi, lam=0.95)
+    assert len(calls) == 2  # a once, b once
+    monkeypatch.undo()
+    alone = tracking_invariant_set(*a, X_BOX, [-3.0], [3.0], lam=0.95)
+    rows = np.flatnonzero(np.any(S.G_x[:, :2] != 0, axis=1) | np.any(S.G_theta[:, :1] != 0, axis=1))
+    assert np.array_equal(S.G_x[rows][:, :2], alone.G_x) and np.array_equal(S.g[rows], alone.g)
+    assert S.certified
+    full = _full_certificate(S, A, B, K, X, lo, hi)
+    assert abs(S.certificate_margin - full) <= 1e-9
+    # the first block's rows on x moved out by half: the set grows beyond X (and its invariance)
+    g_bad = S.g.copy()
+    first = np.any(S.G_x[:, :2] != 0, axis=1)
+    g_bad[first] += 0.5 * (1.0 + np.abs(g_bad[first]))
+    bad = dataclasses.replace(S, g=g_bad)
+    m_split = tracking._certify(A, B, K, S.M_x, S.M_u, S.G_x, S.G_theta, g_bad, X.F, X.g, np.asarray(lo),
+                                np.asarray(hi))
+    m_full = _full_certificate(bad, A, B, K, X, lo, hi)
+    assert m_split < -1e-7 and m_full < -1e-7 and abs(m_split - m_full) <= 1e-9
+
+
+def test_certificate_of_an_empty_set_is_not_a_pass() -> None:
+    """An LP that fails (the rows infeasible) counts as −inf: the set is not certified (the full LPs' failures
+    used to be skipped by ``min``)."""
+    import rampc.sets.tracking as tracking
+
+    A, B, K = _small_case(0)
+    S = tracking_invariant_set(A, B, K, X_BOX, [-3.0], [3.0], lam=0.95)
+    g_empty = S.g.copy()
+    j = int(np.argmax(S.G_x[:, 0] > 0))  # x_0 ≤ g_j and, by a row of −x_0, x_0 ≥ 1 + g_j: empty
+    G = np.vstack([np.hstack([S.G_x, S.G_theta]), np.hstack([-S.G_x[j], -S.G_theta[j]])])
+    g2 = np.append(g_empty, -(g_empty[j] + 1.0))
+    nt = S.n_theta
+    m = tracking._certify(A, B, K, S.M_x, S.M_u, G[:, :2], G[:, 2:], g2, X_BOX.F, X_BOX.g, np.array([-3.0]),
+                          np.array([3.0]))
+    assert m == -np.inf and nt >= 1

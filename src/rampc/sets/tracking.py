@@ -10,7 +10,9 @@ artificial steady state lies in the λ-contracted sets (``λ < 1``, about their 
 determined (Gilbert & Tan 1991): rows ``H Φ^k w ≤ h`` are added for ``k = 0, 1, …`` until every row of a step is
 redundant (one LP per row), and the result is certified by LPs: ``max_{w ∈ Ω} G_i Φ w ≤ g_i`` (invariance) and
 ``max_{w ∈ Ω} H_j w ≤ h_j`` (constraints). Block-diagonal systems (the quadrotor's axes) are computed per
-block.
+block, and blocks equal bit for bit (its x and y axes) once; the certificate runs on the assembled set, each
+LP on the variables of its objective's component of the assembled rows (the maximum over a product of sets is
+the one over the factor the objective lives on), LPs equal bit for bit once.
 """
 
 from __future__ import annotations
@@ -242,6 +244,7 @@ def tracking_invariant_set(
     Fs, Gs, hs = _mixed_rows(mixed, nx, nu)
     FU = np.hstack([Fs, Gs])
     parts = []
+    done: dict[tuple[bytes, ...], tuple] = {}  # blocks with the same data (a vehicle's x and y axes): once
     for xs, us in _blocks(A, B, K, F, FU):
         rows = np.flatnonzero(np.all(F[:, np.setdiff1d(np.arange(nx), xs)] == 0, axis=1) & np.any(F[:, xs] != 0,
                                                                                                     axis=1))
@@ -250,7 +253,11 @@ def tracking_invariant_set(
         inside = np.concatenate([xs, nx + us])
         mrows = np.flatnonzero(np.all(np.delete(FU, inside, axis=1) == 0, axis=1) & np.any(FU != 0, axis=1))
         mb = (Fs[np.ix_(mrows, xs)], Gs[np.ix_(mrows, us)], hs[mrows])
-        parts.append((xs, us, *_block_set(Ab, Bb, Kb, Fb, gb, lo[us], hi[us], lam, max_steps, tol, mb)))
+        data = (Ab, Bb, Kb, Fb, gb, lo[us], hi[us], *mb)
+        key = tuple(b for a in data for b in (str(a.shape).encode(), np.ascontiguousarray(a).tobytes()))
+        if key not in done:
+            done[key] = _block_set(Ab, Bb, Kb, Fb, gb, lo[us], hi[us], lam, max_steps, tol, mb)
+        parts.append((xs, us, *done[key]))
     # assemble: θ ordered block by block
     n_theta = sum(p[2].shape[1] for p in parts)
     Mx = np.zeros((nx, n_theta))
@@ -344,15 +351,48 @@ def _block_set(Ab, Bb, Kb, Fb, gb, lo, hi, lam, max_steps, tol, mixed=None):
 
 
 def _certify(A, B, K, Mx, Mu, Gx, Gt, g, F, gX, lo, hi, mixed=None) -> float:
-    """min over the checks of (bound − LP max): invariance of each row under Φ, and every constraint row."""
+    """min over the checks of (bound − LP max): invariance of each row under Φ, and every constraint row, on the
+    assembled set (the whole system's Φ and constraint rows; NaN, an LP that failed, counts as −inf).
+
+    Each LP ``max cᵀw s.t. G w ≤ g`` is solved on the variables of c's connected component of the rows' coupling
+    (the non-zeros of G, GΦ and the constraint rows, found on the assembled data): the set is the product of its
+    components' sets, so the maximum over it is the maximum over c's component (the other components' rows are
+    feasible: each one's own LPs would fail otherwise). LPs equal bit for bit (identical components) are solved
+    once."""
     nx, nt = A.shape[0], Mx.shape[1]
     G = np.hstack([Gx, Gt])
     Phi = np.block([[A + B @ K, B @ (Mu - K @ Mx)], [np.zeros((nt, nx)), np.eye(nt)]])
     H, h = _constraint_rows(K, Mx, Mu, F, gX, lo, hi, nx, mixed)
+    checks = [*zip(G @ Phi, g, strict=True), *zip(H, h, strict=True)]
+    nw = G.shape[1]
+    link = np.zeros((nw, nw), dtype=bool)
+    for M in (G, G @ Phi, H):
+        nz = (M != 0).astype(np.int64)
+        link |= (nz.T @ nz) > 0
+    n_comp, comp = connected_components(link, directed=False)
+    g_comp = [np.flatnonzero(np.any(G[:, comp != k] != 0, axis=1) == 0) for k in range(n_comp)]
+    solved: dict[tuple[bytes, ...], float] = {}
     margin = np.inf
-    for row, b in [*zip(G @ Phi, g, strict=True), *zip(H, h, strict=True)]:
-        v = _lp_max(row, G, g)
-        margin = min(margin, (b - v) / (1.0 + abs(b)))
+    for row, b in checks:
+        sup = np.flatnonzero(row != 0)
+        if sup.size == 0:
+            v = 0.0
+        else:
+            cols = np.flatnonzero(comp == comp[sup[0]])
+            r = g_comp[comp[sup[0]]]
+            Gc, gc, c = G[np.ix_(r, cols)], g[r], row[cols]
+            key = (str(Gc.shape).encode(), Gc.tobytes(), gc.tobytes(), c.tobytes())
+            if key not in solved:
+                solved[key] = _lp_max(c, Gc, gc)
+            v = solved[key]
+        m = (b - v) / (1.0 + abs(b))
+        margin = min(margin, m) if not np.isnan(m) else -np.inf
+    for k in range(n_comp):  # a component none of whose checks needed an LP: its rows' feasibility
+        r, cols = g_comp[k], np.flatnonzero(comp == k)
+        Gc, gc = G[np.ix_(r, cols)], g[r]
+        if r.size and not any(key[1] == Gc.tobytes() and key[2] == gc.tobytes() for key in solved):
+            if np.isnan(_lp_max(np.zeros(cols.size), Gc, gc)):
+                margin = -np.inf
     return float(margin)
 
 
