@@ -266,3 +266,58 @@ def test_fault_matrix_typed_error_or_recorded_fallback_then_exact(kind, policy) 
 
 def test_every_error_is_a_rampc_error() -> None:
     assert issubclass(NonFiniteInputError, RampcError) and issubclass(MPCInfeasibleError, RampcError)
+
+
+def _nearly_empty(gap: float, rng: np.random.Generator):
+    """A QP whose rows z₀ ≤ b and z₀ ≥ b + gap meet to within ``gap`` (the smallest largest violation is gap/2),
+    in a random rotation of R⁴ with H random positive definite, on the DAQP route (no active-set updates)."""
+    from rampc.mpc.qp import VerifiedQP
+
+    Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+    M = rng.normal(size=(4, 4))
+    H = M @ M.T + 4 * np.eye(4)
+    a = Q[0]
+    A = np.vstack([a, -a, Q[1:]])
+    b = float(rng.uniform(0.5, 1.5))
+    bu = np.array([b, -(b + gap), 5.0, 5.0, 5.0])
+    bl = np.full(5, -np.inf)
+    f = rng.normal(size=4)
+    return VerifiedQP(H, A, 0, active_set_updates=0), f, bl, bu, a, b
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_qp_feasible_only_within_the_tolerance_is_solved_not_failed(seed: int) -> None:
+    """DAQP at its own tight tolerance reports these infeasible; the problem is feasible within the verification's
+    ε_p(1 + ‖z‖∞): the core asks DAQP again at that accuracy and returns a verified optimum (before: a
+    solver_error on a feasible problem)."""
+    rng = np.random.default_rng(seed)
+    for gap in (2e-11, 8e-11):  # (200 of 200 seeds each in a local sweep; all of them failed before)
+        qp, f, bl, bu, a, b = _nearly_empty(gap, rng)
+        r = qp.solve(f, bl, bu)
+        assert r.status is SolveStatus.OPTIMAL and r.kkt.ok, (gap, r.message)
+        assert abs(a @ r.z - (b + gap / 2)) <= 1e-9  # on the sliver between the two rows
+        again = qp.solve(f, bl, bu)  # the object reused: a verified answer on the same sliver
+        assert again.status is SolveStatus.OPTIMAL and np.allclose(again.z, r.z, atol=1e-9)
+    # τ* = 7.5e-11 against a tolerance of 1.6–2e-10: solved on most seeds, and never called infeasible
+    qp, f, bl, bu, a, b = _nearly_empty(1.5e-10, rng)
+    r = qp.solve(f, bl, bu)
+    assert r.status is not SolveStatus.INFEASIBLE and (r.status.ok or "verification" in r.message
+                                                       or "feasib" in r.message), r.message
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_qp_infeasible_beyond_the_tolerance_is_never_called_feasible(seed: int) -> None:
+    """Rows apart by more than the tolerance but by less than HiGHS's own 1e-7: the phase-1 LP's τ* reads 0, so
+    the answer is a failure marked undecided (its point's real violation reported), never an optimum and never
+    "feasible"; apart by 1e-3 the phase-1 LP proves infeasibility."""
+    rng = np.random.default_rng(seed)
+    for gap in (6e-10, 1e-8):  # τ* 3e-10 and 5e-9: beyond ε_p(1 + ‖z‖∞) here
+        qp, f, bl, bu, _a, _b = _nearly_empty(gap, rng)
+        r = qp.solve(f, bl, bu)
+        assert not r.status.ok and r.status is not SolveStatus.OPTIMAL, r.message
+        if gap == 1e-8:  # (before: "the problem is feasible (phase-1 LP: every row within 0.00e+00)")
+            assert "is feasible" not in r.message and ("undecided" in r.message
+                                                       or r.status is SolveStatus.INFEASIBLE), r.message
+    qp, f, bl, bu, _a, _b = _nearly_empty(1e-3, rng)
+    r = qp.solve(f, bl, bu)
+    assert r.status is SolveStatus.INFEASIBLE, r.message

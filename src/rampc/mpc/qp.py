@@ -32,9 +32,12 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
    returned only when it holds; DAQP's own answer is never returned unverified.
 
 ``INFEASIBLE`` is returned when DAQP reports the full problem infeasible and a phase-1 LP (scipy's HiGHS)
-confirms it: the smallest achievable largest row violation is ``> ε_p (1 + ‖z‖∞)`` (reported). An
-infeasible *subset* of rows proves nothing numerically robust on its own, so it always escalates to the
-full problem. A bound pair with ``bl > bu`` is infeasible without a solve.
+confirms it: the smallest achievable largest row violation is ``> ε_p (1 + ‖z‖∞)`` (reported). Below HiGHS's
+own feasibility tolerance (1e-7) the LP cannot tell: DAQP is first asked again on all rows at the verification's
+accuracy (a problem feasible within the tolerance is then solved and verified), and a failure is reported as a
+``SOLVER_ERROR`` on a feasible problem when the LP's point satisfies every row within the tolerance, as undecided
+otherwise — never as infeasible. An infeasible *subset* of rows proves nothing numerically robust on its own, so it
+always escalates to the full problem. A bound pair with ``bl > bu`` is infeasible without a solve.
 
 The numeric domain: finite bounds and data must satisfy ``|value| ≤ VALUE_LIMIT`` (checked by the callers
 that build the data, :class:`~rampc.mpc.core.LinearMPC`); ``±inf`` bounds mean "no bound". There is no
@@ -64,6 +67,16 @@ Index = NDArray[Any]  # row indices, sides (+1 upper, −1 lower), DAQP senses
 VALUE_LIMIT = 1e12
 """Largest magnitude of a finite number the MPC accepts in measurements, references, bounds and half-planes.
 Beyond it a double's 16 digits cannot resolve the tolerances above; such values are refused, never clamped."""
+
+_DAQP_PRIMAL_TOL = 1e-11
+"""DAQP's primal tolerance: tighter than the verification's ``ε_p (1 + ‖z‖∞)`` (ε_p = 1e-10), so that its answers
+verify. After DAQP failed on all rows of a problem that the phase-1 LP does not prove infeasible, it is asked once
+more at 0.9 times the verification's tolerance: on a nearly empty feasible set (rows that meet only to within
+rounding) the tighter tolerance makes it report infeasible where a point within the verification's tolerance
+exists (its answer is verified like every other)."""
+_PHASE1_ACCURACY = 1e-6
+"""Below this τ* the phase-1 LP (HiGHS, feasibility tolerance 1e-7) cannot tell a feasible problem from an
+infeasible one: DAQP is asked once more (its answer verified) before INFEASIBLE is reported."""
 
 _DAQP_STATUS = {
     1: SolveStatus.OPTIMAL,
@@ -735,7 +748,8 @@ class VerifiedQP:
         controllers never call it: the candidates verify), then kept."""
         return self._A[: self.ms] @ self._Rinv
 
-    def _daqp_solve(self, rows: Index, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Index) -> tuple:
+    def _daqp_solve(self, rows: Index, v: Array, Md: Array | None, bl: Array, bu: Array, sense: Index,
+                    primal_tol: float = _DAQP_PRIMAL_TOL) -> tuple:
         """DAQP on the given rows in least-distance form (``y = Rz``); a pure function of its arguments."""
         st = rows < self.ms
         if Md is None or st.all():
@@ -747,7 +761,7 @@ class VerifiedQP:
         t0 = time.perf_counter()
         y, _f, flag, info = daqp.solve(
             self._eye, v, np.ascontiguousarray(M), np.ascontiguousarray(bu[rows]), np.ascontiguousarray(bl[rows]),
-            sense, iter_limit=self._iter_limit, primal_tol=1e-11,
+            sense, iter_limit=self._iter_limit, primal_tol=primal_tol,
         )
         dt = time.perf_counter() - t0
         status = _DAQP_STATUS.get(int(flag), SolveStatus.SOLVER_ERROR)
@@ -879,7 +893,10 @@ class VerifiedQP:
         # set), growing by the violated rows; after `screening_rounds` attempts, or after any failure on a subset,
         # all rows (warm, then cold). Only the full problem can fail.
         max_attempts = 2 * self._rounds + 4
-        for attempt in range(max_attempts):
+        daqp_tol, phase1 = _DAQP_PRIMAL_TOL, None
+        attempt = -1
+        while attempt + 1 < max_attempts:
+            attempt += 1
             if attempt >= 2 * self._rounds:
                 rows = np.arange(self.m)
             full = rows.size == self.m
@@ -888,10 +905,11 @@ class VerifiedQP:
             if warm_started:
                 pos = np.searchsorted(rows, act)
                 sense[pos] = np.where(side > 0, 1, 3)
-            status, flag, y, lam_d, it, dt = self._daqp_solve(rows, v, Md, bl_s, bu_s, sense)
+            status, flag, y, lam_d, it, dt = self._daqp_solve(rows, v, Md, bl_s, bu_s, sense, daqp_tol)
             iters += it
             t_solver += dt
-            last_msg = f"daqp exitflag {flag}"
+            last_msg = f"daqp exitflag {flag}" + ("" if daqp_tol == _DAQP_PRIMAL_TOL else
+                                                  f" (again with DAQP's primal_tol {daqp_tol:.2g})")
             if not status.ok or y.size != self.n or not np.isfinite(y).all():
                 if warm_started:
                     act, side = _EMPTY_I, _EMPTY_I  # the same rows again, cold
@@ -900,7 +918,19 @@ class VerifiedQP:
                     if status.ok:
                         status = SolveStatus.NON_FINITE
                     # infeasible, or any other failure on all rows: a phase-1 LP decides infeasibility
-                    return self._decide_infeasible(status, last_msg, bl_s, bu_s, iters, t_solver)
+                    if phase1 is None:
+                        phase1 = self._phase1(bl_s, bu_s)
+                        t_solver += phase1[3]
+                        if phase1[0] and phase1[1] <= max(phase1[2], _PHASE1_ACCURACY):
+                            # feasible within the verification's tolerance, or within what the LP can tell
+                            # apart: DAQP once more on all rows, cold, asked for the verification's accuracy
+                            # instead of a tighter one it may not reach on a nearly empty feasible set (its
+                            # answer is verified like every other)
+                            daqp_tol = max(_DAQP_PRIMAL_TOL, 0.9 * phase1[2])
+                            act, side = _EMPTY_I, _EMPTY_I
+                            max_attempts = attempt + 2
+                            continue
+                    return self._decide_infeasible(status, last_msg, phase1, iters, t_solver)
                 rows = np.arange(self.m)  # a failed subset proves nothing: go to the full problem
                 continue
             zd = self._Rinv @ y
@@ -961,12 +991,11 @@ class VerifiedQP:
         self._guess = (_EMPTY_I, _EMPTY_I)
         return QPResult(status, np.full(self.n, np.nan), _EMPTY_I, _EMPTY_F, iters, t, message, "", rep)
 
-    def _decide_infeasible(
-        self, status: SolveStatus, msg: str, bl: Array, bu: Array, iters: int, t: float
-    ) -> QPResult:
-        """After DAQP failed on all rows: a phase-1 LP computes the smallest achievable largest row violation
-        ``τ*`` (normalised rows). ``τ* > ε_p(1 + ‖z‖∞)`` proves infeasibility (→ INFEASIBLE, τ* reported);
-        otherwise the problem is feasible and DAQP's failure is reported as it is (never as infeasible)."""
+    def _phase1(self, bl: Array, bu: Array) -> tuple[bool, float, float, float, str, float]:
+        """The phase-1 LP (scipy's HiGHS): the smallest achievable largest row violation ``τ*`` of the normalised
+        rows. Returns (solved, the LP's τ*, the verification's primal tolerance ``ε_p(1 + ‖z‖∞)`` at the LP's
+        point, the LP's time, its message, the largest row violation of the LP's point evaluated here: HiGHS meets
+        its rows to within its own feasibility tolerance, 1e-7, so below that its τ* alone proves nothing)."""
         from scipy.optimize import linprog
 
         A = self._A
@@ -980,17 +1009,38 @@ class VerifiedQP:
         t0 = time.perf_counter()
         # dual simplex without presolve: the same τ* as HiGHS' default here, 40 % faster on these small LPs
         lp = linprog(c, A_ub=A_ub, b_ub=rhs, bounds=bounds, method="highs-ds", options={"presolve": False})
-        t += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
         if lp.status != 0 or lp.x is None:
-            return self._fail(SolveStatus.SOLVER_ERROR, f"{msg} on all rows; the phase-1 LP failed too ({lp.message})",
+            return False, math.inf, 0.0, dt, str(lp.message), math.inf
+        z = np.asarray(lp.x[:-1], dtype=float)
+        az = self.row_values(z)
+        with np.errstate(invalid="ignore"):
+            witness = float(np.max(np.maximum(az - bu, bl - az), initial=0.0))
+        tol = self.primal_tol * (1.0 + float(np.max(np.abs(z), initial=0.0)))
+        return True, float(lp.x[-1]), tol, dt, str(lp.message), witness
+
+    def _decide_infeasible(
+        self, status: SolveStatus, msg: str, phase1: tuple[bool, float, float, float, str, float], iters: int,
+        t: float,
+    ) -> QPResult:
+        """After DAQP failed on all rows (also after its retry at the verification's accuracy): the phase-1 LP's
+        ``τ* > ε_p(1 + ‖z‖∞)`` proves infeasibility (→ INFEASIBLE, τ* reported). Otherwise DAQP's failure is
+        reported as it is (never as infeasible): as a failure on a feasible problem when the LP's point satisfies
+        every row to within the tolerance, as undecided when it does not (the LP's τ* is below HiGHS's own
+        tolerance, and its point violates a row by more than the verification allows)."""
+        solved, tau, tol, _dt, lp_msg, witness = phase1
+        if not solved:
+            return self._fail(SolveStatus.SOLVER_ERROR, f"{msg} on all rows; the phase-1 LP failed too ({lp_msg})",
                               iters, t)
-        tau = float(lp.x[-1])
-        z = lp.x[:-1]
-        if tau > self.primal_tol * (1.0 + float(np.max(np.abs(z)))):
+        if tau > tol:
             return self._fail(SolveStatus.INFEASIBLE,
                               f"infeasible: no point satisfies every row to within {tau:.3g} (phase-1 LP; {msg})",
                               iters, t)
         if status is SolveStatus.INFEASIBLE:
             status = SolveStatus.SOLVER_ERROR
-        return self._fail(status, f"{msg} on all rows, but the problem is feasible (phase-1 LP: every row within "
-                          f"{tau:.2e})", iters, t)
+        if witness <= tol:
+            return self._fail(status, f"{msg} on all rows, but the problem is feasible (the phase-1 LP's point "
+                              f"satisfies every row to within {witness:.2e} ≤ {tol:.2e})", iters, t)
+        return self._fail(status, f"{msg} on all rows; feasibility undecided at the tolerance {tol:.2e}: the "
+                          f"phase-1 LP reports {tau:.2e}, its point violates a row by {witness:.2e} (HiGHS's "
+                          "feasibility tolerance is 1e-7)", iters, t)
