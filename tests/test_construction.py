@@ -628,3 +628,21 @@ def test_identical_blocks_are_computed_once_and_give_what_each_gives_alone(seed:
     for k, Mk in enumerate(mats):
         Kk = ancillary_gain(Mk, B[2 * k : 2 * k + 2, k : k + 1], [2], 8.0, 0.8, 0.01)
         assert np.array_equal(K[k, 2 * k : 2 * k + 2], Kk[0])
+
+
+def test_a_scaled_zonotope_keeps_its_reduction_and_scales_its_facets() -> None:
+    """``Z.scale(s)`` for s > 0: reduced stays reduced, the H-representation and the paired facets (when Z has
+    them) are Z's with the offsets times s — the same set as the facets computed afresh, to rounding."""
+    res = mrpi_outer(np.array([[0.9, 0.1], [0.0, 0.8]]), Zonotope.box([0.01, 0.02]), 1e-4)
+    Z = res.Z
+    H = Z.to_hpolytope()
+    S = Z.scale(1.25)
+    assert "_reduced_tol" in S.__dict__
+    Fp, lo, up = S.paired_facets()
+    assert np.array_equal(lo, Z.paired_facets()[1] * 1.25)
+    assert np.array_equal(Fp, Z.paired_facets()[0]) and np.array_equal(up, Z.paired_facets()[2] * 1.25)
+    assert np.array_equal(S.to_hpolytope().g, H.g * 1.25)
+    fresh = Zonotope(S.c, S.G, S.blocks)
+    np.testing.assert_allclose(fresh.to_hpolytope().g, S.to_hpolytope().g, rtol=1e-14)
+    np.testing.assert_allclose(fresh.paired_facets()[2], up, rtol=1e-14)
+    assert "_paired_cache" not in Z.scale(-1.0).__dict__  # a reflection derives nothing

@@ -222,3 +222,54 @@ def test_certificate_of_an_empty_set_is_not_a_pass() -> None:
     m = tracking._certify(A, B, K, S.M_x, S.M_u, G[:, :2], G[:, 2:], g2, X_BOX.F, X_BOX.g, np.array([-3.0]),
                           np.array([3.0]))
     assert m == -np.inf and nt >= 1
+
+
+def _seed_454_loop(tube_margin: float) -> list[int]:
+    """The slow campaign's loop of seed 454 (test_terminal_ingredients_unstable_loops_slow): the steps that
+    failed."""
+    rng = np.random.default_rng(454)
+    A, B = _unstable_model(rng)
+    N = int(rng.integers(4, 15))
+    half = rng.uniform(0.005, 0.03, 2)
+    w_vertex = half * np.sign(rng.normal(size=2))
+    mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set="tracking",
+                  state_constraints=X_BOX, input_lower=[-3.0], input_upper=[3.0], on_failure="hold",
+                  tube_margin=tube_margin)
+    r2 = np.random.default_rng(1454)
+    x, target, failed = np.zeros(2), np.zeros(2), []
+    for k in range(60):
+        if k % 40 == 0:
+            target = r2.uniform(-5.0, 5.0, 2)
+        sol = mpc.solve(x, np.tile(target, (mpc.N + 1, 1)))
+        if not sol.ok:
+            failed.append(k)
+        x = A @ x + B @ sol.u + w_vertex * np.sign(r2.normal(size=2))
+    return failed
+
+
+def test_the_tube_margin_absorbs_the_verification_tolerance() -> None:
+    """Seed 454 of the slow campaign: with Z as computed (margin 0 on a facet) the plan verified at step 40 leaves
+    x − x₀ outside Z by 2e-10 (within the QP's tolerance), the vertex disturbance carries the state 3e-10 beyond
+    X's bound, and step 41 cannot be solved; with Z enlarged by 1 + 1e-6 (the default) every step is solved."""
+    assert _seed_454_loop(0.0) == [41]
+    assert _seed_454_loop(1e-6) == []
+
+
+def test_tube_margin_is_checked_and_reported() -> None:
+    A, B, _K = _small_case(1)
+    W = Zonotope.box([0.01, 0.01])
+    kw = dict(state_constraints=X_BOX, input_lower=[-3.0], input_upper=[3.0], terminal_set="none")
+    plain = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=0.0, **kw)
+    wide = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, **kw)
+    assert wide.tube_margin == 1e-6 and np.array_equal(wide.Z.G, plain.Z.G * (1 + 1e-6))
+    assert plain.tube_epsilon == plain.mrpi.epsilon_achieved
+    assert wide.tube_epsilon > plain.tube_epsilon
+    # the enlarged set is strictly invariant: its certificate's margin is at least κ·min_f h_W(f) − rounding
+    from rampc.sets import certify
+
+    assert certify(wide.A_K, W, wide.Z) >= 1e-6 * 0.01 * 0.5
+    given = TubeMPC(A, B, np.eye(2), np.eye(1), 5, Z=plain.Z, **kw)  # a Z given directly is used as it is
+    assert given.tube_margin == 0.0 and given.Z is plain.Z and given.tube_epsilon is None
+    for bad in (-1e-6, 0.5, float("nan"), "1e-6", True):
+        with pytest.raises(ConfigurationError, match="tube_margin"):
+            TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=bad, **kw)

@@ -43,6 +43,15 @@ class TubeMPC(LinearMPC):
         The accuracy of Z.
     max_generators : int or None
         Reduce Z to at most this many generators per block (certified outer reduction: fewer QP rows).
+    tube_margin : float, default 1e-6
+        Z computed from W is used enlarged, ``(1 + κ) Z`` with κ = ``tube_margin``: strictly invariant, with a
+        margin ``h_{(1+κ)Z}(f) − h_{A_K(1+κ)Z}(f) − h_W(f) = (1 + κ) m_f + κ h_W(f)`` on each facet f (m_f the
+        mRPI set's own margin, which can be 0). Plans are verified to within ``ε_p (1 + ‖z‖∞)`` (ε_p = 1e-10), so
+        an accepted plan may leave ``x − x_0`` outside the tube by that much; the margin absorbs it at the next
+        step instead of carrying the state outside X, where with κ = 0 the next problem can be infeasible by
+        as much (1 step in 10⁵ of ``tests/test_terminal.py``'s slow campaign). It costs κ·max_i h_Z(±e_i) of
+        tightening (≈ 1e-7 of the quadrotor's 0.1 m tube) and is included in ``epsilon_achieved`` reported
+        by :attr:`tube_epsilon`. 0: Z as computed. Not applied to a Z given directly.
     terminal_set : str or TrackingSet, default "auto"
         See above.
 
@@ -79,6 +88,7 @@ class TubeMPC(LinearMPC):
         K: ArrayLike | None = None,
         mrpi_epsilon: float = 1e-3,
         max_generators: int | None = None,
+        tube_margin: float = 1e-6,
         terminal_set: Any = "auto",
         **kwargs: Any,
     ) -> None:
@@ -92,14 +102,31 @@ class TubeMPC(LinearMPC):
                 kwargs["P"] = P_dare  # the same DARE: not solved again by LinearMPC
         else:
             Kmat = as_matrix("K", K, (B2.shape[1], A2.shape[0]))
+        if not (isinstance(tube_margin, (int, float)) and not isinstance(tube_margin, bool)
+                and 0.0 <= tube_margin <= 0.1):
+            raise ConfigurationError(f"tube_margin must be a number in [0, 0.1]; got {tube_margin!r}")
+        self.tube_margin = float(tube_margin)
         self.mrpi: MRPIResult | None = None
         if Z is None:
             if W is None:
                 raise ConfigurationError("TubeMPC needs W (the disturbance set) or Z (an invariant set)")
             self.mrpi = mrpi_outer(A2 + B2 @ Kmat, W, mrpi_epsilon, max_generators=max_generators)
-            Z = self.mrpi.Z
+            Z = self.mrpi.Z.scale(1.0 + self.tube_margin) if self.tube_margin else self.mrpi.Z
+        else:
+            self.tube_margin = 0.0
         self.W = W
         super().__init__(A2, B2, Q, R, horizon, K=Kmat, Z=Z, terminal_set=terminal_set, **kwargs)
+
+    @property
+    def tube_epsilon(self) -> float | None:
+        """The ∞-norm distance of the tube Z in use from the mRPI set: the mRPI approximation's
+        ``epsilon_achieved`` plus what ``tube_margin`` added (``κ·max_i h_Z(±e_i)``); None for a Z given
+        directly."""
+        if self.mrpi is None:
+            return None
+        lo, hi = self.mrpi.Z.interval_hull()
+        return float(self.mrpi.epsilon_achieved + self.tube_margin * max(float(np.max(np.abs(lo))),
+                                                                         float(np.max(np.abs(hi)))))
 
     @property
     def A_K(self) -> np.ndarray:

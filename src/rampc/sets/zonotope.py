@@ -111,8 +111,23 @@ class Zonotope:
         return Zonotope(M2 @ self.c, M2 @ self.G)
 
     def scale(self, s: float) -> Zonotope:
-        """``s Z``: centre and generators multiplied by ``s``."""
-        return Zonotope(self.c * s, self.G * s, self.blocks)
+        """``s Z``: centre and generators multiplied by ``s``. For ``s > 0`` the result keeps what Z knows: a
+        reduced Z gives a reduced sZ (no two generators become parallel), and Z's paired facets, when computed,
+        give sZ's (the same normals, the offsets times s: ``h_{sZ}(f) = s h_Z(f)``)."""
+        out = Zonotope(self.c * s, self.G * s, self.blocks)
+        if s > 0:
+            if "_reduced_tol" in self.__dict__:
+                out._mark_reduced(self.__dict__["_reduced_tol"])
+            hpoly = self.__dict__.get("_hpoly_cache", {})
+            for key, (F, lo, up) in self.__dict__.get("_paired_cache", {}).items():
+                if key not in hpoly:
+                    continue  # (the two are computed together: an unpickled set may lack one)
+                paired = (F, lo * s, up * s)
+                for a in paired[1:]:
+                    a.setflags(write=False)
+                out.__dict__.setdefault("_paired_cache", {})[key] = paired
+                out.__dict__.setdefault("_hpoly_cache", {})[key] = HPolytope(hpoly[key].F, hpoly[key].g * s)
+        return out
 
     def minkowski_sum(self, other: Zonotope) -> Zonotope:
         """``Z ⊕ other`` (the generators side by side)."""
