@@ -129,9 +129,18 @@ def _violation_in_reference(cvx: CvxpyMPC, sol) -> float:
     """Largest violation of cvxpy's (non-condensed, independent) constraints by our plan."""
     cvx.X.value = sol.x_plan
     cvx.U.value = sol.u_plan
+    if cvx.theta is not None:  # the terminal formulation's artificial steady state
+        cvx.theta.value = np.atleast_1d(sol.theta)
     for v in cvx.prob.variables():
-        if v is not cvx.X and v is not cvx.U:  # the tracking errors: defined by equalities
-            v.value = (sol.x_plan - cvx.Xr.value) if v.shape == cvx.X.shape else (sol.u_plan - cvx.Ur.value)
+        if v is cvx.X or v is cvx.U or v is cvx.theta:
+            continue
+        # the error variables, defined by equalities: of the states, the inputs, or the steady state's offset
+        if v.shape == cvx.X.shape:
+            v.value = sol.x_plan - cvx.Xr.value
+        elif v.shape == cvx.U.shape:
+            v.value = sol.u_plan - cvx.Ur.value
+        else:
+            v.value = cvx.mpc.terminal.M_x @ np.atleast_1d(sol.theta) - cvx.Xr.value[-1]
     return max(float(np.max(c.violation())) for c in cvx.prob.constraints)
 
 
@@ -213,3 +222,13 @@ def test_qp_core_matches_cvxpy_on_reused_objects(seed, kind, nx, nu, N, unstable
 @given(**_structure)
 def test_qp_core_matches_cvxpy_on_reused_objects_slow(seed, kind, nx, nu, N, unstable, capacity, terminal) -> None:
     _check_sequence(seed, kind, nx, nu, N, unstable, capacity, n_problems=400, terminal=terminal)
+
+
+@pytest.mark.parametrize("N", [9, 10])
+def test_the_two_examples_the_slow_run_found_now_match(N: int) -> None:
+    """The slow run's falsifying examples (seed 699, tube, nx = nu = 2, capacity 1, terminal set; failing at
+    77c4247). N = 9, problem 68: DAQP failed on all rows and the phase-1 LP's dual simplex without presolve
+    failed too ("HiGHS Status 0: Not Set"), so ours said solver error where cvxpy says infeasible; HiGHS' default
+    now decides it. N = 10: this file's `_violation_in_reference` gave a (10, 2) value to the terminal
+    formulation's θ."""
+    _check_sequence(699, "tube", 2, 2, N, False, 1, n_problems=400, terminal="tracking")

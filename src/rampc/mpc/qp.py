@@ -992,10 +992,11 @@ class VerifiedQP:
         return QPResult(status, np.full(self.n, np.nan), _EMPTY_I, _EMPTY_F, iters, t, message, "", rep)
 
     def _phase1(self, bl: Array, bu: Array) -> tuple[bool, float, float, float, str, float]:
-        """The phase-1 LP (scipy's HiGHS): the smallest achievable largest row violation ``τ*`` of the normalised
-        rows. Returns (solved, the LP's τ*, the verification's primal tolerance ``ε_p(1 + ‖z‖∞)`` at the LP's
-        point, the LP's time, its message, the largest row violation of the LP's point evaluated here: HiGHS meets
-        its rows to within its own feasibility tolerance, 1e-7, so below that its τ* alone proves nothing)."""
+        """The phase-1 LP (scipy's HiGHS: dual simplex without presolve, and HiGHS' default if that fails): the
+        smallest achievable largest row violation ``τ*`` of the normalised rows. Returns (solved, the LP's τ*, the
+        verification's primal tolerance ``ε_p(1 + ‖z‖∞)`` at the LP's point, the LP's time, its message, the
+        largest row violation of the LP's point evaluated here: HiGHS meets its rows to within its own feasibility
+        tolerance, 1e-7, so below that its τ* alone proves nothing)."""
         from scipy.optimize import linprog
 
         A = self._A
@@ -1009,6 +1010,8 @@ class VerifiedQP:
         t0 = time.perf_counter()
         # dual simplex without presolve: the same τ* as HiGHS' default here, 40 % faster on these small LPs
         lp = linprog(c, A_ub=A_ub, b_ub=rhs, bounds=bounds, method="highs-ds", options={"presolve": False})
+        if lp.status != 0 or lp.x is None:  # HiGHS' default (presolve, its choice of method) before giving up
+            lp = linprog(c, A_ub=A_ub, b_ub=rhs, bounds=bounds, method="highs")
         dt = time.perf_counter() - t0
         if lp.status != 0 or lp.x is None:
             return False, math.inf, 0.0, dt, str(lp.message), math.inf
