@@ -26,7 +26,7 @@ from rampc.closed_loop.controllers import CONTROLLERS, ComposedController
 from rampc.design.checks import _positive
 from rampc.errors import ConfigurationError
 from rampc.linear.filters import LowPassFilter
-from rampc.linear.lti import Array, place_poles, zoh
+from rampc.linear.lti import Array, exact_key, place_poles, zoh
 from rampc.sets.polytope import HPolytope
 from rampc.sets.zonotope import Zonotope
 
@@ -549,11 +549,11 @@ def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: f
     """
     K = np.zeros((B.shape[1], A.shape[0]))
     off = 0
-    done: dict[tuple[bytes, bytes], Array] = {}  # axes with the same model (a vehicle's x and y): placed once
+    done: dict[tuple[bytes, ...], Array] = {}  # axes with the same model (a vehicle's x and y): placed once
     for i, n in enumerate(orders):
         idx = slice(off, off + n)
-        Ai, bi = np.ascontiguousarray(A[idx, idx]), np.ascontiguousarray(B[idx, i])
-        key = (Ai.tobytes(), bi.tobytes())
+        Ai, bi = A[idx, idx], B[idx, i]
+        key = exact_key(Ai, bi)
         if key not in done:
             done[key] = place_poles(Ai, bi, axis_poles(frequency_rad_s, damping, n, dt))
         K[i, idx] = -done[key]

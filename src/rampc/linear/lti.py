@@ -16,6 +16,16 @@ from rampc.errors import ConfigurationError, DesignConditionError
 Array = NDArray[np.float64]
 
 
+def exact_key(*arrays: ArrayLike) -> tuple[bytes, ...]:
+    """A hashable key of the exact data of ``arrays`` (as float64): each one's shape and bytes. Equal keys mean
+    equal data bit for bit, so a computation on them can be reused (identical blocks of a system, computed once)."""
+    out: list[bytes] = []
+    for a in arrays:
+        v = np.ascontiguousarray(a, dtype=float)
+        out += [str(v.shape).encode(), v.tobytes()]
+    return tuple(out)
+
+
 def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None] | None = None) -> Array:
     """Return ``value`` as a 2-D float array (a copy), checking its shape and finiteness."""
     arr = np.array(value, dtype=float, copy=True)

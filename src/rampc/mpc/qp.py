@@ -236,6 +236,17 @@ def _shift_run_values(ints: Index, nruns: int, offset: int) -> None:
         p += 3 + int(ints[p + 1])
 
 
+class _Phase1(NamedTuple):
+    """The phase-1 LP's answer (:meth:`VerifiedQP._phase1`)."""
+
+    solved: bool
+    tau: float  # the LP's smallest largest row violation τ*
+    tol: float  # the verification's primal tolerance ε_p(1 + ‖z‖∞) at the LP's point
+    time_s: float
+    message: str
+    witness: float  # the largest row violation of the LP's point, evaluated here
+
+
 class StagedRows(NamedTuple):
     """Constant rows on the states and inputs of a linear recursion (:meth:`VerifiedQP.set_static_blocks`):
     row r is ``coef[r] · [x_s; u_s]`` at its stage ``s = stages[r]`` (no input term at s = ``horizon``), with
@@ -920,13 +931,13 @@ class VerifiedQP:
                     # infeasible, or any other failure on all rows: a phase-1 LP decides infeasibility
                     if phase1 is None:
                         phase1 = self._phase1(bl_s, bu_s)
-                        t_solver += phase1[3]
-                        if phase1[0] and phase1[1] <= max(phase1[2], _PHASE1_ACCURACY):
+                        t_solver += phase1.time_s
+                        if phase1.solved and phase1.tau <= max(phase1.tol, _PHASE1_ACCURACY):
                             # feasible within the verification's tolerance, or within what the LP can tell
                             # apart: DAQP once more on all rows, cold, asked for the verification's accuracy
                             # instead of a tighter one it may not reach on a nearly empty feasible set (its
                             # answer is verified like every other)
-                            daqp_tol = max(_DAQP_PRIMAL_TOL, 0.9 * phase1[2])
+                            daqp_tol = max(_DAQP_PRIMAL_TOL, 0.9 * phase1.tol)
                             act, side = _EMPTY_I, _EMPTY_I
                             max_attempts = attempt + 2
                             continue
@@ -991,12 +1002,11 @@ class VerifiedQP:
         self._guess = (_EMPTY_I, _EMPTY_I)
         return QPResult(status, np.full(self.n, np.nan), _EMPTY_I, _EMPTY_F, iters, t, message, "", rep)
 
-    def _phase1(self, bl: Array, bu: Array) -> tuple[bool, float, float, float, str, float]:
+    def _phase1(self, bl: Array, bu: Array) -> _Phase1:
         """The phase-1 LP (scipy's HiGHS: dual simplex without presolve, and HiGHS' default if that fails): the
-        smallest achievable largest row violation ``τ*`` of the normalised rows. Returns (solved, the LP's τ*, the
-        verification's primal tolerance ``ε_p(1 + ‖z‖∞)`` at the LP's point, the LP's time, its message, the
-        largest row violation of the LP's point evaluated here: HiGHS meets its rows to within its own feasibility
-        tolerance, 1e-7, so below that its τ* alone proves nothing)."""
+        smallest achievable largest row violation ``τ*`` of the normalised rows, with the largest row violation of
+        the LP's point evaluated here (HiGHS meets its rows to within its own feasibility tolerance, 1e-7, so below
+        that its τ* alone proves nothing)."""
         from scipy.optimize import linprog
 
         A = self._A
@@ -1014,17 +1024,16 @@ class VerifiedQP:
             lp = linprog(c, A_ub=A_ub, b_ub=rhs, bounds=bounds, method="highs")
         dt = time.perf_counter() - t0
         if lp.status != 0 or lp.x is None:
-            return False, math.inf, 0.0, dt, str(lp.message), math.inf
+            return _Phase1(False, math.inf, 0.0, dt, str(lp.message), math.inf)
         z = np.asarray(lp.x[:-1], dtype=float)
         az = self.row_values(z)
         with np.errstate(invalid="ignore"):
             witness = float(np.max(np.maximum(az - bu, bl - az), initial=0.0))
         tol = self.primal_tol * (1.0 + float(np.max(np.abs(z), initial=0.0)))
-        return True, float(lp.x[-1]), tol, dt, str(lp.message), witness
+        return _Phase1(True, float(lp.x[-1]), tol, dt, str(lp.message), witness)
 
     def _decide_infeasible(
-        self, status: SolveStatus, msg: str, phase1: tuple[bool, float, float, float, str, float], iters: int,
-        t: float,
+        self, status: SolveStatus, msg: str, phase1: _Phase1, iters: int, t: float
     ) -> QPResult:
         """After DAQP failed on all rows (also after its retry at the verification's accuracy): the phase-1 LP's
         ``τ* > ε_p(1 + ‖z‖∞)`` proves infeasibility (→ INFEASIBLE, τ* reported). Otherwise DAQP's failure is

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
-from rampc.linear.lti import Array, as_matrix, spectral_radius
+from rampc.linear.lti import Array, as_matrix, exact_key, spectral_radius
 from rampc.sets.zonotope import Zonotope
 
 
@@ -322,7 +322,7 @@ def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
             continue
         gens = np.flatnonzero(np.any(G[coords] != 0, axis=0))
         Dk, Gk = D[np.ix_(rows, coords)], G[np.ix_(coords, gens)]
-        key = (str((Dk.shape, Gk.shape)).encode(), Dk.tobytes(), Gk.tobytes())
+        key = exact_key(Dk, Gk)
         if key not in done:
             done[key] = np.abs(Dk @ Gk).sum(axis=1)
         h[rows] += done[key]
@@ -388,10 +388,10 @@ def mrpi_outer(
         cols = np.flatnonzero(np.any(W.G[idx] != 0, axis=0))
         Wb = Zonotope(W.c[idx], W.G[np.ix_(idx, cols)])
         Ab = A[np.ix_(idx, idx)]
-        kw = (str(Wb.G.shape).encode(), Wb.c.tobytes(), Wb.G.tobytes())
+        kw = exact_key(Wb.c, Wb.G)
         if kw not in seen_w:
             seen_w[kw] = _checked_facets(Wb)
-        key = (*kw, Ab.tobytes())
+        key = (*kw, *exact_key(Ab))
         twin.append(seen.setdefault(key, len(blocks)))
         blocks.append((idx, Ab, Wb, *seen_w[kw]))
     groups: dict[tuple[int, ...], list[int]] = {}

@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, SetComputationError
-from rampc.linear.lti import Array
+from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope
 
 
@@ -254,7 +254,7 @@ def tracking_invariant_set(
         mrows = np.flatnonzero(np.all(np.delete(FU, inside, axis=1) == 0, axis=1) & np.any(FU != 0, axis=1))
         mb = (Fs[np.ix_(mrows, xs)], Gs[np.ix_(mrows, us)], hs[mrows])
         data = (Ab, Bb, Kb, Fb, gb, lo[us], hi[us], *mb)
-        key = tuple(b for a in data for b in (str(a.shape).encode(), np.ascontiguousarray(a).tobytes()))
+        key = exact_key(*data)
         if key not in done:
             done[key] = _block_set(Ab, Bb, Kb, Fb, gb, lo[us], hi[us], lam, max_steps, tol, mb)
         parts.append((xs, us, *done[key]))
@@ -372,27 +372,27 @@ def _certify(A, B, K, Mx, Mu, Gx, Gt, g, F, gX, lo, hi, mixed=None) -> float:
     n_comp, comp = connected_components(link, directed=False)
     g_comp = [np.flatnonzero(np.any(G[:, comp != k] != 0, axis=1) == 0) for k in range(n_comp)]
     solved: dict[tuple[bytes, ...], float] = {}
+    with_lp: set[int] = set()  # the components whose rows an LP has seen
     margin = np.inf
     for row, b in checks:
         sup = np.flatnonzero(row != 0)
         if sup.size == 0:
             v = 0.0
         else:
-            cols = np.flatnonzero(comp == comp[sup[0]])
-            r = g_comp[comp[sup[0]]]
+            k = int(comp[sup[0]])
+            cols, r = np.flatnonzero(comp == k), g_comp[k]
             Gc, gc, c = G[np.ix_(r, cols)], g[r], row[cols]
-            key = (str(Gc.shape).encode(), Gc.tobytes(), gc.tobytes(), c.tobytes())
+            key = exact_key(Gc, gc, c)
             if key not in solved:
                 solved[key] = _lp_max(c, Gc, gc)
             v = solved[key]
+            with_lp.add(k)
         m = (b - v) / (1.0 + abs(b))
         margin = min(margin, m) if not np.isnan(m) else -np.inf
-    for k in range(n_comp):  # a component none of whose checks needed an LP: its rows' feasibility
+    for k in set(range(n_comp)) - with_lp:  # a component none of whose checks needed an LP: its rows' feasibility
         r, cols = g_comp[k], np.flatnonzero(comp == k)
-        Gc, gc = G[np.ix_(r, cols)], g[r]
-        if r.size and not any(key[1] == Gc.tobytes() and key[2] == gc.tobytes() for key in solved):
-            if np.isnan(_lp_max(np.zeros(cols.size), Gc, gc)):
-                margin = -np.inf
+        if r.size and np.isnan(_lp_max(np.zeros(cols.size), G[np.ix_(r, cols)], g[r])):
+            margin = -np.inf
     return float(margin)
 
 
@@ -402,8 +402,7 @@ _CACHE: dict[tuple, TrackingSet] = {}
 def cached_tracking_set(A: Array, B: Array, K: Array, X: HPolytope, u_lower: Array, u_upper: Array,
                         lam: float, mixed: tuple[Array, Array, Array] | None = None) -> TrackingSet:
     """:func:`tracking_invariant_set`, computed once per design in this process (keyed by the exact data)."""
-    data = (A, B, K, X.F, X.g, u_lower, u_upper, *(mixed or ()))
-    key = (*(np.ascontiguousarray(a, dtype=float).tobytes() for a in data), float(lam))
+    key = (*exact_key(A, B, K, X.F, X.g, u_lower, u_upper, *(mixed or ())), float(lam))
     if key not in _CACHE:
         if len(_CACHE) > 64:
             _CACHE.clear()

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc.errors import ConfigurationError, SetComputationError
-from rampc.linear.lti import Array
+from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope, _directions
 
 
@@ -248,7 +248,7 @@ class Zonotope:
             idx = np.array(b)
             cols = np.flatnonzero(np.any(self.G[idx] != 0, axis=0))
             c_b, G_b = self.c[idx], self.G[np.ix_(idx, cols)]
-            key = (str(G_b.shape).encode(), c_b.tobytes(), G_b.tobytes())
+            key = exact_key(c_b, G_b)
             if key not in done:
                 sub = Zonotope(c_b, G_b)
                 if "_reduced_tol" in self.__dict__:  # a valid block of a reduced set: its columns are the same vectors
