@@ -270,6 +270,30 @@ def test_tube_margin_is_checked_and_reported() -> None:
     assert certify(wide.A_K, W, wide.Z) >= 1e-6 * 0.01 * 0.5
     given = TubeMPC(A, B, np.eye(2), np.eye(1), 5, Z=plain.Z, **kw)  # a Z given directly is used as it is
     assert given.tube_margin == 0.0 and given.Z is plain.Z and given.tube_epsilon is None
-    for bad in (-1e-6, 0.5, float("nan"), "1e-6", True):
+    for bad in (-1e-6, 0.5, float("nan"), float("inf"), "1e-6", True, np.bool_(True), None, [1e-6]):
         with pytest.raises(ConfigurationError, match="tube_margin"):
             TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=bad, **kw)
+    for good in (np.float32(1e-6), np.int64(0), 0, np.float64(2e-6)):  # any real type, numpy's too
+        assert TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=good, **kw).tube_margin == float(good)
+
+
+def test_tube_margin_reaches_the_tube_from_the_designs_and_the_config() -> None:
+    from rampc.design import AxisDesign, ControllerDesign, MPCDesign
+    from rampc.design.quadrotor import MPCConfig, mpc_design
+
+    axis = AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, pole_frequency_rad_s=3,
+                                      pole_damping=0.85, filter_bandwidth_rad_s=20, theta_min=[-0.1, -0.5],
+                                      theta_max=[0.1, 0.5], xi_min=-1, xi_max=1)
+    margins = {}
+    for kappa in (0.0, 1e-3):
+        mpc = MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3], terminal_set="none",
+                        tube_margin=kappa)
+        margins[kappa] = ControllerDesign((axis,), mpc, np.array([0.002, 0.02])).build("rampc").mpc
+    assert margins[0.0].tube_margin == 0.0 and margins[1e-3].tube_margin == 1e-3
+    assert np.array_equal(margins[1e-3].Z.G, margins[0.0].Z.G * (1 + 1e-3))
+    assert MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3]).tube_margin == 1e-6
+    with pytest.raises(ConfigurationError, match=r"MPCDesign\.tube_margin"):
+        MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3], tube_margin=0.2)
+    assert mpc_design(MPCConfig(tube_margin=3e-6)).tube_margin == 3e-6
+    with pytest.raises(ConfigurationError, match=r"mpc\.tube_margin"):
+        MPCConfig(tube_margin=-1.0)

@@ -312,6 +312,8 @@ class MPCDesign:
         The accuracy of Z.
     mrpi_max_generators : int, default 0
         > 0: a certified reduction of Z.
+    tube_margin : float, default 1e-6
+        κ of the tube MPC's ``(1 + κ) Z`` (:class:`~rampc.mpc.TubeMPC`; in [0, 0.1], 0: Z as computed).
     on_failure : str, default "hold"
         The failure policy (:class:`~rampc.mpc.LinearMPC`).
     solver : str, default "daqp"
@@ -337,6 +339,7 @@ class MPCDesign:
     terminal_lambda: float = 0.95
     mrpi_epsilon: float = 2e-3
     mrpi_max_generators: int = 0
+    tube_margin: float = 1e-6
     on_failure: Literal["raise", "hold", "ancillary", "recover"] = "hold"
     solver: str = "daqp"
     constraint_names: tuple[str, ...] | None = None
@@ -366,6 +369,9 @@ class MPCDesign:
                   mrpi_epsilon=self.mrpi_epsilon)
         if not (0 < self.ancillary_damping <= 1):
             raise ConfigurationError(f"MPCDesign.ancillary_damping must be in (0, 1]; got {self.ancillary_damping}")
+        from rampc.mpc.tube import check_tube_margin
+
+        check_tube_margin(self.tube_margin, "MPCDesign.tube_margin")
 
     @property
     def nx(self) -> int:
@@ -611,7 +617,8 @@ def outer_mpc(kind: str, m: MPCDesign, controllers: Sequence[L1AdaptiveControlle
                                      "pass it as ControllerDesign.gamma / design.with_gamma(Γ)")
         W = gamma if isinstance(gamma, Zonotope) else Zonotope.box(np.asarray(gamma, float))
         return TubeMPC(A, B, Q, R, N, W=W, mrpi_epsilon=m.mrpi_epsilon, max_generators=m.mrpi_max_generators or None,
-                       terminal_set=m.terminal_set, terminal_lambda=m.terminal_lambda, **common)
+                       tube_margin=m.tube_margin, terminal_set=m.terminal_set, terminal_lambda=m.terminal_lambda,
+                       **common)
     if kind == "nominal":
         return NominalMPC(A, B, Q, R, N, **common)
     raise ConfigurationError(f"unknown MPC kind {kind!r}; valid: ['tube', 'nominal']")

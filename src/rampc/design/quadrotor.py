@@ -164,6 +164,8 @@ class MPCConfig:
         The accuracy of Z.
     mrpi_max_generators : int, default 0
         0: the exact ε-outer mRPI set; > 0: a certified reduction to at most this many generators per axis.
+    tube_margin : float, default 1e-6
+        κ of the tube ``(1 + κ) Z`` (:class:`~rampc.mpc.TubeMPC`; in [0, 0.1], 0: Z as computed).
     terminal_set : str, default "tracking"
         ``"tracking"`` (terminal ingredients for tracking) or ``"none"`` (the paper's (20)–(21)).
     terminal_lambda : float, default 0.95
@@ -186,6 +188,7 @@ class MPCConfig:
     ancillary_damping: float = 0.9
     mrpi_epsilon: float = 2e-3
     mrpi_max_generators: int = 0  # 0: exact ε-outer mRPI; > 0: certified reduction to ≤ this many per axis
+    tube_margin: float = 1e-6  # κ of the tube (1 + κ) Z (TubeMPC)
     # terminal ingredients for tracking of the tube MPC (artificial steady state, offset cost, invariant set for
     # tracking); "none" is the paper's (20)-(21) without a terminal set
     terminal_set: Literal["tracking", "none"] = "tracking"
@@ -205,6 +208,9 @@ class MPCConfig:
             raise ConfigurationError(f"mpc.terminal_lambda must be in (0, 1); got {self.terminal_lambda}")
         if self.mrpi_max_generators < 0:
             raise ConfigurationError(f"mpc.mrpi_max_generators must be ≥ 0; got {self.mrpi_max_generators}")
+        from rampc.mpc.tube import check_tube_margin
+
+        check_tube_margin(self.tube_margin, "mpc.tube_margin")
         for i, a in enumerate("xyz"):
             lo, hi = self.position_min_m[i], self.position_max_m[i]
             if not lo < hi:
@@ -335,7 +341,8 @@ def mpc_design(cfg: MPCConfig, commands: Any = None) -> MPCDesign:
         P="dare" if cfg.terminal == "dare" else cfg.p * np.eye(6),
         ancillary_frequency_rad_s=cfg.ancillary_frequency_rad_s, ancillary_damping=cfg.ancillary_damping,
         terminal_set=cfg.terminal_set, terminal_lambda=cfg.terminal_lambda, mrpi_epsilon=cfg.mrpi_epsilon,
-        mrpi_max_generators=cfg.mrpi_max_generators, on_failure=cfg.on_failure, solver=cfg.solver,
+        mrpi_max_generators=cfg.mrpi_max_generators, tube_margin=cfg.tube_margin, on_failure=cfg.on_failure,
+        solver=cfg.solver,
         constraint_names=tuple(names), commands=commands)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -12,6 +14,19 @@ from rampc.linear.lti import as_matrix, dlqr
 from rampc.mpc.core import LinearMPC
 from rampc.sets.mrpi import MRPIResult, mrpi_outer
 from rampc.sets.zonotope import Zonotope
+
+TUBE_MARGIN_MAX = 0.1
+
+
+def check_tube_margin(value: Any, where: str = "tube_margin") -> float:
+    """``value`` as the tube margin κ (a real number in [0, 0.1]: any int or float type, numpy's too, not a bool),
+    else a :class:`~rampc.errors.ConfigurationError` naming ``where``."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    v = float(value) if ok else math.nan
+    if not (0.0 <= v <= TUBE_MARGIN_MAX):
+        raise ConfigurationError(f"{where} must be a number in [0, {TUBE_MARGIN_MAX}] (the relative enlargement of "
+                                 f"the tube Z; default 1e-6, 0 for Z as computed); got {value!r}")
+    return v
 
 
 class TubeMPC(LinearMPC):
@@ -102,10 +117,7 @@ class TubeMPC(LinearMPC):
                 kwargs["P"] = P_dare  # the same DARE: not solved again by LinearMPC
         else:
             Kmat = as_matrix("K", K, (B2.shape[1], A2.shape[0]))
-        if not (isinstance(tube_margin, (int, float)) and not isinstance(tube_margin, bool)
-                and 0.0 <= tube_margin <= 0.1):
-            raise ConfigurationError(f"tube_margin must be a number in [0, 0.1]; got {tube_margin!r}")
-        self.tube_margin = float(tube_margin)
+        self.tube_margin = check_tube_margin(tube_margin)
         self.mrpi: MRPIResult | None = None
         if Z is None:
             if W is None:
