@@ -569,7 +569,7 @@ def test_the_one_call_step_equals_fill_then_the_core_route(kind: str) -> None:
         np.testing.assert_allclose(s1.u, u, rtol=0, atol=1e-11)
         assert s1.path == res.path
         paths.add(s1.path)
-        sep._success(res, xv, Rv, Ur, 0.0)  # keeps the separate route's MPC state in step (its plan, shift)
+        sep._prev, sep._shift = s1, 0  # the separate route's MPC state as solve leaves it (its plan, shift)
         plan = s1.x_plan
         x = s1.x_plan[1] + rng.normal(scale=0.005, size=one.nx)
     assert {"warm", "updated"} <= paths

@@ -333,3 +333,42 @@ def test_reset_forgets_the_candidates_order_and_then_equals_a_fresh_object() -> 
         ca, cb = ctrl.step_window(x, w, hp), fresh.step_window(x, w, hp)
         assert np.array_equal(ca.u, cb.u) and ca.mpc.path == cb.mpc.path, (k, ca.u - cb.u)
         x = plant.step(ca.u)
+
+
+def _fields(sol: MPCSolution) -> dict:
+    """Every field of a solution but its timings (arrays as bytes: compared bit for bit)."""
+    def plain(v):
+        if isinstance(v, np.ndarray):
+            return v.shape, v.tobytes()
+        return tuple(plain(w) for w in v) if isinstance(v, tuple) else v
+
+    return {f.name: plain(getattr(sol, f.name)) for f in dataclasses.fields(sol)
+            if f.name not in ("solve_time_s", "solver_time_s")}
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_the_usual_call_and_any_other_form_of_the_same_data_give_the_same_steps(kind: str) -> None:
+    """solve checks the host's usual call (float64 arrays of the right shapes, C-contiguous) without its general
+    input checks; lists, a strided state, a (1, nx) state, a window as nested lists and half-planes as lists take
+    the general checks. Both give the same solutions bit for bit, step after step (half-planes on and off, a
+    failure, a reset, a cold start), and neither compiles another kernel."""
+    fast, other = quad_mpc(kind), quad_mpc(kind)
+    signatures = None
+    x = circle_window(0, fast.N)[0]
+    forms = [lambda v: v.tolist(), lambda v: np.repeat(v, 2)[::2], lambda v: v.reshape(1, -1)]
+    for k in range(60):
+        R = circle_window(k, fast.N)
+        hp = obstacle_halfplanes(R) if (k // 7) % 2 else None
+        if k == 30:
+            for m in (fast, other):
+                m.reset()
+        if k == 45:
+            x = x + 40.0  # far outside X: a failure, then the hold policy
+        s1 = fast.solve(x, R, halfplanes=hp, warm_start=k % 11 != 5)
+        hp2 = None if hp is None else (hp[0].tolist(), list(hp[1]))
+        s2 = other.solve(forms[k % 3](x), R.tolist() if k % 2 else R, halfplanes=hp2, warm_start=k % 11 != 5)
+        assert _fields(s1) == _fields(s2), f"step {k}"
+        x = s1.x_plan[1] if s1.status.ok else x - 40.0
+        if signatures is None:  # (the compiled kernel's, once loaded; none when it runs as plain Python)
+            signatures = len(getattr(_k.mpc_step_t, "signatures", ()))
+    assert len(getattr(_k.mpc_step_t, "signatures", ())) == signatures

@@ -57,6 +57,7 @@ _EMPTY_I = np.zeros(0, dtype=np.int64)  # a cold start's active set
 _NO_HP = np.zeros((0, 0))  # the kernel's half-plane arguments when there are none
 _NO_B = np.zeros(0)
 _F8 = np.dtype(np.float64)
+_OPTIMAL = SolveStatus.OPTIMAL
 # the largest Gram table of the half-plane rows packed (entries: (N+1)² nx²; 16 MB), LinearMPC._gram_table
 _GRAM_TABLE_LIMIT = 2_000_000
 
@@ -694,7 +695,7 @@ class LinearMPC:
         qp, N, nx, nu = self.qp, self.N, self.nx, self.nu
         nU = N * nu
         self._nU = nU
-        self._shape_x, self._shape_R, self._shape_b = (nx,), (N + 1, nx), (N + 1,)  # (_check_inputs' fast path)
+        self._shape_x, self._shape_R, self._shape_b = (nx,), (N + 1, nx), (N + 1,)  # (solve's check of the usual call)
         Hinv = qp._Hinv
         Gzu = -(Hinv @ self._Lff)  # z_u = −H⁻¹f = G_zu r (default feed-forward)
         Gzx = -(Hinv @ self._L1Phi) if not self.tube else np.zeros((self.nz, nx))  # + G_zx x (nominal MPC)
@@ -875,20 +876,11 @@ class LinearMPC:
     def _check_inputs(
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
     ) -> tuple[Array, Array, Array | None, tuple[Array, Array] | None]:
-        # read-only views of the caller's arrays: nothing here writes to them
-        if (type(x) is np.ndarray and type(x_ref) is np.ndarray and x.dtype is _F8 and x_ref.dtype is _F8
-                and u_ref is None and x.shape == self._shape_x and x_ref.shape == self._shape_R):
-            # the host's usual call: float arrays of the right shapes (the rest below checks the same)
-            if halfplanes is None:
-                return x, x_ref, None, None
-            if type(halfplanes) is tuple and len(halfplanes) == 2:
-                a, b = halfplanes
-                if (type(a) is np.ndarray and type(b) is np.ndarray and a.dtype is _F8 and b.dtype is _F8
-                        and a.shape == self._shape_R and b.shape == self._shape_b):
-                    return x, x_ref, None, (a, b)
+        # read-only views of the caller's arrays: nothing here writes to them (the host's usual call, float arrays
+        # of the right shapes, is checked in solve without this call)
         k = self._k
         try:
-            xv = np.asarray(x, dtype=float).reshape(-1)
+            xv = np.ascontiguousarray(x, dtype=float).reshape(-1)  # (a strided view would compile another kernel)
             R = np.asarray(x_ref, dtype=float)
         except (TypeError, ValueError) as e:
             raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
@@ -1066,9 +1058,28 @@ class LinearMPC:
             with ``on_failure="raise"``.
         """
         t0 = time.perf_counter()
-        xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
         qp = self.qp
-        Rf, f = self._linear_term(xv, R, Ur)
+        # the host's usual call, checked here without the calls below: float arrays of the right shapes, no input
+        # reference, the core's buffers as this MPC's last step left them (the same checks as _check_inputs' and
+        # _linear_term's; a step after a cold start costs its code's fetching, ≈ 1 µs per function)
+        fast = (type(x) is np.ndarray and type(x_ref) is np.ndarray and x.dtype is _F8 and x_ref.dtype is _F8
+                and u_ref is None and x.shape == self._shape_x and x_ref.shape == self._shape_R
+                and x.flags.c_contiguous and qp.fills == self._fills_seen)
+        if fast and halfplanes is not None:
+            fast = type(halfplanes) is tuple and len(halfplanes) == 2
+            if fast:
+                a, b = halfplanes
+                fast = (type(a) is np.ndarray and type(b) is np.ndarray and a.dtype is _F8 and b.dtype is _F8
+                        and a.shape == self._shape_R and b.shape == self._shape_b)
+        xv: Array
+        R: Array
+        hp: tuple[Array, Array] | None
+        if fast:  # (the checks above: float64 ndarrays)
+            xv, R, Ur, hp, f = x, x_ref, None, halfplanes, None  # type: ignore[assignment]
+            Rf = R.ravel()
+        else:
+            xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
+            Rf, f = self._linear_term(xv, R, Ur)
         if hp is None:
             a, b, clear = _NO_HP, _NO_B, not self._dyn_zero
         else:
@@ -1104,15 +1115,37 @@ class LinearMPC:
             res = QPResult(SolveStatus.INFEASIBLE, np.full(self.nz, np.nan), np.zeros(0, dtype=np.intp), np.zeros(0),
                            0, 0.0, self._minus_inf_reason(fcode), "", None)
             return self._failure(res, xv, R, Ur, t0, k)  # b = −inf cannot be relaxed: no recovery QP
-        if code != _k.NONE:  # a verified candidate: the solution from the kernel's buffers
-            z, rep = qp._commit_candidate(code)
-            return self._solution(z, xv, R, Ur, t0, X, u, SolveStatus.OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, rep,
-                                  _PATHS[code])
-        f_of = self._f_of(xv, Rf, f)
-        res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
-        if res.status.ok:
-            return self._success(res, xv, R, Ur, t0)
-        return self._failure(res, xv, R, Ur, t0, k, f_of)
+        if code != _k.NONE:  # a verified candidate: the solution from the kernel's buffers (its plan's states in X)
+            kkt: KKTReport | None
+            z, kkt = qp._commit_candidate(code)
+            status, message, iterations, solver_time_s, path = _OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, _PATHS[code]
+            nU = self._nU
+            U = z[:nU].reshape(self.N, self.nu)
+            x0 = z[nU : nU + self.nx] if self.tube else xv.copy()
+            u0 = U[0]
+        else:
+            f_of = self._f_of(xv, Rf, f)
+            res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
+            if not res.status.ok:
+                return self._failure(res, xv, R, Ur, t0, k, f_of)
+            z, kkt, status, message, iterations, solver_time_s, path = (res.z, res.kkt, res.status, res.message,
+                                                                        res.iterations, res.solver_time_s, res.path)
+            U, x0, X = self._plan(z, xv)  # (the kernel's X and u are not this solution's)
+            u0 = U[0]
+            u = u0 + self.K @ (xv - x0) if self.tube else u0
+        # the solution owns z (a copy): its plan's inputs, u0, the tube's x0 and theta are views of it
+        term = self.terminal
+        sol = object.__new__(MPCSolution)  # the frozen dataclass without its per-field __setattr__
+        sol.__dict__.update(
+            status=status, message=message, u=u, u0=u0, x0=x0, x_plan=X, u_plan=U, iterations=iterations,
+            solve_time_s=time.perf_counter() - t0, solver_time_s=solver_time_s, fallback=None,
+            fallbacks_total=self._fallbacks, kkt=kkt, path=path, _cost_data=(X, U, R, Ur, self._cost_mats),
+            theta=z[self._th] if term is not None else None, violation=None,
+            _offset=(term.M_x, self.T_offset) if term is not None else None,
+        )
+        self._prev = sol
+        self._shift = 0
+        return sol
 
     # ------------------------------------------------------------------ recovery
     def _soft_qp(self) -> tuple[VerifiedQP, Index, Index, Index]:
@@ -1199,34 +1232,6 @@ class LinearMPC:
         tol = self.qp.primal_tol * (1.0 + float(np.abs(z_soft).max()))
         eps[eps <= tol] = 0.0
         return eps
-
-    def _success(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float,
-                 X: Array | None = None, u: Array | None = None) -> MPCSolution:
-        return self._solution(res.z, x, R, Ur, t0, X, u, res.status, res.message, res.iterations,
-                              res.solver_time_s, res.kkt, res.path)
-
-    def _solution(self, z: Array, x: Array, R: Array, Ur: Array | None, t0: float, X: Array | None,
-                  u: Array | None, status: SolveStatus, message: str, iterations: int, solver_time_s: float,
-                  kkt: KKTReport | None, path: str) -> MPCSolution:
-        """The solution of a verified ``z`` (a copy the solution owns: its plan, ``u0``, the tube's ``x0`` and
-        ``theta`` are views of it)."""
-        U, x0, X = self._plan(z, x, X)
-        u0 = U[0]
-        if u is None:
-            u = u0 + self.K @ (x - x0) if self.tube else u0
-        term = self.terminal
-        sol = object.__new__(MPCSolution)  # the frozen dataclass without its per-field __setattr__
-        sol.__dict__.update(
-            status=status, message=message, u=u, u0=u0, x0=x0, x_plan=X, u_plan=U,
-            iterations=iterations, solve_time_s=time.perf_counter() - t0,
-            solver_time_s=solver_time_s, fallback=None, fallbacks_total=self._fallbacks, kkt=kkt,
-            path=path, _cost_data=(X, U, R, Ur, self._cost_mats),
-            theta=z[self._th] if term is not None else None, violation=None,
-            _offset=(term.M_x, self.T_offset) if term is not None else None,
-        )
-        self._prev = sol
-        self._shift = 0
-        return sol
 
     def _failure(self, res: QPResult, x: Array, R: Array, Ur: Array | None, t0: float, k: int,
                  f_of: Callable[[], Array] | None = None) -> MPCSolution:

@@ -92,6 +92,7 @@ _EMPTY_F = np.zeros(0)
 _NO_C = np.zeros((0, 1))
 _NO_M = np.zeros((0, 1, 1))
 _NO_T = np.zeros((0, 0, 0, 0))  # (no Gram table of staged dynamic rows)
+_KKT_NEW = tuple.__new__  # a named tuple's fields as one tuple, without the class's Python-level __new__
 
 
 class KKTReport(NamedTuple):
@@ -867,7 +868,7 @@ class VerifiedQP:
             k = int(oi[0])
             self._keep_guess(oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy(), self._lam_k[:k])
         p, d, c = self._rep_k.tolist()
-        return self._z_k.copy(), KKTReport(p, d, c, 0.0, True)
+        return self._z_k.copy(), _KKT_NEW(KKTReport, (p, d, c, 0.0, True))  # (KKTReport(...) without its __new__)
 
     def _screened(self, f_of: Callable[[], Array], zu: Array, g_act: Index, g_side: Index) -> QPResult:
         """Step 2 of :meth:`solve_buffered`, after no candidate verified (``_z_k`` holds the last candidate's
