@@ -348,14 +348,21 @@ def _fields(sol: MPCSolution) -> dict:
 
 @pytest.mark.parametrize("kind", ["tube", "nominal"])
 def test_the_usual_call_and_any_other_form_of_the_same_data_give_the_same_steps(kind: str) -> None:
-    """solve checks the host's usual call (float64 arrays of the right shapes, C-contiguous) without its general
-    input checks; lists, a strided state, a (1, nx) state, a window as nested lists and half-planes as lists take
-    the general checks. Both give the same solutions bit for bit, step after step (half-planes on and off, a
-    failure, a reset, a cold start), and neither compiles another kernel."""
+    """solve checks the host's usual call (float64 arrays of the right shapes, writeable, the state C-contiguous)
+    without its general input checks; lists, a strided state, a (1, nx) state, read-only arrays, a window as nested
+    lists and half-planes as lists or read-only take the general checks. Both give the same solutions bit for bit,
+    step after step (half-planes on and off, a failure, a reset, cold starts), and neither compiles another kernel
+    (a strided or read-only array is another type to numba)."""
     fast, other = quad_mpc(kind), quad_mpc(kind)
     signatures = None
     x = circle_window(0, fast.N)[0]
-    forms = [lambda v: v.tolist(), lambda v: np.repeat(v, 2)[::2], lambda v: v.reshape(1, -1)]
+
+    def readonly(v):
+        w = v.copy()
+        w.setflags(write=False)
+        return w
+
+    forms = [lambda v: v.tolist(), lambda v: np.repeat(v, 2)[::2], lambda v: v.reshape(1, -1), readonly]
     for k in range(60):
         R = circle_window(k, fast.N)
         hp = obstacle_halfplanes(R) if (k // 7) % 2 else None
@@ -365,10 +372,41 @@ def test_the_usual_call_and_any_other_form_of_the_same_data_give_the_same_steps(
         if k == 45:
             x = x + 40.0  # far outside X: a failure, then the hold policy
         s1 = fast.solve(x, R, halfplanes=hp, warm_start=k % 11 != 5)
-        hp2 = None if hp is None else (hp[0].tolist(), list(hp[1]))
-        s2 = other.solve(forms[k % 3](x), R.tolist() if k % 2 else R, halfplanes=hp2, warm_start=k % 11 != 5)
+        hp2 = None if hp is None else ((hp[0].tolist(), list(hp[1])) if k % 4 else (readonly(hp[0]), readonly(hp[1])))
+        R2 = (R.tolist(), R, readonly(R))[k % 3]
+        s2 = other.solve(forms[k % 4](x), R2, halfplanes=hp2, warm_start=k % 11 != 5)
         assert _fields(s1) == _fields(s2), f"step {k}"
         x = s1.x_plan[1] if s1.status.ok else x - 40.0
         if signatures is None:  # (the compiled kernel's, once loaded; none when it runs as plain Python)
             signatures = len(getattr(_k.mpc_step_t, "signatures", ()))
     assert len(getattr(_k.mpc_step_t, "signatures", ())) == signatures
+
+
+def test_read_only_and_strided_inputs_of_the_generators_and_the_monitor_compile_nothing_new() -> None:
+    """The cylinders' generator, ``Cylinder.halfplanes`` and ``GammaMonitor.check`` take read-only, strided and
+    Fortran-ordered arrays (copied to the kernels' type, :func:`rampc._kernel.as_kernel_array`) with the same
+    results as plain ones, without another compiled specialisation of their kernels."""
+    from rampc.closed_loop.monitor import GammaMonitor
+
+    def ro(v):
+        w = np.array(v)
+        w.setflags(write=False)
+        return w
+
+    R = circle_window(3, 12)
+    plan = R + 0.01
+    gen = cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), 6, 0, 2)
+    cyl = Cylinder((0.2, -0.1), 0.5, 0.1)
+    mon, twin = (GammaMonitor(np.eye(6), np.ones((6, 3)), np.full(6, 0.05)) for _ in range(2))
+    xp, rp, x = R[0], R[1, :3], R[1]
+    want = (gen(R, plan), cyl.halfplanes(R[:, [0, 2]]), twin.check(xp, rp, x))
+    kernels = [getattr(_k, n) for n in ("plan_tangents", "tangent_halfplanes", "gamma_check")]
+    before = [len(getattr(f, "signatures", ())) for f in kernels]
+    for form in (ro, lambda v: np.asfortranarray(v), lambda v: np.repeat(np.asarray(v), 2, axis=-1)[..., ::2]):
+        got = (gen(form(R), form(plan)), cyl.halfplanes(form(R[:, [0, 2]])), mon.check(form(xp), form(rp), form(x)))
+        for g, w in zip(got[0] + got[1], want[0] + want[1], strict=True):
+            assert np.array_equal(g, w)
+        assert np.array_equal(got[2].residual, want[2].residual) and got[2].exceeded == want[2].exceeded
+        twin.check(xp, rp, x)  # (the twin's counts follow the monitor's)
+    assert [len(getattr(f, "signatures", ())) for f in kernels] == before
+    assert mon.steps == 3 and twin.steps == 4

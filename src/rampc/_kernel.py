@@ -55,6 +55,20 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)
 
 
+_F8 = np.dtype(np.float64)
+
+
+def as_kernel_array(v: Any) -> Any:
+    """``v`` as the float arrays the functions here are compiled for: float64, C-contiguous and writeable (itself
+    when it is one, else a copy). A strided or read-only array is another type to numba, for which a function
+    would be compiled again (≈ 1 min for a control step) at the call that passes it."""
+    if type(v) is np.ndarray and v.dtype is _F8:
+        f = v.flags
+        if f.c_contiguous and f.writeable:
+            return v
+    return np.array(v, dtype=float, order="C")
+
+
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf
 Q_M, Q_MS, Q_N, Q_NSEL, Q_ND, Q_NP, Q_NBLK, Q_OHINV, Q_OSELSC, Q_ODENSE, Q_OP, Q_ISEL, Q_IBLK, Q_ISUCC = range(14)
 Q_HASSUCC, Q_NUPD, Q_OHA, Q_HDYN, Q_NST, Q_IST = 14, 15, 16, 17, 18, 19

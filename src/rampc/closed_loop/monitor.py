@@ -81,8 +81,8 @@ class GammaMonitor:
 
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
-        c = np.ascontiguousarray
-        return self._check(c(x_prev, dtype=float).ravel(), c(r_prev, dtype=float).ravel(), c(x, dtype=float).ravel())
+        c = _k.as_kernel_array
+        return self._check(c(x_prev).reshape(-1), c(r_prev).reshape(-1), c(x).reshape(-1))
 
     def _check(self, xp: Array, rp: Array, xv: Array) -> GammaCheck:
         """:meth:`check` on contiguous float vectors (the controller's own: no conversions)."""

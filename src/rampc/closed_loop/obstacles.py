@@ -57,7 +57,7 @@ class Cylinder:
     def halfplanes(self, positions_xy: Array, nx: int = 6, ix: int = 0, iy: int = 2) -> tuple[Array, Array]:
         """Tangent half-planes at the points ``positions_xy`` (N+1, 2): ``n_iᵀ(p − c) ≥ R + r_v`` written as
         ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with the positions at ``ix``, ``iy``."""
-        p = np.ascontiguousarray(positions_xy, dtype=float)
+        p = _k.as_kernel_array(positions_xy)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ConfigurationError(f"Cylinder.halfplanes takes points of shape (k, 2); got {p.shape}")
         cx, cy = self.center_m
@@ -108,10 +108,10 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
 
         def gen1(window: Array, plan: Array | None) -> tuple[Array, Array]:
             # the same half-planes as the general form below, in one compiled call (_kernel.plan_tangents)
-            w = np.ascontiguousarray(window, dtype=float)
+            w = _k.as_kernel_array(window)
             if w.ndim != 2 or w.shape[1] != nx:
                 raise ConfigurationError(f"the half-plane generator takes a window (N+1, {nx}); got {w.shape}")
-            p = w if plan is None else np.ascontiguousarray(plan, dtype=float)
+            p = w if plan is None else _k.as_kernel_array(plan)
             if p.shape != w.shape:
                 raise ConfigurationError(f"the previous plan {p.shape} and the window {w.shape} differ in shape")
             a, b = np.zeros((w.shape[0], nx)), np.empty(w.shape[0])

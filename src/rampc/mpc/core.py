@@ -880,8 +880,10 @@ class LinearMPC:
         # of the right shapes, is checked in solve without this call)
         k = self._k
         try:
-            xv = np.ascontiguousarray(x, dtype=float).reshape(-1)  # (a strided view would compile another kernel)
-            R = np.asarray(x_ref, dtype=float)
+            # copies: writeable and C-contiguous (a strided or read-only array is another type to numba: the kernel
+            # would be compiled again for it, ≈ 1 min, at this step)
+            xv = np.array(x, dtype=float).reshape(-1)
+            R = np.array(x_ref, dtype=float, order="C")
         except (TypeError, ValueError) as e:
             raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
         if xv.size != self.nx:
@@ -899,8 +901,8 @@ class LinearMPC:
         hp = None
         if halfplanes is not None:
             try:
-                a = np.asarray(halfplanes[0], dtype=float)
-                b = np.asarray(halfplanes[1], dtype=float).reshape(-1)
+                a = np.array(halfplanes[0], dtype=float, order="C")
+                b = np.array(halfplanes[1], dtype=float).reshape(-1)
             except (TypeError, ValueError, IndexError) as e:
                 raise ConfigurationError(f"halfplanes must be (normals, offsets) arrays at step k={k}: {e}") from None
             if a.shape != (self.N + 1, self.nx) or b.shape != (self.N + 1,):
@@ -1059,18 +1061,21 @@ class LinearMPC:
         """
         t0 = time.perf_counter()
         qp = self.qp
-        # the host's usual call, checked here without the calls below: float arrays of the right shapes, no input
-        # reference, the core's buffers as this MPC's last step left them (the same checks as _check_inputs' and
-        # _linear_term's; a step after a cold start costs its code's fetching, ≈ 1 µs per function)
+        # the host's usual call, checked here without the calls below: float64 arrays of the right shapes (x
+        # C-contiguous, all writeable: the kernel's argument types), no input reference, the core's buffers as this
+        # MPC's last step left them (what _check_inputs and _linear_term would give; a step after a cold start costs
+        # its code's fetching, ≈ 1 µs per function)
         fast = (type(x) is np.ndarray and type(x_ref) is np.ndarray and x.dtype is _F8 and x_ref.dtype is _F8
                 and u_ref is None and x.shape == self._shape_x and x_ref.shape == self._shape_R
-                and x.flags.c_contiguous and qp.fills == self._fills_seen)
+                and x.flags.c_contiguous and x.flags.writeable and x_ref.flags.writeable
+                and qp.fills == self._fills_seen)
         if fast and halfplanes is not None:
             fast = type(halfplanes) is tuple and len(halfplanes) == 2
             if fast:
                 a, b = halfplanes
                 fast = (type(a) is np.ndarray and type(b) is np.ndarray and a.dtype is _F8 and b.dtype is _F8
-                        and a.shape == self._shape_R and b.shape == self._shape_b)
+                        and a.shape == self._shape_R and b.shape == self._shape_b and a.flags.writeable
+                        and b.flags.writeable)
         xv: Array
         R: Array
         hp: tuple[Array, Array] | None
