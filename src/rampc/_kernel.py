@@ -61,7 +61,7 @@ _F8 = np.dtype(np.float64)
 def as_kernel_array(v: Any) -> Any:
     """``v`` as the float arrays the functions here are compiled for: float64, C-contiguous and writeable (itself
     when it is one, else a copy). A strided or read-only array is another type to numba, for which a function
-    would be compiled again (≈ 1 min for a control step) at the call that passes it."""
+    would be compiled again (tens of seconds for a control step) at the call that passes it."""
     if type(v) is np.ndarray and v.dtype is _F8:
         f = v.flags
         if f.c_contiguous and f.writeable:

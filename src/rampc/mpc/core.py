@@ -881,7 +881,7 @@ class LinearMPC:
         k = self._k
         try:
             # copies: writeable and C-contiguous (a strided or read-only array is another type to numba: the kernel
-            # would be compiled again for it, ≈ 1 min, at this step)
+            # would be compiled again for it, tens of seconds, at this step)
             xv = np.array(x, dtype=float).reshape(-1)
             R = np.array(x_ref, dtype=float, order="C")
         except (TypeError, ValueError) as e:
