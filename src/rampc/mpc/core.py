@@ -876,8 +876,8 @@ class LinearMPC:
     def _check_inputs(
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
     ) -> tuple[Array, Array, Array | None, tuple[Array, Array] | None]:
-        # read-only views of the caller's arrays: nothing here writes to them (the host's usual call, float arrays
-        # of the right shapes, is checked in solve without this call)
+        # any form of the data but the host's usual call (float64 arrays of the right shapes, checked in solve
+        # without this call): copied, so the kernel gets its own argument types and the caller's arrays are untouched
         k = self._k
         try:
             # copies: writeable and C-contiguous (a strided or read-only array is another type to numba: the kernel
