@@ -410,3 +410,23 @@ def test_read_only_and_strided_inputs_of_the_generators_and_the_monitor_compile_
         twin.check(xp, rp, x)  # (the twin's counts follow the monitor's)
     assert [len(getattr(f, "signatures", ())) for f in kernels] == before
     assert mon.steps == 3 and twin.steps == 4
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_the_cost_of_a_solution_does_not_follow_a_window_the_caller_overwrites(kind: str) -> None:
+    """A host that reuses one window array (and input reference) in place: each solution's cost, computed on first
+    access, is still that of the data it was solved for (solve keeps copies, on the usual call's path too)."""
+    mpc, twin = quad_mpc(kind), quad_mpc(kind)
+    buf = np.empty((mpc.N + 1, mpc.nx))
+    ubuf = np.empty((mpc.N, mpc.nu))
+    sols, want = [], []
+    for k in range(4):
+        R = circle_window(k, mpc.N)
+        buf[:] = R
+        Ur = mpc.feedforward(R) + 0.01 * k
+        ubuf[:] = Ur
+        sols.append(mpc.solve(R[0], buf, u_ref=ubuf if k % 2 else None))
+        want.append(twin.solve(R[0], R.copy(), u_ref=Ur.copy() if k % 2 else None).cost)
+    buf[:] = 0.0
+    ubuf[:] = 0.0
+    assert [s.cost for s in sols] == want

@@ -894,7 +894,7 @@ class LinearMPC:
         if u_ref is None:
             Ur = None  # the feed-forward is linear in the window: folded into the cost's linear term
         else:
-            Ur = np.asarray(u_ref, dtype=float)
+            Ur = np.array(u_ref, dtype=float)  # (a copy, as the window: read by the solution's cost later)
             if Ur.shape != (self.N, self.nu):
                 raise ConfigurationError(f"u_ref must have shape (N, nu) = ({self.N}, {self.nu}); got {Ur.shape}")
             _limited("input reference", Ur, k)
@@ -1080,7 +1080,8 @@ class LinearMPC:
         R: Array
         hp: tuple[Array, Array] | None
         if fast:  # (the checks above: float64 ndarrays)
-            xv, R, Ur, hp, f = x, x_ref, None, halfplanes, None  # type: ignore[assignment]
+            xv, Ur, hp, f = x, None, halfplanes, None  # type: ignore[assignment]
+            R = x_ref.copy()  # type: ignore[union-attr]  # (the solution's cost reads it later: the caller may reuse its array)
             Rf = R.ravel()
         else:
             xv, R, Ur, hp = self._check_inputs(x, x_ref, u_ref, halfplanes)
