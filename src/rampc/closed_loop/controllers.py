@@ -375,8 +375,7 @@ class ComposedController:
         When the MPC's step needs more than its verified candidates (DAQP, a failure), the ℓ1 updates and the
         check run after it as separate calls."""
         mpc, mon = self.mpc, self.monitor
-        refs = self._post_refs
-        tab = self._post_tab if refs is not None and refs[0] is mon else self._post_table()
+        tab = self._post_table()
         nx, na = self.nx, self._l1_offs.size
         n = 0 if mon is None else nx
         out = np.empty(nx + 5 * na + 2 * n)

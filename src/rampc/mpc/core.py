@@ -877,13 +877,13 @@ class LinearMPC:
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
     ) -> tuple[Array, Array, Array | None, tuple[Array, Array] | None]:
         # any form of the data but the host's usual call (float64 arrays of the right shapes, checked in solve
-        # without this call): copied, so the kernel gets its own argument types and the caller's arrays are untouched
+        # without this call): converted to the kernel's argument types; nothing here writes to the caller's arrays
         k = self._k
         try:
-            # copies: writeable and C-contiguous (a strided or read-only array is another type to numba: the kernel
+            # float64, C-contiguous, writeable (a strided or read-only array is another type to numba: the kernel
             # would be compiled again for it, tens of seconds, at this step)
-            xv = np.array(x, dtype=float).reshape(-1)
-            R = np.array(x_ref, dtype=float, order="C")
+            xv = _k.as_kernel_array(x).reshape(-1)
+            R = np.array(x_ref, dtype=float, order="C")  # (always a copy: the solution's cost reads it later)
         except (TypeError, ValueError) as e:
             raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
         if xv.size != self.nx:
@@ -901,8 +901,8 @@ class LinearMPC:
         hp = None
         if halfplanes is not None:
             try:
-                a = np.array(halfplanes[0], dtype=float, order="C")
-                b = np.array(halfplanes[1], dtype=float).reshape(-1)
+                a = _k.as_kernel_array(halfplanes[0])
+                b = _k.as_kernel_array(halfplanes[1]).reshape(-1)
             except (TypeError, ValueError, IndexError) as e:
                 raise ConfigurationError(f"halfplanes must be (normals, offsets) arrays at step k={k}: {e}") from None
             if a.shape != (self.N + 1, self.nx) or b.shape != (self.N + 1,):
@@ -1091,8 +1091,8 @@ class LinearMPC:
         else:
             a, b, clear = np.ascontiguousarray(hp[0]), np.ascontiguousarray(hp[1]), False
         g_act, g_side = qp._guess if warm_start else (_EMPTY_I, _EMPTY_I)
-        X = np.empty((self.N + 1, self.nx))
-        u = np.empty(self.nu)
+        X: Array | None = np.empty((self.N + 1, self.nx))
+        u: Array | None = np.empty(self.nu)
         if self._fixed_rev != qp._packing:  # the arguments that stay the same objects from step to step
             self._fixed = (self._mf, self._mi, self._zu, self._lz_c, self._built, *qp._step_arrays())
             self._fixed_table = _k.fixed_table(self._fixed)  # (their addresses: valid while _fixed holds them)
@@ -1125,10 +1125,6 @@ class LinearMPC:
             kkt: KKTReport | None
             z, kkt = qp._commit_candidate(code)
             status, message, iterations, solver_time_s, path = _OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, _PATHS[code]
-            nU = self._nU
-            U = z[:nU].reshape(self.N, self.nu)
-            x0 = z[nU : nU + self.nx] if self.tube else xv.copy()
-            u0 = U[0]
         else:
             f_of = self._f_of(xv, Rf, f)
             res = qp._after_candidates(f_of, self._zu, g_act, g_side, dynamic_hinv=hp is not None)
@@ -1136,8 +1132,10 @@ class LinearMPC:
                 return self._failure(res, xv, R, Ur, t0, k, f_of)
             z, kkt, status, message, iterations, solver_time_s, path = (res.z, res.kkt, res.status, res.message,
                                                                         res.iterations, res.solver_time_s, res.path)
-            U, x0, X = self._plan(z, xv)  # (the kernel's X and u are not this solution's)
-            u0 = U[0]
+            X = u = None  # (the kernel's X and u are not this solution's: _plan's recursion, u below)
+        U, x0, X = self._plan(z, xv, X)
+        u0 = U[0]
+        if u is None:
             u = u0 + self.K @ (xv - x0) if self.tube else u0
         # the solution owns z (a copy): its plan's inputs, u0, the tube's x0 and theta are views of it
         term = self.terminal
