@@ -255,13 +255,97 @@ def test_the_tube_margin_absorbs_the_verification_tolerance() -> None:
     assert _seed_454_loop(1e-6) == []
 
 
+def _scaled_loop(seed: int, scale: float, tube_margin, steps: int = 200) -> tuple[float, float, TubeMPC]:
+    """The campaign's loop of ``seed`` with X, U and the targets times ``scale`` and W unchanged (coordinates
+    of thousands of units with disturbances of millimetres): the largest excess of the true state over X's
+    bound and of the input over U's (< 0: inside), and the MPC."""
+    rng = np.random.default_rng(seed)
+    A, B = _unstable_model(rng)
+    N = int(rng.integers(4, 15))
+    half = rng.uniform(0.005, 0.03, 2)
+    w_vertex = half * np.sign(rng.normal(size=2))
+    X = HPolytope.box([-2.0 * scale] * 2, [2.0 * scale] * 2)
+    mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set="tracking", state_constraints=X,
+                  input_lower=[-3.0 * scale], input_upper=[3.0 * scale], on_failure="hold", tube_margin=tube_margin)
+    r2 = np.random.default_rng(seed + 1000)
+    x, target, x_excess, u_excess = np.zeros(2), np.zeros(2), -np.inf, -np.inf
+    for k in range(steps):
+        if k % 40 == 0:
+            target = r2.uniform(-5.0 * scale, 5.0 * scale, 2)
+        sol = mpc.solve(x, np.tile(target, (mpc.N + 1, 1)))
+        assert sol.ok, (seed, scale, k, sol.message)
+        u_excess = max(u_excess, float(abs(sol.u[0])) - 3.0 * scale)
+        x = A @ x + B @ sol.u + w_vertex * np.sign(r2.normal(size=2))
+        x_excess = max(x_excess, float(np.max(np.abs(x))) - 2.0 * scale)
+    return x_excess, u_excess, mpc
+
+
+def test_the_derived_tube_margin_keeps_the_true_state_in_x_at_large_coordinates() -> None:
+    """Seed 17 of the campaign scaled by 1000 (X = ±2000, U = ±3000, W 5–30 mm): plans are verified to within
+    ε_p(1 + ‖z‖∞) ≈ 7e-7, which a fixed κ = 1e-6 (margin ≈ 5e-9 here) does not absorb — the true state leaves
+    X by 5e-8 from step 41 on; ``"auto"`` (the default) derives κ from the design, and the state stays inside X
+    (by ≥ 1e-6). At the campaign's own scale "auto" stays near the former fixed 1e-6."""
+    fixed, _, _ = _scaled_loop(17, 1000.0, 1e-6, steps=60)
+    assert fixed > 1e-8
+    auto, _, mpc = _scaled_loop(17, 1000.0, "auto", steps=60)
+    assert auto < -1e-6
+    b = mpc.tube_margin_basis
+    assert b.source == "derived" and mpc.tube_margin == b.kappa > 1e-5 and b.plan_bound >= 3000.0
+    assert b.tolerance == pytest.approx(1e-10 * (1 + b.plan_bound)) and b.kappa == pytest.approx(4 * b.required)
+    assert 1e-6 <= _scaled_loop(17, 1.0, "auto", steps=1)[2].tube_margin < 2e-6
+
+
+@pytest.mark.parametrize("scale", [100.0, 1000.0])
+def test_the_derived_tube_margin_holds_across_the_scaled_campaign(scale: float) -> None:
+    """25 loops of the campaign at each scale, W unchanged: every step solved, the true state never outside
+    X (not even by rounding: the margin is ≥ 1e-9 of X's bound). Inputs have no margin to give: they meet U to
+    within the verification's tolerance (relative 1e-12 here)."""
+    for seed in range(25):
+        try:
+            x_excess, u_excess, _ = _scaled_loop(seed, scale, "auto")
+        except (SetComputationError, ConfigurationError, DesignConditionError):
+            continue  # no tube for this model (as in the campaign)
+        assert x_excess < -1e-9 * 2.0 * scale, seed
+        assert u_excess < 1e-12 * 3.0 * scale, seed
+
+
+def test_derive_tube_margin_falls_back_refuses_and_reports() -> None:
+    from rampc.mpc.tube import TUBE_MARGIN_FLOOR, derive_tube_margin
+
+    A, B, K = _small_case(1)
+    W = Zonotope.box([0.01, 0.01])
+    kw = dict(input_lower=[-3.0], input_upper=[3.0], terminal_set="none")
+    open_x = HPolytope.box([-2.0, -np.inf], [2.0, np.inf])  # no bound on x₂: no plan bound
+    m = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, state_constraints=open_x, **kw)
+    assert m.tube_margin == TUBE_MARGIN_FLOOR and m.tube_margin_basis.source == "floor"
+    assert "unbounded" in m.tube_margin_basis.reason
+    # a general polytope: the plan bound from LPs, the same κ as the equal box
+    rot = HPolytope([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]], [2.0] * 4)  # |x₁| + |x₂| ≤ 2
+    Z = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, state_constraints=X_BOX, tube_margin=0.0, **kw).mrpi.Z
+    b_box = derive_tube_margin(A, B, K, W, Z, X_BOX, [-3.0], [3.0])
+    b_rot = derive_tube_margin(A, B, K, W, Z, rot, [-3.0], [3.0])
+    assert b_rot.plan_bound == pytest.approx(b_box.plan_bound)
+    # coordinates of 1e6 with W of 1 cm: κ would have to exceed 0.1; at 1e8 the tolerance rivals Z itself
+    for S, msg in ((1e6, r"needs κ = 0\.1\d* > 0\.1"), (1e8, "needs more than any κ can give")):
+        box = HPolytope.box([-S, -S], [S, S])
+        with pytest.raises(ConfigurationError, match=r'tube_margin="auto" ' + msg + ".*Rescale"):
+            TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, state_constraints=box, input_lower=[-S], input_upper=[S],
+                    terminal_set="none")
+    big = HPolytope.box([-1e8, -1e8], [1e8, 1e8])
+    # ... while an explicit κ is used as given
+    m = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, state_constraints=big, input_lower=[-1e8], input_upper=[1e8],
+                terminal_set="none", tube_margin=1e-6)
+    assert m.tube_margin == 1e-6
+
+
 def test_tube_margin_is_checked_and_reported() -> None:
     A, B, _K = _small_case(1)
     W = Zonotope.box([0.01, 0.01])
     kw = dict(state_constraints=X_BOX, input_lower=[-3.0], input_upper=[3.0], terminal_set="none")
     plain = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=0.0, **kw)
-    wide = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, **kw)
+    wide = TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=1e-6, **kw)
     assert wide.tube_margin == 1e-6 and np.array_equal(wide.Z.G, plain.Z.G * (1 + 1e-6))
+    assert wide.tube_margin_basis.source == "given" and plain.tube_margin_basis.kappa == 0.0
     assert plain.tube_epsilon == plain.mrpi.epsilon_achieved
     assert wide.tube_epsilon > plain.tube_epsilon
     # the enlarged set is strictly invariant: its certificate's margin is at least κ·min_f h_W(f) − rounding
@@ -270,7 +354,8 @@ def test_tube_margin_is_checked_and_reported() -> None:
     assert certify(wide.A_K, W, wide.Z) >= 1e-6 * 0.01 * 0.5
     given = TubeMPC(A, B, np.eye(2), np.eye(1), 5, Z=plain.Z, **kw)  # a Z given directly is used as it is
     assert given.tube_margin == 0.0 and given.Z is plain.Z and given.tube_epsilon is None
-    for bad in (-1e-6, 0.5, float("nan"), float("inf"), "1e-6", True, np.bool_(True), None, [1e-6]):
+    assert given.tube_margin_basis.source == "none"
+    for bad in (-1e-6, 0.5, float("nan"), float("inf"), "1e-6", "Auto", True, np.bool_(True), None, [1e-6]):
         with pytest.raises(ConfigurationError, match="tube_margin"):
             TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, tube_margin=bad, **kw)
     for good in (np.float32(1e-6), np.int64(0), 0, np.float64(2e-6)):  # any real type, numpy's too
@@ -291,7 +376,8 @@ def test_tube_margin_reaches_the_tube_from_the_designs_and_the_config() -> None:
         margins[kappa] = ControllerDesign((axis,), mpc, np.array([0.002, 0.02])).build("rampc").mpc
     assert margins[0.0].tube_margin == 0.0 and margins[1e-3].tube_margin == 1e-3
     assert np.array_equal(margins[1e-3].Z.G, margins[0.0].Z.G * (1 + 1e-3))
-    assert MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3]).tube_margin == 1e-6
+    assert MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3]).tube_margin == "auto"
+    assert MPCConfig().tube_margin == "auto" and mpc_design(MPCConfig()).tube_margin == "auto"
     with pytest.raises(ConfigurationError, match=r"MPCDesign\.tube_margin"):
         MPCDesign(10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3], tube_margin=0.2)
     assert mpc_design(MPCConfig(tube_margin=3e-6)).tube_margin == 3e-6

@@ -21,6 +21,7 @@ import importlib
 import inspect
 import math
 import re
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -229,6 +230,8 @@ def _type_name(tp: Any) -> str:
         args = typing.get_args(tp)
         inner = _type_name(args[0]) if args else "value"
         return f"array of {inner}" + ("" if args and args[-1] is Ellipsis else f" ({len(args)})")
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
     if tp in (float, int, bool, str):
         return {float: "number", int: "integer", bool: "true \\| false", str: "string"}[tp]
     return getattr(tp, "__name__", str(tp))
@@ -250,6 +253,8 @@ def _config_rows(cls: Any, path: list[str], out: list[str], sections: list[tuple
             rng = "true or false"
         elif isinstance(default, int | float):
             rng = valid_range([*path, f.name], default)
+        elif typing.get_origin(tp) in (typing.Union, types.UnionType) and float in typing.get_args(tp):
+            rng = "a number: " + valid_range([*path, f.name], 0.0)  # (the numeric alternative's range)
         elif typing.get_origin(tp) is typing.Literal:
             rng = "one of the choices"
         elif isinstance(default, tuple):

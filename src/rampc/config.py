@@ -36,7 +36,10 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
                 return _convert(value, a, where)
             except ConfigurationError as exc:
                 errors.append(str(exc))
-        raise ConfigurationError(errors[0] if errors else f"{where}: invalid value {value!r}")
+        if not errors:
+            raise ConfigurationError(f"{where}: invalid value {value!r}")
+        # every alternative refused it: name them all (e.g. "a number" and "one of ['auto']")
+        raise ConfigurationError(errors[0] + "".join(f"; or {e.removeprefix(where + ' ')}" for e in errors[1:]))
     if origin is typing.Literal:
         if value not in args:
             raise ConfigurationError(f"{where} must be one of {list(args)}; got {value!r}")

@@ -312,8 +312,9 @@ class MPCDesign:
         The accuracy of Z.
     mrpi_max_generators : int, default 0
         > 0: a certified reduction of Z.
-    tube_margin : float, default 1e-6
-        κ of the tube MPC's ``(1 + κ) Z`` (:class:`~rampc.mpc.TubeMPC`; in [0, 0.1], 0: Z as computed).
+    tube_margin : "auto" or float, default "auto"
+        κ of the tube MPC's ``(1 + κ) Z`` (:class:`~rampc.mpc.TubeMPC`; ``"auto"``: derived from the design,
+        at least 1e-6; a number in [0, 0.1]; 0: Z as computed).
     on_failure : str, default "hold"
         The failure policy (:class:`~rampc.mpc.LinearMPC`).
     solver : str, default "daqp"
@@ -339,7 +340,7 @@ class MPCDesign:
     terminal_lambda: float = 0.95
     mrpi_epsilon: float = 2e-3
     mrpi_max_generators: int = 0
-    tube_margin: float = 1e-6
+    tube_margin: float | str = "auto"
     on_failure: Literal["raise", "hold", "ancillary", "recover"] = "hold"
     solver: str = "daqp"
     constraint_names: tuple[str, ...] | None = None

@@ -164,8 +164,9 @@ class MPCConfig:
         The accuracy of Z.
     mrpi_max_generators : int, default 0
         0: the exact ε-outer mRPI set; > 0: a certified reduction to at most this many generators per axis.
-    tube_margin : float, default 1e-6
-        κ of the tube ``(1 + κ) Z`` (:class:`~rampc.mpc.TubeMPC`; in [0, 0.1], 0: Z as computed).
+    tube_margin : "auto" or float, default "auto"
+        κ of the tube ``(1 + κ) Z`` (:class:`~rampc.mpc.TubeMPC`; ``"auto"``: derived from the design, at least
+        1e-6; a number in [0, 0.1]; 0: Z as computed).
     terminal_set : str, default "tracking"
         ``"tracking"`` (terminal ingredients for tracking) or ``"none"`` (the paper's (20)–(21)).
     terminal_lambda : float, default 0.95
@@ -188,7 +189,7 @@ class MPCConfig:
     ancillary_damping: float = 0.9
     mrpi_epsilon: float = 2e-3
     mrpi_max_generators: int = 0  # 0: exact ε-outer mRPI; > 0: certified reduction to ≤ this many per axis
-    tube_margin: float = 1e-6  # κ of the tube (1 + κ) Z (TubeMPC)
+    tube_margin: float | Literal["auto"] = "auto"  # κ of the tube (1 + κ) Z (TubeMPC)
     # terminal ingredients for tracking of the tube MPC (artificial steady state, offset cost, invariant set for
     # tracking); "none" is the paper's (20)-(21) without a terminal set
     terminal_set: Literal["tracking", "none"] = "tracking"

@@ -4,29 +4,179 @@ from __future__ import annotations
 
 import math
 import numbers
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rampc.errors import ConfigurationError
-from rampc.linear.lti import as_matrix, dlqr
-from rampc.mpc.core import LinearMPC
-from rampc.sets.mrpi import MRPIResult, mrpi_outer
+from rampc._blas import one_blas_thread
+from rampc.errors import ConfigurationError, SetComputationError
+from rampc.linear.lti import Array, as_matrix, dlqr
+from rampc.mpc.core import LinearMPC, _bound_vector
+from rampc.sets.mrpi import MRPIResult, mrpi_outer, support_by_pattern
+from rampc.sets.polytope import HPolytope
 from rampc.sets.zonotope import Zonotope
 
 TUBE_MARGIN_MAX = 0.1
+TUBE_MARGIN_FLOOR = 1e-6
+"""The smallest κ of ``tube_margin="auto"`` (the value used before κ was derived from the design)."""
+TUBE_MARGIN_SAFETY = 4.0
+"""``tube_margin="auto"`` uses this multiple of the κ the floating-point argument requires."""
+PLAN_PRIMAL_TOL = 1e-10
+"""ε_p of the plans' verification (``VerifiedQP``'s ``primal_tol``): rows hold to within ``ε_p (1 + ‖z‖∞)``."""
 
 
-def check_tube_margin(value: Any, where: str = "tube_margin") -> float:
-    """``value`` as the tube margin κ (a real number in [0, 0.1]: any int or float type, numpy's too, not a bool),
-    else a :class:`~rampc.errors.ConfigurationError` naming ``where``."""
+def check_tube_margin(value: Any, where: str = "tube_margin") -> float | str:
+    """``value`` as the tube margin κ: ``"auto"``, or a real number in [0, 0.1] (any int or float type, numpy's
+    too, not a bool); else a :class:`~rampc.errors.ConfigurationError` naming ``where``."""
+    if isinstance(value, str) and value == "auto":
+        return "auto"
     ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
     v = float(value) if ok else math.nan
     if not (0.0 <= v <= TUBE_MARGIN_MAX):
-        raise ConfigurationError(f"{where} must be a number in [0, {TUBE_MARGIN_MAX}] (the relative enlargement of "
-                                 f"the tube Z; default 1e-6, 0 for Z as computed); got {value!r}")
+        raise ConfigurationError(f"{where} must be \"auto\" or a number in [0, {TUBE_MARGIN_MAX}] (the relative "
+                                 "enlargement of the tube Z; \"auto\", the default, derives it from the design, 0 "
+                                 f"uses Z as computed); got {value!r}")
     return v
+
+
+@dataclass(frozen=True)
+class TubeMarginBasis:
+    """How a :class:`TubeMPC`'s κ was chosen (``TubeMPC.tube_margin_basis``).
+
+    Attributes
+    ----------
+    kappa : float
+        The κ in use.
+    source : str
+        ``"given"`` (a number was passed), ``"derived"`` (``"auto"``: ``max(floor, safety · required)``),
+        ``"floor"`` (``"auto"`` where the argument does not apply: X or U unbounded, or W flat in a direction
+        that matters; κ = 1e-6, the floor) or ``"none"`` (a Z given directly: κ = 0).
+    plan_bound : float
+        ẑ, a bound on ``‖z‖∞`` of every plan (inputs in U, ``x_0`` in X, the artificial steady state's θ by
+        ``‖(x_s, u_s)‖₂``); inf when X or U is unbounded; NaN when not computed.
+    tolerance : float
+        ``τ = ε_p (1 + ẑ)``, the largest row violation a verified plan may have.
+    required : float
+        The smallest κ for which the argument below holds (NaN when not derived).
+    reason : str
+        One line for reports.
+    """
+
+    kappa: float
+    source: str
+    plan_bound: float
+    tolerance: float
+    required: float
+    reason: str
+
+
+def _box_bound(X: Any, n: int) -> Array:
+    """``max(|lo_i|, |hi_i|)`` per coordinate of the H-polytope X (inf where unbounded): read off the rows on one
+    coordinate, LPs (X's support on ±e_i) only for coordinates that other rows may bound."""
+    if not isinstance(X, HPolytope) or X.dim != n:
+        return np.full(n, np.inf)
+    fin = np.isfinite(X.g)
+    F, g = X.F[fin], X.g[fin]
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    single = np.count_nonzero(F, axis=1) == 1
+    for Fi, gi in zip(F[single], g[single], strict=True):
+        j = int(np.flatnonzero(Fi)[0])
+        if Fi[j] > 0:
+            hi[j] = min(hi[j], gi / Fi[j])
+        else:
+            lo[j] = max(lo[j], gi / Fi[j])
+    open_ = ~(np.isfinite(lo) & np.isfinite(hi))
+    if open_.any() and not single.all():
+        try:
+            E = np.eye(n)[open_]
+            h = np.atleast_1d(X.support(np.vstack([E, -E])))
+        except SetComputationError:
+            return np.full(n, np.inf)
+        hi[open_] = np.minimum(hi[open_], h[: E.shape[0]])
+        lo[open_] = np.maximum(lo[open_], -h[E.shape[0] :])
+    return np.maximum(np.abs(lo), np.abs(hi))
+
+
+def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z: Zonotope, state_constraints: Any,
+                       input_lower: ArrayLike | None, input_upper: ArrayLike | None,
+                       primal_tol: float = PLAN_PRIMAL_TOL) -> TubeMarginBasis:
+    """The κ of ``tube_margin="auto"``: the tube ``(1 + κ) Z`` absorbs the verification's tolerance.
+
+    A verified plan satisfies every (normalised) row to within ``τ = ε_p (1 + ‖z‖∞) ≤ ε_p (1 + ẑ)``. So
+    ``e = x − x_0`` may lie outside ``(1 + κ) Z`` by τ across a facet, which puts it in ``(1 + κ)(1 + s) Z``
+    about Z's centre, ``s = τ / r`` with r the inradius of Z about its centre; and the plan's first nominal
+    state ``x_1`` may cross a facet ``f`` of ``X ⊖ (1 + κ) Z`` by ``τ ‖fᵀ[A B]‖`` (the row of stage 1 on
+    ``(x_0, u_0)``). For every unit direction ``d`` among Z's facet normals and X's, the next error
+    ``A_K e + w`` has the margin ``(1 + κ) m_d + κ h_W(d)`` (``m_d = h_Z(d) − h_{A_K Z}(d) − h_W(d)``, Z's own
+    margin) and loses ``τ ρ_d + (1 + κ) s h_{A_K Z̄}(d)`` (ρ_d = ``‖dᵀ[A B]‖`` on X's normals; 1 on Z's, where
+    only the carry is lost: τ is kept to spare). κ with ``κ (h_W(d) + m_d − c_d) ≥ τ ρ_d + c_d − m_d``,
+    ``c_d = s h_{A_K Z̄}(d)``, on all of them keeps the true state in X and the next error in ``(1 + κ) Z``
+    exactly (up to the rounding of the plant's own update) whenever W holds. The result is
+    ``max(floor, safety · required)``. Inputs have no such margin (``u = u_0 + K e`` meets U to within the
+    tolerance), nor do stage constraints.
+    """
+    A2, B2, K2 = (np.asarray(M, dtype=float) for M in (A, B, K))
+    nx, nu = B2.shape
+    ulo = _bound_vector("input_lower", input_lower, nu, -np.inf)  # (the checks and messages of LinearMPC)
+    uhi = _bound_vector("input_upper", input_upper, nu, np.inf)
+    xhat = _box_bound(state_constraints, nx)
+    uhat = np.maximum(np.abs(ulo), np.abs(uhi))
+    zhat = float(max(xhat.max(initial=0.0), uhat.max(initial=0.0),
+                     math.sqrt(float(np.sum(xhat**2) + np.sum(uhat**2)))))
+
+    def floor(why: str, tau: float = math.nan) -> TubeMarginBasis:
+        return TubeMarginBasis(TUBE_MARGIN_FLOOR, "floor", zhat, tau, math.nan,
+                               f"κ = {TUBE_MARGIN_FLOOR:g} (the floor): {why}")
+
+    if not math.isfinite(zhat):
+        return floor("X or U is unbounded, so no plan bound ẑ")
+    tau = primal_tol * (1.0 + zhat)
+    FZ, lo, up = Z.paired_facets()
+    nrm = np.linalg.norm(FZ, axis=1)
+    DZ = FZ / nrm[:, None]
+    r = float(np.min((up - lo) / (2.0 * nrm), initial=math.inf))  # h_{Z̄}(±f̂) = (up − lo) / 2‖f‖
+    if not r > 0:
+        return floor("Z has an empty interior", tau)
+    fin = np.isfinite(state_constraints.g)
+    FX = state_constraints.F[fin]
+    DX = FX / np.linalg.norm(FX, axis=1)[:, None]
+    nzf = DZ.shape[0]
+    AK = A2 + B2 @ K2
+    # the generator sums by the block pattern of the rows (Z's facets lie in its blocks; as in certify)
+    DA = np.vstack([DZ, DX]) @ AK
+    g_az = support_by_pattern(DA, np.zeros(nx), Z.G)  # h_{A_K Z̄}(d) = h_{A_K Z̄}(−d)
+    c_az = DA @ Z.c
+    g_w = np.abs(np.vstack([DZ, DX]) @ W.G).sum(axis=1)
+    c_w = np.vstack([DZ, DX]) @ W.c
+    h_zx = support_by_pattern(DX, Z.c, Z.G)
+    # the directions +f̂, −f̂ (Z's normals), then X's normals
+    h_z = np.concatenate([up / nrm, -lo / nrm, h_zx])
+    sgn = np.concatenate([np.ones(nzf), -np.ones(nzf), np.ones(DX.shape[0])])
+    idx = np.concatenate([np.arange(nzf), np.arange(nzf), nzf + np.arange(DX.shape[0])])
+    h_azbar = g_az[idx]
+    h_w = sgn * c_w[idx] + g_w[idx]
+    m = h_z - (sgn * c_az[idx] + h_azbar) - h_w
+    rho = np.concatenate([np.ones(2 * nzf), np.linalg.norm(DX @ np.hstack([A2, B2]), axis=1)])
+    if not (h_w + m > 0).all():
+        return floor("W and Z leave no margin to enlarge in some direction", tau)
+    carry = (tau / r) * h_azbar
+    den = h_w + m - carry
+    with np.errstate(divide="ignore"):
+        required = float(np.max(np.where(den > 0, (tau * rho + carry - m) / np.where(den > 0, den, 1.0), np.inf)))
+    kappa = max(TUBE_MARGIN_FLOOR, TUBE_MARGIN_SAFETY * required)
+    if kappa > TUBE_MARGIN_MAX:
+        raise ConfigurationError(
+            'tube_margin="auto" needs ' + (f"κ = {kappa:.3g} > {TUBE_MARGIN_MAX}" if math.isfinite(kappa) else
+                                           "more than any κ can give (the tolerance is comparable to Z itself)")
+            + f": plans as large as ẑ = {zhat:.3g} are "
+            f"verified to within τ = {tau:.3g}, which the disturbance set W (its smallest half-width in the "
+            f"constraint directions {float(h_w.min()):.3g}) cannot absorb. Rescale the model's units so that the "
+            "constraints' extent over W's is smaller, or pass tube_margin explicitly (0: Z as computed)")
+    return TubeMarginBasis(kappa, "derived", zhat, tau, required,
+                           f"κ = {kappa:.3g} = max({TUBE_MARGIN_FLOOR:g}, {TUBE_MARGIN_SAFETY:g} × {required:.3g}): "
+                           f"plans up to ẑ = {zhat:.3g}, tolerance τ = {tau:.3g}")
 
 
 class TubeMPC(LinearMPC):
@@ -58,15 +208,19 @@ class TubeMPC(LinearMPC):
         The accuracy of Z.
     max_generators : int or None
         Reduce Z to at most this many generators per block (certified outer reduction: fewer QP rows).
-    tube_margin : float, default 1e-6
-        Z computed from W is used enlarged, ``(1 + κ) Z`` with κ = ``tube_margin``: strictly invariant, with a
-        margin ``h_{(1+κ)Z}(f) − h_{A_K(1+κ)Z}(f) − h_W(f) = (1 + κ) m_f + κ h_W(f)`` on each facet f (m_f the
+    tube_margin : "auto" or float, default "auto"
+        Z computed from W is used enlarged, ``(1 + κ) Z``: strictly invariant, with a margin
+        ``h_{(1+κ)Z}(d) − h_{A_K(1+κ)Z}(d) − h_W(d) = (1 + κ) m_d + κ h_W(d)`` in every direction d (m_d the
         mRPI set's own margin, which can be 0). Plans are verified to within ``ε_p (1 + ‖z‖∞)`` (ε_p = 1e-10), so
-        an accepted plan may leave ``x − x_0`` outside the tube by that much; the margin absorbs it at the next
-        step instead of carrying the state outside X, where with κ = 0 the next problem can be infeasible by
-        as much (1 step in 10⁵ of ``tests/test_terminal.py``'s slow campaign). It costs κ·max_i h_Z(±e_i) of
-        tightening (≈ 1e-7 of the quadrotor's 0.1 m tube) and is included in ``epsilon_achieved`` reported
-        by :attr:`tube_epsilon`. 0: Z as computed. Not applied to a Z given directly.
+        an accepted plan may leave ``x − x_0`` outside the tube, and its first nominal state outside ``X ⊖ Z``,
+        by that much; the margin absorbs it at the next step instead of carrying the true state outside X (by
+        up to the tolerance; with κ = 0 the next problem can then be infeasible: 1 step in 10⁵ of
+        ``tests/test_terminal.py``'s slow campaign). ``"auto"``: κ derived from the design
+        (:func:`derive_tube_margin`: the largest plan the constraints allow, Z's shape and W), at least 1e-6;
+        a number in [0, 0.1]: that κ. It costs κ·max_i h_Z(±e_i) of tightening (≈ 3e-7 of the quadrotor's 0.1 m
+        tube) and is included in ``epsilon_achieved`` reported by :attr:`tube_epsilon`; the attribute
+        ``tube_margin_basis`` (a :class:`TubeMarginBasis`) says how it was chosen. 0: Z as computed. Not
+        applied to a Z given directly.
     terminal_set : str or TrackingSet, default "auto"
         See above.
 
@@ -90,6 +244,7 @@ class TubeMPC(LinearMPC):
 
     tube = True
 
+    @one_blas_thread
     def __init__(
         self,
         A: ArrayLike,
@@ -103,7 +258,7 @@ class TubeMPC(LinearMPC):
         K: ArrayLike | None = None,
         mrpi_epsilon: float = 1e-3,
         max_generators: int | None = None,
-        tube_margin: float = 1e-6,
+        tube_margin: float | str = "auto",
         terminal_set: Any = "auto",
         **kwargs: Any,
     ) -> None:
@@ -117,15 +272,23 @@ class TubeMPC(LinearMPC):
                 kwargs["P"] = P_dare  # the same DARE: not solved again by LinearMPC
         else:
             Kmat = as_matrix("K", K, (B2.shape[1], A2.shape[0]))
-        self.tube_margin = check_tube_margin(tube_margin)
+        margin = check_tube_margin(tube_margin)
         self.mrpi: MRPIResult | None = None
+        nan = math.nan
         if Z is None:
             if W is None:
                 raise ConfigurationError("TubeMPC needs W (the disturbance set) or Z (an invariant set)")
             self.mrpi = mrpi_outer(A2 + B2 @ Kmat, W, mrpi_epsilon, max_generators=max_generators)
-            Z = self.mrpi.Z.scale(1.0 + self.tube_margin) if self.tube_margin else self.mrpi.Z
+            if isinstance(margin, str):
+                basis = derive_tube_margin(A2, B2, Kmat, W, self.mrpi.Z, kwargs.get("state_constraints"),
+                                           kwargs.get("input_lower"), kwargs.get("input_upper"))
+            else:
+                basis = TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)")
+            Z = self.mrpi.Z.scale(1.0 + basis.kappa) if basis.kappa else self.mrpi.Z
         else:
-            self.tube_margin = 0.0
+            basis = TubeMarginBasis(0.0, "none", nan, nan, nan, "κ = 0: Z given directly")
+        self.tube_margin: float = basis.kappa
+        self.tube_margin_basis = basis
         self.W = W
         super().__init__(A2, B2, Q, R, horizon, K=Kmat, Z=Z, terminal_set=terminal_set, **kwargs)
 
