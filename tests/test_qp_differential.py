@@ -178,6 +178,8 @@ def _check_sequence(seed: int, kind: str, nx: int, nu: int, N: int, unstable: bo
             mismatches.append(f"problem {j}: ours {s_ours}, cvxpy {s_ref}")
             continue
         if s_ref == "optimal":
+            if not (np.all(sol.u >= mpc.input_lower) and np.all(sol.u <= mpc.input_upper)):  # exactly, not ± tol
+                mismatches.append(f"problem {j}: applied input {sol.u} outside U (path {sol.path})")
             _, u_r, x0_r, U_r, cost_r = out
             scale = 1.0 + float(np.max(np.abs(U_r)))
             diffs = []

@@ -295,18 +295,46 @@ def test_the_derived_tube_margin_keeps_the_true_state_in_x_at_large_coordinates(
     assert 1e-6 <= _scaled_loop(17, 1.0, "auto", steps=1)[2].tube_margin < 2e-6
 
 
-@pytest.mark.parametrize("scale", [100.0, 1000.0])
+@pytest.mark.parametrize("scale", [1.0, 100.0, 1000.0])
 def test_the_derived_tube_margin_holds_across_the_scaled_campaign(scale: float) -> None:
     """25 loops of the campaign at each scale, W unchanged: every step solved, the true state never outside
-    X (not even by rounding: the margin is ≥ 1e-9 of X's bound). Inputs have no margin to give: they meet U to
-    within the verification's tolerance (relative 1e-12 here)."""
+    X (not even by rounding: the margin is ≥ 1e-9 of X's bound), and the applied input never outside U. The
+    input is clipped to U: before, u = u₀ + K(x − x₀) of a plan verified to within its tolerance left U by up
+    to 4e-15 at scale 1 (seeds 18, 26, 28, … of these 25) and 2e-10 at scale 1000."""
     for seed in range(25):
         try:
             x_excess, u_excess, _ = _scaled_loop(seed, scale, "auto")
         except (SetComputationError, ConfigurationError, DesignConditionError):
             continue  # no tube for this model (as in the campaign)
         assert x_excess < -1e-9 * 2.0 * scale, seed
-        assert u_excess < 1e-12 * 3.0 * scale, seed
+        assert u_excess <= 0.0, seed
+
+
+def test_a_solver_failure_on_a_feasible_problem_says_so_and_names_the_units() -> None:
+    """Seed 13 of the campaign scaled by 10⁴ (X = ±2·10⁴, W 5–30 mm): at step 40 DAQP reports infeasible on a
+    QP the phase-1 LP shows feasible (its optimum has multipliers ≈ 1e10). Never applied, never called
+    infeasible; with on_failure="raise" the error says the problem is feasible and what to change."""
+    from rampc.errors import MPCSolveError
+
+    rng = np.random.default_rng(13)
+    A, B = _unstable_model(rng)
+    N = int(rng.integers(4, 15))
+    half = rng.uniform(0.005, 0.03, 2)
+    w_vertex = half * np.sign(rng.normal(size=2))
+    S = 1e4
+    mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set="tracking",
+                  state_constraints=HPolytope.box([-2 * S] * 2, [2 * S] * 2), input_lower=[-3 * S],
+                  input_upper=[3 * S], on_failure="raise")
+    r2 = np.random.default_rng(1013)
+    x, target = np.zeros(2), np.zeros(2)
+    for k in range(40):
+        if k % 40 == 0:
+            target = r2.uniform(-5 * S, 5 * S, 2)
+        x = A @ x + B @ mpc.solve(x, np.tile(target, (N + 1, 1))).u + w_vertex * np.sign(r2.normal(size=2))
+    target = r2.uniform(-5 * S, 5 * S, 2)
+    with pytest.raises(MPCSolveError, match=r"solver_error .*the problem is feasible.*choose units") as info:
+        mpc.solve(x, np.tile(target, (N + 1, 1)))
+    assert info.value.status.value == "solver_error"
 
 
 def test_derive_tube_margin_falls_back_refuses_and_reports() -> None:
@@ -326,7 +354,7 @@ def test_derive_tube_margin_falls_back_refuses_and_reports() -> None:
     b_rot = derive_tube_margin(A, B, K, W, Z, rot, [-3.0], [3.0])
     assert b_rot.plan_bound == pytest.approx(b_box.plan_bound)
     # coordinates of 1e6 with W of 1 cm: κ would have to exceed 0.1; at 1e8 the tolerance rivals Z itself
-    for S, msg in ((1e6, r"needs κ = 0\.1\d* > 0\.1"), (1e8, "needs more than any κ can give")):
+    for S, msg in ((1e6, r"needs κ = 0\.\d+ > 0\.1"), (1e8, "needs more than any κ can give")):
         box = HPolytope.box([-S, -S], [S, S])
         with pytest.raises(ConfigurationError, match=r'tube_margin="auto" ' + msg + ".*Rescale"):
             TubeMPC(A, B, np.eye(2), np.eye(1), 5, W=W, state_constraints=box, input_lower=[-S], input_upper=[S],

@@ -1018,8 +1018,10 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
     them) and, for a verified candidate, the plan's states into ``X`` by the staged rows' recursion (:func:`rollout`
     of the core's ``[A B]``, from z's ``x_0``, or from ``x`` when the core's ``x_0`` is not in z), and the input
     ``u = u_0 + K(x − x_0)`` (the tube's ancillary feedback ``K``, packed in ``mf``; ``u_0`` when ``x_0`` is the
-    measurement). ``clear_dyn``: a step without half-planes after one with them: the dynamic rows become zero
-    rows and their bounds open (after fill's checks passed: a refused input changes nothing). Returns
+    measurement) clipped to U (packed after K: a plan verified to within its tolerance may exceed U by as much,
+    the input applied never does). ``clear_dyn``: a step without half-planes after one with them: the dynamic
+    rows become zero rows and their bounds open (after fill's checks passed: a refused input changes nothing).
+    Returns
     ``(fill's code, the candidate's code)``; the second is ``NONE`` when fill's code is not 0. The arguments
     after ``limit`` are fixed for an MPC (its packed data, then ``VerifiedQP._step_arrays``: the candidates'
     outputs and work arrays as the float and int array they are views of): the fewer arrays a call passes, the
@@ -1052,13 +1054,16 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
         nu, x0_col = ki[h + ST_NU], ki[h + ST_X0]
         x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
         rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
-        K = mf[mi[M_OK] : mi[M_OK] + nu * nx].reshape((nu, nx))
+        ok = mi[M_OK]
+        K = mf[ok : ok + nu * nx].reshape((nu, nx))
+        u_lo, u_hi = mf[ok + nu * nx : ok + nu * nx + nu], mf[ok + nu * nx + nu : ok + nu * nx + 2 * nu]
         for i in range(nu):
             v = z[i]
             if x0_col >= 0:
                 for j in range(nx):
                     v += K[i, j] * (x[j] - X[0, j])
-            u[i] = v
+            v = u_lo[i] if u_lo[i] > v else v  # (the order of LinearMPC.solve's np.where: the same floats)
+            u[i] = u_hi[i] if u_hi[i] < v else v
     return 0, found
 
 

@@ -135,7 +135,9 @@ class MPCSolution:
     message : str
         What happened, in words (the failure and the policy applied, or the path of a verified solve).
     u : ndarray, shape (nu,)
-        The input to apply: ``u_0* + K(x − x_0*)`` (tube) or ``u_0*`` (nominal), or the fallback's input.
+        The input to apply: ``u_0* + K(x − x_0*)`` (tube) or ``u_0*`` (nominal), clipped to U (the plan meets
+        U's rows to within its verification's tolerance; the input applied always within U), or the
+        fallback's input (clipped too).
     u0 : ndarray, shape (nu,)
         The first nominal input.
     x0 : ndarray, shape (nx,)
@@ -725,7 +727,8 @@ class LinearMPC:
                   self.Z.c if self.Z is not None else np.zeros(nx),
                   MxH,
                   self._Mx_hp @ self._Mx_hp.transpose(0, 2, 1),  # M_x,i M_x,iᵀ: the rows' norms
-                  self.K):  # the ancillary feedback (mpc_step's input)
+                  # the ancillary feedback, then U's bounds (mpc_step's input u = u_0 + K(x − x_0), clipped to U)
+                  np.concatenate([self.K.ravel(), self.input_lower, self.input_upper])):
             flat = np.ascontiguousarray(v, dtype=float).ravel()
             parts.append(flat)
             offs.append(pos)
@@ -1135,8 +1138,11 @@ class LinearMPC:
             X = u = None  # (the kernel's X and u are not this solution's: _plan's recursion, u below)
         U, x0, X = self._plan(z, xv, X)
         u0 = U[0]
-        if u is None:
-            u = u0 + self.K @ (xv - x0) if self.tube else u0
+        if u is None:  # (as the kernel's: clipped to U, which a plan verified to within its tolerance may exceed)
+            v = u0 + self.K @ (xv - x0) if self.tube else u0
+            lo, hi = self.input_lower, self.input_upper
+            v = np.where(lo > v, lo, v)
+            u = np.where(hi < v, hi, v)
         # the solution owns z (a copy): its plan's inputs, u0, the tube's x0 and theta are views of it
         term = self.terminal
         sol = object.__new__(MPCSolution)  # the frozen dataclass without its per-field __setattr__
@@ -1247,7 +1253,13 @@ class LinearMPC:
             hint = " The state may be outside the feasible set: check constraints, Z and the reference."
             if res.status is SolveStatus.INFEASIBLE:
                 raise MPCInfeasibleError(what + "." + hint, res.status)
-            raise MPCSolveError(what + ". Raise the iteration limit or check the problem data.", res.status)
+            if "the problem is feasible" in res.message:  # DAQP failed where the phase-1 LP found a point
+                hint = (" DAQP failed on a feasible problem: its optimum is ill-conditioned, as with constraints "
+                        "far larger than the disturbances; choose units in which their extents are within ≈ 1e5 "
+                        "of each other (docs/troubleshooting.md, 'Large coordinates, small disturbances').")
+            else:
+                hint = " Raise the iteration limit or check the problem data."
+            raise MPCSolveError(what + "." + hint, res.status)
         self._fallbacks += 1
         nan = np.full(self.nu, np.nan)
         if self.on_failure == "recover" and f_of is not None:

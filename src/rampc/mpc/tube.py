@@ -45,7 +45,7 @@ def check_tube_margin(value: Any, where: str = "tube_margin") -> float | str:
 class TubeMarginBasis:
     """How a :class:`TubeMPC`'s κ was chosen (``TubeMPC.tube_margin_basis``).
 
-    Attributes
+    Parameters
     ----------
     kappa : float
         The κ in use.
@@ -113,9 +113,38 @@ def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z:
     margin) and loses ``τ ρ_d + (1 + κ) s h_{A_K Z̄}(d)`` (ρ_d = ``‖dᵀ[A B]‖`` on X's normals; 1 on Z's, where
     only the carry is lost: τ is kept to spare). κ with ``κ (h_W(d) + m_d − c_d) ≥ τ ρ_d + c_d − m_d``,
     ``c_d = s h_{A_K Z̄}(d)``, on all of them keeps the true state in X and the next error in ``(1 + κ) Z``
-    exactly (up to the rounding of the plant's own update) whenever W holds. The result is
-    ``max(floor, safety · required)``. Inputs have no such margin (``u = u_0 + K e`` meets U to within the
-    tolerance), nor do stage constraints.
+    exactly (up to the rounding of the plant's own update) whenever W holds. The applied input
+    ``u = u_0 + K e``, which may leave U by ``δ_j = τ + s h_{KZ̄}(e_j)``, is clipped to U; the clip's change
+    enters the loss as ``|dᵀB| δ``. The result is ``max(floor, safety · required)``. Stage constraints (mixed
+    state-input rows) have no such margin: they hold to within the tolerance.
+
+    Parameters
+    ----------
+    A, B : array_like
+        The model ``x+ = A x + B u``.
+    K : array_like
+        The ancillary gain (``A_K = A + B K``).
+    W : Zonotope
+        The disturbance set.
+    Z : Zonotope
+        The disturbance-invariant set for ``A_K`` and W, before the enlargement.
+    state_constraints : HPolytope or None
+        X (None: unbounded, the floor).
+    input_lower, input_upper : array_like or None
+        U's bounds (None: unbounded, the floor).
+    primal_tol : float, default 1e-10
+        ε_p of the plans' verification.
+
+    Returns
+    -------
+    TubeMarginBasis
+        κ and how it was found.
+
+    Raises
+    ------
+    ConfigurationError
+        The derived κ exceeds 0.1 (the message names ẑ, τ and W's smallest half-width), or a bound is NaN or
+        beyond the numeric domain.
     """
     A2, B2, K2 = (np.asarray(M, dtype=float) for M in (A, B, K))
     nx, nu = B2.shape
@@ -159,12 +188,15 @@ def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z:
     h_w = sgn * c_w[idx] + g_w[idx]
     m = h_z - (sgn * c_az[idx] + h_azbar) - h_w
     rho = np.concatenate([np.ones(2 * nzf), np.linalg.norm(DX @ np.hstack([A2, B2]), axis=1)])
+    # the applied input is clipped to U: it moves by at most τ + s h_{KZ̄}(e_j) per input, which B carries on
+    clip = np.abs(np.vstack([DZ, DX]) @ B2)[idx] @ (tau + (tau / r) * np.abs(K2 @ Z.G).sum(axis=1))
     if not (h_w + m > 0).all():
         return floor("W and Z leave no margin to enlarge in some direction", tau)
     carry = (tau / r) * h_azbar
     den = h_w + m - carry
     with np.errstate(divide="ignore"):
-        required = float(np.max(np.where(den > 0, (tau * rho + carry - m) / np.where(den > 0, den, 1.0), np.inf)))
+        required = float(np.max(np.where(den > 0, (tau * rho + carry + clip - m) / np.where(den > 0, den, 1.0),
+                                         np.inf)))
     kappa = max(TUBE_MARGIN_FLOOR, TUBE_MARGIN_SAFETY * required)
     if kappa > TUBE_MARGIN_MAX:
         raise ConfigurationError(
@@ -181,7 +213,8 @@ def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z:
 
 class TubeMPC(LinearMPC):
     """Tube MPC (Mayne, Seron, Raković 2005): nominal initial state ``x_0`` free with ``x(k) ∈ x_0 ⊕ Z``; constraints
-    ``X ⊖ Z``, ``U ⊖ KZ`` (21); applied input ``u_0* + K(x(k) − x_0*)``.
+    ``X ⊖ Z``, ``U ⊖ KZ`` (21); applied input ``u_0* + K(x(k) − x_0*)``, clipped to U (a no-op in exact
+    arithmetic; the plan holds U ⊖ KZ only to within its verification's tolerance).
 
     ``terminal_set="auto"`` (default) is "tracking" when the tightened sets are bounded, else "none";
     ``"tracking"``: terminal ingredients for tracking — an artificial steady state, an offset cost and the
