@@ -65,6 +65,9 @@ def test_quick_reproduce_writes_valid_summary_and_artifacts(quick_run: Path) -> 
     assert all("longest_fallback_run" in m for row in s["tracking"].values() for m in row.values())
     assert all("longest_fallback_run" in m for m in s["obstacle"].values())
     assert "longest fallback run" in report and "motors saturated" in report
+    # the tube's enlargement κ and how it was chosen (tube_margin = "auto" by default)
+    assert s["mrpi"]["tube_margin"] >= 1e-6 and s["mrpi"]["tube_margin_basis"].startswith("κ = ")
+    assert "used enlarged by 1 + κ, " + s["mrpi"]["tube_margin_basis"] in report
 
 
 def test_same_seed_same_numbers(quick_run: Path, tmp_path: Path) -> None:

@@ -278,7 +278,8 @@ def summarize(cfg: ScenarioConfig, ch: Characterization, tube: TubeMPC, results:
                      for i, a in enumerate(axes)},
         "mrpi": {"s": tube.mrpi.s if tube.mrpi else None, "epsilon_achieved": tube.mrpi.epsilon_achieved
                  if tube.mrpi else None, "certified": bool(tube.mrpi.certified) if tube.mrpi else None,
-                 "generators": tube.Z.n_generators if tube.Z is not None else None},
+                 "generators": tube.Z.n_generators if tube.Z is not None else None,
+                 "tube_margin": float(tube.tube_margin), "tube_margin_basis": tube.tube_margin_basis.reason},
         "tracking": {},
         "tracking_disturbed": {},
         "obstacle": {},

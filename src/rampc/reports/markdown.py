@@ -169,7 +169,9 @@ def write_report(cfg: ScenarioConfig, out: Path, s: dict[str, Any], quick: bool 
                  f"{s['z_extent'][a]['position_m']:.3f}, {s['z_extent'][a]['velocity_m_s']:.3f} |")
     L.append(f"\nThe bound (16) is many orders of magnitude above what is observed (its (12) term uses e^(wρmax)); "
              f"the paper's 'lessons learned' say the same. Z: ε-outer mRPI, s = {s['mrpi']['s']} terms, "
-             f"{s['mrpi']['generators']} generators, certified: {_f(s['mrpi']['certified'])}.\n")
+             f"{s['mrpi']['generators']} generators, certified: {_f(s['mrpi']['certified'])}"
+             + (f"; used enlarged by 1 + κ, {s['mrpi']['tube_margin_basis']} (the plans' verification tolerance "
+                "absorbed: docs/theory.md)" if s["mrpi"].get("tube_margin_basis") else "") + ".\n")
     ex = s.get("residual_outside_gamma", {})
     if ex:
         worst = max(((k, a, c, v) for k, d in ex.items() for a, dd in d.items() for c, v in dd.items()),
