@@ -1253,7 +1253,7 @@ class LinearMPC:
             hint = " The state may be outside the feasible set: check constraints, Z and the reference."
             if res.status is SolveStatus.INFEASIBLE:
                 raise MPCInfeasibleError(what + "." + hint, res.status)
-            if "the problem is feasible" in res.message:  # DAQP failed where the phase-1 LP found a point
+            if res.feasible:  # DAQP failed where the phase-1 LP found a point
                 hint = (" DAQP failed on a feasible problem: its optimum is ill-conditioned, as with constraints "
                         "far larger than the disturbances; choose units in which their extents are within ≈ 1e5 "
                         "of each other (docs/troubleshooting.md, 'Large coordinates, small disturbances').")

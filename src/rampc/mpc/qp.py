@@ -144,6 +144,9 @@ class QPResult(NamedTuple):
         ``"screened"`` (DAQP on a subset), ``"full"`` (DAQP on all rows) or ``""`` (no solution).
     kkt : KKTReport or None
         The verification of the returned z (None if there was none to verify).
+    feasible : bool or None, default None
+        For a failure: True when a point satisfying every row to within the verification's tolerance was found
+        (the phase-1 LP's) — DAQP failed on a feasible problem; None when not decided (or not a failure).
     """
 
     status: SolveStatus
@@ -155,6 +158,7 @@ class QPResult(NamedTuple):
     message: str
     path: str
     kkt: KKTReport | None
+    feasible: bool | None = None
 
 
 def csr_rows(M: Array) -> tuple[Index, Index, Array]:
@@ -998,10 +1002,11 @@ class VerifiedQP:
         self._guess = (act, side) if keep.all() else (act[keep], side[keep])
 
     def _fail(
-        self, status: SolveStatus, message: str, iters: int = 0, t: float = 0.0, rep: KKTReport | None = None
+        self, status: SolveStatus, message: str, iters: int = 0, t: float = 0.0, rep: KKTReport | None = None,
+        feasible: bool | None = None,
     ) -> QPResult:
         self._guess = (_EMPTY_I, _EMPTY_I)
-        return QPResult(status, np.full(self.n, np.nan), _EMPTY_I, _EMPTY_F, iters, t, message, "", rep)
+        return QPResult(status, np.full(self.n, np.nan), _EMPTY_I, _EMPTY_F, iters, t, message, "", rep, feasible)
 
     def _phase1(self, bl: Array, bu: Array) -> _Phase1:
         """The phase-1 LP (scipy's HiGHS: dual simplex without presolve, and HiGHS' default if that fails): the
@@ -1053,7 +1058,7 @@ class VerifiedQP:
             status = SolveStatus.SOLVER_ERROR
         if witness <= tol:
             return self._fail(status, f"{msg} on all rows, but the problem is feasible (the phase-1 LP's point "
-                              f"satisfies every row to within {witness:.2e} ≤ {tol:.2e})", iters, t)
+                              f"satisfies every row to within {witness:.2e} ≤ {tol:.2e})", iters, t, feasible=True)
         return self._fail(status, f"{msg} on all rows; feasibility undecided at the tolerance {tol:.2e}: the "
                           f"phase-1 LP reports {tau:.2e}, its point violates a row by {witness:.2e} (HiGHS's "
                           "feasibility tolerance is 1e-7)", iters, t)
