@@ -353,6 +353,9 @@ def test_derive_tube_margin_falls_back_refuses_and_reports() -> None:
     b_box = derive_tube_margin(A, B, K, W, Z, X_BOX, [-3.0], [3.0])
     b_rot = derive_tube_margin(A, B, K, W, Z, rot, [-3.0], [3.0])
     assert b_rot.plan_bound == pytest.approx(b_box.plan_bound)
+    # a design built again takes κ from the cache (the same inputs bit for bit: the same result)
+    assert derive_tube_margin(A, B, K, W, Z, X_BOX, [-3.0], [3.0]) is b_box
+    assert derive_tube_margin(A, B, K, W, Z, X_BOX, [-3.0], [3.0 + 1e-12]) is not b_box
     # coordinates of 1e6 with W of 1 cm: κ would have to exceed 0.1; at 1e8 the tolerance rivals Z itself
     for S, msg in ((1e6, r"needs κ = 0\.\d+ > 0\.1"), (1e8, "needs more than any κ can give")):
         box = HPolytope.box([-S, -S], [S, S])

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, SetComputationError
-from rampc.linear.lti import Array, as_matrix, dlqr
+from rampc.linear.lti import Array, as_matrix, dlqr, exact_key
 from rampc.mpc.core import LinearMPC, _bound_vector
 from rampc.sets.mrpi import MRPIResult, mrpi_outer, support_by_pattern
 from rampc.sets.polytope import HPolytope
@@ -147,9 +147,28 @@ def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z:
         beyond the numeric domain.
     """
     A2, B2, K2 = (np.asarray(M, dtype=float) for M in (A, B, K))
-    nx, nu = B2.shape
+    nu = B2.shape[1]
     ulo = _bound_vector("input_lower", input_lower, nu, -np.inf)  # (the checks and messages of LinearMPC)
     uhi = _bound_vector("input_upper", input_upper, nu, np.inf)
+    X = state_constraints if isinstance(state_constraints, HPolytope) else None
+    xf, xg = (X.F, X.g) if X is not None else (np.zeros((0, B2.shape[0])), np.zeros(0))
+    key = exact_key(A2, B2, K2, W.c, W.G, Z.c, Z.G, ulo, uhi, [primal_tol], xf, xg, [X is None])
+    hit = _MARGIN_CACHE.get(key)  # (a design built again, e.g. by a sweep: ≈ 0.6 ms saved)
+    if hit is None:
+        hit = _derive(A2, B2, K2, W, Z, X, ulo, uhi, primal_tol)
+        if len(_MARGIN_CACHE) > 64:
+            _MARGIN_CACHE.clear()
+        _MARGIN_CACHE[key] = hit
+    return hit
+
+
+_MARGIN_CACHE: dict[tuple[bytes, ...], TubeMarginBasis] = {}
+
+
+def _derive(A2: Array, B2: Array, K2: Array, W: Zonotope, Z: Zonotope, state_constraints: HPolytope | None,
+            ulo: Array, uhi: Array, primal_tol: float) -> TubeMarginBasis:
+    """:func:`derive_tube_margin` on checked arrays (not cached)."""
+    nx = B2.shape[0]
     xhat = _box_bound(state_constraints, nx)
     uhat = np.maximum(np.abs(ulo), np.abs(uhi))
     zhat = float(max(xhat.max(initial=0.0), uhat.max(initial=0.0),
@@ -168,6 +187,7 @@ def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z:
     r = float(np.min((up - lo) / (2.0 * nrm), initial=math.inf))  # h_{Z̄}(±f̂) = (up − lo) / 2‖f‖
     if not r > 0:
         return floor("Z has an empty interior", tau)
+    assert state_constraints is not None  # (xhat finite)
     fin = np.isfinite(state_constraints.g)
     FX = state_constraints.F[fin]
     DX = FX / np.linalg.norm(FX, axis=1)[:, None]
