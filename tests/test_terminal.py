@@ -108,14 +108,20 @@ def _closed_loop(mpc: TubeMPC, A, B, w_vertex, steps: int, rng: np.random.Genera
     return infeasible, violations
 
 
+def _campaign_case(seed: int) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
+    """The campaign's case of ``seed``: an open-loop-unstable model (A, B), the horizon N, W's half-widths and
+    the vertex of W the disturbance starts from."""
+    rng = np.random.default_rng(seed)
+    A, B = _unstable_model(rng)
+    N = int(rng.integers(4, 15))
+    half = rng.uniform(0.005, 0.03, 2)
+    return A, B, N, half, half * np.sign(rng.normal(size=2))
+
+
 def _campaign(loops: int, steps: int) -> dict[str, list[int]]:
     tot = {"tracking": [0, 0], "none": [0, 0]}
     for seed in range(loops):
-        rng = np.random.default_rng(seed)
-        A, B = _unstable_model(rng)
-        N = int(rng.integers(4, 15))
-        half = rng.uniform(0.005, 0.03, 2)
-        w_vertex = half * np.sign(rng.normal(size=2))
+        A, B, N, half, w_vertex = _campaign_case(seed)
         mode = "constant" if seed % 2 else "vertices"
         for ts in ("tracking", "none"):
             try:
@@ -227,11 +233,7 @@ def test_certificate_of_an_empty_set_is_not_a_pass() -> None:
 def _seed_454_loop(tube_margin: float) -> list[int]:
     """The slow campaign's loop of seed 454 (test_terminal_ingredients_unstable_loops_slow): the steps that
     failed."""
-    rng = np.random.default_rng(454)
-    A, B = _unstable_model(rng)
-    N = int(rng.integers(4, 15))
-    half = rng.uniform(0.005, 0.03, 2)
-    w_vertex = half * np.sign(rng.normal(size=2))
+    A, B, N, half, w_vertex = _campaign_case(454)
     mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set="tracking",
                   state_constraints=X_BOX, input_lower=[-3.0], input_upper=[3.0], on_failure="hold",
                   tube_margin=tube_margin)
@@ -259,11 +261,7 @@ def _scaled_loop(seed: int, scale: float, tube_margin, steps: int = 200) -> tupl
     """The campaign's loop of ``seed`` with X, U and the targets times ``scale`` and W unchanged (coordinates
     of thousands of units with disturbances of millimetres): the largest excess of the true state over X's
     bound and of the input over U's (< 0: inside), and the MPC."""
-    rng = np.random.default_rng(seed)
-    A, B = _unstable_model(rng)
-    N = int(rng.integers(4, 15))
-    half = rng.uniform(0.005, 0.03, 2)
-    w_vertex = half * np.sign(rng.normal(size=2))
+    A, B, N, half, w_vertex = _campaign_case(seed)
     X = HPolytope.box([-2.0 * scale] * 2, [2.0 * scale] * 2)
     mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set="tracking", state_constraints=X,
                   input_lower=[-3.0 * scale], input_upper=[3.0 * scale], on_failure="hold", tube_margin=tube_margin)
@@ -316,11 +314,7 @@ def test_a_solver_failure_on_a_feasible_problem_says_so_and_names_the_units() ->
     infeasible; with on_failure="raise" the error says the problem is feasible and what to change."""
     from rampc.errors import MPCSolveError
 
-    rng = np.random.default_rng(13)
-    A, B = _unstable_model(rng)
-    N = int(rng.integers(4, 15))
-    half = rng.uniform(0.005, 0.03, 2)
-    w_vertex = half * np.sign(rng.normal(size=2))
+    A, B, N, half, w_vertex = _campaign_case(13)
     S = 1e4
     mpc = TubeMPC(A, B, np.eye(2), np.eye(1), N, W=Zonotope.box(half), terminal_set="tracking",
                   state_constraints=HPolytope.box([-2 * S] * 2, [2 * S] * 2), input_lower=[-3 * S],

@@ -1062,7 +1062,7 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
             if x0_col >= 0:
                 for j in range(nx):
                     v += K[i, j] * (x[j] - X[0, j])
-            v = u_lo[i] if u_lo[i] > v else v  # (the order of LinearMPC.solve's np.where: the same floats)
+            v = u_lo[i] if u_lo[i] > v else v  # (the order of LinearMPC._clip_to_u: the same floats)
             u[i] = u_hi[i] if u_hi[i] < v else v
     return 0, found
 

@@ -1139,10 +1139,7 @@ class LinearMPC:
         U, x0, X = self._plan(z, xv, X)
         u0 = U[0]
         if u is None:  # (as the kernel's: clipped to U, which a plan verified to within its tolerance may exceed)
-            v = u0 + self.K @ (xv - x0) if self.tube else u0
-            lo, hi = self.input_lower, self.input_upper
-            v = np.where(lo > v, lo, v)
-            u = np.where(hi < v, hi, v)
+            u = self._clip_to_u(u0 + self.K @ (xv - x0) if self.tube else u0)
         # the solution owns z (a copy): its plan's inputs, u0, the tube's x0 and theta are views of it
         term = self.terminal
         sol = object.__new__(MPCSolution)  # the frozen dataclass without its per-field __setattr__
@@ -1268,8 +1265,7 @@ class LinearMPC:
                 U, x0, X = self._plan(soft.z[: self.nz], x)
                 u = U[0] + self.K @ (x - x0) if self.tube else U[0].copy()
                 return MPCSolution(
-                    status=res.status, message=what + "; recovery QP applied", u=np.clip(u, self.input_lower,
-                                                                                         self.input_upper),
+                    status=res.status, message=what + "; recovery QP applied", u=self._clip_to_u(u),
                     u0=U[0].copy(), x0=x0.copy(), x_plan=X, u_plan=U, iterations=res.iterations + soft.iterations,
                     solve_time_s=time.perf_counter() - t0, solver_time_s=res.solver_time_s + soft.solver_time_s,
                     fallback="recover", fallbacks_total=self._fallbacks, kkt=soft.kkt, path=soft.path,
@@ -1292,12 +1288,19 @@ class LinearMPC:
             u0_ref = self.feedforward(R)[0] if Ur is None else Ur[0]
             u = u0_ref + self.K @ (x - R[0])
             fb = "ancillary"
-        u = np.clip(u, self.input_lower, self.input_upper)
+        u = self._clip_to_u(u)
         return MPCSolution(
             status=res.status, message=what, u=u, u0=U[0].copy() if fb == "hold" else nan, x0=x0, x_plan=X,
             u_plan=U, iterations=res.iterations, solve_time_s=time.perf_counter() - t0,
             solver_time_s=res.solver_time_s, fallback=fb, fallbacks_total=self._fallbacks, kkt=res.kkt,
         )
+
+    def _clip_to_u(self, v: Array) -> Array:
+        """``v`` clipped to U: every input the MPC applies (the kernel's ``mpc_step`` compares in the same order,
+        so a verified candidate's input is the same floats)."""
+        lo, hi = self.input_lower, self.input_upper
+        v = np.where(lo > v, lo, v)
+        return np.where(hi < v, hi, v)
 
     @property
     def fallbacks(self) -> int:

@@ -68,6 +68,10 @@ VALUE_LIMIT = 1e12
 """Largest magnitude of a finite number the MPC accepts in measurements, references, bounds and half-planes.
 Beyond it a double's 16 digits cannot resolve the tolerances above; such values are refused, never clamped."""
 
+PRIMAL_TOL = 1e-10
+"""ε_p of the verification (:class:`VerifiedQP`'s default ``primal_tol``): a plan's rows hold to within
+``ε_p (1 + ‖z‖∞)``."""
+
 _DAQP_PRIMAL_TOL = 1e-11
 """DAQP's primal tolerance: tighter than the verification's ``ε_p (1 + ‖z‖∞)`` (ε_p = 1e-10), so that its answers
 verify. After DAQP failed on all rows of a problem that the phase-1 LP does not prove infeasible, it is asked once
@@ -371,7 +375,7 @@ class VerifiedQP:
         A_static: Array,
         n_dynamic: int,
         *,
-        primal_tol: float = 1e-10,
+        primal_tol: float = PRIMAL_TOL,
         dual_tol: float = 1e-8,
         stationarity_tol: float = 1e-8,
         screening_capacity: int | None = 32,

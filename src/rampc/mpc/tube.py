@@ -14,6 +14,7 @@ from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, dlqr, exact_key
 from rampc.mpc.core import LinearMPC, _bound_vector
+from rampc.mpc.qp import PRIMAL_TOL
 from rampc.sets.mrpi import MRPIResult, mrpi_outer, support_by_pattern
 from rampc.sets.polytope import HPolytope
 from rampc.sets.zonotope import Zonotope
@@ -23,8 +24,6 @@ TUBE_MARGIN_FLOOR = 1e-6
 """The smallest κ of ``tube_margin="auto"`` (the value used before κ was derived from the design)."""
 TUBE_MARGIN_SAFETY = 4.0
 """``tube_margin="auto"`` uses this multiple of the κ the floating-point argument requires."""
-PLAN_PRIMAL_TOL = 1e-10
-"""ε_p of the plans' verification (``VerifiedQP``'s ``primal_tol``): rows hold to within ``ε_p (1 + ‖z‖∞)``."""
 
 
 def check_tube_margin(value: Any, where: str = "tube_margin") -> float | str:
@@ -72,10 +71,10 @@ class TubeMarginBasis:
     reason: str
 
 
-def _box_bound(X: Any, n: int) -> Array:
+def _box_bound(X: HPolytope | None, n: int) -> Array:
     """``max(|lo_i|, |hi_i|)`` per coordinate of the H-polytope X (inf where unbounded): read off the rows on one
     coordinate, LPs (X's support on ±e_i) only for coordinates that other rows may bound."""
-    if not isinstance(X, HPolytope) or X.dim != n:
+    if X is None or X.dim != n:
         return np.full(n, np.inf)
     fin = np.isfinite(X.g)
     F, g = X.F[fin], X.g[fin]
@@ -101,7 +100,7 @@ def _box_bound(X: Any, n: int) -> Array:
 
 def derive_tube_margin(A: ArrayLike, B: ArrayLike, K: ArrayLike, W: Zonotope, Z: Zonotope, state_constraints: Any,
                        input_lower: ArrayLike | None, input_upper: ArrayLike | None,
-                       primal_tol: float = PLAN_PRIMAL_TOL) -> TubeMarginBasis:
+                       primal_tol: float = PRIMAL_TOL) -> TubeMarginBasis:
     """The κ of ``tube_margin="auto"``: the tube ``(1 + κ) Z`` absorbs the verification's tolerance.
 
     A verified plan satisfies every (normalised) row to within ``τ = ε_p (1 + ‖z‖∞) ≤ ε_p (1 + ẑ)``. So
@@ -171,8 +170,7 @@ def _derive(A2: Array, B2: Array, K2: Array, W: Zonotope, Z: Zonotope, state_con
     nx = B2.shape[0]
     xhat = _box_bound(state_constraints, nx)
     uhat = np.maximum(np.abs(ulo), np.abs(uhi))
-    zhat = float(max(xhat.max(initial=0.0), uhat.max(initial=0.0),
-                     math.sqrt(float(np.sum(xhat**2) + np.sum(uhat**2)))))
+    zhat = math.sqrt(float(np.sum(xhat**2) + np.sum(uhat**2)))  # (≥ every |x̂_i|, |û_j|: bounds θ's entries too)
 
     def floor(why: str, tau: float = math.nan) -> TubeMarginBasis:
         return TubeMarginBasis(TUBE_MARGIN_FLOOR, "floor", zhat, tau, math.nan,
@@ -192,13 +190,13 @@ def _derive(A2: Array, B2: Array, K2: Array, W: Zonotope, Z: Zonotope, state_con
     FX = state_constraints.F[fin]
     DX = FX / np.linalg.norm(FX, axis=1)[:, None]
     nzf = DZ.shape[0]
-    AK = A2 + B2 @ K2
+    D = np.vstack([DZ, DX])  # the directions, Z's +f̂ standing for ±f̂ (the generator sums are symmetric)
     # the generator sums by the block pattern of the rows (Z's facets lie in its blocks; as in certify)
-    DA = np.vstack([DZ, DX]) @ AK
+    DA = D @ (A2 + B2 @ K2)
     g_az = support_by_pattern(DA, np.zeros(nx), Z.G)  # h_{A_K Z̄}(d) = h_{A_K Z̄}(−d)
     c_az = DA @ Z.c
-    g_w = np.abs(np.vstack([DZ, DX]) @ W.G).sum(axis=1)
-    c_w = np.vstack([DZ, DX]) @ W.c
+    g_w = np.abs(D @ W.G).sum(axis=1)
+    c_w = D @ W.c
     h_zx = support_by_pattern(DX, Z.c, Z.G)
     # the directions +f̂, −f̂ (Z's normals), then X's normals
     h_z = np.concatenate([up / nrm, -lo / nrm, h_zx])
@@ -209,7 +207,7 @@ def _derive(A2: Array, B2: Array, K2: Array, W: Zonotope, Z: Zonotope, state_con
     m = h_z - (sgn * c_az[idx] + h_azbar) - h_w
     rho = np.concatenate([np.ones(2 * nzf), np.linalg.norm(DX @ np.hstack([A2, B2]), axis=1)])
     # the applied input is clipped to U: it moves by at most τ + s h_{KZ̄}(e_j) per input, which B carries on
-    clip = np.abs(np.vstack([DZ, DX]) @ B2)[idx] @ (tau + (tau / r) * np.abs(K2 @ Z.G).sum(axis=1))
+    clip = np.abs(D @ B2)[idx] @ (tau + (tau / r) * np.abs(K2 @ Z.G).sum(axis=1))
     if not (h_w + m > 0).all():
         return floor("W and Z leave no margin to enlarge in some direction", tau)
     carry = (tau / r) * h_azbar
