@@ -93,6 +93,7 @@ CASES: list[Case] = [
     Case("analyze --config {cfg}", "mpc.ancillary_damping", "[mpc]\nancillary_damping = 1.5\n", "(0, 1]"),
     Case("analyze --config {cfg}", "mpc.mrpi_max_generators", "[mpc]\nmrpi_max_generators = -1\n", "≥ 0"),
     Case("analyze --config {cfg}", "mpc.tube_margin", "[mpc]\ntube_margin = 0.5\n", "[0, 0.1]"),
+    Case("analyze --config {cfg}", "mpc.tube_margin", '[mpc]\ntube_margin = "Auto"\n', '"auto" or a number'),
     Case("analyze --config {cfg}", "l1.pole_damping", "[l1.x]\npole_damping = 1.5\n", "(0, 1)"),
     Case("analyze --config {cfg}", "l1.filter_bandwidth_rad_s", "[l1.y]\nfilter_bandwidth_rad_s = -1\n", "> 0"),
     Case("analyze --config {cfg}", "adaptation_gain", "[l1.z]\nadaptation_gain = 3.0\n", "in (0, 2)"),
