@@ -19,7 +19,9 @@ Every route's applied input is compared with rampc's verified solution (max |Δu
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
 steps are dropped (cvxpy compiles, caches warm). The tight replay's rampc step is also split into the first step
 of each block (right after another route ran; also by that route) and the others. Also: the ℓ1 update per axis,
-the tube's construction.
+the tube's construction, and two probes of the machine: constant work as long as the step, timed between the
+same plant steps of the closed loop (:func:`spin`: the tail the machine alone gives a step this short), and how
+often a loop that only reads the clock is stopped, before and after the run (:func:`clock_gaps`).
 
     python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--block 50] [--readme]
 
@@ -190,9 +192,55 @@ def bench_config(N: int) -> ScenarioConfig:
     return dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, horizon=N, on_failure="hold"))
 
 
+def clock_gaps(seconds: float = 2.0) -> dict[str, float]:
+    """How often the machine stops this process: a loop that only reads the clock for ``seconds``, and the gaps
+    between two consecutive reads longer than 20, 50 and 100 µs (per second), their share of the time, their
+    median and largest (µs). A read takes ≈ 0.1 µs, so a longer gap is time the process did not run (the
+    hypervisor or the kernel ran something else on its core), not work of the loop."""
+    pc = time.perf_counter
+    gaps = []
+    t0 = prev = pc()
+    end = t0 + seconds
+    while prev < end:
+        t = pc()
+        if t - prev > 20e-6:
+            gaps.append(t - prev)
+        prev = t
+    total = prev - t0
+    g = np.asarray(gaps)
+    return {"seconds": total, "per_s_over_20us": g.size / total, "per_s_over_50us": int(np.sum(g > 50e-6)) / total,
+            "per_s_over_100us": int(np.sum(g > 100e-6)) / total, "share_of_time": float(g.sum()) / total,
+            "median_us": float(np.median(g) * 1e6) if g.size else 0.0,
+            "max_us": float(g.max() * 1e6) if g.size else 0.0}
+
+
+def spin(n: int) -> None:
+    """Constant work: ``n`` turns of an empty Python loop (no data, a few cache lines of code)."""
+    for _ in range(n):
+        pass
+
+
+def spin_turns(seconds: float) -> int:
+    """The turns of :func:`spin` that take ``seconds`` (median of 200 timings of a 2 000-turn spin)."""
+    ts = []
+    for _ in range(200):
+        t0 = time.perf_counter()
+        spin(2000)
+        ts.append(time.perf_counter() - t0)
+    return max(1, round(2000 * seconds / float(np.median(ts))))
+
+
+#: closed-loop steps before the constant work starts: its length is the median of the rampc step's over them
+CONSTANT_WORK_AFTER = 50
+
+
 def record_closed_loop(N: int, steps: int, seed: int) -> dict:
     """The closed loop with the plant between steps (circle past ``OBSTACLE``): per step the problem the MPC saw
-    ``(x, window, half-planes)``, the host's step time, the MPC's solve time and the applied input."""
+    ``(x, window, half-planes)``, the host's step time, the MPC's solve time and the applied input.
+
+    From step :data:`CONSTANT_WORK_AFTER` on, each plant step is also followed by a timed :func:`spin` as long as
+    the median step of the steps before (``t_constant``): the same loop's tail for constant work of the step's
+    length and almost no footprint, i.e. what the machine alone does to a step this short."""
     cfg = bench_config(N)
     traj = make_trajectory("circle", duration_s=max(20.0, steps * cfg.dt))
     rng = np.random.default_rng(seed)
@@ -201,10 +249,19 @@ def record_closed_loop(N: int, steps: int, seed: int) -> dict:
     plant = make_plant(cfg)
     x = plant.reset(traj.sample(np.array([0.0]))[0][0], rng)
     ctrl.reset(x)
-    problems, t_loop, t_loop_mpc, u_loop = [], [], [], []
+    problems, t_loop, t_loop_mpc, u_loop, t_const = [], [], [], [], []
     shadow = Reference(traj)  # a second reference object: the replay's record without touching the controller's
+    turns = 0
     for k in range(steps):
         t = k * cfg.dt
+        if k == CONSTANT_WORK_AFTER:
+            turns = spin_turns(float(np.median(t_loop[1:])))
+        if turns:
+            t0 = time.perf_counter()
+            spin(turns)
+            t_const.append(time.perf_counter() - t0)
+        else:
+            t_const.append(None)
         # the half-planes the step will build (from the previous plan; from the window only on the first step)
         hp = ctrl.halfplanes(shadow.window(t, N, cfg.dt, ctrl.orders))
         t0 = time.perf_counter()
@@ -214,7 +271,8 @@ def record_closed_loop(N: int, steps: int, seed: int) -> dict:
         problems.append((x.copy(), co.window, hp))  # the window the step used
         u_loop.append(co.u.copy())
         x = plant.step(co.u)
-    return {"cfg": cfg, "problems": problems, "t_loop": t_loop, "t_loop_mpc": t_loop_mpc, "u_loop": u_loop}
+    return {"cfg": cfg, "problems": problems, "t_loop": t_loop, "t_loop_mpc": t_loop_mpc, "u_loop": u_loop,
+            "t_constant": t_const, "constant_turns": turns}
 
 
 def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict, dict]:
@@ -339,7 +397,7 @@ def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tup
 def run(N: int, steps: int, seed: int, block: int) -> dict:
     loop = record_closed_loop(N, steps, seed)
     cfg, problems, u_loop = loop["cfg"], loop["problems"], loop["u_loop"]
-    t_loop, t_loop_mpc = loop["t_loop"], loop["t_loop_mpc"]
+    t_loop, t_loop_mpc, t_const = loop["t_loop"], loop["t_loop_mpc"], loop["t_constant"]
     mpc = make_controller("rampc", cfg, W_BENCH).mpc
     exact = CvxpyMPC(mpc, high_accuracy=True)
     # ---- replay interleaved at every step (cold caches), then in blocks (tight loops)
@@ -366,7 +424,13 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                 du_exact = max(du_exact, float(np.max(np.abs(u_e - ref_u))))
     out: dict = {"horizon": N, "steps": steps, "n_constraints": mpc.n_constraints, "n_variables": mpc.nz,
                  "n_constraints_no_terminal": info["n_constraints_no_terminal"],
-                 "closed_loop": {"rampc_full_step": stats(t_loop), "rampc_mpc": stats(t_loop_mpc)},
+                 "closed_loop": {"rampc_full_step": stats(t_loop), "rampc_mpc": stats(t_loop_mpc),
+                                 # the same steps from CONSTANT_WORK_AFTER on, and the constant work beside them
+                                 "rampc_full_step_with_constant_work": stats(
+                                     [t if c is not None else None for t, c in zip(t_loop, t_const, strict=True)],
+                                     skip_none=True),
+                                 "constant_work": stats(loop["t_constant"], skip_none=True),
+                                 "constant_work_turns": loop["constant_turns"]},
                  "replay": {r: stats(times[r]) for r in ROUTES},
                  "replay_tight": {r: stats(times_t[r]) for r in ROUTES},
                  "replay_tight_block": block,
@@ -487,6 +551,23 @@ def readme_table(results: dict) -> str:
                      + "; ".join(f"N = {r['horizon']}: full step "
                                  f"{after(r['replay_tight_block_starts_after']['rampc_full_step'])}; MPC alone "
                                  f"{after(r['replay_tight_block_starts_after']['rampc_mpc'])}" for r in by) + ".")
+    const = [r for r in results["horizons"] if "constant_work" in r["closed_loop"]]
+    if const:
+        lines.append("")
+        lines.append("What the machine alone does to a step this short — constant work (an empty Python loop as long "
+                     "as the step's median) timed between the same plant steps of the closed loop, beside the step "
+                     "on the same steps (median / p99, ms): " + "; ".join(
+                         f"N = {r['horizon']}: constant work {f(r['closed_loop']['constant_work'])}, full step "
+                         f"{f(r['closed_loop']['rampc_full_step_with_constant_work'])}" for r in const) + ".")
+    gaps = [(w, results[k]) for w, k in (("before", "clock_gaps_before"), ("after", "clock_gaps_after"))
+            if k in results]
+    if gaps:
+        lines.append("")
+        lines.append("A loop that only reads the clock (2 s) found the process stopped for more than 20 µs "
+                     + " and ".join(f"{g['per_s_over_20us']:.0f} times a second {w} the run ({g['share_of_time']:.1%} "
+                                    f"of the time; over 100 µs {g['per_s_over_100us']:.0f} times, the longest "
+                                    f"{g['max_us']:.0f} µs)" for w, g in gaps)
+                     + ": a step of 0.03 ms is stopped with a probability of about that rate × its length.")
     lines.append("")
     lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
                  "before the next route takes them (a controller running alone); *every step*: each problem through "
@@ -511,6 +592,7 @@ def main() -> None:
     args = ap.parse_args()
     res = {"machine": f"{platform.processor() or platform.machine()}, Python {platform.python_version()}",
            "seed": args.seed, "horizons": []}
+    res["clock_gaps_before"] = clock_gaps()
     for N in args.horizons:
         r = run(N, args.steps, args.seed, args.block)
         res["horizons"].append(r)
@@ -520,6 +602,8 @@ def main() -> None:
                                             "replay_full_step_bit_identical_to_closed_loop")}, indent=1), flush=True)
     res["misc"] = l1_and_build(ScenarioConfig())
     print(res["misc"])
+    res["clock_gaps_after"] = clock_gaps()
+    print({k: res[k] for k in ("clock_gaps_before", "clock_gaps_after")})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2))
     table = readme_table(res)

@@ -117,3 +117,27 @@ def test_ab_revision_build_lists_the_arrays_that_differ_bit_for_bit() -> None:
     assert "mpc.Q" not in scratch and "mpc.qp._kf" not in scratch
     diff = set(ab.differing_arrays(a, c)) - scratch
     assert {"mpc.Q", "mpc.P", "mpc.qp._kf"} <= diff
+
+
+def test_clock_gaps_sees_the_process_stopped_and_spin_turns_scale_with_the_time(bench_mpc) -> None:
+    """bench_mpc.py's probes of the machine: a thread that holds the interpreter (a Python busy loop) stops the
+    clock-reading loop as a hypervisor would, and the stop is counted; a spin calibrated to twice the time takes
+    about twice the turns."""
+    import threading
+    import time
+
+    def hold() -> None:  # wait a little, then keep the interpreter ≈ 30 ms (its switch interval is 5 ms)
+        time.sleep(0.05)
+        end = time.perf_counter() + 0.03
+        while time.perf_counter() < end:
+            pass
+
+    th = threading.Thread(target=hold)
+    th.start()
+    g = bench_mpc.clock_gaps(0.2)
+    th.join()
+    assert g["per_s_over_100us"] * g["seconds"] >= 1  # the holder's slices stopped the probe
+    assert g["max_us"] >= 1000 and 0.0 < g["share_of_time"] < 1.0
+    assert g["per_s_over_20us"] >= g["per_s_over_50us"] >= g["per_s_over_100us"]
+    one, two = bench_mpc.spin_turns(2e-5), bench_mpc.spin_turns(4e-5)
+    assert 1.3 < two / one < 3.0
