@@ -24,8 +24,11 @@ same plant steps of the closed loop (:func:`spin`: the tail the machine alone gi
 often a loop that only reads the clock is stopped, before and after the run (:func:`clock_gaps`).
 
     python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--block 50] [--readme]
+    python benchmarks/bench_mpc.py --from-json benchmarks/results/mpc.json [--readme]   # the table only
 
-Results: ``benchmarks/results/mpc.json``; ``--readme`` rewrites the table between the README's markers.
+Results: ``benchmarks/results/mpc.json``; ``--readme`` rewrites the table between the README's markers (with
+issue 8's targets against this run, :data:`TARGETS`). ``benchmarks/bench_history.py``: the same targets in every
+committed run.
 """
 
 from __future__ import annotations
@@ -508,6 +511,52 @@ def l1_and_build(cfg: ScenarioConfig) -> dict:
             "tube_build_ms_no_terminal_set": float(np.median(plain) * 1e3)}
 
 
+def _horizon(results: dict, N: int) -> dict:
+    return next(r for r in results["horizons"] if r["horizon"] == N)
+
+
+#: issue 8's targets: (what, the bound as written, the bound, unit, its value in a results dict). The replay of the
+#: targets is the tight one (the issue's closed-loop bound is twice its replay's, as a closed loop's medians are
+#: ≈ 1.8× a tight replay's); the construction is the default tube's with its invariant set cached.
+TARGETS = (
+    ("N = 20 full step, tight replay: median", "≤ 0.05 ms", 0.05, "ms",
+     lambda r: _horizon(r, 20)["replay_tight"]["rampc_full_step"]["median_ms"]),
+    ("N = 20 full step, tight replay: p99", "≤ 0.2 ms", 0.2, "ms",
+     lambda r: _horizon(r, 20)["replay_tight"]["rampc_full_step"]["p99_ms"]),
+    ("N = 20 full step, closed loop: median", "≤ 0.1 ms", 0.1, "ms",
+     lambda r: _horizon(r, 20)["closed_loop"]["rampc_full_step"]["median_ms"]),
+    ("N = 20 full step, closed loop: p99", "≤ 0.2 ms", 0.2, "ms",
+     lambda r: _horizon(r, 20)["closed_loop"]["rampc_full_step"]["p99_ms"]),
+    ("N = 50 full step, tight replay: median", "≤ 0.12 ms", 0.12, "ms",
+     lambda r: _horizon(r, 50)["replay_tight"]["rampc_full_step"]["median_ms"]),
+    ("ℓ1 update, per axis", "≤ 2 µs", 2.0, "µs", lambda r: r["misc"]["l1_step_us_floats"]),
+    ("default tube's construction (invariant set cached)", "≤ 10 ms", 10.0, "ms",
+     lambda r: r["misc"]["tube_build_ms_cached_terminal_set"]),
+)
+
+
+def targets(results: dict) -> list[tuple[str, str, float | None, bool | None]]:
+    """Each of :data:`TARGETS` in ``results``: (what, bound, value, met); value and met None when not measured
+    (a horizon left out)."""
+    out = []
+    for what, bound_text, bound, _unit, get in TARGETS:
+        try:
+            v = float(get(results))
+        except (KeyError, StopIteration):
+            out.append((what, bound_text, None, None))
+            continue
+        out.append((what, bound_text, v, v <= bound))
+    return out
+
+
+def targets_table(results: dict) -> str:
+    rows = ["| issue 8's target | bound | this run | |", "|---|---|---|---|"]
+    for (what, bound_text, v, met), (*_, unit, _g) in zip(targets(results), TARGETS, strict=True):
+        shown = "not measured" if v is None else f"{v:.3f} {unit}" if unit == "ms" and v < 1 else f"{v:.2f} {unit}"
+        rows.append(f"| {what} | {bound_text} | {shown} | {'' if met is None else 'met' if met else '**missed**'} |")
+    return "\n".join(rows)
+
+
 def readme_table(results: dict) -> str:
     lines = ["| N | rows | replay | closed loop: full step | full step | rampc MPC | rampc MPC, no terminal set | "
              "OSQP direct | cvxpy | DAQP alone | max \\|Δu\\| OSQP / cvxpy / vs exact |",
@@ -569,6 +618,8 @@ def readme_table(results: dict) -> str:
                                     f"{g['max_us']:.0f} µs)" for w, g in gaps)
                      + ": a step of 0.03 ms is stopped with a probability of about that rate × its length.")
     lines.append("")
+    lines.append(targets_table(results))
+    lines.append("")
     lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
                  "before the next route takes them (a controller running alone); *every step*: each problem through "
                  "every route in turn, so that each route starts with caches the others emptied.")
@@ -589,7 +640,12 @@ def main() -> None:
     ap.add_argument("--block", type=int, default=50, help="problems per route in the tight replay")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "mpc.json"))
     ap.add_argument("--readme", action="store_true", help="rewrite the README's benchmark table")
+    ap.add_argument("--from-json", metavar="PATH", help="measure nothing: print (with --readme, write) the table of "
+                    "the results in PATH (a results file of an earlier run)")
     args = ap.parse_args()
+    if args.from_json:
+        write_table(json.loads(Path(args.from_json).read_text()), args.readme)
+        return
     res = {"machine": f"{platform.processor() or platform.machine()}, Python {platform.python_version()}",
            "seed": args.seed, "horizons": []}
     res["clock_gaps_before"] = clock_gaps()
@@ -606,15 +662,20 @@ def main() -> None:
     print({k: res[k] for k in ("clock_gaps_before", "clock_gaps_after")})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2))
+    write_table(res, args.readme)
+
+
+def write_table(res: dict, readme: bool) -> None:
+    """Print the table of ``res``; with ``readme``, also write it between the README's markers."""
     table = readme_table(res)
     print(table)
-    if args.readme:
-        readme = Path(__file__).resolve().parents[1] / "README.md"
-        text = readme.read_text()
+    if readme:
+        path = Path(__file__).resolve().parents[1] / "README.md"
+        text = path.read_text()
         a, b = "<!-- bench:mpc:start -->", "<!-- bench:mpc:end -->"
         i, j = text.index(a) + len(a), text.index(b)
-        readme.write_text(text[:i] + "\n" + table + "\n" + text[j:])
-        print(f"updated {readme}")
+        path.write_text(text[:i] + "\n" + table + "\n" + text[j:])
+        print(f"updated {path}")
 
 
 if __name__ == "__main__":
