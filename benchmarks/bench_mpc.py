@@ -578,6 +578,12 @@ def readme_table(results: dict) -> str:
                 f"{f(rp['osqp_direct'])} | {f(rp['cvxpy'])} | {f(rp['daqp_lean'])} | "
                 + (f"{du['osqp_direct']:.1e} / {du['cvxpy']:.1e} / {r['rampc_vs_cvxpy_high_accuracy_max_abs_du']:.1e} |"
                    if first else " |"))
+    lines.append("")
+    lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
+                 "before the next route takes them (a controller running alone); *every step*: each problem through "
+                 "every route in turn, so that each route starts with caches the others emptied.")
+    lines.append("")
+    lines.append(targets_table(results))
     m = results["misc"]
     split = [r for r in results["horizons"] if "replay_tight_without_block_starts" in r]
     if split:
@@ -617,12 +623,6 @@ def readme_table(results: dict) -> str:
                                     f"of the time; over 100 µs {g['per_s_over_100us']:.0f} times, the longest "
                                     f"{g['max_us']:.0f} µs)" for w, g in gaps)
                      + ": a step of 0.03 ms is stopped with a probability of about that rate × its length.")
-    lines.append("")
-    lines.append(targets_table(results))
-    lines.append("")
-    lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
-                 "before the next route takes them (a controller running alone); *every step*: each problem through "
-                 "every route in turn, so that each route starts with caches the others emptied.")
     lines.append("")
     lines.append(f"ℓ1 update: {m['l1_step_us_floats']:.2f} µs per axis "
                  f"({m['l1_step_us_ndarray']:.2f} µs through `step(ndarray)`). Default tube construction (mRPI + "

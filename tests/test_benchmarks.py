@@ -141,3 +141,20 @@ def test_clock_gaps_sees_the_process_stopped_and_spin_turns_scale_with_the_time(
     assert g["per_s_over_20us"] >= g["per_s_over_50us"] >= g["per_s_over_100us"]
     one, two = bench_mpc.spin_turns(2e-5), bench_mpc.spin_turns(4e-5)
     assert 1.3 < two / one < 3.0
+
+
+def test_targets_are_checked_against_the_bounds_and_a_missing_horizon_is_not_measured(bench_mpc) -> None:
+    """The README's and bench_history.py's check of issue 8's targets: at the bound is met, above it missed, a
+    horizon the run left out is "not measured" (never met by default)."""
+    s = lambda med, p99: {"median_ms": med, "p99_ms": p99}  # noqa: E731
+    res = {"horizons": [{"horizon": 20, "replay_tight": {"rampc_full_step": s(0.05, 0.2000001)},
+                         "closed_loop": {"rampc_full_step": s(0.1, 0.2)}}],
+           "misc": {"l1_step_us_floats": 2.5, "tube_build_ms_cached_terminal_set": 9.0}}
+    got = {what: (v, met) for what, _b, v, met in bench_mpc.targets(res)}
+    assert got["N = 20 full step, tight replay: median"] == (0.05, True)
+    assert got["N = 20 full step, tight replay: p99"][1] is False
+    assert got["N = 20 full step, closed loop: p99"] == (0.2, True)
+    assert got["N = 50 full step, tight replay: median"] == (None, None)
+    assert got["ℓ1 update, per axis"] == (2.5, False)
+    table = bench_mpc.targets_table(res)
+    assert table.count("**missed**") == 2 and "not measured" in table
