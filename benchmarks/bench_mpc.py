@@ -554,6 +554,10 @@ def targets_table(results: dict) -> str:
     for (what, bound_text, v, met), (*_, unit, _g) in zip(targets(results), TARGETS, strict=True):
         shown = "not measured" if v is None else f"{v:.3f} {unit}" if unit == "ms" and v < 1 else f"{v:.2f} {unit}"
         rows.append(f"| {what} | {bound_text} | {shown} | {'' if met is None else 'met' if met else '**missed**'} |")
+    rows.append("")
+    rows.append("The targets' replay is the tight one: the issue puts its closed-loop bound at twice its replay bound, "
+                "as a closed loop's medians are ≈ 1.8× a tight replay's; the *every step* replay, in which the other "
+                "routes empty the caches before each step, is slower than both.")
     return "\n".join(rows)
 
 
