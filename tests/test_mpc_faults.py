@@ -200,6 +200,52 @@ def test_l1_refuses_overflowing_sample_with_state_unchanged(x, r) -> None:
     np.testing.assert_array_equal(a.x_hat, b.x_hat)
 
 
+_X = np.array([0.1, 0.0])
+
+
+@pytest.mark.parametrize("x, r", [(_X + 1e-3j, 0.2), (_X.astype(np.longdouble), 0.2), (_X.astype(str), 0.2),
+                                  (_X > 0, 0.2), ("abc", 0.2), (None, 0.2), ({"x": 0.1}, 0.2), (b"\0" * 16, 0.2),
+                                  ((v for v in _X), 0.2), (np.ma.masked_array(_X, mask=[True, False]), 0.2),
+                                  (_X, "0.2"), (_X, True), (_X, 0.2 + 0j), (_X, None), (_X, [0.2])])
+def test_l1_refuses_what_is_not_real_numbers_with_state_unchanged(x, r) -> None:
+    """A complex, long-double, text, boolean or masked state, or a reference that is not a real number: a
+    ConfigurationError (before: numba's TypingError for the arrays of 2 entries, the imaginary part dropped or
+    strings read as numbers for the others), and the controller goes on as an untouched twin."""
+    a, b = (CTRLS_FACTORY() for _ in range(2))
+    for c in (a, b):
+        c.reset(np.array([0.1, 0.0]))
+        c.step(np.array([0.11, 0.1]), 0.2)
+    if isinstance(x, np.ndarray) and x.dtype == np.longdouble:  # real numbers: converted (float64's range)
+        assert a.step(x, r) == b.step(np.array(x, dtype=float), r)
+    else:
+        with pytest.raises(ConfigurationError):
+            a.step(x, r)
+    for _ in range(3):
+        assert a.step(np.array([0.12, 0.05]), 0.2) == b.step(np.array([0.12, 0.05]), 0.2)
+    np.testing.assert_array_equal(a.rho_hat, b.rho_hat)
+
+
+@pytest.mark.parametrize("t", [None, "0.02", True, 0.02 + 0j, [0.02], np.array([0.02])])
+def test_composed_step_refuses_a_time_that_is_not_a_real_number(t) -> None:
+    """ComposedController.step's time: a typed error (before: float()'s TypeError, or "0.02" and True read as
+    numbers), and the next steps equal an untouched twin's; a numpy scalar or 0-d array is a real number."""
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.trajectories.library import make_trajectory
+
+    traj = make_trajectory("circle", duration_s=5.0)
+    a, b = (make_controller("rampc", CFG, Zonotope.box([0.003, 0.04] * 3)) for _ in range(2))
+    x = make_plant(CFG).reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    for c in (a, b):
+        c.reset(x)
+        c.step(0.0, x, traj)
+    with pytest.raises(ConfigurationError, match="step time t"):
+        a.step(t, x, traj)
+    for k in (1, 2, 3):
+        np.testing.assert_array_equal(a.step(k * CFG.dt, x, traj).u, b.step(k * CFG.dt, x, traj).u)
+    assert a.step(np.float64(4 * CFG.dt), x, traj).u.shape == (3,)
+    assert a.step(np.array(5 * CFG.dt), x, traj).u.shape == (3,)
+
+
 def CTRLS_FACTORY():
     from rampc.experiments.axes import axis_controller
 
@@ -218,6 +264,16 @@ def _faults(N: int, nx: int):
         "huge state": dict(x=bad_x(1e300)),
         "wrong shape state": dict(x=x[:3]),
         "wrong type state": dict(x="abc"),
+        # numpy would convert these: the imaginary part dropped, booleans as 0/1, digits read as numbers
+        "complex state": dict(x=x + 1e-3j),
+        "boolean state": dict(x=x > 0),
+        "text state": dict(x=x.astype(str)),
+        "masked state": dict(x=np.ma.masked_array(x, mask=np.arange(nx) == 1)),
+        "None state": dict(x=None),
+        "complex reference": dict(x_ref=ref.astype(complex)),
+        "None half-planes": dict(halfplanes=(None, None)),
+        "one-array half-planes": dict(halfplanes=(a,)),
+        "boolean half-plane normal": dict(halfplanes=(a > 0, b)),
         "nan reference": dict(x_ref=np.where(np.arange(nx) == 2, np.nan, ref)),
         "huge reference": dict(x_ref=ref * 1e15),
         "wrong shape reference": dict(x_ref=ref[:-1]),

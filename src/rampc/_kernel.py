@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from rampc._inputs import real_array
+
 _numba: Any
 try:  # pragma: no cover - which branch runs depends on the environment
     if os.environ.get("RAMPC_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
@@ -58,15 +60,17 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
 _F8 = np.dtype(np.float64)
 
 
-def as_kernel_array(v: Any) -> Any:
+def as_kernel_array(v: Any, what: str = "input") -> Any:
     """``v`` as the float arrays the functions here are compiled for: float64, C-contiguous and writeable (itself
     when it is one, else a copy). A strided or read-only array is another type to numba, for which a function
-    would be compiled again (tens of seconds for a control step) at the call that passes it."""
+    would be compiled again (tens of seconds for a control step) at the call that passes it. Anything but real
+    numbers (complex, boolean, text, masked, ``None``) is refused with a ConfigurationError naming ``what``
+    (:func:`rampc._inputs.real_array`)."""
     if type(v) is np.ndarray and v.dtype is _F8:
         f = v.flags
         if f.c_contiguous and f.writeable:
             return v
-    return np.array(v, dtype=float, order="C")
+    return real_array(v, what)
 
 
 # ---- layout of the QP core's packed data (VerifiedQP._kf, ._ki); ints are offsets into _ki / _kf

@@ -11,12 +11,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._inputs import real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
 from rampc.linear.filters import LowPassFilter, validate_filter
 from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spectral_radius
 from rampc.linear.norms import L1NormResult, l1_norm
 
+_F8 = np.dtype(np.float64)
 _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
 
 
@@ -444,19 +446,16 @@ class L1AdaptiveController:
         Raises :class:`~rampc.NonFiniteInputError` (and changes nothing) if ``x`` or ``r`` is NaN, infinite or beyond
         the numeric domain ``|value| ≤ 1e12``, or if the update would overflow.
         """
-        if isinstance(x, np.ndarray) and x.shape == (self._n,):
+        if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (self._n,):
             xs = x.tolist()
         else:
-            xk = np.array(x, dtype=float).ravel()
+            xk = real_array(x, f"axis '{self.model.name}': state").ravel()
             if xk.size != self._n:
                 raise ConfigurationError(
                     f"axis '{self.model.name}': state must have {self._n} entries; got {xk.size}"
                 )
             xs = xk.tolist()
-        try:
-            rf = float(r)
-        except (TypeError, ValueError):
-            raise ConfigurationError(f"axis '{self.model.name}': reference r must be a number; got {r!r}") from None
+        rf = r if type(r) is float else real_number(r, f"axis '{self.model.name}': reference r")
         return self.step_floats(xs, rf)
 
     def step_floats(self, xs: list[float], r: float) -> float:

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._inputs import real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
@@ -275,10 +276,7 @@ class ComposedController:
 
     # ------------------------------------------------------------------ loop
     def _check_state(self, state: ArrayLike, what: str) -> Array:
-        try:
-            x = np.asarray(state, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as e:
-            raise ConfigurationError(f"{what} must be a numeric array of {self.nx} entries: {e}") from None
+        x = real_array(state, what).reshape(-1)
         if x.size != self.nx:
             raise ConfigurationError(f"{what} must have {self.nx} entries (the stacked axis states "
                                      f"{self.axes}); got {x.size}")
@@ -294,6 +292,7 @@ class ComposedController:
         x = self._check_state(state, "reset state")
         p0 = None
         if reference is not None:
+            t = real_number(t, "reset time t")
             if not np.isfinite(t):
                 raise NonFiniteInputError(f"reset time t must be finite; got {t}")
             p0 = self.reference(reference).sample([float(t)], order=1)[0][0]
@@ -320,7 +319,8 @@ class ComposedController:
         previous step (the ℓ1 law and the MPC are discrete-time at that rate).
         """
         t0 = time.perf_counter()
-        t = float(t)
+        if type(t) is not float:
+            t = real_number(t, "step time t")
         if not math.isfinite(t):
             raise NonFiniteInputError(f"step time t must be finite; got {t}")
         if self._t_prev is not None:

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, DesignConditionError
 
 Array = NDArray[np.float64]
@@ -27,8 +28,9 @@ def exact_key(*arrays: ArrayLike) -> tuple[bytes, ...]:
 
 
 def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None] | None = None) -> Array:
-    """Return ``value`` as a 2-D float array (a copy), checking its shape and finiteness."""
-    arr = np.array(value, dtype=float, copy=True)
+    """Return ``value`` as a 2-D float array (a copy), checking its shape and finiteness (real numbers only:
+    :func:`rampc._inputs.real_array`)."""
+    arr = real_array(value, name, copy=True)
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     elif arr.ndim == 1:
@@ -46,8 +48,8 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None] 
 
 
 def as_vector(name: str, value: ArrayLike, n: int | None = None) -> Array:
-    """Return ``value`` as a 1-D float array (a copy), checking its length and finiteness."""
-    arr = np.array(value, dtype=float, copy=True).ravel()
+    """Return ``value`` as a 1-D float array (a copy), checking its length and finiteness (real numbers only)."""
+    arr = real_array(value, name, copy=True).ravel()
     if n is not None and arr.size != n:
         raise ConfigurationError(f"{name} must have {n} entries; got {arr.size} (shape {np.shape(value)})")
     if not np.all(np.isfinite(arr)):

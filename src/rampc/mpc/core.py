@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
+from rampc._inputs import real_array
 from rampc.errors import (
     ConfigurationError,
     EmptyTightenedSetError,
@@ -882,13 +883,10 @@ class LinearMPC:
         # any form of the data but the host's usual call (float64 arrays of the right shapes, checked in solve
         # without this call): converted to the kernel's argument types; nothing here writes to the caller's arrays
         k = self._k
-        try:
-            # float64, C-contiguous, writeable (a strided or read-only array is another type to numba: the kernel
-            # would be compiled again for it, tens of seconds, at this step)
-            xv = _k.as_kernel_array(x).reshape(-1)
-            R = np.array(x_ref, dtype=float, order="C")  # (always a copy: the solution's cost reads it later)
-        except (TypeError, ValueError) as e:
-            raise ConfigurationError(f"state and reference must be numeric arrays at step k={k}: {e}") from None
+        # float64, C-contiguous, writeable (a strided or read-only array is another type to numba: the kernel
+        # would be compiled again for it, tens of seconds, at this step); real numbers only (_inputs.real_array)
+        xv = _k.as_kernel_array(x, f"state at step k={k}").reshape(-1)
+        R = real_array(x_ref, f"x_ref at step k={k}", copy=True)  # (a copy: the solution's cost reads it later)
         if xv.size != self.nx:
             raise ConfigurationError(f"state must have {self.nx} entries; got {xv.size}")
         if R.shape != (self.N + 1, self.nx):
@@ -897,16 +895,18 @@ class LinearMPC:
         if u_ref is None:
             Ur = None  # the feed-forward is linear in the window: folded into the cost's linear term
         else:
-            Ur = np.array(u_ref, dtype=float)  # (a copy, as the window: read by the solution's cost later)
+            Ur = real_array(u_ref, f"u_ref at step k={k}", copy=True)  # (a copy, as the window: read later)
             if Ur.shape != (self.N, self.nu):
                 raise ConfigurationError(f"u_ref must have shape (N, nu) = ({self.N}, {self.nu}); got {Ur.shape}")
             _limited("input reference", Ur, k)
         hp = None
         if halfplanes is not None:
             try:
-                a = _k.as_kernel_array(halfplanes[0])
-                b = _k.as_kernel_array(halfplanes[1]).reshape(-1)
-            except (TypeError, ValueError, IndexError) as e:
+                a = _k.as_kernel_array(halfplanes[0], f"half-plane normals at step k={k}")
+                b = _k.as_kernel_array(halfplanes[1], f"half-plane offsets at step k={k}").reshape(-1)
+            except ConfigurationError:
+                raise
+            except (TypeError, ValueError, IndexError, KeyError) as e:
                 raise ConfigurationError(f"halfplanes must be (normals, offsets) arrays at step k={k}: {e}") from None
             if a.shape != (self.N + 1, self.nx) or b.shape != (self.N + 1,):
                 raise ConfigurationError(

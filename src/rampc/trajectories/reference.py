@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.linear.lti import Array
 from rampc.trajectories.library import Trajectory
@@ -30,10 +31,7 @@ _FD_STEP_S = 1e-4
 
 
 def _as_block(name: str, value: Any, n: int | None, where: str) -> Array:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigurationError(f"reference: {name} {where} is not numeric ({e})") from None
+    a = real_array(value, f"reference: {name} {where}")
     if a.ndim == 0:
         a = a.reshape(1)
     if n is not None and a.shape[-1] != n:

@@ -1,0 +1,92 @@
+"""The one conversion of a host's numeric input (a state, a reference window, half-planes) to a float64 array.
+
+numpy converts more than a controller should accept: ``np.array(z, dtype=float)`` drops the imaginary part of a
+complex array (with a warning), reads booleans as 0 and 1 and strings of digits as numbers, and turns a masked
+array's masked entries into whatever its data holds. A complex, boolean, text or masked state is a bug in the
+host, so :func:`real_array` refuses it with a :class:`~rampc.ConfigurationError` naming the input and the type,
+before anything is updated. Integers and floats of any width are converted (a ``longdouble`` beyond float64's
+range becomes ±inf, refused later as not finite).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rampc.errors import ConfigurationError
+
+_F8 = np.dtype(np.float64)
+
+
+def _kind(value: Any) -> str:
+    """What ``value`` is, for a message."""
+    if isinstance(value, np.ndarray):
+        return f"an array of dtype {value.dtype}"
+    return f"a {type(value).__name__}"
+
+
+def real_array(value: Any, what: str, *, copy: bool = False) -> np.ndarray:
+    """``value`` as a C-contiguous, writeable float64 array (itself when it already is one and ``copy`` is
+    False).
+
+    Parameters
+    ----------
+    value : array_like
+        Real numbers: a float or integer array, a nested sequence of Python numbers, or a number.
+    what : str
+        The input's name and place for the message (``"state at step k=3"``).
+    copy : bool
+        Always return a new array.
+
+    Raises
+    ------
+    ConfigurationError
+        ``value`` is complex, boolean, text, bytes, masked, or not an array of numbers (``None``, a dict, a
+        generator, ragged sequences).
+    """
+    if type(value) is np.ndarray and value.dtype is _F8:
+        f = value.flags
+        if f.c_contiguous and f.writeable and not copy:
+            return value
+        return np.array(value, dtype=float, order="C")
+    if np.ma.isMaskedArray(value) and np.ma.is_masked(value):
+        raise ConfigurationError(f"{what} has masked entries ({int(np.ma.count_masked(value))} of {value.size}); "
+                                 "pass the values to use (np.ma.filled) or drop the sample")
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError) as e:  # ragged sequences
+        raise ConfigurationError(f"{what} must be an array of real numbers; got {_kind(value)} ({e})") from None
+    k = a.dtype.kind
+    if k in "fiu":
+        return np.array(a, dtype=float, order="C")
+    if k == "O":
+        try:
+            out = np.array(a, dtype=float, order="C")
+        except (TypeError, ValueError):
+            out = None
+        # an object array converts when its elements are real numbers (an array of None, dicts or generators
+        # does not; a complex element raises TypeError above)
+        if out is not None:
+            return out
+        first = next((e for e in a.ravel() if not isinstance(e, int | float | np.integer | np.floating)), None)
+        raise ConfigurationError(f"{what} must be an array of real numbers; got {_kind(value)} holding "
+                                 f"{type(first).__name__ if first is not None else 'objects'}") from None
+    name = {"c": "complex", "b": "boolean", "U": "text", "S": "bytes", "M": "datetime", "m": "timedelta",
+            "V": "structured"}.get(k, str(a.dtype))
+    raise ConfigurationError(f"{what} must be real numbers; got {name} values ({_kind(value)}); convert them "
+                             "explicitly (a complex state has no meaning to the controller)")
+
+
+def real_number(value: Any, what: str) -> float:
+    """``value`` as a Python float: a real number (int, float, a numpy scalar or 0-d array; not bool, complex or
+    text). Raises :class:`~rampc.ConfigurationError` naming ``what``."""
+    if type(value) is float:
+        return value
+    if isinstance(value, bool | np.bool_) or isinstance(value, str | bytes):
+        raise ConfigurationError(f"{what} must be a real number; got {value!r}")
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu":
+        return float(value)
+    if isinstance(value, int | float | np.integer | np.floating):
+        return float(value)
+    raise ConfigurationError(f"{what} must be a real number; got {_kind(value)} {value!r:.60}")
