@@ -11,6 +11,7 @@ import pytest
 from cvxpy_reference import CvxpyMPC
 from mpc_fixtures import CFG, CTRLS, circle_window, obstacle_halfplanes, quad_mpc
 from rampc import NominalMPC, TubeMPC
+from rampc.closed_loop import Cylinder
 from rampc.errors import (
     ConfigurationError,
     MPCInfeasibleError,
@@ -172,6 +173,47 @@ def test_bad_input_bounds_refused_at_construction(kw) -> None:
     A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
     with pytest.raises((ConfigurationError, ValueError)):
         NominalMPC(A, B, np.eye(2), np.eye(1), 5, **kw)
+
+
+def test_construction_refuses_what_it_cannot_build_with_a_typed_error() -> None:
+    """Found by a fuzz of the constructors: a horizon whose condensed QP would not fit in memory (before: numpy's
+    MemoryError after trying to allocate 30 GiB), sets of the wrong type (AttributeError), bounds given as a dict
+    (float()'s TypeError), and weights so far apart that scipy's Riccati solution is wrong without a word
+    (Q = 1e100 · diag(10, 1), R = 1: relative residual 0.33, and a plan verified for the wrong terminal weight)."""
+    from rampc.errors import DesignConditionError
+    from rampc.linear.lti import dlqr
+
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    W = Zonotope.box([0.002, 0.01])
+    with pytest.raises(ConfigurationError, match=r"horizon 1000000000 is too long.*GiB.*at most"):
+        NominalMPC(A, B, np.eye(2), np.eye(1), 10**9)
+    for kw in (dict(W=np.eye(2)), dict(W="box"), dict(W=W, state_constraints=np.eye(2)), dict(Z=[0.1, 0.1])):
+        with pytest.raises(ConfigurationError, match=r"must be a rampc\.sets"):
+            TubeMPC(A, B, np.eye(2), np.eye(1), 5, **kw)
+    with pytest.raises(ConfigurationError, match=r"state_constraints must be a rampc\.sets\.HPolytope"):
+        NominalMPC(A, B, np.eye(2), np.eye(1), 5, state_constraints="x")
+    with pytest.raises(ConfigurationError, match="input_upper"):
+        NominalMPC(A, B, np.eye(2), np.eye(1), 5, input_upper={"u": 1.0})
+    with pytest.raises(DesignConditionError, match=r"not accurate.*ratio.*1e\+101"):
+        dlqr(A, B, np.diag([10.0, 1.0]) * 1e100, np.eye(1))
+    with pytest.raises(DesignConditionError, match="not accurate"):
+        TubeMPC(A, B, np.diag([10.0, 1.0]) * 1e100, np.eye(1), 5, W=W)
+    with pytest.raises(DesignConditionError, match=r"does not stabilise.*not detectable"):
+        dlqr(A, B, np.zeros((2, 2)), np.eye(1))  # the double integrator's modes unpenalised: K = 0
+    K, _P = dlqr(A, B, np.diag([10.0, 1.0]) * 1e50, np.eye(1))  # far apart but accurate: accepted
+    np.testing.assert_allclose(K, dlqr(A, B, np.diag([10.0, 1.0]) * 1e12, np.eye(1))[0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("build", [lambda: Zonotope.box([0.1 + 1j]), lambda: Zonotope.box(["a"]),
+                                   lambda: HPolytope.box(["a"], [1.0]), lambda: HPolytope.box([0j], [1.0]),
+                                   lambda: HPolytope.box(None, None), lambda: Zonotope(np.zeros(2), np.eye(2) > 0),
+                                   lambda: Cylinder("ab", 1.0, 0.1),
+                                   lambda: Cylinder((0j, 0.0), 1.0, 0.1),
+                                   lambda: Cylinder(None, 1.0, 0.1),
+                                   lambda: Cylinder((0.0, 0.0), True, 0.1)])
+def test_sets_and_obstacles_refuse_what_is_not_real_numbers(build) -> None:
+    with pytest.raises(ConfigurationError):
+        build()
 
 
 def test_ancillary_fallback_is_finite_and_clipped() -> None:

@@ -363,14 +363,38 @@ def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array,
     Q = as_matrix("Q", Q, A.shape)
     R = as_matrix("R", R, (B.shape[1], B.shape[1]))
     try:
-        P = sla.solve_discrete_are(A, B, Q, R)
+        with np.errstate(all="ignore"):  # (its result is verified below, with the numbers, instead)
+            P = sla.solve_discrete_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignConditionError(
             f"the discrete Riccati equation has no stabilising solution ({exc}); "
             "check that (A, B) is stabilisable and Q ⪰ 0, R ≻ 0"
         ) from exc
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    # verified: the equation's residual relative to its terms (≈ 1e-15 for sane weights; scipy's solver returns
+    # a wrong P without a word once Q and R span ≈ 100 decades), and the closed loop A − B K Schur stable
+    APA = A.T @ P @ A
+    res = float(np.max(np.abs(APA - P - A.T @ P @ B @ K + Q), initial=0.0))
+    scale = float(np.max(np.abs(Q), initial=0.0) + np.max(np.abs(APA), initial=0.0) + np.max(np.abs(P), initial=0.0))
+    rho = spectral_radius(A - B @ K)
+    if not (np.isfinite(res) and res <= DARE_RESIDUAL_TOL * max(scale, np.finfo(float).tiny)):
+        qr = np.linalg.eigvalsh(0.5 * (Q + Q.T)).max() / np.linalg.eigvalsh(0.5 * (R + R.T)).min()
+        raise DesignConditionError(
+            f"the discrete Riccati equation's solution is not accurate: relative residual "
+            f"{res / max(scale, 1e-300):.2e} (tolerance {DARE_RESIDUAL_TOL:.0e}); the weights' ratio λmax(Q)/λmin(R) "
+            f"is {qr:.3g}: rescale Q and R to within ≈ 1e12 of each other"
+        )
+    if not rho < 1.0:
+        raise DesignConditionError(
+            f"the Riccati solution does not stabilise the loop: spectral radius of A − BK is {rho:.6g} ≥ 1, so a mode "
+            "of A on or outside the unit circle is not penalised by Q ((A, Q) not detectable) or (A, B) is not "
+            "stabilisable; give Q weight on every such mode"
+        )
     return K, P
+
+
+#: the relative residual of a Riccati solution that :func:`dlqr` accepts
+DARE_RESIDUAL_TOL = 1e-8
 
 
 def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:

@@ -282,8 +282,30 @@ def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
     )
 
 
+#: the largest condensed QP a constructor builds: its dense matrices' estimated bytes (:func:`_check_size`)
+MAX_QP_BYTES = 4 * 2**30
+
+
+def _check_size(N: int, nx: int, nu: int) -> None:
+    """Refuse a horizon whose condensed QP would not fit in memory, before anything is allocated: the QP has
+    ``N nu`` (+ ``nx``) variables and, with state and input bounds, ≈ ``2 (N + 1) nx + 2 N nu`` rows; the
+    construction holds a few dense matrices of rows × variables (the rows, ``H⁻¹Aᵀ``, the prediction)."""
+    nz = N * nu + nx
+    rows = 2 * (N + 1) * nx + 2 * N * nu
+    est = 8 * 3 * nz * max(rows, nz)
+    if est > MAX_QP_BYTES:
+        n_max = N
+        while n_max > 1 and 8 * 3 * (n_max * nu + nx) * max(2 * (n_max + 1) * nx + 2 * n_max * nu,
+                                                           n_max * nu + nx) > MAX_QP_BYTES:
+            n_max //= 2
+        raise ConfigurationError(
+            f"horizon {N} is too long for a condensed QP of {nx} states and {nu} inputs: its dense matrices "
+            f"would take ≈ {est / 2**30:.3g} GiB (limit {MAX_QP_BYTES / 2**30:.0f} GiB); use a horizon of at most "
+            f"≈ {n_max}, or a longer sample time")
+
+
 def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Array:
-    out = np.full(n, default) if v is None else np.asarray(v, dtype=float).ravel().copy()
+    out = np.full(n, default) if v is None else real_array(v, name, copy=True).ravel()
     if out.size != n:
         raise ConfigurationError(f"{name} needs {n} entries; got {out.size}")
     if np.isnan(out).any():
@@ -403,6 +425,7 @@ class LinearMPC:
         self.R = as_matrix("R", R, (nu, nu))
         if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
             raise ConfigurationError(f"horizon must be an integer ≥ 1; got {horizon!r}")
+        _check_size(int(horizon), nx, nu)
         if np.min(np.linalg.eigvalsh(0.5 * (self.R + self.R.T))) <= 0:
             raise ConfigurationError("R must be positive definite")
         if np.min(np.linalg.eigvalsh(0.5 * (self.Q + self.Q.T))) < -1e-12:
@@ -429,6 +452,8 @@ class LinearMPC:
         self.Z = Z
         if self.tube and Z is None:
             raise ConfigurationError("the tube MPC needs the invariant set Z")
+        if Z is not None and not isinstance(Z, Zonotope):
+            raise ConfigurationError(f"Z must be a rampc.sets.Zonotope; got {type(Z).__name__}")
         if Z is not None and Z.dim != nx:
             raise ConfigurationError(f"Z must live in R^{nx}; got R^{Z.dim}")
 
@@ -439,6 +464,9 @@ class LinearMPC:
             i = int(np.flatnonzero(lo > hi)[0])
             raise ConfigurationError(f"U is empty: input_lower[{i}] = {lo[i]} > input_upper[{i}] = {hi[i]}")
         self.input_lower, self.input_upper = lo, hi
+        if state_constraints is not None and not isinstance(state_constraints, HPolytope):
+            raise ConfigurationError(f"state_constraints must be a rampc.sets.HPolytope (e.g. HPolytope.box(lo, hi)); "
+                                     f"got {type(state_constraints).__name__}")
         X = state_constraints if state_constraints is not None else HPolytope(np.zeros((0, nx)), np.zeros(0))
         if X.dim != nx:
             raise ConfigurationError(f"state constraints must live in R^{nx}; got R^{X.dim}")

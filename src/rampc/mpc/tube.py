@@ -324,6 +324,10 @@ class TubeMPC(LinearMPC):
         else:
             Kmat = as_matrix("K", K, (B2.shape[1], A2.shape[0]))
         margin = check_tube_margin(tube_margin)
+        for name, v, cls in (("W", W, Zonotope), ("Z", Z, Zonotope),
+                             ("state_constraints", kwargs.get("state_constraints"), HPolytope)):
+            if v is not None and not isinstance(v, cls):
+                raise ConfigurationError(f"{name} must be a rampc.sets.{cls.__name__}; got {type(v).__name__}")
         self.mrpi: MRPIResult | None = None
         nan = math.nan
         if Z is None:

@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
 from rampc.linear.lti import Array, as_matrix
 
@@ -50,10 +51,10 @@ class HPolytope:
     g: Array
 
     def __post_init__(self) -> None:
-        F = np.array(self.F, dtype=float, copy=True)
+        F = real_array(self.F, "H-polytope normals F", copy=True)
         if F.ndim != 2:
             raise ConfigurationError(f"F must be a matrix; got shape {F.shape}")
-        g = np.array(self.g, dtype=float, copy=True).ravel()
+        g = real_array(self.g, "H-polytope offsets g", copy=True).ravel()
         if g.size != F.shape[0]:
             raise ConfigurationError(f"g must have {F.shape[0]} entries (one per row of F); got {g.size}")
         if not np.all(np.isfinite(F)) or np.any(np.isnan(g)):
@@ -66,8 +67,8 @@ class HPolytope:
     @classmethod
     def box(cls, lower: ArrayLike, upper: ArrayLike) -> HPolytope:
         """The box ``lower ≤ x ≤ upper`` (±inf: no bound)."""
-        lo = np.asarray(lower, dtype=float).ravel()
-        hi = np.asarray(upper, dtype=float).ravel()
+        lo = real_array(lower, "box lower bounds").ravel()
+        hi = real_array(upper, "box upper bounds").ravel()
         if lo.size != hi.size:
             raise ConfigurationError(f"box bounds differ in length: {lo.size} vs {hi.size}")
         if np.any(lo > hi):

@@ -12,6 +12,7 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope, _directions
@@ -45,8 +46,8 @@ class Zonotope:
     blocks: tuple[tuple[int, ...], ...] = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
-        c = np.array(self.c, dtype=float, copy=True).ravel()
-        G = np.array(self.G, dtype=float, copy=True)
+        c = real_array(self.c, "zonotope centre c", copy=True).ravel()
+        G = real_array(self.G, "zonotope generators G", copy=True)
         if G.ndim == 1:
             G = G.reshape(-1, 1)
         if G.size == 0:
@@ -63,8 +64,8 @@ class Zonotope:
     @classmethod
     def box(cls, half_widths: ArrayLike, center: ArrayLike | None = None) -> Zonotope:
         """The box ``center ± half_widths`` as a zonotope (a class method)."""
-        w = np.abs(np.asarray(half_widths, dtype=float).ravel())
-        c = np.zeros(w.size) if center is None else np.asarray(center, dtype=float).ravel()
+        w = np.abs(real_array(half_widths, "box half-widths").ravel())
+        c = np.zeros(w.size) if center is None else real_array(center, "box centre").ravel()
         return cls(c, np.diag(w), tuple((i,) for i in range(w.size)))
 
     @classmethod
