@@ -157,3 +157,38 @@ def test_characterize_json_reports_samples_gamma_coverage_and_conditions(capsys)
         assert cov["confidence"] >= 1 - cov["target_beta"] and "i.i.d." in cov["statement"]
         assert len(d["gamma"][a]) == 2 and d["residual"][a]["samples"] == cov["samples"]
     assert d["conditions"]["mass_kg"] == d["conditions"]["nominal_mass_kg"] and "outside" in d["conditions"]["note"]
+
+
+@pytest.mark.parametrize("section, key, value", [
+    ("mpc", "horizon", "20"), ("mpc", "horizon", 20.0), ("mpc", "horizon", None), ("mpc", "q", None),
+    ("mpc", "q", "10"), ("mpc", "q", 1 + 0j), ("mpc", "q", [10.0]), ("mpc", "position_min_m", 0.0),
+    ("mpc", "position_min_m", (0.0, 0.0)), ("mpc", "terminal", "PI"), ("mpc", "q", True),
+    ("tracking", "seeds", 2.5), ("obstacle", "radius_m", "0.3"), ("gamma", "margin", {}),
+])
+def test_the_python_api_refuses_a_config_value_as_the_config_file_does(section, key, value) -> None:
+    """The design's dataclasses check their fields' types as a config file's values are checked (one converter,
+    rampc.config.check_field_types): the same ConfigurationError, with the same message, either way. Before,
+    MPCConfig(horizon="20") raised '<' not supported between str and int, MPCConfig(q=None) numpy's isfinite
+    TypeError, MPCConfig(position_min_m=0.0) 'float' object is not subscriptable."""
+    from rampc.design.quadrotor import MPCConfig
+    from rampc.experiments.config import GammaConfig, ObstacleConfig, TrackingConfig
+
+    cls = {"mpc": MPCConfig, "tracking": TrackingConfig, "obstacle": ObstacleConfig, "gamma": GammaConfig}[section]
+    value = list(value) if isinstance(value, tuple) else value  # (a list either way: the same repr)
+    with pytest.raises(ConfigurationError) as api:
+        cls(**{key: value})
+    if value is None or isinstance(value, complex | dict):  # TOML has no such values
+        assert f"{section}.{key}" in str(api.value)
+        return
+    with pytest.raises(ConfigurationError) as toml:
+        from_dict(ScenarioConfig, {section: {key: value}})
+    assert str(api.value) == str(toml.value)
+
+
+def test_the_python_api_takes_numpy_scalars_and_arrays_as_plain_numbers() -> None:
+    from rampc.design.quadrotor import MPCConfig
+
+    m = MPCConfig(horizon=np.int64(25), q=np.float32(8.0), position_min_m=np.array([-2.0, -2.0, 0.1]))
+    assert type(m.horizon) is int and m.horizon == 25 and type(m.q) is float and m.q == 8.0
+    assert m.position_min_m == (-2.0, -2.0, 0.1) and all(type(v) is float for v in m.position_min_m)
+    assert m == MPCConfig(horizon=25, q=8.0, position_min_m=(-2.0, -2.0, 0.1))

@@ -7,11 +7,14 @@ refusing unknown keys with the list of valid ones and naming the parameter whose
 from __future__ import annotations
 
 import dataclasses
+import functools
 import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
+
+import numpy as np
 
 from rampc.errors import ConfigurationError
 
@@ -22,6 +25,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if isinstance(value, tp):  # (the Python API: an instance, checked by its own __post_init__)
+            return value
         if not isinstance(value, dict):
             raise ConfigurationError(f"{where} must be a table of keys; got {type(value).__name__} {value!r}")
         return from_dict(tp, value, where)
@@ -45,6 +50,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             raise ConfigurationError(f"{where} must be one of {list(args)}; got {value!r}")
         return value
     if origin is tuple:
+        if isinstance(value, np.ndarray) and value.ndim == 1:
+            value = value.tolist()
         if not isinstance(value, list | tuple):
             raise ConfigurationError(f"{where} must be a list; got {value!r}")
         if len(args) == 2 and args[1] is Ellipsis:
@@ -53,19 +60,19 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             raise ConfigurationError(f"{where} must have {len(args)} entries; got {len(value)}: {value!r}")
         return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
             raise ConfigurationError(f"{where} must be a number; got {value!r}")
         if value != value or value in (float("inf"), float("-inf")):
             raise ConfigurationError(f"{where} must be a finite number; got {value!r}")
         return float(value)
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
             raise ConfigurationError(f"{where} must be an integer; got {value!r}")
         return int(value)
     if tp is bool:
-        if not isinstance(value, bool):
+        if not isinstance(value, bool | np.bool_):
             raise ConfigurationError(f"{where} must be true or false; got {value!r}")
-        return value
+        return bool(value)
     if tp is str:
         if not isinstance(value, str):
             raise ConfigurationError(f"{where} must be a string; got {value!r}")
@@ -89,6 +96,26 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
     for name, value in data.items():
         kwargs[name] = _convert(value, hints[name], f"{where}.{name}" if where else name)
     return cls(**kwargs)  # the dataclasses' own checks name the parameter (e.g. "mpc.horizon must be ≥ 1")
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def check_field_types(obj: Any, where: str = "") -> None:
+    """Check the fields of the frozen dataclass instance ``obj`` against their type hints, as :func:`from_dict`
+    checks a config file's values, and store them normalised (a numpy scalar as a Python number, a list or a 1-D
+    array as a tuple): the Python API and the config files refuse the same values with the same message. Call it
+    first in ``__post_init__``; ``where`` is the section's name in messages (``"mpc"``: ``mpc.horizon``)."""
+    hints = _hints(type(obj))
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        v = getattr(obj, f.name)
+        new = _convert(v, hints[f.name], f"{where}.{f.name}" if where else f.name)
+        if new is not v:
+            object.__setattr__(obj, f.name, new)
 
 
 def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.closed_loop.controllers import ComposedController
+from rampc.config import check_field_types
 from rampc.design.checks import MAX_HORIZON, MAX_RATE_HZ, _at_most, _positive
 from rampc.design.generic import (
     AxisDesign,
@@ -80,6 +81,7 @@ class AxisL1Config:
     adaptation_gain: float = 0.02
 
     def __post_init__(self) -> None:
+        check_field_types(self, "l1")
         _positive("l1", pole_frequency_rad_s=self.pole_frequency_rad_s,
                   filter_bandwidth_rad_s=self.filter_bandwidth_rad_s)
         if not (0 < self.pole_damping < 1):
@@ -124,6 +126,7 @@ class L1Config:
     filter_start: Literal["equilibrium", "zero"] = "equilibrium"
 
     def __post_init__(self) -> None:
+        check_field_types(self, "l1")
         _positive("l1", z_velocity_time_constant_s=self.z_velocity_time_constant_s)
         if self.filter_start not in ("equilibrium", "zero"):
             raise ConfigurationError(f"l1.filter_start must be 'equilibrium' or 'zero'; got {self.filter_start!r}")
@@ -196,6 +199,7 @@ class MPCConfig:
     terminal_lambda: float = 0.95
 
     def __post_init__(self) -> None:
+        check_field_types(self, "mpc")
         if self.horizon < 1:
             raise ConfigurationError(f"mpc.horizon must be ≥ 1; got {self.horizon}")
         nz = 3 * self.horizon + 6
@@ -267,6 +271,7 @@ class EnvelopeConfig:
     tube_tightening: bool = True
 
     def __post_init__(self) -> None:
+        check_field_types(self, "envelope")
         _positive("envelope", mass_scale_max=self.mass_scale_max)
         if not (np.isfinite(self.vertical_margin_m_s2) and self.vertical_margin_m_s2 >= 0):
             raise ConfigurationError(f"envelope.vertical_margin_m_s2 must be ≥ 0; got {self.vertical_margin_m_s2}")
@@ -392,6 +397,7 @@ class QuadrotorDesign:
     vehicle: Any = None  # rampc.plants.envelope.VehicleLimits: needed when the envelope is enabled
 
     def __post_init__(self) -> None:
+        check_field_types(self, "QuadrotorDesign")
         _positive("QuadrotorDesign", dt=self.dt)
         _at_most("QuadrotorDesign rate 1/dt", 1.0 / self.dt, MAX_RATE_HZ, "control steps per simulated second")
         if self.gamma is not None:

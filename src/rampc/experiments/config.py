@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rampc.config import from_dict, load_toml, merge, to_dict
+from rampc.config import check_field_types, from_dict, load_toml, merge, to_dict
 from rampc.design.checks import (  # noqa: F401  (re-exported: the limits are part of the config's API)
     MAX_DURATION_S,
     MAX_HORIZON,
@@ -47,6 +47,7 @@ class GammaConfig:
     coverage_beta: float = 1e-6
 
     def __post_init__(self) -> None:
+        check_field_types(self, "gamma")
         for k, v in (("coverage_epsilon", self.coverage_epsilon), ("coverage_beta", self.coverage_beta)):
             if not (np.isfinite(v) and 0 < v < 1):
                 raise ConfigurationError(f"gamma.{k} must be in (0, 1); got {v}")
@@ -71,6 +72,7 @@ class TrackingConfig:
     initial_offset_m: float = 0.05  # seed ≥ 1 starts at rest within ±this per axis of the trajectory's start
 
     def __post_init__(self) -> None:
+        check_field_types(self, "tracking")
         from rampc.trajectories.library import TRAJECTORY_NAMES
 
         _positive("tracking", duration_s=self.duration_s, speed_scale=self.speed_scale)
@@ -103,6 +105,7 @@ class ObstacleConfig:
     turbulence_std_m_s: float = 0.3
 
     def __post_init__(self) -> None:
+        check_field_types(self, "obstacle")
         _positive("obstacle", radius_m=self.radius_m, path_radius_m=self.path_radius_m, speed_m_s=self.speed_m_s,
                   approach_m=self.approach_m)
         if self.vehicle_radius_m < 0:
@@ -134,6 +137,7 @@ class ScenarioConfig:
     obstacle: ObstacleConfig = field(default_factory=ObstacleConfig)
 
     def __post_init__(self) -> None:
+        check_field_types(self, "")
         _positive("", control_rate_hz=self.control_rate_hz)
         _at_most("control_rate_hz", self.control_rate_hz, MAX_RATE_HZ, "control steps per simulated second")
         _at_most("integration_substeps", self.integration_substeps, MAX_SUBSTEPS, "plant integration steps per "
