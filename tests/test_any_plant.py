@@ -397,3 +397,40 @@ def test_a_refused_sample_changes_no_axis_on_the_axis_by_axis_route() -> None:
     for k in range(5, 15):
         x = np.array([0.1, 0.02, -0.1, -0.02]) * k
         assert np.array_equal(c.step(k * dt, x, ref).u, twin.step(k * dt, x, ref).u)
+
+
+_AXIS = dict(pole_frequency_rad_s=3, pole_damping=0.85, filter_bandwidth_rad_s=20, theta_min=[-0.1, -0.5],
+             theta_max=[0.1, 0.5], xi_min=-1, xi_max=1)
+_MPC = (10, np.eye(2), np.eye(1), [-2, -1], [2, 1], [-3], [3])
+
+
+@pytest.mark.parametrize("build", [
+    lambda: AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], "0.02", **_AXIS),
+    lambda: AxisDesign.from_continuous("x", [[0, 1j], [0, 0]], [[0], [1]], 0.02, **_AXIS),
+    lambda: AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, **(_AXIS | {"pole_damping": None})),
+    lambda: AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, **(_AXIS | {"pole_damping": 1e300})),
+    lambda: AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, **(_AXIS | {"xi_max": "1"})),
+    lambda: MPCDesign("10", *_MPC[1:]),
+    lambda: MPCDesign(*_MPC, mrpi_epsilon=None),
+    lambda: MPCDesign(*_MPC, mrpi_max_generators=-1.0),
+    lambda: MPCDesign(*_MPC, on_failure=np.zeros(3)),
+    lambda: MPCDesign(*_MPC, constraint_names=1.0),
+    lambda: MPCDesign(*_MPC, commands=0.0),
+    lambda: MPCDesign(*_MPC[:5], np.inf, [3]),
+    lambda: MPCDesign(*_MPC, terminal_lambda="abc"),
+    lambda: ControllerDesign(1.0, MPCDesign(*_MPC), np.array([0.002, 0.02])),
+    lambda: ControllerDesign(("x",), MPCDesign(*_MPC), np.array([0.002, 0.02])),
+    lambda: ControllerDesign((_axis(),), MPCDesign(*_MPC), "abc"),
+    lambda: ControllerDesign((_axis(),), dataclasses.replace(MPCDesign(*_MPC), K="abc"),
+                             np.array([0.002, 0.02])).build("rampc"),
+])
+def test_the_generic_design_refuses_bad_values_with_a_configuration_error(build) -> None:
+    """Found by a fuzz of AxisDesign, MPCDesign and ControllerDesign (before: TypeError, ValueError, IndexError,
+    AttributeError and OverflowError from inside numpy and the builders; the fields now checked by their type
+    hints as a config file is, rampc.config.check_field_types)."""
+    with pytest.raises(ConfigurationError):
+        build()
+
+
+def _axis() -> AxisDesign:
+    return AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, **_AXIS)

@@ -7,7 +7,6 @@ refusing unknown keys with the list of valid ones and naming the parameter whose
 from __future__ import annotations
 
 import dataclasses
-import functools
 import tomllib
 import types
 import typing
@@ -28,7 +27,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         if isinstance(value, tp):  # (the Python API: an instance, checked by its own __post_init__)
             return value
         if not isinstance(value, dict):
-            raise ConfigurationError(f"{where} must be a table of keys; got {type(value).__name__} {value!r}")
+            raise ConfigurationError(f"{where} must be a {tp.__name__} (in a config file: a table of keys); got "
+                                     f"{type(value).__name__} {value!r:.80}")
         return from_dict(tp, value, where)
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
@@ -46,7 +46,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         # every alternative refused it: name them all (e.g. "a number" and "one of ['auto']")
         raise ConfigurationError(errors[0] + "".join(f"; or {e.removeprefix(where + ' ')}" for e in errors[1:]))
     if origin is typing.Literal:
-        if value not in args:
+        if not any(isinstance(value, type(a)) and value == a for a in args):  # (an array's == is no truth value)
             raise ConfigurationError(f"{where} must be one of {list(args)}; got {value!r}")
         return value
     if origin is tuple:
@@ -92,15 +92,25 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         raise ConfigurationError(
             f"unknown key(s) {unknown} in {loc}; valid keys: {sorted(fields)}"
         )
+    missing = sorted(n for n, f in fields.items() if n not in data and f.default is dataclasses.MISSING
+                     and f.default_factory is dataclasses.MISSING)
+    if missing:
+        loc = f"[{where}]" if where else "the top level"
+        raise ConfigurationError(f"missing key(s) {missing} in {loc} (no default)")
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = _convert(value, hints[name], f"{where}.{name}" if where else name)
     return cls(**kwargs)  # the dataclasses' own checks name the parameter (e.g. "mpc.horizon must be ≥ 1")
 
 
-@functools.cache
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
 def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    """The type hints of dataclass ``cls`` (resolved once per class)."""
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
 
 
 def check_field_types(obj: Any, where: str = "") -> None:

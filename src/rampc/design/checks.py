@@ -9,9 +9,14 @@ from rampc.errors import ConfigurationError
 
 def _positive(where: str, **values: float) -> None:
     for k, v in values.items():
-        if not (np.isfinite(v) and v > 0):
-            name = f"{where}.{k}" if where else k
-            raise ConfigurationError(f"{name} must be a finite number > 0; got {v}")
+        name = f"{where}.{k}" if where else k
+        if not (_is_real(v) and np.isfinite(v) and v > 0):
+            raise ConfigurationError(f"{name} must be a finite number > 0; got {v!r}")
+
+
+def _is_real(v: object) -> bool:
+    """A real number: int, float or a numpy real scalar (not bool, complex, text or a sequence)."""
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
 
 
 def _allow_large() -> bool:
@@ -22,6 +27,8 @@ def _allow_large() -> bool:
 
 def _at_most(name: str, value: float, limit: float, what: str) -> None:
     """Refuse a value that sizes memory or time beyond ``limit`` (``--allow-large`` lifts it)."""
+    if not _is_real(value):
+        raise ConfigurationError(f"{name} must be a number; got {value!r}")
     if value > limit and not _allow_large():
         raise ConfigurationError(f"{name} = {value} is above the limit {limit} ({what}); lower it or pass "
                                  "--allow-large")

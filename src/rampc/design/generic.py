@@ -20,9 +20,11 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_array, real_number
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.closed_loop.controllers import CONTROLLERS, ComposedController
+from rampc.config import check_field_types
 from rampc.design.checks import _positive
 from rampc.errors import ConfigurationError
 from rampc.linear.filters import LowPassFilter
@@ -93,6 +95,7 @@ class AxisDesign:
     input_limits: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        check_field_types(self, "AxisDesign")
         self.controller()  # every check of the ℓ1 controller (Schur A_m, shapes, box, filter) at construction
 
     @classmethod
@@ -102,8 +105,10 @@ class AxisDesign:
                         adaptation_gain: float = 1.0, state_names: tuple[str, ...] | None = None) -> AxisDesign:
         """From a continuous-time model (zero-order hold at ``dt``), the poles of A_m as ``(ω, ζ)``."""
         _positive("AxisDesign", dt=dt, pole_frequency_rad_s=pole_frequency_rad_s,
-                  filter_bandwidth_rad_s=filter_bandwidth_rad_s)
-        A, B = zoh(np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float).reshape(-1, 1), dt)
+                  filter_bandwidth_rad_s=filter_bandwidth_rad_s, pole_damping=pole_damping)
+        if pole_damping > 1:
+            raise ConfigurationError(f"AxisDesign.pole_damping must be in (0, 1]; got {pole_damping}")
+        A, B = zoh(real_array(Ac, "AxisDesign Ac"), real_array(Bc, "AxisDesign Bc").reshape(-1, 1), dt)
         n = A.shape[0]
         c = np.zeros(n)
         c[0] = 1.0
@@ -111,7 +116,9 @@ class AxisDesign:
         model = AxisModel(A, B[:, 0], c, dt, name, names)
         k_m = place_poles(A, model.b_m, axis_poles(pole_frequency_rad_s, pole_damping, n, dt))
         return cls(model, k_m, LowPassFilter(filter_bandwidth_rad_s, dt, filter_order),
-                   ParameterBox(np.asarray(theta_min, float), np.asarray(theta_max, float), xi_min, xi_max),
+                   ParameterBox(real_array(theta_min, "AxisDesign theta_min"),
+                                real_array(theta_max, "AxisDesign theta_max"),
+                                real_number(xi_min, "AxisDesign xi_min"), real_number(xi_max, "AxisDesign xi_max")),
                    adaptation_gain)
 
     @property
@@ -163,9 +170,10 @@ class CommandConstraints:
     tube_tightening: bool = True
 
     def __post_init__(self) -> None:
-        E = np.atleast_2d(np.asarray(self.E, dtype=float))
-        D = np.atleast_2d(np.asarray(self.D, dtype=float))
-        d = np.asarray(self.d, dtype=float).ravel()
+        check_field_types(self, "CommandConstraints")
+        E = np.atleast_2d(real_array(self.E, "CommandConstraints.E"))
+        D = np.atleast_2d(real_array(self.D, "CommandConstraints.D"))
+        d = real_array(self.d, "CommandConstraints.d").ravel()
         if E.shape[0] != d.size or D.shape[0] != d.size:
             raise ConfigurationError(f"CommandConstraints: E {E.shape}, D {D.shape}, d ({d.size},) need as many rows")
         if not (np.isfinite(E).all() and np.isfinite(D).all() and np.isfinite(d).all()):
@@ -176,7 +184,7 @@ class CommandConstraints:
                 raise ConfigurationError(f"CommandConstraints.adaptive_share must be 'box' or one number ≥ 0 per "
                                          f"axis; got {share!r}")
         else:
-            sh = tuple(float(v) for v in share)
+            sh = tuple(real_array(share, "CommandConstraints.adaptive_share").ravel().tolist())
             if len(sh) != E.shape[1] or not all(np.isfinite(v) and v >= 0 for v in sh):
                 raise ConfigurationError(f"CommandConstraints.adaptive_share must be {E.shape[1]} numbers ≥ 0 (one "
                                          f"per axis); got {list(share)}")
@@ -347,22 +355,23 @@ class MPCDesign:
     commands: CommandConstraints | None = None
 
     def __post_init__(self) -> None:
+        check_field_types(self, "MPCDesign")
         if self.horizon < 1:
             raise ConfigurationError(f"MPCDesign.horizon must be ≥ 1; got {self.horizon}")
-        Q, R = np.atleast_2d(np.asarray(self.Q, float)), np.atleast_2d(np.asarray(self.R, float))
+        Q, R = np.atleast_2d(real_array(self.Q, "MPCDesign.Q")), np.atleast_2d(real_array(self.R, "MPCDesign.R"))
         nx, nu = Q.shape[0], R.shape[0]
         if Q.shape != (nx, nx) or R.shape != (nu, nu):
             raise ConfigurationError(f"MPCDesign: Q must be square (nx, nx) and R (nu, nu); got {Q.shape}, {R.shape}")
         for nm, v, n in (("x_min", self.x_min, nx), ("x_max", self.x_max, nx), ("u_min", self.u_min, nu),
                          ("u_max", self.u_max, nu)):
-            a = np.asarray(v, dtype=float).ravel()
+            a = real_array(v, f"MPCDesign.{nm}").ravel()
             if a.size != n or np.isnan(a).any():
                 raise ConfigurationError(f"MPCDesign.{nm} must have {n} non-NaN entries; got {a.tolist()}")
-        lo, hi = np.asarray(self.x_min, float), np.asarray(self.x_max, float)
+        lo, hi = np.asarray(self.x_min, float).ravel(), np.asarray(self.x_max, float).ravel()
         if not np.all(lo < hi):
             i = int(np.flatnonzero(~(lo < hi))[0])
             raise ConfigurationError(f"MPCDesign: x_min[{i}] = {lo[i]} must be < x_max[{i}] = {hi[i]}")
-        ulo, uhi = np.asarray(self.u_min, float), np.asarray(self.u_max, float)
+        ulo, uhi = np.asarray(self.u_min, float).ravel(), np.asarray(self.u_max, float).ravel()
         if not np.all(ulo < uhi):
             i = int(np.flatnonzero(~(ulo < uhi))[0])
             raise ConfigurationError(f"MPCDesign: u_min[{i}] = {ulo[i]} must be < u_max[{i}] = {uhi[i]}")
@@ -438,6 +447,7 @@ class ControllerDesign:
     filter_start: str = "equilibrium"
 
     def __post_init__(self) -> None:
+        check_field_types(self, "ControllerDesign")
         if self.filter_start not in ("equilibrium", "zero"):
             raise ConfigurationError(f"ControllerDesign.filter_start must be 'equilibrium' or 'zero'; got "
                                      f"{self.filter_start!r}")
@@ -455,7 +465,7 @@ class ControllerDesign:
                                      f"{np.atleast_2d(self.mpc.R).shape[0]}-square; the axes need nx = {nx}, nu = "
                                      f"{len(self.axes)}")
         if self.gamma is not None:
-            g = np.asarray(self.gamma, dtype=float).ravel()
+            g = real_array(self.gamma, "ControllerDesign.gamma").ravel()
             if g.size != nx or not (np.isfinite(g).all() and (g > 0).all()):
                 raise ConfigurationError(f"ControllerDesign.gamma must be {nx} finite half-widths > 0 (one per "
                                          f"stacked state); got {g.tolist()}")
@@ -601,7 +611,7 @@ def outer_mpc(kind: str, m: MPCDesign, controllers: Sequence[L1AdaptiveControlle
     dt = float(controllers[0].model.dt)
     orders = [c.model.n for c in controllers]
     K = ancillary_gain(A, B, orders, m.ancillary_frequency_rad_s, m.ancillary_damping, dt) if m.K is None \
-        else np.asarray(m.K, dtype=float)
+        else real_array(m.K, "MPCDesign.K")
     P: Any = np.asarray(m.Q, float) if m.P is None else m.P
     common: dict[str, Any] = dict(
         P=P, state_constraints=m.state_set(), constraint_names=list(m.constraint_names) if m.constraint_names
