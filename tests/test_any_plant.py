@@ -434,3 +434,30 @@ def test_the_generic_design_refuses_bad_values_with_a_configuration_error(build)
 
 def _axis() -> AxisDesign:
     return AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, **_AXIS)
+
+
+@pytest.mark.parametrize("call", [
+    lambda p: p.step(np.array([0.1, 0.0, 1.0]) + 1j), lambda p: p.step(np.array([True, False, True])),
+    lambda p: p.step(np.array(["0.1", "0", "1"])), lambda p: p.step({}), lambda p: p.step("abc"),
+    lambda p: p.reset({}), lambda p: p.reset(np.array([1.2, 0.0, 1.0]) + 1j),
+    lambda p: p.reset(np.array([1.2, 0.0, 1.0]), "seed"), lambda p: p.reset(np.array([1.2, 0.0, 1.0]), 3),
+    lambda p: p.step(None),
+    lambda p: PaperPlant(_axis().model.A, _axis().model.b_m, [0.03, -0.4], 1.0, dt=0.02).step(0.1 + 1j),
+    lambda p: PaperPlant(_axis().model.A, _axis().model.b_m, [0.03, -0.4], 1.0, dt=0.02).step("0.1"),
+    lambda p: Reference(make_trajectory("circle", duration_s=5.0)).window("0", 20, 0.02, (2, 2, 1)),
+    lambda p: Reference(make_trajectory("circle", duration_s=5.0)).window(None, 20, 0.02, (2, 2, 1)),
+    lambda p: Reference(make_trajectory("circle", duration_s=5.0)).window(1j, 20, 0.02, (2, 2, 1)),
+    lambda p: Reference(make_trajectory("circle", duration_s=5.0)).window(0.0, "20", 0.02, (2, 2, 1)),
+    lambda p: Reference(lambda t: np.array([1j, 0.0, 1.0])).window(0.0, 20, 0.02, (2, 2, 1)),
+    lambda p: Reference(lambda t: "abc").window(0.0, 20, 0.02, (2, 2, 1)),
+    lambda p: make_trajectory("circle", duration_s="10"), lambda p: make_trajectory("circle", duration_s=-1.0),
+    lambda p: make_trajectory("circle", speed_scale=np.nan),
+])
+def test_plants_and_references_refuse_what_is_not_real_numbers(call) -> None:
+    """Found by a fuzz of the simulators and references: a complex, boolean or text command was flown (the
+    imaginary part dropped, digits read as numbers), a dict or text raised float()'s errors, a string seed the
+    plant's AttributeError, a text or None time numpy's UFuncTypeError, a text duration was kept as a string."""
+    plant = make_plant(ScenarioConfig())
+    plant.reset(np.array([1.2, 0.0, 1.0]), np.random.default_rng(0))
+    with pytest.raises((ConfigurationError, NonFiniteInputError)):
+        call(plant)

@@ -16,6 +16,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
 
 
@@ -41,7 +42,7 @@ class Plant(Protocol):
 def quadrotor_start(state: ArrayLike, who: str) -> np.ndarray:
     """A quadrotor's start as the stacked ``[p_x, v_x, p_y, v_y, p_z, v_z]``: given as a position (3, at rest) or
     that state (6); anything else, or a non-finite entry, is refused naming ``who``."""
-    x = np.asarray(state, dtype=float).ravel()
+    x = real_array(state, f"{who}.reset state").ravel()
     if x.size == 3:
         x = np.array([x[0], 0.0, x[1], 0.0, x[2], 0.0])
     if x.size != 6:

@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array, as_matrix, as_vector
 
@@ -77,7 +78,7 @@ class PaperPlant:
 
     def step(self, u: float | ArrayLike) -> Array:
         """Apply ``u(k)`` (a number, or a command of one entry); return ``x(k+1)``."""
-        ua = np.asarray(u, dtype=float).ravel()
+        ua = real_array(u, "PaperPlant.step input u").ravel()
         if ua.size != 1:
             raise ConfigurationError(f"PaperPlant.step: one input per step; got {ua.size}")
         u = float(ua[0])

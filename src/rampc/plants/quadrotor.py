@@ -26,6 +26,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.plants.base import quadrotor_start
 
@@ -191,6 +192,9 @@ class Quadrotor:
         """Start at ``state``: a position ``[p_x, p_y, p_z]`` (at rest) or a stacked state
         ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (moving; level attitude); returns the first measurement."""
         p = quadrotor_start(state, "Quadrotor")
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise ConfigurationError(f"Quadrotor.reset: rng must be a numpy Generator (np.random.default_rng(seed)) "
+                                     f"or None; got {type(rng).__name__}")
         self._rng = rng if rng is not None else np.random.default_rng(0)
         # p, v, roll, pitch (+ roll rate, pitch rate, four motor forces at hover of the true mass with motors)
         self.s = [float(p[0]), float(p[2]), float(p[4]), float(p[1]), float(p[3]), float(p[5]), 0.0, 0.0]
@@ -269,7 +273,7 @@ class Quadrotor:
 
     def step(self, cmd: ArrayLike) -> np.ndarray:
         """Apply ``[a_x, a_y, v_z]`` (m/s², m/s²; m/s) for one control period; return the next measurement."""
-        c = np.asarray(cmd, dtype=float).ravel()
+        c = real_array(cmd, "quadrotor command").ravel()
         if c.size != 3:
             raise ConfigurationError(f"command must be [a_x, a_y, v_z]; got {c.size} entries")
         check_finite("quadrotor command", c, f"at t = {self.t:.3f} s")

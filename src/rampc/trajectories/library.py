@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_number
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -184,8 +186,12 @@ def make_trajectory(name: str, duration_s: float = 20.0, speed_scale: float = 1.
     """
     if name not in TRAJECTORY_PARAMETERS:
         raise ConfigurationError(f"unknown trajectory {name!r}; valid: {list(TRAJECTORY_NAMES)}")
-    if not speed_scale > 0:
-        raise ConfigurationError(f"speed_scale must be > 0; got {speed_scale}")
+    speed_scale = real_number(speed_scale, "speed_scale")
+    duration_s = real_number(duration_s, "duration_s")
+    if not (math.isfinite(speed_scale) and speed_scale > 0):
+        raise ConfigurationError(f"speed_scale must be a finite number > 0; got {speed_scale}")
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigurationError(f"duration_s must be a finite number > 0 [s]; got {duration_s}")
     P = dict(TRAJECTORY_PARAMETERS[name])
     for k in list(P):
         if k.endswith("period_s"):

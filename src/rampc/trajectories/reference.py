@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from rampc._inputs import real_array
+from rampc._inputs import real_array, real_number
 from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.linear.lti import Array
 from rampc.trajectories.library import Trajectory
@@ -215,6 +215,10 @@ class Reference:
         rounding, ~1e-15 s). Other sources: consecutive windows (``t`` one ``dt`` after the previous call's, same
         ``N``, ``dt``, ``orders``) reuse the ``N`` overlapping rows and sample only the new last one; a callable
         is called at each step, never ahead of time (it may be live input)."""
+        if type(t) is not float:
+            t = real_number(t, "window time t")
+        if type(N) is not int and not (isinstance(N, np.integer) and not isinstance(N, bool)):
+            raise ConfigurationError(f"a window's horizon N must be an integer; got {N!r}")
         tab = self._table
         if tab is not None and tab[1] == N and tab[2] == dt and (tab[3] is orders or tab[3] == tuple(orders)):
             d = (t - tab[0]) / dt  # the window's first row in the table (NaN and ±inf: not in it)
