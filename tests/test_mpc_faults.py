@@ -419,3 +419,81 @@ def test_a_qp_infeasible_beyond_the_tolerance_is_never_called_feasible(seed: int
     qp, f, bl, bu, _a, _b = _nearly_empty(1e-3, rng)
     r = qp.solve(f, bl, bu)
     assert r.status is SolveStatus.INFEASIBLE, r.message
+
+
+# ---------------------------------------------------------------- any odd value: a rampc error or an answer
+def _odd_value(draw, good: np.ndarray):
+    """A value a host might pass by mistake in place of ``good``: another dtype, a wrong shape, a non-array, a
+    non-finite or huge entry, or ``good`` itself as a list or a strided view (which must be answered)."""
+    from hypothesis import strategies as st
+
+    kind = draw(st.sampled_from(["complex", "bool", "text", "None", "dict", "str", "bytes", "nested", "ragged",
+                                 "nan", "inf", "huge", "short", "long", "2d", "scalar", "list", "strided",
+                                 "float32", "int", "masked", "object"]))
+    g = np.asarray(good, dtype=float)
+    i = draw(st.integers(0, g.size - 1))
+    bad = g.copy()
+    if kind in ("nan", "inf", "huge"):
+        bad.flat[i] = {"nan": np.nan, "inf": -np.inf, "huge": 1e200}[kind]
+        return bad
+    return {"complex": g + 1j, "bool": g > 0, "text": g.astype(str), "None": None, "dict": {"x": 1.0}, "str": "x",
+            "bytes": b"\0" * 8, "nested": [g.tolist(), g.tolist()], "ragged": [[1.0], [1.0, 2.0]],
+            "short": g.ravel()[:-1], "long": np.append(g.ravel(), 0.0), "2d": np.zeros((3, 3)), "scalar": 1.0,
+            "list": g.tolist(), "strided": np.repeat(g, 2, axis=-1)[..., ::2], "float32": g.astype(np.float32),
+            "int": np.rint(g).astype(int), "masked": np.ma.masked_array(g, mask=g == g.flat[i]),
+            "object": g.astype(object)}[kind]
+
+
+def test_any_odd_input_to_the_step_apis_gives_a_rampc_error_or_an_answer_and_changes_nothing() -> None:
+    """Property (hypothesis, 300 examples): whatever a host passes in place of the state, the window, the
+    half-planes, the step time or the ℓ1 inputs, the call returns or raises a RampcError — never numpy's,
+    numba's or Python's own error — and a call that raised leaves the controller answering as an untouched twin."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.trajectories.library import make_trajectory
+
+    W = Zonotope.box([0.003, 0.04] * 3)
+    traj = make_trajectory("circle", duration_s=30.0)
+    x0 = make_plant(CFG).reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    ctrl, twin = make_controller("rampc", CFG, W), make_controller("rampc", CFG, W)
+    win = ctrl.window(0.0, traj)
+    hp = ctrl.halfplanes(win)
+
+    @settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+    @given(st.data())
+    def check(data) -> None:
+        where = data.draw(st.sampled_from(["step x", "step t", "window", "normals", "offsets", "solve x",
+                                           "l1 x", "l1 r"]))
+        for c in (ctrl, twin):
+            c.reset(x0)
+            c.step(0.0, x0, traj)
+        a, b = hp if hp is not None else (np.zeros((ctrl.horizon + 1, 6)), np.zeros(ctrl.horizon + 1))
+        calls = {
+            "step x": lambda v: ctrl.step(CFG.dt, v, traj),
+            "step t": lambda v: ctrl.step(v, x0, traj),
+            "window": lambda v: ctrl.step_window(x0, v, hp),
+            "normals": lambda v: ctrl.step_window(x0, win, (v, b)),
+            "offsets": lambda v: ctrl.step_window(x0, win, (a, v)),
+            "solve x": lambda v: ctrl.mpc.solve(v, win, halfplanes=hp),
+            "l1 x": lambda v: ctrl.l1["x"].step(v, 0.1),
+            "l1 r": lambda v: ctrl.l1["x"].step(np.array([0.01, 0.0]), v),
+        }
+        good = {"step x": x0, "step t": np.array([CFG.dt]), "window": win, "normals": a, "offsets": b,
+                "solve x": x0, "l1 x": np.array([0.01, 0.0]), "l1 r": np.array([0.1])}[where]
+        v = _odd_value(data.draw, good)
+        if where in ("step t", "l1 r") and isinstance(v, np.ndarray) and v.size == 1:
+            v = v.reshape(()) if data.draw(st.booleans()) else v
+        try:
+            calls[where](v)
+            return  # answered (an accepted form): nothing to compare, the twin did not take this step
+        except RampcError:
+            pass
+        except Exception as e:  # pragma: no cover - the point of the test
+            raise AssertionError(f"{where} = {type(v).__name__} {np.asarray(v, dtype=object).dtype}: untyped "
+                                 f"{type(e).__name__}: {e}") from e
+        for k in (1, 2):  # refused: the controller goes on exactly as the twin
+            np.testing.assert_array_equal(ctrl.step(k * CFG.dt, x0, traj).u, twin.step(k * CFG.dt, x0, traj).u)
+
+    check()

@@ -83,7 +83,7 @@ def real_number(value: Any, what: str) -> float:
     text). Raises :class:`~rampc.ConfigurationError` naming ``what``."""
     if type(value) is float:
         return value
-    if isinstance(value, bool | np.bool_) or isinstance(value, str | bytes):
+    if isinstance(value, bool | np.bool_) or isinstance(value, str | bytes) or np.ma.isMaskedArray(value):
         raise ConfigurationError(f"{what} must be a real number; got {value!r}")
     if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu":
         return float(value)
