@@ -11,7 +11,7 @@ import pytest
 from conftest import double_integrator
 from rampc.adaptive import ParameterBox
 from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines, characterize
-from rampc.closed_loop import Cylinder, RateMismatchError, Recorder, simulate
+from rampc.closed_loop import Cylinder, GammaMonitor, RateMismatchError, Recorder, simulate
 from rampc.design import AxisDesign, ControllerDesign, MPCDesign, QuadrotorDesign
 from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.experiments.config import ScenarioConfig
@@ -461,3 +461,32 @@ def test_plants_and_references_refuse_what_is_not_real_numbers(call) -> None:
     plant.reset(np.array([1.2, 0.0, 1.0]), np.random.default_rng(0))
     with pytest.raises((ConfigurationError, NonFiniteInputError)):
         call(plant)
+
+
+@pytest.mark.parametrize("call", [
+    lambda c, p, r: simulate(c, p, r, duration_s=1e300),  # (before: ran until the Recorder's lists filled memory)
+    lambda c, p, r: simulate(c, p, r, duration_s="1"), lambda c, p, r: simulate(c, p, r, duration_s=-1.0),
+    lambda c, p, r: simulate(c, p, r, duration_s=0.2, x0="abc"),
+    lambda c, p, r: simulate(c, p, r, duration_s=0.2, obstacle={}),
+    lambda c, p, r: simulate(c, p, r, duration_s=0.2, X_bounds=1.0),
+    lambda c, p, r: simulate(c, p, r, duration_s=0.2, X_bounds=(np.zeros(2), np.ones(2))),
+    lambda c, p, r: simulate(c, p, r, duration_s=0.2, keep_plans_at_s={}),
+    lambda c, p, r: simulate(1.0, p, r, duration_s=0.2), lambda c, p, r: simulate(c, [1.0], r, duration_s=0.2),
+    lambda c, p, r: c.add_obstacle(Cylinder((0.0, 0.0), 0.5, 0.1), vehicle_radius=1j),
+    lambda c, p, r: GammaMonitor(np.eye(2), np.ones((2, 1)), [1j, 1.0]),
+    lambda c, p, r: StepTest(0, 0.1, "1.0"), lambda c, p, r: StepTest(None, 0.1, 1.0),
+    lambda c, p, r: StepTest(0, 0.1, 1.0, at_s=2.0), lambda c, p, r: StepTest(0, 0.1, 1e300),
+    lambda c, p, r: SumOfSines(1e300, ((0, 0.1, 1.0, 0.0),)), lambda c, p, r: SumOfSines(2.0, ((0, 0.1, -1.0, 0.0),)),
+    lambda c, p, r: SumOfSines(2.0, "terms"), lambda c, p, r: SumOfSines(2.0, ((0, 0.1, 1.0, 0.0),), ramp_s=None),
+])
+def test_simulate_and_characterization_inputs_are_refused_with_a_configuration_error(call) -> None:
+    """Found by a fuzz of simulate(), the Γ monitor and the characterisation plan's tests: durations beyond the
+    limit ran unbounded; other types raised AttributeError, KeyError, IndexError or float()'s errors, or (StepTest,
+    SumOfSines: no checks) were kept and failed later inside a run."""
+    cfg = ScenarioConfig()
+    from rampc.experiments.scenario import make_controller
+    from rampc.sets import Zonotope
+
+    ctrl = make_controller("rampc", cfg, Zonotope.box([0.003, 0.04] * 3))
+    with pytest.raises(ConfigurationError):
+        call(ctrl, make_plant(cfg), make_trajectory("circle", duration_s=2.0))

@@ -22,6 +22,8 @@ import numpy as np
 
 from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, required_samples, residual_box
 from rampc.bounds.theory import l1_bounds
+from rampc.config import check_field_types
+from rampc.design.checks import MAX_DURATION_S, _at_most, _positive
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 from rampc.plants.base import Plant
@@ -49,6 +51,15 @@ class StepTest:
     duration_s: float
     at_s: float = 0.5
 
+    def __post_init__(self) -> None:
+        check_field_types(self, "StepTest")
+        if self.axis < 0:
+            raise ConfigurationError(f"StepTest.axis must be an axis index ≥ 0; got {self.axis}")
+        _positive("StepTest", duration_s=self.duration_s)
+        _at_most("StepTest.duration_s", self.duration_s, MAX_DURATION_S, "simulated seconds of one test")
+        if not (0 <= self.at_s < self.duration_s):
+            raise ConfigurationError(f"StepTest.at_s must be in [0, duration_s = {self.duration_s}); got {self.at_s}")
+
     def references(self, home: Array, dt: float) -> Array:
         """The references ``(T, n_axes)`` of this test at the sample time ``dt`` (``home`` on the other axes)."""
         T = int(round(self.duration_s / dt))
@@ -75,6 +86,17 @@ class SumOfSines:
     duration_s: float
     terms: tuple[tuple[int, float, float, float], ...]
     ramp_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        check_field_types(self, "SumOfSines")
+        _positive("SumOfSines", duration_s=self.duration_s)
+        _at_most("SumOfSines.duration_s", self.duration_s, MAX_DURATION_S, "simulated seconds of one excitation")
+        if self.ramp_s < 0:
+            raise ConfigurationError(f"SumOfSines.ramp_s must be ≥ 0; got {self.ramp_s}")
+        for i, (axis, _a, f, _ph) in enumerate(self.terms):
+            if axis < 0 or not f > 0:
+                raise ConfigurationError(f"SumOfSines.terms[{i}] = {self.terms[i]}: (axis ≥ 0, amplitude, frequency "
+                                         "> 0 [Hz], phase [rad]) expected")
 
     def references(self, home: Array, dt: float) -> Array:
         """The references ``(T, n_axes)`` of this excitation at the sample time ``dt``, about ``home``."""

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -52,9 +53,9 @@ class GammaMonitor:
     """
 
     def __init__(self, A: ArrayLike, B: ArrayLike, gamma: ArrayLike, names: tuple[str, ...] | None = None) -> None:
-        self.A = np.asarray(A, dtype=float)
-        self.B = np.asarray(B, dtype=float)
-        self.gamma = np.asarray(gamma, dtype=float).ravel()
+        self.A = np.atleast_2d(real_array(A, "GammaMonitor: A"))
+        self.B = np.atleast_2d(real_array(B, "GammaMonitor: B"))
+        self.gamma = real_array(gamma, "GammaMonitor: Γ").ravel()
         n = self.A.shape[0]
         if self.A.shape != (n, n) or self.B.shape[0] != n or self.gamma.size != n:
             raise ConfigurationError(f"GammaMonitor: A {self.A.shape}, B {self.B.shape} and Γ ({self.gamma.size},) "

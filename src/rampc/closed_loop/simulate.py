@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,8 +14,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._inputs import real_array, real_number
 from rampc.closed_loop.controllers import Command, ComposedController, RateMismatchError
 from rampc.closed_loop.obstacles import Cylinder
+from rampc.design.checks import MAX_DURATION_S, _at_most
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 from rampc.plants.base import Plant
@@ -190,12 +193,31 @@ class Recorder:
 
     def __init__(self, controller: ComposedController, task: str = "", *, obstacle: Cylinder | None = None,
                  X_bounds: tuple[Array, Array] | None = None, keep_plans_at_s: tuple[float, ...] = ()) -> None:
+        if not isinstance(controller, ComposedController):
+            raise ConfigurationError(f"Recorder/simulate: controller must be a rampc ComposedController (a design's "
+                                     f".build()); got {type(controller).__name__}")
+        if obstacle is not None and not isinstance(obstacle, Cylinder):
+            raise ConfigurationError(f"Recorder/simulate: obstacle must be a Cylinder or None; got "
+                                     f"{type(obstacle).__name__}")
+        if X_bounds is not None:
+            if not (isinstance(X_bounds, tuple | list) and len(X_bounds) == 2):
+                raise ConfigurationError(f"Recorder/simulate: X_bounds must be (lower, upper) arrays of the stacked "
+                                         f"state; got {type(X_bounds).__name__}")
+            lo = real_array(X_bounds[0], "X_bounds lower").ravel()
+            hi = real_array(X_bounds[1], "X_bounds upper").ravel()
+            if lo.size != controller.nx or hi.size != controller.nx:
+                raise ConfigurationError(f"Recorder/simulate: X_bounds need {controller.nx} entries each; got "
+                                         f"{lo.size} and {hi.size}")
+            X_bounds = (lo, hi)
+        keep = real_array(keep_plans_at_s, "keep_plans_at_s").ravel()
+        if not np.isfinite(keep).all():
+            raise ConfigurationError(f"keep_plans_at_s must be finite times [s]; got {keep.tolist()}")
         self.controller = controller
         self.task = task
         self.obstacle = obstacle
         self.X_bounds = X_bounds
         self.dt = controller.dt
-        self._keep = {int(round(s / self.dt)) for s in keep_plans_at_s}
+        self._keep = {int(round(s / self.dt)) for s in keep.tolist()}
         self._rows: dict[str, list[Any]] = {k: [] for k in (
             "t", "x_meas", "x_true", "ref", "r", "u", "x0_plan", "rho_hat", "solve_ms", "fallback", "clearance_m",
             "state_violation", "gamma_ratio", "saturation")}
@@ -338,8 +360,14 @@ def simulate(
     RateMismatchError
         The plant's sample time differs from the controller's.
     """
+    if not isinstance(controller, ComposedController):
+        raise ConfigurationError(f"simulate: controller must be a rampc ComposedController (a design's .build()); "
+                                 f"got {type(controller).__name__}")
+    if not (callable(getattr(plant, "reset", None)) and callable(getattr(plant, "step", None))):
+        raise ConfigurationError(f"simulate: plant must have reset(state, rng) and step(command) (the "
+                                 f"rampc.plants.Plant protocol); got {type(plant).__name__}")
     dt = controller.dt
-    pdt = float(getattr(plant, "dt", dt))
+    pdt = real_number(getattr(plant, "dt", dt), "simulate: plant.dt")
     if abs(pdt - dt) > 1e-9 * dt:
         raise RateMismatchError(f"the plant steps every {pdt:.6g} s but the controller's design has dt = {dt:.6g} s; "
                                 "build the plant with the controller's dt (or design for the plant's rate)")
@@ -348,10 +376,15 @@ def simulate(
         if ref.end_s is None:
             raise ConfigurationError("simulate: the reference has no end; pass duration_s")
         duration_s = ref.end_s - ref.t0
+    duration_s = real_number(duration_s, "simulate: duration_s")
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigurationError(f"simulate: duration_s must be a finite number > 0 [s]; got {duration_s}")
+    _at_most("simulate: duration_s", duration_s, MAX_DURATION_S, "simulated seconds of one run")
     T = int(round(duration_s / dt))
     if x0 is None:
         x0 = ref.window(ref.t0, 0, dt, controller.orders)[0]
-    x = plant.reset(np.asarray(x0, dtype=float), rng) if rng is not None else plant.reset(np.asarray(x0, float))
+    x0 = real_array(x0, "simulate: x0")
+    x = plant.reset(x0, rng) if rng is not None else plant.reset(x0)
     controller.reset(x)
     rec = Recorder(controller, str(task or getattr(reference, "name", "run")), obstacle=obstacle, X_bounds=X_bounds,
                    keep_plans_at_s=keep_plans_at_s)

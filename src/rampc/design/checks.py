@@ -30,8 +30,8 @@ def _at_most(name: str, value: float, limit: float, what: str) -> None:
     if not _is_real(value):
         raise ConfigurationError(f"{name} must be a number; got {value!r}")
     if value > limit and not _allow_large():
-        raise ConfigurationError(f"{name} = {value} is above the limit {limit} ({what}); lower it or pass "
-                                 "--allow-large")
+        raise ConfigurationError(f"{name} = {value} is above the limit {limit} ({what}); lower it, or pass "
+                                 "--allow-large (RAMPC_ALLOW_LARGE=1 for the library)")
 
 
 MAX_HORIZON = 500
