@@ -5,7 +5,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rampc.errors import DesignConditionError, EmptyTightenedSetError, SetComputationError
+from rampc.errors import ConfigurationError, DesignConditionError, EmptyTightenedSetError, SetComputationError
+from rampc.linear import LowPassFilter, l1_norm, place_poles
 from rampc.sets import HPolytope, VPolytope, Zonotope, certify, mrpi_outer
 from rampc.sets.mrpi import reduce_rpi
 
@@ -150,3 +151,28 @@ def test_reduced_mrpi_epsilon_bounds_the_inf_norm_hausdorff_distance() -> None:
         exact = hausdorff_inf_outer(red.Z, full.Z)
         assert sampled <= exact + 1e-12 and exact <= sampled + 1e-6
         assert red.epsilon_achieved >= exact  # ε of the reduced set includes what the reduction added
+
+
+@pytest.mark.parametrize("call", [
+    lambda Z, H: Z.support("ab"), lambda Z, H: H.support(np.array([1j, 1.0])), lambda Z, H: H.support([np.nan, 1.0]),
+    lambda Z, H: H.support(np.zeros((2, 2, 2))), lambda Z, H: Z.linear_map("ab"),
+    lambda Z, H: Z.minkowski_sum(np.ones(2)), lambda Z, H: H.pontryagin_difference("ab"),
+    lambda Z, H: H.pontryagin_difference(Zonotope.box([0.1, 0.1, 0.1])), lambda Z, H: H.contains(3),
+    lambda Z, H: LowPassFilter("ab", 0.02, 1), lambda Z, H: LowPassFilter(20.0, np.ones(3), 1),
+    lambda Z, H: LowPassFilter(20.0, 0.02, "1"), lambda Z, H: place_poles(np.eye(2), np.ones(2), ["a", "b"]),
+    lambda Z, H: mrpi_outer(0.5 * np.eye(2), Z, "1e-3"), lambda Z, H: mrpi_outer(0.5 * np.eye(2), np.eye(2), 1e-3),
+    lambda Z, H: l1_norm("sys"),
+])
+def test_set_and_linear_tools_refuse_bad_arguments_with_a_configuration_error(call) -> None:
+    """Found by a fuzz of the sets and linear tools: text, complex or NaN directions reached numpy or HiGHS
+    (ValueError), sets given as arrays or strings raised AttributeError, the filter's and the mRPI's numbers
+    given as text or arrays raised TypeError, and a direction of 1e300 made HiGHS fail and support() apply
+    unary minus to None."""
+    Z, H = Zonotope.box([0.1, 0.2]), HPolytope.box([-1.0, -1.0], [1.0, 1.0])
+    with pytest.raises(ConfigurationError):
+        call(Z, H)
+
+
+def test_support_of_an_lp_that_fails_is_a_set_computation_error() -> None:
+    with pytest.raises(SetComputationError, match="LP failed"):
+        HPolytope.box([-1.0, -1.0], [1.0, 1.0]).support(np.array([1e300, 1.0]))

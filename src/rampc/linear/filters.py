@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rampc._inputs import real_number
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import StateSpace, spectral_radius
 
@@ -65,12 +66,15 @@ class LowPassFilter:
     order: int = 1
 
     def __post_init__(self) -> None:
+        for name, v in (("bandwidth", self.bandwidth), ("dt", self.dt), ("order", self.order)):
+            object.__setattr__(self, name, real_number(v, f"filter {name}"))
         if not (np.isfinite(self.bandwidth) and self.bandwidth > 0):
             raise ConfigurationError(f"filter bandwidth must be > 0 rad/s; got {self.bandwidth}")
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ConfigurationError(f"filter dt must be > 0 s; got {self.dt}")
         if int(self.order) != self.order or self.order < 1:
             raise ConfigurationError(f"filter order must be an integer ≥ 1; got {self.order}")
+        object.__setattr__(self, "order", int(self.order))
 
     @property
     def pole(self) -> float:

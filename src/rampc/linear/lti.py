@@ -422,7 +422,10 @@ def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
     A = as_matrix("A", A)
     n = A.shape[0]
     b = as_vector("b", b, n).reshape(n, 1)
-    poles = np.asarray(poles, dtype=complex).ravel()
+    pa = np.asarray(poles)
+    if pa.dtype.kind not in "fiuc":
+        raise ConfigurationError(f"place_poles: poles must be numbers (real or complex); got {pa.dtype} values")
+    poles = pa.astype(complex).ravel()
     if poles.size != n:
         raise ConfigurationError(f"place_poles needs {n} poles; got {poles.size}")
     Mc = controllability_matrix(A, b)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from rampc.errors import DesignConditionError
+from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, spectral_radius
 
 
@@ -99,6 +99,8 @@ def l1_norm(
     DesignConditionError
         If ``A`` is not Schur stable (spectral radius reported).
     """
+    if not isinstance(sys, StateSpace):
+        raise ConfigurationError(f"l1_norm takes a StateSpace; got {type(sys).__name__}")
     A, B, C, D = sys.A, sys.B, sys.C, sys.D
     n = A.shape[0]
     per_out = np.abs(D).sum(axis=1)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rampc._blas import one_blas_thread
+from rampc._inputs import real_number
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, exact_key, spectral_radius
 from rampc.sets.zonotope import Zonotope
@@ -365,6 +366,9 @@ def mrpi_outer(
     SetComputationError
         ε not reached within ``max_terms`` (the message says how far it got).
     """
+    epsilon = real_number(epsilon, "mrpi epsilon")
+    if not isinstance(W, Zonotope):
+        raise ConfigurationError(f"mrpi_outer: W must be a Zonotope; got {type(W).__name__}")
     A = as_matrix("A_K", A_K)
     if A.shape[0] != A.shape[1] or A.shape[0] != W.dim:
         raise ConfigurationError(f"A_K must be {W.dim}×{W.dim} to match W; got {A.shape}")

@@ -27,12 +27,23 @@ class SupportSet(Protocol):
 
 
 def _directions(d: ArrayLike, dim: int) -> tuple[Array, bool]:
-    D = np.asarray(d, dtype=float)
+    D = real_array(d, "support direction")
     single = D.ndim == 1
     D = np.atleast_2d(D)
-    if D.shape[1] != dim:
+    if D.ndim != 2 or D.shape[1] != dim:
         raise ConfigurationError(f"support direction must have {dim} entries; got shape {np.shape(d)}")
+    if not np.isfinite(D).all():
+        bad = D[~np.isfinite(D).all(axis=1)][:3].tolist()
+        raise ConfigurationError(f"support directions must be finite; got {bad}")
     return D, single
+
+
+def _check_set(what: str, S: object, dim: int) -> None:
+    """Refuse an argument that is not a set of dimension ``dim`` (anything with ``dim`` and ``support``)."""
+    if not (hasattr(S, "support") and isinstance(getattr(S, "dim", None), int)):
+        raise ConfigurationError(f"{what} takes a set (Zonotope, HPolytope or VPolytope); got {type(S).__name__}")
+    if S.dim != dim:  # type: ignore[attr-defined]
+        raise ConfigurationError(f"{what}: the sets live in R^{dim} and R^{S.dim}")  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)
@@ -95,6 +106,9 @@ class HPolytope:
             res = linprog(-di, A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
             if res.status == 2:
                 raise SetComputationError("support function of an empty H-polytope")
+            if res.status not in (0, 3):  # (e.g. a direction of 1e300: HiGHS cannot scale it)
+                raise SetComputationError(f"support function in direction {i}: the LP failed ({res.message}); "
+                                          "scale the direction (h(λd) = λ h(d))")
             out[i] = np.inf if res.status == 3 else -res.fun
         return float(out[0]) if single else out
 
@@ -126,12 +140,14 @@ class HPolytope:
 
     def contains(self, other: SupportSet, tol: float = 1e-9) -> bool:
         """``other ⊆ self``, exact through the support of ``other`` on every facet normal of ``self``."""
+        _check_set("contains", other, self.dim)
         F, g = self._finite()
         h = np.atleast_1d(other.support(F))
         return bool(np.all(h <= g + tol))
 
     def pontryagin_difference(self, S: SupportSet, names: list[str] | None = None) -> HPolytope:
         """``P ⊖ S = {x : x ⊕ S ⊆ P}``, exact; refuses an empty result naming the constraint."""
+        _check_set("pontryagin_difference", S, self.dim)
         h = np.atleast_1d(S.support(self.F))
         g_new = self.g - h
         out = HPolytope(self.F, g_new)

@@ -106,8 +106,8 @@ class Zonotope:
 
     def linear_map(self, M: ArrayLike) -> Zonotope:
         """The image ``M Z`` (a zonotope)."""
-        M2 = np.atleast_2d(np.asarray(M, dtype=float))
-        if M2.shape[1] != self.dim:
+        M2 = np.atleast_2d(real_array(M, "linear map M"))
+        if M2.ndim != 2 or M2.shape[1] != self.dim:
             raise ConfigurationError(f"linear map needs {self.dim} columns; got {M2.shape}")
         return Zonotope(M2 @ self.c, M2 @ self.G)
 
@@ -132,6 +132,8 @@ class Zonotope:
 
     def minkowski_sum(self, other: Zonotope) -> Zonotope:
         """``Z ⊕ other`` (the generators side by side)."""
+        if not isinstance(other, Zonotope):
+            raise ConfigurationError(f"Zonotope.minkowski_sum takes a Zonotope; got {type(other).__name__}")
         if other.dim != self.dim:
             raise ConfigurationError(f"Minkowski sum of sets in R^{self.dim} and R^{other.dim}")
         return Zonotope(self.c + other.c, np.hstack([self.G, other.G]))
