@@ -74,8 +74,11 @@ def real_array(value: Any, what: str, *, copy: bool = False) -> np.ndarray:
                                  f"{type(first).__name__ if first is not None else 'objects'}") from None
     name = {"c": "complex", "b": "boolean", "U": "text", "S": "bytes", "M": "datetime", "m": "timedelta",
             "V": "structured"}.get(k, str(a.dtype))
-    raise ConfigurationError(f"{what} must be real numbers; got {name} values ({_kind(value)}); convert them "
-                             "explicitly (a complex state has no meaning to the controller)")
+    hint = {"c": "pass the real part if that is what you mean (np.real(v)); a complex value has no meaning here",
+            "b": "pass 0.0 and 1.0 if that is what you mean (v.astype(float))",
+            "U": "parse the text first (np.asarray(v, dtype=float))",
+            "S": "parse the bytes first"}.get(k, "convert them to float64 first")
+    raise ConfigurationError(f"{what} must be real numbers; got {name} values ({_kind(value)}); {hint}")
 
 
 def real_number(value: Any, what: str) -> float:
