@@ -57,10 +57,14 @@ def history_table(runs: list[dict]) -> str:
     head = "| results commit | code measured | " + " | ".join(
         f"{s} ({b[1]})" for s, b in zip(short, bm.TARGETS, strict=True)) + " | targets met |"
     lines = [head, "|" + "---|" * (len(short) + 3)]
-    met_all = 0
+    met_all = both = 0
+    p99: list[float] = []
     for run in runs:
+        checked = bm.targets(run["results"])
+        p99 += [checked[i][2] for i in (1, 3) if checked[i][2] is not None]  # the N = 20 p99s
+        both += bool(checked[1][3] and checked[3][3])
         cells, n_met, n = [], 0, 0
-        for _what, _b, v, met in bm.targets(run["results"]):
+        for _what, _b, v, met in checked:
             if v is None:
                 cells.append("–")
                 continue
@@ -70,12 +74,9 @@ def history_table(runs: list[dict]) -> str:
             cells.append(txt if met else f"**{txt}**")
         met_all += n_met == n
         lines.append(f"| {run['commit']} | {run['code']} | " + " | ".join(cells) + f" | {n_met} of {n} |")
-    p99 = [[t[2] for t in bm.targets(run["results"])][i] for run in runs for i in (1, 3)]
-    both = sum(1 for run in runs if all(t[3] for t in (bm.targets(run["results"])[1], bm.targets(run["results"])[3])))
     lines.append("")
     lines.append(f"{len(runs)} committed runs; every target met in {met_all}; both N = 20 p99s within 0.2 ms in "
-                 f"{both} (p99 from {min(v for v in p99 if v is not None):.3f} to "
-                 f"{max(v for v in p99 if v is not None):.3f} ms). Bold: missed.")
+                 f"{both} (p99 from {min(p99):.3f} to {max(p99):.3f} ms). Bold: missed.")
     return "\n".join(lines)
 
 

@@ -432,7 +432,7 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                                  "rampc_full_step_with_constant_work": stats(
                                      [t if c is not None else None for t, c in zip(t_loop, t_const, strict=True)],
                                      skip_none=True),
-                                 "constant_work": stats(loop["t_constant"], skip_none=True),
+                                 "constant_work": stats(t_const, skip_none=True),
                                  "constant_work_turns": loop["constant_turns"]},
                  "replay": {r: stats(times[r]) for r in ROUTES},
                  "replay_tight": {r: stats(times_t[r]) for r in ROUTES},
@@ -626,7 +626,7 @@ def readme_table(results: dict) -> str:
                      + " and ".join(f"{g['per_s_over_20us']:.0f} times a second {w} the run ({g['share_of_time']:.1%} "
                                     f"of the time; over 100 µs {g['per_s_over_100us']:.0f} times, the longest "
                                     f"{g['max_us']:.0f} µs)" for w, g in gaps)
-                     + ": a step of 0.03 ms is stopped with a probability of about that rate × its length.")
+                     + ": a step is stopped with a probability of about that rate × its length.")
     lines.append("")
     lines.append(f"ℓ1 update: {m['l1_step_us_floats']:.2f} µs per axis "
                  f"({m['l1_step_us_ndarray']:.2f} µs through `step(ndarray)`). Default tube construction (mRPI + "

@@ -81,6 +81,11 @@ def real_array(value: Any, what: str, *, copy: bool = False) -> np.ndarray:
     raise ConfigurationError(f"{what} must be real numbers; got {name} values ({_kind(value)}); {hint}")
 
 
+def is_real_number(value: Any) -> bool:
+    """Whether ``value`` is a real number: an int, a float or a numpy integer or floating scalar (not a bool)."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
 def real_number(value: Any, what: str) -> float:
     """``value`` as a Python float: a real number (int, float, a numpy scalar or 0-d array; not bool, complex or
     text). Raises :class:`~rampc.ConfigurationError` naming ``what``."""
@@ -88,8 +93,6 @@ def real_number(value: Any, what: str) -> float:
         return value
     if isinstance(value, bool | np.bool_) or isinstance(value, str | bytes) or np.ma.isMaskedArray(value):
         raise ConfigurationError(f"{what} must be a real number; got {value!r}")
-    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu":
-        return float(value)
-    if isinstance(value, int | float | np.integer | np.floating):
+    if is_real_number(value) or (isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu"):
         return float(value)
     raise ConfigurationError(f"{what} must be a real number; got {_kind(value)} {value!r:.60}")

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from rampc._inputs import real_array
+from rampc._inputs import _F8, real_array
 
 _numba: Any
 try:  # pragma: no cover - which branch runs depends on the environment
@@ -57,7 +57,6 @@ def _jit(f: Callable[..., Any]) -> Callable[..., Any]:
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)
 
 
-_F8 = np.dtype(np.float64)
 
 
 def as_kernel_array(v: Any, what: str = "input") -> Any:
@@ -66,7 +65,7 @@ def as_kernel_array(v: Any, what: str = "input") -> Any:
     would be compiled again (tens of seconds for a control step) at the call that passes it. Anything but real
     numbers (complex, boolean, text, masked, ``None``) is refused with a ConfigurationError naming ``what``
     (:func:`rampc._inputs.real_array`)."""
-    if type(v) is np.ndarray and v.dtype is _F8:
+    if type(v) is np.ndarray and v.dtype is _F8:  # (real_array's first test, inline: the obstacles' per-step call)
         f = v.flags
         if f.c_contiguous and f.writeable:
             return v

@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from rampc._inputs import is_real_number
 from rampc.errors import ConfigurationError
 
 T = TypeVar("T")
@@ -60,7 +61,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             raise ConfigurationError(f"{where} must have {len(args)} entries; got {len(value)}: {value!r}")
         return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if tp is float:
-        if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
+        if not is_real_number(value):
             raise ConfigurationError(f"{where} must be a number; got {value!r}")
         if value != value or value in (float("inf"), float("-inf")):
             raise ConfigurationError(f"{where} must be a finite number; got {value!r}")

@@ -11,14 +11,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
-from rampc._inputs import real_array, real_number
+from rampc._inputs import _F8, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
 from rampc.linear.filters import LowPassFilter, validate_filter
 from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spectral_radius
 from rampc.linear.norms import L1NormResult, l1_norm
 
-_F8 = np.dtype(np.float64)
 _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
 
 

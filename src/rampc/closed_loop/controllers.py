@@ -214,8 +214,7 @@ class ComposedController:
         if "x" not in self.axes or "y" not in self.axes:
             raise ConfigurationError(f"a cylinder needs axes named 'x' and 'y'; this controller has {self.axes}")
         if vehicle_radius is not None:
-            obstacle = Cylinder(obstacle.center_m, obstacle.radius_m,
-                                real_number(vehicle_radius, "add_obstacle: vehicle_radius"))
+            obstacle = Cylinder(obstacle.center_m, obstacle.radius_m, vehicle_radius)  # (its checks: a real ≥ 0)
         self._cylinders.append(obstacle)
         self._rebuild_generator()
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc import _kernel as _k
-from rampc._inputs import real_array, real_number
+from rampc.config import check_field_types
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -41,14 +41,10 @@ class Cylinder:
     vehicle_radius_m: float = 0.0
 
     def __post_init__(self) -> None:
-        c = tuple(real_array(self.center_m, "Cylinder.center_m").ravel().tolist())
-        if len(c) != 2 or not all(np.isfinite(c)):
-            raise ConfigurationError(f"Cylinder.center_m must be 2 finite numbers (x, y) [m]; got {self.center_m}")
-        r = real_number(self.radius_m, "Cylinder.radius_m")
-        if not (np.isfinite(r) and r > 0):
+        check_field_types(self, "Cylinder")  # center_m two finite numbers, the radii finite numbers
+        if not self.radius_m > 0:
             raise ConfigurationError(f"Cylinder.radius_m must be a finite number > 0; got {self.radius_m}")
-        if not (np.isfinite(real_number(self.vehicle_radius_m, "Cylinder.vehicle_radius_m"))
-                and self.vehicle_radius_m >= 0):
+        if not self.vehicle_radius_m >= 0:
             raise ConfigurationError(f"Cylinder.vehicle_radius_m must be a finite number ≥ 0; got "
                                      f"{self.vehicle_radius_m}")
 

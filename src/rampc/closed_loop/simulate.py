@@ -169,6 +169,12 @@ class SimulationResult:
                    position_columns=None if pc is None else tuple(pc), **kw)
 
 
+def _require_controller(controller: object, who: str) -> None:
+    if not isinstance(controller, ComposedController):
+        raise ConfigurationError(f"{who}: controller must be a rampc ComposedController (a design's .build()); got "
+                                 f"{type(controller).__name__}")
+
+
 class Recorder:
     """Collects the steps of a closed loop, whoever runs it, into a :class:`SimulationResult`.
 
@@ -193,9 +199,7 @@ class Recorder:
 
     def __init__(self, controller: ComposedController, task: str = "", *, obstacle: Cylinder | None = None,
                  X_bounds: tuple[Array, Array] | None = None, keep_plans_at_s: tuple[float, ...] = ()) -> None:
-        if not isinstance(controller, ComposedController):
-            raise ConfigurationError(f"Recorder/simulate: controller must be a rampc ComposedController (a design's "
-                                     f".build()); got {type(controller).__name__}")
+        _require_controller(controller, "Recorder")
         if obstacle is not None and not isinstance(obstacle, Cylinder):
             raise ConfigurationError(f"Recorder/simulate: obstacle must be a Cylinder or None; got "
                                      f"{type(obstacle).__name__}")
@@ -360,9 +364,7 @@ def simulate(
     RateMismatchError
         The plant's sample time differs from the controller's.
     """
-    if not isinstance(controller, ComposedController):
-        raise ConfigurationError(f"simulate: controller must be a rampc ComposedController (a design's .build()); "
-                                 f"got {type(controller).__name__}")
+    _require_controller(controller, "simulate")
     if not (callable(getattr(plant, "reset", None)) and callable(getattr(plant, "step", None))):
         raise ConfigurationError(f"simulate: plant must have reset(state, rng) and step(command) (the "
                                  f"rampc.plants.Plant protocol); got {type(plant).__name__}")

@@ -4,19 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from rampc._inputs import is_real_number
 from rampc.errors import ConfigurationError
 
 
 def _positive(where: str, **values: float) -> None:
     for k, v in values.items():
         name = f"{where}.{k}" if where else k
-        if not (_is_real(v) and np.isfinite(v) and v > 0):
+        if not (is_real_number(v) and np.isfinite(v) and v > 0):
             raise ConfigurationError(f"{name} must be a finite number > 0; got {v!r}")
-
-
-def _is_real(v: object) -> bool:
-    """A real number: int, float or a numpy real scalar (not bool, complex, text or a sequence)."""
-    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
 
 
 def _allow_large() -> bool:
@@ -27,7 +23,7 @@ def _allow_large() -> bool:
 
 def _at_most(name: str, value: float, limit: float, what: str) -> None:
     """Refuse a value that sizes memory or time beyond ``limit`` (``--allow-large`` lifts it)."""
-    if not _is_real(value):
+    if not is_real_number(value):
         raise ConfigurationError(f"{name} must be a number; got {value!r}")
     if value > limit and not _allow_large():
         raise ConfigurationError(f"{name} = {value} is above the limit {limit} ({what}); lower it, or pass "

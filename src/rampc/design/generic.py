@@ -362,19 +362,17 @@ class MPCDesign:
         nx, nu = Q.shape[0], R.shape[0]
         if Q.shape != (nx, nx) or R.shape != (nu, nu):
             raise ConfigurationError(f"MPCDesign: Q must be square (nx, nx) and R (nu, nu); got {Q.shape}, {R.shape}")
+        b = {}
         for nm, v, n in (("x_min", self.x_min, nx), ("x_max", self.x_max, nx), ("u_min", self.u_min, nu),
                          ("u_max", self.u_max, nu)):
-            a = real_array(v, f"MPCDesign.{nm}").ravel()
+            b[nm] = a = real_array(v, f"MPCDesign.{nm}").ravel()
             if a.size != n or np.isnan(a).any():
                 raise ConfigurationError(f"MPCDesign.{nm} must have {n} non-NaN entries; got {a.tolist()}")
-        lo, hi = np.asarray(self.x_min, float).ravel(), np.asarray(self.x_max, float).ravel()
-        if not np.all(lo < hi):
-            i = int(np.flatnonzero(~(lo < hi))[0])
-            raise ConfigurationError(f"MPCDesign: x_min[{i}] = {lo[i]} must be < x_max[{i}] = {hi[i]}")
-        ulo, uhi = np.asarray(self.u_min, float).ravel(), np.asarray(self.u_max, float).ravel()
-        if not np.all(ulo < uhi):
-            i = int(np.flatnonzero(~(ulo < uhi))[0])
-            raise ConfigurationError(f"MPCDesign: u_min[{i}] = {ulo[i]} must be < u_max[{i}] = {uhi[i]}")
+        for lo_nm, hi_nm in (("x_min", "x_max"), ("u_min", "u_max")):
+            lo, hi = b[lo_nm], b[hi_nm]
+            if not np.all(lo < hi):
+                i = int(np.flatnonzero(~(lo < hi))[0])
+                raise ConfigurationError(f"MPCDesign: {lo_nm}[{i}] = {lo[i]} must be < {hi_nm}[{i}] = {hi[i]}")
         _positive("MPCDesign", ancillary_frequency_rad_s=self.ancillary_frequency_rad_s,
                   mrpi_epsilon=self.mrpi_epsilon)
         if not (0 < self.ancillary_damping <= 1):

@@ -375,13 +375,14 @@ def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array,
     # a wrong P without a word once Q and R span ≈ 100 decades), and the closed loop A − B K Schur stable
     APA = A.T @ P @ A
     res = float(np.max(np.abs(APA - P - A.T @ P @ B @ K + Q), initial=0.0))
-    scale = float(np.max(np.abs(Q), initial=0.0) + np.max(np.abs(APA), initial=0.0) + np.max(np.abs(P), initial=0.0))
+    scale = max(float(np.max(np.abs(Q), initial=0.0) + np.max(np.abs(APA), initial=0.0)
+                      + np.max(np.abs(P), initial=0.0)), np.finfo(float).tiny)
     rho = spectral_radius(A - B @ K)
-    if not (np.isfinite(res) and res <= DARE_RESIDUAL_TOL * max(scale, np.finfo(float).tiny)):
+    if not (np.isfinite(res) and res <= DARE_RESIDUAL_TOL * scale):
         qr = np.linalg.eigvalsh(0.5 * (Q + Q.T)).max() / np.linalg.eigvalsh(0.5 * (R + R.T)).min()
         raise DesignConditionError(
             f"the discrete Riccati equation's solution is not accurate: relative residual "
-            f"{res / max(scale, 1e-300):.2e} (tolerance {DARE_RESIDUAL_TOL:.0e}); the weights' ratio λmax(Q)/λmin(R) "
+            f"{res / scale:.2e} (tolerance {DARE_RESIDUAL_TOL:.0e}); the weights' ratio λmax(Q)/λmin(R) "
             f"is {qr:.3g}: rescale Q and R to within ≈ 1e12 of each other"
         )
     if not rho < 1.0:

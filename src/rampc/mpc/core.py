@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
-from rampc._inputs import real_array
+from rampc._inputs import _F8, real_array
 from rampc.errors import (
     ConfigurationError,
     EmptyTightenedSetError,
@@ -57,7 +57,6 @@ from rampc.sets.zonotope import Zonotope
 _EMPTY_I = np.zeros(0, dtype=np.int64)  # a cold start's active set
 _NO_HP = np.zeros((0, 0))  # the kernel's half-plane arguments when there are none
 _NO_B = np.zeros(0)
-_F8 = np.dtype(np.float64)
 _OPTIMAL = SolveStatus.OPTIMAL
 # the largest Gram table of the half-plane rows packed (entries: (N+1)² nx²; 16 MB), LinearMPC._gram_table
 _GRAM_TABLE_LIMIT = 2_000_000
@@ -304,6 +303,14 @@ def _check_size(N: int, nx: int, nu: int) -> None:
             f"≈ {n_max}, or a longer sample time")
 
 
+def require_set_type(name: str, v: object, cls: type) -> None:
+    """Refuse a set argument (``W``, ``Z``, ``state_constraints``) that is neither None nor a ``cls``."""
+    if v is not None and not isinstance(v, cls):
+        raise ConfigurationError(f"{name} must be a rampc.sets.{cls.__name__}"
+                                 + (" (e.g. HPolytope.box(lo, hi))" if cls is HPolytope else "")
+                                 + f"; got {type(v).__name__}")
+
+
 def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Array:
     out = np.full(n, default) if v is None else real_array(v, name, copy=True).ravel()
     if out.size != n:
@@ -452,8 +459,7 @@ class LinearMPC:
         self.Z = Z
         if self.tube and Z is None:
             raise ConfigurationError("the tube MPC needs the invariant set Z")
-        if Z is not None and not isinstance(Z, Zonotope):
-            raise ConfigurationError(f"Z must be a rampc.sets.Zonotope; got {type(Z).__name__}")
+        require_set_type("Z", Z, Zonotope)
         if Z is not None and Z.dim != nx:
             raise ConfigurationError(f"Z must live in R^{nx}; got R^{Z.dim}")
 
@@ -464,9 +470,7 @@ class LinearMPC:
             i = int(np.flatnonzero(lo > hi)[0])
             raise ConfigurationError(f"U is empty: input_lower[{i}] = {lo[i]} > input_upper[{i}] = {hi[i]}")
         self.input_lower, self.input_upper = lo, hi
-        if state_constraints is not None and not isinstance(state_constraints, HPolytope):
-            raise ConfigurationError(f"state_constraints must be a rampc.sets.HPolytope (e.g. HPolytope.box(lo, hi)); "
-                                     f"got {type(state_constraints).__name__}")
+        require_set_type("state_constraints", state_constraints, HPolytope)
         X = state_constraints if state_constraints is not None else HPolytope(np.zeros((0, nx)), np.zeros(0))
         if X.dim != nx:
             raise ConfigurationError(f"state constraints must live in R^{nx}; got R^{X.dim}")

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, dlqr, exact_key
-from rampc.mpc.core import LinearMPC, _bound_vector
+from rampc.mpc.core import LinearMPC, _bound_vector, require_set_type
 from rampc.mpc.qp import PRIMAL_TOL
 from rampc.sets.mrpi import MRPIResult, mrpi_outer, support_by_pattern
 from rampc.sets.polytope import HPolytope
@@ -326,8 +326,7 @@ class TubeMPC(LinearMPC):
         margin = check_tube_margin(tube_margin)
         for name, v, cls in (("W", W, Zonotope), ("Z", Z, Zonotope),
                              ("state_constraints", kwargs.get("state_constraints"), HPolytope)):
-            if v is not None and not isinstance(v, cls):
-                raise ConfigurationError(f"{name} must be a rampc.sets.{cls.__name__}; got {type(v).__name__}")
+            require_set_type(name, v, cls)  # (before the mRPI set and κ read them)
         self.mrpi: MRPIResult | None = None
         nan = math.nan
         if Z is None:
