@@ -7,7 +7,8 @@ reuses that one object over a sequence of problems that mixes feasible and infea
 ``reset()`` — the way a closed loop uses it. Every status and every optimal u, x_0, plan and cost is
 compared with cvxpy's non-condensed formulation (``tests/cvxpy_reference.py``).
 
-Default suite: 25 objects × 400 problems = 10⁴ QPs; ``-m slow``: 10⁵.
+Default suite: 25 objects × 400 problems = 10⁴ QPs compared; ``-m slow``: 10⁵. A problem on which the reference
+is undecided (Clarabel inaccurate or failed) is not counted, and the sequence draws one more in its place.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from rampc.errors import (
 from rampc.sets import HPolytope, Zonotope
 
 TOL = 1e-6
+MAX_MODEL_DRAWS = 20
 
 
 def _random_model(rng: np.random.Generator, nx: int, nu: int, unstable: bool):
@@ -149,15 +151,22 @@ def _check_sequence(seed: int, kind: str, nx: int, nu: int, N: int, unstable: bo
     rng = np.random.default_rng(seed)
     if kind == "tube":
         nx = 2
-    try:
-        mpc = _build(rng, kind, nx, nu, N, unstable, capacity, terminal)
-    except (SetComputationError, DesignConditionError):
-        return {}  # no tube for this random model: nothing to compare
+    for _ in range(MAX_MODEL_DRAWS):
+        try:
+            mpc = _build(rng, kind, nx, nu, N, unstable, capacity, terminal)
+            break
+        except (SetComputationError, DesignConditionError):
+            continue  # no tube (or no LQR) for this random model: draw another one
+    else:
+        raise AssertionError(f"seed {seed} {kind}: no model of {MAX_MODEL_DRAWS} draws had a tube")
     cvx = CvxpyMPC(mpc, solver="CLARABEL")
     mismatches: list[str] = []
     counts = {"optimal": 0, "infeasible": 0, "undecided": 0}
     phase = rng.uniform(0, 2 * np.pi)
-    for j in range(n_problems):
+    j = -1
+    while counts["optimal"] + counts["infeasible"] < n_problems:  # n_problems compared; undecided ones don't count
+        j += 1
+        assert j < 2 * n_problems, f"seed {seed} {kind}: the reference was undecided on {counts['undecided']} problems"
         if rng.random() < 0.05:
             mpc.reset()
         t = 0.1 * (j + np.arange(mpc.N + 1)) + phase
