@@ -204,6 +204,59 @@ def test_construction_refuses_what_it_cannot_build_with_a_typed_error() -> None:
     np.testing.assert_allclose(K, dlqr(A, B, np.diag([10.0, 1.0]) * 1e12, np.eye(1))[0], rtol=1e-6)
 
 
+_ODD = {"text": "abc", "None": None, "nan": np.nan, "inf": np.inf, "negative": -5, "zero": 0, "fraction": 2.5,
+        "bool": True, "complex": 1 + 1j, "list": [1, 2], "dict": {}, "array": np.ones(3), "huge": 1e300}
+# each option keyword and the odd values it must refuse (the others are valid there: None is "every row" for
+# screening_capacity, "no reduction" for max_generators; inf/huge generators are "no reduction" too)
+_REFUSE = {
+    "screening_capacity": set(_ODD) - {"None"},
+    "recovery_penalty": set(_ODD) - {"fraction"},
+    "terminal_lambda": set(_ODD),
+    "on_failure": set(_ODD),
+    "solver": set(_ODD),
+    "terminal_set": set(_ODD),
+    "constraint_names": set(_ODD) - {"None"},
+    "max_generators": set(_ODD) - {"None"},
+}
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_option_keywords_refuse_what_they_cannot_take(kind) -> None:
+    """Found by a fuzz of the constructors' keywords (/work/notes/fuzz_kwargs.py): 53 untyped errors before
+    (``int("abc")``'s ValueError, ``float(None)``'s TypeError, an array's ambiguous truth value in ``on_failure
+    not in (…)``, ``range()`` on a float ``max_generators``), and ``screening_capacity`` 0, −5 or 2.5, a bool
+    ``recovery_penalty`` and a text ``constraint_names`` were accepted (clamped, truncated or read letter by
+    letter)."""
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    base = dict(state_constraints=HPolytope.box([-2.0, -1.5], [2.0, 1.5]), input_lower=[-2.0], input_upper=[2.0])
+    if kind == "tube":
+        base["W"] = Zonotope.box([0.002, 0.01])
+    cls = TubeMPC if kind == "tube" else NominalMPC
+    for key, refused in _REFUSE.items():
+        if key == "max_generators" and kind == "nominal":
+            continue
+        for name in refused:
+            extra = {"on_failure": "recover"} if key == "recovery_penalty" else {}
+            with pytest.raises(ConfigurationError, match=key.replace("_", "[_ ]") if key != "solver" else "solver"):
+                cls(A, B, np.eye(2), np.eye(1), 5, **(base | extra | {key: _ODD[name]}))
+    with pytest.raises(ConfigurationError, match="2 names for 4"):
+        cls(A, B, np.eye(2), np.eye(1), 5, **base, constraint_names=["a", "b"])
+    names = ["p ≤ 2", "v ≤ 1.5", "p ≥ −2", "v ≥ −1.5"]
+    ok = cls(A, B, np.eye(2), np.eye(1), 5, **base, constraint_names=names, screening_capacity=np.int64(3),
+             recovery_penalty=np.float32(100.0), terminal_lambda=np.float64(0.9))
+    assert ok.qp._cap == 3 and ok.recovery_penalty == 100.0
+
+
+@pytest.mark.parametrize("kw", [dict(F=[[1j, 0.0]]), dict(F=[[True, False]]), dict(h=["1"]), dict(names="ab"),
+                                dict(names=(1,)), dict(tighten="yes"), dict(G=np.ones((1, 1, 1)))])
+def test_stage_constraints_refuse_what_they_cannot_take(kw) -> None:
+    from rampc.mpc.core import StageConstraints
+
+    args = dict(F=[[1.0, 0.0]], G=[[0.0]], h=[1.0]) | kw
+    with pytest.raises(ConfigurationError, match="StageConstraints"):
+        StageConstraints(**args)
+
+
 @pytest.mark.parametrize("build", [lambda: Zonotope.box([0.1 + 1j]), lambda: Zonotope.box(["a"]),
                                    lambda: HPolytope.box(["a"], [1.0]), lambda: HPolytope.box([0j], [1.0]),
                                    lambda: HPolytope.box(None, None), lambda: Zonotope(np.zeros(2), np.eye(2) > 0),
@@ -360,6 +413,45 @@ def test_fault_matrix_typed_error_or_recorded_fallback_then_exact(kind, policy) 
         expect = (quad_mpc(kind).solve(ref2[0], ref2, halfplanes=hp, warm_start=False) if failed_solve
                   else twin.solve(ref2[0], ref2, halfplanes=hp))
         _same(after, expect)
+
+
+@pytest.mark.parametrize("policy", ["raise", "hold", "ancillary"])
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_fault_matrix_iteration_limit_then_exact(kind, policy) -> None:
+    """The iteration limit, the fault the host cannot pass in: DAQP stopped after 2 iterations (the active-set
+    updates off) is a typed error or a recorded fallback with status ITERATION_LIMIT, never a plan; with the
+    limit restored the object answers as a fresh object's cold solve, bit for bit."""
+    N = quad_mpc(kind).N
+    # at the edge of the arena: DAQP needs 18 (tube, with half-planes) or 13 (nominal) iterations from a cold start
+    ref = circle_window(0, N, radius=1.5, speed=2.5) if kind == "tube" else circle_window(0, N, radius=2.0, speed=3.0)
+    hp = obstacle_halfplanes(ref, radius=0.9) if kind == "tube" else None
+    x = ref[0]
+    mpc = quad_mpc(kind, on_failure=policy)
+    mpc.backend.set_active_set_updates(0)
+    easy = circle_window(0, N)
+    mpc.solve(easy[0], easy)  # a plan to hold
+    mpc.backend.set_iteration_limit(2)
+    try:
+        sol = mpc.solve(x, ref, halfplanes=hp, warm_start=False)
+        assert policy != "raise" and sol.fallback == policy and sol.status is SolveStatus.ITERATION_LIMIT
+        assert sol.fallbacks_total == 1 and np.isfinite(sol.u).all()
+    except MPCSolveError as e:
+        assert policy == "raise" and e.status is SolveStatus.ITERATION_LIMIT
+    mpc.backend.set_iteration_limit(2000)
+    after = mpc.solve(x, ref, halfplanes=hp)
+    fresh = quad_mpc(kind, on_failure=policy)
+    fresh.backend.set_active_set_updates(0)
+    expect = fresh.solve(x, ref, halfplanes=hp, warm_start=False)
+    assert after.ok and after.iterations > 2
+    _same(after, expect)
+
+
+@pytest.mark.parametrize("bad", ["abc", 2.5, None, np.nan, True])
+def test_backend_settings_refuse_what_is_not_an_integer(bad) -> None:
+    backend = quad_mpc("tube").backend
+    for setter in (backend.set_iteration_limit, backend.set_active_set_updates):
+        with pytest.raises(ConfigurationError, match="integer"):
+            setter(bad)
 
 
 def test_every_error_is_a_rampc_error() -> None:

@@ -96,3 +96,23 @@ def real_number(value: Any, what: str) -> float:
     if is_real_number(value) or (isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu"):
         return float(value)
     raise ConfigurationError(f"{what} must be a real number; got {_kind(value)} {value!r:.60}")
+
+
+def integer(value: Any, what: str, *, minimum: int | None = None) -> int:
+    """``value`` as a Python int: an int or a numpy integer (not a bool, and not a float, even a whole one), at
+    least ``minimum`` when given. Raises :class:`~rampc.ConfigurationError` naming ``what``."""
+    if not isinstance(value, int | np.integer) or isinstance(value, bool):
+        raise ConfigurationError(f"{what} must be an integer; got {_kind(value)} {value!r:.60}")
+    if minimum is not None and value < minimum:
+        raise ConfigurationError(f"{what} must be an integer ≥ {minimum}; got {value}")
+    return int(value)
+
+
+def option(value: Any, what: str, options: tuple[str, ...]) -> str:
+    """``value`` when it is one of the strings ``options``; else a :class:`~rampc.ConfigurationError` that lists
+    them (an array or any other object is refused by its type, before any comparison)."""
+    if isinstance(value, str) and value in options:
+        return value
+    valid = ", ".join(repr(o) for o in options)
+    shown = repr(value) if isinstance(value, str) else f"{_kind(value)} {value!r:.60}"
+    raise ConfigurationError(f"{what} must be one of {valid}; got {shown}")

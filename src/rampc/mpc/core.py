@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
-from rampc._inputs import _F8, real_array
+from rampc._inputs import _F8, integer, option, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
     EmptyTightenedSetError,
@@ -95,9 +95,15 @@ class StageConstraints:
     tighten: bool = True
 
     def __post_init__(self) -> None:
-        F = np.atleast_2d(np.asarray(self.F, dtype=float))
-        G = np.atleast_2d(np.asarray(self.G, dtype=float))
-        h = np.asarray(self.h, dtype=float).ravel()
+        F = np.atleast_2d(real_array(self.F, "StageConstraints.F"))
+        G = np.atleast_2d(real_array(self.G, "StageConstraints.G"))
+        h = real_array(self.h, "StageConstraints.h").ravel()
+        if F.ndim != 2 or G.ndim != 2:
+            raise ConfigurationError(f"StageConstraints: F and G must be matrices; got F {F.shape}, G {G.shape}")
+        if not isinstance(self.names, list | tuple) or not all(isinstance(n, str) for n in self.names):
+            raise ConfigurationError(f"StageConstraints.names must be a tuple of strings; got {self.names!r:.60}")
+        if not isinstance(self.tighten, bool | np.bool_):
+            raise ConfigurationError(f"StageConstraints.tighten must be True or False; got {self.tighten!r:.60}")
         if F.shape[0] != h.size or G.shape[0] != h.size:
             raise ConfigurationError(f"StageConstraints: F {F.shape}, G {G.shape} and h ({h.size},) must have as "
                                      "many rows")
@@ -285,6 +291,18 @@ def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
 MAX_QP_BYTES = 4 * 2**30
 
 
+def _constraint_names(names: Any, X: HPolytope) -> list[str]:
+    """The labels of X's rows in messages: ``names`` (a list or tuple of strings, one per row) or the default."""
+    if names is None:
+        return [f"state row {i}: F_{i}ᵀx ≤ {X.g[i]:.4g}" for i in range(X.F.shape[0])]
+    if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+        raise ConfigurationError(f"constraint_names must be a list of strings, one per state constraint row; got "
+                                 f"{type(names).__name__} {names!r:.60}")
+    if len(names) != X.F.shape[0]:
+        raise ConfigurationError(f"constraint_names: {len(names)} names for {X.F.shape[0]} state constraint rows")
+    return list(names)
+
+
 def _check_size(N: int, nx: int, nu: int) -> None:
     """Refuse a horizon whose condensed QP would not fit in memory, before anything is allocated: the QP has
     ``N nu`` (+ ``nx``) variables and, with state and input bounds, ≈ ``2 (N + 1) nx + 2 N nu`` rows; the
@@ -430,20 +448,28 @@ class LinearMPC:
         nu = self.B.shape[1]
         self.Q = as_matrix("Q", Q, (nx, nx))
         self.R = as_matrix("R", R, (nu, nu))
-        if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
-            raise ConfigurationError(f"horizon must be an integer ≥ 1; got {horizon!r}")
-        _check_size(int(horizon), nx, nu)
+        horizon = integer(horizon, "horizon", minimum=1)
+        _check_size(horizon, nx, nu)
         if np.min(np.linalg.eigvalsh(0.5 * (self.R + self.R.T))) <= 0:
             raise ConfigurationError("R must be positive definite")
         if np.min(np.linalg.eigvalsh(0.5 * (self.Q + self.Q.T))) < -1e-12:
             raise ConfigurationError("Q must be positive semidefinite")
-        if on_failure not in ("raise", "hold", "ancillary", "recover"):
-            raise ConfigurationError(
-                f"on_failure must be 'raise', 'hold', 'ancillary' or 'recover'; got {on_failure!r}")
-        if not (np.isfinite(recovery_penalty) and recovery_penalty > 0):
-            raise ConfigurationError(f"recovery_penalty must be a finite number > 0; got {recovery_penalty}")
-        self.recovery_penalty = float(recovery_penalty)
-        if solver != "daqp":
+        on_failure = option(on_failure, "on_failure", ("raise", "hold", "ancillary", "recover"))  # type: ignore[assignment]
+        rho = real_number(recovery_penalty, "recovery_penalty")
+        if not 0 < rho <= VALUE_LIMIT:
+            raise ConfigurationError(f"recovery_penalty must be a number in (0, {VALUE_LIMIT:.0e}]; got {rho}")
+        self.recovery_penalty = rho
+        if screening_capacity is not None:
+            screening_capacity = integer(screening_capacity, "screening_capacity")
+            if screening_capacity != -1 and screening_capacity < 1:
+                raise ConfigurationError(f"screening_capacity must be an integer ≥ 1, -1 (auto) or None (every "
+                                         f"row); got {screening_capacity}")
+        terminal_lambda = real_number(terminal_lambda, "terminal_lambda")
+        if not 0 < terminal_lambda < 1:
+            raise ConfigurationError(f"terminal_lambda must be in (0, 1); got {terminal_lambda}")
+        if not isinstance(terminal_set, TrackingSet):
+            terminal_set = option(terminal_set, "terminal_set", ("none", "tracking", "auto"))  # type: ignore[assignment]
+        if not isinstance(solver, str) or solver != "daqp":
             raise ConfigurationError(
                 f"unknown solver {solver!r}; valid: ['daqp'] (the 'osqp' backend was removed: it was 24–130× slower "
                 "than OSQP used directly; benchmarks/bench_mpc.py compares both)"
@@ -479,7 +505,7 @@ class LinearMPC:
                 f"state constraint offsets must be ±inf or finite with |g| ≤ {VALUE_LIMIT:.0e}; got {X.g.tolist()}"
             )
         self.X = X
-        names = constraint_names or [f"state row {i}: F_{i}ᵀx ≤ {X.g[i]:.4g}" for i in range(X.F.shape[0])]
+        names = _constraint_names(constraint_names, X)
         if self.tube:
             assert Z is not None
             KZ = Z.linear_map(self.K)

@@ -59,6 +59,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from rampc import _kernel as _k
+from rampc._inputs import integer
 from rampc.errors import ConfigurationError, SolveStatus
 from rampc.linear.lti import Array
 
@@ -343,16 +344,17 @@ class VerifiedQP:
     primal_tol, dual_tol, stationarity_tol
         ε_p, ε_d, ε_s of the verification (module docstring).
     screening_capacity
-        rows handed to DAQP in the first screened attempt (``None``: all rows at once).
+        rows handed to DAQP in the first screened attempt, an integer ≥ 1 (at most all rows are used;
+        ``None``: all rows at once).
     screening_rounds
-        screened attempts before all rows are used.
+        screened attempts before all rows are used (an integer ≥ 0).
     active_set_updates
         dual active-set updates of the best candidate (drop the most wrong-sign row, add the most
         violated row) tried before DAQP; each result is verified like any other. 32 by default: in the
         quadrotor's closed loop past the obstacle at N = 50, every step's active set was found within 32 (up to
         16 on a fifth of the steps), each update costing a few tens of µs where DAQP costs milliseconds.
     iter_limit
-        DAQP's iteration limit per call.
+        DAQP's iteration limit per call (an integer ≥ 1).
     static_blocks
         ``(select, dense, factored, staged)``: the structure of the constant rows at once, as
         :meth:`set_static_blocks` takes it (checked the same way), instead of a dense packing first.
@@ -402,7 +404,7 @@ class VerifiedQP:
                 raise ConfigurationError(f"{name} must be in (0, 1); got {v}")
         self.n = n
         self.ms = A_static.shape[0]
-        self.md = int(n_dynamic)
+        self.md = integer(n_dynamic, "n_dynamic", minimum=0)
         self.m = self.ms + self.md
         self._H = 0.5 * (H + H.T)
         self._Rinv = sla.solve_triangular(R, np.eye(n), lower=False)
@@ -418,10 +420,11 @@ class VerifiedQP:
         self.primal_tol, self.dual_tol, self.stationarity_tol = float(primal_tol), float(dual_tol), float(
             stationarity_tol
         )
-        self._cap = self.m if screening_capacity is None else max(1, min(self.m, int(screening_capacity)))
-        self._rounds = max(0, int(screening_rounds))
-        self._updates = max(0, int(active_set_updates))
-        self._iter_limit = int(iter_limit)
+        cap = None if screening_capacity is None else integer(screening_capacity, "screening_capacity", minimum=1)
+        self._cap = self.m if cap is None else min(self.m, cap)
+        self._rounds = integer(screening_rounds, "screening_rounds", minimum=0)
+        self._updates = integer(active_set_updates, "active_set_updates", minimum=0)
+        self._iter_limit = integer(iter_limit, "iter_limit", minimum=1)
         self._eye = np.eye(n)  # DAQP's Hessian in least-distance form
         self._guess: tuple[Index, Index] = (_EMPTY_I, _EMPTY_I)
         self._t1 = np.empty(self.m)
@@ -654,16 +657,12 @@ class VerifiedQP:
     def set_active_set_updates(self, n: int) -> None:
         """The number of dual active-set updates tried before DAQP (≥ 0; 0: straight to DAQP after the previous
         set and its successor)."""
-        if int(n) < 0:
-            raise ConfigurationError(f"active-set updates must be ≥ 0; got {n}")
-        self._updates = int(n)
+        self._updates = integer(n, "active-set updates", minimum=0)
         self._ki[_k.Q_NUPD] = self._updates
 
     def set_iteration_limit(self, n: int) -> None:
         """DAQP's iteration limit per call (≥ 1)."""
-        if int(n) < 1:
-            raise ConfigurationError(f"iteration limit must be ≥ 1; got {n}")
-        self._iter_limit = int(n)
+        self._iter_limit = integer(n, "iteration limit", minimum=1)
 
     # ------------------------------------------------------------------ pieces
     def _normalise_dynamic(self, A_dyn: Array | None) -> Array | None:

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rampc._blas import one_blas_thread
-from rampc._inputs import real_number
+from rampc._inputs import integer, real_number
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, exact_key, spectral_radius
 from rampc.sets.zonotope import Zonotope
@@ -367,6 +367,9 @@ def mrpi_outer(
         ε not reached within ``max_terms`` (the message says how far it got).
     """
     epsilon = real_number(epsilon, "mrpi epsilon")
+    max_terms = integer(max_terms, "mrpi max_terms", minimum=1)
+    if max_generators is not None:
+        max_generators = integer(max_generators, "max_generators", minimum=1)
     if not isinstance(W, Zonotope):
         raise ConfigurationError(f"mrpi_outer: W must be a Zonotope; got {type(W).__name__}")
     A = as_matrix("A_K", A_K)
