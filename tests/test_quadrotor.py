@@ -96,7 +96,7 @@ def test_measurement_noise_and_differentiated_velocity_are_seeded() -> None:
 
 
 def test_plant_refuses_bad_input() -> None:
-    with pytest.raises(ConfigurationError, match="substeps must be ≥ 10"):
+    with pytest.raises(ConfigurationError, match=r"substeps must be in \[10, 100000\]"):
         Quadrotor(QuadrotorParams(), 0.02, 5)
     q = Quadrotor(QuadrotorParams(), 0.02, 10)
     with pytest.raises(NonFiniteInputError):

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._checked import checked
 from rampc._inputs import _F8, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
@@ -49,6 +50,7 @@ def _in_domain(name: str, values: list[float], axis: str, k: int) -> None:
             )
 
 
+@checked(shapes={"A_m": "n n", "b_m": "n"})
 def input_to_state(A_m: Array, b_m: Array, dt: float) -> StateSpace:
     """``H(z) = (zI − A_m)^{-1} b_m`` of (7), all n states as outputs.
 
@@ -75,6 +77,7 @@ def one_minus(C: StateSpace) -> StateSpace:
     return StateSpace(C.A, C.B, -C.C, 1.0 - C.D, C.dt)
 
 
+@checked(shapes={"A_m": "n n", "b_m": "n"})
 def g_transfer(A_m: Array, b_m: Array, C: StateSpace) -> StateSpace:
     """``G(z) = H(z)(1 − C(z))`` of (7).
 
@@ -139,6 +142,7 @@ def _filter_ss(filt: StateSpace | LowPassFilter, dt: float) -> StateSpace:
     return ss
 
 
+@checked()
 def design_quantities(model: AxisModel, k_m: ArrayLike, filt: StateSpace, params: ParameterBox) -> L1Design:
     """Compute ``A_m``, ``k_g``, ``‖G‖ℓ1``, ``λθ``, ``λξ`` (equations (2), (5), (6), (7)).
 
@@ -184,6 +188,7 @@ def design_quantities(model: AxisModel, k_m: ArrayLike, filt: StateSpace, params
     )
 
 
+@checked()
 def bandwidth_scan(
     model: AxisModel,
     k_m: ArrayLike,
@@ -280,6 +285,7 @@ class L1AdaptiveController:
         A_m not Schur, (A, b_m) not controllable, C(z) not admissible, or (6) violated.
     """
 
+    @checked(allow_inf=("input_limits",))
     def __init__(
         self,
         model: AxisModel,

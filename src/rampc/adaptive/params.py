@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._checked import check_fields
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, as_matrix, as_vector, controllability_matrix, is_controllable
 
@@ -39,6 +40,7 @@ class ParameterBox:
     xi_max: float
 
     def __post_init__(self) -> None:
+        check_fields(self)
         tmin = as_vector("theta_min", self.theta_min)
         tmax = as_vector("theta_max", self.theta_max, tmin.size)
         if np.any(tmin > tmax):
@@ -149,6 +151,7 @@ class AxisModel:
     state_names: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
+        check_fields(self)
         A = as_matrix("A", self.A)
         n = A.shape[0]
         if A.shape != (n, n):

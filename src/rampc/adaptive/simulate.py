@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._checked import checked
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.linear.lti import Array, as_vector
 
@@ -67,6 +68,7 @@ class L1LoopResult:
         return float(np.max(np.abs(self.x_hat)))
 
 
+@checked()
 def simulate_l1_paper_plant(
     ctrl: L1AdaptiveController,
     r: ArrayLike,

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rampc._checked import checked
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -44,6 +45,18 @@ class GammaBox:
                 "margin": self.margin, "samples": self.samples}
 
 
+def _check_runs(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, where: str) -> None:
+    """As many state runs as reference runs, at least one, each ``x`` of shape (T+1, n) and its ``r`` (T, m)."""
+    if not x_runs or len(x_runs) != len(r_runs):
+        raise ConfigurationError(f"{where}: need as many state runs as reference runs, at least one; got "
+                                 f"{len(x_runs)} and {len(r_runs)}")
+    n, m = A.shape[0], B.shape[1]
+    for i, (x, r) in enumerate(zip(x_runs, r_runs, strict=True)):
+        if x.ndim != 2 or x.shape[1] != n or x.shape[0] < 2 or r.ndim != 2 or r.shape != (x.shape[0] - 1, m):
+            raise ConfigurationError(f"{where}: run {i} must have x of shape (T+1, {n}) with T ≥ 1 and r of shape "
+                                     f"(T, {m}); got {x.shape} and {r.shape}")
+
+
 def _box(values: Array, margin: float) -> GammaBox:
     if margin < 1.0:
         raise ConfigurationError(f"margin must be ≥ 1; got {margin}")
@@ -61,6 +74,7 @@ def required_samples(components: int, epsilon: float, beta: float) -> int:
     return int(np.ceil(np.log(beta / components) / np.log1p(-epsilon)))
 
 
+@checked()
 def coverage_statement(samples: int, components: int, epsilon: float) -> dict[str, object]:
     """What a max-based box of ``samples`` residuals says about a new residual (the scenario approach).
 
@@ -88,6 +102,9 @@ def coverage_statement(samples: int, components: int, epsilon: float) -> dict[st
         ``samples``, ``components``, ``epsilon``, ``violation_probability_bound`` (c·ε), ``confidence``, a
         ``statement`` and its ``reference``.
     """
+    if not (0 < epsilon < 1 and components >= 1 and samples >= 1):
+        raise ConfigurationError(f"coverage_statement: need samples ≥ 1, components ≥ 1 and 0 < ε < 1; got "
+                                 f"{samples}, {components}, {epsilon}")
     beta = float(min(1.0, components * (1.0 - epsilon) ** samples))
     return {
         "samples": int(samples), "components": int(components), "epsilon": float(epsilon),
@@ -103,6 +120,7 @@ def residuals(x: Array, r: Array, A: Array, B: Array) -> Array:
     return x[1:] - x[:-1] @ A.T - r @ B.T
 
 
+@checked(shapes={"A": "n n", "B": "n m"})
 def residual_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, margin: float) -> GammaBox:
     """The box of the one-step residuals ``γ(k) = x(k+1) − A x(k) − B r(k)`` of (17) over runs.
 
@@ -122,6 +140,7 @@ def residual_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, m
     GammaBox
         The box.
     """
+    _check_runs(x_runs, r_runs, A, B, "residual_box")
     return _box(np.vstack([residuals(x, r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]), margin)
 
 
@@ -139,6 +158,7 @@ def ideal_response(x0: Array, r: Array, A: Array, B: Array) -> Array:
     return out
 
 
+@checked(shapes={"A": "n n", "B": "n m"})
 def deviation_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, margin: float) -> GammaBox:
     """The paper's step method: the box of ``x − x_id`` over runs, ``x_id`` the ideal model (15) from the same start.
 
@@ -158,5 +178,6 @@ def deviation_box(x_runs: list[Array], r_runs: list[Array], A: Array, B: Array, 
     GammaBox
         The box.
     """
+    _check_runs(x_runs, r_runs, A, B, "deviation_box")
     devs = [x - ideal_response(x[0], r, A, B) for x, r in zip(x_runs, r_runs, strict=True)]
     return _box(np.vstack(devs), margin)

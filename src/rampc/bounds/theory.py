@@ -23,12 +23,14 @@ import scipy.linalg as sla
 import scipy.signal as ss
 from numpy.typing import ArrayLike
 
+from rampc._checked import checked
 from rampc.adaptive.controller import L1AdaptiveController, input_to_state
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, as_matrix, controllability_matrix, tf2ss
 from rampc.linear.norms import l1_norm
 
 
+@checked(shapes={"A_m": "n n", "b_m": "n"})
 def h1_coefficient(A_m: Array, b_m: Array) -> Array:
     """``c0`` with ``c0ᵀ (zI − A_m)^{-1} b_m = z^{n−1} / det(zI − A_m)`` (for ``H1`` of Theorem 2).
 
@@ -57,6 +59,7 @@ def h1_coefficient(A_m: Array, b_m: Array) -> Array:
     return np.asarray(np.linalg.solve(Mc.T, m), dtype=float)
 
 
+@checked()
 def h1_transfer(ctrl: L1AdaptiveController) -> tuple[StateSpace, Array]:
     """``H1(z)`` of Theorem 2 (n inputs x̃, 1 output) with ``C η̃ = H1 x̃``, and the ``c0`` used.
 
@@ -192,6 +195,7 @@ class L1BoundsReport:
         return d
 
 
+@checked()
 def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float = 1.0,
                            R: ArrayLike | None = None) -> tuple[float, float]:
     """The bound (12): ``sqrt((e^{w ρ_max} − 1) / (μ λmin(P)))`` with ``P = A_mᵀ P A_m + R + I``.
@@ -220,9 +224,11 @@ def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float
         raise ConfigurationError("R of (12) must be positive definite")
     P = sla.solve_discrete_lyapunov(ctrl.design.A_m.T, Rm + np.eye(n))
     lam = float(np.min(np.linalg.eigvalsh(0.5 * (P + P.T))))
-    return float(np.sqrt(np.expm1(w * ctrl.params.rho_max) / (mu * lam))), lam
+    with np.errstate(over="ignore"):  # w ρ_max beyond ≈ 709: the bound is +inf (no bound), not a warning
+        return float(np.sqrt(np.expm1(w * ctrl.params.rho_max) / (mu * lam))), lam
 
 
+@checked()
 def l1_bounds(
     ctrl: L1AdaptiveController,
     r_max: float,

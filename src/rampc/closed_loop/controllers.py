@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._checked import checked
 from rampc._inputs import real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
@@ -117,6 +118,7 @@ class ComposedController:
         paper's zero initial state of C(z), which the bounds (12)–(16) assume).
     """
 
+    @checked()
     def __init__(
         self,
         name: str,

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rampc import _kernel as _k
+from rampc._checked import checked
 from rampc.config import check_field_types
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
@@ -77,6 +78,7 @@ def _check_columns(where: str, nx: int, ix: int, iy: int) -> None:
         raise ConfigurationError(f"{where}: the positions at ix = {ix}, iy = {iy} need 0 ≤ index < nx = {nx}")
 
 
+@checked()
 def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: int) -> HalfplaneGenerator:
     """The convexification of one or more cylinders: per stage, the tangent half-plane of the cylinder nearest
     (by clearance) to the previous plan's point for that stage (the MPC takes one half-plane per stage).

@@ -20,6 +20,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._checked import checked
 from rampc._inputs import real_array, real_number
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.adaptive.params import AxisModel, ParameterBox
@@ -35,6 +36,7 @@ from rampc.sets.zonotope import Zonotope
 ControllerKind = Literal["rampc", "ampc", "l1_only", "mpc_no_l1"]
 
 
+@checked()
 def discrete_poles(frequency_rad_s: float, damping: float, dt: float) -> Array:
     """The pair ``s = ω(−ζ ± j√(1−ζ²))`` mapped by ``z = e^{s dt}`` (ζ = 1: ``ω·{−1, −1.1}``, distinct poles).
 
@@ -52,15 +54,27 @@ def discrete_poles(frequency_rad_s: float, damping: float, dt: float) -> Array:
     ndarray, shape (2,)
         The discrete poles.
     """
+    _check_pole_args(frequency_rad_s, damping, dt, "discrete_poles")
     root = np.sqrt(max(0.0, 1 - damping**2))
     if root == 0.0:
         return np.exp(frequency_rad_s * np.array([-1.0, -1.1]) * dt)
     return np.exp(frequency_rad_s * np.array([-damping + 1j * root, -damping - 1j * root]) * dt)
 
 
+def _check_pole_args(frequency_rad_s: float, damping: float, dt: float, where: str) -> None:
+    """Poles inside the unit circle need ω > 0, ζ ∈ (0, 1] and dt > 0 (ζ ≤ 0 would place unstable poles)."""
+    if not frequency_rad_s > 0:
+        raise ConfigurationError(f"{where}: frequency_rad_s must be > 0; got {frequency_rad_s}")
+    if not 0 < damping <= 1:
+        raise ConfigurationError(f"{where}: damping must be in (0, 1]; got {damping}")
+    if not dt > 0:
+        raise ConfigurationError(f"{where}: dt must be > 0 s; got {dt}")
+
+
 def axis_poles(frequency_rad_s: float, damping: float, n: int, dt: float) -> Array:
     """The discrete poles placed for an axis of ``n`` states: the pair of :func:`discrete_poles` for two states,
     real poles ``−ω (1, 1.1, …)`` mapped by ``z = e^{s dt}`` for other sizes."""
+    _check_pole_args(frequency_rad_s, damping, dt, "axis_poles")
     if n == 2:
         return discrete_poles(frequency_rad_s, damping, dt)
     return np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt)
@@ -194,6 +208,7 @@ class CommandConstraints:
         object.__setattr__(self, "d", d)
 
 
+@checked()
 def adaptive_share_bound(axis: AxisDesign | L1AdaptiveController, x_min: ArrayLike, x_max: ArrayLike) -> float:
     """The largest adaptive share ``|u_ℓ1 − k_g r|`` the ℓ1 layer of ``axis`` can add at steady reference, for
     states in the box ``[x_min, x_max]``: ``‖C‖ℓ1 · max |θᵀx + ξ|`` over ``(θ, ξ) ∈ Θ × Ξ`` and the box (exact for
@@ -229,6 +244,7 @@ def adaptive_share_bound(axis: AxisDesign | L1AdaptiveController, x_min: ArrayLi
     return float(l1_norm(ctrl.filter).upper * max(up, -down))
 
 
+@checked()
 def command_stage_constraints(cc: CommandConstraints, controllers: Sequence[L1AdaptiveController],
                               x_min: ArrayLike, x_max: ArrayLike) -> tuple[Any, Array]:
     """The MPC's :class:`~rampc.mpc.StageConstraints` of ``cc`` on the stacked ideal models, and the per-axis
@@ -541,6 +557,7 @@ def _block_diag(blocks: Sequence[Array]) -> Array:
     return out
 
 
+@checked(shapes={"A": "n n", "B": "n m"})
 def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: float, damping: float,
                    dt: float) -> Array:
     """The ancillary gain K, block diagonal: per axis, the poles of ``A_a + b_a K_a`` at ``axis_poles`` (the pair
@@ -563,6 +580,10 @@ def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: f
         K (``u = u_0 + K(x − x_0)``).
     """
     K = np.zeros((B.shape[1], A.shape[0]))
+    if any(n < 1 for n in orders) or sum(orders) != A.shape[0] or len(orders) != B.shape[1]:
+        raise ConfigurationError(f"ancillary_gain: orders {list(orders)} must be ≥ 1, sum to the {A.shape[0]} states "
+                                 f"and give one axis per input ({B.shape[1]})")
+    _check_pole_args(frequency_rad_s, damping, dt, "ancillary_gain")
     off = 0
     done: dict[tuple[bytes, ...], Array] = {}  # axes with the same model (a vehicle's x and y): placed once
     for i, n in enumerate(orders):
@@ -576,6 +597,7 @@ def ancillary_gain(A: Array, B: Array, orders: Sequence[int], frequency_rad_s: f
     return K
 
 
+@checked()
 def outer_mpc(kind: str, m: MPCDesign, controllers: Sequence[L1AdaptiveController],
               gamma: ArrayLike | Zonotope | None,
               **overrides: Any) -> Any:

@@ -11,11 +11,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rampc._checked import checked
 from rampc._inputs import real_number
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import StateSpace, spectral_radius
 
+MAX_FILTER_ORDER = 64
+"""The highest order of :class:`LowPassFilter` (sections in series; the paper's filters are first-order)."""
 
+
+@checked()
 def validate_filter(C: StateSpace, tol: float = 1e-9) -> None:
     """Check that C(z) is admissible for the control law (5): SISO, Schur stable, strictly proper, unit DC gain.
 
@@ -72,8 +77,8 @@ class LowPassFilter:
             raise ConfigurationError(f"filter bandwidth must be > 0 rad/s; got {self.bandwidth}")
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ConfigurationError(f"filter dt must be > 0 s; got {self.dt}")
-        if int(self.order) != self.order or self.order < 1:
-            raise ConfigurationError(f"filter order must be an integer ≥ 1; got {self.order}")
+        if int(self.order) != self.order or not 1 <= self.order <= MAX_FILTER_ORDER:
+            raise ConfigurationError(f"filter order must be an integer in [1, {MAX_FILTER_ORDER}]; got {self.order}")
         object.__setattr__(self, "order", int(self.order))
 
     @property

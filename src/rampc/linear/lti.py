@@ -11,6 +11,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from rampc._checked import check_fields, checked
 from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, DesignConditionError
 
@@ -57,6 +58,7 @@ def as_vector(name: str, value: ArrayLike, n: int | None = None) -> Array:
     return arr
 
 
+@checked(shapes={"A": "n n"})
 def spectral_radius(A: ArrayLike) -> float:
     """Largest eigenvalue modulus of a square matrix.
 
@@ -76,6 +78,7 @@ def spectral_radius(A: ArrayLike) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
+@checked(shapes={"A": "n n"})
 def is_schur(A: ArrayLike, margin: float = 0.0) -> bool:
     """Whether every eigenvalue of ``A`` lies strictly inside the circle of radius ``1 − margin``.
 
@@ -91,9 +94,12 @@ def is_schur(A: ArrayLike, margin: float = 0.0) -> bool:
     bool
         True for a Schur-stable ``A`` (with the margin).
     """
+    if not 0 <= margin < 1:
+        raise ConfigurationError(f"is_schur: margin must be in [0, 1); got {margin}")
     return spectral_radius(A) < 1.0 - margin
 
 
+@checked(shapes={"A": "n n", "B": "n ..."})
 def controllability_matrix(A: ArrayLike, B: ArrayLike) -> Array:
     """``[B, AB, …, A^{n−1}B]``.
 
@@ -117,6 +123,7 @@ def controllability_matrix(A: ArrayLike, B: ArrayLike) -> Array:
     return np.hstack(cols)
 
 
+@checked(shapes={"A": "n n", "B": "n ..."})
 def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
     """Whether ``(A, B)`` is controllable: the rank test on ``[B, AB, …, A^{n−1}B]``.
 
@@ -135,6 +142,8 @@ def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
         True when the controllability matrix has rank n.
     """
     Mc = controllability_matrix(A, B)
+    if not 0 <= tol < 1:
+        raise ConfigurationError(f"is_controllable: tol must be in [0, 1); got {tol}")
     s = np.linalg.svd(Mc, compute_uv=False)
     return bool(s.size and s[-1] > tol * max(1.0, s[0])) and np.linalg.matrix_rank(Mc) == np.shape(A)[0]
 
@@ -164,6 +173,7 @@ class StateSpace:
     dt: float = 1.0
 
     def __post_init__(self) -> None:
+        check_fields(self)
         A = as_matrix("A", self.A)
         n = A.shape[0]
         if A.shape != (n, n):
@@ -263,6 +273,7 @@ class StateSpace:
         return xs, ys
 
 
+@checked()
 def tf2ss(num: ArrayLike, den: ArrayLike, dt: float) -> StateSpace:
     """SISO transfer function in powers of ``z`` (highest first) → controllable-canonical state space.
 
@@ -305,6 +316,7 @@ def tf2ss(num: ArrayLike, den: ArrayLike, dt: float) -> StateSpace:
     return StateSpace(A, B, C, D, dt)
 
 
+@checked(shapes={"A_c": "n n", "B_c": "n m"})
 def zoh(A_c: ArrayLike, B_c: ArrayLike, dt: float) -> tuple[Array, Array]:
     """Zero-order-hold discretisation of ``ẋ = A_c x + B_c u`` with sample time ``dt`` [s].
 
@@ -445,6 +457,7 @@ def place_poles(A: ArrayLike, b: ArrayLike, poles: ArrayLike) -> Array:
     return np.asarray(e_n @ np.linalg.solve(Mc, phi), dtype=float)
 
 
+@checked(shapes={"A_m": "n n", "b_m": "n", "c_m": "n"})
 def reference_gain(A_m: ArrayLike, b_m: ArrayLike, c_m: ArrayLike) -> float:
     """``k_g = (c_mᵀ (I − A_m)^{-1} b_m)^{-1}`` of the control law (5): unit DC gain from ``r`` to ``y = c_mᵀx``.
 

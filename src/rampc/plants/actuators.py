@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rampc._checked import check_fields
 from rampc.errors import ConfigurationError
 
 POLICIES = ("proportional", "vertical_priority")
@@ -47,6 +48,7 @@ class MotorMixer:
     policy: str = "proportional"
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not (math.isfinite(self.arm_m) and self.arm_m > 0):
             raise ConfigurationError(f"MotorMixer.arm_m must be a finite number > 0; got {self.arm_m}")
         if not (math.isfinite(self.f_max_N) and self.f_max_N > 0):

@@ -22,10 +22,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._checked import check_fields, checked
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
 G = 9.81
+MAX_THRUST_TO_WEIGHT = 1000.0
+"""The largest thrust-to-weight ratio :func:`command_envelope` takes (its budget squared stays far from overflow)."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,7 @@ class VehicleLimits:
     vertical_velocity_gain_1_s: float
 
     def __post_init__(self) -> None:
+        check_fields(self)
         for name in ("thrust_to_weight", "max_tilt_deg", "vertical_velocity_gain_1_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -113,6 +117,7 @@ class VehicleLimits:
                    float(params.vertical_velocity_gain_1_s))  # type: ignore[attr-defined]
 
 
+@checked()
 def quadrotor_adaptive_share(params: object, mass_scale_max: float, wind_m_s: float) -> tuple[float, float, float]:
     """The adaptive share ``δ`` of the paper's commands that a quadrotor with these parameters
     (:class:`~rampc.plants.QuadrotorParams`) needs from its ℓ1 layer to carry ``mass_scale_max`` × its nominal mass
@@ -149,6 +154,7 @@ def quadrotor_adaptive_share(params: object, mass_scale_max: float, wind_m_s: fl
     return (lat[0], lat[1], vz)
 
 
+@checked()
 def quadrotor_command_rows(env: CommandEnvelope, k_vz: float) -> tuple[Array, Array, Array, tuple[str, ...]]:
     """The envelope as rows ``E c + D x ≤ d`` on the paper's commands ``c = [a_x, a_y, v_z,cmd]`` and the
     stacked state ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (``a_z = k_vz (v_z,cmd − v_z)``): 8 octagon rows, 2 on a_z.
@@ -182,6 +188,7 @@ def quadrotor_command_rows(env: CommandEnvelope, k_vz: float) -> tuple[Array, Ar
     return E, D, env.b.copy(), names
 
 
+@checked()
 def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale_max: float = 1.0,
                      vertical_margin_m_s2: float = 1.0, torque_reserve: float = 0.1,
                      descent_m_s2: float | None = None) -> CommandEnvelope:
@@ -217,6 +224,12 @@ def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale
                     ("mass_scale_max", mass_scale_max)):
         if not (math.isfinite(v) and v > 0):
             raise ConfigurationError(f"command_envelope: {name} must be a finite number > 0; got {v}")
+    if thrust_to_weight > MAX_THRUST_TO_WEIGHT:
+        raise ConfigurationError(f"command_envelope: thrust_to_weight must be ≤ {MAX_THRUST_TO_WEIGHT:g}; got "
+                                 f"{thrust_to_weight}")
+    if descent_m_s2 is not None and not 0 < descent_m_s2 <= G:
+        raise ConfigurationError(f"command_envelope: descent_m_s2 must be in (0, g = {G}] (a rotor cannot push "
+                                 f"down); got {descent_m_s2}")
     if not 0 < max_tilt_deg < 89:
         raise ConfigurationError(f"command_envelope: max_tilt_deg must be in (0, 89); got {max_tilt_deg}")
     if not 0 <= torque_reserve < 1:
@@ -243,6 +256,7 @@ def command_envelope(thrust_to_weight: float, max_tilt_deg: float, *, mass_scale
     return CommandEnvelope(rows, b, a_h_max, a_z_min, a_z_max, torque_reserve, thrust_to_weight)
 
 
+@checked(shapes={"a": "3"})
 def steady_thrust(a: ArrayLike, nominal_mass_kg: float) -> float:
     """The autopilot's thrust demand for ``[a_x, a_y, a_z]`` in steady flight (tilt at its set-point).
 
@@ -262,6 +276,7 @@ def steady_thrust(a: ArrayLike, nominal_mass_kg: float) -> float:
     return nominal_mass_kg * (G + az) * math.sqrt(G * G + ax * ax + ay * ay) / G
 
 
+@checked(shapes={"rows": "r n", "Z_generators": "n g", "Z_center": "n"})
 def tube_tightening(rows: Array, Z_generators: Array, Z_center: Array | None = None) -> Array:
     """The support ``h_Z(c_j)`` of a zonotope ``Z = c ⊕ G[−1, 1]^p`` in each row direction ``c_j``: what a row on the
     real command loses to the tube (rows already mapped into the state space, e.g. ``F + G K``).

@@ -26,11 +26,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._checked import checked
 from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.plants.base import quadrotor_start
 
 G = 9.81
+MAX_SUBSTEPS = 100_000
+"""The most RK4 steps per control period :class:`Quadrotor` takes (10⁵: 1 µs steps at a 0.1 s period)."""
 
 
 @dataclass(frozen=True)
@@ -162,11 +165,14 @@ class Quadrotor:
         RK4 steps per control period (≥ 10).
     """
 
+    @checked()
     def __init__(self, params: QuadrotorParams, dt: float, substeps: int = 10) -> None:
-        if substeps < 10:
-            raise ConfigurationError(f"substeps must be ≥ 10 (integration at ≥ 10× the control rate); got {substeps}")
-        if not dt > 0:
-            raise ConfigurationError(f"dt must be > 0 s; got {dt}")
+        if not 10 <= substeps <= MAX_SUBSTEPS:
+            raise ConfigurationError(f"substeps must be in [10, {MAX_SUBSTEPS}] (integration at ≥ 10× the control "
+                                     f"rate); got {substeps}")
+        if not 0 < dt <= 1.0:
+            raise ConfigurationError(f"dt must be in (0, 1] s (the attitude loop's time constants are tens of ms); "
+                                     f"got {dt}")
         self.p = params
         self.dt = float(dt)
         self.substeps = int(substeps)

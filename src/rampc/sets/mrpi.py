@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rampc._blas import one_blas_thread
+from rampc._checked import checked
 from rampc._inputs import integer, real_number
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, exact_key, spectral_radius
@@ -89,6 +90,7 @@ def reduce_rpi(A_K: Array, W: Zonotope, Z: Zonotope, max_generators: int) -> Zon
     return best
 
 
+@checked()
 def hausdorff_inf_outer(Zo: Zonotope, Z: Zonotope) -> float:
     """∞-norm Hausdorff distance of zonotopes ``Zo ⊇ Z``: ``max_{‖d‖₁ = 1} h_Zo(d) − h_Z(d)``.
 
@@ -264,6 +266,7 @@ def components(pattern: Array) -> list[np.ndarray]:
     return np.split(order, cuts) if n else []
 
 
+@checked(shapes={"A_K": "n n"})
 def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> float:
     """The invariance certificate of Z: ``min over facets f of Z: h_Z(f) − h_{A_K Z}(f) − h_W(f)``.
 

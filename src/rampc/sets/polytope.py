@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
+from rampc._checked import check_fields
 from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
 from rampc.linear.lti import Array, as_matrix
@@ -219,6 +220,7 @@ class VPolytope:
     V: Array
 
     def __post_init__(self) -> None:
+        check_fields(self)
         V = np.atleast_2d(np.array(self.V, dtype=float, copy=True))
         if not np.all(np.isfinite(V)):
             raise ConfigurationError("V-polytope vertices must be finite")

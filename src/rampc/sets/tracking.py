@@ -26,6 +26,7 @@ from scipy.optimize import linprog
 from scipy.sparse.csgraph import connected_components
 
 from rampc._blas import one_blas_thread
+from rampc._checked import checked
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope
@@ -74,6 +75,7 @@ class TrackingSet:
         return bool(np.all(w <= self.g + tol * (1.0 + np.abs(self.g))))
 
 
+@checked(shapes={"A": "n n", "B": "n m"})
 def steady_state_basis(A: Array, B: Array) -> tuple[Array, Array]:
     """An orthonormal basis ``(M_x, M_u)`` of the steady states ``{(x, u) : x = A x + B u}``.
 
@@ -173,6 +175,7 @@ def _blocks(A: Array, B: Array, K: Array, F: Array, FU: Array | None = None) -> 
 
 
 @one_blas_thread
+@checked(allow_inf=("u_lower", "u_upper"), shapes={"A": "n n", "B": "n m", "K": "m n", "u_lower": "m", "u_upper": "m"})
 def tracking_invariant_set(
     A: ArrayLike,
     B: ArrayLike,
@@ -229,6 +232,10 @@ def tracking_invariant_set(
         raise ConfigurationError(f"shapes: A {A.shape}, B {B.shape}, K {K.shape}, X in R^{X.dim}")
     if not 0 < lam < 1:
         raise ConfigurationError(f"λ must be in (0, 1); got {lam}")
+    if not 0 < tol < 1:
+        raise ConfigurationError(f"tracking_invariant_set: tol must be in (0, 1); got {tol}")
+    if max_steps < 1:
+        raise ConfigurationError(f"tracking_invariant_set: max_steps must be ≥ 1; got {max_steps}")
     if max(abs(np.linalg.eigvals(A + B @ K))) >= 1:
         raise ConfigurationError("A + BK is not Schur: no invariant set for tracking under this K")
     lo = np.asarray(u_lower, dtype=float).ravel()

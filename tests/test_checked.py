@@ -1,0 +1,228 @@
+"""Every public function and dataclass of the design side refuses a value of the wrong kind with a RampcError.
+
+Each callable below is called once as it should be, then with each argument in turn replaced by one odd value
+(text, None, NaN, ±inf, negative, zero, a fraction, a bool, complex, a list, a dict, a wrong-size array, 1e300,
+10¹², complex and NaN arrays): every call returns or raises a :class:`~rampc.RampcError`, without a warning
+and within 5 s. Found by an ad-hoc fuzz (/work/notes/fuzz_sig.py): 1 073 untyped errors (TypeError 366,
+AttributeError 331, ValueError 254, …), 10 warnings and 2 hangs before ``rampc._checked`` and the range checks.
+Also the rules of ``rampc._checked`` one by one.
+"""
+
+from __future__ import annotations
+
+import signal
+import typing
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from rampc import adaptive as AD
+from rampc import bounds as BD
+from rampc import closed_loop as CL
+from rampc import design as D
+from rampc import linear as L
+from rampc import plants as P
+from rampc import sets as S
+from rampc._checked import check_fields, checked, convert
+from rampc.errors import ConfigurationError, RampcError
+from rampc.experiments.axes import axis_controller
+from rampc.experiments.config import ScenarioConfig
+from rampc.linear.lti import Array
+from rampc.sets import HPolytope, Zonotope
+
+cfg = ScenarioConfig()
+ctrl = axis_controller("x", cfg.dt, cfg.l1)
+m = ctrl.model
+A2, B2 = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+K2 = np.array([[-3.0, -2.5]])
+W = Zonotope.box([0.002, 0.01])
+Z = S.mrpi_outer(A2 + B2 @ K2, W, 1e-3).Z
+X = HPolytope.box([-2.0, -1.5], [2.0, 1.5])
+env = P.command_envelope(2.0, 30.0)
+runs_x = [np.zeros((51, 2))]
+runs_r = [np.zeros((50, 1))]
+ODD = {"text": "abc", "None": None, "nan": np.nan, "inf": np.inf, "neg": -5, "zero": 0, "frac": 2.5, "bool": True,
+       "complex": 1 + 1j, "list": [1, 2], "dict": {}, "array3": np.ones(3), "huge": 1e300, "bigint": 10**12,
+       "cplx_arr": np.ones(2) + 1j, "nan_arr": np.full(2, np.nan)}
+CALLS = {
+    "MotorMixer": (P.MotorMixer, (0.2, 8.0), {}),
+    "Quadrotor": (P.Quadrotor, (P.QuadrotorParams(), 0.02), {"substeps": 10}),
+    "VehicleLimits": (P.VehicleLimits, (2.0, 30.0, 2.0), {}),
+    "command_envelope": (P.command_envelope, (2.0, 30.0), {"mass_scale_max": 1.0, "vertical_margin_m_s2": 1.0,
+                                                           "torque_reserve": 0.1, "descent_m_s2": None}),
+    "quadrotor_command_rows": (P.quadrotor_command_rows, (env, 2.0), {}),
+    "steady_thrust": (P.steady_thrust, (np.zeros(3), 1.0), {}),
+    "tube_tightening": (P.tube_tightening, (np.eye(2), Z.G), {}),
+    "AxisModel": (AD.AxisModel, (m.A, m.b_m, m.c_m, m.dt), {}),
+    "ParameterBox": (AD.ParameterBox, (ctrl.params.theta_min, ctrl.params.theta_max, ctrl.params.xi_min,
+                                       ctrl.params.xi_max), {}),
+    "L1AdaptiveController": (AD.L1AdaptiveController, (m, ctrl.k_m, ctrl.filter, ctrl.params),
+                             {"adaptation_gain": 1.0, "require_condition": True, "input_limits": None}),
+    "bandwidth_scan": (AD.bandwidth_scan, (m, ctrl.k_m, ctrl.params), {"bandwidths": [5.0, 10.0], "order": 1}),
+    "input_to_state": (AD.input_to_state, (ctrl.A_m, m.b_m, m.dt), {}),
+    "StateSpace": (L.StateSpace, (np.eye(1) * 0.5, np.eye(1), np.eye(1), np.zeros((1, 1))), {"dt": 0.1}),
+    "controllability_matrix": (L.controllability_matrix, (A2, B2), {}),
+    "is_controllable": (L.is_controllable, (A2, B2), {"tol": 1e-9}),
+    "is_schur": (L.is_schur, (A2,), {"margin": 0.0}),
+    "spectral_radius": (L.spectral_radius, (A2,), {}),
+    "tf2ss": (L.tf2ss, ([1.0], [1.0, -0.5]), {"dt": 0.1}),
+    "zoh": (L.zoh, (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), 0.02), {}),
+    "VPolytope": (S.VPolytope, (np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),), {}),
+    "certify": (S.certify, (A2 + B2 @ K2, W, Z), {"tol": 1e-9}),
+    "hausdorff_inf_outer": (S.hausdorff_inf_outer, (Z, Z), {}),
+    "steady_state_basis": (S.steady_state_basis, (A2, B2), {}),
+    "tracking_invariant_set": (S.tracking_invariant_set, (A2, B2, K2, X, [-2.0], [2.0]),
+                               {"lam": 0.95, "max_steps": 400, "tol": 1e-9}),
+    "coverage_statement": (BD.coverage_statement, (100, 2, 0.05), {}),
+    "deviation_box": (BD.deviation_box, (runs_x, runs_r, A2, B2, 1.2), {}),
+    "residual_box": (BD.residual_box, (runs_x, runs_r, A2, B2, 1.2), {}),
+    "h1_coefficient": (BD.h1_coefficient, (ctrl.A_m, m.b_m), {}),
+    "l1_bounds": (BD.l1_bounds, (ctrl, 1.0), {"w": 1.0, "mu": 1.0}),
+    "prediction_error_bound": (BD.prediction_error_bound, (ctrl,), {"w": 1.0, "mu": 1.0}),
+    "adaptive_share_bound": (D.adaptive_share_bound, (ctrl, [-2.0, -2.0], [2.0, 2.0]), {}),
+    "ancillary_gain": (D.ancillary_gain, (A2, B2, [2], 5.0, 0.9, 0.02), {}),
+    "discrete_poles": (D.discrete_poles, (5.0, 0.9, 0.02), {}),
+    "cylinder_generator": (CL.cylinder_generator, ((CL.Cylinder((0.0, 0.0), 0.5, 0.1),), 6, 0, 2), {}),
+}
+
+
+class _Hang(Exception):
+    pass
+
+
+def _outcome(f, args, kw) -> str:
+    def on_alarm(*_):
+        raise _Hang()
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    signal.alarm(5)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            f(*args, **kw)
+        return "ok"
+    except _Hang:
+        return "hang"
+    except RampcError:
+        return "refused"
+    except Exception as e:  # the point of the test
+        return f"{type(e).__name__}: {str(e)[:100]}"
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_a_public_callable_refuses_odd_arguments_with_a_rampc_error(name) -> None:
+    f, args, kw = CALLS[name]
+    assert _outcome(f, args, kw) == "ok", f"{name}: the valid call fails"
+    bad = []
+    for i in range(len(args)):
+        for on, ov in ODD.items():
+            a2 = list(args)
+            a2[i] = ov
+            out = _outcome(f, a2, kw)
+            if out not in ("ok", "refused"):
+                bad.append(f"arg {i} = {on}: {out}")
+    for k in kw:
+        for on, ov in ODD.items():
+            out = _outcome(f, args, kw | {k: ov})
+            if out not in ("ok", "refused"):
+                bad.append(f"{k} = {on}: {out}")
+    assert not bad, f"{name}: {bad}"
+
+
+@pytest.mark.parametrize(("call", "match"), [
+    (lambda: P.Quadrotor(P.QuadrotorParams(), 1e300), r"dt must be in \(0, 1\]"),
+    (lambda: P.Quadrotor(P.QuadrotorParams(), 0.02, 10**12), r"substeps must be in \[10, 100000\]"),
+    (lambda: P.command_envelope(1e300, 30.0), "thrust_to_weight must be ≤ 1000"),
+    (lambda: P.command_envelope(2.0, 30.0, descent_m_s2=-1.0), "descent_m_s2 must be in"),
+    (lambda: D.discrete_poles(5.0, -0.5, 0.02), r"damping must be in \(0, 1\]"),
+    (lambda: D.discrete_poles(5.0, 0.9, 0.0), "dt must be > 0"),
+    (lambda: D.ancillary_gain(A2, B2, [1], 5.0, 0.9, 0.02), "orders"),
+    (lambda: BD.coverage_statement(0, 2, 0.05), "samples ≥ 1"),
+    (lambda: BD.deviation_box([np.zeros((50, 2))], runs_r, A2, B2, 1.2), r"run 0 must have x of shape \(T\+1, 2\)"),
+    (lambda: S.tracking_invariant_set(A2, B2, K2, X, [-2.0], [2.0], tol=-1.0), r"tol must be in \(0, 1\)"),
+    (lambda: L.LowPassFilter(10.0, 0.02, 10**12), r"order must be an integer in \[1, 64\]"),
+    (lambda: L.is_schur(A2, margin=-1.0), r"margin must be in \[0, 1\)"),
+    (lambda: L.controllability_matrix(A2, np.ones(3)), r"B must have shape \(n=2, \.\.\.\); got \(3,\)"),
+])
+def test_values_outside_a_functions_domain_are_refused(call, match) -> None:
+    """Values of the right kind that the fuzz found accepted although outside the function's domain (a control
+    period of 1e300 s, 10¹² RK4 substeps, unstable poles from a negative damping, runs of the wrong length)."""
+    with pytest.raises(ConfigurationError, match=match):
+        call()
+
+
+def test_prediction_error_bound_overflows_to_inf_without_a_warning() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bound, _ = BD.prediction_error_bound(ctrl, w=1e300)
+    assert bound == np.inf
+
+
+# ---------------------------------------------------------------- the rules of rampc._checked
+def test_convert_rules() -> None:
+    assert convert(np.float32(2.5), float, "x") == 2.5 and type(convert(np.float32(2.5), float, "x")) is float
+    assert convert(np.array(3.0), float, "x") == 3.0
+    for bad in (True, "1", 1j, None, np.nan, np.inf, [1.0]):
+        with pytest.raises(ConfigurationError, match="x"):
+            convert(bad, float, "x")
+    assert convert(np.inf, float, "x", inf_ok=True) == np.inf
+    with pytest.raises(ConfigurationError, match="NaN"):
+        convert(np.nan, float, "x", inf_ok=True)
+    assert convert(np.int64(3), int, "n") == 3
+    for bad in (3.0, True, "3"):
+        with pytest.raises(ConfigurationError, match="integer"):
+            convert(bad, int, "n")
+    a = convert([[1, 2], [3, 4]], Array, "A")
+    assert a.dtype == np.float64 and a.shape == (2, 2)
+    for bad in ([[1j]], [[True]], [["1"]], [[np.nan]], [[np.inf]]):
+        with pytest.raises(ConfigurationError, match="A"):
+            convert(bad, npt.ArrayLike, "A")
+    assert np.isinf(convert([np.inf], npt.ArrayLike, "u", inf_ok=True)).all()
+    assert convert(None, npt.ArrayLike | None, "x0") is None
+    assert convert((1, 2.5), tuple[float, float], "lim") == (1.0, 2.5)
+    with pytest.raises(ConfigurationError, match=r"lim must have 2 entries"):
+        convert((1.0,), tuple[float, float], "lim")
+    assert convert(np.array([1, 2]), Sequence[int], "orders") == [1, 2]
+    with pytest.raises(ConfigurationError, match=r"orders\[1\] must be an integer"):
+        convert([1, 2.5], Sequence[int], "orders")
+    with pytest.raises(ConfigurationError, match=r"must be a rampc.sets.zonotope.Zonotope"):
+        convert("box", Zonotope, "W")
+    assert convert("a", typing.Literal["a", "b"], "kind") == "a"
+    with pytest.raises(ConfigurationError, match="kind"):
+        convert(np.array(["a"]), typing.Literal["a", "b"], "kind")
+    # a union names each alternative's complaint
+    with pytest.raises(ConfigurationError, match="or"):
+        convert("x", float | Zonotope, "g")
+
+
+def test_checked_binds_shape_letters_across_arguments_and_leaves_defaults_alone() -> None:
+    @checked(allow_inf=("lo",), shapes={"A": "n n", "b": "n", "lo": "n ..."})
+    def f(A: Array, b: npt.ArrayLike, lo: npt.ArrayLike | None = None, k: int = 1) -> tuple:
+        return A, b, lo, k
+
+    A, b, lo, k = f([[1, 0], [0, 1]], [1, 2], lo=[[-np.inf], [0]])
+    assert A.shape == (2, 2) and b.dtype == np.float64 and lo.shape == (2, 1) and k == 1
+    with pytest.raises(ConfigurationError, match=r"f: b must have shape \(n=2\); got \(3,\)"):
+        f(np.eye(2), [1, 2, 3])
+    with pytest.raises(ConfigurationError, match=r"f: k must be an integer"):
+        f(np.eye(2), [1, 2], None, 1.5)
+    with pytest.raises(TypeError):  # a wrong call stays Python's own error
+        f(np.eye(2))
+    with pytest.raises(TypeError, match="allow_inf names no checked parameter"):
+        checked(allow_inf=("zz",))(lambda A: A)(1)
+
+
+def test_check_fields_converts_and_stores_dataclass_fields() -> None:
+    box = AD.ParameterBox([-1, -1], [1, 1], -0.5, 0.5)
+    assert box.theta_min.dtype == np.float64 and isinstance(box.xi_min, float)
+    with pytest.raises(ConfigurationError, match="ParameterBox: xi_min must be a finite number"):
+        AD.ParameterBox([-1, -1], [1, 1], -np.inf, 0.5)
+    with pytest.raises(ConfigurationError, match="StateSpace: dt"):
+        L.StateSpace(np.eye(1), np.eye(1), np.eye(1), np.zeros((1, 1)), dt="0.1")
+    assert callable(check_fields)
