@@ -226,3 +226,117 @@ def test_check_fields_converts_and_stores_dataclass_fields() -> None:
     with pytest.raises(ConfigurationError, match="StateSpace: dt"):
         L.StateSpace(np.eye(1), np.eye(1), np.eye(1), np.zeros((1, 1)), dt="0.1")
     assert callable(check_fields)
+
+
+# ---------------------------------------------------------------- methods: the same for the objects' public methods
+from mpc_fixtures import circle_window, quad_mpc  # noqa: E402
+from rampc.closed_loop import Cylinder, GammaMonitor  # noqa: E402
+from rampc.experiments.scenario import make_controller  # noqa: E402
+from rampc.trajectories import make_trajectory  # noqa: E402
+
+W_BENCH = Zonotope.box([0.003, 0.04] * 3)
+ODD_M = ODD | {"str_yes": "no"}  # a truthy text where a flag is expected
+Zb = Zonotope.box([0.1, 0.2])
+Hb = HPolytope.box([-1.0, -1.0], [1.0, 1.0])
+traj = make_trajectory("circle")
+ref = circle_window(0, quad_mpc("tube").N)
+
+
+def mk_tube():
+    return quad_mpc("tube")
+
+
+def mk_ctrl():
+    c = make_controller("rampc", cfg, W_BENCH)
+    c.reset(np.array([1.0, 0, 0, 0, 1.0, 0]), traj)
+    return c
+
+
+def mk_l1():
+    c = axis_controller("x", cfg.dt, cfg.l1)
+    c.reset(np.zeros(2), 0.0)
+    return c
+
+
+def mk_gm():
+    return GammaMonitor(np.eye(2), np.ones((2, 1)), [0.1, 0.1])
+
+
+CALLS_M = {
+    "TubeMPC.solve": (mk_tube, "solve", (ref[0], ref), {"u_ref": None, "halfplanes": None, "warm_start": True}),
+    "TubeMPC.feedforward": (mk_tube, "feedforward", (ref,), {}),
+    "TubeMPC.support_of_tube": (mk_tube, "support_of_tube", (np.ones(6),), {}),
+    "L1.reset": (mk_l1, "reset", (np.zeros(2),), {"r0": 0.0}),
+    "L1.step": (mk_l1, "step", (np.zeros(2), 0.1), {}),
+    "L1.step_floats": (mk_l1, "step_floats", ([0.0, 0.0], 0.1), {}),
+    "Ctrl.reset": (mk_ctrl, "reset", (np.array([1.0, 0, 0, 0, 1.0, 0]),), {"reference": traj, "t": 0.0}),
+    "Ctrl.step": (mk_ctrl, "step", (0.02, np.array([1.0, 0, 0, 0, 1.0, 0]), traj), {}),
+    "Ctrl.window": (mk_ctrl, "window", (0.02, traj), {}),
+    "Ctrl.halfplanes": (mk_ctrl, "halfplanes", (ref,), {}),
+    "Ctrl.reference": (mk_ctrl, "reference", (traj,), {}),
+    "Ctrl.add_obstacle": (mk_ctrl, "add_obstacle", (Cylinder((0.0, 0.0), 0.5, 0.1),), {"vehicle_radius": None}),
+    "Ctrl.add_halfplane_generator": (mk_ctrl, "add_halfplane_generator", (lambda w, t: None,), {}),
+    "Gamma.check": (mk_gm, "check", (np.zeros(2), np.zeros(1), np.zeros(2)), {}),
+    "Z.contains_point": (lambda: Zb, "contains_point", (np.zeros(2),), {"tol": 1e-9}),
+    "Z.linear_map": (lambda: Zb, "linear_map", (np.eye(2),), {}),
+    "Z.minkowski_sum": (lambda: Zb, "minkowski_sum", (Zb,), {}),
+    "Z.paired_facets": (lambda: Zb, "paired_facets", (), {"max_facets": 100}),
+    "Z.project": (lambda: Zb, "project", ([0],), {}),
+    "Z.reduced": (lambda: Zb, "reduced", (), {"tol": 1e-12}),
+    "Z.scale": (lambda: Zb, "scale", (2.0,), {}),
+    "Z.support": (lambda: Zb, "support", (np.ones(2),), {}),
+    "Z.to_hpolytope": (lambda: Zb, "to_hpolytope", (), {"max_facets": 100}),
+    "H.contains": (lambda: Hb, "contains", (Zb,), {"tol": 1e-9}),
+    "H.contains_point": (lambda: Hb, "contains_point", (np.zeros(2),), {"tol": 1e-9}),
+    "H.intersect": (lambda: Hb, "intersect", (Hb,), {}),
+    "H.linear_map_inverse": (lambda: Hb, "linear_map_inverse", (np.eye(2),), {}),
+    "H.pontryagin_difference": (lambda: Hb, "pontryagin_difference", (Zb,), {"names": None}),
+    "H.support": (lambda: Hb, "support", (np.ones(2),), {}),
+    "Traj.sample": (lambda: traj, "sample", (0.5,), {}),
+    "Traj.window": (lambda: traj, "window", (3, 20, 0.02), {}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CALLS_M))
+def test_a_public_method_refuses_odd_arguments_with_a_rampc_error(name) -> None:
+    """Found by the same fuzz of the objects' methods (/work/notes/fuzz_methods.py): 207 untyped errors before
+    (numba's TypingError from ``step_floats``, numpy's from the sets' and the trajectories' methods), and
+    ``solve(warm_start="no")`` read as True, a NaN ``r_prev`` counted by the Γ monitor as a step inside Γ,
+    ``Trajectory.window`` with ``dt = NaN``, ``N = 0`` or ``k = 2.5`` accepted."""
+    mk, meth, args, kw = CALLS_M[name]
+    assert _outcome(getattr(mk(), meth), args, kw) == "ok", f"{name}: the valid call fails"
+    bad = []
+    for i in range(len(args)):
+        for on, ov in ODD_M.items():
+            a2 = list(args)
+            a2[i] = ov
+            out = _outcome(getattr(mk(), meth), a2, kw)
+            if out not in ("ok", "refused"):
+                bad.append(f"arg {i} = {on}: {out}")
+    for k in kw:
+        for on, ov in ODD_M.items():
+            out = _outcome(getattr(mk(), meth), args, kw | {k: ov})
+            if out not in ("ok", "refused"):
+                bad.append(f"{k} = {on}: {out}")
+    assert not bad, f"{name}: {bad}"
+
+
+def test_flags_and_monitor_inputs_are_not_read_by_their_truth_value() -> None:
+    mpc = quad_mpc("tube")
+    r = circle_window(0, mpc.N)
+    for bad in ("no", 1, None):
+        with pytest.raises(ConfigurationError, match="warm_start must be True or False"):
+            mpc.solve(r[0], r, warm_start=bad)
+    assert mpc.solve(r[0], r, warm_start=np.bool_(False)).ok
+    gm = GammaMonitor(np.eye(2), np.ones((2, 1)), [0.1, 0.1])
+    from rampc.errors import NonFiniteInputError
+
+    with pytest.raises(NonFiniteInputError, match="r_prev"):
+        gm.check(np.zeros(2), np.array([np.nan]), np.zeros(2))
+    assert gm.steps == 0  # the refused step is not counted
+    l1 = mk_l1()
+    twin = mk_l1()
+    with pytest.raises(ConfigurationError):
+        l1.step_floats(["0.1", "0.2"], 0.1)
+    assert l1.step_floats([0.1, 0.2], 0.1) == twin.step_floats([0.1, 0.2], 0.1)
+    assert l1.step_floats([1, 0], 0.1) == twin.step([1.0, 0.0], 0.1)  # ints: through step's conversion

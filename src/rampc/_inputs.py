@@ -116,3 +116,22 @@ def option(value: Any, what: str, options: tuple[str, ...]) -> str:
     valid = ", ".join(repr(o) for o in options)
     shown = repr(value) if isinstance(value, str) else f"{_kind(value)} {value!r:.60}"
     raise ConfigurationError(f"{what} must be one of {valid}; got {shown}")
+
+
+def tolerance(value: Any, what: str) -> float:
+    """A tolerance: a finite real number ≥ 0 (a Python float passes at the cost of one test)."""
+    if type(value) is not float:
+        value = real_number(value, what)
+    if not 0.0 <= value < float("inf"):
+        raise ConfigurationError(f"{what} must be a finite number ≥ 0; got {value}")
+    return value
+
+
+def point(value: Any, n: int, what: str) -> np.ndarray:
+    """A point of R^n: a finite real vector of ``n`` entries (:func:`real_array`, then the shape and finiteness)."""
+    x = real_array(value, what).reshape(-1)
+    if x.size != n:
+        raise ConfigurationError(f"{what} must have {n} entries; got {x.size}")
+    if not np.isfinite(x).all():
+        raise ConfigurationError(f"{what} must be finite; got {x.tolist()}")
+    return x

@@ -417,6 +417,7 @@ class L1AdaptiveController:
         _in_domain("x0", x.tolist(), self.model.name, 0)
         w = np.zeros(self.filter.n_states)
         if r0 is not None:
+            r0 = real_number(r0, f"axis '{self.model.name}': reset's r0")
             check_finite("r0", r0, f"on axis '{self.model.name}'")
             _in_domain("r0", [float(r0)], self.model.name, 0)
             eta0 = float(self._rho0[:-1] @ x + self._rho0[-1])
@@ -464,11 +465,19 @@ class L1AdaptiveController:
         return self.step_floats(xs, rf)
 
     def step_floats(self, xs: list[float], r: float) -> float:
-        """:meth:`step` for a state given as a list of ``n`` Python floats (the composed controllers' path)."""
+        """:meth:`step` for a state given as a list of ``n`` Python floats (the composed controllers' path).
+        Anything else (an array, a list of other values, a reference that is not a float) is refused by
+        :meth:`step`'s checks, with the state unchanged; the fast path itself checks nothing it need not."""
+        if type(xs) is not list or len(xs) != self._n or type(r) is not float:
+            return self.step(xs, r)  # (its checks: a RampcError for anything that is not a real state)
+        if self._fast2 and self._s is not None:
+            if type(xs[0]) is float and type(xs[1]) is float:
+                return self._step2(xs, r)
+            return self.step(xs, r)
+        if not all([type(v) is float for v in xs]):
+            return self.step(xs, r)
         if self._s is None:
             return self._step_n(xs, r)
-        if self._fast2:
-            return self._step2(xs, r)
         return self._step_general(xs, r)
 
     def _step2(self, xs: list[float], r: float) -> float:

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._inputs import real_array
-from rampc.errors import ConfigurationError
+from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
 
 
@@ -83,7 +83,11 @@ class GammaMonitor:
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
         c = _k.as_kernel_array
-        return self._check(c(x_prev).reshape(-1), c(r_prev).reshape(-1), c(x).reshape(-1))
+        xp, rp, xv = (c(x_prev, "GammaMonitor.check: x_prev").reshape(-1), c(r_prev, "GammaMonitor.check: r_prev")
+                      .reshape(-1), c(x, "GammaMonitor.check: x").reshape(-1))
+        for name, v in (("x_prev", xp), ("r_prev", rp), ("x", xv)):  # (a NaN residual would count as inside Γ)
+            check_finite(name, v, "in GammaMonitor.check")
+        return self._check(xp, rp, xv)
 
     def _check(self, xp: Array, rp: Array, xv: Array) -> GammaCheck:
         """:meth:`check` on contiguous float vectors (the controller's own: no conversions)."""

@@ -291,6 +291,14 @@ def _limited(name: str, v: Array, k: int, allow_inf: bool = False) -> None:
 MAX_QP_BYTES = 4 * 2**30
 
 
+def _flag(value: Any, what: str) -> bool:
+    """``value`` as a bool: True or False (numpy's too); anything else (``"no"``, 1, None) is refused rather than
+    read by its truth value."""
+    if isinstance(value, np.bool_):
+        return bool(value)
+    raise ConfigurationError(f"{what} must be True or False; got {type(value).__name__} {value!r:.60}")
+
+
 def _constraint_names(names: Any, X: HPolytope) -> list[str]:
     """The labels of X's rows in messages: ``names`` (a list or tuple of strings, one per row) or the default."""
     if names is None:
@@ -926,14 +934,19 @@ class LinearMPC:
         """
         if not self.tube or self.Z is None:
             return np.zeros(np.atleast_2d(a).shape[0])
-        a2 = np.ascontiguousarray(np.atleast_2d(a), dtype=float)
-        if a2.ndim != 2 or a2.shape[1] != self.nx:
-            raise ConfigurationError(f"support_of_tube: rows of {self.nx} entries expected; got shape {a2.shape}")
+        a2 = np.ascontiguousarray(np.atleast_2d(real_array(a, "support_of_tube: a")))
+        if a2.ndim != 2 or a2.shape[1] != self.nx or not np.isfinite(a2).all():
+            raise ConfigurationError(f"support_of_tube: finite rows of {self.nx} entries expected; got shape "
+                                     f"{a2.shape}")
         return _k.tube_support(self._mf, self._mi, a2)
 
     def feedforward(self, x_ref: Array) -> Array:
-        """``u^r_i = B⁺(r_{i+1} − A r_i)``, shape ``(N, nu)``."""
-        return (x_ref[1:] - x_ref[:-1] @ self.A.T) @ self._Bpinv.T
+        """``u^r_i = B⁺(r_{i+1} − A r_i)`` for a window ``x_ref`` of ``T + 1 ≥ 2`` states: shape ``(T, nu)``."""
+        R = real_array(x_ref, "feedforward: x_ref")
+        if R.ndim != 2 or R.shape[1] != self.nx or R.shape[0] < 2 or not np.isfinite(R).all():
+            raise ConfigurationError(f"feedforward: x_ref must be a finite (T + 1, {self.nx}) window with T ≥ 1; got "
+                                     f"shape {R.shape}")
+        return (R[1:] - R[:-1] @ self.A.T) @ self._Bpinv.T
 
     def _check_inputs(
         self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None, halfplanes: tuple[ArrayLike, ArrayLike] | None
@@ -1121,6 +1134,8 @@ class LinearMPC:
             with ``on_failure="raise"``.
         """
         t0 = time.perf_counter()
+        if warm_start is not True and warm_start is not False:
+            warm_start = _flag(warm_start, "warm_start")
         qp = self.qp
         # the host's usual call, checked here without the calls below: float64 arrays of the right shapes (x
         # C-contiguous, all writeable: the kernel's argument types), no input reference, the core's buffers as this

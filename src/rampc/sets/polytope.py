@@ -15,7 +15,7 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from rampc._checked import check_fields
-from rampc._inputs import real_array
+from rampc._inputs import point, real_array, tolerance
 from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
 from rampc.linear.lti import Array, as_matrix
 
@@ -136,12 +136,15 @@ class HPolytope:
 
     def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:
         """Whether ``x`` satisfies every row within ``tol``."""
+        xv = point(x, self.dim, "contains_point: x")
+        tol = tolerance(tol, "contains_point: tol")
         F, g = self._finite()
-        return bool(np.all(F @ np.asarray(x, dtype=float) <= g + tol))
+        return bool(np.all(F @ xv <= g + tol))
 
     def contains(self, other: SupportSet, tol: float = 1e-9) -> bool:
         """``other ⊆ self``, exact through the support of ``other`` on every facet normal of ``self``."""
         _check_set("contains", other, self.dim)
+        tol = tolerance(tol, "contains: tol")
         F, g = self._finite()
         h = np.atleast_1d(other.support(F))
         return bool(np.all(h <= g + tol))
@@ -149,6 +152,10 @@ class HPolytope:
     def pontryagin_difference(self, S: SupportSet, names: list[str] | None = None) -> HPolytope:
         """``P ⊖ S = {x : x ⊕ S ⊆ P}``, exact; refuses an empty result naming the constraint."""
         _check_set("pontryagin_difference", S, self.dim)
+        if names is not None and (not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names)
+                                  or len(names) != self.F.shape[0]):
+            raise ConfigurationError(f"pontryagin_difference: names must be a list of {self.F.shape[0]} strings, one "
+                                     f"per row; got {names!r:.60}")
         h = np.atleast_1d(S.support(self.F))
         g_new = self.g - h
         out = HPolytope(self.F, g_new)
@@ -177,10 +184,16 @@ class HPolytope:
     def linear_map_inverse(self, M: ArrayLike) -> HPolytope:
         """``{x : M x ∈ P}``."""
         M2 = as_matrix("M", M)
+        if M2.shape[0] != self.dim or not np.isfinite(M2).all():
+            raise ConfigurationError(f"linear_map_inverse: M must be a finite matrix with {self.dim} rows; got shape "
+                                     f"{M2.shape}")
         return HPolytope(self.F @ M2, self.g)
 
     def intersect(self, other: HPolytope) -> HPolytope:
         """The intersection (the rows of both)."""
+        _check_set("intersect", other, self.dim)
+        if not isinstance(other, HPolytope):
+            raise ConfigurationError(f"intersect takes an HPolytope; got {type(other).__name__}")
         return HPolytope(np.vstack([self.F, other.F]), np.concatenate([self.g, other.g]))
 
     def interior_point(self) -> Array:

@@ -12,7 +12,7 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rampc._inputs import real_array
+from rampc._inputs import integer, real_array, real_number, tolerance
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope, _directions
@@ -115,6 +115,10 @@ class Zonotope:
         """``s Z``: centre and generators multiplied by ``s``. For ``s > 0`` the result keeps what Z knows: a
         reduced Z gives a reduced sZ (no two generators become parallel), and Z's paired facets, when computed,
         give sZ's (the same normals, the offsets times s: ``h_{sZ}(f) = s h_Z(f)``)."""
+        if type(s) is not float:
+            s = real_number(s, "Zonotope.scale: s")
+        if not np.isfinite(s):
+            raise ConfigurationError(f"Zonotope.scale: s must be finite; got {s}")
         out = Zonotope(self.c * s, self.G * s, self.blocks)
         if s > 0:
             if "_reduced_tol" in self.__dict__:
@@ -146,8 +150,11 @@ class Zonotope:
     def reduced(self, tol: float = 1e-12) -> Zonotope:
         """Same set: drop zero generators and merge parallel ones (exact). A reduced zonotope is its own
         reduction (remembered: reducing it again returns it)."""
+        if type(tol) is not float:
+            tol = tolerance(tol, "Zonotope.reduced: tol")
         if self.__dict__.get("_reduced_tol") == tol:
             return self
+        tolerance(tol, "Zonotope.reduced: tol")
         norms = np.linalg.norm(self.G, axis=0)
         keep = norms > tol * max(1.0, float(np.abs(self.G).max(initial=0)))
         G = self.G[:, keep]
@@ -228,6 +235,8 @@ class Zonotope:
 
     def to_hpolytope(self, max_facets: int = 20000) -> HPolytope:
         """Exact H-representation (per block for a Cartesian product); computed once per set."""
+        if type(max_facets) is not int or max_facets < 1:
+            max_facets = integer(max_facets, "to_hpolytope: max_facets", minimum=1)
         cache = self.__dict__.setdefault("_hpoly_cache", {})
         if max_facets not in cache:
             cache[max_facets] = self._to_hpolytope(max_facets)
@@ -237,6 +246,8 @@ class Zonotope:
         """The H-representation as double-sided rows ``lo ≤ F' x ≤ up``: each facet normal with its opposite
         (a zonotope is centrally symmetric: every facet has one). Returns ``(F', lo, up)``, the rows of
         :meth:`to_hpolytope` with ``F = [F'; −F']`` per block and ``g = [up; −lo]``."""
+        if type(max_facets) is not int or max_facets < 1:
+            max_facets = integer(max_facets, "paired_facets: max_facets", minimum=1)
         paired = self.__dict__.get("_paired_cache", {})
         if max_facets not in paired:  # (computed with the H-representation; an unpickled set may lack it)
             self.__dict__.setdefault("_hpoly_cache", {})[max_facets] = self._to_hpolytope(max_facets)
@@ -315,5 +326,8 @@ class Zonotope:
 
     def project(self, idx: ArrayLike) -> Zonotope:
         """The projection onto the coordinates ``idx``."""
-        i = np.asarray(idx, dtype=int)
+        i = np.atleast_1d(np.asarray(idx)) if not isinstance(idx, dict | str | bytes) else np.asarray([idx])
+        if i.dtype.kind not in "iu" or i.ndim != 1 or i.size == 0 or (i < 0).any() or (i >= self.dim).any():
+            raise ConfigurationError(f"Zonotope.project: idx must be coordinates in 0…{self.dim - 1} (integers); got "
+                                     f"{idx!r:.60}")
         return Zonotope(self.c[i], self.G[i])

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rampc._inputs import real_number
+from rampc._inputs import integer, real_array, real_number
 from rampc.errors import ConfigurationError
 from rampc.linear.lti import Array
 
@@ -26,6 +26,9 @@ def _ramp(t: Array, T: float) -> tuple[Array, Array, Array]:
     sdd = np.where(t < T, (6 * x - 6 * x**2) / T, 0.0)
     return s, sd, sdd
 
+
+MAX_WINDOW = 1_000_000
+"""The longest window :meth:`Trajectory.window` gives (rows − 1; an MPC horizon is tens of steps)."""
 
 @dataclass(frozen=True)
 class Trajectory:
@@ -53,7 +56,10 @@ class Trajectory:
 
     def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
         """Positions, velocities, accelerations at times ``t`` [s], each ``(T, 3)``."""
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        tt = np.atleast_1d(real_array(t, "Trajectory.sample: t"))
+        if tt.ndim != 1 or not np.isfinite(tt).all():
+            raise ConfigurationError(f"Trajectory.sample: t must be finite times, a number or a 1-D array; got "
+                                     f"{np.array2string(tt, threshold=8)}")
         s, sd, sdd = _ramp(tt, self.ramp_s)
         h = 1e-4
         p = self.position(s)
@@ -76,6 +82,13 @@ class Trajectory:
         """Reference window at ``t_i = (k + i) dt`` (N+1 rows) for the MPC; after the end of the trajectory
         the end position is held at zero velocity (as every reference form of
         :class:`~rampc.trajectories.reference.Reference`)."""
+        k = integer(k, "Trajectory.window: step k")
+        N = integer(N, "Trajectory.window: horizon N", minimum=1)
+        if N > MAX_WINDOW:
+            raise ConfigurationError(f"Trajectory.window: horizon N must be ≤ {MAX_WINDOW}; got {N}")
+        dt = real_number(dt, "Trajectory.window: dt")
+        if not 0 < dt < float("inf"):
+            raise ConfigurationError(f"Trajectory.window: dt must be a finite number > 0 s; got {dt}")
         t = (k + np.arange(N + 1)) * dt
         out = self.states(np.minimum(t, self.duration_s))
         out[t > self.duration_s + 1e-9, 1::2] = 0.0
