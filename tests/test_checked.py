@@ -340,3 +340,47 @@ def test_flags_and_monitor_inputs_are_not_read_by_their_truth_value() -> None:
         l1.step_floats(["0.1", "0.2"], 0.1)
     assert l1.step_floats([0.1, 0.2], 0.1) == twin.step_floats([0.1, 0.2], 0.1)
     assert l1.step_floats([1, 0], 0.1) == twin.step([1.0, 0.0], 0.1)  # ints: through step's conversion
+
+
+# ---------------------------------------------------------------- the design builders and the rotorpy autopilot
+from rampc.design import QuadrotorDesign  # noqa: E402
+from rampc.plants.rotorpy import ctatt_command  # noqa: E402
+
+GAMMA6 = [0.002, 0.05, 0.002, 0.05, 0.002, 0.045]
+_QD = QuadrotorDesign(dt=0.02).with_gamma(GAMMA6)
+_CD = _QD.controller_design()
+_ROTORPY_STATE = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0, 0, 0, 1.0]), "w": np.zeros(3)}
+CALLS_D = {
+    "QuadrotorDesign.with_gamma": (_QD.with_gamma, (GAMMA6,), {}),
+    "QuadrotorDesign.build": (_QD.build, ("rampc",), {}),
+    "QuadrotorDesign.make_mpc": (_QD.make_mpc, ("tube",), {}),
+    "QuadrotorDesign.from_scenario": (QuadrotorDesign.from_scenario, (cfg,), {"gamma": None}),
+    "ControllerDesign.with_gamma": (_CD.with_gamma, (GAMMA6,), {}),
+    "ControllerDesign.build": (_CD.build, ("rampc",), {}),
+    "ControllerDesign.make_mpc": (_CD.make_mpc, ("tube",), {"controllers": None}),
+    "ControllerDesign.ideal_model": (_CD.ideal_model, (), {"controllers": None}),
+    "ctatt_command": (ctatt_command, (np.array([0.1, 0.0, 0.0]), _ROTORPY_STATE, 1.0),
+                      {"vertical_velocity_gain_1_s": 3.333, "max_tilt_deg": 25.0, "max_thrust_N": np.inf}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CALLS_D))
+def test_the_design_builders_and_the_autopilot_refuse_odd_arguments(name) -> None:
+    """/work/notes/fuzz_design2.py: 130 untyped errors before (an array as the kind, a text Γ, a float as the
+    scenario, rotorpy's state without 'v', a text tilt limit), none after."""
+    f, args, kw = CALLS_D[name]
+    assert _outcome(f, args, kw) == "ok", f"{name}: the valid call fails"
+    bad = []
+    for i in range(len(args)):
+        for on, ov in ODD_M.items():
+            a2 = list(args)
+            a2[i] = ov
+            out = _outcome(f, a2, kw)
+            if out not in ("ok", "refused"):
+                bad.append(f"arg {i} = {on}: {out}")
+    for k in kw:
+        for on, ov in ODD_M.items():
+            out = _outcome(f, args, kw | {k: ov})
+            if out not in ("ok", "refused"):
+                bad.append(f"{k} = {on}: {out}")
+    assert not bad, f"{name}: {bad}"

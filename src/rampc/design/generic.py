@@ -494,16 +494,19 @@ class ControllerDesign:
         """The stacked state's dimension."""
         return int(sum(a.model.n for a in self.axes))
 
+    @checked()
     def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> ControllerDesign:
         """This design with Γ (half-widths, or a box zonotope centred at 0)."""
         import dataclasses
 
         return dataclasses.replace(self, gamma=_half_widths(gamma))
 
+    @checked()
     def ideal_model(self, controllers: Sequence[L1AdaptiveController] | None = None) -> tuple[Array, Array]:
         """Block-diagonal ``(A, B)`` of the ideal models (15) of the axes."""
         return stacked_ideal_model(controllers or [a.controller() for a in self.axes])
 
+    @checked()
     def make_mpc(self, kind: Literal["tube", "nominal"], controllers: Sequence[L1AdaptiveController] | None = None,
                  **overrides: Any) -> Any:
         """The outer MPC on the ideal models: ``"tube"`` (needs Γ) or ``"nominal"``, identical weights."""
@@ -512,6 +515,7 @@ class ControllerDesign:
                                      "built")
         return outer_mpc(kind, self.mpc, controllers or [a.controller() for a in self.axes], self.gamma, **overrides)
 
+    @checked()
     def build(self, kind: ControllerKind | str = "rampc") -> ComposedController:
         """A fresh controller; ``rampc`` and ``ampc`` share every weight and constraint, only the MPC differs."""
         if kind not in CONTROLLERS:

@@ -19,6 +19,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rampc._checked import checked, convert
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.closed_loop.controllers import ComposedController
@@ -425,7 +426,13 @@ class QuadrotorDesign:
     @classmethod
     def from_scenario(cls, cfg: Any, gamma: ArrayLike | Zonotope | None = None) -> QuadrotorDesign:
         """The design part of an experiment's ``ScenarioConfig`` (``rampc.experiments.config``)."""
+        from rampc.experiments.config import ScenarioConfig
         from rampc.plants.envelope import VehicleLimits
+
+        if not isinstance(cfg, ScenarioConfig):
+            raise ConfigurationError(f"QuadrotorDesign.from_scenario takes a rampc.experiments.config.ScenarioConfig; "
+                                     f"got {type(cfg).__name__} {cfg!r:.60}")
+        gamma = convert(gamma, ArrayLike | Zonotope | None, "QuadrotorDesign.from_scenario: gamma")
 
         g = _half_widths(gamma)
         env = getattr(cfg, "envelope", EnvelopeConfig())
@@ -435,6 +442,7 @@ class QuadrotorDesign:
         return cls(dt=cfg.dt, l1=cfg.l1, mpc=cfg.mpc, gamma=None if g is None else tuple(g.tolist()), envelope=env,
                    vehicle=vehicle)
 
+    @checked()
     def with_gamma(self, gamma: ArrayLike | Zonotope | None) -> QuadrotorDesign:
         """This design with Γ (6 half-widths, or a box zonotope centred at 0; None: without)."""
         g = _half_widths(gamma)
@@ -476,10 +484,12 @@ class QuadrotorDesign:
                                 None if self.gamma is None else np.asarray(self.gamma), STATE_NAMES,
                                 filter_start=self.l1.filter_start)
 
+    @checked()
     def build(self, kind: str = "rampc") -> ComposedController:
         """A fresh controller: ``"rampc" | "ampc" | "l1_only" | "mpc_no_l1"``."""
         return self.controller_design().build(kind)
 
+    @checked()
     def make_mpc(self, kind: Literal["tube", "nominal"], **overrides: Any) -> Any:
         """The outer MPC alone: ``tube`` (needs Γ) or ``nominal``; ``overrides`` replace constructor arguments."""
         return self.controller_design().make_mpc(kind, **overrides)

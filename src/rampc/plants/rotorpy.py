@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -31,6 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation as _Rotation
 
+from rampc._checked import checked
+from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.plants.base import quadrotor_start
 
@@ -119,14 +122,34 @@ class _OUWind:
         return self.mean + self.gust
 
 
+def _state_vector(state: Mapping[str, Any], key: str, n: int) -> np.ndarray:
+    """``state[key]`` as a finite real vector of ``n`` entries."""
+    v = real_array(state[key], f"ctatt_command: state[{key!r}]").reshape(-1)
+    if v.size != n or not np.isfinite(v).all():
+        raise ConfigurationError(f"ctatt_command: state[{key!r}] must be {n} finite numbers; got {v.tolist()}")
+    return v
+
+
+@checked(allow_inf=("max_thrust_N",), shapes={"cmd": "3"})
 def ctatt_command(cmd: ArrayLike, state: dict[str, Any], nominal_mass_kg: float,
                   vertical_velocity_gain_1_s: float = 3.333, max_tilt_deg: float = 25.0,
                   max_thrust_N: float = float("inf")) -> dict[str, Any]:
     """The autopilot: rotorpy's ``cmd_ctatt`` control ``{"cmd_thrust", "cmd_q"}`` for the paper's command
     ``[a_x, a_y, v_z]`` at the rotorpy ``state`` (``"v"``, ``"q"`` read), with the **nominal** mass (see the
     module docstring); for a host that steps rotorpy itself."""
-    ax, ay, vz_c = (float(c) for c in np.asarray(cmd, dtype=float).ravel()[:3])
-    fz = nominal_mass_kg * (G + vertical_velocity_gain_1_s * (vz_c - float(state["v"][2])))
+    if not isinstance(state, Mapping) or "v" not in state or "q" not in state:
+        raise ConfigurationError(f"ctatt_command: state must be rotorpy's state dict with 'v' and 'q'; got "
+                                 f"{type(state).__name__} {state!r:.60}")
+    v = _state_vector(state, "v", 3)
+    q = _state_vector(state, "q", 4)
+    if not (0 < nominal_mass_kg <= 1e6 and 0 < vertical_velocity_gain_1_s <= 1e3 and max_thrust_N > 0):
+        raise ConfigurationError(f"ctatt_command: need nominal_mass_kg in (0, 1e6], vertical_velocity_gain_1_s in "
+                                 f"(0, 1e3] and max_thrust_N > 0; got {nominal_mass_kg}, {vertical_velocity_gain_1_s}, "
+                                 f"{max_thrust_N}")
+    if not 0 < max_tilt_deg < 89:
+        raise ConfigurationError(f"ctatt_command: max_tilt_deg must be in (0, 89); got {max_tilt_deg}")
+    ax, ay, vz_c = np.asarray(cmd).tolist()  # (a finite float64 (3,) array: checked)
+    fz = nominal_mass_kg * (G + vertical_velocity_gain_1_s * (vz_c - float(v[2])))
     fz = max(fz, 1e-3 * nominal_mass_kg * G)
     fxy = nominal_mass_kg * np.array([ax, ay])
     lim = fz * math.tan(math.radians(max_tilt_deg))
@@ -134,7 +157,7 @@ def ctatt_command(cmd: ArrayLike, state: dict[str, Any], nominal_mass_kg: float,
     if n > lim:
         fxy *= lim / n
     F = np.array([fxy[0], fxy[1], fz])
-    R = _Rotation.from_quat(state["q"]).as_matrix()
+    R = _Rotation.from_quat(q).as_matrix()
     thrust = float(np.clip(F @ R[:, 2], 0.0, max_thrust_N))
     b3 = F / np.linalg.norm(F)
     b2 = np.cross(b3, np.array([1.0, 0.0, 0.0]))
