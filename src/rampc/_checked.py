@@ -16,8 +16,9 @@ an annotation asks for:
 - anything else (``Any``, callables, mappings): passed on unchecked.
 
 A refused value is a :class:`~rampc.ConfigurationError` naming the function, the parameter and the value,
-raised before the body runs. Shapes and ranges stay the functions' own checks. Not for the per-step path: the
-binding costs a few microseconds per call.
+raised before the body runs. Shapes are declared with :func:`checked`'s ``shapes`` (sizes named by letters that
+must agree across the call); ranges stay the functions' own checks. Not for the per-step path: the checks cost
+about a microsecond per argument.
 """
 
 from __future__ import annotations
