@@ -115,23 +115,30 @@ def _outcome(f, args, kw) -> str:
         signal.signal(signal.SIGALRM, old)
 
 
-@pytest.mark.parametrize("name", sorted(CALLS))
-def test_a_public_callable_refuses_odd_arguments_with_a_rampc_error(name) -> None:
-    f, args, kw = CALLS[name]
-    assert _outcome(f, args, kw) == "ok", f"{name}: the valid call fails"
+def _untyped_failures(make, args, kw, odd) -> list[str]:
+    """The calls that neither return nor raise a RampcError: ``make()`` (a fresh callable for each call) on
+    ``args`` / ``kw`` with each argument in turn replaced by each value of ``odd``. The valid call must work."""
+    assert _outcome(make(), args, kw) == "ok", "the valid call fails"
     bad = []
     for i in range(len(args)):
-        for on, ov in ODD.items():
+        for on, ov in odd.items():
             a2 = list(args)
             a2[i] = ov
-            out = _outcome(f, a2, kw)
+            out = _outcome(make(), a2, kw)
             if out not in ("ok", "refused"):
                 bad.append(f"arg {i} = {on}: {out}")
     for k in kw:
-        for on, ov in ODD.items():
-            out = _outcome(f, args, kw | {k: ov})
+        for on, ov in odd.items():
+            out = _outcome(make(), args, kw | {k: ov})
             if out not in ("ok", "refused"):
                 bad.append(f"{k} = {on}: {out}")
+    return bad
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_a_public_callable_refuses_odd_arguments_with_a_rampc_error(name) -> None:
+    f, args, kw = CALLS[name]
+    bad = _untyped_failures(lambda: f, args, kw, ODD)
     assert not bad, f"{name}: {bad}"
 
 
@@ -304,20 +311,7 @@ def test_a_public_method_refuses_odd_arguments_with_a_rampc_error(name) -> None:
     ``solve(warm_start="no")`` read as True, a NaN ``r_prev`` counted by the Γ monitor as a step inside Γ,
     ``Trajectory.window`` with ``dt = NaN``, ``N = 0`` or ``k = 2.5`` accepted."""
     mk, meth, args, kw = CALLS_M[name]
-    assert _outcome(getattr(mk(), meth), args, kw) == "ok", f"{name}: the valid call fails"
-    bad = []
-    for i in range(len(args)):
-        for on, ov in ODD_M.items():
-            a2 = list(args)
-            a2[i] = ov
-            out = _outcome(getattr(mk(), meth), a2, kw)
-            if out not in ("ok", "refused"):
-                bad.append(f"arg {i} = {on}: {out}")
-    for k in kw:
-        for on, ov in ODD_M.items():
-            out = _outcome(getattr(mk(), meth), args, kw | {k: ov})
-            if out not in ("ok", "refused"):
-                bad.append(f"{k} = {on}: {out}")
+    bad = _untyped_failures(lambda: getattr(mk(), meth), args, kw, ODD_M)
     assert not bad, f"{name}: {bad}"
 
 
@@ -369,18 +363,5 @@ def test_the_design_builders_and_the_autopilot_refuse_odd_arguments(name) -> Non
     """/work/notes/fuzz_design2.py: 130 untyped errors before (an array as the kind, a text Γ, a float as the
     scenario, rotorpy's state without 'v', a text tilt limit), none after."""
     f, args, kw = CALLS_D[name]
-    assert _outcome(f, args, kw) == "ok", f"{name}: the valid call fails"
-    bad = []
-    for i in range(len(args)):
-        for on, ov in ODD_M.items():
-            a2 = list(args)
-            a2[i] = ov
-            out = _outcome(f, a2, kw)
-            if out not in ("ok", "refused"):
-                bad.append(f"arg {i} = {on}: {out}")
-    for k in kw:
-        for on, ov in ODD_M.items():
-            out = _outcome(f, args, kw | {k: ov})
-            if out not in ("ok", "refused"):
-                bad.append(f"{k} = {on}: {out}")
+    bad = _untyped_failures(lambda: f, args, kw, ODD_M)
     assert not bad, f"{name}: {bad}"
