@@ -341,6 +341,41 @@ def test_composed_step_refuses_a_time_that_is_not_a_real_number(t) -> None:
     assert a.step(np.array(5 * CFG.dt), x, traj).u.shape == (3,)
 
 
+@pytest.mark.parametrize("bad", ["raise", "nan", "short", "complex", "text"])
+def test_a_faulty_halfplane_generator_changes_nothing(bad) -> None:
+    """A host's half-plane generator that raises keeps its own exception (not swallowed, not re-typed: the bug is
+    the host's), and one that returns NaN, the wrong number of stages, complex or text data gives a
+    ConfigurationError or NonFiniteInputError; either way the controller's next steps equal an untouched twin's."""
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.trajectories.library import make_trajectory
+
+    traj = make_trajectory("circle", duration_s=5.0)
+    a, b = (make_controller("rampc", CFG, Zonotope.box([0.003, 0.04] * 3)) for _ in range(2))
+    x = make_plant(CFG).reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
+    for c in (a, b):
+        c.reset(x)
+        c.step(0.0, x, traj)
+    n_rows, nx = a.horizon + 1, a.mpc.nx
+    faulty = {"raise": None, "nan": (np.full((n_rows, nx), np.nan), np.zeros(n_rows)),
+              "short": (np.zeros((3, nx)), np.zeros(3)), "complex": (np.zeros((n_rows, nx)) + 1j, np.zeros(n_rows)),
+              "text": ("a", "b")}
+    on = {"faulty": True}
+
+    def generator(window, t):
+        if not on["faulty"]:
+            return None
+        if bad == "raise":
+            raise KeyError("the host's bug")
+        return faulty[bad]
+
+    a.add_halfplane_generator(generator)
+    with pytest.raises(KeyError if bad == "raise" else (ConfigurationError, NonFiniteInputError)):
+        a.step(CFG.dt, x, traj)
+    on["faulty"] = False
+    for k in (1, 2, 3):
+        np.testing.assert_array_equal(a.step(k * CFG.dt, x, traj).u, b.step(k * CFG.dt, x, traj).u)
+
+
 def CTRLS_FACTORY():
     from rampc.experiments.axes import axis_controller
 
