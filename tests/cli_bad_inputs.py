@@ -74,6 +74,7 @@ CASES: list[Case] = [
            "an integer 10..1000") for v in ("1e9", "5", "1000000000")],
     *[Case("analyze --config {cfg}", "control_rate_hz", f"control_rate_hz = {v}\n", "a finite number > 0")
       for v in ("0", "-50", "nan", "1e9")],
+    Case("track --config {cfg}", "control_rate_hz", "control_rate_hz = 0.5\n", "≥ 1 Hz (a control period ≤ 1 s)"),
     *[Case("analyze --config {cfg}", "gamma.margin", f"[gamma]\nmargin = {v}\n", "a finite number ≥ 1")
       for v in ("nan", "0.5", "inf")],
     *[Case("analyze --config {cfg}", "gamma.step_amplitudes_m", f"[gamma]\nstep_amplitudes_m = {v}\n",

@@ -34,7 +34,7 @@ from rampc.design.generic import (
     discrete_poles,
 )
 from rampc.errors import ConfigurationError
-from rampc.linear.filters import LowPassFilter
+from rampc.linear.filters import MAX_FILTER_ORDER, LowPassFilter
 from rampc.linear.lti import Array, place_poles, zoh
 from rampc.sets.polytope import HPolytope
 from rampc.sets.zonotope import Zonotope
@@ -87,6 +87,9 @@ class AxisL1Config:
                   filter_bandwidth_rad_s=self.filter_bandwidth_rad_s)
         if not (0 < self.pole_damping < 1):
             raise ConfigurationError(f"l1.pole_damping must be in (0, 1); got {self.pole_damping}")
+        if not 1 <= self.filter_order <= MAX_FILTER_ORDER:
+            raise ConfigurationError(f"l1.filter_order must be an integer in [1, {MAX_FILTER_ORDER}]; got "
+                                     f"{self.filter_order}")
 
 
 def _z_axis_default() -> AxisL1Config:

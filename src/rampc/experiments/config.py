@@ -24,7 +24,7 @@ from rampc.design.checks import (  # noqa: F401  (re-exported: the limits are pa
 )
 from rampc.design.quadrotor import EnvelopeConfig, L1Config, MPCConfig
 from rampc.errors import ConfigurationError
-from rampc.plants.quadrotor import QuadrotorParams
+from rampc.plants.quadrotor import MAX_DT_S, QuadrotorParams
 from rampc.plants.rotorpy import RotorpyParams
 
 # The nonlinear quadrotor (the truth): one dataclass, validated at construction, shared with the plant.
@@ -139,6 +139,9 @@ class ScenarioConfig:
     def __post_init__(self) -> None:
         check_field_types(self, "")
         _positive("", control_rate_hz=self.control_rate_hz)
+        if self.control_rate_hz < 1.0 / MAX_DT_S:
+            raise ConfigurationError(f"control_rate_hz must be ≥ {1.0 / MAX_DT_S:g} (the simulated quadrotor's "
+                                     f"longest control period is {MAX_DT_S:g} s); got {self.control_rate_hz}")
         _at_most("control_rate_hz", self.control_rate_hz, MAX_RATE_HZ, "control steps per simulated second")
         _at_most("integration_substeps", self.integration_substeps, MAX_SUBSTEPS, "plant integration steps per "
                  "control step")

@@ -71,8 +71,10 @@ class LowPassFilter:
     order: int = 1
 
     def __post_init__(self) -> None:
-        for name, v in (("bandwidth", self.bandwidth), ("dt", self.dt), ("order", self.order)):
+        for name, v in (("bandwidth", self.bandwidth), ("dt", self.dt)):
             object.__setattr__(self, name, real_number(v, f"filter {name}"))
+        if not isinstance(self.order, int | np.integer) or isinstance(self.order, bool):
+            raise ConfigurationError(f"filter order must be an integer; got {self.order!r:.60}")
         if not (np.isfinite(self.bandwidth) and self.bandwidth > 0):
             raise ConfigurationError(f"filter bandwidth must be > 0 rad/s; got {self.bandwidth}")
         if not (np.isfinite(self.dt) and self.dt > 0):

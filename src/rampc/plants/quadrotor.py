@@ -34,6 +34,8 @@ from rampc.plants.base import quadrotor_start
 G = 9.81
 MAX_SUBSTEPS = 100_000
 """The most RK4 steps per control period :class:`Quadrotor` takes (10⁵: 1 µs steps at a 0.1 s period)."""
+MAX_DT_S = 1.0
+"""The longest control period :class:`Quadrotor` takes [s] (its attitude loop's time constants are tens of ms)."""
 
 
 @dataclass(frozen=True)
@@ -170,9 +172,9 @@ class Quadrotor:
         if not 10 <= substeps <= MAX_SUBSTEPS:
             raise ConfigurationError(f"substeps must be in [10, {MAX_SUBSTEPS}] (integration at ≥ 10× the control "
                                      f"rate); got {substeps}")
-        if not 0 < dt <= 1.0:
-            raise ConfigurationError(f"dt must be in (0, 1] s (the attitude loop's time constants are tens of ms); "
-                                     f"got {dt}")
+        if not 0 < dt <= MAX_DT_S:
+            raise ConfigurationError(f"dt must be in (0, {MAX_DT_S:g}] s (the attitude loop's time constants are tens "
+                                     f"of ms); got {dt}")
         self.p = params
         self.dt = float(dt)
         self.substeps = int(substeps)
