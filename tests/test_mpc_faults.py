@@ -624,3 +624,45 @@ def test_any_odd_input_to_the_step_apis_gives_a_rampc_error_or_an_answer_and_cha
             np.testing.assert_array_equal(ctrl.step(k * CFG.dt, x0, traj).u, twin.step(k * CFG.dt, x0, traj).u)
 
     check()
+
+
+def test_a_controller_reset_after_a_long_run_with_failures_equals_a_fresh_one() -> None:
+    """The way a host reuses a controller between flights: 300 closed-loop steps past an obstacle, with two
+    measurements far outside the constraints (the MPC fails; the configured policy's fallback is applied and
+    counted) and the Γ monitor counting; then reset() — and the next 150 steps (the plant simulated between them,
+    the obstacle still configured) equal a freshly built controller's bit for bit: commands, plans, estimates,
+    fallback counts and the monitor's checks."""
+    from rampc.experiments.scenario import make_controller, make_plant
+    from rampc.trajectories.library import make_trajectory
+
+    W = Zonotope.box([0.003, 0.04] * 3)
+    traj = make_trajectory("circle", duration_s=10.0)
+
+    def flight(c, steps: int, faults: tuple[int, ...] = ()) -> list:
+        plant = make_plant(CFG)
+        x = plant.reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(7))
+        c.reset(x, traj)
+        out = []
+        for k in range(steps):
+            meas = x + np.array([5.0, 0, 5.0, 0, 0, 0]) if k in faults else x
+            cmd = c.step(k * CFG.dt, meas, traj)
+            out.append(cmd)
+            x = plant.step(cmd.u)
+        return out
+
+    used = make_controller("rampc", CFG, W)
+    used.add_obstacle(Cylinder((0.0, 0.0), 0.5, 0.2))
+    first = flight(used, 300, faults=(120, 121))
+    assert sum(c.fallback for c in first) >= 2 and first[-1].mpc.fallbacks_total >= 2
+    fresh = make_controller("rampc", CFG, W)
+    fresh.add_obstacle(Cylinder((0.0, 0.0), 0.5, 0.2))
+    again, ref = flight(used, 150), flight(fresh, 150)
+    for k, (a, b) in enumerate(zip(again, ref, strict=True)):
+        np.testing.assert_array_equal(a.u, b.u, err_msg=f"step {k}")
+        np.testing.assert_array_equal(a.r, b.r, err_msg=f"step {k}")
+        np.testing.assert_array_equal(a.estimates, b.estimates, err_msg=f"step {k}")
+        np.testing.assert_array_equal(a.mpc.u_plan, b.mpc.u_plan, err_msg=f"step {k}")
+        assert a.mpc.fallbacks_total == b.mpc.fallbacks_total and a.fallback == b.fallback
+        assert (a.gamma is None) == (b.gamma is None)
+        if a.gamma is not None:
+            np.testing.assert_array_equal(a.gamma.residual, b.gamma.residual, err_msg=f"step {k}")
