@@ -24,7 +24,7 @@ from rampc.design.checks import (  # noqa: F401  (re-exported: the limits are pa
 )
 from rampc.design.quadrotor import EnvelopeConfig, L1Config, MPCConfig
 from rampc.errors import ConfigurationError
-from rampc.plants.quadrotor import MAX_DT_S, QuadrotorParams
+from rampc.plants.quadrotor import MAX_DT_S, MAX_RK4_SUBSTEPS, QuadrotorParams
 from rampc.plants.rotorpy import RotorpyParams
 
 # The nonlinear quadrotor (the truth): one dataclass, validated at construction, shared with the plant.
@@ -149,6 +149,9 @@ class ScenarioConfig:
             raise ConfigurationError(f"plant_model must be 'quadrotor' or 'rotorpy'; got {self.plant_model!r}")
         if not 0 <= self.seed < 2**32:
             raise ConfigurationError(f"seed must be an integer in [0, 2^32); got {self.seed}")
+        if self.integration_substeps > MAX_RK4_SUBSTEPS:  # (the plant's own limit: --allow-large cannot lift it)
+            raise ConfigurationError(f"integration_substeps must be ≤ {MAX_RK4_SUBSTEPS} (the simulated quadrotor's "
+                                     f"most RK4 steps per control period); got {self.integration_substeps}")
         if self.integration_substeps < 10:
             raise ConfigurationError(
                 f"integration_substeps must be ≥ 10 (plant integrated at ≥ 10× the control rate); "

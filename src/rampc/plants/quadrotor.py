@@ -32,7 +32,7 @@ from rampc.errors import ConfigurationError, check_finite
 from rampc.plants.base import quadrotor_start
 
 G = 9.81
-MAX_SUBSTEPS = 100_000
+MAX_RK4_SUBSTEPS = 100_000
 """The most RK4 steps per control period :class:`Quadrotor` takes (10⁵: 1 µs steps at a 0.1 s period)."""
 MAX_DT_S = 1.0
 """The longest control period :class:`Quadrotor` takes [s] (its attitude loop's time constants are tens of ms)."""
@@ -169,8 +169,8 @@ class Quadrotor:
 
     @checked()
     def __init__(self, params: QuadrotorParams, dt: float, substeps: int = 10) -> None:
-        if not 10 <= substeps <= MAX_SUBSTEPS:
-            raise ConfigurationError(f"substeps must be in [10, {MAX_SUBSTEPS}] (integration at ≥ 10× the control "
+        if not 10 <= substeps <= MAX_RK4_SUBSTEPS:
+            raise ConfigurationError(f"substeps must be in [10, {MAX_RK4_SUBSTEPS}] (integration at ≥ 10× the control "
                                      f"rate); got {substeps}")
         if not 0 < dt <= MAX_DT_S:
             raise ConfigurationError(f"dt must be in (0, {MAX_DT_S:g}] s (the attitude loop's time constants are tens "
