@@ -320,10 +320,8 @@ def test_l1_refuses_what_is_not_real_numbers_with_state_unchanged(x, r) -> None:
     np.testing.assert_array_equal(a.rho_hat, b.rho_hat)
 
 
-@pytest.mark.parametrize("t", [None, "0.02", True, 0.02 + 0j, [0.02], np.array([0.02])])
-def test_composed_step_refuses_a_time_that_is_not_a_real_number(t) -> None:
-    """ComposedController.step's time: a typed error (before: float()'s TypeError, or "0.02" and True read as
-    numbers), and the next steps equal an untouched twin's; a numpy scalar or 0-d array is a real number."""
+def _twin_controllers():
+    """Two rampc controllers with the same history (reset at the circle's start, one step): ``(a, b, x, traj)``."""
     from rampc.experiments.scenario import make_controller, make_plant
     from rampc.trajectories.library import make_trajectory
 
@@ -333,6 +331,14 @@ def test_composed_step_refuses_a_time_that_is_not_a_real_number(t) -> None:
     for c in (a, b):
         c.reset(x)
         c.step(0.0, x, traj)
+    return a, b, x, traj
+
+
+@pytest.mark.parametrize("t", [None, "0.02", True, 0.02 + 0j, [0.02], np.array([0.02])])
+def test_composed_step_refuses_a_time_that_is_not_a_real_number(t) -> None:
+    """ComposedController.step's time: a typed error (before: float()'s TypeError, or "0.02" and True read as
+    numbers), and the next steps equal an untouched twin's; a numpy scalar or 0-d array is a real number."""
+    a, b, x, traj = _twin_controllers()
     with pytest.raises(ConfigurationError, match="step time t"):
         a.step(t, x, traj)
     for k in (1, 2, 3):
@@ -346,15 +352,7 @@ def test_a_faulty_halfplane_generator_changes_nothing(bad) -> None:
     """A host's half-plane generator that raises keeps its own exception (not swallowed, not re-typed: the bug is
     the host's), and one that returns NaN, the wrong number of stages, complex or text data gives a
     ConfigurationError or NonFiniteInputError; either way the controller's next steps equal an untouched twin's."""
-    from rampc.experiments.scenario import make_controller, make_plant
-    from rampc.trajectories.library import make_trajectory
-
-    traj = make_trajectory("circle", duration_s=5.0)
-    a, b = (make_controller("rampc", CFG, Zonotope.box([0.003, 0.04] * 3)) for _ in range(2))
-    x = make_plant(CFG).reset(traj.sample(np.array([0.0]))[0][0], np.random.default_rng(0))
-    for c in (a, b):
-        c.reset(x)
-        c.step(0.0, x, traj)
+    a, b, x, traj = _twin_controllers()
     n_rows, nx = a.horizon + 1, a.mpc.nx
     faulty = {"raise": None, "nan": (np.full((n_rows, nx), np.nan), np.zeros(n_rows)),
               "short": (np.zeros((3, nx)), np.zeros(3)), "complex": (np.zeros((n_rows, nx)) + 1j, np.zeros(n_rows)),
