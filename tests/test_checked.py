@@ -365,3 +365,25 @@ def test_the_design_builders_and_the_autopilot_refuse_odd_arguments(name) -> Non
     f, args, kw = CALLS_D[name]
     bad = _untyped_failures(lambda: f, args, kw, ODD_M)
     assert not bad, f"{name}: {bad}"
+
+
+def test_the_rotorpy_plant_refuses_odd_arguments() -> None:
+    """rotorpy's quadrotor as a plant (optional extra): its construction, reset and step (before: AttributeError
+    for a seed given as a number and for params of the wrong type, float()'s errors for a text or complex
+    command, a ComplexWarning for a complex array)."""
+    pytest.importorskip("rotorpy")
+    from rampc.plants.rotorpy import RotorpyParams, RotorpyQuadrotor
+
+    params = RotorpyParams()
+
+    def started():
+        q = RotorpyQuadrotor(params, 0.02)
+        q.reset(np.array([1.0, 0.0, 1.0]), np.random.default_rng(0))
+        return q
+
+    bad = _untyped_failures(lambda: RotorpyQuadrotor, (params, 0.02), {}, ODD)
+    bad += _untyped_failures(lambda: started().reset, (np.array([1.0, 0.0, 1.0]),), {"rng": None}, ODD)
+    bad += _untyped_failures(lambda: started().step, (np.array([0.1, 0.0, 0.0]),), {}, ODD)
+    assert not bad, bad
+    with pytest.raises(ConfigurationError, match=r"dt must be in \(0, 1\] s"):
+        RotorpyQuadrotor(params, 2.0)

@@ -39,6 +39,16 @@ class Plant(Protocol):
         ...
 
 
+def plant_rng(rng: Any, who: str) -> np.random.Generator:
+    """A plant's random generator: ``rng`` when it is a numpy Generator, the seed-0 generator for None."""
+    if rng is None:
+        return np.random.default_rng(0)
+    if not isinstance(rng, np.random.Generator):
+        raise ConfigurationError(f"{who}.reset: rng must be a numpy Generator (np.random.default_rng(seed)) or None; "
+                                 f"got {type(rng).__name__}")
+    return rng
+
+
 def quadrotor_start(state: ArrayLike, who: str) -> np.ndarray:
     """A quadrotor's start as the stacked ``[p_x, v_x, p_y, v_y, p_z, v_z]``: given as a position (3, at rest) or
     that state (6); anything else, or a non-finite entry, is refused naming ``who``."""

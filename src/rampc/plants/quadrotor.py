@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike
 from rampc._checked import checked
 from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
-from rampc.plants.base import quadrotor_start
+from rampc.plants.base import plant_rng, quadrotor_start
 
 G = 9.81
 MAX_RK4_SUBSTEPS = 100_000
@@ -200,10 +200,7 @@ class Quadrotor:
         """Start at ``state``: a position ``[p_x, p_y, p_z]`` (at rest) or a stacked state
         ``[p_x, v_x, p_y, v_y, p_z, v_z]`` (moving; level attitude); returns the first measurement."""
         p = quadrotor_start(state, "Quadrotor")
-        if rng is not None and not isinstance(rng, np.random.Generator):
-            raise ConfigurationError(f"Quadrotor.reset: rng must be a numpy Generator (np.random.default_rng(seed)) "
-                                     f"or None; got {type(rng).__name__}")
-        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self._rng = plant_rng(rng, "Quadrotor")
         # p, v, roll, pitch (+ roll rate, pitch rate, four motor forces at hover of the true mass with motors)
         self.s = [float(p[0]), float(p[2]), float(p[4]), float(p[1]), float(p[3]), float(p[5]), 0.0, 0.0]
         if self.motors:

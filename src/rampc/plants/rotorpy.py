@@ -35,7 +35,8 @@ from scipy.spatial.transform import Rotation as _Rotation
 from rampc._checked import checked
 from rampc._inputs import real_array
 from rampc.errors import ConfigurationError, check_finite
-from rampc.plants.base import quadrotor_start
+from rampc.plants.base import plant_rng, quadrotor_start
+from rampc.plants.quadrotor import MAX_DT_S
 
 G = 9.81
 VEHICLES = ("hummingbird", "crazyflie")
@@ -180,10 +181,11 @@ class RotorpyQuadrotor:
         period, at least one).
     """
 
+    @checked()
     def __init__(self, params: RotorpyParams, dt: float) -> None:
         mod = _require_rotorpy()
-        if not (math.isfinite(dt) and dt > 0):
-            raise ConfigurationError(f"dt must be a finite number > 0 s; got {dt}")
+        if not 0 < dt <= MAX_DT_S:
+            raise ConfigurationError(f"dt must be in (0, {MAX_DT_S:g}] s; got {dt}")
         self.p = params
         self.dt = float(dt)
         self.substeps = max(1, int(round(self.dt * params.physics_rate_hz)))
@@ -218,7 +220,7 @@ class RotorpyQuadrotor:
         """Start at a position (3, at rest) or a stacked state (6), level, rotors at the hover speed of the
         true mass; returns the first measurement."""
         x = quadrotor_start(state, "RotorpyQuadrotor")
-        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self._rng = plant_rng(rng, "RotorpyQuadrotor")
         qp = self._qp
         hover = math.sqrt(self.mass_kg * G / (qp["num_rotors"] * qp["k_eta"]))
         self.state = {"x": x[0::2].copy(), "v": x[1::2].copy(), "q": np.array([0.0, 0.0, 0.0, 1.0]),
@@ -253,7 +255,7 @@ class RotorpyQuadrotor:
 
     def step(self, cmd: ArrayLike) -> np.ndarray:
         """Apply ``[a_x, a_y, v_z]`` for one control period; return the next measurement."""
-        c = np.asarray(cmd, dtype=float).ravel()
+        c = real_array(cmd, "rotorpy command").ravel()
         if c.size != 3:
             raise ConfigurationError(f"command must be [a_x, a_y, v_z]; got {c.size} entries")
         check_finite("rotorpy command", c, f"at t = {self.t:.3f} s")
