@@ -3,8 +3,9 @@
 Each callable below is called once as it should be, then with each argument in turn replaced by one odd value
 (text, None, NaN, ±inf, negative, zero, a fraction, a bool, complex, a list, a dict, a wrong-size array, 1e300,
 10¹², complex and NaN arrays): every call returns or raises a :class:`~rampc.RampcError`, without a warning
-and within 5 s. Found by an ad-hoc fuzz (/work/notes/fuzz_sig.py): 1 073 untyped errors (TypeError 366,
-AttributeError 331, ValueError 254, …), 10 warnings and 2 hangs before ``rampc._checked`` and the range checks.
+and within 5 s. Found by an ad-hoc fuzz (/work/notes/fuzz_sig.py): 1 038 untyped errors (TypeError 366,
+AttributeError 331, ValueError 254, …), 35 warnings (25 ComplexWarning, 10 RuntimeWarning) and 2 hangs before
+``rampc._checked`` and the range checks.
 Also the rules of ``rampc._checked`` one by one.
 """
 
@@ -306,8 +307,9 @@ CALLS_M = {
 
 @pytest.mark.parametrize("name", sorted(CALLS_M))
 def test_a_public_method_refuses_odd_arguments_with_a_rampc_error(name) -> None:
-    """Found by the same fuzz of the objects' methods (/work/notes/fuzz_methods.py): 207 untyped errors before
-    (numba's TypingError from ``step_floats``, numpy's from the sets' and the trajectories' methods), and
+    """Found by the same fuzz of the objects' methods (/work/notes/fuzz_methods.py): 194 untyped errors and 13
+    warnings before (numba's TypingError from ``step_floats``, numpy's from the sets' and the trajectories'
+    methods), and
     ``solve(warm_start="no")`` read as True, a NaN ``r_prev`` counted by the Γ monitor as a step inside Γ,
     ``Trajectory.window`` with ``dt = NaN``, ``N = 0`` or ``k = 2.5`` accepted."""
     mk, meth, args, kw = CALLS_M[name]
@@ -360,17 +362,17 @@ CALLS_D = {
 
 @pytest.mark.parametrize("name", sorted(CALLS_D))
 def test_the_design_builders_and_the_autopilot_refuse_odd_arguments(name) -> None:
-    """/work/notes/fuzz_design2.py: 130 untyped errors before (an array as the kind, a text Γ, a float as the
-    scenario, rotorpy's state without 'v', a text tilt limit), none after."""
+    """/work/notes/fuzz_design2.py: 119 untyped errors and 11 warnings before (an array as the kind, a text Γ, a
+    float as the scenario, rotorpy's state without 'v', a text tilt limit), none after."""
     f, args, kw = CALLS_D[name]
     bad = _untyped_failures(lambda: f, args, kw, ODD_M)
     assert not bad, f"{name}: {bad}"
 
 
 def test_the_rotorpy_plant_refuses_odd_arguments() -> None:
-    """rotorpy's quadrotor as a plant (optional extra): its construction, reset and step (before: AttributeError
-    for a seed given as a number and for params of the wrong type, float()'s errors for a text or complex
-    command, a ComplexWarning for a complex array)."""
+    """rotorpy's quadrotor as a plant (optional extra): its construction, reset and step. /work/notes/fuzz_rotorpy.py
+    found 42 untyped errors and 1 warning before: AttributeError for a seed given as a number and for params of
+    the wrong type, float()'s errors for a text or complex command, a ComplexWarning for a complex array."""
     pytest.importorskip("rotorpy")
     from rampc.plants.rotorpy import RotorpyParams, RotorpyQuadrotor
 
