@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rampc._inputs import real_array, real_number
-from rampc.config import _convert, _hints
+from rampc.config import _convert, _hints, either_refused
 from rampc.errors import ConfigurationError
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -129,7 +129,7 @@ def _union(args: tuple[Any, ...]) -> Converter:
                 return c(value, where, inf_ok)
             except ConfigurationError as exc:
                 errors.append(str(exc))
-        raise ConfigurationError(errors[0] + "".join(f"; or {e.removeprefix(where + ' ')}" for e in errors[1:]))
+        raise either_refused(errors, where)
 
     return check
 

@@ -21,6 +21,11 @@ from rampc.errors import ConfigurationError
 T = TypeVar("T")
 
 
+def either_refused(errors: list[str], where: str) -> ConfigurationError:
+    """One error for a value every alternative of a union refused: each one's complaint, joined by "or"."""
+    return ConfigurationError(errors[0] + "".join(f"; or {e.removeprefix(where + ' ')}" for e in errors[1:]))
+
+
 def _convert(value: Any, tp: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
@@ -45,7 +50,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         if not errors:
             raise ConfigurationError(f"{where}: invalid value {value!r}")
         # every alternative refused it: name them all (e.g. "a number" and "one of ['auto']")
-        raise ConfigurationError(errors[0] + "".join(f"; or {e.removeprefix(where + ' ')}" for e in errors[1:]))
+        raise either_refused(errors, where)
     if origin is typing.Literal:
         if not any(isinstance(value, type(a)) and value == a for a in args):  # (an array's == is no truth value)
             raise ConfigurationError(f"{where} must be one of {list(args)}; got {value!r}")

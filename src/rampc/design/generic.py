@@ -74,9 +74,9 @@ def _check_pole_args(frequency_rad_s: float, damping: float, dt: float, where: s
 def axis_poles(frequency_rad_s: float, damping: float, n: int, dt: float) -> Array:
     """The discrete poles placed for an axis of ``n`` states: the pair of :func:`discrete_poles` for two states,
     real poles ``−ω (1, 1.1, …)`` mapped by ``z = e^{s dt}`` for other sizes."""
-    _check_pole_args(frequency_rad_s, damping, dt, "axis_poles")
     if n == 2:
-        return discrete_poles(frequency_rad_s, damping, dt)
+        return discrete_poles(frequency_rad_s, damping, dt)  # (its checks)
+    _check_pole_args(frequency_rad_s, damping, dt, "axis_poles")
     return np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt)
 
 

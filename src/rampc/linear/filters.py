@@ -11,8 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rampc._checked import checked
-from rampc._inputs import real_number
+from rampc._checked import check_fields, checked
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import StateSpace, spectral_radius
 
@@ -71,17 +70,13 @@ class LowPassFilter:
     order: int = 1
 
     def __post_init__(self) -> None:
-        for name, v in (("bandwidth", self.bandwidth), ("dt", self.dt)):
-            object.__setattr__(self, name, real_number(v, f"filter {name}"))
-        if not isinstance(self.order, int | np.integer) or isinstance(self.order, bool):
-            raise ConfigurationError(f"filter order must be an integer; got {self.order!r:.60}")
-        if not (np.isfinite(self.bandwidth) and self.bandwidth > 0):
+        check_fields(self)  # bandwidth and dt finite real numbers, order an integer (stored as Python numbers)
+        if not self.bandwidth > 0:
             raise ConfigurationError(f"filter bandwidth must be > 0 rad/s; got {self.bandwidth}")
-        if not (np.isfinite(self.dt) and self.dt > 0):
+        if not self.dt > 0:
             raise ConfigurationError(f"filter dt must be > 0 s; got {self.dt}")
-        if int(self.order) != self.order or not 1 <= self.order <= MAX_FILTER_ORDER:
+        if not 1 <= self.order <= MAX_FILTER_ORDER:
             raise ConfigurationError(f"filter order must be an integer in [1, {MAX_FILTER_ORDER}]; got {self.order}")
-        object.__setattr__(self, "order", int(self.order))
 
     @property
     def pole(self) -> float:

@@ -141,9 +141,9 @@ def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
     bool
         True when the controllability matrix has rank n.
     """
-    Mc = controllability_matrix(A, B)
     if not 0 <= tol < 1:
         raise ConfigurationError(f"is_controllable: tol must be in [0, 1); got {tol}")
+    Mc = controllability_matrix(A, B)
     s = np.linalg.svd(Mc, compute_uv=False)
     return bool(s.size and s[-1] > tol * max(1.0, s[0])) and np.linalg.matrix_rank(Mc) == np.shape(A)[0]
 

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
+from rampc._checked import convert
 from rampc._inputs import _F8, integer, option, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
@@ -100,10 +101,8 @@ class StageConstraints:
         h = real_array(self.h, "StageConstraints.h").ravel()
         if F.ndim != 2 or G.ndim != 2:
             raise ConfigurationError(f"StageConstraints: F and G must be matrices; got F {F.shape}, G {G.shape}")
-        if not isinstance(self.names, list | tuple) or not all(isinstance(n, str) for n in self.names):
-            raise ConfigurationError(f"StageConstraints.names must be a tuple of strings; got {self.names!r:.60}")
-        if not isinstance(self.tighten, bool | np.bool_):
-            raise ConfigurationError(f"StageConstraints.tighten must be True or False; got {self.tighten!r:.60}")
+        object.__setattr__(self, "names", convert(self.names, tuple[str, ...], "StageConstraints: names"))
+        object.__setattr__(self, "tighten", convert(self.tighten, bool, "StageConstraints: tighten"))
         if F.shape[0] != h.size or G.shape[0] != h.size:
             raise ConfigurationError(f"StageConstraints: F {F.shape}, G {G.shape} and h ({h.size},) must have as "
                                      "many rows")

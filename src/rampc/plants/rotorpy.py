@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation as _Rotation
 
 from rampc._checked import checked
-from rampc._inputs import real_array
+from rampc._inputs import point, real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.plants.base import plant_rng, quadrotor_start
 from rampc.plants.quadrotor import MAX_DT_S
@@ -123,14 +123,6 @@ class _OUWind:
         return self.mean + self.gust
 
 
-def _state_vector(state: Mapping[str, Any], key: str, n: int) -> np.ndarray:
-    """``state[key]`` as a finite real vector of ``n`` entries."""
-    v = real_array(state[key], f"ctatt_command: state[{key!r}]").reshape(-1)
-    if v.size != n or not np.isfinite(v).all():
-        raise ConfigurationError(f"ctatt_command: state[{key!r}] must be {n} finite numbers; got {v.tolist()}")
-    return v
-
-
 @checked(allow_inf=("max_thrust_N",), shapes={"cmd": "3"})
 def ctatt_command(cmd: ArrayLike, state: dict[str, Any], nominal_mass_kg: float,
                   vertical_velocity_gain_1_s: float = 3.333, max_tilt_deg: float = 25.0,
@@ -141,8 +133,8 @@ def ctatt_command(cmd: ArrayLike, state: dict[str, Any], nominal_mass_kg: float,
     if not isinstance(state, Mapping) or "v" not in state or "q" not in state:
         raise ConfigurationError(f"ctatt_command: state must be rotorpy's state dict with 'v' and 'q'; got "
                                  f"{type(state).__name__} {state!r:.60}")
-    v = _state_vector(state, "v", 3)
-    q = _state_vector(state, "q", 4)
+    v = point(state["v"], 3, "ctatt_command: state['v']")
+    q = point(state["q"], 4, "ctatt_command: state['q']")
     if not (0 < nominal_mass_kg <= 1e6 and 0 < vertical_velocity_gain_1_s <= 1e3 and max_thrust_N > 0):
         raise ConfigurationError(f"ctatt_command: need nominal_mass_kg in (0, 1e6], vertical_velocity_gain_1_s in "
                                  f"(0, 1e3] and max_thrust_N > 0; got {nominal_mass_kg}, {vertical_velocity_gain_1_s}, "

@@ -150,11 +150,9 @@ class Zonotope:
     def reduced(self, tol: float = 1e-12) -> Zonotope:
         """Same set: drop zero generators and merge parallel ones (exact). A reduced zonotope is its own
         reduction (remembered: reducing it again returns it)."""
-        if type(tol) is not float:
-            tol = tolerance(tol, "Zonotope.reduced: tol")
+        tol = tolerance(tol, "Zonotope.reduced: tol")
         if self.__dict__.get("_reduced_tol") == tol:
             return self
-        tolerance(tol, "Zonotope.reduced: tol")
         norms = np.linalg.norm(self.G, axis=0)
         keep = norms > tol * max(1.0, float(np.abs(self.G).max(initial=0)))
         G = self.G[:, keep]

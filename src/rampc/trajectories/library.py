@@ -30,6 +30,7 @@ def _ramp(t: Array, T: float) -> tuple[Array, Array, Array]:
 MAX_WINDOW = 1_000_000
 """The longest window :meth:`Trajectory.window` gives (rows − 1; an MPC horizon is tens of steps)."""
 
+
 @dataclass(frozen=True)
 class Trajectory:
     """A desired trajectory ``p(s(t))`` with ``s`` the ramped time.
