@@ -389,3 +389,32 @@ def test_the_rotorpy_plant_refuses_odd_arguments() -> None:
     assert not bad, bad
     with pytest.raises(ConfigurationError, match=r"dt must be in \(0, 1\] s"):
         RotorpyQuadrotor(params, 2.0)
+
+
+def test_the_limits_themselves_are_accepted() -> None:
+    """The edges of the domains: each limit is inside it, the next value outside."""
+    from rampc.experiments.config import ScenarioConfig
+    from rampc.linear.filters import MAX_FILTER_ORDER
+    from rampc.plants.envelope import MAX_THRUST_TO_WEIGHT
+    from rampc.plants.quadrotor import MAX_DT_S, MAX_RK4_SUBSTEPS
+    from rampc.trajectories.library import MAX_WINDOW
+
+    P.Quadrotor(P.QuadrotorParams(), MAX_DT_S, MAX_RK4_SUBSTEPS)
+    with pytest.raises(ConfigurationError, match="dt must be in"):
+        P.Quadrotor(P.QuadrotorParams(), np.nextafter(MAX_DT_S, 2.0))
+    with pytest.raises(ConfigurationError, match="substeps must be in"):
+        P.Quadrotor(P.QuadrotorParams(), 0.02, MAX_RK4_SUBSTEPS + 1)
+    assert ScenarioConfig(control_rate_hz=1.0 / MAX_DT_S).dt == MAX_DT_S
+    with pytest.raises(ConfigurationError, match="control_rate_hz must be ≥ 1"):
+        ScenarioConfig(control_rate_hz=np.nextafter(1.0 / MAX_DT_S, 0.0))
+    assert L.LowPassFilter(10.0, 0.02, MAX_FILTER_ORDER).order == MAX_FILTER_ORDER
+    with pytest.raises(ConfigurationError, match="order"):
+        L.LowPassFilter(10.0, 0.02, MAX_FILTER_ORDER + 1)
+    P.command_envelope(MAX_THRUST_TO_WEIGHT, 30.0)
+    with pytest.raises(ConfigurationError, match="thrust_to_weight"):
+        P.command_envelope(np.nextafter(MAX_THRUST_TO_WEIGHT, 2e3), 30.0)
+    traj = make_trajectory("circle")
+    assert traj.window(0, 20, 0.02).shape[0] == 21
+    with pytest.raises(ConfigurationError, match="horizon N must be ≤"):
+        traj.window(0, MAX_WINDOW + 1, 0.02)
+    assert D.discrete_poles(5.0, 1.0, 0.02).shape == (2,)  # ζ = 1 inside (0, 1]
