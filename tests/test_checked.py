@@ -87,6 +87,7 @@ CALLS = {
     "ancillary_gain": (D.ancillary_gain, (A2, B2, [2], 5.0, 0.9, 0.02), {}),
     "discrete_poles": (D.discrete_poles, (5.0, 0.9, 0.02), {}),
     "cylinder_generator": (CL.cylinder_generator, ((CL.Cylinder((0.0, 0.0), 0.5, 0.1),), 6, 0, 2), {}),
+    "CylinderGenerator": (CL.CylinderGenerator, ((CL.Cylinder((0.0, 0.0), 0.5, 0.1),), 6, 0, 2), {}),
 }
 
 
@@ -238,7 +239,7 @@ def test_check_fields_converts_and_stores_dataclass_fields() -> None:
 
 # ---------------------------------------------------------------- methods: the same for the objects' public methods
 from mpc_fixtures import circle_window, quad_mpc  # noqa: E402
-from rampc.closed_loop import Cylinder, GammaMonitor  # noqa: E402
+from rampc.closed_loop import Cylinder, GammaMonitor, cylinder_generator  # noqa: E402
 from rampc.experiments.scenario import make_controller  # noqa: E402
 from rampc.trajectories import make_trajectory  # noqa: E402
 
@@ -302,6 +303,10 @@ CALLS_M = {
     "H.support": (lambda: Hb, "support", (np.ones(2),), {}),
     "Traj.sample": (lambda: traj, "sample", (0.5,), {}),
     "Traj.window": (lambda: traj, "window", (3, 20, 0.02), {}),
+    "Gen1.__call__": (lambda: cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2),), 6, 0, 2), "__call__",
+                      (ref, ref + 0.01), {}),
+    "Gen2.__call__": (lambda: cylinder_generator((Cylinder((0.0, 0.0), 0.7, 0.2), Cylinder((1.5, 0.0), 0.3, 0.2)), 6,
+                                                 0, 2), "__call__", (ref, ref + 0.01), {}),
 }
 
 

@@ -188,17 +188,22 @@ def test_bad_shapes_are_refused() -> None:
         quad_mpc("nominal", on_failure="ignore")
 
 
-def test_solution_arrays_are_not_views_of_internal_state() -> None:
+def test_solution_arrays_are_read_only_records_that_later_steps_do_not_change() -> None:
     mpc = quad_mpc("tube")
     ref = circle_window(0, mpc.N)
     x = ref[0].copy()
     s1 = mpc.solve(x, ref)
-    s1_copy = s1.u_plan.copy()
+    before = {k: getattr(s1, k).copy() for k in ("u", "u0", "x0", "x_plan", "u_plan", "theta")}
     x[:] = 5.0  # mutate caller's array after the call
-    s1.u_plan[:] = 99.0
-    s2 = mpc.solve(ref[0], ref)
-    assert not np.allclose(s2.u_plan, 99.0)
-    np.testing.assert_allclose(s2.u_plan, s1_copy, atol=1e-9)  # the same problem, the same (unmutated) plan
+    for k in before:
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(s1, k)[...] = 99.0
+    s2 = mpc.solve(circle_window(3, mpc.N)[0], circle_window(3, mpc.N))  # another problem
+    for k, v in before.items():
+        assert np.array_equal(getattr(s1, k), v), k  # the first record is unchanged
+    assert not np.array_equal(s2.u_plan, before["u_plan"])
+    s3 = mpc.solve(ref[0], ref)
+    np.testing.assert_allclose(s3.u_plan, before["u_plan"], atol=1e-9)  # the same problem, the same plan
 
 
 @pytest.mark.parametrize("capacity", [2, 8, 33])

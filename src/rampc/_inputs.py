@@ -10,6 +10,7 @@ range becomes ±inf, refused later as not finite).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,53 @@ def _kind(value: Any) -> str:
     if isinstance(value, np.ndarray):
         return f"an array of dtype {value.dtype}"
     return f"a {type(value).__name__}"
+
+
+def read_only(*arrays: np.ndarray) -> None:
+    """Mark arrays this library made read-only: a result's data, or a design's fixed at construction.
+
+    A result (:class:`~rampc.mpc.MPCSolution`, :class:`~rampc.closed_loop.Command`, ...) is the record the
+    controller itself reads on its next step (its plan, the reference the Γ monitor compares with), and a
+    design's matrices are packed for the compiled step at construction: writing into either would change, or
+    desynchronise, what the controller does next. Only for arrays the library allocated (never a caller's)."""
+    for a in arrays:
+        a.setflags(write=False)
+
+
+def read_only_view(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (``a`` stays writeable: the library's own buffer behind a result's field)."""
+    v = a.view()
+    v.setflags(write=False)
+    return v
+
+
+def freeze_fields(obj: Any, *names: str) -> None:
+    """A frozen dataclass's array fields as read-only copies (a caller's arrays are copied, never marked)."""
+    for name in names:
+        v = getattr(obj, name)
+        if isinstance(v, np.ndarray):
+            c = v.copy()
+            c.setflags(write=False)
+            object.__setattr__(obj, name, c)
+
+
+class ReadOnlyRecord:
+    """Base of the frozen dataclasses whose arrays are read-only: results (a step's solution, command, Γ check)
+    and designs fixed at construction. Built by its constructor, a record holds read-only copies of the arrays
+    it was given (:func:`freeze_fields`; a caller's arrays are never marked); the library's fast paths build
+    them from arrays of their own, marked in place (:func:`read_only`). A copy (pickle, ``copy.deepcopy``) gets
+    writeable arrays from numpy, and holds read-only views of them instead."""
+
+    __slots__ = ()
+
+    def __post_init__(self) -> None:
+        freeze_fields(self, *(f.name for f in dataclasses.fields(self)))  # type: ignore[arg-type]
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for k, v in state.items():
+            if isinstance(v, np.ndarray) and v.flags.writeable:
+                state[k] = read_only_view(v)
+        self.__dict__.update(state)
 
 
 def real_array(value: Any, what: str, *, copy: bool = False) -> np.ndarray:

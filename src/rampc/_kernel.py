@@ -67,8 +67,8 @@ def as_kernel_array(v: Any, what: str = "input") -> Any:
     (:func:`rampc._inputs.real_array`)."""
     if type(v) is np.ndarray and v.dtype is _F8:  # (real_array's first test, inline: the obstacles' per-step call)
         f = v.flags
-        if f.c_contiguous and f.writeable:
-            return v
+        if f.c_contiguous:  # (read-only: the previous plan, a record; its copy is real_array's, without the call)
+            return v if f.writeable else v.copy()
     return real_array(v, what)
 
 

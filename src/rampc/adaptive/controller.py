@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._inputs import _F8, real_array, real_number
+from rampc._inputs import _F8, ReadOnlyRecord, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
 from rampc.linear.filters import LowPassFilter, validate_filter
@@ -99,7 +99,7 @@ def g_transfer(A_m: Array, b_m: Array, C: StateSpace) -> StateSpace:
 
 
 @dataclass(frozen=True)
-class L1Design:
+class L1Design(ReadOnlyRecord):
     """Offline quantities of one ℓ1 design (everything (6)–(16) need; :func:`design_quantities`).
 
     Parameters

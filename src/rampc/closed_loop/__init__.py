@@ -2,9 +2,9 @@
 
 from rampc.closed_loop.controllers import CONTROLLERS, Command, ComposedController, ControlOutput, RateMismatchError
 from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
-from rampc.closed_loop.obstacles import Cylinder, HalfplaneGenerator, cylinder_generator
+from rampc.closed_loop.obstacles import Cylinder, CylinderGenerator, HalfplaneGenerator, cylinder_generator
 from rampc.closed_loop.simulate import Recorder, SimulationResult, simulate
 
-__all__ = ["CONTROLLERS", "Command", "ComposedController", "ControlOutput", "Cylinder", "GammaCheck", "GammaMonitor",
-           "HalfplaneGenerator", "RateMismatchError", "Recorder", "SimulationResult", "cylinder_generator",
-           "simulate"]
+__all__ = ["CONTROLLERS", "Command", "ComposedController", "ControlOutput", "Cylinder", "CylinderGenerator",
+           "GammaCheck", "GammaMonitor", "HalfplaneGenerator", "RateMismatchError", "Recorder", "SimulationResult",
+           "cylinder_generator", "simulate"]

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._inputs import real_array, real_number
+from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
 from rampc.closed_loop.monitor import GammaCheck, GammaMonitor
@@ -51,7 +51,7 @@ class RateMismatchError(ConfigurationError):
 
 
 @dataclass(frozen=True)
-class Command:
+class Command(ReadOnlyRecord):
     """One control step (what :meth:`ComposedController.step` returns).
 
     Parameters
@@ -67,11 +67,18 @@ class Command:
     estimates : ndarray or None
         The ℓ1 estimates ``[θ̂_x, ξ̂_x, …]``.
     window : ndarray or None
-        The reference window used (row 0 is the desired state now; empty when the caller passed a window).
+        The reference window used (row 0 is the desired state now): the controller's own in :meth:`step`, the
+        caller's array in :meth:`~ComposedController.step_window`.
     t : float
         The time [s].
     step_ms : float
         The wall time of the whole step [ms].
+
+    Notes
+    -----
+    ``u``, ``r``, ``estimates`` and the arrays of ``mpc`` and ``gamma`` are read-only: the controller keeps
+    ``r`` for the next step's Γ check and :attr:`MPCSolution.x_plan <rampc.mpc.MPCSolution.x_plan>` for the
+    next half-planes, so a command is a record, not a buffer. Copy an array to change it (``cmd.u.copy()``).
     """
 
     u: Array
@@ -352,7 +359,7 @@ class ComposedController:
             # ℓ1 alone: the desired positions are the references
             r = np.asarray(ref_window)[0, self._out_idx]
         xa = np.array(x, dtype=float).reshape(-1)  # copies: the monitor keeps them for the next step, the
-        ra = np.array(r, dtype=float)  # Command holds r (read only)
+        ra = np.array(r, dtype=float)  # Command holds a read-only view of r
         return self._after_mpc(sol, xa, ra, ref_window, t, t0)
 
     def _post_table(self) -> Any:
@@ -360,8 +367,8 @@ class ComposedController:
         current monitor; dropped on a copy: :meth:`__getstate__`)."""
         mon = self.monitor
         if self._post_refs is None or self._post_refs[0] is not mon:
-            arrays = None if mon is None else (mon._AB, mon.gamma, mon._inv_gamma, mon.max_ratio, mon.max_excess,
-                                               mon.exceedances)
+            arrays = None if mon is None else (mon._AB, mon._gamma, mon._inv_gamma, mon._max_ratio, mon._max_excess,
+                                               mon._exceedances)
             self._post_tab = _k.post_table(self._l1_C, self._l1_S, self._l1_offs, arrays)
             self._post_refs = (mon, arrays, self._l1_C, self._l1_S, self._l1_offs)
         return self._post_tab
@@ -393,14 +400,16 @@ class ComposedController:
         xa, ra = out[:nx], out[nx : nx + na]
         if code:
             self._l1_refused(code, xa, ra)
+        ro = out.view()  # the command's arrays, read-only (Command's Notes); the monitor keeps out's xa and ra
+        ro.setflags(write=False)
         chk = None
         if mon is not None:
             if prev is not None:
                 o = nx + 5 * na
-                chk = mon._record(out[o : o + n], out[o + n :], hit == 1)
+                chk = mon._record(ro[o : o + n], ro[o + n :], hit == 1)
             self._prev_xr = (xa, ra)
-        return self._command(out[nx + na : nx + 2 * na], ra, sol, chk, out[nx + 2 * na : nx + 5 * na], ref_window,
-                             t, t0)
+        return self._command(ro[nx + na : nx + 2 * na], ro[nx : nx + na], sol, chk, ro[nx + 2 * na : nx + 5 * na],
+                             ref_window, t, t0)
 
     def _l1_refused(self, code: int, xa: Array, ra: Array) -> None:
         """Raise the error of the axis ``_kernel.l1_batch`` refused (its code; nothing changed on any axis)."""
@@ -442,17 +451,23 @@ class ComposedController:
             if self._prev_xr is not None:
                 chk = self.monitor._check(self._prev_xr[0], self._prev_xr[1], xa)  # (sizes checked here)
             self._prev_xr = (xa, ra)
-        return self._command(u, ra, sol, chk, est, ref_window, t, t0)
+        read_only(u)  # (Command's Notes; est None: _command's)
+        if est is not None:
+            read_only(est)
+        return self._command(u, read_only_view(ra), sol, chk, est, ref_window, t, t0)
 
     def _command(self, u: Array, ra: Array, sol: MPCSolution | None, chk: GammaCheck | None, est: Array | None,
                  ref_window: Array, t: float, t0: float) -> Command:
+        if est is None:
+            est = self.estimates()
+            est.setflags(write=False)
         out = object.__new__(Command)  # the frozen dataclass without its per-field setattr (a tenth of the time)
-        out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=self.estimates() if est is None else est,
+        out.__dict__.update(u=u, r=ra, mpc=sol, gamma=chk, estimates=est,
                             window=ref_window,
                             t=t, step_ms=(time.perf_counter() - t0) * 1e3)
         self.last = out
         return out
 
     def estimates(self) -> Array:
-        """The ℓ1 estimates ``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, …]`` flattened (n_a θ + 1 ξ per axis)."""
+        """The ℓ1 estimates ``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, …]`` flattened (n_a θ + 1 ξ per axis): a new array."""
         return np.array([v for c in self._l1_list for v in c._state()[1]])

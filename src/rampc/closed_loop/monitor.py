@@ -15,13 +15,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
-from rampc._inputs import real_array
+from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
 
 
 @dataclass(frozen=True)
-class GammaCheck:
+class GammaCheck(ReadOnlyRecord):
     """One step's check by the Γ monitor.
 
     Parameters
@@ -53,22 +53,25 @@ class GammaMonitor:
     """
 
     def __init__(self, A: ArrayLike, B: ArrayLike, gamma: ArrayLike, names: tuple[str, ...] | None = None) -> None:
-        self.A = np.atleast_2d(real_array(A, "GammaMonitor: A"))
-        self.B = np.atleast_2d(real_array(B, "GammaMonitor: B"))
-        self.gamma = real_array(gamma, "GammaMonitor: Γ").ravel()
+        self.A = np.atleast_2d(real_array(A, "GammaMonitor: A", copy=True))
+        self.B = np.atleast_2d(real_array(B, "GammaMonitor: B", copy=True))
+        self._gamma = real_array(gamma, "GammaMonitor: Γ", copy=True).ravel()  # (the kernels': writeable)
         n = self.A.shape[0]
-        if self.A.shape != (n, n) or self.B.shape[0] != n or self.gamma.size != n:
-            raise ConfigurationError(f"GammaMonitor: A {self.A.shape}, B {self.B.shape} and Γ ({self.gamma.size},) "
+        if self.A.shape != (n, n) or self.B.shape[0] != n or self._gamma.size != n:
+            raise ConfigurationError(f"GammaMonitor: A {self.A.shape}, B {self.B.shape} and Γ ({self._gamma.size},) "
                                      "do not match")
-        if not (np.isfinite(self.gamma).all() and (self.gamma > 0).all()):
-            raise ConfigurationError(f"GammaMonitor: Γ half-widths must be finite and > 0; got {self.gamma.tolist()}")
+        if not (np.isfinite(self._gamma).all() and (self._gamma > 0).all()):
+            raise ConfigurationError(f"GammaMonitor: Γ half-widths must be finite and > 0; got {self._gamma.tolist()}")
+        read_only(self.A, self.B)  # fixed at construction (the check uses its own product of them, _AB)
+        self.gamma = read_only_view(self._gamma)
+        """The half-widths of Γ (read-only: fixed at construction)."""
         self.names = names or tuple(f"x{i}" for i in range(n))
         self._AB = np.ascontiguousarray(np.hstack([self.A, self.B]).T)  # (x_prev, r_prev) @ [A B]ᵀ: one product
-        self._inv_gamma = 1.0 / self.gamma
+        self._inv_gamma = 1.0 / self._gamma
         self._nr = self.B.shape[1]
-        self.exceedances: Array = np.zeros(self.gamma.size, dtype=np.int64)
-        self.max_excess: Array = np.zeros(self.gamma.size)
-        self.max_ratio: Array = np.zeros(self.gamma.size)
+        self._exceedances: Array = np.zeros(n, dtype=np.int64)
+        self._max_excess: Array = np.zeros(n)
+        self._max_ratio: Array = np.zeros(n)
         self.reset()
 
     def reset(self) -> None:
@@ -76,9 +79,30 @@ class GammaMonitor:
         self.steps = 0
         self.exceeded_steps = 0
         # in place: a composed controller's one-call step holds these arrays (ComposedController._post_table)
-        self.exceedances[:] = 0
-        self.max_excess[:] = 0.0
-        self.max_ratio[:] = 0.0
+        self._exceedances[:] = 0
+        self._max_excess[:] = 0.0
+        self._max_ratio[:] = 0.0
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # a copy (pickle, deepcopy): Γ a read-only view of the copy's own Γ again, A and B read-only again
+        self.__dict__.update(state)
+        read_only(self.A, self.B)
+        self.gamma = read_only_view(self._gamma)
+
+    @property
+    def exceedances(self) -> Array:
+        """Per component, the number of checked steps with ``|γ| > Γ`` (a copy: the counts go on)."""
+        return self._exceedances.copy()
+
+    @property
+    def max_excess(self) -> Array:
+        """Per component, the largest ``|γ| − Γ`` beyond Γ so far (0 inside; a copy)."""
+        return self._max_excess.copy()
+
+    @property
+    def max_ratio(self) -> Array:
+        """Per component, the largest ``|γ|/Γ`` so far (a copy)."""
+        return self._max_ratio.copy()
 
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
@@ -96,8 +120,9 @@ class GammaMonitor:
             raise ConfigurationError(f"GammaMonitor.check: x_prev ({xp.size},), r_prev ({rp.size},), x ({xv.size},); "
                                      f"the model needs ({n},), ({self._nr},), ({n},)")
         g, excess = np.empty(n), np.empty(n)
-        hit = _k.gamma_check(self._AB, self.gamma, self._inv_gamma, xp, rp, xv, self.max_ratio, self.max_excess,
-                             self.exceedances, g, excess)
+        hit = _k.gamma_check(self._AB, self._gamma, self._inv_gamma, xp, rp, xv, self._max_ratio, self._max_excess,
+                             self._exceedances, g, excess)
+        read_only(g, excess)  # a record (the composed controller's one-call step passes read-only views)
         return self._record(g, excess, hit)
 
     def _record(self, g: Array, excess: Array, hit: bool) -> GammaCheck:
@@ -122,9 +147,9 @@ class GammaMonitor:
             "steps": self.steps,
             "gamma_exceedance_rate": self.rate,
             "per_component": {
-                n: {"exceedances": int(self.exceedances[i]),
-                    "rate": float(self.exceedances[i] / self.steps) if self.steps else float("nan"),
-                    "max_excess": float(self.max_excess[i]), "max_ratio": float(self.max_ratio[i])}
+                n: {"exceedances": int(self._exceedances[i]),
+                    "rate": float(self._exceedances[i] / self.steps) if self.steps else float("nan"),
+                    "max_excess": float(self._max_excess[i]), "max_ratio": float(self._max_ratio[i])}
                 for i, n in enumerate(self.names)
             },
         }

@@ -78,6 +78,72 @@ def _check_columns(where: str, nx: int, ix: int, iy: int) -> None:
         raise ConfigurationError(f"{where}: the positions at ix = {ix}, iy = {iy} need 0 ≤ index < nx = {nx}")
 
 
+class CylinderGenerator:
+    """The half-plane generator of one or more cylinders (what :func:`cylinder_generator` returns): a plain
+    object, so that a controller with obstacles can be pickled (a worker process, a saved design) and copied.
+
+    ``generator(window, plan) ↦ (normals (N+1, nx), offsets (N+1,))``: per stage, the tangent half-plane of the
+    cylinder nearest (by clearance) to the previous plan's point for that stage, shifted by one stage (the
+    window's points when ``plan`` is None).
+
+    Parameters
+    ----------
+    cylinders : tuple of Cylinder
+        The obstacles (at least one).
+    nx : int
+        The stacked state's size.
+    ix, iy : int
+        The positions of x and y in the stacked state.
+    """
+
+    @checked()
+    def __init__(self, cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: int) -> None:
+        if not cylinders:
+            raise ConfigurationError("cylinder_generator needs at least one Cylinder")
+        _check_columns("cylinder_generator", nx, ix, iy)
+        self.cylinders = tuple(cylinders)
+        self.nx, self.ix, self.iy = nx, ix, iy
+        c0 = cylinders[0]
+        # one cylinder: the step's one compiled call (_kernel.plan_tangents) takes these
+        self._one = (float(c0.center_m[0]), float(c0.center_m[1]), float(c0.keep_out_m)) if len(cylinders) == 1 \
+            else None
+
+    def __call__(self, window: Array, plan: Array | None) -> tuple[Array, Array]:
+        nx, ix, iy = self.nx, self.ix, self.iy
+        w = _k.as_kernel_array(window)
+        if w.ndim != 2 or w.shape[1] != nx:
+            raise ConfigurationError(f"the half-plane generator takes a window (N+1, {nx}); got {w.shape}")
+        p = w if plan is None else _k.as_kernel_array(plan)
+        if p.shape != w.shape:
+            raise ConfigurationError(f"the previous plan {p.shape} and the window {w.shape} differ in shape")
+        if self._one is not None:  # the same half-planes as the general form below, in one compiled call
+            a, b = np.zeros((w.shape[0], nx)), np.empty(w.shape[0])
+            cx, cy, ko = self._one
+            _k.plan_tangents(w, p, plan is not None, cx, cy, ko, ix, iy, a, b)
+            return a, b
+        window, plan = w, (None if plan is None else p)
+        cols = np.array([ix, iy])
+        if plan is not None and np.isfinite(plan).all():
+            # the previous plan shifted by one stage (its last point repeated): the prediction for this step
+            pts = np.empty((plan.shape[0], 2))
+            pts[:-1, 0] = plan[1:, ix]
+            pts[:-1, 1] = plan[1:, iy]
+            pts[-1] = pts[-2] if plan.shape[0] > 1 else plan[-1, cols]
+        else:
+            pts = window[:, cols]
+        cylinders = self.cylinders
+        pts3 = np.column_stack([pts, np.zeros(len(pts))])
+        clr = np.stack([c.clearance(pts3) for c in cylinders])  # (n_cyl, N+1)
+        pick = np.argmin(clr, axis=0)
+        a = np.zeros((len(pts), nx))
+        b = np.zeros(len(pts))
+        for j, c in enumerate(cylinders):
+            m = pick == j
+            if np.any(m):
+                a[m], b[m] = c.halfplanes(pts[m], nx, ix, iy)
+        return a, b
+
+
 @checked()
 def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: int) -> HalfplaneGenerator:
     """The convexification of one or more cylinders: per stage, the tangent half-plane of the cylinder nearest
@@ -94,53 +160,8 @@ def cylinder_generator(cylinders: tuple[Cylinder, ...], nx: int, ix: int, iy: in
 
     Returns
     -------
-    callable
+    CylinderGenerator
         ``(window, plan) ↦ (normals (N+1, nx), offsets (N+1,))``, the half-planes of one solve; a plan that is
         None or not finite everywhere is not used (the tangents are at the window's points).
     """
-    if not cylinders:
-        raise ConfigurationError("cylinder_generator needs at least one Cylinder")
-    cols = np.array([ix, iy])
-    if len(cylinders) == 1:
-        c0 = cylinders[0]
-        _check_columns("cylinder_generator", nx, ix, iy)
-        cx, cy = (float(v) for v in c0.center_m)
-        ko = float(c0.keep_out_m)
-
-        def gen1(window: Array, plan: Array | None) -> tuple[Array, Array]:
-            # the same half-planes as the general form below, in one compiled call (_kernel.plan_tangents)
-            w = _k.as_kernel_array(window)
-            if w.ndim != 2 or w.shape[1] != nx:
-                raise ConfigurationError(f"the half-plane generator takes a window (N+1, {nx}); got {w.shape}")
-            p = w if plan is None else _k.as_kernel_array(plan)
-            if p.shape != w.shape:
-                raise ConfigurationError(f"the previous plan {p.shape} and the window {w.shape} differ in shape")
-            a, b = np.zeros((w.shape[0], nx)), np.empty(w.shape[0])
-            _k.plan_tangents(w, p, plan is not None, cx, cy, ko, ix, iy, a, b)
-            return a, b
-
-        return gen1
-
-    def gen(window: Array, plan: Array | None) -> tuple[Array, Array]:
-        if plan is not None and np.isfinite(plan).all():
-            # the previous plan shifted by one stage (its last point repeated): the prediction for this step
-            pts = np.empty((plan.shape[0], 2))
-            pts[:-1, 0] = plan[1:, ix]
-            pts[:-1, 1] = plan[1:, iy]
-            pts[-1] = pts[-2] if plan.shape[0] > 1 else plan[-1, cols]
-        else:
-            pts = window[:, cols]
-        if len(cylinders) == 1:
-            return cylinders[0].halfplanes(pts, nx, ix, iy)
-        pts3 = np.column_stack([pts, np.zeros(len(pts))])
-        clr = np.stack([c.clearance(pts3) for c in cylinders])  # (n_cyl, N+1)
-        pick = np.argmin(clr, axis=0)
-        a = np.zeros((len(pts), nx))
-        b = np.zeros(len(pts))
-        for j, c in enumerate(cylinders):
-            m = pick == j
-            if np.any(m):
-                a[m], b[m] = c.halfplanes(pts[m], nx, ix, iy)
-        return a, b
-
-    return gen
+    return CylinderGenerator(cylinders, nx, ix, iy)

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from rampc._inputs import ReadOnlyRecord
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, spectral_radius
 
 
 @dataclass(frozen=True)
-class L1NormResult:
+class L1NormResult(ReadOnlyRecord):
     """``‖G‖ℓ1`` enclosed in ``[lower, upper]``.
 
     Attributes

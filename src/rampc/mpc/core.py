@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
 from rampc._checked import convert
-from rampc._inputs import _F8, integer, option, real_array, real_number
+from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
     EmptyTightenedSetError,
@@ -129,7 +129,7 @@ class StageConstraints:
 
 
 @dataclass(frozen=True)
-class MPCSolution:
+class MPCSolution(ReadOnlyRecord):
     """One MPC step (what :meth:`LinearMPC.solve` returns); :attr:`~rampc.mpc.MPCSolution.cost` is the tracking cost
     at the plan (NaN on failure), computed on first access.
 
@@ -171,6 +171,12 @@ class MPCSolution:
         With ``fallback="recover"``, the largest violation of a softened row in the recovery plan, per stage
         ``0 … N`` (distance units of the normalised rows; 0 where the stage is feasible to the verification's
         primal tolerance); else None.
+
+    Notes
+    -----
+    The arrays are read-only: the MPC keeps its last solution (the ``"hold"`` policy shifts its plan) and a
+    composed controller builds its next half-planes around :attr:`x_plan`, so a solution is a record, not a
+    buffer. Copy an array to change it (``sol.u.copy()``).
     """
 
     status: SolveStatus
@@ -221,6 +227,10 @@ class MPCSolution:
             d = off[0] @ self.theta - Xr[-1]
             total += d @ off[1] @ d
         return float(0.5 * total)
+
+
+_FIXED_ARRAYS = ("A", "B", "Q", "R", "P", "K", "T_offset", "input_lower", "input_upper", "u_lo_t", "u_hi_t",
+                 "stage_h_t", "stage_tightening", "_Bpinv")
 
 
 def _stack_prediction(A: Array, B: Array, N: int) -> tuple[Array, Array]:
@@ -753,6 +763,16 @@ class LinearMPC:
         self._shift = 0
         self._fallbacks = 0
         self._k = 0
+        self._mark_read_only()
+
+    def _mark_read_only(self) -> None:
+        """The model, weights, gain and bounds fixed at construction, read-only: the QP core and the compiled step
+        hold their own packed forms of them, which writing into these would not change (a new design needs a new
+        MPC)."""
+        for name in _FIXED_ARRAYS:
+            v = self.__dict__.get(name)
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
 
     def _setup_step_maps(self) -> None:
         """The per-step maps folded once and packed for ``rampc._kernel.fill``.
@@ -862,6 +882,7 @@ class LinearMPC:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        self._mark_read_only()  # (a copy's arrays are its own, and writeable after pickle and deepcopy)
         self._staged_views()
         self._fixed = ()
         self._fixed_table = None
@@ -1199,6 +1220,7 @@ class LinearMPC:
         if code != _k.NONE:  # a verified candidate: the solution from the kernel's buffers (its plan's states in X)
             kkt: KKTReport | None
             z, kkt = qp._commit_candidate(code)
+            z.setflags(write=False)  # (MPCSolution's Notes: a record; _plan's views of it, U and x0, inherit it)
             status, message, iterations, solver_time_s, path = _OPTIMAL, _OPTIMAL_MESSAGES[code], 0, 0.0, _PATHS[code]
         else:
             f_of = self._f_of(xv, Rf, f)
@@ -1209,9 +1231,14 @@ class LinearMPC:
                                                                         res.iterations, res.solver_time_s, res.path)
             X = u = None  # (the kernel's X and u are not this solution's: _plan's recursion, u below)
         U, x0, X = self._plan(z, xv, X)
-        u0 = U[0]
         if u is None:  # (as the kernel's: clipped to U, which a plan verified to within its tolerance may exceed)
-            u = self._clip_to_u(u0 + self.K @ (xv - x0) if self.tube else u0)
+            u = self._clip_to_u(U[0] + self.K @ (xv - x0) if self.tube else U[0])
+            read_only(z, U, x0)  # (DAQP's: z written by _plan's recursion above, its views made before)
+        elif not self.tube:
+            x0.setflags(write=False)  # (the measurement's copy)
+        X.setflags(write=False)
+        u.setflags(write=False)
+        u0 = U[0]  # (theta below: a view of z, read-only too)
         # the solution owns z (a copy): its plan's inputs, u0, the tube's x0 and theta are views of it
         term = self.terminal
         sol = object.__new__(MPCSolution)  # the frozen dataclass without its per-field __setattr__

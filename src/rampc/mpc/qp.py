@@ -411,7 +411,9 @@ class VerifiedQP:
         self._Hinv = self._Rinv @ self._Rinv.T
         static_inv_norm = 1.0 / norms
         self.static_scale = static_inv_norm.copy()
-        """``1/‖A_i‖`` of the constant rows: bounds passed with ``static_scaled=True`` are pre-multiplied by it."""
+        """``1/‖A_i‖`` of the constant rows: bounds passed with ``static_scaled=True`` are pre-multiplied by it
+        (read-only: the rows are normalised by it at construction)."""
+        self.static_scale.setflags(write=False)
         # every row normalised; the dynamic block is overwritten at each solve
         self._A = np.zeros((self.m, n))
         np.multiply(A_static, static_inv_norm[:, None], out=self._A[: self.ms])
@@ -465,6 +467,7 @@ class VerifiedQP:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        self.static_scale.setflags(write=False)  # (the copy's own, writeable after pickle and deepcopy)
         self.bl_buffer = self._bb[: self.m]
         self.bu_buffer = self._bb[self.m :]
         self.dynamic_rows = self._A[self.ms :]

@@ -27,13 +27,14 @@ from scipy.sparse.csgraph import connected_components
 
 from rampc._blas import one_blas_thread
 from rampc._checked import checked
+from rampc._inputs import ReadOnlyRecord
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope
 
 
 @dataclass(frozen=True)
-class TrackingSet:
+class TrackingSet(ReadOnlyRecord):
     """The invariant set for tracking ``Ω = {(x, θ) : G_x x + G_θ θ ≤ g}`` with ``x_s = M_x θ``, ``u_s = M_u θ``.
 
     Parameters

@@ -102,72 +102,116 @@ class Trajectory:
             raise ConfigurationError(f"Trajectory.ramp_s must be a finite number ≥ 0; got {self.ramp_s}")
 
 
+# The paths as small frozen dataclasses with __call__ (not closures): a Trajectory, and a controller that caches
+# one, can be pickled (a worker process) and copied. Each computes the same floats as the closures it replaces.
+@dataclass(frozen=True)
+class _Circle:
+    R: float
+    w: float  # 2π/period
+    z: float
+
+    def __call__(self, s: Array) -> Array:
+        R, w = self.R, self.w
+        return np.stack([R * np.sin(w * s), -R * np.cos(w * s), np.full_like(s, self.z)], axis=1)
+
+
+@dataclass(frozen=True)
+class _FigureEight:
+    A: float
+    B: float
+    w: float
+    z: float
+
+    def __call__(self, s: Array) -> Array:
+        w = self.w
+        return np.stack([self.A * np.sin(w * s), self.B * np.sin(2 * w * s), np.full_like(s, self.z)], axis=1)
+
+
+@dataclass(frozen=True)
+class _RoundedSquare:
+    """Squircle ``x⁴ + y⁴ = a⁴`` (radial parametrisation, smooth), swept at angular rate 2π/period from (0, −a)."""
+
+    a: float
+    w: float
+    z: float
+
+    def __call__(self, s: Array) -> Array:
+        th = self.w * s - np.pi / 2
+        c, sn = np.cos(th), np.sin(th)
+        r = self.a / (c**4 + sn**4) ** 0.25
+        return np.stack([r * c, r * sn, np.full_like(s, self.z)], axis=1)
+
+
+@dataclass(frozen=True)
+class _Helix:
+    R: float
+    w: float
+    z0: float
+    dz: float
+    wz: float  # 2π/z_period
+
+    def __call__(self, s: Array) -> Array:
+        R, w = self.R, self.w
+        return np.stack(
+            [R * np.sin(w * s), -R * np.cos(w * s), self.z0 + self.dz * (1 - np.cos(self.wz * s)) / 2], axis=1
+        )
+
+
+@dataclass(frozen=True)
+class _Lissajous:
+    A: float
+    B: float
+    C: float
+    w: float
+    z0: float
+
+    def __call__(self, s: Array) -> Array:
+        w, B = self.w, self.B
+        return np.stack(
+            [self.A * np.sin(w * s), B * np.cos(2 * w * s) - B, self.z0 + self.C * np.sin(3 * w * s)], axis=1
+        )
+
+
+@dataclass(frozen=True)
+class _Zigzag:
+    """x sweeps back and forth over ±L while z zig-zags (a rounded triangle wave of peak-to-peak ``dz``)
+    ``n_zig`` times per sweep."""
+
+    L: float
+    w: float
+    z0: float
+    dz: float
+    n_zig: int
+    k: float = 0.9  # rounding of the triangle's corners (1 would be sharp)
+
+    def __call__(self, s: Array) -> Array:
+        w = self.w
+        tri = np.arcsin(self.k * np.sin(self.n_zig * w * s)) / float(np.arcsin(self.k))
+        return np.stack([self.L * np.sin(w * s), np.zeros_like(s), self.z0 + self.dz / 2 * tri], axis=1)
+
+
 def _circle(R: float, period: float, z: float) -> PositionFn:
-    w = 2 * np.pi / period
-
-    def p(s: Array) -> Array:
-        return np.stack([R * np.sin(w * s), -R * np.cos(w * s), np.full_like(s, z)], axis=1)
-
-    return p
+    return _Circle(R, 2 * np.pi / period, z)
 
 
 def _figure_eight(A: float, B: float, period: float, z: float) -> PositionFn:
-    w = 2 * np.pi / period
-
-    def p(s: Array) -> Array:
-        return np.stack([A * np.sin(w * s), B * np.sin(2 * w * s), np.full_like(s, z)], axis=1)
-
-    return p
+    return _FigureEight(A, B, 2 * np.pi / period, z)
 
 
 def _rounded_square(a: float, period: float, z: float) -> PositionFn:
-    """Squircle ``x⁴ + y⁴ = a⁴`` (radial parametrisation, smooth), swept at angular rate 2π/period from (0, −a)."""
-    w = 2 * np.pi / period
-
-    def p(s: Array) -> Array:
-        th = w * s - np.pi / 2
-        c, sn = np.cos(th), np.sin(th)
-        r = a / (c**4 + sn**4) ** 0.25
-        return np.stack([r * c, r * sn, np.full_like(s, z)], axis=1)
-
-    return p
+    return _RoundedSquare(a, 2 * np.pi / period, z)
 
 
 def _helix(R: float, period: float, z0: float, dz: float, z_period: float) -> PositionFn:
-    w = 2 * np.pi / period
-    wz = 2 * np.pi / z_period
-
-    def p(s: Array) -> Array:
-        return np.stack(
-            [R * np.sin(w * s), -R * np.cos(w * s), z0 + dz * (1 - np.cos(wz * s)) / 2], axis=1
-        )
-
-    return p
+    return _Helix(R, 2 * np.pi / period, z0, dz, 2 * np.pi / z_period)
 
 
 def _lissajous(A: float, B: float, C: float, period: float, z0: float) -> PositionFn:
-    w = 2 * np.pi / period
-
-    def p(s: Array) -> Array:
-        return np.stack(
-            [A * np.sin(w * s), B * np.cos(2 * w * s) - B, z0 + C * np.sin(3 * w * s)], axis=1
-        )
-
-    return p
+    return _Lissajous(A, B, C, 2 * np.pi / period, z0)
 
 
 def _zigzag(L: float, period: float, z0: float, dz: float, n_zig: int) -> PositionFn:
-    """x sweeps back and forth over ±L while z zig-zags (a rounded triangle wave of peak-to-peak ``dz``)
-    ``n_zig`` times per sweep."""
-    w = 2 * np.pi / period
-    k = 0.9  # rounding of the triangle's corners (1 would be sharp)
-    norm = float(np.arcsin(k))
-
-    def p(s: Array) -> Array:
-        tri = np.arcsin(k * np.sin(n_zig * w * s)) / norm
-        return np.stack([L * np.sin(w * s), np.zeros_like(s), z0 + dz / 2 * tri], axis=1)
-
-    return p
+    return _Zigzag(L, 2 * np.pi / period, z0, dz, n_zig)
 
 
 TRAJECTORY_PARAMETERS: dict[str, dict[str, float]] = {
@@ -281,19 +325,29 @@ class ObstacleDetour:
 
     def trajectory(self) -> Trajectory:
         """The detour as a :class:`Trajectory`."""
-        v, T = self.speed_m_s, 1.0
-        total = self.length_m
+        return Trajectory("obstacle_detour", _DetourPath(self), self.duration_s, ramp_s=_DETOUR_RAMP_S,
+                          params={"path_radius_m": self.path_radius_m, "speed_m_s": self.speed_m_s,
+                                  "approach_m": self.approach_m})
 
-        def p(s_time: Array) -> Array:
-            # s_time is already ramped at the start; ramp down at the end symmetrically
-            t_end = total / v + T / 2  # ramped time at which the path length is reached
-            s_arc = v * s_time
-            over = s_time > t_end - T
-            if np.any(over):
-                x = np.clip((s_time[over] - (t_end - T)) / T, 0.0, 1.0)
-                # decelerate with the mirror of the start ramp
-                s_arc[over] = v * (t_end - T) + v * T * (x - (x**3 - 0.5 * x**4))
-            return self._arc_position(s_arc)
 
-        return Trajectory("obstacle_detour", p, self.duration_s, ramp_s=T,
-                          params={"path_radius_m": self.path_radius_m, "speed_m_s": v, "approach_m": self.approach_m})
+_DETOUR_RAMP_S = 1.0
+
+
+@dataclass(frozen=True)
+class _DetourPath:
+    """The detour's position at the ramped time (a dataclass, not a closure: picklable)."""
+
+    detour: ObstacleDetour
+
+    def __call__(self, s_time: Array) -> Array:
+        d, T = self.detour, _DETOUR_RAMP_S
+        v = d.speed_m_s
+        # s_time is already ramped at the start; ramp down at the end symmetrically
+        t_end = d.length_m / v + T / 2  # ramped time at which the path length is reached
+        s_arc = v * s_time
+        over = s_time > t_end - T
+        if np.any(over):
+            x = np.clip((s_time[over] - (t_end - T)) / T, 0.0, 1.0)
+            # decelerate with the mirror of the start ramp
+            s_arc[over] = v * (t_end - T) + v * T * (x - (x**3 - 0.5 * x**4))
+        return d._arc_position(s_arc)
