@@ -77,3 +77,12 @@ html_show_sourcelink = False
 suppress_warnings: list[str] = []
 nitpicky = True  # a cross-reference that does not resolve is a warning (an error under -W)
 nitpick_ignore = [("py:class", "enum.Enum")]  # the standard library is not cross-referenced (no network)
+
+
+def _public_bases(app, name, obj, options, bases):
+    """A class's private bases (rampc._inputs.ReadOnlyRecord: read-only arrays) are not part of the API."""
+    bases[:] = [b for b in bases if not getattr(b, "__module__", "").startswith("rampc._")]
+
+
+def setup(app):
+    app.connect("autodoc-process-bases", _public_bases)

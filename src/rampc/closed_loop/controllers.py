@@ -67,8 +67,8 @@ class Command(ReadOnlyRecord):
     estimates : ndarray or None
         The ℓ1 estimates ``[θ̂_x, ξ̂_x, …]``.
     window : ndarray or None
-        The reference window used (row 0 is the desired state now): the controller's own in :meth:`step`, the
-        caller's array in :meth:`~ComposedController.step_window`.
+        The reference window used (row 0 is the desired state now): the controller's own in
+        :meth:`ComposedController.step`, the caller's array in :meth:`ComposedController.step_window`.
     t : float
         The time [s].
     step_ms : float
@@ -77,8 +77,8 @@ class Command(ReadOnlyRecord):
     Notes
     -----
     ``u``, ``r``, ``estimates`` and the arrays of ``mpc`` and ``gamma`` are read-only: the controller keeps
-    ``r`` for the next step's Γ check and :attr:`MPCSolution.x_plan <rampc.mpc.MPCSolution.x_plan>` for the
-    next half-planes, so a command is a record, not a buffer. Copy an array to change it (``cmd.u.copy()``).
+    ``r`` for the next step's Γ check and the solution's ``x_plan`` for the next half-planes, so a command is a
+    record, not a buffer. Copy an array to change it (``cmd.u.copy()``).
     """
 
     u: Array

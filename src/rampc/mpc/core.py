@@ -175,7 +175,7 @@ class MPCSolution(ReadOnlyRecord):
     Notes
     -----
     The arrays are read-only: the MPC keeps its last solution (the ``"hold"`` policy shifts its plan) and a
-    composed controller builds its next half-planes around :attr:`x_plan`, so a solution is a record, not a
+    composed controller builds its next half-planes around ``x_plan``, so a solution is a record, not a
     buffer. Copy an array to change it (``sol.u.copy()``).
     """
 
