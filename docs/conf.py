@@ -80,8 +80,9 @@ nitpick_ignore = [("py:class", "enum.Enum")]  # the standard library is not cros
 
 
 def _public_bases(app, name, obj, options, bases):
-    """A class's private bases (rampc._inputs.ReadOnlyRecord: read-only arrays) are not part of the API."""
-    bases[:] = [b for b in bases if not getattr(b, "__module__", "").startswith("rampc._")]
+    """A class's private bases (rampc._inputs.ReadOnlyRecord: read-only arrays) are not part of the API (``object``
+    when nothing else is left, as on every other class's page)."""
+    bases[:] = [b for b in bases if not getattr(b, "__module__", "").startswith("rampc._")] or [object]
 
 
 def setup(app):
