@@ -3,6 +3,7 @@ or a recorded fallback, and the object afterwards answers exactly as a fresh (or
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +73,9 @@ def test_reused_object_after_infeasible_and_growth_equals_fresh(capacity) -> Non
                 continue
             r = reused.solve(x, ref, halfplanes=hp)
             _same(r, f)
-            status, u_ref, *_ = cvx.solve(x, ref, halfplanes=hp)
+            with warnings.catch_warnings():  # cvxpy warns of the inaccurate status it returns, handled here
+                warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
+                status, u_ref, *_ = cvx.solve(x, ref, halfplanes=hp)
             if status == "optimal_inaccurate":
                 continue  # the reference is undecided here; ours is verified (r.kkt) and equal to a fresh one's
             assert status == "optimal" and r.kkt.ok

@@ -130,6 +130,9 @@ def test_a_copied_controller_keeps_its_arrays_read_only_and_steps_like_the_origi
             if v is not None:
                 assert not v.flags.writeable, n
     assert not d.mpc.terminal.G_x.flags.writeable and not d.mpc.qp.static_scale.flags.writeable
+    for v in (d.mpc.Z.G, d.mpc.Z.c, d.mpc.X.F, d.mpc.X_t.g, d.l1["x"].model.A, d.l1["x"].params.theta_max,
+              d.l1["x"].design.k_m, d.l1["x"].design.norm_G.per_output_upper):  # the sets and the ℓ1 designs
+        assert not v.flags.writeable
     assert all(not v.flags.writeable for n, v in _arrays(d.last).items() if n != "cmd.window")
     for k in range(20, 30):
         a, b = c.step(k * CFG.dt, x, traj), d.step(k * CFG.dt, x, traj_d)

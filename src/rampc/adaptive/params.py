@@ -8,12 +8,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc._checked import check_fields
+from rampc._inputs import ReadOnlyRecord
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, as_matrix, as_vector, controllability_matrix, is_controllable
 
 
 @dataclass(frozen=True)
-class ParameterBox:
+class ParameterBox(ReadOnlyRecord):
     """Θ × Ξ: boxes ``θ_min ≤ θ ≤ θ_max`` (Assumption 1) and ``ξ_min ≤ ξ ≤ ξ_max``.
 
     Orthogonal projection onto a box is component-wise clipping, so the projection in (4) is exact.
@@ -124,7 +125,7 @@ class ParameterBox:
 
 
 @dataclass(frozen=True)
-class AxisModel:
+class AxisModel(ReadOnlyRecord):
     """The known part of (1): ``x(k+1) = A x(k) + b_m (u(k) + θᵀx(k) + ξ)``, ``y = c_mᵀ x``.
 
     Parameters

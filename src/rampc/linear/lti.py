@@ -12,7 +12,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from rampc._checked import check_fields, checked
-from rampc._inputs import real_array
+from rampc._inputs import ReadOnlyRecord, real_array
 from rampc.errors import ConfigurationError, DesignConditionError
 
 Array = NDArray[np.float64]
@@ -149,7 +149,7 @@ def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
 
 
 @dataclass(frozen=True)
-class StateSpace:
+class StateSpace(ReadOnlyRecord):
     """A discrete-time LTI system ``x+ = A x + B u``, ``y = C x + D u`` with sample time ``dt`` [s].
 
     Parameters

@@ -15,7 +15,7 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from rampc._checked import check_fields
-from rampc._inputs import point, real_array, tolerance
+from rampc._inputs import ReadOnlyRecord, point, real_array, tolerance
 from rampc.errors import ConfigurationError, EmptyTightenedSetError, SetComputationError
 from rampc.linear.lti import Array, as_matrix
 
@@ -48,7 +48,7 @@ def _check_set(what: str, S: object, dim: int) -> None:
 
 
 @dataclass(frozen=True)
-class HPolytope:
+class HPolytope(ReadOnlyRecord):
     """The polytope ``{x : F x ≤ g}``; rows with ``g = +inf`` are allowed (and ignored).
 
     Parameters
@@ -221,7 +221,7 @@ class HPolytope:
 
 
 @dataclass(frozen=True)
-class VPolytope:
+class VPolytope(ReadOnlyRecord):
     """The convex hull of the rows of ``V``.
 
     Parameters

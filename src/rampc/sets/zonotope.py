@@ -12,14 +12,14 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rampc._inputs import integer, real_array, real_number, tolerance
+from rampc._inputs import ReadOnlyRecord, integer, real_array, real_number, tolerance
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, exact_key
 from rampc.sets.polytope import HPolytope, _directions
 
 
 @dataclass(frozen=True)
-class Zonotope:
+class Zonotope(ReadOnlyRecord):
     """The zonotope ``{c + G λ : ‖λ‖∞ ≤ 1}``.
 
     Parameters
