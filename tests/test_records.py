@@ -180,3 +180,16 @@ def test_every_trajectory_and_a_controller_with_several_obstacles_pickle_and_sam
     d, traj_d = pickle.loads(pickle.dumps((c, traj)))
     for k in range(10, 15):
         assert np.array_equal(c.step(k * CFG.dt, x, traj).u, d.step(k * CFG.dt, x, traj_d).u)
+
+
+def test_a_controller_copied_alone_samples_the_reference_afresh_and_steps_alike_to_rounding():
+    """ComposedController's Notes: the copy does not recognise the original reference (its cache key is the
+    reference's identity), so its next window is sampled afresh, equal to the original's table rows to rounding."""
+    c = _controller("rampc", "hold")
+    _, x, traj = _fly(c, 20, keep=False)
+    d = copy.deepcopy(c)
+    worst = 0.0
+    for k in range(20, 40):
+        a, b = c.step(k * CFG.dt, x, traj), d.step(k * CFG.dt, x, traj)
+        worst = max(worst, float(np.max(np.abs(a.u - b.u))), float(np.max(np.abs(a.window - b.window))))
+    assert worst < 1e-12, worst

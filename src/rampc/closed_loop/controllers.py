@@ -123,6 +123,13 @@ class ComposedController:
     filter_start
         ``"equilibrium"`` (the filters start holding ``r0``, see :meth:`reset`) or ``"zero"`` (the
         paper's zero initial state of C(z), which the bounds (12)–(16) assume).
+
+    Notes
+    -----
+    A controller pickles and copies (a worker process, a branch of a run). Copied mid-run together with its
+    reference (``copy.deepcopy((ctrl, traj))``), the copy steps like the original bit for bit; copied alone, it
+    does not recognise the original reference (it caches a reference's sampled rows by the reference's
+    identity) and samples it afresh at its next step, equal to the original's rows to rounding (≈ 1e-15).
     """
 
     @checked()
