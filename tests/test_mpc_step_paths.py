@@ -226,7 +226,7 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
     for k in range(400):  # past the end of the trajectory and across the tables of rows
         w = ref.window(k * dt, N, dt, orders)
         fresh = Reference(traj).window(k * dt, N, dt, orders)
-        np.testing.assert_allclose(w, fresh, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(w, fresh)  # on the grid k dt a row's time is (k + i) dt: the same floats
         w[:] = np.nan  # the window is the caller's copy
     # one table per N + 1 + AHEAD_ROWS rows: 400 windows from four vectorised samples
     assert sampled == [N + 1 + 100] * 4
@@ -242,8 +242,7 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
             with pytest.raises(ConfigurationError, match="N ≥ 0 and a sample time dt > 0"):
                 ref.window(0.0, bad_N, bad_dt, orders)
     n_sampled = len(sampled)  # (the table sampled at t = 0 above)
-    np.testing.assert_allclose(ref.window(5 * dt, N, dt, orders), Reference(traj).window(5 * dt, N, dt, orders),
-                               rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ref.window(5 * dt, N, dt, orders), Reference(traj).window(5 * dt, N, dt, orders))
     assert len(sampled) == n_sampled
     calls: list[float] = []
 
@@ -253,8 +252,10 @@ def test_trajectory_rows_sampled_ahead_equal_fresh_samples_and_callables_are_not
 
     ref = Reference(live)
     for k in range(30):
-        ref.window(k * dt, N, dt, orders)
+        w = ref.window(k * dt, N, dt, orders)
         assert max(calls) <= k * dt + N * dt + 1e-3  # at most the window's last row (and its finite differences)
+        # the consecutive windows' rows (one new row a step) are a fresh window's, bit for bit
+        np.testing.assert_array_equal(w, Reference(live).window(k * dt, N, dt, orders))
 
 
 @pytest.mark.parametrize(("horizon", "steps", "every", "expected", "image_first"), [

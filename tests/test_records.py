@@ -182,14 +182,15 @@ def test_every_trajectory_and_a_controller_with_several_obstacles_pickle_and_sam
         assert np.array_equal(c.step(k * CFG.dt, x, traj).u, d.step(k * CFG.dt, x, traj_d).u)
 
 
-def test_a_controller_copied_alone_samples_the_reference_afresh_and_steps_alike_to_rounding():
+def test_a_controller_copied_alone_samples_the_reference_afresh_and_steps_like_the_original():
     """ComposedController's Notes: the copy does not recognise the original reference (its cache key is the
-    reference's identity), so its next window is sampled afresh, equal to the original's table rows to rounding."""
+    reference's identity) and samples it afresh; on the grid t = k dt a row's time is (k + i) dt whenever it is
+    sampled (Reference.window), so the copy's window and steps are the original's bit for bit. (Before, the
+    fresh rows at t + i dt differed from the table's j dt by rounding: windows by 1e-15, inputs by 2.5e-12
+    after 20 steps through the ℓ1 loops.)"""
     c = _controller("rampc", "hold")
     _, x, traj = _fly(c, 20, keep=False)
     d = copy.deepcopy(c)
-    worst = 0.0
     for k in range(20, 40):
         a, b = c.step(k * CFG.dt, x, traj), d.step(k * CFG.dt, x, traj)
-        worst = max(worst, float(np.max(np.abs(a.u - b.u))), float(np.max(np.abs(a.window - b.window))))
-    assert worst < 1e-12, worst
+        assert np.array_equal(a.window, b.window) and np.array_equal(a.u, b.u), k

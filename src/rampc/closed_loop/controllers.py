@@ -126,10 +126,10 @@ class ComposedController:
 
     Notes
     -----
-    A controller pickles and copies (a worker process, a branch of a run). Copied mid-run together with its
-    reference (``copy.deepcopy((ctrl, traj))``), the copy steps like the original bit for bit; copied alone, it
-    does not recognise the original reference (it caches a reference's sampled rows by the reference's
-    identity) and samples it afresh at its next step, equal to the original's rows to rounding (≈ 1e-15).
+    A controller pickles and copies (a worker process, a branch of a run), and a copy steps like the original
+    bit for bit. Copied alone, it does not recognise the original reference (it caches a reference's sampled
+    rows by the reference's identity) and samples it afresh at its next step: the same rows, when the steps'
+    times are on the grid ``k dt`` (:meth:`~rampc.trajectories.Reference.window`).
     """
 
     @checked()

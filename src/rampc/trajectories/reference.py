@@ -44,6 +44,18 @@ def _as_block(name: str, value: Any, n: int | None, where: str) -> Array:
     return a
 
 
+
+def _grid_times(t: float, dt: float, first: int, count: int) -> Array:
+    """The times of a window's rows ``first … first + count − 1`` at ``t``: ``(k + i) dt`` when ``t`` is ``k dt`` to
+    1e-9 dt (:meth:`Reference.window`), else ``t + i dt``."""
+    i = np.arange(first, first + count, dtype=np.float64)  # (exact: integers below 2**53)
+    q = t / dt
+    if abs(q) < 2.0**52:  # (k exact in a float; NaN and ±inf are not, and sample() refuses them)
+        k = round(q)
+        if abs(t - k * dt) <= 1e-9 * dt:
+            return (k + i) * dt
+    return t + i * dt
+
 class Reference:
     """Position, velocity and acceleration of a reference at any time; see the module docstring.
 
@@ -211,10 +223,13 @@ class Reference:
 
         A :class:`~rampc.trajectories.library.Trajectory` is a pure function of time: its rows are sampled
         :attr:`AHEAD_ROWS` beyond a window at a time (one vectorised call), and a window on that table's time grid
-        is a copy of ``N + 1`` of its rows (their times ``t_first + j dt`` equal a fresh ``t + i dt`` up to
-        rounding, ~1e-15 s). Other sources: consecutive windows (``t`` one ``dt`` after the previous call's, same
-        ``N``, ``dt``, ``orders``) reuse the ``N`` overlapping rows and sample only the new last one; a callable
-        is called at each step, never ahead of time (it may be live input)."""
+        is a copy of ``N + 1`` of its rows. Other sources: consecutive windows (``t`` one ``dt`` after the previous
+        call's, same ``N``, ``dt``, ``orders``) reuse the ``N`` overlapping rows and sample only the new last one; a
+        callable is called at each step, never ahead of time (it may be live input).
+
+        On the grid ``t = k dt`` (to 1e-9 dt) a row's time is ``(k + i) dt``: a function of its index alone, not of
+        when it was sampled (a table sampled again, a copied controller's first window, a reset mid-run), so
+        that those give the same floats; off the grid, ``t + i dt``."""
         if type(t) is not float:
             t = real_number(t, "window time t")
         if type(N) is not int and not (isinstance(N, np.integer) and not isinstance(N, bool)):
@@ -236,7 +251,7 @@ class Reference:
                 raise ConfigurationError(f"axis {j} has {na} states; a reference gives position, velocity and "
                                          "acceleration (1 to 3 states per axis)")
         if self.kind == "trajectory":
-            rows = self._rows(np.asarray(t + np.arange(N + 1 + self.AHEAD_ROWS) * dt, dtype=float), orders)
+            rows = self._rows(_grid_times(t, dt, 0, N + 1 + self.AHEAD_ROWS), orders)
             self._table = (float(t), key[0], key[1], key[2], rows)
             return rows[: N + 1].copy()
         last = self._last_window
@@ -245,9 +260,9 @@ class Reference:
         if last is not None and last[0] == key and abs(t - (last[1] + dt)) <= 1e-9 * dt:
             out = np.empty_like(last[2])
             out[:-1] = last[2][1:]
-            out[-1] = self._rows(np.array([t + N * dt]), orders)[0]
+            out[-1] = self._rows(_grid_times(t, dt, N, 1), orders)[0]
         else:
-            out = self._rows(np.asarray(t + np.arange(N + 1) * dt, dtype=float), orders)
+            out = self._rows(_grid_times(t, dt, 0, N + 1), orders)
         self._last_window = (key, float(t), out)
         return out.copy()
 
