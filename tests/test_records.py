@@ -194,3 +194,17 @@ def test_a_controller_copied_alone_samples_the_reference_afresh_and_steps_like_t
     for k in range(20, 40):
         a, b = c.step(k * CFG.dt, x, traj), d.step(k * CFG.dt, x, traj)
         assert np.array_equal(a.window, b.window) and np.array_equal(a.u, b.u), k
+
+
+def test_stage_constraints_hold_read_only_copies_of_the_callers_rows():
+    """StageConstraints kept the caller's F, G and h themselves, writeable: a later write by the caller changed
+    what ``mpc.stage_constraints`` reports while the MPC's packed rows stayed as built."""
+    from rampc.mpc import StageConstraints
+
+    F, G, h = np.array([[0.3, 1.0]]), np.array([[1.0]]), np.array([3.0])
+    sc = StageConstraints(F, G, h)
+    assert F.flags.writeable and sc.F is not F
+    for v in (sc.F, sc.G, sc.h, pickle.loads(pickle.dumps(sc)).F):
+        assert not v.flags.writeable
+    F[0, 0] = 9.0
+    assert sc.F[0, 0] == 0.3

@@ -66,7 +66,7 @@ FailurePolicy = Literal["raise", "hold", "ancillary", "recover"]
 
 
 @dataclass(frozen=True)
-class StageConstraints:
+class StageConstraints(ReadOnlyRecord):
     """Mixed state–input rows ``F x_i + G u_i ≤ h`` on every stage ``i = 0 … N−1`` (e.g. a command envelope:
     rows on what the plant is asked to do, which depends on the state and the MPC's input).
 
@@ -96,9 +96,10 @@ class StageConstraints:
     tighten: bool = True
 
     def __post_init__(self) -> None:
-        F = np.atleast_2d(real_array(self.F, "StageConstraints.F"))
-        G = np.atleast_2d(real_array(self.G, "StageConstraints.G"))
-        h = real_array(self.h, "StageConstraints.h").ravel()
+        # read-only copies: an MPC packs the rows at construction (a caller's later write would not reach them)
+        F = np.atleast_2d(real_array(self.F, "StageConstraints.F", copy=True))
+        G = np.atleast_2d(real_array(self.G, "StageConstraints.G", copy=True))
+        h = real_array(self.h, "StageConstraints.h", copy=True).ravel()
         if F.ndim != 2 or G.ndim != 2:
             raise ConfigurationError(f"StageConstraints: F and G must be matrices; got F {F.shape}, G {G.shape}")
         object.__setattr__(self, "names", convert(self.names, tuple[str, ...], "StageConstraints: names"))
@@ -114,6 +115,7 @@ class StageConstraints:
                                      f"{VALUE_LIMIT:.0e}; got {h.tolist()}")
         if self.names and len(self.names) != h.size:
             raise ConfigurationError(f"StageConstraints.names: {len(self.names)} names for {h.size} rows")
+        read_only(F, G, h)
         object.__setattr__(self, "F", F)
         object.__setattr__(self, "G", G)
         object.__setattr__(self, "h", h)
