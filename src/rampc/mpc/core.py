@@ -1235,7 +1235,7 @@ class LinearMPC:
         U, x0, X = self._plan(z, xv, X)
         if u is None:  # (as the kernel's: clipped to U, which a plan verified to within its tolerance may exceed)
             u = self._clip_to_u(U[0] + self.K @ (xv - x0) if self.tube else U[0])
-            read_only(z, U, x0)  # (DAQP's: z written by _plan's recursion above, its views made before)
+            read_only(z, U, x0)  # (DAQP's: marked after _plan, whose compiled recursion takes z writeable)
         elif not self.tube:
             x0.setflags(write=False)  # (the measurement's copy)
         X.setflags(write=False)
