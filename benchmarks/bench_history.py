@@ -49,14 +49,23 @@ def committed_runs() -> list[dict]:
     return runs
 
 
+def _machine(res: dict) -> str:
+    """The run's machine: its pure-Python loop of 10⁶ turns (ms; the runs before it was added did not record it)
+    and the clock loop's stops over 20 µs a second, before / after the run."""
+    ms = res.get("machine_speed") or {}
+    loop = f"{ms['python_loop_1e6_ms']:.1f}" if "python_loop_1e6_ms" in ms else "–"
+    gaps = [res[k]["per_s_over_20us"] for k in ("clock_gaps_before", "clock_gaps_after") if k in res]
+    return loop + " | " + (" / ".join(f"{g:.0f}" for g in gaps) if gaps else "–")
+
+
 def history_table(runs: list[dict]) -> str:
     bm = _bench_mpc()
     short = ["N=20 tight median", "N=20 tight p99", "N=20 loop median", "N=20 loop p99", "N=50 tight median",
              "ℓ1 µs", "build ms"]
     assert len(short) == len(bm.TARGETS)
     head = "| results commit | code measured | " + " | ".join(
-        f"{s} ({b[1]})" for s, b in zip(short, bm.TARGETS, strict=True)) + " | targets met |"
-    lines = [head, "|" + "---|" * (len(short) + 3)]
+        f"{s} ({b[1]})" for s, b in zip(short, bm.TARGETS, strict=True)) + " | targets met | loop ms | gaps/s |"
+    lines = [head, "|" + "---|" * (len(short) + 5)]
     met_all = both = 0
     p99: list[float] = []
     for run in runs:
@@ -73,10 +82,13 @@ def history_table(runs: list[dict]) -> str:
             txt = f"{v:.3f}" if v < 1 else f"{v:.2f}"
             cells.append(txt if met else f"**{txt}**")
         met_all += n_met == n
-        lines.append(f"| {run['commit']} | {run['code']} | " + " | ".join(cells) + f" | {n_met} of {n} |")
+        lines.append(f"| {run['commit']} | {run['code']} | " + " | ".join(cells) + f" | {n_met} of {n} | "
+                     f"{_machine(run['results'])} |")
     lines.append("")
     lines.append(f"{len(runs)} committed runs; every target met in {met_all}; both N = 20 p99s within 0.2 ms in "
-                 f"{both} (p99 from {min(p99):.3f} to {max(p99):.3f} ms). Bold: missed.")
+                 f"{both} (p99 from {min(p99):.3f} to {max(p99):.3f} ms). Bold: missed. *loop ms*: an empty Python "
+                 "loop of 10⁶ turns on the run's machine (its speed; not recorded before it was added); *gaps/s*: "
+                 "how often a loop that only reads the clock was stopped for more than 20 µs, before / after the run.")
     return "\n".join(lines)
 
 

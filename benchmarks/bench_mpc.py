@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import sys
 import time
@@ -221,6 +222,28 @@ def spin(n: int) -> None:
     """Constant work: ``n`` turns of an empty Python loop (no data, a few cache lines of code)."""
     for _ in range(n):
         pass
+
+
+def machine_speed() -> dict[str, object]:
+    """What machine ran the benchmark: the CPU's model and clock (``/proc/cpuinfo``, where there is one) and the
+    time of a fixed piece of pure-Python work (:func:`spin` of 10⁶ turns, the least of 7 runs, ms), so that runs
+    on different machines are not read as changes of the code (``benchmarks/bench_history.py`` shows it)."""
+    cpu, mhz = platform.processor() or platform.machine(), None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, val = line.partition(":")
+            if key.strip() == "model name" and cpu == (platform.processor() or platform.machine()):
+                cpu = val.strip()
+            elif key.strip() == "cpu MHz" and mhz is None:
+                mhz = float(val)
+    except (OSError, ValueError):
+        pass
+    ts = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        spin(1_000_000)
+        ts.append(time.perf_counter() - t0)
+    return {"cpu": cpu, "cpu_mhz": mhz, "cores": os.cpu_count(), "python_loop_1e6_ms": min(ts) * 1e3}
 
 
 def spin_turns(seconds: float) -> int:
@@ -618,6 +641,13 @@ def readme_table(results: dict) -> str:
                      "on the same steps (median / p99, ms): " + "; ".join(
                          f"N = {r['horizon']}: constant work {f(r['closed_loop']['constant_work'])}, full step "
                          f"{f(r['closed_loop']['rampc_full_step_with_constant_work'])}" for r in const) + ".")
+    ms = results.get("machine_speed")
+    if ms:
+        clock = f" at {ms['cpu_mhz'] / 1000:.1f} GHz" if ms.get("cpu_mhz") else ""
+        lines.append("")
+        lines.append(f"The machine: {ms['cpu']}{clock}, {ms['cores']} cores; an empty Python loop of 10⁶ turns took "
+                     f"{ms['python_loop_1e6_ms']:.1f} ms (a machine's speed, to compare runs on different machines: "
+                     "`benchmarks/bench_history.py`).")
     gaps = [(w, results[k]) for w, k in (("before", "clock_gaps_before"), ("after", "clock_gaps_after"))
             if k in results]
     if gaps:
@@ -652,6 +682,8 @@ def main() -> None:
         return
     res = {"machine": f"{platform.processor() or platform.machine()}, Python {platform.python_version()}",
            "seed": args.seed, "horizons": []}
+    res["machine_speed"] = machine_speed()
+    print(res["machine_speed"], flush=True)
     res["clock_gaps_before"] = clock_gaps()
     for N in args.horizons:
         r = run(N, args.steps, args.seed, args.block)
