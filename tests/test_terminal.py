@@ -281,10 +281,15 @@ def _scaled_loop(seed: int, scale: float, tube_margin, steps: int = 200) -> tupl
 def test_the_derived_tube_margin_keeps_the_true_state_in_x_at_large_coordinates() -> None:
     """Seed 17 of the campaign scaled by 1000 (X = ±2000, U = ±3000, W 5–30 mm): plans are verified to within
     ε_p(1 + ‖z‖∞) ≈ 7e-7, which a fixed κ = 1e-6 (margin ≈ 5e-9 here) does not absorb — the true state leaves
-    X by 5e-8 from step 41 on; ``"auto"`` (the default) derives κ from the design, and the state stays inside X
-    (by ≥ 1e-6). At the campaign's own scale "auto" stays near the former fixed 1e-6."""
+    X by 5e-8 from step 41 on (on the machine of the earlier runs); ``"auto"`` (the default) derives κ from
+    the design, and the state stays inside X (by ≥ 1e-6). At the campaign's own scale "auto" stays near the
+    former fixed 1e-6. How far the fixed κ's state goes is rounding: on an AMD EPYC (2026-12-17) the same loop
+    stays 5.4e-9 *inside* X (−2.5e-9 or −5.4e-9 by the OpenBLAS kernel forced with ``OPENBLAS_CORETYPE``: the
+    last bits of the machine's floats), so the test asserts what holds on both: the fixed
+    κ leaves the state within 1e-8 of X's bound (no margin that covers the verification's tolerance), "auto"
+    at least 1e-6 inside."""
     fixed, _, _ = _scaled_loop(17, 1000.0, 1e-6, steps=60)
-    assert fixed > 1e-8
+    assert fixed > -1e-8
     auto, _, mpc = _scaled_loop(17, 1000.0, "auto", steps=60)
     assert auto < -1e-6
     b = mpc.tube_margin_basis
