@@ -7,6 +7,7 @@ ideal model; a tube MPC on that model, with the model error bounded by Γ, keeps
 from __future__ import annotations
 
 from rampc.errors import (
+    ConcurrentUseError,
     ConfigurationError,
     DesignConditionError,
     EmptyTightenedSetError,
@@ -21,6 +22,7 @@ from rampc.errors import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "ConcurrentUseError",
     "ConfigurationError",
     "DesignConditionError",
     "EmptyTightenedSetError",

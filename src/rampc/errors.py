@@ -44,6 +44,12 @@ class MPCInfeasibleError(MPCSolveError):
     """The MPC problem is infeasible at the current state."""
 
 
+class ConcurrentUseError(RampcError, RuntimeError):
+    """A controller, MPC or ℓ1 controller was called while another thread was inside a call on the same object
+    (or on the controller it belongs to): refused, with nothing changed. One object holds one loop's state; give
+    each thread its own (``copy.deepcopy``, or build another)."""
+
+
 class SolveStatus(enum.Enum):
     """Outcome of one QP solve (the vocabulary follows common solver practice)."""
 

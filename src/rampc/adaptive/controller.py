@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
+from rampc._guard import CallGuard, busy, guarded
 from rampc._inputs import _F8, ReadOnlyRecord, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
@@ -304,6 +305,7 @@ class L1AdaptiveController:
             )
         if not (0.0 < adaptation_gain < 2.0):
             raise ConfigurationError(f"adaptation_gain must be in (0, 2); got {adaptation_gain}")
+        self._guard = CallGuard()  # one call at a time (rampc._guard); a composed controller shares its own
         self.model = model
         self.params = params
         self.filter = _filter_ss(filt, model.dt)
@@ -375,7 +377,8 @@ class L1AdaptiveController:
     @property
     def step_function(self) -> Callable[[list[float], float], float]:
         """:meth:`step_floats` resolved once: the specialised two-state update when it applies (a host loop calling
-        it directly saves one Python call per sample)."""
+        it directly saves one Python call per sample). It does not take the controller's guard (:meth:`step`
+        does): call it from one thread only."""
         if self._s is None:
             return self._step_n
         return self._step2 if self._fast2 else self._step_general
@@ -406,6 +409,7 @@ class L1AdaptiveController:
         return self.design.A_m.copy(), (self.model.b_m * self.design.k_g).reshape(-1, 1)
 
     # ------------------------------------------------------------------ run-time
+    @guarded
     def reset(self, x0: ArrayLike, r0: float | None = None) -> None:
         """Start at measured state ``x0``: ``x̂(0) = x0``, ``ρ̂(0) = ρ̂0``, C(z) at zero state (the paper).
 
@@ -450,8 +454,19 @@ class L1AdaptiveController:
         """One sample: measured state ``x(k)`` [state units], reference ``r(k)`` → plant input ``u(k)``.
 
         Raises :class:`~rampc.NonFiniteInputError` (and changes nothing) if ``x`` or ``r`` is NaN, infinite or beyond
-        the numeric domain ``|value| ≤ 1e12``, or if the update would overflow.
+        the numeric domain ``|value| ≤ 1e12``, or if the update would overflow; :class:`~rampc.ConcurrentUseError`
+        (and changes nothing) while another thread is inside a call on this controller or on the composed
+        controller it belongs to.
         """
+        g = self._guard
+        if not g.acquire(False):
+            raise busy(f"axis '{self.model.name}': L1AdaptiveController.step")
+        try:
+            return self._step(x, r)
+        finally:
+            g.release()
+
+    def _step(self, x: ArrayLike, r: float) -> float:
         if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (self._n,):
             xs = x.tolist()
         else:
@@ -462,20 +477,29 @@ class L1AdaptiveController:
                 )
             xs = xk.tolist()
         rf = r if type(r) is float else real_number(r, f"axis '{self.model.name}': reference r")
-        return self.step_floats(xs, rf)
+        return self._step_floats(xs, rf)
 
     def step_floats(self, xs: list[float], r: float) -> float:
         """:meth:`step` for a state given as a list of ``n`` Python floats (the composed controllers' path).
         Anything else (an array, a list of other values, a reference that is not a float) is refused by
         :meth:`step`'s checks, with the state unchanged; the fast path itself checks nothing it need not."""
+        g = self._guard
+        if not g.acquire(False):
+            raise busy(f"axis '{self.model.name}': L1AdaptiveController.step_floats")
+        try:
+            return self._step_floats(xs, r)
+        finally:
+            g.release()
+
+    def _step_floats(self, xs: list[float], r: float) -> float:
         if type(xs) is not list or len(xs) != self._n or type(r) is not float:
-            return self.step(xs, r)  # (its checks: a RampcError for anything that is not a real state)
+            return self._step(xs, r)  # (its checks: a RampcError for anything that is not a real state)
         if self._fast2 and self._s is not None:
             if type(xs[0]) is float and type(xs[1]) is float:
                 return self._step2(xs, r)
-            return self.step(xs, r)
+            return self._step(xs, r)
         if not all([type(v) is float for v in xs]):
-            return self.step(xs, r)
+            return self._step(xs, r)
         if self._s is None:
             return self._step_n(xs, r)
         return self._step_general(xs, r)

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
+from rampc._guard import CallGuard, busy, guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
@@ -130,6 +131,11 @@ class ComposedController:
     bit for bit. Copied alone, it does not recognise the original reference (it caches a reference's sampled
     rows by the reference's identity) and samples it afresh at its next step: the same rows, when the steps'
     times are on the grid ``k dt`` (:meth:`~rampc.trajectories.Reference.window`).
+
+    A controller is one loop's state and runs one call at a time: a call (:meth:`step`, :meth:`reset`, …, or a
+    call on one of its parts: ``mpc``, ``l1``, ``monitor``) while another thread is inside one raises
+    :class:`~rampc.ConcurrentUseError` and changes nothing. Independent controllers run in parallel threads bit
+    for bit as alone (the compiled step releases the GIL). Copy a controller between its steps, from its thread.
     """
 
     @checked()
@@ -206,6 +212,15 @@ class ComposedController:
         self._prev_xr: tuple[Array, Array] | None = None
         self._t_prev: float | None = None
         self.last: Command | None = None
+        # one call at a time on the controller and its parts (rampc._guard): a part's own call (mpc.solve,
+        # an axis's step) is refused while the controller steps in another thread, and the other way round
+        self._guard = CallGuard()
+        for c in self._l1_list:
+            c._guard = self._guard
+        if mpc is not None:
+            mpc._share_guard(self._guard)
+        if self.monitor is not None:
+            self.monitor._guard = self._guard
 
     @property
     def uses_mpc(self) -> bool:
@@ -218,6 +233,7 @@ class ComposedController:
         return self.mpc.N if self.mpc is not None else 0
 
     # ------------------------------------------------------------------ obstacles
+    @guarded
     def add_obstacle(self, obstacle: Cylinder, vehicle_radius: float | None = None) -> None:
         """Keep the vehicle (radius ``vehicle_radius`` [m], default the cylinder's own) out of ``obstacle``;
         the axes named ``x`` and ``y`` are its plane. Needs an MPC (the constraint is the MPC's)."""
@@ -234,6 +250,7 @@ class ComposedController:
         self._cylinders.append(obstacle)
         self._rebuild_generator()
 
+    @guarded
     def add_halfplane_generator(self, generator: HalfplaneGenerator) -> None:
         """A general per-stage constraint ``(window, previous_plan) ↦ (a (N+1, nx), b (N+1,))``."""
         if self.mpc is None:
@@ -244,6 +261,7 @@ class ComposedController:
         self._generators.append(generator)
         self._rebuild_generator()
 
+    @guarded
     def clear_obstacles(self) -> None:
         """Remove every obstacle and half-plane generator."""
         self._cylinders.clear()
@@ -298,6 +316,7 @@ class ComposedController:
                                      f"{self.axes}); got {x.size}")
         return x
 
+    @guarded
     def reset(self, state: ArrayLike, reference: Any = None, t: float = 0.0) -> None:
         """Start at ``state`` (stacked, any start: hovering or moving) at time ``t``.
 
@@ -332,8 +351,19 @@ class ComposedController:
         :class:`~rampc.trajectories.Reference`) → :class:`Command`.
 
         Raises :class:`RateMismatchError` when ``t`` does not advance by the design's sample time since the
-        previous step (the ℓ1 law and the MPC are discrete-time at that rate).
+        previous step (the ℓ1 law and the MPC are discrete-time at that rate), and
+        :class:`~rampc.ConcurrentUseError` (nothing changes) while another thread is inside a call on this
+        controller or one of its parts: a controller is one loop's state, one per thread.
         """
+        g = self._guard
+        if not g.acquire(False):
+            raise busy(f"controller {self.name!r}: step")
+        try:
+            return self._step(t, state, reference)
+        finally:
+            g.release()
+
+    def _step(self, t: float, state: ArrayLike, reference: Any) -> Command:
         t0 = time.perf_counter()
         if type(t) is not float:
             t = real_number(t, "step time t")
@@ -348,19 +378,28 @@ class ComposedController:
                     "(run the host at that rate, or design the controller for the host's rate)")
         window = self.window(t, reference)
         hp = self.halfplanes(window)
-        out = self.step_window(state, window, hp, t=t, _t0=t0)
+        out = self._step_window(state, window, hp, t, t0)
         self._t_prev = t
         return out
 
     def step_window(self, x: ArrayLike, ref_window: Array, halfplanes: tuple[Array, Array] | None = None, *,
-                    t: float = float("nan"), _t0: float | None = None) -> Command:
+                    t: float = float("nan")) -> Command:
         """The step on a ready window ``(N+1, nx)`` (row 0 = now) and half-planes (the low-level form)."""
-        t0 = time.perf_counter() if _t0 is None else _t0
+        g = self._guard
+        if not g.acquire(False):
+            raise busy(f"controller {self.name!r}: step_window")
+        try:
+            return self._step_window(x, ref_window, halfplanes, t, time.perf_counter())
+        finally:
+            g.release()
+
+    def _step_window(self, x: ArrayLike, ref_window: Array, halfplanes: tuple[Array, Array] | None, t: float,
+                     t0: float) -> Command:
         if self._fuse and self._l1_batch and self.mpc is not None:
             return self._step_fused(x, ref_window, halfplanes, t, t0)
         sol = None
         if self.mpc is not None:
-            sol = self.mpc.solve(x, ref_window, halfplanes=halfplanes)
+            sol = self.mpc._solve(x, ref_window, None, halfplanes, True, None)
             r = sol.u
         else:
             # ℓ1 alone: the desired positions are the references
@@ -398,8 +437,8 @@ class ComposedController:
         prev = self._prev_xr
         xp, rp = prev if prev is not None else (_NO_F, _NO_F)
         codes = self._post_codes  # (solve writes l1_batch's code and the Γ check's hit on every call, or raises)
-        sol = mpc.solve(x, ref_window, halfplanes=halfplanes,  # type: ignore[union-attr]
-                        _post=(tab, out, prev is not None, xp, rp, _L1_LIMIT, codes))
+        sol = mpc._solve(x, ref_window, None, halfplanes, True,  # type: ignore[union-attr]
+                         (tab, out, prev is not None, xp, rp, _L1_LIMIT, codes))
         code, hit = codes
         if code == _k.POST_NOT_RUN:  # no verified candidate: the MPC went on alone; the rest as separate calls
             return self._after_mpc(sol, np.array(x, dtype=float).reshape(-1), np.array(sol.u, dtype=float),

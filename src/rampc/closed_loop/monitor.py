@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
+from rampc._guard import CallGuard, guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
@@ -53,6 +54,7 @@ class GammaMonitor:
     """
 
     def __init__(self, A: ArrayLike, B: ArrayLike, gamma: ArrayLike, names: tuple[str, ...] | None = None) -> None:
+        self._guard = CallGuard()  # one call at a time (rampc._guard); a composed controller shares its own
         self.A = np.atleast_2d(real_array(A, "GammaMonitor: A", copy=True))
         self.B = np.atleast_2d(real_array(B, "GammaMonitor: B", copy=True))
         self._gamma = real_array(gamma, "GammaMonitor: Γ", copy=True).ravel()  # (the kernels': writeable)
@@ -74,6 +76,7 @@ class GammaMonitor:
         self._max_ratio: Array = np.zeros(n)
         self.reset()
 
+    @guarded
     def reset(self) -> None:
         """Forget the previous step and the counts."""
         self.steps = 0
@@ -104,6 +107,7 @@ class GammaMonitor:
         """Per component, the largest ``|γ|/Γ`` so far (a copy)."""
         return self._max_ratio.copy()
 
+    @guarded
     def check(self, x_prev: Array, r_prev: Array, x: Array) -> GammaCheck:
         """Residual of the step ``x_prev → x`` under ``r_prev``; updates the counts."""
         c = _k.as_kernel_array

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
 from rampc._checked import convert
+from rampc._guard import CallGuard, busy
 from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
@@ -459,6 +460,7 @@ class LinearMPC:
         stage_constraints: StageConstraints | None = None,
         recovery_penalty: float = 1e4,
     ) -> None:
+        self._guard = CallGuard()  # shared with its QP cores, and with a composed controller that takes it
         self.A = as_matrix("A", A)
         nx = self.A.shape[0]
         if self.A.shape != (nx, nx):
@@ -732,6 +734,7 @@ class LinearMPC:
                             np.vstack(coef))
         self.qp = VerifiedQP(H, A_static, ns_stage, screening_capacity=screening_capacity,
                              static_blocks=(ubounded, None, factored, staged))
+        self.qp._guard = self._guard
         self._A_static_raw = A_static
         self._recovery_qp: VerifiedQP | None = None
         self._soft_map: Index = np.zeros(0, dtype=np.intp)
@@ -933,6 +936,12 @@ class LinearMPC:
             o += k
         self.qp.set_successors(succ)
 
+    def _share_guard(self, guard: CallGuard) -> None:
+        """Take ``guard`` (a composed controller's) for this MPC and its QP cores: one call at a time on all."""
+        self._guard = self.qp._guard = guard
+        if self._recovery_qp is not None:
+            self._recovery_qp._guard = guard
+
     @property
     def backend(self) -> VerifiedQP:
         """The QP core (:class:`~rampc.mpc.VerifiedQP`; the attribute ``qp`` is the same object)."""
@@ -942,6 +951,15 @@ class LinearMPC:
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the fallback count: afterwards the object gives
         bit-identical results to a freshly built one."""
+        g = self._guard
+        if not g.acquire(False):
+            raise busy(f"{type(self).__name__}.reset")
+        try:
+            self._reset()
+        finally:
+            g.release()
+
+    def _reset(self) -> None:
         self.qp.reset()
         self._prev = None
         self._shift = 0
@@ -1121,7 +1139,6 @@ class LinearMPC:
         halfplanes: tuple[ArrayLike, ArrayLike] | None = None,
         *,
         warm_start: bool = True,
-        _post: tuple[Any, ...] | None = None,
     ) -> MPCSolution:
         """One receding-horizon step from the measured state ``x``.
 
@@ -1154,7 +1171,23 @@ class LinearMPC:
             changes).
         MPCInfeasibleError, MPCSolveError
             with ``on_failure="raise"``.
+        ConcurrentUseError
+            another thread is inside a call on this MPC, or on the controller it belongs to (nothing changes;
+            one MPC per thread).
         """
+        g = self._guard  # one call at a time (rampc._guard): refused, not waited for, while another thread is in
+        if not g.acquire(False):
+            raise busy(f"{type(self).__name__}.solve")
+        try:
+            return self._solve(x, x_ref, u_ref, halfplanes, warm_start, None)
+        finally:
+            g.release()
+
+    def _solve(self, x: ArrayLike, x_ref: ArrayLike, u_ref: ArrayLike | None,
+               halfplanes: tuple[ArrayLike, ArrayLike] | None, warm_start: bool,
+               _post: tuple[Any, ...] | None) -> MPCSolution:
+        """:meth:`solve` without the guard: for a caller that holds it (a composed controller's step, whose
+        one-call form passes ``_post``)."""
         t0 = time.perf_counter()
         if warm_start is not True and warm_start is not False:
             warm_start = _flag(warm_start, "warm_start")
@@ -1297,6 +1330,7 @@ class LinearMPC:
         Hs[nz:, nz:] = mu * np.eye(ne)
         self._soft_rho = self.recovery_penalty * mu
         self._recovery_qp = VerifiedQP(Hs, np.vstack(rows), self.qp.md, screening_capacity=None)
+        self._recovery_qp._guard = self._guard
         self._soft_map, self._soft_side = np.asarray(idx), np.asarray(side)
         self._soft_stage_dyn = self._stages.copy()
         return self._recovery_qp, self._soft_map, self._soft_side, self._soft_stage_dyn

@@ -59,6 +59,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from rampc import _kernel as _k
+from rampc._guard import CallGuard, guarded
 from rampc._inputs import integer
 from rampc.errors import ConfigurationError, SolveStatus
 from rampc.linear.lti import Array
@@ -387,6 +388,7 @@ class VerifiedQP:
         static_blocks: tuple[Index | None, Array | None, list[tuple[Array, Array]] | None, StagedRows | None]
         | None = None,
     ) -> None:
+        self._guard = CallGuard()  # one call at a time (rampc._guard); an MPC's cores share the MPC's
         H = np.asarray(H, dtype=float)
         n = H.shape[0]
         if H.shape != (n, n) or not np.isfinite(H).all():
@@ -474,11 +476,13 @@ class VerifiedQP:
         self._dyn_hinv_view()
         self._work_views()
 
+    @guarded
     def reset(self) -> None:
         """Forget the warm start (the previous verified active set); the object is then as freshly built."""
         self._guess = (_EMPTY_I, _EMPTY_I)
         self._ki[_k.Q_IMAGE_FIRST] = 0  # the candidates' order (_kernel.candidates)
 
+    @guarded
     def set_successors(self, succ: Index) -> None:
         """A guess of how the active set moves between consecutive solves: row ``i`` continues as row ``succ[i]``
         (``−1``: no successor). After the previous active set fails, the image of the previous set
@@ -491,6 +495,7 @@ class VerifiedQP:
         self._ki[o : o + self.m] = succ
         self._ki[_k.Q_HASSUCC] = 1
 
+    @guarded
     def set_static_blocks(
         self,
         select: Index | None = None,
@@ -657,12 +662,14 @@ class VerifiedQP:
         instead of computing ``H⁻¹Â_iᵀ`` (``O(n²)`` per row)."""
         return self._dyn_hinv
 
+    @guarded
     def set_active_set_updates(self, n: int) -> None:
         """The number of dual active-set updates tried before DAQP (≥ 0; 0: straight to DAQP after the previous
         set and its successor)."""
         self._updates = integer(n, "active-set updates", minimum=0)
         self._ki[_k.Q_NUPD] = self._updates
 
+    @guarded
     def set_iteration_limit(self, n: int) -> None:
         """DAQP's iteration limit per call (≥ 1)."""
         self._iter_limit = integer(n, "iteration limit", minimum=1)
@@ -728,6 +735,7 @@ class VerifiedQP:
         _k.static_rows(self._kf, self._ki, self._A, zc, out, _NO_C, _EMPTY_I)
         return out
 
+    @guarded
     def verify(
         self, z: Array, act: Index, side: Index, lam: Array, f: Array | None, bl: Array, bu: Array,
         Az: Array | None = None, *, complete: bool = True,
@@ -792,6 +800,7 @@ class VerifiedQP:
         return status, int(flag), y, lam, int(info.get("iterations", 0)), dt
 
     # ------------------------------------------------------------------ the solve
+    @guarded
     def solve(
         self, f: Array, bl: Array, bu: Array, A_dyn: Array | None = None, *, warm: bool = True,
         static_scaled: bool = False, zu: Array | None = None,
@@ -809,6 +818,7 @@ class VerifiedQP:
         self._scaled(bl, bu, A_dyn, static_scaled)
         return self.solve_buffered(f, zu, warm=warm)
 
+    @guarded
     def solve_buffered(
         self, f: Array | Callable[[], Array], zu: Array | None = None, *, warm: bool = True,
         dynamic_hinv: bool = False,
