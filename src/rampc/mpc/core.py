@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
 from rampc._checked import convert
-from rampc._guard import CallGuard, busy
+from rampc._guard import CallGuard, busy, guarded
 from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
@@ -948,18 +948,10 @@ class LinearMPC:
         return self.qp
 
     # ------------------------------------------------------------------
+    @guarded
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the fallback count: afterwards the object gives
         bit-identical results to a freshly built one."""
-        g = self._guard
-        if not g.acquire(False):
-            raise busy(f"{type(self).__name__}.reset")
-        try:
-            self._reset()
-        finally:
-            g.release()
-
-    def _reset(self) -> None:
         self.qp.reset()
         self._prev = None
         self._shift = 0
