@@ -2,8 +2,10 @@
 from two threads at once refuses the second call (ConcurrentUseError, nothing changed) instead of running two
 steps on the same state at once (the compiled steps release the GIL).
 
-Before the guard (d5858e0), one TubeMPC solved from two threads returned a wrong plan in about a quarter of its
-solves, most of them reported OPTIMAL (|Δu| up to 1.2 against the same object used from one thread).
+Before the guard (d5858e0), one TubeMPC solved from two threads (400 problems, 20 passes) returned a wrong answer
+in 4190 and 1762 of 16 000 solves in two runs; in the second, 1648 of the 1762 were a wrong plan reported OPTIMAL
+(|Δu| up to 1.2 against the same object used from one thread), the rest false infeasible or solver errors and 2
+infeasible problems reported optimal.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """One call at a time per object: the guard of the stateful run-time objects (see :class:`CallGuard`).
 
-A composed controller, an MPC (with its QP core), an ℓ1 controller and a Γ monitor each hold one loop's state:
-the warm start and the previous plan, the adaptive estimates and the filter, the counts. Their compiled steps
-release the GIL (``_kernel``: ``nogil``), so two threads calling one object at once would run its step twice at
-the same time on the same arrays; without a guard an MPC solved from two threads returned a wrong plan as
-"optimal" in about a quarter of its solves (``tests/test_threads.py``). Each public call that reads or writes
-that state takes the object's guard without waiting and raises :class:`~rampc.ConcurrentUseError` when another
-thread holds it, before anything changes. A composed controller shares one guard with its parts, so that a call
-on a part (``controller.mpc.solve``) is refused too while the controller steps in another thread. The guard is
+A composed controller, an MPC (with its QP core), an ℓ1 controller and a Γ monitor each hold one loop's state: the
+warm start and the previous plan, the adaptive estimates and the filter, the counts. Their compiled steps release
+the GIL (``_kernel``: ``nogil``), so two threads calling one object at once would run its step twice at the same
+time on the same arrays; without a guard an MPC solved from two threads returned a wrong answer in 11–26 % of its
+solves, most of them a wrong plan reported "optimal" (``tests/test_threads.py``). Each public call that reads or
+writes that state takes the object's guard without waiting and raises :class:`~rampc.ConcurrentUseError` when
+another thread holds it, before anything changes. A composed controller shares one guard with its parts, so that a
+call on a part (``controller.mpc.solve``) is refused too while the controller steps in another thread. The guard is
 re-entrant: a call on the same thread (the controller's step calling its MPC, a reference callable calling back)
 goes on. Independent objects run in parallel threads, bit for bit as alone.
 """
