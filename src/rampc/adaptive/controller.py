@@ -458,15 +458,7 @@ class L1AdaptiveController:
         (and changes nothing) while another thread is inside a call on this controller or on the composed
         controller it belongs to.
         """
-        g = self._guard
-        if not g.acquire(False):
-            raise busy(f"axis '{self.model.name}': L1AdaptiveController.step")
-        try:
-            return self._step(x, r)
-        finally:
-            g.release()
-
-    def _step(self, x: ArrayLike, r: float) -> float:
+        # (the checks read nothing the step changes; step_floats takes the guard)
         if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (self._n,):
             xs = x.tolist()
         else:
@@ -477,7 +469,7 @@ class L1AdaptiveController:
                 )
             xs = xk.tolist()
         rf = r if type(r) is float else real_number(r, f"axis '{self.model.name}': reference r")
-        return self._step_floats(xs, rf)
+        return self.step_floats(xs, rf)
 
     def step_floats(self, xs: list[float], r: float) -> float:
         """:meth:`step` for a state given as a list of ``n`` Python floats (the composed controllers' path).
@@ -485,7 +477,7 @@ class L1AdaptiveController:
         :meth:`step`'s checks, with the state unchanged; the fast path itself checks nothing it need not."""
         g = self._guard
         if not g.acquire(False):
-            raise busy(f"axis '{self.model.name}': L1AdaptiveController.step_floats")
+            raise busy(f"axis '{self.model.name}': L1AdaptiveController's step")
         try:
             return self._step_floats(xs, r)
         finally:
@@ -493,13 +485,13 @@ class L1AdaptiveController:
 
     def _step_floats(self, xs: list[float], r: float) -> float:
         if type(xs) is not list or len(xs) != self._n or type(r) is not float:
-            return self._step(xs, r)  # (its checks: a RampcError for anything that is not a real state)
+            return self.step(xs, r)  # (its checks: a RampcError for anything that is not a real state)
         if self._fast2 and self._s is not None:
             if type(xs[0]) is float and type(xs[1]) is float:
                 return self._step2(xs, r)
-            return self._step(xs, r)
+            return self.step(xs, r)
         if not all([type(v) is float for v in xs]):
-            return self._step(xs, r)
+            return self.step(xs, r)
         if self._s is None:
             return self._step_n(xs, r)
         return self._step_general(xs, r)
