@@ -16,9 +16,12 @@ from rampc.campaigns.engine import run_sweep
 from rampc.campaigns.report import sweep_report
 from rampc.campaigns.spec import SweepSpec, load_sweep_spec
 from rampc.campaigns.store import ResultStore
+from rampc.campaigns.worker import characterize_design
 from rampc.errors import ConfigurationError
 
 TIMING = {"solve_ms_median", "solve_ms_p99"}
+DURATION = 1.0  # the circle's length in the sweeps below that start from a stored Γ
+MASSES = [0.9, 1.0, 1.1, 1.2, 1.3, 1.4]  # the grid of the resume and two-client tests: the same 12 runs
 
 
 def _spec(name: str, masses: list[float], duration: float = 1.5, tilts: list[float] | None = None) -> dict:
@@ -35,13 +38,47 @@ def _table(db: Path) -> dict[str, tuple]:
                                                      if k not in TIMING))) for r in s.rows()}
 
 
+@pytest.fixture(scope="module")
+def gamma() -> dict:
+    """Γ of the design of every sweep below but the first (the circle of DURATION s), characterised once here.
+
+    Γ is characterised once per design and stored in the database; a sweep that finds it there starts at its
+    runs. The first test characterises its own design on a worker (the path a new database takes); the others
+    are about scheduling, kills and resumption, so each starts from this stored Γ instead of characterising the
+    same design again on its own cluster (≈ 11 s each on the slower CI machine).
+    """
+    run = SweepSpec.from_dict(_spec("gamma", [1.0], duration=DURATION)).runs()[0]
+    return {"design_id": run.design_id, **characterize_design(run.design)}
+
+
+def _store_gamma(db: Path, gamma: dict) -> None:
+    with ResultStore(db) as s:
+        s.write_gamma(gamma["design_id"], gamma["gamma"], gamma["characterization"])
+
+
+@pytest.fixture(scope="module")
+def reference_table(tmp_path_factory: pytest.TempPathFactory, gamma: dict) -> dict[str, tuple]:
+    """The table of one clean sweep of the 12 runs of MASSES, on a new database: what a resumed or a repaired
+    sweep must end up with."""
+    db = tmp_path_factory.mktemp("reference") / "ref.db"
+    _store_gamma(db, gamma)
+    res = run_sweep(SweepSpec.from_dict(_spec("reference", MASSES, duration=DURATION)), db, workers=2,
+                    log=lambda s: None)
+    assert (res.executed, res.failed) == (12, 0)
+    return _table(db)
+
+
 def test_small_sweep_completes_and_rerun_executes_nothing(tmp_path: Path) -> None:
     spec = SweepSpec.from_dict(_spec("small", [1.0, 1.3], tilts=[25.0, 95.0]))
     db = tmp_path / "s.db"
     with pytest.raises(ConfigurationError, match="max_tilt_deg"):  # refused on the client by default
         run_sweep(spec, db, workers=2, log=lambda s: None)
-    first = run_sweep(spec, db, workers=2, log=lambda s: None, validate=False)
+    lines: list[str] = []
+    first = run_sweep(spec, db, workers=2, log=lines.append, validate=False)
     assert (first.total, first.executed, first.skipped) == (8, 8, 0)
+    assert "Γ ready for 1 design(s) (1 characterised now)" in lines  # a new database: Γ characterised on a worker
+    with ResultStore(db) as s:
+        assert s.gamma(spec.runs()[0].design_id) is not None
     # a deliberately failing run (tilt limit 95° is refused by the plant config) is recorded, not fatal
     assert first.failed == 4
     with ResultStore(db) as s:
@@ -58,14 +95,16 @@ def test_small_sweep_completes_and_rerun_executes_nothing(tmp_path: Path) -> Non
     assert (tmp_path / "rep" / "sweep_report.md").exists() and (tmp_path / "rep" / "sweep_circle.png").exists()
 
 
-def test_interrupted_sweep_resumes_to_the_same_table(tmp_path: Path) -> None:
-    spec_d = _spec("kill", [0.8, 0.9, 1.0, 1.1, 1.2, 1.3], duration=2.5)
+def test_interrupted_sweep_resumes_to_the_same_table(tmp_path: Path, gamma: dict,
+                                                     reference_table: dict[str, tuple]) -> None:
+    spec_d = _spec("kill", MASSES, duration=DURATION)
     spec_file = tmp_path / "kill.toml"
     from rampc.config import dumps_toml
 
     spec_file.write_text(dumps_toml({k: v for k, v in spec_d.items() if not isinstance(v, dict)}) + "\n"
                          + dumps_toml({"base": spec_d["base"], "grid": spec_d["grid"]}))
     db = tmp_path / "killed.db"
+    _store_gamma(db, gamma)
     proc = subprocess.Popen([sys.executable, "-m", "rampc.cli.main", "sweep", str(spec_file), "--db", str(db),
                              "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
@@ -73,7 +112,7 @@ def test_interrupted_sweep_resumes_to_the_same_table(tmp_path: Path) -> None:
     deadline = time.time() + 180
     try:
         while time.time() < deadline:
-            time.sleep(0.2)
+            time.sleep(0.05)
             if db.exists():
                 try:
                     with sqlite3.connect(db, timeout=1) as c:
@@ -93,9 +132,7 @@ def test_interrupted_sweep_resumes_to_the_same_table(tmp_path: Path) -> None:
     spec = SweepSpec.from_dict(spec_d)
     resumed = run_sweep(spec, db, workers=2, log=lambda s: None)
     assert resumed.skipped >= 3 and resumed.skipped + resumed.executed == 12
-    ref = tmp_path / "ref.db"
-    run_sweep(spec, ref, workers=2, log=lambda s: None)
-    assert _table(db) == _table(ref)
+    assert _table(db) == reference_table
 
 
 def test_spec_validation_and_stable_ids() -> None:
@@ -124,14 +161,18 @@ def test_default_spec_ships_and_expands() -> None:
     assert masses == {0.6, 0.8, 1.0, 1.2, 1.4}
 
 
-def test_killed_worker_loses_nothing(tmp_path: Path) -> None:
+def test_killed_worker_loses_nothing(tmp_path: Path, gamma: dict) -> None:
     """A worker process dies in the middle of a run: Dask reschedules the run, every run ends up stored once."""
-    spec = SweepSpec.from_dict(_spec("killworker", [1.0, 1.1, 1.2]))
+    spec = SweepSpec.from_dict(_spec("killworker", [1.0, 1.1, 1.2], duration=DURATION))
     marker = tmp_path / "killed"
     target = spec.runs()[2].id
-    res = run_sweep(spec, tmp_path / "k.db", workers=2, log=lambda s: None,
+    _store_gamma(tmp_path / "k.db", gamma)
+    lines: list[str] = []
+    res = run_sweep(spec, tmp_path / "k.db", workers=2, log=lines.append, dashboard=True,
                     inject=lambda d: {"kill_once_marker": str(marker)} if d["id"] == target else {})
     assert marker.exists()  # a worker really died
+    # (and, on the side, --dashboard says where its dashboard is: it used to start one on a port nobody was told)
+    assert any(t.startswith("Dask dashboard: http://") and t.endswith("/status") for t in lines), lines
     assert res.executed == 6 and res.failed == 0
     with ResultStore(tmp_path / "k.db") as s:
         rows = s.rows()
@@ -202,14 +243,16 @@ print(json.dumps({"executed": res.executed, "failed": res.failed, "skipped": res
 """
 
 
-def test_two_concurrent_clients_one_failing_keep_every_ok_row(tmp_path: Path) -> None:
+def test_two_concurrent_clients_one_failing_keep_every_ok_row(tmp_path: Path, gamma: dict,
+                                                              reference_table: dict[str, tuple]) -> None:
     import json
 
     # the clients' sweeps overlap in two grid points (4 runs): whoever claims a run first runs it
-    specs = {"clean": _spec("two", [0.9, 1.0, 1.1, 1.2], duration=1.0),
-             "failing": _spec("two", [1.1, 1.2, 1.3, 1.4], duration=1.0)}
-    spec_d = _spec("two", [0.9, 1.0, 1.1, 1.2, 1.3, 1.4], duration=1.0)  # the union: 12 runs
+    specs = {"clean": _spec("two", MASSES[:4], duration=DURATION),
+             "failing": _spec("two", MASSES[2:], duration=DURATION)}
+    spec_d = _spec("two", MASSES, duration=DURATION)  # the union: 12 runs
     db = tmp_path / "two.db"
+    _store_gamma(db, gamma)
     logs = {k: tmp_path / f"{k}.ids" for k in specs}
     procs = {}
     for k, sd in specs.items():
@@ -236,9 +279,7 @@ def test_two_concurrent_clients_one_failing_keep_every_ok_row(tmp_path: Path) ->
     ok_before = {r["id"]: r["finished_at"] for r in rows if r["status"] == "ok"}
     spec = SweepSpec.from_dict(spec_d)
     run_sweep(spec, db, workers=2, retry_failed=True, log=lambda s: None)
-    ref = tmp_path / "ref.db"
-    run_sweep(spec, ref, workers=2, log=lambda s: None)
-    assert _table(db) == _table(ref)
+    assert _table(db) == reference_table
     with ResultStore(db) as s:
         after = {r["id"]: r["finished_at"] for r in s.rows()}
     assert all(after[i] == t for i, t in ok_before.items())

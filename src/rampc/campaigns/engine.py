@@ -64,8 +64,10 @@ def _client(scheduler: str | None, workers: int | None, dashboard: bool = False)
             raise ConfigurationError(f"--scheduler {scheduler!r}: no Dask scheduler answered within 10 s ({exc}); "
                                      "start one with `dask scheduler` or omit --scheduler") from None
     n = workers or max(1, min(os.cpu_count() or 1, 8))
+    # Without a dashboard the scheduler's HTTP server still starts: on a free port (":0"), so that sweeps on one
+    # host do not collide on Dask's default 8787 (and warn "Port 8787 is already in use")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0" if dashboard else None,
+                           dashboard_address=":8787" if dashboard else ":0",
                            scheduler_kwargs={"dashboard": bool(dashboard)}, silence_logs=40)
     return Client(cluster)
 
@@ -106,7 +108,8 @@ def run_sweep(
     log : callable or None
         Progress lines (default: stderr).
     dashboard : bool, default False
-        Start Dask's dashboard.
+        Start Dask's dashboard (a local cluster's on port 8787, or a free one if that is taken) and log its
+        address.
     lease_s : float, default 120.0
         How long this client's claim on a run lasts without renewal (renewed as runs finish); another client on
         the same database skips claimed runs and takes over expired claims, or at once those of a client on the
@@ -148,6 +151,8 @@ def run_sweep(
         store.release(client_id)
         store.close()
         raise
+    if dashboard:
+        say(f"Dask dashboard: {client.dashboard_link}")
     executed = failed = 0
     renewed = time.time()
     interrupted = False
