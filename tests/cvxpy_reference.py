@@ -40,7 +40,9 @@ class CvxpyMPC:
         X = cp.Variable((N + 1, nx))
         U = cp.Variable((N, nu))
         self.X, self.U = X, U
-        cons = [X[i + 1] == mpc.A @ X[i] + mpc.B @ U[i] for i in range(N)]
+        # whole-horizon (matrix) constraints: a few constraint objects instead of one per stage and row, which
+        # halves cvxpy's per-solve overhead (the unpacking of every constraint's dual)
+        cons = [X[1:] == X[:-1] @ mpc.A.T + U @ mpc.B.T]
         lo, hi = mpc.input_lower.copy(), mpc.input_upper.copy()
         F, g = mpc.X.F, mpc.X.g.copy()
         if mpc.tube:
@@ -51,36 +53,36 @@ class CvxpyMPC:
             g = g - Z.support(F)
             HZ = Z.to_hpolytope()
             cons.append(HZ.F @ (self.x - X[0]) <= HZ.g)
-            stages = range(N + 1)
+            first = 0
         else:
             cons.append(X[0] == self.x)
-            stages = range(1, N + 1)
-        for i in range(N):
-            for j in range(nu):
-                if np.isfinite(hi[j]):
-                    cons.append(U[i, j] <= hi[j])
-                if np.isfinite(lo[j]):
-                    cons.append(U[i, j] >= lo[j])
+            first = 1
+        for j in range(nu):
+            if np.isfinite(hi[j]):
+                cons.append(U[:, j] <= hi[j])
+            if np.isfinite(lo[j]):
+                cons.append(U[:, j] >= lo[j])
         fin = np.isfinite(g)
-        for i in stages:
-            if fin.any():
-                cons.append(F[fin] @ X[i] <= g[fin])
-            cons.append(self.a[i] @ X[i] <= self.b[i])
+        Xs = X[first:]
+        if fin.any():
+            cons.append(Xs @ F[fin].T <= np.tile(g[fin], (N + 1 - first, 1)))
+        cons.append(cp.sum(cp.multiply(self.a[first:], Xs), axis=1) <= self.b[first:])
         sc = getattr(mpc, "stage_constraints", None)
         if sc is not None:  # F x_i + G u_i ≤ h on stages 0 … N−1, tightened by an LP support of Z (tube)
             h = sc.h.copy()
             if mpc.tube:
                 h = h - np.array([_lp_support(mpc.Z, row) for row in sc.F + sc.G @ mpc.K])
             fs = np.isfinite(h)
-            for i in range(N):
-                cons.append(sc.F[fs] @ X[i] + sc.G[fs] @ U[i] <= h[fs])
+            if fs.any():
+                cons.append(X[:-1] @ sc.F[fs].T + U @ sc.G[fs].T <= np.tile(h[fs], (N, 1)))
         # errors as variables keep the problem DPP (a parameter inside quad_form is not)
         Ex = cp.Variable((N + 1, nx))
         Eu = cp.Variable((N, nu))
         cons += [Ex == X - self.Xr, Eu == U - self.Ur]
-        cost = 0
-        for i in range(N):
-            cost += 0.5 * cp.quad_form(Ex[i], mpc.Q) + 0.5 * cp.quad_form(Eu[i], mpc.R)
+        # Σ ½ eᵢᵀ Q eᵢ over the stages as ½‖E L‖²_F with Q = L Lᵀ (Q and R are positive definite)
+        Lq = np.linalg.cholesky(0.5 * (mpc.Q + mpc.Q.T))
+        Lr = np.linalg.cholesky(0.5 * (mpc.R + mpc.R.T))
+        cost = 0.5 * cp.sum_squares(Ex[:N] @ Lq) + 0.5 * cp.sum_squares(Eu @ Lr)
         cost += 0.5 * cp.quad_form(Ex[N], 0.5 * (mpc.P + mpc.P.T))
         self.theta = None
         if getattr(mpc, "terminal", None) is not None:  # terminal ingredients for tracking
