@@ -95,12 +95,15 @@ class _Hang(Exception):
     pass
 
 
-def _outcome(f, args, kw) -> str:
+def _outcome(f, args, kw, hang_s: int = 5) -> str:
+    """What ``f(*args, **kw)`` does: "ok", "refused" (a RampcError), "hang" (not done in ``hang_s`` s; 0: no
+    limit) or the untyped error."""
+
     def on_alarm(*_):
         raise _Hang()
 
     old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(5)
+    signal.alarm(hang_s)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
@@ -120,7 +123,9 @@ def _outcome(f, args, kw) -> str:
 def _untyped_failures(make, args, kw, odd) -> list[str]:
     """The calls that neither return nor raise a RampcError: ``make()`` (a fresh callable for each call) on
     ``args`` / ``kw`` with each argument in turn replaced by each value of ``odd``. The valid call must work."""
-    assert _outcome(make(), args, kw) == "ok", "the valid call fails"
+    # no time limit on the valid call: on a fresh clone it may be the process's first, which compiles the kernel
+    # (> 5 s on the 2-core CI machine with the other test process compiling too: reported as a hang)
+    assert _outcome(make(), args, kw, hang_s=0) == "ok", "the valid call fails"
     bad = []
     for i in range(len(args)):
         for on, ov in odd.items():
