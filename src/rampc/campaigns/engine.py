@@ -50,6 +50,9 @@ class SweepOutcome:
     interrupted: bool = False
 
 
+LOCAL_CONNECT_TIMEOUT_S = 120  # a local cluster's connect timeout (Dask's default: 30 s)
+
+
 def _client(scheduler: str | None, workers: int | None, dashboard: bool = False) -> Any:
     try:
         from dask.distributed import Client, LocalCluster
@@ -66,10 +69,16 @@ def _client(scheduler: str | None, workers: int | None, dashboard: bool = False)
     n = workers or max(1, min(os.cpu_count() or 1, 8))
     # Without a dashboard the scheduler's HTTP server still starts: on a free port (":0"), so that sweeps on one
     # host do not collide on Dask's default 8787 (and warn "Port 8787 is already in use")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":8787" if dashboard else ":0",
-                           scheduler_kwargs={"dashboard": bool(dashboard)}, silence_logs=40)
-    return Client(cluster)
+    # Dask's 30-s connect timeout (attempts of 6 s) is too short on a loaded machine: in the test suite, beside a
+    # second test process on 2 cores in the machine's slow phase, the cluster once failed to reach its own
+    # scheduler within it ("Cluster failed to start"). The local cluster and its workers get 120 s.
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": f"{LOCAL_CONNECT_TIMEOUT_S}s"}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":8787" if dashboard else ":0",
+                               scheduler_kwargs={"dashboard": bool(dashboard)}, silence_logs=40)
+        return Client(cluster)
 
 
 def run_sweep(
