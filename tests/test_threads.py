@@ -288,3 +288,176 @@ def test_a_callback_on_the_same_thread_is_not_refused(design: QuadrotorDesign) -
     for k in range(3):
         assert c.step(k * DT, x, ref).mpc.status is SolveStatus.OPTIMAL
     assert len(seen) >= 3
+
+
+# ---- copies (deepcopy, copy, pickle) under the guard -------------------------------------------------------------
+
+_XS = np.array([1.0, 0.1, 0.2, 0.0, 1.0, 0.0])
+
+
+def _fingerprint(c: ComposedController, ref: object) -> bytes:
+    """What a controller's state does: the commands of its next two steps from one fixed state (on a copy taken on
+    the calling thread, so that ``c`` is unchanged)."""
+    d = copy.deepcopy(c)
+    t = 0.0 if d._t_prev is None else d._t_prev + DT
+    return d.step(t, _XS, ref).u.tobytes() + d.step(t + DT, _XS, ref).u.tobytes()
+
+
+def test_copies_taken_while_another_thread_steps_are_states_between_two_steps(design: QuadrotorDesign) -> None:
+    """Before copies took the guard (01c441b), copies taken by a second thread while the loop stepped came out torn:
+    their next steps matched no state the original was ever in (5 of 1068 deep copies in 600 steps, 83 of 3037
+    pickles in 200). Now each copy is one of the states between two steps, and the loop is never refused."""
+    c = _build(design)
+    ref = make_trajectory("circle")
+    x = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x, ref)
+    states = {_fingerprint(c, ref)}
+    copies: list[ComposedController] = []
+    done = threading.Event()
+    errors: list[BaseException] = []
+
+    def fly() -> None:
+        nonlocal x
+        rng = np.random.default_rng(0)
+        try:
+            for k in range(120):
+                cmd = c.step(k * DT, x, ref)
+                x = _plant_step(x, cmd.u, rng)
+                states.add(_fingerprint(c, ref))
+        except BaseException as e:
+            errors.append(e)
+        finally:
+            done.set()
+
+    def snap() -> None:
+        try:
+            while not done.is_set():
+                copies.append(copy.deepcopy(c) if len(copies) % 2 else pickle.loads(pickle.dumps(c)))
+        except BaseException as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=fly), threading.Thread(target=snap)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(120.0)
+    assert not errors, errors
+    assert len(copies) >= 40, len(copies)
+    torn = [i for i, d in enumerate(copies) if _fingerprint(d, ref) not in states]
+    assert torn == [], f"{len(torn)} of {len(copies)} copies torn"
+    assert c._guard.copying == 0
+
+
+def test_a_copy_waits_for_the_step_in_progress(design: QuadrotorDesign) -> None:
+    c, twin = _build(design), _build(design)
+    box: dict = {}
+    with _stepping_in_another_thread(c) as stepping:
+        th = threading.Thread(target=lambda: box.setdefault("copy", copy.deepcopy(c)))
+        th.start()
+        th.join(0.3)
+        assert th.is_alive()  # waiting for the step
+    th.join(30.0)
+    d = box["copy"]
+    # the copy is the state after step 0: its step 1 is the original's and a twin's
+    ref = _Blocking()
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    twin.reset(x, ref)
+    np.testing.assert_array_equal(twin.step(0.0, x, ref).u, stepping["cmd"].u)
+    outs = [o.step(DT, _XS, ref) for o in (c, d, twin)]
+    for o in outs[1:]:
+        np.testing.assert_array_equal(o.u, outs[0].u)
+        np.testing.assert_array_equal(o.mpc.x_plan, outs[0].mpc.x_plan)
+
+
+def test_a_step_waits_for_a_copy_in_progress(design: QuadrotorDesign, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A call from another thread that finds a copy holding the guard waits for it instead of being refused (a
+    checkpoint thread must not stop the loop)."""
+    c, twin = _build(design), _build(design)
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x, _hover)
+    twin.reset(x, _hover)
+    inside, state_of = threading.Event(), ComposedController.__getstate__
+
+    def slow_state(self: ComposedController) -> dict:
+        inside.set()
+        threading.Event().wait(0.4)
+        return state_of(self)
+
+    monkeypatch.setattr(ComposedController, "__getstate__", slow_state)
+    box: dict = {}
+    th = threading.Thread(target=lambda: box.setdefault("copy", copy.deepcopy(c)))
+    th.start()
+    assert inside.wait(30.0)
+    cmd = c.step(0.0, x, _hover)  # waits, not refused
+    th.join(30.0)
+    monkeypatch.undo()
+    assert "copy" in box
+    np.testing.assert_array_equal(cmd.u, twin.step(0.0, x, _hover).u)
+    # the copy is the state before that step
+    np.testing.assert_array_equal(box["copy"].step(0.0, x, _hover).u, cmd.u)
+
+
+def test_a_copy_inside_the_objects_own_call_is_refused(design: QuadrotorDesign) -> None:
+    """A reference callback that copies the controller during its step would copy half a step: refused, and the
+    step goes on as a twin's."""
+    c, twin = _build(design), _build(design)
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    refused: list[str] = []
+    armed = [False]
+
+    def ref(t: float) -> np.ndarray:
+        if not armed[0]:
+            return np.array([0.0, 0.0, 1.0])
+        armed[0] = False
+        for what, take in (("deepcopy", copy.deepcopy), ("copy", copy.copy), ("pickle", pickle.dumps)):
+            for obj in (c, c.mpc, c.l1["y"], c.monitor):
+                try:
+                    take(obj)
+                except ConcurrentUseError as e:
+                    assert "inside a call on this object" in str(e)
+                    refused.append(what)
+        return np.array([0.0, 0.0, 1.0])
+
+    c.reset(x, _hover)
+    twin.reset(x, _hover)
+    for k in range(3):
+        armed[0] = True
+        a, b = c.step(k * DT, x, ref), twin.step(k * DT, x, _hover)
+        np.testing.assert_array_equal(a.u, b.u)
+    assert len(refused) == 3 * 3 * 4
+    d = copy.deepcopy(c)  # between steps: taken
+    np.testing.assert_array_equal(d.step(3 * DT, x, _hover).u, twin.step(3 * DT, x, _hover).u)
+
+
+def test_copy_copy_is_an_independent_controller(design: QuadrotorDesign) -> None:
+    """A shallow copy would be a second controller on the first one's state arrays; ``copy.copy`` is deep."""
+    c, twin = _build(design), _build(design)
+    ref = make_trajectory("circle")
+    x = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x, ref)
+    twin.reset(x, ref)
+    shallow = {"ctrl": copy.copy(c), "mpc": copy.copy(c.mpc), "l1": copy.copy(c.l1["x"])}
+    assert shallow["ctrl"].mpc is not c.mpc and shallow["ctrl"]._guard is not c._guard
+    rng = np.random.default_rng(5)
+    for k in range(30):
+        shallow["ctrl"].step(k * DT, _XS + 0.1 * k, ref)  # another loop on the copies
+        shallow["mpc"].solve(_XS, np.tile(_XS, (c.horizon + 1, 1)))  # type: ignore[union-attr]
+        shallow["l1"].step(np.array([0.3, -0.2]), 0.1)
+        a, b = c.step(k * DT, x, ref), twin.step(k * DT, x, ref)
+        np.testing.assert_array_equal(a.u, b.u)
+        x = _plant_step(x, a.u, rng)
+
+
+def test_a_copy_that_cannot_get_the_guard_in_time_is_refused(design: QuadrotorDesign,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    import rampc._guard as guard
+
+    monkeypatch.setattr(guard, "COPY_WAIT_S", 0.2)
+    c = _build(design)
+    with _stepping_in_another_thread(c):
+        for take in (copy.deepcopy, copy.copy, pickle.dumps):
+            with pytest.raises(ConcurrentUseError, match=r"waited 0\.2 s"):
+                take(c)
+        assert c._guard.copying == 0
+        with pytest.raises(ConcurrentUseError, match="another thread is inside a call"):
+            c.mpc.reset()  # type: ignore[union-attr]  # (a call is refused again at once: no copy pending)

@@ -10,26 +10,48 @@ another thread holds it, before anything changes. A composed controller shares o
 call on a part (``controller.mpc.solve``) is refused too while the controller steps in another thread. The guard is
 re-entrant: a call on the same thread (the controller's step calling its MPC, a reference callable calling back)
 goes on. Independent objects run in parallel threads, bit for bit as alone.
+
+A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``) is taken under the guard too (:class:`GuardedCopy`), so that
+it is the state between two calls, never half of one: a copy waits up to :data:`COPY_WAIT_S` for a call in another
+thread to end, and a call from another thread waits for a copy in progress instead of being refused. Without it,
+copies taken by a second thread while the loop stepped came out torn (their next steps matched no state the
+original was ever in): 5 of 1068 deep copies and 83 of 3037 pickles (``tests/test_threads.py``).
 """
 
 from __future__ import annotations
 
 import _thread
+import copy
 import functools
+import threading
+import weakref
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 from rampc.errors import ConcurrentUseError
 
+COPY_WAIT_S = 10.0
+"""How long a copy waits for a call in another thread to end, and a call for a copy in progress [s]."""
+
 
 class CallGuard(_thread.RLock):  # type: ignore[misc]
     """A re-entrant lock that pickles and copies as a fresh, unheld one (objects that share one guard share one
-    fresh guard in their copy: pickle's and deepcopy's memo)."""
+    fresh guard in their copy: pickle's and deepcopy's memo). ``copying`` counts the copies waiting for it or
+    holding it (:meth:`wait_for_copy`)."""
 
-    __slots__ = ()
+    __slots__ = ("copying",)
+
+    def __init__(self) -> None:
+        self.copying = 0
 
     def __reduce__(self) -> tuple[Any, tuple[()]]:
         return (type(self), ())
+
+    def wait_for_copy(self) -> bool:
+        """After a refused ``acquire(False)``: when a copy holds or awaits the guard, wait for it (at most
+        :data:`COPY_WAIT_S`) and hold the guard (True); otherwise False, and the call is refused. Off the hot path:
+        only a call that found the guard taken comes here."""
+        return bool(self.copying) and self.acquire(True, COPY_WAIT_S)
 
 
 def busy(what: str) -> ConcurrentUseError:
@@ -51,7 +73,7 @@ def guarded(method: F) -> F:
     @functools.wraps(method)
     def call(self: Any, *args: Any, **kwargs: Any) -> Any:
         g = self._guard
-        if not g.acquire(False):
+        if not g.acquire(False) and not g.wait_for_copy():
             raise busy(f"{type(self).__name__}.{name}")
         try:
             return method(self, *args, **kwargs)
@@ -59,3 +81,89 @@ def guarded(method: F) -> F:
             g.release()
 
     return call  # type: ignore[return-value]
+
+
+# The private copies that a pickle serialises (GuardedCopy.__reduce_ex__): taken under the guard, reachable from
+# nothing else, so that their own parts are pickled as they are, without another copy
+_SNAPSHOTS: weakref.WeakSet[Any] = weakref.WeakSet()
+_COPYING = threading.local()  # per thread: the guards it holds for a copy (GuardedCopy._take_for_copy)
+_COUNT = _thread.allocate_lock()  # for CallGuard.copying (two threads may copy one object at once)
+
+
+class GuardedCopy:
+    """Copies under the object's guard (``self._guard``): ``copy.deepcopy``, ``copy.copy`` and ``pickle`` give the
+    state between two calls, never half of one.
+
+    - A copy from another thread waits for the call in progress (at most :data:`COPY_WAIT_S`, then
+      :class:`~rampc.ConcurrentUseError`); a call from another thread waits for the copy in progress.
+    - A copy inside one of the object's own calls (a callback on the stepping thread) is refused: it would be
+      half a step.
+    - ``copy.copy`` is a deep copy: a shallow one would be a second controller stepping on the first one's state
+      arrays.
+    - A pickle serialises a deep copy taken under the guard. The object and its parts come out as one, with the
+      sharing among them kept; a part pickled again beside its owner (``pickle.dumps((ctrl, ctrl.mpc))``) comes
+      out as a copy of its own.
+    """
+
+    __slots__ = ()
+    _guard: CallGuard
+
+    def _take_for_copy(self, what: str) -> CallGuard:
+        g = self._guard
+        mine = _COPYING.__dict__.setdefault("guards", {})  # this thread's copies in progress: id(guard) → depth
+        if g._is_owned():  # type: ignore[attr-defined]  # (_thread.RLock's, unannotated)
+            if id(g) not in mine:
+                raise ConcurrentUseError(
+                    f"{what}: called inside a call on this object (or on the controller it belongs to), e.g. from "
+                    "a reference or obstacle callback during a step; a copy there would hold half a step. Copy it "
+                    "between calls; nothing changed.")
+            g.acquire()  # (a part of the object this thread is copying: re-entrant)
+            mine[id(g)] += 1
+            return g
+        with _COUNT:
+            g.copying += 1
+        if not g.acquire(True, COPY_WAIT_S):
+            with _COUNT:
+                g.copying -= 1
+            raise busy(f"{what} (waited {COPY_WAIT_S:g} s for the call in progress)")
+        mine[id(g)] = 1
+        return g
+
+    @staticmethod
+    def _release_copy(g: CallGuard) -> None:
+        mine = _COPYING.guards
+        mine[id(g)] -= 1
+        if not mine[id(g)]:
+            del mine[id(g)]
+            with _COUNT:
+                g.copying -= 1
+        g.release()
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        g = self._take_for_copy(f"copying a {type(self).__name__}")
+        try:
+            cls = type(self)
+            new = cls.__new__(cls)
+            memo[id(self)] = new
+            state: Any = copy.deepcopy(self.__getstate__(), memo)
+            setstate = getattr(new, "__setstate__", None)
+            if setstate is not None:
+                setstate(state)
+            else:
+                new.__dict__.update(state)
+            return new
+        finally:
+            self._release_copy(g)
+
+    def __copy__(self) -> Any:
+        return self.__deepcopy__({})
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        if self in _SNAPSHOTS:
+            return object.__reduce_ex__(self, protocol)
+        memo: dict[int, Any] = {}
+        snap = copy.deepcopy(self, memo)  # under the guard (__deepcopy__)
+        for obj in memo.values():
+            if isinstance(obj, GuardedCopy):
+                _SNAPSHOTS.add(obj)
+        return object.__reduce_ex__(snap, protocol)

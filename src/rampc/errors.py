@@ -47,7 +47,8 @@ class MPCInfeasibleError(MPCSolveError):
 class ConcurrentUseError(RampcError, RuntimeError):
     """A controller, MPC or ℓ1 controller was called while another thread was inside a call on the same object
     (or on the controller it belongs to): refused, with nothing changed. One object holds one loop's state; give
-    each thread its own (``copy.deepcopy``, or build another)."""
+    each thread its own (``copy.deepcopy``, or build another). Also raised by a copy taken inside one of the
+    object's own calls (a callback during its step), or one that waited 10 s for another thread's call to end."""
 
 
 class SolveStatus(enum.Enum):

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._guard import CallGuard, busy, guarded
+from rampc._guard import CallGuard, GuardedCopy, busy, guarded
 from rampc._inputs import _F8, ReadOnlyRecord, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
@@ -237,7 +237,7 @@ def bandwidth_scan(
     return rows
 
 
-class L1AdaptiveController:
+class L1AdaptiveController(GuardedCopy):
     """Discrete-time state-feedback ℓ1 adaptive controller for one axis (Section III-A).
 
     ``u(k) = −k_mᵀ x(k) + u_ℓ1(k)`` with
@@ -476,7 +476,7 @@ class L1AdaptiveController:
         Anything else (an array, a list of other values, a reference that is not a float) is refused by
         :meth:`step`'s checks, with the state unchanged; the fast path itself checks nothing it need not."""
         g = self._guard
-        if not g.acquire(False):
+        if not g.acquire(False) and not g.wait_for_copy():
             raise busy(f"axis '{self.model.name}': L1AdaptiveController's step")
         try:
             return self._step_floats(xs, r)

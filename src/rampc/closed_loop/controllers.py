@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._guard import CallGuard, busy, guarded
+from rampc._guard import CallGuard, GuardedCopy, busy, guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
@@ -105,7 +105,7 @@ class Command(ReadOnlyRecord):
 ControlOutput = Command  # the name of earlier releases
 
 
-class ComposedController:
+class ComposedController(GuardedCopy):
     """An outer MPC (or none) over per-axis inner loops (ℓ1 or fixed); see the module docstring.
 
     Parameters
@@ -128,14 +128,16 @@ class ComposedController:
     Notes
     -----
     A controller pickles and copies (a worker process, a branch of a run), and a copy steps like the original
-    bit for bit. Copied alone, it does not recognise the original reference (it caches a reference's sampled
-    rows by the reference's identity) and samples it afresh at its next step: the same rows, when the steps'
-    times are on the grid ``k dt`` (:meth:`~rampc.trajectories.Reference.window`).
+    bit for bit. A copy does not take the reference last passed to :meth:`step` (it caches a reference's sampled
+    rows by the reference's identity) and samples the one passed to its next step afresh: the same rows, when the
+    steps' times are on the grid ``k dt`` (:meth:`~rampc.trajectories.Reference.window`).
 
     A controller is one loop's state and runs one call at a time: a call (:meth:`step`, :meth:`reset`, …, or a
     call on one of its parts: ``mpc``, ``l1``, ``monitor``) while another thread is inside one raises
     :class:`~rampc.ConcurrentUseError` and changes nothing. Independent controllers run in parallel threads bit
-    for bit as alone (the compiled step releases the GIL). Copy a controller between its steps, from its thread.
+    for bit as alone (the compiled step releases the GIL). A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``)
+    is taken under the same guard, from any thread: it waits for a step in progress, a step waits for it, and it is
+    the state between two steps (``rampc._guard.GuardedCopy``); ``copy.copy`` is a deep copy.
     """
 
     @checked()
@@ -356,7 +358,7 @@ class ComposedController:
         controller or one of its parts: a controller is one loop's state, one per thread.
         """
         g = self._guard
-        if not g.acquire(False):
+        if not g.acquire(False) and not g.wait_for_copy():
             raise busy(f"controller {self.name!r}: step")
         try:
             return self._step(t, state, reference)
@@ -386,7 +388,7 @@ class ComposedController:
                     t: float = float("nan")) -> Command:
         """The step on a ready window ``(N+1, nx)`` (row 0 = now) and half-planes (the low-level form)."""
         g = self._guard
-        if not g.acquire(False):
+        if not g.acquire(False) and not g.wait_for_copy():
             raise busy(f"controller {self.name!r}: step_window")
         try:
             return self._step_window(x, ref_window, halfplanes, t, time.perf_counter())
@@ -420,8 +422,10 @@ class ComposedController:
         return self._post_tab
 
     def __getstate__(self) -> dict[str, Any]:
-        # the tables hold addresses: a copy (deepcopy, pickle) builds its own from its own arrays
-        return {k: (None if k in ("_post_tab", "_post_refs") else v) for k, v in self.__dict__.items()}
+        # the tables hold addresses: a copy (deepcopy, pickle) builds its own from its own arrays. The reference
+        # cache holds the caller's object: a copy of it would never match the object passed to the copy's step
+        # (the cache is by identity), and need not copy (a callable closing over a lock, a generator)
+        return {k: (None if k in ("_post_tab", "_post_refs", "_ref_cache") else v) for k, v in self.__dict__.items()}
 
     def _step_fused(self, x: ArrayLike, ref_window: Array, halfplanes: tuple[Array, Array] | None, t: float,
                     t0: float) -> Command:

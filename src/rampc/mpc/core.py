@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
 from rampc._checked import convert
-from rampc._guard import CallGuard, busy, guarded
+from rampc._guard import CallGuard, GuardedCopy, busy, guarded
 from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
@@ -363,7 +363,7 @@ def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Arr
     return out
 
 
-class LinearMPC:
+class LinearMPC(GuardedCopy):
     """Shared machinery of :class:`~rampc.mpc.TubeMPC` and :class:`~rampc.mpc.NominalMPC`.
 
     Parameters
@@ -1168,7 +1168,7 @@ class LinearMPC:
             one MPC per thread).
         """
         g = self._guard  # one call at a time (rampc._guard): refused, not waited for, while another thread is in
-        if not g.acquire(False):
+        if not g.acquire(False) and not g.wait_for_copy():
             raise busy(f"{type(self).__name__}.solve")
         try:
             return self._solve(x, x_ref, u_ref, halfplanes, warm_start, None)
