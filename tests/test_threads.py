@@ -461,3 +461,63 @@ def test_a_copy_that_cannot_get_the_guard_in_time_is_refused(design: QuadrotorDe
         assert c._guard.copying == 0
         with pytest.raises(ConcurrentUseError, match="another thread is inside a call"):
             c.mpc.reset()  # type: ignore[union-attr]  # (a call is refused again at once: no copy pending)
+
+
+# ---- reads of run-time state under the guard ----------------------------------------------------------------------
+
+def _reads(c: ComposedController) -> dict[str, object]:
+    ax, mon = c.l1["x"], c.monitor
+    assert mon is not None and c.mpc is not None
+    return {"rho_hat": ax.rho_hat, "x_hat": ax.x_hat, "k": ax.k, "u_l1": ax.u_l1, "max_ratio": mon.max_ratio,
+            "exceedances": mon.exceedances, "rate": mon.rate, "estimates": c.estimates(),
+            "fallbacks": c.mpc.fallbacks}
+
+
+def test_a_read_from_another_thread_waits_for_the_step_in_progress(design: QuadrotorDesign) -> None:
+    """Reads of the estimates and counts from a second thread (telemetry) are never half a step: before
+    (41289b5), a thread reading ``rho_hat`` beside a running loop got 3 vectors of 790 048 that no state between two
+    steps had (``x_hat``: 2), and its reads slowed that loop 9.4× (0.88 s → 8.27 s for 1000 steps: the reader
+    held the GIL whenever the compiled step released it)."""
+    c = _build(design)
+    box: dict = {}
+    with _stepping_in_another_thread(c) as stepping:
+        th = threading.Thread(target=lambda: box.setdefault("reads", _reads(c)))
+        th.start()
+        th.join(0.3)
+        assert th.is_alive()  # waiting for the step
+    th.join(30.0)
+    after = _reads(c)
+    assert after["k"] == 1 and stepping["cmd"] is not None
+    for what, v in box["reads"].items():
+        np.testing.assert_array_equal(v, after[what], err_msg=what)  # the state after the step
+    assert c._guard.copying == 0
+
+
+def test_a_step_waits_for_a_read_in_progress(design: QuadrotorDesign, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A read holds the guard, yet a step from another thread that arrives during it waits instead of being
+    refused (a read that took the guard uncounted would stop the loop with ConcurrentUseError)."""
+    from rampc.adaptive.controller import L1AdaptiveController
+
+    c, twin = _build(design), _build(design)
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x, _hover)
+    twin.reset(x, _hover)
+    inside, state_of = threading.Event(), L1AdaptiveController._state
+
+    def slow_state(self: L1AdaptiveController) -> tuple:
+        if threading.current_thread() is not threading.main_thread():
+            inside.set()
+            threading.Event().wait(0.4)
+        return state_of(self)
+
+    monkeypatch.setattr(L1AdaptiveController, "_state", slow_state)
+    box: dict = {}
+    th = threading.Thread(target=lambda: box.setdefault("rho", c.l1["y"].rho_hat))
+    th.start()
+    assert inside.wait(30.0)
+    cmd = c.step(0.0, x, _hover)  # waits for the read, not refused
+    th.join(30.0)
+    monkeypatch.undo()
+    np.testing.assert_array_equal(box["rho"], twin.l1["y"].rho_hat)  # read before the step
+    np.testing.assert_array_equal(cmd.u, twin.step(0.0, x, _hover).u)
+    assert c._guard.copying == 0

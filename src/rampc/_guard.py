@@ -15,7 +15,8 @@ A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``) is taken under the guard t
 it is the state between two calls, never half of one: a copy waits up to :data:`COPY_WAIT_S` for a call in another
 thread to end, and a call from another thread waits for a copy in progress instead of being refused. Without it,
 copies taken by a second thread while the loop stepped came out torn (their next steps matched no state the
-original was ever in): 5 of 1068 deep copies and 83 of 3037 pickles (``tests/test_threads.py``).
+original was ever in): 5 of 1068 deep copies and 83 of 3037 pickles (``tests/test_threads.py``). The readable
+state (the ℓ1 estimates, the Γ monitor's counts, ``fallbacks``) is read the same way (:func:`read_guarded`).
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ from typing import Any, TypeVar
 from rampc.errors import ConcurrentUseError
 
 COPY_WAIT_S = 10.0
-"""How long a copy waits for a call in another thread to end, and a call for a copy in progress [s]."""
+"""How long a copy or a read waits for a call in another thread to end, and a call for a copy or read [s]."""
+_COUNT = _thread.allocate_lock()  # for CallGuard.copying (two threads may copy or read one object at once)
 
 
 class CallGuard(_thread.RLock):  # type: ignore[misc]
@@ -48,10 +50,27 @@ class CallGuard(_thread.RLock):  # type: ignore[misc]
         return (type(self), ())
 
     def wait_for_copy(self) -> bool:
-        """After a refused ``acquire(False)``: when a copy holds or awaits the guard, wait for it (at most
-        :data:`COPY_WAIT_S`) and hold the guard (True); otherwise False, and the call is refused. Off the hot path:
-        only a call that found the guard taken comes here."""
+        """After a refused ``acquire(False)``: when a copy or a read holds or awaits the guard, wait for it (at
+        most :data:`COPY_WAIT_S`) and hold the guard (True); otherwise False, and the call is refused. Off the hot
+        path: only a call that found the guard taken comes here."""
         return bool(self.copying) and self.acquire(True, COPY_WAIT_S)
+
+    def take_waiting(self, what: str) -> None:
+        """Hold the guard for a copy or a read from another thread: wait for the call in progress (at most
+        :data:`COPY_WAIT_S`, else :class:`~rampc.ConcurrentUseError`), counted in ``copying`` until
+        :meth:`release_waiting`, so that a call arriving meanwhile waits instead of being refused."""
+        with _COUNT:
+            self.copying += 1
+        if not self.acquire(True, COPY_WAIT_S):
+            with _COUNT:
+                self.copying -= 1
+            raise busy(f"{what} (waited {COPY_WAIT_S:g} s for the call in progress)")
+
+    def release_waiting(self) -> None:
+        """The end of :meth:`take_waiting` (released first: a call arriving in between takes the free guard)."""
+        self.release()
+        with _COUNT:
+            self.copying -= 1
 
 
 def busy(what: str) -> ConcurrentUseError:
@@ -83,11 +102,33 @@ def guarded(method: F) -> F:
     return call  # type: ignore[return-value]
 
 
+G = TypeVar("G", bound=Callable[[Any], Any])
+
+
+def read_guarded(getter: G) -> G:
+    """A read of run-time state (a property's getter) under the object's guard: never half of a call in another
+    thread. Free or held by this thread (a callback inside the object's call): read at once. Held by another
+    thread: wait for its call to end. Either way the read is counted (:meth:`CallGuard.take_waiting`), so that a
+    call arriving during it waits instead of being refused. Two reads are two moments: a step may fall between
+    them (the step's :class:`~rampc.closed_loop.Command` carries its estimates together)."""
+
+    @functools.wraps(getter)
+    def read(self: Any) -> Any:
+        g = self._guard
+        # always counted (even when the guard is free): a call arriving during the read waits for it
+        g.take_waiting(f"reading {type(self).__name__}.{getter.__name__}")
+        try:
+            return getter(self)
+        finally:
+            g.release_waiting()
+
+    return read  # type: ignore[return-value]
+
+
 # The private copies that a pickle serialises (GuardedCopy.__reduce_ex__): taken under the guard, reachable from
 # nothing else, so that their own parts are pickled as they are, without another copy
 _SNAPSHOTS: weakref.WeakSet[Any] = weakref.WeakSet()
 _COPYING = threading.local()  # per thread: the guards it holds for a copy (GuardedCopy._take_for_copy)
-_COUNT = _thread.allocate_lock()  # for CallGuard.copying (two threads may copy one object at once)
 
 
 class GuardedCopy:
@@ -120,12 +161,7 @@ class GuardedCopy:
             g.acquire()  # (a part of the object this thread is copying: re-entrant)
             mine[id(g)] += 1
             return g
-        with _COUNT:
-            g.copying += 1
-        if not g.acquire(True, COPY_WAIT_S):
-            with _COUNT:
-                g.copying -= 1
-            raise busy(f"{what} (waited {COPY_WAIT_S:g} s for the call in progress)")
+        g.take_waiting(what)
         mine[id(g)] = 1
         return g
 
@@ -133,11 +169,11 @@ class GuardedCopy:
     def _release_copy(g: CallGuard) -> None:
         mine = _COPYING.guards
         mine[id(g)] -= 1
-        if not mine[id(g)]:
+        if mine[id(g)]:
+            g.release()
+        else:
             del mine[id(g)]
-            with _COUNT:
-                g.copying -= 1
-        g.release()
+            g.release_waiting()
 
     def __deepcopy__(self, memo: dict[int, Any]) -> Any:
         g = self._take_for_copy(f"copying a {type(self).__name__}")

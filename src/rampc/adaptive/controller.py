@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._guard import CallGuard, GuardedCopy, busy, guarded
+from rampc._guard import CallGuard, GuardedCopy, busy, guarded, read_guarded
 from rampc._inputs import _F8, ReadOnlyRecord, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
@@ -615,41 +615,49 @@ class L1AdaptiveController(GuardedCopy):
 
     # ------------------------------------------------------------------ readable state (copies)
     @property
+    @read_guarded
     def saturated_steps(self) -> int:
         """The steps since the last :meth:`reset` whose input the anti-windup limited (0 without input limits)."""
         return self._sat if self._s is None else int(self._s[self._so + 3])
 
     @property
+    @read_guarded
     def theta_hat(self) -> Array:
         """The current estimate θ̂ (a copy)."""
         return np.array(self._state()[1][:-1])
 
     @property
+    @read_guarded
     def xi_hat(self) -> float:
         """The current estimate ξ̂."""
         return float(self._state()[1][-1])
 
     @property
+    @read_guarded
     def rho_hat(self) -> Array:
         """The current estimates ``ρ̂ = (θ̂, ξ̂)`` (a copy)."""
         return np.array(self._state()[1])
 
     @property
+    @read_guarded
     def x_hat(self) -> Array:
         """Predicted state ``x̂(k)`` of (3) at the last step."""
         return np.array(self._state()[0])
 
     @property
+    @read_guarded
     def u_l1(self) -> float:
         """Adaptive component ``u_ℓ1(k)`` of the last step."""
         return self._state()[4]
 
     @property
+    @read_guarded
     def eta_hat(self) -> float:
         """``η̂(k) = θ̂ᵀx(k) + ξ̂`` of the last step."""
         return self._state()[5]
 
     @property
+    @read_guarded
     def k(self) -> int:
         """Number of steps taken since the last reset."""
         return int(self._s[self._so + 2]) if self._s is not None else self._k

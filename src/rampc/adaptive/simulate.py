@@ -135,10 +135,11 @@ def simulate_l1_paper_plant(
         th = np.asarray(th_fn(k), dtype=float).ravel()
         xik = float(xi_fn(k))
         u = ctrl.step(xs[k], rr[k])
-        xh[k] = ctrl.x_hat
-        rho[k] = ctrl.rho_hat
+        st = ctrl._state()  # x̂, ρ̂ and u_ℓ1 of this step at once (this loop's own controller: no guarded reads)
+        xh[k] = st[0]
+        rho[k] = st[1]
         us[k] = u
-        ul1[k] = ctrl.u_l1
+        ul1[k] = st[4]
         xs[k + 1] = A @ xs[k] + b * (u + float(th @ xs[k]) + xik)
         # closed-loop reference system (8): the non-adaptive loop with the true θ, ξ
         sig = float(th @ xref[k]) + xik

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._guard import CallGuard, GuardedCopy, busy, guarded
+from rampc._guard import CallGuard, GuardedCopy, busy, guarded, read_guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
@@ -137,7 +137,8 @@ class ComposedController(GuardedCopy):
     :class:`~rampc.ConcurrentUseError` and changes nothing. Independent controllers run in parallel threads bit
     for bit as alone (the compiled step releases the GIL). A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``)
     is taken under the same guard, from any thread: it waits for a step in progress, a step waits for it, and it is
-    the state between two steps (``rampc._guard.GuardedCopy``); ``copy.copy`` is a deep copy.
+    the state between two steps (``rampc._guard.GuardedCopy``); ``copy.copy`` is a deep copy. Reads of the
+    estimates and counts (:meth:`estimates`, the parts' ``rho_hat``, ``max_ratio``, …) wait the same way.
     """
 
     @checked()
@@ -518,6 +519,7 @@ class ComposedController(GuardedCopy):
         self.last = out
         return out
 
+    @read_guarded
     def estimates(self) -> Array:
         """The ℓ1 estimates ``[θ̂_x, ξ̂_x, θ̂_y, ξ̂_y, …]`` flattened (n_a θ + 1 ξ per axis): a new array."""
         return np.array([v for c in self._l1_list for v in c._state()[1]])

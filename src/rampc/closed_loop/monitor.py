@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
-from rampc._guard import CallGuard, GuardedCopy, guarded
+from rampc._guard import CallGuard, GuardedCopy, guarded, read_guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
@@ -93,16 +93,19 @@ class GammaMonitor(GuardedCopy):
         self.gamma = read_only_view(self._gamma)
 
     @property
+    @read_guarded
     def exceedances(self) -> Array:
         """Per component, the number of checked steps with ``|γ| > Γ`` (a copy: the counts go on)."""
         return self._exceedances.copy()
 
     @property
+    @read_guarded
     def max_excess(self) -> Array:
         """Per component, the largest ``|γ| − Γ`` beyond Γ so far (0 inside; a copy)."""
         return self._max_excess.copy()
 
     @property
+    @read_guarded
     def max_ratio(self) -> Array:
         """Per component, the largest ``|γ|/Γ`` so far (a copy)."""
         return self._max_ratio.copy()
@@ -140,10 +143,12 @@ class GammaMonitor(GuardedCopy):
         return check
 
     @property
+    @read_guarded
     def rate(self) -> float:
         """Fraction of checked steps with any component outside Γ (NaN before the first check)."""
         return self.exceeded_steps / self.steps if self.steps else float("nan")
 
+    @read_guarded
     def stats(self) -> dict[str, object]:
         """Counts for a report: steps, rate, and per component the exceedances, their rate, the largest excess
         beyond Γ and the largest ``|γ|/Γ``."""

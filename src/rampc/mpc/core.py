@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
 from rampc._checked import convert
-from rampc._guard import CallGuard, GuardedCopy, busy, guarded
+from rampc._guard import CallGuard, GuardedCopy, busy, guarded, read_guarded
 from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
@@ -1430,6 +1430,7 @@ class LinearMPC(GuardedCopy):
         return np.where(hi < v, hi, v)
 
     @property
+    @read_guarded
     def fallbacks(self) -> int:
         """The number of fallbacks since construction or :meth:`reset`."""
         return self._fallbacks
