@@ -369,34 +369,6 @@ def test_a_copy_waits_for_the_step_in_progress(design: QuadrotorDesign) -> None:
         np.testing.assert_array_equal(o.mpc.x_plan, outs[0].mpc.x_plan)
 
 
-def test_a_step_waits_for_a_copy_in_progress(design: QuadrotorDesign, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A call from another thread that finds a copy holding the guard waits for it instead of being refused (a
-    checkpoint thread must not stop the loop)."""
-    c, twin = _build(design), _build(design)
-    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-    c.reset(x, _hover)
-    twin.reset(x, _hover)
-    inside, state_of = threading.Event(), ComposedController.__getstate__
-
-    def slow_state(self: ComposedController) -> dict:
-        inside.set()
-        threading.Event().wait(0.4)
-        return state_of(self)
-
-    monkeypatch.setattr(ComposedController, "__getstate__", slow_state)
-    box: dict = {}
-    th = threading.Thread(target=lambda: box.setdefault("copy", copy.deepcopy(c)))
-    th.start()
-    assert inside.wait(30.0)
-    cmd = c.step(0.0, x, _hover)  # waits, not refused
-    th.join(30.0)
-    monkeypatch.undo()
-    assert "copy" in box
-    np.testing.assert_array_equal(cmd.u, twin.step(0.0, x, _hover).u)
-    # the copy is the state before that step
-    np.testing.assert_array_equal(box["copy"].step(0.0, x, _hover).u, cmd.u)
-
-
 def test_a_copy_inside_the_objects_own_call_is_refused(design: QuadrotorDesign) -> None:
     """A reference callback that copies the controller during its step would copy half a step: refused, and the
     step goes on as a twin's."""
@@ -493,31 +465,40 @@ def test_a_read_from_another_thread_waits_for_the_step_in_progress(design: Quadr
     assert c._guard.copying == 0
 
 
-def test_a_step_waits_for_a_read_in_progress(design: QuadrotorDesign, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A read holds the guard, yet a step from another thread that arrives during it waits instead of being
-    refused (a read that took the guard uncounted would stop the loop with ConcurrentUseError)."""
+@pytest.mark.parametrize("what", ["copy", "read"])
+def test_a_step_waits_for_a_copy_or_a_read_in_progress(design: QuadrotorDesign, monkeypatch: pytest.MonkeyPatch,
+                                                       what: str) -> None:
+    """A copy or a read from another thread holds the guard, yet a step that arrives during it waits instead of
+    being refused: a checkpoint or telemetry thread must not stop the loop (a copy or a read that took the guard
+    uncounted in ``CallGuard.copying`` would refuse the step with ConcurrentUseError)."""
     from rampc.adaptive.controller import L1AdaptiveController
 
     c, twin = _build(design), _build(design)
     x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
     c.reset(x, _hover)
     twin.reset(x, _hover)
-    inside, state_of = threading.Event(), L1AdaptiveController._state
+    rho_before = twin.l1["y"].rho_hat
+    cls, name = (ComposedController, "__getstate__") if what == "copy" else (L1AdaptiveController, "_state")
+    inside, original = threading.Event(), getattr(cls, name)
 
-    def slow_state(self: L1AdaptiveController) -> tuple:
+    def slow(self: object) -> object:  # the copy's or the read's work, 0.4 s long in the other thread
         if threading.current_thread() is not threading.main_thread():
             inside.set()
             threading.Event().wait(0.4)
-        return state_of(self)
+        return original(self)
 
-    monkeypatch.setattr(L1AdaptiveController, "_state", slow_state)
+    monkeypatch.setattr(cls, name, slow)
+    take = (lambda: copy.deepcopy(c)) if what == "copy" else (lambda: c.l1["y"].rho_hat)
     box: dict = {}
-    th = threading.Thread(target=lambda: box.setdefault("rho", c.l1["y"].rho_hat))
+    th = threading.Thread(target=lambda: box.setdefault("out", take()))
     th.start()
     assert inside.wait(30.0)
-    cmd = c.step(0.0, x, _hover)  # waits for the read, not refused
+    cmd = c.step(0.0, x, _hover)  # waits, not refused
     th.join(30.0)
     monkeypatch.undo()
-    np.testing.assert_array_equal(box["rho"], twin.l1["y"].rho_hat)  # read before the step
     np.testing.assert_array_equal(cmd.u, twin.step(0.0, x, _hover).u)
+    if what == "copy":  # the state before that step
+        np.testing.assert_array_equal(box["out"].step(0.0, x, _hover).u, cmd.u)
+    else:
+        np.testing.assert_array_equal(box["out"], rho_before)
     assert c._guard.copying == 0
