@@ -502,3 +502,18 @@ def test_a_step_waits_for_a_copy_or_a_read_in_progress(design: QuadrotorDesign, 
     else:
         np.testing.assert_array_equal(box["out"], rho_before)
     assert c._guard.copying == 0
+
+
+def test_a_part_pickled_beside_its_controller_unpickles_as_its_own_copy(design: QuadrotorDesign) -> None:
+    """What the ComposedController's notes say: a pickle holds a copy taken under the guard, so a part pickled
+    beside its owner is a copy of its own (the same state), and the owner's parts keep their shared guard."""
+    c = _build(design)
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(x, _hover)
+    c.step(0.0, x, _hover)
+    d, mpc = pickle.loads(pickle.dumps((c, c.mpc)))
+    assert d.mpc is not mpc and d.mpc._guard is d._guard and mpc._guard is not d._guard
+    win = np.tile(_XS, (c.horizon + 1, 1))
+    a, b = d.mpc.solve(_XS, win), mpc.solve(_XS, win)
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.u, c.mpc.solve(_XS, win).u)  # type: ignore[union-attr]

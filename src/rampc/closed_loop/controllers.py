@@ -137,7 +137,9 @@ class ComposedController(GuardedCopy):
     :class:`~rampc.ConcurrentUseError` and changes nothing. Independent controllers run in parallel threads bit
     for bit as alone (the compiled step releases the GIL). A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``)
     is taken under the same guard, from any thread: it waits for a step in progress, a step waits for it, and it is
-    the state between two steps (``rampc._guard.GuardedCopy``); ``copy.copy`` is a deep copy. Reads of the
+    the state between two steps (``rampc._guard.GuardedCopy``); ``copy.copy`` is a deep copy. A pickle holds
+    such a copy: a part pickled beside its controller (``pickle.dumps((ctrl, ctrl.mpc))``) unpickles as a copy of
+    its own, not as ``ctrl.mpc`` (pickle the controller and reach the part through it). Reads of the
     estimates and counts (:meth:`estimates`, the parts' ``rho_hat``, ``max_ratio``, …) wait the same way.
     """
 
