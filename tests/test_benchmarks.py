@@ -158,3 +158,32 @@ def test_targets_are_checked_against_the_bounds_and_a_missing_horizon_is_not_mea
     assert got["ℓ1 update, per axis"] == (2.5, False)
     table = bench_mpc.targets_table(res)
     assert table.count("**missed**") == 2 and "not measured" in table
+
+
+def test_bench_phase_summary_ranks_the_probes_and_splits_by_the_loop_probe() -> None:
+    """bench_phase.py's summary on synthetic samples: a step that follows the loop probe has ρ = 1 with it (and
+    ρ ≈ 0 with a probe of noise), the fast third of the loop probe holds the fast steps, and the share of windows
+    under the target counts the windows whose median is under it."""
+    spec = importlib.util.spec_from_file_location("bench_phase", _PATH.parent / "bench_phase.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rng = np.random.default_rng(0)
+    n = 30 * mod.WINDOW
+    loop = np.repeat(rng.permutation(np.linspace(19.0, 34.0, 30)), mod.WINDOW)  # 30 phases of a window each
+    step = 0.0025 * loop  # 0.0475, 0.0488, 0.0501, … ms
+    samples = [{"t": 1000.0 + 0.2 * i, "step_ms": float(step[i]), "loop_ms": float(loop[i]),
+                "l2_us": float(rng.random()), "mem16_ms": float(40.0 - loop[i])} for i in range(n)]
+    s = mod.summary(samples)
+    rho = s["spearman_with_step"]
+    assert rho["loop_ms"]["per_window"] == pytest.approx(1.0) and rho["mem16_ms"]["per_window"] == pytest.approx(-1.0)
+    assert abs(rho["l2_us"]["per_sample"]) < 0.2
+    thirds = s["by_loop_probe_third"]
+    assert thirds["fast"]["step_median_ms"] < thirds["middle"]["step_median_ms"] < thirds["slow"]["step_median_ms"]
+    assert thirds["fast"]["loop_ms"][1] < thirds["slow"]["loop_ms"][0]
+    assert s["windows_meeting_target"] == pytest.approx(2 / 30)  # the windows at a loop of 19 and 19.5 ms
+    assert s["windows"] == 30 and [m["minute"] for m in s["per_minute"]] == list(range(3))
+    import json
+
+    back = json.loads(mod.dump({"summary": s, "samples": mod.columns(samples)}))  # the results file's form
+    assert back["summary"] == s and back["samples"]["t"][:2] == [0.0, 0.2]
+    assert back["samples"]["loop_ms"] == [float(f"{x['loop_ms']:.4g}") for x in samples]
