@@ -19,9 +19,12 @@ Every route's applied input is compared with rampc's verified solution (max |Δu
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
 steps are dropped (cvxpy compiles, caches warm). The tight replay's rampc step is also split into the first step
 of each block (right after another route ran; also by that route) and the others. Also: the ℓ1 update per axis,
-the tube's construction, and two probes of the machine: constant work as long as the step, timed between the
-same plant steps of the closed loop (:func:`spin`: the tail the machine alone gives a step this short), and how
-often a loop that only reads the clock is stopped, before and after the run (:func:`clock_gaps`).
+the tube's construction, and three probes of the machine: constant work as long as the step, timed between the
+same plant steps of the closed loop (:func:`spin`: the tail the machine alone gives a step this short), how
+often a loop that only reads the clock is stopped, before and after the run (:func:`clock_gaps`), and the
+machine's phase during the tight replay (an empty loop of :data:`PHASE_PROBE_TURNS` turns right after each of the
+full step's blocks; the full step split by it into thirds, :func:`by_phase`: the speed of this shared machine
+moves within minutes, ``bench_phase.py``).
 
     python benchmarks/bench_mpc.py [--steps 1500] [--horizons 20 50] [--block 50] [--readme]
     python benchmarks/bench_mpc.py --from-json benchmarks/results/mpc.json [--readme]   # the table only
@@ -218,6 +221,9 @@ def clock_gaps(seconds: float = 2.0) -> dict[str, float]:
             "max_us": float(g.max() * 1e6) if g.size else 0.0}
 
 
+PHASE_PROBE_TURNS = 100_000  # the tight replay's phase probe after each full-step block (≈ 2–4 ms here)
+
+
 def spin(n: int) -> None:
     """Constant work: ``n`` turns of an empty Python loop (no data, a few cache lines of code)."""
     for _ in range(n):
@@ -409,6 +415,7 @@ def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tup
     after: dict[str, list] = {r: [None] * len(problems) for r in ROUTES}
     starts = list(range(0, len(problems), block))
     prev = None
+    probe: list[float] = []  # tight replay: the phase probe right after each of the full step's blocks
     for k0, order in zip(starts, route_orders(len(starts), len(ROUTES)), strict=True):
         for route in (ROUTES[i] for i in order):
             f = routes[route]
@@ -416,8 +423,41 @@ def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tup
                 times[route][k], ur[route][k] = f(k)
                 after[route][k] = prev
                 prev = route
+            if block > 1 and route == "rampc_full_step":
+                t0 = time.perf_counter()
+                spin(PHASE_PROBE_TURNS)
+                probe.append((time.perf_counter() - t0) * 1e3)
     info["after"] = after
+    info["phase_probe_ms"] = probe
     return times, ur, info
+
+
+def by_phase(ts: list[float], probe_ms: list[float], block: int, skip: int = 20) -> dict:
+    """The tight replay's full step by the machine's phase: its blocks split into thirds by the phase probe timed
+    right after each (an empty loop of :data:`PHASE_PROBE_TURNS` turns), the steps of each third pooled (median /
+    p99, ms; the replay's first ``skip`` steps left out, as in :func:`stats`), and Spearman's ρ between a block's
+    median and its probe."""
+    from scipy.stats import spearmanr
+
+    a = np.asarray(ts, dtype=float) * 1e3
+    a[:skip] = np.nan
+    blocks = [a[i * block : (i + 1) * block] for i in range(len(probe_ms))]
+    pr = np.asarray(probe_ms, dtype=float)
+    med = np.array([np.nanmedian(b) if np.isfinite(b).any() else np.nan for b in blocks])
+    ok = np.isfinite(med)
+    q1, q2 = np.quantile(pr[ok], [1 / 3, 2 / 3])
+    out: dict = {"probe_turns": PHASE_PROBE_TURNS, "blocks": int(ok.sum()),
+                 "spearman_block_median_vs_probe": float(spearmanr(med[ok], pr[ok]).statistic)}
+    for name, m in (("fast", pr <= q1), ("middle", (pr > q1) & (pr <= q2)), ("slow", pr > q2)):
+        m &= ok
+        if not m.any():  # (a run of few blocks)
+            continue
+        steps = np.concatenate([b for b, keep in zip(blocks, m, strict=True) if keep])
+        steps = steps[np.isfinite(steps)]
+        out[name] = {"median_ms": float(np.median(steps)), "p99_ms": float(np.percentile(steps, 99)),
+                     "n": int(steps.size), "probe_ms": [float(pr[m].min()), float(pr[m].max())],
+                     "blocks": int(m.sum())}
+    return out
 
 
 def run(N: int, steps: int, seed: int, block: int) -> dict:
@@ -460,6 +500,8 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                  "replay": {r: stats(times[r]) for r in ROUTES},
                  "replay_tight": {r: stats(times_t[r]) for r in ROUTES},
                  "replay_tight_block": block,
+                 "replay_tight_full_step_by_phase": by_phase(times_t["rampc_full_step"], info_t["phase_probe_ms"],
+                                                             block),
                  # the same tight replay without each block's first step (the one that starts right after the other
                  # routes ran: cold caches): a breakdown of the p99 above, not a replacement for it
                  "replay_tight_without_block_starts": {
@@ -622,6 +664,24 @@ def readme_table(results: dict) -> str:
                          f"{f(r['replay_tight_block_starts']['rampc_full_step'])}, the other "
                          f"{r['replay_tight_without_block_starts']['rampc_full_step']['n']} "
                          f"{f(r['replay_tight_without_block_starts']['rampc_full_step'])}" for r in split) + ".")
+    ph = [r for r in results["horizons"] if "replay_tight_full_step_by_phase" in r]
+    if ph:
+
+        def third(d: dict, name: str) -> str:
+            t = d[name]
+            return (f"{name} third ({t['blocks']} blocks, probe {t['probe_ms'][0]:.2f}–{t['probe_ms'][1]:.2f} ms) "
+                    f"{f(t)}")
+
+        lines.append("")
+        lines.append("The tight replay's full step by the machine's phase — its blocks split into thirds by an empty "
+                     f"loop of {ph[0]['replay_tight_full_step_by_phase']['probe_turns']:,} turns timed right after "
+                     "each (median / p99, ms): " + "; ".join(
+                         f"N = {r['horizon']}: " + ", ".join(
+                             third(r["replay_tight_full_step_by_phase"], n) for n in ("fast", "middle", "slow")
+                             if n in r["replay_tight_full_step_by_phase"])
+                         + f" (Spearman ρ of a block's median with its probe "
+                         f"{r['replay_tight_full_step_by_phase']['spearman_block_median_vs_probe']:.2f})"
+                         for r in ph) + ".")
     by = [r for r in results["horizons"] if "replay_tight_block_starts_after" in r]
     if by:
 

@@ -187,3 +187,20 @@ def test_bench_phase_summary_ranks_the_probes_and_splits_by_the_loop_probe() -> 
     back = json.loads(mod.dump({"summary": s, "samples": mod.columns(samples)}))  # the results file's form
     assert back["summary"] == s and back["samples"]["t"][:2] == [0.0, 0.2]
     assert back["samples"]["loop_ms"] == [float(f"{x['loop_ms']:.4g}") for x in samples]
+
+
+def test_by_phase_splits_the_blocks_by_their_probe(bench_mpc) -> None:
+    """bench_mpc.py's split of the tight replay by the machine's phase: blocks whose probe is slow hold the slow
+    steps, each third pools its blocks' steps, and ρ is 1 when a block's median follows its probe."""
+    block, probe = 4, [2.0, 6.0, 3.0, 5.0, 1.0, 4.0]
+    ts = [p * 1e-5 * (1 + 0.01 * j) for p in probe for j in range(block)]  # a block's steps follow its probe
+    d = bench_mpc.by_phase(ts, probe, block, skip=0)
+    assert d["blocks"] == 6 and d["spearman_block_median_vs_probe"] == pytest.approx(1.0)
+    assert [d[n]["blocks"] for n in ("fast", "middle", "slow")] == [2, 2, 2]
+    assert d["fast"]["probe_ms"] == [1.0, 2.0] and d["slow"]["probe_ms"] == [5.0, 6.0]
+    assert d["fast"]["n"] == 2 * block
+    assert d["fast"]["median_ms"] < d["middle"]["median_ms"] < d["slow"]["median_ms"]
+    few = bench_mpc.by_phase(ts[: 2 * block], probe[:2], block, skip=0)  # two blocks: no middle third
+    assert "middle" not in few and few["fast"]["blocks"] == few["slow"]["blocks"] == 1
+    warm = bench_mpc.by_phase(ts, probe, block, skip=6)  # the replay's first 6 steps left out, as stats() does
+    assert warm["blocks"] == 5 and warm["fast"]["n"] == 2 * block and warm["slow"]["n"] == block + 2  # (6: 2 left)
