@@ -11,7 +11,7 @@ call on a part (``controller.mpc.solve``) is refused too while the controller st
 re-entrant: a call on the same thread (the controller's step calling its MPC, a reference callable calling back)
 goes on. Independent objects run in parallel threads, bit for bit as alone.
 
-A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``) is taken under the guard too (:class:`GuardedCopy`), so that
+A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``) is taken under the guard too (:func:`guarded_copies`), so that
 it is the state between two calls, never half of one: a copy waits up to :data:`COPY_WAIT_S` for a call in another
 thread to end, and a call from another thread waits for a copy in progress instead of being refused. Without it,
 copies taken by a second thread while the loop stepped came out torn (their next steps matched no state the
@@ -133,7 +133,8 @@ _COPYING = threading.local()  # per thread: the guards it holds for a copy (Guar
 
 class GuardedCopy:
     """Copies under the object's guard (``self._guard``): ``copy.deepcopy``, ``copy.copy`` and ``pickle`` give the
-    state between two calls, never half of one.
+    state between two calls, never half of one. Given to a class by :func:`guarded_copies` (its methods copied into
+    the class, not inherited: a base class lengthens every attribute lookup's path through the MRO).
 
     - A copy from another thread waits for the call in progress (at most :data:`COPY_WAIT_S`, then
       :class:`~rampc.ConcurrentUseError`); a call from another thread waits for the copy in progress.
@@ -200,6 +201,17 @@ class GuardedCopy:
         memo: dict[int, Any] = {}
         snap = copy.deepcopy(self, memo)  # under the guard (__deepcopy__)
         for obj in memo.values():
-            if isinstance(obj, GuardedCopy):
+            if getattr(type(obj), "_guarded_copies", False):
                 _SNAPSHOTS.add(obj)
         return object.__reduce_ex__(snap, protocol)
+
+
+T = TypeVar("T", bound=type)
+
+
+def guarded_copies(cls: T) -> T:
+    """``cls`` with :class:`GuardedCopy`'s copies (its methods set on the class)."""
+    for name in ("_take_for_copy", "_release_copy", "__deepcopy__", "__copy__", "__reduce_ex__"):
+        setattr(cls, name, GuardedCopy.__dict__[name])
+    cls._guarded_copies = True  # type: ignore[attr-defined]
+    return cls

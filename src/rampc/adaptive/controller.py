@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._guard import CallGuard, GuardedCopy, busy, guarded, read_guarded
+from rampc._guard import CallGuard, busy, guarded, guarded_copies, read_guarded
 from rampc._inputs import _F8, ReadOnlyRecord, real_array, real_number
 from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
@@ -237,7 +237,8 @@ def bandwidth_scan(
     return rows
 
 
-class L1AdaptiveController(GuardedCopy):
+@guarded_copies
+class L1AdaptiveController:
     """Discrete-time state-feedback ℓ1 adaptive controller for one axis (Section III-A).
 
     ``u(k) = −k_mᵀ x(k) + u_ℓ1(k)`` with

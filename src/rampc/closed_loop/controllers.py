@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
 from rampc._checked import checked
-from rampc._guard import CallGuard, GuardedCopy, busy, guarded, read_guarded
+from rampc._guard import CallGuard, busy, guarded, guarded_copies, read_guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array, real_number
 from rampc.adaptive.controller import _LIMIT as _L1_LIMIT
 from rampc.adaptive.controller import L1AdaptiveController
@@ -105,7 +105,8 @@ class Command(ReadOnlyRecord):
 ControlOutput = Command  # the name of earlier releases
 
 
-class ComposedController(GuardedCopy):
+@guarded_copies
+class ComposedController:
     """An outer MPC (or none) over per-axis inner loops (ℓ1 or fixed); see the module docstring.
 
     Parameters
@@ -137,7 +138,7 @@ class ComposedController(GuardedCopy):
     :class:`~rampc.ConcurrentUseError` and changes nothing. Independent controllers run in parallel threads bit
     for bit as alone (the compiled step releases the GIL). A copy (``copy.deepcopy``, ``copy.copy``, ``pickle``)
     is taken under the same guard, from any thread: it waits for a step in progress, a step waits for it, and it is
-    the state between two steps (``rampc._guard.GuardedCopy``); ``copy.copy`` is a deep copy. A pickle holds
+    the state between two steps (``rampc._guard.guarded_copies``); ``copy.copy`` is a deep copy. A pickle holds
     such a copy: a part pickled beside its controller (``pickle.dumps((ctrl, ctrl.mpc))``) unpickles as a copy of
     its own, not as ``ctrl.mpc`` (pickle the controller and reach the part through it). Reads of the
     estimates and counts (:meth:`estimates`, the parts' ``rho_hat``, ``max_ratio``, …) wait the same way.

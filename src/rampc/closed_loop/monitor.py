@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc import _kernel as _k
-from rampc._guard import CallGuard, GuardedCopy, guarded, read_guarded
+from rampc._guard import CallGuard, guarded, guarded_copies, read_guarded
 from rampc._inputs import ReadOnlyRecord, read_only, read_only_view, real_array
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
@@ -40,7 +40,8 @@ class GammaCheck(ReadOnlyRecord):
     exceeded: bool
 
 
-class GammaMonitor(GuardedCopy):
+@guarded_copies
+class GammaMonitor:
     """Counts exceedances of Γ by the one-step residual of ``x+ = A x + B r``.
 
     Parameters

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from rampc import _kernel as _k
 from rampc._blas import one_blas_thread
 from rampc._checked import convert
-from rampc._guard import CallGuard, GuardedCopy, busy, guarded, read_guarded
+from rampc._guard import CallGuard, busy, guarded, guarded_copies, read_guarded
 from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
@@ -363,7 +363,8 @@ def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Arr
     return out
 
 
-class LinearMPC(GuardedCopy):
+@guarded_copies
+class LinearMPC:
     """Shared machinery of :class:`~rampc.mpc.TubeMPC` and :class:`~rampc.mpc.NominalMPC`.
 
     Parameters

@@ -59,7 +59,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from rampc import _kernel as _k
-from rampc._guard import CallGuard, GuardedCopy, guarded
+from rampc._guard import CallGuard, guarded, guarded_copies
 from rampc._inputs import integer
 from rampc.errors import ConfigurationError, SolveStatus
 from rampc.linear.lti import Array
@@ -331,7 +331,8 @@ def _check_points(n: int) -> Array:
     return pts
 
 
-class VerifiedQP(GuardedCopy):
+@guarded_copies
+class VerifiedQP:
     """A strictly convex QP with constant ``H`` and constant rows ``A_static``, solved and verified.
 
     Parameters
