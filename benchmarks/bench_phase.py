@@ -38,8 +38,9 @@ WINDOW = 25  # samples per window of the summary (≈ 5 s)
 TARGET_MS = 0.05  # issue 8: N = 20 full step, tight replay, median
 
 
-def replay_median(cfg: object, problems: list, skip: int = 20) -> float:
-    """A fresh controller's tight replay of ``problems``: the median step [ms] after the first ``skip``."""
+def replay_median(cfg: object, problems: list) -> float:
+    """A fresh controller's tight replay of ``problems``: the median step [ms] after the first 20
+    (``bench_mpc.stats``)."""
     c = bm.make_controller("rampc", cfg, bm.W_BENCH)
     c.reset(problems[0][0])
     ts = []
@@ -47,7 +48,7 @@ def replay_median(cfg: object, problems: list, skip: int = 20) -> float:
         t0 = time.perf_counter()
         c.step_window(xk, window, hp)
         ts.append(time.perf_counter() - t0)
-    return float(np.median(ts[skip:])) * 1e3
+    return bm.stats(ts)["median_ms"]
 
 
 def probes(a: np.ndarray, m: np.ndarray, v: np.ndarray, big: np.ndarray) -> dict[str, float]:
