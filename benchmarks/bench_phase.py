@@ -11,6 +11,16 @@ benchmark's closed loop once (``bench_mpc.record_closed_loop``: N = 20, circle p
 - ``l2_us``: the sum of a 512 KiB array and a 256 × 256 matrix-vector product (median of 200; data from L2);
 - ``mem16_ms``: the sum of a 16 MB array (median of 5; data from memory).
 
+and, over each sample, what the guest's kernel sees of the CPU being taken away (Linux's ``/proc``):
+
+- ``steal_pct``: the hypervisor's steal time, in % of the VM's CPU time (``/proc/stat``);
+- ``runq_wait_pct``: this process's time runnable but waiting for a CPU, in % of the sample's wall time
+  (``/proc/self/schedstat``);
+- ``others_busy_pct``: the VM's busy CPU time not spent by this process, in % of the VM's CPU time.
+
+If the step slows while all three stay near zero, what slows it is invisible to the guest (another tenant on the
+same physical core or its caches, or the host's clock speed).
+
 It prints each sample and a summary (Spearman's ρ of each probe with the step median, per sample and over
 windows of 25 samples ≈ 5 s; the step median in the windows of the fastest, middle and slowest third of the loop
 probe; the share of windows with a step median ≤ 0.05 ms, issue 8's target; medians per minute), and writes
@@ -23,6 +33,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -36,6 +48,7 @@ import bench_mpc as bm
 OUT = Path(__file__).resolve().parent / "results" / "phase.json"
 WINDOW = 25  # samples per window of the summary (≈ 5 s)
 TARGET_MS = 0.05  # issue 8: N = 20 full step, tight replay, median
+SCHED = ("steal_pct", "runq_wait_pct", "others_busy_pct")  # sched_shares' keys
 
 
 def replay_median(cfg: object, problems: list) -> float:
@@ -71,9 +84,46 @@ def probes(a: np.ndarray, m: np.ndarray, v: np.ndarray, big: np.ndarray) -> dict
     return {"loop_ms": min(loop) * 1e3, "l2_us": float(np.median(l2)) * 1e6, "mem16_ms": float(np.median(mem)) * 1e3}
 
 
+def sched_counters() -> tuple[float, ...] | None:
+    """(wall s, VM CPU jiffies, VM steal jiffies, VM busy jiffies, own CPU s, own run-queue wait s), or None
+    where ``/proc`` does not have them (not Linux)."""
+    try:
+        with open("/proc/stat") as fh:
+            cpu = [float(v) for v in fh.readline().split()[1:]]
+        with open("/proc/self/schedstat") as fh:
+            wait_ns = float(fh.read().split()[1])  # (run time, wait time, time slices)
+    except (OSError, ValueError):
+        return None
+    # user nice system idle iowait irq softirq steal [guest guest_nice: counted in user and nice already]
+    total = sum(cpu[:8])
+    busy = total - cpu[3] - cpu[4] - cpu[7]
+    return time.perf_counter(), total, cpu[7], busy, time.process_time(), wait_ns * 1e-9
+
+
+def sched_shares(before: tuple[float, ...] | None, after: tuple[float, ...] | None) -> dict[str, float]:
+    """The shares of :func:`sched_counters` between two readings, in % (empty without ``/proc``)."""
+    if before is None or after is None:
+        return {}
+    d = [b - a for a, b in zip(before, after, strict=True)]
+    wall, total, steal, busy, own, wait = d
+    if not (wall > 0.0 and total > 0.0):
+        return {}
+    hz = os.sysconf("SC_CLK_TCK")
+    return {"steal_pct": 100.0 * steal / total, "runq_wait_pct": 100.0 * wait / wall,
+            "others_busy_pct": max(0.0, 100.0 * (busy - own * hz) / total)}
+
+
 def windows(v: np.ndarray) -> np.ndarray:
     n = v.size // WINDOW
     return np.array([np.median(v[i * WINDOW : (i + 1) * WINDOW]) for i in range(n)])
+
+
+def _rho(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Spearman's ρ, or None when it is undefined (a constant column: a share that stayed 0)."""
+    if np.ptp(a) == 0.0 or np.ptp(b) == 0.0:
+        return None
+    r = float(spearmanr(a, b).statistic)
+    return r if math.isfinite(r) else None
 
 
 def summary(samples: list[dict[str, float]]) -> dict[str, object]:
@@ -83,17 +133,21 @@ def summary(samples: list[dict[str, float]]) -> dict[str, object]:
                               "step_p10_p90_ms": [float(q) for q in np.percentile(s, [10, 90])],
                               "window_samples": WINDOW, "windows": int(sw.size)}
     rho = {}
-    for k in ("loop_ms", "l2_us", "mem16_ms"):
+    for k in ("loop_ms", "l2_us", "mem16_ms", *SCHED):
+        if k not in samples[0]:
+            continue
         v = np.array([x[k] for x in samples])
-        rho[k] = {"per_sample": float(spearmanr(s, v).statistic),
-                  "per_window": float(spearmanr(sw, windows(v)).statistic) if sw.size > 2 else None,
+        rho[k] = {"per_sample": _rho(s, v),
+                  "per_window": _rho(sw, windows(v)) if sw.size > 2 else None,
                   "window_range": [float(windows(v).min()), float(windows(v).max())] if sw.size else None}
     out["spearman_with_step"] = rho
     if sw.size >= 3:
         lw = windows(np.array([x["loop_ms"] for x in samples]))
         q1, q2 = np.quantile(lw, [1 / 3, 2 / 3])
+        shw = {k: windows(np.array([x[k] for x in samples])) for k in SCHED if k in samples[0]}
         out["by_loop_probe_third"] = {
-            name: {"loop_ms": [float(lw[m].min()), float(lw[m].max())], "step_median_ms": float(np.median(sw[m]))}
+            name: {"loop_ms": [float(lw[m].min()), float(lw[m].max())], "step_median_ms": float(np.median(sw[m])),
+                   **{k: float(np.median(w[m])) for k, w in shw.items()}}
             for name, m in (("fast", lw <= q1), ("middle", (lw > q1) & (lw <= q2)), ("slow", lw > q2)) if m.any()}
         out["windows_meeting_target"] = float(np.mean(sw <= TARGET_MS))
     t = np.array([x["t"] for x in samples]) - samples[0]["t"]
@@ -132,8 +186,10 @@ def main() -> None:
     samples = []
     end = time.time() + args.seconds
     while time.time() < end:
+        c0 = sched_counters()
         row = {"t": time.time(), "step_ms": replay_median(cfg, problems)}
         row.update(probes(a, m, v, big))
+        row.update(sched_shares(c0, sched_counters()))
         samples.append(row)
         print(json.dumps(row), flush=True)
     res = {"machine": bm.machine_speed(), "steps": args.steps, "seconds": args.seconds,

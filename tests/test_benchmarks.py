@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import importlib.util
 import itertools
+import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -172,13 +174,17 @@ def test_bench_phase_summary_ranks_the_probes_and_splits_by_the_loop_probe() -> 
     loop = np.repeat(rng.permutation(np.linspace(19.0, 34.0, 30)), mod.WINDOW)  # 30 phases of a window each
     step = 0.0025 * loop  # 0.0475, 0.0488, 0.0501, … ms
     samples = [{"t": 1000.0 + 0.2 * i, "step_ms": float(step[i]), "loop_ms": float(loop[i]),
-                "l2_us": float(rng.random()), "mem16_ms": float(40.0 - loop[i])} for i in range(n)]
+                "l2_us": float(rng.random()), "mem16_ms": float(40.0 - loop[i]), "steal_pct": 0.0,
+                "runq_wait_pct": float(loop[i] - 19.0), "others_busy_pct": 1.0} for i in range(n)]
     s = mod.summary(samples)
     rho = s["spearman_with_step"]
     assert rho["loop_ms"]["per_window"] == pytest.approx(1.0) and rho["mem16_ms"]["per_window"] == pytest.approx(-1.0)
     assert abs(rho["l2_us"]["per_sample"]) < 0.2
+    assert rho["runq_wait_pct"]["per_window"] == pytest.approx(1.0)
+    assert rho["steal_pct"]["per_sample"] is None and rho["steal_pct"]["window_range"] == [0.0, 0.0]  # constant
     thirds = s["by_loop_probe_third"]
     assert thirds["fast"]["step_median_ms"] < thirds["middle"]["step_median_ms"] < thirds["slow"]["step_median_ms"]
+    assert thirds["fast"]["runq_wait_pct"] < thirds["slow"]["runq_wait_pct"] and thirds["slow"]["steal_pct"] == 0.0
     assert thirds["fast"]["loop_ms"][1] < thirds["slow"]["loop_ms"][0]
     assert s["windows_meeting_target"] == pytest.approx(2 / 30)  # the windows at a loop of 19 and 19.5 ms
     assert s["windows"] == 30 and [m["minute"] for m in s["per_minute"]] == list(range(3))
@@ -187,6 +193,24 @@ def test_bench_phase_summary_ranks_the_probes_and_splits_by_the_loop_probe() -> 
     back = json.loads(mod.dump({"summary": s, "samples": mod.columns(samples)}))  # the results file's form
     assert back["summary"] == s and back["samples"]["t"][:2] == [0.0, 0.2]
     assert back["samples"]["loop_ms"] == [float(f"{x['loop_ms']:.4g}") for x in samples]
+
+
+def test_bench_phase_sched_shares_from_two_readings() -> None:
+    """The shares of CPU time taken away between two readings of the counters: steal of the VM's CPU time, the
+    run-queue wait of the wall time, the others' busy time (the VM's busy jiffies less this process's CPU time)."""
+    spec = importlib.util.spec_from_file_location("bench_phase", _PATH.parent / "bench_phase.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    hz = os.sysconf("SC_CLK_TCK")
+    # wall 2 s; the VM's 2 CPUs 4 s = 4 hz jiffies, of which steal 0.2 s, busy 1.5 s; this process 1 s, waited 0.1 s
+    a = (10.0, 1000.0, 5.0, 300.0, 3.0, 0.5)
+    b = (12.0, 1000.0 + 4 * hz, 5.0 + 0.2 * hz, 300.0 + 1.5 * hz, 4.0, 0.6)
+    got = mod.sched_shares(a, b)
+    assert got == pytest.approx({"steal_pct": 5.0, "runq_wait_pct": 5.0, "others_busy_pct": 12.5})
+    assert mod.sched_shares(None, b) == {} and mod.sched_shares(a, a) == {}
+    now = mod.sched_counters()
+    if now is not None:  # Linux: real counters, increasing
+        assert len(now) == 6 and all(math.isfinite(v) for v in now)
 
 
 def test_by_phase_splits_the_blocks_by_their_probe(bench_mpc) -> None:
