@@ -14,6 +14,9 @@ host's call ``step(t, x, reference)``, alternating which steps first; the whole 
 
 ``--anti-windup``: both versions with the anti-windup's input limits on the x and y axes (``envelope.anti_windup``).
 
+``--pickled``: in the replay, the recorded problems after a pickle round trip (what a host gets that receives its
+states from a pipe, a queue or a file: arrays whose float64 dtype is an object of their own).
+
 ``--cold``: in the replay, every timed call right after a read of a 64 MB array (the caches emptied of the
 step's code and data: what a step costs after other work, ``bench_cold.py``'s ``read64``).
 
@@ -24,7 +27,7 @@ invariant set for tracking from each package's cache after its first build), the
 differ between builds of one version (three more builds each), are left out).
 
     python benchmarks/ab_revision.py REV [--horizon 20] [--steps 1500] [--passes 2] [--closed-loop] [--anti-windup]
-                                         [--cold] [--build [--builds 40]]
+                                         [--cold] [--pickled] [--build [--builds 40]]
 """
 
 from __future__ import annotations
@@ -78,6 +81,7 @@ def main() -> None:
     ap.add_argument("--closed-loop", action="store_true", help="both versions in a closed loop, interleaved")
     ap.add_argument("--anti-windup", action="store_true", help="both versions with envelope.anti_windup on")
     ap.add_argument("--cold", action="store_true", help="every timed call right after a 64 MB read")
+    ap.add_argument("--pickled", action="store_true", help="the replayed problems after a pickle round trip")
     ap.add_argument("--build", action="store_true", help="the tube MPC's construction instead of the steps")
     ap.add_argument("--builds", type=int, default=40, help="constructions per version with --build")
     args = ap.parse_args()
@@ -111,6 +115,10 @@ def main() -> None:
         closed_loop(args.rev, version("rampc_rev"), version("rampc_new"), cfg, args.steps)
         return
     problems = record_closed_loop(N, args.steps, 0)["problems"]
+    if args.pickled:
+        import pickle
+
+        problems = pickle.loads(pickle.dumps(problems))
     objs = {
         "rev_mpc": version("rampc_rev").mpc,
         "new_mpc": version("rampc_new").mpc,

@@ -383,6 +383,44 @@ def test_the_usual_call_and_any_other_form_of_the_same_data_give_the_same_steps(
     assert len(getattr(_k.mpc_step_t, "signatures", ())) == signatures
 
 
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+def test_arrays_that_came_through_pickle_take_the_usual_calls_path(kind: str, monkeypatch) -> None:
+    """An array unpickled (a state sent through a pipe or a queue, a recorded loop loaded again) has a float64
+    dtype object of its own: equal to float64's, not the same object. solve's usual call accepts it (before, every
+    step of such a host took the general checks, ≈ 20 % of a replayed step), with the same solutions bit for bit
+    as the arrays it was pickled from; the ℓ1 axis's usual call too."""
+    import pickle
+
+    from rampc.mpc.core import LinearMPC
+
+    checked = []
+    orig = LinearMPC._check_inputs
+
+    def counting(self, *args):
+        checked.append(1)
+        return orig(self, *args)
+
+    monkeypatch.setattr(LinearMPC, "_check_inputs", counting)
+    a, b = quad_mpc(kind), quad_mpc(kind)
+    x = circle_window(0, a.N)[0]
+    for k in range(12):
+        R = circle_window(k, a.N)
+        hp = obstacle_halfplanes(R) if k % 3 else None
+        xp, Rp, hpp = pickle.loads(pickle.dumps((x, R, hp)))
+        assert xp.dtype == np.float64 and xp.dtype is not np.dtype(np.float64)  # (what this test is about)
+        s1 = a.solve(x, R, halfplanes=hp)
+        s2 = b.solve(xp, Rp, halfplanes=hpp)
+        assert _fields(s1) == _fields(s2), f"step {k}"
+        x = s1.x_plan[1].copy()  # (the plan's arrays are read-only: the general checks' case)
+    assert len(checked) == 2  # each MPC's first step: its buffers' first fill (_linear_term), then the usual call
+    ctrl = make_controller("rampc", ScenarioConfig(), Zonotope.box([0.003, 0.04] * 3))
+    ax = ctrl.l1["x"]
+    ax.reset(np.zeros(2))
+    xs = pickle.loads(pickle.dumps(np.array([0.01, 0.0])))
+    monkeypatch.setattr("rampc.adaptive.controller.real_array", None)  # (the general path would call it)
+    assert np.isfinite(ax.step(xs, 0.1))
+
+
 def test_read_only_and_strided_inputs_of_the_generators_and_the_monitor_compile_nothing_new() -> None:
     """The cylinders' generator, ``Cylinder.halfplanes`` and ``GammaMonitor.check`` take read-only, strided and
     Fortran-ordered arrays (copied to the kernels' type, :func:`rampc._kernel.as_kernel_array`) with the same

@@ -93,7 +93,7 @@ def real_array(value: Any, what: str, *, copy: bool = False) -> np.ndarray:
         ``value`` is complex, boolean, text, bytes, masked, or not an array of numbers (``None``, a dict, a
         generator, ragged sequences).
     """
-    if type(value) is np.ndarray and value.dtype is _F8:
+    if type(value) is np.ndarray and (value.dtype is _F8 or value.dtype == _F8):
         f = value.flags
         if f.c_contiguous and f.writeable and not copy:
             return value

@@ -65,7 +65,8 @@ def as_kernel_array(v: Any, what: str = "input") -> Any:
     would be compiled again (tens of seconds for a control step) at the call that passes it. Anything but real
     numbers (complex, boolean, text, masked, ``None``) is refused with a ConfigurationError naming ``what``
     (:func:`rampc._inputs.real_array`)."""
-    if type(v) is np.ndarray and v.dtype is _F8:  # (real_array's first test, inline: the obstacles' per-step call)
+    # (real_array's first test, inline: the obstacles' per-step call; == for an unpickled array's own dtype object)
+    if type(v) is np.ndarray and (v.dtype is _F8 or v.dtype == _F8):
         f = v.flags
         if f.c_contiguous:  # (read-only: the previous plan, a record; its copy is real_array's, without the call)
             return v if f.writeable else v.copy()

@@ -460,7 +460,7 @@ class L1AdaptiveController:
         controller it belongs to.
         """
         # (the checks read nothing the step changes; step_floats takes the guard)
-        if type(x) is np.ndarray and x.dtype is _F8 and x.shape == (self._n,):
+        if type(x) is np.ndarray and (x.dtype is _F8 or x.dtype == _F8) and x.shape == (self._n,):
             xs = x.tolist()
         else:
             xk = real_array(x, f"axis '{self.model.name}': state").ravel()

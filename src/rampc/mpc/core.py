@@ -1188,8 +1188,10 @@ class LinearMPC:
         # the host's usual call, checked here without the calls below: float64 arrays of the right shapes (x
         # C-contiguous, all writeable: the kernel's argument types), no input reference, the core's buffers as this
         # MPC's last step left them (what _check_inputs and _linear_term would give; a step after a cold start costs
-        # its code's fetching, ≈ 1 µs per function)
-        fast = (type(x) is np.ndarray and type(x_ref) is np.ndarray and x.dtype is _F8 and x_ref.dtype is _F8
+        # its code's fetching, ≈ 1 µs per function). A dtype is float64's object (`is`), or equal to it (an array
+        # that came through pickle has a dtype object of its own)
+        fast = (type(x) is np.ndarray and type(x_ref) is np.ndarray and (x.dtype is _F8 or x.dtype == _F8)
+                and (x_ref.dtype is _F8 or x_ref.dtype == _F8)
                 and u_ref is None and x.shape == self._shape_x and x_ref.shape == self._shape_R
                 and x.flags.c_contiguous and x.flags.writeable and x_ref.flags.writeable
                 and qp.fills == self._fills_seen)
@@ -1197,7 +1199,8 @@ class LinearMPC:
             fast = type(halfplanes) is tuple and len(halfplanes) == 2
             if fast:
                 a, b = halfplanes
-                fast = (type(a) is np.ndarray and type(b) is np.ndarray and a.dtype is _F8 and b.dtype is _F8
+                fast = (type(a) is np.ndarray and type(b) is np.ndarray and (a.dtype is _F8 or a.dtype == _F8)
+                        and (b.dtype is _F8 or b.dtype == _F8)
                         and a.shape == self._shape_R and b.shape == self._shape_b and a.flags.writeable
                         and b.flags.writeable)
         xv: Array
