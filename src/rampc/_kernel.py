@@ -123,24 +123,31 @@ def _runs_mv(x: Any, vals: Any, ints: Any, p: int, nruns: int, out: Any) -> None
     """``out = D x`` for a tall, thin D stored by runs of rows on shared columns (``rampc.mpc.qp.row_runs``) at
     ``ints[p:]``: per run its rows L, columns c, the offset of its values in ``vals`` (L × c by rows), its c
     columns. Each row is the dense row's sum in the same order without its zero terms (the same floats), over
-    the non-zeros only: the tube's facets touch two of the six states each, a third of a dense block's data."""
+    the non-zeros only: the tube's facets touch two of the six states each, a third of a dense block's data.
+
+    The run's values and outputs are sliced first and indexed by the loop's counter: numba wraps a negative index
+    around at every access, a test LLVM drops only for an index it can prove non-negative (``off + 2 i`` with
+    ``off`` read from ``ints`` it cannot), and the 408 facet rows took 1.06 µs with the tests, 0.27 µs without."""
     j = 0
     for _ in range(nruns):
         L, c, off = ints[p], ints[p + 1], ints[p + 2]
+        o = out[j : j + L]
+        v = vals[off : off + c * L]
         if c == 2:  # (the tube's facets; the terminal set's rows have 3: the loops over rows without indices)
             x0, x1 = x[ints[p + 3]], x[ints[p + 4]]
             for i in range(L):
-                out[j + i] = 0.0 + vals[off + 2 * i] * x0 + vals[off + 2 * i + 1] * x1
+                o[i] = 0.0 + v[2 * i] * x0 + v[2 * i + 1] * x1
         elif c == 3:
             x0, x1, x2 = x[ints[p + 3]], x[ints[p + 4]], x[ints[p + 5]]
             for i in range(L):
-                out[j + i] = 0.0 + vals[off + 3 * i] * x0 + vals[off + 3 * i + 1] * x1 + vals[off + 3 * i + 2] * x2
+                o[i] = 0.0 + v[3 * i] * x0 + v[3 * i + 1] * x1 + v[3 * i + 2] * x2
         else:
+            cols = ints[p + 3 : p + 3 + c]
             for i in range(L):
-                v = 0.0
+                t = 0.0
                 for q in range(c):
-                    v += vals[off + i * c + q] * x[ints[p + 3 + q]]
-                out[j + i] = v
+                    t += v[i * c + q] * x[cols[q]]
+                o[i] = t
         j += L
         p += 3 + c
 
@@ -960,11 +967,11 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     if k > 0:
         lo = bb[o : o + k]
         _runs_mv(x, mf, mi, mi[M_IFZR], mi[M_NFZR], lo)  # F_Z x (F_Z by its runs of rows), then the bounds
-        zup, zlo = mi[M_OZUP], mi[M_OZLO]
-        for i in range(k):
+        up, f_up, f_lo = bb[m + o : m + o + k], mf[mi[M_OZUP] : mi[M_OZUP] + k], mf[mi[M_OZLO] : mi[M_OZLO] + k]
+        for i in range(k):  # (slices indexed by the counter: no wrap-around test per access, _runs_mv's note)
             fx = lo[i]
-            bb[m + o + i] = mf[zup + i] - fx
-            lo[i] = mf[zlo + i] - fx
+            up[i] = f_up[i] - fx
+            lo[i] = f_lo[i] - fx
     if not has_hp:
         return 0
     ns = mi[M_NS]
