@@ -210,6 +210,7 @@ class ComposedController:
         self._fuse = True  # (False: the separate calls, for a test of the one call)
         self._post_tab: Any = None
         self._post_refs: tuple[Any, ...] | None = None  # (the monitor, the arrays of the table: kept alive)
+        self._post_lay: tuple[Any, ...] = ()  # the one-call step's output array: its size and slices (_post_table)
         self._post_codes = [_k.POST_NOT_RUN, -1]  # the last one-call step's codes (l1_batch's, the Γ check's)
         self._generators: list[HalfplaneGenerator] = []
         self._cylinders: list[Cylinder] = []
@@ -423,6 +424,12 @@ class ComposedController:
                                                mon._exceedances)
             self._post_tab = _k.post_table(self._l1_C, self._l1_S, self._l1_offs, arrays)
             self._post_refs = (mon, arrays, self._l1_C, self._l1_S, self._l1_offs)
+            nx, na = self.nx, self._l1_offs.size
+            n = 0 if mon is None else nx
+            o = nx + 5 * na
+            # out = [x | r | u | estimates (3 per axis) | the Γ check's g and excess (n each, with a monitor)]
+            self._post_lay = (o + 2 * n, slice(0, nx), slice(nx, nx + na), slice(nx + na, nx + 2 * na),
+                              slice(nx + 2 * na, o), slice(o, o + n), slice(o + n, o + 2 * n))
         return self._post_tab
 
     def __getstate__(self) -> dict[str, Any]:
@@ -439,9 +446,8 @@ class ComposedController:
         check run after it as separate calls."""
         mpc, mon = self.mpc, self.monitor
         tab = self._post_table()
-        nx, na = self.nx, self._l1_offs.size
-        n = 0 if mon is None else nx
-        out = np.empty(nx + 5 * na + 2 * n)
+        size, s_x, s_r, s_u, s_est, s_res, s_exc = self._post_lay
+        out = np.empty(size)
         prev = self._prev_xr
         xp, rp = prev if prev is not None else (_NO_F, _NO_F)
         codes = self._post_codes  # (solve writes l1_batch's code and the Γ check's hit on every call, or raises)
@@ -451,7 +457,7 @@ class ComposedController:
         if code == _k.POST_NOT_RUN:  # no verified candidate: the MPC went on alone; the rest as separate calls
             return self._after_mpc(sol, np.array(x, dtype=float).reshape(-1), np.array(sol.u, dtype=float),
                                    ref_window, t, t0)
-        xa, ra = out[:nx], out[nx : nx + na]
+        xa, ra = out[s_x], out[s_r]
         if code:
             self._l1_refused(code, xa, ra)
         ro = out.view()  # the command's arrays, read-only (Command's Notes); the monitor keeps out's xa and ra
@@ -459,11 +465,9 @@ class ComposedController:
         chk = None
         if mon is not None:
             if prev is not None:
-                o = nx + 5 * na
-                chk = mon._record(ro[o : o + n], ro[o + n :], hit == 1)
+                chk = mon._record(ro[s_res], ro[s_exc], hit == 1)
             self._prev_xr = (xa, ra)
-        return self._command(ro[nx + na : nx + 2 * na], ro[nx : nx + na], sol, chk, ro[nx + 2 * na : nx + 5 * na],
-                             ref_window, t, t0)
+        return self._command(ro[s_u], ro[s_r], sol, chk, ro[s_est], ref_window, t, t0)
 
     def _l1_refused(self, code: int, xa: Array, ra: Array) -> None:
         """Raise the error of the axis ``_kernel.l1_batch`` refused (its code; nothing changed on any axis)."""
