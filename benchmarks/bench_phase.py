@@ -132,26 +132,25 @@ def summary(samples: list[dict[str, float]]) -> dict[str, object]:
     out: dict[str, object] = {"samples": len(samples), "step_median_ms": float(np.median(s)),
                               "step_p10_p90_ms": [float(q) for q in np.percentile(s, [10, 90])],
                               "window_samples": WINDOW, "windows": int(sw.size)}
-    rho = {}
-    for k in ("loop_ms", "l2_us", "mem16_ms", *SCHED):
-        if k not in samples[0]:
-            continue
-        v = np.array([x[k] for x in samples])
-        rho[k] = {"per_sample": _rho(s, v),
-                  "per_window": _rho(sw, windows(v)) if sw.size > 2 else None,
-                  "window_range": [float(windows(v).min()), float(windows(v).max())] if sw.size else None}
-    out["spearman_with_step"] = rho
+    keys = [k for k in ("loop_ms", "l2_us", "mem16_ms", *SCHED) if k in samples[0]]
+    col = {k: np.array([x[k] for x in samples]) for k in keys}
+    win = {k: windows(v) for k, v in col.items()}  # (each column's window medians, once)
+    out["spearman_with_step"] = {
+        k: {"per_sample": _rho(s, col[k]),
+            "per_window": _rho(sw, win[k]) if sw.size > 2 else None,
+            "window_range": [float(win[k].min()), float(win[k].max())] if sw.size else None}
+        for k in keys}
     if sw.size >= 3:
-        lw = windows(np.array([x["loop_ms"] for x in samples]))
+        lw = win["loop_ms"]
         q1, q2 = np.quantile(lw, [1 / 3, 2 / 3])
-        shw = {k: windows(np.array([x[k] for x in samples])) for k in SCHED if k in samples[0]}
+        shw = {k: win[k] for k in SCHED if k in win}
         out["by_loop_probe_third"] = {
             name: {"loop_ms": [float(lw[m].min()), float(lw[m].max())], "step_median_ms": float(np.median(sw[m])),
                    **{k: float(np.median(w[m])) for k, w in shw.items()}}
             for name, m in (("fast", lw <= q1), ("middle", (lw > q1) & (lw <= q2)), ("slow", lw > q2)) if m.any()}
         out["windows_meeting_target"] = float(np.mean(sw <= TARGET_MS))
     t = np.array([x["t"] for x in samples]) - samples[0]["t"]
-    lp = np.array([x["loop_ms"] for x in samples])
+    lp = col["loop_ms"]
     out["per_minute"] = [{"minute": m // 60, "step_median_ms": float(np.median(s[(t >= m) & (t < m + 60)])),
                           "loop_ms": float(np.median(lp[(t >= m) & (t < m + 60)]))}
                          for m in range(0, int(t[-1]) + 1, 60) if ((t >= m) & (t < m + 60)).any()]
