@@ -397,7 +397,7 @@ def test_arrays_that_came_through_pickle_take_the_usual_calls_path(kind: str, mo
     orig = LinearMPC._check_inputs
 
     def counting(self, *args):
-        checked.append(1)
+        checked.append(self)
         return orig(self, *args)
 
     monkeypatch.setattr(LinearMPC, "_check_inputs", counting)
@@ -413,6 +413,24 @@ def test_arrays_that_came_through_pickle_take_the_usual_calls_path(kind: str, mo
         assert _fields(s1) == _fields(s2), f"step {k}"
         x = s1.x_plan[1].copy()  # (the plan's arrays are read-only: the general checks' case)
     assert len(checked) == 2  # each MPC's first step: its buffers' first fill (_linear_term), then the usual call
+    # reused as a loop does: after reset(), and after a failed step (far outside X: the hold policy), the unpickled
+    # host still takes the general checks no more often than the in-process one, with the same solutions
+    checked.clear()
+    for m in (a, b):
+        m.reset()
+    for k in range(12, 24):
+        R = circle_window(k, a.N)
+        xk = x + 40.0 if k == 15 else x
+        hp = obstacle_halfplanes(R) if k % 3 else None
+        xp, Rp, hpp = pickle.loads(pickle.dumps((xk, R, hp)))
+        s1 = a.solve(xk, R, halfplanes=hp)
+        s2 = b.solve(xp, Rp, halfplanes=hpp)
+        assert _fields(s1) == _fields(s2), f"step {k}"
+        if k == 15:
+            assert not s1.status.ok
+        else:
+            x = s1.x_plan[1].copy()
+    assert sum(m is b for m in checked) == sum(m is a for m in checked) <= 2
     ctrl = make_controller("rampc", ScenarioConfig(), Zonotope.box([0.003, 0.04] * 3))
     ax = ctrl.l1["x"]
     ax.reset(np.zeros(2))
