@@ -141,7 +141,7 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
                   np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
                   np.empty(3), np.empty(2 * mpc.nz**2 + mpc.nz), np.zeros(1 + mpc.nz, dtype=np.int64), mpc._lz_c,
-                  _stages(mpc), mpc._lz_M, mpc._lz_HM, _gram_table(mpc), mpc._built)
+                  _stages(mpc), mpc._lz_M, mpc._lz_HM, _gram_table(mpc), mpc._built, np.empty((mpc.N + 1, mpc.nx)))
         mpc._built[:] = 1
         assert c[0][0] == c[1][0]
         codes.add(int(c[0][0]))
@@ -152,6 +152,14 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
             _close(c[0][1][11][: 1 + kk], c[1][1][11][: 1 + kk])
             _close(c[0][1][12][:kk], c[1][1][12][:kk])
             _close(c[0][1][13], c[1][1][13])
+            # the states buffer holds the verified z's staged states: the recursion from z's x_0 (the tube's) or
+            # from 0 (the nominal MPC's staged rows: the measurement's part is in the bounds), bit for bit
+            zc = c[0][1][9]
+            x0 = zc[mpc._nU : mpc._nU + mpc.nx] if mpc.tube else np.zeros(mpc.nx)
+            Xr = np.empty((mpc.N + 1, mpc.nx))
+            K.rollout(*mpc._ab_csr, np.ascontiguousarray(x0), zc, mpc.nu, Xr)
+            assert np.array_equal(c[0][1][22], Xr)
+            _close(c[0][1][22], c[1][1][22])
         # advance the loop with the library's own solve
         sol = mpc.solve(x, R, halfplanes=(a, b))
         assert sol.ok
@@ -1120,10 +1128,22 @@ def test_the_watched_rows_equal_every_rows_values_and_leave_the_others(kind: str
         wl = rng.choice(m, size=int(rng.integers(1, m + 1)), replace=False).astype(np.int64)
         for fn in (K._watched_rows, _plain(K._watched_rows)):
             out = np.full(m, np.nan)
-            fn(qp._kf, qp._ki, qp._A, z, wl, wl.size, out, *lz)
+            Xs = np.full((mpc.N + 1, mpc.nx), np.nan) if kind != "dense" else np.zeros((0, 0))
+            wrote = fn(qp._kf, qp._ki, qp._A, z, wl, wl.size, out, *lz, Xs)
             np.testing.assert_allclose(out[wl], want[wl], rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max()))
             others = np.setdiff1d(np.arange(m), wl)
             assert np.isnan(out[others]).all()
+            if kind == "dense":
+                assert not wrote
+            elif wrote:  # the states it wrote are z's: every row's values on them (x_ready) are static_rows'
+                Xr = np.empty_like(Xs)
+                K._staged_states_into(qp._kf, qp._ki, z, Xr)
+                assert np.array_equal(Xs, Xr)
+                again = np.empty(m)
+                K._static_rows_x(qp._kf, qp._ki, qp._A, z, again, *lz, Xs, True)
+                assert np.array_equal(again, want)
+            else:  # no staged row, staged dynamic row among the watched ones: the buffer untouched
+                assert np.isnan(Xs).all()
         # on all rows, the watched check is the check
         act = np.sort(rng.choice(m, size=3, replace=False)).astype(np.int64)
         side = rng.choice([-1, 1], size=3).astype(np.int64)

@@ -185,21 +185,37 @@ def rollout(ptr: Any, col: Any, val: Any, x0: Any, u: Any, nu: int, X: Any) -> N
 
 
 @_jit
-def _staged_states(kf: Any, ki: Any, z: Any) -> Any:
+def _has_states(ki: Any, lz_c: Any) -> bool:
+    """Whether a check on every row computes the staged rows' states (:func:`static_rows`: staged rows, or staged
+    dynamic rows)."""
+    return ki[Q_NST] > 0 or (lz_c.shape[0] > 0 and ki[Q_M] > ki[Q_MS])
+
+
+@_jit
+def _states_buffer(ki: Any, X: Any) -> Any:
+    """``X`` when it has the shape (N+1, nx) of the staged rows' states, else a new array of that shape (only
+    called when there are staged rows: :func:`_has_states`)."""
+    h = ki[Q_IST]
+    N, nx = ki[h + ST_N], ki[h + ST_NX]
+    if X.shape[0] == N + 1 and X.shape[1] == nx:
+        return X
+    return np.empty((N + 1, nx))
+
+
+@_jit
+def _staged_states_into(kf: Any, ki: Any, z: Any, X: Any) -> None:
     """The states ``X`` (N+1, nx) of the staged rows' recursion (:func:`rollout`) from ``x_0`` (z's entries at
     column ST_X0, or 0) with ``u_i = z[i nu : (i+1) nu]``."""
     h = ki[Q_IST]
-    N, nx, nu, x0c = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU], ki[h + ST_X0]
-    X = np.empty((N + 1, nx))
+    nx, nu, x0c = ki[h + ST_NX], ki[h + ST_NU], ki[h + ST_X0]
     x0 = z[x0c : x0c + nx] if x0c >= 0 else np.zeros(nx)
     rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
-    return X
 
 
 @_jit
 def _staged_rows(kf: Any, ki: Any, z: Any, X: Any, out: Any) -> None:
     """The staged rows ``c_rᵀ [x_s; u_s]`` (s = the row's stage; no input term at stage N) on the states ``X`` of
-    :func:`_staged_states` with ``u_i = z[i nu : (i+1) nu]``: ``O(N nx (nx + nu))`` for the states instead of a
+    :func:`_staged_states_into` with ``u_i = z[i nu : (i+1) nu]``: ``O(N nx (nx + nu))`` for the states instead of a
     dense row each (plain loops: the blocks are a few entries wide)."""
     h = ki[Q_IST]
     N, nx, nu = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU]
@@ -225,6 +241,15 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage:
 
     With staged dynamic rows (``lz_c`` (m_d, nx) non-empty: :func:`build_rows`) the dynamic row r is
     ``lz_c[r]ᵀ x_s`` (s = ``lz_stage[r]``) on the staged rows' states, ``O(nx)`` per row instead of ``O(n)``."""
+    _static_rows_x(kf, ki, A, z, out, lz_c, lz_stage, np.empty((0, 0)), False)
+
+
+@_jit
+def _static_rows_x(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage: Any, Xs: Any,
+                   x_ready: bool) -> None:
+    """:func:`static_rows` with the staged rows' states in ``Xs`` when it has their shape (:func:`_states_buffer`):
+    written here (the states of ``z``), or read when ``x_ready`` (already z's: :func:`_watched_rows` wrote them
+    into the same buffer)."""
     m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]
     nsel, nd, npr, nblk = ki[Q_NSEL], ki[Q_ND], ki[Q_NP], ki[Q_NBLK]
     nst = ki[Q_NST]
@@ -239,7 +264,9 @@ def static_rows(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_stage:
         out[o : o + nd] = D @ z
         o += nd
     if nst > 0 or lazy:
-        X = _staged_states(kf, ki, z)
+        X = _states_buffer(ki, Xs)
+        if not x_ready:
+            _staged_states_into(kf, ki, z, X)
         if nst > 0:
             _staged_rows(kf, ki, z, X, out[o : o + nst])
             o += nst
@@ -506,18 +533,28 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
 @_jit
 def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
            az: Any, t1: Any, rep: Any, complete: bool, az_given: bool, lz_c: Any, lz_stage: Any) -> bool:
+    """:func:`_check_x` with states of its own."""
+    return _check_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, complete, az_given, lz_c, lz_stage,
+                    np.empty((0, 0)), False)
+
+
+@_jit
+def _check_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
+             az: Any, t1: Any, rep: Any, complete: bool, az_given: bool, lz_c: Any, lz_stage: Any, Xs: Any,
+             x_ready: bool) -> bool:
     """Primal, dual and complementarity residuals of ``(z, λ on act)`` on every row (``rep`` = [primal, dual,
     complementarity], primal and complementarity relative to ``1 + ‖z‖∞``; ``t1`` the rows' violations; ``az``
     the rows' values, computed unless ``az_given``); True when all three are within tolerance. Without
     ``complete`` it stops after a failed primal check (dual and complementarity NaN). Stationarity is not
-    checked: it holds by construction for ``_active_solve``'s z (``VerifiedQP.verify`` adds it otherwise)."""
+    checked: it holds by construction for ``_active_solve``'s z (``VerifiedQP.verify`` adds it otherwise). ``Xs``,
+    ``x_ready``: the staged rows' states (:func:`_static_rows_x`)."""
     m = ki[Q_M]
     zscale = 1.0 + np.abs(z).max()
     if not zscale < 1e150:
         rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
         return False
     if not az_given:
-        static_rows(kf, ki, A, z, az, lz_c, lz_stage)
+        _static_rows_x(kf, ki, A, z, az, lz_c, lz_stage, Xs, x_ready)
     bl, bu = bb[:m], bb[m:]
     primal = 0.0
     for i in range(m):  # rows are never NaN: z is finite and the bounds are not NaN
@@ -532,10 +569,12 @@ def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: 
 
 
 @_jit
-def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, lz_c: Any, lz_stage: Any) -> None:
+def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, lz_c: Any, lz_stage: Any,
+                  Xs: Any) -> bool:
     """``Â_i z`` of the rows ``wl[:nw]`` only, into ``out[i]`` (the same values :func:`static_rows` writes): the
-    staged rows' states once when a staged or staged dynamic row is among them, ``P z`` once when a factored row
-    is."""
+    staged rows' states once when a staged or staged dynamic row is among them (into ``Xs`` when it has their
+    shape: :func:`_states_buffer`), ``P z`` once when a factored row is. Returns whether it wrote z's states into
+    ``Xs``."""
     m, ms, n = ki[Q_M], ki[Q_MS], ki[Q_N]
     nsel, nd, npr, nblk, nst = ki[Q_NSEL], ki[Q_ND], ki[Q_NP], ki[Q_NBLK], ki[Q_NST]
     lazy = lz_c.shape[0] > 0 and m > ms
@@ -549,7 +588,11 @@ def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, 
             need_w = True
     h = ki[Q_IST]
     N, nx, nu = ki[h + ST_N], ki[h + ST_NX], ki[h + ST_NU]
-    X = _staged_states(kf, ki, z) if need_x else np.empty((1, 1))
+    if need_x:
+        X = _states_buffer(ki, Xs)
+        _staged_states_into(kf, ki, z, X)
+    else:
+        X = np.empty((1, 1))
     w = np.empty(npr)
     if need_w:
         _runs_mv(z, kf, ki, ki[Q_OP], ki[Q_NPRUNS], w)
@@ -590,20 +633,31 @@ def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, 
                     out[i] = _runs_row(w[w0:], kf, ki, pr, nr, i - o)
                     break
                 o += rows
+    return need_x and X.shape[0] == Xs.shape[0] and X.shape[1] == Xs.shape[1]  # (X is Xs: _states_buffer)
 
 
 @_jit
 def _check_watched(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float,
                    dtol: float, az: Any, t1: Any, rep: Any, wl: Any, nw: int, lz_c: Any, lz_stage: Any) -> bool:
+    """:func:`_check_watched_x` with states of its own."""
+    return _check_watched_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, wl, nw, lz_c, lz_stage,
+                            np.empty((0, 0)))[0]
+
+
+@_jit
+def _check_watched_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float,
+                     dtol: float, az: Any, t1: Any, rep: Any, wl: Any, nw: int, lz_c: Any, lz_stage: Any,
+                     Xs: Any) -> tuple[bool, bool]:
     """:func:`_check` on the watched rows ``wl[:nw]`` only (which hold the set ``act``): their values ``az`` and
     violations ``t1`` (the other rows' entries are left as they are); ``rep[0]`` their primal residual. A pass is
-    necessary, not sufficient: the candidate is verified by :func:`_check` on every row after it."""
+    necessary, not sufficient: the candidate is verified by :func:`_check` on every row after it. Returns (the
+    pass, whether z's staged states are in ``Xs``: :func:`_watched_rows`; the check on every row reuses them)."""
     m = ki[Q_M]
     zscale = 1.0 + np.abs(z).max()
     if not zscale < 1e150:
         rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
-        return False
-    _watched_rows(kf, ki, A, z, wl, nw, az, lz_c, lz_stage)
+        return False, False
+    x_ready = _watched_rows(kf, ki, A, z, wl, nw, az, lz_c, lz_stage, Xs)
     primal = 0.0
     for j in range(nw):
         i = wl[j]
@@ -613,8 +667,8 @@ def _check_watched(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: A
     tol_p = ptol * zscale
     rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
     if primal > tol_p:
-        return False
-    return _dual_comp(act, side, lam, az, bb, m, tol_p, dtol, zscale, rep)
+        return False, x_ready
+    return _dual_comp(act, side, lam, az, bb, m, tol_p, dtol, zscale, rep), x_ready
 
 
 @_jit
@@ -681,7 +735,8 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z: Any, az: Any, t1: Any, lam: Any,
              rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
              c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_stage: Any, lz_M: Any, lz_HM: Any, lz_T: Any,
-             built: Any, wmask: Any, wl: Any, nwa: Any, t1_all: bool) -> tuple[int, Any, Any, int, int, bool, bool]:
+             built: Any, wmask: Any, wl: Any, nwa: Any, t1_all: bool, Xs: Any) -> tuple[int, Any, Any, int, int, bool,
+                                                                                         bool]:
     """Up to ``budget`` dual active-set updates from the candidate ``(act, side)`` with its point ``z``, rows
     ``az``, violations ``t1`` and multipliers ``lam`` (as :func:`_check` left them): drop the row of the most
     wrong-sign multiplier, add the most violated row; each new set solved and verified. A repeated set (``seen``,
@@ -694,7 +749,8 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
 
     Returns ``(UPDATED or NONE, the last set, its sides, seen_k, the solves used, alive, t1_all)``; ``alive``: the
     budget ran out on a set whose point, rows, violations and multipliers are those in ``z``, ``az``, ``t1``,
-    ``lam`` (more updates can follow from it)."""
+    ``lam`` (more updates can follow from it). ``Xs``: the staged rows' states (:func:`_static_rows_x`; on
+    UPDATED, the set's)."""
     m, n = ki[Q_M], ki[Q_N]
     used = 0
     for _ in range(budget):
@@ -740,9 +796,11 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
             return NONE, act, side, seen_k, used, False, t1_all
         act, side = n_act, n_side
         t1_all = False
-        if _check_watched(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, wl, nwa[0], lz_c, lz_stage):
-            # the watched rows pass: the verification on all rows
-            if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
+        passed, x_ready = _check_watched_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, wl, nwa[0], lz_c,
+                                           lz_stage, Xs)
+        if passed:  # the watched rows pass: the verification on all rows (on the states the watched check computed)
+            if _check_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage, Xs,
+                        x_ready):
                 return UPDATED, act, side, seen_k, used, True, True
             t1_all = True
             _watch_violated(t1, ptol * (1.0 + np.abs(z).max()), wmask, wl, nwa)
@@ -754,7 +812,7 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
 @_jit
 def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: Any, ptol: float, dtol: float,
                z: Any, az: Any, outi: Any, lam_out: Any, rep: Any, cf: Any, ci: Any, lz_c: Any, lz_stage: Any,
-               lz_M: Any, lz_HM: Any, lz_T: Any, built: Any) -> int:
+               lz_M: Any, lz_HM: Any, lz_T: Any, built: Any, X: Any) -> int:
     """The QP core's candidates before DAQP (:class:`~rampc.mpc.qp.VerifiedQP`, step 1), each verified.
 
     ``A`` (m, n) holds the normalised rows (the constant ones and this step's dynamic ones). Returns the code of
@@ -763,9 +821,12 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     ``outi[1+n:1+n+k]`` their sides, ``lam_out[:k]`` the multipliers and ``rep`` [primal, dual,
     complementarity]; on ``NONE``, ``z`` holds the last candidate's point (where DAQP's screening starts).
     ``cf`` (2n² + n, floats) and ``ci`` (1 + n, ints) are work arrays. ``lz_*``, ``built``: the staged dynamic rows
-    (:func:`build_rows`; empty ``lz_c``: the dynamic rows are dense in ``A``).
+    (:func:`build_rows`; empty ``lz_c``: the dynamic rows are dense in ``A``). ``X``: the work array of the staged
+    rows' states when it has their shape (:func:`_states_buffer`; any array otherwise): on success, with staged
+    states (:func:`_has_states`), those of ``z`` (the last check on every row was the verification of z).
     """
     m, n = ki[Q_M], ki[Q_N]
+    Xs = _states_buffer(ki, X) if _has_states(ki, lz_c) else X
     t1 = np.empty(m)
     lam = np.empty(n)
     # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n² + n, floats) and ci (1 + n):
@@ -791,7 +852,8 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     alive = False
     if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M,
                                        lz_HM, lz_T, built):
-        if _check(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage):
+        if _check_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage, Xs,
+                    False):
             found = WARM
         else:
             alive = rep[0] < math.inf
@@ -813,7 +875,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         seen_k += 1  # (not `= 1`: a literal argument would compile _updates a second time)
         found, act, side, seen_k, used, alive, t1_all = _updates(
             kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, min(nupd, FIRST_UPDATES),
-            c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all)
+            c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all, Xs)
     if found == NONE and ki[Q_HASSUCC] != 0 and g_act.size > 0:
         # 3. the image of the previous set one stage earlier (rows without a stage are their own image), alone:
         # with the previous set beside it, the rows of consecutive stages (near-parallel half-planes) took
@@ -829,8 +891,8 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
             p_all = t1_all
             ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
                                lz_T, built)
-            if ok and _check(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
-                             lz_stage):
+            if ok and _check_x(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
+                               lz_stage, Xs, False):
                 found, act, side = SHIFTED, i_act, i_side
                 from_image = True
             elif ok and rep[0] < math.inf and (not alive or rep[0] < p_rep[0]):
@@ -852,7 +914,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         # 4. the remaining updates, from the better of the two
         found, act, side, seen_k, used2, alive, t1_all = _updates(
             kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, nupd - used, c_act, c_k,
-            c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all)
+            c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all, Xs)
         used += used2
     # the next call tries the image first after a step the quick updates from the previous set did not solve
     ki[Q_IMAGE_FIRST] = 1 if found == NONE or from_image or used > FIRST_UPDATES else 0
@@ -1059,12 +1121,16 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
     rep, cf = wf[2 * n + m : 2 * n + m + 3], wf[2 * n + m + 3 :]
     outi, ci = wi[: 1 + 2 * n], wi[1 + 2 * n :]
     found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci, lz_c,
-                       lz_stage, lz_M, lz_HM, lz_T, built)
+                       lz_stage, lz_M, lz_HM, lz_T, built, X)
     if found != NONE:
         h = ki[Q_IST]
         nu, x0_col = ki[h + ST_NU], ki[h + ST_X0]
-        x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
-        rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
+        # the verification's staged states are the plan's when they start from z's x_0 (the same recursion from the
+        # same point: the same floats) and X was their buffer; from the measurement x (x_0 not in z) the plan's own
+        if not (x0_col >= 0 and _has_states(ki, lz_c) and X.shape[0] == ki[h + ST_N] + 1
+                and X.shape[1] == ki[h + ST_NX]):
+            x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
+            rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
         ok = mi[M_OK]
         K = mf[ok : ok + nu * nx].reshape((nu, nx))
         u_lo, u_hi = mf[ok + nu * nx : ok + nu * nx + nu], mf[ok + nu * nx + nu : ok + nu * nx + 2 * nu]

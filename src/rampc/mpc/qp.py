@@ -98,6 +98,7 @@ _EMPTY_F = np.zeros(0)
 _NO_C = np.zeros((0, 1))
 _NO_M = np.zeros((0, 1, 1))
 _NO_T = np.zeros((0, 0, 0, 0))  # (no Gram table of staged dynamic rows)
+_NO_X = np.zeros((0, 0))  # (no buffer for the staged states: the kernel's candidates allocate their own)
 _KKT_NEW = tuple.__new__  # a named tuple's fields as one tuple, without the class's Python-level __new__
 
 
@@ -862,7 +863,7 @@ class VerifiedQP:
         g_act, g_side = self._guess if warm else (_EMPTY_I, _EMPTY_I)
         code = _k.candidates(self._kf, self._ki, self._A, self._bb, zu, g_act, g_side, self.primal_tol,
                              self.dual_tol, self._z_k, self._az_k, self._oi_k, self._lam_k, self._rep_k, self._cf_k,
-                             self._ci_k, _NO_C, _EMPTY_I, _NO_M, _NO_M, _NO_T, _EMPTY_I)
+                             self._ci_k, _NO_C, _EMPTY_I, _NO_M, _NO_M, _NO_T, _EMPTY_I, _NO_X)
         if code != _k.NONE:
             return self._take_candidate(code)
         return self._screened(f_of, zu, g_act, g_side)
