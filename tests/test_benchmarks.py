@@ -228,3 +228,38 @@ def test_by_phase_splits_the_blocks_by_their_probe(bench_mpc) -> None:
     assert "middle" not in few and few["fast"]["blocks"] == few["slow"]["blocks"] == 1
     warm = bench_mpc.by_phase(ts, probe, block, skip=6)  # the replay's first 6 steps left out, as stats() does
     assert warm["blocks"] == 5 and warm["fast"]["n"] == 2 * block and warm["slow"]["n"] == block + 2  # (6: 2 left)
+
+
+def test_perf_map_names_the_functions_compiled_in_the_process(tmp_path) -> None:
+    """perf_map.py writes one ``address extent name`` line (hex) per function of a module's compiled code libraries,
+    sorted by address, each extent reaching the next function; a function compiled in the process is named (one
+    loaded from numba's cache would not be: the script then says so)."""
+    import types
+
+    import numba
+
+    spec = importlib.util.spec_from_file_location("perf_map", _PATH.parent / "perf_map.py")
+    pm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pm)
+    mod = types.ModuleType("tiny_kernel")
+
+    @numba.njit(cache=False)
+    def helper(x):
+        return x * 2.0 + 1.0
+
+    @numba.njit(cache=False)
+    def entry(x):
+        return helper(x) - 3.0
+
+    mod.entry, mod.helper, mod.not_compiled = entry, helper, len
+    assert pm.write_map(mod, tmp_path / "none.map") == 0  # nothing called yet: no code library
+    assert entry(2.0) == 2.0
+    n = pm.write_map(mod, tmp_path / "perf.map")
+    lines = (tmp_path / "perf.map").read_text().splitlines()
+    assert n == len(lines) > 0
+    rows = [(int(a, 16), int(s, 16), name) for a, s, name in (ln.split(" ", 2) for ln in lines)]
+    addrs = [a for a, _, _ in rows]
+    assert addrs == sorted(addrs) and len(set(addrs)) == len(addrs)
+    for (a, s, _), (b, _, _) in itertools.pairwise(rows):
+        assert 0 < s <= b - a
+    assert any("entry" in name for _, _, name in rows) and any("helper" in name for _, _, name in rows)
