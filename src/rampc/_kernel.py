@@ -342,6 +342,13 @@ def _gram_col(A: Any, ms0: int, use_t: bool, lz_c: Any, lz_T: Any, act: Any, slo
     ij = act[j]
     sj = slot[j]
     nc = lz_c.shape[1]
+    nzj = np.empty(nc, dtype=np.int64)  # row j's non-zero coefficients (when it is a staged dynamic row), once
+    nnj = 0
+    if use_t and ij >= ms0:
+        for pp in range(nc):
+            if lz_c[ij - ms0, pp] != 0.0:
+                nzj[nnj] = pp
+                nnj += 1
     for p in range(act.size):
         if new[p] and p < j:
             continue
@@ -354,10 +361,9 @@ def _gram_col(A: Any, ms0: int, use_t: bool, lz_c: Any, lz_T: Any, act: Any, slo
                 cq = lz_c[rp, q]
                 if cq != 0.0:
                     w = 0.0
-                    for pp in range(nc):
-                        cp = lz_c[rj, pp]
-                        if cp != 0.0:
-                            w += cp * lz_T[q, pp, rp, rj]
+                    for t in range(nnj):  # (the non-zeros in their order: the same sum)
+                        pp = nzj[t]
+                        w += lz_c[rj, pp] * lz_T[q, pp, rp, rj]
                     v += cq * w
         elif use_t and ij >= ms0:
             v = _dot(A[ip], c_hat[sj])
