@@ -192,14 +192,20 @@ def _has_states(ki: Any, lz_c: Any) -> bool:
 
 
 @_jit
-def _states_buffer(ki: Any, X: Any) -> Any:
-    """``X`` when it has the shape (N+1, nx) of the staged rows' states, else a new array of that shape (only
-    called when there are staged rows: :func:`_has_states`)."""
+def _fits_states(ki: Any, X: Any) -> bool:
+    """Whether ``X`` has the shape (N+1, nx) of the staged rows' states (only asked when there are staged rows:
+    :func:`_has_states`)."""
     h = ki[Q_IST]
-    N, nx = ki[h + ST_N], ki[h + ST_NX]
-    if X.shape[0] == N + 1 and X.shape[1] == nx:
+    return X.shape[0] == ki[h + ST_N] + 1 and X.shape[1] == ki[h + ST_NX]
+
+
+@_jit
+def _states_buffer(ki: Any, X: Any) -> Any:
+    """``X`` when it fits the staged rows' states (:func:`_fits_states`), else a new array of their shape."""
+    if _fits_states(ki, X):
         return X
-    return np.empty((N + 1, nx))
+    h = ki[Q_IST]
+    return np.empty((ki[h + ST_N] + 1, ki[h + ST_NX]))
 
 
 @_jit
@@ -263,7 +269,7 @@ def _static_rows_x(kf: Any, ki: Any, A: Any, z: Any, out: Any, lz_c: Any, lz_sta
         D = kf[ki[Q_ODENSE] : ki[Q_ODENSE] + nd * n].reshape((nd, n))
         out[o : o + nd] = D @ z
         o += nd
-    if nst > 0 or lazy:
+    if _has_states(ki, lz_c):  # (nst > 0 or lazy)
         X = _states_buffer(ki, Xs)
         if not x_ready:
             _staged_states_into(kf, ki, z, X)
@@ -639,7 +645,7 @@ def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, 
                     out[i] = _runs_row(w[w0:], kf, ki, pr, nr, i - o)
                     break
                 o += rows
-    return need_x and X.shape[0] == Xs.shape[0] and X.shape[1] == Xs.shape[1]  # (X is Xs: _states_buffer)
+    return need_x and _fits_states(ki, Xs)  # (then X is Xs: _states_buffer)
 
 
 @_jit
@@ -1133,8 +1139,7 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
         nu, x0_col = ki[h + ST_NU], ki[h + ST_X0]
         # the verification's staged states are the plan's when they start from z's x_0 (the same recursion from the
         # same point: the same floats) and X was their buffer; from the measurement x (x_0 not in z) the plan's own
-        if not (x0_col >= 0 and _has_states(ki, lz_c) and X.shape[0] == ki[h + ST_N] + 1
-                and X.shape[1] == ki[h + ST_NX]):
+        if not (x0_col >= 0 and _has_states(ki, lz_c) and _fits_states(ki, X)):
             x0 = z[x0_col : x0_col + nx] if x0_col >= 0 else x
             rollout(ki[ki[h + ST_IABP] :], ki[ki[h + ST_IABC] :], kf[ki[h + ST_OABV] :], x0, z, nu, X)
         ok = mi[M_OK]
