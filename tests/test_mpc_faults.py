@@ -23,7 +23,7 @@ from rampc.errors import (
 )
 from rampc.experiments import tube_validation as tv
 from rampc.experiments.mpc_setup import make_mpc
-from rampc.mpc.qp import VALUE_LIMIT
+from rampc.mpc.qp import VALUE_LIMIT, VerifiedQP
 from rampc.sets import HPolytope, Zonotope
 
 DATA = Path(__file__).parent / "data"
@@ -167,6 +167,106 @@ def test_dynamic_rows_are_verified() -> None:
     lhs = np.einsum("ij,ij->i", a, sol.x_plan)
     assert np.all(lhs <= b - mpc.support_of_tube(a) + 1e-8)
     assert np.max(lhs - (b - mpc.support_of_tube(a))) > -1e-9  # active somewhere
+
+
+# ---------------------------------------------------------------- rows at the edge of the double range
+def _short(v: np.ndarray) -> np.ndarray:
+    """``v`` rounded to multiples of 1/8 (a few significant bits: exact after scaling by 2^-1062)."""
+    return np.round(np.asarray(v) * 8.0) / 8.0
+
+
+@pytest.mark.parametrize("kind", ["tube", "nominal"])
+@pytest.mark.parametrize("k", [200, 520, 1000, 1062])
+def test_a_halfplane_scaled_by_a_power_of_two_is_the_same_constraint(kind, k) -> None:
+    """``(a, b)`` and ``(2^-k a, 2^-k b)`` are the same half-planes, down to subnormal normals: the same status and
+    plan, bit for bit (before: 1/‖a‖ overflowed for a normal below ≈ 1e-308, the row's coefficients became inf
+    and NaN, and a plan breaking the half-planes by 1 m was verified OPTIMAL)."""
+    ref = circle_window(0, 12, speed=1.5)
+    a, b = obstacle_halfplanes(ref, center=(0.85, 0.45), radius=0.2)  # the reference passes through it: active
+    a, b = _short(a), _short(b)
+    x = ref[0] if kind == "tube" else ref[0] + 0.01
+    plain = quad_mpc(kind).solve(x, ref, halfplanes=(a, b))
+    assert plain.ok
+    assert np.einsum("ij,ij->i", a, plain.x_plan)[1:].max() > (b[1:] - (quad_mpc(kind).support_of_tube(a)[1:]
+                                                                        if kind == "tube" else 0.0)).min() - 1e-6
+    scaled = quad_mpc(kind).solve(x, ref, halfplanes=(np.ldexp(a, -k), np.ldexp(b, -k)))
+    _same(scaled, plain)
+    # infeasible at every scale: p_x ≤ −1 at every stage, the state at p_x ≈ 1
+    a1 = np.zeros_like(a)
+    a1[:, 0] = 1.0
+    b1 = np.full(b.shape, -1.0)
+    for s in (0, k):
+        with pytest.raises(MPCInfeasibleError):
+            quad_mpc(kind, on_failure="raise").solve(x, ref, halfplanes=(np.ldexp(a1, -s), np.ldexp(b1, -s)))
+
+
+@pytest.mark.parametrize("k", [-600, 600, 1000, 1070])
+def test_verified_qp_dynamic_rows_scaled_by_a_power_of_two_are_the_same_rows(k) -> None:
+    """A dynamic row and its bounds scaled by 2^-k (entries down to subnormal, or up to 2^600): the same answer bit
+    for bit, feasible and infeasible; warm (candidates) and cold (DAQP)."""
+    rng = np.random.default_rng(k % 97)
+    n, md = 6, 4
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + n * np.eye(n)
+    A_s = np.vstack([np.eye(n), -np.eye(n)])
+    A_d = _short(rng.normal(size=(md, n)))
+    f = _short(rng.normal(size=n) * 8.0)
+    bl = np.concatenate([np.full(2 * n, -np.inf), np.full(md, -np.inf)])
+    bu = np.concatenate([np.full(2 * n, 2.0), _short(rng.normal(size=md) - 1.0)])
+    for warm in (False, True):
+        plain, scaled = VerifiedQP(H, A_s, md), VerifiedQP(H, A_s, md)
+        for _ in range(2):  # the second solve starts from the first's active set
+            r1 = plain.solve(f, bl, bu, A_d, warm=warm)
+            r2 = scaled.solve(f, bl, np.concatenate([bu[: 2 * n], np.ldexp(bu[2 * n :], -k)]), np.ldexp(A_d, -k),
+                              warm=warm)
+            assert r1.status is SolveStatus.OPTIMAL and r2.status is SolveStatus.OPTIMAL
+            np.testing.assert_array_equal(r2.z, r1.z)
+            assert r1.kkt.ok and r2.kkt.ok
+    # infeasible: 2^-k (row) z ≤ 2^-k (−100) contradicts |z| ≤ 2
+    bu_inf = bu.copy()
+    bu_inf[-1] = -100.0
+    for s in (0, k):
+        r = VerifiedQP(H, A_s, md).solve(f, bl, np.concatenate([bu_inf[: 2 * n], np.ldexp(bu_inf[2 * n :], -s)]),
+                                         np.ldexp(A_d, -s))
+        assert r.status is SolveStatus.INFEASIBLE, (s, r.status, r.message)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_qp_data_is_refused_and_a_nan_row_value_never_verifies(bad) -> None:
+    """``solve`` and ``solve_buffered`` refuse a non-finite row coefficient or linear term and a NaN bound, and
+    change nothing; the verification itself counts a NaN row value as a violation (before: NaN compared as no
+    violation, and a buffered row holding inf verified z = 0 as OPTIMAL)."""
+    n = 3
+    A_s = np.vstack([np.eye(n), -np.eye(n)])
+    bl, bu = np.full(2 * n + 1, -np.inf), np.r_[np.ones(2 * n), 0.5]
+    qp = VerifiedQP(np.eye(n), A_s, 1)
+    twin = VerifiedQP(np.eye(n), A_s, 1)
+    ok_row = np.array([[1.0, 1.0, 0.0]])
+    f = np.array([-1.0, -2.0, 0.5])
+    for args in ((f, bl, bu, np.array([[bad, 0.0, 0.0]])), (np.r_[bad, 0.0, 0.0], bl, bu, ok_row)):
+        with pytest.raises(NonFiniteInputError, match="nothing was solved"):
+            qp.solve(*args)
+    if np.isnan(bad):
+        with pytest.raises(NonFiniteInputError, match="NaN at row"):
+            qp.solve(f, bl, np.r_[bu[:-1], bad], ok_row)
+    r1, r2 = qp.solve(f, bl, bu, ok_row), twin.solve(f, bl, bu, ok_row)
+    np.testing.assert_array_equal(r1.z, r2.z)
+    qp.dynamic_rows[0] = [bad, 0.0, 0.0]
+    with pytest.raises(NonFiniteInputError, match="dynamic rows"):
+        qp.solve_buffered(np.zeros(n))
+    # the check: a NaN row value is a violation, whatever the bounds
+    z = np.zeros(n)
+    Az = np.r_[np.zeros(2 * n), np.nan]
+    rep, _ = twin.verify(z, np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0), None,
+                         twin.bl_buffer.copy(), np.full(2 * n + 1, np.inf), Az)
+    assert not rep.ok and rep.primal == np.inf
+
+
+def test_verified_qp_refuses_constant_rows_outside_the_double_range_it_normalises() -> None:
+    for row in ([1e-160, 0.0], [0.0, 1e160], [0.0, 0.0]):
+        with pytest.raises(ConfigurationError, match=r"2\^-500"):
+            VerifiedQP(np.eye(2), np.array([row, [1.0, 1.0]]), 0)
+    VerifiedQP(np.eye(2), np.array([[1e-150, 0.0], [1e150, 1.0]]), 0)  # inside: accepted
 
 
 # ---------------------------------------------------------------- defect 4: NaN bounds

@@ -98,6 +98,10 @@ NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
 # dual active-set updates tried before the successor's image, unless the previous call's set came from the image,
 # from more updates than these or from DAQP (`candidates`)
 FIRST_UPDATES = 6
+# a row (a half-plane's normal, a dynamic row of the QP core) whose largest |entry| is below this is first
+# multiplied by a power of two (exact) that brings it into [0.5, 1): normalising it directly would square, divide
+# by or sum numbers near or below the smallest normal double (1/‖a‖ = inf, 0·inf = NaN coefficients)
+TINY_ROW = 2.0**-500
 
 
 @_jit
@@ -569,10 +573,13 @@ def _check_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb
         _static_rows_x(kf, ki, A, z, az, lz_c, lz_stage, Xs, x_ready)
     bl, bu = bb[:m], bb[m:]
     primal = 0.0
-    for i in range(m):  # rows are never NaN: z is finite and the bounds are not NaN
+    for i in range(m):
         v = max(az[i] - bu[i], bl[i] - az[i])
+        if not v <= primal:  # larger, or NaN (a non-finite row value: a violation no tolerance covers)
+            if v != v:
+                v = math.inf
+            primal = v
         t1[i] = v
-        primal = max(primal, v)
     tol_p = ptol * zscale
     rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
     if primal > tol_p and not complete:
@@ -674,8 +681,11 @@ def _check_watched_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam:
     for j in range(nw):
         i = wl[j]
         v = max(az[i] - bb[m + i], bb[i] - az[i])
+        if not v <= primal:  # (NaN: _check_x)
+            if v != v:
+                v = math.inf
+            primal = v
         t1[i] = v
-        primal = max(primal, v)
     tol_p = ptol * zscale
     rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
     if primal > tol_p:
@@ -1055,11 +1065,23 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
     Gm = mf[mi[M_OGMHP] : mi[M_OGMHP] + ns * nx * nx].reshape((ns, nx, nx))  # M_x,i M_x,iᵀ
     inv = np.empty(ns)
     nonzero = np.zeros(ns, dtype=np.bool_)
+    copied = False
     for i in range(ns):
         ai = a[i]
         amax = 0.0
         for j in range(nx):
             amax = max(amax, abs(ai[j]))
+        if 0.0 < amax < TINY_ROW:  # a tiny normal: the half-plane times the power of two that brings its largest
+            # entry into [0.5, 1), exactly (the same constraint; the norm, 1/norm and the support need no
+            # subnormal or underflowing number). b · 2^e may overflow: ±inf, beyond every point of the domain
+            if not copied:  # (the caller's arrays are not modified)
+                a, b, copied = a.copy(), b.copy(), True
+                ai = a[i]
+            e = -math.frexp(amax)[1]
+            for j in range(nx):
+                ai[j] = math.ldexp(ai[j], e)
+            b[i] = math.ldexp(b[i], e)
+            amax = math.ldexp(amax, e)
         nd = 0.0
         if amax > 0.0:  # ‖a_iᵀM_x,i‖ = amax √(âᵀ(M Mᵀ)â), â = a_i/amax (no overflow for any a_i in the domain)
             nonzero[i] = True
@@ -1086,10 +1108,11 @@ def fill(mf: Any, mi: Any, x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_giv
             rhs[i] = b[i] - a[i] @ (Phi[i] @ x)
     bad = 0
     for i in range(ns):
-        if rhs[i] == -math.inf and nonzero[i]:
+        bi = rhs[i] * inv[i] if nonzero[i] else math.inf
+        if bi == -math.inf:  # b = −inf, or b/‖a_iᵀM_x,i‖ below every double (overflow): no point satisfies it
             bad = i + 1
             break
-        bb[m + ms + i] = rhs[i] * inv[i] if nonzero[i] else math.inf  # (the lower bounds stay −inf)
+        bb[m + ms + i] = bi  # (the lower bounds stay −inf)
     return bad
 
 

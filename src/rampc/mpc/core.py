@@ -1097,7 +1097,8 @@ class LinearMPC:
 
     def _minus_inf_reason(self, code: int) -> str:
         """Why the step is infeasible when the kernel's ``fill`` returned ``code > 0`` (a half-plane b = −inf)."""
-        return f"the half-plane of stage {code - 1 + self._s0} has offset b = −inf (no point satisfies it)"
+        return (f"the half-plane of stage {code - 1 + self._s0} has offset b = −inf, or b/‖a‖ below every double "
+                f"(a normal near 0 with b < 0): no point satisfies it")
 
     def _refuse(self, code: int, x: Array, R: Array, hp: tuple[Array, Array] | None) -> None:
         """Raise the numeric-domain error the kernel's ``fill`` found (code −1 … −4)."""
@@ -1146,7 +1147,8 @@ class LinearMPC:
         halfplanes
             per-stage ``(a_i, b_i)`` for ``a_iᵀ x_i ≤ b_i``, shapes ``(N+1, nx)`` and ``(N+1,)``;
             a zero row or ``b_i = +inf`` leaves stage i unconstrained, ``b_i = −inf`` (with a non-zero row)
-            makes the problem infeasible. Tightened by ``h_Z(a_i)`` (tube). Row 0 of the nominal MPC is the
+            makes the problem infeasible; ``(s a_i, s b_i)`` is the same half-plane for every ``s > 0``, down to
+            subnormal normals. Tightened by ``h_Z(a_i)`` (tube). Row 0 of the nominal MPC is the
             measured state, not a decision: it is ignored there.
         warm_start
             start from the previous verified active set (default); the answer is the same either way.

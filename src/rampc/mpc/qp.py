@@ -41,7 +41,12 @@ always escalates to the full problem. A bound pair with ``bl > bu`` is infeasibl
 
 The numeric domain: finite bounds and data must satisfy ``|value| ≤ VALUE_LIMIT`` (checked by the callers
 that build the data, :class:`~rampc.mpc.core.LinearMPC`); ``±inf`` bounds mean "no bound". There is no
-sentinel value.
+sentinel value. :meth:`VerifiedQP.solve` and :meth:`VerifiedQP.solve_buffered` refuse a non-finite row
+coefficient or linear term and a NaN bound (:class:`~rampc.NonFiniteInputError`, nothing changed), and the
+verification counts a NaN row value as a violation. A row is scale-free: a dynamic row whose largest |entry| is
+outside ``[2⁻⁵⁰⁰, 2⁵⁰⁰]`` is first multiplied, with its bounds, by the power of two (exact) that brings that
+entry into ``[0.5, 1)``, so that a subnormal or huge row is normalised without underflow or overflow (its bound
+may then overflow to ``±inf``: beyond every point); constant rows must lie in that range (refused otherwise).
 """
 
 from __future__ import annotations
@@ -61,7 +66,7 @@ from numpy.typing import NDArray
 from rampc import _kernel as _k
 from rampc._guard import CallGuard, guarded, guarded_copies
 from rampc._inputs import integer
-from rampc.errors import ConfigurationError, SolveStatus
+from rampc.errors import ConfigurationError, NonFiniteInputError, SolveStatus
 from rampc.linear.lti import Array
 
 Index = NDArray[Any]  # row indices, sides (+1 upper, −1 lower), DAQP senses
@@ -332,6 +337,23 @@ def _check_points(n: int) -> Array:
     return pts
 
 
+def _data_check(f: Array | None, bl: Array, bu: Array, rows: Array | None, who: str) -> None:
+    """Raise :class:`~rampc.NonFiniteInputError` for data no solve can take: a linear term or a row coefficient
+    that is not finite, a bound that is NaN (``±inf`` bounds mean "no bound"). Nothing was solved or changed."""
+    bad = []
+    if f is not None and not np.isfinite(f).all():
+        bad.append(("the linear term f is not finite at index", np.flatnonzero(~np.isfinite(f))))
+    for name, v in (("bl", bl), ("bu", bu)):
+        if np.isnan(v).any():
+            bad.append((f"the bounds {name} are NaN at row", np.flatnonzero(np.isnan(v))))
+    if rows is not None and not np.isfinite(rows).all():
+        bad.append(("the dynamic rows are not finite in row", np.unique(np.argwhere(~np.isfinite(rows))[:, 0])))
+    if bad:
+        what, where = bad[0]
+        raise NonFiniteInputError(f"VerifiedQP.{who}: {what} {where[:5].tolist()}; nothing was solved or changed "
+                                  "(±inf bounds mean no bound; rows and f must be finite)")
+
+
 @guarded_copies
 class VerifiedQP:
     """A strictly convex QP with constant ``H`` and constant rows ``A_static``, solved and verified.
@@ -400,9 +422,17 @@ class VerifiedQP:
         except np.linalg.LinAlgError as e:
             raise ConfigurationError(f"the QP Hessian is not positive definite ({e})") from None
         A_static = np.asarray(A_static, dtype=float).reshape(-1, n)
+        if not np.isfinite(A_static).all():
+            raise ConfigurationError("constant QP rows must be finite")
+        amax = np.abs(A_static).max(axis=1, initial=0.0)
+        far = ~((amax >= _k.TINY_ROW) & (amax <= 1.0 / _k.TINY_ROW))
+        if far.any():
+            i = int(np.flatnonzero(far)[0])
+            raise ConfigurationError(
+                f"constant QP row {i} has largest |entry| {amax[i]:.3g}: every constant row must be non-zero, with "
+                f"its largest |entry| in [2^-500, 2^500] (≈ [3e-151, 3e150]); multiply the row and its bounds by "
+                f"one positive factor (the same constraint)")
         norms = np.linalg.norm(A_static, axis=1)
-        if np.any(norms == 0) or not np.isfinite(A_static).all():
-            raise ConfigurationError("constant QP rows must be finite and non-zero")
         for name, v in (("primal_tol", primal_tol), ("dual_tol", dual_tol), ("stationarity_tol", stationarity_tol)):
             if not (np.isfinite(v) and 0 < v < 1):
                 raise ConfigurationError(f"{name} must be in (0, 1); got {v}")
@@ -677,37 +707,52 @@ class VerifiedQP:
         self._iter_limit = integer(n, "iteration limit", minimum=1)
 
     # ------------------------------------------------------------------ pieces
-    def _normalise_dynamic(self, A_dyn: Array | None) -> Array | None:
-        """Write the normalised dynamic rows into the stacked matrix; return their ``1/‖row‖`` (an all-zero row
-        keeps unit scale, so ``0 ∈ [bl, bu]`` decides its feasibility, as the row demands)."""
+    def _normalise_dynamic(self, A_dyn: Array | None) -> tuple[Array, Index | None] | None:
+        """Write the normalised dynamic rows into the stacked matrix; return their ``1/‖row‖`` and, when a row's
+        largest |entry| lies outside ``[2⁻⁵⁰⁰, 2⁵⁰⁰]``, the powers of two its row and bounds are first multiplied
+        by (exact: the same constraint; squaring such entries would underflow or overflow) (None otherwise).
+        An all-zero row keeps unit scale, so ``0 ∈ [bl, bu]`` decides its feasibility, as the row demands."""
         if not self.md or A_dyn is None:
             return None
         nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
-        if nd[nd.argmin()] == 0.0:
+        exp = None
+        lo, hi = nd[nd.argmin()], nd[nd.argmax()]
+        if not _k.TINY_ROW <= lo or not hi <= 1.0 / _k.TINY_ROW:
+            amax = np.abs(A_dyn).max(axis=1)
+            far = (amax > 0.0) & ~((amax >= _k.TINY_ROW) & (amax <= 1.0 / _k.TINY_ROW))  # (NaN: left as it is)
+            if far.any():
+                exp = np.where(far, -np.frexp(np.where(far, amax, 1.0))[1], 0).astype(np.intc)
+                A_dyn = np.ldexp(A_dyn, exp[:, None])
+                nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
             nd[nd == 0.0] = 1.0
         inv = 1.0 / nd
         np.multiply(A_dyn, inv[:, None], out=self._A[self.ms :])
-        return inv
+        return inv, exp
 
     def _scaled(self, bl_in: Array, bu_in: Array, A_dyn: Array | None, static_scaled: bool) -> tuple[Array, Array]:
         """The bounds of the normalised rows, as views of one buffer ``[bl; bu]`` (the bound of active row i on
         side s is ``_bb[i + m·(s > 0)]``); the caller's arrays are not modified. ``static_scaled``: the constant
         rows' bounds are already multiplied by :attr:`static_scale`."""
         self.fills += 1
-        inv = self._normalise_dynamic(A_dyn)
+        scale = self._normalise_dynamic(A_dyn)
         bb = self._bb
         bl, bu = bb[: self.m], bb[self.m :]
+        ms = self.ms
         if static_scaled:
             bl[:] = bl_in
             bu[:] = bu_in
-            if inv is not None:
-                bl[self.ms :] *= inv
-                bu[self.ms :] *= inv
         else:
-            if inv is not None:
-                self._inv_norm[self.ms :] = inv
-            np.multiply(bl_in, self._inv_norm, out=bl)
-            np.multiply(bu_in, self._inv_norm, out=bu)
+            np.multiply(bl_in[:ms], self._inv_norm[:ms], out=bl[:ms])
+            np.multiply(bu_in[:ms], self._inv_norm[:ms], out=bu[:ms])
+            bl[ms:] = bl_in[ms:]
+            bu[ms:] = bu_in[ms:]
+        if scale is not None:
+            inv, exp = scale
+            if exp is not None:  # (first: b 2^e may overflow to ±inf, beyond every point; b·inv first could not)
+                np.ldexp(bl[ms:], exp, out=bl[ms:])
+                np.ldexp(bu[ms:], exp, out=bu[ms:])
+            bl[ms:] *= inv
+            bu[ms:] *= inv
         return bl, bu
 
     def _on_active_set(self, act: Index, side: Index, zu: Array) -> tuple[Array, Array] | None:
@@ -817,8 +862,13 @@ class VerifiedQP:
         if self.md and (A_dyn is None or A_dyn.shape != (self.md, self.n)):
             shape = None if A_dyn is None else A_dyn.shape
             raise ConfigurationError(f"A_dyn must have shape ({self.md}, {self.n}); got {shape}")
+        for name, v, size in (("f", f, self.n), ("bl", bl, self.m), ("bu", bu, self.m)):
+            if np.shape(v) != (size,):
+                raise ConfigurationError(f"{name} must have shape ({size},); got {np.shape(v)}")
+        _data_check(np.asarray(f, dtype=float), np.asarray(bl, dtype=float), np.asarray(bu, dtype=float),
+                    None if A_dyn is None else np.asarray(A_dyn, dtype=float), "solve")
         self._scaled(bl, bu, A_dyn, static_scaled)
-        return self.solve_buffered(f, zu, warm=warm)
+        return self._with_hdyn(False, self._solve_buffered, f, zu, warm, False)
 
     @guarded
     def solve_buffered(
@@ -846,7 +896,11 @@ class VerifiedQP:
         finally:
             self._ki[_k.Q_HDYN] = 0
 
-    def _solve_buffered(self, f: Array | Callable[[], Array], zu: Array | None, warm: bool) -> QPResult:
+    def _solve_buffered(self, f: Array | Callable[[], Array], zu: Array | None, warm: bool,
+                        check: bool = True) -> QPResult:
+        if check:  # (solve checked its arguments before writing them)
+            _data_check(None if callable(f) else np.asarray(f, dtype=float), self.bl_buffer, self.bu_buffer,
+                        self.dynamic_rows if self.md else None, "solve_buffered")
         if callable(f):
             if zu is None:
                 raise ConfigurationError("solve_buffered: a lazy f needs zu = −H⁻¹f")
