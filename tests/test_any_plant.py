@@ -312,9 +312,10 @@ def test_obstacles_are_the_controllers_constraints() -> None:
     c.add_halfplane_generator(spy)
     with pytest.raises(ConfigurationError, match="one half-plane per stage"):
         c.add_obstacle(far)  # a cylinder and a generator would be two rows per stage
+    assert c.obstacles == ()  # the refused cylinder was not taken
     x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
     c.reset(x)
-    goal = lambda t: np.array([1.0, 0.0, 1.0])  # noqa: E731 — the goal is inside the obstacle
+    goal = lambda t: np.array([0.95, 0.0, 1.0])  # noqa: E731 — the goal is inside the obstacle (off its axis)
     for k in range(3):
         cmd = c.step(k * 0.02, x, goal)
     assert seen == [True, False, False]  # the previous verified plan from the second step on
@@ -322,6 +323,37 @@ def test_obstacles_are_the_controllers_constraints() -> None:
     assert np.all(d >= near.keep_out_m - 1e-6)
     c.clear_obstacles()
     assert c.obstacles == () and c.halfplanes(cmd.window) is None
+
+
+def test_a_reference_or_vehicle_on_an_obstacles_axis_keeps_the_constraint() -> None:
+    """A point on a cylinder's axis has no tangent direction. Its half-plane takes the direction toward the
+    vehicle, so a goal at the centre gives plans that stop outside the cylinder; a vehicle on the axis gets a
+    constraint it cannot meet (a recorded fallback). Before: a zero row, the constraint dropped: the plan flew
+    into the cylinder and a vehicle at its centre was told OPTIMAL."""
+    cyl = Cylinder((1.0, 0.0), 0.2, 0.1)
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+    c.add_obstacle(cyl)
+    goal = lambda t: np.array([1.0, 0.0, 1.0])  # noqa: E731 — on the axis
+    c.reset(x, goal)
+    for k in range(5):
+        cmd = c.step(k * 0.02, x, goal)
+        assert cmd.mpc.ok and cmd.mpc.fallback is None
+        d = np.linalg.norm(cmd.mpc.x_plan[:, [0, 2]] - np.array(cyl.center_m), axis=1)
+        assert d.min() >= cyl.keep_out_m - 1e-6, k
+    inside = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    c.reset(inside, goal)
+    cmd = c.step(0.0, inside, goal)
+    assert not cmd.mpc.ok and cmd.mpc.fallback is not None
+
+
+def test_an_obstacle_beyond_the_numeric_domain_is_refused_when_added() -> None:
+    c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+    c.add_obstacle(Cylinder((0.0, 1.0), 0.3))
+    for far in (Cylinder((1e13, 0.0), 0.3), Cylinder((0.0, 0.0), 2e12), Cylinder((8e11, 8e11), 0.3)):
+        with pytest.raises(ConfigurationError, match="numeric domain"):
+            c.add_obstacle(far)
+    assert c.obstacles == (Cylinder((0.0, 1.0), 0.3),)
 
 
 def test_a_plan_that_is_not_finite_is_not_used_for_the_half_planes() -> None:

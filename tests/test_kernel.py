@@ -197,8 +197,8 @@ def test_active_set_solve_edge_cases_agree() -> None:
 def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
     rng = np.random.default_rng(2)
     pts = np.ascontiguousarray(rng.normal(size=(21, 2)))
-    (a1, b1), (a2, b2) = (v[1][6:] for v in _both(K.tangent_halfplanes, pts, 0.3, -0.2, 0.9, 0, 2,
-                                                   np.zeros((pts.shape[0], 6)), np.empty(pts.shape[0])))
+    (a1, b1), (a2, b2) = (v[1][6:8] for v in _both(K.tangent_halfplanes, pts, 0.3, -0.2, 0.9, 0, 2,
+                                                    np.zeros((pts.shape[0], 6)), np.empty(pts.shape[0]), 0.0, 0.0))
     _close(a1, a2)
     _close(b1, b2)
     d = pts - np.array([0.3, -0.2])
@@ -220,8 +220,8 @@ def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
     # the one-call generator compiled and plain; a one-row window (its plan's only point)
     for w, pl in ((window, plan), (window[:1].copy(), plan[:1].copy())):
         (_, a1), (_, a2) = _both(K.plan_tangents, w, pl, True, 0.3, -0.2, 0.9, 0, 2, np.zeros(w.shape),
-                                 np.empty(len(w)))
-        _close(a1[8:], a2[8:])
+                                 np.empty(len(w)), 0.0, 0.0)
+        _close(a1[8:10], a2[8:10])
     a, b = gen(window[:1].copy(), plan[:1].copy())
     want = cyl.halfplanes(np.ascontiguousarray(plan[:1, [0, 2]]), 6, 0, 2)
     np.testing.assert_array_equal(a, want[0])
@@ -232,6 +232,41 @@ def test_tangent_halfplanes_agree_and_match_the_geometry() -> None:
         cyl.halfplanes(pts, 6, 0, 6)
     with pytest.raises(ConfigurationError, match="ix = 7, iy = 2"):
         cylinder_generator((cyl,), 6, 7, 2)
+
+
+def test_a_tangent_at_or_near_the_axis_is_a_unit_normal_that_excludes_the_circle() -> None:
+    """On the axis: the direction toward the vehicle (``toward``), +x without one (or with one on the axis, or
+    not finite); near it (offsets down to subnormal): the unit vector of the offset. Never a zero row (before: a
+    zero row on the axis, the constraint dropped; a normal shorter than 1 within 1e-9 of it)."""
+    c, o = (0.3, -0.2), (0.0, 0.0)
+    r2 = 2.0**-0.5
+    cases = [(c, c, None, (1.0, 0.0)), (c, c, (0.3, -1.2), (0.0, -1.0)), (c, c, (3.3, 3.8), (0.6, 0.8)),
+             (c, c, c, (1.0, 0.0)), (c, c, (np.nan, 0.0), (1.0, 0.0)), (c, c, (np.inf, 0.0), (1.0, 0.0)),
+             (o, o, (1e-310, -1e-310), (r2, -r2))]
+    for off in (1e-10, 1e-200, 1e-310, 5e-324):  # (an axis at the origin: the point's offset is exact)
+        cases += [(o, (off, 0.0), None, (1.0, 0.0)), (o, (0.0, -off), None, (0.0, -1.0)),
+                  (o, (off, off), (0.0, 5.0), (r2, r2))]
+    for centre, p, toward, want in cases:
+        cyl = Cylinder(centre, 0.7, 0.2)
+        a, b = cyl.halfplanes(np.array([p], dtype=float), 6, 0, 2, toward)
+        n = -a[0, [0, 2]]
+        np.testing.assert_allclose(n, want, rtol=0, atol=2e-16, err_msg=str((centre, p, toward)))
+        # tangent to the circle of radius keep-out; the whole disc outside the half-plane
+        ctr, ko = np.array(centre), cyl.keep_out_m
+        assert a[0, [0, 2]] @ (ctr + ko * n) == pytest.approx(b[0], abs=1e-12)
+        assert a[0, [0, 2]] @ (ctr + 0.999 * ko * n) > b[0]
+    # the generator passes the vehicle's position (one cylinder: one compiled call; several: per cylinder)
+    cyl = Cylinder(c, 0.7, 0.2)
+    window = np.tile([0.3, 0.0, -0.2, 0.0, 1.0, 0.0], (5, 1))
+    a, _ = cylinder_generator((cyl,), 6, 0, 2)(window, None, (0.3, 0.8))
+    np.testing.assert_allclose(-a[:, [0, 2]], np.tile([0.0, 1.0], (5, 1)), rtol=0, atol=2e-16)
+    two = cylinder_generator((cyl, Cylinder((5.0, 5.0), 0.1)), 6, 0, 2)
+    np.testing.assert_array_equal(two(window, None, (0.3, 0.8))[0], a)
+    (_, a1), (_, a2) = _both(K.plan_tangents, window, window, False, 0.3, -0.2, 0.9, 0, 2, np.zeros(window.shape),
+                             np.empty(5), 0.0, 1.0)
+    np.testing.assert_array_equal(a1[8], a2[8])
+    with pytest.raises(ConfigurationError, match="toward"):
+        cyl.halfplanes(np.array([c]), 6, 0, 2, (1.0,))
 
 
 def test_gamma_check_agrees_both_ways_and_with_the_formula() -> None:

@@ -1349,10 +1349,24 @@ POST_NOT_RUN = -(1 << 30)
 
 
 @_jit
-def _tangent(px: float, py: float, cx: float, cy: float, keep_out: float, ix: int, iy: int, a_row: Any) -> float:
-    """:func:`tangent_halfplanes` at one point: the normal into ``a_row`` (zeroed), the offset returned."""
+def _tangent(px: float, py: float, cx: float, cy: float, keep_out: float, ix: int, iy: int, a_row: Any, fx: float,
+             fy: float) -> float:
+    """:func:`tangent_halfplanes` at one point: the normal into ``a_row`` (zeroed), the offset returned. The normal
+    is the unit vector from the axis to the point. A point on the axis has no such direction: it takes that of
+    ``(fx, fy)`` (the vehicle's position relative to the axis), or +x when that is zero or not finite too (any unit
+    normal gives a half-plane that excludes the whole circle; a zero row would drop the constraint)."""
     dx, dy = px - cx, py - cy
-    nrm = max(math.sqrt(dx * dx + dy * dy), 1e-9)
+    nrm = math.sqrt(dx * dx + dy * dy)
+    if not nrm >= 1e-9:  # on the axis, or so near that the squares lose digits (or underflow)
+        if dx == 0.0 and dy == 0.0:
+            dx, dy = fx, fy
+        d = max(abs(dx), abs(dy))
+        if d > 0.0 and d < math.inf:  # times the power of two that brings it to [0.5, 1): exact, no underflow
+            e = -math.frexp(d)[1]
+            dx, dy = math.ldexp(dx, e), math.ldexp(dy, e)
+            nrm = math.sqrt(dx * dx + dy * dy)
+        else:  # (zero, or not finite: NaN fails both tests)
+            dx, dy, nrm = 1.0, 0.0, 1.0
     nx_, ny_ = dx / nrm, dy / nrm
     a_row[ix] = -nx_
     a_row[iy] = -ny_
@@ -1361,10 +1375,11 @@ def _tangent(px: float, py: float, cx: float, cy: float, keep_out: float, ix: in
 
 @_jit
 def plan_tangents(window: Any, plan: Any, has_plan: bool, cx: float, cy: float, keep_out: float, ix: int, iy: int,
-                  a: Any, b: Any) -> None:
+                  a: Any, b: Any, fx: float, fy: float) -> None:
     """The one-cylinder generator (:func:`~rampc.closed_loop.obstacles.cylinder_generator`) in one call: the
     tangent half-planes (into the zeroed ``a`` (N+1, nx) and ``b``) at the previous plan's points moved one stage
-    on (its last point repeated) when ``has_plan`` and the plan is finite, else at the window's points."""
+    on (its last point repeated) when ``has_plan`` and the plan is finite, else at the window's points; a point on
+    the axis takes the direction of ``(fx, fy)`` (:func:`_tangent`)."""
     k = window.shape[0]
     use = has_plan
     if use:
@@ -1378,17 +1393,19 @@ def plan_tangents(window: Any, plan: Any, has_plan: bool, cx: float, cy: float, 
             px, py = plan[q, ix], plan[q, iy]
         else:
             px, py = window[i, ix], window[i, iy]
-        b[i] = _tangent(px, py, cx, cy, keep_out, ix, iy, a[i])
+        b[i] = _tangent(px, py, cx, cy, keep_out, ix, iy, a[i], fx, fy)
 
 
 @_jit
-def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, ix: int, iy: int, a: Any, b: Any) -> None:
+def tangent_halfplanes(pts: Any, cx: float, cy: float, keep_out: float, ix: int, iy: int, a: Any, b: Any, fx: float,
+                       fy: float) -> None:
     """Per point ``pts[i] = (x, y)``, the half-plane tangent to the circle of radius ``keep_out`` around
     ``(cx, cy)`` there: ``n_iᵀ(p − c) ≥ keep_out`` written as ``a_iᵀ x ≤ b_i`` into the caller's zeroed ``a``
-    (k, nx) and ``b`` (k,), on a state with the positions at ``ix``, ``iy``
+    (k, nx) and ``b`` (k,), on a state with the positions at ``ix``, ``iy``; a point on the axis takes the
+    direction of ``(fx, fy)`` (:func:`_tangent`)
     (:class:`~rampc.closed_loop.obstacles.Cylinder`; arrays made here cost ≈ 1.4 µs each to hand back)."""
     for i in range(pts.shape[0]):
-        b[i] = _tangent(pts[i, 0], pts[i, 1], cx, cy, keep_out, ix, iy, a[i])
+        b[i] = _tangent(pts[i, 0], pts[i, 1], cx, cy, keep_out, ix, iy, a[i], fx, fy)
 
 
 @_jit

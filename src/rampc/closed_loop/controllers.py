@@ -39,6 +39,7 @@ from rampc.closed_loop.obstacles import Cylinder, HalfplaneGenerator, cylinder_g
 from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.linear.lti import Array
 from rampc.mpc.core import LinearMPC, MPCSolution
+from rampc.mpc.qp import VALUE_LIMIT
 from rampc.trajectories.reference import Reference
 
 _NO_F = np.zeros(0)  # x_prev, r_prev of _kernel.control_step on the first step (not read)
@@ -254,8 +255,16 @@ class ComposedController:
             raise ConfigurationError(f"a cylinder needs axes named 'x' and 'y'; this controller has {self.axes}")
         if vehicle_radius is not None:
             obstacle = Cylinder(obstacle.center_m, obstacle.radius_m, vehicle_radius)  # (its checks: a real ≥ 0)
-        self._cylinders.append(obstacle)
-        self._rebuild_generator()
+        # the half-planes' offsets are −(keep-out + n·c), |·| ≤ keep-out + |c|: inside the MPC's numeric domain,
+        # or every step would refuse them
+        reach = obstacle.keep_out_m + math.hypot(float(obstacle.center_m[0]), float(obstacle.center_m[1]))
+        if not reach <= VALUE_LIMIT:
+            raise ConfigurationError(
+                f"add_obstacle: a cylinder at {tuple(obstacle.center_m)} with keep-out radius "
+                f"{obstacle.keep_out_m:.6g} m gives half-plane offsets up to {reach:.3g}, outside the MPC's numeric "
+                f"domain |value| ≤ "
+                f"{VALUE_LIMIT:.0e}; rescale the units or leave out an obstacle that far")
+        self._rebuild_generator([*self._cylinders, obstacle], self._generators)
 
     @guarded
     def add_halfplane_generator(self, generator: HalfplaneGenerator) -> None:
@@ -265,8 +274,7 @@ class ComposedController:
                                      "MPC; use 'rampc' or 'ampc'")
         if not callable(generator):
             raise ConfigurationError("add_halfplane_generator takes a callable (window, plan) -> (a, b)")
-        self._generators.append(generator)
-        self._rebuild_generator()
+        self._rebuild_generator(self._cylinders, [*self._generators, generator])
 
     @guarded
     def clear_obstacles(self) -> None:
@@ -280,27 +288,44 @@ class ComposedController:
         """The obstacles the controller avoids."""
         return tuple(self._cylinders)
 
-    def _rebuild_generator(self) -> None:
-        gens = list(self._generators)
-        if self._cylinders:
+    def _rebuild_generator(self, cylinders: list[Cylinder], generators: list[HalfplaneGenerator]) -> None:
+        """Take these obstacles and generators (checked first: on an error nothing changes)."""
+        gens = list(generators)
+        if cylinders:
             ix, iy = self._out_idx[self.axes.index("x")], self._out_idx[self.axes.index("y")]
-            gens.insert(0, cylinder_generator(tuple(self._cylinders), self.nx, ix, iy))
+            gens.insert(0, cylinder_generator(tuple(cylinders), self.nx, ix, iy))
+            self._xy = (ix, iy)
         if len(gens) > 1:
             raise ConfigurationError("the MPC takes one half-plane per stage: combine the constraints in one "
                                      "generator (several cylinders are combined for you)")
+        self._cylinders, self._generators = cylinders, generators
         self._gen = gens[0] if gens else None
 
-    def halfplanes(self, window: Array) -> tuple[Array, Array] | None:
-        """This step's half-planes from the obstacles and generators (None without any)."""
+    def halfplanes(self, window: Array, state: ArrayLike | None = None) -> tuple[Array, Array] | None:
+        """This step's half-planes from the obstacles and generators (None without any). ``state``: the measured
+        state, whose position gives the direction of a cylinder's half-plane at a point on its axis (a reference
+        inside an obstacle: :meth:`~rampc.closed_loop.obstacles.Cylinder.halfplanes`)."""
         if self._gen is None:
             return None
         last = self.last.mpc if self.last is not None else None
         plan = None if last is None else last.x_plan
-        # with cylinders the generator is theirs, which takes any plan (a non-finite one: the window's points); a
-        # user's generator gets None then
-        if plan is not None and not self._cylinders and not np.isfinite(plan).all():
-            plan = None
-        return self._gen(window, plan)
+        if not self._cylinders:
+            # a user's generator: (window, plan), plan None when not finite (a fallback's)
+            if plan is not None and not np.isfinite(plan).all():
+                plan = None
+            return self._gen(window, plan)
+        # the cylinders' generator takes any plan (a non-finite one: the window's points) and the position
+        ix, iy = self._xy
+        pos = None
+        if type(state) is np.ndarray and state.shape == (self.nx,):
+            pos = (state[ix], state[iy])
+        elif state is not None:
+            try:
+                s = np.asarray(state, dtype=float).reshape(-1)
+                pos = (s[ix], s[iy]) if s.size == self.nx else None
+            except (TypeError, ValueError):
+                pos = None  # (the MPC refuses the state with its typed error)
+        return self._gen(window, plan, pos)  # type: ignore[call-arg]
 
     # ------------------------------------------------------------------ reference
     def reference(self, reference: Any) -> Reference:
@@ -384,7 +409,7 @@ class ComposedController:
                     f"design's sample time is dt = {self.dt:.6g} s ({1 / self.dt:.6g} Hz); call step once every dt "
                     "(run the host at that rate, or design the controller for the host's rate)")
         window = self.window(t, reference)
-        hp = self.halfplanes(window)
+        hp = self.halfplanes(window, state)
         out = self._step_window(state, window, hp, t, t0)
         self._t_prev = t
         return out

@@ -54,22 +54,39 @@ class Cylinder:
         """The radius the vehicle's centre must stay outside of: cylinder plus vehicle."""
         return self.radius_m + self.vehicle_radius_m
 
-    def halfplanes(self, positions_xy: Array, nx: int = 6, ix: int = 0, iy: int = 2) -> tuple[Array, Array]:
+    def halfplanes(self, positions_xy: Array, nx: int = 6, ix: int = 0, iy: int = 2,
+                   toward: tuple[float, float] | None = None) -> tuple[Array, Array]:
         """Tangent half-planes at the points ``positions_xy`` (N+1, 2): ``n_iᵀ(p − c) ≥ R + r_v`` written as
-        ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with the positions at ``ix``, ``iy``."""
+        ``a_iᵀ x ≤ b_i`` on a state of ``nx`` entries with the positions at ``ix``, ``iy``; ``n_i`` is the unit
+        vector from the axis to the point. A point exactly on the axis has no such direction: it takes the
+        direction from the axis to ``toward`` (the vehicle's position ``(x, y)``, say), or +x without one (or
+        when ``toward`` is on the axis too) — any unit normal excludes the whole cylinder."""
         p = _k.as_kernel_array(positions_xy)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ConfigurationError(f"Cylinder.halfplanes takes points of shape (k, 2); got {p.shape}")
-        cx, cy = self.center_m
+        cx, cy = float(self.center_m[0]), float(self.center_m[1])
         _check_columns("Cylinder.halfplanes", nx, ix, iy)
+        fx, fy = _direction(toward, cx, cy)
         a, b = np.zeros((p.shape[0], nx)), np.empty(p.shape[0])
-        _k.tangent_halfplanes(p, float(cx), float(cy), self.keep_out_m, ix, iy, a, b)
+        _k.tangent_halfplanes(p, cx, cy, self.keep_out_m, ix, iy, a, b, fx, fy)
         return a, b
 
     def clearance(self, positions_xyz: Array) -> Array:
         """Distance of each point to the inflated cylinder (< 0: collision)."""
         d = np.linalg.norm(positions_xyz[:, :2] - np.asarray(self.center_m), axis=1)
         return d - self.keep_out_m
+
+
+def _direction(toward: tuple[float, float] | None, cx: float, cy: float) -> tuple[float, float]:
+    """``toward − c`` as two floats for the kernels (0, 0 without ``toward``: +x there)."""
+    if toward is None:
+        return 0.0, 0.0
+    try:
+        if len(toward) != 2:
+            raise ValueError
+        return float(toward[0]) - cx, float(toward[1]) - cy
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"toward must be a point (x, y); got {toward!r}") from None
 
 
 def _check_columns(where: str, nx: int, ix: int, iy: int) -> None:
@@ -108,7 +125,10 @@ class CylinderGenerator:
         self._one = (float(c0.center_m[0]), float(c0.center_m[1]), float(c0.keep_out_m)) if len(cylinders) == 1 \
             else None
 
-    def __call__(self, window: Array, plan: Array | None) -> tuple[Array, Array]:
+    def __call__(self, window: Array, plan: Array | None, position: tuple[float, float] | None = None
+                 ) -> tuple[Array, Array]:
+        """The half-planes of one solve; ``position``: the vehicle's ``(x, y)``, whose direction from a cylinder's
+        axis a point on that axis takes (:meth:`Cylinder.halfplanes`'s ``toward``; +x without it)."""
         nx, ix, iy = self.nx, self.ix, self.iy
         w = _k.as_kernel_array(window)
         if w.ndim != 2 or w.shape[1] != nx:
@@ -119,7 +139,8 @@ class CylinderGenerator:
         if self._one is not None:  # the same half-planes as the general form below, in one compiled call
             a, b = np.zeros((w.shape[0], nx)), np.empty(w.shape[0])
             cx, cy, ko = self._one
-            _k.plan_tangents(w, p, plan is not None, cx, cy, ko, ix, iy, a, b)
+            fx, fy = _direction(position, cx, cy)
+            _k.plan_tangents(w, p, plan is not None, cx, cy, ko, ix, iy, a, b, fx, fy)
             return a, b
         window, plan = w, (None if plan is None else p)
         cols = np.array([ix, iy])
@@ -140,7 +161,7 @@ class CylinderGenerator:
         for j, c in enumerate(cylinders):
             m = pick == j
             if np.any(m):
-                a[m], b[m] = c.halfplanes(pts[m], nx, ix, iy)
+                a[m], b[m] = c.halfplanes(pts[m], nx, ix, iy, position)
         return a, b
 
 
