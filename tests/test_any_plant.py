@@ -120,6 +120,28 @@ def test_moving_start_and_reset_reuse() -> None:
     np.testing.assert_array_equal(np.array(u1), np.array(u2))
 
 
+def test_a_host_clock_counting_from_the_epoch_is_on_time_and_a_clock_too_coarse_is_refused() -> None:
+    """``t = t₀ + k dt`` with t₀ = 1.7e9 s (Unix time): on time, the same commands as from t₀ = 0 (before: the
+    rounding of t, 2.4e-7 s, broke the 1e-6 dt tolerance and the first step raised RateMismatchError); where
+    doubles are further apart than 1e-3 dt, a RateMismatchError that says so, and nothing changed."""
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    hold = lambda t: np.array([0.0, 0.0, 1.0])  # noqa: E731
+    us = []
+    for t0 in (0.0, 1.7e9):
+        c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+        c.reset(x)
+        us.append([c.step(t0 + k * 0.02, x, hold).u for k in range(200)])
+    np.testing.assert_array_equal(np.array(us[0]), np.array(us[1]))
+    c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+    c.reset(x)
+    with pytest.raises(RateMismatchError, match="too coarse"):
+        c.step(1e15, x, hold)
+    assert c.last is None
+    c.step(0.0, x, hold)
+    with pytest.raises(RateMismatchError, match=r"dt = 0\.02"):
+        c.step(1.7e9, x, hold)
+
+
 def test_bad_host_inputs_are_typed_errors() -> None:
     c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
     x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])

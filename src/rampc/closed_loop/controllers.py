@@ -383,7 +383,9 @@ class ComposedController:
         :class:`~rampc.trajectories.Reference`) → :class:`Command`.
 
         Raises :class:`RateMismatchError` when ``t`` does not advance by the design's sample time since the
-        previous step (the ℓ1 law and the MPC are discrete-time at that rate), and
+        previous step (the ℓ1 law and the MPC are discrete-time at that rate; to within 1e-6 dt plus the
+        resolution of doubles near ``t``, so that an epoch time ``t₀ + k dt`` is on time) or when doubles near
+        ``t`` are more than 1e-3 dt apart (``t`` ≳ 1e12 s at 50 Hz), and
         :class:`~rampc.ConcurrentUseError` (nothing changes) while another thread is inside a call on this
         controller or one of its parts: a controller is one loop's state, one per thread.
         """
@@ -401,9 +403,14 @@ class ComposedController:
             t = real_number(t, "step time t")
         if not math.isfinite(t):
             raise NonFiniteInputError(f"step time t must be finite; got {t}")
+        res = math.ulp(t)  # t's resolution: the gap of two doubles near t is exact to within it
+        if res > 1e-3 * self.dt:
+            raise RateMismatchError(
+                f"step time t = {t:.6g} s: doubles there are {res:.3g} s apart, too coarse to resolve the design's "
+                f"sample time dt = {self.dt:.6g} s; count t from the start of the run (t − t_start)")
         if self._t_prev is not None:
             gap = t - self._t_prev
-            if abs(gap - self.dt) > 1e-6 * self.dt:
+            if abs(gap - self.dt) > 1e-6 * self.dt + res:
                 raise RateMismatchError(
                     f"step at t = {t:.6g} s follows t = {self._t_prev:.6g} s: a period of {gap:.6g} s, but the "
                     f"design's sample time is dt = {self.dt:.6g} s ({1 / self.dt:.6g} Hz); call step once every dt "
