@@ -646,3 +646,21 @@ def test_a_scaled_zonotope_keeps_its_reduction_and_scales_its_facets() -> None:
     np.testing.assert_allclose(fresh.to_hpolytope().g, S.to_hpolytope().g, rtol=1e-14)
     np.testing.assert_allclose(fresh.paired_facets()[2], up, rtol=1e-14)
     assert "_paired_cache" not in Z.scale(-1.0).__dict__  # a reflection derives nothing
+
+
+def test_a_third_order_axis_tube_says_why_it_cannot_be_built_and_the_nominal_mpc_builds() -> None:
+    """A jerk-input axis: the tube's Z would need ≈ 138 000 facets as QP rows; a SetComputationError that says
+    what to try (docs/troubleshooting.md), and AMPC on the same design builds and steps."""
+    from rampc.design import AxisDesign, ControllerDesign, MPCDesign
+    from rampc.errors import SetComputationError
+
+    axis = AxisDesign.from_continuous("x", [[0, 1, 0], [0, 0, 1], [0, 0, 0]], [[0], [0], [1]], 0.02,
+                                      pole_frequency_rad_s=3, pole_damping=0.85, filter_bandwidth_rad_s=20,
+                                      theta_min=[-0.1] * 3, theta_max=[0.1] * 3, xi_min=-1, xi_max=1)
+    design = ControllerDesign((axis,), MPCDesign(10, np.eye(3), np.eye(1), [-2] * 3, [2] * 3, [-3], [3]),
+                              np.full(3, 0.002))
+    with pytest.raises(SetComputationError, match="Axes of order 3 or more"):
+        design.build("rampc")
+    ampc = design.build("ampc")
+    ampc.reset(np.zeros(3))
+    assert ampc.step(0.0, np.zeros(3), lambda t: np.array([0.5])).mpc.ok

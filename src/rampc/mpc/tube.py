@@ -332,7 +332,19 @@ class TubeMPC(LinearMPC):
         if Z is None:
             if W is None:
                 raise ConfigurationError("TubeMPC needs W (the disturbance set) or Z (an invariant set)")
-            self.mrpi = mrpi_outer(A2 + B2 @ Kmat, W, mrpi_epsilon, max_generators=max_generators)
+            try:
+                self.mrpi = mrpi_outer(A2 + B2 @ Kmat, W, mrpi_epsilon, max_generators=max_generators)
+            except SetComputationError as e:
+                if "facets" not in str(e):
+                    raise
+                raise SetComputationError(
+                    f"the tube's invariant set Z cannot be used: {e}. Z enters the QP as the rows of its "
+                    f"H-representation (x − x₀ ∈ Z), and an ε = {mrpi_epsilon:g} outer mRPI set of a block of 3 or "
+                    "more coupled states has as many facets as pairs of its generators. Try a larger mrpi_epsilon, "
+                    "faster ancillary poles (K; ancillary_frequency_rad_s in a design), max_generators "
+                    "(mrpi_max_generators: a certified reduction, when one contracts), or pass Z directly; axes of "
+                    "order ≤ 2 are the supported case (docs/troubleshooting.md, 'Axes of order 3 or more')"
+                ) from None
             if isinstance(margin, str):
                 basis = derive_tube_margin(A2, B2, Kmat, W, self.mrpi.Z, kwargs.get("state_constraints"),
                                            kwargs.get("input_lower"), kwargs.get("input_upper"))
