@@ -304,7 +304,7 @@ class ComposedController:
     def halfplanes(self, window: Array, state: ArrayLike | None = None) -> tuple[Array, Array] | None:
         """This step's half-planes from the obstacles and generators (None without any). ``state``: the measured
         state, whose position gives the direction of a cylinder's half-plane at a point on its axis (a reference
-        inside an obstacle: :meth:`~rampc.closed_loop.obstacles.Cylinder.halfplanes`)."""
+        inside an obstacle: :meth:`rampc.closed_loop.Cylinder.halfplanes`)."""
         if self._gen is None:
             return None
         last = self.last.mpc if self.last is not None else None
