@@ -74,6 +74,23 @@ def test_the_experiments_build_through_the_design() -> None:
     np.testing.assert_array_equal(a.step(0.0, x, traj).u, b.step(0.0, x, traj).u)
 
 
+@pytest.mark.parametrize("offset", [0.5, 0.25, 0.75, 1e-12, 0.5 - 1e-12])
+def test_array_windows_of_a_host_off_the_sample_grid_are_consecutive_samples(offset) -> None:
+    """A host whose clock is off the arrays' grid by a fraction of a period: every window is N + 1 consecutive
+    samples, one sample on per step (before: np.rint rounded a half period to even, windows k, k, k + 2, k + 2)."""
+    dt, N = 0.02, 6
+    P = np.column_stack([np.arange(40.0), -np.arange(40.0), np.ones(40)])
+    ref = Reference(P, dt=dt)
+    first = None
+    for k in range(20):
+        w = ref.window((k + offset) * dt, N, dt, (2, 2, 2))[:, 0]
+        first = w[0] if first is None else first
+        np.testing.assert_array_equal(w, first + k + np.arange(N + 1), err_msg=str((offset, k)))
+        fresh = Reference(P, dt=dt).window((k + offset) * dt, N, dt, (2, 2, 2))[:, 0]  # (sampled afresh)
+        np.testing.assert_array_equal(fresh, w)
+    assert first == (1.0 if offset >= 0.5 - 1e-9 else 0.0)
+
+
 def test_reference_forms_give_the_same_windows() -> None:
     dt, N = 0.02, 20
     traj = make_trajectory("lissajous", duration_s=3.0)

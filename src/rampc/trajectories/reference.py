@@ -5,7 +5,8 @@
 * a callable ``t ↦ p``, ``t ↦ (p, v)`` or ``t ↦ (p, v, a)`` (one time in seconds → arrays of one entry per
   axis; velocity by a central difference of ``p`` when not given);
 * arrays sampled at the control rate from ``t0``: positions ``(T, n)``, a tuple ``(p, v[, a])`` or a mapping
-  ``{"p": …, "v": …, "a": …}`` (velocity by ``numpy.gradient`` when not given);
+  ``{"p": …, "v": …, "a": …}`` (velocity by ``numpy.gradient`` when not given); a time takes the nearest
+  sample, the later one midway between two;
 * a :class:`~rampc.trajectories.library.Trajectory`.
 
 A finite reference (arrays, a trajectory, a callable with ``end_s``) holds its end position with zero
@@ -190,8 +191,14 @@ class Reference:
         elif self.kind == "arrays":
             assert self._arrays is not None
             P, V, A = self._arrays
-            # nearest sample (the host samples at the control rate); before t0 the first sample
-            k = np.clip(np.rint((tq - self.t0) / self._dt).astype(int), 0, P.shape[0] - 1)
+            # nearest sample (the host samples at the control rate); before t0 the first sample. A time midway
+            # between two samples (to 1e-9 of a sample, so that rounding cannot flip it) takes the later one: a
+            # host offset by half a period gets consecutive samples (np.rint rounds half to even: windows
+            # k, k, k + 2, k + 2, …)
+            q = (tq - self.t0) / self._dt
+            h = np.rint(2.0 * q)
+            q = np.where(np.abs(2.0 * q - h) <= 2e-9, 0.5 * h, q)
+            k = np.clip(np.floor(q + 0.5), 0, P.shape[0] - 1).astype(int)
             p, v, a = P[k].copy(), V[k].copy(), A[k].copy()
         else:
             n = self.n or 1
