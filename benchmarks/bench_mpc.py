@@ -295,7 +295,7 @@ def record_closed_loop(N: int, steps: int, seed: int) -> dict:
         else:
             t_const.append(None)
         # the half-planes the step will build (from the previous plan; from the window only on the first step)
-        hp = ctrl.halfplanes(shadow.window(t, N, cfg.dt, ctrl.orders))
+        hp = ctrl.halfplanes(shadow.window(t, N, cfg.dt, ctrl.orders), x)
         t0 = time.perf_counter()
         co = ctrl.step(t, x, traj)  # the host's call: window, half-planes, tube MPC, 3 ℓ1 updates
         t_loop.append(time.perf_counter() - t0)
