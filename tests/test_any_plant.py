@@ -386,6 +386,24 @@ def test_a_reference_or_vehicle_on_an_obstacles_axis_keeps_the_constraint() -> N
     assert not cmd.mpc.ok and cmd.mpc.fallback is not None
 
 
+@pytest.mark.parametrize("bad", ["complex", "complex list", "text", "ragged"])
+def test_a_controller_with_an_obstacle_refuses_a_state_that_is_not_real_numbers_without_a_warning(bad) -> None:
+    """The cylinders' half-planes read the state's position before the MPC checks the state: a complex or text
+    state must reach the MPC's typed error, not a ComplexWarning or a wrong message from the half-planes."""
+    import warnings
+
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    state = {"complex": x + 1j, "complex list": list(x + 1j), "text": x.astype(str), "ragged": [[0.0, 1.0], [2.0]]}
+    c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
+    c.add_obstacle(Cylinder((0.5, 0.5), 0.1))
+    c.reset(x)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ConfigurationError, match="state"):
+            c.step(0.0, state[bad], lambda t: np.array([0.0, 0.0, 1.0]))
+    assert c.last is None
+
+
 def test_an_obstacle_beyond_the_numeric_domain_is_refused_when_added() -> None:
     c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
     c.add_obstacle(Cylinder((0.0, 1.0), 0.3))

@@ -317,14 +317,14 @@ class ComposedController:
         # the cylinders' generator takes any plan (a non-finite one: the window's points) and the position
         ix, iy = self._xy
         pos = None
-        if type(state) is np.ndarray and state.shape == (self.nx,):
-            pos = (state[ix], state[iy])
-        elif state is not None:
+        if state is not None:  # a state of real numbers (anything else: the MPC refuses it with its typed error)
             try:
-                s = np.asarray(state, dtype=float).reshape(-1)
-                pos = (s[ix], s[iy]) if s.size == self.nx else None
+                s = state if type(state) is np.ndarray else np.asarray(state)
             except (TypeError, ValueError):
-                pos = None  # (the MPC refuses the state with its typed error)
+                s = None
+            if s is not None and s.dtype.kind in "fiu" and s.size == self.nx:
+                s = s.reshape(-1)
+                pos = (float(s[ix]), float(s[iy]))
         return self._gen(window, plan, pos)  # type: ignore[call-arg]
 
     # ------------------------------------------------------------------ reference
