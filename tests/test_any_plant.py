@@ -397,10 +397,12 @@ def test_a_controller_with_an_obstacle_refuses_a_state_that_is_not_real_numbers_
     c = QuadrotorDesign().with_gamma(GAMMA).build("rampc")
     c.add_obstacle(Cylinder((0.5, 0.5), 0.1))
     c.reset(x)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
         with pytest.raises(ConfigurationError, match="state"):
             c.step(0.0, state[bad], lambda t: np.array([0.0, 0.0, 1.0]))
+    # (only the warnings of the conversion: a first compile in this process may warn on its own)
+    assert not [w for w in seen if issubclass(w.category, np.exceptions.ComplexWarning)], [str(w) for w in seen]
     assert c.last is None
 
 
