@@ -565,6 +565,7 @@ def test_plants_and_references_refuse_what_is_not_real_numbers(call) -> None:
     lambda c, p, r: simulate(1.0, p, r, duration_s=0.2), lambda c, p, r: simulate(c, [1.0], r, duration_s=0.2),
     lambda c, p, r: c.add_obstacle(Cylinder((0.0, 0.0), 0.5, 0.1), vehicle_radius=1j),
     lambda c, p, r: GammaMonitor(np.eye(2), np.ones((2, 1)), [1j, 1.0]),
+    lambda c, p, r: GammaMonitor(np.eye(2), np.ones((2, 1)), [1e-320, 1.0]),  # (1/Γ = inf)
     lambda c, p, r: StepTest(0, 0.1, "1.0"), lambda c, p, r: StepTest(None, 0.1, 1.0),
     lambda c, p, r: StepTest(0, 0.1, 1.0, at_s=2.0), lambda c, p, r: StepTest(0, 0.1, 1e300),
     lambda c, p, r: SumOfSines(1e300, ((0, 0.1, 1.0, 0.0),)), lambda c, p, r: SumOfSines(2.0, ((0, 0.1, -1.0, 0.0),)),

@@ -63,14 +63,17 @@ class GammaMonitor:
         if self.A.shape != (n, n) or self.B.shape[0] != n or self._gamma.size != n:
             raise ConfigurationError(f"GammaMonitor: A {self.A.shape}, B {self.B.shape} and Γ ({self._gamma.size},) "
                                      "do not match")
-        if not (np.isfinite(self._gamma).all() and (self._gamma > 0).all()):
-            raise ConfigurationError(f"GammaMonitor: Γ half-widths must be finite and > 0; got {self._gamma.tolist()}")
+        with np.errstate(over="ignore", divide="ignore"):
+            inv = 1.0 / self._gamma  # (finite for every half-width ≥ ≈ 5.6e-309: the check's 1/Γ)
+        if not (np.isfinite(self._gamma).all() and (self._gamma > 0).all() and np.isfinite(inv).all()):
+            raise ConfigurationError(f"GammaMonitor: Γ half-widths must be finite and > 0, with a finite inverse "
+                                     f"(≥ 5.6e-309); got {self._gamma.tolist()}")
         read_only(self.A, self.B)  # fixed at construction (the check uses its own product of them, _AB)
         self.gamma = read_only_view(self._gamma)
         """The half-widths of Γ (read-only: fixed at construction)."""
         self.names = names or tuple(f"x{i}" for i in range(n))
         self._AB = np.ascontiguousarray(np.hstack([self.A, self.B]).T)  # (x_prev, r_prev) @ [A B]ᵀ: one product
-        self._inv_gamma = 1.0 / self._gamma
+        self._inv_gamma = inv
         self._nr = self.B.shape[1]
         self._exceedances: Array = np.zeros(n, dtype=np.int64)
         self._max_excess: Array = np.zeros(n)
