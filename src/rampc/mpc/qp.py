@@ -337,6 +337,12 @@ def _check_points(n: int) -> Array:
     return pts
 
 
+def _in_row_range(v: Any) -> Any:
+    """Whether ``v`` (a row's largest |entry| or its norm; a number or an array) is in ``[2⁻⁵⁰⁰, 2⁵⁰⁰]``, where
+    a row is normalised as it is (NaN: False); outside, a dynamic row is rescaled first, a constant one refused."""
+    return (v >= _k.TINY_ROW) & (v <= 1.0 / _k.TINY_ROW)
+
+
 def _data_check(f: Array | None, bl: Array, bu: Array, rows: Array | None, who: str) -> None:
     """Raise :class:`~rampc.NonFiniteInputError` for data no solve can take: a linear term or a row coefficient
     that is not finite, a bound that is NaN (``±inf`` bounds mean "no bound"). Nothing was solved or changed."""
@@ -425,7 +431,7 @@ class VerifiedQP:
         if not np.isfinite(A_static).all():
             raise ConfigurationError("constant QP rows must be finite")
         amax = np.abs(A_static).max(axis=1, initial=0.0)
-        far = ~((amax >= _k.TINY_ROW) & (amax <= 1.0 / _k.TINY_ROW))
+        far = ~_in_row_range(amax)
         if far.any():
             i = int(np.flatnonzero(far)[0])
             raise ConfigurationError(
@@ -717,9 +723,9 @@ class VerifiedQP:
         nd = np.sqrt(np.einsum("ij,ij->i", A_dyn, A_dyn))
         exp = None
         lo, hi = nd[nd.argmin()], nd[nd.argmax()]
-        if not _k.TINY_ROW <= lo or not hi <= 1.0 / _k.TINY_ROW:
+        if not (_in_row_range(lo) and _in_row_range(hi)):
             amax = np.abs(A_dyn).max(axis=1)
-            far = (amax > 0.0) & ~((amax >= _k.TINY_ROW) & (amax <= 1.0 / _k.TINY_ROW))  # (NaN: left as it is)
+            far = (amax > 0.0) & ~_in_row_range(amax)  # (NaN: left as it is)
             if far.any():
                 exp = np.where(far, -np.frexp(np.where(far, amax, 1.0))[1], 0).astype(np.intc)
                 A_dyn = np.ldexp(A_dyn, exp[:, None])
