@@ -21,6 +21,7 @@ class Case:
     names: str  # what the one-line message must contain (the parameter)
     toml: str = ""  # contents of {cfg} / {spec}
     fix: str = ""  # what to do (for the README table)
+    in_work: str = ""  # the work function whose own checks refuse it (the library's validation at its start)
 
 
 SPEC_OK = 'name = "t"\ntasks = ["circle"]\ncontrollers = ["rampc"]\nseeds = 1\n'
@@ -97,7 +98,8 @@ CASES: list[Case] = [
     Case("analyze --config {cfg}", "mpc.tube_margin", '[mpc]\ntube_margin = "Auto"\n', '"auto" or a number'),
     Case("analyze --config {cfg}", "l1.pole_damping", "[l1.x]\npole_damping = 1.5\n", "(0, 1)"),
     Case("analyze --config {cfg}", "l1.filter_bandwidth_rad_s", "[l1.y]\nfilter_bandwidth_rad_s = -1\n", "> 0"),
-    Case("analyze --config {cfg}", "adaptation_gain", "[l1.z]\nadaptation_gain = 3.0\n", "in (0, 2)"),
+    Case("analyze --config {cfg}", "adaptation_gain", "[l1.z]\nadaptation_gain = 3.0\n", "in (0, 2)",
+         in_work="analyze"),
     Case("analyze --config {cfg}", "z_velocity_time_constant_s", "[l1]\nz_velocity_time_constant_s = 0\n", "> 0"),
     Case("analyze --config {cfg}", "obstacle.seeds", "[obstacle]\nseeds = 0\n", "≥ 1"),
     Case("analyze --config {cfg}", "obstacle.radius_m", "[obstacle]\nradius_m = 0\n", "> 0"),
@@ -159,12 +161,14 @@ CASES: list[Case] = [
     Case("sweep {spec} --db {dir}/s.db", "[base]", SPEC_OK + "[base.mpc]\nhorizon = 0\n", "a valid scenario"),
     Case("sweep-report {notdb}", "db", fix="a database written by rampc sweep"),
     *[Case(f"authority --mass-scale {v}", "--mass-scale", fix="a number in [1, 3]") for v in ("0.5", "abc", "nan")],
-    Case("authority --mass-scale 2.5", "mass", fix="a lighter payload: the vehicle cannot carry it"),
+    Case("authority --mass-scale 2.5", "mass", fix="a lighter payload: the vehicle cannot carry it",
+         in_work="run_authority"),
     Case("authority --seeds 0", "--seeds", fix="an integer ≥ 1"),
     Case("authority --plant rotorpy", "plant", fix="the project's quadrotor (the study derives its envelope from "
-         "[plant])"),
+         "[plant])", in_work="run_authority"),
     Case("track --config {cfg}", "envelope", "[envelope]\nenabled = true\n",
-         "state envelope.adaptive_share: the worst case over Θ × Ξ uses up the vehicle's envelope"),
+         "state envelope.adaptive_share: the worst case over Θ × Ξ uses up the vehicle's envelope",
+         in_work="characterize"),
     Case("analyze --config {cfg}", "envelope.torque_reserve", "[envelope]\ntorque_reserve = 1.5\n", "in [0, 1)"),
     Case("analyze --config {cfg}", "envelope.adaptive_share", "[envelope]\nadaptive_share = [1.0]\n",
          "empty, or 3 numbers ≥ 0"),

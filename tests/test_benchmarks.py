@@ -141,8 +141,10 @@ def test_clock_gaps_sees_the_process_stopped_and_spin_turns_scale_with_the_time(
     assert g["per_s_over_100us"] * g["seconds"] >= 1  # the holder's slices stopped the probe
     assert g["max_us"] >= 1000 and 0.0 < g["share_of_time"] < 1.0
     assert g["per_s_over_20us"] >= g["per_s_over_50us"] >= g["per_s_over_100us"]
-    one, two = bench_mpc.spin_turns(2e-5), bench_mpc.spin_turns(4e-5)
-    assert 1.3 < two / one < 3.0
+    # each calibration times its own spins: the median of five pairs, so that one pair across a change of the
+    # machine's phase (±2× within minutes here) cannot decide it
+    ratios = [bench_mpc.spin_turns(4e-5) / bench_mpc.spin_turns(2e-5) for _ in range(5)]
+    assert 1.3 < float(np.median(ratios)) < 3.0, ratios
 
 
 def test_targets_are_checked_against_the_bounds_and_a_missing_horizon_is_not_measured(bench_mpc) -> None:

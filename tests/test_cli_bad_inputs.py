@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import shlex
-import time
 from pathlib import Path
 
 import pytest
@@ -33,6 +32,39 @@ def places(tmp_path: Path) -> dict[str, str]:
             "emptyfile": str(empty), "tmp": str(tmp_path)}
 
 
+#: the CLI's work: each command calls one of these after its checks; a refusal must come before any of them
+WORK = [("rampc.experiments.analysis", "analyze"), ("rampc.experiments.analysis", "validate_l1"),
+        ("rampc.experiments.tube_validation", "validate_tube"), ("rampc.experiments.reproduce", "reproduce"),
+        ("rampc.experiments.characterize", "characterize"), ("rampc.experiments.runner", "run_tracking"),
+        ("rampc.experiments.runner", "run_obstacle"), ("rampc.experiments.authority", "run_authority"),
+        ("rampc.campaigns.engine", "run_sweep"), ("rampc.campaigns.report", "sweep_report")]
+
+
+class WorkStarted(Exception):
+    pass
+
+
+def _stand_ins(monkeypatch, keep: str = "") -> list[str]:
+    """The names of the work functions a command called (each but ``keep`` raises :class:`WorkStarted` instead of
+    working): "refused before the work" is then a fact of the call, not a time."""
+    import importlib
+
+    started: list[str] = []
+    for mod, name in WORK:
+        if name == keep:
+            continue
+        def stand_in(*args, _name=name, **kwargs):
+            started.append(_name)
+            raise WorkStarted(_name)
+        monkeypatch.setattr(importlib.import_module(mod), name, stand_in)
+    return started
+
+
+@pytest.fixture
+def work(monkeypatch) -> list[str]:
+    return _stand_ins(monkeypatch)
+
+
 def _argv(case: Case, places: dict[str, str], i: int) -> list[str]:
     tmp = Path(places["tmp"])
     subs = dict(places)
@@ -48,37 +80,34 @@ def test_table_has_more_than_100_cases() -> None:
 
 
 @pytest.mark.parametrize("i", range(len(CASES)), ids=[c.cmd[:40] for c in CASES])
-def test_bad_input_exits_2_with_one_line(i: int, places, capsys) -> None:
+def test_bad_input_exits_2_with_one_line(i: int, places, monkeypatch, capsys) -> None:
     case = CASES[i]
+    work = _stand_ins(monkeypatch, keep=case.in_work)
     argv = _argv(case, places, i)
-    t0 = time.perf_counter()
     code = main(argv)
-    elapsed = time.perf_counter() - t0
     out, err = capsys.readouterr()
+    assert not work, f"{case.cmd}: {work} started before the input was refused"
     lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("rampc: characterising")]
     assert code == 2, f"{case.cmd}: exit {code}; stderr: {err!r}"
     assert "Traceback" not in err and "Traceback" not in out
     assert len(lines) == 1, f"{case.cmd}: expected one line, got {lines!r}"
     assert case.names in lines[0], f"{case.cmd}: {lines[0]!r} does not name {case.names!r}"
-    assert elapsed < 30.0  # refused before the work, not after it
 
 
-def test_workers_minus_one_and_huge_grid_refused_within_a_second(places, capsys) -> None:
+def test_workers_minus_one_and_huge_grid_refused_before_the_sweep(places, work, capsys) -> None:
     spec = Path(places["tmp"]) / "huge.toml"
     spec.write_text('name = "h"\nseeds = 1\n[grid]\n' + "".join(
         f'"plant.p{i}" = [{", ".join(str(j) for j in range(10))}]\n' for i in range(10)))
     for argv in (["sweep", str(spec), "--workers", "-1"], ["sweep", str(spec), "--db", f"{places['dir']}/h.db"]):
-        t0 = time.perf_counter()
         assert main(argv) == 2
-        assert time.perf_counter() - t0 < 1.0
+    assert not work
     capsys.readouterr()
 
 
-def test_existing_out_file_is_refused_before_the_run(places, capsys) -> None:
+def test_existing_out_file_is_refused_before_the_run(places, work, capsys) -> None:
     """`track --out FILE` used to run first and crash with FileExistsError after it (the result lost)."""
-    t0 = time.perf_counter()
     assert main(["track", "--trajectory", "circle", "--controller", "rampc", "--out", places["file"]]) == 2
-    assert time.perf_counter() - t0 < 2.0
+    assert not work
     assert Path(places["file"]).read_text() == "not toml [[[\n"  # untouched
     capsys.readouterr()
 
