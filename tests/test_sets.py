@@ -6,7 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from rampc.errors import ConfigurationError, DesignConditionError, EmptyTightenedSetError, SetComputationError
-from rampc.linear import LowPassFilter, l1_norm, place_poles
+from rampc.linear import LowPassFilter, dlqr, l1_norm, place_poles
 from rampc.sets import HPolytope, VPolytope, Zonotope, certify, mrpi_outer
 from rampc.sets.mrpi import reduce_rpi
 
@@ -176,3 +176,32 @@ def test_set_and_linear_tools_refuse_bad_arguments_with_a_configuration_error(ca
 def test_support_of_an_lp_that_fails_is_a_set_computation_error() -> None:
     with pytest.raises(SetComputationError, match="LP failed"):
         HPolytope.box([-1.0, -1.0], [1.0, 1.0]).support(np.array([1e300, 1.0]))
+
+
+@pytest.mark.parametrize("scale", [1e-10, 1e-8, 1e6])
+def test_the_mrpi_set_and_its_facets_scale_with_the_units(scale: float) -> None:
+    """mrpi_outer(A_K, s·W, s·ε) is s·mrpi_outer(A_K, W, ε): the same truncation, generators and facets, and a
+    certificate in proportion. On c3a4663 the reduction's "zero generator" and the facets' "zero normal" were
+    absolute (1e-12): a tube in units of 1e-8 lost the tail of its generators (its certificate −1.08e-12 on
+    offsets of 7.4e-9, i.e. not invariant), and facets of a smaller set were dropped altogether."""
+    from rampc.sets.mrpi import invariance_tolerance
+
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    K = -dlqr(A, B, np.eye(2), np.eye(1))[0]
+    A_K = A + B @ K
+    W = Zonotope.box([0.01, 0.05])
+    ref = mrpi_outer(A_K, W, 1e-3)
+    res = mrpi_outer(A_K, W.scale(scale), 1e-3 * scale)
+    assert res.certified and res.s == ref.s and res.Z.n_generators == ref.Z.n_generators
+    np.testing.assert_allclose(res.Z.G, ref.Z.G * scale, rtol=1e-12, atol=0)
+    H, Href = res.Z.to_hpolytope(), ref.Z.to_hpolytope()
+    assert H.F.shape == Href.F.shape
+    np.testing.assert_allclose(H.g, Href.g * scale, rtol=1e-12, atol=0)
+    assert res.certificate_margin >= -invariance_tolerance(res.Z)
+    tiny = Zonotope(np.zeros(3), np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]]))
+    for s in (1e-14, 1.0, 1e14):  # 3-D and 4-D facets too
+        assert tiny.scale(s).reduced().n_generators == 4
+        assert tiny.scale(s).to_hpolytope().F.shape == tiny.to_hpolytope().F.shape
+    four = Zonotope(np.zeros(4), np.hstack([np.eye(4), np.ones((4, 1))]))
+    assert four.scale(1e-14).to_hpolytope().F.shape == four.to_hpolytope().F.shape

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from rampc import TubeMPC
-from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, SetComputationError
+from rampc.errors import (
+    ConfigurationError,
+    DesignConditionError,
+    MPCInfeasibleError,
+    MPCSolveError,
+    NonFiniteInputError,
+    SetComputationError,
+)
 from rampc.linear import dlqr
 from rampc.sets import HPolytope, Zonotope
 from rampc.sets.tracking import tracking_invariant_set
@@ -413,3 +420,110 @@ def test_tube_margin_reaches_the_tube_from_the_designs_and_the_config() -> None:
     assert mpc_design(MPCConfig(tube_margin=3e-6)).tube_margin == 3e-6
     with pytest.raises(ConfigurationError, match=r"mpc\.tube_margin"):
         MPCConfig(tube_margin=-1.0)
+
+
+# ---- certificates are enforced, not only reported: a given Z or terminal set is certified for this design
+
+
+def _double_integrator(scale: float = 1.0):
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    W = Zonotope.box([0.01 * scale, 0.05 * scale])
+    kw = dict(state_constraints=HPolytope.box([-scale, -scale], [scale, scale]), input_lower=[-2.0 * scale],
+              input_upper=[2.0 * scale])
+    return A, B, W, kw
+
+
+def _push_to_the_bound(mpc: TubeMPC, A, B, steps: int, scale: float = 1.0) -> tuple[float, int]:
+    """The tube pushed by the disturbance at W's corner toward the bound p_x ≤ 1: the largest p_x, the steps
+    flown before the MPC failed (``steps``: none failed)."""
+    x, worst = np.array([0.9, 0.0]) * scale, -np.inf
+    ref = np.tile([0.98 * scale, 0.0], (mpc.N + 1, 1))
+    for k in range(steps):
+        try:
+            sol = mpc.solve(x, ref)
+        except (MPCInfeasibleError, MPCSolveError):
+            return worst, k
+        x = A @ x + B @ (sol.u + mpc.K @ (x - sol.x0)) + np.array([0.01, 0.05]) * scale
+        worst = max(worst, float(x[0]))
+    return worst, steps
+
+
+def test_a_given_z_is_certified_against_w_and_refused_when_not_invariant() -> None:
+    """A Z given with W used to be taken as it was. 0.3 × the mRPI set (certificate −0.036) let the state, pushed
+    at W's corner, cross p_x ≤ 1 at step 9 (p_x = 1.006) and the MPC go infeasible, where the certified Z keeps
+    it at 0.905 for 200 steps. Now that Z is refused with the numbers; the certified one is accepted with its
+    margin."""
+    A, B, W, kw = _double_integrator()
+    good = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, **kw)
+    same = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z, K=good.K, **kw)
+    assert same.z_certificate_margin is not None and same.z_certificate_margin >= -1e-9 * 0.5
+    wider = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z.scale(1.2), K=good.K, **kw)
+    assert wider.z_certificate_margin > 1e-3  # strictly invariant: a margin of 0.2 × Z's own facet offsets
+    assert good.z_certificate_margin is None and good.mrpi.certified  # computed: the mRPI result's certificate
+    small = good.mrpi.Z.scale(0.3)
+    with pytest.raises(DesignConditionError, match=r"not robustly invariant .* by 0\.03\d+ on its worst facet"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=small, K=good.K, **kw)
+    # why: the same Z without W (nothing to certify against: accepted, the guarantee on the caller) fails
+    unchecked = TubeMPC(A, B, np.eye(2), np.eye(1), 10, Z=small, K=good.K, **kw)
+    assert unchecked.z_certificate_margin is None
+    worst, flown = _push_to_the_bound(unchecked, A, B, 200)
+    assert worst > 1.0 and flown < 200
+    worst, flown = _push_to_the_bound(same, A, B, 200)
+    assert worst <= 1.0 and flown == 200
+
+
+@pytest.mark.parametrize("scale", [1e-8, 1e6])
+def test_the_invariance_tolerance_follows_the_sets_scale(scale: float) -> None:
+    """The certificate's tolerance is relative to Z's facet offsets: the same design in units of 10⁻⁸ or
+    in units of 10⁶ certifies and refuses alike (an absolute 1e-9 would accept 0.3 × Z at 1e-8, whose
+    certificate is −3.6e-10)."""
+    A, B, W, kw = _double_integrator(scale)
+    kw.update(terminal_set="none", tube_margin=0.0, mrpi_epsilon=1e-3 * scale)  # (κ: for plans of order 1)
+    good = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, **kw)
+    assert good.mrpi.certified
+    TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z, K=good.K, **kw)
+    with pytest.raises(DesignConditionError, match="not robustly invariant"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z.scale(0.3), K=good.K, **kw)
+
+
+def test_an_uncertified_mrpi_set_or_tracking_set_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Both certificates were computed and reported (``mrpi.certified``, ``terminal.certified``) but a failed one
+    was used all the same; now the construction stops with the slack."""
+    import rampc.sets.mrpi as mrpi_mod
+    import rampc.sets.tracking as tracking_mod
+
+    A, B, W, kw = _double_integrator()
+    monkeypatch.setattr(mrpi_mod, "certify", lambda *a, **k: -1e-3)
+    with pytest.raises(DesignConditionError, match="failed its certificate"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set="none", **kw)
+    monkeypatch.undo()
+    monkeypatch.setattr(tracking_mod, "_CACHE", {})
+    monkeypatch.setattr(tracking_mod, "_certify", lambda *a, **k: -1e-3)
+    with pytest.raises(DesignConditionError, match=r"invariant set for tracking .* failed its certificate"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set="tracking", **kw)
+
+
+def test_a_given_terminal_set_is_certified_for_this_design() -> None:
+    """A TrackingSet given to ``terminal_set`` was used without a check: one computed for other constraints (a
+    wider X) or a faster gain K, whose invariance proves nothing here, was accepted. Now it is certified on this
+    model, K and the tightened constraints by the same LPs, and refused when it fails; the set computed for this
+    very design is accepted and gives the same plans."""
+    A, B, W, kw = _double_integrator()
+    mpc = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set="tracking", **kw)
+    again = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set=mpc.terminal, **kw)
+    assert again.terminal_note == "given"
+    x, ref = np.array([0.5, 0.2]), np.tile([0.3, 0.0], (11, 1))
+    np.testing.assert_array_equal(again.solve(x, ref).u, mpc.solve(x, ref).u)
+    wide = dict(kw, state_constraints=HPolytope.box([-3.0, -3.0], [3.0, 3.0]))
+    other = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set="tracking", **wide).terminal
+    with pytest.raises(DesignConditionError, match="given terminal set is not invariant and admissible"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set=other, **kw)
+    fast_K = -dlqr(A, B, np.eye(2), 0.3 * np.eye(1))[0]
+    with pytest.raises(DesignConditionError, match="given terminal set"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, K=fast_K, terminal_set=mpc.terminal, **kw)
+    from rampc.sets.tracking import certify_tracking_set
+
+    assert certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, mpc.terminal) >= -1e-7
+    with pytest.raises(ConfigurationError, match="TrackingSet"):
+        certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, "not a set")

@@ -31,6 +31,7 @@ from rampc._guard import CallGuard, busy, guarded, guarded_copies, read_guarded
 from rampc._inputs import _F8, ReadOnlyRecord, integer, option, read_only, real_array, real_number
 from rampc.errors import (
     ConfigurationError,
+    DesignConditionError,
     EmptyTightenedSetError,
     MPCInfeasibleError,
     MPCSolveError,
@@ -53,7 +54,8 @@ from rampc.mpc.qp import (
 )
 from rampc.sets.mrpi import components
 from rampc.sets.polytope import HPolytope, paired_rows
-from rampc.sets.tracking import TrackingSet, cached_tracking_set
+from rampc.sets.tracking import CERTIFICATE_TOL as TRACKING_TOL
+from rampc.sets.tracking import TrackingSet, cached_tracking_set, certify_tracking_set
 from rampc.sets.zonotope import Zonotope
 
 _EMPTY_I = np.zeros(0, dtype=np.int64)  # a cold start's active set
@@ -575,17 +577,35 @@ class LinearMPC:
             terminal_set = "tracking" if (self.tube and bounded_x) else "none"
             self.terminal_note = ("auto: tracking" if terminal_set == "tracking" else
                                   "auto: none (X ⊖ Z or U ⊖ KZ unbounded: no invariant set for tracking)")
+        fin_s = np.isfinite(self.stage_h_t)
+        mixed = ((sc_in.F[fin_s], sc_in.G[fin_s], self.stage_h_t[fin_s])
+                 if sc_in is not None and fin_s.any() else None)
         if isinstance(terminal_set, TrackingSet):
+            if not self.tube:
+                raise ConfigurationError("terminal_set (a TrackingSet) is implemented for the tube MPC only")
+            # a set computed elsewhere (another K, X or U, a file) proves nothing for this design: certified
+            # again on this model, gain and tightened constraints, by the LPs that certify a computed one
+            margin = certify_tracking_set(self.A, self.B, self.K, self.X_t, self.u_lo_t, self.u_hi_t,
+                                          terminal_set, mixed)
+            if not margin >= -TRACKING_TOL:
+                raise DesignConditionError(
+                    f"the given terminal set is not invariant and admissible for this design: its certificate's "
+                    f"smallest relative slack is {margin:.3g} (< −{TRACKING_TOL:g}) on this model, K and the "
+                    "tightened X ⊖ Z, U ⊖ KZ. Compute it for this design (terminal_set='tracking', or "
+                    "rampc.sets.tracking_invariant_set on the tube's A, B, K, X_t, u_lo_t, u_hi_t)")
             self.terminal = terminal_set
             self.terminal_note = "given"
         elif terminal_set == "tracking":
             if not self.tube:
                 raise ConfigurationError("terminal_set='tracking' is implemented for the tube MPC only")
-            fin_s = np.isfinite(self.stage_h_t)
-            mixed = ((sc_in.F[fin_s], sc_in.G[fin_s], self.stage_h_t[fin_s])
-                     if sc_in is not None and fin_s.any() else None)
             self.terminal = cached_tracking_set(self.A, self.B, self.K, self.X_t, self.u_lo_t, self.u_hi_t,
                                                 float(terminal_lambda), mixed)
+            if not self.terminal.certified:
+                raise DesignConditionError(
+                    f"the invariant set for tracking computed for this design failed its certificate (smallest "
+                    f"relative slack {self.terminal.certificate_margin:.3g} < −{TRACKING_TOL:g}): its "
+                    "recursive feasibility would not hold. Try another terminal_lambda, looser constraints, or "
+                    "terminal_set='none' (the paper's (20)–(21), without that guarantee)")
             if self.terminal_note == "none requested":
                 self.terminal_note = "tracking"
         elif terminal_set != "none":

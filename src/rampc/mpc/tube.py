@@ -11,11 +11,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc._blas import one_blas_thread
-from rampc.errors import ConfigurationError, SetComputationError
+from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, dlqr, exact_key
 from rampc.mpc.core import LinearMPC, _bound_vector, require_set_type
 from rampc.mpc.qp import PRIMAL_TOL
-from rampc.sets.mrpi import MRPIResult, mrpi_outer, support_by_pattern
+from rampc.sets.mrpi import MRPIResult, certify, invariance_tolerance, mrpi_outer, support_by_pattern
 from rampc.sets.polytope import HPolytope
 from rampc.sets.zonotope import Zonotope
 
@@ -252,7 +252,10 @@ class TubeMPC(LinearMPC):
         The disturbance set (e.g. ``Zonotope.box(Γ)``), from which Z is the ε-outer mRPI approximation for
         ``A + B K``.
     Z : Zonotope or None
-        A disturbance-invariant set given directly (instead of W).
+        A disturbance-invariant set given directly. With W too, it is certified (``A_K Z ⊕ W ⊆ Z`` on every
+        facet, :func:`~rampc.sets.certify`; ``z_certificate_margin``) and refused with a
+        :class:`~rampc.errors.DesignConditionError` when it is not invariant; without W nothing can be
+        certified and the guarantee rests on the caller.
     K : array_like or None
         The ancillary gain (default: the LQR gain of (A, B, Q, R)).
     mrpi_epsilon : float, default 1e-3
@@ -328,6 +331,9 @@ class TubeMPC(LinearMPC):
                              ("state_constraints", kwargs.get("state_constraints"), HPolytope)):
             require_set_type(name, v, cls)  # (before the mRPI set and κ read them)
         self.mrpi: MRPIResult | None = None
+        #: the invariance certificate of a Z given with W (``min_f h_Z(f) − h_{A_K Z}(f) − h_W(f)``); None
+        #: when Z was computed (see ``mrpi.certificate_margin``) or given without W (nothing to certify against)
+        self.z_certificate_margin: float | None = None
         nan = math.nan
         if Z is None:
             if W is None:
@@ -345,6 +351,11 @@ class TubeMPC(LinearMPC):
                     "(mrpi_max_generators: a certified reduction, when one contracts), or pass Z directly; axes of "
                     "order ≤ 2 are the supported case (docs/troubleshooting.md, 'Axes of order 3 or more')"
                 ) from None
+            if not self.mrpi.certified:  # the Raković set is invariant by construction: this is a failure
+                raise DesignConditionError(
+                    f"the tube's invariant set Z failed its certificate: A_K Z ⊕ W ⊄ Z by "
+                    f"{-self.mrpi.certificate_margin:.3g} on its worst facet (tolerance "
+                    f"{invariance_tolerance(self.mrpi.Z):.3g}); try another K or mrpi_epsilon")
             if isinstance(margin, str):
                 basis = derive_tube_margin(A2, B2, Kmat, W, self.mrpi.Z, kwargs.get("state_constraints"),
                                            kwargs.get("input_lower"), kwargs.get("input_upper"))
@@ -353,6 +364,15 @@ class TubeMPC(LinearMPC):
             Z = self.mrpi.Z.scale(1.0 + basis.kappa) if basis.kappa else self.mrpi.Z
         else:
             basis = TubeMarginBasis(0.0, "none", nan, nan, nan, "κ = 0: Z given directly")
+            if W is not None:  # the guarantee rests on A_K Z ⊕ W ⊆ Z: checked, never assumed
+                z_margin = certify(A2 + B2 @ Kmat, W, Z)
+                tol = invariance_tolerance(Z)
+                if not z_margin >= -tol:
+                    raise DesignConditionError(
+                        f"the given Z is not robustly invariant for A + B K and W: A_K Z ⊕ W ⊄ Z by {-z_margin:.3g} "
+                        f"on its worst facet (tolerance {tol:.3g}), so the real state can leave the tube and X. "
+                        "Pass W alone (Z is then the certified ε-outer mRPI set), enlarge Z, or check K and W")
+                self.z_certificate_margin = float(z_margin)
         self.tube_margin: float = basis.kappa
         self.tube_margin_basis = basis
         self.W = W

@@ -39,7 +39,7 @@ class MRPIResult:
     certified : bool
         ``A_K Z ⊕ W ⊆ Z`` verified by support functions on every facet normal of Z.
     certificate_margin : float
-        ``min_i (h_Z(f_i) − h_{A_K Z}(f_i) − h_W(f_i))`` (≥ −tol when certified).
+        ``min_i (h_Z(f_i) − h_{A_K Z}(f_i) − h_W(f_i))`` (≥ −:func:`invariance_tolerance` when certified).
     reduced_from : int, default 0
         Number of generators before order reduction (0 if none was applied).
     """
@@ -302,6 +302,29 @@ def certify(A_K: ArrayLike, W: Zonotope, Z: Zonotope, tol: float = 1e-9) -> floa
     return float(min(np.min(m_up, initial=np.inf), np.min(m_lo, initial=np.inf)))
 
 
+#: a certificate's tolerance relative to the set's scale (:func:`invariance_tolerance`)
+INVARIANCE_RTOL = 1e-9
+
+
+def invariance_tolerance(Z: Zonotope) -> float:
+    """The tolerance of Z's invariance certificate (:func:`certify`): ``1e-9`` of Z's largest facet offset, since
+    the certificate's rounding grows with the set's scale (a Z in millimetres and the same Z in micrometres are
+    certified alike).
+
+    Parameters
+    ----------
+    Z : Zonotope
+        The set whose certificate (``min_f h_Z(f) − h_{A_K Z}(f) − h_W(f)``) is judged.
+
+    Returns
+    -------
+    float
+        The tolerance: the certificate passes when it is at least its negative.
+    """
+    _, lo, up = Z.paired_facets()
+    return INVARIANCE_RTOL * max(float(np.max(np.abs(lo), initial=0.0)), float(np.max(np.abs(up), initial=0.0)))
+
+
 def support_by_pattern(D: Array, c: Array, G: Array) -> Array:
     """``h(d) = dᵀc + Σ_j |dᵀ g_j|`` for every row d of ``D``, skipping the exact zeros of a block structure.
 
@@ -434,4 +457,4 @@ def mrpi_outer(
         P[order, np.arange(len(order))] = 1.0
         Zp = Zonotope(P @ Zp.c, P @ Zp.G, tuple(tuple(order[i] for i in b) for b in Zp.blocks))
     margin = certify(A, W, Zp)
-    return MRPIResult(Zp, smax, amax, float(epsilon), emax, margin >= -1e-9, margin, nred)
+    return MRPIResult(Zp, smax, amax, float(epsilon), emax, margin >= -invariance_tolerance(Zp), margin, nred)

@@ -289,7 +289,7 @@ def tracking_invariant_set(
         k_star = max(k_star, ks)
     Gx, Gt, gv = np.vstack(Gx_rows), np.vstack(Gt_rows), np.concatenate(g_rows)
     margin = _certify(A, B, K, Mx, Mu, Gx, Gt, gv, F, g, lo, hi, (Fs, Gs, hs))
-    return TrackingSet(Gx, Gt, gv, Mx, Mu, float(lam), k_star, margin >= -1e-7, margin)
+    return TrackingSet(Gx, Gt, gv, Mx, Mu, float(lam), k_star, margin >= -CERTIFICATE_TOL, margin)
 
 
 def _mixed_rows(mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None, nx: int, nu: int) -> tuple[Array, Array, Array]:
@@ -405,6 +405,50 @@ def _certify(A, B, K, Mx, Mu, Gx, Gt, g, F, gX, lo, hi, mixed=None) -> float:
 
 
 _CACHE: dict[tuple, TrackingSet] = {}
+
+
+#: the relative slack below which a tracking set's certificate fails (:func:`_certify`'s margins are relative)
+CERTIFICATE_TOL = 1e-7
+
+
+@checked(allow_inf=("u_lower", "u_upper"), shapes={"A": "n n", "B": "n m", "K": "m n", "u_lower": "m", "u_upper": "m"})
+def certify_tracking_set(A: ArrayLike, B: ArrayLike, K: ArrayLike, X: HPolytope, u_lower: ArrayLike,
+                         u_upper: ArrayLike, S: TrackingSet,
+                         mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None) -> float:
+    """The certificate of a given invariant set for tracking ``S`` for this model, gain and constraints: the
+    smallest relative slack of its invariance under ``u = K x + (M_u − K M_x) θ`` and of every constraint row on
+    it, by LPs (the checks :func:`tracking_invariant_set` runs on the set it computes).
+
+    Parameters
+    ----------
+    A, B, K : array_like
+        The model and the gain of the set's control law.
+    X : HPolytope
+        The (tightened) state constraints.
+    u_lower, u_upper : array_like
+        The (tightened) input box.
+    S : TrackingSet
+        The set.
+    mixed : tuple (F_s, G_s, h_s) or None
+        State–input rows, as in :func:`tracking_invariant_set`.
+
+    Returns
+    -------
+    float
+        The margin: ``≥ −CERTIFICATE_TOL`` ⇔ S is invariant and admissible for these data (NaN, an LP that
+        failed, gives −inf).
+    """
+    A, B, K = (np.asarray(v, dtype=float) for v in (A, B, K))
+    nx, nu = A.shape[0], B.shape[1]
+    if not isinstance(S, TrackingSet):
+        raise ConfigurationError(f"certify_tracking_set: S must be a TrackingSet; got {type(S).__name__}")
+    if S.G_x.shape[1] != nx or S.M_x.shape[0] != nx or S.M_u.shape[0] != nu or X.dim != nx:
+        raise ConfigurationError(f"certify_tracking_set: the set is for {S.G_x.shape[1]} states and "
+                                 f"{S.M_u.shape[0]} inputs, the model has {nx} and {nu} (X in R^{X.dim})")
+    lo = np.asarray(u_lower, dtype=float).ravel()
+    hi = np.asarray(u_upper, dtype=float).ravel()
+    return _certify(A, B, K, S.M_x, S.M_u, S.G_x, S.G_theta, S.g, X.F, X.g, lo, hi,
+                    _mixed_rows(mixed, nx, nu))
 
 
 def cached_tracking_set(A: Array, B: Array, K: Array, X: HPolytope, u_lower: Array, u_upper: Array,

@@ -154,7 +154,9 @@ class Zonotope(ReadOnlyRecord):
         if self.__dict__.get("_reduced_tol") == tol:
             return self
         norms = np.linalg.norm(self.G, axis=0)
-        keep = norms > tol * max(1.0, float(np.abs(self.G).max(initial=0)))
+        # zero relative to the set's own scale: an absolute floor dropped whole generators of a set in small
+        # units (a tube in units of 1e-8 lost its tail and with it its invariance)
+        keep = norms > tol * float(np.abs(self.G).max(initial=0))
         G = self.G[:, keep]
         if G.shape[1] == 0:
             return Zonotope(self.c, G, self.blocks)._mark_reduced(tol)
@@ -209,7 +211,7 @@ class Zonotope(ReadOnlyRecord):
             )
         if n == 2:  # the facet normals are the generators turned by 90° (no SVD needed)
             N = np.stack([-G[1], G[0]], axis=1)
-            N = N[np.linalg.norm(N, axis=1) > 1e-12 * max(1.0, float(np.abs(G).max()))]
+            N = N[np.linalg.norm(N, axis=1) > 1e-12 * float(np.abs(G).max())]
         elif n == 3:  # cross products of generator pairs
             i, j = np.triu_indices(p, 1)
             N = np.cross(G[:, i].T, G[:, j].T)
@@ -221,7 +223,7 @@ class Zonotope(ReadOnlyRecord):
             for S in combinations(range(p), n - 1):
                 M = G[:, S].T  # (n-1, n)
                 _, s, Vt = np.linalg.svd(M)
-                if s.size and s[-1] < 1e-12 * max(1.0, s[0]):
+                if s.size and s[-1] < 1e-12 * s[0]:
                     continue
                 normals.append(Vt[-1])
             N = np.array(normals)
