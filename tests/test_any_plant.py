@@ -582,3 +582,48 @@ def test_simulate_and_characterization_inputs_are_refused_with_a_configuration_e
     ctrl = make_controller("rampc", cfg, Zonotope.box([0.003, 0.04] * 3))
     with pytest.raises(ConfigurationError):
         call(ctrl, make_plant(cfg), make_trajectory("circle", duration_s=2.0))
+
+
+def _units_design(s: float, kind: str):
+    """One double-integrator axis with every quantity of length in units of ``1/s`` metres (X, U, Ξ, Γ, ε)."""
+    axis = AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], 0.02, pole_frequency_rad_s=3,
+                                      pole_damping=0.85, filter_bandwidth_rad_s=20, theta_min=[-0.1, -0.5],
+                                      theta_max=[0.1, 0.5], xi_min=-s, xi_max=s)
+    m = MPCDesign(20, np.eye(2), np.eye(1), [-2 * s, -2 * s], [2 * s, 2 * s], [-3 * s], [3 * s],
+                  mrpi_epsilon=2e-3 * s)
+    return ControllerDesign((axis,), m, np.array([0.002, 0.05]) * s).build(kind)
+
+
+def _fly_in_units(s: float, kind: str, steps: int = 300) -> tuple[np.ndarray, np.ndarray]:
+    """The commands (in metres) and the last estimates ρ̂ (ξ̂ in metres) of a plant with θ = (0.05, −0.2),
+    ξ = 0.3 tracking sin t."""
+    c = _units_design(s, kind)
+    x, ref, us = np.array([0.5, 0.0]) * s, (lambda t: np.array([s * np.sin(t)])), []
+    c.reset(x, ref)
+    for k in range(steps):
+        u = float(c.step(k * 0.02, x, ref).u[0])
+        a = u + np.array([0.05, -0.2]) @ x + 0.3 * s
+        x = np.array([x[0] + 0.02 * x[1] + 0.0002 * a, x[1] + 0.02 * a])
+        us.append(u / s)
+    rho = c.l1["x"].rho_hat / np.array([1.0, 1.0, s]) if kind != "mpc_no_l1" else np.zeros(3)
+    return np.array(us), rho
+
+
+def test_the_mpc_is_unit_invariant_and_the_adaptation_law_4_is_not() -> None:
+    """The same design in metres, millimetres, kilometres or micrometres: the MPC (without the ℓ1 layer) gives
+    the same commands to 1e-9, i.e. none of its tolerances and sets depends on the units. The ℓ1 layer does
+    not, and cannot while it is the paper's (4): its normaliser 1 + xᵀx and its direction x_ext = [x; 1] weigh
+    the states against the constant 1, so in small units the uncertainty goes into ξ̂ and in large units into
+    θ̂ (docs/troubleshooting.md, "Units and the adaptation law (4)")."""
+    base, _ = _fly_in_units(1.0, "mpc_no_l1")
+    for s in (1e-3, 1e3, 1e6):
+        u, _ = _fly_in_units(s, "mpc_no_l1")
+        assert np.max(np.abs(u - base)) <= 1e-9 * np.max(np.abs(base)), s
+    u1, rho1 = _fly_in_units(1.0, "l1_only", 500)
+    small, rho_small = _fly_in_units(1e-3, "l1_only", 500)
+    large, rho_large = _fly_in_units(1e3, "l1_only", 500)
+    assert np.max(np.abs(small - u1)) > 1e-4 * np.max(np.abs(u1))  # the law's own units, not round-off
+    assert np.max(np.abs(large - u1)) > 1e-2 * np.max(np.abs(u1))
+    assert np.max(np.abs(rho1[:2])) > 0.05 and abs(rho1[2]) > 0.1  # metres: both θ̂ and ξ̂ take a share
+    assert np.max(np.abs(rho_small[:2])) < 0.01 < abs(rho_small[2])  # small units: (almost) all of it in ξ̂
+    assert abs(rho_large[2]) < 0.01 < np.max(np.abs(rho_large[:2]))  # large units: in θ̂
