@@ -611,7 +611,8 @@ def _fly_in_units(s: float, kind: str, steps: int = 300) -> tuple[np.ndarray, np
 
 def test_the_mpc_is_unit_invariant_and_the_adaptation_law_4_is_not() -> None:
     """The same design in metres, millimetres, kilometres or micrometres: the MPC (without the ℓ1 layer) gives
-    the same commands to 1e-9, i.e. none of its tolerances and sets depends on the units. The ℓ1 layer does
+    the same commands to 1e-9: its sets and certificates scale with the design (only the derived tube margin κ
+    grows in small units, 4.2e-4 in km against 1.7e-6, inactive here). The ℓ1 layer does
     not, and cannot while it is the paper's (4): its normaliser 1 + xᵀx and its direction x_ext = [x; 1] weigh
     the states against the constant 1, so in small units the uncertainty goes into ξ̂ and in large units into
     θ̂ (docs/troubleshooting.md, "Units and the adaptation law (4)")."""
