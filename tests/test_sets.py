@@ -130,6 +130,10 @@ def test_certified_reduction_on_a_normal_system() -> None:
     # it contains the exact set (any RPI set contains the minimal one)
     D = np.random.default_rng(0).normal(size=(100, 2))
     assert np.all(red.support(D) >= exact.Z.support(D) - 1e-3)
+    for s in (1e-9, 1e9):  # the same reduction in other units (its acceptance relative to the set's scale)
+        tiny = reduce_rpi(A, W.scale(s), mrpi_outer(A, W.scale(s), epsilon=1e-6 * s).Z, max_generators=4)
+        assert tiny is not None and tiny.n_generators == red.n_generators
+        np.testing.assert_allclose(tiny.G, red.G * s, rtol=1e-9, atol=0)
 
 
 def test_reduced_mrpi_epsilon_bounds_the_inf_norm_hausdorff_distance() -> None:

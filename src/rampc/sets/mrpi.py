@@ -81,7 +81,7 @@ def reduce_rpi(A_K: Array, W: Zonotope, Z: Zonotope, max_generators: int) -> Zon
             continue
         lam = float(np.max(np.atleast_1d(W.support(H.F)) / gap)) * (1.0 + 1e-9)
         cand = Zm.scale(lam)
-        if certify(A_K, W, cand) < -1e-12:
+        if not certify(A_K, W, cand) >= -invariance_tolerance(cand):
             continue
         lo, hi = cand.interval_hull()
         size = float(np.sum(hi - lo))
