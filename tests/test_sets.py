@@ -209,3 +209,20 @@ def test_the_mrpi_set_and_its_facets_scale_with_the_units(scale: float) -> None:
         assert tiny.scale(s).to_hpolytope().F.shape == tiny.to_hpolytope().F.shape
     four = Zonotope(np.zeros(4), np.hstack([np.eye(4), np.ones((4, 1))]))
     assert four.scale(1e-14).to_hpolytope().F.shape == four.to_hpolytope().F.shape
+
+
+@pytest.mark.parametrize("scale", [1e-12, 1e-9, 1e-6, 1.0, 1e9])
+def test_polytope_lps_do_not_depend_on_the_units(scale: float) -> None:
+    """The LPs of an H-polytope run on offsets brought to order 1 (HiGHS's tolerances are absolute, 1e-7): on
+    c3a4663, x ≤ −1e-9 together with x ≥ 1e-9 was not empty, because x = 0 violates both by less than 1e-7."""
+    F = np.array([[1.0, 0.3], [-1.0, 0.2], [0.0, 1.0], [0.0, -1.0]])
+    assert HPolytope(F, np.array([-1.0, -1.0, 1.0, 1.0]) * scale).is_empty()
+    E = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    thin = HPolytope(E, np.array([-1.0, 1.0 + 1e-6, 1.0, 1.0]) * scale)  # −(1 + 1e-6) ≤ x/scale ≤ −1: a sliver
+    assert not thin.is_empty()
+    box = HPolytope.box([-scale, -2 * scale], [scale, 2 * scale])
+    assert box.support(np.array([1.0, 0.5])) == 2.0 * scale
+    np.testing.assert_allclose(HPolytope.box([-scale] * 2, [scale] * 2).interior_point(), [0.0, 0.0],
+                               atol=1e-9 * scale)
+    shifted = HPolytope.box([scale, 3 * scale], [2 * scale, 4 * scale])
+    np.testing.assert_allclose(shifted.interior_point(), [1.5 * scale, 3.5 * scale], rtol=1e-9)

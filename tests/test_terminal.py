@@ -527,3 +527,22 @@ def test_a_given_terminal_set_is_certified_for_this_design() -> None:
     assert certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, mpc.terminal) >= -1e-7
     with pytest.raises(ConfigurationError, match="TrackingSet"):
         certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, "not a set")
+
+
+@pytest.mark.parametrize("scale", [1e-8, 1e-3, 1e6])
+def test_the_invariant_set_for_tracking_does_not_depend_on_the_units(scale: float) -> None:
+    """The same design in other units gives the same set: the same rows and k*, offsets in proportion, a
+    certificate of 0. On c3a4663, in units of 1e-8 it kept 6 of the 68 rows (k* = 0) and was reported certified
+    with a margin of −7e-10 on offsets of ≈ 1e-8, a 7 % violation; in units of 1e-3 its certificate was −9.6e-8.
+    The LPs now run on data brought to order 1 (HiGHS's tolerances and the redundancy test's are absolute)."""
+    A, B, W, kw = _double_integrator()
+    _, _, Ws, kws = _double_integrator(scale)
+
+    def build(W, kw, s):
+        return TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set="tracking", tube_margin=0.0,
+                       mrpi_epsilon=1e-3 * s, **kw).terminal
+
+    ref, t = build(W, kw, 1.0), build(Ws, kws, scale)
+    assert t.G_x.shape == ref.G_x.shape and t.k_star == ref.k_star and t.certified
+    np.testing.assert_allclose(t.g, ref.g * scale, rtol=1e-12, atol=0)
+    assert t.certificate_margin >= -1e-12

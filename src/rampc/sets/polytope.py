@@ -6,6 +6,7 @@ H-polytope by any compact set with a support function are exact: ``{x : F x ≤ 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -98,10 +99,18 @@ class HPolytope(ReadOnlyRecord):
         m = np.isfinite(self.g)
         return self.F[m], self.g[m]
 
+    def _finite_scaled(self) -> tuple[Array, Array, float]:
+        """The finite rows with their offsets divided by σ, the power of two that brings the largest into
+        [0.5, 1): HiGHS's tolerances are absolute (1e-7), so an LP on offsets of 1e-9 took a point violating
+        them all for feasible. A point of the scaled set times σ is a point of this one (exactly)."""
+        F, g = self._finite()
+        sigma = lp_offset_scale(g)
+        return F, g / sigma, sigma
+
     def support(self, d: ArrayLike) -> Array | float:
         """``h(d) = max_{x∈P} dᵀx`` (+inf if unbounded in d); raises on an empty polytope."""
         D, single = _directions(d, self.dim)
-        F, g = self._finite()
+        F, g, sigma = self._finite_scaled()
         out = np.empty(D.shape[0])
         for i, di in enumerate(D):
             res = linprog(-di, A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
@@ -110,7 +119,7 @@ class HPolytope(ReadOnlyRecord):
             if res.status not in (0, 3):  # (e.g. a direction of 1e300: HiGHS cannot scale it)
                 raise SetComputationError(f"support function in direction {i}: the LP failed ({res.message}); "
                                           "scale the direction (h(λd) = λ h(d))")
-            out[i] = np.inf if res.status == 3 else -res.fun
+            out[i] = np.inf if res.status == 3 else -res.fun * sigma
         return float(out[0]) if single else out
 
     def unbounded_coordinates(self) -> NDArray[np.intp]:
@@ -131,6 +140,7 @@ class HPolytope(ReadOnlyRecord):
             x = np.linalg.lstsq(Fp[both], 0.5 * (lo[both] + up[both]), rcond=None)[0]
             if np.all(F @ x <= g):
                 return False
+        F, g, _sigma = self._finite_scaled()
         res = linprog(np.zeros(self.dim), A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
         return bool(res.status == 2)
 
@@ -198,7 +208,7 @@ class HPolytope(ReadOnlyRecord):
 
     def interior_point(self) -> Array:
         """Chebyshev centre (raises if empty or unbounded)."""
-        F, g = self._finite()
+        F, g, sigma = self._finite_scaled()
         nrm = np.linalg.norm(F, axis=1)
         c = np.zeros(self.dim + 1)
         c[-1] = -1.0
@@ -206,7 +216,7 @@ class HPolytope(ReadOnlyRecord):
                       method="highs")
         if res.status != 0:
             raise SetComputationError(f"no Chebyshev centre (HiGHS status {res.status}: {res.message})")
-        return np.asarray(res.x[:-1])
+        return np.asarray(res.x[:-1]) * sigma
 
     def vertices(self) -> Array:
         """Vertices of a bounded polytope (2-D / 3-D use; any dimension works for small cases)."""
@@ -265,6 +275,15 @@ class VPolytope(ReadOnlyRecord):
         """The facet description (scipy's convex hull; full-dimensional sets)."""
         hull = ConvexHull(self.V)
         return HPolytope(hull.equations[:, :-1], -hull.equations[:, -1])
+
+
+def lp_offset_scale(*offsets: ArrayLike) -> float:
+    """The power of two σ that brings the largest finite non-zero offset into [0.5, 1) (1.0 if there is none): an
+    LP on offsets divided by σ, its solution times σ, is the same LP on data of order 1 (exact in floating
+    point), where HiGHS's absolute tolerances (1e-7) mean what they say."""
+    v = np.concatenate([np.abs(np.asarray(o, dtype=float)).ravel() for o in offsets])
+    v = v[np.isfinite(v) & (v > 0)]
+    return math.ldexp(1.0, math.frexp(float(v.max()))[1]) if v.size else 1.0
 
 
 def paired_rows(F: Array, g: Array, tol: float = 1e-12) -> tuple[Array, Array, Array]:

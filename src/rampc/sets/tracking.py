@@ -30,7 +30,7 @@ from rampc._checked import checked
 from rampc._inputs import ReadOnlyRecord
 from rampc.errors import ConfigurationError, SetComputationError
 from rampc.linear.lti import Array, exact_key
-from rampc.sets.polytope import HPolytope
+from rampc.sets.polytope import HPolytope, lp_offset_scale
 
 
 @dataclass(frozen=True)
@@ -250,6 +250,11 @@ def tracking_invariant_set(
         raise ConfigurationError(f"the invariant set for tracking needs a bounded state set X (x[{int(loose[0])}] is "
                                  "unbounded); add bounds or use terminal_set='none'")
     Fs, Gs, hs = _mixed_rows(mixed, nx, nu)
+    # the LPs on data of order 1: HiGHS's tolerances and the redundancy test's are absolute, so a design in small
+    # units lost rows (in units of 1e-8: 6 rows instead of 68) and was "certified" with 7 % violations. x, u and
+    # θ scale alike by a power of two (exact); the set's offsets are scaled back at the end
+    sigma = lp_offset_scale(g, lo, hi, hs)
+    g, lo, hi, hs = g / sigma, lo / sigma, hi / sigma, hs / sigma
     FU = np.hstack([Fs, Gs])
     parts = []
     done: dict[tuple[bytes, ...], tuple] = {}  # blocks with the same data (a vehicle's x and y axes): once
@@ -289,7 +294,8 @@ def tracking_invariant_set(
         k_star = max(k_star, ks)
     Gx, Gt, gv = np.vstack(Gx_rows), np.vstack(Gt_rows), np.concatenate(g_rows)
     margin = _certify(A, B, K, Mx, Mu, Gx, Gt, gv, F, g, lo, hi, (Fs, Gs, hs))
-    return TrackingSet(Gx, Gt, gv, Mx, Mu, float(lam), k_star, margin >= -CERTIFICATE_TOL, margin)
+    return TrackingSet(Gx, Gt, gv * sigma, Mx, Mu, float(lam), k_star, margin >= -CERTIFICATE_TOL, margin)
+
 
 
 def _mixed_rows(mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None, nx: int, nu: int) -> tuple[Array, Array, Array]:
@@ -447,8 +453,11 @@ def certify_tracking_set(A: ArrayLike, B: ArrayLike, K: ArrayLike, X: HPolytope,
                                  f"{S.M_u.shape[0]} inputs, the model has {nx} and {nu} (X in R^{X.dim})")
     lo = np.asarray(u_lower, dtype=float).ravel()
     hi = np.asarray(u_upper, dtype=float).ravel()
-    return _certify(A, B, K, S.M_x, S.M_u, S.G_x, S.G_theta, S.g, X.F, X.g, lo, hi,
-                    _mixed_rows(mixed, nx, nu))
+    fin = np.isfinite(X.g)
+    Fs, Gs, hs = _mixed_rows(mixed, nx, nu)
+    sigma = lp_offset_scale(X.g[fin], lo, hi, hs)  # the LPs on data of order 1, as in tracking_invariant_set
+    return _certify(A, B, K, S.M_x, S.M_u, S.G_x, S.G_theta, S.g / sigma, X.F[fin], X.g[fin] / sigma, lo / sigma,
+                    hi / sigma, (Fs, Gs, hs / sigma))
 
 
 def cached_tracking_set(A: Array, B: Array, K: Array, X: HPolytope, u_lower: Array, u_upper: Array,
