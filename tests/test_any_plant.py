@@ -628,3 +628,19 @@ def test_the_mpc_is_unit_invariant_and_the_adaptation_law_4_is_not() -> None:
     assert np.max(np.abs(rho1[:2])) > 0.05 and abs(rho1[2]) > 0.1  # metres: both θ̂ and ξ̂ take a share
     assert np.max(np.abs(rho_small[:2])) < 0.01 < abs(rho_small[2])  # small units: (almost) all of it in ξ̂
     assert abs(rho_large[2]) < 0.01 < np.max(np.abs(rho_large[:2]))  # large units: in θ̂
+
+
+@pytest.mark.parametrize("scale", [1e-8, 1.0, 1e8])
+def test_the_recorders_state_check_is_relative_to_the_box(scale: float) -> None:
+    """The violation count's slack for rounding is 1e-9 of the box's own magnitude. An absolute 1e-9 missed a
+    state 5 % beyond a box in units of 1e-8 and counted the rounding of one in units of 1e8 as a violation."""
+    c = _units_design(scale, "mpc_no_l1")
+    lo, hi = np.array([-2.0, -2.0]) * scale, np.array([2.0, 2.0]) * scale
+    rec = Recorder(c, X_bounds=(lo, hi))
+    x = np.zeros(2)
+    c.reset(x, lambda t: np.zeros(1))
+    for nxt in (np.array([2.0, 0.0]), np.array([2.0 * (1 + 1e-12), 0.0]), np.array([2.1, 0.0]),
+                np.array([-2.0 * (1 + 1e-12), 0.0]), np.array([0.0, -2.1])):
+        rec.record(c.step(len(rec) * 0.02, x, lambda t: np.zeros(1)), x)
+        rec.record_plant(nxt * scale)
+    assert rec.result().state_violation.tolist() == [False, False, True, False, True]

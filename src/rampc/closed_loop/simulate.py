@@ -213,6 +213,12 @@ class Recorder:
                 raise ConfigurationError(f"Recorder/simulate: X_bounds need {controller.nx} entries each; got "
                                          f"{lo.size} and {hi.size}")
             X_bounds = (lo, hi)
+        # a state on its bound up to rounding is not a violation: 1e-9 of the coordinate's own magnitude (an
+        # absolute 1e-9 hid a 10 % violation of a box in units of 1e-8 and counted rounding of one in units of 1e8)
+        mag = np.zeros(controller.nx) if X_bounds is None else np.maximum(
+            np.where(np.isfinite(X_bounds[0]), np.abs(X_bounds[0]), 0.0),
+            np.where(np.isfinite(X_bounds[1]), np.abs(X_bounds[1]), 0.0))
+        self._x_slack = 1e-9 * mag
         keep = real_array(keep_plans_at_s, "keep_plans_at_s").ravel()
         if not np.isfinite(keep).all():
             raise ConfigurationError(f"keep_plans_at_s must be finite times [s]; got {keep.tolist()}")
@@ -280,7 +286,7 @@ class Recorder:
                 viol |= clr < 0
         if self.X_bounds is not None and x_true_next is not None:
             xt = np.asarray(x_true_next, dtype=float)
-            viol |= bool(np.any(xt > self.X_bounds[1] + 1e-9) or np.any(xt < self.X_bounds[0] - 1e-9))
+            viol |= bool(np.any(xt > self.X_bounds[1] + self._x_slack) or np.any(xt < self.X_bounds[0] - self._x_slack))
         self._rows["state_violation"][-1] = viol
 
     def result(self, meta: dict[str, Any] | None = None) -> SimulationResult:
