@@ -546,3 +546,19 @@ def test_the_invariant_set_for_tracking_does_not_depend_on_the_units(scale: floa
     assert t.G_x.shape == ref.G_x.shape and t.k_star == ref.k_star and t.certified
     np.testing.assert_allclose(t.g, ref.g * scale, rtol=1e-12, atol=0)
     assert t.certificate_margin >= -1e-12
+
+
+def test_an_ancillary_gain_that_does_not_stabilise_the_model_is_refused() -> None:
+    """A K with A + B K not Schur was accepted by the nominal MPC and by the tube with Z given alone: their
+    'ancillary' fallback u = u_ref + K (x − r), repeated, lets the error grow without bound (spectral radius 1.165)."""
+    from rampc import NominalMPC
+
+    A, B, W, kw = _double_integrator()
+    bad = np.array([[1.0, 1.0]])  # spectral radius of A + B K: 1.165
+    for build in (lambda: NominalMPC(A, B, np.eye(2), np.eye(1), 10, K=bad, **kw),
+                  lambda: TubeMPC(A, B, np.eye(2), np.eye(1), 10, Z=Zonotope.box([0.1, 0.1]), K=bad, **kw),
+                  lambda: TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, K=bad, **kw)):
+        with pytest.raises(DesignConditionError, match=r"spectral radius .*1\.165"):
+            build()
+    good = -dlqr(A, B, np.eye(2), np.eye(1))[0]
+    assert NominalMPC(A, B, np.eye(2), np.eye(1), 10, K=good, **kw).K is not None

@@ -38,7 +38,7 @@ from rampc.errors import (
     NonFiniteInputError,
     SolveStatus,
 )
-from rampc.linear.lti import Array, as_matrix, dlqr
+from rampc.linear.lti import Array, as_matrix, dlqr, spectral_radius
 from rampc.mpc.qp import (
     _OPTIMAL_MESSAGES,
     _PATHS,
@@ -505,6 +505,13 @@ class LinearMPC:
             K_lqr, P_dare = dlqr(self.A, self.B, self.Q, self.R)
         self.P = P_dare if want_dare else as_matrix("P", P, (nx, nx))
         self.K = -K_lqr if K is None else as_matrix("K", K, (nu, nx))
+        if K is not None:  # the ancillary feedback (tube, fallbacks, terminal set) must stabilise the model
+            rho_k = spectral_radius(self.A + self.B @ self.K)
+            if not rho_k < 1.0:
+                raise DesignConditionError(
+                    f"the ancillary gain K does not stabilise the model: the spectral radius of A + B K is "
+                    f"{rho_k:.6g} ≥ 1, so the tube cannot hold the error and the 'ancillary' fallback "
+                    "u = u_ref + K (x − r) diverges. Use a stabilising K (None: the LQR gain of (A, B, Q, R))")
         self.on_failure: FailurePolicy = on_failure
         self.Z = Z
         if self.tube and Z is None:
