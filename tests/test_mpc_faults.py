@@ -767,3 +767,28 @@ def test_a_controller_reset_after_a_long_run_with_failures_equals_a_fresh_one() 
         assert (a.gamma is None) == (b.gamma is None)
         if a.gamma is not None:
             np.testing.assert_array_equal(a.gamma.residual, b.gamma.residual, err_msg=f"step {k}")
+
+
+@pytest.mark.parametrize("cls", [NominalMPC, TubeMPC])
+def test_cost_weights_must_be_symmetric_and_semidefinite(cls) -> None:
+    """An indefinite terminal weight P (or offset weight T) was accepted, and the plan then rewarded x_N along
+    P's negative direction; an asymmetric Q or P reached scipy's Riccati solver ("Matrix q should be
+    symmetric/hermitian", as a DesignConditionError). Each is now a ConfigurationError that names the weight and
+    the number; a symmetric positive (semi)definite weight is accepted as before."""
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    kw = dict(state_constraints=HPolytope.box([-1, -1], [1, 1]), input_lower=[-2], input_upper=[2])
+    if cls is TubeMPC:
+        kw["W"] = Zonotope.box([0.01, 0.05])
+    bad = [({"Q": np.array([[1.0, 2.0], [0.0, 1.0]])}, r"Q must be symmetric; \|Q − Qᵀ\| reaches 2"),
+           ({"Q": -np.eye(2)}, "Q must be positive semidefinite; its smallest eigenvalue is -1"),
+           ({"R": np.zeros((1, 1))}, "R must be positive definite; its smallest eigenvalue is 0"),
+           ({"P": np.diag([1.0, -1.0])}, "P must be positive semidefinite; its smallest eigenvalue is -1"),
+           ({"P": np.array([[1.0, 0.5], [0.0, 1.0]])}, "P must be symmetric"),
+           ({"offset_weight": -np.eye(2)}, "offset_weight must be positive semidefinite")]
+    for over, msg in bad:
+        args = {"Q": np.eye(2), "R": np.eye(1), **over}
+        Q, R = args.pop("Q"), args.pop("R")
+        with pytest.raises(ConfigurationError, match=msg):
+            cls(A, B, Q, R, 10, **kw, **args)
+    ok = cls(A, B, np.diag([1.0, 0.0]), np.eye(1), 10, P=np.diag([2.0, 1.0]), offset_weight=np.eye(2), **kw)
+    assert ok.solve(np.array([0.5, 0.0]), np.zeros((11, 2))).ok

@@ -365,6 +365,22 @@ def _bound_vector(name: str, v: ArrayLike | None, n: int, default: float) -> Arr
     return out
 
 
+def _check_weight(name: str, M: Array, definite: bool = False) -> None:
+    """A weight of the cost: symmetric (to 1e-12 of its largest entry) and positive semidefinite, or definite.
+    An asymmetric one reached the Riccati solver's own error, and an indefinite P or offset weight was
+    accepted: the terminal cost then rewarded moving away from the reference along its negative direction."""
+    scale = float(np.max(np.abs(M), initial=0.0))
+    asym = float(np.max(np.abs(M - M.T), initial=0.0))
+    if asym > 1e-12 * scale:
+        raise ConfigurationError(f"{name} must be symmetric; |{name} − {name}ᵀ| reaches {asym:.3g} (largest entry "
+                                 f"{scale:.3g}); pass ({name} + {name}ᵀ)/2 if that is the weight meant")
+    low = float(np.min(np.linalg.eigvalsh(M), initial=np.inf))
+    if definite and not low > 0:
+        raise ConfigurationError(f"{name} must be positive definite; its smallest eigenvalue is {low:.3g}")
+    if not definite and not low >= -1e-12 * scale:
+        raise ConfigurationError(f"{name} must be positive semidefinite; its smallest eigenvalue is {low:.3g}")
+
+
 @guarded_copies
 class LinearMPC:
     """Shared machinery of :class:`~rampc.mpc.TubeMPC` and :class:`~rampc.mpc.NominalMPC`.
@@ -474,10 +490,8 @@ class LinearMPC:
         self.R = as_matrix("R", R, (nu, nu))
         horizon = integer(horizon, "horizon", minimum=1)
         _check_size(horizon, nx, nu)
-        if np.min(np.linalg.eigvalsh(0.5 * (self.R + self.R.T))) <= 0:
-            raise ConfigurationError("R must be positive definite")
-        if np.min(np.linalg.eigvalsh(0.5 * (self.Q + self.Q.T))) < -1e-12:
-            raise ConfigurationError("Q must be positive semidefinite")
+        _check_weight("R", self.R, definite=True)
+        _check_weight("Q", self.Q)
         on_failure = option(on_failure, "on_failure", ("raise", "hold", "ancillary", "recover"))  # type: ignore[assignment]
         rho = real_number(recovery_penalty, "recovery_penalty")
         if not 0 < rho <= VALUE_LIMIT:
@@ -504,6 +518,8 @@ class LinearMPC:
         if want_dare or K is None:  # one DARE serves the terminal weight and the default ancillary gain
             K_lqr, P_dare = dlqr(self.A, self.B, self.Q, self.R)
         self.P = P_dare if want_dare else as_matrix("P", P, (nx, nx))
+        if not want_dare:
+            _check_weight("P", self.P)
         self.K = -K_lqr if K is None else as_matrix("K", K, (nu, nx))
         if K is not None:  # the ancillary feedback (tube, fallbacks, terminal set) must stabilise the model
             rho_k = spectral_radius(self.A + self.B @ self.K)
@@ -620,6 +636,8 @@ class LinearMPC:
         nth = self.terminal.n_theta if self.terminal is not None else 0
         self.n_theta = nth
         self.T_offset = (self.P if offset_weight is None else as_matrix("offset_weight", offset_weight, (nx, nx)))
+        if offset_weight is not None:
+            _check_weight("offset_weight", self.T_offset)
 
         # ---- condensed QP structure (built once)
         Phi, Gam = _stack_prediction(self.A, self.B, N)

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 from rampc._blas import one_blas_thread
 from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.linear.lti import Array, as_matrix, dlqr, exact_key
-from rampc.mpc.core import LinearMPC, _bound_vector, require_set_type
+from rampc.mpc.core import LinearMPC, _bound_vector, _check_weight, require_set_type
 from rampc.mpc.qp import PRIMAL_TOL
 from rampc.sets.mrpi import MRPIResult, certify, invariance_tolerance, mrpi_outer, support_by_pattern
 from rampc.sets.polytope import HPolytope
@@ -319,7 +319,10 @@ class TubeMPC(LinearMPC):
         A2 = as_matrix("A", A)
         B2 = as_matrix("B", B, (A2.shape[0], None))
         if K is None:
-            K_lqr, P_dare = dlqr(A2, B2, as_matrix("Q", Q), as_matrix("R", R))
+            Q2, R2 = as_matrix("Q", Q, (A2.shape[0], A2.shape[0])), as_matrix("R", R, (B2.shape[1], B2.shape[1]))
+            _check_weight("R", R2, definite=True)  # (before the Riccati solver sees them)
+            _check_weight("Q", Q2)
+            K_lqr, P_dare = dlqr(A2, B2, Q2, R2)
             Kmat = -K_lqr
             P_arg = kwargs.get("P", "dare")
             if isinstance(P_arg, str) and P_arg == "dare":
