@@ -140,8 +140,8 @@ class HPolytope(ReadOnlyRecord):
             x = np.linalg.lstsq(Fp[both], 0.5 * (lo[both] + up[both]), rcond=None)[0]
             if np.all(F @ x <= g):
                 return False
-        F, g, _sigma = self._finite_scaled()
-        res = linprog(np.zeros(self.dim), A_ub=F, b_ub=g, bounds=[(None, None)] * self.dim, method="highs")
+        res = linprog(np.zeros(self.dim), A_ub=F, b_ub=g / lp_offset_scale(g), bounds=[(None, None)] * self.dim,
+                      method="highs")  # (on offsets of order 1: _finite_scaled)
         return bool(res.status == 2)
 
     def contains_point(self, x: ArrayLike, tol: float = 1e-9) -> bool:

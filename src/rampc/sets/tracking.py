@@ -250,11 +250,7 @@ def tracking_invariant_set(
         raise ConfigurationError(f"the invariant set for tracking needs a bounded state set X (x[{int(loose[0])}] is "
                                  "unbounded); add bounds or use terminal_set='none'")
     Fs, Gs, hs = _mixed_rows(mixed, nx, nu)
-    # the LPs on data of order 1: HiGHS's tolerances and the redundancy test's are absolute, so a design in small
-    # units lost rows (in units of 1e-8: 6 rows instead of 68) and was "certified" with 7 % violations. x, u and
-    # θ scale alike by a power of two (exact); the set's offsets are scaled back at the end
-    sigma = lp_offset_scale(g, lo, hi, hs)
-    g, lo, hi, hs = g / sigma, lo / sigma, hi / sigma, hs / sigma
+    sigma, g, lo, hi, hs = _order_one(g, lo, hi, hs)  # (the set's offsets are scaled back at the end)
     FU = np.hstack([Fs, Gs])
     parts = []
     done: dict[tuple[bytes, ...], tuple] = {}  # blocks with the same data (a vehicle's x and y axes): once
@@ -296,6 +292,14 @@ def tracking_invariant_set(
     margin = _certify(A, B, K, Mx, Mu, Gx, Gt, gv, F, g, lo, hi, (Fs, Gs, hs))
     return TrackingSet(Gx, Gt, gv * sigma, Mx, Mu, float(lam), k_star, margin >= -CERTIFICATE_TOL, margin)
 
+
+def _order_one(g: Array, lo: Array, hi: Array, hs: Array) -> tuple[float, Array, Array, Array, Array]:
+    """The LPs' offsets on data of order 1: σ (:func:`~rampc.sets.polytope.lp_offset_scale`) and the state, input
+    and mixed rows' offsets divided by it. HiGHS's tolerances and the redundancy test's are absolute, so a design
+    in small units lost rows (in units of 1e-8: 6 rows instead of 68) and was "certified" with 7 % violations;
+    x, u and θ scale alike by a power of two (exact)."""
+    sigma = lp_offset_scale(g, lo, hi, hs)
+    return sigma, g / sigma, lo / sigma, hi / sigma, hs / sigma
 
 
 def _mixed_rows(mixed: tuple[ArrayLike, ArrayLike, ArrayLike] | None, nx: int, nu: int) -> tuple[Array, Array, Array]:
@@ -455,9 +459,8 @@ def certify_tracking_set(A: ArrayLike, B: ArrayLike, K: ArrayLike, X: HPolytope,
     hi = np.asarray(u_upper, dtype=float).ravel()
     fin = np.isfinite(X.g)
     Fs, Gs, hs = _mixed_rows(mixed, nx, nu)
-    sigma = lp_offset_scale(X.g[fin], lo, hi, hs)  # the LPs on data of order 1, as in tracking_invariant_set
-    return _certify(A, B, K, S.M_x, S.M_u, S.G_x, S.G_theta, S.g / sigma, X.F[fin], X.g[fin] / sigma, lo / sigma,
-                    hi / sigma, (Fs, Gs, hs / sigma))
+    sigma, g, lo, hi, hs = _order_one(X.g[fin], lo, hi, hs)  # as in tracking_invariant_set
+    return _certify(A, B, K, S.M_x, S.M_u, S.G_x, S.G_theta, S.g / sigma, X.F[fin], g, lo, hi, (Fs, Gs, hs))
 
 
 def cached_tracking_set(A: Array, B: Array, K: Array, X: HPolytope, u_lower: Array, u_upper: Array,
