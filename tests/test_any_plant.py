@@ -633,14 +633,15 @@ def test_the_mpc_is_unit_invariant_and_the_adaptation_law_4_is_not() -> None:
 @pytest.mark.parametrize("scale", [1e-8, 1.0, 1e8])
 def test_the_recorders_state_check_is_relative_to_the_box(scale: float) -> None:
     """The violation count's slack for rounding is 1e-9 of the box's own magnitude. An absolute 1e-9 missed a
-    state 5 % beyond a box in units of 1e-8 and counted the rounding of one in units of 1e8 as a violation."""
+    state 3 % beyond a box of ±2e-8 and counted the rounding of one of ±2e8 as a violation (both fail on
+    c3a4663)."""
     c = _units_design(scale, "mpc_no_l1")
     lo, hi = np.array([-2.0, -2.0]) * scale, np.array([2.0, 2.0]) * scale
     rec = Recorder(c, X_bounds=(lo, hi))
     x = np.zeros(2)
     c.reset(x, lambda t: np.zeros(1))
-    for nxt in (np.array([2.0, 0.0]), np.array([2.0 * (1 + 1e-12), 0.0]), np.array([2.1, 0.0]),
-                np.array([-2.0 * (1 + 1e-12), 0.0]), np.array([0.0, -2.1])):
+    for nxt in (np.array([2.0, 0.0]), np.array([2.0 * (1 + 1e-12), 0.0]), np.array([2.06, 0.0]),
+                np.array([-2.0 * (1 + 1e-12), 0.0]), np.array([0.0, -2.06])):
         rec.record(c.step(len(rec) * 0.02, x, lambda t: np.zeros(1)), x)
         rec.record_plant(nxt * scale)
     assert rec.result().state_violation.tolist() == [False, False, True, False, True]

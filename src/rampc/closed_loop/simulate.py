@@ -214,7 +214,7 @@ class Recorder:
                                          f"{lo.size} and {hi.size}")
             X_bounds = (lo, hi)
         # a state on its bound up to rounding is not a violation: 1e-9 of the coordinate's own magnitude (an
-        # absolute 1e-9 hid a 10 % violation of a box in units of 1e-8 and counted rounding of one in units of 1e8)
+        # absolute 1e-9 hid a 3 % violation of a box of ±2e-8 and counted rounding of one of ±2e8 as a violation)
         mag = np.zeros(controller.nx) if X_bounds is None else np.maximum(
             np.where(np.isfinite(X_bounds[0]), np.abs(X_bounds[0]), 0.0),
             np.where(np.isfinite(X_bounds[1]), np.abs(X_bounds[1]), 0.0))
