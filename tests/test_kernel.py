@@ -351,6 +351,20 @@ def test_verify_uses_the_kernels_check_and_adds_stationarity() -> None:
     full, _ = qp.verify(zb, act, side, lam, f_of(), bl, bu)
     assert not early.ok and not full.ok and early.primal == full.primal > qp.primal_tol
     assert np.isnan(early.dual) and np.isfinite(full.dual) and full.stationarity > 1e-6
+    # the primal check alone: with no multipliers the dual and complementarity residuals are 0, and the point is
+    # refused for its rows all the same (complete=True is how DAQP's answers are verified)
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    alone, _ = qp.verify(zb, none_i, none_i, none_f, None, bl, bu)
+    assert alone.dual == 0.0 and alone.complementarity == 0.0 and alone.primal > qp.primal_tol and not alone.ok
+    # complementarity alone: the optimum with one more multiplier, of the right sign, on a row that is not tight
+    slack = np.minimum(az - bl, bu - az)
+    loose_row = int(np.flatnonzero((slack > 1e-3) & np.isfinite(slack) & ~np.isin(np.arange(qp.m), act))[0])
+    side_l = 1 if bu[loose_row] - az[loose_row] <= az[loose_row] - bl[loose_row] else -1
+    act_c, side_c = np.r_[act, loose_row], np.r_[side, side_l]
+    lam_c = np.r_[lam, 1e-3 * side_l]
+    comp, _ = qp.verify(z, act_c, side_c, lam_c, None, bl, bu)
+    assert comp.primal <= qp.primal_tol and comp.dual == 0.0 and comp.complementarity > qp.primal_tol
+    assert not comp.ok
     # a wrong-sign multiplier fails the dual check at the optimum
     bad, _ = qp.verify(z, act, side, -np.abs(lam) * side - 1.0 * side, None, bl, bu)
     assert bad.primal <= qp.primal_tol and bad.dual > qp.dual_tol and not bad.ok

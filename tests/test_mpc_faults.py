@@ -115,6 +115,22 @@ def test_validate_tube_seed1_run2012_step127_is_optimal() -> None:
     np.testing.assert_allclose(sol.x0, x0_ref, atol=1e-6)
 
 
+@pytest.mark.parametrize("rounds", [0, 1, 3])
+def test_a_screening_that_does_not_settle_falls_back_to_all_rows(rounds: int) -> None:
+    """A chain of rows (z_0 ≤ 1, z_{i+1} − z_i ≤ 1) from z_u = 100: each screened solve violates exactly the next
+    row, so a screening that only grew by violated rows would need one attempt per row (30) and run out of
+    attempts. After ``screening_rounds`` screened attempts every row is used: optimal, on the full problem."""
+    n = 30
+    A = np.zeros((n, n))
+    A[0, 0] = 1.0
+    for i in range(1, n):
+        A[i, i - 1], A[i, i] = -1.0, 1.0
+    qp = VerifiedQP(np.eye(n), A, 0, screening_capacity=1, screening_rounds=rounds, active_set_updates=0)
+    res = qp.solve(np.full(n, -100.0), np.full(n, -np.inf), np.ones(n))
+    assert res.status is SolveStatus.OPTIMAL and res.kkt.ok and res.path == "full"
+    np.testing.assert_allclose(res.z, np.arange(1.0, n + 1.0), atol=1e-9)  # z_i = i + 1: every row active
+
+
 @pytest.mark.slow
 def test_validate_tube_2500_runs_seed1_exits_0(capsys) -> None:
     from rampc.cli.main import main
