@@ -473,6 +473,38 @@ def test_a_given_z_is_certified_against_w_and_refused_when_not_invariant() -> No
     assert worst <= 1.0 and flown == 200
 
 
+@pytest.mark.parametrize("terminal", ["none", "tracking"])
+def test_a_given_z_with_w_is_enlarged_like_the_computed_one(terminal: str) -> None:
+    """The tube margin κ absorbs the plans' verification tolerance; its argument needs only Z's invariance, so a
+    certified Z given with W gets it too. Until now such a Z was used with κ = 0 (the computed one with the
+    derived κ), so handing a design its own mRPI set changed the design. Now the two are the same: κ and its
+    basis, the tube, the tightening and the plans. Without W, ``"auto"`` leaves Z as given and a number is
+    applied as given."""
+    A, B, W, kw = _double_integrator()
+    kw = dict(kw, terminal_set=terminal)
+    computed = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, **kw)
+    given = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=computed.mrpi.Z, K=computed.K, **kw)
+    assert computed.tube_margin_basis.source == "derived" and computed.tube_margin > 0
+    assert given.tube_margin_basis == computed.tube_margin_basis
+    np.testing.assert_array_equal(given.Z.G, computed.Z.G)
+    np.testing.assert_array_equal(given.Z.c, computed.Z.c)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = rng.uniform(-0.6, 0.6, 2)
+        ref = np.tile(rng.uniform(-0.8, 0.8, 2), (11, 1))
+        a, b = computed.solve(x, ref), given.solve(x, ref)
+        assert a.ok and b.ok
+        np.testing.assert_array_equal(a.u, b.u)
+    fixed = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=computed.mrpi.Z, K=computed.K, tube_margin=1e-4, **kw)
+    assert fixed.tube_margin_basis.source == "given"
+    np.testing.assert_array_equal(fixed.Z.G, computed.mrpi.Z.G * (1 + 1e-4))
+    alone = TubeMPC(A, B, np.eye(2), np.eye(1), 10, Z=computed.mrpi.Z, K=computed.K, **kw)
+    assert alone.tube_margin == 0.0 and alone.Z is computed.mrpi.Z and alone.tube_margin_basis.source == "none"
+    alone_k = TubeMPC(A, B, np.eye(2), np.eye(1), 10, Z=computed.mrpi.Z, K=computed.K, tube_margin=1e-4, **kw)
+    np.testing.assert_array_equal(alone_k.Z.G, computed.mrpi.Z.G * (1 + 1e-4))
+    assert alone_k.tube_margin_basis.source == "given"
+
+
 @pytest.mark.parametrize("scale", [1e-8, 1e6])
 def test_the_invariance_tolerance_follows_the_sets_scale(scale: float) -> None:
     """The certificate's tolerance is relative to Z's facet offsets: the same design in units of 10⁻⁸ or

@@ -51,7 +51,7 @@ class TubeMarginBasis:
     source : str
         ``"given"`` (a number was passed), ``"derived"`` (``"auto"``: ``max(floor, safety · required)``),
         ``"floor"`` (``"auto"`` where the argument does not apply: X or U unbounded, or W flat in a direction
-        that matters; κ = 1e-6, the floor) or ``"none"`` (a Z given directly: κ = 0).
+        that matters; κ = 1e-6, the floor) or ``"none"`` (``"auto"`` with a Z given without W: κ = 0).
     plan_bound : float
         ẑ, a bound on ``‖z‖∞`` of every plan (inputs in U, ``x_0`` in X, the artificial steady state's θ by
         ``‖(x_s, u_s)‖₂``); inf when X or U is unbounded; NaN when not computed.
@@ -273,8 +273,10 @@ class TubeMPC(LinearMPC):
         (:func:`derive_tube_margin`: the largest plan the constraints allow, Z's shape and W), at least 1e-6;
         a number in [0, 0.1]: that κ. It costs κ·max_i h_Z(±e_i) of tightening (≈ 3e-7 of the quadrotor's 0.1 m
         tube) and is included in ``epsilon_achieved`` reported by :attr:`tube_epsilon`; the attribute
-        ``tube_margin_basis`` (a :class:`TubeMarginBasis`) says how it was chosen. 0: Z as computed. Not
-        applied to a Z given directly.
+        ``tube_margin_basis`` (a :class:`TubeMarginBasis`) says how it was chosen. 0: Z as computed. A Z given
+        with W is enlarged the same way once its certificate passed (the argument needs only its invariance);
+        a Z given without W is used as given with ``"auto"`` (nothing to derive κ from) and enlarged by a
+        number.
     terminal_set : str or TrackingSet, default "auto"
         See above.
 
@@ -359,23 +361,27 @@ class TubeMPC(LinearMPC):
                     f"the tube's invariant set Z failed its certificate: A_K Z ⊕ W ⊄ Z by "
                     f"{-self.mrpi.certificate_margin:.3g} on its worst facet (tolerance "
                     f"{invariance_tolerance(self.mrpi.Z):.3g}); try another K or mrpi_epsilon")
-            if isinstance(margin, str):
-                basis = derive_tube_margin(A2, B2, Kmat, W, self.mrpi.Z, kwargs.get("state_constraints"),
-                                           kwargs.get("input_lower"), kwargs.get("input_upper"))
-            else:
-                basis = TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)")
-            Z = self.mrpi.Z.scale(1.0 + basis.kappa) if basis.kappa else self.mrpi.Z
+            Z = self.mrpi.Z
+        elif W is not None:  # the guarantee rests on A_K Z ⊕ W ⊆ Z: checked, never assumed
+            z_margin = certify(A2 + B2 @ Kmat, W, Z)
+            tol = invariance_tolerance(Z)
+            if not z_margin >= -tol:
+                raise DesignConditionError(
+                    f"the given Z is not robustly invariant for A + B K and W: A_K Z ⊕ W ⊄ Z by {-z_margin:.3g} "
+                    f"on its worst facet (tolerance {tol:.3g}), so the real state can leave the tube and X. "
+                    "Pass W alone (Z is then the certified ε-outer mRPI set), enlarge Z, or check K and W")
+            self.z_certificate_margin = float(z_margin)
+        if W is None:  # nothing to derive κ from: a number is applied as given, "auto" leaves Z as it is
+            basis = (TubeMarginBasis(0.0, "none", nan, nan, nan, "κ = 0: Z given without W")
+                     if isinstance(margin, str) else
+                     TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)"))
+        elif isinstance(margin, str):  # Z computed, or given and certified: the same argument holds for both
+            basis = derive_tube_margin(A2, B2, Kmat, W, Z, kwargs.get("state_constraints"),
+                                       kwargs.get("input_lower"), kwargs.get("input_upper"))
         else:
-            basis = TubeMarginBasis(0.0, "none", nan, nan, nan, "κ = 0: Z given directly")
-            if W is not None:  # the guarantee rests on A_K Z ⊕ W ⊆ Z: checked, never assumed
-                z_margin = certify(A2 + B2 @ Kmat, W, Z)
-                tol = invariance_tolerance(Z)
-                if not z_margin >= -tol:
-                    raise DesignConditionError(
-                        f"the given Z is not robustly invariant for A + B K and W: A_K Z ⊕ W ⊄ Z by {-z_margin:.3g} "
-                        f"on its worst facet (tolerance {tol:.3g}), so the real state can leave the tube and X. "
-                        "Pass W alone (Z is then the certified ε-outer mRPI set), enlarge Z, or check K and W")
-                self.z_certificate_margin = float(z_margin)
+            basis = TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)")
+        if basis.kappa:
+            Z = Z.scale(1.0 + basis.kappa)
         self.tube_margin: float = basis.kappa
         self.tube_margin_basis = basis
         self.W = W
