@@ -370,6 +370,26 @@ def test_verify_uses_the_kernels_check_and_adds_stationarity() -> None:
     assert bad.primal <= qp.primal_tol and bad.dual > qp.dual_tol and not bad.ok
 
 
+def test_verify_refuses_a_feasible_point_for_stationarity_alone() -> None:
+    """min ½‖z‖² − 0.5·Σz on the box |z_i| ≤ 1: the optimum 0.5·1 is interior (no multipliers). A feasible point
+    beside it, with no multipliers, passes the primal, dual and complementarity checks and must be refused for
+    stationarity; without f (a z built from its multipliers) stationarity is not checked, by contract."""
+    from rampc.mpc.qp import VerifiedQP
+
+    qp = VerifiedQP(np.eye(3), np.eye(3), 0)
+    f, bl, bu = np.full(3, -0.5), -np.ones(3), np.ones(3)
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    opt, _ = qp.verify(np.full(3, 0.5), none_i, none_i, none_f, f, bl, bu)
+    assert opt.ok and opt.stationarity == 0.0
+    off, _ = qp.verify(np.full(3, 0.6), none_i, none_i, none_f, f, bl, bu)
+    assert off.primal == 0.0 and off.dual == 0.0 and off.complementarity == 0.0
+    assert off.stationarity == pytest.approx(0.1 / 2.1) and not off.ok
+    assert qp.verify(np.full(3, 0.6), none_i, none_i, none_f, None, bl, bu)[0].ok
+    res = qp.solve(f, bl, bu)
+    assert res.status.ok and res.kkt.ok
+    np.testing.assert_allclose(res.z, 0.5, atol=1e-12)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_staged_rows_equal_the_rows_written_out_in_z(seed: int) -> None:
     """StagedRows through the recursion = the same rows written out in z (random, also unstable, systems; x_0 in
