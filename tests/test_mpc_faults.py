@@ -131,6 +131,29 @@ def test_a_screening_that_does_not_settle_falls_back_to_all_rows(rounds: int) ->
     np.testing.assert_allclose(res.z, np.arange(1.0, n + 1.0), atol=1e-9)  # z_i = i + 1: every row active
 
 
+@pytest.mark.parametrize(("excess", "expected"), [(0.0, "feasible"), (2e-12, "feasible"), (1e-8, "undecided"),
+                                                  (1e-6, "infeasible")])
+def test_a_daqp_failure_is_reported_infeasible_only_when_the_phase1_lp_proves_it(excess: float,
+                                                                                  expected: str) -> None:
+    """DAQP made to fail on every call (its iteration limit): the phase-1 LP decides. Rows z_0 ≤ 1, z_1 ≤ 1,
+    z_0 + z_1 ≥ 2 + excess; the verification's tolerance is 2e-10 here. Excess 0: feasible. 2e-12: the true τ* ≈
+    5.9e-13 is within the tolerance; HiGHS (feasibility tolerance 1e-7) reports τ* = 0 and its point meets every
+    row to within 2e-12, so the problem is reported feasible. 1e-8: HiGHS again reports 0, but its point violates a
+    row by 1e-8 > tolerance: undecided, and said so. 1e-6: τ* > tolerance proves infeasibility. A failure on a
+    problem the LP does not prove infeasible keeps DAQP's own status, never INFEASIBLE."""
+    qp = VerifiedQP(np.eye(2), np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]), 0, active_set_updates=0)
+    fail = (SolveStatus.ITERATION_LIMIT, -4, np.full(2, np.nan), np.zeros(0), 1, 0.0)
+    qp._daqp_solve = lambda *a, **k: fail  # an instance attribute: this object only
+    res = qp.solve(np.zeros(2), np.array([-np.inf, -np.inf, 2.0 + excess]), np.array([1.0, 1.0, np.inf]))
+    assert not res.status.ok
+    if expected == "infeasible":
+        assert res.status is SolveStatus.INFEASIBLE and "phase-1 LP" in res.message
+    elif expected == "feasible":
+        assert res.status is SolveStatus.ITERATION_LIMIT and res.feasible is True, res.message
+    else:
+        assert res.status is SolveStatus.ITERATION_LIMIT and not res.feasible and "undecided" in res.message
+
+
 @pytest.mark.slow
 def test_validate_tube_2500_runs_seed1_exits_0(capsys) -> None:
     from rampc.cli.main import main
