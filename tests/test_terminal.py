@@ -594,3 +594,8 @@ def test_an_ancillary_gain_that_does_not_stabilise_the_model_is_refused() -> Non
             build()
     good = -dlqr(A, B, np.eye(2), np.eye(1))[0]
     assert NominalMPC(A, B, np.eye(2), np.eye(1), 10, K=good, **kw).K is not None
+    # at the boundary: K = 0 leaves the double integrator's spectral radius at exactly 1 (errors never decay):
+    # refused; a weak gain just inside (0.999) is accepted
+    with pytest.raises(DesignConditionError, match=r"spectral radius of A \+ B K is 1 ≥ 1"):
+        NominalMPC(A, B, np.eye(2), np.eye(1), 10, K=np.zeros((1, 2)), **kw)
+    assert NominalMPC(A, B, np.eye(2), np.eye(1), 10, K=np.array([[-1e-4, -0.02]]), **kw).K is not None
