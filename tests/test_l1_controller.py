@@ -36,8 +36,9 @@ def test_non_finite_measurement_raises_and_changes_nothing() -> None:
     for bad in ([np.nan, 0.0], [0.0, np.inf]):
         with pytest.raises(NonFiniteInputError, match="not finite"):
             ctrl.step(bad, 0.5)
-    with pytest.raises(NonFiniteInputError):
-        ctrl.step([0.0, 0.0], float("nan"))
+    for r in (float("nan"), float("inf"), -2e300):  # named as the reference (not as an overflow of the update)
+        with pytest.raises(NonFiniteInputError, match=r"reference r\[0\] = .* (is not finite|numeric domain)"):
+            ctrl.step([0.0, 0.0], r)
     after = (ctrl.rho_hat, ctrl.x_hat, ctrl.u_l1, ctrl.k)
     np.testing.assert_array_equal(before[0], after[0])
     np.testing.assert_array_equal(before[1], after[1])

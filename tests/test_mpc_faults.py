@@ -823,7 +823,9 @@ def test_cost_weights_must_be_symmetric_and_semidefinite(cls) -> None:
            ({"R": np.zeros((1, 1))}, "R must be positive definite; its smallest eigenvalue is 0"),
            ({"P": np.diag([1.0, -1.0])}, "P must be positive semidefinite; its smallest eigenvalue is -1"),
            ({"P": np.array([[1.0, 0.5], [0.0, 1.0]])}, "P must be symmetric"),
-           ({"offset_weight": -np.eye(2)}, "offset_weight must be positive semidefinite")]
+           ({"offset_weight": -np.eye(2)}, "offset_weight must be positive semidefinite"),
+           # at the boundary: −1e-6 of the largest entry is indefinite, not rounding (the tolerance is 1e-12)
+           ({"P": np.diag([1.0, -1e-6])}, "P must be positive semidefinite; its smallest eigenvalue is -1e-06")]
     for over, msg in bad:
         args = {"Q": np.eye(2), "R": np.eye(1), **over}
         Q, R = args.pop("Q"), args.pop("R")
@@ -831,3 +833,5 @@ def test_cost_weights_must_be_symmetric_and_semidefinite(cls) -> None:
             cls(A, B, Q, R, 10, **kw, **args)
     ok = cls(A, B, np.diag([1.0, 0.0]), np.eye(1), 10, P=np.diag([2.0, 1.0]), offset_weight=np.eye(2), **kw)
     assert ok.solve(np.array([0.5, 0.0]), np.zeros((11, 2))).ok
+    # rounding below the tolerance: a semidefinite weight whose zero eigenvalue came out as −1e-15
+    cls(A, B, np.diag([1.0, -1e-15]), np.eye(1), 10, P=np.diag([2.0, -1e-15]), **kw)
