@@ -119,6 +119,11 @@ def test_gamma_monitor_counts_exactly() -> None:
     st = m.stats()["per_component"]
     assert st["x0"]["exceedances"] == 1 and st["x1"]["exceedances"] == 1
     assert st["x0"]["max_excess"] == pytest.approx(0.05) and st["x1"]["max_ratio"] == pytest.approx(1.5)
+    # any excess counts, however small, in any units: 1e-9 beyond Γ = 0.1, and 50 % beyond a Γ of micrometres
+    assert m.check(np.zeros(2), np.zeros(1), np.array([0.1 + 1e-9, 0.0])).exceeded
+    tiny = GammaMonitor(A, B, [1e-6, 2e-6])
+    c = tiny.check(np.zeros(2), np.zeros(1), np.array([1.5e-6, 0.0]))
+    assert c.exceeded and c.excess[0] == pytest.approx(5e-7) and tiny.exceedances.tolist() == [1, 0]
 
 
 def test_gamma_monitor_reports_a_plant_outside_the_characterised_conditions(cfg_W) -> None:

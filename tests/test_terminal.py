@@ -461,6 +461,11 @@ def test_a_given_z_is_certified_against_w_and_refused_when_not_invariant() -> No
     wider = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z.scale(1.2), K=good.K, **kw)
     assert wider.z_certificate_margin > 1e-3  # strictly invariant: a margin of 0.2 × Z's own facet offsets
     assert good.z_certificate_margin is None and good.mrpi.certified  # computed: the mRPI result's certificate
+    # at the tolerance (1e-9 of Z's largest facet offset, 0.75 here): 1 − 1e-6 of Z misses by 1e-8, refused;
+    # 1 − 1e-10 misses by 1e-12 (rounding's order), accepted
+    with pytest.raises(DesignConditionError, match="not robustly invariant"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z.scale(1 - 1e-6), K=good.K, **kw)
+    TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=good.mrpi.Z.scale(1 - 1e-10), K=good.K, **kw)
     small = good.mrpi.Z.scale(0.3)
     with pytest.raises(DesignConditionError, match=r"not robustly invariant .* by 0\.03\d+ on its worst facet"):
         TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, Z=small, K=good.K, **kw)
