@@ -154,6 +154,31 @@ def test_a_daqp_failure_is_reported_infeasible_only_when_the_phase1_lp_proves_it
         assert res.status is SolveStatus.ITERATION_LIMIT and not res.feasible and "undecided" in res.message
 
 
+@pytest.mark.parametrize("infeasible", ["bounds crossed", "phase-1 LP"])
+def test_a_failed_solve_drops_the_warm_start(infeasible: str) -> None:
+    """``solve``'s contract: the warm start is replaced only by a verified solution and dropped on any failure.
+    Solved twice, the second solve starts from the first's active set (path 'warm'); after an infeasible problem
+    (a row whose bounds cross, or rows the phase-1 LP proves inconsistent) the next solve starts cold, as a fresh
+    object does: the same path and the same floats."""
+    def make() -> VerifiedQP:
+        return VerifiedQP(np.eye(3), np.vstack([np.eye(3), [[1.0, 1.0, 0.0]]]), 0)
+
+    f, bl, bu = np.full(3, -2.0), np.full(4, -np.inf), np.array([1.0, 1.0, 1.0, 1.5])
+    qp = make()
+    first, again = qp.solve(f, bl, bu), qp.solve(f, bl, bu)
+    assert first.status.ok and again.status.ok and again.path == "warm" and first.path != "warm"
+    bad = bl.copy()
+    if infeasible == "bounds crossed":
+        bad[3] = 1.8  # z_0 + z_1 ≥ 1.8 and ≤ 1.5
+    else:
+        bad[:2] = 0.9  # z_0, z_1 ≥ 0.9 and z_0 + z_1 ≤ 1.5
+    res = qp.solve(f, bad, bu)
+    assert res.status is SolveStatus.INFEASIBLE
+    after, fresh = qp.solve(f, bl, bu), make().solve(f, bl, bu)
+    assert after.status.ok and after.path == fresh.path == first.path
+    np.testing.assert_array_equal(after.z, fresh.z)
+
+
 @pytest.mark.slow
 def test_validate_tube_2500_runs_seed1_exits_0(capsys) -> None:
     from rampc.cli.main import main
