@@ -180,18 +180,23 @@ def test_a_failed_solve_drops_the_warm_start(infeasible: str) -> None:
 
 
 def test_reset_forgets_the_plan_that_hold_would_shift() -> None:
-    """``on_failure="hold"`` shifts the previous successful plan. After ``reset()`` there is none: an infeasible
-    step (the state far outside X) falls back to the ancillary feedback, as on a fresh object, not to the plan
-    from before the reset."""
+    """``on_failure="hold"`` shifts the previous successful plan, one stage per failed step. After ``reset()``
+    there is none: an infeasible step (the state far outside X) falls back to the ancillary feedback, as on a
+    fresh object, not to the plan from before the reset."""
     A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
 
     def make() -> TubeMPC:
         return TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=Zonotope.box([0.01, 0.05]), on_failure="hold",
                        state_constraints=HPolytope.box([-1, -1], [1, 1]), input_lower=[-2.0], input_upper=[2.0])
 
-    mpc, ref, far = make(), np.zeros((11, 2)), np.array([5.0, 0.0])
-    assert mpc.solve(np.array([0.5, 0.0]), ref).ok
-    assert mpc.solve(far, ref).fallback == "hold"  # a plan to shift
+    mpc, ref, far = make(), np.tile([0.8, 0.0], (11, 1)), np.array([5.0, 0.0])
+    plan = mpc.solve(np.array([-0.5, 0.0]), ref)
+    assert plan.ok and np.unique(plan.x_plan[:4, 0]).size == 4  # a plan that moves: each stage its own
+    for j in (1, 2, 3):  # each failed step advances one stage along the last successful plan
+        held = mpc.solve(far, ref)
+        assert held.fallback == "hold"
+        np.testing.assert_array_equal(held.u0, plan.u_plan[j])
+        np.testing.assert_array_equal(held.x0, plan.x_plan[j])
     mpc.reset()
     after, fresh = mpc.solve(far, ref), make().solve(far, ref)
     assert after.fallback == fresh.fallback == "ancillary" and after.fallbacks_total == fresh.fallbacks_total == 1
