@@ -124,6 +124,11 @@ def test_gamma_monitor_counts_exactly() -> None:
     tiny = GammaMonitor(A, B, [1e-6, 2e-6])
     c = tiny.check(np.zeros(2), np.zeros(1), np.array([1.5e-6, 0.0]))
     assert c.exceeded and c.excess[0] == pytest.approx(5e-7) and tiny.exceedances.tolist() == [1, 0]
+    # reset forgets every running statistic: counts, the largest excess and the largest ratio
+    m.reset()
+    m.check(np.zeros(2), np.zeros(1), np.array([0.05, 0.0]))
+    assert m.steps == 1 and m.exceedances.tolist() == [0, 0] and m.max_ratio.tolist() == [0.5, 0.0]
+    assert m.stats()["per_component"]["x0"]["max_excess"] == 0.0
 
 
 def test_gamma_monitor_reports_a_plant_outside_the_characterised_conditions(cfg_W) -> None:
