@@ -371,15 +371,13 @@ class TubeMPC(LinearMPC):
                     f"on its worst facet (tolerance {tol:.3g}), so the real state can leave the tube and X. "
                     "Pass W alone (Z is then the certified ε-outer mRPI set), enlarge Z, or check K and W")
             self.z_certificate_margin = float(z_margin)
-        if W is None:  # nothing to derive κ from: a number is applied as given, "auto" leaves Z as it is
-            basis = (TubeMarginBasis(0.0, "none", nan, nan, nan, "κ = 0: Z given without W")
-                     if isinstance(margin, str) else
-                     TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)"))
-        elif isinstance(margin, str):  # Z computed, or given and certified: the same argument holds for both
+        if not isinstance(margin, str):  # a number: applied as given, with or without W
+            basis = TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)")
+        elif W is None:  # "auto" with nothing to derive κ from: Z as given
+            basis = TubeMarginBasis(0.0, "none", nan, nan, nan, "κ = 0: Z given without W")
+        else:  # "auto": Z computed, or given and certified (the same argument holds for both)
             basis = derive_tube_margin(A2, B2, Kmat, W, Z, kwargs.get("state_constraints"),
                                        kwargs.get("input_lower"), kwargs.get("input_upper"))
-        else:
-            basis = TubeMarginBasis(margin, "given", nan, nan, nan, f"κ = {margin:g} (given)")
         if basis.kappa:
             Z = Z.scale(1.0 + basis.kappa)
         self.tube_margin: float = basis.kappa
