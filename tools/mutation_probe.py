@@ -48,6 +48,11 @@ class Mutant:
     new: str
     tests: tuple[str, ...]
     note: str = ""
+    more: tuple[tuple[str, str, str], ...] = ()  # further (file, old, new) edits of the same mutant
+    group: str = "checks"
+
+    def edits(self) -> tuple[tuple[str, str, str], ...]:
+        return ((self.file, self.old, self.new), *self.more)
 
 
 MUTANTS = (
@@ -135,6 +140,96 @@ MUTANTS = (
 )
 
 
+ALL = ("tests",)  # the method's mutants face the whole default suite
+N, B, CT = "src/rampc/linear/norms.py", "src/rampc/bounds/theory.py", "src/rampc/adaptive/controller.py"
+SP, ZO, PO = "src/rampc/sets/mrpi.py", "src/rampc/sets/zonotope.py", "src/rampc/sets/polytope.py"
+TR, EM = "src/rampc/sets/tracking.py", "src/rampc/bounds/empirical.py"
+
+
+def _method(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
+    return Mutant(id, file, old, new, ALL, note, tuple(more), "method")
+
+
+#: the method itself: the paper's equations, the tube's tightening, the sets, the bounds, the obstacle's half-planes,
+#: Γ. Where the ℓ1 law has two implementations (the Python reference and the kernel) a mutant changes both alike:
+#: the agreement tests cannot kill it, only a test of what the law does (or of the paper's equations) can.
+METHOD = (
+    _method("n_abs", N, "vals = np.abs(CA @ S).reshape(block, p, -1)", "vals = (CA @ S).reshape(block, p, -1)",
+            "ℓ1 norm: the impulse response summed without absolute values"),
+    _method("n_tail", N, "    upper = per_out + tail\n", "    upper = per_out + 0.0 * tail\n",
+            "ℓ1 norm: the upper bound without the certified tail"),
+    _method("n_gamma", N, "gamma = beta * np.sqrt(max(0.0, 1.0 - 1.0 / lam_max))",
+            "gamma = beta * max(0.0, 1.0 - 1.0 / lam_max)",
+            "ℓ1 norm: a contraction rate γ too small (tail underestimated)"),
+    _method("n_D", N, "    per_out = np.abs(D).sum(axis=1)\n    if n == 0",
+            "    per_out = 0.0 * D.sum(axis=1)\n    if n == 0",
+            "ℓ1 norm: the feedthrough D left out"),
+    _method("b_13", B, "ref_dev = nC / (1.0 - lt) * xt  # (13)", "ref_dev = nC * xt  # (13)",
+            "(13) without its factor 1/(1 − λθ)"),
+    _method("b_16_param", B, "parametric=lt * (xhat_bound + xt),", "parametric=lt * xhat_bound,",
+            "(16): the parametric term without ‖x̃‖"),
+    _method("b_16_dist", B, "        disturbance=lx,\n", "        disturbance=0.0,\n", "(16) without λξ"),
+    _method("b_11_x0", B, "+ x_in) / (1.0 - lt)  # (11)", ") / (1.0 - lt)  # (11)",
+            "(11) without the initial state's term"),
+    _method("b_12_w", B, "np.expm1(w * ctrl.params.rho_max)", "np.expm1(ctrl.params.rho_max)", "(12) ignores w"),
+    _method("b_12_lyap", B, "solve_discrete_lyapunov(ctrl.design.A_m.T, Rm + np.eye(n))",
+            "solve_discrete_lyapunov(ctrl.design.A_m.T, Rm)", "(12): P = A_mᵀPA_m + R instead of + R + I"),
+    _method("b_kg", B, "nHkgC = abs(d.k_g) * l1_norm(H @ C).upper", "nHkgC = l1_norm(H @ C).upper",
+            "(11) without |k_g|"),
+    _method("L_adapt_sign", CT, "g = self._gain * (eta - eta_prev) / nrm", "g = self._gain * (eta_prev - eta) / nrm",
+            "(4): the adaptation's sign flipped (both implementations)",
+            (K, "g = gain * (eta - eta_prev) / nrm", "g = gain * (eta_prev - eta) / nrm")),
+    _method("L_normaliser", CT, "nrm += xp[i] * xp[i]", "nrm += 0.0 * xp[i]",
+            "(4) without its normaliser 1 + xᵀx (both implementations)",
+            (K, "nrm += s[sp + i] * s[sp + i]", "nrm += 0.0 * s[sp + i]")),
+    _method("L_kg", CT, "e = eta_hat - self._c_kg * r", "e = eta_hat - r", "(5) without k_g (both implementations)",
+            (K, "e = eta_hat - kg * r", "e = eta_hat - r")),
+    _method("L_predictor", CT, "s = u1 + eta_prev\n", "s = u1\n", "(3): the predictor without θ̂ᵀx + ξ̂ (both)",
+            (K, "sm = u1 + eta_prev\n", "sm = u1\n")),
+    _method("t_u_lower", C, "lo_t, hi_t = lo + h_lo, hi - h_up", "lo_t, hi_t = lo, hi - h_up",
+            "U ⊖ KZ: the lower input bound not tightened"),
+    _method("t_x", C, "self.X_t = X.pontryagin_difference(Z, names) if X.F.shape[0] else X", "self.X_t = X",
+            "X ⊖ Z: the state constraints not tightened"),
+    _method("t_stage_gk", C, "tight = Z.support(sc_in.F + sc_in.G @ self.K)", "tight = Z.support(sc_in.F)",
+            "mixed rows tightened by h_Z(F) instead of h_Z(F + GK)"),
+    _method("t_halfplane", K, "rhs = b - tube_support(mf, mi, a)", "rhs = b - 0.0 * tube_support(mf, mi, a)",
+            "half-planes (obstacles) not tightened by Z"),
+    _method("t_ancillary", K, "v += K[i, j] * (x[j] - X[0, j])", "v += K[i, j] * (X[0, j] - x[j])",
+            "the ancillary feedback u₀ + K(x − x₀) with its sign flipped"),
+    _method("t_support_abs", K, "h[i] += abs(a[i, j]) * colsum[j]", "h[i] += a[i, j] * colsum[j]",
+            "the half-planes' tightening h_Z(a) without |a|"),
+    _method("t_support_centre", K, "    if mi[M_CENTRED] == 0:\n        h += a @", "    if False:\n        h += a @",
+            "the half-planes' tightening ignores Z's centre"),
+    _method("z_support", ZO, "h = D @ self.c + np.abs(D @ self.G).sum(axis=1)",
+            "h = D @ self.c + (D @ self.G).sum(axis=1)",
+            "a zonotope's support without |dᵀg|"),
+    _method("p_pontryagin", PO, "g_new = self.g - h", "g_new = self.g - 0.5 * h", "P ⊖ S by half of S's support"),
+    _method("s_mrpi_scale", SP, "Z = Zonotope(np.zeros(n), gens / (1.0 - alpha)).reduced()",
+            "Z = Zonotope(np.zeros(n), gens).reduced()", "the mRPI set F_s without its factor 1/(1 − α)"),
+    _method("s_mrpi_eps", SP, "ok = (al < 1.0) & (al / (1.0 - al) * Ms <= eps)", "ok = (al < 1.0)",
+            "the mRPI recursion stops before its accuracy ε is met"),
+    _method("s_cert_w", SP, "s_w = np.abs(F @ W.G).sum(axis=1)", "s_w = 0.0 * np.abs(F @ W.G).sum(axis=1)",
+            "the invariance certificate without W's generators"),
+    _method("s_cert_lo", SP, "return float(min(np.min(m_up, initial=np.inf), np.min(m_lo, initial=np.inf)))",
+            "return float(np.min(m_up, initial=np.inf))", "the invariance certificate on one facet of each pair"),
+    _method("s_track_inv", TR, "checks = [*zip(G @ Phi, g, strict=True), *zip(H, h, strict=True)]",
+            "checks = [*zip(H, h, strict=True)]", "the terminal set's certificate without invariance"),
+    _method("s_track_mpi", TR, "            if v <= h[i] + tol * (1.0 + abs(h[i])):\n                continue",
+            "            if True:\n                continue", "the terminal set: no rows added by the MPI recursion"),
+    _method("o_keep_out", K, "return -(keep_out + (nx_ * cx + ny_ * cy))", "return -(nx_ * cx + ny_ * cy)",
+            "the obstacle's half-planes without the keep-out radius"),
+    _method("o_shift", K, "q = min(i + 1, k - 1)  # the plan moved", "q = i  # the plan moved",
+            "the half-planes at the previous plan not moved one stage on"),
+    _method("g_abs", K, "        a = abs(g[i])\n", "        a = g[i]\n", "the Γ monitor: negative residuals ignored"),
+    _method("g_input", K, "w += r_prev[j] * AB[nx + j, i]", "w += 0.0 * r_prev[j]",
+            "the Γ monitor's residual without the input term B r"),
+    _method("e_abs", EM, "v = np.abs(np.asarray(values, dtype=float))", "v = np.asarray(values, dtype=float)",
+            "Γ's box from signed residuals"),
+    _method("e_residual", EM, "return x[1:] - x[:-1] @ A.T - r @ B.T", "return x[1:] - x[:-1] @ A - r @ B.T",
+            "the residual (17) with A transposed"),
+)
+
+
 def run(mutants: list[Mutant], out: Path | None) -> int:
     results = []
     with tempfile.TemporaryDirectory(prefix="rampc_mut_") as tmp:
@@ -143,14 +238,18 @@ def run(mutants: list[Mutant], out: Path | None) -> int:
         try:
             for m in mutants:
                 subprocess.run(["git", "-C", str(wt), "checkout", "-q", "--", "src"], check=True)
-                p = wt / m.file
-                src = p.read_text()
-                if src.count(m.old) != 1:
+                counts = [((wt / f).read_text().count(old), f) for f, old, _ in m.edits()]
+                if any(c != 1 for c, _ in counts):
                     results.append({"id": m.id, "verdict": "stale", "seconds": 0, "failed": []})
-                    print(f"{m.id:22s} stale (its text occurs {src.count(m.old)} times)", flush=True)
+                    print(f"{m.id:22s} stale (its text occurs {counts} times)", flush=True)
                     continue
-                p.write_text(src.replace(m.old, m.new))
-                env = dict(os.environ, PYTHONPATH=str(wt / "src"), NUMBA_CACHE_DIR=str(Path(tmp) / f"nb_{m.id}"))
+                for f, old, new in m.edits():
+                    (wt / f).write_text((wt / f).read_text().replace(old, new))
+                # the kernel's compiled code is cached by its source's stamp: a mutant of the kernel compiles it
+                # afresh; the others share one cache (the kernel as committed, recompiled once after a kernel mutant)
+                kernel = any(f == K for f, _, _ in m.edits())
+                env = dict(os.environ, PYTHONPATH=str(wt / "src"),
+                           NUMBA_CACHE_DIR=str(Path(tmp) / (f"nb_{m.id}" if kernel else "nb_shared")))
                 t0 = time.perf_counter()
                 r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-n", "2",
                                     "--dist", "loadfile", *m.tests], cwd=wt, env=env, capture_output=True,
@@ -178,16 +277,20 @@ def main() -> int:
     ap.add_argument("ids", nargs="*", help="mutant ids (default: all)")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
+    ap.add_argument("--group", choices=("checks", "method", "all"), default="checks",
+                    help="without ids: the checks' mutants (default), the method's, or both")
     a = ap.parse_args()
+    everyone = (*MUTANTS, *METHOD)
     if a.list:
-        for m in MUTANTS:
-            print(f"{m.id:22s} {m.file:40s} {m.note}")
+        for m in everyone:
+            print(f"{m.id:22s} {m.group:7s} {m.file:40s} {m.note}")
         return 0
-    known = {m.id: m for m in MUTANTS}
+    known = {m.id: m for m in everyone}
     unknown = [i for i in a.ids if i not in known]
     if unknown:
         ap.error(f"unknown mutant ids {unknown}; --list shows them")
-    return run([known[i] for i in a.ids] if a.ids else list(MUTANTS), a.out)
+    chosen = [known[i] for i in a.ids] if a.ids else [m for m in everyone if a.group in (m.group, "all")]
+    return run(chosen, a.out)
 
 
 if __name__ == "__main__":
