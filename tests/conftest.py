@@ -29,3 +29,24 @@ def make_controller(bandwidth: float = 20.0, box=None, dt: float = 0.02, **kw):
     km = place_poles(m.A, m.b_m, np.exp(np.array([-3 + 2j, -3 - 2j]) * dt))
     box = box or ParameterBox([-0.05, -0.6], [0.05, 0.1], -2.5, 2.5)
     return L1AdaptiveController(m, km, LowPassFilter(bandwidth, dt), box, **kw)
+
+
+def integrator_axis(n: int, order: int, **kw):
+    """An ℓ1 axis of ``n`` states (a chain of integrators; n = 1: a velocity axis) with a C(z) of ``order``."""
+    from rampc.adaptive import AxisModel, L1AdaptiveController, ParameterBox
+    from rampc.linear import LowPassFilter, place_poles
+
+    dt = 0.02
+    Ac = np.zeros((n, n))
+    for i in range(n - 1):
+        Ac[i, i + 1] = 1.0
+    bc = np.zeros(n)
+    bc[-1] = 1.0
+    import scipy.linalg as sla
+
+    M = sla.expm(np.block([[Ac, bc[:, None]], [np.zeros((1, n + 1))]]) * dt)
+    A, b = M[:n, :n], M[:n, n]
+    model = AxisModel(A, b, np.eye(n)[0], dt, "axis")
+    km = place_poles(A, b, np.exp(-np.linspace(2.0, 4.0, n) * dt))
+    box = ParameterBox([-0.05] * n, [0.05] * n, -2.5, 2.5)
+    return L1AdaptiveController(model, km, LowPassFilter(20.0, dt, order), box, require_condition=False, **kw)

@@ -15,6 +15,7 @@ import os
 import numpy as np
 import pytest
 
+from conftest import integrator_axis
 from mpc_fixtures import circle_window, obstacle_halfplanes, quad_mpc
 from rampc import _kernel as K
 from rampc.closed_loop import Cylinder
@@ -821,34 +822,13 @@ def test_the_anti_windup_quadrotor_steps_in_one_call_as_the_separate_calls() -> 
     assert sum(ax.saturated_steps for ax in a._l1_list) > 0  # the limits bound
 
 
-def _axis(n: int, order: int, **kw):
-    """An ℓ1 axis of ``n`` states (a chain of integrators; n = 1: a velocity axis) with a C(z) of ``order``."""
-    from rampc.adaptive import AxisModel, L1AdaptiveController, ParameterBox
-    from rampc.linear import LowPassFilter, place_poles
-
-    dt = 0.02
-    Ac = np.zeros((n, n))
-    for i in range(n - 1):
-        Ac[i, i + 1] = 1.0
-    bc = np.zeros(n)
-    bc[-1] = 1.0
-    import scipy.linalg as sla
-
-    M = sla.expm(np.block([[Ac, bc[:, None]], [np.zeros((1, n + 1))]]) * dt)
-    A, b = M[:n, :n], M[:n, n]
-    model = AxisModel(A, b, np.eye(n)[0], dt, "axis")
-    km = place_poles(A, b, np.exp(-np.linspace(2.0, 4.0, n) * dt))
-    box = ParameterBox([-0.05] * n, [0.05] * n, -2.5, 2.5)
-    return L1AdaptiveController(model, km, LowPassFilter(20.0, dt, order), box, require_condition=False, **kw)
-
-
 @pytest.mark.parametrize(("n", "order", "limits"), [(1, 1, None), (3, 1, None), (2, 2, None), (3, 2, (-0.6, 0.6)),
                                                     (1, 2, (-0.4, 0.4))])
 def test_the_compiled_general_l1_step_equals_the_python_reference(n, order, limits) -> None:
     """Axes other than the paper's (1 or 3 states, a second-order C(z), input limits): the compiled general update
     (``l1_step_n``) against the Python reference (``_step_n`` on lists) and against itself uncompiled, bit for bit
     along a noisy loop with a reset; a refused NaN sample and (without limits) a refused overflow change nothing."""
-    c = _axis(n, order, input_limits=limits)
+    c = integrator_axis(n, order, input_limits=limits)
     assert c._s is not None and (n == 2 and order == 1) == c._fast2
     assert (c._cn.size, c._s.size) == K.l1_sizes(n, order)
     g = _general_twin(c)

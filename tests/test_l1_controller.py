@@ -6,7 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from conftest import double_integrator, make_controller
+from conftest import double_integrator, integrator_axis, make_controller
 from rampc.adaptive import AxisModel, L1AdaptiveController, ParameterBox, bandwidth_scan
 from rampc.adaptive.simulate import simulate_l1_paper_plant
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError
@@ -66,6 +66,69 @@ def test_constant_uncertainty_is_learned_and_prediction_error_decays() -> None:
     # the loop regulates the output to r despite θ, ξ
     assert abs(res.x[-1, 0] - 0.5) < 5e-3
 
+
+
+def _papers_law(ctrl: L1AdaptiveController, x0: np.ndarray):
+    """The paper's (3), (4), (5) written out from its text, sharing nothing with the library but the design's
+    inputs (A, b_m, c_m, k_m, Θ×Ξ, the realisation of C(z)): a generator that takes x(k), r(k) and yields
+    u(k) = −k_mᵀx(k) + u_ℓ1(k), θ̂, ξ̂ and x̂(k)."""
+    A, b, c = ctrl.model.A, ctrl.model.b_m, ctrl.model.c_m
+    k_m = ctrl.k_m
+    A_m = A - np.outer(b, k_m)
+    k_g = 1.0 / (c @ np.linalg.solve(np.eye(b.size) - A_m, b))  # k_g ≜ (c_mᵀ(I − A_m)⁻¹b_m)⁻¹
+    b0 = b / (b @ b)  # b_0 ≜ b_m / (b_mᵀb_m)
+    lo, hi = ctrl.params.lower, ctrl.params.upper
+    Ac, Bc, Cc = ctrl.filter.A, ctrl.filter.B[:, 0], ctrl.filter.C[0]
+    assert not np.any(ctrl.filter.D)  # C(z) strictly proper, zero initial state
+    x_hat, rho, w = np.array(x0, float), np.clip(np.zeros(b.size + 1), lo, hi), np.zeros(Ac.shape[0])
+    x_prev = u_l1_prev = None
+    x, r = yield
+    while True:
+        x_ext = np.append(x, 1.0)
+        if x_prev is not None:
+            xp_ext = np.append(x_prev, 1.0)
+            # (3): x̂(k) = A_m x̂(k−1) + b_m (u_ℓ1(k−1) + θ̂ᵀ(k−1) x(k−1) + ξ̂(k−1))
+            x_hat = A_m @ x_hat + b * (u_l1_prev + rho @ xp_ext)
+            # θᵀx(k−1) + ξ from the measurements and (2): b_0ᵀ(x(k) − A_m x(k−1) − b_m u_ℓ1(k−1))
+            eta = b0 @ (x - A_m @ x_prev - b * u_l1_prev)
+            # (4), then the orthogonal projection onto the box Θ × Ξ
+            rho = np.clip(rho + xp_ext * (eta - rho @ xp_ext) / (1.0 + x_prev @ x_prev), lo, hi)
+        # (5): u_ℓ1 = −C(z)(η̂ − k_g r), η̂(k) = ρ̂ᵀ(k) x_ext(k); C(z) strictly proper: u_ℓ1(k) = −C_c w(k)
+        u_l1 = -(Cc @ w)
+        w = Ac @ w + Bc * (rho @ x_ext - k_g * r)
+        x_prev, u_l1_prev = x, u_l1
+        x, r = yield -k_m @ x + u_l1, rho.copy(), x_hat.copy()
+
+
+@pytest.mark.parametrize(("n", "order"), [(2, 1), (1, 1), (3, 2)])
+def test_the_update_equals_the_papers_equations_written_out(n: int, order: int) -> None:
+    """Each step of the controller (3)–(5) equals the paper's equations transcribed from its text (the sign and
+    the normaliser 1 + xᵀx of (4), the estimate of the previous step in (3), k_g in (5)), on the paper's plant (1)
+    with θ, ξ changing inside Θ × Ξ and a changing reference, with the projection binding; 2 states with a
+    first-order C(z) is the compiled two-state update, the others the general one. Agreement tests between the
+    library's implementations cannot see a mistake they share; this one can."""
+    ctrl = make_controller() if (n, order) == (2, 1) else integrator_axis(n, order)
+    rng = np.random.default_rng(7)
+    x = np.zeros(n)
+    x[0] = 0.3
+    ctrl.reset(x)
+    law = _papers_law(ctrl, x)
+    next(law)
+    A, b = ctrl.model.A, ctrl.model.b_m
+    lo, hi = ctrl.params.lower, ctrl.params.upper
+    bound = 0
+    for k in range(400):
+        if k % 50 == 0:  # (1)'s θ, ξ: a new value inside the box every 50 steps
+            rho_true = rng.uniform(lo, hi)
+        r = float(np.sin(0.03 * k) + (0.5 if k % 120 < 60 else -0.5))
+        u, rho, x_hat = law.send((x, r))
+        got = ctrl.step(x, r)
+        assert got == pytest.approx(u, rel=1e-9, abs=1e-12), k
+        np.testing.assert_allclose(ctrl.rho_hat, rho, rtol=1e-9, atol=1e-12, err_msg=f"k = {k}")
+        np.testing.assert_allclose(ctrl.x_hat, x_hat, rtol=1e-9, atol=1e-12, err_msg=f"k = {k}")
+        bound += int(np.any((rho == lo) | (rho == hi)))
+        x = A @ x + b * (u + rho_true[:n] @ x + rho_true[n])  # the plant (1)
+    assert bound > 10  # the projection acted (the comparison covers it)
 
 def test_readable_state_is_a_copy() -> None:
     ctrl = make_controller()
