@@ -38,6 +38,86 @@ def test_bounds_16_terms_add_up() -> None:
     assert d["ideal_deviation_dominant_term"] in {"reference", "prediction", "parametric", "disturbance"}
 
 
+
+def _impulse(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: int) -> np.ndarray:
+    """Markov parameters g(0) = D, g(k) = C A^(k−1) B, k < T: (T, p, m), by plain recursion."""
+    g = np.empty((T, C.shape[0], B.shape[1]))
+    g[0] = D
+    S = B.copy()
+    for k in range(1, T):
+        g[k] = C @ S
+        S = A @ S
+    return g
+
+
+def _series(g2: np.ndarray, g1: np.ndarray) -> np.ndarray:
+    """The impulse response of G2(z) G1(z) (first G1), by convolution of the responses: (T, p2, m1)."""
+    T = g1.shape[0]
+    out = np.zeros((T, g2.shape[1], g1.shape[2]))
+    for k in range(T):
+        out[k] = np.einsum("jab,jbc->ac", g2[: k + 1], g1[k::-1])
+    return out
+
+
+def _l1(g: np.ndarray) -> float:
+    return float(np.abs(g).sum(axis=(0, 2)).max())  # max over outputs of Σ_k Σ_inputs |g|
+
+
+@pytest.mark.parametrize("observed", [None, 0.013])
+def test_the_bounds_equal_the_papers_formulas_on_brute_force_norms(observed: float | None) -> None:
+    """(11), (12), (13) and (16) as the paper states them, each ℓ1 norm a brute-force sum of an impulse response
+    made here (convolutions of H = (zI − A_m)⁻¹b_m, C(z), 1 − C(z) and H1), P of (12) solved by scipy, k_g, ρ_max,
+    L_θ, L_ξ and ‖x_in‖ computed here; w, μ, R ≠ I and x0 ≠ 0 so that each constant shows. ‖x̂‖ ≤ (11) + (13) +
+    ‖x̃‖ is the library's stated choice for the ‖x̂‖ of (16)."""
+    import scipy.linalg as sla
+
+    from rampc.bounds import h1_transfer
+
+    ctrl = make_controller()
+    A, b, c = ctrl.model.A, ctrl.model.b_m, ctrl.model.c_m
+    A_m = A - np.outer(b, ctrl.k_m)
+    n, T = b.size, 3000
+    k_g = 1.0 / (c @ np.linalg.solve(np.eye(n) - A_m, b))
+    lo, hi = ctrl.params.lower, ctrl.params.upper
+    L_theta = float(np.sum(np.maximum(np.abs(lo[:n]), np.abs(hi[:n]))))
+    L_xi = float(max(abs(lo[n]), abs(hi[n])))
+    rho_max = 4.0 * float(np.sum(np.maximum(lo**2, hi**2)))  # 4 max ‖ρ‖² over the box (its corners)
+    w, mu, R, x0, r_max = 0.7, 1.3, np.diag([2.0, 0.5]), np.array([0.4, -0.2]), 2.0
+
+    F = ctrl.filter
+    gH = _impulse(A_m, b[:, None], np.eye(n), np.zeros((n, 1)), T)
+    gC = _impulse(F.A, F.B, F.C, F.D, T)
+    one = np.zeros((T, 1, 1))
+    one[0] = 1.0
+    H1, _ = h1_transfer(ctrl)
+    gH1 = _impulse(H1.A, H1.B, H1.C, H1.D, T)
+    assert np.abs(gH[-1]).max() < 1e-30 and np.abs(gC[-1]).max() < 1e-30 and np.abs(gH1[-1]).max() < 1e-30
+    nC, nG = _l1(gC), _l1(_series(gH, one - gC))
+    nHC, nHCm1, nHH1 = _l1(_series(gH, gC)), _l1(_series(gH, gC - one)), _l1(_series(gH, gH1))
+    lam_t, lam_x = nG * L_theta, nG * L_xi  # (6)
+    P = sla.solve_discrete_lyapunov(A_m.T, R + np.eye(n))  # P = A_mᵀ P A_m + R + I
+    xt12 = np.sqrt(np.expm1(w * rho_max) / (mu * np.linalg.eigvalsh(P).min()))  # (12)
+    xt = xt12 if observed is None else observed
+    x_in = max(np.abs(np.linalg.matrix_power(A_m, k) @ x0).max() for k in range(T))
+    ref11 = (abs(k_g) * nHC * r_max + nG * L_xi + x_in) / (1.0 - lam_t)  # (11)
+    dev13 = nC / (1.0 - lam_t) * xt  # (13)
+    xhat = ref11 + dev13 + xt
+    dev16 = abs(k_g) * nHCm1 * r_max + nHH1 * xt + lam_t * (xhat + xt) + lam_x  # (16)
+
+    rep = l1_bounds(ctrl, r_max, x0=x0, w=w, mu=mu, R=R, observed_prediction_error=observed)
+    close = {"rel": 1e-7}
+    assert rep.prediction_error == pytest.approx(xt12, **close)
+    assert rep.lambda_theta == pytest.approx(lam_t, **close)
+    assert rep.lambda_xi == pytest.approx(lam_x, **close)
+    assert rep.reference_system_bound == pytest.approx(ref11, **close)
+    assert rep.reference_deviation == pytest.approx(dev13, **close)
+    assert rep.predictor_bound == pytest.approx(xhat, **close)
+    assert rep.ideal_deviation == pytest.approx(dev16, **close)
+    t = rep.ideal_deviation_terms
+    for got, want in ((t.reference, abs(k_g) * nHCm1 * r_max), (t.prediction, nHH1 * xt),
+                      (t.parametric, lam_t * (xhat + xt)), (t.disturbance, lam_x)):
+        assert got == pytest.approx(want, **close)
+
 @pytest.mark.parametrize("gain", [1.0, None])  # the paper's law (4), and the configured gain
 @pytest.mark.parametrize("axis", AXES)
 def test_monte_carlo_bounds_never_violated(axis: str, gain: float | None) -> None:
