@@ -246,3 +246,33 @@ def test_support_of_tube_fast_path_equals_zonotope_support() -> None:
     np.testing.assert_allclose(mpc.support_of_tube(a), mpc.Z.support(a), rtol=1e-12, atol=1e-12)
     b = rng.normal(size=(13, 6))  # general rows: generator path
     np.testing.assert_allclose(mpc.support_of_tube(b), mpc.Z.support(b), rtol=1e-12, atol=1e-12)
+
+
+def test_an_off_centre_tube_tightens_the_half_planes_by_its_centre_too() -> None:
+    """A Z given off-centre (``c ≠ 0``: the error ``x − x_0`` is biased) tightens every row by ``h_Z(a) = aᵀc +
+    Σ|aᵀg|``, the half-planes' included: the same plans as the independent (cvxpy) formulation,
+    with the half-planes binding, and a centre term that matters (≥ 1e-3 on some row)."""
+    mpc = quad_mpc("tube", horizon=10)
+    c = np.array([0.004, -0.01, -0.006, 0.008, 0.002, -0.004])
+    Z = Zonotope(mpc.Z.c + c, mpc.Z.G, mpc.Z.blocks)
+    tube = TubeMPC(mpc.A, mpc.B, mpc.Q, mpc.R, mpc.N, Z=Z, K=mpc.K, state_constraints=mpc.X,
+                   input_lower=mpc.input_lower, input_upper=mpc.input_upper, terminal_set="none")
+    oracle = CvxpyMPC(tube)
+    rng = np.random.default_rng(5)
+    active = centre = 0.0
+    for i in range(8):
+        ref = circle_window(int(rng.integers(0, 300)), mpc.N, speed=1.2)
+        a, b = obstacle_halfplanes(ref, center=(0.85, 0.45), radius=0.2) if i % 2 else obstacle_halfplanes(ref)
+        x = ref[0] + rng.normal(0, 0.03, 6)
+        status, u, x0, u_plan, _ = oracle.solve(x, ref, halfplanes=(a, b))
+        assert status == "optimal"
+        sol = tube.solve(x, ref, halfplanes=(a, b), warm_start=False)
+        assert sol.ok, sol.message
+        np.testing.assert_allclose(sol.u, u, atol=1e-6)
+        np.testing.assert_allclose(sol.x0, x0, atol=1e-6)
+        np.testing.assert_allclose(sol.u_plan, u_plan, atol=1e-6)
+        h = tube.support_of_tube(a)
+        np.testing.assert_allclose(h, a @ Z.c + np.abs(a @ Z.G).sum(axis=1), rtol=1e-12, atol=1e-15)
+        active = max(active, float(np.max(np.einsum("ij,ij->i", a, sol.x_plan) - (b - h))))
+        centre = max(centre, float(np.abs(a @ Z.c).max()))
+    assert active > -1e-9 and centre > 1e-3
