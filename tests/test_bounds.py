@@ -174,3 +174,42 @@ def test_analyze_reports_x0_and_both_gains(capsys) -> None:
 
     at0 = analyze(ScenarioConfig(), x0={"z": (0.0, 0.0)})["axes"]["z"]["bounds"]["ideal_deviation_terms"]
     assert d["z"]["bounds"]["ideal_deviation_terms"]["parametric"] > at0["parametric"]
+
+
+def test_gamma_boxes_are_the_largest_magnitudes_of_the_residual_17_and_of_the_step_deviation() -> None:
+    """``residual_box``: margin × max_k |x(k+1) − A x(k) − B r(k)| per component; ``deviation_box``: margin ×
+    max_k |x(k) − x_id(k)|, x_id the ideal model (15) from the same start; both written out here on a
+    non-symmetric A over two runs whose largest residual and deviation are negative (a box from signed values, or
+    from Aᵀ, differs)."""
+    from rampc.bounds.empirical import deviation_box, residual_box
+
+    rng = np.random.default_rng(11)
+    A, B = np.array([[0.9, 0.2], [-0.1, 0.8]]), np.array([[0.1], [0.3]])
+    xs, rs, gam = [], [], []
+    for run in range(2):
+        T = 40
+        r = rng.uniform(-1, 1, (T, 1))
+        g = rng.uniform(-0.05, 0.05, (T, 2))
+        g[17 + run] = [-0.4, -0.3] if run == 0 else [0.02, -0.35]
+        x = np.empty((T + 1, 2))
+        x[0] = rng.uniform(-1, 1, 2)
+        for k in range(T):
+            x[k + 1] = A @ x[k] + B @ r[k] + g[k]
+        xs.append(x), rs.append(r), gam.append(g)
+    box = residual_box(xs, rs, A, B, 1.5)
+    np.testing.assert_allclose(box.observed_max, [0.4, 0.35], rtol=1e-12)
+    np.testing.assert_allclose(box.half_widths, [0.6, 0.525], rtol=1e-12)
+    assert box.samples == 80 and box.margin == 1.5
+    dev = []
+    for x, r in zip(xs, rs, strict=True):
+        xi = x[0].copy()
+        for k in range(r.shape[0] + 1):
+            dev.append(x[k] - xi)
+            if k < r.shape[0]:
+                xi = A @ xi + B @ r[k]
+    dev = np.array(dev)
+    want = np.abs(dev).max(axis=0)
+    assert np.all(np.abs(dev.min(axis=0)) == want)  # the largest deviations are negative
+    dbox = deviation_box(xs, rs, A, B, 1.2)
+    np.testing.assert_allclose(dbox.observed_max, want, rtol=1e-12)
+    np.testing.assert_allclose(dbox.half_widths, 1.2 * want, rtol=1e-12)
