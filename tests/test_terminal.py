@@ -566,6 +566,42 @@ def test_a_given_terminal_set_is_certified_for_this_design() -> None:
         certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, "not a set")
 
 
+
+def test_an_admissible_terminal_set_that_is_not_invariant_is_refused() -> None:
+    """The certificate checks invariance, not only the constraints: the design's own set cut by a row on the
+    velocity (v ≤ c) still lies inside every constraint, but a point on the cut moving at the top speed the cut
+    allows leaves it. Cut at half the set's largest speed it is refused (its invariance slack is negative, its
+    constraints' slack is not); cut above the largest speed (a redundant row) it is accepted."""
+    import dataclasses
+
+    from scipy.optimize import linprog
+
+    from rampc.sets.tracking import certify_tracking_set
+
+    A, B, W, kw = _double_integrator()
+    mpc = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set="tracking", **kw)
+    S = mpc.terminal
+    G = np.hstack([S.G_x, S.G_theta])
+    c = np.zeros(G.shape[1])
+    c[1] = -1.0
+    v_max = -linprog(c, A_ub=G, b_ub=S.g, bounds=[(None, None)] * c.size, method="highs").fun
+    assert v_max > 0.1
+
+    def cut(level: float):
+        row = np.zeros((1, 2))
+        row[0, 1] = 1.0
+        return dataclasses.replace(S, G_x=np.vstack([S.G_x, row]),
+                                   G_theta=np.vstack([S.G_theta, np.zeros((1, S.n_theta))]), g=np.append(S.g, level))
+
+    certify = lambda T: certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, T)  # noqa: E731
+    half = cut(0.5 * v_max)
+    assert certify(half) < -1e-3
+    with pytest.raises(DesignConditionError, match="given terminal set is not invariant and admissible"):
+        TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set=half, **kw)
+    assert certify(cut(1.01 * v_max)) >= -1e-7
+    redundant = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set=cut(1.01 * v_max), **kw)
+    assert redundant.terminal_note == "given"
+
 @pytest.mark.parametrize("scale", [1e-8, 1e-3, 1e6])
 def test_the_invariant_set_for_tracking_does_not_depend_on_the_units(scale: float) -> None:
     """The same design in other units gives the same set: the same rows and k*, offsets in proportion, a
