@@ -8,8 +8,15 @@ checked out into a temporary git worktree, the mutant applied there, and the nam
 processes); the mutant is *killed* when a test fails, *survived* when all pass. A surviving mutant is either a
 missing test or an equivalent mutant (one that cannot change a result: say which in its ``note``).
 
-    python tools/mutation_probe.py                 # every mutant (≈ 35 min on 2 cores)
-    python tools/mutation_probe.py --list          # ids, files and notes
+A second group (``--group method``) mutates the method itself rather than its checks: the ℓ1 norm and its
+certified tail, the bounds (11)–(16), the ℓ1 law (3)–(5) (changed alike in both of its implementations, the
+Python reference and the kernel, so that only a test of what the law does can notice), the tightening X ⊖ Z,
+U ⊖ KZ and of the mixed rows and half-planes, the ancillary law, the mRPI set and its certificate, the terminal
+set, the obstacle's half-planes, Γ's boxes and monitor. These run against the whole default suite.
+
+    python tools/mutation_probe.py                 # the checks' mutants (≈ 35–90 min on 2 cores)
+    python tools/mutation_probe.py --group method  # the method's (≈ 90 min)
+    python tools/mutation_probe.py --list          # ids, groups, files and notes
     python tools/mutation_probe.py k_dual_off l_finite --out /tmp/mut.json
 
 A mutant whose text no longer occurs exactly once in the source (the code moved on) is reported ``stale`` and
