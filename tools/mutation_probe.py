@@ -12,10 +12,13 @@ A second group (``--group method``) mutates the method itself rather than its ch
 certified tail, the bounds (11)–(16), the ℓ1 law (3)–(5) (changed alike in both of its implementations, the
 Python reference and the kernel, so that only a test of what the law does can notice), the tightening X ⊖ Z,
 U ⊖ KZ and of the mixed rows and half-planes, the ancillary law, the mRPI set and its certificate, the terminal
-set, the obstacle's half-planes, Γ's boxes and monitor. These run against the whole default suite.
+set, the obstacle's half-planes, Γ's boxes and monitor; a third (``--group report``) what the experiments
+report: the reference windows, the tracking error and collisions, the claims' verdicts. These two run against
+the whole default suite.
 
     python tools/mutation_probe.py                 # the checks' mutants (≈ 35–90 min on 2 cores)
-    python tools/mutation_probe.py --group method  # the method's (≈ 90 min)
+    python tools/mutation_probe.py --group method  # the method's (≈ 75 min)
+    python tools/mutation_probe.py --group report  # the experiments' windows, metrics and verdicts
     python tools/mutation_probe.py --list          # ids, groups, files and notes
     python tools/mutation_probe.py k_dual_off l_finite --out /tmp/mut.json
 
@@ -153,8 +156,9 @@ SP, ZO, PO = "src/rampc/sets/mrpi.py", "src/rampc/sets/zonotope.py", "src/rampc/
 TR, EM = "src/rampc/sets/tracking.py", "src/rampc/bounds/empirical.py"
 
 
-def _method(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
-    return Mutant(id, file, old, new, ALL, note, tuple(more), "method")
+def _method(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str],
+            group: str = "method") -> Mutant:
+    return Mutant(id, file, old, new, ALL, note, tuple(more), group)
 
 
 #: the method itself: the paper's equations, the tube's tightening, the sets, the bounds, the obstacle's half-planes,
@@ -237,6 +241,35 @@ METHOD = (
 )
 
 
+RF, OB, SI, CL = ("src/rampc/trajectories/reference.py", "src/rampc/closed_loop/obstacles.py",
+                  "src/rampc/closed_loop/simulate.py", "src/rampc/experiments/claims.py")
+
+#: what the experiments report: the reference windows the controllers see, the metrics, the claims' verdicts
+REPORT = (
+    _method("r_window_shift", RF, "out[:-1] = last[2][1:]", "out[:-1] = last[2][:-1]",
+            "consecutive windows of a callable or arrays keep the old first row instead of moving on", group="report"),
+    _method("r_window_table", RF, "return tab[4][j : j + N + 1].copy()", "return tab[4][j + 1 : j + N + 2].copy()",
+            "a trajectory's window one row ahead", group="report"),
+    _method("o_clearance", OB, "return d - self.keep_out_m", "return d - self.radius_m",
+            "the clearance without the vehicle's radius (collisions under-reported)", group="report"),
+    _method("m_collision", SI, 'out["collision"] = bool(np.min(clr) < 0)',
+            'out["collision"] = bool(np.min(clr) < -0.05)',
+            "a collision counted only 5 cm deep", group="report"),
+    _method("m_error", SI, "return np.linalg.norm(self.ref[:, cols] - self.x_true[:, cols], axis=1)",
+            "return np.abs(self.ref[:, cols] - self.x_true[:, cols]).max(axis=1)",
+            "e by the largest coordinate instead of the Euclidean distance", group="report"),
+    _method("v_p1_paired", CL,
+            'wins = _e(row["rampc"]) < _e(row["ampc"]) and (frac is None or frac >= PAIRED_FRACTION)',
+            'wins = _e(row["rampc"]) < _e(row["ampc"])', "P1 without the paired-seed requirement", group="report"),
+    _method("v_p3", CL, 'if r["collisions"] == 0 and a["collisions"] > 0:', 'if r["collisions"] == 0:',
+            "P3 reproduced when AMPC does not collide either", group="report"),
+    _method("v_p4_all", CL, "verdict = REPRODUCED if len(far) == len(ratios) else (PARTLY if far else NOT)",
+            "verdict = REPRODUCED if far else NOT", "P4 reproduced on one axis", group="report"),
+    _method("v_p5_factor", CL, 'r["mpc_no_l1_degradation"] >= DEGRADATION_FACTOR * r["rampc_degradation"]',
+            'r["mpc_no_l1_degradation"] >= r["rampc_degradation"]', "P5 without its factor 2", group="report"),
+)
+
+
 def run(mutants: list[Mutant], out: Path | None) -> int:
     results = []
     with tempfile.TemporaryDirectory(prefix="rampc_mut_") as tmp:
@@ -284,10 +317,10 @@ def main() -> int:
     ap.add_argument("ids", nargs="*", help="mutant ids (default: all)")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
-    ap.add_argument("--group", choices=("checks", "method", "all"), default="checks",
-                    help="without ids: the checks' mutants (default), the method's, or both")
+    ap.add_argument("--group", choices=("checks", "method", "report", "all"), default="checks",
+                    help="without ids: the checks' mutants (default), the method's, the report's, or all")
     a = ap.parse_args()
-    everyone = (*MUTANTS, *METHOD)
+    everyone = (*MUTANTS, *METHOD, *REPORT)
     if a.list:
         for m in everyone:
             print(f"{m.id:22s} {m.group:7s} {m.file:40s} {m.note}")
