@@ -67,6 +67,30 @@ def test_changing_a_number_flips_each_verdict(summary: dict) -> None:
     assert _verdicts(s)["P5"] == "not reproduced"
 
 
+
+def test_each_verdict_at_its_boundary(summary: dict) -> None:
+    """The verdicts at the edges the first test does not reach: P3 when neither controller collides (RAMPC
+    avoiding the obstacle shows nothing then), P4 when (16) is far above the step deviation on one axis only,
+    P5 when the MPC without ℓ1 degrades more than RAMPC but by less than the factor 2 (and by more)."""
+    s = copy.deepcopy(summary)  # P3: no collision at all
+    s["obstacle"]["ampc"].update(collisions=0, collision_rate=0.0)
+    assert _verdicts(s)["P3"] == "not reproduced"
+    s = copy.deepcopy(summary)  # P4: far on x only
+    gc = s["gamma_characterization"]
+    for a in "yz":
+        gc["theory_ideal_deviation_16"][a] = 2.0 * max(gc["step_deviation"][a]["observed_max"])
+    assert _verdicts(s)["P4"] == "partly"
+    for factor, verdict in ((1.5, "not reproduced"), (2.5, "reproduced")):
+        s = copy.deepcopy(summary)  # P5: the MPC without ℓ1 degrades `factor` × as much as RAMPC
+        for t in s["tracking_disturbed"]:
+            deg = _e_of(s, "tracking_disturbed", t, "rampc") / _e_of(s, "tracking", t, "rampc")
+            _set_e(s, t, "mpc_no_l1", factor * deg * _e_of(s, "tracking", t, "mpc_no_l1"), "tracking_disturbed")
+        assert _verdicts(s)["P5"] == verdict, factor
+
+
+def _e_of(s: dict, key: str, traj: str, ctrl: str) -> float:
+    return float(s[key][traj][ctrl]["mean_position_error_m"])
+
 def test_report_prints_the_derived_verdicts(summary: dict, tmp_path: Path) -> None:
     from rampc.reports.markdown import write_report
 
