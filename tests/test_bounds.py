@@ -38,7 +38,6 @@ def test_bounds_16_terms_add_up() -> None:
     assert d["ideal_deviation_dominant_term"] in {"reference", "prediction", "parametric", "disturbance"}
 
 
-
 def _impulse(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: int) -> np.ndarray:
     """Markov parameters g(0) = D, g(k) = C A^(k−1) B, k < T: (T, p, m), by plain recursion."""
     g = np.empty((T, C.shape[0], B.shape[1]))
@@ -118,6 +117,7 @@ def test_the_bounds_equal_the_papers_formulas_on_brute_force_norms(observed: flo
                       (t.parametric, lam_t * (xhat + xt)), (t.disturbance, lam_x)):
         assert got == pytest.approx(want, **close)
 
+
 @pytest.mark.parametrize("gain", [1.0, None])  # the paper's law (4), and the configured gain
 @pytest.mark.parametrize("axis", AXES)
 def test_monte_carlo_bounds_never_violated(axis: str, gain: float | None) -> None:
@@ -185,7 +185,7 @@ def test_gamma_boxes_are_the_largest_magnitudes_of_the_residual_17_and_of_the_st
 
     rng = np.random.default_rng(11)
     A, B = np.array([[0.9, 0.2], [-0.1, 0.8]]), np.array([[0.1], [0.3]])
-    xs, rs, gam = [], [], []
+    xs, rs = [], []
     for run in range(2):
         T = 40
         r = rng.uniform(-1, 1, (T, 1))
@@ -195,7 +195,8 @@ def test_gamma_boxes_are_the_largest_magnitudes_of_the_residual_17_and_of_the_st
         x[0] = rng.uniform(-1, 1, 2)
         for k in range(T):
             x[k + 1] = A @ x[k] + B @ r[k] + g[k]
-        xs.append(x), rs.append(r), gam.append(g)
+        xs.append(x)
+        rs.append(r)
     box = residual_box(xs, rs, A, B, 1.5)
     np.testing.assert_allclose(box.observed_max, [0.4, 0.35], rtol=1e-12)
     np.testing.assert_allclose(box.half_widths, [0.6, 0.525], rtol=1e-12)

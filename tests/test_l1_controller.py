@@ -67,7 +67,6 @@ def test_constant_uncertainty_is_learned_and_prediction_error_decays() -> None:
     assert abs(res.x[-1, 0] - 0.5) < 5e-3
 
 
-
 def _papers_law(ctrl: L1AdaptiveController, x0: np.ndarray):
     """The paper's (3), (4), (5) written out from its text, sharing nothing with the library but the design's
     inputs (A, b_m, c_m, k_m, Θ×Ξ, the realisation of C(z)): a generator that takes x(k), r(k) and yields
@@ -129,6 +128,7 @@ def test_the_update_equals_the_papers_equations_written_out(n: int, order: int) 
         bound += int(np.any((rho == lo) | (rho == hi)))
         x = A @ x + b * (u + rho_true[:n] @ x + rho_true[n])  # the plant (1)
     assert bound > 10  # the projection acted (the comparison covers it)
+
 
 def test_readable_state_is_a_copy() -> None:
     ctrl = make_controller()

@@ -259,7 +259,7 @@ def test_an_off_centre_tube_tightens_the_half_planes_by_its_centre_too() -> None
                    input_lower=mpc.input_lower, input_upper=mpc.input_upper, terminal_set="none")
     oracle = CvxpyMPC(tube)
     rng = np.random.default_rng(5)
-    active = centre = 0.0
+    active = centre = -np.inf
     for i in range(8):
         ref = circle_window(int(rng.integers(0, 300)), mpc.N, speed=1.2)
         a, b = obstacle_halfplanes(ref, center=(0.85, 0.45), radius=0.2) if i % 2 else obstacle_halfplanes(ref)

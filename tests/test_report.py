@@ -67,7 +67,6 @@ def test_changing_a_number_flips_each_verdict(summary: dict) -> None:
     assert _verdicts(s)["P5"] == "not reproduced"
 
 
-
 def test_each_verdict_at_its_boundary(summary: dict) -> None:
     """The verdicts at the edges the first test does not reach: P3 when neither controller collides (RAMPC
     avoiding the obstacle shows nothing then), P4 when (16) is far above the step deviation on one axis only,
@@ -90,6 +89,7 @@ def test_each_verdict_at_its_boundary(summary: dict) -> None:
 
 def _e_of(s: dict, key: str, traj: str, ctrl: str) -> float:
     return float(s[key][traj][ctrl]["mean_position_error_m"])
+
 
 def test_report_prints_the_derived_verdicts(summary: dict, tmp_path: Path) -> None:
     from rampc.reports.markdown import write_report

@@ -566,7 +566,6 @@ def test_a_given_terminal_set_is_certified_for_this_design() -> None:
         certify_tracking_set(mpc.A, mpc.B, mpc.K, mpc.X_t, mpc.u_lo_t, mpc.u_hi_t, "not a set")
 
 
-
 def test_an_admissible_terminal_set_that_is_not_invariant_is_refused() -> None:
     """The certificate checks invariance, not only the constraints: the design's own set cut by a row on the
     velocity (v ≤ c) still lies inside every constraint, but a point on the cut moving at the top speed the cut
@@ -601,6 +600,7 @@ def test_an_admissible_terminal_set_that_is_not_invariant_is_refused() -> None:
     assert certify(cut(1.01 * v_max)) >= -1e-7
     redundant = TubeMPC(A, B, np.eye(2), np.eye(1), 10, W=W, terminal_set=cut(1.01 * v_max), **kw)
     assert redundant.terminal_note == "given"
+
 
 @pytest.mark.parametrize("scale", [1e-8, 1e-3, 1e6])
 def test_the_invariant_set_for_tracking_does_not_depend_on_the_units(scale: float) -> None:
