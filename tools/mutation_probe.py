@@ -150,15 +150,18 @@ MUTANTS = (
 )
 
 
-ALL = ("tests",)  # the method's mutants face the whole default suite
+ALL = ("tests",)  # the method's and the report's mutants face the whole default suite
 N, B, CT = "src/rampc/linear/norms.py", "src/rampc/bounds/theory.py", "src/rampc/adaptive/controller.py"
 SP, ZO, PO = "src/rampc/sets/mrpi.py", "src/rampc/sets/zonotope.py", "src/rampc/sets/polytope.py"
 TR, EM = "src/rampc/sets/tracking.py", "src/rampc/bounds/empirical.py"
 
 
-def _method(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str],
-            group: str = "method") -> Mutant:
-    return Mutant(id, file, old, new, ALL, note, tuple(more), group)
+def _method(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
+    return Mutant(id, file, old, new, ALL, note, tuple(more), "method")
+
+
+def _report(id: str, file: str, old: str, new: str, note: str) -> Mutant:
+    return Mutant(id, file, old, new, ALL, note, (), "report")
 
 
 #: the method itself: the paper's equations, the tube's tightening, the sets, the bounds, the obstacle's half-planes,
@@ -246,27 +249,27 @@ RF, OB, SI, CL = ("src/rampc/trajectories/reference.py", "src/rampc/closed_loop/
 
 #: what the experiments report: the reference windows the controllers see, the metrics, the claims' verdicts
 REPORT = (
-    _method("r_window_shift", RF, "out[:-1] = last[2][1:]", "out[:-1] = last[2][:-1]",
-            "consecutive windows of a callable or arrays keep the old first row instead of moving on", group="report"),
-    _method("r_window_table", RF, "return tab[4][j : j + N + 1].copy()", "return tab[4][j + 1 : j + N + 2].copy()",
-            "a trajectory's window one row ahead", group="report"),
-    _method("o_clearance", OB, "return d - self.keep_out_m", "return d - self.radius_m",
-            "the clearance without the vehicle's radius (collisions under-reported)", group="report"),
-    _method("m_collision", SI, 'out["collision"] = bool(np.min(clr) < 0)',
+    _report("r_window_shift", RF, "out[:-1] = last[2][1:]", "out[:-1] = last[2][:-1]",
+            "consecutive windows of a callable or arrays keep the old first row instead of moving on"),
+    _report("r_window_table", RF, "return tab[4][j : j + N + 1].copy()", "return tab[4][j + 1 : j + N + 2].copy()",
+            "a trajectory's window one row ahead"),
+    _report("o_clearance", OB, "return d - self.keep_out_m", "return d - self.radius_m",
+            "the clearance without the vehicle's radius (collisions under-reported)"),
+    _report("m_collision", SI, 'out["collision"] = bool(np.min(clr) < 0)',
             'out["collision"] = bool(np.min(clr) < -0.05)',
-            "a collision counted only 5 cm deep", group="report"),
-    _method("m_error", SI, "return np.linalg.norm(self.ref[:, cols] - self.x_true[:, cols], axis=1)",
+            "a collision counted only 5 cm deep"),
+    _report("m_error", SI, "return np.linalg.norm(self.ref[:, cols] - self.x_true[:, cols], axis=1)",
             "return np.abs(self.ref[:, cols] - self.x_true[:, cols]).max(axis=1)",
-            "e by the largest coordinate instead of the Euclidean distance", group="report"),
-    _method("v_p1_paired", CL,
+            "e by the largest coordinate instead of the Euclidean distance"),
+    _report("v_p1_paired", CL,
             'wins = _e(row["rampc"]) < _e(row["ampc"]) and (frac is None or frac >= PAIRED_FRACTION)',
-            'wins = _e(row["rampc"]) < _e(row["ampc"])', "P1 without the paired-seed requirement", group="report"),
-    _method("v_p3", CL, 'if r["collisions"] == 0 and a["collisions"] > 0:', 'if r["collisions"] == 0:',
-            "P3 reproduced when AMPC does not collide either", group="report"),
-    _method("v_p4_all", CL, "verdict = REPRODUCED if len(far) == len(ratios) else (PARTLY if far else NOT)",
-            "verdict = REPRODUCED if far else NOT", "P4 reproduced on one axis", group="report"),
-    _method("v_p5_factor", CL, 'r["mpc_no_l1_degradation"] >= DEGRADATION_FACTOR * r["rampc_degradation"]',
-            'r["mpc_no_l1_degradation"] >= r["rampc_degradation"]', "P5 without its factor 2", group="report"),
+            'wins = _e(row["rampc"]) < _e(row["ampc"])', "P1 without the paired-seed requirement"),
+    _report("v_p3", CL, 'if r["collisions"] == 0 and a["collisions"] > 0:', 'if r["collisions"] == 0:',
+            "P3 reproduced when AMPC does not collide either"),
+    _report("v_p4_all", CL, "verdict = REPRODUCED if len(far) == len(ratios) else (PARTLY if far else NOT)",
+            "verdict = REPRODUCED if far else NOT", "P4 reproduced on one axis"),
+    _report("v_p5_factor", CL, 'r["mpc_no_l1_degradation"] >= DEGRADATION_FACTOR * r["rampc_degradation"]',
+            'r["mpc_no_l1_degradation"] >= r["rampc_degradation"]', "P5 without its factor 2"),
 )
 
 
@@ -314,7 +317,7 @@ def run(mutants: list[Mutant], out: Path | None) -> int:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("ids", nargs="*", help="mutant ids (default: all)")
+    ap.add_argument("ids", nargs="*", help="mutant ids (default: those of --group)")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
     ap.add_argument("--group", choices=("checks", "method", "report", "all"), default="checks",
