@@ -67,7 +67,8 @@ def test_the_bounds_equal_the_papers_formulas_on_brute_force_norms(observed: flo
     """(11), (12), (13) and (16) as the paper states them, each ℓ1 norm a brute-force sum of an impulse response
     made here (convolutions of H = (zI − A_m)⁻¹b_m, C(z), 1 − C(z) and H1), P of (12) solved by scipy, k_g, ρ_max,
     L_θ, L_ξ and ‖x_in‖ computed here; w, μ, R ≠ I and x0 ≠ 0 so that each constant shows. ‖x̂‖ ≤ (11) + (13) +
-    ‖x̃‖ is the library's stated choice for the ‖x̂‖ of (16)."""
+    ‖x̃‖ is the library's stated choice for the ‖x̂‖ of (16), and its reference term ‖H k_g (C − 1)‖ the one the
+    proof derives (the theorem's statement writes ‖H(1 − C k_g)‖)."""
     import scipy.linalg as sla
 
     from rampc.bounds import h1_transfer
