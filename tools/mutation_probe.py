@@ -13,12 +13,16 @@ certified tail, the bounds (11)–(16), the ℓ1 law (3)–(5) (changed alike in
 Python reference and the kernel, so that only a test of what the law does can notice), the tightening X ⊖ Z,
 U ⊖ KZ and of the mixed rows and half-planes, the ancillary law, the mRPI set and its certificate, the terminal
 set, the obstacle's half-planes, Γ's boxes and monitor; a third (``--group report``) what the experiments
-report: the reference windows, the tracking error and collisions, the claims' verdicts. These two run against
-the whole default suite.
+report: the reference windows, the tracking error and collisions, the claims' verdicts; a fourth (``--group
+design``) what a design and the experiments' world rest on: the any-plant design's poles, output row, command rows
+and builder, Γ's characterisation (schedule, excitations, seeds, which box, the (16) reference bound, the
+coverage statement), the parameter box's constants, the reference trajectories, the quadrotor simulator. These
+three run against the whole default suite.
 
     python tools/mutation_probe.py                 # the checks' mutants (≈ 35–90 min on 2 cores)
     python tools/mutation_probe.py --group method  # the method's (≈ 75 min)
     python tools/mutation_probe.py --group report  # the experiments' windows, metrics and verdicts
+    python tools/mutation_probe.py --group design  # the design, Γ's characterisation, the references, the plant
     python tools/mutation_probe.py --list          # ids, groups, files and notes
     python tools/mutation_probe.py k_dual_off l_finite --out /tmp/mut.json
 
@@ -272,6 +276,101 @@ REPORT = (
             'r["mpc_no_l1_degradation"] >= r["rampc_degradation"]', "P5 without its factor 2"),
 )
 
+GE, CH, TL = "src/rampc/design/generic.py", "src/rampc/bounds/characterize.py", "src/rampc/trajectories/library.py"
+PQ, DQ, PA = "src/rampc/plants/quadrotor.py", "src/rampc/design/quadrotor.py", "src/rampc/adaptive/params.py"
+
+
+#: the simulator's relative air speed and its y, z accelerations in the model without motors (the motors model
+#: repeats the lines after other ones)
+_REL = "tmax)\n        rx, ry, rz = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]\n"
+_YZ = ("ay_t = (-T * sr - d1y * ry - d2y * abs(ry) * ry) / m\n"
+       "        az_t = (T * cr * cp - d1z * rz - d2z * abs(rz) * rz) / m - G\n        return [s[3]")
+
+
+def _design(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
+    return Mutant(id, file, old, new, ALL, note, tuple(more), "design")
+
+
+#: what a user's design and the experiments' world rest on: the any-plant design (poles, the output row, the
+#: command rows' adaptive share, the stacked X, which MPC each controller gets), Γ's characterisation (the step
+#: schedule, the excitations, the seeds, the box Γ is taken from, the (16) reference bound, the coverage
+#: statement), the parameter box's constants of (7) and (12), the reference trajectories and the quadrotor
+#: simulator (drag, wind, mass, the z axis's nominal model).
+DESIGN = (
+    _design("d_poles_root", GE, "    root = np.sqrt(max(0.0, 1 - damping**2))\n",
+            "    root = np.sqrt(max(0.0, 1 - damping))\n", "discrete_poles: the imaginary part √(1 − ζ) for √(1 − ζ²)"),
+    _design("d_axis_poles", GE, "np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)) * dt)",
+            "np.exp(-frequency_rad_s * (1 + 0.1 * np.arange(n)))", "axis_poles for n ≠ 2 without the sample time"),
+    _design("d_output_row", GE, "        c[0] = 1.0\n", "        c[-1] = 1.0\n",
+            "from_continuous: the output is the last state instead of the first"),
+    _design("d_share_xi", GE, "up = corners.max(axis=0).sum() + b.xi_max", "up = corners.max(axis=0).sum()",
+            "adaptive_share_bound: the upward share without ξ_max"),
+    _design("d_share_filter", GE, "return float(l1_norm(ctrl.filter).upper * max(up, -down))",
+            "return float(max(up, -down))", "adaptive_share_bound without ‖C‖ℓ1"),
+    _design("d_share_absE", GE, "h = cc.d - np.abs(cc.E) @ share", "h = cc.d - cc.E @ share",
+            "command rows tightened by E δ instead of |E| δ"),
+    _design("d_cmd_kg", GE, "        Cu[i, i] = c.k_g\n", "        Cu[i, i] = 1.0\n",
+            "the ideal command −k_mᵀx + r without k_g"),
+    _design("d_state_lo", GE, "                b.append(-lo[i])", "                b.append(lo[i])",
+            "MPCDesign.state_set: the lower bounds' sign"),
+    _design("d_ampc_adaptive", GE,
+            'return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=True, filter_start=fs)',
+            'return ComposedController(kind, l1, self.make_mpc("nominal", cs), adaptive=False, filter_start=fs)',
+            "the design's AMPC without adaptation (an MPC without ℓ1)"),
+    _design("d_rampc_gamma", GE, "adaptive=True, gamma=self.gamma,", "adaptive=True, gamma=None,",
+            "the design's RAMPC without Γ (no Γ monitor)"),
+    _design("d_anc_cache", GE, "        key = exact_key(Ai, bi)\n", "        key = (bytes(n),)\n",
+            "ancillary_gain: axes of one order share the first one's gain"),
+    _design("d_tube_eps", GE, "W=W, mrpi_epsilon=m.mrpi_epsilon,", "W=W,", "the tube ignores MPCDesign.mrpi_epsilon"),
+    _design("d_terminal_lambda", GE, "terminal_lambda=m.terminal_lambda,", "",
+            "the tube ignores MPCDesign.terminal_lambda"),
+    _design("d_z_gain", DQ, "        Bc = np.array([[0.0], [1.0 / tau]])", "        Bc = np.array([[0.0], [1.0]])",
+            "the quadrotor's z model: v_z → v_z,c with gain 1/τ instead of 1"),
+    _design("c_both_signs", CH, "for sign in (1.0, -1.0))", "for sign in (1.0,))",
+            "the standard schedule's steps in one direction only"),
+    _design("c_step_at", CH, "refs[int(self.at_s / dt) :, self.axis] += self.amplitude",
+            "refs[:, self.axis] += self.amplitude", "a step test's step at t = 0 instead of at_s"),
+    _design("c_ramp", CH, "ramp = np.clip(t / self.ramp_s, 0, 1)[:, None] if self.ramp_s > 0 else np.ones((T, 1))",
+            "ramp = np.ones((T, 1))", "the excitations without their ramp-in"),
+    _design("c_rmax_exc", CH, "        seed += 1\n        r_max = np.maximum(r_max, np.max(np.abs(refs), axis=0))\n",
+            "        seed += 1\n", "(16)'s reference bound without the excitations' references"),
+    _design("c_seed_steps", CH, "        seed += 1\n        i, a = st.axis", "        i, a = st.axis",
+            "every step test on the plant of one seed"),
+    _design("c_method", CH, 'box = self.residual[axis] if self.method == "residual" else self.step_deviation[axis]',
+            "box = self.residual[axis]", "Γ from the residual box whatever the method"),
+    _design("c_ref_bound_axis", CH, "float(reference_bounds[i])", "float(reference_bounds[0])",
+            "(16) of every axis for the first axis's reference bound"),
+    _design("c_dev_margin", CH, "deviation_box(steps_x[a], steps_r[a], A, B, plan.margin)",
+            "deviation_box(steps_x[a], steps_r[a], A, B, 1.0)", "the step-deviation box without the margin"),
+    _design("c_cov_components", CH, "coverage_statement(resid[a].samples, c.model.n,",
+            "coverage_statement(resid[a].samples, 1,", "the coverage statement for one component per axis"),
+    _design("c_runs_ceil", CH, "excitation_runs = max(1, int(np.ceil(required_samples(",
+            "excitation_runs = max(1, int(np.floor(required_samples(",
+            "too few excitation runs for the coverage target (floor)"),
+    _design("e_required", EM, "return int(np.ceil(np.log(beta / components) / np.log1p(-epsilon)))",
+            "return int(np.ceil(np.log(beta) / np.log1p(-epsilon)))", "required_samples without the union bound"),
+    _design("e_confidence", EM, "beta = float(min(1.0, components * (1.0 - epsilon) ** samples))",
+            "beta = float(min(1.0, (1.0 - epsilon) ** samples))", "the coverage confidence without the union bound"),
+    _design("e_ideal_from", EM, "devs = [x - ideal_response(x[0], r, A, B)",
+            "devs = [x - ideal_response(0 * x[0], r, A, B)",
+            "the paper's step deviation: the ideal model from 0 instead of the run's start"),
+    _design("a_L_theta", PA, "return float(np.sum(np.maximum(np.abs(self.theta_min), np.abs(self.theta_max))))",
+            "return float(np.max(np.maximum(np.abs(self.theta_min), np.abs(self.theta_max))))",
+            "L_θ of (7) by the largest entry instead of the 1-norm"),
+    _design("a_rho_max", PA, "return float(4.0 * np.sum(np.maximum(self.lower**2, self.upper**2)))",
+            "return float(np.sum(np.maximum(self.lower**2, self.upper**2)))", "ρ_max of (12) without its 4"),
+    _design("w_accel_chain", TL, "a = ddp * (sd**2)[:, None] + dp * sdd[:, None]", "a = ddp * (sd**2)[:, None]",
+            "the reference's acceleration without the ramp's s̈ term"),
+    _design("w_window_hold", TL, "        out[t > self.duration_s + 1e-9, 1::2] = 0.0\n", "",
+            "a window past the trajectory's end keeps the end's velocity"),
+    _design("q_drag_x", PQ, _REL + "        ax_t = (T * cr * sp - d1x", _REL + "        ax_t = (T * cr * sp + d1x",
+            "the simulator's linear x drag pushes (no motors model)"),
+    _design("q_wind_dir", PQ, _REL, _REL.replace(" - wind", " + wind"),
+            "the wind blows the other way (no motors model)"),
+    _design("q_mass", PQ, _YZ, _YZ.replace(") / m\n", ") / m_nom\n").replace(") / m - G", ") / m_nom - G"),
+            "y and z accelerate with the nominal mass, not the true one (no motors model)"),
+)
+
 
 def run(mutants: list[Mutant], out: Path | None) -> int:
     results = []
@@ -320,10 +419,10 @@ def main() -> int:
     ap.add_argument("ids", nargs="*", help="mutant ids (default: those of --group)")
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
-    ap.add_argument("--group", choices=("checks", "method", "report", "all"), default="checks",
-                    help="without ids: the checks' mutants (default), the method's, the report's, or all")
+    ap.add_argument("--group", choices=("checks", "method", "report", "design", "all"), default="checks",
+                    help="without ids: the checks' mutants (default), the method's, the report's, the design's, or all")
     a = ap.parse_args()
-    everyone = (*MUTANTS, *METHOD, *REPORT)
+    everyone = (*MUTANTS, *METHOD, *REPORT, *DESIGN)
     if a.list:
         for m in everyone:
             print(f"{m.id:22s} {m.group:7s} {m.file:40s} {m.note}")
