@@ -15,6 +15,10 @@ equally often (:func:`route_orders`; a rotated order stays cyclic: a route's blo
 * ``daqp_lean``: DAQP alone on rampc's condensed QP (all rows, least-distance form; data prepared outside the
   timing): the "solver alone" floor.
 
+OSQP direct runs at eps 1e-6 with polishing (an answer close to the exact one). What a user who does not tune gets
+is measured after the replays on the same problems (:func:`at_defaults`): OSQP direct at OSQP's own defaults
+(eps 1e-3, no polishing) and cvxpy with OSQP at cvxpy's (eps 1e-5): faster, further from the exact answer.
+
 Every route's applied input is compared with rampc's verified solution (max |Δu|), and rampc's with cvxpy +
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
 steps are dropped (cvxpy compiles, caches warm). The tight replay's rampc step is also split into the first step
@@ -71,7 +75,7 @@ class OSQPDirect:
     """What a user would write with OSQP: states and inputs as variables, dynamics as equalities, the same
     tightened constraints and cost as rampc's tube MPC; built once, then ``update`` + warm start per step."""
 
-    def __init__(self, mpc: LinearMPC, eps: float = 1e-6) -> None:
+    def __init__(self, mpc: LinearMPC, eps: float | None = 1e-6) -> None:
         N, nx, nu = mpc.N, mpc.nx, mpc.nu
         self.mpc, self.N, self.nx, self.nu = mpc, N, nx, nu
         nX = (N + 1) * nx
@@ -141,8 +145,10 @@ class OSQPDirect:
         self.A = A
         self.l, self.u = np.concatenate(lo), np.concatenate(hi)
         self.prob = osqp.OSQP()
-        self.prob.setup(sp.triu(Pm, format="csc"), np.zeros(n), A, self.l, self.u, eps_abs=eps, eps_rel=eps,
-                        polishing=True, warm_starting=True, verbose=False, max_iter=20000)
+        # eps None: OSQP's own defaults (what ``setup(P, q, A, l, u)`` gives: eps 1e-3, no polishing, 4000 iterations)
+        accuracy = {} if eps is None else dict(eps_abs=eps, eps_rel=eps, polishing=True, max_iter=20000)
+        self.prob.setup(sp.triu(Pm, format="csc"), np.zeros(n), A, self.l, self.u, warm_starting=True, verbose=False,
+                        **accuracy)
         self.Qd, self.Pd, self.Rd = mpc.Q, mpc.P, mpc.R
 
     def solve(self, x: np.ndarray, ref: np.ndarray, hp) -> np.ndarray | None:
@@ -432,6 +438,42 @@ def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tup
     return times, ur, info
 
 
+#: the alternatives at their own default settings (:func:`at_defaults`)
+DEFAULT_ROUTES = ("osqp_direct_defaults", "cvxpy_osqp")
+
+
+def at_defaults(cfg: ScenarioConfig, problems: list, u_ref: list) -> dict:
+    """OSQP direct at OSQP's default settings and cvxpy with OSQP at cvxpy's, each on all the recorded problems in
+    turn (tight: their steps take milliseconds, the caches do not matter), after the replays: per route
+    :func:`stats`, the largest |Δu| against rampc's verified input ``u_ref`` and the steps without an answer to
+    compare (OSQP's status not "solved", cvxpy's not "optimal" — "optimal_inaccurate" included —, or no rampc
+    answer)."""
+    mpc = make_controller("rampc", cfg, W_BENCH).mpc
+    osq = OSQPDirect(mpc, eps=None)
+    cvx = CvxpyMPC(mpc, solver="OSQP", high_accuracy=False)
+
+    def osqp_defaults(xk, window, hp):
+        return osq.solve(xk, window, hp)
+
+    def cvxpy_osqp(xk, window, hp):
+        st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
+        return u_c if st == "optimal" else None
+
+    out = {}
+    for name, f in zip(DEFAULT_ROUTES, (osqp_defaults, cvxpy_osqp), strict=True):
+        ts, du, fails = [], 0.0, 0
+        for (xk, window, hp), ref in zip(problems, u_ref, strict=True):
+            t0 = time.perf_counter()
+            u = f(xk, window, hp)
+            ts.append(time.perf_counter() - t0)
+            if u is None or ref is None:
+                fails += 1
+            else:
+                du = max(du, float(np.max(np.abs(u - ref))))
+        out[name] = {**stats(ts), "max_abs_du_vs_rampc": du, "failures": fails}
+    return out
+
+
 def by_phase(ts: list[float], probe_ms: list[float], block: int, skip: int = 20) -> dict:
     """The tight replay's full step by the machine's phase: its blocks split into thirds by the phase probe timed
     right after each (an empty loop of :data:`PHASE_PROBE_TURNS` turns), the steps of each third pooled (median /
@@ -517,6 +559,7 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                  "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
                  "replay_full_step_bit_identical_to_closed_loop": bool(info["full_equal"] and info_t["full_equal"]),
                  "rampc_paths": info["paths"]}
+    out["at_defaults"] = at_defaults(cfg, problems, ur["rampc_mpc"])
     for key in ("replay", "replay_tight"):
         base = out[key]["osqp_direct"]["median_ms"]
         for r in ROUTES:
@@ -651,6 +694,22 @@ def readme_table(results: dict) -> str:
     lines.append("Median / p99 per step in ms. Replay *tight*: each route on a block of consecutive recorded problems "
                  "before the next route takes them (a controller running alone); *every step*: each problem through "
                  "every route in turn, so that each route starts with caches the others emptied.")
+    dflt = [r for r in results["horizons"] if "at_defaults" in r]
+    if dflt:
+
+        def alt(d: dict) -> str:
+            return (f"{f(d)}, max |Δu| {d['max_abs_du_vs_rampc']:.1e}"
+                    + (f", {d['failures']} steps not solved (a status other than solved / optimal)"
+                       if d["failures"] else ""))
+
+        lines.append("")
+        lines.append("OSQP direct above runs at eps 1e-6 with polishing (" + "; ".join(
+            f"N = {r['horizon']}: {r['failures']['osqp_direct']} of {r['steps']} steps not solved within 20 000 "
+            "iterations" for r in dflt) + "). At the settings a user who does not tune gets, on the same problems "
+            "after the replays (median / p99 ms): " + "; ".join(
+            f"N = {r['horizon']}: OSQP direct at OSQP's defaults (eps 1e-3, no polishing) "
+            f"{alt(r['at_defaults']['osqp_direct_defaults'])}; cvxpy with OSQP at cvxpy's (eps 1e-5) "
+            f"{alt(r['at_defaults']['cvxpy_osqp'])}" for r in dflt) + ".")
     lines.append("")
     lines.append(targets_table(results))
     m = results["misc"]
