@@ -1,0 +1,136 @@
+"""The any-plant design's formulas against their definitions, written out here: the poles placed for an axis,
+its output row, the largest adaptive share the ℓ1 layer can add (by every corner of Θ × Ξ and the state box),
+the command rows on the ideal command, and the stacked state box X."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from rampc.design import AxisDesign, CommandConstraints, MPCDesign, adaptive_share_bound, discrete_poles
+from rampc.design.generic import command_stage_constraints
+
+DT = 0.02
+
+
+def _double_integrator(name: str = "x", **kw) -> AxisDesign:
+    args = dict(pole_frequency_rad_s=3.0, pole_damping=0.7, filter_bandwidth_rad_s=20.0, theta_min=[-0.1, -0.6],
+                theta_max=[0.2, 0.3], xi_min=-1.0, xi_max=3.0)
+    args.update(kw)
+    return AxisDesign.from_continuous(name, [[0, 1], [0, 0]], [[0], [1]], DT, **args)
+
+
+def _filter_l1(ctrl, samples: int = 20_000) -> float:
+    """Σ|h(k)| of C(z)'s impulse response, summed here (its tail after ``samples`` is below 1e-12 at 20 rad/s)."""
+    F = ctrl.filter
+    x = F.B[:, 0].copy()
+    total = abs(float(F.D[0, 0]))
+    for _ in range(samples):
+        total += abs(float(F.C[0] @ x))
+        x = F.A @ x
+    return total
+
+
+@pytest.mark.parametrize(("w", "zeta"), [(3.0, 0.7), (5.0, 0.3), (2.0, 0.95)])
+def test_the_poles_are_the_continuous_pair_mapped_by_the_exponential(w: float, zeta: float) -> None:
+    s = np.roots([1.0, 2 * zeta * w, w * w])  # s² + 2ζωs + ω² = 0
+    expected = np.sort_complex(np.exp(s * DT))
+    assert np.allclose(np.sort_complex(discrete_poles(w, zeta, DT)), expected, rtol=0, atol=1e-14)
+    axis = _double_integrator(pole_frequency_rad_s=w, pole_damping=zeta)
+    A_m = axis.model.A - np.outer(axis.model.b_m, axis.k_m)
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(A_m)), expected, rtol=0, atol=1e-10)
+
+
+def test_critical_damping_places_two_real_poles_at_omega_and_1p1_omega() -> None:
+    assert np.allclose(np.sort(discrete_poles(4.0, 1.0, DT).real), np.sort(np.exp(-4.0 * np.array([1.0, 1.1]) * DT)),
+                       rtol=0, atol=1e-15)
+
+
+def test_a_third_order_axis_is_the_zero_order_hold_with_poles_at_minus_omega_times_1_to_1p2() -> None:
+    Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -2.0]])
+    Bc = np.array([[0.0], [0.0], [2.0]])
+    axis = AxisDesign.from_continuous("jerk", Ac, Bc, DT, pole_frequency_rad_s=4.0, pole_damping=0.8,
+                                      filter_bandwidth_rad_s=20.0, theta_min=[-0.1] * 3, theta_max=[0.1] * 3,
+                                      xi_min=-1.0, xi_max=1.0)
+    M = sla.expm(np.block([[Ac, Bc], [np.zeros((1, 4))]]) * DT)  # the zero-order hold, written out
+    assert np.allclose(axis.model.A, M[:3, :3], rtol=0, atol=1e-14)
+    assert np.allclose(axis.model.b_m, M[:3, 3], rtol=0, atol=1e-14)
+    assert np.array_equal(axis.model.c_m, [1.0, 0.0, 0.0])  # the output is the first state
+    A_m = axis.model.A - np.outer(axis.model.b_m, axis.k_m)
+    expected = np.exp(-4.0 * np.array([1.0, 1.1, 1.2]) * DT)
+    assert np.allclose(np.sort(np.linalg.eigvals(A_m).real), np.sort(expected), rtol=0, atol=1e-9)
+    assert np.allclose(np.linalg.eigvals(A_m).imag, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_adaptive_share_is_the_largest_over_every_corner_of_the_boxes(seed: int) -> None:
+    rng = np.random.default_rng([seed, 31])
+    lo_t, hi_t = -rng.uniform(0.01, 0.5, 2), rng.uniform(0.01, 0.5, 2)
+    xi_lo, xi_hi = -rng.uniform(0.1, 3.0), rng.uniform(0.1, 4.0)  # Ξ asymmetric: either side the larger
+    axis = _double_integrator(theta_min=lo_t.tolist(), theta_max=hi_t.tolist(), xi_min=xi_lo, xi_max=xi_hi,
+                              filter_order=2)
+    x_lo, x_hi = -rng.uniform(0.5, 4.0, 2), rng.uniform(0.2, 4.0, 2)
+    b = axis.box
+    worst = 0.0  # |θᵀx + ξ| is bilinear: its largest value over the boxes is at a corner of Θ × Ξ × X
+    for th in itertools.product(*zip(b.theta_min, b.theta_max, strict=True)):
+        for xi in (b.xi_min, b.xi_max):
+            for x in itertools.product(*zip(x_lo, x_hi, strict=True)):
+                worst = max(worst, abs(float(np.dot(th, x)) + xi))
+    expected = _filter_l1(axis.controller()) * worst
+    assert adaptive_share_bound(axis, x_lo, x_hi) == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_command_rows_are_E_times_the_ideal_command_tightened_by_abs_E_times_the_share() -> None:
+    axes = (_double_integrator("x"), _double_integrator("y", pole_frequency_rad_s=4.0, xi_min=-2.0, xi_max=0.5))
+    ctrls = [a.controller() for a in axes]
+    E = np.array([[1.0, -0.5], [-2.0, 0.25], [0.0, -1.0]])
+    D = np.array([[0.1, 0.0, -0.2, 0.0], [0.0, 0.3, 0.0, 0.0], [0.0, 0.0, 0.0, -0.1]])
+    d = np.array([4.0, 6.0, 5.0])
+    x_min, x_max = np.array([-3.0, -2.0, -1.0, -2.5]), np.array([2.0, 2.5, 3.0, 1.5])
+    Cx = sla.block_diag(-ctrls[0].k_m[None, :], -ctrls[1].k_m[None, :])  # c_id = −k_mᵀx + k_g r per axis
+    Cu = np.diag([c.k_g for c in ctrls])
+    for share in ((0.3, 0.7), "box"):
+        stage, used = command_stage_constraints(CommandConstraints(E, D, d, adaptive_share=share), ctrls, x_min,
+                                                x_max)
+        delta = (np.array(share) if share != "box" else
+                 np.array([adaptive_share_bound(c, x_min[2 * i : 2 * i + 2], x_max[2 * i : 2 * i + 2])
+                           for i, c in enumerate(ctrls)]))
+        assert np.allclose(used, delta, rtol=1e-12, atol=0)
+        assert np.allclose(stage.F, E @ Cx + D, rtol=1e-12, atol=1e-15)
+        assert np.allclose(stage.G, E @ Cu, rtol=1e-12, atol=1e-15)
+        assert np.allclose(stage.h, d - np.abs(E) @ delta, rtol=1e-12, atol=1e-15)
+
+
+def test_the_stacked_state_box_has_one_row_per_finite_bound() -> None:
+    m = MPCDesign(5, np.eye(3), np.eye(1), [-2.0, -np.inf, -0.5], [3.0, 1.0, np.inf], [-1.0], [1.0])
+    X = m.state_set()
+    assert X.F.shape == (4, 3)
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([-4.0, -50.0, -2.0], [5.0, 3.0, 50.0], size=(4000, 3))
+    inside = (pts[:, 0] >= -2.0) & (pts[:, 0] <= 3.0) & (pts[:, 1] <= 1.0) & (pts[:, 2] >= -0.5)
+    assert inside.any() and (~inside).any()
+    assert np.array_equal(np.all(pts @ X.F.T <= X.g, axis=1), inside)
+
+
+def test_the_adaptive_share_scales_with_the_filters_l1_norm() -> None:
+    """An underdamped C(z) of unit DC gain overshoots (‖C‖ℓ1 > 1): the share is that norm times the worst |θᵀx + ξ|
+    (a LowPassFilter's impulse response is positive, its norm 1, so it cannot show the factor)."""
+    from rampc.adaptive import L1AdaptiveController
+    from rampc.linear import StateSpace, zoh
+
+    w, zeta = 25.0, 0.25
+    Af, Bf = zoh(np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]]), np.array([[0.0], [w * w]]), DT)
+    filt = StateSpace(Af, Bf, np.array([[1.0, 0.0]]), np.zeros((1, 1)), DT)
+    axis = _double_integrator()
+    ctrl = L1AdaptiveController(axis.model, axis.k_m, filt, axis.box, require_condition=False)
+    norm = _filter_l1(ctrl)
+    assert norm > 1.3  # the overshoot
+    b = axis.box
+    x_lo, x_hi = np.array([-2.0, -1.0]), np.array([1.0, 3.0])
+    worst = max(abs(float(np.dot(th, x)) + xi)
+                for th in itertools.product(*zip(b.theta_min, b.theta_max, strict=True))
+                for xi in (b.xi_min, b.xi_max) for x in itertools.product(*zip(x_lo, x_hi, strict=True)))
+    assert adaptive_share_bound(ctrl, x_lo, x_hi) == pytest.approx(norm * worst, rel=1e-9)
