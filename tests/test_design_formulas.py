@@ -134,3 +134,70 @@ def test_the_adaptive_share_scales_with_the_filters_l1_norm() -> None:
                 for th in itertools.product(*zip(b.theta_min, b.theta_max, strict=True))
                 for xi in (b.xi_min, b.xi_max) for x in itertools.product(*zip(x_lo, x_hi, strict=True)))
     assert adaptive_share_bound(ctrl, x_lo, x_hi) == pytest.approx(norm * worst, rel=1e-9)
+
+
+def _two_axis_design(**mpc_kw):
+    from rampc.design import ControllerDesign
+
+    axes = (_double_integrator("x"), _double_integrator("y", pole_frequency_rad_s=4.0, pole_damping=0.9))
+    Q, R = np.diag([1.0, 0.1, 2.0, 0.2]), np.diag([0.5, 1.0])
+    m = MPCDesign(8, Q, R, [-3.0, -2.0, -3.0, -2.0], [3.0, 2.0, 3.0, 2.0], [-4.0, -4.0], [4.0, 4.0], **mpc_kw)
+    return ControllerDesign(axes, m, np.array([0.002, 0.02, 0.003, 0.03]))
+
+
+def test_each_controller_a_design_builds_is_the_one_its_builder_describes() -> None:
+    """rampc: the tube MPC written out from the design's fields (here not their defaults), adaptive, with the Γ
+    monitor; ampc: the nominal MPC, the same weights and boxes, adaptive; mpc_no_l1: the nominal MPC, not adaptive;
+    l1_only: no MPC."""
+    from rampc.design.generic import ancillary_gain, stacked_ideal_model
+    from rampc.mpc import NominalMPC, TubeMPC
+    from rampc.sets import Zonotope
+
+    d = _two_axis_design(mrpi_epsilon=5e-3, terminal_lambda=0.9, ancillary_frequency_rad_s=6.0,
+                         ancillary_damping=0.8)
+    m = d.mpc
+    built = {k: d.build(k) for k in ("rampc", "ampc", "mpc_no_l1", "l1_only")}
+    assert [built[k].adaptive for k in built] == [True, True, False, True]
+    assert built["rampc"].monitor is not None and np.array_equal(built["rampc"].monitor.gamma, d.gamma)
+    assert isinstance(built["rampc"].mpc, TubeMPC) and built["l1_only"].mpc is None
+    assert all(type(built[k].mpc) is NominalMPC for k in ("ampc", "mpc_no_l1"))
+    A, B = stacked_ideal_model([a.controller() for a in d.axes])
+    K = ancillary_gain(A, B, [2, 2], 6.0, 0.8, DT)
+    ref = TubeMPC(A, B, m.Q, m.R, 8, W=Zonotope.box(d.gamma), K=K, P=np.asarray(m.Q), mrpi_epsilon=5e-3,
+                  terminal_lambda=0.9, state_constraints=m.state_set(), input_lower=np.asarray(m.u_min, float),
+                  input_upper=np.asarray(m.u_max, float))
+    tube = built["rampc"].mpc
+    assert np.array_equal(tube.K, ref.K) and np.array_equal(tube.P, ref.P)
+    assert np.array_equal(tube.Z.G, ref.Z.G) and np.array_equal(tube.Z.c, ref.Z.c)
+    assert np.array_equal(tube.X_t.g, ref.X_t.g) and np.array_equal(tube.u_lo_t, ref.u_lo_t)
+    assert np.array_equal(tube.terminal.g, ref.terminal.g) and np.array_equal(tube.terminal.G_x, ref.terminal.G_x)
+    for k in ("ampc", "mpc_no_l1"):
+        nom = built[k].mpc
+        for name in ("A", "B", "Q", "R", "P"):
+            assert np.array_equal(getattr(nom, name), getattr(tube, name)), (k, name)
+        assert np.array_equal(nom.X.F, tube.X.F) and np.array_equal(nom.X.g, tube.X.g)
+        assert np.array_equal(nom.u_lo_t, np.asarray(m.u_min, float))  # nominal: U itself, not tightened
+    rng = np.random.default_rng(5)
+    window = np.zeros((9, 4))
+    for _ in range(5):
+        x = rng.uniform(-1.0, 1.0, 4)
+        assert np.array_equal(tube.solve(x, window).u, ref.solve(x, window).u)
+
+
+def test_the_ancillary_gain_places_each_axis_s_own_poles_for_axes_of_one_order() -> None:
+    """Two two-state axes with different models (a double integrator and a damped velocity axis): each block of
+    A + B K has the requested poles (one axis's gain reused for the other would not)."""
+    from rampc.design.generic import ancillary_gain, axis_poles, stacked_ideal_model
+
+    z = AxisDesign.from_continuous("z", [[0, 1], [0, -1 / 0.3]], [[0], [1 / 0.3]], DT, pole_frequency_rad_s=3.0,
+                                   pole_damping=0.8, filter_bandwidth_rad_s=20.0, theta_min=[-0.1, -0.5],
+                                   theta_max=[0.1, 0.5], xi_min=-1.0, xi_max=1.0)
+    ctrls = [_double_integrator("x").controller(), z.controller()]
+    A, B = stacked_ideal_model(ctrls)
+    K = ancillary_gain(A, B, [2, 2], 5.0, 0.9, DT)
+    expected = np.sort_complex(axis_poles(5.0, 0.9, 2, DT))
+    for i in range(2):
+        s = slice(2 * i, 2 * i + 2)
+        assert np.array_equal(K[i, 2 * (1 - i) : 2 * (1 - i) + 2], [0.0, 0.0])  # block diagonal
+        poles = np.linalg.eigvals(A[s, s] + np.outer(B[s, i], K[i, s]))
+        assert np.allclose(np.sort_complex(poles), expected, rtol=0, atol=1e-9)
