@@ -309,9 +309,10 @@ class ObstacleDetour:
         return self.length_m / self.speed_m_s + 2.0
 
     def _arc_position(self, s: Array) -> Array:
+        """The position at path length ``s``; before 0 and past the end the straight legs go on (the path's
+        central differences at its ends, in :meth:`Trajectory.sample`, then see the legs, not a clipped point)."""
         cx, cy = self.center_m
         R, L = self.path_radius_m, self.approach_m
-        s = np.clip(s, 0.0, self.length_m)
         x = np.empty_like(s)
         y = np.empty_like(s)
         a = s <= L
