@@ -101,3 +101,26 @@ def test_plant_refuses_bad_input() -> None:
     q = Quadrotor(QuadrotorParams(), 0.02, 10)
     with pytest.raises(NonFiniteInputError):
         q.step([np.nan, 0, 0])
+
+
+def test_the_designs_z_model_is_the_simulators_vertical_loop() -> None:
+    """Without drag, delay and mass error, and level, the simulator's vertical loop is v̇_z = k_vz (v_z,c − v_z):
+    the design's z model, the zero-order hold of it with τ = 1/k_vz, gives the same positions and velocities
+    (the default τ = 0.3 s is 1/k_vz to 1e-4: k_vz = 3.333 1/s)."""
+    from rampc.design.quadrotor import L1Config, axis_model
+
+    p = _quiet(command_delay_s=0.0, drag_linear_N_s_m=(0.0, 0.0, 0.0), drag_quadratic_N_s2_m2=(0.0, 0.0, 0.0))
+    assert L1Config().z_velocity_time_constant_s * p.vertical_velocity_gain_1_s == pytest.approx(1.0, abs=1e-4)
+    z = axis_model("z", 0.02, L1Config(z_velocity_time_constant_s=1.0 / p.vertical_velocity_gain_1_s))
+    q = Quadrotor(p, 0.02, 10)
+    q.reset([0.0, 0.0, 1.0])
+    x = np.array([1.0, 0.0])
+    rng = np.random.default_rng(4)
+    u = 0.0
+    for k in range(200):
+        if k % 25 == 0:
+            u = float(rng.uniform(-1.0, 1.0))
+        q.step([0.0, 0.0, u])
+        x = z.A @ x + z.b_m * u
+        assert q.true_state[4:] == pytest.approx(x, abs=1e-9)  # (the measured velocity is filtered)
+    assert np.abs(x[1]) > 0.1
