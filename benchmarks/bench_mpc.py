@@ -17,7 +17,7 @@ equally often (:func:`route_orders`; a rotated order stays cyclic: a route's blo
 
 OSQP direct runs at eps 1e-6 with polishing (an answer close to the exact one). What a user who does not tune gets
 is measured after the replays on the same problems (:func:`at_defaults`): OSQP direct at OSQP's own defaults
-(eps 1e-3, no polishing) and cvxpy with OSQP at cvxpy's (eps 1e-5): faster, further from the exact answer.
+(eps 1e-3, no polishing) and cvxpy with OSQP at cvxpy's (eps 1e-5), with how far each is from the exact answer.
 
 Every route's applied input is compared with rampc's verified solution (max |Δu|), and rampc's with cvxpy +
 Clarabel at high accuracy on every 10th step. Median and p99 per route; ratios to OSQP direct. The first 20
