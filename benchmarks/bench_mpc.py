@@ -704,9 +704,9 @@ def readme_table(results: dict) -> str:
 
         lines.append("")
         lines.append("OSQP direct above runs at eps 1e-6 with polishing (" + "; ".join(
-            f"N = {r['horizon']}: {r['failures']['osqp_direct']} of {r['steps']} steps not solved within 20 000 "
-            "iterations" for r in dflt) + "). At the settings a user who does not tune gets, on the same problems "
-            "after the replays (median / p99 ms): " + "; ".join(
+            f"N = {r['horizon']}: {r['failures']['osqp_direct']} of {r['steps']} steps with a status other than "
+            "solved, at up to 20 000 iterations" for r in dflt) + "). At the settings a user who does not tune "
+            "gets, on the same problems after the replays (median / p99 ms): " + "; ".join(
             f"N = {r['horizon']}: OSQP direct at OSQP's defaults (eps 1e-3, no polishing) "
             f"{alt(r['at_defaults']['osqp_direct_defaults'])}; cvxpy with OSQP at cvxpy's (eps 1e-5) "
             f"{alt(r['at_defaults']['cvxpy_osqp'])}" for r in dflt) + ".")
