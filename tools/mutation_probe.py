@@ -160,12 +160,16 @@ SP, ZO, PO = "src/rampc/sets/mrpi.py", "src/rampc/sets/zonotope.py", "src/rampc/
 TR, EM = "src/rampc/sets/tracking.py", "src/rampc/bounds/empirical.py"
 
 
-def _method(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
-    return Mutant(id, file, old, new, ALL, note, tuple(more), "method")
+def _in_group(group: str):
+    """The constructor of a group's mutants: each faces the whole default suite (:data:`ALL`)."""
+
+    def make(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
+        return Mutant(id, file, old, new, ALL, note, tuple(more), group)
+
+    return make
 
 
-def _report(id: str, file: str, old: str, new: str, note: str) -> Mutant:
-    return Mutant(id, file, old, new, ALL, note, (), "report")
+_method, _report, _design = _in_group("method"), _in_group("report"), _in_group("design")
 
 
 #: the method itself: the paper's equations, the tube's tightening, the sets, the bounds, the obstacle's half-planes,
@@ -285,10 +289,6 @@ PQ, DQ, PA = "src/rampc/plants/quadrotor.py", "src/rampc/design/quadrotor.py", "
 _REL = "tmax)\n        rx, ry, rz = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]\n"
 _YZ = ("ay_t = (-T * sr - d1y * ry - d2y * abs(ry) * ry) / m\n"
        "        az_t = (T * cr * cp - d1z * rz - d2z * abs(rz) * rz) / m - G\n        return [s[3]")
-
-
-def _design(id: str, file: str, old: str, new: str, note: str, *more: tuple[str, str, str]) -> Mutant:
-    return Mutant(id, file, old, new, ALL, note, tuple(more), "design")
 
 
 #: what a user's design and the experiments' world rest on: the any-plant design (poles, the output row, the
