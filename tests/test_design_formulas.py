@@ -34,6 +34,13 @@ def _filter_l1(ctrl, samples: int = 20_000) -> float:
     return total
 
 
+def _worst_at_corners(b, x_lo, x_hi) -> float:
+    """max |θᵀx + ξ| over Θ × Ξ and the box [x_lo, x_hi]: the function is bilinear, so at a corner of all three."""
+    return max(abs(float(np.dot(th, x)) + xi)
+               for th in itertools.product(*zip(b.theta_min, b.theta_max, strict=True))
+               for xi in (b.xi_min, b.xi_max) for x in itertools.product(*zip(x_lo, x_hi, strict=True)))
+
+
 @pytest.mark.parametrize(("w", "zeta"), [(3.0, 0.7), (5.0, 0.3), (2.0, 0.95)])
 def test_the_poles_are_the_continuous_pair_mapped_by_the_exponential(w: float, zeta: float) -> None:
     s = np.roots([1.0, 2 * zeta * w, w * w])  # s² + 2ζωs + ω² = 0
@@ -73,13 +80,7 @@ def test_the_adaptive_share_is_the_largest_over_every_corner_of_the_boxes(seed: 
     axis = _double_integrator(theta_min=lo_t.tolist(), theta_max=hi_t.tolist(), xi_min=xi_lo, xi_max=xi_hi,
                               filter_order=2)
     x_lo, x_hi = -rng.uniform(0.5, 4.0, 2), rng.uniform(0.2, 4.0, 2)
-    b = axis.box
-    worst = 0.0  # |θᵀx + ξ| is bilinear: its largest value over the boxes is at a corner of Θ × Ξ × X
-    for th in itertools.product(*zip(b.theta_min, b.theta_max, strict=True)):
-        for xi in (b.xi_min, b.xi_max):
-            for x in itertools.product(*zip(x_lo, x_hi, strict=True)):
-                worst = max(worst, abs(float(np.dot(th, x)) + xi))
-    expected = _filter_l1(axis.controller()) * worst
+    expected = _filter_l1(axis.controller()) * _worst_at_corners(axis.box, x_lo, x_hi)
     assert adaptive_share_bound(axis, x_lo, x_hi) == pytest.approx(expected, rel=1e-9)
 
 
@@ -128,12 +129,9 @@ def test_the_adaptive_share_scales_with_the_filters_l1_norm() -> None:
     ctrl = L1AdaptiveController(axis.model, axis.k_m, filt, axis.box, require_condition=False)
     norm = _filter_l1(ctrl)
     assert norm > 1.3  # the overshoot
-    b = axis.box
     x_lo, x_hi = np.array([-2.0, -1.0]), np.array([1.0, 3.0])
-    worst = max(abs(float(np.dot(th, x)) + xi)
-                for th in itertools.product(*zip(b.theta_min, b.theta_max, strict=True))
-                for xi in (b.xi_min, b.xi_max) for x in itertools.product(*zip(x_lo, x_hi, strict=True)))
-    assert adaptive_share_bound(ctrl, x_lo, x_hi) == pytest.approx(norm * worst, rel=1e-9)
+    assert adaptive_share_bound(ctrl, x_lo, x_hi) == pytest.approx(norm * _worst_at_corners(axis.box, x_lo, x_hi),
+                                                                 rel=1e-9)
 
 
 def _two_axis_design(**mpc_kw):
