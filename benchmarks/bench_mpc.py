@@ -442,25 +442,21 @@ def replay(cfg: ScenarioConfig, problems: list, u_loop: list, block: int) -> tup
 DEFAULT_ROUTES = ("osqp_direct_defaults", "cvxpy_osqp")
 
 
-def at_defaults(cfg: ScenarioConfig, problems: list, u_ref: list) -> dict:
+def at_defaults(mpc: LinearMPC, problems: list, u_ref: list) -> dict:
     """OSQP direct at OSQP's default settings and cvxpy with OSQP at cvxpy's, each on all the recorded problems in
     turn (tight: their steps take milliseconds, the caches do not matter), after the replays: per route
     :func:`stats`, the largest |Δu| against rampc's verified input ``u_ref`` and the steps without an answer to
     compare (OSQP's status not "solved", cvxpy's not "optimal" — "optimal_inaccurate" included —, or no rampc
-    answer)."""
-    mpc = make_controller("rampc", cfg, W_BENCH).mpc
+    answer) on ``mpc``, the benchmark's tube MPC."""
     osq = OSQPDirect(mpc, eps=None)
     cvx = CvxpyMPC(mpc, solver="OSQP", high_accuracy=False)
-
-    def osqp_defaults(xk, window, hp):
-        return osq.solve(xk, window, hp)
 
     def cvxpy_osqp(xk, window, hp):
         st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
         return u_c if st == "optimal" else None
 
     out = {}
-    for name, f in zip(DEFAULT_ROUTES, (osqp_defaults, cvxpy_osqp), strict=True):
+    for name, f in zip(DEFAULT_ROUTES, (osq.solve, cvxpy_osqp), strict=True):
         ts, du, fails = [], 0.0, 0
         for (xk, window, hp), ref in zip(problems, u_ref, strict=True):
             t0 = time.perf_counter()
@@ -559,7 +555,7 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                  "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
                  "replay_full_step_bit_identical_to_closed_loop": bool(info["full_equal"] and info_t["full_equal"]),
                  "rampc_paths": info["paths"]}
-    out["at_defaults"] = at_defaults(cfg, problems, ur["rampc_mpc"])
+    out["at_defaults"] = at_defaults(mpc, problems, ur["rampc_mpc"])
     for key in ("replay", "replay_tight"):
         base = out[key]["osqp_direct"]["median_ms"]
         for r in ROUTES:
