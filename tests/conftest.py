@@ -50,3 +50,20 @@ def integrator_axis(n: int, order: int, **kw):
     km = place_poles(A, b, np.exp(-np.linspace(2.0, 4.0, n) * dt))
     box = ParameterBox([-0.05] * n, [0.05] * n, -2.5, 2.5)
     return L1AdaptiveController(model, km, LowPassFilter(20.0, dt, order), box, require_condition=False, **kw)
+
+
+def impulse_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: int) -> np.ndarray:
+    """Markov parameters g(0) = D, g(k) = C A^(k−1) B, k < T: (T, p, m), by plain recursion (a test's own ℓ1
+    norms, independent of rampc.linear.l1_norm)."""
+    g = np.empty((T, C.shape[0], B.shape[1]))
+    g[0] = D
+    S = B.copy()
+    for k in range(1, T):
+        g[k] = C @ S
+        S = A @ S
+    return g
+
+
+def l1_of_impulse(g: np.ndarray) -> float:
+    """The ℓ1 norm of an impulse response ``g`` (T, p, m): max over outputs of Σ_k Σ_inputs |g|."""
+    return float(np.abs(g).sum(axis=(0, 2)).max())

@@ -3,6 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import impulse_response as _impulse
+from conftest import l1_of_impulse as _l1
 from conftest import make_controller
 from rampc.adaptive.controller import input_to_state
 from rampc.bounds import h1_transfer, l1_bounds, prediction_error_bound
@@ -38,17 +40,6 @@ def test_bounds_16_terms_add_up() -> None:
     assert d["ideal_deviation_dominant_term"] in {"reference", "prediction", "parametric", "disturbance"}
 
 
-def _impulse(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, T: int) -> np.ndarray:
-    """Markov parameters g(0) = D, g(k) = C A^(k−1) B, k < T: (T, p, m), by plain recursion."""
-    g = np.empty((T, C.shape[0], B.shape[1]))
-    g[0] = D
-    S = B.copy()
-    for k in range(1, T):
-        g[k] = C @ S
-        S = A @ S
-    return g
-
-
 def _series(g2: np.ndarray, g1: np.ndarray) -> np.ndarray:
     """The impulse response of G2(z) G1(z) (first G1), by convolution of the responses: (T, p2, m1)."""
     T = g1.shape[0]
@@ -56,10 +47,6 @@ def _series(g2: np.ndarray, g1: np.ndarray) -> np.ndarray:
     for k in range(T):
         out[k] = np.einsum("jab,jbc->ac", g2[: k + 1], g1[k::-1])
     return out
-
-
-def _l1(g: np.ndarray) -> float:
-    return float(np.abs(g).sum(axis=(0, 2)).max())  # max over outputs of Σ_k Σ_inputs |g|
 
 
 @pytest.mark.parametrize("observed", [None, 0.013])

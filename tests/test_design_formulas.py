@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from conftest import impulse_response, l1_of_impulse
 from rampc.design import AxisDesign, CommandConstraints, MPCDesign, adaptive_share_bound, discrete_poles
 from rampc.design.generic import command_stage_constraints
 
@@ -26,12 +27,7 @@ def _double_integrator(name: str = "x", **kw) -> AxisDesign:
 def _filter_l1(ctrl, samples: int = 20_000) -> float:
     """Σ|h(k)| of C(z)'s impulse response, summed here (its tail after ``samples`` is below 1e-12 at 20 rad/s)."""
     F = ctrl.filter
-    x = F.B[:, 0].copy()
-    total = abs(float(F.D[0, 0]))
-    for _ in range(samples):
-        total += abs(float(F.C[0] @ x))
-        x = F.A @ x
-    return total
+    return l1_of_impulse(impulse_response(F.A, F.B, F.C, F.D, samples + 1))
 
 
 def _worst_at_corners(b, x_lo, x_hi) -> float:
