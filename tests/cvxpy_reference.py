@@ -13,13 +13,18 @@ import numpy as np
 
 from rampc.mpc.core import LinearMPC
 
+_HIGHS_TIGHT = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 
-def _lp_support(Z, c):
-    """``max cᵀe over e ∈ Z = c_Z ⊕ G[−1, 1]^p`` by an LP (independent of the zonotope's closed form)."""
+
+def lp_support(c: np.ndarray, G: np.ndarray, row: np.ndarray) -> float:
+    """``max rowᵀe over e ∈ c ⊕ G[−1, 1]^p`` by an LP (HiGHS), independent of the closed form Σ|rowᵀg|. HiGHS's
+    default tolerances (1e-7) left generators of the quadrotor's tube (many small ones) inside their bounds, off
+    by up to 2.4e-7 relative; at 1e-10 it agrees with the closed form to 1e-15 there."""
     from scipy.optimize import linprog
 
-    res = linprog(-(c @ Z.G), bounds=[(-1, 1)] * Z.G.shape[1], method="highs")
-    return float(-res.fun + c @ Z.c)
+    res = linprog(-(row @ G), bounds=[(-1, 1)] * G.shape[1], method="highs", options=_HIGHS_TIGHT)
+    assert res.status == 0, res.message
+    return float(-res.fun + row @ c)
 
 
 class CvxpyMPC:
@@ -71,7 +76,7 @@ class CvxpyMPC:
         if sc is not None:  # F x_i + G u_i ≤ h on stages 0 … N−1, tightened by an LP support of Z (tube)
             h = sc.h.copy()
             if mpc.tube:
-                h = h - np.array([_lp_support(mpc.Z, row) for row in sc.F + sc.G @ mpc.K])
+                h = h - np.array([lp_support(mpc.Z.c, mpc.Z.G, row) for row in sc.F + sc.G @ mpc.K])
             fs = np.isfinite(h)
             if fs.any():
                 cons.append(X[:-1] @ sc.F[fs].T + U @ sc.G[fs].T <= np.tile(h[fs], (N, 1)))

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import linprog
 
+from cvxpy_reference import lp_support
 from rampc.errors import ConfigurationError
 from rampc.plants import Quadrotor, QuadrotorParams
 from rampc.plants.actuators import MotorMixer
@@ -105,8 +105,7 @@ def test_tube_tightening_is_the_support_of_z() -> None:
         rows = rng.normal(0, 1, (4, n))
         h = tube_tightening(rows, Gz, c)
         for j in range(4):
-            lp = linprog(-(rows[j] @ Gz), bounds=[(-1, 1)] * p, method="highs")
-            assert h[j] == pytest.approx(-lp.fun + rows[j] @ c, rel=1e-9, abs=1e-12)
+            assert h[j] == pytest.approx(lp_support(c, Gz, rows[j]), rel=1e-9, abs=1e-12)
 
 
 def test_runs_report_saturation_and_the_longest_fallback_run() -> None:

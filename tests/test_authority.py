@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from cvxpy_reference import lp_support
 from rampc.design import CommandConstraints, EnvelopeConfig, QuadrotorDesign, adaptive_share_bound
 from rampc.design.generic import command_stage_constraints
 from rampc.errors import ConfigurationError, EmptyTightenedSetError
@@ -78,8 +79,6 @@ def test_tube_tightening_of_the_envelope_is_the_support_of_z_in_the_command_dire
     """On the default vehicle (thrust-to-weight 2, tilt 25°) with a fifth of the characterised Γ the tube-tightened
     envelope exists (with the full Γ it is empty: Z's velocity width ±0.5 m/s moves the command by more than the
     vehicle has); each row's margin is the LP maximum of the real command's deviation (−k_mᵀ + k_g K) e, e ∈ Z."""
-    from scipy.optimize import linprog
-
     d = QuadrotorDesign(gamma=tuple(g / 5 for g in GAMMA),
                         envelope=EnvelopeConfig(True, 1.0, 2.0, 0.1, (0.5, 0.5, 0.05)),
                         vehicle=VehicleLimits.of(QuadrotorParams()))
@@ -87,8 +86,7 @@ def test_tube_tightening_of_the_envelope_is_the_support_of_z_in_the_command_dire
     sc = m.stage_constraints
     assert sc.tighten and m.terminal is not None and m.terminal.certified
     for j, row in enumerate(sc.F + sc.G @ m.K):
-        lp = linprog(-(row @ m.Z.G), bounds=[(-1, 1)] * m.Z.G.shape[1], method="highs")
-        assert m.stage_tightening[j] == pytest.approx(-lp.fun + row @ m.Z.c, rel=1e-9, abs=1e-12)
+        assert m.stage_tightening[j] == pytest.approx(lp_support(m.Z.c, m.Z.G, row), rel=1e-9, abs=1e-12)
 
 
 def test_adaptive_share_worst_case_and_the_stated_one() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cvxpy_reference import CvxpyMPC
+from cvxpy_reference import CvxpyMPC, lp_support
 from rampc import NominalMPC, TubeMPC
 from rampc.errors import ConfigurationError, SolveStatus
 from rampc.mpc import StageConstraints
@@ -54,8 +54,8 @@ def test_stage_rows_match_an_independent_formulation(kind: str) -> None:
             continue
         sol = mpc.solve(x, ref)
         assert sol.ok, sol.message
-        np.testing.assert_allclose(sol.u_plan, U_ref, atol=2e-6)
-        np.testing.assert_allclose(sol.x0, x0_ref, atol=2e-6)
+        np.testing.assert_allclose(sol.u_plan, U_ref, atol=1e-7)
+        np.testing.assert_allclose(sol.x0, x0_ref, atol=1e-7)
         res = np.array([mpc.stage_constraints.residual(sol.x_plan[i], sol.u_plan[i]) for i in range(mpc.N)])
         assert res.max() <= mpc.stage_tightening.max() * -1 + 1e-8 if kind == "tube" else res.max() <= 1e-8
         active += bool(res.max() > -1e-6 - mpc.stage_tightening.max())
@@ -66,13 +66,10 @@ def test_stage_rows_match_an_independent_formulation(kind: str) -> None:
 def test_tube_tightening_is_the_support_of_the_tube_in_the_command_direction() -> None:
     """The real command −k_mᵀx + u with x = x_i + e, u = u_i + K e stays within the limit for every e ∈ Z:
     the margin is max over Z of the command deviation, checked at Z's vertices (sampled) and by an LP."""
-    from scipy.optimize import linprog
-
     mpc = _mpc("tube")
     Z = mpc.Z
     for j, row in enumerate(mpc.stage_constraints.F + mpc.stage_constraints.G @ mpc.K):
-        lp = linprog(-(row @ Z.G), bounds=[(-1, 1)] * Z.G.shape[1], method="highs")
-        assert mpc.stage_tightening[j] == pytest.approx(-lp.fun + row @ Z.c, rel=1e-9, abs=1e-12)
+        assert mpc.stage_tightening[j] == pytest.approx(lp_support(Z.c, Z.G, row), rel=1e-9, abs=1e-12)
     rng = np.random.default_rng(2)
     sol = mpc.solve([0.3, 0.0], _ref(0, mpc.N, 1.8))
     assert sol.ok
