@@ -47,6 +47,7 @@ import os
 import platform
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import daqp
@@ -150,6 +151,7 @@ class OSQPDirect:
         self.prob.setup(sp.triu(Pm, format="csc"), np.zeros(n), A, self.l, self.u, warm_starting=True, verbose=False,
                         **accuracy)
         self.Qd, self.Pd, self.Rd = mpc.Q, mpc.P, mpc.R
+        self.statuses: Counter[str] = Counter()  # OSQP's status of every solve (why a step went unanswered)
 
     def solve(self, x: np.ndarray, ref: np.ndarray, hp) -> np.ndarray | None:
         mpc, N, nx = self.mpc, self.N, self.nx
@@ -165,6 +167,7 @@ class OSQPDirect:
         self.u[self.hp_rows] = b - mpc.support_of_tube(a)
         self.prob.update(q=-q, l=self.l, u=self.u, Ax=self.A.data)
         res = self.prob.solve(raise_error=False)
+        self.statuses[str(res.info.status)] += 1
         if str(res.info.status) not in ("solved", "OSQP_SOLVED") or res.x is None:
             return None
         z = res.x
@@ -324,7 +327,9 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
     cvx = CvxpyMPC(mpc, high_accuracy=False)
     osq = OSQPDirect(mpc)
     lean = [lean_daqp_data(make_controller("rampc", cfg, W_BENCH).mpc, *p) for p in problems]
-    info = {"full_equal": True, "paths": {}, "n_constraints_no_terminal": mpc_nt.n_constraints}
+    cvx_statuses: Counter[str] = Counter()
+    info = {"full_equal": True, "paths": {}, "n_constraints_no_terminal": mpc_nt.n_constraints,
+            "statuses": {"osqp_direct": osq.statuses, "cvxpy": cvx_statuses}}
 
     def full(k: int):
         xk, window, hp = problems[k]
@@ -358,7 +363,9 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
         xk, window, hp = problems[k]
         t0 = time.perf_counter()
         st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
-        return time.perf_counter() - t0, (u_c if st == "optimal" else None)
+        dt = time.perf_counter() - t0
+        cvx_statuses[str(st)] += 1
+        return dt, (u_c if st == "optimal" else None)
 
     def daqp_route(k: int):
         H, v, M, bu, bl, Rinv = lean[k]
@@ -450,13 +457,15 @@ def at_defaults(mpc: LinearMPC, problems: list, u_ref: list) -> dict:
     answer) on ``mpc``, the benchmark's tube MPC."""
     osq = OSQPDirect(mpc, eps=None)
     cvx = CvxpyMPC(mpc, solver="OSQP", high_accuracy=False)
+    cvx_statuses: Counter[str] = Counter()
 
     def cvxpy_osqp(xk, window, hp):
         st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
+        cvx_statuses[str(st)] += 1
         return u_c if st == "optimal" else None
 
     out = {}
-    for name, f in zip(DEFAULT_ROUTES, (osq.solve, cvxpy_osqp), strict=True):
+    for name, f, seen in zip(DEFAULT_ROUTES, (osq.solve, cvxpy_osqp), (osq.statuses, cvx_statuses), strict=True):
         ts, du, fails = [], 0.0, 0
         for (xk, window, hp), ref in zip(problems, u_ref, strict=True):
             t0 = time.perf_counter()
@@ -466,7 +475,7 @@ def at_defaults(mpc: LinearMPC, problems: list, u_ref: list) -> dict:
                 fails += 1
             else:
                 du = max(du, float(np.max(np.abs(u - ref))))
-        out[name] = {**stats(ts), "max_abs_du_vs_rampc": du, "failures": fails}
+        out[name] = {**stats(ts), "max_abs_du_vs_rampc": du, "failures": fails, "statuses": dict(seen)}
     return out
 
 
@@ -554,7 +563,10 @@ def run(N: int, steps: int, seed: int, block: int) -> dict:
                  "max_abs_du_vs_rampc": du, "failures": fails,
                  "rampc_vs_cvxpy_high_accuracy_max_abs_du": du_exact,
                  "replay_full_step_bit_identical_to_closed_loop": bool(info["full_equal"] and info_t["full_equal"]),
-                 "rampc_paths": info["paths"]}
+                 "rampc_paths": info["paths"],
+                 # each solver's own status per step, in both replays (what "not solved" was)
+                 "statuses": {"replay": {r: dict(c) for r, c in info["statuses"].items()},
+                              "replay_tight": {r: dict(c) for r, c in info_t["statuses"].items()}}}
     out["at_defaults"] = at_defaults(mpc, problems, ur["rampc_mpc"])
     for key in ("replay", "replay_tight"):
         base = out[key]["osqp_direct"]["median_ms"]
@@ -665,6 +677,13 @@ def targets_table(results: dict) -> str:
     return "\n".join(rows)
 
 
+def other_statuses(seen: dict[str, int] | None) -> str:
+    """``": 'solved inaccurate' 5, …"``: the solver's statuses other than solved / optimal and how often each came
+    (a results file from before they were recorded: empty)."""
+    other = sorted(((k, v) for k, v in (seen or {}).items() if k not in ("solved", "optimal")), key=lambda kv: -kv[1])
+    return (": " + ", ".join(f"'{k}' {v}" for k, v in other)) if other else ""
+
+
 def readme_table(results: dict) -> str:
     lines = ["| N | rows | replay | closed loop: full step | full step | rampc MPC | rampc MPC, no terminal set | "
              "OSQP direct | cvxpy | DAQP alone | max \\|Δu\\| OSQP / cvxpy / vs exact |",
@@ -695,13 +714,17 @@ def readme_table(results: dict) -> str:
 
         def alt(d: dict) -> str:
             return (f"{f(d)}, max |Δu| {d['max_abs_du_vs_rampc']:.1e}"
-                    + (f", {d['failures']} steps not solved (a status other than solved / optimal)"
-                       if d["failures"] else ""))
+                    + (f", {d['failures']} steps not solved (a status other than solved / optimal"
+                       f"{other_statuses(d.get('statuses'))})" if d["failures"] else ""))
+
+        def eps6(r: dict) -> str:
+            seen = r.get("statuses", {}).get("replay", {}).get("osqp_direct")
+            return (f"N = {r['horizon']}: {r['failures']['osqp_direct']} of {r['steps']} steps with a status other "
+                    f"than solved{other_statuses(seen)}, at up to 20 000 iterations")
 
         lines.append("")
         lines.append("OSQP direct above runs at eps 1e-6 with polishing (" + "; ".join(
-            f"N = {r['horizon']}: {r['failures']['osqp_direct']} of {r['steps']} steps with a status other than "
-            "solved, at up to 20 000 iterations" for r in dflt) + "). At the settings a user who does not tune "
+            eps6(r) for r in dflt) + "). At the settings a user who does not tune "
             "gets, on the same problems after the replays (median / p99 ms): " + "; ".join(
             f"N = {r['horizon']}: OSQP direct at OSQP's defaults (eps 1e-3, no polishing) "
             f"{alt(r['at_defaults']['osqp_direct_defaults'])}; cvxpy with OSQP at cvxpy's (eps 1e-5) "

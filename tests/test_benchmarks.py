@@ -265,3 +265,12 @@ def test_perf_map_names_the_functions_compiled_in_the_process(tmp_path) -> None:
     for (a, s, _), (b, _, _) in itertools.pairwise(rows):
         assert 0 < s <= b - a
     assert any("entry" in name for _, _, name in rows) and any("helper" in name for _, _, name in rows)
+
+
+def test_the_readme_names_the_statuses_of_the_unsolved_steps(bench_mpc) -> None:
+    """The statuses other than solved / optimal, most frequent first; none recorded (an older results file) or
+    all solved: nothing."""
+    seen = {"solved": 1493, "maximum iterations reached": 2, "solved inaccurate": 5}
+    assert bench_mpc.other_statuses(seen) == ": 'solved inaccurate' 5, 'maximum iterations reached' 2"
+    assert bench_mpc.other_statuses({"optimal": 80, "optimal_inaccurate": 3}) == ": 'optimal_inaccurate' 3"
+    assert bench_mpc.other_statuses({"solved": 80}) == bench_mpc.other_statuses(None) == ""
