@@ -112,6 +112,17 @@ def test_existing_out_file_is_refused_before_the_run(places, work, capsys) -> No
     capsys.readouterr()
 
 
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("cmd", ["track", "characterize", "obstacle", "reproduce"])
+def test_out_where_no_folder_can_be_created_is_refused_before_the_run(cmd, work, capsys) -> None:
+    """/proc takes no new folder, not even from root, whom a permission test (os.access) lets through: `track` and
+    `characterize` then ran first and lost their results to a FileNotFoundError."""
+    assert main([cmd, "--out", "/proc/rampc-out/sub"]) == 2
+    assert not work
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out '/proc/rampc-out/sub' is not writable" in err and "'/proc'" in err
+
+
 def test_internal_error_is_one_line_and_debug_shows_traceback(monkeypatch, capsys) -> None:
     import rampc.experiments.analysis as analysis
 

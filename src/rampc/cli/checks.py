@@ -94,14 +94,16 @@ def writable_dir(name: str, path: str | None) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise ConfigurationError(f"{name} {path!r}: {str(probe)!r} is a file, so the directory cannot be created")
-    try:
+    try:  # a real write, not os.access: root passes every permission test, also where nothing can be created
         if p.exists():
             with tempfile.NamedTemporaryFile(dir=p, prefix=".rampc-write-test-"):
                 pass
-        elif not os.access(probe, os.W_OK | os.X_OK):
-            raise PermissionError(str(probe))
+        else:
+            os.rmdir(tempfile.mkdtemp(dir=probe, prefix=".rampc-write-test-"))
     except OSError as e:
-        raise ConfigurationError(f"{name} {path!r} is not writable ({e.__class__.__name__}: {e})") from None
+        where = "" if p.exists() else f": nothing can be created in {str(probe)!r}"
+        raise ConfigurationError(f"{name} {path!r} is not writable{where} ({e.__class__.__name__}: "
+                                 f"{e.strerror or e}); choose a folder you can write to") from None
 
 
 def sqlite_file(name: str, path: str, must_exist: bool) -> None:
