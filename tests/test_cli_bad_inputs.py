@@ -123,6 +123,13 @@ def test_out_where_no_folder_can_be_created_is_refused_before_the_run(cmd, work,
     assert err.count("\n") == 1 and "--out '/proc/rampc-out/sub' is not writable" in err and "'/proc'" in err
 
 
+@pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
+def test_a_device_as_config_is_named_as_such(capsys) -> None:
+    """/dev/zero is not a directory (the message said so): a file that is not a regular one is refused as that."""
+    assert main(["analyze", "--config", "/dev/zero"]) == 2
+    assert "--config '/dev/zero' is not a regular file" in capsys.readouterr().err
+
+
 def test_internal_error_is_one_line_and_debug_shows_traceback(monkeypatch, capsys) -> None:
     import rampc.experiments.analysis as analysis
 

@@ -76,7 +76,8 @@ def readable_file(name: str, path: str | None) -> None:
     if not p.exists():
         raise ConfigurationError(f"{name} {path!r}: no such file")
     if not p.is_file():
-        raise ConfigurationError(f"{name} {path!r} is a directory, not a file; give a .toml file")
+        what = "a directory" if p.is_dir() else "not a regular file (a device, a pipe or a socket)"
+        raise ConfigurationError(f"{name} {path!r} is {what}; give a .toml file")
     if not os.access(p, os.R_OK):
         raise ConfigurationError(f"{name} {path!r} is not readable (permissions)")
 
