@@ -316,6 +316,18 @@ def record_closed_loop(N: int, steps: int, seed: int) -> dict:
             "t_constant": t_const, "constant_turns": turns}
 
 
+def cvxpy_input(cvx: CvxpyMPC, seen: Counter[str]):
+    """``(x, window, half-planes) ↦`` the input of ``cvx``'s solve when its status is "optimal", else None; every
+    status counted in ``seen``."""
+
+    def solve(xk, window, hp):
+        st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
+        seen[str(st)] += 1
+        return u_c if st == "optimal" else None
+
+    return solve
+
+
 def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict, dict]:
     """Fresh objects for every route, and per route a callable ``k ↦ (seconds, applied input or None)`` on the
     recorded problem k (each object sees the problems in their order: its warm start is the previous one's)."""
@@ -328,6 +340,7 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
     osq = OSQPDirect(mpc)
     lean = [lean_daqp_data(make_controller("rampc", cfg, W_BENCH).mpc, *p) for p in problems]
     cvx_statuses: Counter[str] = Counter()
+    cvx_u = cvxpy_input(cvx, cvx_statuses)
     info = {"full_equal": True, "paths": {}, "n_constraints_no_terminal": mpc_nt.n_constraints,
             "statuses": {"osqp_direct": osq.statuses, "cvxpy": cvx_statuses}}
 
@@ -362,10 +375,8 @@ def make_routes(cfg: ScenarioConfig, problems: list, u_loop: list) -> tuple[dict
     def cvxpy_route(k: int):
         xk, window, hp = problems[k]
         t0 = time.perf_counter()
-        st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
-        dt = time.perf_counter() - t0
-        cvx_statuses[str(st)] += 1
-        return dt, (u_c if st == "optimal" else None)
+        u = cvx_u(xk, window, hp)
+        return time.perf_counter() - t0, u
 
     def daqp_route(k: int):
         H, v, M, bu, bl, Rinv = lean[k]
@@ -458,14 +469,9 @@ def at_defaults(mpc: LinearMPC, problems: list, u_ref: list) -> dict:
     osq = OSQPDirect(mpc, eps=None)
     cvx = CvxpyMPC(mpc, solver="OSQP", high_accuracy=False)
     cvx_statuses: Counter[str] = Counter()
-
-    def cvxpy_osqp(xk, window, hp):
-        st, u_c, *_ = cvx.solve(xk, window, halfplanes=hp)
-        cvx_statuses[str(st)] += 1
-        return u_c if st == "optimal" else None
-
     out = {}
-    for name, f, seen in zip(DEFAULT_ROUTES, (osq.solve, cvxpy_osqp), (osq.statuses, cvx_statuses), strict=True):
+    for name, f, seen in zip(DEFAULT_ROUTES, (osq.solve, cvxpy_input(cvx, cvx_statuses)), (osq.statuses, cvx_statuses),
+                             strict=True):
         ts, du, fails = [], 0.0, 0
         for (xk, window, hp), ref in zip(problems, u_ref, strict=True):
             t0 = time.perf_counter()
