@@ -167,8 +167,9 @@ class OSQPDirect:
         self.u[self.hp_rows] = b - mpc.support_of_tube(a)
         self.prob.update(q=-q, l=self.l, u=self.u, Ax=self.A.data)
         res = self.prob.solve(raise_error=False)
-        self.statuses[str(res.info.status)] += 1
-        if str(res.info.status) not in ("solved", "OSQP_SOLVED") or res.x is None:
+        status = str(res.info.status)
+        self.statuses[status] += 1
+        if status not in ("solved", "OSQP_SOLVED") or res.x is None:
             return None
         z = res.x
         x0 = z[:nx]

@@ -121,6 +121,10 @@ def test_out_where_no_folder_can_be_created_is_refused_before_the_run(cmd, work,
     assert not work
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--out '/proc/rampc-out/sub' is not writable" in err and "'/proc'" in err
+    assert main([cmd, "--out", "/proc"]) == 2  # an existing folder that takes nothing: the same, without a parent
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out '/proc' is not writable (" in err and "nothing can be created" not in err
+    assert not work
 
 
 @pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")

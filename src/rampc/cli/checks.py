@@ -95,14 +95,12 @@ def writable_dir(name: str, path: str | None) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise ConfigurationError(f"{name} {path!r}: {str(probe)!r} is a file, so the directory cannot be created")
-    try:  # a real write, not os.access: root passes every permission test, also where nothing can be created
-        if p.exists():
-            with tempfile.NamedTemporaryFile(dir=p, prefix=".rampc-write-test-"):
-                pass
-        else:
-            os.rmdir(tempfile.mkdtemp(dir=probe, prefix=".rampc-write-test-"))
+    # a real write in the folder or its nearest existing parent (probe), not os.access: root passes every permission
+    # test, also where nothing can be created
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=probe, prefix=".rampc-write-test-"))
     except OSError as e:
-        where = "" if p.exists() else f": nothing can be created in {str(probe)!r}"
+        where = "" if probe == p else f": nothing can be created in {str(probe)!r}"
         raise ConfigurationError(f"{name} {path!r} is not writable{where} ({e.__class__.__name__}: "
                                  f"{e.strerror or e}); choose a folder you can write to") from None
 
