@@ -141,7 +141,7 @@ def test_compiled_and_plain_kernel_agree_along_a_closed_loop(kind: str) -> None:
         mpc._built[:] = 0  # the candidates build what they use (both ways, on copies)
         c = _both(K.candidates, qp._kf, qp._ki, qp._A, qp._bb, zu, g_act, g_side, qp.primal_tol, qp.dual_tol,
                   np.empty(mpc.nz), np.empty(qp.m), np.zeros(1 + 2 * mpc.nz, dtype=np.int64), np.empty(mpc.nz),
-                  np.empty(3), np.empty(2 * mpc.nz**2 + mpc.nz), np.zeros(1 + mpc.nz, dtype=np.int64), mpc._lz_c,
+                  np.empty(K.REP), np.empty(2 * mpc.nz**2 + mpc.nz), np.zeros(1 + mpc.nz, dtype=np.int64), mpc._lz_c,
                   _stages(mpc), mpc._lz_M, mpc._lz_HM, _gram_table(mpc), mpc._built, np.empty((mpc.N + 1, mpc.nx)))
         mpc._built[:] = 1
         assert c[0][0] == c[1][0]
@@ -181,17 +181,22 @@ def test_active_set_solve_edge_cases_agree() -> None:
         side = np.where(np.arange(act.size) % 2 == 0, 1, -1).astype(np.int64)
         cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
                  np.empty(n), *NO_STAGED)
-        res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n), *cache)
+        res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n),
+                    np.empty(n), *cache)
         assert res[0][0] == res[1][0]
         if res[0][0]:
             _close(res[0][1][7], res[1][1][7])
             _close(res[0][1][8][: act.size], res[1][1][8][: act.size])
+            _close(res[0][1][9][: act.size], res[1][1][9][: act.size])
+            if act.size:  # the Gram diagonal Â_iH⁻¹Â_iᵀ the dual check's move reads
+                gram = np.einsum("ij,ij->i", qp._A[act], np.linalg.solve(qp._H, qp._A[act].T).T)
+                np.testing.assert_allclose(res[0][1][9][: act.size], gram, rtol=1e-9)
     # a dependent pair (the same row twice) is refused, both ways
     act = np.array([3, 3], dtype=np.int64)
     cache = (np.empty(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
              np.empty(n), *NO_STAGED)
     res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, np.array([1, 1], dtype=np.int64), zu, qp._bb,
-                np.empty(n), np.empty(n), *cache)
+                np.empty(n), np.empty(n), np.empty(n), *cache)
     assert res[0][0] is False and res[1][0] is False
 
 
@@ -1103,11 +1108,11 @@ def test_the_solves_cache_gives_what_a_fresh_solve_gives_along_changing_sets(kin
             act = np.array(sorted(cur), dtype=np.int64)
             side = np.where((rng.random(act.size) < 0.5) | (act >= qp.ms), 1, -1).astype(np.int64)  # (b = −inf
             z1, l1 = np.empty(n), np.empty(n)  # below a half-plane row: its upper side only)
-            ok1 = K._active_solve(qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, z1, l1, *cache, *lz)
+            ok1 = K._active_solve(qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, z1, l1, np.empty(n), *cache, *lz)
             fresh = (np.zeros(n, dtype=np.int64), np.zeros(1, dtype=np.int64), np.empty((n, n)), np.empty((n, n)),
                      np.empty(n))
             res = _both(K._active_solve, qp._kf, qp._ki, qp._A, act, side, zu, qp._bb, np.empty(n), np.empty(n),
-                        *fresh, *lz)
+                        np.empty(n), *fresh, *lz)
             assert ok1 == res[0][0] == res[1][0] is True
             z0, l0 = res[0][1][7], res[0][1][8][: act.size]
             np.testing.assert_allclose(z1, z0, rtol=1e-9, atol=1e-9 * (1 + np.abs(z0).max()))
@@ -1202,11 +1207,12 @@ def test_the_watched_rows_equal_every_rows_values_and_leave_the_others(kind: str
             bb[:m] = np.minimum(bb[:m], want - 1.0)
             bb[m:] = np.maximum(bb[m:], want + 1.0)
         all_rows = np.arange(m, dtype=np.int64)
-        r1, r2 = np.empty(3), np.empty(3)
+        sd = rng.uniform(0.1, 10.0, size=3)  # (a Gram diagonal: the dual check's move)
+        r1, r2 = np.empty(K.REP), np.empty(K.REP)
         t1, t2 = np.empty(m), np.empty(m)
-        ok1 = K._check(qp._kf, qp._ki, qp._A, z, act, side, lam, bb, 1e-9, 1e-9, np.empty(m), t1, r1, False, False,
-                       *lz)
-        ok2 = K._check_watched(qp._kf, qp._ki, qp._A, z, act, side, lam, bb, 1e-9, 1e-9, np.empty(m), t2, r2,
+        ok1 = K._check(qp._kf, qp._ki, qp._A, z, act, side, lam, sd, bb, 1e-9, 1e-9, np.empty(m), t1, r1, False,
+                       False, *lz)
+        ok2 = K._check_watched(qp._kf, qp._ki, qp._A, z, act, side, lam, sd, bb, 1e-9, 1e-9, np.empty(m), t2, r2,
                                all_rows, m, *lz)
         assert ok1 == ok2
         np.testing.assert_allclose(t2, t1, rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max()))
@@ -1260,3 +1266,25 @@ def test_the_gram_table_of_the_half_plane_rows_and_the_mpc_without_it(kind: str,
         plan = s1.x_plan
         x = s1.x_plan[1]
     assert "updated" in paths or "shifted" in paths
+
+
+@pytest.mark.parametrize("flat", [1e-9, 1e-6, 1e-3])
+def test_a_small_wrong_sign_multiplier_in_a_flat_direction_is_refused(flat: float) -> None:
+    """min ½(ε z₁² + z₂²) + f·z on z₁ ≤ 1, z₂ ≤ 1 with its unconstrained optimum z₁ = 0, z₂ = 0.5 (interior).
+    The warm start from a solve where z₁ ≤ 1 was active (optimum beyond it) holds that row: on it λ₁ = −ε, a
+    wrong sign smaller than ε_d = 1e-8 relative to max(1, |λ|) for ε = 1e-9. The relative dual check alone
+    accepted z₁ = 1, one unit away from the optimum; the move of the released row, |λ₁| Â₁H⁻¹Â₁ᵀ = 1, is held to
+    the primal tolerance, and the answer is the optimum for every ε."""
+    from rampc.mpc.qp import VerifiedQP
+
+    qp = VerifiedQP(np.diag([flat, 1.0]), np.eye(2), 0)
+    bl, bu = np.full(2, -np.inf), np.ones(2)
+    first = qp.solve(np.array([-2.0 * flat, -0.5]), bl, bu)  # z₁* = 2 unconstrained: the row z₁ ≤ 1 active
+    assert first.status.ok and first.z[0] == pytest.approx(1.0) and 0 in first.active
+    res = qp.solve(np.array([0.0, -0.5]), bl, bu)  # warm: the set {z₁ ≤ 1} first
+    assert res.status.ok and res.kkt.ok and res.kkt.dual_move == 0.0
+    np.testing.assert_allclose(res.z, [0.0, 0.5], atol=1e-12)
+    # the rejected candidate's residuals, from verify: the dual residual passes, its move does not
+    rep, _ = qp.verify(np.array([1.0, 0.5]), np.array([0]), np.array([1]), np.array([-flat]), None, bl, bu)
+    assert rep.dual == pytest.approx(flat) and rep.dual_move == pytest.approx(1.0 / 2.0)  # (relative to 1 + ‖z‖∞)
+    assert not rep.ok

@@ -48,10 +48,10 @@ def _random_model(rng: np.random.Generator, nx: int, nu: int, unstable: bool):
 
 
 def _build(rng: np.random.Generator, kind: str, nx: int, nu: int, N: int, unstable: bool, capacity,
-           terminal: str = "none"):
+           terminal: str = "none", cost_scale: float = 1.0):
     A, B = _random_model(rng, nx, nu, unstable)
-    Q = np.diag(rng.uniform(0.5, 10.0, nx))
-    R = np.diag(rng.uniform(0.1, 2.0, nu))
+    Q = cost_scale * np.diag(rng.uniform(0.5, 10.0, nx))
+    R = cost_scale * np.diag(rng.uniform(0.1, 2.0, nu))
     hi = rng.uniform(2.0, 5.0, nx)
     lo = -rng.uniform(2.0, 5.0, nx)
     if rng.random() < 0.3:
@@ -243,3 +243,47 @@ def test_the_two_examples_the_slow_run_found_now_match(N: int) -> None:
     now decides it. N = 10: this file's `_violation_in_reference` gave a (10, 2) value to the terminal
     formulation's θ."""
     _check_sequence(699, "tube", 2, 2, N, False, 1, n_problems=400, terminal="tracking")
+
+
+@pytest.mark.parametrize(("seed", "kind", "nu", "N", "unstable", "capacity", "terminal"), [
+    (92561587, "nominal", 2, 8, True, 1, "none"),
+    (1018936730, "tube", 1, 9, True, 3, "tracking"),
+])
+def test_a_cost_scaled_down_gives_the_same_plans(seed, kind, nu, N, unstable, capacity, terminal) -> None:
+    """Q and R times 1e-9 pose the same QPs: every status and input must be those of the unscaled object, both
+    reused over one sequence (warm starts, half-planes, resets). Before the dual check's move
+    (``KKTReport.dual_move``) every multiplier was below the relative check's floor of 1e-8, wrong-sign sets
+    verified, and these two sequences (drawn by a units fuzz) gave 10 and 26 inputs off by up to 0.3 and 0.72
+    (bounds of 1 to 4) in 150 problems at 1e-9."""
+    cost_scale = 1e-9
+
+    def build(scale):
+        rng = np.random.default_rng(seed)
+        for draw in range(MAX_MODEL_DRAWS):
+            try:
+                return _build(rng, kind, 2, nu, N, unstable, capacity, terminal, cost_scale=scale), rng, draw
+            except (SetComputationError, DesignConditionError):
+                continue
+        raise AssertionError("no model")
+
+    (ref_mpc, rng, draw), (mpc, _, draw_scaled) = build(1.0), build(cost_scale)
+    assert draw == draw_scaled  # the same model, its cost scaled
+    compared = 0
+    for j in range(150):
+        if rng.random() < 0.05:
+            ref_mpc.reset()
+            mpc.reset()
+        t = 0.1 * (j + np.arange(N + 1))
+        ref = np.stack([rng.uniform(0.3, 4.0) * np.sin(t + i) for i in range(2)], axis=1)
+        x = ref[0] + rng.normal(0, 0.2, 2)
+        hp = _halfplanes(rng, ref_mpc, ref) if rng.random() < 0.6 else None
+        warm = bool(rng.random() < 0.85)
+        (s1, a), (s2, b) = _ours(ref_mpc, x, ref, hp, warm), _ours(mpc, x, ref, hp, warm)
+        assert s1 == s2, f"problem {j}: {s1} unscaled, {s2} scaled by {cost_scale:g}"
+        if s1 == "optimal":
+            compared += 1
+            np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-6 * (1 + np.abs(a.u).max()),
+                                       err_msg=f"problem {j} (paths {a.path}, {b.path})")
+            np.testing.assert_allclose(b.x0, a.x0, rtol=0, atol=1e-6 * (1 + np.abs(a.x0).max()),
+                                       err_msg=f"problem {j} (paths {a.path}, {b.path})")
+    assert compared >= 50

@@ -98,6 +98,8 @@ NONE, WARM, SHIFTED, UPDATED = 0, 1, 2, 3
 # dual active-set updates tried before the successor's image, unless the previous call's set came from the image,
 # from more updates than these or from DAQP (`candidates`)
 FIRST_UPDATES = 6
+#: the verification's residuals in its report array ``rep``: primal, dual, complementarity, dual move (_dual_comp)
+REP = 4
 # a row (a half-plane's normal, a dynamic row of the QP core) whose largest |entry| is below this is first
 # multiplied by a power of two (exact) that brings it into [0.5, 1): normalising it directly would square, divide
 # by or sum numbers near or below the smallest normal double (1/‖a‖ = inf, 0·inf = NaN coefficients)
@@ -400,10 +402,11 @@ def _row_at(A: Any, ms0: int, use_t: bool, lz_c: Any, lz_M: Any, i: int, v: Any)
 
 @_jit
 def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: Any, z_out: Any, lam_out: Any,
-                  c_act: Any, c_k: Any, c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_M: Any, lz_HM: Any,
+                  sd_out: Any, c_act: Any, c_k: Any, c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_M: Any, lz_HM: Any,
                   lz_T: Any, built: Any) -> bool:
     """The equality-constrained optimum of the rows ``act`` (sorted) held at their bounds: ``z = z_u − H⁻¹Â_𝒜ᵀλ``
-    with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular).
+    with ``(Â_𝒜H⁻¹Â_𝒜ᵀ)λ = Â_𝒜z_u − b̂_𝒜`` (Cholesky; False when the Gram matrix is numerically singular);
+    ``sd_out[:k]`` the Gram matrix's diagonal ``Â_iH⁻¹Â_iᵀ`` (what the dual check's move reads, :func:`_dual_comp`).
 
     ``c_act[:c_k[0]]``, ``c_hat``, ``c_S``, ``c_b`` cache, by slots, the rows ``H⁻¹Â_iᵀ``, their Gram entries and
     ``Â_i z_u`` of the last set solved (they depend on the rows and z_u only: the caller empties the cache when
@@ -447,6 +450,7 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
             return False
         z_out[:] = zu - lam1 * h
         lam_out[0] = lam1
+        sd_out[0] = s
         return True
     # the cache by slots: c_act[s] the row in slot s (−1: free), c_hat[s] its H⁻¹Â_iᵀ, c_S[s, t] the Gram entries
     # of the occupied slots (= the last set solved). A row of the last set not in this one frees its slot; a new
@@ -500,6 +504,8 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
         sp = slot[p]
         for j in range(k):
             S[p, j] = c_S[sp, slot[j]]
+    for j in range(k):
+        sd_out[j] = S[j, j]
     rhs = np.empty(k)
     for j in range(k):
         rhs[j] = c_b[slot[j]] - (bb[act[j] + m] if side[j] > 0 else bb[act[j]])
@@ -547,27 +553,27 @@ def _active_solve(kf: Any, ki: Any, A: Any, act: Any, side: Any, zu: Any, bb: An
 
 
 @_jit
-def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
+def _check(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, sd: Any, bb: Any, ptol: float, dtol: float,
            az: Any, t1: Any, rep: Any, complete: bool, az_given: bool, lz_c: Any, lz_stage: Any) -> bool:
     """:func:`_check_x` with states of its own."""
-    return _check_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, complete, az_given, lz_c, lz_stage,
+    return _check_x(kf, ki, A, z, act, side, lam, sd, bb, ptol, dtol, az, t1, rep, complete, az_given, lz_c, lz_stage,
                     np.empty((0, 0)), False)
 
 
 @_jit
-def _check_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float, dtol: float,
-             az: Any, t1: Any, rep: Any, complete: bool, az_given: bool, lz_c: Any, lz_stage: Any, Xs: Any,
+def _check_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, sd: Any, bb: Any, ptol: float,
+             dtol: float, az: Any, t1: Any, rep: Any, complete: bool, az_given: bool, lz_c: Any, lz_stage: Any, Xs: Any,
              x_ready: bool) -> bool:
-    """Primal, dual and complementarity residuals of ``(z, λ on act)`` on every row (``rep`` = [primal, dual,
-    complementarity], primal and complementarity relative to ``1 + ‖z‖∞``; ``t1`` the rows' violations; ``az``
-    the rows' values, computed unless ``az_given``); True when all three are within tolerance. Without
-    ``complete`` it stops after a failed primal check (dual and complementarity NaN). Stationarity is not
-    checked: it holds by construction for ``_active_solve``'s z (``VerifiedQP.verify`` adds it otherwise). ``Xs``,
-    ``x_ready``: the staged rows' states (:func:`_static_rows_x`)."""
+    """Primal, dual, complementarity and dual-move residuals of ``(z, λ on act)`` on every row (``rep`` = [primal,
+    dual, complementarity, dual move], all but the dual relative to ``1 + ‖z‖∞``; ``sd`` the set's Gram diagonal,
+    :func:`_dual_comp`; ``t1`` the rows' violations; ``az`` the rows' values, computed unless ``az_given``); True
+    when all four are within tolerance. Without ``complete`` it stops after a failed primal check (the others NaN).
+    Stationarity is not checked: it holds by construction for ``_active_solve``'s z (``VerifiedQP.verify`` adds it
+    otherwise). ``Xs``, ``x_ready``: the staged rows' states (:func:`_static_rows_x`)."""
     m = ki[Q_M]
     zscale = 1.0 + np.abs(z).max()
     if not zscale < 1e150:
-        rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
+        rep[0], rep[1], rep[2], rep[3] = math.inf, math.nan, math.nan, math.nan
         return False
     if not az_given:
         _static_rows_x(kf, ki, A, z, az, lz_c, lz_stage, Xs, x_ready)
@@ -581,10 +587,10 @@ def _check_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb
             primal = v
         t1[i] = v
     tol_p = ptol * zscale
-    rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
+    rep[0], rep[1], rep[2], rep[3] = primal / zscale, math.nan, math.nan, math.nan
     if primal > tol_p and not complete:
         return False
-    return _dual_comp(act, side, lam, az, bb, m, tol_p, dtol, zscale, rep) and primal <= tol_p
+    return _dual_comp(act, side, lam, sd, az, bb, m, tol_p, dtol, zscale, rep) and primal <= tol_p
 
 
 @_jit
@@ -656,15 +662,15 @@ def _watched_rows(kf: Any, ki: Any, A: Any, z: Any, wl: Any, nw: int, out: Any, 
 
 
 @_jit
-def _check_watched(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float,
+def _check_watched(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, sd: Any, bb: Any, ptol: float,
                    dtol: float, az: Any, t1: Any, rep: Any, wl: Any, nw: int, lz_c: Any, lz_stage: Any) -> bool:
     """:func:`_check_watched_x` with states of its own."""
-    return _check_watched_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, wl, nw, lz_c, lz_stage,
+    return _check_watched_x(kf, ki, A, z, act, side, lam, sd, bb, ptol, dtol, az, t1, rep, wl, nw, lz_c, lz_stage,
                             np.empty((0, 0)))[0]
 
 
 @_jit
-def _check_watched_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, bb: Any, ptol: float,
+def _check_watched_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam: Any, sd: Any, bb: Any, ptol: float,
                      dtol: float, az: Any, t1: Any, rep: Any, wl: Any, nw: int, lz_c: Any, lz_stage: Any,
                      Xs: Any) -> tuple[bool, bool]:
     """:func:`_check` on the watched rows ``wl[:nw]`` only (which hold the set ``act``): their values ``az`` and
@@ -674,7 +680,7 @@ def _check_watched_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam:
     m = ki[Q_M]
     zscale = 1.0 + np.abs(z).max()
     if not zscale < 1e150:
-        rep[0], rep[1], rep[2] = math.inf, math.nan, math.nan
+        rep[0], rep[1], rep[2], rep[3] = math.inf, math.nan, math.nan, math.nan
         return False, False
     x_ready = _watched_rows(kf, ki, A, z, wl, nw, az, lz_c, lz_stage, Xs)
     primal = 0.0
@@ -687,28 +693,38 @@ def _check_watched_x(kf: Any, ki: Any, A: Any, z: Any, act: Any, side: Any, lam:
             primal = v
         t1[i] = v
     tol_p = ptol * zscale
-    rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan
+    rep[0], rep[1], rep[2], rep[3] = primal / zscale, math.nan, math.nan, math.nan
     if primal > tol_p:
         return False, x_ready
-    return _dual_comp(act, side, lam, az, bb, m, tol_p, dtol, zscale, rep), x_ready
+    return _dual_comp(act, side, lam, sd, az, bb, m, tol_p, dtol, zscale, rep), x_ready
 
 
 @_jit
-def _dual_comp(act: Any, side: Any, lam: Any, az: Any, bb: Any, m: int, tol_p: float, dtol: float, zscale: float,
-               rep: Any) -> bool:
-    """The dual and complementarity residuals of ``λ`` on ``act`` into ``rep[1]``, ``rep[2]`` (:func:`_check`);
-    True when both are within tolerance."""
-    lscale, dual, comp = 1.0, 0.0, 0.0
+def _dual_comp(act: Any, side: Any, lam: Any, sd: Any, az: Any, bb: Any, m: int, tol_p: float, dtol: float,
+               zscale: float, rep: Any) -> bool:
+    """The dual, complementarity and dual-move residuals of ``λ`` on ``act`` into ``rep[1]``, ``rep[2]``,
+    ``rep[3]`` (:func:`_check`); True when all three are within tolerance. ``sd[:k]``: the Gram diagonal
+    ``Â_iH⁻¹Â_iᵀ`` of the set's rows (:func:`_active_solve`). The move of a row with a wrong-sign multiplier,
+    ``|λ_i| Â_iH⁻¹Â_iᵀ``, bounds how far that row's value moves when it is released (``1/(S⁻¹)_ii ≤ S_ii``): a
+    distance in z, held to the primal tolerance, whatever the scale of the cost (the relative dual residual
+    alone lets a multiplier of 1e-8 pass when all of them are that small, and in a flat direction of H that
+    multiplier moves the optimum far)."""
+    lscale, dual, comp, move = 1.0, 0.0, 0.0, 0.0
     for j in range(act.size):
         i = act[j]
         gap = (bb[m + i] if side[j] > 0 else bb[i]) - az[i]
         lscale = max(lscale, abs(lam[j]))
-        dual = max(dual, -lam[j] * side[j])
+        wrong = -lam[j] * side[j]
+        dual = max(dual, wrong)
+        if not wrong <= 0.0:  # a wrong sign (or NaN: no move bound holds)
+            mv = wrong * sd[j]
+            if not mv <= move:
+                move = mv if mv == mv else math.inf
         comp = max(comp, abs(lam[j]) * abs(gap))
     dual /= lscale
     comp /= lscale
-    rep[1], rep[2] = dual, comp / zscale
-    return dual <= dtol and comp <= tol_p
+    rep[1], rep[2], rep[3] = dual, comp / zscale, move / zscale
+    return dual <= dtol and comp <= tol_p and move <= tol_p
 
 
 @_jit
@@ -755,7 +771,7 @@ def _sorted_set(act: Any, side: Any) -> tuple[Any, Any]:
 
 @_jit
 def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z: Any, az: Any, t1: Any, lam: Any,
-             rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
+             sd: Any, rep: Any, ptol: float, dtol: float, seen: Any, seen_k: int, budget: int, c_act: Any, c_k: Any,
              c_hat: Any, c_S: Any, c_b: Any, lz_c: Any, lz_stage: Any, lz_M: Any, lz_HM: Any, lz_T: Any,
              built: Any, wmask: Any, wl: Any, nwa: Any, t1_all: bool, Xs: Any) -> tuple[int, Any, Any, int, int, bool,
                                                                                          bool]:
@@ -813,15 +829,15 @@ def _updates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, act: Any, side: Any, z:
         seen[seen_k, n] = k
         seen_k += 1
         used += 1
-        if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
-                             lz_T, built):
+        if not _active_solve(kf, ki, A, n_act, n_side, zu, bb, z, lam, sd, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M,
+                             lz_HM, lz_T, built):
             return NONE, act, side, seen_k, used, False, t1_all
         act, side = n_act, n_side
         t1_all = False
-        passed, x_ready = _check_watched_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, wl, nwa[0], lz_c,
-                                           lz_stage, Xs)
+        passed, x_ready = _check_watched_x(kf, ki, A, z, act, side, lam, sd, bb, ptol, dtol, az, t1, rep, wl, nwa[0],
+                                           lz_c, lz_stage, Xs)
         if passed:  # the watched rows pass: the verification on all rows (on the states the watched check computed)
-            if _check_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage, Xs,
+            if _check_x(kf, ki, A, z, act, side, lam, sd, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage, Xs,
                         x_ready):
                 return UPDATED, act, side, seen_k, used, True, True
             t1_all = True
@@ -841,7 +857,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     the candidate that verified (``WARM``, ``SHIFTED``, ``UPDATED``) or ``NONE``. On
     success ``z`` holds the solution, ``outi[0]`` the size k of its active set, ``outi[1:1+k]`` the rows,
     ``outi[1+n:1+n+k]`` their sides, ``lam_out[:k]`` the multipliers and ``rep`` [primal, dual,
-    complementarity]; on ``NONE``, ``z`` holds the last candidate's point (where DAQP's screening starts).
+    complementarity, dual move]; on ``NONE``, ``z`` holds the last candidate's point (where DAQP's screening starts).
     ``cf`` (2n² + n, floats) and ``ci`` (1 + n, ints) are work arrays. ``lz_*``, ``built``: the staged dynamic rows
     (:func:`build_rows`; empty ``lz_c``: the dynamic rows are dense in ``A``). ``X``: the work array of the staged
     rows' states when it has their shape (:func:`_states_buffer`; any array otherwise): on success, with staged
@@ -851,6 +867,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     Xs = _states_buffer(ki, X) if _has_states(ki, lz_c) else X
     t1 = np.empty(m)
     lam = np.empty(n)
+    sd = np.empty(n)  # the Gram diagonal of the set solved last (_active_solve; the dual check's move)
     # the active-set solves' cache (_active_solve), in the caller's work arrays cf (2 n² + n, floats) and ci (1 + n):
     # emptied here, since the dynamic rows changed since the last call
     c_k, c_act = ci[:1], ci[1 : 1 + n]
@@ -872,9 +889,9 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
     # 1. the previous active set; alive: the updates can start from its point (z, its rows az, t1, λ: a finite
     # violation); more rows than unknowns are dependent: no solve, and no updates
     alive = False
-    if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M,
-                                       lz_HM, lz_T, built):
-        if _check_x(kf, ki, A, z, act, side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage, Xs,
+    if act.size <= n and _active_solve(kf, ki, A, act, side, zu, bb, z, lam, sd, c_act, c_k, c_hat, c_S, c_b, lz_c,
+                                       lz_M, lz_HM, lz_T, built):
+        if _check_x(kf, ki, A, z, act, side, lam, sd, bb, ptol, dtol, az, t1, rep, False, False, lz_c, lz_stage, Xs,
                     False):
             found = WARM
         else:
@@ -896,7 +913,7 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         seen[0, n] = act.size
         seen_k += 1  # (not `= 1`: a literal argument would compile _updates a second time)
         found, act, side, seen_k, used, alive, t1_all = _updates(
-            kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, min(nupd, FIRST_UPDATES),
+            kf, ki, A, bb, zu, act, side, z, az, t1, lam, sd, rep, ptol, dtol, seen, seen_k, min(nupd, FIRST_UPDATES),
             c_act, c_k, c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all, Xs)
     if found == NONE and ki[Q_HASSUCC] != 0 and g_act.size > 0:
         # 3. the image of the previous set one stage earlier (rows without a stage are their own image), alone:
@@ -909,11 +926,11 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
         i_act, i_side = _sorted_set(nxt[has], g_side[has])
         if not (i_act.size == g_act.size and (i_act == g_act).all()) and i_act.size <= n:
             # the updates' point, kept in case the image is the worse start
-            p_z, p_az, p_t1, p_lam, p_rep = z.copy(), az.copy(), t1.copy(), lam.copy(), rep.copy()
+            p_z, p_az, p_t1, p_lam, p_sd, p_rep = z.copy(), az.copy(), t1.copy(), lam.copy(), sd.copy(), rep.copy()
             p_all = t1_all
-            ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M, lz_HM,
-                               lz_T, built)
-            if ok and _check_x(kf, ki, A, z, i_act, i_side, lam, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
+            ok = _active_solve(kf, ki, A, i_act, i_side, zu, bb, z, lam, sd, c_act, c_k, c_hat, c_S, c_b, lz_c, lz_M,
+                               lz_HM, lz_T, built)
+            if ok and _check_x(kf, ki, A, z, i_act, i_side, lam, sd, bb, ptol, dtol, az, t1, rep, False, False, lz_c,
                                lz_stage, Xs, False):
                 found, act, side = SHIFTED, i_act, i_side
                 from_image = True
@@ -930,12 +947,12 @@ def candidates(kf: Any, ki: Any, A: Any, bb: Any, zu: Any, g_act: Any, g_side: A
                     seen[seen_k, n] = act.size
                     seen_k += 1
             else:  # the updates' point stays the start
-                z[:], az[:], t1[:], lam[:], rep[:] = p_z, p_az, p_t1, p_lam, p_rep
+                z[:], az[:], t1[:], lam[:], sd[:], rep[:] = p_z, p_az, p_t1, p_lam, p_sd, p_rep
                 t1_all = p_all
     if found == NONE and alive and used < nupd:
         # 4. the remaining updates, from the better of the two
         found, act, side, seen_k, used2, alive, t1_all = _updates(
-            kf, ki, A, bb, zu, act, side, z, az, t1, lam, rep, ptol, dtol, seen, seen_k, nupd - used, c_act, c_k,
+            kf, ki, A, bb, zu, act, side, z, az, t1, lam, sd, rep, ptol, dtol, seen, seen_k, nupd - used, c_act, c_k,
             c_hat, c_S, c_b, lz_c, lz_stage, lz_M, lz_HM, lz_T, built, wmask, wl, nwa, t1_all, Xs)
         used += used2
     # the next call tries the image first after a step the quick updates from the previous set did not solve
@@ -1153,7 +1170,7 @@ def mpc_step(x: Any, rf: Any, a: Any, b: Any, has_hp: bool, zu_given: bool, clea
         lz_T = np.zeros((0, 0, 0, 0))
     n = ki[Q_N]  # the views of VerifiedQP._work_views
     z, az, lam_out = wf[:n], wf[n : n + m], wf[n + m : 2 * n + m]
-    rep, cf = wf[2 * n + m : 2 * n + m + 3], wf[2 * n + m + 3 :]
+    rep, cf = wf[2 * n + m : 2 * n + m + REP], wf[2 * n + m + REP :]
     outi, ci = wi[: 1 + 2 * n], wi[1 + 2 * n :]
     found = candidates(kf, ki, A, bb, zu, g_act, g_side, ptol, dtol, z, az, outi, lam_out, rep, cf, ci, lz_c,
                        lz_stage, lz_M, lz_HM, lz_T, built, X)

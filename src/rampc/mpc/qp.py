@@ -21,13 +21,19 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
 
    * primal: ``max_i max(Â_i z − b̂u_i, b̂l_i − Â_i z) ≤ ε_p (1 + ‖z‖∞)`` over all rows, constant and dynamic;
    * dual: ``λ_i ≥ −ε_d s`` on rows active at their upper bound, ``λ_i ≤ ε_d s`` at the lower bound,
-     ``s = max(1, ‖λ‖∞)``;
+     ``s = max(1, ‖λ‖∞)``; and a row whose multiplier has the wrong sign moves by at most the primal tolerance
+     when it is released: ``|λ_i| Â_iH⁻¹Â_iᵀ ≤ ε_p (1 + ‖z‖∞)`` (released alone, the others held, row i's value
+     changes by ``λ_i/(S⁻¹)_ii``, and ``1/(S⁻¹)_ii ≤ S_ii``, S the active rows' Gram matrix ``Â_𝒜H⁻¹Â_𝒜ᵀ``). The
+     first test alone is relative to max(1, ‖λ‖∞): with every multiplier below 1e-8 (a cost scaled by 1e-9, or a
+     flat direction of H) it passed wrong-sign sets whose optimum lay far away; the second is a distance in z,
+     the same whatever the scale of the cost;
    * complementarity: ``|λ_i| · slack_i ≤ ε_p (1 + ‖z‖∞) s``;
    * stationarity: ``‖Hz + f + Â_𝒜ᵀλ‖∞ ≤ ε_s (1 + ‖f‖∞ + ‖Hz‖∞)``;
    * every entry of z finite.
 
    What this proves: z is the unique optimum (H ≻ 0) of the same QP with its bounds moved by at most the
-   primal residual and its linear term by at most the stationarity residual — an exact certificate of
+   primal residual, its linear term by at most the stationarity residual, and any row with a wrong-sign
+   multiplier within the primal tolerance of the value it would take if released alone — an exact certificate of
    optimality for a problem within the stated tolerances of the one posed. ``SolveStatus.OPTIMAL`` is
    returned only when it holds; DAQP's own answer is never returned unverified.
 
@@ -123,6 +129,11 @@ class KKTReport(NamedTuple):
         ``‖Hz + f + Âᵀλ‖∞`` relative to ``1 + ‖f‖∞ + ‖Hz‖∞``.
     ok : bool
         Each residual within its tolerance and z finite.
+    dual_move : float
+        How far a row with a wrong-sign multiplier would move if it were released, at most: the largest
+        ``|λ_i| · Â_iH⁻¹Â_iᵀ`` over those rows (a distance in z, relative to ``1 + ‖z‖∞``; held to ε_p like the
+        primal residual; 0 when every sign is right, NaN when not computed). It keeps the dual check meaningful
+        whatever the scale of the cost: ``dual`` alone is relative to ``max(1, ‖λ‖∞)``.
     """
 
     primal: float
@@ -130,6 +141,7 @@ class KKTReport(NamedTuple):
     complementarity: float
     stationarity: float
     ok: bool
+    dual_move: float = math.nan
 
 
 class QPResult(NamedTuple):
@@ -481,7 +493,7 @@ class VerifiedQP:
             self._set_static_blocks(*static_blocks, ha=None)
         # the kernel's outputs (z, Âz, the active set, λ, the report) and work arrays (the active-set solves'
         # cache): views of one float and one int array, one argument each of the MPC's one-call step
-        self._wf = np.empty(n + self.m + n + 3 + 2 * n * n + n)
+        self._wf = np.empty(n + self.m + n + _k.REP + 2 * n * n + n)
         self._wi = np.zeros(1 + 2 * n + 1 + n, dtype=np.int64)
         self._work_views()
         self.fills = 0
@@ -677,7 +689,7 @@ class VerifiedQP:
         n, m = self.n, self.m
         wf, wi = self._wf, self._wi
         self._z_k, self._az_k, self._lam_k = wf[:n], wf[n : n + m], wf[n + m : 2 * n + m]
-        self._rep_k, self._cf_k = wf[2 * n + m : 2 * n + m + 3], wf[2 * n + m + 3 :]
+        self._rep_k, self._cf_k = wf[2 * n + m : 2 * n + m + _k.REP], wf[2 * n + m + _k.REP :]
         self._oi_k, self._ci_k = wi[: 1 + 2 * n], wi[1 + 2 * n :]
 
     def _dyn_hinv_view(self) -> None:
@@ -769,11 +781,12 @@ class VerifiedQP:
             return None
         z = np.empty(n)
         lam = np.empty(max(act.size, 1))
+        sd = np.empty(max(act.size, 1))
         act = np.ascontiguousarray(act, dtype=np.int64)
         side = np.ascontiguousarray(side, dtype=np.int64)
         self._ci_k[0] = 0  # an empty cache (the work arrays of the candidates, free here)
         cf, ci = self._cf_k, self._ci_k
-        if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam, ci[1:], ci[:1],
+        if not _k._active_solve(self._kf, self._ki, self._A, act, side, zu, self._bb, z, lam, sd, ci[1:], ci[:1],
                                 cf[: n * n].reshape(n, n), cf[n * n : 2 * n * n].reshape(n, n), cf[2 * n * n :], _NO_C,
                                 _NO_M, _NO_M, _NO_T, _EMPTY_I):
             return None
@@ -801,16 +814,17 @@ class VerifiedQP:
         """
         zscale = 1.0 + float(np.abs(z).max()) if z.size else 1.0
         if not zscale < 1e150:  # non-finite (or absurd) z: nothing to verify
-            return KKTReport(math.inf, math.inf, math.inf, math.inf, False), np.full(self.m, np.nan)
-        # primal, dual, complementarity on every row: the kernel's check (the one the candidates pass)
+            return KKTReport(math.inf, math.inf, math.inf, math.inf, False, math.inf), np.full(self.m, np.nan)
+        # primal, dual, complementarity, dual move on every row: the kernel's check (the one the candidates pass)
         az = np.empty(self.m) if Az is None else np.array(Az, dtype=float)
-        rep = np.empty(3)
+        rep = np.empty(_k.REP)
         i64 = np.int64
-        ok = _k._check(self._kf, self._ki, self._A, np.ascontiguousarray(z, dtype=float),
-                       np.ascontiguousarray(act, dtype=i64), np.ascontiguousarray(side, dtype=i64),
-                       np.ascontiguousarray(lam, dtype=float), np.concatenate((bl, bu)), self.primal_tol,
-                       self.dual_tol, az, self._t1, rep, complete, Az is not None, _NO_C, _EMPTY_I)
-        primal, dual, comp = rep.tolist()
+        act = np.ascontiguousarray(act, dtype=i64)
+        ok = _k._check(self._kf, self._ki, self._A, np.ascontiguousarray(z, dtype=float), act,
+                       np.ascontiguousarray(side, dtype=i64), np.ascontiguousarray(lam, dtype=float),
+                       self._gram_diagonal(act), np.concatenate((bl, bu)), self.primal_tol, self.dual_tol, az,
+                       self._t1, rep, complete, Az is not None, _NO_C, _EMPTY_I)
+        primal, dual, comp, move = rep.tolist()
         if math.isnan(dual):  # stopped after the failed primal check (complete=False)
             return KKTReport(primal, math.nan, math.nan, math.nan, False), az
         if f is not None:
@@ -823,7 +837,13 @@ class VerifiedQP:
         else:
             stat = 0.0
         ok = bool(ok) and stat <= self.stationarity_tol and math.isfinite(stat)
-        return KKTReport(primal, dual, comp, stat, ok), az
+        return KKTReport(primal, dual, comp, stat, ok, move), az
+
+    def _gram_diagonal(self, act: Index) -> Array:
+        """``Â_iH⁻¹Â_iᵀ = ‖Â_iR⁻¹‖²`` of the rows ``act`` (dense: every row is in ``_A`` on the paths that call
+        :meth:`verify`), what the dual check's move reads (:class:`KKTReport`)."""
+        M = self._A[act] @ self._Rinv
+        return np.einsum("ij,ij->i", M, M)
 
     @cached_property
     def _M_static(self) -> Array:
@@ -949,8 +969,8 @@ class VerifiedQP:
             n, oi = self.n, self._oi_k
             k = int(oi[0])
             self._keep_guess(oi[1 : 1 + k].copy(), oi[1 + n : 1 + n + k].copy(), self._lam_k[:k])
-        p, d, c = self._rep_k.tolist()
-        return self._z_k.copy(), _KKT_NEW(KKTReport, (p, d, c, 0.0, True))  # (KKTReport(...) without its __new__)
+        p, d, c, mv = self._rep_k.tolist()
+        return self._z_k.copy(), _KKT_NEW(KKTReport, (p, d, c, 0.0, True, mv))  # (KKTReport(...) without its __new__)
 
     def _screened(self, f_of: Callable[[], Array], zu: Array, g_act: Index, g_side: Index) -> QPResult:
         """Step 2 of :meth:`solve_buffered`, after no candidate verified (``_z_k`` holds the last candidate's
