@@ -389,7 +389,7 @@ def test_verify_refuses_a_feasible_point_for_stationarity_alone() -> None:
     assert opt.ok and opt.stationarity == 0.0
     off, _ = qp.verify(np.full(3, 0.6), none_i, none_i, none_f, f, bl, bu)
     assert off.primal == 0.0 and off.dual == 0.0 and off.complementarity == 0.0
-    assert off.stationarity == pytest.approx(0.1 / 2.1) and not off.ok
+    assert off.stationarity == pytest.approx(0.1 / 1.1) and not off.ok  # (relative to ‖f‖∞ + ‖Hz‖∞)
     assert qp.verify(np.full(3, 0.6), none_i, none_i, none_f, None, bl, bu)[0].ok
     res = qp.solve(f, bl, bu)
     assert res.status.ok and res.kkt.ok

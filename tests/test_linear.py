@@ -127,3 +127,17 @@ def test_low_pass_filter_rejects_bad_parameters() -> None:
 def test_statespace_rejects_bad_shapes() -> None:
     with pytest.raises(ConfigurationError, match=r"B must have shape \(2, \?\)"):
         StateSpace(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), np.zeros((1, 1)))
+
+
+@pytest.mark.parametrize("c", [1e-300, 1e-100, 1e-20, 1e-12, 1e12, 1e20, 1e100])
+def test_dlqr_is_the_same_for_weights_scaled_together(c: float) -> None:
+    """K is the same for c·Q, c·R and P is c times as large. scipy's solver missed the verification for
+    weights × 1e∓12 and beyond (relative residual 6e-8 at 1e-12, no solution at 1e100), with a message that
+    blamed the weights' ratio (2.06 here); the weights are now solved divided by a power of two."""
+    A = np.array([[1.1, 0.2], [0.0, 0.9]])
+    B = np.array([[0.0], [1.0]])
+    Q, R = np.diag([3.0, 1.5]), np.array([[0.4]])
+    K, P = dlqr(A, B, Q, R)
+    Kc, Pc = dlqr(A, B, c * Q, c * R)
+    np.testing.assert_allclose(Kc, K, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Pc / c, P, rtol=1e-12)

@@ -371,7 +371,8 @@ def test_construction_refuses_what_it_cannot_build_with_a_typed_error() -> None:
     """Found by a fuzz of the constructors: a horizon whose condensed QP would not fit in memory (before: numpy's
     MemoryError after trying to allocate 30 GiB), sets of the wrong type (AttributeError), bounds given as a dict
     (float()'s TypeError), and weights so far apart that scipy's Riccati solution is wrong without a word
-    (Q = 1e100 · diag(10, 1), R = 1: relative residual 0.33, and a plan verified for the wrong terminal weight)."""
+    (Q = 1e100 · diag(10, 1), R = 1: relative residual 0.33, and a plan verified for the wrong terminal weight;
+    refused then, solved and verified since dlqr rescales the weights)."""
     from rampc.errors import DesignConditionError
     from rampc.linear.lti import dlqr
 
@@ -386,10 +387,12 @@ def test_construction_refuses_what_it_cannot_build_with_a_typed_error() -> None:
         NominalMPC(A, B, np.eye(2), np.eye(1), 5, state_constraints="x")
     with pytest.raises(ConfigurationError, match="input_upper"):
         NominalMPC(A, B, np.eye(2), np.eye(1), 5, input_upper={"u": 1.0})
-    with pytest.raises(DesignConditionError, match=r"not accurate.*ratio.*1e\+101"):
-        dlqr(A, B, np.diag([10.0, 1.0]) * 1e100, np.eye(1))
-    with pytest.raises(DesignConditionError, match="not accurate"):
-        TubeMPC(A, B, np.diag([10.0, 1.0]) * 1e100, np.eye(1), 5, W=W)
+    # Q = 1e100 · diag(10, 1), R = 1 was refused (scipy's P wrong: relative residual 0.33); solved divided by a
+    # power of two (dlqr), its P passes the residual check and K is the cheap-control limit of Q = 1e12 · diag
+    K_cheap = dlqr(A, B, np.diag([10.0, 1.0]) * 1e12, np.eye(1))[0]
+    np.testing.assert_allclose(dlqr(A, B, np.diag([10.0, 1.0]) * 1e100, np.eye(1))[0], K_cheap, rtol=1e-6)
+    with pytest.raises(DesignConditionError, match="no stabilising solution"):  # the expensive-control limit
+        dlqr(A, B, np.diag([10.0, 1.0]) * 1e-300, np.eye(1))
     with pytest.raises(DesignConditionError, match=r"does not stabilise.*not detectable"):
         dlqr(A, B, np.zeros((2, 2)), np.eye(1))  # the double integrator's modes unpenalised: K = 0
     K, _P = dlqr(A, B, np.diag([10.0, 1.0]) * 1e50, np.eye(1))  # far apart but accurate: accepted

@@ -5,6 +5,7 @@ Conventions: ``x(k+1) = A x(k) + B u(k)``, ``y(k) = C x(k) + D u(k)``; sample ti
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -374,6 +375,16 @@ def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array,
     B = as_matrix("B", B, (A.shape[0], None))
     Q = as_matrix("Q", Q, A.shape)
     R = as_matrix("R", R, (B.shape[1], B.shape[1]))
+    # K is the same for c·Q, c·R (c > 0) and P is c times as large, but scipy's solver is not: with both weights
+    # × 1e-12 or × 1e12 its P missed the verification below (relative residual 6e-8 and 1e-8; × 1e±20: 0.6 and
+    # 1e-4). Weights whose largest entry is outside [2⁻¹⁶, 2¹⁶] are solved divided by the power of two nearest to
+    # it (exact: the same equation), P multiplied back; weights inside are solved as given (the same floats as
+    # before this rescaling existed)
+    peak = max(float(np.max(np.abs(Q), initial=0.0)), float(np.max(np.abs(R), initial=0.0)))
+    shift = 0
+    if 0.0 < peak < math.inf and not 2.0**-16 <= peak <= 2.0**16:
+        shift = round(math.log2(peak))
+        Q, R = np.ldexp(Q, -shift), np.ldexp(R, -shift)
     try:
         with np.errstate(all="ignore"):  # (its result is verified below, with the numbers, instead)
             P = sla.solve_discrete_are(A, B, Q, R)
@@ -403,7 +414,7 @@ def dlqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike) -> tuple[Array,
             "of A on or outside the unit circle is not penalised by Q ((A, Q) not detectable) or (A, B) is not "
             "stabilisable; give Q weight on every such mode"
         )
-    return K, P
+    return K, (np.ldexp(P, shift) if shift else P)
 
 
 #: the relative residual of a Riccati solution that :func:`dlqr` accepts

@@ -659,8 +659,10 @@ class LinearMPC:
             MxT = self.terminal.M_x
             H[self._th, self._th] += MxT.T @ self.T_offset @ MxT
         H = 0.5 * (H + H.T)
-        try:  # λ_min(H) > τ = 1e-12·max(1, max|H|) ⇔ H − τI has a Cholesky factor
-            sla.cholesky(H - 1e-12 * max(1.0, float(np.max(np.abs(H)))) * np.eye(nz), lower=False)
+        # λ_min(H) > τ = 1e-12·max|H| ⇔ H − τI has a Cholesky factor (relative: the same test for c·Q, c·R; with
+        # the floor max(1, ·) it had, Q and R × 1e-12 made a positive-definite H "singular")
+        try:
+            sla.cholesky(H - 1e-12 * float(np.max(np.abs(H))) * np.eye(nz), lower=False)
         except np.linalg.LinAlgError:
             raise ConfigurationError("the condensed Hessian is singular; use Q ≻ 0 or a positive-definite P") from None
         self._H = H

@@ -28,7 +28,7 @@ every solve (the per-stage half-planes of an obstacle). One path, in three visib
      flat direction of H) it passed wrong-sign sets whose optimum lay far away; the second is a distance in z,
      the same whatever the scale of the cost;
    * complementarity: ``|λ_i| · slack_i ≤ ε_p (1 + ‖z‖∞) s``;
-   * stationarity: ``‖Hz + f + Â_𝒜ᵀλ‖∞ ≤ ε_s (1 + ‖f‖∞ + ‖Hz‖∞)``;
+   * stationarity: ``‖Hz + f + Â_𝒜ᵀλ‖∞ ≤ ε_s (‖f‖∞ + ‖Hz‖∞)`` (relative: the same for a cost scaled by c > 0);
    * every entry of z finite.
 
    What this proves: z is the unique optimum (H ≻ 0) of the same QP with its bounds moved by at most the
@@ -126,7 +126,7 @@ class KKTReport(NamedTuple):
     complementarity : float
         The largest ``|λ_i| · slack_i`` (distance units).
     stationarity : float
-        ``‖Hz + f + Âᵀλ‖∞`` relative to ``1 + ‖f‖∞ + ‖Hz‖∞``.
+        ``‖Hz + f + Âᵀλ‖∞`` relative to ``‖f‖∞ + ‖Hz‖∞``.
     ok : bool
         Each residual within its tolerance and z finite.
     dual_move : float
@@ -832,8 +832,10 @@ class VerifiedQP:
             r = Hz + f
             if act.size:
                 r += self._A[act].T @ lam
-            sscale = 1.0 + float(np.max(np.abs(f))) + float(np.max(np.abs(Hz)))
-            stat = float(np.max(np.abs(r))) / sscale
+            # relative to the gradient's terms, without a floor: the same test for c·H, c·f (a floor of 1 made it
+            # absolute for a cost × 1e-12); its rounding is ≈ n ε (‖Hz‖∞ + ‖f‖∞), as ‖Â_𝒜ᵀλ‖∞ ≈ ‖Hz + f‖∞
+            sscale = float(np.max(np.abs(f))) + float(np.max(np.abs(Hz)))
+            stat = float(np.max(np.abs(r))) / max(sscale, np.finfo(float).tiny)
         else:
             stat = 0.0
         ok = bool(ok) and stat <= self.stationarity_tol and math.isfinite(stat)
