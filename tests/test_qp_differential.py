@@ -249,12 +249,12 @@ def test_the_two_examples_the_slow_run_found_now_match(N: int) -> None:
     (92561587, "nominal", 2, 8, True, 1, "none"),
     (1018936730, "tube", 1, 9, True, 3, "tracking"),
 ])
-@pytest.mark.parametrize("cost_scale", [1e-9, 1e-12])
-def test_a_cost_scaled_down_gives_the_same_plans(seed, kind, nu, N, unstable, capacity, terminal,
-                                                 cost_scale) -> None:
-    """Q and R times 1e-9 or 1e-12 pose the same QPs: every status and input must be those of the unscaled
-    object, both reused over one sequence (warm starts, half-planes, resets). At 1e-12 the tube's LQR failed
-    its Riccati check before dlqr rescaled the weights. Before the dual check's move
+@pytest.mark.parametrize("cost_scale", [1e-12, 1e-9, 1e12, 1e20])
+def test_a_scaled_cost_gives_the_same_plans(seed, kind, nu, N, unstable, capacity, terminal, cost_scale) -> None:
+    """Q and R times c > 0 pose the same QPs: every status and input must be those of the unscaled object, both
+    reused over one sequence (warm starts, half-planes, resets). At 1e-12 the tube's LQR failed its Riccati
+    check before dlqr rescaled the weights; at 1e12 DAQP, whose tolerances are absolute, called solvable QPs
+    infeasible before its unknown was scaled (``VerifiedQP._ldp_shift``). Before the dual check's move
     (``KKTReport.dual_move``) every multiplier was below the relative check's floor of 1e-8, wrong-sign sets
     verified, and these two sequences (drawn by a units fuzz) gave 10 and 26 inputs off by up to 0.3 and 0.72
     (bounds of 1 to 4) in 150 problems at 1e-9."""
@@ -270,6 +270,7 @@ def test_a_cost_scaled_down_gives_the_same_plans(seed, kind, nu, N, unstable, ca
     (ref_mpc, rng, draw), (mpc, _, draw_scaled) = build(1.0), build(cost_scale)
     assert draw == draw_scaled  # the same model, its cost scaled, in the same formulation (no fallback in _build)
     assert mpc.nz == ref_mpc.nz and (mpc.terminal is None) == (ref_mpc.terminal is None)
+    assert ref_mpc.qp._ldp_shift == 0  # ordinary weights: DAQP sees the same floats as before its scaling existed
     compared = 0
     for j in range(150):
         if rng.random() < 0.05:

@@ -863,6 +863,9 @@ class VerifiedQP:
             M = np.empty((rows.size, self.n))
             M[st] = self._M_static[rows[st]]
             M[~st] = Md[rows[~st] - self.ms]
+        e = self._ldp_shift
+        if e:  # y = 2ᵉ y': rows 2ᵉ M, linear term 2⁻ᵉ v, the same constraint values (exact: powers of two)
+            M, v = np.ldexp(M, e), np.ldexp(v, -e)
         t0 = time.perf_counter()
         y, _f, flag, info = daqp.solve(
             self._eye, v, np.ascontiguousarray(M), np.ascontiguousarray(bu[rows]), np.ascontiguousarray(bl[rows]),
@@ -872,7 +875,21 @@ class VerifiedQP:
         status = _DAQP_STATUS.get(int(flag), SolveStatus.SOLVER_ERROR)
         y = np.asarray(y, dtype=float)
         lam = np.asarray(info["lam"], dtype=float)
+        if e:  # back to y and to the multipliers of M y (λ = 2²ᵉ λ')
+            y, lam = np.ldexp(y, e), np.ldexp(lam, 2 * e)
         return status, int(flag), y, lam, int(info.get("iterations", 0)), dt
+
+    @cached_property
+    def _ldp_shift(self) -> int:
+        """The power of two by which DAQP's unknown is scaled (``y = 2ᵉ y'``) so that its rows ``2ᵉ Â R⁻¹`` have
+        norms near 1: ``‖Â_iR⁻¹‖ ≤ (max_j (H⁻¹)_jj · n)^½``, of the scale of ``(max_j (H⁻¹)_jj)^½``. DAQP's
+        tolerances are absolute: with the cost × 1e12 its rows had norms ≈ 1e-6 and it reported solvable QPs
+        infeasible (exitflag −1). 0 (no scaling: the same floats as before it existed) within [2⁻⁸, 2⁸]."""
+        peak = float(np.max(np.diag(self._Hinv), initial=0.0))
+        if not 0.0 < peak < math.inf:
+            return 0
+        e = -round(0.5 * math.log2(peak))
+        return e if abs(e) > 8 else 0
 
     # ------------------------------------------------------------------ the solve
     @guarded
