@@ -72,15 +72,26 @@ class Mutant:
 MUTANTS = (
     Mutant("k_primal_and", K, "rep) and primal <= tol_p\n", "rep)\n", QP,
            "the primal term dropped from the check on every row (how DAQP's answers are verified)"),
-    Mutant("k_dual_off", K, "dual = max(dual, -lam[j] * side[j])", "dual = max(dual, 0.0 * lam[j])", QP,
-           "no wrong-sign multiplier detected"),
+    Mutant("k_dual_off", K, "wrong = -lam[j] * side[j]", "wrong = 0.0 * lam[j]", QP,
+           "no wrong-sign multiplier detected (neither the relative test nor the move)"),
+    Mutant("k_dual_move_off", K, "return dual <= dtol and comp <= tol_p and move <= tol_p",
+           "return dual <= dtol and comp <= tol_p", QP,
+           "a wrong-sign multiplier held to the relative test alone (its row's move not checked)"),
+    Mutant("q_ldp_shift_off", Q, "return e if abs(e) > 8 else 0", "return 0", QP,
+           "DAQP's unknown not scaled (a cost × 1e12 made it call solvable QPs infeasible)"),
+    Mutant("c_hessian_floor", C, "sla.cholesky(H - 1e-12 * float(np.max(np.abs(H))) * np.eye(nz), lower=False)",
+           "sla.cholesky(H - 1e-12 * max(1.0, float(np.max(np.abs(H)))) * np.eye(nz), lower=False)", QP,
+           "the Hessian's definiteness test with its old floor of 1 (Q, R × 1e-12: 'singular')"),
+    Mutant("l_dlqr_no_rescale", "src/rampc/linear/lti.py", "        shift = round(math.log2(peak))\n",
+           "        shift = 0\n", ("tests/test_linear.py", *QP),
+           "dlqr's weights solved as given at every scale (scipy's P misses the check at × 1e∓12)"),
     Mutant("k_comp_off", K, "return dual <= dtol and comp <= tol_p", "return dual <= dtol", QP,
            "complementarity not checked"),
     Mutant("k_ptol_loose", K,
-           "    tol_p = ptol * zscale\n    rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan\n"
-           "    if primal > tol_p and not complete:",
-           "    tol_p = 1e-4 * zscale\n    rep[0], rep[1], rep[2] = primal / zscale, math.nan, math.nan\n"
-           "    if primal > tol_p and not complete:", QP, "the primal tolerance 1e-4 instead of 1e-10"),
+           "    tol_p = ptol * zscale\n    rep[0], rep[1], rep[2], rep[3] = primal / zscale, math.nan, math.nan, "
+           "math.nan\n    if primal > tol_p and not complete:",
+           "    tol_p = 1e-4 * zscale\n    rep[0], rep[1], rep[2], rep[3] = primal / zscale, math.nan, math.nan, "
+           "math.nan\n    if primal > tol_p and not complete:", QP, "the primal tolerance 1e-4 instead of 1e-10"),
     Mutant("k_watched_ptol", K, "    if primal > tol_p:\n        return False, x_ready",
            "    if primal > 1e-4 * zscale:\n        return False, x_ready", QP,
            "equivalent: the watched rows' check is a pre-filter; every candidate it passes is checked on every row"),
