@@ -34,13 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import test_qp_differential as T
 from rampc import NominalMPC, TubeMPC
-from rampc.errors import (
-    ConfigurationError,
-    DesignConditionError,
-    MPCInfeasibleError,
-    MPCSolveError,
-    SetComputationError,
-)
+from rampc.errors import ConfigurationError, DesignConditionError, SetComputationError
 from rampc.sets import HPolytope, Zonotope
 
 
@@ -54,15 +48,6 @@ def build(kind: str, model: dict, S: float, c: float, kappa: float | str):
         return TubeMPC(A, B, Q, R, m["N"], W=Zonotope.box(S * m["W"]), mrpi_epsilon=1e-3 * S,
                        terminal_set=m["terminal"], tube_margin=kappa, **kw)
     return NominalMPC(A, B, Q, R, m["N"], **kw)
-
-
-def solve(mpc, x, ref, hp, warm: bool):
-    try:
-        return "optimal", mpc.solve(x, ref, halfplanes=hp, warm_start=warm)
-    except MPCInfeasibleError:
-        return "infeasible", None
-    except MPCSolveError as e:
-        return f"error: {str(e)[:100]}", None
 
 
 def run_object(draw: dict, S: float, c: float, kappa: float | str, n_problems: int):
@@ -97,11 +82,11 @@ def run_object(draw: dict, S: float, c: float, kappa: float | str, n_problems: i
         x = ref[0] + rng.normal(0, 0.2, nx)
         hp = T._halfplanes(rng, base, ref) if rng.random() < 0.6 else None
         warm = bool(rng.random() < 0.85)
-        s1, a = solve(base, x, ref, hp, warm)
-        s2, b = solve(twin, S * x, S * ref, None if hp is None else (hp[0], S * hp[1]), warm)
-        counts[s1] = counts.get(s1, 0) + 1
+        s1, a = T._ours(base, x, ref, hp, warm)  # (the differential test's solve: status, solution)
+        s2, b = T._ours(twin, S * x, S * ref, None if hp is None else (hp[0], S * hp[1]), warm)
+        counts[s1[:100]] = counts.get(s1[:100], 0) + 1
         if s1 != s2:
-            bad.append(f"problem {j}: {s1} | {s2}")
+            bad.append(f"problem {j}: {s1[:100]} | {s2[:100]}")
         elif s1 == "optimal":
             du = float(np.max(np.abs(a.u - b.u)))
             dx = float(np.max(np.abs(a.x0 - b.x0 / S)))
