@@ -1,0 +1,163 @@
+"""Design fuzz of the any-plant API: random designs must build, or fail with a typed rampc error.
+
+Each case draws a design the way a user of :class:`~rampc.design.ControllerDesign` writes one: 1 or 2 axes of 1 to
+3 states (a chain of integrators whose last row is random: stable, unstable or pure integrators), their ℓ1 design
+from a continuous model (``AxisDesign.from_continuous``: poles, the filter's bandwidth and order, the box Θ × Ξ),
+an :class:`~rampc.design.MPCDesign` (horizon, diagonal weights, the boxes X (some sides unbounded) and U, P, the
+ancillary poles, the terminal set or none, the mRPI accuracy) and a Γ, then builds ``"rampc"`` and ``"ampc"``.
+A single-axis case that builds is also flown for up to 4 s against a :class:`~rampc.plants.PaperPlant` whose
+θ and ξ lie in the box, tracking a sine. An *escape* is an exception that is not a
+:class:`~rampc.errors.RampcError` (a numpy ``LinAlgError``, an ``IndexError``, a ``ValueError`` of scipy …) or a
+flight whose tracking error is not finite without a typed error: bad or impossible input must be refused with a
+message that says what and why (the repository's error design). Typed refusals are counted by their class and
+the start of their message.
+
+``--edge`` widens the draws to the edges of the numeric domain the design accepts: weights from 1e-6 to 1e6,
+sample times from 0.1 ms to 0.5 s, horizons 1 to 79, fast unstable open loops, filters up to 1000 rad/s, Γ from
+1e-6.
+
+    python tools/design_fuzz.py --cases 150 --seed 1
+    python tools/design_fuzz.py --cases 120 --seed 2 --edge
+
+Prints the escapes with their tracebacks, the typed refusals and the number of flights; exits 1 on any escape.
+``tests/test_design_fuzz.py`` runs a few cases in the default suite and more under the slow marker.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import traceback
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rampc.closed_loop import simulate
+from rampc.design import AxisDesign, ControllerDesign, MPCDesign
+from rampc.errors import RampcError
+from rampc.plants import PaperPlant
+
+
+@dataclass
+class Outcome:
+    """What one case did: built, flown (flights), refused (``typed``: class and message start) or escaped."""
+
+    case: int
+    built: bool = False
+    flights: int = 0
+    typed: list[str] = field(default_factory=list)
+    escapes: list[str] = field(default_factory=list)
+
+
+def _axes(rng: np.random.Generator, edge: bool) -> tuple[list[AxisDesign], float, list[tuple[np.ndarray, float]]]:
+    """The axes' designs, the sample time and, per axis, the half-widths of Θ and Ξ."""
+    dt = float(rng.choice([1e-4, 0.005, 0.02, 0.1, 0.5] if edge else [0.005, 0.01, 0.02, 0.05, 0.1]))
+    axes, boxes = [], []
+    for a in range(int(rng.integers(1, 3))):
+        n = int(rng.choice([1, 2, 2, 3]))
+        Ac = np.diag(np.ones(n - 1), 1)
+        spread = rng.choice([0.1, 1.0, 5.0, 50.0] if edge else [0.1, 1.0, 5.0])
+        Ac[-1, :] = rng.normal(0, spread, n) * rng.choice([0, 1])
+        Bc = np.zeros(n)
+        Bc[-1] = float(rng.choice([0.5, 1.0, 3.0]))
+        w = float(10 ** rng.uniform(-1, 2) if edge else rng.uniform(0.5, 12))
+        bw = float(10 ** rng.uniform(0, 3) if edge else rng.uniform(2, 60))
+        th = rng.uniform(0.01, 1.0, n)
+        xi = float(rng.uniform(0.1, 5))
+        axes.append(AxisDesign.from_continuous(
+            f"a{a}", Ac, Bc, dt, pole_frequency_rad_s=w, pole_damping=float(rng.uniform(0.3, 1.0)),
+            filter_bandwidth_rad_s=bw, theta_min=list(-th), theta_max=list(th), xi_min=-xi, xi_max=xi,
+            filter_order=int(rng.choice([1, 1, 2]))))
+        boxes.append((th, xi))
+    return axes, dt, boxes
+
+
+def _mpc(rng: np.random.Generator, nx: int, nu: int, edge: bool) -> MPCDesign:
+    xmax = rng.uniform(0.5, 10, nx) * np.where(rng.random(nx) < 0.2, np.inf, 1.0)
+    umax = rng.uniform(0.5, 10, nu)
+    return MPCDesign(
+        horizon=int(rng.integers(1, 80) if edge else rng.integers(3, 30)),
+        Q=np.diag(10 ** rng.uniform(-6, 6, nx) if edge else rng.uniform(0.1, 100, nx)),
+        R=np.diag(10 ** rng.uniform(-6, 6, nu) if edge else rng.uniform(0.01, 10, nu)),
+        x_min=list(-xmax), x_max=list(xmax), u_min=list(-umax), u_max=list(umax),
+        P=[None, "dare"][int(rng.integers(2))], ancillary_frequency_rad_s=float(rng.uniform(1, 20)),
+        ancillary_damping=float(rng.uniform(0.4, 1)), terminal_set=str(rng.choice(["tracking", "none"])),
+        mrpi_epsilon=float(rng.choice([1e-3, 2e-3, 1e-2])))
+
+
+def _refusal(e: RampcError) -> str:
+    return f"{type(e).__name__}: {str(e)[:80]}"
+
+
+def _escape(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=6)}"
+
+
+def run_case(seed: int, case: int, edge: bool = False) -> Outcome:
+    """Draw case ``case`` of ``seed`` (its own generator: cases are independent), build and fly it."""
+    out = Outcome(case)
+    rng = np.random.default_rng([seed, case, int(edge)])
+    try:
+        axes, dt, boxes = _axes(rng, edge)
+        nx = sum(ax.model.A.shape[0] for ax in axes)
+        gamma = 10 ** rng.uniform(-6, 0, nx) if edge else rng.uniform(1e-4, 0.05, nx)
+        design = ControllerDesign(tuple(axes), _mpc(rng, nx, len(axes), edge), gamma=gamma)
+        controllers = {kind: design.build(kind) for kind in ("rampc", "ampc")}
+    except RampcError as e:
+        out.typed.append(_refusal(e))
+        return out
+    except Exception as e:  # what the fuzz looks for
+        out.escapes.append("build: " + _escape(e))
+        return out
+    out.built = True
+    if len(axes) != 1:
+        return out
+    ax, (th, xi) = axes[0], boxes[0]
+    n = ax.model.A.shape[0]
+    amp = 0.3 * min(float(design.mpc.x_max[0]), 5.0)  # type: ignore[union-attr]
+    for kind, c in controllers.items():
+        try:
+            plant = PaperPlant(ax.model.A, ax.model.b_m, list(rng.uniform(-0.5, 0.5, n) * th),
+                               float(rng.uniform(-0.5, 0.5) * xi), dt=dt)
+            m = simulate(c, plant, lambda t: np.array([amp * math.sin(0.5 * t)]), duration_s=min(4.0, 200 * dt),
+                         x0=np.zeros(n)).metrics()
+        except RampcError as e:
+            out.typed.append("flight " + _refusal(e))
+            continue
+        except Exception as e:
+            out.escapes.append(f"flight {kind}: " + _escape(e))
+            continue
+        if not math.isfinite(m["mean_position_error_m"]):
+            out.escapes.append(f"flight {kind}: mean error {m['mean_position_error_m']} without a typed error")
+        out.flights += 1
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--edge", action="store_true", help="draws at the edges of the accepted domain")
+    args = ap.parse_args()
+    typed: Counter[str] = Counter()
+    built = flights = 0
+    escapes: list[tuple[int, str]] = []
+    for case in range(args.cases):
+        o = run_case(args.seed, case, args.edge)
+        built += o.built
+        flights += o.flights
+        typed.update(o.typed)
+        escapes += [(case, e) for e in o.escapes]
+    for case, e in escapes:
+        print(f"ESCAPE case {case}: {e}")
+    print(f"{args.cases} cases (seed {args.seed}{', edge' if args.edge else ''}): {built} built, {flights} flights, "
+          f"{sum(typed.values())} typed refusals, {len(escapes)} escapes")
+    for msg, k in typed.most_common():
+        print(f"  {k:4d}  {msg}")
+    sys.exit(1 if escapes else 0)
+
+
+if __name__ == "__main__":
+    main()
