@@ -141,3 +141,32 @@ def test_dlqr_is_the_same_for_weights_scaled_together(c: float) -> None:
     Kc, Pc = dlqr(A, B, c * Q, c * R)
     np.testing.assert_allclose(Kc, K, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(Pc / c, P, rtol=1e-12)
+
+
+def test_controllability_does_not_depend_on_the_units_of_the_input() -> None:
+    """The rank test is relative to the largest singular value of ``[B, AB, …]`` alone: a triple integrator sampled
+    at 1 kHz (singular values 1.7e-3, 1.4e-6, 4.1e-10: condition 4e6) is controllable, whatever the unit of its
+    input, and a mode the input does not reach is not (the floor 1 the test had refused the first: its smallest
+    singular value is below 1e-9 · 1)."""
+    from rampc.linear import is_controllable
+
+    A, B = zoh(np.diag([1.0, 1.0], 1), np.array([[0.0], [0.0], [1.0]]), 1e-3)
+    for scale in (1e-12, 1.0, 1e12):
+        assert is_controllable(A, scale * B)
+    assert not is_controllable(A, 0.0 * B)
+    assert not is_controllable(np.diag([0.5, 0.9]), np.array([[1.0], [0.0]]))  # the second mode is not reached
+    assert not is_controllable(np.diag([0.5, 0.9]), 1e-12 * np.array([[1.0], [0.0]]))
+    assert not is_controllable(np.eye(2), np.array([[1.0], [1.0]]))  # one eigenvalue, two Jordan blocks
+
+
+def test_a_jerk_axis_at_1_khz_is_designed() -> None:
+    """A triple integrator at 1 kHz and at 10 kHz (``AxisDesign.from_continuous``): refused as "not controllable"
+    before the rank test was relative; its ℓ1 design builds, with the condition (6) certified."""
+    from rampc.design import AxisDesign
+
+    Ac, Bc = np.diag([1.0, 1.0], 1), np.array([0.0, 0.0, 1.0])
+    for dt in (1e-3, 1e-4):
+        ax = AxisDesign.from_continuous("j", Ac, Bc, dt, pole_frequency_rad_s=5.0, pole_damping=0.9,
+                                        filter_bandwidth_rad_s=20.0, theta_min=[-0.01] * 3, theta_max=[0.01] * 3,
+                                        xi_min=-0.1, xi_max=0.1)
+        assert ax.controller().design.condition_holds

@@ -135,7 +135,9 @@ def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
     B : array_like, shape (n, m)
         Input matrix.
     tol : float, default 1e-9
-        Relative tolerance of the rank test (on the singular values).
+        Relative tolerance of the rank test: the smallest singular value must exceed ``tol`` times the largest
+        (relative only, so the answer does not depend on the unit of the input: a triple integrator sampled at
+        1 kHz has singular values 1.7e-3, 1.4e-6, 4.1e-10 and is controllable).
 
     Returns
     -------
@@ -146,7 +148,7 @@ def is_controllable(A: ArrayLike, B: ArrayLike, tol: float = 1e-9) -> bool:
         raise ConfigurationError(f"is_controllable: tol must be in [0, 1); got {tol}")
     Mc = controllability_matrix(A, B)
     s = np.linalg.svd(Mc, compute_uv=False)
-    return bool(s.size and s[-1] > tol * max(1.0, s[0])) and np.linalg.matrix_rank(Mc) == np.shape(A)[0]
+    return bool(s.size and s[-1] > tol * s[0]) and np.linalg.matrix_rank(Mc) == np.shape(A)[0]
 
 
 @dataclass(frozen=True)
