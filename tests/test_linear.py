@@ -170,3 +170,65 @@ def test_a_jerk_axis_at_1_khz_is_designed() -> None:
                                         filter_bandwidth_rad_s=20.0, theta_min=[-0.01] * 3, theta_max=[0.01] * 3,
                                         xi_min=-0.1, xi_max=0.1)
         assert ax.controller().design.condition_holds
+
+
+def _far_from_normal(rng: np.random.Generator) -> np.ndarray:
+    """A Schur matrix ``Q T Qᵀ`` with T upper triangular, spectral radius 1 − 10^[-15, -1] and off-diagonal
+    entries up to 10⁴ (far from normal: the Lyapunov equation's solution is ill-conditioned)."""
+    n = int(rng.integers(1, 12))
+    T = np.triu(rng.normal(0, 10 ** rng.uniform(-2, 4), (n, n)), 1)
+    rho = 1 - 10 ** rng.uniform(-15, -1)
+    ev = rho * rng.uniform(0.1, 1, n)
+    ev[0] = rho
+    T[np.diag_indices(n)] = ev
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    return Q @ T @ Q.T
+
+
+def test_the_tail_certificate_holds_for_the_p_it_returns() -> None:
+    """The ℓ1 norm's tail rests on ``‖Ã‖_P ≤ γ < 1`` (``Ã = D⁻¹AD``, ``P = LLᵀ``). For far-from-normal Schur
+    matrices the Lyapunov solver's P was not positive definite or did not contract (of 3000 such draws, 578
+    gave a γ below the contraction of their own P, e.g. γ = 0.99944 where it was 1.34, and others raised numpy's
+    LinAlgError); every certificate is now checked on its P, here against ``‖Lᵀ Ã L⁻ᵀ‖₂`` computed in the other
+    order (the generalized eigenvalues of ``(ÃᵀPÃ, P)`` are too inaccurate for these P: 1.72 where 50-digit
+    arithmetic gives 0.95780 and the certificate 0.95788), and what cannot be certified is refused."""
+    import scipy.linalg as sla
+
+    from rampc.linear.lti import spectral_radius
+    from rampc.linear.norms import _tail_certificate
+
+    rng = np.random.default_rng(20261218)
+    certified = refused = 0
+    for _ in range(600):
+        A = _far_from_normal(rng)
+        if not spectral_radius(A) < 1:
+            continue
+        try:
+            L, gamma, _cond, d = _tail_certificate(A)
+        except DesignConditionError:
+            refused += 1
+            continue
+        At = A * d[None, :] / d[:, None]  # D⁻¹ A D
+        # ‖Ã‖_P = ‖Lᵀ Ã L⁻ᵀ‖₂, the product in the other order (Ã L⁻ᵀ first), with the rounding allowance of both
+        M = L.T @ sla.solve_triangular(L, At.T, lower=True).T
+        allowance = 16 * A.shape[0] * np.finfo(float).eps * (_cond * np.linalg.norm(At) + 1.0)
+        contraction = float(np.linalg.norm(M, 2))
+        assert gamma < 1.0 and contraction <= gamma + allowance, (A.tolist(), gamma, contraction)
+        certified += 1
+    assert certified > 100 and refused > 50  # both branches are exercised
+
+
+@pytest.mark.parametrize("A", [
+    [[2426.051728, -1854.568294], [3171.683751, -2424.558207]],  # the old tail: NaN
+    [[-989.739714, 817.371362], [-1200.353586, 991.305154]],  # the old tail: numpy's LinAlgError
+])
+def test_a_far_from_normal_system_gets_a_finite_interval_not_nan_or_a_numpy_error(A) -> None:
+    """Two 2-state systems with spectral radii 0.996 and 0.999 whose entries ≈ 1000–3000 cancel: the old tail
+    certificate gave ``upper = NaN`` for the first and raised numpy's LinAlgError for the second. Both now get a
+    finite ``lower ≤ upper``. The true norms (40-digit arithmetic: 675821.73 and 902839.44) lie 1e-4 outside
+    these intervals: the partial sums' own rounding is not bounded (the module's docstring); the test holds what
+    is certified, the tail."""
+    ss = StateSpace(np.array(A), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)), 0.01)
+    r = l1_norm(ss)
+    assert np.isfinite(r.lower) and np.isfinite(r.upper) and r.lower <= r.upper
+    assert r.upper - r.lower <= 1e-9 * r.lower + 1e-10

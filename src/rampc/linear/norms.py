@@ -7,10 +7,28 @@ responses), the norm used in (6), (9), (10), (13) and (16) of the paper.
 The infinite sum is truncated after ``K`` samples and the remainder is bounded, not guessed: with
 ``β = (1 + ρ(A))/2`` and ``P`` solving ``(A/β)ᵀ P (A/β) − P = −I``, ``‖A‖_P ≤ γ = β·sqrt(1 − 1/λmax(P)) < 1``,
 so ``Σ_{k≥K} |c_i A^{k−1} b_j| ≤ ‖c_i‖_{P⁻¹} ‖A^{K−1} b_j‖_P / (1 − γ)``.
+
+That γ holds for the exact P; the P a solver returns can be far from it when ``A`` is close to instability or
+far from normal (``I − Aᵀ⊗Aᵀ`` nearly singular), and then it may not be positive definite, or ``‖A‖_P`` may
+exceed 1. So the certificate is checked on the P actually used (:func:`_tail_certificate`): ``P = L Lᵀ``
+(Cholesky: positive definite), ``‖A‖_P = ‖Lᵀ A L⁻ᵀ‖₂`` computed with an allowance for its rounding, and γ is
+the larger of the two values; when that is not below 1, P is computed again by doubling
+(``Σ_j (Aᵀ/β)^j (A/β)^j``, positive definite by construction), then both again for ``A`` balanced
+(``D⁻¹ A D``, D a diagonal of powers of two; the impulse response is the same in those coordinates), each
+checked the same way; when none certifies, the norm is refused with a
+:class:`~rampc.errors.DesignConditionError` (no bound is claimed).
+
+What is not bounded: the floating-point rounding of the partial sum itself (the computed ``C A^{k−1} B``). For
+the paper's systems it is 2.4e-13 relative (against 40-digit arithmetic; the tail bound there is 9.6e-12 of the
+x axis' 0.0997), but for systems far from normal it can exceed the tail: a 2-state ``A`` with entries ≈ 2400
+that cancel to a spectral radius of 0.996 (``tests/test_linear.py``) has a partial sum off by 1e-4 relative.
+``cond(L)``, ``√(λmax(P)/λmin(P))``, measures that distance from normal: 11 for the paper's ℓ1 systems, 1.4e5
+for that one.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,17 +73,87 @@ class L1NormResult(ReadOnlyRecord):
         return self.upper
 
 
-def _tail_certificate(A: Array) -> tuple[Array, float]:
-    """Return ``(P, γ)`` with ``‖A x‖_P ≤ γ ‖x‖_P`` and ``γ < 1`` for a Schur matrix ``A``."""
+def _tail_certificate(A: Array) -> tuple[Array, float, float, Array]:
+    """``(L, γ, cond(L), d)`` with ``‖Ã x‖_P ≤ γ ‖x‖_P``, ``γ < 1`` for ``Ã = D⁻¹ A D`` (``D = diag(d)``, ``P = L Lᵀ``)
+    and a Schur matrix ``A``, checked on the P returned (the module's docstring); DesignConditionError when no P
+    certifies it. ``D`` is the identity unless the certificate failed on ``A`` itself: then ``A`` is balanced
+    (``scipy.linalg.matrix_balance``: powers of two, exact), which makes a far-from-normal A (a chain of states
+    coupled by large gains) one a P can be computed for."""
     n = A.shape[0]
     rho = spectral_radius(A)
     beta = max((1.0 + rho) / 2.0, 1e-3)
-    At = A / beta
-    P = sla.solve_discrete_lyapunov(At.T, np.eye(n))
+    tried = []
+    for balanced in (False, True):
+        if balanced:
+            Ab, (d, _perm) = sla.matrix_balance(A, permute=False, separate=True)
+            if (d == 1.0).all():
+                break  # A is balanced already: nothing new to try
+        else:
+            Ab, d = A, np.ones(n)
+        for how in ("lyapunov", "doubling"):
+            P = _lyapunov_p(Ab / beta, how)
+            cert = None if P is None else _contraction(Ab, P)
+            label = f"{how}{', balanced' if balanced else ''}"
+            if cert is None:
+                tried.append(f"{label}: P not positive definite")
+                continue
+            L, verified, lam_min, lam_max = cert
+            gamma = max(beta * np.sqrt(max(0.0, 1.0 - 1.0 / lam_max)), verified)
+            if gamma < 1.0:
+                return L, float(gamma), float(np.sqrt(lam_max / lam_min)), d
+            tried.append(f"{label}: ‖A‖_P ≤ {gamma:.6g}")
+    raise DesignConditionError(
+        f"ℓ1 norm: its tail cannot be certified for this {n}-state system (spectral radius {rho:.12g}; no P with "
+        f"‖A‖_P < 1 found: {'; '.join(tried)}): it is numerically at the edge of stability. Place the poles "
+        "(or the filter's) faster, or sample more slowly")
+
+
+def _lyapunov_p(At: Array, how: str) -> Array | None:
+    """A solution of ``Atᵀ P At − P = −I`` (symmetrised): scipy's solver, or Smith's doubling (the sum
+    ``Σ_{j<2^k} (Atᵀ)^j At^j``, until ``At^{2^k}`` is negligible). None when it is not finite."""
+    n = At.shape[0]
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        # scipy warns of an ill-conditioned solve (LinAlgWarning) or of perturbed coefficients (RuntimeWarning, the
+        # bilinear method for n ≥ 10): the P is checked, not trusted, so the warnings say nothing to the caller
+        warnings.simplefilter("ignore", sla.LinAlgWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if how == "lyapunov":
+            try:
+                P = sla.solve_discrete_lyapunov(At.T, np.eye(n))
+            except (np.linalg.LinAlgError, ValueError):
+                return None
+        else:
+            P, Ak = np.eye(n), At.copy()
+            for _ in range(200):
+                P = P + Ak.T @ P @ Ak
+                Ak = Ak @ Ak
+                if not (np.isfinite(P).all() and np.isfinite(Ak).all()):
+                    return None
+                if np.abs(Ak).max() <= 1e-9:  # the rest of the sum, Akᵀ P_∞ Ak, is below 1e-18 ‖P_∞‖
+                    break
     P = 0.5 * (P + P.T)
-    lam_max = float(np.max(np.linalg.eigvalsh(P)))
-    gamma = beta * np.sqrt(max(0.0, 1.0 - 1.0 / lam_max))
-    return P, float(gamma)
+    return P if np.isfinite(P).all() else None
+
+
+def _contraction(A: Array, P: Array) -> tuple[Array, float, float, float] | None:
+    """``(L, ‖A‖_P, λmin(P), λmax(P))`` for ``P = L Lᵀ`` (None: P not positive definite), ``‖A‖_P = ‖Lᵀ A L⁻ᵀ‖₂``
+    plus an allowance for the rounding of that product and of its norm, ``8 n ε (cond(L) ‖A‖_F + ‖M‖₂)``."""
+    n = A.shape[0]
+    lam = np.linalg.eigvalsh(P)
+    if not lam[0] > 0:
+        return None
+    try:
+        L = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return None
+    with np.errstate(all="ignore"):
+        Mt = sla.solve_triangular(L, (L.T @ A).T, lower=True, check_finite=False)  # (Lᵀ A L⁻ᵀ)ᵀ = L⁻¹ (Lᵀ A)ᵀ
+        if not np.isfinite(Mt).all():
+            return None
+        norm_m = float(np.linalg.norm(Mt, 2))
+        cond_l = float(np.sqrt(lam[-1] / lam[0]))
+        value = float(norm_m + 8 * n * np.finfo(float).eps * (cond_l * float(np.linalg.norm(A)) + norm_m))
+    return (np.asarray(L, dtype=float), value, float(lam[0]), float(lam[-1])) if np.isfinite(value) else None
 
 
 def l1_norm(
@@ -98,7 +186,8 @@ def l1_norm(
     Raises
     ------
     DesignConditionError
-        If ``A`` is not Schur stable (spectral radius reported).
+        If ``A`` is not Schur stable (spectral radius reported), or no P certifies its tail (the module's
+        docstring: numerically at the edge of stability).
     """
     if not isinstance(sys, StateSpace):
         raise ConfigurationError(f"l1_norm takes a StateSpace; got {type(sys).__name__}")
@@ -115,9 +204,14 @@ def l1_norm(
         raise DesignConditionError(
             f"ℓ1 norm is infinite: the system is not Schur stable (spectral radius {rho:.6g} ≥ 1)"
         )
-    P, gamma = _tail_certificate(A)
-    Pinv = np.linalg.inv(P)
-    c_dual = np.sqrt(np.einsum("ij,jk,ik->i", C, Pinv, C))  # ‖c_i‖_{P⁻¹}
+    L, gamma, cond_l, d = _tail_certificate(A)
+    # in the coordinates of the certificate (x = D x̃: C D, D⁻¹ A^{k−1} B; the impulse response is the same):
+    # ‖c_i D‖_{P⁻¹} = ‖L⁻¹ (c_i D)ᵀ‖ (a triangular solve: the inverse of an ill-conditioned P is not formed), with
+    # the allowance 8 n ε cond(L) for its rounding; ‖D⁻¹ s‖_P = ‖Lᵀ D⁻¹ s‖ below (never the root of a
+    # rounded-negative form)
+    inflate = 1.0 + 8 * n * np.finfo(float).eps * cond_l
+    c_dual = np.linalg.norm(sla.solve_triangular(L, (C * d).T, lower=True, check_finite=False), axis=0) * inflate
+    LtD = L.T / d  # Lᵀ D⁻¹
     # Rows C A^j for j < block, stacked: (block·p, n)
     p = C.shape[0]
     blocks = [C]
@@ -132,8 +226,8 @@ def l1_norm(
         per_out = per_out + vals.sum(axis=(0, 2))
         S = A_block @ S
         k += block
-        s_norm = np.sqrt(np.einsum("ij,jk,ki->i", S.T, P, S))  # ‖A^{k-1} b_j‖_P per input column j
-        tail = c_dual * s_norm.sum() / (1.0 - gamma)
+        s_norm = np.linalg.norm(LtD @ S, axis=0)  # ‖D⁻¹ A^{k-1} b_j‖_P per input column j
+        tail = c_dual * (s_norm.sum() * inflate) / (1.0 - gamma)
         if np.all(tail <= np.maximum(atol, rtol * per_out)) or k >= max_samples:
             break
     upper = per_out + tail
