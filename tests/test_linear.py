@@ -218,17 +218,34 @@ def test_the_tail_certificate_holds_for_the_p_it_returns() -> None:
     assert certified > 100 and refused > 50  # both branches are exercised
 
 
-@pytest.mark.parametrize("A", [
-    [[2426.051728, -1854.568294], [3171.683751, -2424.558207]],  # the old tail: NaN
-    [[-989.739714, 817.371362], [-1200.353586, 991.305154]],  # the old tail: numpy's LinAlgError
+@pytest.mark.parametrize(("A", "norm"), [
+    # the old tail: NaN; its partial sum (float) 675754.548, 1e-4 below the norm
+    ([[2426.051728, -1854.568294], [3171.683751, -2424.558207]], 675821.72868132624475),
+    # the old tail: numpy's LinAlgError; its partial sum (float) 902988.19, 1.6e-4 above the norm
+    ([[-989.739714, 817.371362], [-1200.353586, 991.305154]], 902839.43646899218559),
 ])
-def test_a_far_from_normal_system_gets_a_finite_interval_not_nan_or_a_numpy_error(A) -> None:
-    """Two 2-state systems with spectral radii 0.996 and 0.999 whose entries ≈ 1000–3000 cancel: the old tail
-    certificate gave ``upper = NaN`` for the first and raised numpy's LinAlgError for the second. Both now get a
-    finite ``lower ≤ upper``. The true norms (40-digit arithmetic: 675821.73 and 902839.44) lie 1e-4 outside
-    these intervals: the partial sums' own rounding is not bounded (the module's docstring); the test holds what
-    is certified, the tail."""
+def test_a_far_from_normal_system_gets_an_interval_that_holds_its_norm(A, norm: float) -> None:
+    """Two 2-state systems (spectral radii 0.996 and 0.999) whose entries ≈ 1000–3000 cancel: the old tail
+    certificate gave ``upper = NaN`` for the first and raised numpy's LinAlgError for the second, and their
+    partial sums in doubles are 1e-4 off the norm (``norm``: 40-digit arithmetic, 12 000 and 40 000 samples, the
+    rest below 1e-14). The interval now bounds the partial sums' rounding too, so it holds the norm — here a wide
+    one (the bound is what doubles can prove for a response this far from normal)."""
     ss = StateSpace(np.array(A), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)), 0.01)
     r = l1_norm(ss)
-    assert np.isfinite(r.lower) and np.isfinite(r.upper) and r.lower <= r.upper
-    assert r.upper - r.lower <= 1e-9 * r.lower + 1e-10
+    assert np.isfinite(r.upper) and 0.0 <= r.lower <= norm <= r.upper
+
+
+def test_the_papers_l1_norms_hold_the_norm_computed_in_40_digits() -> None:
+    """The quadrotor's ℓ1 systems G of (7) (x and z axes at 50 Hz): ``[lower, upper]`` holds the norm summed in
+    40-digit arithmetic over 3000 samples (the rest below 1e-30), and stays narrow (the rounding bound adds
+    ≈ 5e-13 to each end)."""
+    from rampc.adaptive.controller import g_transfer
+    from rampc.design.quadrotor import L1Config, axis_controllers
+
+    norms = {"x": 0.099723025152187589528, "z": 0.32157192769161960475}
+    ctrls = axis_controllers(0.02, L1Config())
+    for axis, norm in norms.items():
+        c = ctrls[axis]
+        r = l1_norm(g_transfer(c.design.A_m, c.model.b_m, c.filter))
+        assert r.lower <= norm <= r.upper
+        assert r.upper - r.lower <= 1e-10 * norm

@@ -18,12 +18,17 @@ the larger of the two values; when that is not below 1, P is computed again by d
 checked the same way; when none certifies, the norm is refused with a
 :class:`~rampc.errors.DesignConditionError` (no bound is claimed).
 
-What is not bounded: the floating-point rounding of the partial sum itself (the computed ``C A^{k−1} B``). For
-the paper's systems it is 2.4e-13 relative (against 40-digit arithmetic; the tail bound there is 9.6e-12 of the
-x axis' 0.0997), but for systems far from normal it can exceed the tail: a 2-state ``A`` with entries ≈ 2400
-that cancel to a spectral radius of 0.996 (``tests/test_linear.py``) has a partial sum off by 1e-4 relative.
-``cond(L)``, ``√(λmax(P)/λmin(P))``, measures that distance from normal: 11 for the paper's ℓ1 systems, 1.4e5
-for that one.
+The partial sum's own floating-point rounding is bounded too and taken off ``lower`` and added to ``upper``:
+for systems far from normal it can exceed the tail (a 2-state ``A`` with entries ≈ 2400 that cancel to a
+spectral radius of 0.996, ``tests/test_linear.py``, has a partial sum in doubles off by 1e-4 relative). In the
+certificate's coordinates each computed term ``c̃ Ã^i S`` differs from the exact one by its row's error (the
+products' rounding ``|fl(xᵀy) − xᵀy| ≤ nε/(1 − nε) |x|ᵀ|y|``, carried on by Ã, which contracts the norm dual to
+``‖·‖_P`` by γ), the exact row on the error of ``S = Ã^{k−1} B̃`` (the rounding of ``Ã^256`` by squaring and of
+each block's product, carried on by ``‖Ã^256‖_P ≤ γ^256``) and the product's own rounding; the sums' additions
+add ``(blocks + log₂ terms + 2) ε`` of the sum. For the paper's ℓ1 systems the bound adds ≈ 5e-13 to each end
+(their intervals hold the norm summed in 40-digit arithmetic); for the 2-state system above it is wide
+(``[0, 5.1e7]`` around 675 822): what doubles can prove for a response that far from normal
+(``cond(L) = √(λmax(P)/λmin(P))`` 1.4e5, against 11 for the paper's systems).
 """
 
 from __future__ import annotations
@@ -46,13 +51,14 @@ class L1NormResult(ReadOnlyRecord):
     Attributes
     ----------
     lower
-        partial sum over the first ``n_samples`` samples (a lower bound of the norm).
+        the partial sum over the first ``n_samples`` samples less the bound on its rounding (a lower bound of the
+        norm).
     upper
-        ``lower`` plus the certified bound on the neglected tail (an upper bound of the norm).
+        the partial sum plus the bounds on its rounding and on the neglected tail (an upper bound of the norm).
     per_output_lower, per_output_upper
         the same per output row ``i``.
     truncation_bound
-        ``upper − lower`` (the largest tail over the outputs).
+        ``upper − lower`` (the tail and the rounding, largest over the outputs).
     n_samples
         number of impulse-response samples summed.
     """
@@ -205,37 +211,71 @@ def l1_norm(
             f"ℓ1 norm is infinite: the system is not Schur stable (spectral radius {rho:.6g} ≥ 1)"
         )
     L, gamma, cond_l, d = _tail_certificate(A)
-    # in the coordinates of the certificate (x = D x̃: C D, D⁻¹ A^{k−1} B; the impulse response is the same):
-    # ‖c_i D‖_{P⁻¹} = ‖L⁻¹ (c_i D)ᵀ‖ (a triangular solve: the inverse of an ill-conditioned P is not formed), with
-    # the allowance 8 n ε cond(L) for its rounding; ‖D⁻¹ s‖_P = ‖Lᵀ D⁻¹ s‖ below (never the root of a
-    # rounded-negative form)
-    inflate = 1.0 + 8 * n * np.finfo(float).eps * cond_l
-    c_dual = np.linalg.norm(sla.solve_triangular(L, (C * d).T, lower=True, check_finite=False), axis=0) * inflate
-    LtD = L.T / d  # Lᵀ D⁻¹
-    # Rows C A^j for j < block, stacked: (block·p, n)
+    # everything in the coordinates of the certificate, x = D x̃ (powers of two: exact; the same impulse response)
+    At, Bt, Ct = A * d[None, :] / d[:, None], B / d[:, None], C * d[None, :]
+    eps = np.finfo(float).eps
+    g_n = n * eps / (1.0 - n * eps)  # a computed product of length n: |fl(xᵀy) − xᵀy| ≤ g_n |x|ᵀ|y|
+    sv = np.linalg.svd(L, compute_uv=False)
+    s_max, s_min = float(sv[0]), float(sv[-1])  # ‖t‖_P = ‖Lᵀt‖ ≤ s_max‖t‖; the dual ‖r‖_* = ‖r L⁻ᵀ‖ ≤ ‖r‖/s_min
+    # ‖c_i‖_* = ‖L⁻¹ c̃_iᵀ‖ (a triangular solve: the inverse of an ill-conditioned P is not formed), with the
+    # allowance 8 n ε cond(L) for its rounding; ‖s‖_P = ‖Lᵀ s‖ below (never the root of a rounded-negative form)
+    inflate = 1.0 + 8 * n * eps * cond_l
+    c_dual = np.linalg.norm(sla.solve_triangular(L, Ct.T, lower=True, check_finite=False), axis=0) * inflate
+    Lt = L.T
+    # the rows c̃ Ã^i for i < block, and the bound φ_i ≥ ‖computed − exact‖_* of each (its products' rounding
+    # carried on by Ã, which contracts the dual norm by γ): Φ = Σ_i φ_i per output
     p = C.shape[0]
-    blocks = [C]
+    blocks = [Ct]
     for _ in range(block - 1):
-        blocks.append(blocks[-1] @ A)
+        blocks.append(blocks[-1] @ At)
     CA = np.vstack(blocks)
-    A_block = np.linalg.matrix_power(A, block)
-    S = B.copy()  # A^{k-1} B for the next sample k
-    k = 1
+    absCA = np.abs(CA)
+    # row i's product adds an error of dual norm ≤ g_n ‖|Ã|‖₂ ‖row_{i−1}‖ / s_min, carried on with the factor γ per
+    # row after it: Φ = Σ_{j < block−1} g_n ‖|Ã|‖₂ ‖row_j‖ (1 − γ^{block−1−j}) / ((1 − γ) s_min)
+    row_norms = np.linalg.norm(CA, axis=1).reshape(block, p)[:-1]
+    carry = (1.0 - gamma ** (block - 1 - np.arange(block - 1))) / (1.0 - gamma)
+    Phi = g_n * float(np.linalg.norm(np.abs(At), 2)) / s_min * (carry @ row_norms)
+    # Ã^block by squaring, and δ ≥ ‖computed − exact‖_P (‖Ã^j‖_P ≤ γ^j; a product's rounding E has
+    # ‖E‖_P ≤ cond(L) ‖E‖_F)
+    A_block, delta, power = At.copy(), 0.0, 1
+    while power < block:
+        rounding = cond_l * g_n * float(np.linalg.norm(np.abs(A_block) @ np.abs(A_block)))
+        delta = 2.0 * gamma**power * delta + delta * delta + rounding
+        A_block = A_block @ A_block
+        power *= 2
+    absAb = np.abs(A_block)
+    S = Bt.copy()  # D⁻¹ A^{k-1} B for the next sample k, computed
+    psi = np.zeros(S.shape[1])  # ≥ ‖S − exact‖_P per input column
+    err = np.zeros(p)  # ≥ the rounding of the partial sums (their terms; the sums' own additions below)
+    k, n_blocks = 1, 0
     while True:
         vals = np.abs(CA @ S).reshape(block, p, -1)
         per_out = per_out + vals.sum(axis=(0, 2))
+        s_here = np.linalg.norm(Lt @ S, axis=0) * inflate  # ‖S‖_P
+        # a term c̃Ã^i S_j as computed differs from the exact one by the row's error (φ_i ‖S_j‖_P), the exact
+        # row on S's error (γ^i ‖c̃‖_* ψ_j) and the product's rounding (g_n |row| |S_j|)
+        err += (Phi * s_here.sum() + c_dual * psi.sum() / (1.0 - gamma)
+                + g_n * (absCA @ np.abs(S)).reshape(block, p, -1).sum(axis=(0, 2)))
+        # the next block's start: Ã^block's error on S, the product's rounding, S's own error carried on
+        psi = (gamma**block * psi + delta * s_here
+               + s_max * g_n * np.linalg.norm(absAb @ np.abs(S), axis=0))
         S = A_block @ S
         k += block
-        s_norm = np.linalg.norm(LtD @ S, axis=0)  # ‖D⁻¹ A^{k-1} b_j‖_P per input column j
-        tail = c_dual * (s_norm.sum() * inflate) / (1.0 - gamma)
+        n_blocks += 1
+        s_norm = np.linalg.norm(Lt @ S, axis=0) * inflate + psi  # ≥ ‖D⁻¹ A^{k-1} b_j‖_P, exact, per column j
+        tail = c_dual * s_norm.sum() / (1.0 - gamma)
         if np.all(tail <= np.maximum(atol, rtol * per_out)) or k >= max_samples:
             break
+    # the sums' own additions (pairwise within a block, one per block after): (blocks + log₂(terms) + 1) ε
+    err = (err + (n_blocks + np.log2(block * S.shape[1]) + 2) * eps * per_out) * (1.0 + 1e-6)
+    lower = np.maximum(per_out - err, 0.0)
+    per_out = per_out + err
     upper = per_out + tail
     return L1NormResult(
-        lower=float(per_out.max()),
+        lower=float(lower.max()),
         upper=float(upper.max()),
-        per_output_lower=per_out,
+        per_output_lower=lower,
         per_output_upper=upper,
-        truncation_bound=float(np.max(upper) - np.max(per_out)),
+        truncation_bound=float(np.max(upper) - np.max(lower)),
         n_samples=int(k),
     )
