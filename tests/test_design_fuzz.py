@@ -24,9 +24,10 @@ def _no_escapes(seed: int, cases: range, edge: bool) -> tuple[int, int]:
     return built, flights
 
 
-@pytest.mark.parametrize("edge", [False, True])
-def test_random_designs_build_or_are_refused_with_typed_errors(edge: bool) -> None:
-    built, flights = _no_escapes(0, range(12), edge)
+@pytest.mark.parametrize(("edge", "cases"), [(False, 12), (True, 30)])
+def test_random_designs_build_or_are_refused_with_typed_errors(edge: bool, cases: int) -> None:
+    # (the edge draws are refused more often: 30 of them reach a few flights, 12 may reach none)
+    built, flights = _no_escapes(0, range(cases), edge)
     assert built >= 1 and flights >= 1  # the draws reach the flights (not only refusals)
 
 

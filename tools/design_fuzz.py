@@ -2,11 +2,12 @@
 
 Each case draws a design the way a user of :class:`~rampc.design.ControllerDesign` writes one: 1 or 2 axes of 1 to
 3 states (a chain of integrators whose last row is random: stable, unstable or pure integrators), their ℓ1 design
-from a continuous model (``AxisDesign.from_continuous``: poles, the filter's bandwidth and order, the box Θ × Ξ),
-an :class:`~rampc.design.MPCDesign` (horizon, diagonal weights, the boxes X (some sides unbounded) and U, P, the
-ancillary poles, the terminal set or none, the mRPI accuracy) and a Γ, then builds ``"rampc"`` and ``"ampc"``.
-A single-axis case that builds is also flown for up to 4 s against a :class:`~rampc.plants.PaperPlant` whose
-θ and ξ lie in the box, tracking a sine. An *escape* is an exception that is not a
+from a continuous model (``AxisDesign.from_continuous``: poles, the filter's bandwidth and order, the box Θ × Ξ;
+some with the anti-windup's input limits), an :class:`~rampc.design.MPCDesign` (horizon, diagonal weights, the
+boxes X (some sides unbounded) and U, P, the ancillary poles, the terminal set or none, the mRPI accuracy, the
+failure policy, the tube margin, a reduction of Z) and a Γ, then builds ``"rampc"`` and ``"ampc"``. A case that
+builds is also flown for up to 4 s against one :class:`~rampc.plants.PaperPlant` per axis whose θ and ξ lie in the
+box, each axis tracking a sine. An *escape* is an exception that is not a
 :class:`~rampc.errors.RampcError` (a numpy ``LinAlgError``, an ``IndexError``, a ``ValueError`` of scipy …) or a
 flight whose tracking error is not finite without a typed error: bad or impossible input must be refused with a
 message that says what and why (the repository's error design). Typed refusals are counted by their class and
@@ -26,6 +27,7 @@ Prints the escapes with their tracebacks, the typed refusals and the number of f
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import traceback
@@ -66,10 +68,14 @@ def _axes(rng: np.random.Generator, edge: bool) -> tuple[list[AxisDesign], float
         bw = float(10 ** rng.uniform(0, 3) if edge else rng.uniform(2, 60))
         th = rng.uniform(0.01, 1.0, n)
         xi = float(rng.uniform(0.1, 5))
-        axes.append(AxisDesign.from_continuous(
+        ax = AxisDesign.from_continuous(
             f"a{a}", Ac, Bc, dt, pole_frequency_rad_s=w, pole_damping=float(rng.uniform(0.3, 1.0)),
             filter_bandwidth_rad_s=bw, theta_min=list(-th), theta_max=list(th), xi_min=-xi, xi_max=xi,
-            filter_order=int(rng.choice([1, 1, 2]))))
+            filter_order=int(rng.choice([1, 1, 2])))
+        if rng.random() < 0.3:  # the anti-windup's input limits
+            lim = float(rng.uniform(0.5, 20))
+            ax = dataclasses.replace(ax, input_limits=(-lim, lim))
+        axes.append(ax)
         boxes.append((th, xi))
     return axes, dt, boxes
 
@@ -84,7 +90,30 @@ def _mpc(rng: np.random.Generator, nx: int, nu: int, edge: bool) -> MPCDesign:
         x_min=list(-xmax), x_max=list(xmax), u_min=list(-umax), u_max=list(umax),
         P=[None, "dare"][int(rng.integers(2))], ancillary_frequency_rad_s=float(rng.uniform(1, 20)),
         ancillary_damping=float(rng.uniform(0.4, 1)), terminal_set=str(rng.choice(["tracking", "none"])),
-        mrpi_epsilon=float(rng.choice([1e-3, 2e-3, 1e-2])))
+        mrpi_epsilon=float(rng.choice([1e-3, 2e-3, 1e-2])),
+        on_failure=str(rng.choice(["hold", "hold", "ancillary", "recover", "raise"])),  # type: ignore[arg-type]
+        tube_margin="auto" if rng.random() < 0.7 else float(rng.choice([0.0, 1e-6, 1e-3])),
+        mrpi_max_generators=0 if rng.random() < 0.8 else int(rng.integers(4, 40)))
+
+
+class _Stacked:
+    """Independent axis plants as one (the :class:`~rampc.plants.Plant` protocol): the stacked state, one command
+    per axis."""
+
+    def __init__(self, plants: list[PaperPlant]) -> None:
+        self.plants = plants
+        self.dt = plants[0].dt
+        self.sizes = [pl.A.shape[0] for pl in plants]
+
+    def _split(self, v: np.ndarray) -> list[np.ndarray]:
+        return np.split(np.asarray(v, dtype=float), np.cumsum(self.sizes)[:-1])
+
+    def reset(self, state, rng=None):
+        return np.concatenate([pl.reset(x, rng) for pl, x in zip(self.plants, self._split(state), strict=True)])
+
+    def step(self, command):
+        u = np.atleast_1d(np.asarray(command, dtype=float))
+        return np.concatenate([pl.step(u[i : i + 1]) for i, pl in enumerate(self.plants)])
 
 
 def _refusal(e: RampcError) -> str:
@@ -112,17 +141,21 @@ def run_case(seed: int, case: int, edge: bool = False) -> Outcome:
         out.escapes.append("build: " + _escape(e))
         return out
     out.built = True
-    if len(axes) != 1:
-        return out
-    ax, (th, xi) = axes[0], boxes[0]
-    n = ax.model.A.shape[0]
-    amp = 0.3 * min(float(design.mpc.x_max[0]), 5.0)  # type: ignore[union-attr]
+    sizes = [ax.model.A.shape[0] for ax in axes]
+    starts = np.cumsum([0, *sizes])[:-1]
+    x_max = np.asarray(design.mpc.x_max, dtype=float)  # type: ignore[union-attr]
+    amps = [0.3 * min(float(x_max[o]), 5.0) for o in starts]
+    phases = rng.uniform(0, 2 * np.pi, len(axes))
+
+    def reference(t: float) -> np.ndarray:
+        return np.array([a * math.sin(0.5 * t + ph) for a, ph in zip(amps, phases, strict=True)])
+
     for kind, c in controllers.items():
         try:
-            plant = PaperPlant(ax.model.A, ax.model.b_m, list(rng.uniform(-0.5, 0.5, n) * th),
-                               float(rng.uniform(-0.5, 0.5) * xi), dt=dt)
-            m = simulate(c, plant, lambda t: np.array([amp * math.sin(0.5 * t)]), duration_s=min(4.0, 200 * dt),
-                         x0=np.zeros(n)).metrics()
+            plant = _Stacked([PaperPlant(ax.model.A, ax.model.b_m, list(rng.uniform(-0.5, 0.5, n) * th),
+                                         float(rng.uniform(-0.5, 0.5) * xi), dt=dt)
+                              for ax, (th, xi), n in zip(axes, boxes, sizes, strict=True)])
+            m = simulate(c, plant, reference, duration_s=min(4.0, 200 * dt), x0=np.zeros(sum(sizes))).metrics()
         except RampcError as e:
             out.typed.append("flight " + _refusal(e))
             continue
