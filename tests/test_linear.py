@@ -249,3 +249,19 @@ def test_the_papers_l1_norms_hold_the_norm_computed_in_40_digits() -> None:
         r = l1_norm(g_transfer(c.design.A_m, c.model.b_m, c.filter))
         assert r.lower <= norm <= r.upper
         assert r.upper - r.lower <= 1e-10 * norm
+
+
+def test_the_reference_gain_does_not_depend_on_the_input_units() -> None:
+    """k_g of (5) for b_m in other units (× 1e-14: an input in units 10¹⁴ times larger, with k_m in the inverse
+    units, the same A_m) is the same gain in those units; the old absolute test (|DC gain| < 1e-12) refused it.
+    A DC gain that cancels to rounding is refused, and so is an A_m with the eigenvalue 1 (numpy's LinAlgError
+    escaped before)."""
+    A_m = np.array([[1.0, 0.02], [-0.0708, 0.8666]])  # a Schur A_m (eigenvalues 0.988 and 0.878)
+    b, c = np.array([2e-4, 0.02]), np.array([1.0, 0.0])
+    kg = reference_gain(A_m, b, c)
+    assert reference_gain(A_m, 1e-14 * b, c) == pytest.approx(1e14 * kg, rel=1e-12)
+    x = np.linalg.solve(np.eye(2) - A_m, b)
+    with pytest.raises(DesignConditionError, match="no DC gain"):
+        reference_gain(A_m, b, np.array([x[1], -x[0]]))  # c ⟂ (I − A_m)⁻¹ b
+    with pytest.raises(DesignConditionError, match="eigenvalue 1"):
+        reference_gain(np.eye(2), b, c)

@@ -492,9 +492,19 @@ def reference_gain(A_m: ArrayLike, b_m: ArrayLike, c_m: ArrayLike) -> float:
     n = A_m.shape[0]
     b = as_vector("b_m", b_m, n)
     c = as_vector("c_m", c_m, n)
-    dc = float(c @ np.linalg.solve(np.eye(n) - A_m, b))
-    if abs(dc) < 1e-12:
+    try:
+        x = np.linalg.solve(np.eye(n) - A_m, b)
+    except np.linalg.LinAlgError:
+        raise DesignConditionError("I − A_m is singular (A_m has the eigenvalue 1): the DC gain is infinite, so k_g "
+                                   "is undefined; A_m must be Schur (place the poles of A − b_m k_mᵀ inside the "
+                                   "unit circle)") from None
+    dc = float(c @ x)
+    # relative to the products' size (|c|ᵀ|x|): the gain's own units (of b_m, of c_m) do not decide, a cancellation
+    # to rounding does
+    scale = float(np.abs(c) @ np.abs(x))
+    if not abs(dc) > 1e-12 * scale:
         raise DesignConditionError(
-            f"c_mᵀ(I − A_m)⁻¹b_m = {dc:.3g}: the output has no DC gain from the input, so k_g is undefined"
+            f"c_mᵀ(I − A_m)⁻¹b_m = {dc:.3g} (of terms up to {scale:.3g}): the output has no DC gain from the input, "
+            "so k_g is undefined"
         )
     return 1.0 / dc
