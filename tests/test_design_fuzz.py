@@ -1,5 +1,6 @@
 """The any-plant API under random designs (``tools/design_fuzz.py``): a design builds, or it is refused with a
-typed rampc error; a built single-axis design flies with a finite tracking error or a typed error."""
+typed rampc error; a built design flies with a finite tracking error or a typed error, and its bounds (and, in the
+slow tier, its Γ characterisation) run or are refused with a typed error."""
 
 from __future__ import annotations
 
@@ -13,10 +14,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 import design_fuzz
 
 
-def _no_escapes(seed: int, cases: range, edge: bool) -> tuple[int, int]:
+def _no_escapes(seed: int, cases: range, edge: bool, with_characterize: bool = False) -> tuple[int, int]:
     built = flights = 0
     for case in cases:
-        o = design_fuzz.run_case(seed, case, edge)
+        o = design_fuzz.run_case(seed, case, edge, with_characterize)
         assert not o.escapes, f"case {case} of seed {seed} (edge={edge}): " + "\n".join(o.escapes)
         assert o.built or o.typed  # every case ends one way or the other
         built += o.built
@@ -34,4 +35,4 @@ def test_random_designs_build_or_are_refused_with_typed_errors(edge: bool, cases
 @pytest.mark.slow
 @pytest.mark.parametrize("edge", [False, True])
 def test_many_random_designs_build_or_are_refused_with_typed_errors(edge: bool) -> None:
-    _no_escapes(1, range(200), edge)
+    _no_escapes(1, range(200), edge, with_characterize=True)

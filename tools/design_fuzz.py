@@ -7,11 +7,12 @@ some with the anti-windup's input limits), an :class:`~rampc.design.MPCDesign` (
 boxes X (some sides unbounded) and U, P, the ancillary poles, the terminal set or none, the mRPI accuracy, the
 failure policy, the tube margin, a reduction of Z) and a Γ, then builds ``"rampc"`` and ``"ampc"``. A case that
 builds is also flown for up to 4 s against one :class:`~rampc.plants.PaperPlant` per axis whose θ and ξ lie in the
-box, each axis tracking a sine. An *escape* is an exception that is not a
-:class:`~rampc.errors.RampcError` (a numpy ``LinAlgError``, an ``IndexError``, a ``ValueError`` of scipy …) or a
-flight whose tracking error is not finite without a typed error: bad or impossible input must be refused with a
-message that says what and why (the repository's error design). Typed refusals are counted by their class and
-the start of their message.
+box, each axis tracking a sine; the bounds (11)–(16) of each axis are evaluated, and with ``--characterize`` its Γ
+is characterised from steps and a sum of sines on the same plants (``bounds.characterize``). An *escape* is an
+exception that is not a :class:`~rampc.errors.RampcError` (a numpy ``LinAlgError``, an ``IndexError``, a
+``ValueError`` of scipy …) or a flight whose tracking error is not finite without a typed error: bad or
+impossible input must be refused with a message that says what and why (the repository's error design). Typed
+refusals are counted by their class and the start of their message.
 
 ``--edge`` widens the draws to the edges of the numeric domain the design accepts: weights from 1e-6 to 1e6,
 sample times from 0.1 ms to 0.5 s, horizons 1 to 79, fast unstable open loops, filters up to 1000 rad/s, Γ from
@@ -19,6 +20,7 @@ sample times from 0.1 ms to 0.5 s, horizons 1 to 79, fast unstable open loops, f
 
     python tools/design_fuzz.py --cases 150 --seed 1
     python tools/design_fuzz.py --cases 120 --seed 2 --edge
+    python tools/design_fuzz.py --cases 60 --seed 3 --characterize
 
 Prints the escapes with their tracebacks, the typed refusals and the number of flights; exits 1 on any escape.
 ``tests/test_design_fuzz.py`` runs a few cases in the default suite and more under the slow marker.
@@ -32,10 +34,13 @@ import math
 import sys
 import traceback
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from rampc.bounds import l1_bounds
+from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines, characterize
 from rampc.closed_loop import simulate
 from rampc.design import AxisDesign, ControllerDesign, MPCDesign
 from rampc.errors import RampcError
@@ -124,8 +129,9 @@ def _escape(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=6)}"
 
 
-def run_case(seed: int, case: int, edge: bool = False) -> Outcome:
-    """Draw case ``case`` of ``seed`` (its own generator: cases are independent), build and fly it."""
+def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool = False) -> Outcome:
+    """Draw case ``case`` of ``seed`` (its own generator: cases are independent), build and fly it, evaluate its
+    bounds and (``with_characterize``) characterise its Γ."""
     out = Outcome(case)
     rng = np.random.default_rng([seed, case, int(edge)])
     try:
@@ -165,7 +171,39 @@ def run_case(seed: int, case: int, edge: bool = False) -> Outcome:
         if not math.isfinite(m["mean_position_error_m"]):
             out.escapes.append(f"flight {kind}: mean error {m['mean_position_error_m']} without a typed error")
         out.flights += 1
+    # the bounds (11)–(16) of each axis for references up to the MPC's input box
+    u_max = np.asarray(design.mpc.u_max, dtype=float)  # type: ignore[union-attr]
+    for i, ax in enumerate(axes):
+        _guarded(out, f"bounds of axis {i}", lambda ax=ax, r=float(u_max[i]): l1_bounds(ax.controller(), r))
+    if with_characterize:  # Γ from step responses and a sum of sines on the same plants (bounds.characterize)
+        dur = float(min(3.0, max(150 * dt, 0.2)))
+
+        def characterization() -> None:
+            plan = CharacterizationPlan(
+                home=tuple(0.0 for _ in axes),
+                steps=tuple(StepTest(i, float(rng.uniform(-2, 2)), dur, at_s=dur / 4) for i in range(len(axes))),
+                excitations=(SumOfSines(dur, tuple((i, 0.3, float(rng.uniform(0.1, 1)), 0.0)
+                                                    for i in range(len(axes)))),), margin=1.0)
+            th_xi = [(list(rng.uniform(-0.5, 0.5, n) * th), float(rng.uniform(-0.5, 0.5) * xi))
+                     for (th, xi), n in zip(boxes, sizes, strict=True)]
+            ch = characterize(lambda _seed: _Stacked([PaperPlant(ax.model.A, ax.model.b_m, t, x, dt=dt) for ax, (t, x)
+                                                      in zip(axes, th_xi, strict=True)]), tuple(axes), plan)
+            g = ch.gamma_vector()
+            if not np.isfinite(g).all():
+                raise AssertionError(f"Γ not finite without a typed error: {g}")
+
+        _guarded(out, "characterize", characterization)
     return out
+
+
+def _guarded(out: Outcome, what: str, call: Callable[[], object]) -> None:
+    """``call()``; a RampcError is a typed refusal, anything else an escape."""
+    try:
+        call()
+    except RampcError as e:
+        out.typed.append(f"{what} " + _refusal(e))
+    except Exception as e:  # what the fuzz looks for
+        out.escapes.append(f"{what}: " + _escape(e))
 
 
 def main() -> None:
@@ -173,12 +211,13 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--edge", action="store_true", help="draws at the edges of the accepted domain")
+    ap.add_argument("--characterize", action="store_true", help="also characterise Γ of each built design")
     args = ap.parse_args()
     typed: Counter[str] = Counter()
     built = flights = 0
     escapes: list[tuple[int, str]] = []
     for case in range(args.cases):
-        o = run_case(args.seed, case, args.edge)
+        o = run_case(args.seed, case, args.edge, args.characterize)
         built += o.built
         flights += o.flights
         typed.update(o.typed)
