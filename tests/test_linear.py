@@ -265,3 +265,25 @@ def test_the_reference_gain_does_not_depend_on_the_input_units() -> None:
         reference_gain(A_m, b, np.array([x[1], -x[0]]))  # c ⟂ (I − A_m)⁻¹ b
     with pytest.raises(DesignConditionError, match="eigenvalue 1"):
         reference_gain(np.eye(2), b, c)
+
+
+@pytest.mark.parametrize("block", [1, 7, 100, 256, 300])
+def test_the_l1_norm_is_the_same_for_any_block(block: int) -> None:
+    """The response is computed ``block`` samples at a time (``A^block`` by binary powering, its rounding tracked):
+    any block gives an interval that holds the norm of the paper's x axis (40-digit reference, as above)."""
+    from rampc.adaptive.controller import g_transfer
+    from rampc.design.quadrotor import L1Config, axis_controllers
+
+    c = axis_controllers(0.02, L1Config())["x"]
+    r = l1_norm(g_transfer(c.design.A_m, c.model.b_m, c.filter), block=block)
+    assert r.lower <= 0.099723025152187589528 <= r.upper
+    assert r.upper - r.lower <= 1e-9
+
+
+@pytest.mark.parametrize(("kw", "match"), [({"block": 0}, "block"), ({"block": 2.5}, "block"),
+                                           ({"max_samples": 0}, "max_samples"), ({"rtol": -1.0}, "rtol"),
+                                           ({"atol": float("nan")}, "atol")])
+def test_the_l1_norm_refuses_bad_options(kw, match: str) -> None:
+    ss = tf2ss([1.0], [1.0, -0.5], 0.01)
+    with pytest.raises(ConfigurationError, match=match):
+        l1_norm(ss, **kw)

@@ -162,6 +162,33 @@ def _contraction(A: Array, P: Array) -> tuple[Array, float, float, float] | None
     return (np.asarray(L, dtype=float), value, float(lam[0]), float(lam[-1])) if np.isfinite(value) else None
 
 
+def _power_with_error(A: Array, m: int, gamma: float, cond_l: float, g_n: float) -> tuple[Array, float]:
+    """``A^m`` by binary powering (squares, and products of the squares the bits of m pick) and
+    ``δ ≥ ‖computed − exact‖_P``: with ``‖A^j‖_P ≤ γ^j``, the product of ``A^a + Δ_a`` and ``A^b + Δ_b`` is off by
+    ``γ^a δ_b + γ^b δ_a + δ_a δ_b`` plus its own rounding E, ``‖E‖_P ≤ cond(L) ‖E‖_F ≤ cond(L) g_n ‖|X||Y|‖_F``."""
+
+    def product(X: Array, a: int, dx: float, Y: Array, b: int, dy: float) -> tuple[Array, float]:
+        rounding = cond_l * g_n * float(np.linalg.norm(np.abs(X) @ np.abs(Y)))
+        return X @ Y, gamma**a * dy + gamma**b * dx + dx * dy + rounding
+
+    result: tuple[Array, int, float] | None = None
+    base, power, d_base = A.copy(), 1, 0.0
+    while m:
+        if m & 1:
+            if result is None:
+                result = (base, power, d_base)
+            else:
+                R, r, d_r = result
+                R, d_r = product(R, r, d_r, base, power, d_base)
+                result = (R, r + power, d_r)
+        m >>= 1
+        if m:
+            base, d_base = product(base, power, d_base, base, power, d_base)
+            power *= 2
+    assert result is not None  # (m ≥ 1)
+    return result[0], result[2]
+
+
 def l1_norm(
     sys: StateSpace,
     *,
@@ -186,8 +213,8 @@ def l1_norm(
     Returns
     -------
     L1NormResult
-        ``lower`` (the partial sum), ``upper`` (partial sum plus the certified tail bound) and the samples used;
-        the norm lies in ``[lower, upper]``.
+        ``lower`` (the partial sum less the bound on its rounding), ``upper`` (the partial sum plus the bounds on
+        its rounding and on the tail) and the samples used; the norm lies in ``[lower, upper]``.
 
     Raises
     ------
@@ -197,6 +224,13 @@ def l1_norm(
     """
     if not isinstance(sys, StateSpace):
         raise ConfigurationError(f"l1_norm takes a StateSpace; got {type(sys).__name__}")
+    for name, v in (("block", block), ("max_samples", max_samples)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ConfigurationError(f"l1_norm: {name} must be an integer ≥ 1; got {v!r}")
+    for name, t in (("atol", atol), ("rtol", rtol)):
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating, np.integer)) or not t >= 0:
+            raise ConfigurationError(f"l1_norm: {name} must be a number ≥ 0; got {t!r}")
+    block = int(block)
     A, B, C, D = sys.A, sys.B, sys.C, sys.D
     n = A.shape[0]
     per_out = np.abs(D).sum(axis=1)
@@ -235,14 +269,7 @@ def l1_norm(
     row_norms = np.linalg.norm(CA, axis=1).reshape(block, p)[:-1]
     carry = (1.0 - gamma ** (block - 1 - np.arange(block - 1))) / (1.0 - gamma)
     Phi = g_n * float(np.linalg.norm(np.abs(At), 2)) / s_min * (carry @ row_norms)
-    # Ã^block by squaring, and δ ≥ ‖computed − exact‖_P (‖Ã^j‖_P ≤ γ^j; a product's rounding E has
-    # ‖E‖_P ≤ cond(L) ‖E‖_F)
-    A_block, delta, power = At.copy(), 0.0, 1
-    while power < block:
-        rounding = cond_l * g_n * float(np.linalg.norm(np.abs(A_block) @ np.abs(A_block)))
-        delta = 2.0 * gamma**power * delta + delta * delta + rounding
-        A_block = A_block @ A_block
-        power *= 2
+    A_block, delta = _power_with_error(At, block, gamma, cond_l, g_n)
     absAb = np.abs(A_block)
     S = Bt.copy()  # D⁻¹ A^{k-1} B for the next sample k, computed
     psi = np.zeros(S.shape[1])  # ≥ ‖S − exact‖_P per input column
