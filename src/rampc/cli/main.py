@@ -58,7 +58,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         b = d["bounds"]
         t = b["ideal_deviation_terms"]
         print(f"\naxis {a}:  k_m = {[round(k, 4) for k in d['k_m']]}  k_g = {_fmt(d['k_g'])}")
-        print(f"  ‖G‖ℓ1 = {_fmt(d['norm_G_l1'])} (truncation ≤ {d['norm_G_l1_truncation']:.1e})  "
+        print(f"  ‖G‖ℓ1 = {_fmt(d['norm_G_l1'])} (upper − lower, tail and rounding: {d['norm_G_l1_truncation']:.1e})  "
               f"Lθ = {_fmt(d['L_theta'])}  Lξ = {_fmt(d['L_xi'])}")
         print(f"  λθ = {_fmt(d['lambda_theta'])}  λξ = {_fmt(d['lambda_xi'])}  condition (6): "
               f"{'holds' if d['condition_holds'] else 'VIOLATED'}; admissible bandwidths [rad/s]: "
