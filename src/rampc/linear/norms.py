@@ -23,8 +23,8 @@ for systems far from normal it can exceed the tail (a 2-state ``A`` with entries
 spectral radius of 0.996, ``tests/test_linear.py``, has a partial sum in doubles off by 1e-4 relative). In the
 certificate's coordinates each computed term ``c̃ Ã^i S`` differs from the exact one by its row's error (the
 products' rounding ``|fl(xᵀy) − xᵀy| ≤ nε/(1 − nε) |x|ᵀ|y|``, carried on by Ã, which contracts the norm dual to
-``‖·‖_P`` by γ), the exact row on the error of ``S = Ã^{k−1} B̃`` (the rounding of ``Ã^256`` by squaring and of
-each block's product, carried on by ``‖Ã^256‖_P ≤ γ^256``) and the product's own rounding; the sums' additions
+``‖·‖_P`` by γ), the exact row on the error of ``S = Ã^{k−1} B̃`` (the rounding of ``Ã^256`` by binary powering and
+of each block's product, carried on by ``‖Ã^256‖_P ≤ γ^256``) and the product's own rounding; the sums' additions
 add ``(blocks + log₂ terms + 2) ε`` of the sum. For the paper's ℓ1 systems the bound adds ≈ 5e-13 to each end
 (their intervals hold the norm summed in 40-digit arithmetic); for the 2-state system above it is wide
 (``[0, 5.1e7]`` around 675 822): what doubles can prove for a response that far from normal
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from rampc._inputs import ReadOnlyRecord
+from rampc._inputs import ReadOnlyRecord, integer, real_number
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, spectral_radius
 
@@ -224,13 +224,11 @@ def l1_norm(
     """
     if not isinstance(sys, StateSpace):
         raise ConfigurationError(f"l1_norm takes a StateSpace; got {type(sys).__name__}")
-    for name, v in (("block", block), ("max_samples", max_samples)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ConfigurationError(f"l1_norm: {name} must be an integer ≥ 1; got {v!r}")
+    block = integer(block, "l1_norm: block", minimum=1)
+    max_samples = integer(max_samples, "l1_norm: max_samples", minimum=1)
     for name, t in (("atol", atol), ("rtol", rtol)):
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating, np.integer)) or not t >= 0:
+        if not real_number(t, f"l1_norm: {name}") >= 0:
             raise ConfigurationError(f"l1_norm: {name} must be a number ≥ 0; got {t!r}")
-    block = int(block)
     A, B, C, D = sys.A, sys.B, sys.C, sys.D
     n = A.shape[0]
     per_out = np.abs(D).sum(axis=1)
@@ -274,11 +272,11 @@ def l1_norm(
     S = Bt.copy()  # D⁻¹ A^{k-1} B for the next sample k, computed
     psi = np.zeros(S.shape[1])  # ≥ ‖S − exact‖_P per input column
     err = np.zeros(p)  # ≥ the rounding of the partial sums (their terms; the sums' own additions below)
+    s_here = np.linalg.norm(Lt @ S, axis=0) * inflate  # ‖S‖_P of the block's start (computed once per S)
     k, n_blocks = 1, 0
     while True:
         vals = np.abs(CA @ S).reshape(block, p, -1)
         per_out = per_out + vals.sum(axis=(0, 2))
-        s_here = np.linalg.norm(Lt @ S, axis=0) * inflate  # ‖S‖_P
         # a term c̃Ã^i S_j as computed differs from the exact one by the row's error (φ_i ‖S_j‖_P), the exact
         # row on S's error (γ^i ‖c̃‖_* ψ_j) and the product's rounding (g_n |row| |S_j|)
         err += (Phi * s_here.sum() + c_dual * psi.sum() / (1.0 - gamma)
@@ -289,11 +287,12 @@ def l1_norm(
         S = A_block @ S
         k += block
         n_blocks += 1
-        s_norm = np.linalg.norm(Lt @ S, axis=0) * inflate + psi  # ≥ ‖D⁻¹ A^{k-1} b_j‖_P, exact, per column j
+        s_here = np.linalg.norm(Lt @ S, axis=0) * inflate
+        s_norm = s_here + psi  # ≥ ‖D⁻¹ A^{k-1} b_j‖_P, exact, per column j
         tail = c_dual * s_norm.sum() / (1.0 - gamma)
         if np.all(tail <= np.maximum(atol, rtol * per_out)) or k >= max_samples:
             break
-    # the sums' own additions (pairwise within a block, one per block after): (blocks + log₂(terms) + 1) ε
+    # the sums' own additions (pairwise within a block, one per block after): (blocks + log₂(terms) + 2) ε
     err = (err + (n_blocks + np.log2(block * S.shape[1]) + 2) * eps * per_out) * (1.0 + 1e-6)
     lower = np.maximum(per_out - err, 0.0)
     per_out = per_out + err
