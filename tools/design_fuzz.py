@@ -36,6 +36,7 @@ import traceback
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
@@ -45,6 +46,8 @@ from rampc.closed_loop import simulate
 from rampc.design import AxisDesign, ControllerDesign, MPCDesign
 from rampc.errors import RampcError
 from rampc.plants import PaperPlant
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -102,13 +105,14 @@ def _mpc(rng: np.random.Generator, nx: int, nu: int, edge: bool) -> MPCDesign:
 
 
 class _Stacked:
-    """Independent axis plants as one (the :class:`~rampc.plants.Plant` protocol): the stacked state, one command
-    per axis."""
+    """One plant (1) per axis with its θ and ξ, as one plant (the :class:`~rampc.plants.Plant` protocol): the
+    stacked state, one command per axis."""
 
-    def __init__(self, plants: list[PaperPlant]) -> None:
-        self.plants = plants
-        self.dt = plants[0].dt
-        self.sizes = [pl.A.shape[0] for pl in plants]
+    def __init__(self, axes: list[AxisDesign], th_xi: list[tuple[list[float], float]], dt: float) -> None:
+        self.plants = [PaperPlant(ax.model.A, ax.model.b_m, t, x, dt=dt)
+                       for ax, (t, x) in zip(axes, th_xi, strict=True)]
+        self.dt = dt
+        self.sizes = [pl.A.shape[0] for pl in self.plants]
 
     def _split(self, v: np.ndarray) -> list[np.ndarray]:
         return np.split(np.asarray(v, dtype=float), np.cumsum(self.sizes)[:-1])
@@ -134,18 +138,18 @@ def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool =
     bounds and (``with_characterize``) characterise its Γ."""
     out = Outcome(case)
     rng = np.random.default_rng([seed, case, int(edge)])
-    try:
+
+    def build() -> tuple[list[AxisDesign], float, list[tuple[np.ndarray, float]], ControllerDesign, dict]:
         axes, dt, boxes = _axes(rng, edge)
         nx = sum(ax.model.A.shape[0] for ax in axes)
         gamma = 10 ** rng.uniform(-6, 0, nx) if edge else rng.uniform(1e-4, 0.05, nx)
         design = ControllerDesign(tuple(axes), _mpc(rng, nx, len(axes), edge), gamma=gamma)
-        controllers = {kind: design.build(kind) for kind in ("rampc", "ampc")}
-    except RampcError as e:
-        out.typed.append(_refusal(e))
+        return axes, dt, boxes, design, {kind: design.build(kind) for kind in ("rampc", "ampc")}
+
+    built = _guarded(out, "build", build)
+    if built is None:
         return out
-    except Exception as e:  # what the fuzz looks for
-        out.escapes.append("build: " + _escape(e))
-        return out
+    axes, dt, boxes, design, controllers = built
     out.built = True
     sizes = [ax.model.A.shape[0] for ax in axes]
     starts = np.cumsum([0, *sizes])[:-1]
@@ -157,16 +161,12 @@ def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool =
         return np.array([a * math.sin(0.5 * t + ph) for a, ph in zip(amps, phases, strict=True)])
 
     for kind, c in controllers.items():
-        try:
-            plant = _Stacked([PaperPlant(ax.model.A, ax.model.b_m, list(rng.uniform(-0.5, 0.5, n) * th),
-                                         float(rng.uniform(-0.5, 0.5) * xi), dt=dt)
-                              for ax, (th, xi), n in zip(axes, boxes, sizes, strict=True)])
-            m = simulate(c, plant, reference, duration_s=min(4.0, 200 * dt), x0=np.zeros(sum(sizes))).metrics()
-        except RampcError as e:
-            out.typed.append("flight " + _refusal(e))
-            continue
-        except Exception as e:
-            out.escapes.append(f"flight {kind}: " + _escape(e))
+        def flight(c: object = c) -> dict:
+            plant = _Stacked(axes, _uncertainty(rng, boxes, sizes), dt)
+            return simulate(c, plant, reference, duration_s=min(4.0, 200 * dt), x0=np.zeros(sum(sizes))).metrics()
+
+        m = _guarded(out, f"flight {kind}", flight)
+        if m is None:
             continue
         if not math.isfinite(m["mean_position_error_m"]):
             out.escapes.append(f"flight {kind}: mean error {m['mean_position_error_m']} without a typed error")
@@ -184,10 +184,8 @@ def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool =
                 steps=tuple(StepTest(i, float(rng.uniform(-2, 2)), dur, at_s=dur / 4) for i in range(len(axes))),
                 excitations=(SumOfSines(dur, tuple((i, 0.3, float(rng.uniform(0.1, 1)), 0.0)
                                                     for i in range(len(axes)))),), margin=1.0)
-            th_xi = [(list(rng.uniform(-0.5, 0.5, n) * th), float(rng.uniform(-0.5, 0.5) * xi))
-                     for (th, xi), n in zip(boxes, sizes, strict=True)]
-            ch = characterize(lambda _seed: _Stacked([PaperPlant(ax.model.A, ax.model.b_m, t, x, dt=dt) for ax, (t, x)
-                                                      in zip(axes, th_xi, strict=True)]), tuple(axes), plan)
+            th_xi = _uncertainty(rng, boxes, sizes)
+            ch = characterize(lambda _seed: _Stacked(axes, th_xi, dt), tuple(axes), plan)
             g = ch.gamma_vector()
             if not np.isfinite(g).all():
                 raise AssertionError(f"Γ not finite without a typed error: {g}")
@@ -196,14 +194,23 @@ def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool =
     return out
 
 
-def _guarded(out: Outcome, what: str, call: Callable[[], object]) -> None:
-    """``call()``; a RampcError is a typed refusal, anything else an escape."""
+def _guarded(out: Outcome, what: str, call: Callable[[], T]) -> T | None:
+    """``call()``'s value; None after a RampcError (a typed refusal, recorded) or any other exception (an escape,
+    recorded: what the fuzz looks for)."""
     try:
-        call()
+        return call()
     except RampcError as e:
-        out.typed.append(f"{what} " + _refusal(e))
+        out.typed.append(_refusal(e) if what == "build" else f"{what} " + _refusal(e))
     except Exception as e:  # what the fuzz looks for
         out.escapes.append(f"{what}: " + _escape(e))
+    return None
+
+
+def _uncertainty(rng: np.random.Generator, boxes: list[tuple[np.ndarray, float]],
+                 sizes: list[int]) -> list[tuple[list[float], float]]:
+    """Per axis, θ and ξ drawn inside half of the axis's box."""
+    return [(list(rng.uniform(-0.5, 0.5, n) * th), float(rng.uniform(-0.5, 0.5) * xi))
+            for (th, xi), n in zip(boxes, sizes, strict=True)]
 
 
 def main() -> None:
