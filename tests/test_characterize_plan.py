@@ -16,7 +16,7 @@ from rampc.bounds import l1_bounds
 from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines, characterize
 from rampc.bounds.empirical import coverage_statement, deviation_box, ideal_response, required_samples
 from rampc.design import AxisDesign
-from rampc.plants import PaperPlant
+from rampc.plants import PaperPlant, StackedPlant
 
 DT = 0.02
 THETA, XI = (np.array([0.02, -0.3]), np.array([-0.03, 0.05])), (0.8, -1.2)
@@ -30,19 +30,10 @@ def _axes() -> tuple[AxisDesign, AxisDesign]:
                                        pole_damping=0.9, **kw))
 
 
-class _TwoAxes:
+def _two_axes(axes, seed: int, log: list[int]) -> StackedPlant:
     """Two copies of plant (1), one per axis, stacked; the seed of each plant built is logged."""
-
-    def __init__(self, axes, seed: int, log: list[int]) -> None:
-        log.append(seed)
-        self.dt = DT
-        self.p = [PaperPlant(a.model.A, a.model.b_m, THETA[i], XI[i], dt=DT) for i, a in enumerate(axes)]
-
-    def reset(self, x, rng=None):
-        return np.concatenate([p.reset(np.asarray(x)[2 * i : 2 * i + 2]) for i, p in enumerate(self.p)])
-
-    def step(self, u):
-        return np.concatenate([p.step(float(np.asarray(u)[i])) for i, p in enumerate(self.p)])
+    log.append(seed)
+    return StackedPlant([PaperPlant(a.model.A, a.model.b_m, THETA[i], XI[i], dt=DT) for i, a in enumerate(axes)])
 
 
 def test_the_standard_schedule_steps_every_axis_by_every_amplitude_both_ways() -> None:
@@ -88,7 +79,7 @@ def test_characterize_reports_what_its_plan_and_docstring_say(method: str) -> No
     axes = _axes()
     log: list[int] = []
     plan = _plan(method=method)
-    ch = characterize(lambda seed: _TwoAxes(axes, seed, log), axes, plan)
+    ch = characterize(lambda seed: _two_axes(axes, seed, log), axes, plan)
     assert log == [70, 71, 72]  # the j-th run on the plant of seed seed_offset + j
     for a in ("x", "y"):
         for box in (ch.step_deviation[a], ch.residual[a], ch.step_residual[a]):
@@ -105,7 +96,7 @@ def test_characterize_reports_what_its_plan_and_docstring_say(method: str) -> No
         bound = l1_bounds(ax.controller(), float(r_max[i]), x0=[home[i], 0.0]).ideal_deviation
         assert ch.theory_ideal_deviation[a] == pytest.approx(bound, rel=1e-12)
     # with reference bounds given: each axis's own
-    ch2 = characterize(lambda seed: _TwoAxes(axes, seed, []), axes, plan, reference_bounds=(1.0, 2.5))
+    ch2 = characterize(lambda seed: _two_axes(axes, seed, []), axes, plan, reference_bounds=(1.0, 2.5))
     for i, (a, ax) in enumerate(zip(("x", "y"), axes, strict=True)):
         bound = l1_bounds(ax.controller(), (1.0, 2.5)[i]).ideal_deviation
         assert ch2.theory_ideal_deviation[a] == pytest.approx(bound, rel=1e-12)

@@ -10,6 +10,7 @@ import pytest
 from rampc.plants.rotorpy import rotorpy_available
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+GETTING_STARTED = README.parent / "docs" / "getting_started.md"
 
 
 def _blocks() -> list[str]:
@@ -34,3 +35,19 @@ def test_the_library_examples_run(i: int, capsys: pytest.CaptureFixture[str]) ->
     if i == 1:
         err = float(re.search(r"([0-9.]+) m", capsys.readouterr().out).group(1))
         assert err < 0.1  # the tracking the README states (0.043 m) within a margin for other machines
+
+
+def _getting_started_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", GETTING_STARTED.read_text(), flags=re.S)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_the_getting_started_examples_run(i: int, capsys: pytest.CaptureFixture[str]) -> None:
+    assert len(_getting_started_blocks()) == 2
+    exec(compile(_getting_started_blocks()[i], f"getting_started.md block {i}", "exec"), {})
+    out = capsys.readouterr().out
+    if i == 1:  # the printed lines are the ones the page quotes
+        lines = out.strip().splitlines()
+        assert len(lines) == 2
+        for line in lines:
+            assert f"`{line}`" in GETTING_STARTED.read_text()

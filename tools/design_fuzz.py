@@ -45,7 +45,7 @@ from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines
 from rampc.closed_loop import simulate
 from rampc.design import AxisDesign, ControllerDesign, MPCDesign
 from rampc.errors import RampcError
-from rampc.plants import PaperPlant
+from rampc.plants import PaperPlant, StackedPlant
 
 T = TypeVar("T")
 
@@ -104,25 +104,10 @@ def _mpc(rng: np.random.Generator, nx: int, nu: int, edge: bool) -> MPCDesign:
         mrpi_max_generators=0 if rng.random() < 0.8 else int(rng.integers(4, 40)))
 
 
-class _Stacked:
-    """One plant (1) per axis with its θ and ξ, as one plant (the :class:`~rampc.plants.Plant` protocol): the
-    stacked state, one command per axis."""
-
-    def __init__(self, axes: list[AxisDesign], th_xi: list[tuple[list[float], float]], dt: float) -> None:
-        self.plants = [PaperPlant(ax.model.A, ax.model.b_m, t, x, dt=dt)
-                       for ax, (t, x) in zip(axes, th_xi, strict=True)]
-        self.dt = dt
-        self.sizes = [pl.A.shape[0] for pl in self.plants]
-
-    def _split(self, v: np.ndarray) -> list[np.ndarray]:
-        return np.split(np.asarray(v, dtype=float), np.cumsum(self.sizes)[:-1])
-
-    def reset(self, state, rng=None):
-        return np.concatenate([pl.reset(x, rng) for pl, x in zip(self.plants, self._split(state), strict=True)])
-
-    def step(self, command):
-        u = np.atleast_1d(np.asarray(command, dtype=float))
-        return np.concatenate([pl.step(u[i : i + 1]) for i, pl in enumerate(self.plants)])
+def _stacked(axes: list[AxisDesign], th_xi: list[tuple[list[float], float]], dt: float) -> StackedPlant:
+    """One plant (1) per axis with its θ and ξ (checked against the axis's box Θ × Ξ), stacked as one plant."""
+    return StackedPlant([PaperPlant(ax.model.A, ax.model.b_m, t, x, dt=dt, box=ax.box)
+                         for ax, (t, x) in zip(axes, th_xi, strict=True)])
 
 
 def _refusal(e: RampcError) -> str:
@@ -162,7 +147,7 @@ def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool =
 
     for kind, c in controllers.items():
         def flight(c: object = c) -> dict:
-            plant = _Stacked(axes, _uncertainty(rng, boxes, sizes), dt)
+            plant = _stacked(axes, _uncertainty(rng, boxes, sizes), dt)
             return simulate(c, plant, reference, duration_s=min(4.0, 200 * dt), x0=np.zeros(sum(sizes))).metrics()
 
         m = _guarded(out, f"flight {kind}", flight)
@@ -185,7 +170,7 @@ def run_case(seed: int, case: int, edge: bool = False, with_characterize: bool =
                 excitations=(SumOfSines(dur, tuple((i, 0.3, float(rng.uniform(0.1, 1)), 0.0)
                                                     for i in range(len(axes)))),), margin=1.0)
             th_xi = _uncertainty(rng, boxes, sizes)
-            ch = characterize(lambda _seed: _Stacked(axes, th_xi, dt), tuple(axes), plan)
+            ch = characterize(lambda _seed: _stacked(axes, th_xi, dt), tuple(axes), plan)
             g = ch.gamma_vector()
             if not np.isfinite(g).all():
                 raise AssertionError(f"Γ not finite without a typed error: {g}")

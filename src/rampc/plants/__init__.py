@@ -1,4 +1,5 @@
-"""The truth the controllers do not know: the paper's plant (1) and a nonlinear quadrotor."""
+"""The truth the controllers do not know: the paper's plant (1), a nonlinear quadrotor, and plants of single axes
+stacked into one."""
 
 from rampc.plants.actuators import MotorMixer
 from rampc.plants.base import Plant
@@ -13,7 +14,8 @@ from rampc.plants.envelope import (
 )
 from rampc.plants.paper import PaperPlant
 from rampc.plants.quadrotor import Quadrotor, QuadrotorParams
+from rampc.plants.stacked import StackedPlant
 
-__all__ = ["CommandEnvelope", "MotorMixer", "PaperPlant", "Plant", "Quadrotor", "QuadrotorParams", "VehicleLimits",
-           "command_envelope", "quadrotor_adaptive_share", "quadrotor_command_rows", "steady_thrust",
+__all__ = ["CommandEnvelope", "MotorMixer", "PaperPlant", "Plant", "Quadrotor", "QuadrotorParams", "StackedPlant",
+           "VehicleLimits", "command_envelope", "quadrotor_adaptive_share", "quadrotor_command_rows", "steady_thrust",
            "tube_tightening"]

@@ -1,7 +1,8 @@
 """The paper's plant (1): ``x(k+1) = A x(k) + b_m (u(k) + θ(k)ᵀ x(k) + ξ(k))``.
 
-θ and ξ may be constant or time-varying; :meth:`PaperPlant.step` checks they stay in their sets when a
-box is given.
+θ and ξ may be constant or time-varying; given the box Θ × Ξ of Assumption 1 (``box=``), :meth:`PaperPlant.step`
+refuses a step whose θ(k), ξ(k) are outside it, so that a run the guarantees (12)–(16) speak of cannot leave their
+premise unnoticed.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rampc._inputs import real_array
+from rampc.adaptive.params import ParameterBox
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array, as_matrix, as_vector
 
@@ -32,9 +34,18 @@ class PaperPlant:
         a constant ξ or a function ``k ↦ ξ(k)``.
     dt
         the sample time [s] (a :class:`~rampc.plants.base.Plant` attribute; (1) itself is in samples).
+    box
+        Θ × Ξ (a :class:`~rampc.adaptive.ParameterBox` of ``n`` θ entries) or None. Given, a constant θ, ξ outside
+        it is refused here and a time-varying one at the step where it leaves the box (before anything changes).
+
+    Raises
+    ------
+    ConfigurationError
+        A bad ``dt`` or box, or a constant θ, ξ outside ``box``.
     """
 
-    def __init__(self, A: ArrayLike, b_m: ArrayLike, theta: ThetaSource, xi: XiSource, dt: float = 1.0) -> None:
+    def __init__(self, A: ArrayLike, b_m: ArrayLike, theta: ThetaSource, xi: XiSource, dt: float = 1.0, *,
+                 box: ParameterBox | None = None) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigurationError(f"PaperPlant: dt must be a finite number > 0 s; got {dt}")
         self.dt = float(dt)
@@ -43,8 +54,16 @@ class PaperPlant:
         self.b_m = as_vector("b_m", b_m, n)
         self._theta = theta if callable(theta) else as_vector("theta", theta, n)
         self._xi = xi if callable(xi) else float(xi)
+        if box is not None and not isinstance(box, ParameterBox):
+            raise ConfigurationError(f"PaperPlant: box must be a rampc.adaptive.ParameterBox or None; got "
+                                     f"{type(box).__name__}")
+        if box is not None and box.n != n:
+            raise ConfigurationError(f"PaperPlant: box has {box.n} θ entries for a plant of {n} states")
+        self.box = box
         self._x = np.zeros(n)
         self._k = 0
+        if box is not None and not callable(theta) and not callable(xi):
+            self._check_box(self.theta(0), self.xi(0), "")
 
     @property
     def n(self) -> int:
@@ -59,6 +78,16 @@ class PaperPlant:
     def xi(self, k: int) -> float:
         """ξ(k) at step ``k``."""
         return float(self._xi(k) if callable(self._xi) else self._xi)
+
+    def _check_box(self, th: Array, xi: float, where: str) -> None:
+        box = self.box
+        if box is None or box.contains(np.append(th, xi)):
+            return
+        raise ConfigurationError(
+            f"PaperPlant: θ{where} = {th.tolist()}, ξ{where} = {xi} is outside the box Θ × Ξ (θ in "
+            f"[{box.theta_min.tolist()}, {box.theta_max.tolist()}], ξ in [{box.xi_min}, {box.xi_max}]): Assumption 1, "
+            "which the guarantees (12)–(16) rest on, does not hold; widen the box, or build the plant with box=None to "
+            "fly outside it. Nothing was updated.")
 
     def reset(self, x0: ArrayLike, rng: np.random.Generator | None = None) -> Array:
         """Start at ``x0``; ``rng`` is unused (the plant is deterministic; a Plant-protocol argument)."""
@@ -86,7 +115,9 @@ class PaperPlant:
         th = self.theta(self._k)
         if th.size != self.n:
             raise ConfigurationError(f"θ(k) must have {self.n} entries; got {th.size} at k={self._k}")
+        xi = self.xi(self._k)
+        self._check_box(th, xi, f"(k={self._k})")
         x = self._x
-        self._x = self.A @ x + self.b_m * (float(u) + float(th @ x) + self.xi(self._k))
+        self._x = self.A @ x + self.b_m * (float(u) + float(th @ x) + xi)
         self._k += 1
         return self._x.copy()
