@@ -1,5 +1,8 @@
 from __future__ import annotations
 
+import itertools
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -9,6 +12,7 @@ from conftest import make_controller
 from rampc.adaptive.controller import input_to_state
 from rampc.bounds import h1_transfer, l1_bounds, prediction_error_bound
 from rampc.bounds.montecarlo import check_bounds
+from rampc.errors import DesignConditionError
 from rampc.experiments.axes import AXES, axis_controller
 from rampc.experiments.config import ScenarioConfig
 
@@ -202,3 +206,80 @@ def test_gamma_boxes_are_the_largest_magnitudes_of_the_residual_17_and_of_the_st
     dbox = deviation_box(xs, rs, A, B, 1.2)
     np.testing.assert_allclose(dbox.observed_max, want, rtol=1e-12)
     np.testing.assert_allclose(dbox.half_widths, 1.2 * want, rtol=1e-12)
+
+
+def _exact_p(A_m: np.ndarray, Q: np.ndarray) -> list[list[Fraction]]:
+    """The exact solution of ``P = A_mᵀ P A_m + Q`` for the floats given (rational arithmetic: the Kronecker
+    system ``(I − A_mᵀ ⊗ A_mᵀ) vec P = vec Q`` by Gaussian elimination in fractions)."""
+    n = A_m.shape[0]
+    A = [[Fraction(float(v)) for v in row] for row in A_m]
+    N = n * n
+    M = [[Fraction(int(r == c)) for c in range(N)] + [Fraction(float(Q[r // n, r % n]))] for r in range(N)]
+    for r in range(N):  # row (i, j) of vec P: P_ij − Σ_kl A_ki P_kl A_lj = Q_ij
+        i, j = divmod(r, n)
+        for c in range(N):
+            k, m = divmod(c, n)
+            M[r][c] -= A[k][i] * A[m][j]
+    for c in range(N):
+        piv = next(r for r in range(c, N) if M[r][c] != 0)
+        M[c], M[piv] = M[piv], M[c]
+        for r in range(N):
+            if r != c and M[r][c] != 0:
+                f = M[r][c] / M[c][c]
+                M[r] = [a - f * b for a, b in zip(M[r], M[c], strict=True)]
+    return [[M[i * n + j][N] / M[i * n + j][i * n + j] for j in range(n)] for i in range(n)]
+
+
+def _det(M: list[list[Fraction]]) -> Fraction:
+    if len(M) == 1:
+        return M[0][0]
+    return sum(((-1) ** j * M[0][j] * _det([row[:j] + row[j + 1:] for row in M[1:]]) for j in range(len(M))),
+               Fraction(0))
+
+
+def _at_least(P: list[list[Fraction]], lam: float) -> bool:
+    """Whether ``λmin(P) ≥ lam`` exactly: ``P − lam I`` positive semidefinite (every principal minor ≥ 0)."""
+    n = len(P)
+    S = [[P[i][j] - (Fraction(lam) if i == j else 0) for j in range(n)] for i in range(n)]
+    return all(_det([[S[i][j] for j in idx] for i in idx]) >= 0
+               for k in range(1, n + 1) for idx in itertools.combinations(range(n), k))
+
+
+def test_lambda_min_of_12_is_a_lower_bound_for_the_exact_lyapunov_solution() -> None:
+    """(12) divides by λmin(P) of the exact ``P = A_mᵀ P A_m + R + I``. λmin of scipy's P exceeded the exact value
+    for far-from-normal A_m (checked here in rational arithmetic), which makes (12) too small; the certified lower
+    bound (from the residual of scipy's P) never exceeds it, and for the paper's axes it is within 1e-10 of the
+    computed value (2e-12 for x)."""
+    from rampc.bounds import lyapunov_lambda_min
+    from rampc.design.quadrotor import L1Config, axis_controllers
+
+    for c in axis_controllers(0.02, L1Config()).values():
+        A_m, Q = c.design.A_m, 2.0 * np.eye(c.model.n)
+        lower, computed = lyapunov_lambda_min(A_m, Q)
+        assert _at_least(_exact_p(A_m, Q), lower)
+        assert computed * (1 - 1e-10) <= lower <= computed
+    rng = np.random.default_rng(51)
+    old_above = from_residual = from_q = refused = 0
+    for _ in range(150):
+        n = int(rng.integers(2, 4))
+        T = np.triu(rng.normal(0, 10 ** rng.uniform(0, 3), (n, n)), 1)
+        T[np.diag_indices(n)] = (1 - 10 ** rng.uniform(-6, -1)) * rng.uniform(0.2, 1, n) * rng.choice([-1, 1], n)
+        U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        A_m = U @ T @ U.T
+        R = rng.normal(size=(n, n))
+        Q = np.eye(n) + R @ R.T * rng.uniform(0, 3)
+        try:
+            lower, computed = lyapunov_lambda_min(A_m, Q)
+        except DesignConditionError:  # neither P̂'s residual nor the ℓ1 tail certificate proves A_m Schur in doubles
+            refused += 1
+            continue
+        P = _exact_p(A_m, Q)
+        assert _at_least(P, lower), (A_m.tolist(), Q.tolist(), lower, computed)
+        q_min = np.linalg.eigvalsh(Q).min()
+        assert lower >= q_min * (1 - 1e-12)  # P ⪰ Q: never below λmin(Q)
+        from_residual += lower > q_min
+        from_q += lower <= q_min
+        old_above += not _at_least(P, computed)
+    assert old_above > 0  # the uncertified value was above the exact λmin(P) for some of these
+    assert from_residual > 50 and from_q > 5  # both routes taken
+    assert refused < 30

@@ -107,7 +107,7 @@ def test_sizes_rng_and_true_state_of_parts_without_n() -> None:
     a, b = _Recording(3), _Recording(1)
     with pytest.raises(ConfigurationError, match=r"part 0 \(_Recording\) has no n; pass states"):
         StackedPlant([a, b])
-    plant = StackedPlant([a, b], states=[3, 1], inputs=[2, 1])
+    plant = StackedPlant([a, b], states=np.array([3, 1]), inputs=(2, 1))
     assert plant.n == 4 and plant.m == 3
     assert not hasattr(plant, "true_state")  # a part has none: simulate() records the measurements
     g = np.random.default_rng(0)

@@ -14,6 +14,7 @@ from rampc.bounds.theory import (
     h1_coefficient,
     h1_transfer,
     l1_bounds,
+    lyapunov_lambda_min,
     prediction_error_bound,
 )
 
@@ -31,6 +32,7 @@ __all__ = [
     "h1_coefficient",
     "h1_transfer",
     "l1_bounds",
+    "lyapunov_lambda_min",
     "prediction_error_bound",
     "residual_box",
 ]

@@ -12,10 +12,17 @@ Markov parameters ``c0ᵀ A_m^{k−1} b_m`` are linear in ``c0`` and (A_m, b_m) 
 ``N(z) = z^{n−1}`` (all zeros at the origin): then ``H1`` is proper (C is strictly proper and ``D/N`` has
 relative degree −1) and BIBO stable (its poles are those of C(z) and the origin). ``H1`` does not depend on
 the scaling of ``c0``.
+
+The bounds are upper bounds in floating point too: each ℓ1 norm is the upper end of its certified interval
+(:func:`~rampc.linear.l1_norm`), ``λmin(P)`` of (12) a certified lower bound for the exact solution of the Lyapunov
+equation (:func:`lyapunov_lambda_min`), and the bounds' own sums, products and quotients are rounded upwards (a
+result rounded to nearest, moved one unit in the last place up; ``1 − λθ`` moved down). Not bounded: the rounding
+in forming the series systems ``H C``, ``H k_g (C − 1)``, ``H H1`` and ``k_g`` themselves (relative ≈ n ε).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -27,7 +34,7 @@ from rampc._checked import checked
 from rampc.adaptive.controller import L1AdaptiveController, input_to_state
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, as_matrix, controllability_matrix, tf2ss
-from rampc.linear.norms import l1_norm
+from rampc.linear.norms import _tail_certificate, l1_norm
 
 
 @checked(shapes={"A_m": "n n", "b_m": "n"})
@@ -111,8 +118,8 @@ class IdealDeviationTerms:
 
     @property
     def total(self) -> float:
-        """The bound (16): the sum of the four terms."""
-        return self.reference + self.prediction + self.parametric + self.disturbance
+        """The bound (16): the sum of the four terms (rounded upwards)."""
+        return _up(_up(_up(self.reference + self.prediction) + self.parametric) + self.disturbance)
 
     @property
     def dominant(self) -> str:
@@ -135,9 +142,9 @@ class L1BoundsReport:
     w, mu : float
         The constants of (12).
     lambda_min_P : float
-        ``λmin(P)`` of (12).
+        ``λmin(P)`` of (12): a certified lower bound (:func:`lyapunov_lambda_min`).
     rho_max : float
-        The largest ``‖ρ‖`` over Θ × Ξ.
+        ``ρ_max = 4 max ‖ρ‖²`` over Θ × Ξ.
     prediction_error : float
         The bound (12) on ``‖x̃‖ℓ∞``.
     prediction_error_used : float
@@ -195,10 +202,106 @@ class L1BoundsReport:
         return d
 
 
+def _up(x: float) -> float:
+    """``x`` (a sum, product or quotient rounded to nearest, within half a unit in the last place of the exact
+    result) moved one unit in the last place up: an upper bound of the exact result."""
+    return float(np.nextafter(x, np.inf))
+
+
+def _down(x: float) -> float:
+    """``x`` moved one unit in the last place down (a lower bound of the exact result rounded to ``x``)."""
+    return float(np.nextafter(x, -np.inf))
+
+
+@checked(shapes={"A_m": "n n", "Q": "n n"})
+def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
+    """A certified lower bound of ``λmin(P)`` for the exact solution of ``P = A_mᵀ P A_m + Q`` (A_m Schur, Q
+    symmetric positive definite), and the computed ``λmin(P̂)``.
+
+    ``P̂`` is scipy's solution. Its residual ``E = A_mᵀ P̂ A_m − P̂ + Q`` (computed, plus the bound
+    ``γ_{2n+2}(|A_m|ᵀ|P̂||A_m| + |P̂| + |Q|)`` of that computation's rounding) bounds the distance to the exact P:
+    ``D = P − P̂ = Σ_k (A_mᵀ)^k E A_m^k``, so ``‖D‖ ≤ ‖E‖ λmax(P_I)`` with ``P_I`` the solution for ``Q = I``,
+    and ``λmax(P_I) ≤ λmax(P)/λmin(Q) ≤ (λmax(P̂) + ‖D‖)/λmin(Q)`` gives
+    ``‖D‖ ≤ ‖E‖ λmax(P̂)/(λmin(Q) − ‖E‖)``. The eigenvalues of the symmetric ``P̂`` and Q are taken with the
+    allowance ``8 n ε ‖·‖_F`` of a backward-stable solver. The series converges because A_m is certified Schur on
+    the way: ``P̂ ≻ 0`` and ``A_mᵀ P̂ A_m − P̂ = E − Q ≺ 0`` (``‖E‖ < λmin(Q)``), Lyapunov's inequality. Then
+    ``P ⪰ Q``, so ``λmin(Q)`` is a lower bound too; the larger of the two is returned. When the residual is too
+    large for Lyapunov's inequality (``‖P̂‖`` near ``1/ε``: A_m far from normal, or a pole near the unit circle),
+    A_m is certified Schur by the ℓ1 norm's tail certificate instead, and ``λmin(Q)`` is returned.
+
+    Parameters
+    ----------
+    A_m : ndarray, shape (n, n)
+        A Schur matrix.
+    Q : ndarray, shape (n, n)
+        Symmetric positive definite.
+
+    Returns
+    -------
+    lower : float
+        ``≤ λmin(P)`` of the exact solution.
+    computed : float
+        ``λmin(P̂)`` of scipy's solution (what (12) used before it was certified; it can exceed the exact value
+        for far-from-normal A_m).
+
+    Raises
+    ------
+    DesignConditionError
+        Q is not positive definite, or A_m is not certified Schur (no finite P, or neither Lyapunov's inequality
+        on P̂ nor the ℓ1 norm's tail certificate holds).
+    """
+    n = A_m.shape[0]
+    eps = float(np.finfo(float).eps)
+    Qs = 0.5 * (Q + Q.T)
+    q_min = float(np.min(np.linalg.eigvalsh(Qs))) - 8 * n * eps * float(np.linalg.norm(Qs))
+    if not q_min > 0:
+        raise DesignConditionError(f"(12): Q (R + I of (12)) must be positive definite; its smallest eigenvalue is "
+                                   f"≈ {q_min:.3g}")
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", sla.LinAlgWarning)  # an ill-conditioned solve: P̂ is checked, not trusted
+        try:
+            P = sla.solve_discrete_lyapunov(A_m.T, Qs)
+        except (np.linalg.LinAlgError, ValueError):
+            P = np.full((n, n), np.nan)
+    if not np.isfinite(P).all():
+        raise DesignConditionError("(12): the Lyapunov equation P = A_mᵀ P A_m + Q has no finite solution; A_m "
+                                   "must be Schur (its spectral radius < 1)")
+    P = 0.5 * (P + P.T)
+    ev = np.linalg.eigvalsh(P)
+    slack = 8 * n * eps * float(np.linalg.norm(P))
+    E = A_m.T @ P @ A_m - P + Qs
+    k = 2 * n + 2
+    gam = k * eps / (1 - k * eps)
+    Aa = np.abs(A_m)
+    e_norm = _up(float(np.linalg.norm(E)) * (1 + 4 * n * eps)
+                 + gam * float(np.linalg.norm(Aa.T @ np.abs(P) @ Aa + np.abs(P) + np.abs(Qs))) * (1 + 4 * n * eps))
+    computed = float(ev[0])
+    # A_mᵀ P̂ A_m − P̂ = E − Q ≺ 0 with P̂ ≻ 0 (Lyapunov): A_m is Schur, so the series of D converges and P ⪰ Q
+    if not (e_norm < q_min and computed - slack > 0):
+        # the residual is too large to certify anything from P̂ (‖P̂‖ ≈ 1/ε: far from normal, or a pole near the
+        # unit circle); A_m is Schur if the ℓ1 norm's tail certificate holds, and then P ⪰ Q still bounds λmin(P)
+        try:
+            _tail_certificate(A_m)
+        except DesignConditionError as e:
+            raise DesignConditionError(
+                f"(12): λmin(P) cannot be certified: scipy's P has λmin ≈ {computed:.3g} (allowance {slack:.2g}) "
+                f"and residual ‖E‖ ≤ {e_norm:.3g} (λmin(Q) ≈ {q_min:.3g}), and A_m is not certified Schur ({e})"
+            ) from e
+        return q_min, computed
+    lam_max = float(ev[-1]) + slack
+    d_norm = e_norm * lam_max / (q_min - e_norm) * (1 + 4 * eps)
+    lower = _down(computed - _up(slack + d_norm))
+    return max(lower, q_min), computed
+
+
 @checked()
 def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float = 1.0,
                            R: ArrayLike | None = None) -> tuple[float, float]:
     """The bound (12): ``sqrt((e^{w ρ_max} − 1) / (μ λmin(P)))`` with ``P = A_mᵀ P A_m + R + I``.
+
+    ``λmin(P)`` is a certified lower bound for the exact P (:func:`lyapunov_lambda_min`) and the expression is
+    rounded upwards (``ρ_max``, ``w ρ_max`` and ``expm1`` with a relative allowance of their rounding), so the
+    value returned is not below (12) evaluated exactly.
 
     Parameters
     ----------
@@ -214,7 +317,7 @@ def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float
     bound : float
         (12).
     lambda_min : float
-        ``λmin(P)``.
+        The lower bound of ``λmin(P)`` it used.
     """
     if not (w > 0 and mu > 0):
         raise ConfigurationError(f"(12) needs w > 0 and μ > 0; got w = {w}, μ = {mu}")
@@ -222,10 +325,15 @@ def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float
     Rm = np.eye(n) if R is None else as_matrix("R", R, (n, n))
     if np.min(np.linalg.eigvalsh(0.5 * (Rm + Rm.T))) <= 0:
         raise ConfigurationError("R of (12) must be positive definite")
-    P = sla.solve_discrete_lyapunov(ctrl.design.A_m.T, Rm + np.eye(n))
-    lam = float(np.min(np.linalg.eigvalsh(0.5 * (P + P.T))))
+    lam, _ = lyapunov_lambda_min(ctrl.design.A_m, Rm + np.eye(n))
+    eps = float(np.finfo(float).eps)
+    # ρ_max = 4 Σ max(lo², hi²) (n + 1 terms: relative error ≤ (n + 3) ε), then w ρ_max (one more), then expm1
+    # (its relative error on the argument's error δ is ≤ δ e^x/(e^x − 1) ≤ δ (1 + x); its own ≤ 1 ulp)
+    x = w * ctrl.params.rho_max
     with np.errstate(over="ignore"):  # w ρ_max beyond ≈ 709: the bound is +inf (no bound), not a warning
-        return float(np.sqrt(np.expm1(w * ctrl.params.rho_max) / (mu * lam))), lam
+        num = float(np.expm1(x)) * (1 + ((n + 5) * eps) * (1 + x) + 2 * eps)
+        bound = _up(float(np.sqrt(_up(_up(num) / _down(mu * lam)))))
+    return bound, lam
 
 
 @checked()
@@ -279,12 +387,15 @@ def l1_bounds(
     H = input_to_state(d.A_m, ctrl.model.b_m, ctrl.model.dt)
     C = ctrl.filter
     nC = l1_norm(C).upper
-    nHkgC = abs(d.k_g) * l1_norm(H @ C).upper
+    nHkgC = _up(abs(d.k_g) * l1_norm(H @ C).upper)
     Cm1 = StateSpace(C.A, C.B, C.C, C.D - 1.0, C.dt)
-    nHkgCm1 = abs(d.k_g) * l1_norm(H @ Cm1).upper
+    nHkgCm1 = _up(abs(d.k_g) * l1_norm(H @ Cm1).upper)
     H1, c0 = h1_transfer(ctrl)
     nHH1 = l1_norm(H @ H1).upper
-    lt, lx = d.lambda_theta, d.lambda_xi
+    # λθ = ‖G‖ L_θ and λξ = ‖G‖ L_ξ of (6) rounded upwards (L_θ a sum of n terms: relative error ≤ n ε)
+    eps = float(np.finfo(float).eps)
+    lt = _up(d.norm_G.upper * ctrl.params.L_theta * (1 + (ctrl.model.n + 1) * eps))
+    lx = _up(d.norm_G.upper * ctrl.params.L_xi)
     x_in = 0.0
     if x0 is not None:
         x = np.asarray(x0, dtype=float).ravel()
@@ -293,14 +404,17 @@ def l1_bounds(
             x = d.A_m @ x
             if float(np.max(np.abs(x))) < 1e-12 * max(x_in, 1e-300):
                 break
-    ref_bound = (nHkgC * r_max + d.norm_G.upper * ctrl.params.L_xi + x_in) / (1.0 - lt)  # (11)
-    ref_dev = nC / (1.0 - lt) * xt  # (13)
-    x_bound = ref_bound + ref_dev
-    xhat_bound = x_bound + xt if observed_predictor_norm is None else float(observed_predictor_norm)
+    # rounded upwards: sums, products and quotients one ulp up, 1 − λθ one ulp down
+    one_minus_lt = _down(1.0 - lt)
+    ref_bound = _up(_up(_up(_up(nHkgC * r_max) + _up(d.norm_G.upper * ctrl.params.L_xi)) + x_in)
+                    / one_minus_lt)  # (11)
+    ref_dev = _up(_up(nC / one_minus_lt) * xt)  # (13)
+    x_bound = _up(ref_bound + ref_dev)
+    xhat_bound = _up(x_bound + xt) if observed_predictor_norm is None else float(observed_predictor_norm)
     terms = IdealDeviationTerms(
-        reference=nHkgCm1 * r_max,
-        prediction=nHH1 * xt,
-        parametric=lt * (xhat_bound + xt),
+        reference=_up(nHkgCm1 * r_max),
+        prediction=_up(nHH1 * xt),
+        parametric=_up(lt * _up(xhat_bound + xt)),
         disturbance=lx,
     )
     return L1BoundsReport(

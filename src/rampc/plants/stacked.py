@@ -96,6 +96,8 @@ class StackedPlant:
 
     @staticmethod
     def _sizes(sizes: Any, count: int, what: str) -> list[int]:
+        if isinstance(sizes, np.ndarray) and sizes.ndim == 1:
+            sizes = list(sizes)
         if isinstance(sizes, (str, bytes)) or not isinstance(sizes, Sequence):
             raise ConfigurationError(f"StackedPlant: {what} must be a list of {count} positive integers; "
                                      f"got {type(sizes).__name__}")
