@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import decimal
 import itertools
 from fractions import Fraction
 
@@ -283,3 +284,56 @@ def test_lambda_min_of_12_is_a_lower_bound_for_the_exact_lyapunov_solution() -> 
     assert old_above > 0  # the uncertified value was above the exact λmin(P) for some of these
     assert from_residual > 50 and from_q > 5  # both routes taken
     assert refused < 30
+
+
+def _exact_sup(A: np.ndarray, x0: np.ndarray, steps: int) -> Fraction:
+    """``max_{k < steps} ‖A^k x0‖∞`` in 60-digit decimal arithmetic (the floats given converted exactly; the
+    rounding of 1000s of steps stays below 1e-55 relative)."""
+    with decimal.localcontext() as ctx:
+        ctx.prec = 60
+        M = [[decimal.Decimal(float(v)) for v in row] for row in A]
+        x = [decimal.Decimal(float(v)) for v in x0]
+        best = decimal.Decimal(0)
+        for _ in range(steps):
+            best = max(best, max(abs(v) for v in x))
+            x = [sum((M[i][j] * x[j] for j in range(len(x))), decimal.Decimal(0)) for i in range(len(x))]
+    return Fraction(best)
+
+
+def test_the_free_response_term_of_11_is_an_upper_bound_with_no_cut_off() -> None:
+    """‖x_in‖ℓ∞ of (11) is ``sup_k ‖A_m^k x0‖∞``. It was the largest state before the first one below 1e-12 of it:
+    for ``A = [[0.9, 1e13], [0, 0.9]]`` and an x0 whose first step cancels to 8e-14, that loop stopped at 1.0,
+    while the response grows again to 3.138 (``0.9^k (k − 1)``). The certified iteration (the ℓ1 tail certificate's
+    P-norm bounds everything after it) returns 3.138, above the exact supremum by < 1e-12 relative; so it does for
+    the paper's x axis, random far-from-normal matrices and x0 = 0."""
+    from rampc.bounds import free_response_sup
+    from rampc.design.quadrotor import L1Config, axis_controllers
+
+    A, x0 = np.array([[0.9, 1e13], [0.0, 0.9]]), np.array([1.0, -0.9e-13])
+    exact = _exact_sup(A, x0, 400)  # the terms after 400 are below 0.9^400 · 400 < 1e-15
+    got = free_response_sup(A, x0)
+    assert exact * (1 - Fraction(1, 10**50)) <= Fraction(got) <= exact * (1 + Fraction(1, 10**12))
+    assert float(exact) == pytest.approx(3.1381059609, rel=1e-10)
+    c = axis_controllers(0.02, L1Config())["x"]
+    x0 = np.array([0.4, -0.2])
+    exact = _exact_sup(c.design.A_m, x0, 1500)
+    got = Fraction(free_response_sup(c.design.A_m, x0))
+    assert exact * (1 - Fraction(1, 10**50)) <= got <= exact * (1 + Fraction(1, 10**12))
+    assert free_response_sup(c.design.A_m, np.zeros(2)) == 0.0
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        T = np.triu(rng.normal(0, 30, (2, 2)), 1)
+        T[np.diag_indices(2)] = rng.uniform(-0.95, 0.95, 2)
+        U, _ = np.linalg.qr(rng.normal(size=(2, 2)))
+        A, x0 = U @ T @ U.T, rng.normal(size=2)
+        got = free_response_sup(A, x0)
+        exact = _exact_sup(A, x0, 800)  # spectral radius ≤ 0.95: the rest is below the largest state by far
+        assert exact * (1 - Fraction(1, 10**50)) <= Fraction(got) <= exact * (1 + Fraction(1, 10**9)), A.tolist()
+
+
+def test_bounds_refuse_an_initial_state_of_the_wrong_size() -> None:
+    """(numpy's matmul ValueError escaped before)"""
+    from rampc.errors import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match="x0"):
+        l1_bounds(make_controller(), 1.0, x0=[1.0, 2.0, 3.0])

@@ -218,6 +218,8 @@ METHOD = (
     _method("b_16_dist", B, "        disturbance=lx,\n", "        disturbance=0.0,\n", "(16) without λξ"),
     _method("b_11_x0", B, "ctrl.params.L_xi)) + x_in)", "ctrl.params.L_xi)) + 0.0)",
             "(11) without the initial state's term"),
+    _method("b_11_cutoff", B, "        if tail <= sup:\n", "        if True:\n",
+            "(11): the free response's supremum cut off after its first state (no tail bound)"),
     _method("b_12_w", B, "x = w * ctrl.params.rho_max", "x = ctrl.params.rho_max", "(12) ignores w"),
     _method("b_12_lyap", B, "lyapunov_lambda_min(ctrl.design.A_m, Rm + np.eye(n))",
             "lyapunov_lambda_min(ctrl.design.A_m, Rm)", "(12): P = A_mᵀPA_m + R instead of + R + I"),

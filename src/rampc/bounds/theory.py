@@ -31,9 +31,10 @@ import scipy.signal as ss
 from numpy.typing import ArrayLike
 
 from rampc._checked import checked
+from rampc._inputs import integer
 from rampc.adaptive.controller import L1AdaptiveController, input_to_state
 from rampc.errors import ConfigurationError, DesignConditionError
-from rampc.linear.lti import Array, StateSpace, as_matrix, controllability_matrix, tf2ss
+from rampc.linear.lti import Array, StateSpace, as_matrix, as_vector, controllability_matrix, tf2ss
 from rampc.linear.norms import _tail_certificate, l1_norm
 
 
@@ -294,6 +295,68 @@ def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
     return max(lower, q_min), computed
 
 
+@checked(shapes={"A_m": "n n", "x0": "n"})
+def free_response_sup(A_m: Array, x0: Array, max_steps: int = 100_000) -> float:
+    """An upper bound of ``sup_k ‖A_m^k x0‖∞`` (the free response's term ``‖x_in‖ℓ∞`` of (11)), certified.
+
+    The response is iterated in floating point with its rounding bounded, in the coordinates of the ℓ1 norm's tail
+    certificate (``Ã = D⁻¹A_mD``, ``‖Ã‖_P ≤ γ < 1`` with ``P = LLᵀ``, :func:`~rampc.linear.l1_norm`'s module):
+    the error ``e_k`` of the computed ``x̂_k`` has ``‖D⁻¹e_{k+1}‖_P ≤ γ‖D⁻¹e_k‖_P + ‖Lᵀ‖‖D⁻¹δ_k‖`` for the
+    rounding ``|δ_k| ≤ γ_n|A_m||x̂_k|`` of one product, and every later state has
+    ``‖x_j‖∞ ≤ c ‖D⁻¹x_k‖_P`` (``c = max d / σmin(L)``), since the P-norm does not grow. The iteration stops when
+    that tail bound is below the largest state so far: that largest state (with its error) is then the supremum
+    up to rounding; after ``max_steps`` the tail bound itself is returned (still an upper bound). No iteration count
+    or relative threshold decides what is left out.
+
+    Parameters
+    ----------
+    A_m : ndarray, shape (n, n)
+        A Schur matrix.
+    x0 : ndarray, shape (n,)
+        The initial state.
+    max_steps : int, default 100000
+        The iterations before the tail bound is returned.
+
+    Returns
+    -------
+    float
+        ``≥ sup_k ‖A_m^k x0‖∞``.
+
+    Raises
+    ------
+    DesignConditionError
+        The tail certificate of A_m cannot be computed (A_m numerically at the edge of stability).
+    """
+    max_steps = integer(max_steps, "free_response_sup: max_steps", minimum=0)
+    n = A_m.shape[0]
+    if not np.any(x0):
+        return 0.0
+    eps = float(np.finfo(float).eps)
+    L, gamma, _cond, dsc = _tail_certificate(A_m)
+    gam_n = n * eps / (1 - n * eps)
+    sv = np.linalg.svd(L, compute_uv=False)
+    s_min = float(sv[-1]) * (1 - 8 * n * eps)
+    l_norm = float(sv[0]) * (1 + 8 * n * eps)
+    c = _up(float(np.max(dsc)) / s_min)
+    Lt, Aa = L.T, np.abs(A_m)
+    x = np.array(x0, dtype=float)
+    err = 0.0  # ≥ ‖D⁻¹(x_k − x̂_k)‖_P
+    sup = 0.0
+    for k in range(max_steps + 1):
+        sup = max(sup, _up(float(np.max(np.abs(x), initial=0.0)) + c * err))
+        y = x / dsc  # exact: d holds powers of two
+        p_norm = float(np.linalg.norm(Lt @ y)) + gam_n * float(np.linalg.norm(np.abs(Lt) @ np.abs(y)))
+        tail = _up(c * _up(p_norm * (1 + 4 * n * eps) + err))
+        if tail <= sup:
+            return sup
+        if k == max_steps:
+            return max(sup, tail)
+        delta = gam_n * (Aa @ np.abs(x))
+        x = A_m @ x
+        err = _up(gamma * err + l_norm * float(np.linalg.norm(delta / dsc)) * (1 + 4 * n * eps))
+    return sup  # (not reached)
+
+
 @checked()
 def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float = 1.0,
                            R: ArrayLike | None = None) -> tuple[float, float]:
@@ -396,14 +459,7 @@ def l1_bounds(
     eps = float(np.finfo(float).eps)
     lt = _up(d.norm_G.upper * ctrl.params.L_theta * (1 + (ctrl.model.n + 1) * eps))
     lx = _up(d.norm_G.upper * ctrl.params.L_xi)
-    x_in = 0.0
-    if x0 is not None:
-        x = np.asarray(x0, dtype=float).ravel()
-        for _ in range(100_000):
-            x_in = max(x_in, float(np.max(np.abs(x))))
-            x = d.A_m @ x
-            if float(np.max(np.abs(x))) < 1e-12 * max(x_in, 1e-300):
-                break
+    x_in = 0.0 if x0 is None else free_response_sup(d.A_m, as_vector("x0", x0, ctrl.model.n))
     # rounded upwards: sums, products and quotients one ulp up, 1 − λθ one ulp down
     one_minus_lt = _down(1.0 - lt)
     ref_bound = _up(_up(_up(_up(nHkgC * r_max) + _up(d.norm_G.upper * ctrl.params.L_xi)) + x_in)
