@@ -331,9 +331,13 @@ def test_the_free_response_term_of_11_is_an_upper_bound_with_no_cut_off() -> Non
         assert exact * (1 - Fraction(1, 10**50)) <= Fraction(got) <= exact * (1 + Fraction(1, 10**9)), A.tolist()
 
 
-def test_bounds_refuse_an_initial_state_of_the_wrong_size() -> None:
-    """(numpy's matmul ValueError escaped before)"""
+def test_bounds_refuse_an_initial_state_of_the_wrong_size_and_a_negative_observed_norm() -> None:
+    """(numpy's matmul ValueError escaped before, and negative observed norms were used)"""
     from rampc.errors import ConfigurationError
 
     with pytest.raises(ConfigurationError, match="x0"):
         l1_bounds(make_controller(), 1.0, x0=[1.0, 2.0, 3.0])
+    # an observed norm below 0 gave negative "bounds" (13) and (16)
+    for name in ("observed_prediction_error", "observed_predictor_norm"):
+        with pytest.raises(ConfigurationError, match=rf"{name} is a norm of a run, ≥ 0; got -1\.0"):
+            l1_bounds(make_controller(), 1.0, **{name: -1.0})

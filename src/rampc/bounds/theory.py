@@ -442,6 +442,10 @@ def l1_bounds(
     """
     if not (np.isfinite(r_max) and r_max >= 0):
         raise ConfigurationError(f"r_max must be ≥ 0; got {r_max}")
+    for name, v in (("observed_prediction_error", observed_prediction_error),
+                    ("observed_predictor_norm", observed_predictor_norm)):
+        if v is not None and not v >= 0:
+            raise ConfigurationError(f"l1_bounds: {name} is a norm of a run, ≥ 0; got {v}")
     d = ctrl.design
     if not d.condition_holds:
         raise DesignConditionError(f"bounds need (6): λθ = {d.lambda_theta:.4g} ≥ 1 on axis '{ctrl.model.name}'")
