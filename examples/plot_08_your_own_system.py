@@ -85,9 +85,10 @@ for kind in ("rampc", "ampc"):
 # ------------------------
 # AMPC tracks closely: its plan rides the velocity limit in every fast phase of the reference, so the model
 # error pushes the real velocity just over it there, and in the first 1.5 s, while the estimates converge from
-# zero, it oscillates far beyond it. RAMPC's velocity stays inside the limit but for 3 steps of that first
-# transient (where the model error exceeds Γ, which its monitor counts); it pays with a lag, as its plan is held
-# inside the tightened bound.
+# zero, it oscillates far beyond it. RAMPC keeps the limit but for 3 steps at its start, and pays with a lag (its
+# plan is held inside the tightened bound). Its Γ monitor counts the steps whose model error exceeded Γ: the first
+# ones (the MPC's first command moves r from 0 to 1.6 at once, while the estimates converge) and a few at each
+# turnaround of the carriage, where r changes fastest; only the first broke the limit.
 fig, axs = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
 for j, name in enumerate(("carriage", "lift")):
     r0 = runs["rampc"]
