@@ -15,9 +15,10 @@ from one ``ControllerDesign`` (the same weights, constraints and Γ), and fly bo
 import matplotlib.pyplot as plt
 import numpy as np
 
-from rampc.bounds import CharacterizationPlan, characterize
+from rampc.bounds import CharacterizationPlan, characterize, flight_residual_box
 from rampc.closed_loop import simulate
 from rampc.design import AxisDesign, ControllerDesign, MPCDesign
+from rampc.errors import EmptyTightenedSetError
 from rampc.plants import PaperPlant, StackedPlant
 
 dt = 0.02
@@ -108,14 +109,27 @@ plt.show()
 # %%
 # When the premise fails: set-point jumps
 # ---------------------------------------
-# Γ was characterised on smooth excitations. A reference that jumps makes the MPC command jumps of the ℓ1
-# controller's reference r, which the low-pass filter C(z) delays by a few samples while the ideal model (15)
-# follows at once: the model error then exceeds Γ, the tube's premise. RAMPC's Γ monitor reports it (and the
-# MPC's fallbacks count the steps it could not solve); characterise Γ with references like those you will fly.
+# Γ was characterised on smooth excitations. A reference that jumps makes the MPC move the ℓ1 controller's
+# reference r in jumps, which the low-pass filter C(z) delays by a few samples while the ideal model (15) follows
+# at once: the model error then exceeds Γ, the tube's premise. RAMPC's Γ monitor reports it, and the MPC's
+# fallbacks count the steps it could not solve.
 
 
 def jumps(t: float) -> np.ndarray:
     return np.array([1.2 if int(t // 4.0) % 2 == 0 else -1.2, 0.5])
 
 
-report("rampc", simulate(design.build("rampc"), plant(), jumps, duration_s=16.0, x0=np.array([0.0, 0.0, 0.5, 0.0])))
+jump_run = simulate(design.build("rampc"), plant(), jumps, duration_s=16.0, x0=np.array([0.0, 0.0, 0.5, 0.0]))
+report("rampc", jump_run)
+
+# %%
+# Γ measured on such flights (``flight_residual_box``: the residual of (17) over the flights' states and the
+# references r applied) is far larger than the excitations' Γ: about ``b_m k_g Δr`` for the largest jump of r.
+# Here it exceeds what the velocity limit leaves, and the design is refused with a typed error. A tube cannot
+# cover set-point jumps with this filter: fly references the ideal model can follow, or design a faster C(z).
+flown = flight_residual_box([jump_run], axes)
+print("Γ from the jump flight:", np.array2string(flown.half_widths, precision=4))
+try:
+    design.with_gamma(flown.half_widths).build("rampc")
+except EmptyTightenedSetError as e:
+    print("refused:", str(e)[:140], "…")

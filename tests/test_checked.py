@@ -83,6 +83,8 @@ CALLS = {
     "h1_coefficient": (BD.h1_coefficient, (ctrl.A_m, m.b_m), {}),
     "l1_bounds": (BD.l1_bounds, (ctrl, 1.0), {"w": 1.0, "mu": 1.0}),
     "prediction_error_bound": (BD.prediction_error_bound, (ctrl,), {"w": 1.0, "mu": 1.0}),
+    "lyapunov_lambda_min": (BD.lyapunov_lambda_min, (ctrl.A_m, 2.0 * np.eye(2)), {}),
+    "free_response_sup": (BD.free_response_sup, (ctrl.A_m, np.array([0.4, -0.2])), {"max_steps": 1000}),
     "adaptive_share_bound": (D.adaptive_share_bound, (ctrl, [-2.0, -2.0], [2.0, 2.0]), {}),
     "ancillary_gain": (D.ancillary_gain, (A2, B2, [2], 5.0, 0.9, 0.02), {}),
     "discrete_poles": (D.discrete_poles, (5.0, 0.9, 0.02), {}),

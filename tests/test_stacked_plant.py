@@ -207,3 +207,43 @@ def test_the_papers_plant_refuses_theta_or_xi_outside_its_box_and_changes_nothin
     np.testing.assert_array_equal(p.state, before)
     with pytest.raises(ConfigurationError, match=r"k=4"):  # still at k = 4
         p.step(0.3)
+
+
+def test_gamma_from_flights_is_the_residual_box_of_17_over_the_flights() -> None:
+    """flight_residual_box: the one-step residual ``x(k+1) − A_m x(k) − b_m k_g r(k)`` of each axis over the
+    flights' measured states and applied references, written out here; and its refusals."""
+    from rampc.bounds import flight_residual_box
+    from rampc.bounds.empirical import residuals
+
+    design = _two_axis_design()
+    axes = design.axes
+
+    def plant() -> StackedPlant:
+        return StackedPlant([PaperPlant(ax.model.A, ax.model.b_m, [0.02, -0.3], 0.8, dt=DT, box=ax.box)
+                             for ax in axes])
+
+    runs = [simulate(design.build(kind), plant(), lambda t, a=a: np.array([a * np.sin(t), 0.3]), duration_s=2.0,
+                     x0=np.zeros(4)) for kind, a in (("rampc", 1.0), ("ampc", 0.5), ("l1_only", 0.8))]
+    box = flight_residual_box(runs, design, margin=1.5)
+    want = np.zeros(4)
+    for res in runs:
+        for i, ax in enumerate(axes):
+            A, B = ax.controller().ideal_model
+            g = residuals(res.x_meas[:, 2 * i : 2 * i + 2], res.r[:-1, i : i + 1], A, B)
+            want[2 * i : 2 * i + 2] = np.maximum(want[2 * i : 2 * i + 2], np.abs(g).max(axis=0))
+    np.testing.assert_allclose(box.observed_max, want, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(box.half_widths, 1.5 * want, rtol=1e-12, atol=1e-15)
+    assert box.samples == 3 * 99
+    with pytest.raises(ConfigurationError, match="non-empty list"):
+        flight_residual_box([], design)
+    with pytest.raises(ConfigurationError, match="margin must be a finite number ≥ 1"):
+        flight_residual_box(runs, design, margin=0.5)
+    nol1 = simulate(design.build("mpc_no_l1"), plant(), lambda t: np.array([0.2, 0.3]), duration_s=1.0,
+                    x0=np.zeros(4))
+    with pytest.raises(ConfigurationError, match="'mpc_no_l1', which has no ℓ1 loop"):
+        flight_residual_box([nol1], design)
+    with pytest.raises(ConfigurationError, match=r"results\[0\] is not a SimulationResult"):
+        flight_residual_box([object()], design)
+    with pytest.raises(ConfigurationError, match=r"states \(100, 4\) and references \(100, 2\); the design needs "
+                                                 r"\(T, 2\)"):
+        flight_residual_box(runs[:1], axes[:1])

@@ -6,6 +6,7 @@ from rampc.bounds.characterize import (
     StepTest,
     SumOfSines,
     characterize,
+    flight_residual_box,
 )
 from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, residual_box
 from rampc.bounds.theory import (
@@ -30,6 +31,7 @@ __all__ = [
     "characterize",
     "coverage_statement",
     "deviation_box",
+    "flight_residual_box",
     "free_response_sup",
     "h1_coefficient",
     "h1_transfer",

@@ -386,3 +386,74 @@ def characterize(plant_factory: Callable[[int], Plant], design: Any, plan: Chara
             theory[a] = l1_bounds(c, float(r_max[i]), x0=x0[offs[i] : offs[i] + orders[i]]).ideal_deviation
     return Characterization(step_dev, resid, step_res, theory, plan.method, runs, coverage or None,
                             dict(conditions) if conditions is not None else None, names)
+
+
+def flight_residual_box(results: Sequence[Any], design: Any, margin: float = 1.2) -> GammaBox:
+    """Γ from closed-loop flights: the box of the one-step residuals ``γ(k) = x(k+1) − A_m x(k) − b_m k_g r(k)``
+    of (17), per state, over the flights' measured states and the ℓ1 references the controller applied.
+
+    :func:`characterize` measures the residual on smooth excitations; a closed loop's MPC may move the reference
+    r faster (a set-point change, a turnaround), which the filter C(z) delays while the ideal model (15) follows at
+    once, and its residual is then larger. Flights on the references the controller will fly — with a controller
+    that needs no Γ (``"ampc"``, ``"l1_only"``) or with a provisional Γ — give a Γ for those references (an
+    empirical box of these flights, with no coverage statement: the steps of a flight are not independent).
+
+    Parameters
+    ----------
+    results : sequence of SimulationResult
+        Flights of controllers with the ℓ1 inner loop (``rampc``, ``ampc``, ``l1_only``) of ``design``, each at
+        least two steps long (:func:`~rampc.closed_loop.simulate`, or a host loop's
+        :class:`~rampc.closed_loop.Recorder`).
+    design
+        ControllerDesign, QuadrotorDesign or sequence of AxisDesign whose ideal models the residual is taken of.
+    margin : float, default 1.2
+        The factor on the largest residual, ≥ 1.
+
+    Returns
+    -------
+    GammaBox
+        Its ``half_widths`` (stacked in axis order) are a Γ for :class:`~rampc.design.ControllerDesign`.
+
+    Raises
+    ------
+    ConfigurationError
+        No flights, a flight of a controller without the ℓ1 loop, at another sample time, or of another state or
+        axis count, or a margin below 1.
+    """
+    axes = _axes_of(design)
+    margin = float(margin)
+    if not (np.isfinite(margin) and margin >= 1.0):
+        raise ConfigurationError(f"flight_residual_box: margin must be a finite number ≥ 1; got {margin}")
+    if isinstance(results, (str, bytes)) or not isinstance(results, Sequence) or not results:
+        raise ConfigurationError("flight_residual_box: results must be a non-empty list of SimulationResult")
+    ctrls = [a.controller() for a in axes]
+    models = [c.ideal_model for c in ctrls]
+    nx = sum(A.shape[0] for A, _ in models)
+    A = np.zeros((nx, nx))
+    B = np.zeros((nx, len(models)))
+    o = 0
+    for i, (Ai, Bi) in enumerate(models):
+        k = Ai.shape[0]
+        A[o : o + k, o : o + k] = Ai
+        B[o : o + k, i] = Bi[:, 0]
+        o += k
+    dt = float(axes[0].model.dt)
+    x_runs, r_runs = [], []
+    for j, res in enumerate(results):
+        for attr in ("x_meas", "r", "dt", "controller"):
+            if not hasattr(res, attr):
+                raise ConfigurationError(f"flight_residual_box: results[{j}] is not a SimulationResult (no {attr})")
+        if res.controller == "mpc_no_l1":
+            raise ConfigurationError(f"flight_residual_box: results[{j}] is a flight of 'mpc_no_l1', which has no ℓ1 "
+                                     "loop: its inner loop is not the ideal model (15)")
+        if abs(float(res.dt) - dt) > 1e-9 * dt:
+            raise ConfigurationError(f"flight_residual_box: results[{j}] ran at dt = {res.dt} s; the design's is "
+                                     f"{dt} s")
+        x = np.asarray(res.x_meas, dtype=float)
+        r = np.asarray(res.r, dtype=float)
+        if x.ndim != 2 or x.shape[1] != nx or r.shape != (x.shape[0], len(models)) or x.shape[0] < 2:
+            raise ConfigurationError(f"flight_residual_box: results[{j}] has states {x.shape} and references "
+                                     f"{r.shape}; the design needs (T, {nx}) and (T, {len(models)}) with T ≥ 2")
+        x_runs.append(x)
+        r_runs.append(r[:-1])
+    return residual_box(x_runs, r_runs, A, B, margin)
