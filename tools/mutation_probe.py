@@ -311,6 +311,7 @@ REPORT = (
 
 GE, CH, TL = "src/rampc/design/generic.py", "src/rampc/bounds/characterize.py", "src/rampc/trajectories/library.py"
 PQ, DQ, PA = "src/rampc/plants/quadrotor.py", "src/rampc/design/quadrotor.py", "src/rampc/adaptive/params.py"
+SK, PP = "src/rampc/plants/stacked.py", "src/rampc/plants/paper.py"
 
 
 #: the simulator's relative air speed and its y, z accelerations in the model without motors (the motors model
@@ -376,6 +377,12 @@ DESIGN = (
     _design("c_runs_ceil", CH, "excitation_runs = max(1, int(np.ceil(required_samples(",
             "excitation_runs = max(1, int(np.floor(required_samples(",
             "too few excitation runs for the coverage target (floor)"),
+    _design("c_flight_box", CH, "        r_runs.append(r[:-1])\n", "        r_runs.append(r[1:])\n",
+            "flight_residual_box: the reference of the next step instead of the one applied"),
+    _design("p_stack_unchecked", SK, '        check_finite("StackedPlant.step command", u)\n', "",
+            "StackedPlant steps its parts before the whole command is checked"),
+    _design("p_box_unchecked", PP, "        if box is None or box.contains(np.append(th, xi)):\n",
+            "        if True:\n", "PaperPlant does not check θ, ξ against its box"),
     _design("e_required", EM, "return int(np.ceil(np.log(beta / components) / np.log1p(-epsilon)))",
             "return int(np.ceil(np.log(beta) / np.log1p(-epsilon)))", "required_samples without the union bound"),
     _design("e_confidence", EM, "beta = float(min(1.0, components * (1.0 - epsilon) ** samples))",
