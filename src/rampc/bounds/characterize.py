@@ -20,11 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from rampc._inputs import real_number
 from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, required_samples, residual_box
 from rampc.bounds.theory import l1_bounds
 from rampc.config import check_field_types
 from rampc.design.checks import MAX_DURATION_S, _at_most, _positive
-from rampc.errors import ConfigurationError
+from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
 from rampc.plants.base import Plant
 from rampc.sets.zonotope import Zonotope
@@ -421,7 +422,7 @@ def flight_residual_box(results: Sequence[Any], design: Any, margin: float = 1.2
         axis count, or a margin below 1.
     """
     axes = _axes_of(design)
-    margin = float(margin)
+    margin = real_number(margin, "flight_residual_box: margin")
     if not (np.isfinite(margin) and margin >= 1.0):
         raise ConfigurationError(f"flight_residual_box: margin must be a finite number ≥ 1; got {margin}")
     if isinstance(results, (str, bytes)) or not isinstance(results, Sequence) or not results:
@@ -454,6 +455,8 @@ def flight_residual_box(results: Sequence[Any], design: Any, margin: float = 1.2
         if x.ndim != 2 or x.shape[1] != nx or r.shape != (x.shape[0], len(models)) or x.shape[0] < 2:
             raise ConfigurationError(f"flight_residual_box: results[{j}] has states {x.shape} and references "
                                      f"{r.shape}; the design needs (T, {nx}) and (T, {len(models)}) with T ≥ 2")
+        check_finite(f"flight_residual_box: results[{j}]'s states and references",
+                     np.concatenate([x.ravel(), r.ravel()]))
         x_runs.append(x)
         r_runs.append(r[:-1])
     return residual_box(x_runs, r_runs, A, B, margin)

@@ -59,7 +59,7 @@ class PaperPlant:
                                      f"{type(box).__name__}")
         if box is not None and box.n != n:
             raise ConfigurationError(f"PaperPlant: box has {box.n} θ entries for a plant of {n} states")
-        self.box = box
+        self._box = box
         self._x = np.zeros(n)
         self._k = 0
         if box is not None and not callable(theta) and not callable(xi):
@@ -79,8 +79,13 @@ class PaperPlant:
         """ξ(k) at step ``k``."""
         return float(self._xi(k) if callable(self._xi) else self._xi)
 
+    @property
+    def box(self) -> ParameterBox | None:
+        """Θ × Ξ that θ(k), ξ(k) are checked against (None: not checked)."""
+        return self._box
+
     def _check_box(self, th: Array, xi: float, where: str) -> None:
-        box = self.box
+        box = self._box
         if box is None or box.contains(np.append(th, xi)):
             return
         raise ConfigurationError(
