@@ -6,7 +6,8 @@ A plant has a sample time ``dt`` [s], ``reset(state, rng=None) -> measurement`` 
 ``[p_x, v_x, p_y, v_y, p_z, v_z]``), a command has one entry per axis. Optional: ``true_state`` (the
 unmeasured truth, for metrics) and ``substep_positions`` ``(M, 3)`` (the positions passed through during the
 last period, for clearance). Implemented by :class:`~rampc.plants.quadrotor.Quadrotor`,
-:class:`~rampc.plants.paper.PaperPlant` and :class:`~rampc.plants.rotorpy.RotorpyQuadrotor`.
+:class:`~rampc.plants.paper.PaperPlant` and :class:`~rampc.plants.rotorpy.RotorpyQuadrotor`; plants of single
+axes are one plant as a :class:`~rampc.plants.stacked.StackedPlant`.
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ from rampc.errors import ConfigurationError, check_finite
 class Plant(Protocol):
     """What :func:`~rampc.closed_loop.simulate` and :func:`~rampc.bounds.characterize` need of a plant: its
     control period ``dt`` [s], ``reset(state, rng)`` and ``step(command)``, each returning the measurement (the
-    stacked state the controllers use). :class:`~rampc.plants.Quadrotor`, :class:`~rampc.plants.PaperPlant` and
-    ``rampc.plants.rotorpy.RotorpyQuadrotor`` implement it; a plant may also offer ``true_state`` and
-    ``saturated_fraction``, which the recorder reports when present."""
+    stacked state the controllers use). :class:`~rampc.plants.Quadrotor`, :class:`~rampc.plants.PaperPlant`,
+    :class:`~rampc.plants.StackedPlant` and ``rampc.plants.rotorpy.RotorpyQuadrotor`` implement it; a plant may
+    also offer ``true_state`` and ``saturated_fraction``, which the recorder reports when present."""
 
     dt: float
 
