@@ -341,3 +341,18 @@ def test_bounds_refuse_an_initial_state_of_the_wrong_size_and_a_negative_observe
     for name in ("observed_prediction_error", "observed_predictor_norm"):
         with pytest.raises(ConfigurationError, match=rf"{name} is a norm of a run, ≥ 0; got -1\.0"):
             l1_bounds(make_controller(), 1.0, **{name: -1.0})
+
+
+def test_condition_6_is_tested_on_an_upper_bound_of_lambda_theta() -> None:
+    """λθ = ‖G‖ℓ1 L_θ and λξ = ‖G‖ℓ1 L_ξ of (6), computed in floats, are rounded upwards: not below the exact
+    product of the certified ‖G‖ℓ1 (its upper end) and the box's L_θ, L_ξ (here in rational arithmetic)."""
+    from rampc.design.quadrotor import L1Config, axis_controllers
+
+    for c in axis_controllers(0.02, L1Config()).values():
+        d, box = c.design, c.params
+        L_theta = sum((max(abs(Fraction(float(a))), abs(Fraction(float(b))))
+                       for a, b in zip(box.theta_min, box.theta_max, strict=True)), Fraction(0))
+        L_xi = max(abs(Fraction(box.xi_min)), abs(Fraction(box.xi_max)))
+        assert Fraction(d.lambda_theta) >= Fraction(d.norm_G.upper) * L_theta
+        assert Fraction(d.lambda_xi) >= Fraction(d.norm_G.upper) * L_xi
+        assert d.lambda_theta <= d.norm_G.upper * box.L_theta * (1 + 1e-15)

@@ -20,6 +20,8 @@ from rampc.linear.filters import LowPassFilter, validate_filter
 from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spectral_radius
 from rampc.linear.norms import L1NormResult, l1_norm
 
+_EPS = float(np.finfo(float).eps)
+
 _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
 
 
@@ -116,7 +118,8 @@ class L1Design(ReadOnlyRecord):
     norm_G : L1NormResult
         The certified ``‖G‖ℓ1`` of (7).
     lambda_theta, lambda_xi : float
-        ``λθ = ‖G‖ℓ1 Lθ`` and ``λξ = ‖G‖ℓ1 Lξ`` of (6), (9), (10).
+        ``λθ = ‖G‖ℓ1 Lθ`` and ``λξ = ‖G‖ℓ1 Lξ`` of (6), (9), (10), rounded upwards (from the upper end of the
+        certified ‖G‖ℓ1), so that (6) is tested on an upper bound of λθ.
     """
 
     A_m: Array
@@ -184,8 +187,10 @@ def design_quantities(model: AxisModel, k_m: ArrayLike, filt: StateSpace, params
         k_m=km,
         k_g=k_g,
         norm_G=nG,
-        lambda_theta=nG.upper * params.L_theta,
-        lambda_xi=nG.upper * params.L_xi,
+        # rounded upwards, so that (6) is tested on an upper bound: L_θ is a sum of n terms (relative error ≤ nε),
+        # then one product; L_ξ is exact
+        lambda_theta=float(np.nextafter(nG.upper * params.L_theta * (1 + (model.n + 1) * _EPS), np.inf)),
+        lambda_xi=float(np.nextafter(nG.upper * params.L_xi, np.inf)),
     )
 
 

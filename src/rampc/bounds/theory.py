@@ -459,10 +459,7 @@ def l1_bounds(
     nHkgCm1 = _up(abs(d.k_g) * l1_norm(H @ Cm1).upper)
     H1, c0 = h1_transfer(ctrl)
     nHH1 = l1_norm(H @ H1).upper
-    # λθ = ‖G‖ L_θ and λξ = ‖G‖ L_ξ of (6) rounded upwards (L_θ a sum of n terms: relative error ≤ n ε)
-    eps = float(np.finfo(float).eps)
-    lt = _up(d.norm_G.upper * ctrl.params.L_theta * (1 + (ctrl.model.n + 1) * eps))
-    lx = _up(d.norm_G.upper * ctrl.params.L_xi)
+    lt, lx = d.lambda_theta, d.lambda_xi  # (6), rounded upwards by the design
     x_in = 0.0 if x0 is None else free_response_sup(d.A_m, as_vector("x0", x0, ctrl.model.n))
     # rounded upwards: sums, products and quotients one ulp up, 1 − λθ one ulp down
     one_minus_lt = _down(1.0 - lt)
