@@ -25,6 +25,7 @@ from rampc.bounds.empirical import GammaBox, coverage_statement, deviation_box, 
 from rampc.bounds.theory import l1_bounds
 from rampc.config import check_field_types
 from rampc.design.checks import MAX_DURATION_S, _at_most, _positive
+from rampc.design.generic import stacked_ideal_model
 from rampc.errors import ConfigurationError, check_finite
 from rampc.linear.lti import Array
 from rampc.plants.base import Plant
@@ -427,17 +428,8 @@ def flight_residual_box(results: Sequence[Any], design: Any, margin: float = 1.2
         raise ConfigurationError(f"flight_residual_box: margin must be a finite number ≥ 1; got {margin}")
     if isinstance(results, (str, bytes)) or not isinstance(results, Sequence) or not results:
         raise ConfigurationError("flight_residual_box: results must be a non-empty list of SimulationResult")
-    ctrls = [a.controller() for a in axes]
-    models = [c.ideal_model for c in ctrls]
-    nx = sum(A.shape[0] for A, _ in models)
-    A = np.zeros((nx, nx))
-    B = np.zeros((nx, len(models)))
-    o = 0
-    for i, (Ai, Bi) in enumerate(models):
-        k = Ai.shape[0]
-        A[o : o + k, o : o + k] = Ai
-        B[o : o + k, i] = Bi[:, 0]
-        o += k
+    A, B = stacked_ideal_model([a.controller() for a in axes])
+    nx, n_axes = B.shape
     dt = float(axes[0].model.dt)
     x_runs, r_runs = [], []
     for j, res in enumerate(results):
@@ -452,9 +444,9 @@ def flight_residual_box(results: Sequence[Any], design: Any, margin: float = 1.2
                                      f"{dt} s")
         x = np.asarray(res.x_meas, dtype=float)
         r = np.asarray(res.r, dtype=float)
-        if x.ndim != 2 or x.shape[1] != nx or r.shape != (x.shape[0], len(models)) or x.shape[0] < 2:
+        if x.ndim != 2 or x.shape[1] != nx or r.shape != (x.shape[0], n_axes) or x.shape[0] < 2:
             raise ConfigurationError(f"flight_residual_box: results[{j}] has states {x.shape} and references "
-                                     f"{r.shape}; the design needs (T, {nx}) and (T, {len(models)}) with T ≥ 2")
+                                     f"{r.shape}; the design needs (T, {nx}) and (T, {n_axes}) with T ≥ 2")
         check_finite(f"flight_residual_box: results[{j}]'s states and references",
                      np.concatenate([x.ravel(), r.ravel()]))
         x_runs.append(x)
