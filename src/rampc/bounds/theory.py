@@ -22,11 +22,9 @@ in forming the series systems ``H C``, ``H k_g (C − 1)``, ``H H1`` and ``k_g``
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.signal as ss
 from numpy.typing import ArrayLike
 
@@ -35,7 +33,7 @@ from rampc._inputs import integer
 from rampc.adaptive.controller import L1AdaptiveController, input_to_state
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, as_matrix, as_vector, controllability_matrix, tf2ss
-from rampc.linear.norms import _tail_certificate, l1_norm
+from rampc.linear.norms import _lyapunov_p, _tail_certificate, l1_norm
 
 
 @checked(shapes={"A_m": "n n", "b_m": "n"})
@@ -258,16 +256,10 @@ def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
     if not q_min > 0:
         raise DesignConditionError(f"(12): Q (R + I of (12)) must be positive definite; its smallest eigenvalue is "
                                    f"≈ {q_min:.3g}")
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", sla.LinAlgWarning)  # an ill-conditioned solve: P̂ is checked, not trusted
-        try:
-            P = sla.solve_discrete_lyapunov(A_m.T, Qs)
-        except (np.linalg.LinAlgError, ValueError):
-            P = np.full((n, n), np.nan)
-    if not np.isfinite(P).all():
+    P = _lyapunov_p(A_m, "lyapunov", Qs)  # scipy's solver, warnings silenced: P̂ is checked, not trusted
+    if P is None:
         raise DesignConditionError("(12): the Lyapunov equation P = A_mᵀ P A_m + Q has no finite solution; A_m "
                                    "must be Schur (its spectral radius < 1)")
-    P = 0.5 * (P + P.T)
     ev = np.linalg.eigvalsh(P)
     slack = 8 * n * eps * float(np.linalg.norm(P))
     E = A_m.T @ P @ A_m - P + Qs

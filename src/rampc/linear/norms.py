@@ -114,10 +114,11 @@ def _tail_certificate(A: Array) -> tuple[Array, float, float, Array]:
         "(or the filter's) faster, or sample more slowly")
 
 
-def _lyapunov_p(At: Array, how: str) -> Array | None:
-    """A solution of ``Atᵀ P At − P = −I`` (symmetrised): scipy's solver, or Smith's doubling (the sum
-    ``Σ_{j<2^k} (Atᵀ)^j At^j``, until ``At^{2^k}`` is negligible). None when it is not finite."""
+def _lyapunov_p(At: Array, how: str, Q: Array | None = None) -> Array | None:
+    """A solution of ``Atᵀ P At − P = −Q`` (``Q = I`` by default; symmetrised): scipy's solver, or Smith's doubling
+    (the sum ``Σ_{j<2^k} (Atᵀ)^j Q At^j``, until ``At^{2^k}`` is negligible). None when it is not finite."""
     n = At.shape[0]
+    Q = np.eye(n) if Q is None else Q
     with np.errstate(all="ignore"), warnings.catch_warnings():
         # scipy warns of an ill-conditioned solve (LinAlgWarning) or of perturbed coefficients (RuntimeWarning, the
         # bilinear method for n ≥ 10): the P is checked, not trusted, so the warnings say nothing to the caller
@@ -125,11 +126,11 @@ def _lyapunov_p(At: Array, how: str) -> Array | None:
         warnings.simplefilter("ignore", RuntimeWarning)
         if how == "lyapunov":
             try:
-                P = sla.solve_discrete_lyapunov(At.T, np.eye(n))
+                P = sla.solve_discrete_lyapunov(At.T, Q)
             except (np.linalg.LinAlgError, ValueError):
                 return None
         else:
-            P, Ak = np.eye(n), At.copy()
+            P, Ak = Q.copy(), At.copy()
             for _ in range(200):
                 P = P + Ak.T @ P @ Ak
                 Ak = Ak @ Ak
