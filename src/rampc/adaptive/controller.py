@@ -18,9 +18,7 @@ from rampc.adaptive.params import AxisModel, ParameterBox
 from rampc.errors import ConfigurationError, DesignConditionError, NonFiniteInputError, check_finite
 from rampc.linear.filters import LowPassFilter, validate_filter
 from rampc.linear.lti import Array, StateSpace, as_vector, reference_gain, spectral_radius
-from rampc.linear.norms import L1NormResult, l1_norm
-
-_EPS = float(np.finfo(float).eps)
+from rampc.linear.norms import _EPS, L1NormResult, _up, l1_norm
 
 _LIMIT = 1e12  # the numeric domain of measurements and references (as the MPC's VALUE_LIMIT)
 
@@ -189,8 +187,8 @@ def design_quantities(model: AxisModel, k_m: ArrayLike, filt: StateSpace, params
         norm_G=nG,
         # rounded upwards, so that (6) is tested on an upper bound: L_θ is a sum of n terms (relative error ≤ nε),
         # then one product; L_ξ is exact
-        lambda_theta=float(np.nextafter(nG.upper * params.L_theta * (1 + (model.n + 1) * _EPS), np.inf)),
-        lambda_xi=float(np.nextafter(nG.upper * params.L_xi, np.inf)),
+        lambda_theta=_up(nG.upper * params.L_theta * (1 + (model.n + 1) * _EPS)),
+        lambda_xi=_up(nG.upper * params.L_xi),
     )
 
 

@@ -33,7 +33,7 @@ from rampc._inputs import integer
 from rampc.adaptive.controller import L1AdaptiveController, input_to_state
 from rampc.errors import ConfigurationError, DesignConditionError
 from rampc.linear.lti import Array, StateSpace, as_matrix, as_vector, controllability_matrix, tf2ss
-from rampc.linear.norms import _lyapunov_p, _tail_certificate, l1_norm
+from rampc.linear.norms import _EPS, _down, _lyapunov_p, _tail_certificate, _up, l1_norm
 
 
 @checked(shapes={"A_m": "n n", "b_m": "n"})
@@ -201,17 +201,6 @@ class L1BoundsReport:
         return d
 
 
-def _up(x: float) -> float:
-    """``x`` (a sum, product or quotient rounded to nearest, within half a unit in the last place of the exact
-    result) moved one unit in the last place up: an upper bound of the exact result."""
-    return float(np.nextafter(x, np.inf))
-
-
-def _down(x: float) -> float:
-    """``x`` moved one unit in the last place down (a lower bound of the exact result rounded to ``x``)."""
-    return float(np.nextafter(x, -np.inf))
-
-
 @checked(shapes={"A_m": "n n", "Q": "n n"})
 def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
     """A certified lower bound of ``λmin(P)`` for the exact solution of ``P = A_mᵀ P A_m + Q`` (A_m Schur, Q
@@ -250,9 +239,8 @@ def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
         on P̂ nor the ℓ1 norm's tail certificate holds).
     """
     n = A_m.shape[0]
-    eps = float(np.finfo(float).eps)
     Qs = 0.5 * (Q + Q.T)
-    q_min = float(np.min(np.linalg.eigvalsh(Qs))) - 8 * n * eps * float(np.linalg.norm(Qs))
+    q_min = float(np.min(np.linalg.eigvalsh(Qs))) - 8 * n * _EPS * float(np.linalg.norm(Qs))
     if not q_min > 0:
         raise DesignConditionError(f"(12): Q (R + I of (12)) must be positive definite; its smallest eigenvalue is "
                                    f"≈ {q_min:.3g}")
@@ -261,13 +249,13 @@ def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
         raise DesignConditionError("(12): the Lyapunov equation P = A_mᵀ P A_m + Q has no finite solution; A_m "
                                    "must be Schur (its spectral radius < 1)")
     ev = np.linalg.eigvalsh(P)
-    slack = 8 * n * eps * float(np.linalg.norm(P))
+    slack = 8 * n * _EPS * float(np.linalg.norm(P))
     E = A_m.T @ P @ A_m - P + Qs
     k = 2 * n + 2
-    gam = k * eps / (1 - k * eps)
+    gam = k * _EPS / (1 - k * _EPS)
     Aa = np.abs(A_m)
-    e_norm = _up(float(np.linalg.norm(E)) * (1 + 4 * n * eps)
-                 + gam * float(np.linalg.norm(Aa.T @ np.abs(P) @ Aa + np.abs(P) + np.abs(Qs))) * (1 + 4 * n * eps))
+    e_norm = _up(float(np.linalg.norm(E)) * (1 + 4 * n * _EPS)
+                 + gam * float(np.linalg.norm(Aa.T @ np.abs(P) @ Aa + np.abs(P) + np.abs(Qs))) * (1 + 4 * n * _EPS))
     computed = float(ev[0])
     # A_mᵀ P̂ A_m − P̂ = E − Q ≺ 0 with P̂ ≻ 0 (Lyapunov): A_m is Schur, so the series of D converges and P ⪰ Q
     if not (e_norm < q_min and computed - slack > 0):
@@ -282,7 +270,7 @@ def lyapunov_lambda_min(A_m: Array, Q: Array) -> tuple[float, float]:
             ) from e
         return q_min, computed
     lam_max = float(ev[-1]) + slack
-    d_norm = e_norm * lam_max / (q_min - e_norm) * (1 + 4 * eps)
+    d_norm = e_norm * lam_max / (q_min - e_norm) * (1 + 4 * _EPS)
     lower = _down(computed - _up(slack + d_norm))
     return max(lower, q_min), computed
 
@@ -323,12 +311,11 @@ def free_response_sup(A_m: Array, x0: Array, max_steps: int = 100_000) -> float:
     n = A_m.shape[0]
     if not np.any(x0):
         return 0.0
-    eps = float(np.finfo(float).eps)
     L, gamma, _cond, dsc = _tail_certificate(A_m)
-    gam_n = n * eps / (1 - n * eps)
+    gam_n = n * _EPS / (1 - n * _EPS)
     sv = np.linalg.svd(L, compute_uv=False)
-    s_min = float(sv[-1]) * (1 - 8 * n * eps)
-    l_norm = float(sv[0]) * (1 + 8 * n * eps)
+    s_min = float(sv[-1]) * (1 - 8 * n * _EPS)
+    l_norm = float(sv[0]) * (1 + 8 * n * _EPS)
     c = _up(float(np.max(dsc)) / s_min)
     Lt, Aa = L.T, np.abs(A_m)
     x = np.array(x0, dtype=float)
@@ -338,14 +325,14 @@ def free_response_sup(A_m: Array, x0: Array, max_steps: int = 100_000) -> float:
         sup = max(sup, _up(float(np.max(np.abs(x), initial=0.0)) + c * err))
         y = x / dsc  # exact: d holds powers of two
         p_norm = float(np.linalg.norm(Lt @ y)) + gam_n * float(np.linalg.norm(np.abs(Lt) @ np.abs(y)))
-        tail = _up(c * _up(p_norm * (1 + 4 * n * eps) + err))
+        tail = _up(c * _up(p_norm * (1 + 4 * n * _EPS) + err))
         if tail <= sup:
             return sup
         if k == max_steps:
             return max(sup, tail)
         delta = gam_n * (Aa @ np.abs(x))
         x = A_m @ x
-        err = _up(gamma * err + l_norm * float(np.linalg.norm(delta / dsc)) * (1 + 4 * n * eps))
+        err = _up(gamma * err + l_norm * float(np.linalg.norm(delta / dsc)) * (1 + 4 * n * _EPS))
     return sup  # (not reached)
 
 
@@ -381,12 +368,11 @@ def prediction_error_bound(ctrl: L1AdaptiveController, w: float = 1.0, mu: float
     if np.min(np.linalg.eigvalsh(0.5 * (Rm + Rm.T))) <= 0:
         raise ConfigurationError("R of (12) must be positive definite")
     lam, _ = lyapunov_lambda_min(ctrl.design.A_m, Rm + np.eye(n))
-    eps = float(np.finfo(float).eps)
     # ρ_max = 4 Σ max(lo², hi²) (n + 1 terms: relative error ≤ (n + 3) ε), then w ρ_max (one more), then expm1
     # (its relative error on the argument's error δ is ≤ δ e^x/(e^x − 1) ≤ δ (1 + x); its own ≤ 1 ulp)
     x = w * ctrl.params.rho_max
     with np.errstate(over="ignore"):  # w ρ_max beyond ≈ 709: the bound is +inf (no bound), not a warning
-        num = float(np.expm1(x)) * (1 + ((n + 5) * eps) * (1 + x) + 2 * eps)
+        num = float(np.expm1(x)) * (1 + ((n + 5) * _EPS) * (1 + x) + 2 * _EPS)
         bound = _up(float(np.sqrt(_up(_up(num) / _down(mu * lam)))))
     return bound, lam
 

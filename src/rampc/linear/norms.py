@@ -79,6 +79,20 @@ class L1NormResult(ReadOnlyRecord):
         return self.upper
 
 
+_EPS = float(np.finfo(float).eps)
+
+
+def _up(x: float) -> float:
+    """``x`` (a sum, product or quotient rounded to nearest, within half a unit in the last place of the exact
+    result) moved one unit in the last place up: an upper bound of the exact result."""
+    return float(np.nextafter(x, np.inf))
+
+
+def _down(x: float) -> float:
+    """``x`` moved one unit in the last place down (a lower bound of the exact result rounded to ``x``)."""
+    return float(np.nextafter(x, -np.inf))
+
+
 def _tail_certificate(A: Array) -> tuple[Array, float, float, Array]:
     """``(L, γ, cond(L), d)`` with ``‖Ã x‖_P ≤ γ ‖x‖_P``, ``γ < 1`` for ``Ã = D⁻¹ A D`` (``D = diag(d)``, ``P = L Lᵀ``)
     and a Schur matrix ``A``, checked on the P returned (the module's docstring); DesignConditionError when no P
