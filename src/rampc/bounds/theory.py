@@ -320,20 +320,18 @@ def free_response_sup(A_m: Array, x0: Array, max_steps: int = 100_000) -> float:
     Lt, Aa = L.T, np.abs(A_m)
     x = np.array(x0, dtype=float)
     err = 0.0  # ≥ ‖D⁻¹(x_k − x̂_k)‖_P
-    sup = 0.0
-    for k in range(max_steps + 1):
+    sup, k = 0.0, 0
+    while True:
         sup = max(sup, _up(float(np.max(np.abs(x), initial=0.0)) + c * err))
         y = x / dsc  # exact: d holds powers of two
         p_norm = float(np.linalg.norm(Lt @ y)) + gam_n * float(np.linalg.norm(np.abs(Lt) @ np.abs(y)))
         tail = _up(c * _up(p_norm * (1 + 4 * n * _EPS) + err))
-        if tail <= sup:
-            return sup
-        if k == max_steps:
+        if tail <= sup or k == max_steps:  # (max(sup, tail) is sup in the first case)
             return max(sup, tail)
         delta = gam_n * (Aa @ np.abs(x))
         x = A_m @ x
         err = _up(gamma * err + l_norm * float(np.linalg.norm(delta / dsc)) * (1 + 4 * n * _EPS))
-    return sup  # (not reached)
+        k += 1
 
 
 @checked()
