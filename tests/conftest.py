@@ -31,6 +31,18 @@ def make_controller(bandwidth: float = 20.0, box=None, dt: float = 0.02, **kw):
     return L1AdaptiveController(m, km, LowPassFilter(bandwidth, dt), box, **kw)
 
 
+def two_axes(dt: float = 0.02):
+    """Two 2-state AxisDesigns in the form (1) (``from_continuous``): a double integrator "x" and a damped "y"
+    (pole 0.5 rad/s), each with the box θ ∈ [−0.05, 0.05] × [−0.6, 0.1], ξ ∈ [−2.5, 2.5] and C(z) at 20 rad/s."""
+    from rampc.design import AxisDesign
+
+    kw = dict(filter_bandwidth_rad_s=20.0, theta_min=[-0.05, -0.6], theta_max=[0.05, 0.1], xi_min=-2.5, xi_max=2.5)
+    return (AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], dt, pole_frequency_rad_s=3.0,
+                                       pole_damping=0.8, **kw),
+            AxisDesign.from_continuous("y", [[0, 1], [0, -0.5]], [[0], [1]], dt, pole_frequency_rad_s=4.0,
+                                       pole_damping=0.9, **kw))
+
+
 def integrator_axis(n: int, order: int, **kw):
     """An ℓ1 axis of ``n`` states (a chain of integrators; n = 1: a velocity axis) with a C(z) of ``order``."""
     from rampc.adaptive import AxisModel, L1AdaptiveController, ParameterBox

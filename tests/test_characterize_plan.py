@@ -11,26 +11,18 @@ import math
 import numpy as np
 import pytest
 
+from conftest import two_axes
 from rampc.adaptive import ParameterBox
 from rampc.bounds import l1_bounds
 from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines, characterize
 from rampc.bounds.empirical import coverage_statement, deviation_box, ideal_response, required_samples
-from rampc.design import AxisDesign
 from rampc.plants import PaperPlant, StackedPlant
 
 DT = 0.02
 THETA, XI = (np.array([0.02, -0.3]), np.array([-0.03, 0.05])), (0.8, -1.2)
 
 
-def _axes() -> tuple[AxisDesign, AxisDesign]:
-    kw = dict(filter_bandwidth_rad_s=20.0, theta_min=[-0.05, -0.6], theta_max=[0.05, 0.1], xi_min=-2.5, xi_max=2.5)
-    return (AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], DT, pole_frequency_rad_s=3.0,
-                                       pole_damping=0.8, **kw),
-            AxisDesign.from_continuous("y", [[0, 1], [0, -0.5]], [[0], [1]], DT, pole_frequency_rad_s=4.0,
-                                       pole_damping=0.9, **kw))
-
-
-def _two_axes(axes, seed: int, log: list[int]) -> StackedPlant:
+def _two_plants(axes, seed: int, log: list[int]) -> StackedPlant:
     """Two copies of plant (1), one per axis, stacked; the seed of each plant built is logged."""
     log.append(seed)
     return StackedPlant([PaperPlant(a.model.A, a.model.b_m, THETA[i], XI[i], dt=DT) for i, a in enumerate(axes)])
@@ -76,10 +68,10 @@ def _plan(**kw) -> CharacterizationPlan:
 
 @pytest.mark.parametrize("method", ["residual", "step"])
 def test_characterize_reports_what_its_plan_and_docstring_say(method: str) -> None:
-    axes = _axes()
+    axes = two_axes(DT)
     log: list[int] = []
     plan = _plan(method=method)
-    ch = characterize(lambda seed: _two_axes(axes, seed, log), axes, plan)
+    ch = characterize(lambda seed: _two_plants(axes, seed, log), axes, plan)
     assert log == [70, 71, 72]  # the j-th run on the plant of seed seed_offset + j
     for a in ("x", "y"):
         for box in (ch.step_deviation[a], ch.residual[a], ch.step_residual[a]):
@@ -96,7 +88,7 @@ def test_characterize_reports_what_its_plan_and_docstring_say(method: str) -> No
         bound = l1_bounds(ax.controller(), float(r_max[i]), x0=[home[i], 0.0]).ideal_deviation
         assert ch.theory_ideal_deviation[a] == pytest.approx(bound, rel=1e-12)
     # with reference bounds given: each axis's own
-    ch2 = characterize(lambda seed: _two_axes(axes, seed, []), axes, plan, reference_bounds=(1.0, 2.5))
+    ch2 = characterize(lambda seed: _two_plants(axes, seed, []), axes, plan, reference_bounds=(1.0, 2.5))
     for i, (a, ax) in enumerate(zip(("x", "y"), axes, strict=True)):
         bound = l1_bounds(ax.controller(), (1.0, 2.5)[i]).ideal_deviation
         assert ch2.theory_ideal_deviation[a] == pytest.approx(bound, rel=1e-12)

@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import two_axes
 from rampc.adaptive import ParameterBox
 from rampc.bounds.characterize import CharacterizationPlan, StepTest, SumOfSines, characterize
 from rampc.closed_loop import simulate
-from rampc.design import AxisDesign, ControllerDesign, MPCDesign
+from rampc.design import ControllerDesign, MPCDesign
 from rampc.errors import ConfigurationError, NonFiniteInputError
 from rampc.plants import PaperPlant, Plant, StackedPlant
 
@@ -41,11 +42,7 @@ def test_a_stacked_step_is_its_parts_steps_concatenated() -> None:
 
 
 def _two_axis_design() -> ControllerDesign:
-    kw = dict(filter_bandwidth_rad_s=20.0, theta_min=[-0.05, -0.6], theta_max=[0.05, 0.1], xi_min=-2.5, xi_max=2.5)
-    axes = (AxisDesign.from_continuous("x", [[0, 1], [0, 0]], [[0], [1]], DT, pole_frequency_rad_s=3.0,
-                                       pole_damping=0.8, **kw),
-            AxisDesign.from_continuous("y", [[0, 1], [0, -0.5]], [[0], [1]], DT, pole_frequency_rad_s=4.0,
-                                       pole_damping=0.9, **kw))
+    axes = two_axes(DT)
     mpc = MPCDesign(horizon=15, Q=10 * np.eye(4), R=np.eye(2), x_min=[-2.0, -1.5, -2.0, -1.5],
                     x_max=[2.0, 1.5, 2.0, 1.5], u_min=[-3.0, -3.0], u_max=[3.0, 3.0])
     return ControllerDesign(axes, mpc, gamma=np.array([0.002, 0.05, 0.002, 0.05]))
